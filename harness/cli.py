@@ -1,0 +1,47 @@
+"""The ``robustray`` command line: one verb per module under :mod:`harness.commands`.
+
+Exit codes (DESIGN.md section 7) live here and only here.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+import click
+
+import robustray
+
+OK = 0  # every claim held, or the work completed
+ERR = 1  # usage or internal error
+VIOLATIONS = 2  # a property was violated
+TARGET_UNUSABLE = 3  # the target does not import, build or return the documented shapes
+
+# verb -> "module:attribute". Verbs load lazily so ``robustray --help`` stays fast and a
+# missing optional dependency of one verb does not break the others.
+COMMANDS: dict[str, str] = {}
+
+
+class _LazyGroup(click.Group):
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return sorted(set(super().list_commands(ctx)) | set(COMMANDS))
+
+    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
+        if name in COMMANDS:
+            module, _, attr = COMMANDS[name].partition(":")
+            return getattr(importlib.import_module(module), attr)
+        return super().get_command(ctx, name)
+
+
+@click.group(cls=_LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(robustray.__version__, prog_name="robustray")
+def main() -> None:
+    """robustray: check ray intersectors and their error bounds against an exact oracle.
+
+    \b
+    Exit codes: 0 all claims held, 1 usage or internal error,
+                2 violations found, 3 target unusable.
+    """
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

@@ -1,0 +1,1 @@
+"""reports: self-contained HTML (and JSON) built from stored results; never recomputes a verdict."""

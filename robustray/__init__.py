@@ -1,0 +1,41 @@
+"""robustray: a numpy reference implementation of pbrt's robust floating-point machinery.
+
+Imports numpy only (DESIGN.md section 1). Every kernel works in an explicit precision,
+:data:`FLOAT32` or :data:`FLOAT64`, given or inferred from its inputs.
+"""
+
+from __future__ import annotations
+
+from .errors import BoundViolation, InvalidArgument, PrecisionMismatch, RobustRayError
+from .floats import (
+    bits_to_float,
+    float_to_bits,
+    next_float_down,
+    next_float_up,
+    ordered_int,
+    ulp,
+    ulp_distance,
+)
+from .precision import FLOAT32, FLOAT64, Precision, precision_of, resolve_precision
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "FLOAT32",
+    "FLOAT64",
+    "BoundViolation",
+    "InvalidArgument",
+    "Precision",
+    "PrecisionMismatch",
+    "RobustRayError",
+    "__version__",
+    "bits_to_float",
+    "float_to_bits",
+    "next_float_down",
+    "next_float_up",
+    "ordered_int",
+    "precision_of",
+    "resolve_precision",
+    "ulp",
+    "ulp_distance",
+]

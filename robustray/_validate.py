@@ -1,0 +1,92 @@
+"""Central argument checks shared by every public kernel (errors name argument, value, fix)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import InvalidArgument, PrecisionMismatch, describe
+from .precision import Precision, precision_of
+
+__all__ = ["as_float_array", "as_vectors", "broadcast_rows"]
+
+
+def as_float_array(
+    value: object,
+    name: str,
+    prec: Precision,
+    *,
+    allow_scalar: bool = True,
+) -> np.ndarray:
+    """``value`` as an array of ``prec``'s dtype, or a clear error.
+
+    numpy arrays and numpy float scalars must already have the working dtype (no silent
+    promotion or demotion). Python ints and floats are accepted where ``allow_scalar`` and
+    are converted to the working dtype (round to nearest), since they carry no dtype of their
+    own.
+    """
+    if isinstance(value, bool):
+        raise InvalidArgument(f"{name}={value!r} is a bool; expected a {prec.name} value")
+    if isinstance(value, (int, float)):
+        if not allow_scalar:
+            raise InvalidArgument(
+                f"{name}={describe(value)} must be a {prec.name} numpy array; "
+                f"pass np.asarray({name}, np.{prec.name})"
+            )
+        return np.asarray(value, dtype=prec.dtype)
+    if isinstance(value, np.ndarray | np.generic):
+        if value.dtype.kind not in "f":
+            raise PrecisionMismatch(
+                f"{name}={describe(value)} has dtype {value.dtype}; robustray kernels work in "
+                f"float32 or float64: pass {name}.astype(np.{prec.name})"
+            )
+        got = precision_of(value, name)
+        if got is not prec:
+            raise PrecisionMismatch(
+                f"{name} has dtype {got.name} but the working precision is {prec.name}; "
+                f"convert it with {name}.astype(np.{prec.name}) (no silent promotion)"
+            )
+        return np.asarray(value)
+    raise InvalidArgument(
+        f"{name}={describe(value)} must be a numpy array of {prec.name}; "
+        f"pass np.asarray({name}, np.{prec.name})"
+    )
+
+
+def as_vectors(value: object, name: str, prec: Precision) -> np.ndarray:
+    """``value`` as an (N, 3) or (3,) array of the working dtype."""
+    a = as_float_array(value, name, prec, allow_scalar=False)
+    if a.ndim not in (1, 2) or a.shape[-1] != 3:
+        raise InvalidArgument(
+            f"{name}={describe(value)} must have shape (N, 3) or (3,): one 3-vector per row"
+        )
+    return a
+
+
+def broadcast_rows(**arrays: np.ndarray) -> tuple[int, dict[str, np.ndarray]]:
+    """Broadcast per-row arrays ((N, ...) or unbatched) to a common N.
+
+    Returns N and the arrays reshaped so their first axis is N. An array without the row axis
+    (a (3,) vector or a 0-d scalar) is shared by every row.
+    """
+    sizes = {}
+    for name, a in arrays.items():
+        if a is None:
+            continue
+        batched = a.ndim == 2 or (a.ndim == 1 and name.endswith("!1d"))
+        if batched:
+            sizes[name] = a.shape[0]
+    distinct = {n for n in sizes.values() if n != 1}
+    if len(distinct) > 1:
+        detail = ", ".join(f"{k.rstrip('!1d')} has {v}" for k, v in sizes.items())
+        raise InvalidArgument(f"row counts differ ({detail}); give every batched argument N rows")
+    n = distinct.pop() if distinct else (1 if sizes else 1)
+    out = {}
+    for name, a in arrays.items():
+        key = name.removesuffix("!1d")
+        if a is None:
+            out[key] = None
+        elif name.endswith("!1d"):
+            out[key] = np.broadcast_to(a, (n,))
+        else:
+            out[key] = np.broadcast_to(a, (n, 3))
+    return n, out
