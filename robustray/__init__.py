@@ -17,6 +17,7 @@ from .floats import (
     ulp_distance,
 )
 from .precision import FLOAT32, FLOAT64, Precision, precision_of, resolve_precision
+from .shapes.triangle import TriangleHits, intersect_triangle
 
 __version__ = "0.1.0"
 
@@ -28,9 +29,11 @@ __all__ = [
     "Precision",
     "PrecisionMismatch",
     "RobustRayError",
+    "TriangleHits",
     "__version__",
     "bits_to_float",
     "float_to_bits",
+    "intersect_triangle",
     "next_float_down",
     "next_float_up",
     "ordered_int",

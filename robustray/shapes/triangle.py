@@ -1,0 +1,408 @@
+"""Watertight ray/triangle intersection with pbrt's conservative t and hit-point bounds.
+
+The Woop-Benthin-Wald algorithm ("Watertight ray/triangle intersection", JCGT 2(1), 2013) as
+pbrt-v3 ``Triangle::Intersect`` and pbrt-v4 ``IntersectTriangle`` compute it, step by step
+(pbrt-robustness.md section 5.1; PBR 3e section 3.6.2 and 3.9.6, 4e section 6.5.3 and 6.8.4).
+Every step is a small module-level function so that ``tests/quality`` can monkeypatch one of
+them to plant a bug and check that the harness notices.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._validate import as_float_array, as_vectors, broadcast_rows
+from ..errors import InvalidArgument, describe
+from ..precision import FLOAT32, FLOAT64, Precision, resolve_precision
+
+__all__ = ["TriangleHits", "intersect_triangle"]
+
+_EDGE_FORMS = ("v4", "v3")
+
+
+@dataclass(frozen=True)
+class TriangleHits:
+    """Per-ray result of :func:`intersect_triangle` (arrays of length N, working dtype).
+
+    Attributes
+    ----------
+    hit : (N,) bool
+        Whether pbrt reports an intersection.
+    t : (N,)
+        Ray parameter of the hit; ``+inf`` where ``hit`` is False.
+    delta_t : (N,)
+        pbrt's conservative bound on the error of ``t`` (``deltaT``); NaN where there is no hit
+        or where the kernel ran without bounds.
+    b0, b1, b2 : (N,)
+        Barycentric coordinates (``e_i / det``) of the hit; NaN where there is no hit.
+    p : (N, 3)
+        Hit point ``b0 p0 + b1 p1 + b2 p2``; NaN where there is no hit.
+    p_error : (N, 3)
+        ``gamma(7) (|b0 p0| + |b1 p1| + |b2 p2|)``; NaN where there is no hit or where the
+        kernel ran without bounds.
+    """
+
+    hit: np.ndarray
+    t: np.ndarray
+    delta_t: np.ndarray
+    b0: np.ndarray
+    b1: np.ndarray
+    b2: np.ndarray
+    p: np.ndarray
+    p_error: np.ndarray
+
+    def __len__(self) -> int:
+        return self.hit.shape[0]
+
+
+# --------------------------------------------------------------------------------------------
+# The steps, one function each (the quality tests monkeypatch these).
+# --------------------------------------------------------------------------------------------
+
+
+def _cross_v3(ax, ay, az, bx, by, bz, prec: Precision):
+    """pbrt-v3 ``Cross``: the components are evaluated in double and rounded back to Float.
+
+    For float32 inputs the products are exact in float64, so a component is zero in float64
+    exactly when it is zero exactly; the cast back may still underflow to zero.
+    """
+    f64 = FLOAT64.dtype
+    ax, ay, az, bx, by, bz = (v.astype(f64) for v in (ax, ay, az, bx, by, bz))
+    cx = ay * bz - az * by
+    cy = az * bx - ax * bz
+    cz = ax * by - ay * bx
+    return cx.astype(prec.dtype), cy.astype(prec.dtype), cz.astype(prec.dtype)
+
+
+def _cross_v4(ax, ay, az, bx, by, bz, prec: Precision):
+    """pbrt-v4 ``Cross``: each component is a ``DifferenceOfProducts`` in Float."""
+    from ..eft import difference_of_products as dop
+
+    return (
+        dop(ay, bz, az, by, prec=prec),
+        dop(az, bx, ax, bz, prec=prec),
+        dop(ax, by, ay, bx, prec=prec),
+    )
+
+
+def _degenerate(p0, p1, p2, prec: Precision, edge_form: str) -> np.ndarray:
+    """True where pbrt rejects the triangle as degenerate (zero squared cross product).
+
+    v4 (commit 6e1f4857) tests ``LengthSquared(Cross(p2 - p0, p1 - p0)) == 0`` before
+    anything else. v3 ``Triangle::Intersect`` rejects after the hit test (step 11): with the
+    default uv parameterisation (0,0), (1,0), (1,1) that a mesh without uvs gets,
+    ``dpdu = dp12 - dp02`` and ``dpdv = -dp12`` (``dp02 = p0 - p2``, ``dp12 = p1 - p2``), and
+    the hit fails when ``|Cross(dpdu, dpdv)|^2 == 0`` *and* ``|Cross(p2 - p0, p1 - p0)|^2 == 0``,
+    both crosses in v3's double form. The rejection does not depend on the ray, so doing it
+    first gives the same hit set. ``LengthSquared`` is ``x*x + y*y + z*z`` in Float, so a
+    tiny but valid triangle whose squared cross product underflows is rejected too (pbrt).
+    """
+    a = p2 - p0
+    b = p1 - p0
+    if edge_form == "v4":
+        cx, cy, cz = _cross_v4(a[:, 0], a[:, 1], a[:, 2], b[:, 0], b[:, 1], b[:, 2], prec)
+        return cx * cx + cy * cy + cz * cz == 0
+    cx, cy, cz = _cross_v3(a[:, 0], a[:, 1], a[:, 2], b[:, 0], b[:, 1], b[:, 2], prec)
+    ng_zero = cx * cx + cy * cy + cz * cz == 0
+    dp02 = p0 - p2
+    dp12 = p1 - p2
+    dpdu = dp12 - dp02
+    dpdv = -dp12
+    ux, uy, uz = _cross_v3(
+        dpdu[:, 0], dpdu[:, 1], dpdu[:, 2], dpdv[:, 0], dpdv[:, 1], dpdv[:, 2], prec
+    )
+    return ng_zero & (ux * ux + uy * uy + uz * uz == 0)
+
+
+def _max_dimension(abs_d: np.ndarray) -> np.ndarray:
+    """pbrt ``MaxDimension`` / ``MaxComponentIndex`` of |d|: strict comparisons, so ties go to
+    the higher index (all equal gives 2, x = y > z gives 1)."""
+    x, y, z = abs_d[:, 0], abs_d[:, 1], abs_d[:, 2]
+    return np.where(x > y, np.where(x > z, 0, 2), np.where(y > z, 1, 2)).astype(np.intp)
+
+
+def _edge_functions_v3(x0, y0, x1, y1, x2, y2, prec: Precision):
+    """pbrt-v3 edge functions, plain products and one subtraction each."""
+    e0 = x1 * y2 - y1 * x2
+    e1 = x2 * y0 - y2 * x0
+    e2 = x0 * y1 - y0 * x1
+    return e0, e1, e2
+
+
+def _edge_functions_v4(x0, y0, x1, y1, x2, y2, prec: Precision):
+    """pbrt-v4 edge functions, each a ``DifferenceOfProducts`` (Kahan, with an exact fma)."""
+    from ..eft import difference_of_products as dop
+
+    e0 = dop(x1, y2, y1, x2, prec=prec)
+    e1 = dop(x2, y0, y2, x0, prec=prec)
+    e2 = dop(x0, y1, y0, x1, prec=prec)
+    return e0, e1, e2
+
+
+def _edge_fallback_double(e0, e1, e2, x0, y0, x1, y1, x2, y2, prec: Precision):
+    """pbrt's double-precision recompute when any edge function is exactly zero.
+
+    Only when Float is float (``sizeof(Float) == sizeof(float)``): all three edge functions
+    are recomputed from the float coordinates with double products and a double subtraction
+    and rounded back to float. pbrt writes the operands swapped (``e0 = y2*x1 - x2*y1``),
+    which is the same value. This explicit float64 step is pbrt's own (architecture.md,
+    numerics rules); the products are exact in float64, so a recomputed edge function is zero
+    only when it is exactly zero (or underflows when rounded back to float32). Identical in
+    v3 and v4; v4's double path does not use DifferenceOfProducts.
+    """
+    if prec is not FLOAT32:
+        return e0, e1, e2
+    fire = (e0 == 0) | (e1 == 0) | (e2 == 0)
+    if not fire.any():
+        return e0, e1, e2
+    idx = np.flatnonzero(fire)
+    f64 = FLOAT64.dtype
+    X0, Y0, X1, Y1, X2, Y2 = (v[idx].astype(f64) for v in (x0, y0, x1, y1, x2, y2))
+    e0, e1, e2 = e0.copy(), e1.copy(), e2.copy()
+    e0[idx] = (Y2 * X1 - X2 * Y1).astype(prec.dtype)
+    e1[idx] = (Y0 * X2 - X0 * Y2).astype(prec.dtype)
+    e2[idx] = (Y1 * X0 - X1 * Y0).astype(prec.dtype)
+    return e0, e1, e2
+
+
+def _delta_t(xs, ys, zs, e0, e1, e2, inv_det, prec: Precision) -> np.ndarray:
+    """pbrt's conservative bound deltaT on the error of t (step 9), every term named.
+
+    ``xs``, ``ys``, ``zs`` are (3, N) stacks of the transformed vertex coordinates: x and y
+    after the shear, z after scaling by Sz. The formulas and their evaluation order are
+    pbrt's (identical in v3 and v4; PBR 3e section 3.9.6):
+
+    - max_zt = max|z_i|, delta_z = gamma(3) max_zt
+    - max_xt = max|x_i|, max_yt = max|y_i|
+    - delta_x = gamma(5) (max_xt + max_zt), delta_y = gamma(5) (max_yt + max_zt)
+    - delta_e = 2 (gamma(2) max_xt max_yt + delta_y max_xt + delta_x max_yt)
+    - max_e = max|e_i|
+    - delta_t = 3 (gamma(3) max_e max_zt + delta_e max_zt + delta_z max_e) |inv_det|
+    """
+    g2, g3, g5 = prec.gamma(2), prec.gamma(3), prec.gamma(5)
+    two, three = prec.type(2), prec.type(3)
+    max_zt = _max3(np.abs(zs[0]), np.abs(zs[1]), np.abs(zs[2]))
+    delta_z = g3 * max_zt
+    max_xt = _max3(np.abs(xs[0]), np.abs(xs[1]), np.abs(xs[2]))
+    max_yt = _max3(np.abs(ys[0]), np.abs(ys[1]), np.abs(ys[2]))
+    delta_x = g5 * (max_xt + max_zt)
+    delta_y = g5 * (max_yt + max_zt)
+    delta_e = two * (g2 * max_xt * max_yt + delta_y * max_xt + delta_x * max_yt)
+    max_e = _max3(np.abs(e0), np.abs(e1), np.abs(e2))
+    return three * (g3 * max_e * max_zt + delta_e * max_zt + delta_z * max_e) * np.abs(inv_det)
+
+
+def _hit_point(b0, b1, b2, p0, p1, p2, prec: Precision, bounds: bool):
+    """pHit = b0 p0 + b1 p1 + b2 p2 (left to right) and pError = gamma(7) sum |b_i p_i|."""
+    t0 = b0[:, None] * p0
+    t1 = b1[:, None] * p1
+    t2 = b2[:, None] * p2
+    p = t0 + t1 + t2
+    if not bounds:
+        return p, None
+    p_error = prec.gamma(7) * (np.abs(t0) + np.abs(t1) + np.abs(t2))
+    return p, p_error
+
+
+def _max3(a, b, c):
+    # pbrt MaxComponent: std::max(x, std::max(y, z)); same as numpy on non-NaN inputs.
+    return np.maximum(a, np.maximum(b, c))
+
+
+# --------------------------------------------------------------------------------------------
+# The kernel.
+# --------------------------------------------------------------------------------------------
+
+
+def intersect_triangle(
+    origins,
+    directions,
+    tmax,
+    p0,
+    p1,
+    p2,
+    *,
+    edge_form: str = "v4",
+    bounds: bool = True,
+    prec: Precision | None = None,
+) -> TriangleHits:
+    """Watertight ray/triangle intersection, exactly as pbrt computes it.
+
+    Parameters
+    ----------
+    origins, directions : (N, 3) or (3,) array
+        Rays ``o + t d``; a (3,) array is shared by every ray.
+    tmax : (N,) array or scalar
+        Upper end of the ray's parametric range (pbrt's ``ray.tMax`` / ``tMax`` argument).
+    p0, p1, p2 : (N, 3) or (3,) array
+        Triangle vertices, one triangle per ray or one for all.
+    edge_form : {"v4", "v3"}
+        ``"v4"`` computes the edge functions with ``DifferenceOfProducts`` and the degenerate
+        test with v4's ``Cross``; ``"v3"`` uses plain products and v3's double ``Cross``.
+        Every other step is identical in the two versions.
+    bounds : bool
+        True (default) runs pbrt's kernel. False runs the same steps without the deltaT and
+        pError computations (for the benchmark): the conservative ``t > deltaT`` test is
+        dropped, so a hit needs only the tScaled sign and range tests, and ``delta_t`` and
+        ``p_error`` are NaN.
+    prec : Precision, optional
+        Working precision; inferred from the array arguments when omitted.
+
+    Returns
+    -------
+    TriangleHits
+        ``t = +inf`` and every other field NaN where there is no hit.
+
+    Notes
+    -----
+    Steps (pbrt-robustness.md section 5.1): 0. reject degenerate triangles (see
+    ``_degenerate``: v4 up front; v3 after the hit, same criterion for uv-less meshes);
+    1. translate the vertices by -o; 2. permute so the largest |d| component is z (ties to
+    the higher index); 3. shear x and y by Sx = -dx/dz, Sy = -dy/dz; 4. edge functions;
+    5. float32 only: if any edge function is exactly 0, recompute all three in double;
+    6. reject mixed signs and det = e0 + e1 + e2 == 0; 7. scale z by Sz = 1/dz,
+    tScaled = e0 z0 + e1 z1 + e2 z2, reject tScaled of the wrong sign or beyond tmax * det;
+    8. b_i = e_i / det, t = tScaled / det (as products with inv_det); 9. reject t <= deltaT;
+    10. hit point and its error.
+
+    pbrt quirk kept: no step rejects NaN. A ray with a NaN component or a zero direction
+    (Sx = -0/0) makes every comparison false and is reported as a hit with ``t = NaN``, as
+    pbrt would report it; callers that keep the nearest hit with ``t < best`` never select
+    it (:class:`robustray.mesh.MeshIntersector` treats it as a miss).
+
+    Error bound
+    -----------
+    |t - t_exact| <= delta_t with
+    ``delta_t = 3 (gamma(3) max_e max_zt + delta_e max_zt + delta_z max_e) |1/det|``,
+    ``delta_z = gamma(3) max_zt``, ``delta_x = gamma(5) (max_xt + max_zt)``,
+    ``delta_y = gamma(5) (max_yt + max_zt)``,
+    ``delta_e = 2 (gamma(2) max_xt max_yt + delta_y max_xt + delta_x max_yt)``; a hit
+    additionally needs ``t > delta_t``, so a reported hit has exact t > 0. The hit point
+    satisfies ``|p - p_exact| <= gamma(7) (|b0 p0| + |b1 p1| + |b2 p2|)`` componentwise.
+    Assumptions: round to nearest, finite inputs, no overflow or underflow. The derivations of
+    the gamma(5) and gamma(2) terms are questioned upstream (mmp/pbrt-v3#310, #312); v4 keeps
+    v3's delta_e although its edge functions are more accurate. Source: PBR 3e section 3.9.6
+    (t), 3.9.4 (hit point); pbrt-v4 ``IntersectTriangle`` and
+    ``Triangle::InteractionFromIntersection``.
+
+    References
+    ----------
+    S. Woop, C. Benthin, I. Wald, "Watertight ray/triangle intersection", JCGT 2(1), 2013.
+    """
+    if edge_form not in _EDGE_FORMS:
+        raise InvalidArgument(f"edge_form={edge_form!r} must be one of {_EDGE_FORMS}")
+    if not isinstance(bounds, bool | np.bool_):
+        raise InvalidArgument(f"bounds={describe(bounds)} must be True or False")
+    prec = resolve_precision(
+        prec, origins=origins, directions=directions, tmax=tmax, p0=p0, p1=p1, p2=p2
+    )
+    o = as_vectors(origins, "origins", prec)
+    d = as_vectors(directions, "directions", prec)
+    tm = as_float_array(tmax, "tmax", prec)
+    if tm.ndim > 1:
+        raise InvalidArgument(f"tmax={describe(tmax)} must be a scalar or have shape (N,)")
+    v0 = as_vectors(p0, "p0", prec)
+    v1 = as_vectors(p1, "p1", prec)
+    v2 = as_vectors(p2, "p2", prec)
+    n, rows = broadcast_rows(origins=o, directions=d, **{"tmax!1d": tm}, p0=v0, p1=v1, p2=v2)
+    with np.errstate(all="ignore"):
+        # The degenerate test depends on the triangle only: evaluate it once per distinct
+        # triangle (once in all when one triangle is shared by every ray).
+        tris = np.broadcast_arrays(np.atleast_2d(v0), np.atleast_2d(v1), np.atleast_2d(v2))
+        degenerate = np.broadcast_to(_degenerate(*tris, prec, edge_form), (n,))
+        return _intersect(
+            rows["origins"],
+            rows["directions"],
+            rows["tmax"],
+            rows["p0"],
+            rows["p1"],
+            rows["p2"],
+            degenerate,
+            prec,
+            edge_form,
+            bounds,
+        )
+
+
+def _permute(a: np.ndarray, kx, ky, kz, uniform: bool):
+    """Columns (kx, ky, kz) of the (N, 3) array ``a``, as three (N,) arrays."""
+    if uniform:
+        return a[:, kx[0]], a[:, ky[0]], a[:, kz[0]]
+    r = np.arange(a.shape[0])
+    return a[r, kx], a[r, ky], a[r, kz]
+
+
+def _intersect(o, d, tmax, p0, p1, p2, degenerate, prec: Precision, edge_form: str, bounds: bool):
+    n = o.shape[0]
+    dt = prec.dtype
+    # Step 0: degenerate triangles never hit.
+    alive = ~degenerate
+    # Step 1: translate the vertices to the ray origin.
+    p0t, p1t, p2t = p0 - o, p1 - o, p2 - o
+    # Step 2: permute so that z is the dominant direction axis; kx, ky keep the winding.
+    kz = _max_dimension(np.abs(d))
+    kx = (kz + 1) % 3
+    ky = (kx + 1) % 3
+    uniform = n > 0 and bool((kz == kz[0]).all())
+    dx, dy, dz = _permute(d, kx, ky, kz, uniform)
+    x0, y0, z0 = _permute(p0t, kx, ky, kz, uniform)
+    x1, y1, z1 = _permute(p1t, kx, ky, kz, uniform)
+    x2, y2, z2 = _permute(p2t, kx, ky, kz, uniform)
+    # Step 3: shear x and y; z is scaled only after the edge tests (pbrt's order).
+    sx = -dx / dz
+    sy = -dy / dz
+    sz = prec.type(1) / dz
+    x0 = x0 + sx * z0
+    y0 = y0 + sy * z0
+    x1 = x1 + sx * z1
+    y1 = y1 + sy * z1
+    x2 = x2 + sx * z2
+    y2 = y2 + sy * z2
+    # Step 4: edge functions; step 5: the float32 double fallback on an exact zero.
+    edges = _edge_functions_v4 if edge_form == "v4" else _edge_functions_v3
+    e0, e1, e2 = edges(x0, y0, x1, y1, x2, y2, prec)
+    e0, e1, e2 = _edge_fallback_double(e0, e1, e2, x0, y0, x1, y1, x2, y2, prec)
+    # Step 6: mixed signs and a zero determinant reject.
+    neg = (e0 < 0) | (e1 < 0) | (e2 < 0)
+    pos = (e0 > 0) | (e1 > 0) | (e2 > 0)
+    alive &= ~(neg & pos)
+    det = e0 + e1 + e2
+    alive &= det != 0
+    # Step 7: scaled z, tScaled and its range tests against tmax * det.
+    z0 = z0 * sz
+    z1 = z1 * sz
+    z2 = z2 * sz
+    t_scaled = e0 * z0 + e1 * z1 + e2 * z2
+    tmax_det = tmax * det
+    alive &= ~((det < 0) & ((t_scaled >= 0) | (t_scaled < tmax_det)))
+    alive &= ~((det > 0) & ((t_scaled <= 0) | (t_scaled > tmax_det)))
+    # Step 8: barycentrics and t.
+    inv_det = prec.type(1) / det
+    b0 = e0 * inv_det
+    b1 = e1 * inv_det
+    b2 = e2 * inv_det
+    t = t_scaled * inv_det
+    # Step 9: the conservative t > deltaT test.
+    if bounds:
+        delta_t = _delta_t((x0, x1, x2), (y0, y1, y2), (z0, z1, z2), e0, e1, e2, inv_det, prec)
+        alive &= ~(t <= delta_t)
+    else:
+        delta_t = np.full(n, np.nan, dtype=dt)
+    # Step 10: the hit point and its error.
+    p, p_error = _hit_point(b0, b1, b2, p0, p1, p2, prec, bounds)
+    if p_error is None:
+        p_error = np.full((n, 3), np.nan, dtype=dt)
+    miss = ~alive
+    nan = dt.type(np.nan)
+    return TriangleHits(
+        hit=alive,
+        t=np.where(miss, dt.type(np.inf), t),
+        delta_t=np.where(miss, nan, delta_t),
+        b0=np.where(miss, nan, b0),
+        b1=np.where(miss, nan, b1),
+        b2=np.where(miss, nan, b2),
+        p=np.where(miss[:, None], nan, p),
+        p_error=np.where(miss[:, None], nan, p_error),
+    )
