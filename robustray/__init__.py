@@ -16,6 +16,7 @@ from .floats import (
     ulp,
     ulp_distance,
 )
+from .memory import BlockedArray, MemoryArena, ScratchBuffer
 from .precision import FLOAT32, FLOAT64, Precision, precision_of, resolve_precision
 from .shapes.triangle import TriangleHits, intersect_triangle
 
@@ -24,11 +25,14 @@ __version__ = "0.1.0"
 __all__ = [
     "FLOAT32",
     "FLOAT64",
+    "BlockedArray",
     "BoundViolation",
     "InvalidArgument",
+    "MemoryArena",
     "Precision",
     "PrecisionMismatch",
     "RobustRayError",
+    "ScratchBuffer",
     "TriangleHits",
     "__version__",
     "bits_to_float",

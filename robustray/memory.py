@@ -1,0 +1,775 @@
+"""pbrt's memory classes on numpy storage: MemoryArena, ScratchBuffer, BlockedArray.
+
+pbrt-robustness.md section 9 is the specification. Every class hands out numpy views into
+blocks it owns, so the addresses pbrt would return are observable (``arr.ctypes.data``) and the
+properties ``arena.*`` and ``blocked.*`` (DESIGN.md section 5) can check them with the
+``check_*`` functions at the end of this module.
+
+Lifetime. pbrt frees nothing but whole blocks; a pointer kept across ``Reset()`` dangles and
+aliases later allocations. Here a view keeps its block's buffer alive (numpy reference
+counting), so a stale view never crashes: it *aliases* whatever the arena hands out next from
+the same bytes, which is exactly pbrt's reuse, made visible.
+
+The arena's use in pbrt is the BVH (seed chapter 1.2): build nodes are allocated from it and
+the whole tree is freed at once; :mod:`robustray.bvh` uses :class:`MemoryArena` that way.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import InvalidArgument, describe
+
+__all__ = [
+    "CACHE_LINE",
+    "MAX_ALIGN",
+    "Block",
+    "BlockedArray",
+    "MemoryArena",
+    "ScratchBuffer",
+    "Violation",
+    "address_of",
+    "alloc_aligned",
+    "check_accounting",
+    "check_alignment",
+    "check_blocked_layout",
+    "check_in_blocks",
+    "check_no_overlap",
+    "check_reuse",
+    "span_of",
+]
+
+#: pbrt's ``PBRT_L1_CACHE_LINE_SIZE`` (pbrt.h): AllocAligned's alignment, 64 bytes.
+CACHE_LINE = 64
+#: ``alignof(std::max_align_t)`` on x86-64 gcc/clang: the v3 arena's rounding unit.
+MAX_ALIGN = 16
+
+
+def _check_count(value: object, name: str, *, minimum: int = 0) -> int:
+    """``value`` as a Python int >= ``minimum``, or InvalidArgument naming it."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise InvalidArgument(
+            f"{name}={describe(value)} must be an int (a count of bytes or elements)"
+        )
+    if value < minimum:
+        raise InvalidArgument(f"{name}={int(value)} must be >= {minimum}")
+    return int(value)
+
+
+def _check_power_of_two(value: object, name: str) -> int:
+    n = _check_count(value, name, minimum=1)
+    if n & (n - 1):
+        raise InvalidArgument(f"{name}={n} must be a power of two (pbrt masks with a - 1)")
+    return n
+
+
+def address_of(arr: np.ndarray) -> int:
+    """The address of ``arr``'s first byte (what pbrt's ``Alloc`` would have returned)."""
+    return int(arr.__array_interface__["data"][0])
+
+
+def span_of(arr: np.ndarray) -> tuple[int, int]:
+    """``(address, nbytes)`` of a contiguous allocation view."""
+    return address_of(arr), int(arr.nbytes)
+
+
+def alloc_aligned(n_bytes: int, alignment: int = CACHE_LINE) -> np.ndarray:
+    """pbrt-v3 ``AllocAligned``: ``n_bytes`` of uninitialised memory aligned to ``alignment``.
+
+    numpy cannot ask the allocator for an alignment, so the buffer is over-allocated by
+    ``alignment - 1`` bytes and the returned uint8 view starts at the first aligned byte.
+    The view keeps the whole buffer alive (its ``base``).
+    """
+    n_bytes = _check_count(n_bytes, "n_bytes")
+    alignment = _check_power_of_two(alignment, "alignment")
+    raw = np.empty(n_bytes + alignment - 1, dtype=np.uint8)
+    start = (-address_of(raw)) % alignment
+    return raw[start : start + n_bytes]
+
+
+class Block:
+    """One block owned by an arena: an aligned uint8 buffer of ``size`` bytes.
+
+    ``size`` is the capacity pbrt records in its (size, pointer) pairs; ``address`` is the
+    pointer.
+    """
+
+    __slots__ = ("address", "data", "size")
+
+    def __init__(self, size: int, alignment: int = CACHE_LINE) -> None:
+        self.data = alloc_aligned(size, alignment)
+        self.size = int(size)
+        self.address = address_of(self.data)
+
+    def contains(self, address: int, n_bytes: int) -> bool:
+        """Whether ``[address, address + n_bytes)`` lies inside this block."""
+        return self.address <= address and address + n_bytes <= self.address + self.size
+
+    def __repr__(self) -> str:
+        return f"Block(size={self.size}, address=0x{self.address:x})"
+
+
+def _typed(raw: np.ndarray, count: int, dtype: np.dtype, construct: bool) -> np.ndarray:
+    out = raw[: count * dtype.itemsize].view(dtype)
+    if construct:
+        # pbrt's Alloc<T>(n, runConstructor=true) value-initialises each T in place; for the
+        # trivially constructible types numpy can hold that is all-zero bytes.
+        out[...] = np.zeros((), dtype=dtype)
+    return out
+
+
+def _check_dtype(dtype: object, limit: int, who: str) -> np.dtype:
+    try:
+        dt = np.dtype(dtype)
+    except TypeError as exc:
+        raise InvalidArgument(f"dtype={describe(dtype)} is not a numpy dtype: {exc}") from None
+    if dt.hasobject:
+        raise InvalidArgument(
+            f"dtype={dt} holds Python objects; {who} hands out raw bytes, so only plain "
+            "numeric and structured dtypes can live in it"
+        )
+    if dt.alignment > limit:
+        raise InvalidArgument(
+            f"dtype={dt} needs {dt.alignment}-byte alignment but {who} only guarantees {limit}"
+        )
+    return dt
+
+
+class MemoryArena:
+    """pbrt-v3's ``MemoryArena`` (``src/core/memory.h``; pbrt-robustness.md section 9.2).
+
+    Allocations come from the current block by bumping a position; requests are rounded up
+    to ``alignment`` (``alignof(std::max_align_t)`` = 16). When a request does not fit, the
+    current block goes to ``used_blocks`` (its tail is wasted), and the first block of
+    ``available_blocks`` large enough is taken, else a fresh 64-byte aligned block of
+    ``max(n_bytes, block_size)`` bytes is allocated. :meth:`reset` splices every used block
+    onto the *front* of ``available_blocks`` without freeing anything; :meth:`release` is the
+    destructor (frees every block).
+
+    Parameters
+    ----------
+    block_size : int, default 262144
+        pbrt's ``blockSize`` (256 KiB).
+    alignment : int, default 16
+        The rounding unit, a power of two (pbrt: ``alignof(std::max_align_t)``).
+
+    Notes
+    -----
+    ``alloc(0)`` on a fresh arena returns ``None``, pbrt's ``nullptr``: ``0 + 0 > 0`` is false,
+    so no block is made and ``currentBlock + 0`` is null. On an arena with a current block it
+    returns an empty view at the current position.
+
+    Not thread-safe, as in pbrt (seed chapter 1.1: the arena trades locking for speed).
+    """
+
+    def __init__(self, block_size: int = 262144, *, alignment: int = MAX_ALIGN) -> None:
+        self.block_size = _check_count(block_size, "block_size", minimum=1)
+        self.alignment = _check_power_of_two(alignment, "alignment")
+        if self.alignment > CACHE_LINE:
+            raise InvalidArgument(
+                f"alignment={self.alignment} exceeds the {CACHE_LINE}-byte block alignment, "
+                "so allocations could not all be aligned to it"
+            )
+        self.current_block: Block | None = None
+        self.current_block_pos = 0
+        self.current_alloc_size = 0
+        self.used_blocks: list[Block] = []
+        self.available_blocks: list[Block] = []
+
+    def round_up(self, n_bytes: int) -> int:
+        """pbrt's ``(nBytes + align - 1) & ~(align - 1)``."""
+        a = self.alignment
+        return (n_bytes + a - 1) & ~(a - 1)
+
+    def alloc(self, n_bytes: int) -> np.ndarray | None:
+        """``MemoryArena::Alloc(nBytes)``: an uninitialised uint8 view of ``n_bytes`` bytes.
+
+        The view is ``n_bytes`` long; the arena advances by ``round_up(n_bytes)``. Returns
+        ``None`` for ``alloc(0)`` on a fresh arena (pbrt returns nullptr). Otherwise
+        ``alloc(0)`` gives an empty view; pbrt's pointer would be the current position, but
+        numpy reports an empty slice's address as its block's start, so zero-byte
+        allocations carry no address (the ``check_*`` functions skip them).
+        """
+        n_bytes = _check_count(n_bytes, "n_bytes")
+        rounded = self.round_up(n_bytes)
+        if self.current_block_pos + rounded > self.current_alloc_size:
+            if self.current_block is not None:
+                self.used_blocks.append(self.current_block)
+                self.current_block = None
+            for i, block in enumerate(self.available_blocks):
+                if block.size >= rounded:
+                    self.current_block = self.available_blocks.pop(i)
+                    break
+            if self.current_block is None:
+                self.current_block = Block(max(rounded, self.block_size))
+            self.current_alloc_size = self.current_block.size
+            self.current_block_pos = 0
+        if self.current_block is None:
+            return None
+        pos = self.current_block_pos
+        self.current_block_pos += rounded
+        return self.current_block.data[pos : pos + n_bytes]
+
+    def alloc_array(
+        self, count: int, dtype: object, *, construct: bool = True
+    ) -> np.ndarray | None:
+        """``MemoryArena::Alloc<T>(count, runConstructor)`` as a typed numpy view.
+
+        ``construct=True`` zero-fills (value-initialisation of a trivial T); ``False`` leaves
+        whatever bytes the block held, which after :meth:`reset` are earlier allocations'.
+        Structured dtypes are allowed if their alignment is at most the arena's.
+        """
+        count = _check_count(count, "count")
+        dt = _check_dtype(dtype, self.alignment, "MemoryArena")
+        raw = self.alloc(count * dt.itemsize)
+        if raw is None:
+            return None
+        return _typed(raw, count, dt, construct)
+
+    def reset(self) -> None:
+        """``Reset()``: position 0 and used blocks onto the front of ``available_blocks``.
+
+        The current block stays current; nothing is freed or destroyed.
+        """
+        self.current_block_pos = 0
+        self.available_blocks[:0] = self.used_blocks
+        self.used_blocks = []
+
+    def total_allocated(self) -> int:
+        """``TotalAllocated()``: capacity of the current, used and available blocks, in bytes."""
+        return (
+            self.current_alloc_size
+            + sum(b.size for b in self.used_blocks)
+            + sum(b.size for b in self.available_blocks)
+        )
+
+    def blocks(self) -> list[Block]:
+        """Every block the arena owns: current, then used, then available."""
+        cur = [self.current_block] if self.current_block is not None else []
+        return cur + self.used_blocks + self.available_blocks
+
+    def live_blocks(self) -> list[Block]:
+        """Blocks that may hold allocations made since the last reset (current and used)."""
+        cur = [self.current_block] if self.current_block is not None else []
+        return cur + self.used_blocks
+
+    def release(self) -> None:
+        """The destructor: drop every block (views still held keep their bytes alive)."""
+        self.current_block = None
+        self.current_block_pos = 0
+        self.current_alloc_size = 0
+        self.used_blocks = []
+        self.available_blocks = []
+
+    def __enter__(self) -> MemoryArena:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+    def __repr__(self) -> str:
+        return (
+            f"MemoryArena(block_size={self.block_size}, pos={self.current_block_pos}/"
+            f"{self.current_alloc_size}, used={len(self.used_blocks)}, "
+            f"available={len(self.available_blocks)})"
+        )
+
+
+class ScratchBuffer:
+    """pbrt-v4's ``ScratchBuffer`` (``util/memory.h``; pbrt-robustness.md section 9.4).
+
+    One current buffer, aligned to ``align`` (the cache line, 64). ``alloc(size, align)``
+    rounds the offset up to a multiple of ``align`` *relative to the buffer start* (so
+    alignments up to 64 hold absolutely, larger ones only relatively, as in pbrt), and when
+    the request does not fit calls ``realloc``: the buffer goes to ``small_buffers`` (it stays
+    allocated, earlier views stay valid) and a new one of
+    ``max(2 * size, alloc_size + size)`` bytes becomes current. :meth:`reset` frees the small
+    buffers and keeps the current, largest one.
+
+    Parameters
+    ----------
+    size : int, default 256
+        The initial buffer size (pbrt's default; call sites use 65536 or 1 MiB).
+    align : int, default 64
+        ``PBRT_L1_CACHE_LINE_SIZE`` (128 in a GPU build).
+    """
+
+    def __init__(self, size: int = 256, *, align: int = CACHE_LINE) -> None:
+        self.align = _check_power_of_two(align, "align")
+        self.alloc_size = _check_count(size, "size")
+        self.current_block = Block(self.alloc_size, self.align)
+        self.offset = 0
+        self.small_buffers: list[Block] = []
+
+    def alloc(self, size: int, align: int = MAX_ALIGN) -> np.ndarray:
+        """``ScratchBuffer::Alloc(size, align)``: an uninitialised uint8 view of ``size`` bytes."""
+        size = _check_count(size, "size")
+        align = _check_power_of_two(align, "align")
+        if self.offset % align != 0:
+            self.offset += align - self.offset % align
+        if self.offset + size > self.alloc_size:
+            self._realloc(size)
+        pos = self.offset
+        self.offset += size
+        return self.current_block.data[pos : pos + size]
+
+    def alloc_array(self, count: int, dtype: object, *, construct: bool = True) -> np.ndarray:
+        """``Alloc<T[]>(count)``: aligned to ``alignof(T)``, default-constructed (zeroed)."""
+        count = _check_count(count, "count")
+        dt = _check_dtype(dtype, self.align, "ScratchBuffer")
+        raw = self.alloc(count * dt.itemsize, max(dt.alignment, 1))
+        return _typed(raw, count, dt, construct)
+
+    def _realloc(self, min_size: int) -> None:
+        # pbrt-v4 commit ba2dff68: keep the old buffer (pointers into it stay valid) and grow
+        # geometrically so that a thread's buffer settles at one size after warm-up.
+        self.small_buffers.append(self.current_block)
+        self.alloc_size = max(2 * min_size, self.alloc_size + min_size)
+        self.current_block = Block(self.alloc_size, self.align)
+        self.offset = 0
+
+    def reset(self) -> None:
+        """``Reset()``: free every small buffer, keep the current one, offset 0."""
+        self.small_buffers = []
+        self.offset = 0
+
+    def total_allocated(self) -> int:
+        """Capacity held, in bytes (robustray's addition: pbrt-v4 has no TotalAllocated)."""
+        return self.alloc_size + sum(b.size for b in self.small_buffers)
+
+    def blocks(self) -> list[Block]:
+        """The current buffer, then the small buffers."""
+        return [self.current_block, *self.small_buffers]
+
+    live_blocks = blocks
+
+    def __repr__(self) -> str:
+        return (
+            f"ScratchBuffer(alloc_size={self.alloc_size}, offset={self.offset}, "
+            f"small_buffers={len(self.small_buffers)})"
+        )
+
+
+class BlockedArray:
+    """pbrt-v3's ``BlockedArray<T, logBlockSize>`` (pbrt-robustness.md section 9.3).
+
+    A ``u_res`` x ``v_res`` array stored in square blocks of B = 2^log_block_size elements a
+    side. Blocks are laid out row-major and so is each block:
+    ``offset = B^2 (u_blocks bv + bu) + B ov + ou`` with ``bu = u >> log``,
+    ``ou = u & (B - 1)`` (likewise v) and ``u_blocks = round_up(u_res) >> log``. Storage holds
+    ``round_up(u_res) * round_up(v_res)`` elements, zero-initialised (pbrt default-constructs
+    every one of them).
+
+    Parameters
+    ----------
+    u_res, v_res : int
+        Resolution (>= 1).
+    data : array_like, optional
+        Initial values, row-major: element (u, v) is ``data[v * u_res + u]``; a 2-D array of
+        shape (v_res, u_res) is accepted too.
+    dtype : dtype, optional
+        Element type (any numpy dtype without Python objects, structured included); defaults
+        to ``data``'s. Required without ``data``: no implicit float type.
+    log_block_size : int, default 2
+        pbrt's default (``pbrt.h``): 4 x 4 blocks.
+    arena : MemoryArena or ScratchBuffer, optional
+        Allocate the storage from it (aligned as that arena promises) instead of a fresh
+        64-byte aligned buffer (pbrt's AllocAligned).
+
+    Notes
+    -----
+    Departure from pbrt: indices are bounds-checked. pbrt has no check, and an out-of-range
+    u < round_up(u_res) silently lands in padding while a larger one lands in another block's
+    elements; here :class:`~robustray.errors.InvalidArgument` names the bad index.
+    """
+
+    def __init__(
+        self,
+        u_res: int,
+        v_res: int,
+        data: object = None,
+        *,
+        dtype: object = None,
+        log_block_size: int = 2,
+        arena: MemoryArena | ScratchBuffer | None = None,
+    ) -> None:
+        self._u_res = _check_count(u_res, "u_res", minimum=1)
+        self._v_res = _check_count(v_res, "v_res", minimum=1)
+        self.log_block_size = _check_count(log_block_size, "log_block_size")
+        if self.log_block_size > 15:
+            raise InvalidArgument(
+                f"log_block_size={self.log_block_size} is too large (blocks of 2^30 elements)"
+            )
+        values = None
+        if data is not None:
+            values = np.asarray(data)
+            if values.shape not in ((self._u_res * self._v_res,), (self._v_res, self._u_res)):
+                raise InvalidArgument(
+                    f"data={describe(data)} must have shape ({self._u_res * self._v_res},) or "
+                    f"({self._v_res}, {self._u_res}): row-major, element (u, v) at "
+                    "v * u_res + u"
+                )
+        if dtype is None:
+            if values is None:
+                raise InvalidArgument(
+                    "dtype=None needs data to infer it from; pass dtype= (for example "
+                    "np.float32) when constructing an empty BlockedArray"
+                )
+            dtype = values.dtype
+        if isinstance(arena, MemoryArena):
+            limit = arena.alignment
+        elif isinstance(arena, ScratchBuffer):
+            limit = arena.align
+        else:
+            limit = CACHE_LINE
+        dt = _check_dtype(dtype, limit, "BlockedArray")
+        n_alloc = self.round_up(self._u_res) * self.round_up(self._v_res)
+        self.u_blocks = self.round_up(self._u_res) >> self.log_block_size
+        if arena is None:
+            raw = alloc_aligned(n_alloc * dt.itemsize)
+            self.storage = _typed(raw, n_alloc, dt, construct=True)
+        elif isinstance(arena, (MemoryArena, ScratchBuffer)):
+            storage = arena.alloc_array(n_alloc, dt)
+            # n_alloc >= 1, so the arena always returns a view (never pbrt's nullptr).
+            assert storage is not None
+            self.storage = storage
+        else:
+            raise InvalidArgument(
+                f"arena={describe(arena)} must be a MemoryArena, a ScratchBuffer or None"
+            )
+        if values is not None:
+            u, v = self._grid()
+            self.storage[self._offsets(u, v)] = values.reshape(-1).astype(dt, copy=False)
+
+    @property
+    def block_size(self) -> int:
+        """B = 2^log_block_size (pbrt's ``BlockSize()``)."""
+        return 1 << self.log_block_size
+
+    def round_up(self, x: int) -> int:
+        """pbrt's ``RoundUp(x) = (x + B - 1) & ~(B - 1)``."""
+        B = self.block_size
+        return (x + B - 1) & ~(B - 1)
+
+    def block(self, a: object) -> object:
+        """pbrt's ``Block(a) = a >> logBlockSize`` (ints or integer arrays)."""
+        return a >> self.log_block_size
+
+    def offset(self, a: object) -> object:
+        """pbrt's ``Offset(a) = a & (B - 1)`` (ints or integer arrays)."""
+        return a & (self.block_size - 1)
+
+    def u_size(self) -> int:
+        """``uSize()``: the u resolution."""
+        return self._u_res
+
+    def v_size(self) -> int:
+        """``vSize()``: the v resolution."""
+        return self._v_res
+
+    @property
+    def dtype(self) -> np.dtype:
+        """The element dtype."""
+        return self.storage.dtype
+
+    def _grid(self) -> tuple[np.ndarray, np.ndarray]:
+        # Row-major enumeration: index v * u_res + u.
+        v, u = np.divmod(np.arange(self._u_res * self._v_res, dtype=np.int64), self._u_res)
+        return u, v
+
+    def _offsets(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        log, B = self.log_block_size, self.block_size
+        bu, bv = u >> log, v >> log
+        ou, ov = u & (B - 1), v & (B - 1)
+        return (B * B) * (self.u_blocks * bv + bu) + B * ov + ou
+
+    def _check_index(self, value: object, name: str, res: int) -> np.ndarray:
+        a = np.asarray(value)
+        if a.dtype == np.bool_ or a.dtype.kind not in "iu":
+            raise InvalidArgument(f"{name}={describe(value)} must be an int or an integer array")
+        a = a.astype(np.int64, copy=False)
+        bad = (a < 0) | (a >= res)
+        if bad.any():
+            first = int(a[bad].flat[0])
+            raise InvalidArgument(
+                f"{name}={first} is out of range: expected 0 <= {name} < {res} "
+                "(pbrt has no bounds check; robustray does)"
+            )
+        return a
+
+    def index(self, u: object, v: object) -> np.ndarray | int:
+        """Storage offsets of (u, v): ``B^2 (u_blocks bv + bu) + B ov + ou``, vectorised."""
+        ua = self._check_index(u, "u", self._u_res)
+        va = self._check_index(v, "v", self._v_res)
+        ua, va = np.broadcast_arrays(ua, va)
+        out = self._offsets(ua, va)
+        return int(out) if out.ndim == 0 else out
+
+    def _key(self, key: object) -> np.ndarray | int:
+        if not isinstance(key, tuple) or len(key) != 2:
+            raise InvalidArgument(
+                f"index {describe(key)} must be a pair (u, v) of ints or integer arrays"
+            )
+        return self.index(*key)
+
+    def __getitem__(self, key: object) -> object:
+        return self.storage[self._key(key)]
+
+    def __setitem__(self, key: object, value: object) -> None:
+        self.storage[self._key(key)] = value
+
+    def get_linear_array(self) -> np.ndarray:
+        """``GetLinearArray``: a new row-major 1-D copy, element (u, v) at ``v * u_res + u``."""
+        u, v = self._grid()
+        return self.storage[self._offsets(u, v)]
+
+    def __repr__(self) -> str:
+        return (
+            f"BlockedArray(u_res={self._u_res}, v_res={self._v_res}, dtype={self.dtype}, "
+            f"log_block_size={self.log_block_size})"
+        )
+
+
+# ---------------------------------------------------------------------------------------------
+# Reusable checks for the properties arena.* and blocked.* (and the unit tests).
+
+
+@dataclass(frozen=True)
+class Violation:
+    """One broken claim: ``kind`` names the claim, ``indices`` the allocations involved."""
+
+    kind: str
+    indices: tuple[int, ...]
+    message: str
+
+
+def _spans(allocations: list) -> tuple[np.ndarray, np.ndarray]:
+    starts, sizes = [], []
+    for a in allocations:
+        if isinstance(a, np.ndarray):
+            s, n = span_of(a)
+        else:
+            s, n = a
+        starts.append(s)
+        sizes.append(n)
+    return np.array(starts, dtype=np.int64), np.array(sizes, dtype=np.int64)
+
+
+def check_no_overlap(allocations: list) -> list[Violation]:
+    """Live allocations (views or ``(address, nbytes)`` pairs) that overlap another one.
+
+    Sort by start address and sweep: an allocation overlaps an earlier one iff it starts
+    before the largest end seen so far. Empty allocations occupy no bytes and never overlap
+    (pbrt's ``Alloc(0)`` returns the next allocation's address).
+    """
+    starts, sizes = _spans(allocations)
+    keep = np.flatnonzero(sizes > 0)
+    if keep.size < 2:
+        return []
+    order = keep[np.argsort(starts[keep], kind="stable")]
+    s, e = starts[order], starts[order] + sizes[order]
+    run_end = np.maximum.accumulate(e)
+    # Index (into order) of the allocation that reached run_end, for the report.
+    owner = np.maximum.accumulate(np.where(e == run_end, np.arange(e.size), 0))
+    bad = np.flatnonzero(s[1:] < run_end[:-1]) + 1
+    out = []
+    for k in bad:
+        i, j = int(order[owner[k - 1]]), int(order[k])
+        out.append(
+            Violation(
+                "overlap",
+                (i, j),
+                f"allocation {j} at 0x{int(starts[j]):x}+{int(sizes[j])} overlaps allocation "
+                f"{i} at 0x{int(starts[i]):x}+{int(sizes[i])}",
+            )
+        )
+    return out
+
+
+def check_alignment(allocations: list, alignment: int) -> list[Violation]:
+    """Non-empty allocations whose address is not a multiple of ``alignment``."""
+    alignment = _check_power_of_two(alignment, "alignment")
+    starts, sizes = _spans(allocations)
+    bad = np.flatnonzero((starts % alignment != 0) & (sizes > 0))
+    return [
+        Violation(
+            "alignment",
+            (int(i),),
+            f"allocation {int(i)} at 0x{int(starts[i]):x} is not {alignment}-byte aligned",
+        )
+        for i in bad
+    ]
+
+
+def check_in_blocks(arena: MemoryArena | ScratchBuffer, allocations: list) -> list[Violation]:
+    """Non-empty allocations not wholly inside one of the arena's live blocks."""
+    starts, sizes = _spans(allocations)
+    blocks = sorted(arena.live_blocks(), key=lambda b: b.address)
+    base = np.array([b.address for b in blocks], dtype=np.int64)
+    cap = np.array([b.size for b in blocks], dtype=np.int64)
+    # Blocks do not overlap (check_accounting), so the only candidate block for an
+    # allocation is the last one starting at or before it.
+    k = np.searchsorted(base, starts, side="right") - 1
+    if base.size:
+        kk = np.maximum(k, 0)
+        inside = (k >= 0) & (starts + sizes <= base[kk] + cap[kk])
+    else:
+        inside = np.zeros(starts.shape, dtype=bool)
+    out = []
+    for i in np.flatnonzero(~inside & (sizes > 0)).tolist():
+        out.append(
+            Violation(
+                "outside_blocks",
+                (i,),
+                f"allocation {i} at 0x{int(starts[i]):x}+{int(sizes[i])} lies in no live "
+                f"block of {arena!r}",
+            )
+        )
+    return out
+
+
+def check_reuse(arena: MemoryArena, requests: list[int]) -> list[Violation]:
+    """Reset ``arena`` and replay ``requests`` (byte counts): no new block may be allocated.
+
+    The claim of the property ``arena.reuse``: if the arena served ``requests`` in some
+    earlier epoch (between resets) and every block it owns holds exactly ``block_size``
+    bytes (true when no rounded request ever exceeded ``block_size``), then after
+    ``reset()`` the same sequence is served from the blocks it already owns: every
+    allocation lies in one of them and the capacity does not grow. Both epochs pack the
+    sequence greedily from position 0 into equal blocks, so they need the same number of
+    blocks. Mutates ``arena``. With larger blocks the claim fails: first-fit can hand an
+    oversized block to a small request and the big one then allocates afresh
+    (docs/findings.md, memory section).
+    """
+    before = list(arena.blocks())
+    capacity = arena.total_allocated()
+    arena.reset()
+    out = []
+    for i, n in enumerate(requests):
+        view = arena.alloc(n)
+        if view is None or n == 0:
+            continue
+        s = address_of(view)
+        if not any(b.contains(s, n) for b in before):
+            out.append(Violation("not_reused", (i,), f"request {i} ({n} bytes) got a new block"))
+    if arena.total_allocated() != capacity:
+        out.append(
+            Violation(
+                "capacity_grew",
+                (),
+                f"total_allocated() grew from {capacity} to {arena.total_allocated()} bytes",
+            )
+        )
+    return out
+
+
+def check_accounting(arena: MemoryArena | ScratchBuffer) -> list[Violation]:
+    """The arena's books against its actual buffers.
+
+    ``total_allocated()`` must equal the sum of the byte capacities of the numpy buffers it
+    owns; every block must be 64-byte aligned (AllocAligned); blocks must not overlap; a v3
+    arena's blocks hold at least ``block_size`` bytes and its position lies within the
+    current block.
+    """
+    out = []
+    blocks = arena.blocks()
+    actual = sum(int(b.data.nbytes) for b in blocks)
+    if arena.total_allocated() != actual:
+        out.append(
+            Violation(
+                "accounting",
+                (),
+                f"total_allocated()={arena.total_allocated()} but the blocks hold {actual} bytes",
+            )
+        )
+    align = arena.align if isinstance(arena, ScratchBuffer) else CACHE_LINE
+    for k, b in enumerate(blocks):
+        if b.address % align or address_of(b.data) != b.address:
+            out.append(Violation("block_alignment", (k,), f"{b!r} is not {align}-byte aligned"))
+        if isinstance(arena, MemoryArena) and b.size < arena.block_size:
+            out.append(
+                Violation(
+                    "block_size", (k,), f"{b!r} is smaller than block_size={arena.block_size}"
+                )
+            )
+    for v in check_no_overlap([(b.address, b.size) for b in blocks]):
+        out.append(Violation("block_overlap", v.indices, v.message))
+    if isinstance(arena, MemoryArena):
+        if arena.current_block is not None and arena.current_alloc_size != arena.current_block.size:
+            out.append(
+                Violation(
+                    "accounting",
+                    (),
+                    f"current_alloc_size={arena.current_alloc_size} differs from the current "
+                    f"block's size {arena.current_block.size}",
+                )
+            )
+        if not 0 <= arena.current_block_pos <= max(arena.current_alloc_size, 0):
+            out.append(
+                Violation(
+                    "position",
+                    (),
+                    f"current_block_pos={arena.current_block_pos} is outside "
+                    f"[0, {arena.current_alloc_size}]",
+                )
+            )
+    elif not 0 <= arena.offset <= arena.alloc_size:
+        out.append(
+            Violation("position", (), f"offset={arena.offset} is outside [0, {arena.alloc_size}]")
+        )
+    return out
+
+
+def check_blocked_layout(ba: BlockedArray, data: np.ndarray) -> list[Violation]:
+    """A BlockedArray against the row-major array it was built from.
+
+    Checks, for every (u, v): element access equals ``data[v, u]``; the storage offset is
+    pbrt's formula computed independently in Python integers; offsets are distinct and lie in
+    the storage; each B x B block occupies B^2 consecutive slots; and ``get_linear_array``
+    round-trips.
+    """
+    out = []
+    u_res, v_res = ba.u_size(), ba.v_size()
+    grid = np.asarray(data).reshape(v_res, u_res)
+    v, u = np.divmod(np.arange(u_res * v_res, dtype=np.int64), u_res)
+    offs = np.asarray(ba.index(u, v))
+    B, log = ba.block_size, ba.log_block_size
+    u_blocks = ((u_res + B - 1) // B * B) // B
+    expected = [
+        B * B * (u_blocks * (vv >> log) + (uu >> log)) + B * (vv % B) + (uu % B)
+        for uu, vv in zip(u.tolist(), v.tolist(), strict=True)
+    ]
+    wrong = np.flatnonzero(offs != np.array(expected, dtype=np.int64))
+    for i in wrong[:5]:
+        out.append(
+            Violation(
+                "offset_formula",
+                (int(i),),
+                f"(u, v)=({u[i]}, {v[i]}) maps to {offs[i]}, pbrt's formula gives {expected[i]}",
+            )
+        )
+    if np.unique(offs).size != offs.size:
+        out.append(Violation("offset_collision", (), "two (u, v) share a storage slot"))
+    if offs.size and (offs.min() < 0 or offs.max() >= ba.storage.size):
+        out.append(Violation("offset_range", (), "an offset lies outside the storage"))
+    # Elements of one block are B^2 consecutive slots starting at B^2 * block number.
+    block_no = u_blocks * (v >> log) + (u >> log)
+    if np.any(offs // (B * B) != block_no):
+        out.append(Violation("block_contiguity", (), "a block's elements are not contiguous"))
+    got = ba[u, v]
+    diff = np.flatnonzero(got != grid[v, u])
+    for i in diff[:5]:
+        out.append(
+            Violation(
+                "element",
+                (int(i),),
+                f"ba[{u[i]}, {v[i]}] = {got[i]!r} but the row-major data holds "
+                f"{grid[v[i], u[i]]!r}",
+            )
+        )
+    lin = ba.get_linear_array()
+    if lin.shape != (u_res * v_res,) or np.any(lin != grid.reshape(-1)):
+        out.append(Violation("linear_round_trip", (), "get_linear_array() differs from the data"))
+    return out
