@@ -17,8 +17,12 @@ from .floats import (
     ulp_distance,
 )
 from .memory import BlockedArray, MemoryArena, ScratchBuffer
+from .mesh import MeshIntersector
+from .offset import offset_ray_origin, spawn_ray, spawn_ray_to, spawn_ray_to_interaction
 from .precision import FLOAT32, FLOAT64, Precision, precision_of, resolve_precision
+from .shapes.box import intersect_box
 from .shapes.triangle import TriangleHits, intersect_triangle
+from .transform import Transform, look_at, rotate, scale, translate
 
 __version__ = "0.1.0"
 
@@ -29,20 +33,31 @@ __all__ = [
     "BoundViolation",
     "InvalidArgument",
     "MemoryArena",
+    "MeshIntersector",
     "Precision",
     "PrecisionMismatch",
     "RobustRayError",
     "ScratchBuffer",
+    "Transform",
     "TriangleHits",
     "__version__",
     "bits_to_float",
     "float_to_bits",
+    "intersect_box",
     "intersect_triangle",
+    "look_at",
     "next_float_down",
     "next_float_up",
+    "offset_ray_origin",
     "ordered_int",
     "precision_of",
     "resolve_precision",
+    "rotate",
+    "scale",
+    "spawn_ray",
+    "spawn_ray_to",
+    "spawn_ray_to_interaction",
+    "translate",
     "ulp",
     "ulp_distance",
 ]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from .box import intersect_box
 from .triangle import TriangleHits, intersect_triangle
 
-__all__ = ["TriangleHits", "intersect_triangle"]
+__all__ = ["TriangleHits", "intersect_box", "intersect_triangle"]
