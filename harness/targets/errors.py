@@ -1,0 +1,34 @@
+"""Errors raised about intersector targets.
+
+``TargetUnusable`` is the class the CLI maps to exit code 3 (DESIGN.md section 7): the target
+does not import, does not build, or does not return the documented shapes, dtypes and keys.
+The campaign layer was to define it in ``harness.campaign.errors``; that module did not exist
+when the targets package was written, so it lives here and ``harness.campaign`` re-exports it
+(one class, so ``except TargetUnusable`` works wherever it is caught).
+
+``TargetRaised`` is different in kind: the target loaded and answered before, but raised on a
+particular call. That is material for the ``api.no_crash`` property, not a reason to stop.
+"""
+
+from __future__ import annotations
+
+from robustray.errors import RobustRayError
+
+__all__ = ["TargetRaised", "TargetUnusable"]
+
+
+class TargetUnusable(RobustRayError):
+    """The target does not import, build or return the documented shapes (exit code 3)."""
+
+
+class TargetRaised(RobustRayError):
+    """The target raised (or its C ABI returned an error code) on one call.
+
+    The original exception is chained as ``__cause__``; ``method`` is ``"intersect"`` or
+    ``"occluded"`` and ``n_rays`` the size of the batch it failed on.
+    """
+
+    def __init__(self, message: str, *, method: str, n_rays: int) -> None:
+        super().__init__(message)
+        self.method = method
+        self.n_rays = n_rays

@@ -1,0 +1,239 @@
+"""Checks on what goes into and what comes out of an intersector target.
+
+Two kinds of mistake are told apart (DESIGN.md sections 6 and 7):
+
+- the harness's own arguments (rays, scenes) of the wrong dtype or shape raise
+  :class:`robustray.errors.InvalidArgument`, as everywhere else;
+- a target that answers in the wrong *form* (not a mapping, missing keys, wrong shapes or
+  dtypes, a miss not written as t = +inf together with prim = -1, a face index out of range)
+  raises :class:`~harness.targets.errors.TargetUnusable` (exit code 3).
+
+What a target answers in the right form is never judged here. A NaN t on a hit, a hit beyond
+tmax or behind the origin, the farthest face instead of the nearest: those are property
+violations for :mod:`harness.properties` to count, so they pass through untouched.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+
+from robustray.errors import InvalidArgument, describe
+
+from .errors import TargetRaised, TargetUnusable
+
+__all__ = [
+    "CheckedIntersector",
+    "check_rays",
+    "check_scene",
+    "validate_intersect",
+    "validate_occluded",
+]
+
+# How many offending rays a message lists before it summarises.
+_SHOWN = 3
+
+
+def _float32_rows(value: object, name: str, width: int | None) -> np.ndarray:
+    """``value`` as a fresh C-contiguous float32 array of shape (N, width) or (N,)."""
+    if not isinstance(value, np.ndarray):
+        raise InvalidArgument(
+            f"{name}={describe(value)} must be a numpy float32 array; "
+            f"pass np.asarray({name}, np.float32)"
+        )
+    if value.dtype != np.float32:
+        raise InvalidArgument(
+            f"{name} has dtype {value.dtype}; targets take float32 inputs (DESIGN.md "
+            f"section 6): convert with {name}.astype(np.float32)"
+        )
+    expected = "(N, 3)" if width else "(N,)"
+    if (width is None and value.ndim != 1) or (
+        width is not None and (value.ndim != 2 or value.shape[1] != width)
+    ):
+        raise InvalidArgument(f"{name}={describe(value)} must have shape {expected}")
+    # A fresh copy: a target may write into its inputs (embreex overwrites the distance array
+    # it is given, field-notes.md section 3.6) and must never corrupt the harness's batch.
+    return np.array(value, dtype=np.float32, order="C", copy=True)
+
+
+def check_rays(
+    origins: object, directions: object, tmax: object
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rays as fresh C-contiguous float32 arrays (N, 3), (N, 3), (N,), or InvalidArgument."""
+    o = _float32_rows(origins, "origins", 3)
+    d = _float32_rows(directions, "directions", 3)
+    t = _float32_rows(tmax, "tmax", None)
+    if not (o.shape[0] == d.shape[0] == t.shape[0]):
+        raise InvalidArgument(
+            f"origins has {o.shape[0]} rows, directions {d.shape[0]} and tmax {t.shape[0]}; "
+            "give one origin, direction and tmax per ray"
+        )
+    return o, d, t
+
+
+def check_scene(vertices: object, faces: object) -> tuple[np.ndarray, np.ndarray]:
+    """A scene as fresh C-contiguous arrays: vertices (V, 3) float32, faces (F, 3) int32."""
+    v = _float32_rows(vertices, "vertices", 3)
+    if not isinstance(faces, np.ndarray) or faces.dtype != np.int32:
+        raise InvalidArgument(
+            f"faces={describe(faces)} must be a numpy int32 array of shape (F, 3); "
+            "convert with faces.astype(np.int32)"
+        )
+    if faces.ndim != 2 or faces.shape[1] != 3:
+        raise InvalidArgument(f"faces={describe(faces)} must have shape (F, 3): 3 vertex indices")
+    if faces.size and (faces.min() < 0 or faces.max() >= v.shape[0]):
+        bad = faces[(faces < 0) | (faces >= v.shape[0])]
+        raise InvalidArgument(
+            f"faces holds vertex index {int(bad[0])}; expected indices in [0, {v.shape[0]}) "
+            f"for {v.shape[0]} vertices"
+        )
+    return v, np.array(faces, dtype=np.int32, order="C", copy=True)
+
+
+def _where(mask: np.ndarray) -> str:
+    idx = np.flatnonzero(mask)
+    shown = ", ".join(str(int(i)) for i in idx[:_SHOWN])
+    more = f" and {idx.size - _SHOWN} more" if idx.size > _SHOWN else ""
+    return f"ray {shown}{more}" if idx.size == 1 else f"rays {shown}{more}"
+
+
+def _array_of(result: Mapping, key: str, method: str, n: int, kind: str) -> np.ndarray:
+    """``result[key]`` as an array of shape (n,) and dtype kind ``kind``, or TargetUnusable."""
+    what = {"f": "float", "i": "signed integer", "b": "bool"}[kind]
+    why = {
+        "t": "one distance per ray, +inf for a miss",
+        "prim": "one face index per ray, -1 for a miss",
+        "b1": "the barycentric coordinate of each hit face's second vertex",
+        "b2": "the barycentric coordinate of each hit face's third vertex",
+    }[key]
+    try:
+        a = np.asarray(result[key])
+    except Exception as exc:  # an unconvertible value is a form error, whatever it raised
+        raise TargetUnusable(
+            f"{method}() returned {key!r} that numpy cannot convert to an array "
+            f"({type(exc).__name__}: {exc}); expected ({n},) {what}: {why}"
+        ) from exc
+    if a.shape != (n,) or a.dtype.kind != kind:
+        raise TargetUnusable(
+            f"{method}() returned {key!r} of shape {a.shape} and dtype {a.dtype}; "
+            f"expected ({n},) {what}: {why}"
+        )
+    return a
+
+
+def validate_intersect(result: object, n_rays: int, n_faces: int) -> dict[str, np.ndarray]:
+    """Check the form of ``intersect()``'s answer; return its "t", "prim" (and "b1", "b2").
+
+    Raises TargetUnusable when ``result`` is not a mapping with "t" ((N,) float) and "prim"
+    ((N,) signed integer); when b1/b2 are not both absent or both (N,) float; when a miss is
+    not t = +inf together with prim = -1; when prim is neither -1 nor a face index in
+    [0, n_faces). Any other hit (t NaN, -inf, negative, beyond tmax) is passed through: those
+    are property violations, not form errors. Extra keys are dropped.
+    """
+    if not isinstance(result, Mapping):
+        raise TargetUnusable(
+            f"intersect() returned {describe(result)}; expected a mapping with keys 't' and "
+            "'prim' (and optionally 'b1', 'b2')"
+        )
+    missing = [k for k in ("t", "prim") if k not in result]
+    if missing:
+        raise TargetUnusable(
+            f"intersect() returned a mapping with keys {sorted(map(str, result))}; it lacks "
+            f"{', '.join(repr(k) for k in missing)} (expected 't' and 'prim', optionally "
+            "'b1' and 'b2')"
+        )
+    t = _array_of(result, "t", "intersect", n_rays, "f")
+    prim = _array_of(result, "prim", "intersect", n_rays, "i")
+    out = {"t": t, "prim": prim}
+    has_b = [k in result and result[k] is not None for k in ("b1", "b2")]
+    if any(has_b) and not all(has_b):
+        given, absent = ("b1", "b2") if has_b[0] else ("b2", "b1")
+        raise TargetUnusable(
+            f"intersect() returned {given!r} without {absent!r}; give both barycentric "
+            "coordinates or neither"
+        )
+    if all(has_b):
+        out["b1"] = _array_of(result, "b1", "intersect", n_rays, "f")
+        out["b2"] = _array_of(result, "b2", "intersect", n_rays, "f")
+
+    bad_index = (prim < -1) | (prim >= n_faces)
+    if bad_index.any():
+        i = int(np.flatnonzero(bad_index)[0])
+        raise TargetUnusable(
+            f"intersect() returned prim={int(prim[i])} at {_where(bad_index)}; expected -1 "
+            f"(a miss) or a face index in [0, {n_faces})"
+        )
+    miss = prim == -1
+    inf_t = t == np.inf
+    # A miss written only half-way: prim = -1 with a t other than +inf, or t = +inf with a
+    # face index. Either way the two outputs disagree about whether the ray hit.
+    half = miss != inf_t
+    if half.any():
+        i = int(np.flatnonzero(half)[0])
+        raise TargetUnusable(
+            f"intersect() returned t={float(t[i])!r} with prim={int(prim[i])} at "
+            f"{_where(half)}; a miss is t=+inf together with prim=-1, a hit a face index "
+            "with its distance"
+        )
+    return out
+
+
+def validate_occluded(result: object, n_rays: int) -> np.ndarray:
+    """Check the form of ``occluded()``'s answer: an (N,) bool array, or TargetUnusable."""
+    a = np.asarray(result) if isinstance(result, np.ndarray | list | tuple) else None
+    if a is None or a.shape != (n_rays,) or a.dtype != np.bool_:
+        got = describe(result) if a is None else f"shape {a.shape} and dtype {a.dtype}"
+        raise TargetUnusable(
+            f"occluded() returned {got}; expected ({n_rays},) bool: True where something "
+            "lies between the origin and tmax"
+        )
+    return a
+
+
+class CheckedIntersector:
+    """A target's intersector with its inputs copied and its outputs validated.
+
+    ``intersect`` and ``occluded`` take float32 rays (copied, C-contiguous, so the target
+    can neither see odd strides nor corrupt the caller's arrays), call the target, and check
+    the form of the answer. An exception raised by the target is re-raised as
+    :class:`TargetRaised` (chained), so callers tell "the target crashed on this batch"
+    (``api.no_crash``) from "the target answers in the wrong form" (TargetUnusable).
+    """
+
+    def __init__(self, raw: Any, n_faces: int, label: str) -> None:
+        self.raw = raw
+        self.n_faces = n_faces
+        self.label = label
+        self.has_occluded = callable(getattr(raw, "occluded", None))
+
+    def _call(self, method: str, fn: Callable, o, d, t) -> object:
+        try:
+            return fn(o, d, t)
+        except TargetUnusable:
+            raise
+        except Exception as exc:
+            raise TargetRaised(
+                f"target {self.label!r} raised {type(exc).__name__} in {method}() on a batch "
+                f"of {o.shape[0]} rays: {exc}",
+                method=method,
+                n_rays=o.shape[0],
+            ) from exc
+
+    def intersect(self, origins, directions, tmax) -> dict[str, np.ndarray]:
+        """Nearest hit per ray: {"t", "prim"[, "b1", "b2"]}, validated."""
+        o, d, t = check_rays(origins, directions, tmax)
+        res = self._call("intersect", self.raw.intersect, o, d, t)
+        return validate_intersect(res, o.shape[0], self.n_faces)
+
+    def occluded(self, origins, directions, tmax) -> np.ndarray:
+        """Whether anything lies in (0, tmax] along each ray, validated."""
+        if not self.has_occluded:
+            raise InvalidArgument(
+                f"target {self.label!r} has no occluded() method; check "
+                "TargetInfo.capabilities before calling it"
+            )
+        o, d, t = check_rays(origins, directions, tmax)
+        res = self._call("occluded", self.raw.occluded, o, d, t)
+        return validate_occluded(res, o.shape[0])
