@@ -6,6 +6,16 @@ Imports numpy only (DESIGN.md section 1). Every kernel works in an explicit prec
 
 from __future__ import annotations
 
+from .efloat import EFloat
+from .eft import (
+    compensated_sum,
+    difference_of_products,
+    fma,
+    inner_product,
+    sum_of_products,
+    two_prod,
+    two_sum,
+)
 from .errors import BoundViolation, InvalidArgument, PrecisionMismatch, RobustRayError
 from .floats import (
     bits_to_float,
@@ -16,6 +26,7 @@ from .floats import (
     ulp,
     ulp_distance,
 )
+from .interval import Interval
 from .memory import BlockedArray, MemoryArena, ScratchBuffer
 from .mesh import MeshIntersector
 from .offset import offset_ray_origin, spawn_ray, spawn_ray_to, spawn_ray_to_interaction
@@ -31,6 +42,8 @@ __all__ = [
     "FLOAT64",
     "BlockedArray",
     "BoundViolation",
+    "EFloat",
+    "Interval",
     "InvalidArgument",
     "MemoryArena",
     "MeshIntersector",
@@ -42,6 +55,13 @@ __all__ = [
     "TriangleHits",
     "__version__",
     "bits_to_float",
+    "compensated_sum",
+    "difference_of_products",
+    "fma",
+    "inner_product",
+    "sum_of_products",
+    "two_prod",
+    "two_sum",
     "float_to_bits",
     "intersect_box",
     "intersect_triangle",
