@@ -1,0 +1,39 @@
+"""The exact oracle: certified answers for the inputs as given (DESIGN.md section 3).
+
+Every float input is an exact dyadic rational. Quantities built from + - * / are decided
+exactly (gmpy2 ``mpq`` or scaled Python integers); square roots are bracketed by exact
+integer square roots, so nothing is guessed. A float64 filter with a rigorous running error
+bound (:mod:`harness.oracle.filters`) decides most cases first; ``force_exact=True`` sends
+every case through the exact tier, and each result's ``stats()`` reports the filter-failure
+rate.
+"""
+
+from __future__ import annotations
+
+from ._result import filter_stats
+from .exact import (
+    evaluate,
+    exact,
+    exact_product,
+    exact_quotient,
+    exact_sum,
+    mpq_array,
+    to_float64,
+    transform_point,
+)
+from .triangle import KINDS, TriangleResult, ray_triangle
+
+__all__ = [
+    "KINDS",
+    "TriangleResult",
+    "evaluate",
+    "exact",
+    "exact_product",
+    "exact_quotient",
+    "exact_sum",
+    "filter_stats",
+    "mpq_array",
+    "ray_triangle",
+    "to_float64",
+    "transform_point",
+]

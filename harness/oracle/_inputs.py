@@ -1,0 +1,74 @@
+"""Argument checking and broadcasting shared by the oracle's public functions.
+
+Every oracle function takes float32 or float64 arrays (one precision per call, no silent
+promotion: robustray._validate), broadcasts them over N rays, and works internally on float64
+copies. Converting float32 to float64 is exact, so the float64 copies denote the same rationals
+as the inputs (DESIGN.md section 3: "the float values are exact rationals").
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from robustray import InvalidArgument, Precision, resolve_precision
+from robustray._validate import as_float_array, as_vectors
+from robustray.errors import describe
+
+__all__ = ["Prepared", "prepare"]
+
+
+class Prepared:
+    """Broadcast float64 copies of the inputs of one call (attributes named like the args)."""
+
+    def __init__(self, prec: Precision, n: int, arrays: dict[str, np.ndarray]):
+        self.prec = prec
+        self.n = n
+        self.arrays = arrays
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.arrays[name]
+
+
+def prepare(
+    prec: Precision | None,
+    vectors: dict[str, object],
+    scalars: dict[str, object] | None = None,
+) -> Prepared:
+    """Validate, broadcast and widen to float64.
+
+    ``vectors`` are (N, 3) or (3,) arrays (a (3,) vector is shared by every ray); ``scalars``
+    are (N,) or 0-d arrays or Python numbers (None values are skipped and stay None).
+    """
+    scalars = scalars or {}
+    present = {k: v for k, v in {**vectors, **scalars}.items() if v is not None}
+    prec = resolve_precision(prec, **present)
+    vec = {k: as_vectors(v, k, prec) for k, v in vectors.items()}
+    sca = {}
+    for k, v in scalars.items():
+        if v is None:
+            sca[k] = None
+            continue
+        a = as_float_array(v, k, prec)
+        if a.ndim > 1:
+            raise InvalidArgument(
+                f"{k}={describe(v)} must be a scalar or have shape (N,): one value per ray"
+            )
+        sca[k] = a
+    sizes = {k: a.shape[0] for k, a in vec.items() if a.ndim == 2}
+    sizes.update({k: a.shape[0] for k, a in sca.items() if a is not None and a.ndim == 1})
+    distinct = {s for s in sizes.values() if s != 1}
+    if len(distinct) > 1:
+        detail = ", ".join(f"{k} has {s}" for k, s in sizes.items())
+        raise InvalidArgument(
+            f"row counts differ ({detail}); give every batched argument the same N rows "
+            "or a single shared row"
+        )
+    n = distinct.pop() if distinct else 1
+    out: dict[str, np.ndarray] = {}
+    for k, a in vec.items():
+        out[k] = np.ascontiguousarray(np.broadcast_to(a, (n, 3)), dtype=np.float64)
+    for k, a in sca.items():
+        out[k] = (
+            None if a is None else np.ascontiguousarray(np.broadcast_to(a, (n,)), np.float64)
+        )
+    return Prepared(prec, n, out)

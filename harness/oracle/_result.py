@@ -1,0 +1,60 @@
+"""Bookkeeping shared by the oracle's result objects: filter statistics."""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["FilterStatsMixin", "filter_stats"]
+
+
+class FilterStatsMixin:
+    """Adds :meth:`stats` to a result with ``filter_decided``, ``undecided``, ``nonfinite``."""
+
+    filter_decided: np.ndarray
+    undecided: np.ndarray
+    nonfinite: np.ndarray
+    forced_exact: bool
+
+    def stats(self) -> dict:
+        """Counts of cases decided by the filter, by the exact tier, and left undecided.
+
+        ``filter_failure_rate`` is the fraction of finite cases the filter sent to the exact
+        tier (None when the call forced every case through the exact tier, or had no finite
+        case).
+        """
+        n = int(self.filter_decided.size)
+        nonfinite = int(np.count_nonzero(self.nonfinite))
+        by_filter = int(np.count_nonzero(self.filter_decided & ~self.nonfinite))
+        undecided = int(np.count_nonzero(self.undecided))
+        finite = n - nonfinite
+        exact = finite - by_filter - undecided
+        rate = None
+        if not self.forced_exact and finite:
+            rate = (finite - by_filter) / finite
+        return {
+            "cases": n,
+            "nonfinite": nonfinite,
+            "filter_decided": by_filter,
+            "exact_decided": exact,
+            "undecided": undecided,
+            "forced_exact": self.forced_exact,
+            "filter_failure_rate": rate,
+        }
+
+
+def filter_stats(*results: FilterStatsMixin) -> dict:
+    """Merged :meth:`FilterStatsMixin.stats` of several oracle results (of any kind)."""
+    total = {"cases": 0, "nonfinite": 0, "filter_decided": 0, "exact_decided": 0,
+             "undecided": 0}
+    forced = False
+    for r in results:
+        s = r.stats()
+        forced |= s["forced_exact"]
+        for k in total:
+            total[k] += s[k]
+    finite = total["cases"] - total["nonfinite"]
+    total["forced_exact"] = forced
+    total["filter_failure_rate"] = (
+        None if forced or not finite else (finite - total["filter_decided"]) / finite
+    )
+    return total

@@ -1,0 +1,328 @@
+"""Exact ray/triangle classification with a float64 filter in front.
+
+For a ray ``o + t d`` and a triangle ``(p0, p1, p2)`` (all inputs exact rationals), with
+``A_i = p_i - o`` and ``n = (p1 - p0) x (p2 - p0)``:
+
+- ``e_0 = d . (A_1 x A_2)``, ``e_1 = d . (A_2 x A_0)``, ``e_2 = d . (A_0 x A_1)`` are the edge
+  functions (the triple products Woop, Benthin and Wald's sheared 2-D edge functions are
+  proportional to, pbrt-robustness.md section 5.1 step 4);
+- ``e_0 + e_1 + e_2 = d . n = det`` exactly, and ``b_i = e_i / det`` are the barycentric
+  coordinates of the point where the ray's line meets the triangle's plane;
+- ``t = n . (p0 - o) / det = det(A_0, A_1, A_2) / det``.
+
+Edge ``i`` is the edge opposite vertex ``i`` (where ``b_i = 0``): edge 0 joins p1 and p2,
+edge 1 joins p2 and p0, edge 2 joins p0 and p1.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from gmpy2 import mpq
+
+from robustray import Precision
+
+from . import filters as fl
+from ._inputs import prepare
+from ._result import FilterStatsMixin
+from .exact import scaled_ints, sign_of, to_float64
+
+__all__ = ["KINDS", "TriangleResult", "ray_triangle"]
+
+#: The names of the ``code`` values of :class:`TriangleResult` (``KINDS[code]``).
+KINDS = ("miss", "interior", "edge", "vertex", "parallel", "degenerate", "nonfinite")
+MISS, INTERIOR, EDGE, VERTEX, PARALLEL, DEGENERATE, NONFINITE = range(7)
+
+
+@dataclass(eq=False)
+class TriangleResult(FilterStatsMixin):
+    """Per-ray exact classification against one triangle (see :func:`ray_triangle`).
+
+    Attributes
+    ----------
+    code : (N,) int8
+        Index into :data:`KINDS`; :attr:`kind` gives the names.
+    which : (N,) int8
+        Edge index for ``"edge"`` (edge i is opposite vertex i), vertex index for
+        ``"vertex"``, -1 otherwise.
+    bary_sign : (N, 3) int8
+        Exact signs of the barycentric coordinates b0, b1, b2 of the line/plane intersection
+        point; 0 in rows without a plane intersection.
+    in_plane : (N,) bool
+        ``"parallel"`` rows whose ray lies in the triangle's plane.
+    in_range : (N,) bool
+        Exact ``0 < t <= tmax`` (``0 < t`` when tmax is None or +inf); False without a
+        plane intersection.
+    hit : (N,) bool
+        ``kind`` is interior, edge or vertex and ``in_range``: the ray hits the closed
+        triangle.
+    filter_decided : (N,) bool
+        Rows the float64 filter decided (no exact arithmetic was needed).
+    undecided : (N,) bool
+        All False: every quantity is rational and is decided exactly.
+    nonfinite : (N,) bool
+        Rows with a NaN or infinite input (kind ``"nonfinite"``).
+    """
+
+    code: np.ndarray
+    which: np.ndarray
+    bary_sign: np.ndarray
+    in_plane: np.ndarray
+    in_range: np.ndarray
+    filter_decided: np.ndarray
+    undecided: np.ndarray
+    nonfinite: np.ndarray
+    forced_exact: bool
+    precision: Precision
+    _rows: np.ndarray = field(repr=False)
+    _cache: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def kind(self) -> np.ndarray:
+        """(N,) array of kind names (``KINDS[code]``)."""
+        return np.asarray(KINDS, dtype=object)[self.code].astype(str)
+
+    @property
+    def hit(self) -> np.ndarray:
+        return (self.code >= INTERIOR) & (self.code <= VERTEX) & self.in_range
+
+    @property
+    def has_plane_point(self) -> np.ndarray:
+        """Rows where the ray's line meets the triangle's plane in one point."""
+        return self.code <= VERTEX
+
+    def _exact_parts(self):
+        if "parts" not in self._cache:
+            rows = np.flatnonzero(self.has_plane_point)
+            parts = _exact_core(self._rows[rows]) if rows.size else None
+            self._cache["parts"] = (rows, parts)
+        return self._cache["parts"]
+
+    @property
+    def t(self) -> np.ndarray:
+        """(N,) object array: exact t (``mpq``) of the line/plane intersection, else None."""
+        if "t" not in self._cache:
+            out = np.full(self.code.shape, None, dtype=object)
+            rows, parts = self._exact_parts()
+            if rows.size:
+                out[rows] = _ratio(parts["num"], parts["den"])
+            self._cache["t"] = out
+        return self._cache["t"]
+
+    @property
+    def t_float64(self) -> np.ndarray:
+        """(N,) float64: the float64 nearest to the exact t; NaN where t is None."""
+        return to_float64(self.t)
+
+    def barycentrics(self) -> np.ndarray:
+        """(N, 3) object array of the exact b0, b1, b2 (``mpq``); None without a plane point."""
+        out = np.full((self.code.size, 3), None, dtype=object)
+        rows, parts = self._exact_parts()
+        if rows.size:
+            for i in range(3):
+                out[rows, i] = _ratio(parts["e"][:, i], parts["den"])
+        return out
+
+
+def _ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:
+    out = np.empty(num.shape, dtype=object)
+    out[:] = [mpq(int(a), int(b)) for a, b in zip(num.tolist(), den.tolist(), strict=True)]
+    return out
+
+
+def ray_triangle(
+    origins,
+    directions,
+    p0,
+    p1,
+    p2,
+    tmax=None,
+    *,
+    prec: Precision | None = None,
+    force_exact: bool = False,
+) -> TriangleResult:
+    """Exact classification of N rays against triangles (closed: edges and vertices belong).
+
+    Parameters
+    ----------
+    origins, directions : (N, 3) or (3,) float32 or float64
+        The rays ``o + t d``.
+    p0, p1, p2 : (N, 3) or (3,)
+        One triangle per ray, or one shared by all rays.
+    tmax : (N,) or scalar, optional
+        Upper end of the ray; None means +inf. +inf is allowed; NaN and -inf make the row
+        ``"nonfinite"``.
+    prec : Precision, optional
+        Inferred from the arrays when None; mixing float32 and float64 raises
+        :class:`~robustray.PrecisionMismatch`.
+    force_exact : bool
+        Send every finite case through the exact tier (for tests and the benchmark).
+
+    Returns
+    -------
+    TriangleResult
+        ``kind`` in ``KINDS``: ``"degenerate"`` (zero-area triangle: n = 0 exactly; checked
+        first), ``"parallel"`` (d . n = 0: the direction lies in the triangle's plane, which
+        includes d = 0; ``in_plane`` says whether the ray lies IN the plane; the oracle does
+        not intersect an in-plane ray with the triangle's 2-D region, and an intersector is
+        free to report either), otherwise the position of the line/plane intersection point:
+        ``"interior"`` (all b_i > 0), ``"edge"`` (one b_i = 0), ``"vertex"`` (two b_i = 0),
+        ``"miss"`` (some b_i < 0). The kind is about the whole line; ``in_range`` and ``hit``
+        add the ray's extent ``0 < t <= tmax``. ``"nonfinite"``: a NaN or infinite input
+        (other than tmax = +inf); such rows have no t and never hit.
+
+    Error bound
+    -----------
+    The filter evaluates ``n``, ``det``, ``e_i``, ``det(A_0, A_1, A_2)`` and
+    ``tmax * det - det(A_0, A_1, A_2)`` in float64 with the running error bound of
+    :mod:`harness.oracle.filters` (each rounding adds ``u |v|``, u = 2^-53; products propagate
+    ``(|x^| + ex) ey + |y^| ex``); a sign is used only where ``|v| > e (1 + 2^-45)`` or
+    ``e = 0``. For comparison with a static bound: ``e_i`` has at most 7 roundings per
+    expanded term, so ``|e^_i - e_i| <= gamma(7) sum |d_a A_jb A_kc|``. Assumptions: round to
+    nearest, no underflow or overflow, guaranteed by admitting only cases whose nonzero
+    inputs lie in [2^-150, 2^200] (every finite float32 input does); other cases, and every
+    case the filter cannot decide, are decided by exact integer arithmetic (one power-of-two
+    scale per case). Source: Shewchuk (1997) stage-A filters and CGAL's filtered predicates
+    (reference/field-notes.md section 2); the quantities are those of pbrt 3e section 3.9.2 /
+    pbrt 4e section 6.5.3 (watertight test, pbrt-robustness.md section 5).
+    """
+    prep = prepare(
+        prec,
+        {"origins": origins, "directions": directions, "p0": p0, "p1": p1, "p2": p2},
+        {"tmax": tmax},
+    )
+    n = prep.n
+    O, D = prep["origins"], prep["directions"]
+    P0, P1, P2 = prep["p0"], prep["p1"], prep["p2"]
+    T = prep["tmax"] if prep["tmax"] is not None else np.full(n, np.inf)
+    rows = np.concatenate([O, D, P0, P1, P2], axis=1)  # (N, 15)
+    nonfinite = ~np.isfinite(rows).all(axis=1) | np.isnan(T) | (T == -np.inf)
+
+    code = np.full(n, NONFINITE, dtype=np.int8)
+    which = np.full(n, -1, dtype=np.int8)
+    bary = np.zeros((n, 3), dtype=np.int8)
+    in_plane = np.zeros(n, dtype=bool)
+    in_range = np.zeros(n, dtype=bool)
+    by_filter = nonfinite.copy()
+
+    todo = ~nonfinite
+    if not force_exact:
+        t_finite = np.where(np.isfinite(T), T, 0.0)
+        is32 = prep.prec.name == "float32"
+        cand = np.flatnonzero(todo & fl.safe_rows(rows, t_finite, float32=is32))
+        if cand.size:
+            ok, signs = _filter_signs(O[cand], D[cand], P0[cand], P1[cand], P2[cand], T[cand])
+            got = cand[ok]
+            sub = {k: v[ok] for k, v in signs.items()}
+            _classify(got, sub, T[got], code, which, bary, in_plane, in_range)
+            by_filter[got] = True
+            todo[got] = False
+    rest = np.flatnonzero(todo)
+    if rest.size:
+        signs = _exact_signs(rows[rest], T[rest])
+        _classify(rest, signs, T[rest], code, which, bary, in_plane, in_range)
+    return TriangleResult(
+        code=code,
+        which=which,
+        bary_sign=bary,
+        in_plane=in_plane,
+        in_range=in_range,
+        filter_decided=by_filter,
+        undecided=np.zeros(n, dtype=bool),
+        nonfinite=nonfinite,
+        forced_exact=force_exact,
+        precision=prep.prec,
+        _rows=rows,
+    )
+
+
+def _filter_signs(O, D, P0, P1, P2, T):
+    """Filter-certified signs; returns (decided rows, dict of sign arrays)."""
+    with np.errstate(all="ignore"):
+        d = [fl.exact(D[:, k]) for k in range(3)]
+        A = [[fl.sub(fl.exact(P[:, k]), fl.exact(O[:, k])) for k in range(3)]
+             for P in (P0, P1, P2)]
+        E1 = [fl.sub(fl.exact(P1[:, k]), fl.exact(P0[:, k])) for k in range(3)]
+        E2 = [fl.sub(fl.exact(P2[:, k]), fl.exact(P0[:, k])) for k in range(3)]
+        nrm = fl.cross3(E1, E2)
+        den = fl.dot3(d, nrm)
+        c12 = fl.cross3(A[1], A[2])
+        e = [fl.dot3(d, c12), fl.dot3(d, fl.cross3(A[2], A[0])), fl.dot3(d, fl.cross3(A[0], A[1]))]
+        num = fl.dot3(A[0], c12)
+        finite_t = np.isfinite(T)
+        q = fl.sub(fl.mul(fl.exact(np.where(finite_t, T, 0.0)), den), num)
+
+        n_dec = np.stack([fl.decided(c) for c in nrm], axis=1)
+        n_sgn = np.stack([fl.sign(c) for c in nrm], axis=1)
+        nondeg = (n_dec & (n_sgn != 0)).any(axis=1)
+        deg = (n_dec & (n_sgn == 0)).all(axis=1)
+        den_dec, den_s = fl.decided(den), fl.sign(den)
+        num_dec, num_s = fl.decided(num), fl.sign(num)
+        e_dec = np.stack([fl.decided(x) for x in e], axis=1).all(axis=1)
+        e_s = np.stack([fl.sign(x) for x in e], axis=1)
+        q_dec, q_s = fl.decided(q) | ~finite_t, fl.sign(q)
+    crossing_ok = e_dec & q_dec
+    ok = deg | (nondeg & den_dec & num_dec & ((den_s == 0) | crossing_ok))
+    t_le_tmax = ~finite_t | (q_s * den_s >= 0)
+    return ok, {"deg": deg, "den": den_s, "e": e_s, "num": num_s, "t_le_tmax": t_le_tmax}
+
+
+def _exact_core(rows: np.ndarray) -> dict:
+    """Exact integer n, det, e_i and numerator of t for finite rows (N, 15) (common scale)."""
+    I = scaled_ints(rows)
+    o, d = I[:, 0:3], I[:, 3:6]
+    P = [I[:, 6:9], I[:, 9:12], I[:, 12:15]]
+    A = [p - o for p in P]
+
+    def cross(a, b):
+        return np.stack(
+            [a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
+             a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+             a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]],
+            axis=1,
+        )
+
+    def dot(a, b):
+        return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]
+
+    nrm = cross(P[1] - P[0], P[2] - P[0])
+    c12 = cross(A[1], A[2])
+    e = np.stack([dot(d, c12), dot(d, cross(A[2], A[0])), dot(d, cross(A[0], A[1]))], axis=1)
+    return {"n": nrm, "den": dot(d, nrm), "e": e, "num": dot(A[0], c12)}
+
+
+def _exact_signs(rows: np.ndarray, T: np.ndarray):
+    parts = _exact_core(rows)
+    deg = (sign_of(parts["n"]) == 0).all(axis=1)
+    den_s = sign_of(parts["den"])
+    num_s = sign_of(parts["num"])
+    e_s = sign_of(parts["e"])
+    t_le_tmax = ~np.isfinite(T)
+    check = np.flatnonzero((den_s != 0) & ~deg & np.isfinite(T))
+    for i in check.tolist():
+        t_le_tmax[i] = mpq(int(parts["num"][i]), int(parts["den"][i])) <= mpq(float(T[i]))
+    return {"deg": deg, "den": den_s, "e": e_s, "num": num_s, "t_le_tmax": t_le_tmax}
+
+
+def _classify(idx, s, T, code, which, bary, in_plane, in_range):
+    """Write the classification of rows ``idx`` from their exact signs ``s``."""
+    deg = s["deg"]
+    par = ~deg & (s["den"] == 0)
+    cross = ~deg & ~par
+    b = (s["e"] * s["den"][:, None]).astype(np.int8)
+    b[~cross] = 0
+    neg = (b < 0).any(axis=1)
+    zeros = (b == 0).sum(axis=1)
+    c = np.where(deg, DEGENERATE, np.where(par, PARALLEL, MISS)).astype(np.int8)
+    c = np.where(cross & ~neg & (zeros == 0), INTERIOR, c)
+    c = np.where(cross & ~neg & (zeros == 1), EDGE, c)
+    c = np.where(cross & ~neg & (zeros == 2), VERTEX, c)
+    w = np.full(idx.size, -1, dtype=np.int8)
+    w = np.where(c == EDGE, np.argmin(np.abs(b), axis=1), w)
+    w = np.where(c == VERTEX, np.argmax(np.abs(b), axis=1), w)
+    code[idx] = c
+    which[idx] = w
+    bary[idx] = b
+    in_plane[idx] = par & (s["num"] == 0)
+    in_range[idx] = cross & (s["num"] * s["den"] > 0) & s["t_le_tmax"]
