@@ -128,6 +128,13 @@ class TargetInfo:
             )
         return CheckedIntersector(raw, f.shape[0], self.name)
 
+    __call__ = build  # a TargetInfo can stand wherever a factory(vertices, faces) is expected
+
+    @property
+    def builtin(self) -> bool:
+        """True for robustray's own target, the one reference-level properties apply to."""
+        return self.spec == "robustray"
+
     def probe(self) -> TargetInfo:
         """Discover name, precision and capabilities on a one-triangle scene (in place).
 

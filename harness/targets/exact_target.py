@@ -8,8 +8,8 @@ index. Slow (pure Python, about 20 rational operations per ray and face) but cor
 
 Conventions for the cases the semantics leave open, documented because tests rely on them:
 a ray parallel to a triangle's plane (det = 0, including a ray lying in the plane) and a
-degenerate (zero-area) triangle are misses; a ray with a non-finite origin, direction or
-tmax is a miss (DESIGN.md section 9).
+degenerate (zero-area) triangle are misses; a ray with a non-finite origin or direction, or a
+NaN tmax, is a miss (DESIGN.md section 9); tmax = +inf bounds nothing.
 """
 
 from __future__ import annotations
@@ -87,7 +87,7 @@ class ExactIntersector:
             if b2 < _ZERO or b1 + b2 > _ONE:
                 continue
             t = _dot(e2, qvec) / det
-            if t <= _ZERO or t > tmax:
+            if t <= _ZERO or (tmax is not None and t > tmax):
                 continue
             if best is None or t < best[0]:  # strict: ties keep the lower index
                 best = (t, prim, b1, b2)
@@ -97,11 +97,13 @@ class ExactIntersector:
 
     def _each(self, origins, directions, tmax, first: bool):
         for i in range(origins.shape[0]):
-            row = (*origins[i], *directions[i], tmax[i])
-            if not all(math.isfinite(float(c)) for c in row):
-                yield None
+            row = (*origins[i], *directions[i])
+            tm = float(tmax[i])
+            if not all(math.isfinite(float(c)) for c in row) or math.isnan(tm) or tm < 0:
+                yield None  # no hit can have 0 < t <= tmax < 0; NaN rays miss
                 continue
-            yield self._nearest_one(_vec(origins[i]), _vec(directions[i]), _q(tmax[i]), first)
+            bound = None if tm == math.inf else mpq(tm)
+            yield self._nearest_one(_vec(origins[i]), _vec(directions[i]), bound, first)
 
     def intersect_exact(self, origins, directions, tmax) -> list[tuple | None]:
         """Per ray, None (miss) or (t, prim, b1, b2) with t, b1, b2 exact ``gmpy2.mpq``."""

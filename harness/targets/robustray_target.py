@@ -1,0 +1,26 @@
+"""Built-in target ``robustray``: robustray's own mesh intersector (pbrt's watertight kernel).
+
+A thin adapter over :class:`robustray.mesh.MeshIntersector` in float32, what pbrt renders
+with; it answers t, b1, b2 in float32 and prim in int64 (NaN barycentrics on a miss).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+import robustray
+from robustray.mesh import MeshIntersector
+from robustray.precision import FLOAT32
+
+name = "robustray"
+precision = "float32"
+
+
+def version_info() -> dict[str, str]:
+    """The robustray version whose kernel answers."""
+    return {"robustray": robustray.__version__}
+
+
+def factory(vertices: np.ndarray, faces: np.ndarray) -> MeshIntersector:
+    """A ``robustray`` intersector over one scene (vertices (V, 3) float32, faces (F, 3))."""
+    return MeshIntersector(vertices, faces, FLOAT32)

@@ -1,0 +1,219 @@
+"""Badly behaved targets, one planted defect each, loadable by spec string.
+
+Load them as ``tests/unit/targets/bad_targets.py:NAME`` (or via an absolute path). Two kinds:
+
+- *form* defects, which the loader and the output validation must reject as TargetUnusable
+  (raises on build, wrong shape, missing key, wrong dtype, half-written miss, face index out
+  of range, lone b1, occluded not bool, unknown precision, no intersect method);
+- *behaviour* defects, answers of the right form that are wrong (NaN rays reported as hits,
+  tmax ignored, hits behind the origin, the farthest hit instead of the nearest, a raise or a
+  hang on some input), which only the properties can catch and which validation must let
+  through.
+
+Every behavioural target is a correct float64 Moller-Trumbore except for its planted defect,
+so a property that flags it flags the defect. The segfaulting target is C:
+``bad_c/rr_segv13.c``.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from harness.targets.moller_trumbore import MollerTrumbore, mt_candidates, nearest_hits
+from robustray.precision import FLOAT64
+
+
+def _mt(vertices, faces, name):
+    return MollerTrumbore(vertices, faces, prec=FLOAT64, det_epsilon=0.0, t_epsilon=0.0, name=name)
+
+
+class _Wrapper:
+    """A correct target whose answer ``_spoil`` may alter."""
+
+    precision = "float64"
+
+    def __init__(self, vertices, faces):
+        self.inner = _mt(vertices, faces, type(self).__name__)
+        self.name = type(self).__name__
+        self.n_faces = faces.shape[0]
+
+    def _spoil(self, res, origins, directions, tmax):
+        return res
+
+    def intersect(self, origins, directions, tmax):
+        res = self.inner.intersect(origins, directions, tmax)
+        return self._spoil(res, origins, directions, tmax)
+
+
+# ---- form defects -------------------------------------------------------------------------
+
+
+def raises_on_build(vertices, faces):
+    raise RuntimeError("planted: this target cannot build any scene")
+
+
+def no_intersect(vertices, faces):
+    return object()
+
+
+class WrongShape(_Wrapper):
+    def _spoil(self, res, *rays):
+        return {**res, "t": res["t"][:, None]}
+
+
+class MissingPrim(_Wrapper):
+    def _spoil(self, res, *rays):
+        return {"t": res["t"]}
+
+
+class FloatPrim(_Wrapper):
+    def _spoil(self, res, *rays):
+        return {**res, "prim": res["prim"].astype(np.float64)}
+
+
+class NotAMapping(_Wrapper):
+    def _spoil(self, res, *rays):
+        return res["t"], res["prim"]
+
+
+class HalfMiss(_Wrapper):
+    """Misses written as t = +inf with prim = 0."""
+
+    def _spoil(self, res, *rays):
+        return {**res, "prim": np.where(res["prim"] < 0, 0, res["prim"])}
+
+
+class PrimOutOfRange(_Wrapper):
+    """Hits reported one past the face index (1-based indices)."""
+
+    def _spoil(self, res, *rays):
+        return {**res, "prim": np.where(res["prim"] >= 0, res["prim"] + 1, -1)}
+
+
+class LoneB1(_Wrapper):
+    def _spoil(self, res, *rays):
+        return {"t": res["t"], "prim": res["prim"], "b1": res["b1"]}
+
+
+class IntOccluded(_Wrapper):
+    def occluded(self, origins, directions, tmax):
+        return self.inner.occluded(origins, directions, tmax).astype(np.int8)
+
+
+class HalfPrecision(_Wrapper):
+    precision = "float16"
+
+
+class Minimal:
+    """A correct target with only t and prim and no occluded(): no optional capability."""
+
+    def __init__(self, vertices, faces):
+        self.inner = _mt(vertices, faces, "minimal")
+
+    def intersect(self, origins, directions, tmax):
+        res = self.inner.intersect(origins, directions, tmax)
+        return {"t": res["t"], "prim": res["prim"]}
+
+
+class WritesInputs(_Wrapper):
+    """Correct answers, but scribbles over its input arrays afterwards (as embreex does)."""
+
+    def _spoil(self, res, origins, directions, tmax):
+        origins[...] = np.nan
+        directions[...] = np.nan
+        tmax[...] = -1
+        return res
+
+
+# ---- behaviour defects --------------------------------------------------------------------
+
+
+class RaisesOnIntersect(_Wrapper):
+    """Raises on any batch holding a ray with tmax exactly 7."""
+
+    def _spoil(self, res, origins, directions, tmax):
+        if (tmax == np.float32(7)).any():
+            raise ValueError("planted: tmax == 7 is not supported")
+        return res
+
+
+class NanHit(_Wrapper):
+    """Reports every ray with a NaN component as hitting face 0 at t = 1."""
+
+    def _spoil(self, res, origins, directions, tmax):
+        nan = np.isnan(origins).any(axis=1) | np.isnan(directions).any(axis=1)
+        if self.n_faces == 0:
+            return res
+        return {
+            **res,
+            "t": np.where(nan, 1.0, res["t"]),
+            "prim": np.where(nan, 0, res["prim"]),
+        }
+
+
+class IgnoresTmax(_Wrapper):
+    """Intersects as if every tmax were +inf."""
+
+    def intersect(self, origins, directions, tmax):
+        return self.inner.intersect(origins, directions, np.full_like(tmax, np.inf))
+
+
+class BehindOrigin(_Wrapper):
+    """Accepts hits at any t <= tmax, negative included (nearest by |t|)."""
+
+    def intersect(self, origins, directions, tmax):
+        p = FLOAT64
+        o, d, tm = (a.astype(np.float64) for a in (origins, directions, tmax))
+        t, b1, b2, inside = mt_candidates(self.inner._tri, o, d, p, 0.0)
+        with np.errstate(invalid="ignore"):
+            valid = inside & (t <= tm[:, None]) & (t != 0)
+        res = nearest_hits(np.abs(t), b1, b2, valid, p)
+        rows = np.arange(o.shape[0])
+        hit = res["prim"] >= 0
+        signed = t[rows, np.where(hit, res["prim"], 0)] if t.shape[1] else res["t"]
+        return {**res, "t": np.where(hit, signed, np.inf)}
+
+
+class FarthestHit(_Wrapper):
+    """Returns the farthest face hit in (0, tmax] instead of the nearest."""
+
+    def intersect(self, origins, directions, tmax):
+        p = FLOAT64
+        o, d, tm = (a.astype(np.float64) for a in (origins, directions, tmax))
+        t, b1, b2, inside = mt_candidates(self.inner._tri, o, d, p, 0.0)
+        with np.errstate(invalid="ignore"):
+            valid = inside & (t > 0) & (t <= tm[:, None])
+        # Nearest of -t is the farthest of t; flip the sign of the answer back.
+        res = nearest_hits(-t, b1, b2, valid, p)
+        return {**res, "t": np.where(res["prim"] >= 0, -res["t"], np.inf)}
+
+
+class HangsOnNan(_Wrapper):
+    """Never returns from a batch holding a NaN coordinate (sleeps, so it is killable)."""
+
+    def _spoil(self, res, origins, directions, tmax):
+        while np.isnan(origins).any() or np.isnan(directions).any():
+            time.sleep(0.05)
+        return res
+
+
+# Factories by the names tests and specs use (classes are factories: cls(vertices, faces)).
+wrong_shape = WrongShape
+missing_prim = MissingPrim
+float_prim = FloatPrim
+not_a_mapping = NotAMapping
+half_miss = HalfMiss
+prim_out_of_range = PrimOutOfRange
+lone_b1 = LoneB1
+int_occluded = IntOccluded
+half_precision = HalfPrecision
+minimal = Minimal
+writes_inputs = WritesInputs
+raises_on_intersect = RaisesOnIntersect
+nan_hit = NanHit
+ignores_tmax = IgnoresTmax
+behind_origin = BehindOrigin
+farthest_hit = FarthestHit
+hangs_on_nan = HangsOnNan
