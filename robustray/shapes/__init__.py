@@ -3,6 +3,6 @@
 from __future__ import annotations
 
 from .box import intersect_box
-from .triangle import TriangleHits, intersect_triangle
+from .triangle import TriangleHits, hit_point_from_t, intersect_triangle
 
-__all__ = ["TriangleHits", "intersect_box", "intersect_triangle"]
+__all__ = ["TriangleHits", "hit_point_from_t", "intersect_box", "intersect_triangle"]

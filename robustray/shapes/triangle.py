@@ -17,7 +17,7 @@ from .._validate import as_float_array, as_vectors, broadcast_rows
 from ..errors import InvalidArgument, describe
 from ..precision import FLOAT32, FLOAT64, Precision, resolve_precision
 
-__all__ = ["TriangleHits", "intersect_triangle"]
+__all__ = ["TriangleHits", "hit_point_from_t", "intersect_triangle"]
 
 _EDGE_FORMS = ("v4", "v3")
 
@@ -406,3 +406,51 @@ def _intersect(o, d, tmax, p0, p1, p2, degenerate, prec: Precision, edge_form: s
         p=np.where(miss[:, None], nan, p),
         p_error=np.where(miss[:, None], nan, p_error),
     )
+
+
+def hit_point_from_t(origins, directions, hits: TriangleHits, *, prec: Precision | None = None):
+    """Corrected hit point: ``o + t d`` with an error box that contains the exact ray hit.
+
+    pbrt's ``p = sum b_i p_i`` with ``p_error = gamma(7) sum |b_i p_i|`` lies within
+    ``p_error`` of the triangle's *plane* (all pbrt's ray offsetting needs), but not of the
+    exact ray/triangle intersection point: the computed barycentrics carry the absolute error
+    of the edge functions, which moves p *along* the plane by up to ~60 times ``p_error`` in
+    our tests (docs/findings.md, "intersect_triangle p_error"). This variant derives the box
+    from pbrt's t bound instead.
+
+    Parameters
+    ----------
+    origins, directions : (N, 3) or (3,) array, the rays given to :func:`intersect_triangle`.
+    hits : TriangleHits, its result.
+
+    Returns
+    -------
+    p, p_error : (N, 3) arrays, NaN where there is no hit.
+
+    Error bound
+    -----------
+    ``p = o + t d`` (one product and one sum per component) and
+    ``p_error = gamma(3) (|o| + |t d|) + (1 + gamma(3)) |d| delta_t``: the exact hit is
+    ``o + t_exact d`` with ``|t - t_exact| <= delta_t`` (pbrt's bound, PBR 3e section 3.9.6),
+    so it lies within ``|d| delta_t`` of ``o + t d``, whose evaluation error is at most
+    ``gamma(2) (|o| + |t d|)``; the gamma(3) and (1 + gamma(3)) factors absorb the rounding of
+    the bound's own evaluation. Assumes the same as :func:`intersect_triangle` and a hit
+    computed with ``bounds=True``.
+    """
+    prec = resolve_precision(prec, origins=origins, directions=directions, t=hits.t)
+    o = as_vectors(origins, "origins", prec)
+    d = as_vectors(directions, "directions", prec)
+    n = hits.t.shape[0]
+    o = np.broadcast_to(o, (n, 3))
+    d = np.broadcast_to(d, (n, 3))
+    with np.errstate(all="ignore"):
+        t = hits.t[:, None]
+        td = t * d
+        p = o + td
+        g3 = prec.gamma(3)
+        err = g3 * (np.abs(o) + np.abs(td)) + (prec.type(1) + g3) * (
+            np.abs(d) * hits.delta_t[:, None]
+        )
+        miss = ~hits.hit[:, None]
+        nan = prec.type(np.nan)
+        return np.where(miss, nan, p), np.where(miss, nan, err)

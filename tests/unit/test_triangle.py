@@ -1,0 +1,635 @@
+"""intersect_triangle: pbrt's arithmetic bit for bit, and its bounds checked exactly.
+
+Exact values are gmpy2 rationals (every finite float converts exactly). The scalar reference
+``_pbrt_scalar`` below is a literal, one-ray transcription of pbrt's IntersectTriangle in
+numpy scalars of the working dtype (independent of the vectorised kernel), with an exact
+rational fma for v4's DifferenceOfProducts.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from gmpy2 import mpq
+
+from robustray import FLOAT32, FLOAT64, InvalidArgument, PrecisionMismatch, intersect_triangle
+from robustray.shapes import hit_point_from_t
+from robustray.shapes import triangle as tri_mod
+
+PRECS = [FLOAT32, FLOAT64]
+FORMS = ["v4", "v3"]
+
+
+# --------------------------------------------------------------------------------------------
+# Exact helpers
+# --------------------------------------------------------------------------------------------
+
+
+def q(x) -> mpq:
+    return mpq(float(x))
+
+
+def qv(v) -> list[mpq]:
+    return [q(c) for c in v]
+
+
+def sub(a, b):
+    return [x - y for x, y in zip(a, b, strict=True)]
+
+
+def cross(a, b):
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
+def dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def exact_hit(o, d, p0, p1, p2):
+    """Exact closed-triangle classification: (hit, t, barycentric numerators, plane t).
+
+    hit is True when the line meets the closed, non-degenerate triangle at t > 0; t is the
+    exact ray-plane parameter (None if the ray is parallel or the triangle degenerate).
+    """
+    o, d, p0, p1, p2 = qv(o), qv(d), qv(p0), qv(p1), qv(p2)
+    n = cross(sub(p1, p0), sub(p2, p0))
+    nd = dot(n, d)
+    if n == [0, 0, 0] or nd == 0:
+        return False, None, None
+    t = dot(n, sub(p0, o)) / nd
+    a, b, c = sub(p0, o), sub(p1, o), sub(p2, o)
+    u = [dot(d, cross(b, c)), dot(d, cross(c, a)), dot(d, cross(a, b))]
+    inside = all(x >= 0 for x in u) or all(x <= 0 for x in u)
+    return inside and t > 0, t, u
+
+
+def in_box(exact_value: mpq, value, err) -> bool:
+    return q(value) - q(err) <= exact_value <= q(value) + q(err)
+
+
+# --------------------------------------------------------------------------------------------
+# A literal scalar transcription of pbrt (one ray), for bit-exact comparison
+# --------------------------------------------------------------------------------------------
+
+
+def _round(x: mpq, t):
+    """x rounded to nearest-even in dtype t (exact comparison with the neighbours)."""
+    cand = t(float(x))
+    lo, hi = np.nextafter(cand, t(-np.inf)), np.nextafter(cand, t(np.inf))
+    best = cand
+    for c in (lo, hi):
+        dc, db = abs(q(c) - x), abs(q(best) - x)
+        if dc < db or (dc == db and int(np.asarray(c).view(_uint(t))) % 2 == 0):
+            best = c
+    if best == 0 and x < 0:
+        return t(-0.0)
+    return best
+
+
+def _uint(t):
+    return np.uint32 if t is np.float32 else np.uint64
+
+
+def _dop(a, b, c, d, t):
+    w = c * d
+    r = _round(q(a) * q(b) - q(w), t) if np.isfinite(w) else a * b - w
+    e = _round(-q(c) * q(d) + q(w), t) if np.isfinite(w) else -c * d + w
+    return r + e
+
+
+def _pbrt_scalar(o, d, tmax, p0, p1, p2, prec, form):
+    """One ray through pbrt-v4 IntersectTriangle (form "v4") or v3 Triangle::Intersect."""
+    t = prec.type
+    o, d, p0, p1, p2 = (np.asarray(v, prec.dtype) for v in (o, d, p0, p1, p2))
+    tmax = t(tmax)
+    with np.errstate(all="ignore"):
+        if tri_mod._degenerate(p0[None], p1[None], p2[None], prec, form)[0]:
+            return None
+        p0t, p1t, p2t = p0 - o, p1 - o, p2 - o
+        ad = np.abs(d)
+        kz = (0 if ad[0] > ad[2] else 2) if ad[0] > ad[1] else (1 if ad[1] > ad[2] else 2)
+        kx = kz + 1
+        if kx == 3:
+            kx = 0
+        ky = kx + 1
+        if ky == 3:
+            ky = 0
+        dd = d[[kx, ky, kz]]
+        p0t, p1t, p2t = p0t[[kx, ky, kz]], p1t[[kx, ky, kz]], p2t[[kx, ky, kz]]
+        sx = -dd[0] / dd[2]
+        sy = -dd[1] / dd[2]
+        sz = t(1) / dd[2]
+        for pt in (p0t, p1t, p2t):
+            pt[0] += sx * pt[2]
+            pt[1] += sy * pt[2]
+        if form == "v4":
+            e0 = _dop(p1t[0], p2t[1], p1t[1], p2t[0], t)
+            e1 = _dop(p2t[0], p0t[1], p2t[1], p0t[0], t)
+            e2 = _dop(p0t[0], p1t[1], p0t[1], p1t[0], t)
+        else:
+            e0 = p1t[0] * p2t[1] - p1t[1] * p2t[0]
+            e1 = p2t[0] * p0t[1] - p2t[1] * p0t[0]
+            e2 = p0t[0] * p1t[1] - p0t[1] * p1t[0]
+        fallback = prec is FLOAT32 and (e0 == 0 or e1 == 0 or e2 == 0)
+        if fallback:
+            f = np.float64
+            e0 = t(f(p2t[1]) * f(p1t[0]) - f(p2t[0]) * f(p1t[1]))
+            e1 = t(f(p0t[1]) * f(p2t[0]) - f(p0t[0]) * f(p2t[1]))
+            e2 = t(f(p1t[1]) * f(p0t[0]) - f(p1t[0]) * f(p0t[1]))
+        if (e0 < 0 or e1 < 0 or e2 < 0) and (e0 > 0 or e1 > 0 or e2 > 0):
+            return None
+        det = e0 + e1 + e2
+        if det == 0:
+            return None
+        p0t[2] *= sz
+        p1t[2] *= sz
+        p2t[2] *= sz
+        ts = e0 * p0t[2] + e1 * p1t[2] + e2 * p2t[2]
+        if det < 0 and (ts >= 0 or ts < tmax * det):
+            return None
+        if det > 0 and (ts <= 0 or ts > tmax * det):
+            return None
+        inv = t(1) / det
+        b0, b1, b2 = e0 * inv, e1 * inv, e2 * inv
+        tt = ts * inv
+        max_zt = max(abs(p0t[2]), max(abs(p1t[2]), abs(p2t[2])))
+        delta_z = prec.gamma(3) * max_zt
+        max_xt = max(abs(p0t[0]), max(abs(p1t[0]), abs(p2t[0])))
+        max_yt = max(abs(p0t[1]), max(abs(p1t[1]), abs(p2t[1])))
+        delta_x = prec.gamma(5) * (max_xt + max_zt)
+        delta_y = prec.gamma(5) * (max_yt + max_zt)
+        delta_e = t(2) * (prec.gamma(2) * max_xt * max_yt + delta_y * max_xt + delta_x * max_yt)
+        max_e = max(abs(e0), max(abs(e1), abs(e2)))
+        delta_t = (
+            t(3) * (prec.gamma(3) * max_e * max_zt + delta_e * max_zt + delta_z * max_e) * abs(inv)
+        )
+        if tt <= delta_t:
+            return None
+        p = b0 * p0 + b1 * p1 + b2 * p2
+        err = prec.gamma(7) * (np.abs(b0 * p0) + np.abs(b1 * p1) + np.abs(b2 * p2))
+        return dict(t=tt, delta_t=delta_t, b0=b0, b1=b1, b2=b2, p=p, p_error=err, fallback=fallback)
+
+
+# --------------------------------------------------------------------------------------------
+# Case generators (seeded numpy)
+# --------------------------------------------------------------------------------------------
+
+
+def _log_uniform(rng, lo, hi, size):
+    return 10.0 ** rng.uniform(np.log10(lo), np.log10(hi), size)
+
+
+def random_cases(rng, n, prec, *, grazing=False):
+    """Random triangles (log-uniform size and offset) and rays aimed at random points of
+    their plane (mostly inside), from log-uniform distances."""
+    dt = prec.dtype
+    center = rng.choice([-1, 1], (n, 3)) * _log_uniform(rng, 1e-3, 1e7, (n, 3))
+    size = _log_uniform(rng, 1e-4, 1e4, (n, 1))
+    p = center[:, None, :] + size[:, None, :] * rng.normal(size=(n, 3, 3))
+    p = p.astype(dt)
+    bary = rng.dirichlet([1, 1, 1], n) * 1.2 - 0.0667
+    target = np.einsum("ni,nij->nj", bary.astype(np.float64), p.astype(np.float64))
+    normal = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]).astype(np.float64)
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True) + 1e-300
+    if grazing:
+        ang = 10.0 ** rng.uniform(-6, -1, n)
+        tang = rng.normal(size=(n, 3))
+        tang -= (tang * normal).sum(1, keepdims=True) * normal
+        tang /= np.linalg.norm(tang, axis=1, keepdims=True)
+        w = np.cos(ang)[:, None] * tang + np.sin(ang)[:, None] * normal
+    else:
+        w = rng.normal(size=(n, 3))
+        w /= np.linalg.norm(w, axis=1, keepdims=True)
+    dist = size[:, 0] * _log_uniform(rng, 1e-2, 1e3, n)
+    o = (target - dist[:, None] * w).astype(dt)
+    d = (w * _log_uniform(rng, 1e-2, 1e2, (n, 1))).astype(dt)
+    return o, d, p[:, 0], p[:, 1], p[:, 2]
+
+
+# --------------------------------------------------------------------------------------------
+# API, dtypes, validation
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=str)
+@pytest.mark.parametrize("form", FORMS)
+def test_output_dtypes_and_miss_values(prec, form):
+    dt = prec.dtype
+    o = np.array([[0.2, 0.2, -1], [5, 5, -1]], dt)
+    d = np.array([0, 0, 1], dt)
+    p0, p1, p2 = (np.array(v, dt) for v in ([0, 0, 0], [1, 0, 0], [0, 1, 0]))
+    h = intersect_triangle(o, d, np.array([np.inf, np.inf], dt), p0, p1, p2, edge_form=form)
+    assert h.hit.dtype == np.bool_ and h.hit.tolist() == [True, False]
+    for name in ("t", "delta_t", "b0", "b1", "b2", "p", "p_error"):
+        assert getattr(h, name).dtype == dt, name
+    assert h.p.shape == (2, 3) and h.p_error.shape == (2, 3)
+    assert h.t[1] == np.inf
+    assert np.isnan([h.delta_t[1], h.b0[1], h.b1[1], h.b2[1]]).all()
+    assert np.isnan(h.p[1]).all() and np.isnan(h.p_error[1]).all()
+    assert abs(h.b0[0] + h.b1[0] + h.b2[0] - 1) <= 4 * prec.unit_roundoff and len(h) == 2
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=str)
+def test_without_bounds_same_hits_nan_bounds(prec):
+    rng = np.random.default_rng(5)
+    o, d, p0, p1, p2 = random_cases(rng, 400, prec)
+    a = intersect_triangle(o, d, prec.infinity, p0, p1, p2)
+    b = intersect_triangle(o, d, prec.infinity, p0, p1, p2, bounds=False)
+    # Dropping the t > deltaT test can only add hits.
+    assert (b.hit | ~a.hit).all()
+    both = a.hit & b.hit
+    assert np.array_equal(a.t[both], b.t[both]) and np.array_equal(a.p[both], b.p[both])
+    assert np.isnan(b.delta_t).all() and np.isnan(b.p_error).all()
+    assert b.t.dtype == prec.dtype
+
+
+def test_bad_arguments_are_named():
+    f = np.zeros(3, np.float32)
+    with pytest.raises(PrecisionMismatch, match="p1"):
+        intersect_triangle(f, f, 1.0, f, np.zeros(3), f)
+    with pytest.raises(InvalidArgument, match="edge_form"):
+        intersect_triangle(f, f, 1.0, f, f, f, edge_form="v5")
+    with pytest.raises(InvalidArgument, match="origins"):
+        intersect_triangle(np.zeros((2, 2), np.float32), f, 1.0, f, f, f)
+    with pytest.raises(InvalidArgument, match="row counts"):
+        intersect_triangle(np.zeros((2, 3), np.float32), np.zeros((3, 3), np.float32), 1.0, f, f, f)
+
+
+# --------------------------------------------------------------------------------------------
+# Bit-exact agreement with pbrt's arithmetic
+# --------------------------------------------------------------------------------------------
+
+
+def test_permutation_ties_go_to_the_higher_index():
+    ad = np.array(
+        [[1, 1, 1], [1, 1, 0], [1, 0, 1], [0, 1, 1], [2, 1, 1], [1, 2, 2], [0, 0, 0], [3, 2, 1]],
+        np.float32,
+    )
+    assert tri_mod._max_dimension(ad).tolist() == [2, 1, 2, 2, 0, 2, 2, 0]
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=str)
+@pytest.mark.parametrize("form", FORMS)
+def test_bit_exact_against_scalar_transcription(prec, form):
+    rng = np.random.default_rng(11)
+    o, d, p0, p1, p2 = random_cases(rng, 150, prec)
+    # Ties of |d| components (permutation rule) and axis-aligned rays (zero components).
+    d[:10] = np.array([1, -1, 1], prec.dtype) * rng.choice([1, 2, 4], (10, 1))
+    d[10:20] = np.array([-2, 2, 0], prec.dtype)
+    d[20:30] = np.array([0, 0, -3], prec.dtype)
+    tmax = np.where(rng.random(150) < 0.3, rng.uniform(0, 5, 150), np.inf).astype(prec.dtype)
+    h = intersect_triangle(o, d, tmax, p0, p1, p2, edge_form=form)
+    for i in range(150):
+        ref = _pbrt_scalar(o[i], d[i], tmax[i], p0[i], p1[i], p2[i], prec, form)
+        assert h.hit[i] == (ref is not None), i
+        if ref is None:
+            continue
+        for name in ("t", "delta_t", "b0", "b1", "b2"):
+            assert getattr(h, name)[i] == ref[name], (i, name)
+        assert np.array_equal(h.p[i], ref["p"]) and np.array_equal(h.p_error[i], ref["p_error"])
+
+
+def _fallback_case(p2):
+    """A float32 case whose v3 edge function e2 rounds to exactly 0 but is -2^-24 exactly.
+
+    Ray from the origin along +z (kz = 2, Sx = Sy = -0: no permutation, the shear adds -0),
+    so the edge functions come from the vertex x, y as given. e2 = x0*y1 - y0*x1 with
+    x0*y1 = -(1 + 2^-12)^2 = -(1 + 2^-11 + 2^-24), which rounds (tie to even) to
+    -(1 + 2^-11) = y0*x1.
+    """
+    f = np.float32
+    a, c = f(1 + 2**-12), f(1 + 2**-11)
+    p0 = np.array([a, 1, 1], f)
+    p1 = np.array([-c, -a, 1], f)
+    return np.zeros(3, f), np.array([0, 0, 1], f), p0, p1, np.array(p2, f)
+
+
+@pytest.mark.parametrize("p2, hit", [([1, -1, 1], False), ([-1, 1, 1], True)])
+def test_double_fallback_fires_when_an_edge_function_is_zero(p2, hit):
+    o, d, p0, p1, p2 = _fallback_case(p2)
+    x0, y0, x1, y1 = p0[0], p0[1], p1[0], p1[1]
+    assert x0 * y1 - y0 * x1 == 0  # float32 e2 is exactly zero ...
+    exact_e2 = q(x0) * q(y1) - q(y0) * q(x1)
+    assert exact_e2 == -mpq(1, 2**24)  # ... but the exact value is not
+    exact, _, _ = exact_hit(o, d, p0, p1, p2)
+    assert exact == hit
+    h = intersect_triangle(o[None], d[None], np.float32(np.inf), p0, p1, p2, edge_form="v3")
+    ref = _pbrt_scalar(o, d, np.inf, p0, p1, p2, FLOAT32, "v3")
+    # With e0, e1 > 0 the recomputed e2 < 0 makes the signs mixed: pbrt (correctly) misses,
+    # where the float32 zero alone would have counted as a hit on the edge.
+    assert h.hit[0] == hit == (ref is not None)
+    if hit:
+        assert ref["fallback"] and h.b2[0] == ref["b2"]
+        assert q(h.b2[0]) > 0  # e2/det with e2 = -2^-24 and det < 0
+
+
+def test_double_fallback_is_float32_only_and_only_on_zero():
+    # float64: the fallback function returns its inputs untouched (pbrt: sizeof(Float) test).
+    e = [np.array([0.0]), np.array([1.0]), np.array([2.0])]
+    out = tri_mod._edge_fallback_double(*e, *([np.array([1.0])] * 6), FLOAT64)
+    assert all(a is b for a, b in zip(out, e, strict=True))
+    # float32 without a zero edge function: untouched.
+    e32 = [np.array([1.0], np.float32)] * 3
+    out = tri_mod._edge_fallback_double(*e32, *([np.array([1.0], np.float32)] * 6), FLOAT32)
+    assert all(a is b for a, b in zip(out, e32, strict=True))
+    # float64 kernel on the float32 fallback case: e2 is computed exactly nonzero directly.
+    o, d, p0, p1, p2 = (v.astype(np.float64) for v in _fallback_case([-1, 1, 1]))
+    h = intersect_triangle(o[None], d[None], np.inf, p0, p1, p2, edge_form="v3")
+    ref = _pbrt_scalar(o, d, np.inf, p0, p1, p2, FLOAT64, "v3")
+    assert h.hit[0] and not ref["fallback"] and h.b2[0] == ref["b2"] and h.b2[0] > 0
+
+
+def test_pbrt_bad_cases_regression():
+    """pbrt Triangle.BadCases: a collinear triangle; Intersect must return false."""
+    f = np.float32
+    p0 = np.array([-1113.45459, -79.049614, -56.2431908], f)
+    p1 = np.array([-1113.45459, -87.0922699, -56.2431908], f)
+    p2 = np.array([-1113.45459, -79.2090149, -56.2431908], f)
+    o = np.array([-1081.47925, 99.9999542, 87.7701111], f)
+    d = np.array([-32.1072998, -183.355865, -144.607635], f)
+    for form in FORMS:
+        h = intersect_triangle(o, d, f(0.9999), p0, p1, p2, edge_form=form)
+        assert not h.hit[0], form
+        h = intersect_triangle(o, d, f(np.inf), p0, p1, p2, edge_form=form)
+        assert not h.hit[0], form
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=str)
+@pytest.mark.parametrize("form", FORMS)
+def test_degenerate_triangles_never_hit(prec, form):
+    rng = np.random.default_rng(3)
+    dt = prec.dtype
+    a = rng.normal(size=(200, 3)).astype(dt)
+    b = rng.normal(size=(200, 3)).astype(dt)
+    # Collinear: the third vertex repeats one of the others, or all three coincide.
+    cases = [(a, b, a), (a, a, b), (a, b, b), (a, a, a)]
+    for p0, p1, p2 in cases:
+        o = ((p0 + p1) / 2 - rng.normal(size=(200, 3))).astype(dt)
+        dd = ((p0 + p1) / 2 - o).astype(dt)
+        h = intersect_triangle(o, dd, prec.infinity, p0, p1, p2, edge_form=form)
+        assert not h.hit.any()
+
+
+# --------------------------------------------------------------------------------------------
+# The bounds, checked exactly
+# --------------------------------------------------------------------------------------------
+
+
+def _check_bounds(o, d, tmax, p0, p1, p2, h):
+    """Every reported hit: exact t in t +- delta_t and 0 < exact t <= tmax."""
+    for i in np.flatnonzero(h.hit):
+        _, t_exact, _ = exact_hit(o[i], d[i], p0[i], p1[i], p2[i])
+        assert t_exact is not None, i
+        assert in_box(t_exact, h.t[i], h.delta_t[i]), (i, float(t_exact), h.t[i], h.delta_t[i])
+        assert t_exact > 0, i
+        assert np.isinf(tmax[i]) or t_exact <= q(tmax[i]), i
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=str)
+@pytest.mark.parametrize("form", FORMS)
+@pytest.mark.parametrize("grazing", [False, True], ids=["steep", "grazing"])
+def test_t_bound_and_range_hold_exactly(prec, form, grazing):
+    rng = np.random.default_rng(100 + grazing)
+    n = 300
+    o, d, p0, p1, p2 = random_cases(rng, n, prec, grazing=grazing)
+    tmax = np.where(rng.random(n) < 0.3, rng.uniform(0, 3, n), np.inf).astype(prec.dtype)
+    h = intersect_triangle(o, d, tmax, p0, p1, p2, edge_form=form)
+    assert h.hit.sum() >= (10 if grazing else n // 10)
+    _check_bounds(o, d, tmax, p0, p1, p2, h)
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=str)
+@pytest.mark.parametrize("form", FORMS)
+def test_interior_hits_are_found(prec, form):
+    """An exact hit well inside the triangle (every barycentric >= 1e-3) is reported."""
+    rng = np.random.default_rng(7)
+    o, d, p0, p1, p2 = random_cases(rng, 300, prec)
+    h = intersect_triangle(o, d, prec.infinity, p0, p1, p2, edge_form=form)
+    for i in range(300):
+        hit, t_exact, u = exact_hit(o[i], d[i], p0[i], p1[i], p2[i])
+        if hit and all(abs(x) >= abs(sum(u)) / 1000 for x in u):
+            assert h.hit[i], i
+
+
+def _exact_point(o, d, t_exact):
+    return [q(o[k]) + t_exact * q(d[k]) for k in range(3)]
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=str)
+@pytest.mark.parametrize("grazing", [False, True], ids=["steep", "grazing"])
+def test_p_error_box_meets_the_exact_plane(prec, grazing):
+    """What pbrt's pError does guarantee: p +- p_error reaches the triangle's exact plane
+    (|N . (p - p0)| <= sum |N_k| p_error_k), which is what ray offsetting relies on."""
+    rng = np.random.default_rng(21 + grazing)
+    o, d, p0, p1, p2 = random_cases(rng, 300, prec, grazing=grazing)
+    h = intersect_triangle(o, d, prec.infinity, p0, p1, p2)
+    assert h.hit.sum() >= 10
+    for i in np.flatnonzero(h.hit):
+        n = cross(sub(qv(p1[i]), qv(p0[i])), sub(qv(p2[i]), qv(p0[i])))
+        dist = abs(dot(n, sub(qv(h.p[i]), qv(p0[i]))))
+        assert dist <= sum(abs(n[k]) * q(h.p_error[i][k]) for k in range(3)), i
+
+
+# The smallest-effort counterexample found (seed 21, case 236 of random_cases, float32):
+# a triangle ~1e4 across seen from an origin ~1e6 away. The exact hit point is 57 times
+# p_error away from p along the plane. docs/findings.md, "intersect_triangle p_error".
+_P_ERROR_CASE = {
+    "o": ["-0x1.56eb36p+19", "-0x1.3b3cb6p+20", "-0x1.b35d4ap+19"],
+    "d": ["0x1.3e472ep-3", "0x1.1b5892p-2", "0x1.93ae0cp-3"],
+    "p0": ["-0x1.3fa0f0p+9", "-0x1.54983ep+15", "-0x1.d67d54p+11"],
+    "p1": ["-0x1.f6a7cap+12", "-0x1.7d97c6p+15", "-0x1.454180p+9"],
+    "p2": ["-0x1.be566cp+10", "-0x1.1f7b90p+15", "-0x1.44ee6cp+10"],
+}
+
+
+def _p_error_case(prec):
+    return [
+        np.array([float.fromhex(c) for c in _P_ERROR_CASE[k]], prec.dtype)
+        for k in ("o", "d", "p0", "p1", "p2")
+    ]
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="pbrt finding: p_error = gamma(7) sum|b_i p_i| bounds the distance to the plane, "
+    "not to the exact ray hit point (barycentric error moves p along the plane); "
+    "docs/findings.md 'intersect_triangle p_error'",
+)
+@pytest.mark.parametrize("prec", PRECS, ids=str)
+def test_exact_hit_point_lies_in_p_error_box(prec):
+    o, d, p0, p1, p2 = _p_error_case(prec)
+    h = intersect_triangle(o, d, prec.infinity, p0, p1, p2)
+    assert h.hit[0]
+    _, t_exact, _ = exact_hit(o, d, p0, p1, p2)
+    x = _exact_point(o, d, t_exact)
+    assert all(in_box(x[k], h.p[0][k], h.p_error[0][k]) for k in range(3))
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=str)
+@pytest.mark.parametrize("grazing", [False, True], ids=["steep", "grazing"])
+def test_corrected_hit_point_contains_the_exact_hit(prec, grazing):
+    rng = np.random.default_rng(21 + grazing)
+    o, d, p0, p1, p2 = random_cases(rng, 300, prec, grazing=grazing)
+    # The pbrt counterexample is included.
+    case = _p_error_case(prec)
+    o, d, p0, p1, p2 = (
+        np.vstack([a, c[None]]) for a, c in zip((o, d, p0, p1, p2), case, strict=True)
+    )
+    h = intersect_triangle(o, d, prec.infinity, p0, p1, p2)
+    p, err = hit_point_from_t(o, d, h)
+    assert p.dtype == err.dtype == prec.dtype and h.hit[-1]
+    assert np.isnan(p[~h.hit]).all() and np.isnan(err[~h.hit]).all()
+    for i in np.flatnonzero(h.hit):
+        _, t_exact, _ = exact_hit(o[i], d[i], p0[i], p1[i], p2[i])
+        x = _exact_point(o[i], d[i], t_exact)
+        assert all(in_box(x[k], p[i][k], err[i][k]) for k in range(3)), i
+
+
+# --------------------------------------------------------------------------------------------
+# Watertightness: shared edges and vertex fans on an exact grid
+# --------------------------------------------------------------------------------------------
+
+
+def _grid(rng, magnitude, prec):
+    """A float grid step g and a base point B (grid multiples near ``magnitude``) such that
+    every B + i g, |i| < 2^10, and their sums and differences below are exact."""
+    bits = prec.significand_bits
+    e = int(np.floor(np.log2(magnitude))) - (bits - 13)
+    g = 2.0**e
+    base = np.round(rng.uniform(0.5, 1, 3) * magnitude / g) * g * rng.choice([-1, 1], 3)
+    return g, base
+
+
+def _exact_ray_through(rng, point, g, grazing, normal_int):
+    """A ray with a small-integer direction through ``point`` exactly: o = P - s d.
+
+    The direction is the (rounded, small-integer) normal plus noise, or for grazing rays a
+    tangent scaled by 32 plus the normal (about 0.3 degrees to the surface).
+    """
+    nf = np.round(normal_int / np.abs(normal_int).max() * 8).astype(np.int64)
+    if grazing:
+        tang = np.cross(nf, rng.integers(-4, 5, 3))
+        if not tang.any():
+            tang = np.cross(nf, [1, 2, 3])
+        dir_int = tang * 32 + nf * rng.choice([-1, 1])
+    else:
+        dir_int = nf * rng.choice([-1, 1]) + rng.integers(-2, 3, 3)
+    if not dir_int.any():
+        dir_int = nf
+    s = rng.integers(1, 64) * g
+    return point - s * dir_int, dir_int.astype(np.float64)
+
+
+def _edge_cases(prec, magnitude, grazing, n=60, seed=0):
+    rng = np.random.default_rng(seed)
+    dt = prec.dtype
+    rows = []
+    while len(rows) < n:
+        g, base = _grid(rng, magnitude, prec)
+        a = base + g * rng.integers(-64, 65, 3) * 4
+        e = rng.integers(-16, 17, 3) * 4
+        if not e.any():
+            continue
+        b = a + g * e
+        k = rng.integers(1, 4)
+        on_edge = a + g * e * k / 4  # exact: multiples of g by construction
+        side = rng.integers(-64, 65, 3) * 2
+        c = on_edge + g * side
+        r = on_edge - g * side + g * rng.integers(-2, 3, 3)
+        normal_int = np.cross(e, side)
+        if not normal_int.any():
+            continue
+        o, dvec = _exact_ray_through(rng, on_edge, g, grazing, normal_int)
+        rows.append((o, dvec, a, b, c, r, on_edge))
+    arr = [np.array([row[j] for row in rows]) for j in range(7)]
+    return [x.astype(dt) for x in arr], arr
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=str)
+@pytest.mark.parametrize("magnitude", [1.0, 1e3, 1e5, 1e8])
+@pytest.mark.parametrize("grazing", [False, True], ids=["steep", "grazing"])
+def test_watertight_shared_edge(prec, magnitude, grazing):
+    (o, d, a, b, c, r, pt), exact64 = _edge_cases(prec, magnitude, grazing, seed=int(magnitude))
+    # The construction is exact in the working dtype: the ray passes through the edge point.
+    assert all(np.array_equal(x, y) for x, y in zip((o, d, a, b, c, r, pt), exact64, strict=True))
+    inf = prec.infinity
+    h1 = intersect_triangle(o, d, inf, a, b, c)
+    h2 = intersect_triangle(o, d, inf, b, a, r)
+    checked = 0
+    for i in range(len(o)):
+        # Must-hit: the exact crossing is on the shared edge with the two far vertices on
+        # opposite sides as seen along the ray (each closed triangle is hit exactly).
+        hit1, t1, u1 = exact_hit(o[i], d[i], a[i], b[i], c[i])
+        hit2, t2, u2 = exact_hit(o[i], d[i], b[i], a[i], r[i])
+        if not (hit1 and hit2) or (sum(u1) > 0) != (sum(u2) > 0):
+            continue
+        checked += 1
+        assert h1.hit[i] or h2.hit[i], (i, o[i], d[i])
+    assert checked >= len(o) // 2
+
+
+def _fan_cases(prec, magnitude, grazing, n=40, k=7, seed=0):
+    rng = np.random.default_rng(seed)
+    rows = []
+    while len(rows) < n:
+        g, base = _grid(rng, magnitude, prec)
+        v = base + g * rng.integers(-64, 65, 3) * 4
+        # A ring around v in a random integer frame, slightly non-planar.
+        u1 = rng.integers(-3, 4, 3)
+        u2 = np.cross(u1, rng.integers(-3, 4, 3))
+        if not u1.any() or not u2.any():
+            continue
+        normal_int = np.cross(u1, u2)
+        ang = np.sort(rng.uniform(0, 2 * np.pi, k))
+        if np.diff(np.append(ang, ang[0] + 2 * np.pi)).max() > 2.5:
+            continue
+        rad = rng.uniform(4, 16, k)
+        ring = [
+            v
+            + g
+            * (
+                np.round(rad[j] * np.cos(ang[j]) * 4) * u1
+                + np.round(rad[j] * np.sin(ang[j]) * 4) * (u2 // np.gcd.reduce(u2))
+                + rng.integers(-1, 2, 3)
+            )
+            for j in range(k)
+        ]
+        o, dvec = _exact_ray_through(rng, v, g, grazing, normal_int)
+        rows.append((o, dvec, v, np.array(ring)))
+    return rows
+
+
+def _surrounds(o, d, v, ring) -> bool:
+    """Exactly: the ring, projected along d, winds once around v with consistent turn."""
+    dq, vq = qv(d), qv(v)
+    signs = []
+    for j in range(len(ring)):
+        a, b = sub(qv(ring[j]), vq), sub(qv(ring[(j + 1) % len(ring)]), vq)
+        s = dot(dq, cross(a, b))
+        signs.append(s)
+    return all(s > 0 for s in signs) or all(s < 0 for s in signs)
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=str)
+@pytest.mark.parametrize("magnitude", [1.0, 1e3, 1e5, 1e8])
+@pytest.mark.parametrize("grazing", [False, True], ids=["steep", "grazing"])
+def test_watertight_vertex_fan(prec, magnitude, grazing):
+    dt = prec.dtype
+    checked = 0
+    for o, d, v, ring in _fan_cases(prec, magnitude, grazing, seed=int(magnitude) + 1):
+        o32, d32, v32, ring32 = o.astype(dt), d.astype(dt), v.astype(dt), ring.astype(dt)
+        assert np.array_equal(o32, o) and np.array_equal(ring32, ring)
+        if not _surrounds(o, d, v, ring):
+            continue
+        checked += 1
+        k = len(ring)
+        hits = intersect_triangle(
+            np.broadcast_to(o32, (k, 3)),
+            d32,
+            prec.infinity,
+            v32,
+            ring32,
+            np.roll(ring32, -1, axis=0),
+        )
+        assert hits.hit.any(), (o, d, v, ring)
+    assert checked >= 10
