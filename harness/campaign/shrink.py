@@ -1,0 +1,167 @@
+"""A generic shrinker over the float leaves of a case's JSON form.
+
+A case is a one-case batch; its ``to_json()`` holds the floats exactly (``float.hex()``
+strings or JSON numbers). The shrinker replaces one float leaf at a time by a *simpler*
+value and keeps the change only if the property still reports a violation on the rebuilt
+case. Simpler is a strict order on floats, so the search terminates:
+
+    0  <  finite with fewer significant bits  <  (same bits) exponent nearer 0  <  negative
+    <  non-finite
+
+Candidates for a leaf x, simplest first: 0; +-1 and small integers 2..8; x with its sign
+dropped; x rounded to fewer significant bits (toward zero and to nearest); x scaled by a
+power of two so its exponent is nearer 0; the power of two below |x|. Every candidate of a
+float32 value is a float32 value (truncation and power-of-two scaling toward exponent 0 keep
+representability), so a family's ``from_json`` never has to round. Leaves under a key named
+``meta`` are readable parameters, not inputs, and are left alone.
+
+Passes over all leaves repeat until none changes (a fixpoint) or the time or check budget
+runs out. Modelled on Hypothesis's shrinker, whose passes likewise only ever accept strictly
+simpler values (hypothesis ``internal/conjecture/shrinker.py``, "Designing Shrink Passes").
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from typing import Any
+
+from .jsonio import is_hex_float
+
+__all__ = ["ShrinkStats", "complexity", "shrink_json"]
+
+SKIP_KEYS = frozenset({"meta"})
+
+
+@dataclass
+class ShrinkStats:
+    checks: int = 0
+    accepted: int = 0
+    passes: int = 0
+    elapsed: float = 0.0
+    exhausted: bool = False  # True when the budget ran out before a fixpoint
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "checks": self.checks,
+            "accepted": self.accepted,
+            "passes": self.passes,
+            "elapsed": round(self.elapsed, 3),
+            "fixpoint": not self.exhausted,
+        }
+
+
+def _significant_bits(x: float) -> int:
+    m, _ = math.frexp(abs(x))
+    n = int(m * (1 << 53))  # exact: 53-bit integer
+    return 53 - ((n & -n).bit_length() - 1)
+
+
+def _exponent(x: float) -> int:
+    return math.frexp(x)[1] - 1  # floor(log2 |x|)
+
+
+def complexity(x: float) -> tuple[int, int, int, int]:
+    """The order the shrinker minimises (smaller is simpler)."""
+    if x == 0:
+        return (0, 0, 0, 0)
+    if not math.isfinite(x):
+        return (2, 0, 0, 0)
+    return (1, _significant_bits(x), abs(_exponent(x)), int(x < 0))
+
+
+def _round_bits(x: float, bits: int, nearest: bool) -> float:
+    m, e = math.frexp(x)
+    scale = float(1 << bits)
+    r = round(m * scale) if nearest else math.trunc(m * scale)
+    return math.ldexp(r / scale, e)
+
+
+def candidates(x: float) -> Iterator[float]:
+    """Simpler replacements for ``x``, simplest first (may repeat; callers dedupe)."""
+    yield 0.0
+    sign = -1.0 if math.copysign(1.0, x) < 0 else 1.0
+    for k in range(1, 9):
+        yield sign * k
+        yield -sign * k
+    if not math.isfinite(x):
+        return
+    if x < 0:
+        yield -x
+    bits = _significant_bits(x)
+    for b in range(1, bits):
+        yield _round_bits(x, b, nearest=False)
+        yield _round_bits(x, b, nearest=True)
+    e = _exponent(x)
+    step = -1 if e > 0 else 1
+    for target in range(0, e, -step):
+        yield math.ldexp(x, target - e)
+    yield math.copysign(math.ldexp(1.0, e), x)
+
+
+def _leaves(node: Any, path: tuple = ()) -> Iterator[tuple[tuple, float, bool]]:
+    """(path, value, is_hex) of every float leaf outside ``meta`` subtrees."""
+    if isinstance(node, dict):
+        for k, v in node.items():
+            if k not in SKIP_KEYS:
+                yield from _leaves(v, (*path, k))
+    elif isinstance(node, list):
+        for i, v in enumerate(node):
+            yield from _leaves(v, (*path, i))
+    elif isinstance(node, float):
+        yield path, node, False
+    elif is_hex_float(node):
+        x = float.fromhex(node) if "x" in node.lower() else float(node)
+        yield path, x, True
+
+
+def _set(node: Any, path: tuple, value: Any) -> None:
+    for p in path[:-1]:
+        node = node[p]
+    node[path[-1]] = value
+
+
+def shrink_json(
+    case: dict[str, Any],
+    still_fails: Callable[[dict[str, Any]], bool],
+    *,
+    time_limit: float = 10.0,
+    max_checks: int = 20_000,
+) -> tuple[dict[str, Any], ShrinkStats]:
+    """Shrink ``case`` (a JSON tree) while ``still_fails`` holds.
+
+    ``still_fails(tree)`` must return True only if the rebuilt case still violates the
+    property (and False, not raise, when the tree cannot be rebuilt). The input is not
+    modified; the result always satisfies ``still_fails`` if the input did.
+    """
+    stats = ShrinkStats()
+    start = time.monotonic()
+    best = copy.deepcopy(case)
+    changed = True
+    while changed:
+        changed = False
+        stats.passes += 1
+        for path, x, is_hex in list(_leaves(best)):
+            current = complexity(x)
+            tried: set[float] = set()
+            for c in candidates(x):
+                if c in tried or complexity(c) >= current:
+                    continue
+                tried.add(c)
+                if time.monotonic() - start > time_limit or stats.checks >= max_checks:
+                    stats.exhausted = True
+                    stats.elapsed = time.monotonic() - start
+                    return best, stats
+                trial = copy.deepcopy(best)
+                _set(trial, path, float.hex(c) if is_hex else c)
+                stats.checks += 1
+                if still_fails(trial):
+                    best = trial
+                    stats.accepted += 1
+                    changed = True
+                    break  # candidates come simplest first: this is the leaf's best
+    stats.elapsed = time.monotonic() - start
+    return best, stats

@@ -1,0 +1,156 @@
+"""The results directory (DESIGN.md section 7) and its crash-safe writes.
+
+Layout::
+
+    <out>/campaign.json        spec + environment (written once; checked on resume)
+    <out>/results.jsonl        one JSON line per finished batch (or hunt), appended + fsynced
+    <out>/inflight/<id>.json   the batch a worker is running (written before it is sent)
+    <out>/counterexamples/     one JSON per stored counterexample (atomic rename)
+    <out>/hunt/                the worst case of each hunt (atomic rename)
+    <out>/workers/             per-worker faulthandler logs (tracebacks of crashes and hangs)
+    <out>/summary.json         written atomically at the end of every run
+
+Resume rules: a line of results.jsonl counts only once it is complete (ends with a newline
+and parses); a torn last line, left by a kill in the middle of a write, is cut off before
+appending. A key seen twice counts once (the first). A corrupt line that is not the last one
+means the file was edited or damaged: that is an error, not something to skip silently.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from .errors import CampaignError, ResumeMismatch
+from .jsonio import atomic_write_json, dumps, fsync_dir
+from .spec import CampaignSpec, key_digest
+
+__all__ = ["FORMAT_VERSION", "ResultsStore"]
+
+FORMAT_VERSION = 1
+
+
+class ResultsStore:
+    """Reads and writes one results directory."""
+
+    def __init__(self, root: str | os.PathLike[str]) -> None:
+        self.root = Path(root)
+        self.results = self.root / "results.jsonl"
+        self.inflight = self.root / "inflight"
+        self.counterexamples = self.root / "counterexamples"
+        self.hunt = self.root / "hunt"
+        self.workers = self.root / "workers"
+
+    def open(self, spec: CampaignSpec, environment: dict[str, Any]) -> bool:
+        """Create the directory or check it belongs to ``spec``; True when resuming."""
+        if self.root.exists() and not self.root.is_dir():
+            raise ResumeMismatch(f"out={str(self.root)!r} exists and is not a directory")
+        for d in (self.root, self.inflight, self.counterexamples, self.hunt, self.workers):
+            d.mkdir(parents=True, exist_ok=True)
+        meta = self.root / "campaign.json"
+        if meta.exists():
+            try:
+                old = json.loads(meta.read_text(encoding="utf-8"))
+                old_identity = CampaignSpec.from_json(old["spec"]).identity()
+            except (ValueError, KeyError, TypeError) as exc:
+                raise CampaignError(
+                    f"{meta} is not a campaign.json written by robustray ({exc}); "
+                    "use a fresh --out directory"
+                ) from exc
+            new_identity = spec.identity()
+            diff = [
+                f"{k}: stored {old_identity.get(k)!r}, now {new_identity.get(k)!r}"
+                for k in sorted(set(old_identity) | set(new_identity))
+                if old_identity.get(k) != new_identity.get(k)
+            ]
+            if diff:
+                raise ResumeMismatch(
+                    f"results directory {str(self.root)!r} holds a campaign with a different "
+                    f"spec ({'; '.join(diff)}); resume it with the same options or pick a new "
+                    "--out (workers, time budget and timeouts may change on resume)"
+                )
+            return True
+        atomic_write_json(
+            meta,
+            {"format_version": FORMAT_VERSION, "spec": spec.to_json(), "environment": environment},
+        )
+        return False
+
+    def load_records(self) -> dict[str, dict[str, Any]]:
+        """Every complete record by key; a torn last line is cut off the file."""
+        if not self.results.exists():
+            return {}
+        data = self.results.read_bytes()
+        end = data.rfind(b"\n") + 1
+        if end < len(data):
+            # A kill in the middle of an append: drop the partial line so the next append
+            # starts on a fresh line.
+            with open(self.results, "r+b") as f:
+                f.truncate(end)
+                f.flush()
+                os.fsync(f.fileno())
+        records: dict[str, dict[str, Any]] = {}
+        lines = data[:end].split(b"\n")[:-1]
+        for n, line in enumerate(lines, 1):
+            try:
+                rec = json.loads(line)
+                key = rec["key"]
+            except (ValueError, KeyError, TypeError) as exc:
+                raise CampaignError(
+                    f"{self.results} line {n} is not a robustray record ({exc}); the file was "
+                    "edited or damaged: restore it or start a fresh --out directory"
+                ) from exc
+            records.setdefault(key, rec)
+        return records
+
+    def append(self, record: dict[str, Any]) -> None:
+        """Append one record durably (one write of the whole line, then fsync)."""
+        line = (dumps(record, sort_keys=True) + "\n").encode()
+        fd = os.open(self.results, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        try:
+            view = memoryview(line)
+            while view:
+                n = os.write(fd, view)
+                view = view[n:]
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+    def inflight_path(self, key: str) -> Path:
+        return self.inflight / f"{key_digest(key)}.json"
+
+    def write_inflight(self, key: str, description: dict[str, Any]) -> None:
+        """Record the batch a worker is about to run (before it is sent)."""
+        atomic_write_json(self.inflight_path(key), {"key": key, **description})
+
+    def clear_inflight(self, key: str) -> None:
+        p = self.inflight_path(key)
+        if p.exists():
+            p.unlink()
+            fsync_dir(self.inflight)
+
+    def write_counterexample(self, name: str, data: dict[str, Any]) -> Path:
+        p = self.counterexamples / name
+        atomic_write_json(p, data)
+        return p
+
+    def write_hunt(self, name: str, data: dict[str, Any]) -> Path:
+        p = self.hunt / name
+        atomic_write_json(p, data)
+        return p
+
+    def list_counterexamples(self) -> list[tuple[str, dict[str, Any]]]:
+        """(relative path, content) of every complete counterexample file, sorted by name."""
+        out = []
+        for p in sorted(self.counterexamples.glob("*.json")):
+            if p.name.startswith("."):
+                continue  # a temporary file of an interrupted atomic write
+            out.append((f"counterexamples/{p.name}", json.loads(p.read_text(encoding="utf-8"))))
+        return out
+
+    def write_summary(self, summary: dict[str, Any]) -> Path:
+        p = self.root / "summary.json"
+        atomic_write_json(p, summary)
+        return p

@@ -1,0 +1,138 @@
+"""summary.json: built from the stored records only, so it never depends on timing or workers.
+
+Format (validated by ``harness/schemas/summary.schema.json``; DESIGN.md section 7 plus the
+documented extensions ``preset``, ``complete``, and per property ``families`` and ``reason``)::
+
+    {"format_version": 1, "tool": {"name": "robustray", "version": "0.1.0"},
+     "targets": [...], "seed": 0, "cases_per_property": 2000, "preset": "quick",
+     "complete": true,
+     "properties": [{"id": "tri.watertight_edge", "target": "robustray",
+                     "status": "pass|fail|error|skipped", "reason": null,
+                     "families": ["edge"], "cases": 2000, "violations": 0, "undecided": 0,
+                     "counterexamples": ["counterexamples/....json"],
+                     "metrics": {"name": <Metric.to_json()>}}],
+     "verdict": "pass|fail"}
+
+Status rules: "skipped" when the property does not apply, the target lacks a capability or no
+batch ran within the time budget (``reason`` says which); "error" when the target is unusable
+or a check raised (``reason`` holds the first line); else "fail" when a violation was counted
+(never for metric-only properties); else "pass". ``verdict`` is "fail" when any entry is
+"fail" or "error". ``api.no_crash`` / ``api.no_hang`` are reported per usable target: their
+cases are every case run on it, a violation is an isolated ray (or a crashing part of a batch
+left unresolved after ``max_crash_rays``; its other cases count as undecided).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+import robustray
+from harness.properties import BatchOutcome, get_property
+
+from .spec import CampaignSpec
+
+__all__ = ["Entry", "build_summary"]
+
+_RUNNER_KINDS = {"api.no_crash": "crash", "api.no_hang": "hang"}
+
+
+@dataclass
+class Entry:
+    """One (property, target) row of the summary, as planned."""
+
+    prop: str
+    target: str
+    families: list[str] = field(default_factory=list)
+    status: str | None = None  # preset for skipped / unusable entries
+    reason: str | None = None
+    tasks: list[tuple[str, str, int, int]] = field(default_factory=list)  # fam, prec, n, bs
+
+
+def _merge(outcomes: Iterable[BatchOutcome]) -> BatchOutcome:
+    total = BatchOutcome()
+    for o in outcomes:
+        # Failure indices are per batch; the summary lists counterexample files instead.
+        total = total.merge(
+            BatchOutcome(o.cases, o.violations, o.undecided, o.metrics, [], o.errors)
+        )
+    return total
+
+
+def build_summary(
+    spec: CampaignSpec,
+    entries: list[Entry],
+    records: dict[str, dict[str, Any]],
+    counterexamples: list[tuple[str, dict[str, Any]]],
+    complete: bool,
+) -> dict[str, Any]:
+    by_pt: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    by_target: dict[str, list[dict[str, Any]]] = {}
+    for rec in records.values():
+        by_pt.setdefault((rec["property"], rec["target"]), []).append(rec)
+        if rec["kind"] == "batch":
+            by_target.setdefault(rec["target"], []).append(rec)
+    files: dict[tuple[str, str], list[str]] = {}
+    for rel, data in counterexamples:
+        files.setdefault((data["property"], data["target"]), []).append(rel)
+
+    rows = []
+    for e in sorted(entries, key=lambda e: (spec.targets.index(e.target), e.prop)):
+        row: dict[str, Any] = {
+            "id": e.prop,
+            "target": e.target,
+            "status": e.status,
+            "reason": e.reason,
+            "families": list(e.families),
+            "cases": 0,
+            "violations": 0,
+            "undecided": 0,
+            "counterexamples": sorted(files.get((e.prop, e.target), [])),
+            "metrics": {},
+        }
+        if e.status is None and e.prop in _RUNNER_KINDS:
+            kind = _RUNNER_KINDS[e.prop]
+            recs = by_target.get(e.target, [])
+            row["cases"] = sum(r["n_cases"] for r in recs)
+            row["violations"] = sum(
+                sum(c["kind"] == kind for c in r["crashes"])
+                + sum(u["kind"] == kind for u in r["unresolved"])
+                for r in recs
+            )
+            row["undecided"] = sum(
+                u["cases"] - 1 for r in recs for u in r["unresolved"] if u["kind"] == kind
+            )
+            row["status"] = "fail" if row["violations"] else "pass"
+        elif e.status is None:
+            prop = get_property(e.prop)
+            recs = by_pt.get((e.prop, e.target), [])
+            total = _merge(BatchOutcome.from_json(r["outcome"]) for r in recs)
+            row["cases"] = total.cases
+            row["violations"] = total.violations
+            row["undecided"] = total.undecided
+            row["metrics"] = {k: m.to_json() for k, m in sorted(total.metrics.items())}
+            if total.violations and not prop.metric_only:
+                row["status"] = "fail"
+            elif total.errors:
+                row["status"] = "error"
+                row["reason"] = total.errors.strip().splitlines()[0]
+            elif not recs:
+                row["status"] = "skipped"
+                row["reason"] = "the time budget ran out before any batch of it ran"
+            else:
+                row["status"] = "pass"
+        rows.append(row)
+
+    verdict = "fail" if any(r["status"] in ("fail", "error") for r in rows) else "pass"
+    return {
+        "format_version": 1,
+        "tool": {"name": "robustray", "version": robustray.__version__},
+        "targets": list(spec.targets),
+        "seed": spec.seed,
+        "cases_per_property": spec.cases_per_property,
+        "preset": spec.preset,
+        "complete": complete,
+        "properties": rows,
+        "verdict": verdict,
+    }

@@ -1,0 +1,603 @@
+"""The model every property implements: :class:`Property`, :class:`BatchOutcome`, :class:`Metric`.
+
+A property states one claim (DESIGN.md section 5) and checks it on a batch of cases against a
+target. The campaign runner (:mod:`harness.campaign`) schedules it over seeded batches, merges
+the :class:`BatchOutcome` of every batch, shrinks violations and writes ``summary.json``.
+
+Order independence
+------------------
+Merging must not depend on the order batches finish in, so results do not depend on the number
+of workers. Counts are integers; :class:`Metric` keeps its sum *exactly* (an integer multiple of
+2^-1126, the smallest power of two below every float64 subnormal times 2^-53) instead of a
+rounded float, and its worst case is chosen by value with ties broken by the case reference.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from fractions import Fraction
+from typing import Any, ClassVar, Literal
+
+import numpy as np
+
+from robustray.errors import InvalidArgument, describe
+
+__all__ = [
+    "MAX_FAILURES",
+    "REGISTRY",
+    "RUNNER_PROPERTIES",
+    "BatchOutcome",
+    "Metric",
+    "Property",
+    "TargetInfo",
+    "get_property",
+    "unregister",
+    "register",
+]
+
+#: How many violating case indices a :class:`BatchOutcome` keeps (the first ones, ascending).
+MAX_FAILURES = 16
+
+# Every finite float64 is an integer times 2^-1074; frexp's mantissa scaled by 2^53 is an
+# integer, so value = m53 * 2^(e - 53) with e - 53 >= -1126. Sums are integers in that unit.
+_SUM_SHIFT = 1126
+# int64 partial sums of the 27 high and 26-bit low halves of m53 cannot overflow before
+# 2^36 values per exponent; add() splits larger inputs into chunks below that.
+_LOW_BITS = 27
+_CHUNK = 1 << 30
+
+
+def _exact_sum_units(x: np.ndarray) -> int:
+    """The exact sum of the finite float64 values ``x`` in units of 2^-1126."""
+    total = 0
+    for start in range(0, x.size, _CHUNK):
+        part = x[start : start + _CHUNK]
+        m, e = np.frexp(part)
+        m53 = (m * float(1 << 53)).astype(np.int64)  # exact: m has 53 significant bits
+        hi = m53 >> _LOW_BITS  # floor shift: m53 == hi * 2^27 + lo for either sign
+        lo = m53 & ((1 << _LOW_BITS) - 1)
+        # Group by exponent: the distinct exponents are few, the values many.
+        exps, inverse = np.unique(e, return_inverse=True)
+        hi_sums = np.zeros(exps.size, dtype=np.int64)
+        lo_sums = np.zeros(exps.size, dtype=np.int64)
+        np.add.at(hi_sums, inverse, hi)
+        np.add.at(lo_sums, inverse, lo)
+        for k, ex in enumerate(exps.tolist()):
+            units = (int(hi_sums[k]) << _LOW_BITS) + int(lo_sums[k])
+            total += units << (ex - 53 + _SUM_SHIFT)
+    return total
+
+
+@dataclass
+class Metric:
+    """Mergeable statistics of one measured quantity (e.g. actual error / claimed bound).
+
+    Attributes
+    ----------
+    count : int
+        Number of values added, NaN and infinities included.
+    sum_units : int
+        Exact sum of the finite values, in units of 2^-1126 (see :attr:`sum`).
+    min, max : float or None
+        Extremes over the non-NaN values (infinities included); None when there are none.
+    worst : str or None
+        Reference of the case holding :attr:`max`: the in-batch flat index as a string when
+        built by :meth:`of`, prefixed by the batch key once the runner records it. Ties go to
+        the smallest reference, so the choice does not depend on merge order.
+    pos, neg : dict[int, int]
+        Fixed log2 histogram: bin ``k`` counts values with ``2^k <= |x| < 2^(k+1)``
+        (``k = floor(log2 |x|)``, -1074 <= k <= 1023 in float64), split by sign.
+    zero, nan, pos_inf, neg_inf : int
+        Counts of the special values.
+    """
+
+    count: int = 0
+    sum_units: int = 0
+    min: float | None = None
+    max: float | None = None
+    worst: str | None = None
+    pos: dict[int, int] = field(default_factory=dict)
+    neg: dict[int, int] = field(default_factory=dict)
+    zero: int = 0
+    nan: int = 0
+    pos_inf: int = 0
+    neg_inf: int = 0
+
+    @classmethod
+    def of(cls, values: object) -> Metric:
+        """A metric over ``values`` (any float array, converted exactly to float64)."""
+        m = cls()
+        m.add(values)
+        return m
+
+    def add(self, values: object) -> None:
+        """Add ``values``; the worst case is recorded as its flat index in ``values``."""
+        arr = np.asarray(values)
+        if arr.dtype.kind not in "fiub":
+            raise InvalidArgument(
+                f"values={describe(values)} must be a numeric array; a Metric summarises numbers"
+            )
+        x = arr.astype(np.float64).ravel()  # exact for float32 and for integers below 2^53
+        self.count += int(x.size)
+        if x.size == 0:
+            return
+        isnan = np.isnan(x)
+        self.nan += int(isnan.sum())
+        self.pos_inf += int(np.isposinf(x).sum())
+        self.neg_inf += int(np.isneginf(x).sum())
+        finite = x[np.isfinite(x)]
+        self.zero += int((finite == 0).sum())
+        self.sum_units += _exact_sum_units(finite)
+        nz = finite[finite != 0]
+        if nz.size:
+            _, e = np.frexp(nz)
+            bins = e - 1
+            for target, sel in ((self.pos, nz > 0), (self.neg, nz < 0)):
+                ks, counts = np.unique(bins[sel], return_counts=True)
+                for k, c in zip(ks.tolist(), counts.tolist(), strict=True):
+                    target[k] = target.get(k, 0) + c
+        if not isnan.all():
+            masked = np.where(isnan, np.inf, x)
+            lo = float(masked.min())
+            masked = np.where(isnan, -np.inf, x)
+            i = int(np.argmax(masked))  # first index of the maximum
+            self._merge_extremes(lo, float(x[i]), str(i))
+
+    def _merge_extremes(self, lo: float, hi: float, ref: str | None) -> None:
+        if self.min is None or lo < self.min:
+            self.min = lo
+        if self.max is None or hi > self.max:
+            self.max, self.worst = hi, ref
+        elif hi == self.max and ref is not None and (self.worst is None or ref < self.worst):
+            self.worst = ref
+
+    def merge(self, other: Metric) -> Metric:
+        """A new metric holding both; associative and commutative."""
+        out = Metric(
+            count=self.count + other.count,
+            sum_units=self.sum_units + other.sum_units,
+            min=self.min,
+            max=self.max,
+            worst=self.worst,
+            pos=dict(self.pos),
+            neg=dict(self.neg),
+            zero=self.zero + other.zero,
+            nan=self.nan + other.nan,
+            pos_inf=self.pos_inf + other.pos_inf,
+            neg_inf=self.neg_inf + other.neg_inf,
+        )
+        for target, src in ((out.pos, other.pos), (out.neg, other.neg)):
+            for k, c in src.items():
+                target[k] = target.get(k, 0) + c
+        if other.min is not None:
+            out._merge_extremes(other.min, other.max, other.worst)
+        return out
+
+    def relabel(self, prefix: str) -> Metric:
+        """A copy whose worst-case reference is ``prefix:<reference>``."""
+        out = self.merge(Metric())
+        if out.worst is not None:
+            out.worst = f"{prefix}:{out.worst}"
+        return out
+
+    @property
+    def sum(self) -> Fraction:
+        """The exact sum of the finite values."""
+        return Fraction(self.sum_units, 1 << _SUM_SHIFT)
+
+    @property
+    def finite_count(self) -> int:
+        return self.count - self.nan - self.pos_inf - self.neg_inf
+
+    @property
+    def mean(self) -> float | None:
+        """Mean of the finite values, correctly rounded; None when there are none."""
+        n = self.finite_count
+        return float(self.sum / n) if n else None
+
+    def to_json(self) -> dict[str, Any]:
+        """JSON-safe form; floats are exact (``float.hex()``) with the decimal beside them."""
+        return {
+            "count": self.count,
+            "sum": float(self.sum),
+            "sum_exact": _units_to_hex(self.sum_units),
+            "mean": self.mean,
+            "min": _json_float(self.min),
+            "max": _json_float(self.max),
+            "min_hex": None if self.min is None else float.hex(self.min),
+            "max_hex": None if self.max is None else float.hex(self.max),
+            "worst": self.worst,
+            "histogram": {
+                "log2_bins_pos": {str(k): v for k, v in sorted(self.pos.items())},
+                "log2_bins_neg": {str(k): v for k, v in sorted(self.neg.items())},
+                "zero": self.zero,
+                "nan": self.nan,
+                "pos_inf": self.pos_inf,
+                "neg_inf": self.neg_inf,
+            },
+        }
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> Metric:
+        h = data["histogram"]
+        return cls(
+            count=int(data["count"]),
+            sum_units=_hex_to_units(data["sum_exact"]),
+            min=None if data["min_hex"] is None else float.fromhex(data["min_hex"]),
+            max=None if data["max_hex"] is None else float.fromhex(data["max_hex"]),
+            worst=data["worst"],
+            pos={int(k): int(v) for k, v in h["log2_bins_pos"].items()},
+            neg={int(k): int(v) for k, v in h["log2_bins_neg"].items()},
+            zero=int(h["zero"]),
+            nan=int(h["nan"]),
+            pos_inf=int(h["pos_inf"]),
+            neg_inf=int(h["neg_inf"]),
+        )
+
+
+def _units_to_hex(units: int) -> str:
+    """An exact sum in units of 2^-1126 as ``[-]0x<odd hex integer>p<binary exponent>``."""
+    if units == 0:
+        return "0x0p+0"
+    sign = "-" if units < 0 else ""
+    mag = abs(units)
+    tz = (mag & -mag).bit_length() - 1
+    return f"{sign}{hex(mag >> tz)}p{tz - _SUM_SHIFT:+d}"
+
+
+def _hex_to_units(text: str) -> int:
+    """Inverse of :func:`_units_to_hex`."""
+    body, _, exp = text.lstrip("-").partition("p")
+    try:
+        mag, shift = int(body, 16), int(exp) + _SUM_SHIFT
+    except ValueError:
+        raise InvalidArgument(f"sum_exact={text!r} must look like '0x3p-1'") from None
+    if shift < 0:
+        raise InvalidArgument(f"sum_exact={text!r} is finer than 2^-{_SUM_SHIFT}: not a float sum")
+    units = mag << shift
+    return -units if text.startswith("-") else units
+
+
+def _json_float(x: float | None) -> float | str | None:
+    """JSON has no infinities: write them as the strings "inf" / "-inf"."""
+    if x is None or math.isfinite(x):
+        return x
+    return "inf" if x > 0 else "-inf"
+
+
+@dataclass
+class BatchOutcome:
+    """What one property check found on one batch.
+
+    Attributes
+    ----------
+    cases : int
+        Cases checked.
+    violations : int
+        Cases where the claim failed (decided by the oracle).
+    undecided : int
+        Cases the oracle could not decide within its precision cap (counted, never guessed).
+    metrics : dict[str, Metric]
+        Measured quantities, merged across batches.
+    failures : list[int]
+        Flat indices (in the batch, ``s * R + r``) of the first violating cases, ascending,
+        at most :data:`MAX_FAILURES`.
+    errors : str or None
+        Text of the exception if the target (or the check) raised.
+    """
+
+    cases: int = 0
+    violations: int = 0
+    undecided: int = 0
+    metrics: dict[str, Metric] = field(default_factory=dict)
+    failures: list[int] = field(default_factory=list)
+    errors: str | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("cases", "violations", "undecided"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+                raise InvalidArgument(f"{name}={describe(v)} must be a non-negative int")
+            setattr(self, name, int(v))
+        if self.violations + self.undecided > self.cases:
+            raise InvalidArgument(
+                f"violations={self.violations} + undecided={self.undecided} exceed "
+                f"cases={self.cases}; each case is one of held, violated, undecided"
+            )
+        self.failures = sorted(int(i) for i in self.failures)[:MAX_FAILURES]
+
+    @classmethod
+    def from_mask(
+        cls,
+        violated: object,
+        undecided: object | None = None,
+        metrics: Mapping[str, Metric] | None = None,
+    ) -> BatchOutcome:
+        """Build an outcome from boolean per-case arrays (flattened in C order)."""
+        v = np.asarray(violated, dtype=bool).ravel()
+        u = (
+            np.zeros_like(v)
+            if undecided is None
+            else np.asarray(undecided, dtype=bool).ravel()
+        )
+        if u.shape != v.shape:
+            raise InvalidArgument(
+                f"undecided has {u.size} cases but violated has {v.size}; give one flag per case"
+            )
+        if (v & u).any():
+            raise InvalidArgument("a case cannot be both violated and undecided")
+        idx = np.flatnonzero(v)[:MAX_FAILURES].tolist()
+        return cls(
+            cases=int(v.size),
+            violations=int(v.sum()),
+            undecided=int(u.sum()),
+            metrics=dict(metrics or {}),
+            failures=idx,
+        )
+
+    def merge(self, other: BatchOutcome) -> BatchOutcome:
+        """Both outcomes together (counts added, metrics merged, failures united).
+
+        Failure indices only make sense within one batch: merge parts of the same batch
+        after :meth:`remap`; the runner keeps failures per batch line, not across batches.
+        """
+        metrics = dict(self.metrics)
+        for k, m in other.metrics.items():
+            metrics[k] = metrics[k].merge(m) if k in metrics else m
+        errors = "\n".join(e for e in (self.errors, other.errors) if e) or None
+        failures = sorted(set(self.failures) | set(other.failures))
+        return BatchOutcome(
+            cases=self.cases + other.cases,
+            violations=self.violations + other.violations,
+            undecided=self.undecided + other.undecided,
+            metrics=metrics,
+            failures=failures,
+            errors=errors,
+        )
+
+    def remap(self, indices: list[int]) -> BatchOutcome:
+        """This outcome of ``batch.take(indices)`` expressed in the full batch's indices."""
+        return BatchOutcome(
+            cases=self.cases,
+            violations=self.violations,
+            undecided=self.undecided,
+            metrics=self.metrics,
+            failures=[indices[i] for i in self.failures],
+            errors=self.errors,
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "cases": self.cases,
+            "violations": self.violations,
+            "undecided": self.undecided,
+            "metrics": {k: m.to_json() for k, m in sorted(self.metrics.items())},
+            "failures": list(self.failures),
+            "errors": self.errors,
+        }
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> BatchOutcome:
+        return cls(
+            cases=data["cases"],
+            violations=data["violations"],
+            undecided=data["undecided"],
+            metrics={k: Metric.from_json(v) for k, v in data["metrics"].items()},
+            failures=list(data["failures"]),
+            errors=data["errors"],
+        )
+
+
+@dataclass(frozen=True)
+class TargetInfo:
+    """What the runner knows about a loaded target when it decides what applies to it.
+
+    Attributes
+    ----------
+    spec : str
+        The target spec string as given (``robustray``, ``pkg.mod:attr``, ``file.py:attr``).
+    name : str
+        The target's ``name`` attribute, or the spec.
+    capabilities : frozenset[str]
+        What the target offers beyond ``intersect`` (e.g. ``"occluded"``, ``"barycentrics"``).
+    builtin : bool
+        True for robustray's own target, the only one reference-level properties apply to.
+    precision : str
+        ``"float32"`` or ``"float64"``.
+    """
+
+    spec: str
+    name: str
+    capabilities: frozenset[str] = frozenset()
+    builtin: bool = False
+    precision: str = "float32"
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "spec": self.spec,
+            "name": self.name,
+            "capabilities": sorted(self.capabilities),
+            "builtin": self.builtin,
+            "precision": self.precision,
+        }
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> TargetInfo:
+        return cls(
+            spec=data["spec"],
+            name=data["name"],
+            capabilities=frozenset(data["capabilities"]),
+            builtin=bool(data["builtin"]),
+            precision=data["precision"],
+        )
+
+
+class Property:
+    """Base class of every property; subclass it and :func:`register` an instance.
+
+    Class attributes
+    ----------------
+    id : str
+        Stable id (DESIGN.md section 5), e.g. ``"tri.watertight_edge"``.
+    claim : str
+        The claim, one sentence.
+    families : tuple[str, ...]
+        Default case families.
+    level : "reference" or "intersector"
+        Reference properties check robustray's own routines and apply only to the built-in
+        target (:attr:`TargetInfo.builtin`); intersector properties apply to any target.
+    requires : frozenset[str]
+        Target capabilities the check needs; a target lacking one gets status "skipped" with
+        the missing capabilities as the reason.
+    metrics : Mapping[str, str]
+        Name -> description of each metric the check reports.
+    metric_only : bool
+        True for properties that measure rather than claim (``spawn.self_hit_rate``): the
+        check's ``violations`` count *events* the property measures (e.g. self hits), they are
+        reported as counted, no counterexample is shrunk for them and the status is "pass"
+        unless the check raised. Their verdict never fails a campaign.
+    precisions : tuple[str, ...]
+        Working precisions to generate cases in (``"float32"``, ``"float64"``).
+    cost : float
+        Relative cost of one case (1.0 = a cheap vectorised check). Presets divide their
+        per-property case counts by it, so the quick preset stays within its time.
+    family_params : Mapping[str, Mapping[str, Any]]
+        Parameters passed to each family's generator (default: none).
+    hunt_family : str or None
+        The family whose ``from_json`` rebuilds the cases :meth:`hunt_strategy` draws
+        (default: the first of :attr:`families`).
+
+    Methods to implement: :meth:`check` and :meth:`describe_case`; optionally
+    :meth:`hunt_strategy` and :meth:`score` for hunting mode.
+    """
+
+    id: ClassVar[str]
+    claim: ClassVar[str]
+    families: ClassVar[tuple[str, ...]]
+    level: ClassVar[Literal["reference", "intersector"]]
+    requires: ClassVar[frozenset[str]] = frozenset()
+    metrics: ClassVar[Mapping[str, str]] = {}
+    metric_only: ClassVar[bool] = False
+    precisions: ClassVar[tuple[str, ...]] = ("float32",)
+    cost: ClassVar[float] = 1.0
+    family_params: ClassVar[Mapping[str, Mapping[str, Any]]] = {}
+    hunt_family: ClassVar[str | None] = None
+    #: Properties the runner reports itself instead of scheduling (api.no_crash, api.no_hang).
+    runner_level: ClassVar[bool] = False
+
+    def applies_to(self, target: TargetInfo) -> bool:
+        """Whether the property is about this target (default: by :attr:`level`)."""
+        return target.builtin if self.level == "reference" else True
+
+    def skip_reason(self, target: TargetInfo) -> str | None:
+        """Why the property is skipped on ``target``, or None when it runs."""
+        if not self.applies_to(target):
+            if self.level == "reference":
+                return (
+                    f"{self.id} checks robustray's own routines; it applies only to the "
+                    f"built-in robustray target, not {target.spec!r}"
+                )
+            return f"{self.id} does not apply to target {target.spec!r}"
+        missing = sorted(self.requires - target.capabilities)
+        if missing:
+            return (
+                f"target {target.spec!r} lacks capability {', '.join(missing)} "
+                f"(it offers: {', '.join(sorted(target.capabilities)) or 'nothing extra'})"
+            )
+        return None
+
+    def check(self, batch: Any, target: Any) -> BatchOutcome:
+        """Check the claim on every case of ``batch`` against ``target``."""
+        raise NotImplementedError(f"{type(self).__name__} must implement check()")
+
+    def describe_case(self, case: Any, target: Any) -> tuple[dict, dict]:
+        """(oracle answer, target answer) for a one-case batch, JSON-safe, floats as hex."""
+        raise NotImplementedError(f"{type(self).__name__} must implement describe_case()")
+
+    def hunt_strategy(self, prec: Any) -> Any:
+        """A hypothesis strategy of one-case batches for hunting mode, or None (default)."""
+        return None
+
+    def score(self, case: Any, target: Any) -> float:
+        """Hunting score of a one-case batch: larger is worse (e.g. error / bound)."""
+        raise NotImplementedError(f"{type(self).__name__} exposes no hunting score")
+
+    def __repr__(self) -> str:
+        return f"<Property {self.id}>"
+
+
+class _RunnerProperty(Property):
+    """A property the runner reports from worker deaths rather than from a check."""
+
+    level = "intersector"
+    families = ()
+    runner_level = True
+
+    def check(self, batch: Any, target: Any) -> BatchOutcome:
+        raise InvalidArgument(
+            f"{self.id} is reported by the campaign runner from worker deaths; it has no "
+            "check() of its own: run any other property on the target to exercise it"
+        )
+
+    def describe_case(self, case: Any, target: Any) -> tuple[dict, dict]:
+        return self.check(case, target)  # raises the same explanation
+
+
+class NoCrash(_RunnerProperty):
+    id = "api.no_crash"
+    claim = "The target never kills its process (segfault, abort, exit) on any input."
+    metrics = {}
+
+
+class NoHang(_RunnerProperty):
+    id = "api.no_hang"
+    claim = "The target answers every batch within the per-batch timeout."
+    metrics = {}
+
+
+#: Registered properties by id.
+REGISTRY: dict[str, Property] = {}
+
+
+def register(prop: Property | type[Property]) -> Property:
+    """Register a property (an instance, or a class instantiated with no arguments).
+
+    Usable as a class decorator. Ids are unique: registering an id twice is an error.
+    """
+    inst = prop() if isinstance(prop, type) else prop
+    if not isinstance(inst, Property):
+        raise InvalidArgument(f"prop={describe(prop)} must be a Property subclass or instance")
+    for attr in ("id", "claim", "families", "level"):
+        if not hasattr(inst, attr):
+            raise InvalidArgument(f"property {type(inst).__name__} must define {attr!r}")
+    if inst.level not in ("reference", "intersector"):
+        raise InvalidArgument(
+            f"{inst.id}: level={inst.level!r} must be 'reference' or 'intersector'"
+        )
+    if inst.id in REGISTRY:
+        raise InvalidArgument(f"property id {inst.id!r} is already registered")
+    REGISTRY[inst.id] = inst
+    return prop if isinstance(prop, type) else inst
+
+
+def get_property(prop_id: str) -> Property:
+    """The registered property ``prop_id``, or an error listing the known ids."""
+    try:
+        return REGISTRY[prop_id]
+    except KeyError:
+        known = ", ".join(sorted(REGISTRY)) or "none registered"
+        raise InvalidArgument(f"property={prop_id!r} is not registered; known: {known}") from None
+
+
+def unregister(prop_ids: Iterable[str]) -> None:
+    """Remove properties (for tests that register toy properties)."""
+    for pid in prop_ids:
+        REGISTRY.pop(pid, None)
+
+
+#: Properties the runner reports itself (never scheduled as tasks).
+RUNNER_PROPERTIES: tuple[Property, ...] = (NoCrash(), NoHang())
+for _p in RUNNER_PROPERTIES:
+    register(_p)
