@@ -11,6 +11,7 @@ rate.
 from __future__ import annotations
 
 from ._result import filter_stats
+from .box import BoxResult, ray_box
 from .exact import (
     evaluate,
     exact,
@@ -21,19 +22,33 @@ from .exact import (
     to_float64,
     transform_point,
 )
+from .mesh import NearestHit, nearest_hit
+from .predicates import contains, in_error_box, side_of_plane, side_of_sphere
+from .sphere import SphereResult, ray_sphere, sqrt_enclosure
 from .triangle import KINDS, TriangleResult, ray_triangle
 
 __all__ = [
     "KINDS",
+    "BoxResult",
+    "NearestHit",
+    "SphereResult",
     "TriangleResult",
+    "contains",
     "evaluate",
     "exact",
     "exact_product",
     "exact_quotient",
     "exact_sum",
     "filter_stats",
+    "in_error_box",
     "mpq_array",
+    "nearest_hit",
+    "ray_box",
+    "ray_sphere",
     "ray_triangle",
+    "side_of_plane",
+    "side_of_sphere",
+    "sqrt_enclosure",
     "to_float64",
     "transform_point",
 ]
