@@ -100,8 +100,8 @@ class CIntersector:
         self.precision = "float32"
         self._library = library
         self._lib = library.lib
-        v = np.ascontiguousarray(vertices, dtype=np.float32)
-        f = np.ascontiguousarray(faces, dtype=np.int32)
+        v = np.ascontiguousarray(vertices)
+        f = np.ascontiguousarray(faces)
         handle = self._lib.rr_build(v, v.shape[0], f, f.shape[0])
         if not handle:
             raise TargetUnusable(
@@ -126,9 +126,10 @@ class CIntersector:
         b2 = np.full(n, _UNWRITTEN_BITS, np.uint32).view(np.float32)
         rc = self._lib.rr_intersect(
             self._handle,
-            np.ascontiguousarray(origins, dtype=np.float32),
-            np.ascontiguousarray(directions, dtype=np.float32),
-            np.ascontiguousarray(tmax, dtype=np.float32),
+            # No dtype cast here: ndpointer refuses anything but float32, never rounds.
+            np.ascontiguousarray(origins),
+            np.ascontiguousarray(directions),
+            np.ascontiguousarray(tmax),
             n,
             t,
             prim,

@@ -191,3 +191,81 @@ def test_embree_reports_a_hit_at_t_zero():
     scene = load_target("embree").build(*one_triangle())
     res = scene.intersect(*rays([[0.25, 0.25, 0]], [[0, 0, -1]], [10]))
     assert res["prim"].tolist() == [0] and res["t"][0] == 0
+
+
+def test_python_example_loads_and_agrees_with_mt32_exact():
+    from targets_helpers import REPO
+
+    info = load_target(f"{REPO / 'examples' / 'python_intersector.py'}:factory")
+    assert info.name == "python-example" and info.precision == "float32"
+    assert info.capabilities == {"occluded", "barycentrics"}
+    rng = np.random.default_rng(1)
+    v = rng.normal(size=(12, 3)).astype(np.float32)
+    f = np.arange(12, dtype=np.int32).reshape(4, 3)
+    o = rng.normal(size=(300, 3)) * 2
+    r = rays(o, v[rng.integers(0, 12, 300)] * 0.9 - o, np.full(300, 5))
+    got = info.build(v, f).intersect(*r)
+    ref = load_target("mt32-exact").build(v, f).intersect(*r)
+    np.testing.assert_array_equal(got["prim"], ref["prim"])
+    np.testing.assert_allclose(got["t"], ref["t"], rtol=1e-5)
+    assert got["t"].dtype == np.float32
+
+
+# A ray that crosses a planar fan 2e-7 from its surrounded centre vertex, inside face 4 (the
+# exact target: t = 80752721/40376360, b1 ~ 6.2e-8, b2 ~ 1.9e-7). Exact float32 values.
+_FAN_V = [
+    ["0x1.333334p-2", "0x1.666666p-1", "0x1.99999ap-4"],
+    ["0x1.162308p+0", "0x1.514feep+0", "0x1.99999ap-4"],
+    ["0x1.0f267ap-2", "0x1.b30a94p+0", "0x1.99999ap-4"],
+    ["-0x1.11249ep-5", "0x1.a48eeap+0", "0x1.99999ap-4"],
+    ["-0x1.4a93f6p-1", "0x1.0670aep+0", "0x1.99999ap-4"],
+    ["-0x1.027254p-2", "-0x1.1195b2p-3", "0x1.99999ap-4"],
+    ["0x1.59486ap-2", "-0x1.327ddap-2", "0x1.99999ap-4"],
+    ["0x1.85d272p-1", "-0x1.7f667ep-3", "0x1.99999ap-4"],
+]
+_FAN_O = ["-0x1.275db2p+1", "0x1.7ecef2p+2", "0x1.e7abb8p+0"]
+_FAN_D = ["0x1.4dc418p+0", "-0x1.520226p+1", "-0x1.ce121ep-1"]
+
+
+def _hex32(rows):
+    return np.array([[float.fromhex(x) for x in r] for r in rows], np.float32)
+
+
+@pytest.mark.parametrize(
+    "spec",
+    [
+        pytest.param(
+            "embree",
+            marks=pytest.mark.xfail(
+                strict=True,
+                reason="Embree 4.4.0 robust mode misses a ray 2e-7 from a surrounded vertex "
+                "of a planar fan that fast mode hits (docs/findings.md, targets section); "
+                "Embree's answers are ISA-dependent (field-notes 3.6), measured on x86-64",
+            ),
+        ),
+        "embree-fast",
+        "exact",
+        "robustray",
+    ],
+)
+def test_ray_near_a_surrounded_vertex_hits(spec):
+    v = _hex32(_FAN_V)
+    f = np.array([[0, 1 + i, 1 + (i + 1) % 7] for i in range(7)], np.int32)
+    r = (_hex32([_FAN_O]), _hex32([_FAN_D]), np.array([np.inf], np.float32))
+    assert load_target("exact").build(v, f).intersect(*r)["prim"].tolist() == [4]
+    assert load_target(spec).build(v, f).intersect(*r)["prim"].tolist() != [-1]
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="embreex's OCCLUDED query reports every ray with tfar < 0 as occluded, geometry "
+    "or not (docs/findings.md, targets section); the adapter masks it",
+)
+def test_raw_embreex_occluded_query_with_negative_tmax():
+    from embreex import mesh_construction, rtcore_scene
+
+    scene = rtcore_scene.EmbreeScene(robust=True)
+    mesh_construction.TriangleMesh(scene, *one_triangle())
+    o, d, _ = rays([[5, 5, 1]], [[0, 0, -1]], [0])
+    ids = scene.run(o, d, dists=np.array([-1], np.float32), query="OCCLUDED")
+    assert ids.tolist() == [-1]  # the ray passes beside the triangle: nothing occludes it
