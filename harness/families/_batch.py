@@ -1,0 +1,394 @@
+"""Case batches: :class:`CaseBatch` (scenes and rays) and :class:`OperandBatch` (operands).
+
+Both implement the batch protocol the campaign runner and the shrinker use
+(docs/architecture.md, "Case batches"):
+
+- ``n_cases``: how many cases the batch holds (S * R rays for a scene batch);
+- ``take(indices)``: a batch of those cases only (flat indices ``s * R + r``; a scene batch
+  becomes S' = len(indices) scenes of one ray each, geometry duplicated);
+- ``to_json()`` / ``from_json()``: a JSON-safe dict in which every float is written exactly
+  (``float.hex()``, with the decimal beside it for reading) and read back bit for bit;
+- ``float_leaves()`` / ``with_leaves(leaves)``: the float inputs as a flat name -> array dict,
+  and a new batch with some of them replaced (what a generic shrinker edits).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from robustray.errors import InvalidArgument, describe
+from robustray.precision import FLOAT32, FLOAT64, Precision
+
+__all__ = ["CaseBatch", "OperandBatch", "array_from_json", "array_to_json"]
+
+FORMAT_VERSION = 1
+_PRECISIONS = {"float32": FLOAT32, "float64": FLOAT64}
+
+
+def array_to_json(a: np.ndarray) -> dict[str, Any]:
+    """An array as a JSON-safe dict; floats are exact (``float.hex``) with decimals beside."""
+    a = np.asarray(a)
+    out: dict[str, Any] = {"dtype": a.dtype.name, "shape": list(a.shape)}
+    flat = a.reshape(-1)
+    if a.dtype.kind == "f":
+        # float32 -> Python float is exact, so float.hex() is exact for both widths.
+        out["hex"] = [float(x).hex() for x in flat.tolist()]
+        out["decimal"] = [repr(float(x)) for x in flat.tolist()]
+    elif a.dtype.kind in "iub":
+        out["values"] = [int(x) for x in flat.tolist()]
+    else:
+        raise InvalidArgument(f"array of dtype {a.dtype} cannot be stored in a batch")
+    return out
+
+
+def array_from_json(d: Mapping[str, Any]) -> np.ndarray:
+    """The inverse of :func:`array_to_json` (bit-exact for floats other than NaN payloads)."""
+    dtype = np.dtype(d["dtype"])
+    shape = tuple(d["shape"])
+    if dtype.kind == "f":
+        values = [float.fromhex(h) for h in d["hex"]]
+    else:
+        values = d["values"]
+    return np.asarray(values, dtype=dtype).reshape(shape)
+
+
+def _params_to_json(params: Mapping[str, Any]) -> dict[str, Any]:
+    out = {}
+    for k, v in params.items():
+        if isinstance(v, float):
+            out[k] = {"float": v.hex()}
+        else:
+            out[k] = v
+    return out
+
+
+def _params_from_json(d: Mapping[str, Any]) -> dict[str, Any]:
+    return {
+        k: float.fromhex(v["float"]) if isinstance(v, dict) and "float" in v else v
+        for k, v in d.items()
+    }
+
+
+def _check_prec(prec: object) -> Precision:
+    if not isinstance(prec, Precision):
+        raise InvalidArgument(f"prec={describe(prec)} must be robustray.FLOAT32 or FLOAT64")
+    return prec
+
+
+def _as_indices(indices: object, n: int) -> np.ndarray:
+    idx = np.asarray(indices)
+    if idx.ndim == 0:
+        idx = idx.reshape(1)
+    if idx.ndim != 1 or (idx.size and idx.dtype.kind not in "iu"):
+        raise InvalidArgument(
+            f"indices={describe(indices)} must be a 1-d sequence of integer case indices"
+        )
+    idx = idx.astype(np.int64)
+    if idx.size and (idx.min() < 0 or idx.max() >= n):
+        raise InvalidArgument(
+            f"indices={describe(indices)} must lie in [0, {n}): the batch has {n} cases"
+        )
+    return idx
+
+
+@dataclass(frozen=True, eq=False)
+class CaseBatch:
+    """S scenes of identical topology and R rays per scene (docs/architecture.md).
+
+    Attributes
+    ----------
+    vertices : (S, V, 3) prec.dtype
+    faces : (F, 3) int32, shared by the S scenes (F = 0 for sphere scenes).
+    origins, directions : (S, R, 3) prec.dtype
+    tmax : (S, R) prec.dtype
+    must_hit : (S, R) bool
+        The construction guarantees an exact crossing (interior, shared edge, surrounded
+        vertex, closed mesh around the origin, sphere crossed at positive t). False means "not
+        guaranteed", not "must miss".
+    meta : dict name -> array
+        Readable parameters (barycentrics, angle, distance, ...): float64, int or bool arrays
+        of shape (S,) + trailing (scene level) or (S, R) + trailing (ray level); the level of
+        each key is in ``meta_levels``.
+    extras : dict name -> array
+        Further geometric inputs in the working dtype that a property feeds to a kernel (the
+        sphere ``radius`` (S,), spawned-ray ``w_out`` (S, R, 3), ...); levels as for meta.
+        An extension of the architecture's field list: scenes that are not triangle meshes
+        need it.
+    """
+
+    family: str
+    params: dict[str, Any]
+    seed: int
+    batch_index: int
+    prec: Precision
+    vertices: np.ndarray
+    faces: np.ndarray
+    origins: np.ndarray
+    directions: np.ndarray
+    tmax: np.ndarray
+    must_hit: np.ndarray
+    meta: dict[str, np.ndarray] = field(default_factory=dict)
+    extras: dict[str, np.ndarray] = field(default_factory=dict)
+    meta_levels: dict[str, str] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        prec = _check_prec(self.prec)
+        dt = prec.dtype
+        s, r = self.tmax.shape if self.tmax.ndim == 2 else (None, None)
+        checks = [
+            ("vertices", self.vertices, dt, 3),
+            ("origins", self.origins, dt, 3),
+            ("directions", self.directions, dt, 3),
+            ("tmax", self.tmax, dt, 2),
+            ("must_hit", self.must_hit, np.dtype(bool), 2),
+        ]
+        for name, a, want, ndim in checks:
+            if not isinstance(a, np.ndarray) or a.dtype != want or a.ndim != ndim:
+                raise InvalidArgument(
+                    f"{name}={describe(a)} must be a {ndim}-d {want} array (prec={prec.name})"
+                )
+        if self.vertices.shape[0] != s or self.vertices.shape[2] != 3:
+            raise InvalidArgument(f"vertices={describe(self.vertices)} must be (S={s}, V, 3)")
+        for name in ("origins", "directions"):
+            if getattr(self, name).shape != (s, r, 3):
+                raise InvalidArgument(
+                    f"{name}={describe(getattr(self, name))} must be (S={s}, R={r}, 3)"
+                )
+        if self.must_hit.shape != (s, r):
+            raise InvalidArgument(f"must_hit={describe(self.must_hit)} must be (S={s}, R={r})")
+        f = self.faces
+        if not isinstance(f, np.ndarray) or f.dtype != np.int32 or f.ndim != 2 or f.shape[1] != 3:
+            raise InvalidArgument(f"faces={describe(f)} must be an (F, 3) int32 array")
+        if f.size and (f.min() < 0 or f.max() >= self.vertices.shape[1]):
+            raise InvalidArgument(f"faces index outside [0, V={self.vertices.shape[1]})")
+        for group in (self.meta, self.extras):
+            for k, a in group.items():
+                level = self.meta_levels.get(k)
+                if level is None:
+                    level = "ray" if a.shape[:2] == (s, r) and a.ndim >= 2 else "scene"
+                    self.meta_levels[k] = level
+                want = (s, r) if level == "ray" else (s,)
+                if a.shape[: len(want)] != want:
+                    raise InvalidArgument(f"meta/extras {k}={describe(a)} must start with {want}")
+        for k, a in self.extras.items():
+            if a.dtype != dt:
+                raise InvalidArgument(f"extras {k}={describe(a)} must have dtype {prec.name}")
+
+    @property
+    def n_scenes(self) -> int:
+        return int(self.tmax.shape[0])
+
+    @property
+    def rays_per_scene(self) -> int:
+        return int(self.tmax.shape[1])
+
+    @property
+    def n_cases(self) -> int:
+        """S * R: one case per ray."""
+        return self.n_scenes * self.rays_per_scene
+
+    def take(self, indices: object) -> CaseBatch:
+        """The cases at flat indices ``s * R + r``: S' = len(indices) scenes of one ray each."""
+        idx = _as_indices(indices, self.n_cases)
+        s, r = np.divmod(idx, self.rays_per_scene)
+
+        def pick(a: np.ndarray, level: str) -> np.ndarray:
+            return a[s, r][:, None] if level == "ray" else a[s]
+
+        return replace(
+            self,
+            vertices=self.vertices[s],
+            origins=self.origins[s, r][:, None],
+            directions=self.directions[s, r][:, None],
+            tmax=self.tmax[s, r][:, None],
+            must_hit=self.must_hit[s, r][:, None],
+            meta={k: pick(a, self.meta_levels[k]) for k, a in self.meta.items()},
+            extras={k: pick(a, self.meta_levels[k]) for k, a in self.extras.items()},
+            meta_levels=dict(self.meta_levels),
+        )
+
+    def flat(self) -> dict[str, np.ndarray]:
+        """The rays as (N, ...) arrays with N = S * R (vertices repeated per ray)."""
+        n = self.n_cases
+        rr = self.rays_per_scene
+        return {
+            "vertices": np.repeat(self.vertices, rr, axis=0),
+            "origins": self.origins.reshape(n, 3),
+            "directions": self.directions.reshape(n, 3),
+            "tmax": self.tmax.reshape(n),
+            "must_hit": self.must_hit.reshape(n),
+        }
+
+    def float_leaves(self) -> dict[str, np.ndarray]:
+        """Every float input (geometry, rays, extras) by name; meta is derived, not an input."""
+        leaves = {
+            "vertices": self.vertices,
+            "origins": self.origins,
+            "directions": self.directions,
+            "tmax": self.tmax,
+        }
+        leaves.update({f"extras.{k}": a for k, a in self.extras.items()})
+        return leaves
+
+    def with_leaves(self, leaves: Mapping[str, np.ndarray]) -> CaseBatch:
+        """A new batch with the given float leaves replaced (same shapes and dtype).
+
+        ``must_hit`` is cleared on every ray, since edited inputs no longer carry the
+        construction's guarantee; properties re-decide with the oracle.
+        """
+        known = self.float_leaves()
+        changes: dict[str, Any] = {}
+        extras = dict(self.extras)
+        for k, v in leaves.items():
+            if k not in known:
+                raise InvalidArgument(
+                    f"leaf {k!r} is not a float leaf; expected one of {sorted(known)}"
+                )
+            v = np.asarray(v)
+            if v.shape != known[k].shape or v.dtype != known[k].dtype:
+                raise InvalidArgument(
+                    f"leaf {k}={describe(v)} must keep shape {known[k].shape} and dtype "
+                    f"{known[k].dtype}"
+                )
+            if k.startswith("extras."):
+                extras[k.removeprefix("extras.")] = v.copy()
+            else:
+                changes[k] = v.copy()
+        return replace(
+            self,
+            **changes,
+            extras=extras,
+            must_hit=np.zeros_like(self.must_hit),
+            meta=dict(self.meta),
+            meta_levels=dict(self.meta_levels),
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        """A JSON-safe dict with exact floats; ``from_json`` restores it bit for bit."""
+        return {
+            "format_version": FORMAT_VERSION,
+            "type": "CaseBatch",
+            "family": self.family,
+            "params": _params_to_json(self.params),
+            "seed": self.seed,
+            "batch_index": self.batch_index,
+            "prec": self.prec.name,
+            "arrays": {
+                k: array_to_json(getattr(self, k))
+                for k in ("vertices", "faces", "origins", "directions", "tmax", "must_hit")
+            },
+            "meta": {k: array_to_json(a) for k, a in self.meta.items()},
+            "extras": {k: array_to_json(a) for k, a in self.extras.items()},
+            "meta_levels": dict(self.meta_levels),
+        }
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any] | str) -> CaseBatch:
+        if isinstance(d, str):
+            d = json.loads(d)
+        if d.get("type") != "CaseBatch":
+            raise InvalidArgument(f"type={d.get('type')!r}: expected a 'CaseBatch' record")
+        arrays = {k: array_from_json(v) for k, v in d["arrays"].items()}
+        return cls(
+            family=d["family"],
+            params=_params_from_json(d["params"]),
+            seed=int(d["seed"]),
+            batch_index=int(d["batch_index"]),
+            prec=_PRECISIONS[d["prec"]],
+            meta={k: array_from_json(v) for k, v in d["meta"].items()},
+            extras={k: array_from_json(v) for k, v in d["extras"].items()},
+            meta_levels=dict(d["meta_levels"]),
+            **arrays,
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class OperandBatch:
+    """N cases of named operand arrays for reference-level numeric properties.
+
+    ``arrays`` maps a name to an (N, ...) array: float arrays in the working dtype are
+    inputs (interval ``low``/``high``/``pick``, transform ``matrix`` and ``point``, ...);
+    float64 arrays of readable parameters and int/bool arrays are also allowed and are listed
+    in ``readable`` so that the shrinker leaves them alone.
+    """
+
+    family: str
+    params: dict[str, Any]
+    seed: int
+    batch_index: int
+    prec: Precision
+    arrays: dict[str, np.ndarray]
+    readable: frozenset[str] = frozenset()
+
+    def __post_init__(self) -> None:
+        _check_prec(self.prec)
+        sizes = {k: a.shape[0] if a.ndim else None for k, a in self.arrays.items()}
+        if not self.arrays or len(set(sizes.values())) != 1 or None in sizes.values():
+            raise InvalidArgument(f"every operand array must be (N, ...) with one N; got {sizes}")
+        for k, a in self.arrays.items():
+            if a.dtype.kind == "f" and k not in self.readable and a.dtype != self.prec.dtype:
+                raise InvalidArgument(f"operand {k}={describe(a)} must have dtype {self.prec.name}")
+
+    @property
+    def n_cases(self) -> int:
+        return int(next(iter(self.arrays.values())).shape[0])
+
+    def take(self, indices: object) -> OperandBatch:
+        idx = _as_indices(indices, self.n_cases)
+        return replace(self, arrays={k: a[idx] for k, a in self.arrays.items()})
+
+    def float_leaves(self) -> dict[str, np.ndarray]:
+        return {
+            k: a for k, a in self.arrays.items() if a.dtype.kind == "f" and k not in self.readable
+        }
+
+    def with_leaves(self, leaves: Mapping[str, np.ndarray]) -> OperandBatch:
+        known = self.float_leaves()
+        arrays = dict(self.arrays)
+        for k, v in leaves.items():
+            if k not in known:
+                raise InvalidArgument(
+                    f"leaf {k!r} is not a float leaf; expected one of {sorted(known)}"
+                )
+            v = np.asarray(v)
+            if v.shape != known[k].shape or v.dtype != known[k].dtype:
+                raise InvalidArgument(
+                    f"leaf {k}={describe(v)} must keep shape {known[k].shape} and dtype "
+                    f"{known[k].dtype}"
+                )
+            arrays[k] = v.copy()
+        return replace(self, arrays=arrays)
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "format_version": FORMAT_VERSION,
+            "type": "OperandBatch",
+            "family": self.family,
+            "params": _params_to_json(self.params),
+            "seed": self.seed,
+            "batch_index": self.batch_index,
+            "prec": self.prec.name,
+            "arrays": {k: array_to_json(a) for k, a in self.arrays.items()},
+            "readable": sorted(self.readable),
+        }
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any] | str) -> OperandBatch:
+        if isinstance(d, str):
+            d = json.loads(d)
+        if d.get("type") != "OperandBatch":
+            raise InvalidArgument(f"type={d.get('type')!r}: expected an 'OperandBatch' record")
+        return cls(
+            family=d["family"],
+            params=_params_from_json(d["params"]),
+            seed=int(d["seed"]),
+            batch_index=int(d["batch_index"]),
+            prec=_PRECISIONS[d["prec"]],
+            arrays={k: array_from_json(v) for k, v in d["arrays"].items()},
+            readable=frozenset(d.get("readable", ())),
+        )

@@ -1,0 +1,198 @@
+"""Shared pieces of the scene builders: units, lattices, aimed rays, parameters."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from robustray.errors import InvalidArgument
+from robustray.precision import Precision
+
+from ._exact import triangle_crossing
+from ._spec import Draw, Parameter
+
+TAU = 2.0 * math.pi
+# Scene lattices (edge, vertex, box, sphere_tangent, degenerate): integer coordinates n,
+# world x = q * (T + n) with q a power of two. Scene extents stay below 2^E_BITS grid units
+# and ray lengths below 2^L_BITS, so every triple product of differences fits int64 exactly
+# (6 * 2^13 * 2^13 * 2^22 < 2^63) and |T + n| < 2^(p-1) keeps every coordinate exact.
+E_BITS = 12
+L_BITS = 21
+
+
+def unit(z: np.ndarray, phi: np.ndarray) -> np.ndarray:
+    """Uniform sphere directions from z in [-1, 1] and phi in [0, 2 pi) (pbrt's sampler)."""
+    r = np.sqrt(np.maximum(0.0, 1.0 - z * z))
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=-1)
+
+
+def fold_barycentrics(b1: np.ndarray, b2: np.ndarray) -> np.ndarray:
+    """Uniform points of the unit square folded onto the triangle: (..., 3) barycentrics."""
+    flip = b1 + b2 > 1.0
+    b1 = np.where(flip, 1.0 - b1, b1)
+    b2 = np.where(flip, 1.0 - b2, b2)
+    return np.stack([1.0 - b1 - b2, b1, b2], axis=-1)
+
+
+def cast(prec: Precision, x: np.ndarray) -> np.ndarray:
+    """``x`` rounded to the working dtype (the one rounding of the construction)."""
+    with np.errstate(over="ignore"):
+        return np.asarray(x).astype(prec.dtype)
+
+
+def lattice_frame(
+    prec: Precision, scale: np.ndarray, translation: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-scene quantum q (S,) and integer translation T (S, 3) for a lattice scene.
+
+    q is the power of two nearest scale / 2^E_BITS, raised where needed so that the
+    translation fits in 2^(p-2) quanta (far scenes in float32 get coarser lattices: that is
+    what float32 can represent there).
+    """
+    q = np.exp2(np.round(np.log2(scale / 2.0**E_BITS)))
+    reach = np.max(np.abs(translation), axis=-1)
+    with np.errstate(divide="ignore"):
+        need = np.exp2(
+            np.ceil(np.log2(np.maximum(reach, 1e-300) / 2.0 ** (prec.significand_bits - 2)))
+        )
+    q = np.maximum(q, need)
+    t_int = np.round(translation / q[:, None]).astype(np.int64)
+    return q, t_int
+
+
+def lattice_world(prec: Precision, n: np.ndarray, q: np.ndarray, t_int: np.ndarray) -> np.ndarray:
+    """World coordinates q * (T + n) in the working dtype, checked to be exact.
+
+    ``n`` has shape (S, ..., 3); q (S,), t_int (S, 3).
+    """
+    extra = n.ndim - 2
+    tt = t_int.reshape(t_int.shape[:1] + (1,) * extra + (3,))
+    qq = q.reshape(q.shape + (1,) * (extra + 1))
+    exact = (tt + n).astype(np.float64) * qq
+    world = cast(prec, exact)
+    if not np.array_equal(world.astype(np.float64), exact):
+        raise InvalidArgument(
+            "lattice coordinates are not exactly representable: the scene is too large for "
+            f"{prec.name} at this distance (reduce the distance or the scale range)"
+        )
+    return world
+
+
+def cross_int(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.stack(
+        [
+            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
+        ],
+        axis=-1,
+    )
+
+
+def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.sum(a * b, axis=-1)
+
+
+def angle_to_plane(d: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """Angle (rad, float64) between direction d and the plane of normal n."""
+    d = d.astype(np.float64)
+    n = n.astype(np.float64)
+    with np.errstate(all="ignore"):
+        s = np.abs(dot(d, n)) / (np.linalg.norm(d, axis=-1) * np.linalg.norm(n, axis=-1))
+    return np.arcsin(np.clip(s, 0.0, 1.0))
+
+
+# ---- shared parameter and draw sets -------------------------------------------------------
+
+
+def p_rays(default: int) -> Parameter:
+    return Parameter("rays_per_scene", default, "rays per scene (R)", 1, 4096)
+
+
+P_SCALE = [
+    Parameter("scale_min", 1e-4, "smallest scene size (world units)", 1e-30, 1e30),
+    Parameter(
+        "scale_max", 1e4, "largest scene size (world units), log-uniform between", 1e-30, 1e30
+    ),
+]
+P_DIST = [
+    Parameter(
+        "distance_min", 1e-1, "smallest ray-origin distance, relative to the scene size", 1e-6, 1e6
+    ),
+    Parameter(
+        "distance_max", 1e2, "largest ray-origin distance, relative to the scene size", 1e-6, 1e6
+    ),
+]
+P_OFFSET = Parameter(
+    "offset", 4.0, "scene centres lie within +-offset * scale of the origin", 0.0, 1e6
+)
+
+D_SCALE = Draw("scale", "log", "scale_min", "scale_max", level="scene")
+D_CENTER = Draw("center", "uniform", -1.0, 1.0, level="scene", shape=(3,))
+D_DIST = Draw("distance", "log", "distance_min", "distance_max")
+
+
+def aim_draws() -> tuple[Draw, ...]:
+    return (
+        Draw("aim", "uniform", 0.0, 1.0),
+        Draw("bary", "uniform", 0.0, 1.0, shape=(2,)),
+        Draw("approach_z", "uniform", -1.0, 1.0),
+        Draw("approach_phi", "uniform", 0.0, TAU),
+        D_DIST,
+        Draw("miss_target", "uniform", -1.5, 1.5, shape=(3,)),
+    )
+
+
+def aimed_rays(
+    tri: np.ndarray, scale: np.ndarray, draws: dict, params: dict, prec: Precision
+) -> dict:
+    """Rays aimed at random barycentric points of one triangle per scene (or near it).
+
+    ``tri``: (S, 3, 3) vertices already in the working dtype. A ray is aimed when
+    ``aim < aim_fraction``; otherwise its target is a random point of the triangle's
+    neighbourhood. The origin lies ``distance * scale`` away along a uniform direction and
+    the direction is target - origin rounded to the working dtype, so the exact crossing is
+    near, not at, the target: ``must_hit`` is decided exactly by
+    :func:`~harness.families._exact.triangle_crossing`.
+    """
+    s, r = draws["aim"].shape
+    p = tri.astype(np.float64)
+    b = fold_barycentrics(draws["bary"][..., 0], draws["bary"][..., 1])  # (S, R, 3)
+    hit_target = np.einsum("srk,skc->src", b, p)
+    centre = p.mean(axis=1)[:, None, :]
+    miss_target = centre + scale[:, None, None] * draws["miss_target"]
+    aimed = draws["aim"] < params["aim_fraction"]
+    target = np.where(aimed[..., None], hit_target, miss_target)
+    w = unit(draws["approach_z"], draws["approach_phi"])
+    length = draws["distance"] * scale[:, None]
+    origins = cast(prec, target - length[..., None] * w)
+    directions = cast(prec, target - origins.astype(np.float64))
+    tmax = np.full((s, r), prec.infinity, dtype=prec.dtype)
+    return {
+        "origins": origins,
+        "directions": directions,
+        "tmax": tmax,
+        "meta": {
+            "aimed": aimed,
+            "b1": b[..., 1],
+            "b2": b[..., 2],
+            "distance": length,
+        },
+    }
+
+
+def certify_triangles(
+    tri: np.ndarray, origins: np.ndarray, directions: np.ndarray, tmax: np.ndarray
+) -> np.ndarray:
+    """Exact must_hit for one triangle per scene, (S, R) rays."""
+    s, r = tmax.shape
+    p = np.repeat(tri, r, axis=0)
+    return triangle_crossing(
+        p[:, 0],
+        p[:, 1],
+        p[:, 2],
+        origins.reshape(-1, 3),
+        directions.reshape(-1, 3),
+        tmax.reshape(-1),
+    ).reshape(s, r)

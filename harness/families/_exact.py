@@ -1,0 +1,212 @@
+"""Exact decisions the generators need to set ``must_hit`` honestly.
+
+Each predicate is a fast vectorised float64 filter with a rigorous error bound; the rows it
+cannot decide are settled with exact rationals (``gmpy2.mpq``, every float converts
+exactly). Nothing is ever guessed: a construction's guarantee is either proved here, proved
+by integer arithmetic in the generator, or not claimed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from gmpy2 import mpq
+
+__all__ = ["exact_sum_mask", "sphere_crossing", "triangle_crossing", "triangle_crossing_exact"]
+
+_U64 = 2.0**-53
+# Filter slack, in units of u = 2^-53. The differences a = p - o carry one rounding each,
+# a triple product adds gamma(5) relative to its permanent (Higham, lemma 3.1), and the
+# permanent itself is rounded: gamma(9) < 10u covers it; 64u leaves a wide margin.
+_SLACK = 64 * _U64
+# Below this, products may have lost bits to underflow: let the exact tier decide.
+_TINY = 1e-280
+
+
+def _cross(a, b):
+    return np.stack(
+        [
+            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
+        ],
+        axis=-1,
+    )
+
+
+def _cross_abs(a, b):
+    a, b = np.abs(a), np.abs(b)
+    return np.stack(
+        [
+            a[..., 1] * b[..., 2] + a[..., 2] * b[..., 1],
+            a[..., 2] * b[..., 0] + a[..., 0] * b[..., 2],
+            a[..., 0] * b[..., 1] + a[..., 1] * b[..., 0],
+        ],
+        axis=-1,
+    )
+
+
+def _q(x) -> mpq:
+    return mpq(float(x))
+
+
+def _qvec(v) -> list[mpq]:
+    return [_q(x) for x in v]
+
+
+def _qdot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _qcross(a, b):
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
+def triangle_crossing_exact(p0, p1, p2, o, d, tmax) -> bool:
+    """Exactly: does the ray o + t d, 0 < t <= tmax, cross the triangle's open interior?
+
+    With a = p0 - o, b = p1 - o, c = p2 - o the edge volumes e0 = d.(b x c), e1 = d.(c x a),
+    e2 = d.(a x b) are u V / t, v V / t, w V / t for the barycentrics (u, v, w) of the
+    crossing and V = a.(b x c); so the crossing is interior iff the e_i share a strict sign,
+    it lies at t > 0 iff V has that sign too, and t = V / (e0 + e1 + e2).
+    """
+    vals = [*p0, *p1, *p2, *o, *d]
+    if not all(np.isfinite(vals)):
+        return False
+    qo = _qvec(o)
+    a = [x - y for x, y in zip(_qvec(p0), qo, strict=True)]
+    b = [x - y for x, y in zip(_qvec(p1), qo, strict=True)]
+    c = [x - y for x, y in zip(_qvec(p2), qo, strict=True)]
+    qd = _qvec(d)
+    e = (_qdot(qd, _qcross(b, c)), _qdot(qd, _qcross(c, a)), _qdot(qd, _qcross(a, b)))
+    if not (all(x > 0 for x in e) or all(x < 0 for x in e)):
+        return False
+    vol = _qdot(a, _qcross(b, c))
+    if (vol > 0) != (e[0] > 0) or vol == 0:
+        return False
+    if np.isnan(tmax) or tmax <= 0:
+        return False
+    if np.isinf(tmax):
+        return True
+    return vol / (e[0] + e[1] + e[2]) <= _q(tmax)
+
+
+def triangle_crossing(p0, p1, p2, o, d, tmax) -> np.ndarray:
+    """Vectorised :func:`triangle_crossing_exact`: (N, 3) arrays and (N,) tmax -> (N,) bool.
+
+    Inputs may be float32 or float64; the filter works in float64 (float32 converts
+    exactly), and rows whose signs it cannot prove go to the exact tier.
+    """
+    f = [np.asarray(x, dtype=np.float64) for x in (p0, p1, p2, o, d)]
+    p0, p1, p2, o, d = f
+    tmax = np.asarray(tmax, dtype=np.float64)
+    n = o.shape[0]
+    finite = np.all(np.isfinite(np.concatenate(f, axis=1)), axis=1) & ~np.isnan(tmax) & (tmax > 0)
+    with np.errstate(all="ignore"):
+        a, b, c = p0 - o, p1 - o, p2 - o
+        e = np.stack(
+            [
+                np.sum(d * _cross(b, c), -1),
+                np.sum(d * _cross(c, a), -1),
+                np.sum(d * _cross(a, b), -1),
+            ],
+            -1,
+        )
+        ad = np.abs(d)
+        perm = np.stack(
+            [
+                np.sum(ad * _cross_abs(b, c), -1),
+                np.sum(ad * _cross_abs(c, a), -1),
+                np.sum(ad * _cross_abs(a, b), -1),
+            ],
+            -1,
+        )
+        eb = _SLACK * perm
+        vol = np.sum(a * _cross(b, c), -1)
+        vb = _SLACK * np.sum(np.abs(a) * _cross_abs(b, c), -1)
+        sure_pos = np.all(e > eb, -1) & (vol > vb)
+        sure_neg = np.all(e < -eb, -1) & (vol < -vb)
+        # a strict sign change between two edge volumes, or V against them, is a proven miss
+        any_pos = np.any(e > eb, -1)
+        any_neg = np.any(e < -eb, -1)
+        sure_out = any_pos & any_neg
+        sure_out |= np.all(e > eb, -1) & (vol < -vb)
+        sure_out |= np.all(e < -eb, -1) & (vol > vb)
+        sure_in = sure_pos | sure_neg
+        tiny = (np.max(perm, -1) < _TINY) | (np.abs(vol) + vb < _TINY)
+        # t <= tmax: |V| <= tmax * |sum e|, decided with the summed bounds
+        esum = np.abs(np.sum(e, -1))
+        ebs = np.sum(eb, -1) + _SLACK * esum
+        av = np.abs(vol)
+        finite_t = np.isfinite(tmax)
+        t_ok = ~finite_t | ((av + vb) * (1 + _SLACK) < tmax * (esum - ebs) * (1 - _SLACK))
+        t_bad = finite_t & ((av - vb) * (1 - _SLACK) > tmax * (esum + ebs) * (1 + _SLACK))
+    out = np.zeros(n, dtype=bool)
+    decided = finite & ~tiny & (sure_out | (sure_in & (t_ok | t_bad)))
+    out[decided] = sure_in[decided] & t_ok[decided]
+    for i in np.flatnonzero(finite & ~decided):
+        out[i] = triangle_crossing_exact(p0[i], p1[i], p2[i], o[i], d[i], tmax[i])
+    return out
+
+
+def sphere_crossing_exact(c, r, o, d) -> int:
+    """Exactly, for the ray o + t d (t > 0, no tmax) and the sphere |x - c| = r.
+
+    Returns 1 if the line crosses the sphere (discriminant > 0) with its far root at t > 0,
+    0 if the line is tangent (discriminant exactly 0), -1 otherwise. With oc = o - c the
+    reduced discriminant is (d.oc)^2 - |d|^2 (|oc|^2 - r^2); the far root is positive iff
+    d.oc < 0 or the origin is inside (|oc|^2 < r^2).
+    """
+    if not all(np.isfinite([*c, r, *o, *d])):
+        return -1
+    qd = _qvec(d)
+    oc = [x - y for x, y in zip(_qvec(o), _qvec(c), strict=True)]
+    bq = _qdot(qd, oc)
+    cq = _qdot(oc, oc) - _q(r) ** 2
+    disc = bq * bq - _qdot(qd, qd) * cq
+    if disc < 0:
+        return -1
+    if disc == 0:
+        return 0
+    return 1 if (bq < 0 or cq < 0) else -1
+
+
+def sphere_crossing(c, r, o, d) -> np.ndarray:
+    """Vectorised :func:`sphere_crossing_exact`: (N,) int8 of 1 (crossing), 0 (tangent), -1."""
+    c, o, d = (np.asarray(x, dtype=np.float64) for x in (c, o, d))
+    r = np.asarray(r, dtype=np.float64)
+    n = o.shape[0]
+    with np.errstate(all="ignore"):
+        oc = o - c
+        bq = np.sum(d * oc, -1)
+        bb = np.sum(np.abs(d) * np.abs(oc), -1)
+        ocl = np.sum(oc * oc, -1)
+        cq = ocl - r * r
+        cb = ocl + r * r
+        dd = np.sum(d * d, -1)
+        disc = bq * bq - dd * cq
+        db = _SLACK * (bb * bb + dd * cb)
+        finite = np.isfinite(disc) & np.isfinite(db) & (db > _TINY)
+        pos_root = (bq < -_SLACK * bb) | (cq < -_SLACK * cb)
+        no_pos_root = (bq > _SLACK * bb) & (cq > _SLACK * cb)
+        cross = (disc > db) & pos_root
+        miss = (disc < -db) | ((disc > db) & no_pos_root)
+    out = np.full(n, -1, dtype=np.int8)
+    out[finite & cross] = 1
+    for i in np.flatnonzero(~(finite & (cross | miss))):
+        out[i] = sphere_crossing_exact(c[i], r[i], o[i], d[i])
+    return out
+
+
+def exact_sum_mask(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``s = a + b`` in the arrays' dtype and whether each sum is exact.
+
+    Knuth's TwoSum: the rounding error of a + b is exactly (a - (s - bv)) + (b - bv) with
+    bv = s - a, in any binary format with round to nearest and no overflow (Knuth, TAOCP
+    vol. 2, 4.2.2, theorem B). The sum is exact iff that error is zero.
+    """
+    with np.errstate(all="ignore"):
+        s = a + b
+        bv = s - a
+        av = s - bv
+        err = (a - av) + (b - bv)
+    return s, (err == 0) & np.isfinite(s)
