@@ -26,7 +26,9 @@ def as_float_array(
     """
     if isinstance(value, bool):
         raise InvalidArgument(f"{name}={value!r} is a bool; expected a {prec.name} value")
-    if isinstance(value, (int, float)):
+    # np.float64 subclasses Python float, so numpy types are tested first (a float64 scalar
+    # must not be converted silently to float32).
+    if isinstance(value, (int, float)) and not isinstance(value, np.generic):
         if not allow_scalar:
             raise InvalidArgument(
                 f"{name}={describe(value)} must be a {prec.name} numpy array; "

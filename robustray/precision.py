@@ -149,7 +149,12 @@ def resolve_precision(prec: Precision | None, **arrays: object) -> Precision:
         )
     found: dict[str, Precision] = {}
     for name, value in arrays.items():
-        if value is None or isinstance(value, (int, float)) and not isinstance(value, bool):
+        # np.float64 subclasses Python float: test for numpy types first so a float64 scalar
+        # is never mistaken for a dtype-less Python scalar.
+        if value is None or (
+            isinstance(value, (int, float))
+            and not isinstance(value, (bool, np.generic))
+        ):
             continue
         found[name] = precision_of(value, name)
     if prec is None:
