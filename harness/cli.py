@@ -18,7 +18,10 @@ TARGET_UNUSABLE = 3  # the target does not import, build or return the documente
 
 # verb -> "module:attribute". Verbs load lazily so ``robustray --help`` stays fast and a
 # missing optional dependency of one verb does not break the others.
-COMMANDS: dict[str, str] = {}
+COMMANDS: dict[str, str] = {
+    "campaign": "harness.commands.campaign:campaign",
+    "replay": "harness.commands.replay:replay",
+}
 
 
 class _LazyGroup(click.Group):

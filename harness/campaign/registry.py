@@ -91,7 +91,8 @@ def target_info(spec: str, target: Any) -> TargetInfo:
     """What properties may ask of a loaded target (attributes read if present).
 
     ``name`` (default: the spec), ``capabilities`` (an iterable of strings, default empty),
-    ``builtin`` (default: the spec is ``"robustray"``), ``precision`` (default float32).
+    ``builtin`` (default: the spec is ``"robustray"``), ``precision`` (default, or None:
+    float32, the width of the target ABI).
     """
     caps = getattr(target, "capabilities", ()) or ()
     return TargetInfo(
@@ -99,7 +100,7 @@ def target_info(spec: str, target: Any) -> TargetInfo:
         name=str(getattr(target, "name", None) or spec),
         capabilities=frozenset(str(c) for c in caps),
         builtin=bool(getattr(target, "builtin", spec == "robustray")),
-        precision=str(getattr(target, "precision", "float32")),
+        precision=str(getattr(target, "precision", None) or "float32"),
     )
 
 

@@ -285,7 +285,8 @@ class _Run:
                 "target_answer": {"outcome": c["kind"], "detail": what, "exitcode": c["exitcode"]},
                 "worker_log": c["log"],
             })
-            self.log(f"{prop_id}: {job['target']} {c['kind']}ed on case {c['index']} of "
+            verb = "crashed" if c["kind"] == "crash" else "hung"
+            self.log(f"{prop_id}: {job['target']} {verb} on case {c['index']} of "
                      f"{job['property']}/{job['family']} batch {job['batch']}: {name}")
         outcome = g.outcome
         outcome.metrics = {k: m.relabel(g.key) for k, m in outcome.metrics.items()}

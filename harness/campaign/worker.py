@@ -98,6 +98,9 @@ class _Worker:
         if violates and job.get("shrink", True):
             shrunk, stats = shrink_json(original, still_fails, time_limit=job["shrink_time"])
             case = src.from_json(shrunk)
+            # Re-serialise: the shrinker edits the exact leaves only, and a family may write
+            # derived text (decimals) beside them.
+            shrunk = case.to_json()
         oracle, answer = prop.describe_case(case, target)
         return {
             "case": shrunk,

@@ -201,7 +201,7 @@ class Metric:
         """JSON-safe form; floats are exact (``float.hex()``) with the decimal beside them."""
         return {
             "count": self.count,
-            "sum": float(self.sum),
+            "sum": _fraction_float(self.sum),
             "sum_exact": _units_to_hex(self.sum_units),
             "mean": self.mean,
             "min": _json_float(self.min),
@@ -258,6 +258,14 @@ def _hex_to_units(text: str) -> int:
         raise InvalidArgument(f"sum_exact={text!r} is finer than 2^-{_SUM_SHIFT}: not a float sum")
     units = mag << shift
     return -units if text.startswith("-") else units
+
+
+def _fraction_float(q: Fraction) -> float | str:
+    """``q`` rounded to a float; a sum beyond the float range is written "inf" / "-inf"."""
+    try:
+        return float(q)
+    except OverflowError:
+        return "inf" if q > 0 else "-inf"
 
 
 def _json_float(x: float | None) -> float | str | None:

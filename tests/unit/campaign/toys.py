@@ -1,0 +1,203 @@
+"""Toy families, targets and properties for the campaign runner's tests (a runner plugin).
+
+Loaded with ``import_plugins([TOYS])`` in the tests and in every worker (by file path), never
+imported as a normal module, so registration happens once per process.
+
+- family ``toy.unit``: x ~ U(0, 1) in the working precision; ``params["poison"]`` is a list of
+  ``[batch, index, value]`` that overwrite chosen cases (planted failures and crashes).
+- targets ``toy:ok`` (evaluate(x) = x, capabilities {"occluded"}), ``toy:builtin`` (the same,
+  flagged built-in), ``toy:segv`` / ``toy:abort`` / ``toy:exit`` / ``toy:hang`` (misbehave on
+  any x >= 1000, like foreign code on a poisonous ray), ``toy:raise`` (always raises),
+  ``toy:unusable`` (raises TargetUnusable on load), ``toy:loadcrash`` (segfaults on load).
+- properties ``toy.small`` (evaluate(x) < 10; metric "value"; hunting score = value),
+  ``toy.needs_occ`` (requires "occluded"), ``toy.ref`` (reference level), ``toy.rate``
+  (metric only: counts x > 0.5 as events).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from hypothesis import strategies as st
+
+from harness.campaign import TargetUnusable, register_family, register_target
+from harness.properties import BatchOutcome, Metric, Property, register
+from robustray.precision import FLOAT32, FLOAT64
+
+_PRECS = {"float32": FLOAT32, "float64": FLOAT64}
+
+
+@dataclass
+class ToyBatch:
+    x: np.ndarray
+    family: str = "toy.unit"
+
+    @property
+    def n_cases(self) -> int:
+        return int(self.x.size)
+
+    def take(self, indices):
+        return ToyBatch(self.x[np.asarray(indices, dtype=np.int64)], self.family)
+
+    def to_json(self):
+        return {
+            "family": self.family,
+            "dtype": self.x.dtype.name,
+            "x": [float.hex(float(v)) for v in self.x],
+            "meta": {"note": 0.5},
+        }
+
+    @classmethod
+    def from_json(cls, data):
+        dtype = np.dtype(data["dtype"])
+        vals = [float.fromhex(v) for v in data["x"]]
+        x = np.array(vals, dtype=dtype)
+        if not np.array_equal(x.astype(np.float64), np.array(vals), equal_nan=True):
+            raise ValueError("value not representable in the batch dtype")
+        return cls(x, data["family"])
+
+
+def gen(family, params, seed, batch_index, n_cases, prec):
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(0.0, 1.0, n_cases).astype(prec.dtype)
+    for b, i, v in params.get("poison", []):
+        if b == batch_index and i < n_cases:
+            x[i] = prec.type(v)
+    return ToyBatch(x, family)
+
+
+register_family("toy.unit", gen, ToyBatch.from_json)
+
+
+class Toy:
+    capabilities = ("occluded",)
+    builtin = False
+    name = "toy"
+
+    def __init__(self, misbehave=None):
+        self.misbehave = misbehave
+
+    def evaluate(self, x):
+        if self.misbehave is not None and bool((x >= 1000).any()):
+            if self.misbehave == "segv":
+                ctypes.string_at(0)
+            elif self.misbehave == "abort":
+                os.abort()
+            elif self.misbehave == "exit":
+                os._exit(7)
+            elif self.misbehave == "hang":
+                time.sleep(3600)
+        if self.misbehave == "raise":
+            raise RuntimeError("toy target refuses")
+        return x.copy()
+
+
+class ToyBuiltin(Toy):
+    builtin = True
+    capabilities = ()
+
+
+def _unusable():
+    raise TargetUnusable("toy:unusable: expected a factory, got the number 42")
+
+
+def _loadcrash():
+    ctypes.string_at(0)
+
+
+register_target("toy:ok", Toy)
+register_target("toy:builtin", ToyBuiltin)
+for _kind in ("segv", "abort", "exit", "hang", "raise"):
+    register_target(f"toy:{_kind}", lambda k=_kind: Toy(k))
+register_target("toy:unusable", _unusable)
+register_target("toy:loadcrash", _loadcrash)
+
+
+def _hexes(x):
+    return [float.hex(float(v)) for v in np.asarray(x).ravel()]
+
+
+@register
+class Small(Property):
+    id = "toy.small"
+    claim = "The toy target's value of every case is below 10."
+    families = ("toy.unit",)
+    level = "intersector"
+    metrics = {"value": "the target's value"}
+    precisions = ("float32", "float64")
+
+    def check(self, batch, target):
+        v = target.evaluate(batch.x)
+        return BatchOutcome.from_mask(v >= 10, metrics={"value": Metric.of(v)})
+
+    def describe_case(self, case, target):
+        return {"bound": float.hex(10.0)}, {"value": _hexes(target.evaluate(case.x))}
+
+    def hunt_strategy(self, prec):
+        return st.floats(0, 20, width=prec.bits).map(
+            lambda v: ToyBatch(np.array([v], dtype=prec.dtype))
+        )
+
+    def score(self, case, target):
+        return float(target.evaluate(case.x)[0])
+
+
+@register
+class NeedsOcc(Property):
+    id = "toy.needs_occ"
+    claim = "Toy: needs an occluded() query."
+    families = ("toy.unit",)
+    level = "intersector"
+    requires = frozenset({"occluded"})
+
+    def check(self, batch, target):
+        return BatchOutcome.from_mask(np.zeros(batch.n_cases, dtype=bool))
+
+    def describe_case(self, case, target):
+        return {}, {}
+
+
+@register
+class Ref(Property):
+    id = "toy.ref"
+    claim = "Toy: a reference-level claim about robustray's own routine."
+    families = ("toy.unit",)
+    level = "reference"
+
+    def check(self, batch, target):
+        return BatchOutcome.from_mask(batch.x < 0)
+
+    def describe_case(self, case, target):
+        return {}, {}
+
+
+@register
+class Rate(Property):
+    id = "toy.rate"
+    claim = "Toy: measures how often x exceeds one half (a metric, not a claim)."
+    families = ("toy.unit",)
+    level = "intersector"
+    metric_only = True
+
+    def check(self, batch, target):
+        events = batch.x > 0.5
+        return BatchOutcome.from_mask(
+            events, metrics={"rate": Metric.of(events.astype(np.float64))}
+        )
+
+    def describe_case(self, case, target):
+        return {}, {}
+
+
+@register
+class Poisoned(Small):
+    """toy.small on batches with planted values: batch 1 case 7 and batch 2 case 3."""
+
+    id = "toy.poisoned"
+    claim = "The toy target's value is below 10, on batches with planted large values."
+    precisions = ("float32",)
+    family_params = {"toy.unit": {"poison": [[1, 7, 1234.567], [2, 3, 4321.0]]}}
