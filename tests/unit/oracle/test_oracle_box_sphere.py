@@ -197,7 +197,7 @@ def sphere_cases(family, n, dtype, seed=0):
 @pytest.mark.parametrize("dtype", DTYPES)
 @pytest.mark.parametrize("family", ["random", "tangent", "far"])
 def test_sphere_matches_reference(family, dtype):
-    o, d, c, r, T = sphere_cases(family, 600, dtype, seed=1)
+    o, d, c, r, T = sphere_cases(family, 1700, dtype, seed=1)
     res = ray_sphere(o, d, c, r, T)
     for i in range(len(o)):
         s, rr = ref_sphere(o[i], d[i], c[i], r[i], float(T[i]))

@@ -110,14 +110,14 @@ def test_side_of_plane(family, dtype):
 @pytest.mark.parametrize("dtype", DTYPES)
 def test_side_of_sphere(dtype):
     rng = np.random.default_rng(3)
-    c = rng.integers(-3, 3, (2000, 3)).astype(dtype)
-    r = rng.integers(1, 4, 2000).astype(dtype)
+    c = rng.integers(-3, 3, (5000, 3)).astype(dtype)
+    r = rng.integers(1, 4, 5000).astype(dtype)
     p = c.copy()
-    k = rng.integers(0, 3, 2000)
-    p[np.arange(2000), k] += r * rng.choice([-1, 1, 0.5, 2], 2000)  # on, inside, outside
-    p[:500] += rng.standard_normal((500, 3)).astype(dtype)
+    k = rng.integers(0, 3, 5000)
+    p[np.arange(5000), k] += r * rng.choice([-1, 1, 0.5, 2], 5000)  # on, inside, outside
+    p[:1200] += rng.standard_normal((1200, 3)).astype(dtype)
     got = side_of_sphere(p, c, r)
-    for i in range(2000):
+    for i in range(5000):
         s = sum((F(p[i, j]) - F(c[i, j])) ** 2 for j in range(3)) - F(r[i]) ** 2
         assert got[i] == (s > 0) - (s < 0)
     assert {-1, 0, 1} <= set(got.tolist())
@@ -168,7 +168,7 @@ def test_exact_helpers():
 def test_to_float64_rounds_correctly():
     rng = np.random.default_rng(0)
     vals = [Fraction(int(a), int(b) | 1)
-            for a, b in rng.integers(1, 2**62, (2000, 2), dtype=np.int64)]
+            for a, b in rng.integers(1, 2**62, (5000, 2), dtype=np.int64)]
     got = to_float64(exact(np.array(vals, dtype=object)))
     assert all(g == float(v) for g, v in zip(got, vals, strict=True))
 
