@@ -1,0 +1,138 @@
+"""MeshIntersector: the target protocol, nearest hit, ties, occlusion, closed-mesh coverage."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from robustray import FLOAT32, FLOAT64, InvalidArgument, PrecisionMismatch, intersect_triangle
+from robustray import mesh as mesh_mod
+from robustray.mesh import MeshIntersector
+
+PRECS = [FLOAT32, FLOAT64]
+
+QUAD_V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], np.float32)
+QUAD_F = np.array([[0, 1, 2], [1, 3, 2]], np.int32)
+
+
+def sphere_mesh(n_theta=8, n_phi=12, seed=0):
+    """A closed, star-shaped mesh around the origin (pbrt's Triangle.Watertight idea)."""
+    rng = np.random.default_rng(seed)
+    verts = [[0, 0, 1]]
+    for i in range(1, n_theta):
+        th = np.pi * i / n_theta
+        for j in range(n_phi):
+            ph = 2 * np.pi * j / n_phi
+            r = 1 + rng.random()
+            verts.append([r * np.sin(th) * np.cos(ph), r * np.sin(th) * np.sin(ph), r * np.cos(th)])
+    verts.append([0, 0, -1])
+    faces = []
+    ring = lambda i, j: 1 + (i - 1) * n_phi + j % n_phi  # noqa: E731
+    for j in range(n_phi):
+        faces.append([0, ring(1, j), ring(1, j + 1)])
+    for i in range(1, n_theta - 1):
+        for j in range(n_phi):
+            a, b, c, d = ring(i, j), ring(i, j + 1), ring(i + 1, j), ring(i + 1, j + 1)
+            faces += [[a, c, b], [b, c, d]]
+    last = len(verts) - 1
+    for j in range(n_phi):
+        faces.append([last, ring(n_theta - 1, j + 1), ring(n_theta - 1, j)])
+    return np.array(verts, np.float32), np.array(faces, np.int32)
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=str)
+def test_protocol_shapes_and_dtypes(prec):
+    m = MeshIntersector(QUAD_V, QUAD_F, prec=prec)
+    assert m.name.startswith("robustray") and m.precision == prec.name
+    o = np.array([[0.25, 0.25, 1], [0.75, 0.75, 1], [5, 5, 1]], np.float32)
+    d = np.array([[0, 0, -1]] * 3, np.float32)
+    out = m.intersect(o, d, np.full(3, np.inf, np.float32))
+    assert set(out) == {"t", "prim", "b1", "b2"}
+    assert out["t"].dtype == out["b1"].dtype == out["b2"].dtype == prec.dtype
+    assert out["prim"].dtype == np.int64
+    assert out["prim"].tolist() == [0, 1, -1] and out["t"].tolist() == [1, 1, np.inf]
+    assert np.isnan(out["b1"][2]) and np.isnan(out["b2"][2])
+    assert m.occluded(o, d, np.full(3, np.inf, np.float32)).tolist() == [True, True, False]
+    assert m.occluded(o, d, np.full(3, 0.5, np.float32)).tolist() == [False, False, False]
+
+
+def test_shared_edge_tie_goes_to_the_lower_prim():
+    m = MeshIntersector(QUAD_V, QUAD_F)
+    # (0.5, 0.5) lies on the shared diagonal; the reversed face order must flip the answer.
+    o = np.array([[0.5, 0.5, 1]], np.float32)
+    d = np.array([[0, 0, -1]], np.float32)
+    tm = np.array([np.inf], np.float32)
+    both = [intersect_triangle(o, d, tm, *QUAD_V[face]) for face in QUAD_F]
+    assert all(h.hit[0] for h in both) and both[0].t[0] == both[1].t[0]
+    assert m.intersect(o, d, tm)["prim"].tolist() == [0]
+    assert MeshIntersector(QUAD_V, QUAD_F[::-1].copy()).intersect(o, d, tm)["prim"].tolist() == [0]
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=str)
+def test_nearest_matches_the_kernel_face_by_face(prec, monkeypatch):
+    v, f = sphere_mesh()
+    rng = np.random.default_rng(1)
+    n = 200
+    o = (rng.normal(size=(n, 3)) * 4).astype(np.float32)
+    d = rng.normal(size=(n, 3)).astype(np.float32)
+    tm = np.full(n, np.inf, np.float32)
+    # Small chunks exercise the chunked loop and the tie rule across chunks.
+    monkeypatch.setattr(mesh_mod, "_PAIRS_PER_CHUNK", 3 * n)
+    out = MeshIntersector(v, f, prec=prec).intersect(o, d, tm)
+    vv = v.astype(prec.dtype)
+    ts = np.stack(
+        [
+            intersect_triangle(
+                o.astype(prec.dtype),
+                d.astype(prec.dtype),
+                tm.astype(prec.dtype),
+                vv[a],
+                vv[b],
+                vv[c],
+            ).t
+            for a, b, c in f
+        ]
+    )
+    best = ts.min(axis=0)
+    assert np.array_equal(out["t"], best)
+    hit = np.isfinite(best)
+    assert np.array_equal(out["prim"][hit], ts.argmin(axis=0)[hit])
+    assert (out["prim"][~hit] == -1).all()
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=str)
+def test_rays_from_inside_a_closed_mesh_always_hit(prec):
+    """pbrt Triangle.Watertight: origins inside, uniform directions and directions aimed at
+    vertices; every ray must hit at least once."""
+    v, f = sphere_mesh(seed=2)
+    rng = np.random.default_rng(3)
+    n = 300
+    o = (rng.normal(size=(n, 3)) * 0.2).astype(np.float32)
+    d = rng.normal(size=(n, 3)).astype(np.float32)
+    d_vertex = (v[rng.integers(0, len(v), n)] - o).astype(np.float32)
+    m = MeshIntersector(v, f, prec=prec)
+    tm = np.full(n, np.inf, np.float32)
+    assert m.occluded(o, d, tm).all()
+    assert np.isfinite(m.intersect(o, d_vertex, tm)["t"]).all()
+
+
+def test_nan_rays_miss():
+    m = MeshIntersector(QUAD_V, QUAD_F)
+    o = np.array([[np.nan, 0.25, 1], [0.25, 0.25, 1]], np.float32)
+    d = np.array([[0, 0, -1], [0, 0, 0]], np.float32)
+    out = m.intersect(o, d, np.full(2, np.inf, np.float32))
+    assert out["prim"].tolist() == [-1, -1] and np.isinf(out["t"]).all()
+
+
+def test_bad_arguments():
+    with pytest.raises(PrecisionMismatch, match="vertices"):
+        MeshIntersector(QUAD_V.astype(np.float64), QUAD_F)
+    with pytest.raises(InvalidArgument, match="faces"):
+        MeshIntersector(QUAD_V, np.array([[0, 1, 7]], np.int32))
+    with pytest.raises(InvalidArgument, match="faces"):
+        MeshIntersector(QUAD_V, np.array([[0.0, 1, 2]]))
+    m = MeshIntersector(QUAD_V, QUAD_F)
+    with pytest.raises(InvalidArgument, match="tmax"):
+        m.intersect(
+            np.zeros((2, 3), np.float32), np.zeros((2, 3), np.float32), np.zeros(3, np.float32)
+        )
