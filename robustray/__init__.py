@@ -6,6 +6,7 @@ Imports numpy only (DESIGN.md section 1). Every kernel works in an explicit prec
 
 from __future__ import annotations
 
+from .bvh import BVH
 from .efloat import EFloat
 from .eft import (
     compensated_sum,
@@ -38,6 +39,7 @@ from .transform import Transform, look_at, rotate, scale, translate
 __version__ = "0.1.0"
 
 __all__ = [
+    "BVH",
     "FLOAT32",
     "FLOAT64",
     "BlockedArray",

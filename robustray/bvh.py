@@ -1,0 +1,561 @@
+"""An arena-backed BVH over a triangle mesh, traversed with pbrt's conservative box test.
+
+Build: pbrt-v3 ``BVHAccel::recursiveBuild`` with ``SplitMethod::SAH`` (PBR 3e section 4.3.2):
+12 buckets along the centroid bounds' largest axis, cost ``1 + (n0 A0 + n1 A1) / A``, a leaf
+when the cost is not below the primitive count and the node holds at most
+``max_prims_in_node``, equal counts for two primitives, a leaf for one primitive or
+coincident centroids. It runs level by level (every node of a depth at once, in numpy)
+rather than recursively; the tree is the same.
+
+Layout: pbrt's ``LinearBVHNode`` (PBR 3e section 4.3.4) as a structured dtype, depth-first:
+an interior node's first child follows it, ``offset`` is its second child; a leaf's
+``offset`` indexes the ordered primitives. The nodes, the ordered primitive indices and the
+ordered triangle vertices are allocated from a :class:`~robustray.memory.MemoryArena` and
+freed all at once with it (seed chapter 1.2: the arena's point is the BVH, whose recursive
+destruction it makes unnecessary).
+
+Traversal: pbrt's ``BVHAccel::Intersect`` / ``IntersectP`` order (near child first by the
+sign of the direction along the split axis, an explicit stack), run for many rays at once:
+every active ray advances one node per step. The box test is
+:func:`robustray.shapes.box.intersect_box` (``variant="precomputed"``, pbrt's, by default);
+the triangle test is :func:`robustray.shapes.triangle.intersect_triangle` on the flattened
+(ray, primitive) pairs of the leaves reached.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._validate import as_float_array, as_vectors
+from .errors import InvalidArgument, PrecisionMismatch, RobustRayError, describe
+from .memory import MemoryArena
+from .precision import FLOAT32, FLOAT64, Precision
+from .shapes.box import intersect_box
+from .shapes.triangle import intersect_triangle
+
+__all__ = ["BVH", "node_dtype"]
+
+#: pbrt-v3's ``nBuckets`` for the SAH split.
+N_BUCKETS = 12
+#: ``LinearBVHNode::nPrimitives`` is a uint16 (pbrt CHECKs it is below 65536).
+_MAX_LEAF = 65535
+_BOX_VARIANTS = ("precomputed", "corrected")
+# Rays advanced together: bounds the (rays x stack depth) array and the temporaries.
+_RAYS_PER_CHUNK = 1 << 16
+
+
+def node_dtype(prec: Precision) -> np.dtype:
+    """pbrt's ``LinearBVHNode`` in ``prec``: bounds, offset, primitive count, axis, padding.
+
+    pbrt declares it ``alignas(32)`` with a pad byte "to ensure 32 byte total size"; here the
+    item size is rounded up to a multiple of 32 (32 bytes in float32, 64 in float64).
+    """
+    f = prec.dtype
+    w = f.itemsize
+    size = 6 * w + 8
+    return np.dtype(
+        {
+            "names": ["pmin", "pmax", "offset", "n_primitives", "axis"],
+            "formats": [(f, 3), (f, 3), np.int32, np.uint16, np.uint8],
+            "offsets": [0, 3 * w, 6 * w, 6 * w + 4, 6 * w + 6],
+            "itemsize": (size + 31) // 32 * 32,
+        }
+    )
+
+
+def _surface_area(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    # pbrt Bounds3::SurfaceArea: d = pMax - pMin; 2 * (d.x d.y + d.x d.z + d.y d.z).
+    d = hi - lo
+    dx, dy, dz = d[..., 0], d[..., 1], d[..., 2]
+    return 2 * (dx * dy + dx * dz + dy * dz)
+
+
+def _build(tri: np.ndarray, prec: Precision, max_prims: int):
+    """Level-by-level pbrt-v3 SAH build. Returns per build-node arrays and the primitive order.
+
+    ``tri`` is (F, 3, 3): vertex k of face f is ``tri[f, k]``.
+    """
+    dt = prec.type
+    f = tri.shape[0]
+    bmin = tri.min(axis=1)
+    bmax = tri.max(axis=1)
+    half = dt(0.5)
+    cent = half * bmin + half * bmax  # pbrt: .5f * bounds.pMin + .5f * bounds.pMax
+    order = np.arange(f, dtype=np.int64)
+    cap = max(2 * f - 1, 1)
+    lo = np.empty((cap, 3), prec.dtype)
+    hi = np.empty((cap, 3), prec.dtype)
+    left = np.full(cap, -1, np.int64)
+    right = np.full(cap, -1, np.int64)
+    axis = np.zeros(cap, np.uint8)
+    leaf_start = np.zeros(cap, np.int64)
+    leaf_n = np.zeros(cap, np.int64)
+    levels = []
+    starts = np.array([0], np.int64)
+    counts = np.array([f], np.int64)
+    ids = np.array([0], np.int64)
+    n_nodes = 1
+    inf = dt(np.inf)
+    while ids.size:
+        levels.append(ids)
+        s = ids.size
+        offs = np.cumsum(counts) - counts
+        seg = np.repeat(np.arange(s), counts)
+        pos = starts[seg] + (np.arange(seg.size) - offs[seg])
+        prims = order[pos]
+        lo[ids] = np.minimum.reduceat(bmin[prims], offs, axis=0)
+        hi[ids] = np.maximum.reduceat(bmax[prims], offs, axis=0)
+        clo = np.minimum.reduceat(cent[prims], offs, axis=0)
+        chi = np.maximum.reduceat(cent[prims], offs, axis=0)
+        # Bounds3::MaximumExtent: x if d.x > d.y and d.x > d.z, else y if d.y > d.z, else z.
+        ext = chi - clo
+        dim = np.where(
+            (ext[:, 0] > ext[:, 1]) & (ext[:, 0] > ext[:, 2]),
+            0,
+            np.where(ext[:, 1] > ext[:, 2], 1, 2),
+        )
+        rows = np.arange(s)
+        cmin, cmax = clo[rows, dim], chi[rows, dim]
+        leaf = (counts == 1) | (cmax == cmin)
+        # Bucket of every element (only used for SAH segments, n > 2).
+        ce = cent[prims, dim[seg]]
+        cmin_e, cmax_e = cmin[seg], cmax[seg]
+        with np.errstate(all="ignore"):
+            # Bounds3::Offset divides only along axes of positive extent.
+            o = ce - cmin_e
+            o = np.where(cmax_e > cmin_e, o / (cmax_e - cmin_e), o)
+            b = np.minimum((dt(N_BUCKETS) * o).astype(np.int64), N_BUCKETS - 1)
+        key = seg * N_BUCKETS + b
+        nb = np.bincount(key, minlength=s * N_BUCKETS).reshape(s, N_BUCKETS)
+        ks = np.argsort(key, kind="stable")
+        sk = key[ks]
+        run = np.flatnonzero(np.r_[True, sk[1:] != sk[:-1]])
+        blo = np.full((s * N_BUCKETS, 3), inf, prec.dtype)
+        bhi = np.full((s * N_BUCKETS, 3), -inf, prec.dtype)
+        blo[sk[run]] = np.minimum.reduceat(bmin[prims[ks]], run, axis=0)
+        bhi[sk[run]] = np.maximum.reduceat(bmax[prims[ks]], run, axis=0)
+        blo = blo.reshape(s, N_BUCKETS, 3)
+        bhi = bhi.reshape(s, N_BUCKETS, 3)
+        lo0 = np.minimum.accumulate(blo, axis=1)[:, :-1]
+        hi0 = np.maximum.accumulate(bhi, axis=1)[:, :-1]
+        lo1 = np.minimum.accumulate(blo[:, ::-1], axis=1)[:, ::-1][:, 1:]
+        hi1 = np.maximum.accumulate(bhi[:, ::-1], axis=1)[:, ::-1][:, 1:]
+        c0 = np.cumsum(nb, axis=1)[:, :-1]
+        c1 = counts[:, None] - c0
+        with np.errstate(all="ignore"):
+            area = _surface_area(lo[ids], hi[ids])[:, None]
+            cost = (
+                dt(1)
+                + (
+                    c0.astype(prec.dtype) * _surface_area(lo0, hi0)
+                    + c1.astype(prec.dtype) * _surface_area(lo1, hi1)
+                )
+                / area
+            )
+        # pbrt keeps the first strict minimum starting from cost[0]: a NaN cost[0] keeps
+        # bucket 0, a later NaN is never taken.
+        later = np.where(np.isnan(cost[:, 1:]), inf, cost[:, 1:])
+        first_best = np.argmin(np.concatenate([cost[:, :1], later], axis=1), axis=1)
+        split_bucket = np.where(np.isnan(cost[:, 0]), 0, first_best)
+        min_cost = cost[rows, split_bucket]
+        sah = ~leaf & (counts > 2)
+        sah_split = sah & ((counts > max_prims) | (min_cost < counts.astype(prec.dtype)))
+        leaf |= sah & ~sah_split
+        if np.any(counts[leaf] > _MAX_LEAF):
+            raise InvalidArgument(
+                f"a leaf would hold {int(counts[leaf].max())} primitives with coincident "
+                f"centroids; pbrt's LinearBVHNode counts at most {_MAX_LEAF}"
+            )
+        leaf_start[ids[leaf]] = starts[leaf]
+        leaf_n[ids[leaf]] = counts[leaf]
+        inner = ~leaf
+        if not inner.any():
+            break
+        axis[ids[inner]] = dim[inner]
+        # Side of each element: 0 goes to the first child.
+        side = (b > split_bucket[seg]).astype(np.int64)
+        # Two primitives: EqualCounts, nth_element at mid = 1 (the smaller centroid first).
+        pair = ~leaf & (counts == 2)
+        if pair.any():
+            first = offs[pair]
+            swap = ce[first + 1] < ce[first]
+            side[first] = swap
+            side[first + 1] = ~swap
+        e = np.flatnonzero(inner[seg])
+        reorder = e[np.argsort(seg[e] * 2 + side[e], kind="stable")]
+        order[pos[e]] = prims[reorder]
+        n_left = np.bincount(seg[e], weights=(side[e] == 0), minlength=s).astype(np.int64)
+        ni = int(inner.sum())
+        l_ids = n_nodes + 2 * np.arange(ni)
+        r_ids = l_ids + 1
+        n_nodes += 2 * ni
+        left[ids[inner]] = l_ids
+        right[ids[inner]] = r_ids
+        nl = n_left[inner]
+        st = starts[inner]
+        starts = np.concatenate([st, st + nl])
+        counts = np.concatenate([nl, counts[inner] - nl])
+        ids = np.concatenate([l_ids, r_ids])
+    # Depth-first (pre-order) numbering, pbrt's flattenBVHTree: sizes bottom-up, then
+    # first child at parent + 1 and second child after the first child's subtree.
+    size = np.ones(n_nodes, np.int64)
+    for lev in reversed(levels):
+        inner = lev[left[lev] >= 0]
+        size[inner] = 1 + size[left[inner]] + size[right[inner]]
+    pre = np.zeros(n_nodes, np.int64)
+    for lev in levels:
+        inner = lev[left[lev] >= 0]
+        pre[left[inner]] = pre[inner] + 1
+        pre[right[inner]] = pre[inner] + 1 + size[left[inner]]
+    return {
+        "n_nodes": n_nodes,
+        "pre": pre,
+        "lo": lo[:n_nodes],
+        "hi": hi[:n_nodes],
+        "left": left[:n_nodes],
+        "right": right[:n_nodes],
+        "axis": axis[:n_nodes],
+        "leaf_start": leaf_start[:n_nodes],
+        "leaf_n": leaf_n[:n_nodes],
+        "order": order,
+        "depth": len(levels),
+    }
+
+
+class BVH:
+    """A triangle mesh in a pbrt-v3 SAH BVH whose arrays live in a :class:`MemoryArena`.
+
+    Implements the target protocol (DESIGN.md section 6): :meth:`intersect` and
+    :meth:`occluded`, ``name`` and ``precision``.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float32 or float64 array
+        The working precision is their dtype unless ``prec`` is given; float32 vertices are
+        widened exactly for ``prec=FLOAT64``, float64 ones are refused for FLOAT32.
+    faces : (F, 3) integer array of vertex indices.
+    prec : Precision, optional
+    max_prims_in_node : int, default 4
+        pbrt's ``maxPrimsInNode`` (capped at 255 as pbrt does).
+    arena : MemoryArena, optional
+        Where the nodes, ordered primitive indices and ordered vertices are allocated; a
+        fresh ``MemoryArena()`` by default. :meth:`release` resets it.
+    edge_form : {"v4", "v3"}
+        Passed to :func:`~robustray.shapes.triangle.intersect_triangle`.
+    box_variant : {"precomputed", "corrected"}
+        ``"precomputed"`` is pbrt's traversal test; ``"corrected"`` the closed-box variant of
+        :func:`~robustray.shapes.box.intersect_box`, which does not lose rays lying in a
+        node's face plane with a zero direction component (docs/findings.md).
+
+    Attributes
+    ----------
+    nodes : structured array (:func:`node_dtype`), a view into the arena
+    primitives : (F,) int32, the face index of each ordered primitive (arena view)
+    depth : int, the number of levels (the traversal stack size)
+    stats : dict, counts of box and triangle tests of the last call
+
+    Notes
+    -----
+    Departure from pbrt, so that the answer depends as little as possible on traversal
+    order. pbrt tests a node against the current best t (strictly) and the triangle against
+    it too. Here the triangle test always gets the ray's own ``tmax``, the hits are reduced
+    to the smallest computed t with the lowest face index on ties (as
+    :func:`robustray.mesh.nearest_hits` does by brute force), and a node is culled only when
+    its computed entry exceeds ``T = next_up((t + delta_t) (1 + 2 gamma(3)))`` of the best
+    hit so far (``tmax``, one ulp up, before any hit). ``t + delta_t`` bounds the best hit's
+    exact t (the kernel's bound), and the factor covers the box entry's three roundings and
+    the two in computing T. So no face whose exact t is at most the best hit's exact t is
+    culled, and the result equals brute force's unless two faces' computed t order the
+    other way round from their exact t (a near-tie) and the culled one would have won.
+    Hits with t = NaN (NaN rays) are never selected.
+    Error bound
+    -----------
+    Traversal adds no error: it reports exactly the kernel's hits, provided the box test
+    keeps every node containing a hit. pbrt's precomputed box test is conservative for
+    exact slab crossings (far distance scaled by ``1 + 2 gamma(3)``; PBR 3e section 3.9.2)
+    except for 0 * inf slabs (pbrt-robustness.md section 4.3). The triangle hits carry the
+    kernel's bound ``|t - t_exact| <= delta_t`` (PBR 3e section 3.9.6).
+    """
+
+    def __init__(
+        self,
+        vertices,
+        faces,
+        prec: Precision | None = None,
+        max_prims_in_node: int = 4,
+        arena: MemoryArena | None = None,
+        *,
+        edge_form: str = "v4",
+        box_variant: str = "precomputed",
+    ) -> None:
+        if prec is None:
+            if not isinstance(vertices, np.ndarray) or vertices.dtype not in (
+                FLOAT32.dtype,
+                FLOAT64.dtype,
+            ):
+                raise PrecisionMismatch(
+                    f"vertices={describe(vertices)} must be a float32 or float64 array "
+                    "(the BVH works in their precision), or pass prec="
+                )
+            prec = FLOAT32 if vertices.dtype == FLOAT32.dtype else FLOAT64
+        if prec not in (FLOAT32, FLOAT64):
+            raise InvalidArgument(f"prec={describe(prec)} must be FLOAT32 or FLOAT64")
+        self.prec = prec
+        self.name = "robustray-bvh" if prec is FLOAT32 else "robustray-bvh-float64"
+        self.precision = prec.name
+        if box_variant not in _BOX_VARIANTS:
+            raise InvalidArgument(f"box_variant={box_variant!r} must be one of {_BOX_VARIANTS}")
+        if edge_form not in ("v4", "v3"):
+            raise InvalidArgument(f"edge_form={edge_form!r} must be 'v4' or 'v3'")
+        self.box_variant = box_variant
+        self.edge_form = edge_form
+        if (
+            isinstance(max_prims_in_node, bool)
+            or not isinstance(max_prims_in_node, (int, np.integer))
+            or max_prims_in_node < 1
+        ):
+            raise InvalidArgument(
+                f"max_prims_in_node={describe(max_prims_in_node)} must be an int >= 1"
+            )
+        self.max_prims_in_node = min(255, int(max_prims_in_node))
+        if arena is not None and not isinstance(arena, MemoryArena):
+            raise InvalidArgument(f"arena={describe(arena)} must be a MemoryArena or None")
+        self.arena = arena if arena is not None else MemoryArena()
+        v = self._widen(vertices, "vertices")
+        if v.ndim != 2 or v.shape[1] != 3:
+            raise InvalidArgument(f"vertices={describe(vertices)} must have shape (V, 3)")
+        fc = np.asarray(faces)
+        if fc.ndim != 2 or fc.shape[1] != 3 or fc.dtype.kind not in "iu":
+            raise InvalidArgument(
+                f"faces={describe(faces)} must be an (F, 3) integer array of vertex indices"
+            )
+        if fc.size and (fc.min() < 0 or fc.max() >= v.shape[0]):
+            raise InvalidArgument(
+                f"faces index vertices {int(fc.min())}..{int(fc.max())} but there are "
+                f"{v.shape[0]} vertices"
+            )
+        self.n_faces = fc.shape[0]
+        self.stats: dict[str, int] = {}
+        self._released = False
+        self._build_arrays(v[fc.astype(np.int64)])
+
+    def _widen(self, value, name: str) -> np.ndarray:
+        if isinstance(value, np.ndarray) and value.dtype == FLOAT32.dtype:
+            # float32 -> float64 is exact: a FLOAT64 BVH sees the very same geometry.
+            return value.astype(self.prec.dtype)
+        if isinstance(value, np.ndarray) and value.dtype == FLOAT64.dtype:
+            if self.prec is FLOAT32:
+                raise PrecisionMismatch(
+                    f"{name} is float64 but this BVH works in float32; pass "
+                    f"{name}.astype(np.float32) or prec=FLOAT64"
+                )
+            return value
+        return as_float_array(value, name, self.prec, allow_scalar=False)
+
+    def _build_arrays(self, tri: np.ndarray) -> None:
+        arena = self.arena
+        if self.n_faces == 0:
+            self._nodes = arena.alloc_array(0, node_dtype(self.prec))
+            self._prims = np.zeros(0, np.int32)
+            self._tri = np.zeros((0, 3, 3), self.prec.dtype)
+            self.depth = 0
+            return
+        b = _build(tri, self.prec, self.max_prims_in_node)
+        n = b["n_nodes"]
+        pre = b["pre"]
+        nodes = arena.alloc_array(n, node_dtype(self.prec))
+        nodes["pmin"][pre] = b["lo"]
+        nodes["pmax"][pre] = b["hi"]
+        is_leaf = b["left"] < 0
+        offset = np.where(is_leaf, b["leaf_start"], pre[np.maximum(b["right"], 0)])
+        nodes["offset"][pre] = offset
+        nodes["n_primitives"][pre] = np.where(is_leaf, b["leaf_n"], 0)
+        nodes["axis"][pre] = np.where(is_leaf, 0, b["axis"])
+        prims = arena.alloc_array(self.n_faces, np.int32)
+        prims[:] = b["order"]
+        ordered = arena.alloc_array(self.n_faces * 9, self.prec.dtype).reshape(-1, 3, 3)
+        ordered[:] = tri[b["order"]]
+        self._nodes, self._prims, self._tri = nodes, prims, ordered
+        self.depth = b["depth"]
+
+    def _check_live(self) -> None:
+        if self._released:
+            raise RobustRayError(
+                "this BVH was released (its arena was reset and its memory reused); build a new one"
+            )
+
+    @property
+    def nodes(self) -> np.ndarray:
+        """The linear nodes, a structured view into the arena."""
+        self._check_live()
+        return self._nodes
+
+    @property
+    def primitives(self) -> np.ndarray:
+        """Face index of each ordered primitive (leaves index this array)."""
+        self._check_live()
+        return self._prims
+
+    def release(self) -> None:
+        """Free the BVH at once: reset its arena (blocks kept for reuse, nothing destroyed)."""
+        if not self._released:
+            self._released = True
+            self.arena.reset()
+
+    def __enter__(self) -> BVH:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+    def _rays(self, origins, directions, tmax):
+        o = as_vectors(self._widen(origins, "origins"), "origins", self.prec)
+        d = as_vectors(self._widen(directions, "directions"), "directions", self.prec)
+        tm = self._widen(tmax, "tmax")
+        o, d = np.atleast_2d(o), np.atleast_2d(d)
+        if o.shape != d.shape or tm.shape != (o.shape[0],):
+            raise InvalidArgument(
+                f"origins {o.shape}, directions {d.shape} and tmax {tm.shape} must be "
+                "(N, 3), (N, 3) and (N,)"
+            )
+        return o, d, tm
+
+    def intersect(self, origins, directions, tmax) -> dict[str, np.ndarray]:
+        """Nearest hit per ray: ``{"t", "prim", "b1", "b2"}`` (DESIGN.md section 6).
+
+        A miss has t = +inf, prim = -1 and NaN barycentrics; t, b1, b2 are in the working
+        dtype, prim is int64 (the face index). Ties go to the lower face index.
+        """
+        self._check_live()
+        o, d, tm = self._rays(origins, directions, tmax)
+        n = o.shape[0]
+        dt = self.prec.dtype
+        out = {
+            "t": np.full(n, np.inf, dt),
+            "prim": np.full(n, -1, np.int64),
+            "b1": np.full(n, np.nan, dt),
+            "b2": np.full(n, np.nan, dt),
+        }
+        self.stats = {"box_tests": 0, "triangle_tests": 0, "steps": 0}
+        for s in range(0, n, _RAYS_PER_CHUNK):
+            sl = slice(s, min(n, s + _RAYS_PER_CHUNK))
+            t, prim, b1, b2 = self._traverse(o[sl], d[sl], tm[sl], any_hit=False)
+            out["t"][sl], out["prim"][sl], out["b1"][sl], out["b2"][sl] = t, prim, b1, b2
+        return out
+
+    def occluded(self, origins, directions, tmax) -> np.ndarray:
+        """(N,) bool: whether any face is hit in (0, tmax] (pbrt's ``IntersectP``)."""
+        self._check_live()
+        o, d, tm = self._rays(origins, directions, tmax)
+        n = o.shape[0]
+        out = np.zeros(n, bool)
+        self.stats = {"box_tests": 0, "triangle_tests": 0, "steps": 0}
+        for s in range(0, n, _RAYS_PER_CHUNK):
+            sl = slice(s, min(n, s + _RAYS_PER_CHUNK))
+            t, _, _, _ = self._traverse(o[sl], d[sl], tm[sl], any_hit=True)
+            out[sl] = np.isfinite(t)
+        return out
+
+    def _traverse(self, o, d, tmax, *, any_hit: bool):
+        """pbrt's stack traversal, one node per active ray per step."""
+        prec = self.prec
+        dt = prec.dtype
+        r = o.shape[0]
+        best_t = np.full(r, np.inf, dt)
+        best_prim = np.full(r, -1, np.int64)
+        b1 = np.full(r, np.nan, dt)
+        b2 = np.full(r, np.nan, dt)
+        if r == 0 or self.n_faces == 0:
+            return best_t, best_prim, b1, b2
+        nodes = self._nodes
+        pmin, pmax = nodes["pmin"], nodes["pmax"]
+        n_prims = nodes["n_primitives"].astype(np.int64)
+        offset = nodes["offset"].astype(np.int64)
+        axis = nodes["axis"].astype(np.int64)
+        prims = self._prims.astype(np.int64)
+        tri = self._tri
+        up = dt.type(np.inf)
+        widen = prec.box_enlargement
+        with np.errstate(all="ignore"):
+            # pbrt's dirIsNeg = invDir < 0 (so d = -0 counts as negative).
+            dir_neg = (dt.type(1) / d) < 0
+        # Box test range: one ulp above the best t so far (see the class Notes).
+        cull = np.nextafter(tmax, up)
+        stack = np.empty((r, max(self.depth, 1)), np.int64)
+        sp = np.zeros(r, np.int64)
+        cur = np.zeros(r, np.int64)
+        active = np.arange(r)
+        stats = self.stats
+        while active.size:
+            stats["steps"] += 1
+            stats["box_tests"] += active.size
+            nd = cur[active]
+            hit, _, _ = intersect_box(
+                o[active],
+                d[active],
+                cull[active],
+                pmin[nd],
+                pmax[nd],
+                variant=self.box_variant,
+                prec=prec,
+            )
+            count = n_prims[nd]
+            leaf_hit = hit & (count > 0)
+            inner_hit = hit & (count == 0)
+            done = np.zeros(active.size, bool)
+            if leaf_hit.any():
+                la = active[leaf_hit]
+                ln = nd[leaf_hit]
+                c = count[leaf_hit]
+                pair_ray = np.repeat(la, c)
+                first = np.cumsum(c) - c
+                pair_k = np.repeat(offset[ln] - first, c) + np.arange(pair_ray.size)
+                stats["triangle_tests"] += pair_ray.size
+                h = intersect_triangle(
+                    o[pair_ray],
+                    d[pair_ray],
+                    tmax[pair_ray],
+                    tri[pair_k, 0],
+                    tri[pair_k, 1],
+                    tri[pair_k, 2],
+                    edge_form=self.edge_form,
+                    prec=prec,
+                )
+                t = h.t
+                ok = np.isfinite(t)  # NaN (NaN rays) and +inf (misses) are not hits
+                if ok.any():
+                    pr, pk, pt = pair_ray[ok], pair_k[ok], t[ok]
+                    face = prims[pk]
+                    # Per ray: smallest t, then lowest face index.
+                    srt = np.lexsort((face, pt, pr))
+                    pr, pk, pt, face = pr[srt], pk[srt], pt[srt], face[srt]
+                    head = np.r_[True, pr[1:] != pr[:-1]]
+                    pr, pk, pt, face = pr[head], pk[head], pt[head], face[head]
+                    better = (pt < best_t[pr]) | ((pt == best_t[pr]) & (face < best_prim[pr]))
+                    pr, pt, face = pr[better], pt[better], face[better]
+                    idx = np.flatnonzero(ok)[srt][head][better]
+                    best_t[pr] = pt
+                    best_prim[pr] = face
+                    b1[pr] = h.b1[idx]
+                    b2[pr] = h.b2[idx]
+                    # Upper bound of the best hit's exact t, widened for the box test's
+                    # rounding (see the class Notes).
+                    cull[pr] = np.nextafter((pt + h.delta_t[idx]) * widen, up)
+                    if any_hit:
+                        done = np.isin(active, pr)
+            # Interior hit: push the far child, visit the near one (pbrt's dirIsNeg[axis]).
+            ii = inner_hit & ~done
+            ra, nn = active[ii], nd[ii]
+            neg = dir_neg[ra, axis[nn]]
+            near = np.where(neg, offset[nn], nn + 1)
+            far = np.where(neg, nn + 1, offset[nn])
+            stack[ra, sp[ra]] = far
+            sp[ra] += 1
+            cur[ra] = near
+            # Leaf or miss: pop, or finish when the stack is empty.
+            pop = ~inner_hit & ~done & (sp[active] > 0)
+            pp = active[pop]
+            sp[pp] -= 1
+            cur[pp] = stack[pp, sp[pp]]
+            active = active[ii | pop]
+        return best_t, best_prim, b1, b2
