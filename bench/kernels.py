@@ -1,0 +1,112 @@
+"""Rays per second against one triangle: robustray's watertight kernel (with and without its
+error bounds, v4 and v3 edge functions), numpy float32 Moller-Trumbore and Embree (embreex,
+robust scene), all on the same 10^6 rays in the same run; medians of several runs.
+
+    python bench/kernels.py [--n 1000000] [--runs 5]
+
+Figures are ratios within one run; absolute rays/s depend on the machine and its load.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+from robustray import intersect_triangle
+
+
+def _median_seconds(fn, runs: int) -> float:
+    fn()  # warm-up
+    times = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def moller_trumbore(o, d, tmax, p0, p1, p2):
+    """Textbook Moller-Trumbore in numpy float32, no epsilon (the naive baseline)."""
+    e1, e2 = p1 - p0, p2 - p0
+    pv = np.cross(d, e2)
+    det = pv @ e1
+    inv = np.float32(1) / det
+    tv = o - p0
+    u = (tv * pv).sum(axis=1) * inv
+    qv = np.cross(tv, e1)
+    v = (d * qv).sum(axis=1) * inv
+    t = (qv @ e2) * inv
+    hit = (det != 0) & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0) & (t <= tmax)
+    return np.where(hit, t, np.float32(np.inf))
+
+
+def rays(n: int, rng):
+    p0 = np.array([0, 0, 0], np.float32)
+    p1 = np.array([1, 0, 0], np.float32)
+    p2 = np.array([0, 1, 0], np.float32)
+    target = np.c_[rng.uniform(-0.2, 1.2, (n, 2)), np.zeros(n)]
+    o = (target + rng.normal(size=(n, 3)) * [0.3, 0.3, 1] + [0, 0, 2]).astype(np.float32)
+    d = (target - o).astype(np.float32)
+    return o, d, np.full(n, np.inf, np.float32), p0, p1, p2
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--n", type=int, default=1_000_000)
+    ap.add_argument("--runs", type=int, default=5)
+    args = ap.parse_args()
+    rng = np.random.default_rng(0)
+    o, d, tmax, p0, p1, p2 = rays(args.n, rng)
+    with np.errstate(all="ignore"):
+        cases = {
+            "robustray v4 with bounds": lambda: intersect_triangle(o, d, tmax, p0, p1, p2),
+            "robustray v4 without bounds": lambda: intersect_triangle(
+                o, d, tmax, p0, p1, p2, bounds=False
+            ),
+            "robustray v3 with bounds": lambda: intersect_triangle(
+                o, d, tmax, p0, p1, p2, edge_form="v3"
+            ),
+            "robustray v3 without bounds": lambda: intersect_triangle(
+                o, d, tmax, p0, p1, p2, edge_form="v3", bounds=False
+            ),
+            "numpy float32 Moller-Trumbore": lambda: moller_trumbore(o, d, tmax, p0, p1, p2),
+        }
+        robust_default = None
+        try:
+            from embreex import mesh_construction, rtcore_scene
+
+            default_scene = rtcore_scene.EmbreeScene()
+            robust_default = getattr(default_scene, "robust", "not exposed")
+            scene = rtcore_scene.EmbreeScene(robust=True)
+            mesh_construction.TriangleMesh(
+                scene, np.stack([p0, p1, p2]), np.array([[0, 1, 2]], np.int32)
+            )
+
+            def embree():
+                # embreex overwrites the distance array it is given: pass a fresh copy.
+                return scene.run(o, d, dists=tmax.copy(), output=1)
+
+            cases["embreex (robust=True)"] = embree
+        except ImportError as exc:
+            print(f"embreex unavailable ({exc}); skipping its row")
+        times = {name: _median_seconds(fn, args.runs) for name, fn in cases.items()}
+    print(f"{args.n} rays, one triangle, median of {args.runs} runs")
+    if robust_default is not None:
+        print(f"EmbreeScene() robust default at run time: {robust_default}")
+    for name, secs in times.items():
+        print(f"  {name:32s} {args.n / secs / 1e6:8.2f} M rays/s  ({secs * 1e3:7.1f} ms)")
+    w, wo = times["robustray v4 with bounds"], times["robustray v4 without bounds"]
+    print(f"bounds overhead (v4): {100 * (w / wo - 1):+.1f}%")
+    w3, wo3 = times["robustray v3 with bounds"], times["robustray v3 without bounds"]
+    print(f"bounds overhead (v3): {100 * (w3 / wo3 - 1):+.1f}%")
+    if "embreex (robust=True)" in times:
+        e = times["embreex (robust=True)"]
+        print(f"robustray v4 / embreex rate: {e / w:.2f} (target >= 0.33)")
+        print(f"robustray v3 / embreex rate: {e / w3:.2f}")
+
+
+if __name__ == "__main__":
+    main()
