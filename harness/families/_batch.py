@@ -76,7 +76,7 @@ def _params_from_json(d: Mapping[str, Any]) -> dict[str, Any]:
 
 def _check_prec(prec: object) -> Precision:
     if not isinstance(prec, Precision):
-        raise InvalidArgument(f"prec={describe(prec)} must be robustray.FLOAT32 or FLOAT64")
+        raise InvalidArgument(f"prec={prec!r} must be robustray.FLOAT32 or FLOAT64")
     return prec
 
 

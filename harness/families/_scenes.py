@@ -186,6 +186,14 @@ def grazing_build(draws, params, prec):
     perm = np.stack([(axis + 1) % 3, (axis + 2) % 3, axis], axis=-1)  # (S, 3)
     centre = _translation(draws, params)
     centre_local = np.take_along_axis(centre, perm, axis=-1)
+    if "translation" in draws:
+        # far: keep the whole distance but move it into the plane, which stays x_axis = 0
+        reach = np.linalg.norm(centre, axis=-1)
+        inplane = np.linalg.norm(centre_local[:, :2], axis=-1)
+        flat = inplane < 1e-3 * reach
+        centre_local[flat, 0] = reach[flat]
+        inplane = np.where(flat, reach, inplane)
+        centre_local[:, :2] *= (reach / inplane)[:, None]
     dxy = cast(prec, np.stack([np.cos(ph), np.sin(ph)], -1)).astype(np.float64)
     nxy = np.linalg.norm(dxy, axis=-1)
     dz = cast(prec, -sigma * np.tan(th) * nxy).astype(np.float64)
@@ -1128,8 +1136,9 @@ def inside_mesh_build(draws, params, prec):
     Vertex radii are 1 + radius_jitter * U (pbrt's Watertight test uses 5); poles and the
     seam of the uv sphere are exact copies. The origin is origin_radius * (uniform direction)
     as in pbrt. aim_kind 0: a uniform direction; 1: d = vertex - o; 2: d = midpoint of an
-    edge - o. meta ``exact_aim`` says where d and the midpoint were exact (TwoSum), i.e. the
-    ray passes exactly through the vertex or edge point.
+    edge - o, with the origin snapped so that d is exact (see below). meta ``exact_aim``
+    says where d and the midpoint are exact (TwoSum), i.e. the ray passes exactly through
+    the vertex or edge point (every vertex aim; edge aims whose midpoint rounds are not).
 
     must_hit: the mesh is a radial graph over the sphere (each face projects radially onto
     its spherical triangle), so the region it bounds is star-shaped and contains every point
@@ -1167,6 +1176,14 @@ def inside_mesh_build(draws, params, prec):
         (mid * prec.type(2) == ssum) & ((mid != 0) | (ssum == 0)), -1
     )
     aim_point = np.where((kind == 1)[..., None], vtx, mid)
+    # Aimed rays: the origin is snapped to a 2^-8 grid, and any coordinate for which
+    # aim - o would still round is set to 0 (then d = aim exactly on that axis), so the ray
+    # passes exactly through the vertex or (exact) midpoint; the origin stays inside.
+    grid = prec.type(256)
+    snapped = (np.round(origins * grid) / grid).astype(prec.dtype)
+    _, ok = exact_sum_mask(aim_point, -snapped)
+    snapped = np.where(ok, snapped, prec.type(0)).astype(prec.dtype)
+    origins = np.where((kind == 0)[..., None], origins, snapped).astype(prec.dtype)
     dvec, d_exact = exact_sum_mask(aim_point, -origins)
     rand_d = cast(prec, unit(draws["dir_z"], draws["dir_phi"]))
     directions = np.where((kind == 0)[..., None], rand_d, dvec).astype(prec.dtype)
@@ -1174,10 +1191,7 @@ def inside_mesh_build(draws, params, prec):
         kind == 1, np.all(d_exact, -1), np.where(kind == 2, np.all(d_exact, -1) & mid_exact, False)
     )
     v64 = verts.astype(np.float64)
-    p0, p1, p2 = (v64[:, faces[:, i]] for i in range(3))
-    n = np.cross(p1 - p0, p2 - p0)
-    plane = np.abs(np.sum(p0 * n, -1)) / np.linalg.norm(n, axis=-1)
-    closest = np.min(plane, axis=1)  # (S,)
+    closest = np.min(_origin_triangle_distance(*(v64[:, faces[:, i]] for i in range(3))), axis=1)
     onorm = np.linalg.norm(origins.astype(np.float64), axis=-1)
     zero_dir = np.all(directions == 0, -1)
     must = (onorm * (1 + 1e-6) < closest[:, None]) & ~zero_dir
@@ -1191,6 +1205,34 @@ def inside_mesh_build(draws, params, prec):
         "must_hit": must,
         "meta": meta,
     }
+
+
+def _origin_triangle_distance(a, b, c):
+    """Distance from the origin to triangles (a, b, c) (float64, any leading shape).
+
+    The plane distance where the origin projects inside the triangle, else the nearest of
+    the three edges' segment distances. Zero where a face plane passes through the origin
+    (the radial-graph argument then fails, so nothing is guaranteed).
+    """
+    n = np.cross(b - a, c - a)
+    nn = np.sum(n * n, -1)
+    with np.errstate(all="ignore"):
+        p = (np.sum(a * n, -1) / nn)[..., None] * n
+        inside = (
+            (np.sum(np.cross(b - a, p - a) * n, -1) >= 0)
+            & (np.sum(np.cross(c - b, p - b) * n, -1) >= 0)
+            & (np.sum(np.cross(a - c, p - c) * n, -1) >= 0)
+        )
+
+        def seg(x, y):
+            e = y - x
+            t = np.clip(-np.sum(x * e, -1) / np.sum(e * e, -1), 0.0, 1.0)
+            return np.linalg.norm(x + t[..., None] * e, axis=-1)
+
+        edge = np.minimum(np.minimum(seg(a, b), seg(b, c)), seg(c, a))
+        plane = np.abs(np.sum(a * n, -1)) / np.sqrt(nn)
+    dist = np.where(inside, plane, edge)
+    return np.where(plane > 0, dist, 0.0)
 
 
 _BASE_DRAWS = {

@@ -234,7 +234,7 @@ class Family:
         prec: Precision,
     ):
         if not isinstance(prec, Precision):
-            raise InvalidArgument(f"prec={describe(prec)} must be robustray.FLOAT32 or FLOAT64")
+            raise InvalidArgument(f"prec={prec!r} must be robustray.FLOAT32 or FLOAT64")
         for name, v in (("seed", seed), ("batch_index", batch_index), ("n_cases", n_cases)):
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
                 raise InvalidArgument(f"{name}={describe(v)} must be a non-negative int")

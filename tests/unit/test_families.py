@@ -1,0 +1,456 @@
+"""Case families: reproducibility, dtypes, exact constructions, JSON, take(), errors.
+
+Exactness is checked with fractions.Fraction in this file (independently of the
+generators' own integer and mpq arithmetic) and, for must_hit, against harness.oracle.
+"""
+
+from __future__ import annotations
+
+import json
+from fractions import Fraction
+
+import numpy as np
+import pytest
+
+from harness.families import FAMILIES, CaseBatch, OperandBatch, batch_from_json, gen
+from harness.families._scenes import BAD_CASE_VERTICES
+from harness.oracle import ray_sphere, ray_triangle
+from robustray.errors import InvalidArgument
+from robustray.precision import FLOAT32, FLOAT64
+
+PRECS = [FLOAT32, FLOAT64]
+SCENE = sorted(n for n, f in FAMILIES.items() if f.kind == "scene")
+OPERAND = sorted(n for n, f in FAMILIES.items() if f.kind == "operand")
+N = 200
+
+
+def F(x) -> Fraction:
+    return Fraction(float(x))
+
+
+def FV(v) -> list[Fraction]:
+    return [F(x) for x in v]
+
+
+def sub(a, b):
+    return [x - y for x, y in zip(a, b, strict=True)]
+
+
+def cross(a, b):
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
+def dotf(a, b):
+    return sum(x * y for x, y in zip(a, b, strict=True))
+
+
+def _arrays(batch) -> dict[str, np.ndarray]:
+    if isinstance(batch, CaseBatch):
+        out = {
+            k: getattr(batch, k)
+            for k in ("vertices", "faces", "origins", "directions", "tmax", "must_hit")
+        }
+        out.update({f"meta.{k}": v for k, v in batch.meta.items()})
+        out.update({f"extras.{k}": v for k, v in batch.extras.items()})
+        return out
+    return dict(batch.arrays)
+
+
+def _same_bytes(a, b) -> bool:
+    aa, bb = _arrays(a), _arrays(b)
+    return aa.keys() == bb.keys() and all(
+        aa[k].dtype == bb[k].dtype
+        and aa[k].shape == bb[k].shape
+        and aa[k].tobytes() == bb[k].tobytes()
+        for k in aa
+    )
+
+
+# ---- reproducibility, dtypes, shapes ------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", sorted(FAMILIES))
+def test_reproducible_and_seed_dependent(name):
+    a = gen(name, {}, 7, 3, N, FLOAT32)
+    b = gen(name, {}, 7, 3, N, FLOAT32)
+    assert _same_bytes(a, b)
+    c = gen(name, {}, 7, 4, N, FLOAT32)
+    d = gen(name, {}, 8, 3, N, FLOAT32)
+    assert not _same_bytes(a, c) and not _same_bytes(a, d)
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=lambda p: p.name)
+@pytest.mark.parametrize("name", SCENE)
+def test_scene_dtypes_and_shapes(name, prec):
+    b = gen(name, {}, 1, 0, N, prec)
+    s, r = b.tmax.shape
+    assert b.n_cases == s * r >= N and b.n_cases - N < r
+    for arr in (b.vertices, b.origins, b.directions, b.tmax, *b.extras.values()):
+        assert arr.dtype == prec.dtype
+    assert b.faces.dtype == np.int32 and b.must_hit.dtype == bool
+    assert b.origins.shape == b.directions.shape == (s, r, 3)
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=lambda p: p.name)
+@pytest.mark.parametrize("name", OPERAND)
+def test_operand_dtypes(name, prec):
+    b = gen(name, {}, 1, 0, N, prec)
+    assert b.n_cases == N
+    floats = b.float_leaves()
+    assert floats and all(a.dtype == prec.dtype for a in floats.values())
+
+
+# ---- must_hit is true exactly (oracle) ----------------------------------------------------------
+
+ONE_TRIANGLE = ["random", "grazing", "tiny", "sliver", "axis", "nonfinite", "degenerate", "spawned"]
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=lambda p: p.name)
+@pytest.mark.parametrize("name", ONE_TRIANGLE)
+def test_single_triangle_must_hit_matches_oracle(name, prec):
+    """must_hit is exactly "the oracle says interior and 0 < t <= tmax"."""
+    fl = gen(name, {}, 2, 0, 300, prec).flat()
+    v = fl["vertices"]
+    res = ray_triangle(fl["origins"], fl["directions"], v[:, 0], v[:, 1], v[:, 2], fl["tmax"])
+    interior = (res.kind == "interior") & res.in_range
+    np.testing.assert_array_equal(fl["must_hit"], interior)
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=lambda p: p.name)
+@pytest.mark.parametrize("name", ["sphere_random", "sphere_far", "sphere_tangent"])
+def test_sphere_must_hit_matches_oracle(name, prec):
+    b = gen(name, {}, 2, 0, 300, prec)
+    fl = b.flat()
+    r = np.repeat(b.extras["radius"], b.rays_per_scene)
+    res = ray_sphere(fl["origins"], fl["directions"], fl["vertices"][:, 0], r)
+    np.testing.assert_array_equal(fl["must_hit"], (res.disc_sign > 0) & res.root_in_range.any(1))
+    np.testing.assert_array_equal(b.meta["discriminant_sign"].reshape(-1), res.disc_sign)
+
+
+# ---- exact constructions (Fraction) -------------------------------------------------------------
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=lambda p: p.name)
+@pytest.mark.parametrize("params", [{}, {"base": "edge", "far_min": 5e7}], ids=["edge", "far"])
+def test_edge_point_exactly_on_shared_edge_and_crossing(prec, params):
+    name = "far" if params else "edge"
+    b = gen(name, params, 3, 0, 60, prec)
+    assert b.must_hit.all()
+    for s in range(b.n_scenes):
+        a, bb, c1, c2 = (FV(b.vertices[s, i]) for i in range(4))
+        o, d = FV(b.origins[s, 0]), FV(b.directions[s, 0])
+        p = [x + y for x, y in zip(o, d, strict=True)]  # the ray at t = 1
+        e = sub(bb, a)
+        assert cross(e, sub(p, a)) == [0, 0, 0]  # on the line AB
+        lam = dotf(sub(p, a), e) / dotf(e, e)
+        assert 0 < lam < 1  # strictly inside the segment
+        v1 = dotf(d, cross(e, sub(c1, a)))
+        v2 = dotf(d, cross(e, sub(c2, a)))
+        assert v1 * v2 < 0  # apexes project to opposite sides along d
+        assert list(b.faces[1]) == [1, 0, 2 + 1]
+
+
+def _winding(points2d) -> int:
+    """Exact winding number of a closed polygon around (0, 0) (signed crossings of +x axis)."""
+    w = 0
+    k = len(points2d)
+    for i in range(k):
+        (x0, y0), (x1, y1) = points2d[i], points2d[(i + 1) % k]
+        orient = x0 * y1 - x1 * y0
+        if y0 <= 0 < y1 and orient > 0:
+            w += 1
+        elif y1 <= 0 < y0 and orient < 0:
+            w -= 1
+    return w
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=lambda p: p.name)
+@pytest.mark.parametrize("fan_size", [3, 6, 12])
+def test_vertex_ray_exactly_through_surrounded_vertex(prec, fan_size):
+    b = gen("vertex", {"fan_size": fan_size}, 4, 0, 40, prec)
+    assert b.must_hit.mean() > 0.9
+    for s in range(b.n_scenes):
+        v = FV(b.vertices[s, 0])
+        o, d = FV(b.origins[s, 0]), FV(b.directions[s, 0])
+        assert [x + y for x, y in zip(o, d, strict=True)] == v
+        ring = [sub(FV(b.vertices[s, 1 + i]), v) for i in range(fan_size)]
+        orient = [dotf(d, cross(ring[i], ring[(i + 1) % fan_size])) for i in range(fan_size)]
+        helper = [1, 0, 0] if abs(d[0]) <= abs(d[1]) else [0, 1, 0]
+        u1 = cross(d, helper)
+        u2 = cross(d, u1)
+        wind = _winding([(dotf(p, u1), dotf(p, u2)) for p in ring])
+        surrounded = (all(x > 0 for x in orient) or all(x < 0 for x in orient)) and abs(wind) == 1
+        assert bool(b.must_hit[s, 0]) == surrounded
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=lambda p: p.name)
+def test_sphere_tangent_discriminant_exactly_zero(prec):
+    b = gen("sphere_tangent", {}, 5, 0, 80, prec)
+    signs = set()
+    for s in range(b.n_scenes):
+        c, r = FV(b.vertices[s, 0]), F(b.extras["radius"][s])
+        o, d = FV(b.origins[s, 0]), FV(b.directions[s, 0])
+        oc = sub(o, c)
+        disc = dotf(d, oc) ** 2 - dotf(d, d) * (dotf(oc, oc) - r * r)
+        sign = (disc > 0) - (disc < 0)
+        assert sign == b.meta["discriminant_sign"][s, 0]
+        if not b.meta["near"][s]:
+            assert disc == 0
+        signs.add(sign)
+    assert signs == {-1, 0, 1}
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=lambda p: p.name)
+def test_grazing_reaches_1e12_and_always_crosses(prec):
+    b = gen("grazing", {"theta_min": 1e-12, "theta_max": 2e-12}, 6, 0, 100, prec)
+    assert b.must_hit.all()
+    theta = b.meta["theta_actual"]
+    assert theta.max() < 3e-12 and theta.min() > 0
+    # the direction's normal component really is tiny: angle from exact components
+    for s in range(0, b.n_scenes, 10):
+        d = b.directions[s, 0].astype(np.float64)
+        axis = int(b.meta["axis"][s])
+        assert np.all(b.vertices[s, :, axis] == 0)  # exact plane x_axis = 0
+        assert 0 < abs(d[axis]) / np.linalg.norm(d) < 3e-12
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=lambda p: p.name)
+@pytest.mark.parametrize("base", ["random", "grazing", "edge", "vertex"])
+def test_far_scenes_reach_1e8(prec, base):
+    b = gen("far", {"base": base, "far_min": 9e7, "far_max": 1e8}, 7, 0, 100, prec)
+    centre = np.abs(b.vertices.astype(np.float64)).max(axis=(1, 2))
+    assert centre.min() > 5e7
+    if base in ("edge", "vertex"):
+        assert b.must_hit.all() if base == "edge" else b.must_hit.mean() > 0.9
+    else:
+        assert b.must_hit.mean() > 0.5
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=lambda p: p.name)
+@pytest.mark.parametrize(("name", "n_bound"), [("box_face", 1), ("box_edge", 2), ("box_corner", 3)])
+def test_box_rays_exactly_through_feature(prec, name, n_bound):
+    b = gen(name, {"in_plane_fraction": 0.5}, 8, 0, 200, prec)
+    lo, hi = b.vertices[:, 0], b.vertices[:, 7]
+    assert np.all(lo < hi)
+    zero_signs = set()
+    for s in range(b.n_scenes):
+        o, d = FV(b.origins[s, 0]), FV(b.directions[s, 0])
+        p = [x + y for x, y in zip(o, d, strict=True)]
+        at_bound = [p[k] in (F(lo[s, k]), F(hi[s, k])) for k in range(3)]
+        inside = all(F(lo[s, k]) <= p[k] <= F(hi[s, k]) for k in range(3))
+        assert inside and sum(at_bound) >= n_bound
+        if b.meta["in_plane"][s]:
+            k = int(b.meta["plane_axis"][s])
+            assert b.directions[s, 0, k] == 0 and at_bound[k] and o[k] == p[k]
+            zero_signs.add(bool(np.signbit(b.directions[s, 0, k])))
+    assert zero_signs == {False, True}  # both +0 and -0 in-plane directions occur
+    assert b.faces.shape == (12, 3) and b.must_hit.all()
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=lambda p: p.name)
+def test_box_mesh_winds_outward(prec):
+    b = gen("box_face", {}, 9, 0, 5, prec)
+    v = b.vertices[0].astype(np.float64)
+    centre = v.mean(0)
+    for f in b.faces:
+        n = np.cross(v[f[1]] - v[f[0]], v[f[2]] - v[f[0]])
+        assert np.dot(n, v[f[0]] - centre) > 0
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=lambda p: p.name)
+@pytest.mark.parametrize("mesh", ["icosphere", "uv"])
+def test_inside_mesh_closed_and_exact_aims(prec, mesh):
+    params = {"mesh": mesh, "radius_jitter": 0.3 if mesh == "icosphere" else 5.0}
+    b = gen("inside_mesh", params, 10, 0, 64, prec)
+    assert b.must_hit.all()
+    if mesh == "uv":
+        v = b.vertices.reshape(b.n_scenes, 16, 16, 3)
+        assert np.array_equal(v[:, :, -1], v[:, :, 0])  # exact seam
+        assert np.all(v[:, 0] == np.array([0, 0, 1], prec.dtype))  # exact poles
+        assert np.all(v[:, -1] == np.array([0, 0, -1], prec.dtype))
+    # every edge is shared by exactly two faces (closed, by index or by coordinates)
+    keys = {}
+    vv = b.vertices[0]
+    for f in b.faces:
+        for i in range(3):
+            a, c = tuple(vv[f[i]]), tuple(vv[f[(i + 1) % 3]])
+            if a != c:
+                keys[frozenset((a, c))] = keys.get(frozenset((a, c)), 0) + 1
+    assert set(keys.values()) == {2}
+    exact = np.flatnonzero(b.meta["exact_aim"].reshape(-1))
+    assert exact.size > 0
+    fl = b.flat()
+    for i in exact[:30]:
+        o, d = FV(fl["origins"][i]), FV(fl["directions"][i])
+        point = [x + y for x, y in zip(o, d, strict=True)]
+        verts = {tuple(FV(x)) for x in fl["vertices"][i]}
+        if b.meta["aim_kind"].reshape(-1)[i] == 1:
+            assert tuple(point) in verts
+        else:
+            assert any(
+                [
+                    (a + c) / 2
+                    for a, c in zip(
+                        FV(fl["vertices"][i][f[0]]), FV(fl["vertices"][i][f[1]]), strict=True
+                    )
+                ]
+                == point
+                for f in np.concatenate(
+                    [b.faces[:, [0, 1]], b.faces[:, [1, 2]], b.faces[:, [2, 0]]]
+                )
+            )
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=lambda p: p.name)
+def test_degenerate_kinds_are_exactly_degenerate(prec):
+    b = gen("degenerate", {}, 11, 0, 100, prec)
+    fl = b.flat()
+    v = fl["vertices"]
+    res = ray_triangle(fl["origins"], fl["directions"], v[:, 0], v[:, 1], v[:, 2], fl["tmax"])
+    kind = b.meta["kind"]
+    assert np.all(res.kind[kind != 3] == "degenerate")
+    assert not np.any(res.kind[kind == 3] == "degenerate")
+    bad = np.flatnonzero(kind == 4)
+    assert bad.size and np.array_equal(b.vertices[bad[0]], BAD_CASE_VERTICES.astype(prec.dtype))
+    assert not b.must_hit.any()
+
+
+def test_tiny_and_sliver_reach_1e6():
+    tiny = gen("tiny", {"relative_max": 2e-6}, 12, 0, 100, FLOAT64)
+    assert tiny.meta["relative_size"].max() <= 2e-6
+    assert tiny.must_hit.mean() > 0.5
+    sl = gen("sliver", {"aspect_max": 2e-6}, 12, 0, 100, FLOAT64)
+    assert sl.meta["aspect_actual"].max() < 3e-6 and sl.must_hit.mean() > 0.3
+
+
+def test_axis_directions_have_signed_zeros():
+    b = gen("axis", {}, 13, 0, 400, FLOAT32)
+    d = b.directions.reshape(-1, 3)
+    zeros = d == 0
+    assert np.all(zeros.sum(1) >= 1)
+    assert np.any(np.signbit(d[zeros])) and np.any(~np.signbit(d[zeros]))
+    assert not b.must_hit[b.meta["parallel"]].any()
+
+
+def test_nonfinite_injects_every_special():
+    b = gen("nonfinite", {}, 14, 0, 400, FLOAT32)
+    fl = b.flat()
+    allv = np.concatenate([fl["origins"], fl["directions"], fl["tmax"][:, None]], 1)
+    assert np.isnan(allv).any() and np.isposinf(allv).any() and np.isneginf(allv).any()
+    zero_dir = np.all(fl["directions"] == 0, 1)
+    assert zero_dir.any() and not fl["must_hit"][zero_dir].any()
+
+
+# ---- operand families ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=lambda p: p.name)
+def test_interval_picks_inside_and_adversarial(prec):
+    b = gen("interval_operands", {}, 15, 0, 3000, prec)
+    a = b.arrays
+    low, high, pick, value = a["low"], a["high"], a["pick"], a["value"]
+    assert np.all(low <= value) and np.all(value <= high)
+    assert np.all((low <= pick) & (pick <= high)) and np.all(np.isfinite(pick))
+    assert np.any(pick == low) and np.any(pick == high) and np.any((pick > low) & (pick < high))
+    tiny = np.finfo(prec.dtype).tiny
+    assert np.any((value != 0) & (np.abs(value) < tiny))  # subnormals
+    assert np.any((low < 0) & (high > 0))  # straddling zero
+    assert np.any(np.abs(value) > 1e20) and np.any(value < 0) and np.any(value > 0)
+
+
+def test_interval_pbrt_mix_stays_in_getfloat_range():
+    v = gen("interval_operands", {"mix": "pbrt"}, 16, 0, 2000, FLOAT32).arrays["value"]
+    assert np.all((np.abs(v) >= 1e-6 * 0.99) & (np.abs(v) <= 1e6 * 1.01))
+
+
+def test_rounding_chains_and_transforms_shapes():
+    c = gen("rounding_chains", {"length_max": 8}, 17, 0, 100, FLOAT32).arrays
+    assert c["operands"].shape == (100, 9) and c["ops"].shape == (100, 8)
+    assert c["length"].min() >= 1 and c["length"].max() <= 8 and np.all(c["operands"] > 0)
+    t = gen("transforms", {}, 17, 0, 100, FLOAT32).arrays
+    assert t["matrix"].shape == (100, 4, 4) and np.all(t["matrix"][:, 3] == [0, 0, 0, 1])
+    mags = np.abs(t["point"])
+    assert mags.min() >= 1e-8 * 0.99 and mags.max() <= 1e8 * 1.01
+
+
+# ---- JSON round trip and take() -----------------------------------------------------------------
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=lambda p: p.name)
+@pytest.mark.parametrize(
+    "name",
+    [
+        "nonfinite",
+        "box_face",
+        "inside_mesh",
+        "sphere_tangent",
+        "spawned",
+        "interval_operands",
+        "transforms",
+    ],
+)
+def test_json_round_trip_is_bit_exact(name, prec):
+    b = gen(name, {}, 18, 0, 40, prec)
+    text = json.dumps(b.to_json())
+    back = batch_from_json(text)
+    assert type(back) is type(b) and _same_bytes(b, back)
+    assert back.params == b.params and back.prec is prec and back.family == name
+
+
+def test_take_selects_flat_cases_and_duplicates_geometry():
+    b = gen("inside_mesh", {"rays_per_scene": 4}, 19, 0, 12, FLOAT32)
+    assert (b.n_scenes, b.rays_per_scene) == (3, 4)
+    t = b.take([5, 5, 11])
+    assert (t.n_scenes, t.rays_per_scene, t.n_cases) == (3, 1, 3)
+    fl = b.flat()
+    for j, i in enumerate([5, 5, 11]):
+        assert np.array_equal(t.origins[j, 0], fl["origins"][i])
+        assert np.array_equal(t.vertices[j], b.vertices[i // 4])
+        assert t.meta["aim_kind"][j, 0] == b.meta["aim_kind"].reshape(-1)[i]
+    assert np.array_equal(t.faces, b.faces)
+    sph = gen("sphere_far", {"rays_per_scene": 2}, 19, 0, 6, FLOAT32).take([3])
+    assert sph.extras["radius"].shape == (1,)
+    ops = gen("transforms", {}, 19, 0, 10, FLOAT32).take(np.array([9, 0]))
+    assert ops.n_cases == 2 and ops.arrays["matrix"].shape == (2, 4, 4)
+    with pytest.raises(InvalidArgument, match="indices"):
+        b.take([12])
+
+
+def test_with_leaves_replaces_and_clears_guarantee():
+    b = gen("edge", {}, 20, 0, 3, FLOAT32)
+    leaves = b.float_leaves()
+    assert set(leaves) == {"vertices", "origins", "directions", "tmax"}
+    nb = b.with_leaves({"origins": np.zeros_like(leaves["origins"])})
+    assert np.all(nb.origins == 0) and not nb.must_hit.any()
+    assert np.array_equal(nb.vertices, b.vertices)
+    with pytest.raises(InvalidArgument, match="shape"):
+        b.with_leaves({"tmax": np.zeros(3, np.float32)})
+    ob = gen("interval_operands", {}, 20, 0, 3, FLOAT32)
+    assert set(ob.float_leaves()) == {"value", "error", "low", "high", "pick"}
+    assert isinstance(ob.with_leaves({"pick": ob.arrays["low"]}), OperandBatch)
+
+
+# ---- errors -------------------------------------------------------------------------------------
+
+
+def test_bad_arguments_name_themselves():
+    with pytest.raises(InvalidArgument, match="family='nope'"):
+        gen("nope", {}, 0, 0, 10, FLOAT32)
+    with pytest.raises(InvalidArgument, match="theta_min"):
+        gen("grazing", {"theta_min": -1.0}, 0, 0, 10, FLOAT32)
+    with pytest.raises(InvalidArgument, match="no parameter"):
+        gen("edge", {"bogus": 1}, 0, 0, 10, FLOAT32)
+    with pytest.raises(InvalidArgument, match="prec"):
+        gen("edge", {}, 0, 0, 10, np.float32)
+    with pytest.raises(InvalidArgument, match="n_cases"):
+        gen("edge", {}, 0, 0, 0, FLOAT32)
+    with pytest.raises(InvalidArgument, match="base"):
+        gen("far", {"base": "box_face"}, 0, 0, 10, FLOAT32)
+
+
+def test_every_family_documents_its_parameters():
+    for f in FAMILIES.values():
+        assert f.description and f.kind in ("scene", "operand")
+        for p in f.parameters.values():
+            assert p.doc and p.describe()
+            f.resolve({p.name: p.default})
