@@ -85,6 +85,7 @@ class _Group:
     outcome: BatchOutcome = field(default_factory=BatchOutcome)
     crashes: list[dict[str, Any]] = field(default_factory=list)
     unresolved: list[dict[str, Any]] = field(default_factory=list)
+    parts: list[list[int]] = field(default_factory=list)  # still to run after a death
     elapsed: float = 0.0
 
 
@@ -194,12 +195,8 @@ class _Run:
         progress = Progress(len(jobs), len(jobs) - len(todo), "batches")
         self.tick = progress.tick
         groups: dict[str, _Group] = {}
-        probes: deque[tuple[tuple, dict[str, Any]]] = deque()
 
         def submit_ready() -> None:
-            while probes and self.pool.free:
-                job_id, job = probes.popleft()
-                self.pool.submit(job_id, job, self.spec.batch_timeout)
             while todo and self.pool.free:
                 rem = self.remaining()
                 if rem is not None and rem <= 0:
@@ -225,8 +222,13 @@ class _Run:
                 text = ev.reply.get("traceback") or ev.reply["error"]
                 g.outcome = g.outcome.merge(BatchOutcome(errors=text))
             else:
-                self._death(g, ev, list(range(g.job["n_cases"])) if indices is None else indices,
-                            probes)
+                self._death(g, ev, list(range(g.job["n_cases"])) if indices is None else indices)
+            if g.pending == 0 and g.parts:
+                # One part in flight per batch, depth first in index order: the same rays are
+                # isolated (and the same parts left unresolved) whatever the worker count.
+                part = g.parts.pop()
+                g.pending = 1
+                self.pool.submit((key, part), {**g.job, "indices": part}, self.spec.batch_timeout)
             if g.pending == 0:
                 self._finish(g)
                 counted = not REGISTRY[g.job["property"]].metric_only
@@ -235,7 +237,7 @@ class _Run:
             submit_ready()
 
         submit_ready()
-        self.drain(handle, lambda: not groups and not probes and (not todo or self._stopped()))
+        self.drain(handle, lambda: not groups and (not todo or self._stopped()))
         progress.close()
         return all(self._key(j) in self.records for j in jobs)
 
@@ -247,7 +249,7 @@ class _Run:
         return batch_key(job["property"], job["target"], job["family"], job["precision"],
                          job["batch"])
 
-    def _death(self, g: _Group, ev: Event, indices: list[int], probes: deque) -> None:
+    def _death(self, g: _Group, ev: Event, indices: list[int]) -> None:
         kind = "hang" if ev.kind == "timeout" else "crash"
         if len(g.crashes) >= self.spec.max_crash_rays:
             g.unresolved.append({"kind": kind, "cases": len(indices)})
@@ -257,9 +259,7 @@ class _Run:
             )
         else:
             half = len(indices) // 2
-            for part in (indices[:half], indices[half:]):
-                g.pending += 1
-                probes.append(((g.key, part), {**g.job, "indices": part}))
+            g.parts += [indices[half:], indices[:half]]  # a stack: the first half runs first
 
     def _finish(self, g: _Group) -> None:
         job = g.job

@@ -201,3 +201,13 @@ class Poisoned(Small):
     claim = "The toy target's value is below 10, on batches with planted large values."
     precisions = ("float32",)
     family_params = {"toy.unit": {"poison": [[1, 7, 1234.567], [2, 3, 4321.0]]}}
+
+
+@register
+class AllPoisoned(Small):
+    """toy.small on a batch 0 whose eight cases are all planted large values."""
+
+    id = "toy.allpoison"
+    claim = "The toy target's value is below 10, on a batch of planted large values."
+    precisions = ("float32",)
+    family_params = {"toy.unit": {"poison": [[0, i, 2000.0] for i in range(8)]}}

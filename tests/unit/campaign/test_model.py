@@ -1,0 +1,128 @@
+"""The property model: Metric (exact, order-independent merge), BatchOutcome, the registry."""
+
+from __future__ import annotations
+
+import itertools
+from fractions import Fraction
+
+import numpy as np
+import pytest
+
+from harness.properties import BatchOutcome, Metric, Property, TargetInfo, get_property
+from harness.properties.base import register
+from robustray.errors import InvalidArgument
+
+
+def _values(seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    x = rng.standard_normal(200) * np.exp2(rng.integers(-60, 60, 200))
+    x[:5] = [0.0, np.inf, np.nan, 5e-324, -np.inf]
+    return x
+
+
+def test_metric_sum_is_exact():
+    x = np.array([1e300, 1.0, -1e300, 2.0**-1074], dtype=np.float64)
+    m = Metric.of(x)
+    assert m.sum == Fraction(1) + Fraction(2) ** -1074  # a float sum would give 0 or 1
+    assert m.count == 4
+    assert (m.min, m.max, m.worst) == (-1e300, 1e300, "0")
+
+
+def test_metric_float32_values_convert_exactly():
+    x = np.float32([0.1, 0.2])
+    m = Metric.of(x)
+    assert m.sum == Fraction(float(x[0])) + Fraction(float(x[1]))
+
+
+def test_metric_merge_is_order_independent():
+    parts = [Metric.of(_values(s)).relabel(f"b{s}") for s in range(4)]
+    results = set()
+    for perm in itertools.permutations(parts):
+        left = perm[0].merge(perm[1]).merge(perm[2]).merge(perm[3])
+        right = perm[0].merge(perm[1].merge(perm[2].merge(perm[3])))
+        assert left == right
+        results.add(repr(left.to_json()))
+    assert len(results) == 1
+    whole = Metric.of(np.concatenate([_values(s) for s in range(4)]))
+    merged = parts[0].merge(parts[1]).merge(parts[2]).merge(parts[3])
+    assert (merged.count, merged.sum_units, merged.pos, merged.neg, merged.nan) == (
+        whole.count, whole.sum_units, whole.pos, whole.neg, whole.nan)
+
+
+def test_metric_histogram_bins_and_specials():
+    m = Metric.of(np.array([1.0, 1.5, 2.0, 0.25, -3.0, 0.0, -0.0, np.nan, np.inf]))
+    assert m.pos == {0: 2, 1: 1, -2: 1}
+    assert m.neg == {1: 1}
+    assert (m.zero, m.nan, m.pos_inf, m.neg_inf) == (2, 1, 1, 0)
+    assert m.max == np.inf and m.worst == "8"
+
+
+def test_metric_json_round_trip_and_ties():
+    m = Metric.of(_values(7))
+    assert Metric.from_json(m.to_json()) == m
+    a, b = Metric.of([3.0]).relabel("z"), Metric.of([3.0]).relabel("a")
+    assert a.merge(b).worst == b.merge(a).worst == "a:0"
+    assert Metric().to_json()["min"] is None
+
+
+def test_metric_rejects_non_numbers():
+    with pytest.raises(InvalidArgument, match="values="):
+        Metric.of(np.array(["a"]))
+
+
+def test_outcome_from_mask_and_merge():
+    v = np.zeros((3, 7), dtype=bool)
+    v[1, 2] = v[2, 6] = True
+    u = np.zeros_like(v)
+    u[0, 0] = True
+    o = BatchOutcome.from_mask(v, u, {"m": Metric.of([1.0])})
+    assert (o.cases, o.violations, o.undecided, o.failures) == (21, 2, 1, [9, 20])
+    sub = BatchOutcome.from_mask([False, True]).remap([4, 11])
+    assert sub.failures == [11]
+    both = o.merge(sub)
+    assert (both.cases, both.violations, both.failures) == (23, 3, [9, 11, 20])
+    assert BatchOutcome.from_json(both.to_json()) == both
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [({"cases": -1}, "cases="), ({"cases": 1, "violations": 2}, "exceed"),
+     ({"cases": True}, "cases=")],
+)
+def test_outcome_rejects_bad_counts(kw, match):
+    with pytest.raises(InvalidArgument, match=match):
+        BatchOutcome(**kw)
+
+
+def test_outcome_rejects_case_both_violated_and_undecided():
+    with pytest.raises(InvalidArgument, match="both"):
+        BatchOutcome.from_mask([True], [True])
+
+
+def test_skip_reasons():
+    class P(Property):
+        id = "model.p"
+        claim = "c"
+        families = ("f",)
+        level = "intersector"
+        requires = frozenset({"occluded"})
+
+    class R(P):
+        level = "reference"
+        requires = frozenset()
+
+    plain = TargetInfo("mt32", "mt32")
+    occ = TargetInfo("x", "x", frozenset({"occluded"}))
+    builtin = TargetInfo("robustray", "robustray", builtin=True)
+    assert "lacks capability occluded" in P().skip_reason(plain)
+    assert P().skip_reason(occ) is None
+    assert "only to the built-in" in R().skip_reason(plain)
+    assert R().skip_reason(builtin) is None
+
+
+def test_registry():
+    assert get_property("api.no_crash").runner_level
+    with pytest.raises(InvalidArgument, match="already registered"):
+        register(type(get_property("api.no_hang")))
+    with pytest.raises(InvalidArgument, match="not registered; known"):
+        get_property("no.such")

@@ -1,0 +1,174 @@
+"""The campaign runner end to end: CLI, summary schema, determinism, resume, isolation."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import jsonschema
+import pytest
+from click.testing import CliRunner
+
+from harness.campaign import CampaignSpec, ResumeMismatch, run_campaign
+from harness.cli import main
+
+SCHEMA = json.loads(
+    (Path(__file__).parents[3] / "harness" / "schemas" / "summary.schema.json").read_text()
+)
+
+
+def _rows(summary):
+    return {(r["id"], r["target"]): r for r in summary["properties"]}
+
+
+def _cli(*args):
+    return CliRunner().invoke(main, list(args), catch_exceptions=False)
+
+
+def test_cli_campaign_end_to_end(toys, tmp_path):
+    out = tmp_path / "run"
+    res = _cli("campaign", "--target", "toy:ok", "--property", "toy.small", "--property",
+               "toy.poisoned", "--property", "toy.needs_occ", "--property", "toy.ref",
+               "--property", "toy.rate", "--cases", "300", "--batch-size", "100",
+               "--workers", "2", "--plugin", toys, "--out", str(out))
+    assert res.exit_code == 2, res.output
+    summary = json.loads((out / "summary.json").read_text())
+    jsonschema.validate(summary, SCHEMA)
+    rows = _rows(summary)
+    assert rows[("toy.small", "toy:ok")]["status"] == "pass"
+    assert rows[("toy.small", "toy:ok")]["cases"] == 300  # split over float32 and float64
+    assert rows[("toy.needs_occ", "toy:ok")]["status"] == "pass"
+    assert rows[("toy.ref", "toy:ok")]["status"] == "skipped"
+    assert "built-in" in rows[("toy.ref", "toy:ok")]["reason"]
+    rate = rows[("toy.rate", "toy:ok")]
+    assert rate["status"] == "pass" and rate["violations"] > 0  # metric-only: events counted
+    poisoned = rows[("toy.poisoned", "toy:ok")]
+    assert (poisoned["status"], poisoned["violations"]) == ("fail", 2)
+    assert rows[("api.no_crash", "toy:ok")]["cases"] == 4 * 300  # every case run on the target
+    assert summary["verdict"] == "fail" and summary["complete"]
+    (cx_rel,) = poisoned["counterexamples"]
+    cx = json.loads((out / cx_rel).read_text())
+    # Planted 1234.567 at batch 1 case 7; the simplest value >= 10 in the shrink order is 16.
+    assert cx["original_case"]["x"] == [float.hex(float(__import__("numpy").float32(1234.567)))]
+    assert cx["case"]["x"] == [float.hex(16.0)] and cx["case_decimal"]["x"] == [16.0]
+    assert (cx["batch"], cx["index"], cx["still_violates"]) == (1, 7, True)
+    assert cx["target_answer"] == {"value": [float.hex(16.0)]}
+    assert cx["replay"] == f"robustray replay {out / cx_rel}"
+    assert "verdict: fail" in res.output and "toy.poisoned" in res.output
+
+    rep = _cli("replay", str(out / cx_rel))
+    assert rep.exit_code == 2, rep.output
+    assert "still violates toy.poisoned" in rep.output and "0x1.0000000000000p+4" in rep.output
+
+    # Edit the stored case so it holds: replay now exits 0.
+    cx["case"]["x"] = [float.hex(1.0)]
+    fixed = tmp_path / "fixed.json"
+    fixed.write_text(json.dumps(cx))
+    rep = _cli("replay", str(fixed))
+    assert rep.exit_code == 0 and "now holds" in rep.output
+
+
+def _spec(toys, **kw):
+    base = dict(targets=("toy:ok",), properties=("toy.small", "toy.poisoned", "toy.rate"),
+                cases=400, batch_size=50, plugins=(toys,), workers=1)
+    base.update(kw)
+    return CampaignSpec(**base)
+
+
+def _quiet(msg):
+    pass
+
+
+def test_same_seed_same_summary_whatever_the_workers(toys, tmp_path):
+    one = run_campaign(_spec(toys, workers=1), tmp_path / "w1", log=_quiet)
+    two = run_campaign(_spec(toys, workers=2), tmp_path / "w2", log=_quiet)
+    assert one.summary == two.summary
+    w1, w2 = (tmp_path / d / "summary.json" for d in ("w1", "w2"))
+    assert w1.read_bytes() == w2.read_bytes()
+
+    def cases(d):
+        recs = [json.loads(line) for line in (d / "results.jsonl").read_text().splitlines()]
+        return {r["key"]: (r["seed"], r["outcome"]) for r in recs}
+
+    assert cases(tmp_path / "w1") == cases(tmp_path / "w2")
+    other = run_campaign(_spec(toys, seed=1), tmp_path / "s1", log=_quiet)
+    small = _rows(other.summary)[("toy.small", "toy:ok")]["metrics"]["value"]
+    assert small != _rows(one.summary)[("toy.small", "toy:ok")]["metrics"]["value"]
+
+
+def test_resume_drops_torn_line_and_counts_once(toys, tmp_path):
+    ref = run_campaign(_spec(toys), tmp_path / "ref", log=_quiet)
+    out = tmp_path / "run"
+    run_campaign(_spec(toys), out, log=_quiet)
+    lines = (out / "results.jsonl").read_text().splitlines(keepends=True)
+    # As after a kill -9: the last 5 batches lost, the one before torn in mid-write.
+    torn = "".join(lines[:-6]) + lines[-6][: len(lines[-6]) // 2]
+    (out / "results.jsonl").write_text(torn)
+    for p in (out / "counterexamples").glob("*.json"):
+        p.unlink()
+    again = run_campaign(_spec(toys, workers=2), out, log=_quiet)
+    assert again.resumed
+    assert again.summary == ref.summary
+    keys = [json.loads(line)["key"] for line in (out / "results.jsonl").read_text().splitlines()]
+    assert len(keys) == len(set(keys)) == len(lines)
+    # A finished campaign resumed runs nothing and gives the same summary.
+    before = (out / "results.jsonl").read_bytes()
+    assert run_campaign(_spec(toys), out, log=_quiet).summary == ref.summary
+    assert (out / "results.jsonl").read_bytes() == before
+
+
+def test_resume_with_another_spec_is_an_error(toys, tmp_path):
+    run_campaign(_spec(toys, cases=50), tmp_path, log=_quiet)
+    with pytest.raises(ResumeMismatch, match="cases: stored 50, now 60"):
+        run_campaign(_spec(toys, cases=60), tmp_path, log=_quiet)
+    res = _cli("campaign", "--target", "toy:ok", "--property", "toy.small", "--cases", "70",
+               "--plugin", toys, "--out", str(tmp_path))
+    assert res.exit_code == 1 and "different spec" in res.output
+    # Runtime fields may change on resume.
+    run_campaign(_spec(toys, cases=50, workers=2, time_budget=100.0), tmp_path, log=_quiet)
+
+
+def test_time_budget_makes_an_incomplete_summary(toys, tmp_path):
+    res = run_campaign(_spec(toys, cases=100_000, batch_size=10, time_budget=0.5), tmp_path,
+                       log=_quiet)
+    assert not res.summary["complete"]
+    jsonschema.validate(res.summary, SCHEMA)
+
+
+@pytest.mark.parametrize(
+    "target, prop, code, status_of",
+    [
+        ("toy:unusable", "toy.small", 3, "error"),
+        ("toy:loadcrash", "toy.small", 3, "error"),
+        ("toy:raise", "toy.small", 1, "error"),
+        ("toy:ok", "toy.needs_occ", 0, "pass"),
+        ("toy:builtin", "toy.needs_occ", 0, "skipped"),
+    ],
+)
+def test_target_states_and_exit_codes(toys, tmp_path, target, prop, code, status_of):
+    res = run_campaign(_spec(toys, targets=(target,), properties=(prop,), cases=20,
+                             batch_size=10), tmp_path, log=_quiet)
+    assert res.exit_code == code
+    row = _rows(res.summary)[(prop, target)]
+    assert row["status"] == status_of
+    if status_of in ("error", "skipped"):
+        assert row["reason"]
+    jsonschema.validate(res.summary, SCHEMA)
+
+
+def test_unknown_property_is_a_usage_error(toys, tmp_path):
+    res = _cli("campaign", "--property", "no.such", "--plugin", toys, "--out", str(tmp_path))
+    assert res.exit_code == 1 and "no.such" in res.output
+    assert not (tmp_path / "campaign.json").exists()
+
+
+def test_hunting_finds_the_worst_case(toys, tmp_path):
+    res = run_campaign(_spec(toys, properties=("toy.small",), cases=20, batch_size=20,
+                             hunt=True), tmp_path, log=_quiet)
+    row = _rows(res.summary)[("toy.small", "toy:ok")]
+    hunt = row["metrics"]["hunt.score"]
+    assert hunt["max"] >= 10 and hunt["worst"].startswith("hunt/")
+    assert row["status"] == "fail" and res.exit_code == 2
+    worst = json.loads((tmp_path / hunt["worst"].split(":")[0]).read_text())
+    assert worst["violates"] and float.fromhex(worst["case"]["x"][0]) >= 10
+    assert any("__hunt__" in c for c in row["counterexamples"])

@@ -1,0 +1,69 @@
+"""The generic float-leaf shrinker."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from harness.campaign.shrink import candidates, complexity, shrink_json
+
+
+def _tree(*xs, meta=0.123):
+    return {"x": [float.hex(x) for x in xs], "plain": 3.75, "n": 3, "meta": {"m": meta}}
+
+
+def _x(tree):
+    return [float.fromhex(h) for h in tree["x"]]
+
+
+def test_planted_failure_shrinks_to_a_small_case():
+    # Fails when x0 * x1 > 100: the minimal failing values are powers of two.
+    def fails(t):
+        a, b = _x(t)
+        return a * b > 100
+
+    start = _tree(1234.56789, 0.9876543)
+    out, stats = shrink_json(start, fails)
+    a, b = _x(out)
+    assert fails(out)
+    assert complexity(a) < complexity(1234.56789) and complexity(b) < complexity(0.9876543)
+    assert {a, b} <= {1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0}
+    assert a * b == 128.0  # the simplest product above 100
+    assert out["plain"] == 0.0  # irrelevant leaves go to zero
+    assert out["meta"] == {"m": 0.123}  # readable parameters are left alone
+    assert out["n"] == 3  # integers are not float leaves
+    assert stats.accepted >= 3 and not stats.exhausted
+    assert start["x"] == [float.hex(1234.56789), float.hex(0.9876543)]  # input untouched
+
+
+def test_float32_candidates_stay_float32():
+    rng = np.random.default_rng(1)
+    for x in rng.standard_normal(50).astype(np.float32) * np.float32(1e3):
+        for c in candidates(float(x)):
+            assert float(np.float32(c)) == c
+
+
+def test_every_accepted_step_is_strictly_simpler():
+    seen = []
+
+    def fails(t):
+        x = _x(t)[0]
+        seen.append(x)
+        return x > 0.3
+
+    out, _ = shrink_json(_tree(0.7777), fails)
+    assert _x(out) == [1.0]  # 1 (exponent 0) is simpler than 0.5
+    assert all(complexity(x) < complexity(0.7777) for x in seen)
+
+
+def test_time_budget_stops_shrinking():
+    out, stats = shrink_json(_tree(*([1.2345] * 50)), lambda t: True, time_limit=0.0)
+    assert stats.exhausted and stats.checks == 0
+    assert out == _tree(*([1.2345] * 50))
+
+
+def test_non_finite_and_special_values():
+    assert complexity(0.0) < complexity(5e-324) < complexity(math.inf)
+    out, _ = shrink_json({"v": "nan"}, lambda t: True)
+    assert out == {"v": float.hex(0.0)}
