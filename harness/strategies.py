@@ -59,6 +59,16 @@ def _prec(prec: object) -> Precision:
     return prec
 
 
+def _inward(prec: Precision, lo: float, hi: float) -> tuple[float, float]:
+    """[lo, hi] shrunk to the nearest values representable in ``prec`` (st.floats needs it)."""
+    a, b = prec.type(lo), prec.type(hi)
+    if a < lo:
+        a = np.nextafter(a, prec.type(np.inf))
+    if b > hi:
+        b = np.nextafter(b, prec.type(-np.inf))
+    return float(a), float(b)
+
+
 def floats(prec: Precision | None = None, min_magnitude: float = 1e-8, max_magnitude: float = 1e8):
     """Finite values of the working precision with |x| = 0 or in [min, max] magnitude.
 
@@ -70,9 +80,8 @@ def floats(prec: Precision | None = None, min_magnitude: float = 1e-8, max_magni
             f"min_magnitude={min_magnitude!r}, max_magnitude={max_magnitude!r}: need "
             "0 < min_magnitude <= max_magnitude"
         )
-    pos = st.floats(
-        min_value=min_magnitude, max_value=max_magnitude, width=prec.bits, allow_subnormal=False
-    )
+    lo, hi = _inward(prec, min_magnitude, max_magnitude)
+    pos = st.floats(min_value=lo, max_value=hi, width=prec.bits, allow_subnormal=False)
     return st.one_of(st.just(0.0), pos, pos.map(lambda x: -x)).map(prec.type)
 
 
@@ -125,9 +134,10 @@ def spheres(
 ):
     """(center (3,), radius scalar) with radius > 0 in [min_radius, max_radius]."""
     prec = _prec(prec)
-    radius = st.floats(
-        min_value=min_radius, max_value=max_radius, width=prec.bits, allow_subnormal=False
-    ).map(prec.type)
+    lo, hi = _inward(prec, min_radius, max_radius)
+    radius = st.floats(min_value=lo, max_value=hi, width=prec.bits, allow_subnormal=False).map(
+        prec.type
+    )
     return st.tuples(vectors(prec, 1e-8, max_center), radius)
 
 
@@ -162,4 +172,3 @@ def interval_values(prec: Precision | None = None, mix: str = "mixed"):
     return family_cases("interval_operands", {"arity": 1, "mix": mix}, prec).map(
         lambda b: (b.arrays["low"][0, 0], b.arrays["high"][0, 0], b.arrays["pick"][0, 0])
     )
-

@@ -285,16 +285,20 @@ def edge_draws(params):
     )
 
 
-def _fix_zero_volume(sv: np.ndarray, vol_fn) -> tuple[np.ndarray, np.ndarray]:
-    """Nudge integer vectors whose volume is zero by one lattice step along an axis."""
-    vol = vol_fn(sv)
-    for k in range(3):
-        bad = vol == 0
-        if not bad.any():
-            break
+def _fix_zero_volume(sv: np.ndarray, d: np.ndarray, e: np.ndarray):
+    """Nudge apex vectors s with d . (e x s) = 0 so that the volume becomes nonzero.
+
+    d . (e x s) = s . (d x e), so one lattice step along the axis k of the largest
+    |(d x e)_k| changes the volume by (d x e)_k != 0 (the caller makes d x e nonzero).
+    """
+    de = cross_int(d, e)
+    vol = dot(sv, de)
+    bad = np.flatnonzero(vol == 0)
+    if bad.size:
         sv = sv.copy()
+        k = np.argmax(np.abs(de[bad]), axis=-1)
         sv[bad, k] += 1
-        vol = vol_fn(sv)
+        vol = dot(sv, de)
     return sv, vol
 
 
@@ -321,15 +325,15 @@ def edge_build(draws, params, prec):
     bvert = a + e
     d, _ = _ray_vector(draws, "ray_z", "ray_phi", "distance")
     d[np.all(d == 0, axis=-1), 0] = 1
+    # a ray along the edge sees no sides: step it off the edge's line, along the axis the
+    # edge is least aligned with
+    along = np.all(cross_int(d, e) == 0, axis=-1)
+    d[along, np.argmin(np.abs(e[along]), axis=-1)] += 1
     apex = _round_int(
         (draws["apex_length"] * g)[..., None] * unit(draws["apex_z"], draws["apex_phi"])
     )
-
-    def vol(sv):
-        return dot(d, cross_int(e, sv))
-
-    s1, v1 = _fix_zero_volume(apex[:, 0], vol)
-    s2, v2 = _fix_zero_volume(apex[:, 1], vol)
+    s1, v1 = _fix_zero_volume(apex[:, 0], d, e)
+    s2, v2 = _fix_zero_volume(apex[:, 1], d, e)
     same = np.sign(v1) == np.sign(v2)
     s2 = np.where(same[:, None], -s2, s2)
     v2 = np.where(same, -v2, v2)
