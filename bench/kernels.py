@@ -18,14 +18,18 @@ import numpy as np
 from robustray import intersect_triangle
 
 
-def _median_seconds(fn, runs: int) -> float:
-    fn()  # warm-up
-    times = []
+def _median_seconds(cases: dict, runs: int) -> dict:
+    """Median time of each case; the cases are interleaved round by round so that a change
+    in the (shared) machine's load affects every case alike."""
+    for fn in cases.values():
+        fn()  # warm-up
+    times = {name: [] for name in cases}
     for _ in range(runs):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+        for name, fn in cases.items():
+            t0 = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - t0)
+    return {name: statistics.median(ts) for name, ts in times.items()}
 
 
 def moller_trumbore(o, d, tmax, p0, p1, p2):
@@ -92,7 +96,7 @@ def main() -> None:
             cases["embreex (robust=True)"] = embree
         except ImportError as exc:
             print(f"embreex unavailable ({exc}); skipping its row")
-        times = {name: _median_seconds(fn, args.runs) for name, fn in cases.items()}
+        times = _median_seconds(cases, args.runs)
     print(f"{args.n} rays, one triangle, median of {args.runs} runs")
     if robust_default is not None:
         print(f"EmbreeScene() robust default at run time: {robust_default}")
