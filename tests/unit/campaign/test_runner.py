@@ -172,3 +172,8 @@ def test_hunting_finds_the_worst_case(toys, tmp_path):
     worst = json.loads((tmp_path / hunt["worst"].split(":")[0]).read_text())
     assert worst["violates"] and float.fromhex(worst["case"]["x"][0]) >= 10
     assert any("__hunt__" in c for c in row["counterexamples"])
+
+
+def test_bad_option_exits_1_not_2(tmp_path):
+    res = _cli("campaign", "--cases", "0", "--out", str(tmp_path))
+    assert res.exit_code == 1 and "--cases" in res.output
