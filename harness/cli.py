@@ -6,6 +6,7 @@ Exit codes (DESIGN.md section 7) live here and only here.
 from __future__ import annotations
 
 import importlib
+import sys
 
 import click
 
@@ -25,6 +26,23 @@ COMMANDS: dict[str, str] = {
 
 
 class _LazyGroup(click.Group):
+    def main(self, *args, **kwargs):  # type: ignore[override]
+        # click exits with 2 on a usage error, but 2 means "violations found" here
+        # (DESIGN.md section 7): every usage error of every verb exits with 1 instead.
+        kwargs["standalone_mode"] = False
+        try:
+            code = super().main(*args, **kwargs)
+        except click.UsageError as exc:
+            exc.show()
+            sys.exit(ERR)
+        except click.ClickException as exc:
+            exc.show()
+            sys.exit(exc.exit_code)
+        except click.Abort:
+            click.echo("Aborted!", err=True)
+            sys.exit(ERR)
+        sys.exit(code if isinstance(code, int) else OK)
+
     def list_commands(self, ctx: click.Context) -> list[str]:
         return sorted(set(super().list_commands(ctx)) | set(COMMANDS))
 
