@@ -33,6 +33,7 @@ from .mesh import MeshIntersector
 from .offset import offset_ray_origin, spawn_ray, spawn_ray_to, spawn_ray_to_interaction
 from .precision import FLOAT32, FLOAT64, Precision, precision_of, resolve_precision
 from .shapes.box import intersect_box
+from .shapes.sphere import SphereHits, intersect_sphere
 from .shapes.triangle import TriangleHits, intersect_triangle
 from .transform import Transform, look_at, rotate, scale, translate
 
@@ -53,6 +54,7 @@ __all__ = [
     "PrecisionMismatch",
     "RobustRayError",
     "ScratchBuffer",
+    "SphereHits",
     "Transform",
     "TriangleHits",
     "__version__",
@@ -66,6 +68,7 @@ __all__ = [
     "two_sum",
     "float_to_bits",
     "intersect_box",
+    "intersect_sphere",
     "intersect_triangle",
     "look_at",
     "next_float_down",
