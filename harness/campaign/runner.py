@@ -47,6 +47,9 @@ from .summary import Entry, build_summary
 
 __all__ = ["CampaignResult", "counterexample_name", "run_campaign"]
 
+#: Builds the job runner of a campaign from (spec, worker log directory); None is the local Pool.
+Executor = Callable[[CampaignSpec, Path], Any]
+
 # Exit codes (harness.cli holds the canonical constants; repeated to keep this layer free of
 # the CLI import).
 _OK, _ERR, _VIOLATIONS, _UNUSABLE = 0, 1, 2, 3
@@ -90,12 +93,14 @@ class _Group:
 
 
 class _Run:
-    def __init__(self, spec: CampaignSpec, store: ResultsStore, log: Callable[[str], None]):
+    def __init__(self, spec: CampaignSpec, store: ResultsStore, log: Callable[[str], None],
+                 executor: Executor | None = None):
         self.spec = spec
         self.store = store
         self.log = log
         self.records = store.load_records()
-        self.pool = Pool(spec.n_workers, spec.plugins, store.workers)
+        self.pool = (Pool(spec.n_workers, spec.plugins, store.workers) if executor is None
+                     else executor(spec, store.workers))
         self.unusable: dict[str, str] = {}
         self.infos: dict[str, TargetInfo] = {}
         self.start = time.monotonic()
@@ -506,8 +511,15 @@ def run_campaign(
     out: str | Path,
     *,
     log: Callable[[str], None] | None = None,
+    executor: Executor | None = None,
 ) -> CampaignResult:
-    """Run (or resume) ``spec`` into the results directory ``out``; see the module docs."""
+    """Run (or resume) ``spec`` into the results directory ``out``; see the module docs.
+
+    ``executor(spec, log_dir)`` builds what runs the jobs instead of the local :class:`Pool`:
+    any object with the Pool's ``submit``, ``wait``, ``free``, ``busy`` and ``close`` (for
+    example :func:`harness.campaign.dask_executor.dask_executor`). Records are keyed by batch
+    and built from the jobs' answers only, so the executor never changes the results.
+    """
     if log is None:
         def log(msg: str) -> None:
             print(f"robustray: {msg}", file=sys.stderr, flush=True)
@@ -518,7 +530,7 @@ def run_campaign(
         get_family(fam)
     store = ResultsStore(out)
     resumed = store.open(spec, environment())
-    run = _Run(spec, store, log)
+    run = _Run(spec, store, log, executor)
     if resumed:
         log(f"resuming {store.root}: {len(run.records)} stored record(s)")
     try:
