@@ -101,6 +101,7 @@ def triangle_crossing(p0, p1, p2, o, d, tmax) -> np.ndarray:
     tmax = np.asarray(tmax, dtype=np.float64)
     n = o.shape[0]
     finite = np.all(np.isfinite(np.concatenate(f, axis=1)), axis=1) & ~np.isnan(tmax) & (tmax > 0)
+    finite &= np.any(d != 0, axis=1)  # a zero direction crosses nothing
     with np.errstate(all="ignore"):
         a, b, c = p0 - o, p1 - o, p2 - o
         e = np.stack(

@@ -984,7 +984,11 @@ def degenerate_build(draws, params, prec):
     origins[bad, 0] = BAD_CASE_ORIGIN.astype(prec.dtype)
     directions[bad, 0] = BAD_CASE_DIRECTION.astype(prec.dtype)
     tmax[bad] = prec.type(BAD_CASE_TMAX)
-    must = certify_triangles(verts, origins, directions, tmax)
+    # kinds 0-2 and 4 have zero area by construction (checked exactly in the tests), so only
+    # the nudged slivers need the exact decision
+    must = np.zeros((s, 1), bool)
+    near = np.flatnonzero(kind == 3)
+    must[near] = certify_triangles(verts[near], origins[near], directions[near], tmax[near])
     meta = {"kind": kind, "scale": q * g, "quantum": q}
     return {
         "vertices": verts,
