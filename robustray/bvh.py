@@ -41,7 +41,7 @@ N_BUCKETS = 12
 _MAX_LEAF = 65535
 _BOX_VARIANTS = ("precomputed", "corrected")
 # Rays advanced together: bounds the (rays x stack depth) array and the temporaries.
-_RAYS_PER_CHUNK = 1 << 16
+_RAYS_PER_CHUNK = 1 << 18
 
 
 def node_dtype(prec: Precision) -> np.dtype:
@@ -337,6 +337,7 @@ class BVH:
         self.n_faces = fc.shape[0]
         self.stats: dict[str, int] = {}
         self._released = False
+        self._cols = None
         self._build_arrays(v[fc.astype(np.int64)])
 
     def _widen(self, value, name: str) -> np.ndarray:
@@ -456,8 +457,32 @@ class BVH:
             out[sl] = np.isfinite(t)
         return out
 
+    def _columns(self):
+        """Node fields unpacked once for traversal (views of the arena nodes, widened ints)."""
+        if self._cols is None:
+            nodes = self._nodes
+            # Flat corners: value (side s, axis a) of node i at (3 s + a) n + i, s = 0 for
+            # pmin and 1 for pmax, so a ray's near/far corners are a gather at a per-ray
+            # offset (pbrt's bounds[dirIsNeg[a]][a]) rather than a select.
+            corners = np.concatenate([nodes["pmin"].T, nodes["pmax"].T]).ravel()
+            self._cols = (
+                corners,
+                nodes["n_primitives"].astype(np.int64),
+                nodes["offset"].astype(np.int64),
+                nodes["axis"].astype(np.int64),
+                self._prims.astype(np.int64),
+            )
+        return self._cols
+
     def _traverse(self, o, d, tmax, *, any_hit: bool):
-        """pbrt's stack traversal, one node per active ray per step."""
+        """pbrt's stack traversal, one node per active ray per step.
+
+        Every step is dense over the active rays (no per-subset scatter): each ray tests its
+        current node, pushes its far child into its free stack slot (a harmless write for
+        rays that do not push) and reads its stack top, and its next node is selected
+        arithmetically. A finished ray becomes inert (cull distance -inf, empty stack) and
+        the state is compacted once enough rays have finished.
+        """
         prec = self.prec
         dt = prec.dtype
         r = o.shape[0]
@@ -467,50 +492,61 @@ class BVH:
         b2 = np.full(r, np.nan, dt)
         if r == 0 or self.n_faces == 0:
             return best_t, best_prim, b1, b2
-        nodes = self._nodes
-        pmin, pmax = nodes["pmin"], nodes["pmax"]
-        n_prims = nodes["n_primitives"].astype(np.int64)
-        offset = nodes["offset"].astype(np.int64)
-        axis = nodes["axis"].astype(np.int64)
-        prims = self._prims.astype(np.int64)
+        corners, n_prims, offset, axis, prims = self._columns()
+        n_nodes = self._nodes.size
         tri = self._tri
         up = dt.type(np.inf)
+        dead_cull = dt.type(-np.inf)
         widen = prec.box_enlargement
         with np.errstate(all="ignore"):
-            # pbrt's dirIsNeg = invDir < 0 (so d = -0 counts as negative).
-            dir_neg = (dt.type(1) / d) < 0
-        # Box test range: one ulp above the best t so far (see the class Notes).
-        cull = np.nextafter(tmax, up)
-        stack = np.empty((r, max(self.depth, 1)), np.int64)
-        sp = np.zeros(r, np.int64)
-        cur = np.zeros(r, np.int64)
-        active = np.arange(r)
+            # pbrt: invDir = 1 / d and dirIsNeg = invDir < 0 (so d = -0 counts as negative).
+            inv_all = dt.type(1) / d
+        # A DFS stack holds at most one entry per level; one spare slot takes the dense
+        # writes of rays that do not push. Slot-major (entry s of ray i at s * r + i), so
+        # rays at the same depth touch neighbouring memory.
+        depth = max(self.depth, 1) + 1
+        stack = np.zeros(depth * r + 1, np.int32)
         stats = self.stats
-        while active.size:
+        # Compacted state of the active rays; origin, 1/d and dirIsNeg axis-major (3, A).
+        ray = np.arange(r)
+        ao = np.ascontiguousarray(o.T)
+        ainv = np.ascontiguousarray(inv_all.T)
+        aneg = ainv < 0
+        a3 = np.arange(3)[:, None]
+        near_off = (3 * aneg + a3) * n_nodes
+        far_off = (3 * ~aneg + a3) * n_nodes
+        # Box test range: one ulp above tmax before any hit (see the class Notes).
+        acull = np.nextafter(tmax, up)
+        cur = np.zeros(r, np.int64)
+        asp = np.zeros(r, np.int64)
+        n_live = r
+        corrected = self.box_variant == "corrected"
+        while True:
             stats["steps"] += 1
-            stats["box_tests"] += active.size
-            nd = cur[active]
-            hit, _, _ = intersect_box(
-                o[active],
-                d[active],
-                cull[active],
-                pmin[nd],
-                pmax[nd],
-                variant=self.box_variant,
-                prec=prec,
-            )
-            count = n_prims[nd]
-            leaf_hit = hit & (count > 0)
-            inner_hit = hit & (count == 0)
-            done = np.zeros(active.size, bool)
+            stats["box_tests"] += n_live
+            a = ray.size
+            near = corners.take(near_off + cur)
+            far = corners.take(far_off + cur)
+            if corrected:
+                lo = np.where(aneg, far, near).T
+                hi = np.where(aneg, near, far).T
+                hit, _, _ = intersect_box(
+                    o[ray], d[ray], acull, lo, hi, variant="corrected", prec=prec
+                )
+            else:
+                hit = _slab_precomputed(ao, ainv, acull, near, far, widen)
+            count = n_prims[cur]
+            off = offset[cur]
+            is_leaf = count > 0
+            leaf_hit = hit & is_leaf
             if leaf_hit.any():
-                la = active[leaf_hit]
-                ln = nd[leaf_hit]
-                c = count[leaf_hit]
-                pair_ray = np.repeat(la, c)
+                pos = np.flatnonzero(leaf_hit)
+                c = count[pos]
+                pair_pos = np.repeat(pos, c)
                 first = np.cumsum(c) - c
-                pair_k = np.repeat(offset[ln] - first, c) + np.arange(pair_ray.size)
-                stats["triangle_tests"] += pair_ray.size
+                pair_k = np.repeat(off[pos] - first, c) + np.arange(pair_pos.size)
+                pair_ray = ray[pair_pos]
+                stats["triangle_tests"] += pair_pos.size
                 h = intersect_triangle(
                     o[pair_ray],
                     d[pair_ray],
@@ -521,41 +557,90 @@ class BVH:
                     edge_form=self.edge_form,
                     prec=prec,
                 )
-                t = h.t
-                ok = np.isfinite(t)  # NaN (NaN rays) and +inf (misses) are not hits
+                ok = np.isfinite(h.t)  # NaN (NaN rays) and +inf (misses) are not hits
                 if ok.any():
-                    pr, pk, pt = pair_ray[ok], pair_k[ok], t[ok]
-                    face = prims[pk]
+                    idx = np.flatnonzero(ok)
+                    pp, pt, face = pair_pos[idx], h.t[idx], prims[pair_k[idx]]
                     # Per ray: smallest t, then lowest face index.
-                    srt = np.lexsort((face, pt, pr))
-                    pr, pk, pt, face = pr[srt], pk[srt], pt[srt], face[srt]
-                    head = np.r_[True, pr[1:] != pr[:-1]]
-                    pr, pk, pt, face = pr[head], pk[head], pt[head], face[head]
+                    srt = np.lexsort((face, pt, pp))
+                    pp, pt, face, idx = pp[srt], pt[srt], face[srt], idx[srt]
+                    head = np.r_[True, pp[1:] != pp[:-1]]
+                    pp, pt, face, idx = pp[head], pt[head], face[head], idx[head]
+                    pr = ray[pp]
                     better = (pt < best_t[pr]) | ((pt == best_t[pr]) & (face < best_prim[pr]))
-                    pr, pt, face = pr[better], pt[better], face[better]
-                    idx = np.flatnonzero(ok)[srt][head][better]
+                    pp, pr, pt, face, idx = (x[better] for x in (pp, pr, pt, face, idx))
                     best_t[pr] = pt
                     best_prim[pr] = face
                     b1[pr] = h.b1[idx]
                     b2[pr] = h.b2[idx]
-                    # Upper bound of the best hit's exact t, widened for the box test's
-                    # rounding (see the class Notes).
-                    cull[pr] = np.nextafter((pt + h.delta_t[idx]) * widen, up)
                     if any_hit:
-                        done = np.isin(active, pr)
+                        # Occluded: the ray is finished; make it inert.
+                        acull[pp] = dead_cull
+                        asp[pp] = 0
+                    else:
+                        # Upper bound of the best hit's exact t, widened for the box test's
+                        # rounding (see the class Notes).
+                        acull[pp] = np.nextafter((pt + h.delta_t[idx]) * widen, up)
             # Interior hit: push the far child, visit the near one (pbrt's dirIsNeg[axis]).
-            ii = inner_hit & ~done
-            ra, nn = active[ii], nd[ii]
-            neg = dir_neg[ra, axis[nn]]
-            near = np.where(neg, offset[nn], nn + 1)
-            far = np.where(neg, nn + 1, offset[nn])
-            stack[ra, sp[ra]] = far
-            sp[ra] += 1
-            cur[ra] = near
+            inner = hit & ~is_leaf
+            neg_axis = aneg.ravel().take(axis[cur] * a + np.arange(a))
+            first = cur + 1
+            swap = (off - first) * neg_axis  # the near child is the second one if negative
+            slot = asp * r + ray
+            stack[slot] = off - swap
+            # The top entry is one slot down. For an empty stack the index is negative and
+            # wraps into the last slot row, which holds node indices or zeros: harmless.
+            top = stack[slot - r]
             # Leaf or miss: pop, or finish when the stack is empty.
-            pop = ~inner_hit & ~done & (sp[active] > 0)
-            pp = active[pop]
-            sp[pp] -= 1
-            cur[pp] = stack[pp, sp[pp]]
-            active = active[ii | pop]
+            pop = ~inner & (asp > 0)
+            cur = top + inner * (first + swap - top)
+            asp = asp + inner - pop
+            keep = inner | pop
+            n_live = int(np.count_nonzero(keep))
+            if n_live == 0:
+                break
+            if n_live < 0.75 * a:
+                k = np.flatnonzero(keep)
+                ray, cur, asp, acull = ray[k], cur[k], asp[k], acull[k]
+                ao, ainv, aneg = ao.take(k, axis=1), ainv.take(k, axis=1), aneg.take(k, axis=1)
+                near_off, far_off = near_off.take(k, axis=1), far_off.take(k, axis=1)
+            elif n_live < a:
+                np.copyto(acull, dead_cull, where=~keep)
         return best_t, best_prim, b1, b2
+
+
+def _slab_precomputed(o, inv, ray_tmax, near, far, factor):
+    """pbrt's ``Bounds3::IntersectP(ray, invDir, dirIsNeg)``, decision for decision.
+
+    ``near`` and ``far`` are the corners already selected by dirIsNeg
+    (``bounds[dirIsNeg[i]][i]`` and ``bounds[1 - dirIsNeg[i]][i]``); every operand is
+    axis-major (3, A). The steps are those of :func:`robustray.shapes.box.intersect_box`
+    with ``variant="precomputed"`` (pbrt-robustness.md section 4.2), with 1/d and dirIsNeg
+    computed once per ray as pbrt's traversal does; tests/unit/test_bvh.py checks that the
+    answers agree, NaN and infinite cases included.
+
+    pbrt's ``tMin = tyMin > tMin ? tyMin : tMin`` keeps tMin when tyMin is NaN and stays
+    NaN when tMin is NaN: that is ``maximum(tMin, fmax(tyMin, tMin))`` (``maximum``
+    propagates NaN, ``fmax`` ignores it), which numpy vectorises where ``where`` does not.
+    The two forms can differ only in the sign of a zero, which no later comparison sees.
+
+    Error bound
+    -----------
+    Each slab distance ``(b - o) * invDir`` is within a factor ``1 +- gamma(3)`` of the exact
+    one; the far distances are scaled by ``factor = 1 + 2 gamma(3)``, so an exact crossing
+    is never rejected, assuming round to nearest, finite inputs and no 0 * inf (a ray in an
+    x face plane with d.x = +-0 is rejected: docs/findings.md). Source: PBR 3e section 3.9.2.
+    """
+    with np.errstate(all="ignore"):
+        t_near = (near - o) * inv
+        t_far = (far - o) * inv
+        t_min, t_max = t_near[0], t_far[0] * factor
+        ty_min, ty_max = t_near[1], t_far[1] * factor
+        hit = ~((t_min > ty_max) | (ty_min > t_max))
+        t_min = np.maximum(t_min, np.fmax(ty_min, t_min))
+        t_max = np.minimum(t_max, np.fmin(ty_max, t_max))
+        tz_min, tz_max = t_near[2], t_far[2] * factor
+        hit &= ~((t_min > tz_max) | (tz_min > t_max))
+        t_min = np.maximum(t_min, np.fmax(tz_min, t_min))
+        t_max = np.minimum(t_max, np.fmin(tz_max, t_max))
+        return hit & (t_min < ray_tmax) & (t_max > 0)

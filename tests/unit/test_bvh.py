@@ -321,3 +321,33 @@ def test_bad_rays() -> None:
         bvh.intersect(o, o, np.zeros(3, np.float32))
     with pytest.raises(PrecisionMismatch):
         bvh.occluded(o.astype(np.float64), o, np.zeros(2, np.float32))
+
+
+def _slab_cases():
+    """(ray, box) pairs for the slab test, NaN-producing and infinite cases included."""
+    rng = np.random.default_rng(12)
+    n = 20000
+    lo = rng.integers(-4, 4, (n, 3)).astype(np.float32)
+    hi = lo + rng.integers(0, 3, (n, 3)).astype(np.float32)  # some flat boxes
+    o = rng.integers(-6, 6, (n, 3)).astype(np.float32)  # often on a face plane
+    d = rng.integers(-2, 3, (n, 3)).astype(np.float32)  # often zero
+    d[rng.random((n, 3)) < 0.1] *= np.float32(-0.0)  # signed zeros, -0 where 0
+    d[rng.random(n) < 0.05, 1] = np.inf
+    o[rng.random(n) < 0.02, 2] = np.nan
+    tm = rng.choice(np.array([0.5, 1, 3, np.inf], np.float32), n)
+    return o, d, tm, lo, hi
+
+
+def test_inline_slab_test_is_pbrts_precomputed_variant() -> None:
+    from robustray.bvh import _slab_precomputed
+    from robustray.shapes.box import intersect_box
+
+    o, d, tm, lo, hi = _slab_cases()
+    want, _, _ = intersect_box(o, d, tm, lo, hi, variant="precomputed")
+    with np.errstate(all="ignore"):
+        inv = np.float32(1) / d
+    neg = inv < 0
+    near, far = np.where(neg, hi, lo), np.where(neg, lo, hi)
+    got = _slab_precomputed(o.T, inv.T, tm, near.T, far.T, FLOAT32.box_enlargement)
+    np.testing.assert_array_equal(got, want)
+    assert want.any() and not want.all()
