@@ -75,7 +75,23 @@ def get_family(name: str) -> FamilySource:
         raise InvalidArgument(
             f"family={name!r} is unknown; known families: {', '.join(sorted(known))}"
         )
-    return FamilySource(name, families.gen, families.CaseBatch.from_json)
+    from_json = getattr(families, "batch_from_json", None) or families.CaseBatch.from_json
+    return FamilySource(name, families.gen, from_json)
+
+
+def case_granularity(name: str, params: dict[str, Any]) -> int:
+    """How many cases one scene of family ``name`` holds (its rays per scene), else 1.
+
+    Scene batches hold whole scenes of R rays, so the runner sizes every batch as a multiple
+    of R: a family then generates exactly the cases a batch asks for.
+    """
+    if name in _FAMILIES:
+        return 1
+    families = importlib.import_module("harness.families")
+    fam = getattr(families, "FAMILIES", {}).get(name)
+    if fam is None or not hasattr(fam, "rays_per_scene"):
+        return 1
+    return max(1, int(fam.rays_per_scene(fam.resolve(params))))
 
 
 def load_target(spec: str) -> Any:

@@ -40,7 +40,7 @@ from .environment import environment
 from .jsonio import decimal_view
 from .pool import Event, Pool
 from .progress import Progress
-from .registry import get_family, import_plugins, precision_named
+from .registry import case_granularity, get_family, import_plugins, precision_named
 from .spec import CampaignSpec, batch_key, batch_seed
 from .store import FORMAT_VERSION, ResultsStore
 from .summary import Entry, build_summary
@@ -162,7 +162,10 @@ class _Run:
                 combos = [(f, p) for f in e.families for p in prop.precisions]
                 per_task = math.ceil(self.spec.cases_for(prop.cost) / len(combos))
                 for fam, prec in combos:
-                    e.tasks.append((fam, prec, per_task, self.spec.batch_size_for(per_task)))
+                    g = case_granularity(fam, dict(prop.family_params.get(fam, {})))
+                    n = -(-per_task // g) * g  # whole scenes only
+                    bs = -(-self.spec.batch_size_for(n) // g) * g
+                    e.tasks.append((fam, prec, n, bs))
             for runner_prop in ("api.no_crash", "api.no_hang"):
                 e = Entry(runner_prop, t)
                 if t in self.unusable:
