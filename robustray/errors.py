@@ -25,6 +25,9 @@ class BoundViolation(RobustRayError, AssertionError):
 
 def describe(value: object) -> str:
     """A short, readable description of ``value`` for error messages."""
+    if isinstance(value, type):
+        # numpy scalar types have shape/dtype descriptors; describe the class itself.
+        return f"{value.__module__}.{value.__qualname__} (a type, not a value)"
     shape = getattr(value, "shape", None)
     dtype = getattr(value, "dtype", None)
     if shape is not None and dtype is not None:

@@ -38,3 +38,11 @@ def test_shapes_and_types_are_named():
 def test_inference_from_arrays():
     assert resolve_precision(None, a=np.zeros(3, np.float64), b=2.0) is FLOAT64
     assert resolve_precision(FLOAT32, a=np.float32(1)) is FLOAT32
+
+
+def test_describe_handles_types_and_values():
+    from robustray.errors import describe
+
+    assert "a type" in describe(np.float32)
+    assert describe(np.zeros((2, 3), np.float32)) == "array(shape=(2, 3), dtype=float32)"
+    assert describe(np.float32(1.5)) == "float32(np.float32(1.5))"
