@@ -79,11 +79,20 @@ class UsageExit1(click.Command):
 @click.option("--hunt", is_flag=True, help="Also hunt for the worst case with hypothesis.")
 @click.option("--plugin", "plugins", multiple=True, metavar="MODULE_OR_FILE",
               help="Module or .py file registering extra properties, families, targets.")
+@click.option("--executor", type=click.Choice(["local", "dask"]), default="local",
+              show_default=True,
+              help="Where batches run: the local process pool, or Dask distributed "
+                   "(a LocalCluster of --workers processes unless --scheduler is given).")
+@click.option("--scheduler", metavar="tcp://HOST:PORT",
+              help="Address of a running Dask scheduler (with --executor dask).")
 def campaign(preset, targets, properties, families, cases, time_budget, seed, workers,
-             batch_size, batch_timeout, out, hunt, plugins) -> None:
+             batch_size, batch_timeout, out, hunt, plugins, executor, scheduler) -> None:
     """Run a property campaign; exit 0 held, 2 violations, 3 target unusable, 1 error."""
     from harness.cli import ERR
 
+    if scheduler is not None and executor != "dask":
+        click.echo("robustray campaign: --scheduler needs --executor dask", err=True)
+        sys.exit(ERR)
     out = out or _default_out()
     try:
         spec = CampaignSpec(
@@ -100,7 +109,12 @@ def campaign(preset, targets, properties, families, cases, time_budget, seed, wo
             plugins=tuple(plugins),
             batch_timeout=batch_timeout,
         )
-        result = run_campaign(spec, out)
+        runner_executor = None
+        if executor == "dask":
+            from harness.campaign.dask_executor import dask_executor
+
+            runner_executor = dask_executor(scheduler)
+        result = run_campaign(spec, out, executor=runner_executor)
     except CampaignError as exc:
         click.echo(f"robustray campaign: {exc}", err=True)
         sys.exit(ERR)
