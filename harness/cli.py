@@ -22,6 +22,8 @@ TARGET_UNUSABLE = 3  # the target does not import, build or return the documente
 COMMANDS: dict[str, str] = {
     "campaign": "harness.commands.campaign:campaign",
     "replay": "harness.commands.replay:replay",
+    "report": "harness.commands.report:report",
+    "sweep": "harness.commands.sweep:sweep",
 }
 
 

@@ -1,0 +1,134 @@
+"""``render(results_dir, out_file)``: one self-contained HTML report and its JSON twin.
+
+Data first (:mod:`reports.data`), then HTML: the jinja2 template ``templates/report.html`` is
+loaded with :mod:`importlib.resources` and rendered with autoescaping ON, so every string that
+comes from a target or a file is escaped; the only markup passed through unescaped is the SVG
+this package generates (:mod:`reports.charts`, which escapes its own labels) and the JSON
+island, written with ``<``, ``>`` and ``&`` as ``\\u`` escapes so that no data can close the
+``<script>`` element. The page is written as ASCII with ``xmlcharrefreplace`` (coverage.py's
+``write_html`` habit), holds its CSS, SVG and a few lines of optional JS inline, and makes no
+network request (no CDN, no fetch, no external reference): it opens from ``file://``.
+
+The JSON twin (``<out>.json``, ``report.json`` by default) holds the same data as the island:
+``format_version`` (:data:`reports.data.FORMAT_VERSION`), the stored ``summary`` verbatim,
+the verdict rows with their display text, counterexamples, metrics, speed points, sweeps and
+the environment.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from markupsafe import Markup
+
+from . import charts
+from .data import FORMAT_VERSION, ReportData, fmt_rate, fmt_up, load_report_data
+
+__all__ = ["build_html", "render", "twin_data", "write_report"]
+
+#: File names written into a results directory by :func:`write_report`.
+REPORT_NAME = "report.html"
+
+
+def _template() -> Any:
+    import jinja2
+
+    text = resources.files("reports").joinpath("templates/report.html").read_text("utf-8")
+    env = jinja2.Environment(autoescape=True, undefined=jinja2.StrictUndefined,
+                             trim_blocks=True, lstrip_blocks=True)
+    env.globals.update(fmt_up=fmt_up, fmt_rate=fmt_rate, fmt_int=lambda n: f"{int(n):,}",
+                       fmt_json=lambda v: json.dumps(v, indent=1, sort_keys=True))
+    return env.from_string(text)
+
+
+def twin_data(data: ReportData) -> dict[str, Any]:
+    """The JSON twin / data island: plain JSON of the report's data."""
+
+    def plain(obj: Any) -> Any:
+        if dataclasses.is_dataclass(obj):
+            out = {f.name: plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+            for prop in ("display", "rate"):
+                if isinstance(getattr(type(obj), prop, None), property):
+                    out[prop] = getattr(obj, prop)
+            return out
+        if isinstance(obj, dict):
+            return {str(k): plain(v) for k, v in obj.items()}
+        if isinstance(obj, (list, tuple)):
+            return [plain(v) for v in obj]
+        if isinstance(obj, float) and obj != obj:
+            return "nan"
+        if isinstance(obj, float) and obj in (float("inf"), float("-inf")):
+            return "inf" if obj > 0 else "-inf"
+        return obj
+
+    body = plain(data)
+    body.pop("summary")
+    return {"format_version": FORMAT_VERSION, "summary": data.summary, "report": body}
+
+
+def _island(value: Any) -> Markup:
+    text = json.dumps(value, ensure_ascii=True, sort_keys=True, allow_nan=False)
+    text = text.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
+    return Markup(text)
+
+
+def build_html(data: ReportData) -> str:
+    """The report page for ``data`` (a str of ASCII characters)."""
+    matrix = {(r.prop, r.target): r for r in data.rows}
+    tight = [(i, m) for i, m in enumerate(data.metrics) if m.tightness]
+    other = [(i, m) for i, m in enumerate(data.metrics) if not m.tightness]
+    hist = {}
+    for i, m in enumerate(data.metrics):
+        hist[i] = Markup(charts.histogram_svg(
+            m.bins, {"zero": m.zero, "negative": m.neg, "NaN": m.nan, "+inf": m.pos_inf,
+                     "-inf": m.neg_inf},
+            title=f"{m.prop} {m.name} on {m.target}", tightness=m.tightness))
+    geo = {
+        i: Markup(charts.geometry_svg(c.geometry, title=f"{c.prop} on {c.target}: the scene "
+                                                          "seen along the ray"))
+        for i, c in enumerate(data.counterexamples) if c.geometry is not None
+    }
+    speed_svg = charts.speed_chart(data.speed)
+    sweep_svgs = [Markup(charts.sweep_chart(s, i)) for i, s in enumerate(data.sweeps)]
+    html = _template().render(
+        d=data,
+        matrix=matrix,
+        tight=tight,
+        other=other,
+        hist=hist,
+        geo=geo,
+        speed_svg=Markup(speed_svg) if speed_svg else None,
+        sweep_svgs=sweep_svgs,
+        island=_island(twin_data(data)),
+    )
+    return html.encode("ascii", "xmlcharrefreplace").decode("ascii")
+
+
+def render(results_dir: str | os.PathLike[str], out_file: str | os.PathLike[str] | None = None
+           ) -> Path:
+    """Write the report of ``results_dir`` to ``out_file`` (default ``<dir>/report.html``)
+    and its JSON twin beside it (same name, ``.json``); return the HTML path.
+
+    A half-written file is never left behind: both are written to temporary names and
+    renamed.
+    """
+    data = load_report_data(results_dir)
+    out = Path(out_file) if out_file is not None else Path(results_dir) / REPORT_NAME
+    out.parent.mkdir(parents=True, exist_ok=True)
+    page = build_html(data)
+    twin = json.dumps(twin_data(data), indent=1, sort_keys=True, allow_nan=False)
+    for path, text in ((out.with_suffix(".json"), twin + "\n"), (out, page)):
+        tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+        tmp.write_text(text, encoding="ascii", errors="xmlcharrefreplace")
+        os.replace(tmp, path)
+    return out
+
+
+def write_report(results_dir: str | os.PathLike[str]) -> Path:
+    """``render(results_dir)`` into ``<dir>/report.html``: what ``robustray campaign`` calls."""
+    return render(results_dir)
