@@ -16,10 +16,13 @@ destruction it makes unnecessary).
 
 Traversal: pbrt's ``BVHAccel::Intersect`` / ``IntersectP`` order (near child first by the
 sign of the direction along the split axis, an explicit stack), run for many rays at once:
-every active ray advances one node per step. The box test is
-:func:`robustray.shapes.box.intersect_box` (``variant="precomputed"``, pbrt's, by default);
-the triangle test is :func:`robustray.shapes.triangle.intersect_triangle` on the flattened
-(ray, primitive) pairs of the leaves reached.
+every active ray advances one node per step. The box test is pbrt's precomputed
+``Bounds3::IntersectP`` written inline (:func:`_slab_precomputed`, checked against
+:func:`robustray.shapes.box.intersect_box` ``variant="precomputed"``: calling the public
+kernel per step re-derived 1/d and re-validated every pair, several times slower), or
+``intersect_box(variant="corrected")`` on request; the triangle test is
+:func:`robustray.shapes.triangle.intersect_triangle` on the flattened (ray, primitive)
+pairs of the leaves reached in a step.
 """
 
 from __future__ import annotations
@@ -268,6 +271,7 @@ class BVH:
     culled, and the result equals brute force's unless two faces' computed t order the
     other way round from their exact t (a near-tie) and the culled one would have won.
     Hits with t = NaN (NaN rays) are never selected.
+
     Error bound
     -----------
     Traversal adds no error: it reports exactly the kernel's hits, provided the box test
