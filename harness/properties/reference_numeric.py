@@ -1,0 +1,685 @@
+"""Reference-level numeric properties: next-float stepping, gamma(n), EFloat, Interval.
+
+Properties (DESIGN.md section 5): ``float.next_up_down``, ``gamma.bound``,
+``efloat.enclosure``, ``interval.enclosure``. Every check is decided with exact rationals
+(``gmpy2.mpq``, :mod:`harness.oracle.exact`), never against a rounded double; these quantities
+need no filter, so the oracle's filter-failure rate is not a metric here (every case is
+decided exactly). Each runs in both precisions (``precisions = ("float32", "float64")``: the
+runner plans one task per precision and the family builds operands in it).
+
+This module also holds :class:`ReferenceProperty`, the base of every reference-level property
+of the catalogue (``reference_shapes``, ``reference_memory``): a property computes an
+:class:`Evaluation` of a batch (per-case verdicts, metrics, and the values that
+:meth:`~harness.properties.base.Property.describe_case` shows), and the base turns it into a
+:class:`~harness.properties.base.BatchOutcome`.
+
+Variants. Where robustray keeps a faithful pbrt routine and a corrected one because pbrt is
+not conservative (docs/findings.md), the property class takes ``variant="faithful"``
+(default, registered under the stable id) or ``variant="corrected"`` (id suffixed
+``.corrected``, not registered by default; register it from a plugin:
+``register(IntervalEnclosure(variant="corrected"))``). The faithful property then *fails*
+in a campaign with the documented counterexample: that is a finding about pbrt, not a bug of
+the harness.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+from gmpy2 import mpq
+
+import robustray.efloat as ef
+import robustray.floats as rf
+import robustray.interval as iv
+from harness.oracle.exact import mpq_array
+
+from .base import BatchOutcome, Metric, Property, TargetInfo, register
+
+__all__ = [
+    "EFloatEnclosure",
+    "Evaluation",
+    "GammaBound",
+    "IntervalEnclosure",
+    "NextUpDown",
+    "ReferenceProperty",
+    "exact_positions",
+    "jsonable",
+]
+
+_VARIANTS = ("faithful", "corrected")
+
+
+# ---------------------------------------------------------------------------------------------
+# The base class and shared helpers.
+
+
+@dataclass
+class Evaluation:
+    """What a reference property found on a batch of N cases.
+
+    ``violated`` and ``undecided`` are (N,) bool; ``metrics`` name -> Metric; ``oracle`` and
+    ``answer`` name -> (N, ...) arrays (float, int, bool or object arrays of mpq / None) of the
+    exact answer and of robustray's answer, shown for one case by ``describe_case``.
+    """
+
+    violated: np.ndarray
+    undecided: np.ndarray | None = None
+    metrics: dict[str, Metric] = field(default_factory=dict)
+    oracle: dict[str, Any] = field(default_factory=dict)
+    answer: dict[str, Any] = field(default_factory=dict)
+
+
+def _json_value(x: Any) -> Any:
+    if x is None:
+        return None
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (int, np.integer)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        return float(x).hex()
+    if isinstance(x, type(mpq(0))):
+        try:
+            approx = float(x).hex()
+        except OverflowError:
+            approx = "inf" if x > 0 else "-inf"
+        return {"exact": f"{x.numerator}/{x.denominator}", "nearest_float64": approx}
+    if isinstance(x, str):
+        return x
+    if isinstance(x, np.ndarray):
+        return [_json_value(v) for v in x.tolist()] if x.dtype != object else [
+            _json_value(v) for v in x.ravel()
+        ]
+    if isinstance(x, (list, tuple)):
+        return [_json_value(v) for v in x]
+    return str(x)
+
+
+def jsonable(values: Mapping[str, Any], index: int) -> dict[str, Any]:
+    """Case ``index`` of per-case arrays, JSON-safe: floats as ``float.hex()``, mpq as p/q."""
+    out = {}
+    for k, a in values.items():
+        arr = np.asarray(a, dtype=object) if not isinstance(a, np.ndarray) else a
+        out[k] = _json_value(arr[index]) if arr.ndim else _json_value(arr[()])
+    return out
+
+
+class ReferenceProperty(Property):
+    """Base of the reference-level properties: robustray's own routines, built-in target only.
+
+    Subclasses implement :meth:`evaluate`. ``variant`` selects the faithful pbrt routine
+    (default) or robustray's corrected one where both exist (:attr:`has_corrected`).
+    """
+
+    level = "reference"
+    precisions: ClassVar[tuple[str, ...]] = ("float32", "float64")
+    has_corrected: ClassVar[bool] = False
+    base_id: ClassVar[str]
+
+    def __init__(self, variant: str = "faithful") -> None:
+        if variant not in _VARIANTS or (variant == "corrected" and not self.has_corrected):
+            allowed = _VARIANTS if self.has_corrected else ("faithful",)
+            raise ValueError(
+                f"variant={variant!r} must be one of {allowed} for {self.base_id}"
+            )
+        self.variant = variant
+        self.id = self.base_id if variant == "faithful" else f"{self.base_id}.corrected"
+
+    def applies_to(self, target: TargetInfo) -> bool:
+        return target.builtin
+
+    def evaluate(self, batch: Any) -> Evaluation:
+        raise NotImplementedError(f"{type(self).__name__} must implement evaluate()")
+
+    def check(self, batch: Any, target: Any) -> BatchOutcome:
+        ev = self.evaluate(batch)
+        return BatchOutcome.from_mask(ev.violated, ev.undecided, ev.metrics)
+
+    def describe_case(self, case: Any, target: Any) -> tuple[dict, dict]:
+        ev = self.evaluate(case)
+        oracle = {"violated": bool(np.asarray(ev.violated).ravel()[0]), **jsonable(ev.oracle, 0)}
+        return oracle, {"variant": self.variant, **jsonable(ev.answer, 0)}
+
+
+def _exact(a: np.ndarray) -> np.ndarray:
+    """Object array of exact mpq values; non-finite entries become None."""
+    a = np.asarray(a)
+    out = np.full(a.shape, None, dtype=object)
+    fin = np.isfinite(a)
+    if fin.any():
+        out[fin] = mpq_array(a[fin])
+    return out
+
+
+def _le(lo: np.ndarray, ex: np.ndarray) -> np.ndarray:
+    """Exact ``lo <= ex`` elementwise for floats lo (-inf holds, NaN and +inf fail)."""
+    out = np.zeros(lo.shape, dtype=bool)
+    for i, (b, x) in enumerate(zip(lo.tolist(), ex.tolist(), strict=True)):
+        if x is None or math.isnan(b):
+            continue
+        out[i] = True if b == -math.inf else (False if b == math.inf else mpq(b) <= x)
+    return out
+
+
+def _ge(hi: np.ndarray, ex: np.ndarray) -> np.ndarray:
+    """Exact ``ex <= hi`` elementwise for floats hi (+inf holds, NaN and -inf fail)."""
+    out = np.zeros(hi.shape, dtype=bool)
+    for i, (b, x) in enumerate(zip(hi.tolist(), ex.tolist(), strict=True)):
+        if x is None or math.isnan(b):
+            continue
+        out[i] = True if b == math.inf else (False if b == -math.inf else x <= mpq(b))
+    return out
+
+
+def exact_positions(low: np.ndarray, high: np.ndarray, ex: np.ndarray) -> np.ndarray:
+    """(exact - low) / (high - low) as float64 (computed exactly, rounded once); NaN where an
+    endpoint is not finite, the interval is a point, or there is no exact value."""
+    out = np.full(low.shape, np.nan)
+    for i, (a, b, x) in enumerate(zip(low.tolist(), high.tolist(), ex.tolist(), strict=True)):
+        if x is None or not (math.isfinite(a) and math.isfinite(b)) or a >= b:
+            continue
+        out[i] = float((x - mpq(a)) / (mpq(b) - mpq(a)))
+    return out
+
+
+def _width_ulps(low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """Floats from low to high (float64 counts; NaN where an endpoint is NaN)."""
+    bad = np.isnan(low) | np.isnan(high)
+    lo = np.where(bad, 0, low).astype(low.dtype)
+    hi = np.where(bad, 0, high).astype(high.dtype)
+    d = np.asarray(rf.ulp_distance(lo, hi)).astype(np.float64)
+    return np.where(bad, np.nan, d)
+
+
+def _ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:
+    """float64 of exact num / den (object arrays); 0 where num == 0, inf where den == 0."""
+    out = np.full(num.shape, np.nan)
+    for i, (a, b) in enumerate(zip(num.tolist(), den.tolist(), strict=True)):
+        if a is None or b is None:
+            continue
+        if a == 0:
+            out[i] = 0.0
+        elif b == 0:
+            out[i] = math.inf
+        else:
+            try:
+                out[i] = float(a / b)
+            except OverflowError:
+                out[i] = math.inf
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# float.next_up_down
+
+
+class NextUpDown(ReferenceProperty):
+    """NextFloatUp/Down step to the adjacent float, exactly, on every operand value."""
+
+    base_id = "float.next_up_down"
+    claim = (
+        "next_float_up(v) is the smallest float greater than v and next_float_down(v) the "
+        "largest float smaller than v, for every non-NaN float v (infinities stay put)."
+    )
+    families = ("interval_operands",)
+    metrics = {
+        "step_ulps": "floats strictly between v and each neighbour, plus one (1 when correct)",
+        "relative_step": "|next - v| / |v| exactly, rounded once (the local ulp in relative "
+        "terms)",
+    }
+
+    def evaluate(self, batch: Any) -> Evaluation:
+        vals = np.concatenate(
+            [batch.arrays[k].reshape(batch.n_cases, -1) for k in ("value", "low", "high", "pick")],
+            axis=1,
+        )
+        prec = batch.prec
+        flat = vals.ravel()
+        up = np.asarray(rf.next_float_up(flat))
+        down = np.asarray(rf.next_float_down(flat))
+        # Independent references: the C library's nextafter, and exact ordering.
+        ref_up = np.nextafter(flat, prec.type(np.inf))
+        ref_down = np.nextafter(flat, prec.type(-np.inf))
+        ok_up = (up == ref_up) | (np.isposinf(flat) & np.isposinf(up))
+        ok_down = (down == ref_down) | (np.isneginf(flat) & np.isneginf(down))
+        ex_v, ex_up, ex_dn = _exact(flat), _exact(up), _exact(down)
+        fin = np.isfinite(flat) & np.isfinite(up) & np.isfinite(down)
+        ordered = np.ones(flat.shape, dtype=bool)
+        for i in np.flatnonzero(fin):
+            ordered[i] = ex_dn[i] < ex_v[i] < ex_up[i]
+        good = ok_up & ok_down & ordered & (up.dtype == prec.dtype) & (down.dtype == prec.dtype)
+        violated = ~good.reshape(vals.shape).all(axis=1)
+        steps = np.concatenate([_width_ulps(flat, up), _width_ulps(down, flat)])
+        diff = np.full(flat.shape, None, dtype=object)
+        mag = np.full(flat.shape, None, dtype=object)
+        for i in np.flatnonzero(fin):
+            diff[i], mag[i] = ex_up[i] - ex_v[i], abs(ex_v[i])
+        rel = _ratio(diff, mag)
+        first = (slice(None), 0)
+        return Evaluation(
+            violated=violated,
+            metrics={"step_ulps": Metric.of(steps), "relative_step": Metric.of(rel)},
+            oracle={"v": vals[first], "next_up": ref_up.reshape(vals.shape)[first],
+                    "next_down": ref_down.reshape(vals.shape)[first]},
+            answer={"next_float_up": up.reshape(vals.shape)[first],
+                    "next_float_down": down.reshape(vals.shape)[first]},
+        )
+
+
+# ---------------------------------------------------------------------------------------------
+# gamma.bound
+
+
+class GammaBound(ReferenceProperty):
+    """A chain of n roundings stays within gamma(n) of the exact value (Higham lemma 3.1)."""
+
+    base_id = "gamma.bound"
+    claim = (
+        "A chain of n floating-point sums and products has |fl(r) - r| <= gamma(n) * |r|_abs, "
+        "with gamma(n) as robustray computes it and |r|_abs the chain on |operands|."
+    )
+    families = ("rounding_chains",)
+    family_params = {"rounding_chains": {"signs": "mixed"}}
+    metrics = {
+        "ratio": "|fl(r) - r| / (gamma(n) |r|_abs): how much of the bound the error uses",
+        "error_ulps": "|fl(r) - r| in ulps of fl(r)",
+        "excluded": "1 for a chain that overflowed or underflowed (outside the assumptions)",
+    }
+
+    def evaluate(self, batch: Any) -> Evaluation:
+        prec = batch.prec
+        x = batch.arrays["operands"]
+        ops = batch.arrays["ops"]
+        length = batch.arrays["length"]
+        n = batch.n_cases
+        tiny = np.finfo(prec.dtype).tiny
+        with np.errstate(all="ignore"):
+            acc = x[:, 0].copy()
+            ex = _exact(x[:, 0])
+            ex_abs = np.abs(ex)
+            excluded = ~np.isfinite(acc) | ((acc != 0) & (np.abs(acc) < tiny))
+            for k in range(1, x.shape[1]):
+                live = length >= k
+                if not live.any():
+                    break
+                xk = x[:, k]
+                is_mul = ops[:, k - 1] == 1
+                nxt = np.where(is_mul, acc * xk, acc + xk).astype(prec.dtype)
+                acc = np.where(live, nxt, acc)
+                exk = _exact(xk)
+                for i in np.flatnonzero(live):
+                    if ex[i] is None or exk[i] is None:
+                        excluded[i] = True
+                        continue
+                    if is_mul[i]:
+                        ex[i], ex_abs[i] = ex[i] * exk[i], ex_abs[i] * abs(exk[i])
+                    else:
+                        ex[i], ex_abs[i] = ex[i] + exk[i], ex_abs[i] + abs(exk[i])
+                excluded |= live & (~np.isfinite(acc) | ((acc != 0) & (np.abs(acc) < tiny)))
+        gammas = np.array([mpq(float(prec.gamma(int(m)))) for m in length.tolist()], dtype=object)
+        fl = _exact(acc)
+        err = np.full(n, None, dtype=object)
+        bound = np.full(n, None, dtype=object)
+        violated = np.zeros(n, dtype=bool)
+        for i in np.flatnonzero(~excluded):
+            err[i] = abs(fl[i] - ex[i])
+            bound[i] = gammas[i] * ex_abs[i]
+            violated[i] = err[i] > bound[i]
+        spacing = _exact(np.abs(np.asarray(rf.ulp(acc))))
+        return Evaluation(
+            violated=violated,
+            metrics={
+                "ratio": Metric.of(_ratio(err, bound)[~excluded]),
+                "error_ulps": Metric.of(_ratio(err, spacing)[~excluded]),
+                "excluded": Metric.of(excluded.astype(np.int64)),
+            },
+            oracle={"exact": ex, "bound": bound, "excluded": excluded},
+            answer={"computed": acc, "length": length, "error": err},
+        )
+
+
+# ---------------------------------------------------------------------------------------------
+# Enclosure checks shared by EFloat and Interval.
+
+
+def _contained(low, high, ex, defined) -> np.ndarray:
+    """Exact low <= ex <= high where defined (True elsewhere: nothing to enclose)."""
+    ok = _le(np.asarray(low, dtype=np.float64).ravel(), ex) & _ge(
+        np.asarray(high, dtype=np.float64).ravel(), ex
+    )
+    return ok | ~defined
+
+
+def _sqrt_contained(low, high, ex, defined) -> np.ndarray:
+    """Exact low <= sqrt(ex) <= high (ex >= 0) by comparing squares."""
+    lo = np.asarray(low, dtype=np.float64).ravel()
+    hi = np.asarray(high, dtype=np.float64).ravel()
+    ok = np.ones(lo.shape, dtype=bool)
+    for i in np.flatnonzero(defined):
+        a, b, x = lo[i], hi[i], ex[i]
+        lo_ok = a == -math.inf or (math.isfinite(a) and (a <= 0 or mpq(a) * mpq(a) <= x))
+        hi_ok = b == math.inf or (math.isfinite(b) and b >= 0 and mpq(b) * mpq(b) >= x)
+        ok[i] = lo_ok and hi_ok
+    return ok
+
+
+def _sign_plus_sqrt(u, v, D) -> int:
+    """Exact sign of u + v sqrt(D) for rationals u, v and D >= 0."""
+    su = (u > 0) - (u < 0)
+    sv = ((v > 0) - (v < 0)) if D != 0 else 0
+    if sv == 0 or su == sv:
+        return su if su != 0 else sv
+    if su == 0:
+        return sv
+    lhs, rhs = u * u, v * v * D
+    return su if lhs > rhs else (sv if lhs < rhs else 0)
+
+
+def _root_in(lo: float, hi: float, a, b, D, s: int) -> bool:
+    """Exact: the root r = (-b + s sqrt(D)) / 2a lies in [lo, hi].
+
+    sign(x - r) = sign(a) * sign(2 a x + b - s sqrt(D)), decided by comparing squares."""
+    sa = 1 if a > 0 else -1
+    for bound, want in ((lo, -1), (hi, 1)):
+        if math.isnan(bound):
+            return False
+        if math.isinf(bound):
+            if (bound > 0) != (want > 0):
+                return False
+            continue
+        x = mpq(bound)
+        sgn = sa * _sign_plus_sqrt(2 * a * x + b, -s, D)
+        if sgn not in (0, want):
+            return False
+    return True
+
+
+def _roots_contained(lo0, hi0, lo1, hi1, A, B, C, defined) -> np.ndarray:
+    """Exact: the two real roots of A x^2 + B x + C (A != 0) lie one in [lo0, hi0] and the
+    other in [lo1, hi1]. Either pairing is accepted: pbrt orders t0, t1 by their low ends
+    (``t0.low > t1.low`` swaps), which need not order overlapping enclosures by their roots."""
+    n = len(A)
+    ok = np.ones(n, dtype=bool)
+    arrays = [np.asarray(a, dtype=np.float64).ravel() for a in (lo0, hi0, lo1, hi1)]
+    for i in np.flatnonzero(defined):
+        a, b, c = A[i], B[i], C[i]
+        D = b * b - 4 * a * c
+        l0, h0, l1, h1 = (arr[i] for arr in arrays)
+        ok[i] = (_root_in(l0, h0, a, b, D, -1) and _root_in(l1, h1, a, b, D, 1)) or (
+            _root_in(l0, h0, a, b, D, 1) and _root_in(l1, h1, a, b, D, -1)
+        )
+    return ok
+
+
+def _products_in_range(prec, *pairs) -> np.ndarray:
+    """Cases where every exact endpoint product x*y of the given interval pairs is 0 or lies
+    in [tiny / u, max]: the "no underflow or overflow" assumption of Kahan's
+    DifferenceOfProducts (its fma residual must be exact) and of everything built on it."""
+    tiny = mpq(float(np.finfo(prec.dtype).tiny)) / mpq(float(prec.unit_roundoff))
+    big = mpq(float(np.finfo(prec.dtype).max))
+    ok = None
+    for x, y in pairs:
+        for ex in (np.asarray(x.low), np.asarray(x.high)):
+            for ey in (np.asarray(y.low), np.asarray(y.high)):
+                fin = np.isfinite(ex) & np.isfinite(ey)
+                px = _exact(np.where(fin, ex, 0).astype(prec.dtype))
+                py = _exact(np.where(fin, ey, 0).astype(prec.dtype))
+                good = fin & np.array(
+                    [p == 0 or tiny <= abs(p) <= big for p in (px * py).tolist()], dtype=bool
+                )
+                ok = good if ok is None else ok & good
+    return ok
+
+
+@dataclass
+class _Op:
+    """One operation checked for enclosure: the result interval and how to decide it."""
+
+    name: str
+    low: np.ndarray
+    high: np.ndarray
+    exact: np.ndarray  # object array of mpq (None where undefined)
+    defined: np.ndarray  # bool: there is an exact value to enclose
+    kind: str = "value"  # "value" | "sqrt" (exact holds the radicand)
+
+
+def _enclosure_outcome(ops: list[_Op], n: int) -> Evaluation:
+    violated = np.zeros(n, dtype=bool)
+    first_bad = np.full(n, "", dtype=object)
+    metrics: dict[str, Metric] = {}
+    positions = []
+    for op in ops:
+        if op.kind == "sqrt":
+            ok = _sqrt_contained(op.low, op.high, op.exact, op.defined)
+        elif op.kind == "roots":
+            ok = _roots_contained(*op.low, *op.high, *op.exact, op.defined)
+        else:
+            ok = _contained(op.low, op.high, op.exact, op.defined)
+            positions.append(exact_positions(np.asarray(op.low, np.float64).ravel(),
+                                             np.asarray(op.high, np.float64).ravel(),
+                                             op.exact)[op.defined])
+        bad = ~ok
+        first_bad[bad & (first_bad == "")] = op.name
+        violated |= bad
+        metrics[f"violated.{op.name}"] = Metric.of(bad[op.defined].astype(np.int64))
+        if op.kind != "roots":
+            metrics[f"width_ulps.{op.name}"] = Metric.of(
+                _width_ulps(np.asarray(op.low).ravel(), np.asarray(op.high).ravel())[op.defined]
+            )
+    if positions:
+        metrics["position"] = Metric.of(np.concatenate(positions))
+    return Evaluation(violated=violated, metrics=metrics, answer={"first_bad": first_bad})
+
+
+def _operands(batch: Any, k: int) -> tuple[np.ndarray, ...]:
+    a = batch.arrays
+    arity = a["value"].shape[1]
+    j = k % arity
+    return a["value"][:, j], a["error"][:, j], a["low"][:, j], a["high"][:, j], a["pick"][:, j]
+
+
+# ---------------------------------------------------------------------------------------------
+# efloat.enclosure
+
+
+class EFloatEnclosure(ReferenceProperty):
+    """pbrt-v3 EFloat operations enclose the exact result of their operands' exact values."""
+
+    base_id = "efloat.enclosure"
+    claim = (
+        "Every pbrt-v3 EFloat operation (+ - * / neg abs sqrt, chains, and Quadratic on exact "
+        "coefficients) returns [low, high] containing the exact result for any exact operand "
+        "values in the operands' intervals."
+    )
+    families = ("interval_operands",)
+    family_params = {"interval_operands": {"arity": 3}}
+    metrics = {
+        "position": "(exact - low) / (high - low) over every operation",
+        "width_ulps.<op>": "result width in ulps per operation",
+        "violated.<op>": "1 where the operation does not enclose",
+    }
+
+    def evaluate(self, batch: Any) -> Evaluation:
+        prec = batch.prec
+        (va, ea, _, _, pa), (vb, eb, _, _, pb), (vc, ec, _, _, pc) = (
+            _operands(batch, k) for k in range(3)
+        )
+        with np.errstate(all="ignore"):
+            A, B, C = ef.EFloat(va, ea, prec), ef.EFloat(vb, eb, prec), ef.EFloat(vc, ec, prec)
+        xa, xb, xc = _exact(pa), _exact(pb), _exact(pc)
+        n = batch.n_cases
+        every = np.ones(n, dtype=bool)
+        nz_b = np.array([x != 0 for x in xb], dtype=bool)
+        nz_a = np.array([x != 0 for x in xa], dtype=bool)
+        ops: list[_Op] = []
+
+        def op(name, e, exact, defined=every, kind="value"):
+            ops.append(_Op(name, np.asarray(e.low), np.asarray(e.high), exact, defined, kind))
+
+        with np.errstate(all="ignore"):
+            op("add", A + B, xa + xb)
+            op("sub", A - B, xa - xb)
+            op("mul", A * B, xa * xb)
+            op("div", A / B, np.where(nz_b, xa / np.where(nz_b, xb, 1), None), nz_b)
+            op("neg", -A, -xa)
+            op("abs", abs(A), np.abs(xa))
+            # sqrt: pbrt's bound assumes low >= 0 (a negative low gives a NaN endpoint).
+            sq_ok = np.asarray(A.low) >= 0
+            op("sqrt", A.sqrt(), xa, sq_ok, kind="sqrt")
+            chain = (A * B + C) * A - B
+            op("chain_mul_add", chain, (xa * xb + xc) * xa - xb)
+            ratio_chain = (A - C) / B + abs(C)
+            op("chain_div_abs", ratio_chain,
+               np.where(nz_b, (xa - xc) / np.where(nz_b, xb, 1) + np.abs(xc), None), nz_b)
+            # Quadratic on exact (point) coefficients, the domain of its documented bound; the
+            # coefficient-error case is pbrt-v3#44 (docs/findings.md, "Numeric core").
+            pa_, pb_, pc_ = (ef.EFloat(p, prec.type(0), prec) for p in (pa, pb, pc))
+            ok, t0, t1 = ef.quadratic(pa_, pb_, pc_)
+            disc = xb * xb - 4 * xa * xc
+            real = np.array([d >= 0 for d in disc], dtype=bool) & nz_a & np.asarray(ok)
+            # pbrt's EFloat is float32, whose Quadratic has an exact double discriminant; the
+            # float64 extension rounds its discriminant unaccounted (robustray.efloat.quadratic
+            # docstring), so only the float32 roots are claimed (float64: docs/findings.md).
+            real &= prec.name == "float32"
+        ops.append(_Op("quadratic", (np.asarray(t0.low), np.asarray(t0.high)),
+                       (np.asarray(t1.low), np.asarray(t1.high)), (xa, xb, xc), real, "roots"))
+        ev = _enclosure_outcome(ops, n)
+        ev.metrics["excluded.sqrt_negative_low"] = Metric.of((~sq_ok).astype(np.int64))
+        ev.oracle = {"a": xa, "b": xb, "c": xc}
+        ev.answer.update({
+            "a_low": np.asarray(A.low), "a_high": np.asarray(A.high),
+            "b_low": np.asarray(B.low), "b_high": np.asarray(B.high),
+            "c_low": np.asarray(C.low), "c_high": np.asarray(C.high),
+            "mul_low": np.asarray((A * B).low), "mul_high": np.asarray((A * B).high),
+        })
+        return ev
+
+
+# ---------------------------------------------------------------------------------------------
+# interval.enclosure
+
+
+def _near_tie_b(low_a, high_a, b_low, prec) -> np.ndarray:
+    """b.high making a.low * b.high nearly equal to a.high * b.low (the DoP near-tie).
+
+    Rounded once to the working dtype; where it is not a valid upper end (not finite, or
+    below b.low) b.low itself is used. These are the operands of the finding in
+    docs/findings.md ("pbrt-v4 Interval DifferenceOfProducts is not an enclosure").
+    """
+    with np.errstate(all="ignore"):
+        cand = (high_a.astype(np.float64) * b_low.astype(np.float64)
+                / low_a.astype(np.float64)).astype(prec.dtype)
+        valid = np.isfinite(cand) & (cand >= b_low)
+    return np.where(valid, cand, b_low).astype(prec.dtype)
+
+
+class IntervalEnclosure(ReferenceProperty):
+    """pbrt-v4 Interval operations enclose the exact result of their operands' exact values."""
+
+    base_id = "interval.enclosure"
+    has_corrected = True
+    claim = (
+        "Every pbrt-v4 Interval operation (+ - * / neg abs Sqr Sqrt FMA MulPow2 "
+        "DifferenceOfProducts SumOfProducts SumSquares Quadratic, the Float shortcuts, and "
+        "chains) returns [low, high] containing the exact result for any exact operand values "
+        "in the operands' intervals."
+    )
+    families = ("interval_operands",)
+    family_params = {"interval_operands": {"arity": 4}}
+    metrics = EFloatEnclosure.metrics
+
+    def _dop(self) -> Callable:
+        return (iv.difference_of_products if self.variant == "faithful"
+                else iv.difference_of_products_conservative)
+
+    def _sop(self) -> Callable:
+        return (iv.sum_of_products if self.variant == "faithful"
+                else iv.sum_of_products_conservative)
+
+    def evaluate(self, batch: Any) -> Evaluation:
+        prec = batch.prec
+        parts = [_operands(batch, k) for k in range(4)]
+        I = [iv.Interval(p[2], p[3], prec) for p in parts]
+        X = [_exact(p[4]) for p in parts]
+        picks = [p[4] for p in parts]
+        a, b, c, d = I
+        xa, xb, xc, xd = X
+        n = batch.n_cases
+        every = np.ones(n, dtype=bool)
+        nz = [np.array([x != 0 for x in xs], dtype=bool) for xs in X]
+        tiny = mpq(float(np.finfo(prec.dtype).tiny))
+        ops: list[_Op] = []
+        dop, sop = self._dop(), self._sop()
+
+        def op(name, r, exact, defined=every, kind="value"):
+            ops.append(_Op(name, np.asarray(r.low), np.asarray(r.high), exact, defined, kind))
+
+        def safe_div(num, den, ok):
+            return np.where(ok, num / np.where(ok, den, 1), None)
+
+        with np.errstate(all="ignore"):
+            op("add", a + b, xa + xb)
+            op("sub", a - b, xa - xb)
+            op("mul", a * b, xa * xb)
+            op("div", a / b, safe_div(xa, xb, nz[1]), nz[1])
+            op("neg", -a, -xa)
+            op("abs", abs(a), np.abs(xa))
+            op("sqr", iv.sqr(a), xa * xa)
+            op("sqrt", iv.sqrt(a), xa, np.array([x >= 0 for x in xa], dtype=bool), kind="sqrt")
+            op("fma", iv.fma(a, b, c), xa * xb + xc)
+            # MulPow2 is exact unless it underflows (documented: no nudge); check it where
+            # the exact product stays normal or is zero.
+            s = prec.type(0.25)
+            prod = xa * mpq(0.25)
+            normal = np.array([p == 0 or abs(p) >= tiny for p in prod], dtype=bool)
+            op("mul_pow2", iv.mul_pow2(s, a), prod, normal)
+            in_range = _products_in_range(prec, (a, b), (c, d))
+            op("difference_of_products", dop(a, b, c, d), xa * xb - xc * xd, in_range)
+            op("sum_of_products", sop(a, b, c, d), xa * xb + xc * xd, in_range)
+            op("sum_squares", iv.sum_squares(a, b, c), xa * xa + xb * xb + xc * xc)
+            # Float shortcuts: the other operand's exact pick is the Float.
+            fb, fc = picks[1], picks[2]
+            op("float_mul", fb * a, xb * xa)
+            op("float_add", a + fb, xa + xb)
+            op("float_sub", fb - a, xb - xa)
+            op("div_float", a / fb, safe_div(xa, xb, nz[1]), nz[1])
+            op("float_div", fc / a, safe_div(xc, xa, nz[0]), nz[0])
+            op("chain", iv.sqr(a - b) * c + d / fc,
+               np.where(nz[2], (xa - xb) ** 2 * xc + xd / np.where(nz[2], xc, 1), None), nz[2])
+            # The DoP near-tie (docs/findings.md): b's upper end chosen so that a.low * b.high
+            # ~ a.high * b.low, and the point operands z = -a.low, w = -b.high cancel the pair
+            # lo*hi exactly: x*y - z*w = 0 at x = a.low, y = b.high.
+            bt_hi = _near_tie_b(a.low, a.high, b.low, prec)
+            bt = iv.Interval(b.low, bt_hi, prec)
+            z = iv.Interval(-np.asarray(a.low), None, prec)
+            w = iv.Interval(-bt_hi, None, prec)
+            tie_ok = _products_in_range(prec, (a, bt), (z, w))
+            op("difference_of_products_near_tie", dop(a, bt, z, w),
+               _exact(np.asarray(a.low)) * _exact(bt_hi) - _exact(-np.asarray(a.low))
+               * _exact(-bt_hi), tie_ok)
+            # Quadratic, with the exact picks as the coefficients of the equation to solve.
+            ok, t0, t1 = iv.quadratic(a, b, c)
+            disc = xb * xb - 4 * xa * xc
+            real = np.array([q >= 0 for q in disc], dtype=bool) & nz[0] & np.asarray(ok)
+            four_a = iv.mul_pow2(prec.type(4), a)
+            real &= _products_in_range(prec, (b, b), (four_a, c))
+        ops.append(_Op("quadratic", (np.asarray(t0.low), np.asarray(t0.high)),
+                       (np.asarray(t1.low), np.asarray(t1.high)), (xa, xb, xc), real, "roots"))
+        ev = _enclosure_outcome(ops, n)
+        ev.metrics["excluded.products_out_of_range"] = Metric.of((~in_range).astype(np.int64))
+        ev.oracle = {"a": xa, "b": xb, "c": xc, "d": xd}
+        ev.answer.update({
+            **{f"{k}_{e}": np.asarray(getattr(i, e)) for k, i in zip("abcd", I, strict=True)
+               for e in ("low", "high")},
+            "dop_low": np.asarray(dop(a, b, c, d).low),
+            "dop_high": np.asarray(dop(a, b, c, d).high),
+        })
+        return ev
+
+
+for _cls in (NextUpDown, GammaBound, EFloatEnclosure, IntervalEnclosure):
+    register(_cls())

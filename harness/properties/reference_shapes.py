@@ -1,0 +1,431 @@
+"""Reference-level shape properties: box, triangle bounds, transforms, offsetting, spawning.
+
+Properties (DESIGN.md section 5): ``box.conservative``, ``tri.t_bound``, ``tri.p_error``,
+``transform.point_error``, ``offset.correct_side``, ``spawn.no_self_hit``. (``sphere.t_bound``
+and ``sphere.p_error`` are not here yet: ``robustray.shapes.sphere`` had not landed when this
+catalogue was written.) Each runs in both precisions; each decides its claim exactly
+(:mod:`harness.oracle`: the filtered triangle and box oracles, or mpq arithmetic), and reports
+the oracle's filter-failure rate as the metric ``oracle.filter_failed`` (1 per case the
+float filter sent to the exact tier) where a filtered oracle is used.
+
+The robustray routines are looked up through their modules at call time
+(``robustray.shapes.triangle.intersect_triangle`` ...), and the kernels resolve their step
+functions (``_delta_t``, ``_enlargement``, ``_offset`` ...) as module globals, so the planted
+bugs of ``tests/quality`` (monkeypatched step functions) are what these checks see.
+
+Variants (see :mod:`.reference_numeric`): ``box.conservative`` checks pbrt's two IntersectP
+forms (generic and precomputed) and ``box.conservative.corrected`` robustray's corrected
+test; ``tri.p_error`` checks pbrt's ``sum b_i p_i`` box and ``tri.p_error.corrected``
+:func:`robustray.shapes.triangle.hit_point_from_t`. The faithful ones fail with documented
+counterexamples (docs/findings.md).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+import robustray.offset as roff
+import robustray.shapes.box as rbox
+import robustray.shapes.triangle as rtri
+import robustray.transform as rtf
+from harness.oracle import ray_box, ray_triangle
+
+from .base import Metric, register
+from .reference_numeric import Evaluation, ReferenceProperty, _exact, _ratio
+
+__all__ = [
+    "BoxConservative",
+    "OffsetCorrectSide",
+    "SpawnNoSelfHit",
+    "TransformPointError",
+    "TriPError",
+    "TriTBound",
+]
+
+_TRI_FAMILIES = ("random", "grazing", "edge", "vertex", "far", "tiny", "sliver")
+
+
+def _filter_metric(*results: Any) -> Metric:
+    failed = [~r.filter_decided[~r.nonfinite] for r in results]
+    return Metric.of(np.concatenate(failed).astype(np.int64) if failed else np.zeros(0))
+
+
+def _rays(batch: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    n = batch.n_cases
+    return (batch.origins.reshape(n, 3), batch.directions.reshape(n, 3), batch.tmax.reshape(n))
+
+
+def _face_vertices(batch: Any, f: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Face f's vertices for every ray, (N, 3) each."""
+    r = batch.rays_per_scene
+    tri = batch.vertices[:, batch.faces[f]]  # (S, 3, 3)
+    rep = np.repeat(tri, r, axis=0)
+    return rep[:, 0], rep[:, 1], rep[:, 2]
+
+
+# ---------------------------------------------------------------------------------------------
+# box.conservative
+
+
+class BoxConservative(ReferenceProperty):
+    """pbrt's slab test never misses a box that the ray segment meets exactly."""
+
+    base_id = "box.conservative"
+    has_corrected = True
+    claim = (
+        "intersect_box reports a hit for every ray whose segment 0 <= t <= tmax meets the "
+        "closed box exactly (faithful: pbrt's generic and precomputed IntersectP)."
+    )
+    families = ("box_face", "box_edge", "box_corner")
+    metrics = {
+        "t0_rel_error": "|t0 - t_enter| / t_enter on hits (exact, rounded once)",
+        "t1_over_exit": "t1 / t_exit on hits with a finite exit (>= 1 when t1 is conservative)",
+        "oracle.filter_failed": "1 where the float filter sent the case to the exact tier",
+        "missed.<variant>": "1 where that kernel variant missed an exact hit",
+    }
+
+    def _kernels(self) -> tuple[str, ...]:
+        return ("generic", "precomputed") if self.variant == "faithful" else ("corrected",)
+
+    def evaluate(self, batch: Any) -> Evaluation:
+        o, d, tm = _rays(batch)
+        corners = np.repeat(batch.vertices[:, :8], batch.rays_per_scene, axis=0)
+        lo, hi = corners.min(axis=1), corners.max(axis=1)
+        oracle = ray_box(o, d, tm, lo, hi, prec=batch.prec)
+        violated = np.zeros(batch.n_cases, dtype=bool)
+        metrics: dict[str, Metric] = {"oracle.filter_failed": _filter_metric(oracle)}
+        answer: dict[str, Any] = {}
+        t_enter, t_exit = oracle.t_enter, oracle.t_exit
+        for kern in self._kernels():
+            hit, t0, t1 = rbox.intersect_box(o, d, tm, lo, hi, variant=kern, prec=batch.prec)
+            missed = oracle.hit & ~hit
+            violated |= missed
+            metrics[f"missed.{kern}"] = Metric.of(missed.astype(np.int64))
+            answer[f"{kern}.hit"], answer[f"{kern}.t0"], answer[f"{kern}.t1"] = hit, t0, t1
+            both = hit & oracle.hit
+            ex0 = _exact(np.where(both, t0, np.nan))
+            err0 = np.array([None if a is None or b is None else abs(a - b)
+                             for a, b in zip(ex0.tolist(), t_enter.tolist(), strict=True)],
+                            dtype=object)
+            metrics.setdefault("t0_rel_error", Metric()).add(
+                _ratio(err0, t_enter)[both & np.isfinite(t0)])
+            ex1 = _exact(np.where(both, t1, np.nan))
+            metrics.setdefault("t1_over_exit", Metric()).add(_ratio(ex1, t_exit)[both])
+        return Evaluation(
+            violated=violated,
+            metrics=metrics,
+            oracle={"hit": oracle.hit, "touch": oracle.touch, "t_enter": t_enter,
+                    "t_exit": t_exit, "pmin": lo, "pmax": hi},
+            answer=answer,
+        )
+
+
+# ---------------------------------------------------------------------------------------------
+# Triangle bounds.
+
+
+def _tri_hits(batch: Any, edge_form: str):
+    """(face, hits, oracle) for every face of the scene and every ray."""
+    o, d, tm = _rays(batch)
+    out = []
+    for f in range(batch.faces.shape[0]):
+        p0, p1, p2 = _face_vertices(batch, f)
+        hits = rtri.intersect_triangle(o, d, tm, p0, p1, p2, edge_form=edge_form, prec=batch.prec)
+        orc = ray_triangle(o, d, p0, p1, p2, tm, prec=batch.prec)
+        out.append((f, (p0, p1, p2), hits, orc))
+    return out
+
+
+class TriTBound(ReferenceProperty):
+    """pbrt's deltaT bounds the error of the reported t, and a reported hit has exact t > 0."""
+
+    base_id = "tri.t_bound"
+    claim = (
+        "For every hit reported by intersect_triangle (v4 and v3 edge forms), the ray's line "
+        "meets the triangle's plane at an exact t with |t - t_exact| <= delta_t and t_exact > 0."
+    )
+    families = _TRI_FAMILIES
+    cost = 2.0
+    metrics = {
+        "ratio": "|t - t_exact| / delta_t on hits (<= 1 when the bound holds)",
+        "error_ulps": "|t - t_exact| in ulps of t",
+        "oracle.filter_failed": "1 where the float filter sent the case to the exact tier",
+    }
+
+    def evaluate(self, batch: Any) -> Evaluation:
+        n = batch.n_cases
+        violated = np.zeros(n, dtype=bool)
+        metrics: dict[str, Metric] = {}
+        answer: dict[str, Any] = {}
+        orcs = []
+        for form in ("v4", "v3"):
+            for f, _, hits, orc in _tri_hits(batch, form):
+                orcs.append(orc)
+                t_ex = orc.t
+                h = hits.hit
+                err = np.full(n, None, dtype=object)
+                bad = np.zeros(n, dtype=bool)
+                tt, dt = _exact(np.where(h, hits.t, np.nan)), _exact(hits.delta_t)
+                for i in np.flatnonzero(h):
+                    if t_ex[i] is None or tt[i] is None or dt[i] is None:
+                        bad[i] = True  # a hit with no exact plane point (or a NaN t / bound)
+                        continue
+                    err[i] = abs(tt[i] - t_ex[i])
+                    bad[i] = err[i] > dt[i] or t_ex[i] <= 0
+                violated |= bad
+                metrics.setdefault("ratio", Metric()).add(_ratio(err, dt)[h])
+                ulps = _exact(np.where(h, np.asarray(np.abs(np.spacing(hits.t))), np.nan))
+                metrics.setdefault("error_ulps", Metric()).add(_ratio(err, ulps)[h])
+                metrics[f"violated.{form}"] = metrics.get(f"violated.{form}", Metric()).merge(
+                    Metric.of(bad.astype(np.int64)))
+                if f == 0:
+                    answer[f"{form}.hit"], answer[f"{form}.t"] = h, hits.t
+                    answer[f"{form}.delta_t"] = hits.delta_t
+        metrics["oracle.filter_failed"] = _filter_metric(*orcs)
+        return Evaluation(violated=violated, metrics=metrics,
+                          oracle={"t_exact_face0": orcs[0].t}, answer=answer)
+
+
+class TriPError(ReferenceProperty):
+    """pbrt's pError box contains the exact ray/plane intersection point."""
+
+    base_id = "tri.p_error"
+    has_corrected = True
+    claim = (
+        "For every hit reported by intersect_triangle, |p - p_exact| <= p_error componentwise, "
+        "where p_exact = o + t_exact d is the exact intersection of the ray with the plane "
+        "(faithful: pbrt's sum b_i p_i box; corrected: hit_point_from_t)."
+    )
+    families = _TRI_FAMILIES
+    cost = 2.0
+    metrics = {
+        "ratio": "max_k |p_k - p_exact_k| / p_error_k on hits (<= 1 when the bound holds)",
+        "oracle.filter_failed": "1 where the float filter sent the case to the exact tier",
+    }
+
+    def evaluate(self, batch: Any) -> Evaluation:
+        n = batch.n_cases
+        o, d, _ = _rays(batch)
+        violated = np.zeros(n, dtype=bool)
+        ratio = Metric()
+        orcs = []
+        answer: dict[str, Any] = {}
+        eo, ed = _exact(o), _exact(d)
+        for f, _, hits, orc in _tri_hits(batch, "v4"):
+            orcs.append(orc)
+            if self.variant == "faithful":
+                p, pe = hits.p, hits.p_error
+            else:
+                p, pe = rtri.hit_point_from_t(o, d, hits, prec=batch.prec)
+            h = hits.hit
+            ep, ee = _exact(np.where(h[:, None], p, np.nan)), _exact(pe)
+            t_ex = orc.t
+            worst = np.full(n, np.nan)
+            for i in np.flatnonzero(h):
+                if t_ex[i] is None or ep[i, 0] is None or ee[i, 0] is None:
+                    violated[i] = True
+                    continue
+                r = []
+                for k in range(3):
+                    dev = abs(eo[i, k] + t_ex[i] * ed[i, k] - ep[i, k])
+                    if dev > ee[i, k]:
+                        violated[i] = True
+                    r.append(float(dev / ee[i, k]) if ee[i, k] != 0 else
+                             (0.0 if dev == 0 else np.inf))
+                worst[i] = max(r)
+            ratio.add(worst[h])
+            if f == 0:
+                answer.update({"hit": h, "p": p, "p_error": pe, "t": hits.t})
+        return Evaluation(violated=violated,
+                          metrics={"ratio": ratio, "oracle.filter_failed": _filter_metric(*orcs)},
+                          oracle={"t_exact_face0": orcs[0].t}, answer=answer)
+
+
+# ---------------------------------------------------------------------------------------------
+# transform.point_error
+
+
+class TransformPointError(ReferenceProperty):
+    """pbrt-v3's transformed-point (and vector) error bounds hold, with and without input error."""
+
+    base_id = "transform.point_error"
+    claim = (
+        "Transform.apply_point_with_error / apply_vector_with_error return a componentwise "
+        "bound on the distance from the exact image (under the stored matrix) of every point "
+        "of the input error box, with and without incoming error."
+    )
+    families = ("transforms",)
+    metrics = {
+        "ratio.point": "worst |exact - computed| / bound over the components (no input error)",
+        "ratio.point_with_error": "the same with incoming error (worst corner of the box)",
+        "ratio.vector": "the same for vectors (no input error)",
+        "ratio.vector_with_error": "vectors with incoming error",
+    }
+
+    def evaluate(self, batch: Any) -> Evaluation:
+        prec = batch.prec
+        a = batch.arrays
+        n = batch.n_cases
+        m_all, pts, perr, vec = a["matrix"], a["point"], a["point_error"], a["vector"]
+        violated = np.zeros(n, dtype=bool)
+        ratios = {k: np.full(n, np.nan) for k in
+                  ("point", "point_with_error", "vector", "vector_with_error")}
+        outs = {k: np.full((n, 3), np.nan, dtype=prec.dtype) for k in ratios}
+        errs = {k: np.full((n, 3), np.nan, dtype=prec.dtype) for k in ratios}
+        zero = np.zeros(3, dtype=prec.dtype)
+        for i in range(n):
+            t = rtf.Transform(m_all[i], m_all[i], prec=prec)  # m_inv unused by the checks
+            em = _exact(m_all[i].astype(prec.dtype))
+            for kind, x, e in (("point", pts[i], None), ("point_with_error", pts[i], perr[i]),
+                               ("vector", vec[i], None), ("vector_with_error", vec[i], perr[i])):
+                with np.errstate(all="ignore"):
+                    if kind.startswith("point"):
+                        out, err = t.apply_point_with_error(x, e)
+                    else:
+                        out, err = t.apply_vector_with_error(x, e)
+                outs[kind][i], errs[kind][i] = out, err
+                ex, ee = _exact(x), _exact(e if e is not None else zero)
+                eo, eerr = _exact(out), _exact(err)
+                if any(v is None for v in (*eo, *eerr, *em.ravel(), *ex)):
+                    continue  # overflow: outside the bound's assumptions
+                worst = 0.0
+                for r in range(3):
+                    image = sum(em[r, j] * ex[j] for j in range(3))
+                    if kind.startswith("point"):
+                        image += em[r, 3]
+                    dev = abs(image - eo[r]) + sum(abs(em[r, j]) * ee[j] for j in range(3))
+                    if dev > eerr[r]:
+                        violated[i] = True
+                    worst = max(worst, float(dev / eerr[r]) if eerr[r] else
+                                (0.0 if dev == 0 else np.inf))
+                ratios[kind][i] = worst
+        return Evaluation(
+            violated=violated,
+            metrics={f"ratio.{k}": Metric.of(v[~np.isnan(v)]) for k, v in ratios.items()},
+            oracle={"matrix": m_all.reshape(n, 16), "point": pts, "point_error": perr},
+            answer={**{f"{k}.out": v for k, v in outs.items()},
+                    **{f"{k}.error": v for k, v in errs.items()}},
+        )
+
+
+# ---------------------------------------------------------------------------------------------
+# offset.correct_side and spawn.no_self_hit
+
+
+def _side_margins(po, p, pe, nrm, w):
+    """Exact s (po - p) . n - sum |n_k| e_k with s = +1 if w . n >= 0 else -1: positive iff
+    po lies strictly on w's side of the plane with normal n through *every* point of the
+    error box p +- e (pbrt keeps the +n side when w . n == 0). Also the ratio of the offset
+    to the box's reach along n. Object arrays (N,), None where an input is not finite."""
+    P, E, N, W, PO = (_exact(x) for x in (p, pe, nrm, w, po))
+    n = P.shape[0]
+    margin = np.full(n, None, dtype=object)
+    ratio = np.full(n, np.nan)
+    for i in range(n):
+        row = (*P[i], *E[i], *N[i], *W[i], *PO[i])
+        if any(v is None for v in row):
+            continue
+        wn = sum(W[i, k] * N[i, k] for k in range(3))
+        s = 1 if wn >= 0 else -1
+        moved = s * sum((PO[i, k] - P[i, k]) * N[i, k] for k in range(3))
+        reach = sum(abs(N[i, k]) * E[i, k] for k in range(3))
+        margin[i] = moved - reach
+        ratio[i] = float(moved / reach) if reach else (np.inf if moved > 0 else 0.0)
+    return margin, ratio
+
+
+class OffsetCorrectSide(ReferenceProperty):
+    """OffsetRayOrigin puts the origin strictly on w's side of the surface's tangent plane."""
+
+    base_id = "offset.correct_side"
+    claim = (
+        "offset_ray_origin(p, p_error, n, w) lies strictly on w's side (the +n side when "
+        "w . n = 0) of the plane with normal n through every point of the box p +- p_error."
+    )
+    families = ("offset_points",)
+    metrics = {
+        "offset_over_reach": "s (po - p) . n / sum |n_k| e_k (> 1 when the side is right)",
+        "excluded": "1 for a case with a non-finite input or output",
+    }
+
+    def evaluate(self, batch: Any) -> Evaluation:
+        a = batch.arrays
+        p, pe, nrm, w = a["p"], a["p_error"], a["n"], a["w"]
+        po = roff.offset_ray_origin(p, pe, nrm, w, prec=batch.prec)
+        margin, ratio = _side_margins(po, p, pe, nrm, w)
+        excluded = np.array([m is None for m in margin], dtype=bool)
+        violated = np.array([m is not None and m <= 0 for m in margin], dtype=bool)
+        return Evaluation(
+            violated=violated,
+            metrics={"offset_over_reach": Metric.of(ratio[~excluded]),
+                     "excluded": Metric.of(excluded.astype(np.int64))},
+            oracle={"margin": margin},
+            answer={"origin": po, "p": p, "p_error": pe, "n": nrm, "w": w},
+        )
+
+
+def _geometric_normal(p0, p1, p2, prec):
+    """pbrt Triangle's n = Normalize(Cross(dp02, dp12)) in the working dtype."""
+    a, b = p0 - p2, p1 - p2
+    c = np.cross(a, b).astype(prec.dtype)
+    length = np.sqrt((c * c).sum(axis=1, dtype=prec.dtype)).astype(prec.dtype)
+    return (c / length[:, None]).astype(prec.dtype)
+
+
+class SpawnNoSelfHit(ReferenceProperty):
+    """A ray spawned from a triangle hit never re-hits that triangle (pbrt's Reintersect)."""
+
+    base_id = "spawn.no_self_hit"
+    claim = (
+        "Rays spawned with spawn_ray (along w_out) and spawn_ray_to (toward p_to) from a hit "
+        "point of intersect_triangle (p, p_error) never hit the same triangle again."
+    )
+    families = ("spawned",)
+    family_params = {"spawned": {"shape": "triangle"}}
+    metrics = {
+        "self_hit.spawn_ray": "1 where the spawn_ray ray re-hit the triangle",
+        "self_hit.spawn_ray_to": "1 where the spawn_ray_to ray re-hit the triangle",
+        "offset_over_reach": "s (origin - p) . n / sum |n_k| e_k of the spawned origin",
+        "primary_hits": "1 where the primary ray hit (only those spawn)",
+    }
+
+    def evaluate(self, batch: Any) -> Evaluation:
+        prec = batch.prec
+        n = batch.n_cases
+        o, d, tm = _rays(batch)
+        p0, p1, p2 = _face_vertices(batch, 0)
+        hits = rtri.intersect_triangle(o, d, tm, p0, p1, p2, prec=prec)
+        h = hits.hit
+        nrm = _geometric_normal(p0, p1, p2, prec)
+        w_out = batch.extras["w_out"].reshape(n, 3)
+        p_to = batch.extras["p_to"].reshape(n, 3)
+        p = np.where(h[:, None], hits.p, 0).astype(prec.dtype)
+        pe = np.where(h[:, None], hits.p_error, 0).astype(prec.dtype)
+        violated = np.zeros(n, dtype=bool)
+        metrics = {"primary_hits": Metric.of(h.astype(np.int64))}
+        answer: dict[str, Any] = {"primary_hit": h, "p": p, "p_error": pe}
+        with np.errstate(all="ignore"):
+            spawned = {
+                "spawn_ray": roff.spawn_ray(p, pe, nrm, w_out, prec=prec),
+                "spawn_ray_to": roff.spawn_ray_to(p, pe, nrm, p_to, prec=prec),
+            }
+        for name, (so, sd, stm) in spawned.items():
+            re = rtri.intersect_triangle(so, sd, stm, p0, p1, p2, prec=prec)
+            bad = h & re.hit
+            violated |= bad
+            metrics[f"self_hit.{name}"] = Metric.of(bad[h].astype(np.int64))
+            answer[f"{name}.origin"], answer[f"{name}.t"] = so, re.t
+        _, ratio = _side_margins(spawned["spawn_ray"][0], p, pe, nrm, w_out)
+        metrics["offset_over_reach"] = Metric.of(ratio[h & ~np.isnan(ratio)])
+        return Evaluation(violated=violated, metrics=metrics,
+                          oracle={"primary_t_exact": ray_triangle(o, d, p0, p1, p2, tm,
+                                                                  prec=prec).t},
+                          answer=answer)
+
+
+for _cls in (BoxConservative, TriTBound, TriPError, TransformPointError, OffsetCorrectSide,
+             SpawnNoSelfHit):
+    register(_cls())
+

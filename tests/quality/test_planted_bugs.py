@@ -1,0 +1,55 @@
+"""Planted bugs the quick preset must find (DESIGN.md section 5, issue 5).
+
+Each planted bug is a campaign plugin in ``planted/`` that replaces one robustray routine on
+import (the runner imports plugins in every worker, so the replacement is what the workers
+run). A campaign with the quick preset's budget on the property that should notice must fail
+with a shrunk counterexample; the same campaign without the plugin must pass.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from harness.campaign import CampaignSpec, run_campaign
+
+PLANTED = Path(__file__).parent / "planted"
+
+# (plugin file, property that must catch it)
+CASES = [
+    ("tri_drop_delta_e.py", "tri.t_bound"),
+    ("offset_wrong_side.py", "offset.correct_side"),
+    ("efloat_mul_no_outward.py", "efloat.enclosure"),
+    ("transform_gamma2.py", "transform.point_error"),
+]
+
+
+def _run(tmp_path: Path, props: tuple[str, ...], plugins: tuple[str, ...]) -> dict:
+    spec = CampaignSpec(properties=props, preset="quick", workers=1, plugins=plugins,
+                        shrink_time=5.0)
+    result = run_campaign(spec, tmp_path, log=lambda msg: None)
+    return {e["id"]: e for e in result.summary["properties"]} | {"_root": result.root}
+
+
+@pytest.mark.parametrize(("plugin", "prop"), CASES, ids=[c[0].removesuffix(".py") for c in CASES])
+def test_planted_bug_is_caught_and_shrunk(tmp_path, plugin, prop):
+    entries = _run(tmp_path, (prop,), (str(PLANTED / plugin),))
+    e = entries[prop]
+    assert e["status"] == "fail", e
+    assert e["violations"] > 0
+    assert e["counterexamples"], "a violation must leave a counterexample"
+    cx = json.loads((entries["_root"] / e["counterexamples"][0]).read_text())
+    assert cx["property"] == prop
+    assert cx["still_violates"] is True
+    assert cx["shrunk"] is True
+
+
+def test_unmodified_routines_pass_the_same_budget(tmp_path):
+    props = tuple(p for _, p in CASES)
+    entries = _run(tmp_path, props, ())
+    for p in props:
+        assert entries[p]["status"] == "pass", entries[p]
+        assert entries[p]["violations"] == 0
+        assert entries[p]["cases"] > 0
