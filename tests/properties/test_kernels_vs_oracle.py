@@ -62,12 +62,32 @@ def test_tri_t_bound_and_range(prec, form, case):
     # <= delta_t, and the corrected hit-point box contains the exact hit point.
     t_exact = res.t[0]
     assert t_exact is not None and t_exact > 0
-    assert tmax == np.inf or t_exact <= oracle.exact(dt.type(tmax))
+    # pbrt's range test compares rounded values, so a hit may lie up to delta_t beyond tmax
+    # (test_tri_hit_beyond_tmax pins the case where it does; docs/findings.md).
+    assert tmax == np.inf or t_exact <= oracle.exact(dt.type(tmax)) + oracle.exact(h.delta_t[0])
     assert oracle.exact(h.t[0]) - oracle.exact(h.delta_t[0]) <= t_exact
     assert t_exact <= oracle.exact(h.t[0]) + oracle.exact(h.delta_t[0])
     pc, err = hit_point_from_t(o, d, h)
     x = [oracle.exact(o[0][k]) + t_exact * oracle.exact(d[0][k]) for k in range(3)]
     assert oracle.in_error_box(pc, err, np.array([x], dtype=object))[0]
+
+
+@pytest.mark.parametrize("form", ["v4", "v3"])
+@pytest.mark.xfail(
+    strict=True,
+    reason="pbrt's triangle range test compares the rounded tScaled with the rounded "
+    "tMax*det, so it reports a vertex hit whose exact t is 1 + 2^-53 with tmax = 1 "
+    "(docs/findings.md, 'Triangle: hits beyond tmax')",
+)
+def test_tri_hit_beyond_tmax(form):
+    # Found by test_tri_t_bound_and_range: the ray passes exactly through vertex p0.
+    o = np.array([[-1.0, -1.0, -1.6]])
+    d = np.array([[0.0, 0.0, 1.0]])
+    p = np.array([[-1.0, -1.0, -0.6], [-1.0, 0.0, -0.1], [0.0, -1.0, -0.1]])
+    h = intersect_triangle(o, d, np.float64(1.0), p[0], p[1], p[2], edge_form=form)
+    res = oracle.ray_triangle(o, d, p[0], p[1], p[2], np.array([1.0]))
+    assert res.t[0] > 1  # exactly 1 + 2^-53: the true hit lies beyond tmax
+    assert not h.hit[0]
 
 
 @pytest.mark.parametrize("prec", PRECS, ids=str)
