@@ -21,6 +21,7 @@ TARGET_UNUSABLE = 3  # the target does not import, build or return the documente
 # missing optional dependency of one verb does not break the others.
 COMMANDS: dict[str, str] = {
     "campaign": "harness.commands.campaign:campaign",
+    "compare": "harness.commands.compare:compare",
     "replay": "harness.commands.replay:replay",
     "report": "harness.commands.report:report",
     "sweep": "harness.commands.sweep:sweep",
