@@ -23,6 +23,7 @@ COMMANDS: dict[str, str] = {
     "campaign": "harness.commands.campaign:campaign",
     "compare": "harness.commands.compare:compare",
     "replay": "harness.commands.replay:replay",
+    "verify": "harness.commands.verify:verify_cmd",
     "report": "harness.commands.report:report",
     "sweep": "harness.commands.sweep:sweep",
 }
