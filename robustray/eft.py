@@ -295,11 +295,68 @@ def two_sum(a: object, b: object, prec: Precision | None = None):
 
 
 def _difference_of_products(a, b, c, d, prec: Precision) -> np.ndarray:
+    if prec is FLOAT32:
+        shape = np.shape(a)
+        with np.errstate(all="ignore"):  # signalling NaNs warn when widened
+            wide = [np.ravel(x).astype(np.float64) for x in (a, b, c, d)]
+        return _difference_of_products32(*wide).reshape(shape)
     with np.errstate(all="ignore"):
         w = c * d
         r = _fma(a, b, -w, prec)
         e = _fma(-c, d, w, prec)
         return r + e
+
+
+# A float64 whose low 29 significand bits are 1 followed by 28 zeros lies exactly halfway
+# between two float32 neighbours (when it is in float32's normal range); below 2^-126 the
+# float32 quantum is fixed at 2^-149 and the pattern differs, so every such value is treated
+# as a possible midpoint.
+_LOW29 = np.uint64(2**29 - 1)
+_HALF29 = np.uint64(2**28)
+_F32_MIN_NORMAL = np.float64(2.0**-126)
+
+
+def _difference_of_products32(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray):
+    """pbrt-v4 ``DifferenceOfProducts`` in float32, from exact float64 copies of the operands.
+
+    ``a, b, c, d`` are 1-d float64 arrays holding float32 values (the widening is exact); the
+    result is the float32 array that ``w = c*d; r = fma(a, b, -w); e = fma(-c, d, w); r + e``
+    gives in float32 with a correctly rounded fma, bit for bit (tests/unit/test_eft_dop32.py
+    compares it with that composition of :func:`_fma` on millions of random bit patterns).
+    The float64 steps are the emulation device, as in :func:`_fma32`. Why each step is exact:
+
+    * ``cd = c*d`` and ``ab = a*b`` are exact in float64 (24 + 24 significand bits, exponents
+      in [-298, 256]), so ``w = float32(cd)`` is pbrt's ``RN(c*d)``.
+    * ``fma(-c, d, w) = RN32(w - cd)``: ``w - cd`` in float64 is exact (Sterbenz: ``w`` is
+      ``cd`` rounded, so ``cd/2 <= w <= 2 cd``, or ``w = 0``), and the cast rounds it once.
+      Signed zeros agree (``w + (-cd)`` in both), and inf/NaN propagate as IEEE fma does.
+    * ``fma(a, b, -w) = RN32(ab - w)``: ``s = RN64(ab - w)`` then ``float32(s)`` is a double
+      rounding, which equals the single rounding unless ``s`` is a float32 rounding boundary
+      (a midpoint of two float32 neighbours, including the overflow threshold): every boundary
+      is a float64, RN64 is monotone and fixes float64 values, so an exact value strictly
+      between two boundaries stays between (or on) them. Those elements (flagged by their
+      bit pattern, and every nonzero ``|s| < 2^-126``) are recomputed with :func:`_fma32`,
+      which rounds to odd first. ``s = 0`` only when ``ab = w`` exactly (the exact difference
+      is a multiple of 2^-298, far above float64's underflow).
+    """
+    with np.errstate(all="ignore"):
+        cd = c * d
+        w = cd.astype(np.float32)
+        w64 = w.astype(np.float64)
+        e = np.subtract(w64, cd, out=cd).astype(np.float32)
+        s = a * b
+        np.subtract(s, w64, out=s)
+        r = s.astype(np.float32)
+        bits = s.view(np.uint64)
+        midpoint = np.bitwise_and(bits, _LOW29) == _HALF29
+        np.abs(s, out=w64)
+        tiny = (w64 < _F32_MIN_NORMAL) & (w64 != 0)
+        np.logical_or(midpoint, tiny, out=midpoint)
+        if midpoint.any():
+            idx = np.flatnonzero(midpoint)
+            f32 = np.float32
+            r[idx] = _fma32(a[idx].astype(f32), b[idx].astype(f32), -w[idx])
+        return np.add(r, e, out=r)
 
 
 def _sum_of_products(a, b, c, d, prec: Precision) -> np.ndarray:
