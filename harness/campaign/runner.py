@@ -548,5 +548,10 @@ def run_campaign(
         run.pool.close()
     summary = build_summary(spec, entries, run.records, store.list_counterexamples(), complete)
     store.write_summary(summary)
+    # The report's accuracy-against-speed chart needs each target's throughput measured in
+    # the same run; record() skips targets already stored, so a resumed campaign is cheap.
+    from .throughput import record
+
+    record(store.root, [t for t in spec.targets if t not in run.unusable], plugins=spec.plugins)
     return CampaignResult(store.root, summary, _exit_code(summary, run.unusable), resumed,
                           dict(run.unusable))
