@@ -1,4 +1,11 @@
-"""Exact nearest hit of rays in a small triangle mesh (brute force over faces)."""
+"""Exact nearest hit of rays in a triangle mesh: brute force over faces, or a BVH that culls
+only what a rigorous box test proves unreachable.
+
+Both modes give the same answer (faces, exact t, ties, kinds): the BVH mode tests a face with
+the exact :func:`~harness.oracle.triangle.ray_triangle` unless the ray provably misses the
+closed box of a node containing it, and a face the ray hits at exact ``0 < t <= tmax`` lies
+in every box containing it, so it is never culled.
+"""
 
 from __future__ import annotations
 
@@ -8,11 +15,27 @@ import numpy as np
 
 from robustray import InvalidArgument, Precision, resolve_precision
 from robustray._validate import as_float_array
+from robustray.bvh import BVH
 from robustray.errors import describe
 
+from ._inputs import prepare
 from .triangle import ray_triangle
 
-__all__ = ["NearestHit", "nearest_hit"]
+__all__ = ["BVH_MIN_FACES", "NearestHit", "cull_boxes", "nearest_hit"]
+
+#: ``accel="auto"`` uses the BVH from this many faces on. Measured on this project's 2-core
+#: machine (icosahedron faces, 16 and 256 rays from inside, medians of 5): at 4 faces both
+#: modes cost about the same, from 8 faces on the BVH is 2-5x faster, at 1280 faces 20x
+#: (docs/findings.md, "Memory and BVH"). Tiny scenes (one or two triangles) stay brute force.
+BVH_MIN_FACES = 8
+
+# Relative widening of a float64 slab distance (lo - o) / d: its two roundings move it by at
+# most gamma(2) = 2u / (1 - 2u) relative (u = 2^-53); 2^-50 = 8u leaves room for the rounding
+# of the widening itself (see cull_boxes).
+_REL = 2.0**-50
+# Absolute widening: covers the absolute error (<= 2^-1075 per rounding) of a distance whose
+# value underflows into the subnormal range, where the relative bound does not hold.
+_ABS = 2.0**-1000
 
 
 @dataclass(eq=False)
@@ -32,7 +55,10 @@ class NearestHit:
     kind : (N,) object
         Kind of the hit on ``face`` ("interior", "edge", "vertex"); None on a miss.
     cases, filter_decided : int
-        Ray/face pairs tested and how many the triangle filter decided.
+        Ray/face pairs tested with the exact ray/triangle test and how many of them the
+        triangle filter decided (N * F by brute force; the surviving pairs with the BVH).
+    accel : str
+        ``"brute"`` or ``"bvh"``: how the faces were searched.
     """
 
     face: np.ndarray
@@ -43,10 +69,73 @@ class NearestHit:
     cases: int
     filter_decided: int
     precision: Precision
+    accel: str = "brute"
 
     @property
     def hit(self) -> np.ndarray:
         return self.face >= 0
+
+
+def cull_boxes(origins, directions, tmax, pmin, pmax) -> np.ndarray:
+    """(N,) bool: True where the segment ``o + t d, 0 <= t <= tmax`` provably misses the
+    closed box ``[pmin, pmax]`` (one box per ray). False means "maybe hit", never a guess.
+
+    Parameters
+    ----------
+    origins, directions, pmin, pmax : (N, 3) float64 arrays holding float32 or float64 values
+        (exact rationals); tmax : (N,) float64, +inf allowed.
+
+    Returns
+    -------
+    (N,) bool. A row with a NaN or infinite input, or a slab distance that overflows, is
+    never culled.
+
+    Error bound
+    -----------
+    On an axis with ``d_i = 0`` the ray is outside the closed slab iff ``o_i < pmin_i`` or
+    ``o_i > pmax_i``: exact float comparisons. Otherwise each distance ``(p - o) / d`` is
+    computed in float64 with two roundings, so ``|t^ - t| <= gamma(2) |t|`` (u = 2^-53, no
+    underflow) or ``<= 2^-1074`` absolute (underflow). Entries are lowered and exits raised by
+    ``w = 2^-50 |t^| + 2^-1000`` (then one more rounding of at most ``u (|t^| + w)``), which
+    exceeds both errors, so the widened interval contains the exact one and the box is culled
+    only when the exact slab intervals are disjoint, or entirely after ``tmax`` or before 0.
+    Assumptions: round to nearest; no overflow (rows that overflow are kept). Source: the slab
+    method of pbrt 3e section 3.9.1 with a rigorous enlargement instead of pbrt's
+    ``1 + 2 gamma(3)`` on the far distance only (pbrt-robustness.md section 4).
+    """
+    o, d, lo, hi = origins, directions, pmin, pmax
+    n = o.shape[0]
+    with np.errstate(all="ignore"):
+        par = d == 0
+        outside_par = (par & ((o < lo) | (o > hi))).any(axis=1)
+        safe = np.where(par, 1.0, d)
+        a = (lo - o) / safe
+        b = (hi - o) / safe
+        near = np.minimum(a, b)
+        far = np.maximum(a, b)
+        near = np.where(par, -np.inf, near - (np.abs(near) * _REL + _ABS))
+        far = np.where(par, np.inf, far + (np.abs(far) * _REL + _ABS))
+        ok = np.isfinite(np.concatenate([o, d, lo, hi], axis=1)).all(axis=1) & ~np.isnan(tmax)
+        ok &= (np.isfinite(near) | par).all(axis=1) & (np.isfinite(far) | par).all(axis=1)
+        enter = near.max(axis=1) if n else np.zeros(0)
+        leave = far.min(axis=1) if n else np.zeros(0)
+        disjoint = (enter > leave) | (enter > tmax) | (leave < 0) | (tmax < 0)
+    return ok & (outside_par | disjoint)
+
+
+def _check_mesh(vertices, faces, prec):
+    verts = as_float_array(vertices, "vertices", prec, allow_scalar=False)
+    if verts.ndim != 2 or verts.shape[1] != 3:
+        raise InvalidArgument(f"vertices={describe(vertices)} must have shape (V, 3)")
+    f = np.asarray(faces)
+    if f.dtype.kind not in "iu" or f.ndim != 2 or f.shape[1] != 3:
+        raise InvalidArgument(f"faces={describe(faces)} must be an integer array of shape (F, 3)")
+    if f.size and (f.min() < 0 or f.max() >= verts.shape[0]):
+        raise InvalidArgument(
+            f"faces index vertices 0..{verts.shape[0] - 1}, but contain values in "
+            f"[{f.min()}, {f.max()}]"
+        )
+    return verts, f.astype(np.int64)
 
 
 def nearest_hit(
@@ -58,6 +147,7 @@ def nearest_hit(
     *,
     prec: Precision | None = None,
     force_exact: bool = False,
+    accel: str = "auto",
 ) -> NearestHit:
     """Exact nearest hit of each ray in the mesh ``(vertices, faces)``.
 
@@ -70,30 +160,33 @@ def nearest_hit(
         closed triangle (kinds interior, edge, vertex of
         :func:`~harness.oracle.triangle.ray_triangle`; degenerate faces and in-plane rays are
         never hits).
+    accel : {"auto", "brute", "bvh"}
+        ``"brute"`` tests every face; ``"bvh"`` builds a :class:`robustray.bvh.BVH` over the
+        faces (exact boxes: min and max of the vertex coordinates) and tests only the faces
+        of leaves whose boxes :func:`cull_boxes` cannot exclude; ``"auto"`` uses the BVH from
+        :data:`BVH_MIN_FACES` faces on. The answer is the same in every mode.
 
     Returns
     -------
     NearestHit
         Ties (several faces at the same exact t, e.g. a ray through a shared edge or vertex)
-        are reported in ``tie`` and ``tie_faces``.
+        are reported in ``tie`` and ``tie_faces``. Rays with a NaN or infinite origin or
+        direction component, or a NaN or -inf tmax, miss (every face is "nonfinite" for them).
 
     Error bound
     -----------
     None: classification is exact (see :func:`~harness.oracle.triangle.ray_triangle` for the
-    filter's bound) and the nearest t is chosen by exact ``mpq`` comparison.
+    filter's bound) and the nearest t is chosen by exact ``mpq`` comparison. The BVH's culling
+    is conservative (:func:`cull_boxes`), so it removes only faces that cannot be hit.
     """
+    if accel not in ("auto", "brute", "bvh"):
+        raise InvalidArgument(f"accel={accel!r} must be 'auto', 'brute' or 'bvh'")
     prec = resolve_precision(prec, vertices=vertices, origins=origins, directions=directions)
-    verts = as_float_array(vertices, "vertices", prec, allow_scalar=False)
-    if verts.ndim != 2 or verts.shape[1] != 3:
-        raise InvalidArgument(f"vertices={describe(vertices)} must have shape (V, 3)")
-    f = np.asarray(faces)
-    if f.dtype.kind not in "iu" or f.ndim != 2 or f.shape[1] != 3:
-        raise InvalidArgument(f"faces={describe(faces)} must be an integer array of shape (F, 3)")
-    if f.size and (f.min() < 0 or f.max() >= verts.shape[0]):
-        raise InvalidArgument(
-            f"faces index vertices 0..{verts.shape[0] - 1}, but contain values in "
-            f"[{f.min()}, {f.max()}]"
-        )
+    verts, f = _check_mesh(vertices, faces, prec)
+    if accel == "auto":
+        accel = "bvh" if f.shape[0] >= BVH_MIN_FACES else "brute"
+    if accel == "bvh":
+        return _nearest_bvh(verts, f, origins, directions, tmax, prec, force_exact)
     per_face = []
     cases = decided = 0
     n = None
@@ -126,4 +219,92 @@ def nearest_hit(
                 ties[i] = (*ties[i], j)
     tie = np.array([len(x) > 1 for x in ties], dtype=bool)
     return NearestHit(face=face, t=best_t, tie=tie, tie_faces=ties, kind=kinds,
-                      cases=cases, filter_decided=decided, precision=prec)
+                      cases=cases, filter_decided=decided, precision=prec, accel="brute")
+
+
+def _bvh_candidates(bvh: BVH, O, D, T) -> tuple[np.ndarray, np.ndarray]:
+    """(ray, face) pairs of the leaves whose boxes :func:`cull_boxes` keeps, sorted."""
+    nodes = bvh.nodes
+    pmin = nodes["pmin"].astype(np.float64)
+    pmax = nodes["pmax"].astype(np.float64)
+    count = nodes["n_primitives"].astype(np.int64)
+    offset = nodes["offset"].astype(np.int64)
+    prims = bvh.primitives.astype(np.int64)
+    ray = np.arange(O.shape[0])
+    node = np.zeros(O.shape[0], np.int64)
+    out_r, out_f = [], []
+    # Breadth first over (ray, node) pairs: every pair of a level is tested at once.
+    while ray.size:
+        keep = ~cull_boxes(O[ray], D[ray], T[ray], pmin[node], pmax[node])
+        ray, node = ray[keep], node[keep]
+        c = count[node]
+        leaf = c > 0
+        if leaf.any():
+            lr, ln, lc = ray[leaf], node[leaf], c[leaf]
+            first = np.cumsum(lc) - lc
+            k = np.repeat(offset[ln] - first, lc) + np.arange(int(lc.sum()))
+            out_r.append(np.repeat(lr, lc))
+            out_f.append(prims[k])
+        inner = ~leaf
+        # pbrt's LinearBVHNode: the first child follows its parent, offset is the second.
+        ray = np.concatenate([ray[inner], ray[inner]])
+        node = np.concatenate([node[inner] + 1, offset[node[inner]]])
+    if not out_r:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    r, fc = np.concatenate(out_r), np.concatenate(out_f)
+    srt = np.lexsort((fc, r))
+    return r[srt], fc[srt]
+
+
+def _nearest_bvh(verts, f, origins, directions, tmax, prec, force_exact) -> NearestHit:
+    prep = prepare(prec, {"origins": origins, "directions": directions}, {"tmax": tmax})
+    n = prep.n
+    O, D = prep["origins"], prep["directions"]
+    T = prep["tmax"] if prep["tmax"] is not None else np.full(n, np.inf)
+    face = np.full(n, -1, dtype=np.int64)
+    best_t = np.full(n, None, dtype=object)
+    ties = np.empty(n, dtype=object)
+    ties[:] = [() for _ in range(n)]
+    kinds = np.full(n, None, dtype=object)
+    cases = decided = 0
+    # Non-finite rays never hit (ray_triangle classifies them "nonfinite" for every face).
+    valid = np.flatnonzero(
+        np.isfinite(O).all(axis=1) & np.isfinite(D).all(axis=1) & ~np.isnan(T) & (T != -np.inf)
+    )
+    if f.shape[0] and valid.size:
+        # The BVH only supplies boxes and leaf order; its own float arithmetic is not used.
+        # Its boxes are min/max of vertex coordinates, exact in the vertices' precision.
+        bvh = BVH(verts, f, prec=prec)
+        try:
+            r, fc = _bvh_candidates(bvh, O[valid], D[valid], T[valid])
+        finally:
+            bvh.release()
+        rows = valid[r]
+        if rows.size:
+            dt = prec.dtype
+            res = ray_triangle(
+                O[rows].astype(dt),
+                D[rows].astype(dt),
+                verts[f[fc, 0]],
+                verts[f[fc, 1]],
+                verts[f[fc, 2]],
+                T[rows].astype(dt),
+                prec=prec,
+                force_exact=force_exact,
+            )
+            cases = rows.size
+            decided = int(np.count_nonzero(res.filter_decided))
+            hit = np.flatnonzero(res.hit)
+            if hit.size:
+                t = res.t
+                kind = res.kind
+                # Pairs are sorted by (ray, face): the same order as the brute-force loop.
+                for k in hit.tolist():
+                    i, j, tk = int(rows[k]), int(fc[k]), t[k]
+                    if best_t[i] is None or tk < best_t[i]:
+                        best_t[i], face[i], ties[i], kinds[i] = tk, j, (j,), kind[k]
+                    elif tk == best_t[i]:
+                        ties[i] = (*ties[i], j)
+    tie = np.array([len(x) > 1 for x in ties], dtype=bool)
+    return NearestHit(face=face, t=best_t, tie=tie, tie_faces=ties, kind=kinds,
+                      cases=cases, filter_decided=decided, precision=prec, accel="bvh")
