@@ -19,8 +19,9 @@ sign of the direction along the split axis, an explicit stack), run for many ray
 every active ray advances one node per step. The box test is pbrt's precomputed
 ``Bounds3::IntersectP`` written inline (:func:`_slab_precomputed`, checked against
 :func:`robustray.shapes.box.intersect_box` ``variant="precomputed"``: calling the public
-kernel per step re-derived 1/d and re-validated every pair, several times slower), or
-``intersect_box(variant="corrected")`` on request; the triangle test is
+kernel per step re-derived 1/d and re-validated every pair, several times slower), or the
+closed-box ``intersect_box(variant="corrected")`` on request, also inline
+(:func:`_slab_corrected`, checked against the public kernel the same way); the triangle test is
 :func:`robustray.shapes.triangle.intersect_triangle` on the flattened (ray, primitive)
 pairs of the leaves reached in a step.
 """
@@ -33,7 +34,6 @@ from ._validate import as_float_array, as_vectors
 from .errors import InvalidArgument, PrecisionMismatch, RobustRayError, describe
 from .memory import MemoryArena
 from .precision import FLOAT32, FLOAT64, Precision
-from .shapes.box import intersect_box
 from .shapes.triangle import intersect_triangle
 
 __all__ = ["BVH", "node_dtype"]
@@ -515,6 +515,7 @@ class BVH:
         ray = np.arange(r)
         ao = np.ascontiguousarray(o.T)
         ainv = np.ascontiguousarray(inv_all.T)
+        ad = np.ascontiguousarray(d.T)
         aneg = ainv < 0
         a3 = np.arange(3)[:, None]
         near_off = (3 * aneg + a3) * n_nodes
@@ -532,11 +533,7 @@ class BVH:
             near = corners.take(near_off + cur)
             far = corners.take(far_off + cur)
             if corrected:
-                lo = np.where(aneg, far, near).T
-                hi = np.where(aneg, near, far).T
-                hit, _, _ = intersect_box(
-                    o[ray], d[ray], acull, lo, hi, variant="corrected", prec=prec
-                )
+                hit = _slab_corrected(ao, ad, acull, near, far, widen)
             else:
                 hit = _slab_precomputed(ao, ainv, acull, near, far, widen)
             count = n_prims[cur]
@@ -607,6 +604,7 @@ class BVH:
                 k = np.flatnonzero(keep)
                 ray, cur, asp, acull = ray[k], cur[k], asp[k], acull[k]
                 ao, ainv, aneg = ao.take(k, axis=1), ainv.take(k, axis=1), aneg.take(k, axis=1)
+                ad = ad.take(k, axis=1)
                 near_off, far_off = near_off.take(k, axis=1), far_off.take(k, axis=1)
             elif n_live < a:
                 np.copyto(acull, dead_cull, where=~keep)
@@ -648,3 +646,36 @@ def _slab_precomputed(o, inv, ray_tmax, near, far, factor):
         t_min = np.maximum(t_min, np.fmax(tz_min, t_min))
         t_max = np.minimum(t_max, np.fmin(tz_max, t_max))
         return hit & (t_min < ray_tmax) & (t_max > 0)
+
+
+def _slab_corrected(o, d, ray_tmax, near, far, factor):
+    """:func:`robustray.shapes.box.intersect_box` ``variant="corrected"``, inline.
+
+    Operands are axis-major (3, A); ``near``/``far`` are the corners selected by dirIsNeg as
+    in :func:`_slab_precomputed`. Per axis the distances are ``(corner - o) / d`` (divided,
+    not multiplied by a precomputed 1/d, exactly as the public kernel: 1/d overflows for a
+    tiny d where the quotient does not); because rounding is monotone the near corner's
+    quotient is the smaller one, as the kernel's min/max selects. A parallel axis (d = +-0)
+    is inside for every t when ``lo <= o <= hi`` and a miss otherwise (no 0 * inf). tests/
+    unit/test_bvh.py checks the answers equal the public kernel's, NaN and inf cases included.
+
+    Error bound
+    -----------
+    As :func:`_slab_precomputed`: far distances and ``ray_tmax`` are scaled by
+    ``factor = 1 + 2 gamma(3)``, so an exact crossing of the closed box is never rejected,
+    assuming round to nearest and no overflow; parallel rays are decided exactly.
+    Source: PBR 3e section 3.9.2, corrected for pbrt-robustness.md section 4.3.
+    """
+    with np.errstate(all="ignore"):
+        par = d == 0
+        # The box's own corners (the dirIsNeg selection undone; nodes are never empty).
+        lo = np.minimum(near, far)
+        hi = np.maximum(near, far)
+        outside = par & ~((lo <= o) & (o <= hi))
+        t_near = np.where(par, -np.inf, (near - o) / d)
+        t_far = np.where(par, np.inf, ((far - o) / d) * factor)
+        t0 = np.maximum(np.maximum(t_near[0], t_near[1]), t_near[2])
+        t0 = np.maximum(t0, near.dtype.type(0))
+        t1 = np.minimum(np.minimum(t_far[0], t_far[1]), t_far[2])
+        t1 = np.minimum(t1, ray_tmax * factor)
+        return ~outside.any(axis=0) & (t0 <= t1)

@@ -351,3 +351,21 @@ def test_inline_slab_test_is_pbrts_precomputed_variant() -> None:
     got = _slab_precomputed(o.T, inv.T, tm, near.T, far.T, FLOAT32.box_enlargement)
     np.testing.assert_array_equal(got, want)
     assert want.any() and not want.all()
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_inline_corrected_slab_test_is_the_public_corrected_variant(dtype) -> None:
+    from robustray.bvh import _slab_corrected
+    from robustray.shapes.box import intersect_box
+
+    o, d, tm, lo, hi = (x.astype(dtype) for x in _slab_cases())
+    # Tiny directions too: 1/d overflows there, the quotient does not.
+    d[::97, 0] = dtype(np.finfo(dtype).smallest_subnormal)
+    prec = FLOAT32 if dtype == np.float32 else FLOAT64
+    want, _, _ = intersect_box(o, d, tm, lo, hi, variant="corrected", prec=prec)
+    with np.errstate(all="ignore"):
+        neg = (dtype(1) / d) < 0
+    near, far = np.where(neg, hi, lo), np.where(neg, lo, hi)
+    got = _slab_corrected(o.T, d.T, tm, near.T, far.T, prec.box_enlargement)
+    np.testing.assert_array_equal(got, want)
+    assert want.any() and not want.all()
