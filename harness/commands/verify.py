@@ -146,13 +146,15 @@ def verify(target: str, out: str | Path, *, suite: str = "verify", cases: int = 
            batch_size: int | None = None, batch_timeout: float = 120.0,
            plugins: tuple[str, ...] = (), families: tuple[str, ...] | None = None,
            properties: tuple[str, ...] | None = None, tolerate_rate: float = 0.0,
-           max_self_hit_rate: float | None = None, log=None) -> VerifyResult:
+           max_self_hit_rate: float | None = None, shrink_time: float = 10.0,
+           log=None) -> VerifyResult:
     """Run the verify suite on ``target`` into ``out``; see the module docs."""
     ids = properties or verify_properties(suite)
     spec = CampaignSpec(targets=(target,), properties=ids, families=families, cases=cases,
                         seed=seed, workers=workers, time_budget=time_budget,
                         batch_size=batch_size or min(cases, 2_500), preset="standard",
-                        plugins=tuple(plugins), batch_timeout=batch_timeout)
+                        plugins=tuple(plugins), batch_timeout=batch_timeout,
+                        shrink_time=shrink_time)
     result = run_campaign(spec, out, log=log)
     rows = verdicts(result.summary, tolerate_rate, max_self_hit_rate)
     code = _exit_code(rows, bool(result.unusable))
@@ -228,13 +230,15 @@ def write_html(root: Path, rows: list[dict[str, Any]], dest: Path) -> str:
               help="Run every property on these families instead of its defaults.")
 @click.option("--plugin", "plugins", multiple=True, metavar="MODULE_OR_FILE",
               help="Module or .py file registering properties, families, targets or options.")
+@click.option("--shrink-time", type=click.FloatRange(min=0, min_open=True), default=10.0,
+              show_default=True, metavar="SECONDS", help="Time to shrink each counterexample.")
 @click.option("--tolerate-rate", type=click.FloatRange(min=0, max=1), default=0.0,
               show_default=True, help="Violation rate a claim may have and still pass.")
 @click.option("--max-self-hit-rate", type=click.FloatRange(min=0, max=1),
               help="Turn spawn.self_hit_rate into a claim: fail above this rate.")
 def verify_cmd(target, c_lib, suite, cases, time_budget, seed, workers, batch_size,
-               batch_timeout, out, html_out, properties, families, plugins, tolerate_rate,
-               max_self_hit_rate) -> None:
+               batch_timeout, out, html_out, properties, families, plugins, shrink_time,
+               tolerate_rate, max_self_hit_rate) -> None:
     """Verify TARGET (or --c-lib PATH); exit 0 held, 2 violations, 3 unusable, 1 error."""
     from harness.cli import ERR
 
@@ -248,7 +252,7 @@ def verify_cmd(target, c_lib, suite, cases, time_budget, seed, workers, batch_si
                      workers=workers, batch_size=batch_size, batch_timeout=batch_timeout,
                      plugins=tuple(plugins), families=tuple(families) or None,
                      properties=tuple(properties) or None, tolerate_rate=tolerate_rate,
-                     max_self_hit_rate=max_self_hit_rate)
+                     max_self_hit_rate=max_self_hit_rate, shrink_time=shrink_time)
     except (CampaignError, RobustRayError) as exc:
         click.echo(f"robustray verify: {exc}", err=True)
         sys.exit(ERR)
