@@ -2,8 +2,9 @@
 
 Implements the target protocol of DESIGN.md section 6 (``factory(vertices, faces)`` ->
 object with ``intersect`` and ``occluded``). Brute force over the faces (:func:`nearest_hits`),
-vectorised over rays and chunks of faces; a BVH will take over above a size threshold once
-``robustray/bvh.py`` exists, and the brute-force path stays as the reference.
+vectorised over rays and chunks of faces, for small calls; a :class:`robustray.bvh.BVH` (built
+once, on the first call that needs it) above :data:`BVH_MIN_PAIRS` ray/face pairs per call.
+The brute-force path stays as the reference.
 """
 
 from __future__ import annotations
@@ -11,11 +12,19 @@ from __future__ import annotations
 import numpy as np
 
 from ._validate import as_float_array, as_vectors
+from .bvh import BVH
 from .errors import InvalidArgument, PrecisionMismatch, describe
 from .precision import FLOAT32, FLOAT64, Precision
 from .shapes.triangle import intersect_triangle
 
-__all__ = ["MeshIntersector", "nearest_hits"]
+__all__ = ["BVH_MIN_PAIRS", "MeshIntersector", "nearest_hits"]
+
+#: A call with more ray/face pairs (rays x faces) than this goes through the BVH. Measured
+#: on this project's 2-core machine (icospheres of 20..1280 faces, 16..4096 rays from inside,
+#: medians of 5; docs/findings.md "Memory and BVH"): brute force costs ~0.85 us per pair and
+#: BVH traversal has a fixed cost of ~30 ms per call, so they cross near 8e4 pairs whatever
+#: the face count; above 1.3e5 pairs the BVH is ahead on every mesh measured.
+BVH_MIN_PAIRS = 1 << 17
 
 # Ray-face pairs evaluated per kernel call: large enough to amortise numpy's per-call cost,
 # small enough to bound the temporary arrays (~30 arrays of this many elements).
@@ -95,6 +104,13 @@ class MeshIntersector:
     faces : (F, 3) integer array of vertex indices.
     prec : Precision
         Working precision of the kernel (default FLOAT32, what pbrt renders with).
+    accel : {"auto", "brute", "bvh"}
+        ``"auto"``: the BVH for calls above :data:`BVH_MIN_PAIRS` ray/face pairs, brute
+        force below. The BVH traverses with the closed-box ("corrected") slab test, because
+        pbrt's precomputed one loses rays lying in a node's face plane (docs/findings.md);
+        it reduces hits like brute force (smallest computed t, then the lower face index),
+        so both give the same t, prim, b1, b2 except for a near-tie the BVH's culling
+        settles by exact-t bounds (see :class:`robustray.bvh.BVH`, Notes).
 
     Attributes
     ----------
@@ -104,9 +120,13 @@ class MeshIntersector:
         ``"float32"`` or ``"float64"``.
     """
 
-    def __init__(self, vertices, faces, prec: Precision = FLOAT32):
+    def __init__(self, vertices, faces, prec: Precision = FLOAT32, accel: str = "auto"):
         if prec not in (FLOAT32, FLOAT64):
             raise InvalidArgument(f"prec={describe(prec)} must be FLOAT32 or FLOAT64")
+        if accel not in ("auto", "brute", "bvh"):
+            raise InvalidArgument(f"accel={accel!r} must be 'auto', 'brute' or 'bvh'")
+        self.accel = accel
+        self._bvh: BVH | None = None
         self.prec = prec
         self.name = "robustray" if prec is FLOAT32 else "robustray-float64"
         self.precision = prec.name
@@ -154,6 +174,18 @@ class MeshIntersector:
             )
         return o, d, tm
 
+    def uses_bvh(self, n_rays: int) -> bool:
+        """Whether a call with ``n_rays`` rays goes through the BVH."""
+        if self.accel != "auto":
+            return self.accel == "bvh"
+        return n_rays * self.faces.shape[0] > BVH_MIN_PAIRS
+
+    def bvh(self) -> BVH:
+        """The BVH over the faces (built on first use, then kept)."""
+        if self._bvh is None:
+            self._bvh = BVH(self.vertices, self.faces, self.prec, box_variant="corrected")
+        return self._bvh
+
     def intersect(self, origins, directions, tmax) -> dict[str, np.ndarray]:
         """Nearest hit per ray: ``{"t", "prim", "b1", "b2"}`` (DESIGN.md section 6).
 
@@ -161,12 +193,16 @@ class MeshIntersector:
         are in the working dtype, prim is int64.
         """
         o, d, tm = self._rays(origins, directions, tmax)
+        if self.uses_bvh(o.shape[0]):
+            return self.bvh().intersect(o, d, tm)
         t, prim, b1, b2 = nearest_hits(o, d, tm, self._p0, self._p1, self._p2, prec=self.prec)
         return {"t": t, "prim": prim, "b1": b1, "b2": b2}
 
     def occluded(self, origins, directions, tmax) -> np.ndarray:
         """(N,) bool: whether any face is hit in (0, tmax]."""
         o, d, tm = self._rays(origins, directions, tmax)
+        if self.uses_bvh(o.shape[0]):
+            return self.bvh().occluded(o, d, tm)
         t, _, _, _ = nearest_hits(
             o, d, tm, self._p0, self._p1, self._p2, prec=self.prec, any_hit=True
         )

@@ -136,3 +136,66 @@ def test_bad_arguments():
         m.intersect(
             np.zeros((2, 3), np.float32), np.zeros((2, 3), np.float32), np.zeros(3, np.float32)
         )
+
+
+def _grid_surface(n=8):
+    """An n x n grid of unit squares at integer heights 0..2: exact vertices, edges, ties."""
+    rng = np.random.default_rng(5)
+    i, j = np.meshgrid(np.arange(n + 1), np.arange(n + 1), indexing="ij")
+    v = np.stack([i, j, rng.integers(0, 3, i.shape)], -1).reshape(-1, 3).astype(np.float32)
+    idx = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
+    a, b, c, d = idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]
+    f = np.concatenate([np.stack([a, b, c], -1), np.stack([a, c, d], -1)]).reshape(-1, 3)
+    return v, f.astype(np.int32)
+
+
+def _switch_rays(v, f, n, seed):
+    """Rays from below at quarter-integer points, exactly through vertices and edge midpoints,
+    plus random ones; about a quarter with a finite tmax."""
+    rng = np.random.default_rng(seed)
+    o = np.round(rng.uniform(-1, 9, (n, 3)) * 4) / 4
+    o[:, 2] = -2
+    e = f[rng.integers(0, len(f), n)]
+    mid = (v[e[:, 0]].astype(np.float64) + v[e[:, 1]]) / 2
+    target = np.where((np.arange(n) % 3 == 0)[:, None], v[rng.integers(0, len(v), n)], mid)
+    d = np.where((np.arange(n) % 3 == 2)[:, None], rng.standard_normal((n, 3)), target - o)
+    tm = np.where(rng.random(n) < 0.25, 3.0, np.inf)
+    return o.astype(np.float32), d.astype(np.float32), tm.astype(np.float32)
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=str)
+@pytest.mark.parametrize("n_rays", [16, 4000], ids=["below", "above"])
+def test_bvh_switch_gives_the_brute_force_answer(prec, n_rays):
+    v, f = _grid_surface()
+    o, d, tm = _switch_rays(v, f, n_rays, seed=n_rays)
+    auto = MeshIntersector(v, f, prec=prec)
+    assert auto.uses_bvh(n_rays) == (n_rays * len(f) > mesh_mod.BVH_MIN_PAIRS)
+    brute = MeshIntersector(v, f, prec=prec, accel="brute").intersect(o, d, tm)
+    for m in (auto, MeshIntersector(v, f, prec=prec, accel="bvh")):
+        got = m.intersect(o, d, tm)
+        for k in ("t", "prim", "b1", "b2"):
+            assert got[k].dtype == brute[k].dtype
+            np.testing.assert_array_equal(got[k], brute[k], err_msg=k)
+        np.testing.assert_array_equal(m.occluded(o, d, tm), np.isfinite(brute["t"]))
+    # Vertex and edge rays give ties: the lower prim wins in both paths (checked above) and
+    # there are many of them on this grid.
+    assert (brute["prim"] >= 0).mean() > 0.5
+
+
+def test_bvh_switch_on_a_closed_mesh_from_inside():
+    v, f = sphere_mesh(16, 24)
+    rng = np.random.default_rng(9)
+    n = 2000
+    o = ((rng.random((n, 3)) - 0.5) * 0.8).astype(np.float32)
+    d = rng.standard_normal((n, 3)).astype(np.float32)
+    tm = np.full(n, np.inf, np.float32)
+    m = MeshIntersector(v, f)
+    assert m.uses_bvh(n)
+    got = m.intersect(o, d, tm)
+    want = MeshIntersector(v, f, accel="brute").intersect(o, d, tm)
+    for k in ("t", "prim", "b1", "b2"):
+        np.testing.assert_array_equal(got[k], want[k], err_msg=k)
+    assert (got["prim"] >= 0).all()
+    assert m.bvh() is m.bvh()  # built once
+    with pytest.raises(InvalidArgument, match="accel="):
+        MeshIntersector(v, f, accel="octree")
