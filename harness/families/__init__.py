@@ -27,6 +27,7 @@ from . import _scenes as sc
 from ._batch import CaseBatch, OperandBatch, array_from_json, array_to_json
 from ._common import P_DIST, P_OFFSET, P_SCALE, p_rays
 from ._spec import Draw, Family, Parameter, batch_rng
+from .meshes import MESH_FAMILIES
 
 __all__ = [
     "FAMILIES",
@@ -367,7 +368,7 @@ _LIST = [
     ),
 ]
 
-FAMILIES: dict[str, Family] = {f.name: f for f in _LIST}
+FAMILIES: dict[str, Family] = {f.name: f for f in (*_LIST, *MESH_FAMILIES)}
 
 
 def get(name: str) -> Family:
