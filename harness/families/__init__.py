@@ -27,6 +27,7 @@ from . import _scenes as sc
 from ._batch import CaseBatch, OperandBatch, array_from_json, array_to_json
 from ._common import P_DIST, P_OFFSET, P_SCALE, p_rays
 from ._spec import Draw, Family, Parameter, batch_rng
+from .extra import EXTRA_FAMILIES
 from .meshes import MESH_FAMILIES
 
 __all__ = [
@@ -368,7 +369,7 @@ _LIST = [
     ),
 ]
 
-FAMILIES: dict[str, Family] = {f.name: f for f in (*_LIST, *MESH_FAMILIES)}
+FAMILIES: dict[str, Family] = {f.name: f for f in (*_LIST, *EXTRA_FAMILIES, *MESH_FAMILIES)}
 
 
 def get(name: str) -> Family:

@@ -475,6 +475,31 @@ def _enclosure_outcome(ops: list[_Op], n: int) -> Evaluation:
     return Evaluation(violated=violated, metrics=metrics, answer={"first_bad": first_bad})
 
 
+def _enclosure_scores(ops: list[_Op], n: int) -> np.ndarray:
+    """Per case, the hunting score of ``interval.enclosure``: over the value operations, the
+    signed distance of the exact result to the nearest bound in ulps of that bound, negative
+    inside (-min(ex - low, high - ex) / ulp), positive outside (how far past the bound).
+    Computed exactly and rounded once; -inf where no operation has a finite interval."""
+    score = np.full(n, -np.inf)
+    for op in ops:
+        if op.kind != "value":
+            continue
+        lo = np.asarray(op.low, dtype=np.float64).ravel()
+        hi = np.asarray(op.high, dtype=np.float64).ravel()
+        with np.errstate(all="ignore"):  # ulp(+-inf) is NaN; those cases are skipped below
+            ulo = np.abs(np.asarray(rf.ulp(np.asarray(op.low).ravel()), dtype=np.float64))
+            uhi = np.abs(np.asarray(rf.ulp(np.asarray(op.high).ravel()), dtype=np.float64))
+        for i in np.flatnonzero(op.defined):
+            x = op.exact[i]
+            if x is None or not all(math.isfinite(v) and v > 0 for v in (ulo[i], uhi[i])):
+                continue
+            below = (mpq(lo[i]) - x) / mpq(ulo[i])  # > 0: the exact value is under low
+            above = (x - mpq(hi[i])) / mpq(uhi[i])  # > 0: over high
+            s = float(max(below, above))
+            score[i] = max(score[i], s)
+    return score
+
+
 def _operands(batch: Any, k: int) -> tuple[np.ndarray, ...]:
     a = batch.arrays
     arity = a["value"].shape[1]
@@ -600,7 +625,21 @@ class IntervalEnclosure(ReferenceProperty):
         return (iv.sum_of_products if self.variant == "faithful"
                 else iv.sum_of_products_conservative)
 
-    def evaluate(self, batch: Any) -> Evaluation:
+    hunt_family = "interval_operands"
+
+    def hunt_strategy(self, prec: Any) -> Any:
+        """One-case ``interval_operands`` batches (arity 4, mixed magnitudes)."""
+        from harness.families import FAMILIES
+
+        return FAMILIES["interval_operands"].strategy(self.family_params["interval_operands"],
+                                                       prec)
+
+    def score(self, case: Any, target: Any) -> float:
+        """The exact result's signed distance to the nearest bound, in ulps (negative inside;
+        > 0 is a violation): see :func:`_enclosure_scores`."""
+        return float(self.evaluate(case, scores=True).oracle["enclosure_score"][0])
+
+    def evaluate(self, batch: Any, *, scores: bool = False) -> Evaluation:
         prec = batch.prec
         parts = [_operands(batch, k) for k in range(4)]
         I = [iv.Interval(p[2], p[3], prec) for p in parts]
@@ -672,6 +711,8 @@ class IntervalEnclosure(ReferenceProperty):
         ev = _enclosure_outcome(ops, n)
         ev.metrics["excluded.products_out_of_range"] = Metric.of((~in_range).astype(np.int64))
         ev.oracle = {"a": xa, "b": xb, "c": xc, "d": xd}
+        if scores:
+            ev.oracle["enclosure_score"] = _enclosure_scores(ops, n)
         ev.answer.update({
             **{f"{k}_{e}": np.asarray(getattr(i, e)) for k, i in zip("abcd", I, strict=True)
                for e in ("low", "high")},

@@ -1,9 +1,9 @@
 """Reference-level shape properties: box, triangle bounds, transforms, offsetting, spawning.
 
 Properties (DESIGN.md section 5): ``box.conservative``, ``tri.t_bound``, ``tri.p_error``,
-``transform.point_error``, ``offset.correct_side``, ``spawn.no_self_hit``. (``sphere.t_bound``
-and ``sphere.p_error`` are not here yet: ``robustray.shapes.sphere`` had not landed when this
-catalogue was written.) Each runs in both precisions; each decides its claim exactly
+``tri.edge_sign``, ``transform.point_error``, ``offset.correct_side``, ``spawn.no_self_hit``
+(``sphere.t_bound`` and ``sphere.p_error`` are in :mod:`.reference_sphere`). Each runs in both
+precisions; each decides its claim exactly
 (:mod:`harness.oracle`: the filtered triangle and box oracles, or mpq arithmetic), and reports
 the oracle's filter-failure rate as the metric ``oracle.filter_failed`` (1 per case the
 float filter sent to the exact tier) where a filtered oracle is used.
@@ -25,7 +25,9 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from gmpy2 import mpq
 
+import robustray.eft as reft
 import robustray.offset as roff
 import robustray.shapes.box as rbox
 import robustray.shapes.triangle as rtri
@@ -40,6 +42,7 @@ __all__ = [
     "OffsetCorrectSide",
     "SpawnNoSelfHit",
     "TransformPointError",
+    "TriEdgeSign",
     "TriPError",
     "TriTBound",
 ]
@@ -78,7 +81,9 @@ class BoxConservative(ReferenceProperty):
         "intersect_box reports a hit for every ray whose segment 0 <= t <= tmax meets the "
         "closed box exactly (faithful: pbrt's generic and precomputed IntersectP)."
     )
-    families = ("box_face", "box_edge", "box_corner")
+    # box_graze (harness.families.extra): off-lattice rays touching an edge or corner, where
+    # the slab distances are inexact and the 1 + 2 gamma(3) factor is what keeps the hit.
+    families = ("box_face", "box_edge", "box_corner", "box_graze")
     metrics = {
         "t0_rel_error": "|t0 - t_enter| / t_enter on hits (exact, rounded once)",
         "t1_over_exit": "t1 / t_exit on hits with a finite exit (>= 1 when t1 is conservative)",
@@ -148,11 +153,24 @@ class TriTBound(ReferenceProperty):
     )
     families = _TRI_FAMILIES
     cost = 2.0
+    hunt_family = "grazing"
     metrics = {
         "ratio": "|t - t_exact| / delta_t on hits (<= 1 when the bound holds)",
         "error_ulps": "|t - t_exact| in ulps of t",
         "oracle.filter_failed": "1 where the float filter sent the case to the exact tier",
     }
+
+    def hunt_strategy(self, prec: Any) -> Any:
+        """One-case ``grazing`` batches: the t error grows as the ray grazes the plane."""
+        from harness.families import FAMILIES
+
+        return FAMILIES["grazing"].strategy({}, prec)
+
+    def score(self, case: Any, target: Any) -> float:
+        """max |t - t_exact| / delta_t over the faces and edge forms of a one-case batch
+        (> 1 is a violation; 0 when nothing is hit)."""
+        m = self.evaluate(case).metrics["ratio"]
+        return 0.0 if m.max is None else float(m.max)
 
     def evaluate(self, batch: Any) -> Evaluation:
         n = batch.n_cases
@@ -425,7 +443,139 @@ class SpawnNoSelfHit(ReferenceProperty):
                           answer=answer)
 
 
-for _cls in (BoxConservative, TriTBound, TriPError, TransformPointError, OffsetCorrectSide,
-             SpawnNoSelfHit):
+# ---------------------------------------------------------------------------------------------
+# tri.edge_sign
+
+
+def _sheared(o, d, p0, p1, p2, prec):
+    """Steps 1-3 of pbrt's watertight test (translate, permute, shear x and y) in the working
+    dtype, as :func:`robustray.shapes.triangle.intersect_triangle` performs them: the float
+    coordinates its edge functions are computed from. Returns ((x0, x1, x2), (y0, y1, y2))."""
+    with np.errstate(all="ignore"):
+        kz = rtri._max_dimension(np.abs(d))
+        kx = (kz + 1) % 3
+        ky = (kx + 1) % 3
+        rows = np.arange(o.shape[0])
+        dx, dy, dz = d[rows, kx], d[rows, ky], d[rows, kz]
+        sx, sy = -dx / dz, -dy / dz
+        xs, ys = [], []
+        for p in (p0, p1, p2):
+            pt = p - o
+            xs.append(pt[rows, kx] + sx * pt[rows, kz])
+            ys.append(pt[rows, ky] + sy * pt[rows, kz])
+    return tuple(xs), tuple(ys)
+
+
+# The edge function e_k uses the vertices (a, b): e0 = x1 y2 - y1 x2, e1 = x2 y0 - y2 x0,
+# e2 = x0 y1 - y0 x1 (pbrt-v3/v4 IntersectTriangle).
+_EDGE_PAIRS = ((1, 2), (2, 0), (0, 1))
+
+
+def _float_edges(xs, ys, form, prec):
+    """The edge functions in the working dtype *before* pbrt's double fallback, computed
+    independently of the triangle module (v3: plain products; v4: DifferenceOfProducts)."""
+    out = []
+    with np.errstate(all="ignore"):
+        for a, b in _EDGE_PAIRS:
+            if form == "v3":
+                out.append(xs[a] * ys[b] - ys[a] * xs[b])
+            else:
+                out.append(reft.difference_of_products(xs[a], ys[b], ys[a], xs[b], prec=prec))
+    return out
+
+
+class TriEdgeSign(ReferenceProperty):
+    """Where a float edge function rounds to zero, the kernel decides with the exact signs."""
+
+    base_id = "tri.edge_sign"
+    claim = (
+        "For every ray where an edge function of intersect_triangle rounds to zero in the "
+        "working precision, a reported hit has exact edge functions (of the kernel's sheared "
+        "float coordinates) of one sign, and b_i = 0 exactly where the exact e_i = 0 "
+        "(float32: v3 and v4 forms, by pbrt's double recompute; float64: v4 form, whose "
+        "DifferenceOfProducts keeps the sign; pbrt has no fallback in double builds)."
+    )
+    families = ("edge", "vertex")
+    cost = 2.0
+    metrics = {
+        "rounded_to_zero.<form>": "1 per ray and face where some float edge function is 0",
+        "inexact_zero.<form>": "1 where such a float zero is not an exact zero (the cases "
+        "pbrt's double fallback exists for)",
+        "violated.<form>": "1 where the claim fails for that edge form",
+        "unclaimed.v3_float64_wrong_sign_hit": "float64 v3 hits with mixed exact edge signs "
+        "or a b_i = 0 whose exact e_i is not 0 (measured, not claimed: no fallback in double)",
+        "excluded.underflow": "1 where an exact nonzero e_i or e_i / det is below the "
+        "smallest normal (the zero could be an underflow, outside the assumptions)",
+    }
+
+    def evaluate(self, batch: Any) -> Evaluation:
+        prec = batch.prec
+        n = batch.n_cases
+        o, d, tm = _rays(batch)
+        violated = np.zeros(n, dtype=bool)
+        metrics: dict[str, Metric] = {}
+        answer: dict[str, Any] = {}
+        oracle: dict[str, Any] = {}
+        tiny = mpq(float(np.finfo(prec.dtype).tiny))
+        excluded_all = np.zeros(n, dtype=bool)
+        for f in range(batch.faces.shape[0]):
+            p0, p1, p2 = _face_vertices(batch, f)
+            xs, ys = _sheared(o, d, p0, p1, p2, prec)
+            qx = [_exact(x) for x in xs]
+            qy = [_exact(y) for y in ys]
+            for form in ("v4", "v3"):
+                claimed = prec.name == "float32" or form == "v4"
+                fe = _float_edges(xs, ys, form, prec)
+                zero = (fe[0] == 0) | (fe[1] == 0) | (fe[2] == 0)
+                hits = rtri.intersect_triangle(o, d, tm, p0, p1, p2, edge_form=form, prec=prec)
+                bs = (hits.b0, hits.b1, hits.b2)
+                bad = np.zeros(n, dtype=bool)
+                inexact = np.zeros(n, dtype=bool)
+                excluded = np.zeros(n, dtype=bool)
+                signs = np.zeros((n, 3), dtype=np.int8)
+                for i in np.flatnonzero(zero):
+                    row = [qx[k][i] for k in range(3)] + [qy[k][i] for k in range(3)]
+                    if any(v is None for v in row):
+                        excluded[i] = True
+                        continue
+                    ex = [qx[a][i] * qy[b][i] - qy[a][i] * qx[b][i] for a, b in _EDGE_PAIRS]
+                    det = ex[0] + ex[1] + ex[2]
+                    signs[i] = [(e > 0) - (e < 0) for e in ex]
+                    inexact[i] = any(fe[k][i] == 0 and ex[k] != 0 for k in range(3))
+                    small = any(e != 0 and (abs(e) < tiny or (det != 0 and abs(e / det) < tiny))
+                                for e in ex)
+                    if small:
+                        excluded[i] = True
+                        continue
+                    if not hits.hit[i]:
+                        continue
+                    mixed = signs[i].max() > 0 and signs[i].min() < 0
+                    zero_mismatch = any((bs[k][i] == 0) != (ex[k] == 0) for k in range(3))
+                    bad[i] = mixed or zero_mismatch
+                key = f"{form}.face{f}"
+                for name, vals in ((f"rounded_to_zero.{form}", zero),
+                                   (f"inexact_zero.{form}", inexact[zero])):
+                    metrics[name] = metrics.get(name, Metric()).merge(
+                        Metric.of(vals.astype(np.int64)))
+                excluded_all |= excluded
+                if claimed:
+                    violated |= bad
+                    metrics[f"violated.{form}"] = metrics.get(
+                        f"violated.{form}", Metric()).merge(Metric.of(bad.astype(np.int64)))
+                else:
+                    name = "unclaimed.v3_float64_wrong_sign_hit"
+                    metrics[name] = metrics.get(name, Metric()).merge(
+                        Metric.of(bad[zero].astype(np.int64)))
+                if f == 0:
+                    answer[f"{key}.hit"] = hits.hit
+                    answer[f"{key}.b"] = np.stack(bs, axis=1)
+                    answer[f"{key}.float_edges"] = np.stack(fe, axis=1)
+                    oracle[f"{key}.exact_edge_signs"] = signs
+        metrics["excluded.underflow"] = Metric.of(excluded_all.astype(np.int64))
+        return Evaluation(violated=violated, metrics=metrics, oracle=oracle, answer=answer)
+
+
+for _cls in (BoxConservative, TriTBound, TriPError, TriEdgeSign, TransformPointError,
+             OffsetCorrectSide, SpawnNoSelfHit):
     register(_cls())
 

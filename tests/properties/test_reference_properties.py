@@ -1,4 +1,5 @@
-"""The reference-level property catalogue (reference_numeric, reference_shapes).
+"""The reference-level property catalogue (reference_numeric, reference_shapes,
+reference_memory, reference_sphere).
 
 Each property is run on small seeded batches of its default families in both precisions:
 unmodified robustray routines must hold where pbrt is conservative, and the faithful
@@ -13,6 +14,7 @@ import pytest
 
 from harness.families import gen
 from harness.properties import REGISTRY, TargetInfo, load_catalogue
+from harness.properties import reference_memory as rmp
 from harness.properties import reference_numeric as rn
 from harness.properties import reference_shapes as rs
 from robustray import FLOAT32, FLOAT64
@@ -21,7 +23,11 @@ load_catalogue()
 
 PRECS = [FLOAT32, FLOAT64]
 HOLDING = ["float.next_up_down", "gamma.bound", "efloat.enclosure", "tri.t_bound",
-           "transform.point_error", "offset.correct_side", "spawn.no_self_hit"]
+           "transform.point_error", "offset.correct_side", "spawn.no_self_hit",
+           "tri.edge_sign", "sphere.p_error", "arena.no_overlap", "arena.aligned",
+           "arena.reuse", "arena.accounting", "blocked.indexing", "blocked.roundtrip"]
+MEMORY = ["arena.no_overlap", "arena.aligned", "arena.reuse", "arena.accounting",
+          "blocked.indexing", "blocked.roundtrip"]
 
 
 def _run(prop, prec, n=120, seed=3):
@@ -79,7 +85,8 @@ def test_interval_checks_every_operation():
 def test_reference_properties_skip_foreign_targets():
     foreign = TargetInfo(spec="mt32", name="mt32")
     builtin = TargetInfo(spec="robustray", name="robustray", builtin=True)
-    for pid in HOLDING + ["box.conservative", "tri.p_error", "interval.enclosure"]:
+    for pid in HOLDING + ["box.conservative", "tri.p_error", "interval.enclosure",
+                          "sphere.t_bound"]:
         prop = REGISTRY[pid]
         assert prop.skip_reason(builtin) is None
         assert "built-in robustray target" in prop.skip_reason(foreign)
@@ -108,3 +115,204 @@ def test_gamma_bound_catches_a_too_small_gamma(monkeypatch):
 def test_bad_variant_is_a_clear_error():
     with pytest.raises(ValueError, match="variant='corrected' must be one of"):
         rs.TriTBound("corrected")
+
+
+# ---------------------------------------------------------------------------------------------
+# box.conservative on off-lattice grazing rays (harness.families.extra.box_graze)
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=lambda p: p.name)
+def test_box_graze_needs_the_enlargement_factor(prec, monkeypatch):
+    """Unmodified, every variant keeps every exact hit of box_graze (no NaN slab cases there);
+    with the far-distance factor set to 1 some touching rays are lost."""
+    import robustray.shapes.box as rbox
+
+    b = gen("box_graze", {}, 1, 0, 600, prec)
+    assert b.directions.dtype == prec.dtype and (b.directions != 0).all()
+    faithful, corrected = rs.BoxConservative(), rs.BoxConservative("corrected")
+    ev = faithful.evaluate(b)
+    assert ev.oracle["hit"].sum() > 100, "the family must produce exact hits"
+    assert ev.violated.sum() == 0
+    assert corrected.check(b, None).violations == 0
+    for kern in ("generic", "precomputed"):
+        assert ev.answer[f"{kern}.t0"].dtype == prec.dtype
+    monkeypatch.setattr(rbox, "_enlargement", lambda p: p.type(1))
+    assert faithful.check(b, None).violations > 0
+    assert corrected.check(b, None).violations > 0
+
+
+# ---------------------------------------------------------------------------------------------
+# tri.edge_sign
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=lambda p: p.name)
+def test_edge_sign_sees_inexact_zeros(prec):
+    """The edge family makes v3 float edge functions round to zero with a nonzero exact value
+    (what pbrt's float32 fallback is for); float64 v3 (no fallback in pbrt) is only measured."""
+    o = REGISTRY["tri.edge_sign"].check(gen("edge", {}, 0, 0, 400, prec), None)
+    assert o.violations == 0
+    assert o.metrics["inexact_zero.v3"].sum > 0
+    assert o.metrics["inexact_zero.v4"].sum == 0  # DifferenceOfProducts keeps the sign
+    assert ("violated.v3" in o.metrics) == (prec is FLOAT32)
+    if prec is FLOAT64:
+        # pbrt-v3 in double: a rounded-to-zero edge function makes b_i = 0 on a hit whose
+        # exact e_i is not 0 (docs/findings.md, reference properties).
+        assert o.metrics["unclaimed.v3_float64_wrong_sign_hit"].sum > 0
+
+
+def test_edge_sign_catches_a_missing_fallback(monkeypatch):
+    import robustray.shapes.triangle as rtri
+
+    b = gen("edge", {}, 0, 0, 400, FLOAT32)
+    monkeypatch.setattr(rtri, "_edge_fallback_double", lambda e0, e1, e2, *a: (e0, e1, e2))
+    o = REGISTRY["tri.edge_sign"].check(b, None)
+    assert o.violations > 0
+    assert o.metrics["violated.v3"].sum > 0
+
+
+# ---------------------------------------------------------------------------------------------
+# sphere.t_bound: v4 holds, v3 (pbrt-v3#44) is the documented failure
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=lambda p: p.name)
+def test_sphere_t_bound_fails_only_through_v3(prec):
+    prop = REGISTRY["sphere.t_bound"]
+    v4 = v3 = 0
+    for b, o in _run(prop, prec, n=90):
+        v4 += o.metrics["violated.v4"].sum
+        v3 += o.metrics["violated.v3"].sum
+        assert o.violations >= o.metrics["violated.v3"].sum
+        assert o.metrics["position.v4"].count > 0
+        assert 0 <= o.metrics["position.v4"].min and o.metrics["position.v4"].max <= 1
+        ev = prop.evaluate(b.take([0]))
+        for variant in ("v4", "v3"):
+            assert ev.answer[f"{variant}.t_low"].dtype == prec.dtype
+    assert v4 == 0
+    assert v3 > 0, "pbrt-v3's non-enclosing t intervals (docs/findings.md) must be found"
+
+
+def test_sphere_t_bound_catches_a_narrowed_v4_interval(monkeypatch):
+    """Not vacuous: v4 roots collapsed to their midpoints no longer enclose the exact root."""
+    import robustray.shapes.sphere as rsph
+
+    orig = rsph._roots_v4
+
+    def collapsed(*args):
+        ok, t0, t1 = orig(*args)
+        return ok, (t0[0], t0[0], t0[0]), (t1[0], t1[0], t1[0])
+
+    monkeypatch.setattr(rsph, "_roots_v4", collapsed)
+    b = gen("sphere_random", {}, 0, 0, 200, FLOAT32)
+    assert REGISTRY["sphere.t_bound"].check(b, None).metrics["violated.v4"].sum > 0
+
+
+def test_sphere_p_error_catches_a_small_bound(monkeypatch):
+    import robustray.shapes.sphere as rsph
+
+    monkeypatch.setattr(rsph, "_p_error", lambda p, prec: prec.gamma(1) * abs(p) * prec.type(0))
+    b = gen("sphere_random", {}, 0, 0, 200, FLOAT64)
+    assert REGISTRY["sphere.p_error"].check(b, None).violations > 0
+
+
+# ---------------------------------------------------------------------------------------------
+# arena.* and blocked.*
+
+
+@pytest.mark.parametrize("pid", MEMORY)
+def test_memory_cases_cover_the_documented_ranges(pid):
+    prop = REGISTRY[pid]
+    b = gen(prop.families[0], {}, 0, 0, 300, FLOAT32)
+    a = b.arrays
+    if prop.families[0] == "arena_sequences":
+        assert a["bytes"].max() == 2048 or a["bytes"].max() >= 2000
+        assert a["reset"].any() and set(a["allocator"].tolist()) == {0, 1}
+        assert set(a["kind"].ravel().tolist()) == {0, 1, 2}
+    else:
+        block = 2 ** a["log_block_size"]
+        assert (a["u_res"] % block != 0).any() and (a["u_res"] % block == 0).any()
+        assert set(a["log_block_size"].tolist()) == set(range(6))
+        assert set(a["element"].tolist()) == {0, 1, 2, 3}
+
+
+def test_replay_uses_the_working_dtype():
+    for prec in PRECS:
+        b = gen("arena_sequences", {}, 0, 0, 20, prec)
+        rep = rmp.replay_sequence(b.arrays, 0, prec)
+        typed = [v for views in rep["epochs"] for v, _, _ in views if v.dtype.kind != "u"]
+        for v in typed:
+            assert v.dtype == prec.dtype or v.dtype["t"] == prec.dtype
+        ba, data, _ = rmp.build_blocked(gen("blocked_arrays", {}, 0, 0, 5, prec).arrays, 0, prec)
+        assert ba.dtype == data.dtype
+
+
+def _reset_keeping_current_available(self):
+    self.current_block_pos = 0
+    cur = [self.current_block] if self.current_block is not None else []
+    self.available_blocks[:0] = self.used_blocks + cur
+    self.used_blocks = []
+
+
+@pytest.mark.parametrize(("pid", "module_attr", "broken"), [
+    ("arena.aligned", ("MemoryArena", "round_up"), lambda self, n: n),
+    ("arena.no_overlap", ("MemoryArena", "reset"), _reset_keeping_current_available),
+    ("arena.accounting", ("MemoryArena", "total_allocated"), lambda self: 0),
+    ("blocked.indexing", ("BlockedArray", "_offsets"),
+     lambda self, u, v: (self.block_size ** 2) * (self.u_blocks * (v >> self.log_block_size)
+                                                  + (u >> self.log_block_size))
+     + self.block_size * (u & (self.block_size - 1)) + (v & (self.block_size - 1))),
+], ids=["aligned", "no_overlap", "accounting", "indexing"])
+def test_memory_properties_catch_planted_bugs(monkeypatch, pid, module_attr, broken):
+    """Not vacuous: an arena that does not round, one whose reset also lists the current
+    block as available (first-fit later hands it out again from position 0), one with wrong
+    books, and a BlockedArray with u and v swapped inside a block are caught."""
+    import robustray.memory as rm
+
+    monkeypatch.setattr(getattr(rm, module_attr[0]), module_attr[1], broken)
+    prop = REGISTRY[pid]
+    b = gen(prop.families[0], {"allocator": "arena"} if "arena" in pid else {}, 0, 0, 60,
+            FLOAT32)
+    assert prop.check(b, None).violations > 0
+
+
+def test_reuse_excludes_oversized_blocks_as_documented():
+    """Requests above block_size (blocks 2^10..2^11, requests up to 2^11) are excluded, not
+    judged: the first-fit reuse gap is a documented pbrt finding, outside the claim."""
+    b = gen("arena_sequences", {"block_log_min": 10, "block_log_max": 11,
+                                "allocator": "arena"}, 0, 0, 120, FLOAT32)
+    o = REGISTRY["arena.reuse"].check(b, None)
+    assert o.violations == 0
+    assert o.metrics["excluded.oversized"].sum > 0
+    assert o.metrics["epochs_replayed"].sum > 0
+
+
+# ---------------------------------------------------------------------------------------------
+# Hunting scores
+
+
+@pytest.mark.parametrize("pid", ["tri.t_bound", "interval.enclosure", "sphere.t_bound"])
+def test_hunt_scores_are_defined_on_strategy_cases(pid):
+    from hypothesis import HealthCheck, given, settings
+
+    prop = REGISTRY[pid]
+    seen = []
+
+    @settings(max_examples=15, database=None, deadline=None,
+              suppress_health_check=list(HealthCheck))
+    @given(prop.hunt_strategy(FLOAT32))
+    def check(case):
+        assert case.n_cases == 1
+        assert case.family == (prop.hunt_family or prop.families[0])
+        seen.append(prop.score(case, None))
+
+    check()
+    assert all(isinstance(s, float) and s == s for s in seen)
+
+
+def test_interval_score_sign_matches_the_verdict():
+    prop = REGISTRY["interval.enclosure"]
+    b = gen("interval_operands", {"arity": 4}, 0, 0, 300, FLOAT32)
+    ev = prop.evaluate(b, scores=True)
+    score = ev.oracle["enclosure_score"]
+    # A positive score (exact value past a bound) is a violation of a value operation.
+    assert not (score > 0)[~ev.violated].any()
+    assert (score[~ev.violated] <= 0).all()

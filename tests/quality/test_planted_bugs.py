@@ -17,25 +17,32 @@ from harness.campaign import CampaignSpec, run_campaign
 
 PLANTED = Path(__file__).parent / "planted"
 
-# (plugin file, property that must catch it)
+# (plugin file, property that must catch it, families or None for the property's defaults)
 CASES = [
-    ("tri_drop_delta_e.py", "tri.t_bound"),
-    ("offset_wrong_side.py", "offset.correct_side"),
-    ("efloat_mul_no_outward.py", "efloat.enclosure"),
-    ("transform_gamma2.py", "transform.point_error"),
+    ("tri_drop_delta_e.py", "tri.t_bound", None),
+    ("offset_wrong_side.py", "offset.correct_side", None),
+    ("efloat_mul_no_outward.py", "efloat.enclosure", None),
+    ("transform_gamma2.py", "transform.point_error", None),
+    # The faithful box test already fails on the lattice box families (pbrt's documented
+    # 0 * inf = NaN slab cases), so the factor is tested on the off-lattice family alone,
+    # where the unmodified test has no violation.
+    ("box_no_enlargement.py", "box.conservative", ("box_graze",)),
+    ("tri_no_double_fallback.py", "tri.edge_sign", None),
 ]
 
 
-def _run(tmp_path: Path, props: tuple[str, ...], plugins: tuple[str, ...]) -> dict:
+def _run(tmp_path: Path, props: tuple[str, ...], plugins: tuple[str, ...],
+         families: tuple[str, ...] | None = None) -> dict:
     spec = CampaignSpec(properties=props, preset="quick", workers=1, plugins=plugins,
-                        shrink_time=5.0)
+                        families=families, shrink_time=5.0)
     result = run_campaign(spec, tmp_path, log=lambda msg: None)
     return {e["id"]: e for e in result.summary["properties"]} | {"_root": result.root}
 
 
-@pytest.mark.parametrize(("plugin", "prop"), CASES, ids=[c[0].removesuffix(".py") for c in CASES])
-def test_planted_bug_is_caught_and_shrunk(tmp_path, plugin, prop):
-    entries = _run(tmp_path, (prop,), (str(PLANTED / plugin),))
+@pytest.mark.parametrize(("plugin", "prop", "families"), CASES,
+                         ids=[c[0].removesuffix(".py") for c in CASES])
+def test_planted_bug_is_caught_and_shrunk(tmp_path, plugin, prop, families):
+    entries = _run(tmp_path, (prop,), (str(PLANTED / plugin),), families)
     e = entries[prop]
     assert e["status"] == "fail", e
     assert e["violations"] > 0
@@ -47,9 +54,14 @@ def test_planted_bug_is_caught_and_shrunk(tmp_path, plugin, prop):
 
 
 def test_unmodified_routines_pass_the_same_budget(tmp_path):
-    props = tuple(p for _, p in CASES)
-    entries = _run(tmp_path, props, ())
+    props = tuple(p for _, p, fams in CASES if fams is None)
+    entries = _run(tmp_path / "default", props, ())
     for p in props:
         assert entries[p]["status"] == "pass", entries[p]
         assert entries[p]["violations"] == 0
         assert entries[p]["cases"] > 0
+    for _, p, fams in CASES:
+        if fams is not None:
+            e = _run(tmp_path / p, (p,), (), fams)[p]
+            assert e["status"] == "pass", e
+            assert e["violations"] == 0 and e["cases"] > 0
