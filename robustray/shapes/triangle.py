@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._validate import as_float_array, as_vectors, broadcast_rows
+from ..eft import _difference_of_products, _difference_of_products32
 from ..errors import InvalidArgument, describe
 from ..precision import FLOAT32, FLOAT64, Precision, resolve_precision
 
@@ -78,13 +79,16 @@ def _cross_v3(ax, ay, az, bx, by, bz, prec: Precision):
 
 def _cross_v4(ax, ay, az, bx, by, bz, prec: Precision):
     """pbrt-v4 ``Cross``: each component is a ``DifferenceOfProducts`` in Float."""
-    from ..eft import difference_of_products as dop
-
     return (
-        dop(ay, bz, az, by, prec=prec),
-        dop(az, bx, ax, bz, prec=prec),
-        dop(ax, by, ay, bx, prec=prec),
+        _dop(ay, bz, az, by, prec),
+        _dop(az, bx, ax, bz, prec),
+        _dop(ax, by, ay, bx, prec),
     )
+
+
+def _dop(a, b, c, d, prec: Precision):
+    # The unvalidated kernel: the operands are working-dtype arrays of one shape already.
+    return _difference_of_products(a, b, c, d, prec)
 
 
 def _degenerate(p0, p1, p2, prec: Precision, edge_form: str) -> np.ndarray:
@@ -118,9 +122,18 @@ def _degenerate(p0, p1, p2, prec: Precision, edge_form: str) -> np.ndarray:
 
 def _max_dimension(abs_d: np.ndarray) -> np.ndarray:
     """pbrt ``MaxDimension`` / ``MaxComponentIndex`` of |d|: strict comparisons, so ties go to
-    the higher index (all equal gives 2, x = y > z gives 1)."""
+    the higher index (all equal gives 2, x = y > z gives 1).
+
+    ``(x > y) ? ((x > z) ? 0 : 2) : ((y > z) ? 1 : 2)`` as ``2 - 2 [x>y & x>z] - [x<=y & y>z]``
+    on one-byte flags (a NaN component makes its comparisons false, as in pbrt).
+    """
     x, y, z = abs_d[:, 0], abs_d[:, 1], abs_d[:, 2]
-    return np.where(x > y, np.where(x > z, 0, 2), np.where(y > z, 1, 2)).astype(np.intp)
+    x_gt_y = x > y
+    is0 = (x_gt_y & (x > z)).view(np.uint8)
+    is1 = ((y > z) & ~x_gt_y).view(np.uint8)
+    k = np.subtract(2, is0 << 1, dtype=np.uint8)
+    k -= is1
+    return k.astype(np.intp)
 
 
 def _edge_functions_v3(x0, y0, x1, y1, x2, y2, prec: Precision):
@@ -132,12 +145,21 @@ def _edge_functions_v3(x0, y0, x1, y1, x2, y2, prec: Precision):
 
 
 def _edge_functions_v4(x0, y0, x1, y1, x2, y2, prec: Precision):
-    """pbrt-v4 edge functions, each a ``DifferenceOfProducts`` (Kahan, with an exact fma)."""
-    from ..eft import difference_of_products as dop
+    """pbrt-v4 edge functions, each a ``DifferenceOfProducts`` (Kahan, with an exact fma).
 
-    e0 = dop(x1, y2, y1, x2, prec=prec)
-    e1 = dop(x2, y0, y2, x0, prec=prec)
-    e2 = dop(x0, y1, y0, x1, prec=prec)
+    In float32 the six coordinates are widened to float64 once and shared by the three
+    products (:func:`robustray.eft._difference_of_products32`, bit-identical to the fma form).
+    """
+    if prec is FLOAT32:
+        with np.errstate(all="ignore"):  # signalling NaNs warn when widened
+            X0, Y0, X1, Y1, X2, Y2 = (v.astype(np.float64) for v in (x0, y0, x1, y1, x2, y2))
+        e0 = _difference_of_products32(X1, Y2, Y1, X2)
+        e1 = _difference_of_products32(X2, Y0, Y2, X0)
+        e2 = _difference_of_products32(X0, Y1, Y0, X1)
+        return e0, e1, e2
+    e0 = _dop(x1, y2, y1, x2, prec)
+    e1 = _dop(x2, y0, y2, x0, prec)
+    e2 = _dop(x0, y1, y0, x1, prec)
     return e0, e1, e2
 
 
@@ -170,9 +192,10 @@ def _edge_fallback_double(e0, e1, e2, x0, y0, x1, y1, x2, y2, prec: Precision):
 def _delta_t(xs, ys, zs, e0, e1, e2, inv_det, prec: Precision) -> np.ndarray:
     """pbrt's conservative bound deltaT on the error of t (step 9), every term named.
 
-    ``xs``, ``ys``, ``zs`` are (3, N) stacks of the transformed vertex coordinates: x and y
-    after the shear, z after scaling by Sz. The formulas and their evaluation order are
-    pbrt's (identical in v3 and v4; PBR 3e section 3.9.6):
+    ``xs``, ``ys``, ``zs`` are (3, N) stacks (arrays or sequences of three (N,) arrays) of
+    the transformed vertex coordinates: x and y after the shear, z after scaling by Sz. The
+    formulas and their evaluation order are pbrt's (identical in v3 and v4; PBR 3e section
+    3.9.6):
 
     - max_zt = max|z_i|, delta_z = gamma(3) max_zt
     - max_xt = max|x_i|, max_yt = max|y_i|
@@ -183,32 +206,77 @@ def _delta_t(xs, ys, zs, e0, e1, e2, inv_det, prec: Precision) -> np.ndarray:
     """
     g2, g3, g5 = prec.gamma(2), prec.gamma(3), prec.gamma(5)
     two, three = prec.type(2), prec.type(3)
-    max_zt = _max3(np.abs(zs[0]), np.abs(zs[1]), np.abs(zs[2]))
+    # Same operations in the same order as the formulas above; out= only reuses buffers.
+    max_zt = _max_abs_rows(zs)
+    max_xt = _max_abs_rows(xs)
+    max_yt = _max_abs_rows(ys)
+    max_e = _max_abs3(e0, e1, e2)
     delta_z = g3 * max_zt
-    max_xt = _max3(np.abs(xs[0]), np.abs(xs[1]), np.abs(xs[2]))
-    max_yt = _max3(np.abs(ys[0]), np.abs(ys[1]), np.abs(ys[2]))
-    delta_x = g5 * (max_xt + max_zt)
-    delta_y = g5 * (max_yt + max_zt)
-    delta_e = two * (g2 * max_xt * max_yt + delta_y * max_xt + delta_x * max_yt)
-    max_e = _max3(np.abs(e0), np.abs(e1), np.abs(e2))
-    return three * (g3 * max_e * max_zt + delta_e * max_zt + delta_z * max_e) * np.abs(inv_det)
+    tmp = max_xt + max_zt
+    delta_x = np.multiply(g5, tmp, out=tmp)
+    tmp = max_yt + max_zt
+    delta_y = np.multiply(g5, tmp, out=tmp)
+    acc = g2 * max_xt
+    acc *= max_yt
+    np.multiply(delta_y, max_xt, out=delta_y)
+    acc += delta_y
+    np.multiply(delta_x, max_yt, out=delta_x)
+    acc += delta_x
+    delta_e = np.multiply(two, acc, out=acc)
+    acc = g3 * max_e
+    acc *= max_zt
+    np.multiply(delta_e, max_zt, out=delta_e)
+    acc += delta_e
+    np.multiply(delta_z, max_e, out=delta_z)
+    acc += delta_z
+    np.multiply(three, acc, out=acc)
+    acc *= np.abs(inv_det)
+    return acc
 
 
 def _hit_point(b0, b1, b2, p0, p1, p2, prec: Precision, bounds: bool):
-    """pHit = b0 p0 + b1 p1 + b2 p2 (left to right) and pError = gamma(7) sum |b_i p_i|."""
-    t0 = b0[:, None] * p0
-    t1 = b1[:, None] * p1
-    t2 = b2[:, None] * p2
-    p = t0 + t1 + t2
+    """pHit = b0 p0 + b1 p1 + b2 p2 (left to right) and pError = gamma(7) sum |b_i p_i|.
+
+    ``b_i`` are (M,) and ``p_i`` (M, 3); a vertex shared by every row (a stride-0 broadcast)
+    is used as one (3,) vector. The products are formed as (3, M) arrays (component-major,
+    which avoids numpy's slow length-3 inner loops); the (M, 3) results are their transposes.
+    """
+    t0 = _times_vertex(b0, p0)
+    t1 = _times_vertex(b1, p1)
+    t2 = _times_vertex(b2, p2)
+    p = t0 + t1
+    p += t2
     if not bounds:
-        return p, None
-    p_error = prec.gamma(7) * (np.abs(t0) + np.abs(t1) + np.abs(t2))
-    return p, p_error
+        return p.T, None
+    acc = np.abs(t0, out=t0)
+    acc += np.abs(t1, out=t1)
+    acc += np.abs(t2, out=t2)
+    acc *= prec.gamma(7)
+    return p.T, acc.T
 
 
-def _max3(a, b, c):
-    # pbrt MaxComponent: std::max(x, std::max(y, z)); same as numpy on non-NaN inputs.
-    return np.maximum(a, np.maximum(b, c))
+def _times_vertex(b: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(3, M) products ``b[m] * v[m, c]``; ``v`` is (M, 3), possibly one broadcast vector."""
+    if v.shape[0] and v.strides[0] == 0:
+        return v[0][:, None] * b
+    return v.T * b
+
+
+def _max_abs_rows(a):
+    """``max(|a[0]|, max(|a[1]|, |a[2]|))``; one abs for a (3, N) array."""
+    if not isinstance(a, np.ndarray):
+        return _max_abs3(a[0], a[1], a[2])
+    m = np.abs(a)
+    np.maximum(m[1], m[2], out=m[1])
+    return np.maximum(m[0], m[1], out=m[0])
+
+
+def _max_abs3(a, b, c):
+    """pbrt ``MaxComponent`` of (|a|, |b|, |c|): ``std::max(x, std::max(y, z))`` (same as
+    ``np.maximum`` on non-NaN inputs; |.| is never -0, so the order of equal zeros is moot)."""
+    out = np.abs(b)
+    np.maximum(out, np.abs(c), out=out)
+    return np.maximum(np.abs(a), out, out=out)
 
 
 # --------------------------------------------------------------------------------------------
@@ -312,69 +380,149 @@ def intersect_triangle(
         # triangle (once in all when one triangle is shared by every ray).
         tris = np.broadcast_arrays(np.atleast_2d(v0), np.atleast_2d(v1), np.atleast_2d(v2))
         degenerate = np.broadcast_to(_degenerate(*tris, prec, edge_form), (n,))
-        return _intersect(
-            rows["origins"],
-            rows["directions"],
-            rows["tmax"],
-            rows["p0"],
-            rows["p1"],
-            rows["p2"],
-            degenerate,
-            prec,
-            edge_form,
-            bounds,
-        )
+        out = _miss_everywhere(n, prec.dtype)
+        names = ("origins", "directions", "tmax", "p0", "p1", "p2")
+        for start in range(0, n, _CHUNK):
+            part = slice(start, start + _CHUNK)
+            args = [rows[k][part] for k in names]
+            _intersect(*args, degenerate[part], prec, edge_form, bounds, out, start)
+        return out
 
 
-def _permute(a: np.ndarray, kx, ky, kz, uniform: bool):
-    """Columns (kx, ky, kz) of the (N, 3) array ``a``, as three (N,) arrays."""
-    if uniform:
-        return a[:, kx[0]], a[:, ky[0]], a[:, kz[0]]
-    r = np.arange(a.shape[0])
-    return a[r, kx], a[r, ky], a[r, kz]
+# Rays are processed in chunks of this many: the ~40 temporaries of a chunk then stay in the
+# CPU caches and are recycled by the allocator instead of being fresh pages for every
+# operation (measured in bench/kernels.py). Every step is elementwise, so the results do not
+# depend on the chunking.
+_CHUNK = 1 << 15
 
 
-def _intersect(o, d, tmax, p0, p1, p2, degenerate, prec: Precision, edge_form: str, bounds: bool):
+def _miss_everywhere(n: int, dt: np.dtype) -> TriangleHits:
+    nan = dt.type(np.nan)
+    return TriangleHits(
+        hit=np.zeros(n, dtype=bool),
+        t=np.full(n, dt.type(np.inf), dtype=dt),
+        delta_t=np.full(n, nan, dtype=dt),
+        b0=np.full(n, nan, dtype=dt),
+        b1=np.full(n, nan, dtype=dt),
+        b2=np.full(n, nan, dtype=dt),
+        p=np.full((n, 3), nan, dtype=dt),
+        p_error=np.full((n, 3), nan, dtype=dt),
+    )
+
+
+class _Permutation:
+    """pbrt's per-ray axis permutation (kx, ky, kz), applied to (N, 3) arrays.
+
+    ``kz`` is the dominant axis of |d| and ``kx = kz + 1``, ``ky = kx + 1`` (mod 3). The most
+    common kz is applied to every row as plain column reads, then the rows with another kz
+    (usually few: directions cluster) are overwritten from ``np.take`` at flat indices
+    ``3 r + k`` of the row-major array (or from the 3 entries of a vector shared by every
+    ray, a stride-0 broadcast). The indices are in range by construction, so ``take`` runs
+    without its bounds check (``mode="wrap"``/``"clip"`` are several times faster than the
+    default ``"raise"``).
+    """
+
+    def __init__(self, kz: np.ndarray):
+        self.n = n = kz.shape[0]
+        counts = [int(np.count_nonzero(kz == k)) for k in range(3)] if n else [0, 0, n]
+        major = int(np.argmax(counts))
+        self.axes = ((major + 1) % 3, (major + 2) % 3, major)
+        self.minor = None
+        if counts[major] != n:
+            self.minor = np.flatnonzero(kz != major)
+            kzm = kz[self.minor]
+            kxm = _NEXT_AXIS[kzm]
+            self.minor_axes = (kxm, _NEXT_AXIS[kxm], kzm)
+            base = 3 * self.minor
+            self.minor_flat = tuple(base + k for k in self.minor_axes)
+
+    def __call__(self, a: np.ndarray):
+        """Columns (kx, ky, kz) of ``a`` as three (N,) arrays (or, when every ray has the
+        same permutation, views, or scalars for a shared vector)."""
+        shared = self.n > 0 and a.strides[0] == 0
+        if self.minor is None:
+            if shared:
+                return tuple(a[0, k] for k in self.axes)
+            return tuple(a[:, k] for k in self.axes)
+        if shared:
+            row = a[0]
+            cols = tuple(np.full(self.n, row[k]) for k in self.axes)
+            for col, k in zip(cols, self.minor_axes, strict=True):
+                col[self.minor] = np.take(row, k, mode="clip")
+            return cols
+        cols = tuple(a[:, k].copy() for k in self.axes)
+        flat = np.ascontiguousarray(a).reshape(-1)
+        for col, i in zip(cols, self.minor_flat, strict=True):
+            col[self.minor] = np.take(flat, i, mode="wrap")
+        return cols
+
+
+_NEXT_AXIS = np.array([1, 2, 0], dtype=np.intp)
+
+# Below this fraction of surviving rays the steps after the sign test run on the survivors
+# only (gathered once); the results are the same elementwise operations either way.
+_COMPACT_BELOW = 0.75
+
+
+def _intersect(o, d, tmax, p0, p1, p2, degenerate, prec, edge_form, bounds, out, start):
+    """pbrt's steps for rays ``start ... start + len(o)``; hits are written into ``out``."""
     n = o.shape[0]
-    dt = prec.dtype
     # Step 0: degenerate triangles never hit.
-    alive = ~degenerate
-    # Step 1: translate the vertices to the ray origin.
-    p0t, p1t, p2t = p0 - o, p1 - o, p2 - o
+    alive = np.logical_not(degenerate)
     # Step 2: permute so that z is the dominant direction axis; kx, ky keep the winding.
-    kz = _max_dimension(np.abs(d))
-    kx = (kz + 1) % 3
-    ky = (kx + 1) % 3
-    uniform = n > 0 and bool((kz == kz[0]).all())
-    dx, dy, dz = _permute(d, kx, ky, kz, uniform)
-    x0, y0, z0 = _permute(p0t, kx, ky, kz, uniform)
-    x1, y1, z1 = _permute(p1t, kx, ky, kz, uniform)
-    x2, y2, z2 = _permute(p2t, kx, ky, kz, uniform)
-    # Step 3: shear x and y; z is scaled only after the edge tests (pbrt's order).
+    # (One shared direction gives one permutation, found from that direction alone.)
+    d_shared = n > 0 and d.strides[0] == 0
+    kz = _max_dimension(np.abs(d[:1] if d_shared else d))
+    perm = _Permutation(np.broadcast_to(kz, (n,)) if d_shared else kz)
+    dx, dy, dz = perm(d)
+    ox, oy, oz = perm(o)
+    # Step 1, on the permuted coordinates: (p - o)[k] = p[k] - o[k] elementwise. Row i of
+    # X, Y, Z holds vertex i, so that one operation serves the three vertices.
+    dt = prec.dtype
+    X, Y, Z = np.empty((3, n), dt), np.empty((3, n), dt), np.empty((3, n), dt)
+    for i, p in enumerate((p0, p1, p2)):
+        px, py, pz = perm(p)
+        np.subtract(px, ox, out=X[i])
+        np.subtract(py, oy, out=Y[i])
+        np.subtract(pz, oz, out=Z[i])
+    # Step 3: shear x and y (x_i + Sx z_i); z is scaled only after the edge tests (pbrt).
     sx = -dx / dz
     sy = -dy / dz
     sz = prec.type(1) / dz
-    x0 = x0 + sx * z0
-    y0 = y0 + sy * z0
-    x1 = x1 + sx * z1
-    y1 = y1 + sy * z1
-    x2 = x2 + sx * z2
-    y2 = y2 + sy * z2
+    X += sx * Z
+    Y += sy * Z
     # Step 4: edge functions; step 5: the float32 double fallback on an exact zero.
     edges = _edge_functions_v4 if edge_form == "v4" else _edge_functions_v3
-    e0, e1, e2 = edges(x0, y0, x1, y1, x2, y2, prec)
-    e0, e1, e2 = _edge_fallback_double(e0, e1, e2, x0, y0, x1, y1, x2, y2, prec)
+    e0, e1, e2 = edges(X[0], Y[0], X[1], Y[1], X[2], Y[2], prec)
+    e0, e1, e2 = _edge_fallback_double(e0, e1, e2, X[0], Y[0], X[1], Y[1], X[2], Y[2], prec)
     # Step 6: mixed signs and a zero determinant reject.
     neg = (e0 < 0) | (e1 < 0) | (e2 < 0)
     pos = (e0 > 0) | (e1 > 0) | (e2 > 0)
     alive &= ~(neg & pos)
     det = e0 + e1 + e2
     alive &= det != 0
+    # The remaining steps are elementwise: run them on the surviving rays only.
+    rows = np.flatnonzero(alive)
+    if rows.size < _COMPACT_BELOW * n:
+
+        def pick(a):
+            return a if np.ndim(a) == 0 else a[rows]
+
+        e0, e1, e2, det, sz, tmax = map(pick, (e0, e1, e2, det, sz, tmax))
+        # np.take on axis 1 is several times faster than fancy indexing Z[:, rows].
+        Z = np.take(Z, rows, axis=1, mode="wrap")
+        if bounds:
+            X = np.take(X, rows, axis=1, mode="wrap")
+            Y = np.take(Y, rows, axis=1, mode="wrap")
+        p0, p1, p2 = (a if a.strides[0] == 0 else a[rows] for a in (p0, p1, p2))
+        alive = np.ones(rows.size, dtype=bool)
+    else:
+        rows = None
     # Step 7: scaled z, tScaled and its range tests against tmax * det.
-    z0 = z0 * sz
-    z1 = z1 * sz
-    z2 = z2 * sz
-    t_scaled = e0 * z0 + e1 * z1 + e2 * z2
+    Z *= sz
+    t_scaled = e0 * Z[0]
+    t_scaled += e1 * Z[1]
+    t_scaled += e2 * Z[2]
     tmax_det = tmax * det
     alive &= ~((det < 0) & ((t_scaled >= 0) | (t_scaled < tmax_det)))
     alive &= ~((det > 0) & ((t_scaled <= 0) | (t_scaled > tmax_det)))
@@ -383,29 +531,37 @@ def _intersect(o, d, tmax, p0, p1, p2, degenerate, prec: Precision, edge_form: s
     b0 = e0 * inv_det
     b1 = e1 * inv_det
     b2 = e2 * inv_det
-    t = t_scaled * inv_det
+    t = np.multiply(t_scaled, inv_det, out=t_scaled)
     # Step 9: the conservative t > deltaT test.
+    delta_t = None
     if bounds:
-        delta_t = _delta_t((x0, x1, x2), (y0, y1, y2), (z0, z1, z2), e0, e1, e2, inv_det, prec)
+        delta_t = _delta_t(X, Y, Z, e0, e1, e2, inv_det, prec)
         alive &= ~(t <= delta_t)
-    else:
-        delta_t = np.full(n, np.nan, dtype=dt)
-    # Step 10: the hit point and its error.
+    # Only hits are reported: keep them, then step 10, the hit point and its error.
+    hits = np.flatnonzero(alive)
+    all_hit = rows is None and hits.size == n
+    if not all_hit:
+        t, b0, b1, b2 = t[hits], b0[hits], b1[hits], b2[hits]
+        delta_t = None if delta_t is None else delta_t[hits]
+        p0, p1, p2 = (a if a.strides[0] == 0 else a[hits] for a in (p0, p1, p2))
     p, p_error = _hit_point(b0, b1, b2, p0, p1, p2, prec, bounds)
-    if p_error is None:
-        p_error = np.full((n, 3), np.nan, dtype=dt)
-    miss = ~alive
-    nan = dt.type(np.nan)
-    return TriangleHits(
-        hit=alive,
-        t=np.where(miss, dt.type(np.inf), t),
-        delta_t=np.where(miss, nan, delta_t),
-        b0=np.where(miss, nan, b0),
-        b1=np.where(miss, nan, b1),
-        b2=np.where(miss, nan, b2),
-        p=np.where(miss[:, None], nan, p),
-        p_error=np.where(miss[:, None], nan, p_error),
-    )
+    # Write the hits; ``out`` already says "miss" (+inf, NaN, False) everywhere else.
+    if all_hit:
+        where = slice(start, start + n)
+    else:
+        where = start + (hits if rows is None else rows[hits])
+    out.hit[where] = True
+    out.t[where] = t
+    out.b0[where] = b0
+    out.b1[where] = b1
+    out.b2[where] = b2
+    if bounds:
+        out.delta_t[where] = delta_t
+    # Column by column: numpy's scatter of 3-float rows is several times slower.
+    for c in range(3):
+        out.p[:, c][where] = p[:, c]
+        if bounds:
+            out.p_error[:, c][where] = p_error[:, c]
 
 
 def hit_point_from_t(origins, directions, hits: TriangleHits, *, prec: Precision | None = None):

@@ -633,3 +633,171 @@ def test_watertight_vertex_fan(prec, magnitude, grazing):
         )
         assert hits.hit.any(), (o, d, v, ring)
     assert checked >= 10
+
+
+# --------------------------------------------------------------------------------------------
+# The optimised kernel against a straightforward vectorised reference, bit for bit
+# --------------------------------------------------------------------------------------------
+
+
+def _ref_dop(a, b, c, d, prec):
+    """pbrt-v4 DifferenceOfProducts as the plain composition of exact fmas."""
+    from robustray import eft
+
+    w = c * d
+    return eft._fma(a, b, -w, prec) + eft._fma(-c, d, w, prec)
+
+
+def _ref_cross(a, b, prec, form):
+    ax, ay, az = a[:, 0], a[:, 1], a[:, 2]
+    bx, by, bz = b[:, 0], b[:, 1], b[:, 2]
+    if form == "v4":
+        return [_ref_dop(ay, bz, az, by, prec), _ref_dop(az, bx, ax, bz, prec),
+                _ref_dop(ax, by, ay, bx, prec)]
+    A = [v.astype(np.float64) for v in (ax, ay, az)]
+    B = [v.astype(np.float64) for v in (bx, by, bz)]
+    c = [A[1] * B[2] - A[2] * B[1], A[2] * B[0] - A[0] * B[2], A[0] * B[1] - A[1] * B[0]]
+    return [x.astype(prec.dtype) for x in c]
+
+
+def _reference_kernel(o, d, tmax, p0, p1, p2, prec, form, bounds):
+    """The kernel as it was before the performance pass: full (N, 3) broadcasts, a per-ray
+    fancy-index permutation, DifferenceOfProducts from two emulated fmas, no chunking and
+    no compaction. Returns the TriangleHits fields as a dict."""
+    n = max([a.shape[0] for a in (o, d, p0, p1, p2) if a.ndim == 2] + [np.size(tmax)])
+    o, d, p0, p1, p2 = (np.broadcast_to(a, (n, 3)) for a in (o, d, p0, p1, p2))
+    tmax = np.broadcast_to(tmax, (n,))
+    dt = prec.dtype
+    with np.errstate(all="ignore"):
+        nz = _ref_cross(p2 - p0, p1 - p0, prec, form)
+        degenerate = nz[0] * nz[0] + nz[1] * nz[1] + nz[2] * nz[2] == 0
+        if form == "v3":
+            dpdu, dpdv = (p1 - p2) - (p0 - p2), -(p1 - p2)
+            u = _ref_cross(dpdu, dpdv, prec, form)
+            degenerate &= u[0] * u[0] + u[1] * u[1] + u[2] * u[2] == 0
+        alive = ~degenerate
+        r = np.arange(n)
+        ad = np.abs(d)
+        kz = np.where(ad[:, 0] > ad[:, 1], np.where(ad[:, 0] > ad[:, 2], 0, 2),
+                      np.where(ad[:, 1] > ad[:, 2], 1, 2))
+        kx = (kz + 1) % 3
+        ky = (kx + 1) % 3
+
+        def perm(a):
+            return a[r, kx], a[r, ky], a[r, kz]
+
+        dx, dy, dz = perm(d)
+        x0, y0, z0 = perm(p0 - o)
+        x1, y1, z1 = perm(p1 - o)
+        x2, y2, z2 = perm(p2 - o)
+        sx, sy, sz = -dx / dz, -dy / dz, prec.type(1) / dz
+        x0, y0 = x0 + sx * z0, y0 + sy * z0
+        x1, y1 = x1 + sx * z1, y1 + sy * z1
+        x2, y2 = x2 + sx * z2, y2 + sy * z2
+        if form == "v4":
+            e0 = _ref_dop(x1, y2, y1, x2, prec)
+            e1 = _ref_dop(x2, y0, y2, x0, prec)
+            e2 = _ref_dop(x0, y1, y0, x1, prec)
+        else:
+            e0, e1, e2 = x1 * y2 - y1 * x2, x2 * y0 - y2 * x0, x0 * y1 - y0 * x1
+        if prec is FLOAT32:
+            fire = (e0 == 0) | (e1 == 0) | (e2 == 0)
+            X0, Y0, X1, Y1, X2, Y2 = (v.astype(np.float64) for v in (x0, y0, x1, y1, x2, y2))
+            e0 = np.where(fire, (Y2 * X1 - X2 * Y1).astype(dt), e0)
+            e1 = np.where(fire, (Y0 * X2 - X0 * Y2).astype(dt), e1)
+            e2 = np.where(fire, (Y1 * X0 - X1 * Y0).astype(dt), e2)
+        neg = (e0 < 0) | (e1 < 0) | (e2 < 0)
+        pos = (e0 > 0) | (e1 > 0) | (e2 > 0)
+        alive &= ~(neg & pos)
+        det = e0 + e1 + e2
+        alive &= det != 0
+        z0, z1, z2 = z0 * sz, z1 * sz, z2 * sz
+        ts = e0 * z0 + e1 * z1 + e2 * z2
+        alive &= ~((det < 0) & ((ts >= 0) | (ts < tmax * det)))
+        alive &= ~((det > 0) & ((ts <= 0) | (ts > tmax * det)))
+        inv = prec.type(1) / det
+        b0, b1, b2, t = e0 * inv, e1 * inv, e2 * inv, ts * inv
+        delta_t = np.full(n, np.nan, dt)
+        if bounds:
+            g2, g3, g5 = prec.gamma(2), prec.gamma(3), prec.gamma(5)
+
+            def mx(a, b, c):
+                return np.maximum(np.abs(a), np.maximum(np.abs(b), np.abs(c)))
+
+            mz, mxx, my, me = mx(z0, z1, z2), mx(x0, x1, x2), mx(y0, y1, y2), mx(e0, e1, e2)
+            dz_, dx_, dy_ = g3 * mz, g5 * (mxx + mz), g5 * (my + mz)
+            de = prec.type(2) * (g2 * mxx * my + dy_ * mxx + dx_ * my)
+            delta_t = prec.type(3) * (g3 * me * mz + de * mz + dz_ * me) * np.abs(inv)
+            alive &= ~(t <= delta_t)
+        t0, t1, t2 = b0[:, None] * p0, b1[:, None] * p1, b2[:, None] * p2
+        p = t0 + t1 + t2
+        err = prec.gamma(7) * (np.abs(t0) + np.abs(t1) + np.abs(t2))
+        if not bounds:
+            err = np.full((n, 3), np.nan, dt)
+        miss = ~alive
+        nan = dt.type(np.nan)
+        return dict(hit=alive, t=np.where(miss, dt.type(np.inf), t),
+                    delta_t=np.where(miss, nan, delta_t), b0=np.where(miss, nan, b0),
+                    b1=np.where(miss, nan, b1), b2=np.where(miss, nan, b2),
+                    p=np.where(miss[:, None], nan, p), p_error=np.where(miss[:, None], nan, err))
+
+
+def _layouts(rng, prec, n):
+    """(name, o, d, tmax, p0, p1, p2) covering every path of the optimised kernel: one
+    triangle or one per ray, a shared origin or direction, mixed and uniform permutations,
+    few or most rays surviving the sign test, several chunks, exact zeros (double fallback),
+    degenerate triangles, non-finite and zero directions, finite and negative tmax."""
+    dt = prec.dtype
+    o, d, p0, p1, p2 = random_cases(rng, n, prec)
+    tmax = np.where(rng.random(n) < 0.3, rng.uniform(-1, 50, n), np.inf).astype(dt)
+    # Small integers: many exact zeros of the edge functions (the double fallback), ties of
+    # |d| components, degenerate triangles and rays through edges and vertices.
+    io = rng.integers(-4, 5, (n, 3)).astype(dt)
+    idir = rng.integers(-2, 3, (n, 3)).astype(dt)
+    ip = rng.integers(-3, 4, (3, n, 3)).astype(dt)
+    special = idir.copy()
+    special[rng.random(n) < 0.05] = np.nan
+    special[rng.random(n) < 0.05, 0] = np.inf
+    tri = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], dt)
+    down = np.array([0.25, 0.25, -1], dt)
+    yield "per-ray random", o, d, tmax, p0, p1, p2
+    yield "per-ray integers", io, idir, tmax, ip[0], ip[1], ip[2]
+    yield "per-ray specials", io, special, tmax, ip[0], ip[1], ip[2]
+    yield "one triangle, mixed axes", io, idir, tmax, ip[0, 0], ip[1, 0], ip[2, 0]
+    yield "one triangle, one origin", io[0], d, tmax, p0[0], p1[0], p2[0]
+    yield "one triangle, one direction", io * dt.type(0.1), down, tmax, *tri
+    aimed = (rng.uniform(-0.02, 0.6, (n, 3)) * [1, 1, 0]).astype(dt)
+    src = np.array([0.2, 0.2, 3], dt)
+    yield "one triangle, most rays hit", src, aimed - src, dt.type(np.inf), *tri
+    yield "every ray hits", np.array([0.2, 0.2, 2], dt), np.array([0, 0, -1], dt), np.full(
+        n, 5, dt), *tri
+    yield "degenerate triangle", io, idir, tmax, ip[0, 0], ip[0, 0], ip[1, 0]
+    yield "single ray", o[:1], d[:1], tmax[:1], p0[:1], p1[:1], p2[:1]
+    yield "no rays", o[:0], d[:0], tmax[:0], p0[:0], p1[:0], p2[:0]
+
+
+def _same_bits(a, b):
+    a, b = np.asarray(a), np.asarray(b)
+    if a.dtype == bool:
+        return np.array_equal(a, b)
+    nan = np.isnan(a)
+    return np.array_equal(nan, np.isnan(b)) and np.array_equal(
+        a[~nan].view(_uint(a.dtype.type)), b[~nan].view(_uint(b.dtype.type))
+    )
+
+
+@pytest.mark.parametrize("bounds", [True, False])
+@pytest.mark.parametrize("prec", PRECS, ids=str)
+@pytest.mark.parametrize("form", FORMS)
+def test_bit_exact_against_straightforward_reference(prec, form, bounds):
+    """Every field of every ray, bit for bit (NaN where the reference has NaN), over
+    ~3 x 10^5 rays per configuration; the main layouts span several chunks."""
+    rng = np.random.default_rng([5, len(form), int(bounds), prec.significand_bits])
+    n = tri_mod._CHUNK + 7000
+    for name, o, d, tmax, p0, p1, p2 in _layouts(rng, prec, n):
+        got = intersect_triangle(o, d, tmax, p0, p1, p2, edge_form=form, bounds=bounds)
+        ref = _reference_kernel(o, d, tmax, p0, p1, p2, prec, form, bounds)
+        for field, want in ref.items():
+            have = getattr(got, field)
+            assert have.shape == want.shape and have.dtype == want.dtype, (name, field)
+            assert _same_bits(have, want), (name, field)
