@@ -316,3 +316,18 @@ def test_interval_score_sign_matches_the_verdict():
     # A positive score (exact value past a bound) is a violation of a value operation.
     assert not (score > 0)[~ev.violated].any()
     assert (score[~ev.violated] <= 0).all()
+
+
+@pytest.mark.parametrize("pid", ["tri.t_bound", "interval.enclosure", "sphere.t_bound"])
+def test_hunt_records_a_worst_case(pid):
+    """The runner's hunting loop (the worker's _hunt) runs on the property and returns its
+    worst case with a score; for sphere.t_bound that is a v3 violation (pbrt-v3#44)."""
+    from harness.campaign.worker import _hunt
+
+    res = _hunt(REGISTRY[pid], None, FLOAT32, 20, 1)
+    worst = res["worst"]
+    assert worst is not None and worst["case"]["family"] == REGISTRY[pid].hunt_family
+    assert res["outcome"]["cases"] >= 1
+    assert res["outcome"]["metrics"]["hunt.score"]["count"] >= 1
+    if pid == "sphere.t_bound":
+        assert worst["violates"] and worst["score"] > 0
