@@ -292,7 +292,8 @@ class DaskPool:
 
 
 def dask_executor(scheduler: str | None = None, *, client: Any = None,
-                  n_workers: int | None = None, retries: int = 3) -> Any:
+                  n_workers: int | None = None, retries: int = 3,
+                  connect_timeout: float = 30.0) -> Any:
     """An ``executor`` for :func:`harness.campaign.run_campaign` that runs jobs on Dask.
 
     Parameters
@@ -300,13 +301,16 @@ def dask_executor(scheduler: str | None = None, *, client: Any = None,
     scheduler : str or None
         Address of a running scheduler (``tcp://HOST:PORT``). None (and no ``client``) starts
         a LocalCluster of ``n_workers`` processes (default: the spec's worker count) with one
-        thread each and no dashboard, closed when the campaign ends.
+        thread each and its HTTP server on a free port (``":0"``: two campaigns never
+        fight over 8787), closed when the campaign ends.
     client : distributed.Client or None
         An existing client to use instead (left open at the end).
     n_workers : int or None
         LocalCluster size; None is ``spec.n_workers``.
     retries : int
         See :class:`DaskPool`.
+    connect_timeout : float
+        Seconds to wait for the scheduler at ``scheduler`` to answer.
     """
     import_distributed()
     if scheduler is not None and client is not None:
@@ -322,7 +326,7 @@ def dask_executor(scheduler: str | None = None, *, client: Any = None,
             return DaskPool(client, spec.plugins, retries=retries)
         if scheduler is not None:
             try:
-                c = distributed.Client(scheduler, timeout=WORKER_WAIT)
+                c = distributed.Client(scheduler, timeout=connect_timeout)
             except (OSError, TimeoutError) as exc:
                 raise CampaignError(
                     f"cannot connect to the Dask scheduler {scheduler!r}: {exc}"
@@ -330,7 +334,7 @@ def dask_executor(scheduler: str | None = None, *, client: Any = None,
             return DaskPool(c, spec.plugins, retries=retries, owns_client=True)
         cluster = distributed.LocalCluster(
             n_workers=n_workers or spec.n_workers, threads_per_worker=1, processes=True,
-            dashboard_address=None,
+            dashboard_address=":0",
         )
         return DaskPool(distributed.Client(cluster), spec.plugins, retries=retries,
                         cluster=cluster)
