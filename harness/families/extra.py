@@ -68,6 +68,7 @@ def arena_draws(params):
         Draw("kind", "int", 0, 2, level="case", shape=(_STEPS,)),
         Draw("allocator_u", "uniform", 0.0, 1.0, level="case"),
         Draw("align_log", "int", 0, 6, level="case", shape=(_STEPS,)),
+        Draw("tag", "uniform", -1e3, 1e3, level="case", shape=(_STEPS,)),
     )
 
 
@@ -76,8 +77,9 @@ def arena_build(draws, params, prec):
     pbrt-v4 NoOverlap's two distributions), ``reset[k]`` (reset the arena *before* request k,
     probability ``reset_fraction``), ``kind[k]`` (raw bytes, ``bytes // itemsize`` working
     floats, or structured records), ``align[k]`` (ScratchBuffer's requested alignment,
-    2^0..2^6), ``allocator`` (0 MemoryArena, 1 ScratchBuffer) and ``block_size``
-    (``2^block_log``: the arena's blockSize, the scratch buffer's initial size)."""
+    2^0..2^6), ``allocator`` (0 MemoryArena, 1 ScratchBuffer), ``block_size``
+    (``2^block_log``: the arena's blockSize, the scratch buffer's initial size) and ``tag[k]``
+    (a working-precision value written into allocation k, to detect clobbering)."""
     sizes = np.where(
         draws["size_mode"][:, None] == 0, 2 ** draws["size_log"], draws["size_uniform"]
     ).astype(np.int64)
@@ -96,6 +98,7 @@ def arena_build(draws, params, prec):
             "align": (2 ** draws["align_log"]).astype(np.int64),
             "allocator": alloc,
             "block_size": (2 ** draws["block_log"]).astype(np.int64),
+            "tag": cast(prec, draws["tag"]),
         },
     }
 
@@ -112,6 +115,7 @@ def blocked_draws(params):
         Draw("storage", "int", 0, 2, level="case"),
         Draw("data_seed", "int", 0, 2**31 - 1, level="case"),
         Draw("multiple_u", "uniform", 0.0, 1.0, level="case"),
+        Draw("value_exponent", "uniform", -30.0, 30.0, level="case"),
     )
 
 
@@ -119,8 +123,9 @@ def blocked_build(draws, params, prec):
     """BlockedArray cases: resolutions U{1..res_max} (a fraction ``multiple_fraction``
     rounded up to a multiple of the block, the rest left as drawn, mostly non-multiples),
     ``log_block_size`` U{0..log_block_max}, element kind (raw uint8, working float,
-    structured, int64), storage (0 AllocAligned, 1 MemoryArena, 2 ScratchBuffer) and the seed
-    of the element values."""
+    structured, int64), storage (0 AllocAligned, 1 MemoryArena, 2 ScratchBuffer), the seed
+    of the element values and ``value_scale`` (10^U[-30, 30] in the working dtype: float
+    elements are standard normal draws times it)."""
     u = draws["u_res"].astype(np.int64)
     v = draws["v_res"].astype(np.int64)
     b = (2 ** draws["log_block_size"]).astype(np.int64)
@@ -135,6 +140,7 @@ def blocked_build(draws, params, prec):
             "element": draws["element"].astype(np.int64),
             "storage": draws["storage"].astype(np.int64),
             "data_seed": draws["data_seed"].astype(np.int64),
+            "value_scale": cast(prec, 10.0 ** draws["value_exponent"]),
         },
     }
 

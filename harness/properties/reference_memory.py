@@ -55,8 +55,11 @@ def replay_sequence(arrays: dict[str, np.ndarray], i: int, prec) -> dict[str, An
     ``epochs`` (one list per reset-delimited epoch of ``(view, requested_alignment,
     dtype_alignment)``), ``requests`` (bytes per epoch), ``accounting`` (violations of
     :func:`robustray.memory.check_accounting` at the end of every epoch, with the epoch
-    index), ``out_of_blocks`` (allocations outside the live blocks at the end of their epoch)
-    and ``dtype_ok`` (typed views that came back with the wrong dtype or length).
+    index), ``out_of_blocks`` (allocations outside the live blocks at the end of their epoch),
+    ``dtype_bad`` (typed views that came back with the wrong dtype or length) and ``clobbered``
+    (allocations whose contents changed before the end of their epoch: each is filled with
+    its case's ``tag`` (floats, the structured ``t`` field) or the byte ``step % 251 + 1``
+    (raw) when made, and read back when its epoch closes).
     """
     block = int(arrays["block_size"][i])
     scratch = int(arrays["allocator"][i]) == 1
@@ -66,9 +69,29 @@ def replay_sequence(arrays: dict[str, np.ndarray], i: int, prec) -> dict[str, An
     accounting: list[tuple[int, rmem.Violation]] = []
     out_of_blocks: list[tuple[int, rmem.Violation]] = []
     dtype_bad: list[int] = []
+    clobbered: list[rmem.Violation] = []
+    fills: list[tuple[int, np.ndarray, Any]] = []
+
+    def fill(step: int, view: np.ndarray) -> None:
+        tag = arrays["tag"][i, step]
+        value: Any
+        if view.dtype.fields is not None:
+            view["t"], value = tag, tag
+        elif view.dtype.kind == "f":
+            view[...], value = tag, tag
+        else:
+            value = np.uint8(step % 251 + 1)
+            view[...] = value
+        fills.append((step, view, value))
 
     def close_epoch() -> None:
         k = len(epochs) - 1
+        for step, view, value in fills:
+            held = view["t"] if view.dtype.fields is not None else view
+            if view.size and not (held == value).all():
+                clobbered.append(rmem.Violation("clobbered", (step,), f"allocation {step} "
+                                                "no longer holds what was written into it"))
+        fills.clear()
         accounting.extend((k, v) for v in rmem.check_accounting(alloc))
         views = [e[0] for e in epochs[-1]]
         if views:
@@ -97,6 +120,7 @@ def replay_sequence(arrays: dict[str, np.ndarray], i: int, prec) -> dict[str, An
             continue
         epochs[-1].append((view, want_align, dt.alignment))
         requests[-1].append(int(view.nbytes))
+        fill(step, view)
     close_epoch()
     return {
         "allocator": alloc,
@@ -106,6 +130,7 @@ def replay_sequence(arrays: dict[str, np.ndarray], i: int, prec) -> dict[str, An
         "accounting": accounting,
         "out_of_blocks": out_of_blocks,
         "dtype_bad": dtype_bad,
+        "clobbered": clobbered,
     }
 
 
@@ -145,7 +170,8 @@ class ArenaNoOverlap(_ArenaProperty):
     base_id = "arena.no_overlap"
     claim = (
         "Allocations made since the last reset (MemoryArena and ScratchBuffer) never share a "
-        "byte, and each lies wholly inside one of the allocator's live blocks."
+        "byte, each lies wholly inside one of the allocator's live blocks, and each still "
+        "holds what was written into it when the epoch ends."
     )
     metrics = {
         "live_allocations": "non-empty allocations per epoch checked against each other",
@@ -158,7 +184,7 @@ class ArenaNoOverlap(_ArenaProperty):
         for views in rep["epochs"]:
             found += rmem.check_no_overlap([v for v, _, _ in views])
             sizes.append(sum(1 for v, _, _ in views if v.nbytes))
-        found += [v for _, v in rep["out_of_blocks"]]
+        found += [v for _, v in rep["out_of_blocks"]] + rep["clobbered"]
         return found, {"live_allocations": float(max(sizes)),
                        "blocks": float(len(rep["allocator"].blocks()))}
 
@@ -255,15 +281,17 @@ def _element_dtype(kind: int, prec) -> np.dtype:
     return np.dtype(np.uint8)
 
 
-def _values(dt: np.dtype, count: int, seed: int) -> np.ndarray:
-    """Random element values of dtype ``dt`` from random bytes (NaN payloads avoided for
-    floats: they would compare unequal to themselves)."""
+def _values(dt: np.dtype, count: int, seed: int, scale) -> np.ndarray:
+    """Random element values of dtype ``dt``: floats are standard normal draws times
+    ``scale`` (finite: NaN would compare unequal to itself), integers uniform over the type."""
     rng = np.random.default_rng(seed)
+    with np.errstate(all="ignore"):
+        floats = (rng.standard_normal(count) * float(scale))
     if dt.kind == "f":
-        return rng.standard_normal(count).astype(dt) * dt.type(1e3)
+        return floats.astype(dt)
     if dt.fields is not None:
         out = np.zeros(count, dtype=dt)
-        out["t"] = rng.standard_normal(count).astype(dt["t"])
+        out["t"] = floats.astype(dt["t"])
         out["prim"] = rng.integers(-(2**31), 2**31 - 1, count, dtype=np.int32)
         out["flags"] = rng.integers(0, 255, count, dtype=np.uint8)
         return out
@@ -275,7 +303,7 @@ def build_blocked(arrays: dict[str, np.ndarray], i: int, prec):
     """Case ``i`` of a ``blocked_arrays`` batch: (BlockedArray, row-major data, storage kind)."""
     u, v = int(arrays["u_res"][i]), int(arrays["v_res"][i])
     dt = _element_dtype(int(arrays["element"][i]), prec)
-    data = _values(dt, u * v, int(arrays["data_seed"][i]))
+    data = _values(dt, u * v, int(arrays["data_seed"][i]), arrays["value_scale"][i])
     storage = int(arrays["storage"][i])
     arena = (None, rmem.MemoryArena(4096), rmem.ScratchBuffer(256))[storage]
     ba = rmem.BlockedArray(u, v, data, log_block_size=int(arrays["log_block_size"][i]),
@@ -305,7 +333,7 @@ class _BlockedProperty(ReferenceProperty):
             metrics={"storage_over_elements": Metric.of(pad)},
             oracle={"first_violation": first},
             answer={k: a[k] for k in ("u_res", "v_res", "log_block_size", "element", "storage",
-                                      "data_seed")},
+                                      "data_seed", "value_scale")},
         )
 
     def judge(self, ba, data) -> list[rmem.Violation]:
