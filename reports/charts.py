@@ -93,6 +93,11 @@ def speed_chart(points: Sequence[Any]) -> str | None:
     ax.axhline(floor, color="#999", lw=0.8, ls=":")
     ax.text(0.99, floor, "none found (open markers)", transform=ax.get_yaxis_transform(),
             ha="right", va="bottom", fontsize=8, color="#666")
+    # Explicit padded limits, set before the log scales (which would otherwise autoscale):
+    # one target alone gives identical limits and a matplotlib warning.
+    speeds = [p.rays_per_second for p in pts]
+    ax.set_xlim(min(speeds) / 3, max(speeds) * 3)
+    ax.set_ylim(floor / 3, max([floor, *rates]) * 3)
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("rays per second on the standard batch (median, higher is faster)")
