@@ -86,12 +86,18 @@ def sub(x: Value, y: Value) -> Value:
     return v, _sum_err(x[1], y[1], v)
 
 
+# The error terms below are built with in-place operations (fewer temporaries); each is the
+# same sequence of roundings as the formula written beside it.
+
+
 def _sum_err(ex, ey, v):
-    e = U * np.abs(v)
+    # e = U |v| + ex + ey (left to right)
+    e = np.abs(v)
+    e *= U
     if ex is not None:
-        e = e + ex
+        e += ex
     if ey is not None:
-        e = e + ey
+        e += ey
     return e
 
 
@@ -100,11 +106,19 @@ def mul(x: Value, y: Value) -> Value:
     xv, ex = x
     yv, ey = y
     v = xv * yv
-    e = U * np.abs(v)
+    # e = U |v| + (|xv| + ex) ey + |yv| ex (left to right)
+    e = np.abs(v)
+    e *= U
     if ey is not None:
-        e = e + (np.abs(xv) if ex is None else np.abs(xv) + ex) * ey
+        t = np.abs(xv)
+        if ex is not None:
+            t += ex
+        t *= ey
+        e += t
     if ex is not None:
-        e = e + np.abs(yv) * ex
+        t = np.abs(yv)
+        t *= ex
+        e += t
     return v, e
 
 

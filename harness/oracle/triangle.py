@@ -196,7 +196,14 @@ def ray_triangle(
     O, D = prep["origins"], prep["directions"]
     P0, P1, P2 = prep["p0"], prep["p1"], prep["p2"]
     T = prep["tmax"] if prep["tmax"] is not None else np.full(n, np.inf)
-    rows = np.concatenate([O, D, P0, P1, P2], axis=1)  # (N, 15)
+    # One (15, N) block, used through (N, 15) and (N, 3) views: coordinate columns are then
+    # contiguous, which makes the filter's column arithmetic and the per-row reductions
+    # several times faster than on (N, 15) row-major data.
+    block = np.empty((15, n))
+    for i, a in enumerate((O, D, P0, P1, P2)):
+        block[3 * i : 3 * i + 3] = a.T
+    rows = block.T  # (N, 15)
+    O, D, P0, P1, P2 = (block[3 * i : 3 * i + 3].T for i in range(5))
     nonfinite = ~np.isfinite(rows).all(axis=1) | np.isnan(T) | (T == -np.inf)
 
     code = np.full(n, NONFINITE, dtype=np.int8)
@@ -208,12 +215,23 @@ def ray_triangle(
 
     todo = ~nonfinite
     if not force_exact:
-        t_finite = np.where(np.isfinite(T), T, 0.0)
         is32 = prep.prec.name == "float32"
-        cand = np.flatnonzero(todo & fl.safe_rows(rows, t_finite, float32=is32))
-        if cand.size:
-            ok, signs = _filter_signs(O[cand], D[cand], P0[cand], P1[cand], P2[cand], T[cand])
-            got = cand[ok]
+        # Chunks of rows keep the filter's ~150 temporaries in the CPU caches; the filter is
+        # elementwise, so the chunking changes nothing but the speed.
+        for start in range(0, n, _CHUNK):
+            part = slice(start, start + _CHUNK)
+            Tc = T[part]
+            t_finite = np.where(np.isfinite(Tc), Tc, 0.0)
+            cand = np.flatnonzero(todo[part] & fl.safe_rows(rows[part], t_finite, float32=is32))
+            if not cand.size:
+                continue
+            if cand.size < Tc.size:
+                sel = [a[part][cand] for a in (O, D, P0, P1, P2)]
+                Tc = Tc[cand]
+            else:
+                sel = [a[part] for a in (O, D, P0, P1, P2)]
+            ok, signs = _filter_signs(*sel, Tc)
+            got = start + cand[ok]
             sub = {k: v[ok] for k, v in signs.items()}
             _classify(got, sub, T[got], code, which, bary, in_plane, in_range)
             by_filter[got] = True
@@ -235,6 +253,10 @@ def ray_triangle(
         precision=prep.prec,
         _rows=rows,
     )
+
+
+#: Rows per chunk of the filtered tier.
+_CHUNK = 1 << 14
 
 
 def _filter_signs(O, D, P0, P1, P2, T):
