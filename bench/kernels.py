@@ -10,6 +10,7 @@ Figures are ratios within one run; absolute rays/s depend on the machine and its
 from __future__ import annotations
 
 import argparse
+import random
 import statistics
 import time
 
@@ -17,17 +18,28 @@ import numpy as np
 
 from robustray import intersect_triangle
 
+# Pause before each timed call: Embree's worker threads keep spinning for a moment after a
+# call, and on a small machine they slow down whatever runs next.
+_SETTLE = 0.25
+
 
 def _median_seconds(cases: dict, runs: int) -> dict:
     """Median time of each case; the cases are interleaved round by round so that a change
-    in the (shared) machine's load affects every case alike."""
+    in the (shared) machine's load affects every case alike, in a fresh (seeded) order each
+    round so that no case always runs right after the same neighbour (the first case after
+    embreex paid for re-faulting the memory embreex released: a fixed order made "v4 with
+    bounds" look 30-60% slower than the same code measured in another position)."""
     for fn in cases.values():
         fn()  # warm-up
     times = {name: [] for name in cases}
+    order = list(cases)
+    rng = random.Random(0)
     for _ in range(runs):
-        for name, fn in cases.items():
+        rng.shuffle(order)
+        for name in order:
+            time.sleep(_SETTLE)
             t0 = time.perf_counter()
-            fn()
+            cases[name]()
             times[name].append(time.perf_counter() - t0)
     return {name: statistics.median(ts) for name, ts in times.items()}
 
