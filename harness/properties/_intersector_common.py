@@ -34,6 +34,7 @@ from robustray.precision import FLOAT32
 
 __all__ = [
     "Answer",
+    "FaceResults",
     "Flat",
     "SceneRunner",
     "Tolerances",
@@ -87,10 +88,51 @@ def _require_scene_batch(batch: Any) -> None:
 
 
 @dataclass
+class FaceResults:
+    """The oracle's answers for a set of rows against every face, as (F, n) arrays.
+
+    One :func:`~harness.oracle.ray_triangle` call over the F * n (face, row) pairs, face-major
+    (pair ``j * n + k`` is face ``j`` and row ``k``), instead of one call per face: the
+    oracle's answers are exact per pair, so batching them changes nothing but the number of
+    calls (an 80-face mesh made 80 calls per property before).
+    """
+
+    F: int
+    n: int
+    result: Any  # harness.oracle.TriangleResult over F * n pairs
+
+    def _grid(self, values: np.ndarray) -> np.ndarray:
+        return values.reshape(self.F, self.n)
+
+    @property
+    def code(self) -> np.ndarray:
+        return self._grid(self.result.code)
+
+    @property
+    def in_range(self) -> np.ndarray:
+        return self._grid(self.result.in_range)
+
+    @property
+    def hit(self) -> np.ndarray:
+        return self._grid(self.result.hit)
+
+    @property
+    def kind(self) -> np.ndarray:
+        return self._grid(self.result.kind)
+
+    @property
+    def t(self) -> np.ndarray:
+        """(F, n) object array of exact t (computed for every pair: callers ask on few rows)."""
+        return self._grid(self.result.t)
+
+
+@dataclass
 class Flat:
     """A scene batch as N = S * R rows (row ``n`` is ray ``n % R`` of scene ``n // R``).
 
-    ``P[j]`` is the triple (p0, p1, p2) of face ``j`` for every row, each (N, 3) float32.
+    ``P[j]`` is the triple (p0, p1, p2) of face ``j`` for every row, each (N, 3) float32: views
+    of one (3, F, N, 3) array ``V`` (vertex k of face j for row n is ``V[k, j, n]``), which
+    :meth:`face_rows` indexes directly.
     """
 
     S: int
@@ -99,7 +141,7 @@ class Flat:
     O: np.ndarray
     D: np.ndarray
     T: np.ndarray
-    P: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
+    V: np.ndarray
 
     @classmethod
     def of(cls, batch: Any, origins=None, directions=None, tmax=None) -> Flat:
@@ -110,33 +152,36 @@ class Flat:
         o = batch.origins if origins is None else origins
         d = batch.directions if directions is None else directions
         t = batch.tmax if tmax is None else tmax
-        P = []
-        for j in range(batch.faces.shape[0]):
-            tri = tuple(np.repeat(batch.vertices[:, batch.faces[j, k]], R, axis=0)
-                        for k in range(3))
-            P.append(tri)
-        return cls(S, R, N, o.reshape(N, 3), d.reshape(N, 3), t.reshape(N), P)
+        per_scene = batch.vertices[:, batch.faces]  # (S, F, 3 vertices, 3 coordinates)
+        V = np.ascontiguousarray(np.repeat(per_scene, R, axis=0).transpose(2, 1, 0, 3))
+        return cls(S, R, N, o.reshape(N, 3), d.reshape(N, 3), t.reshape(N), V)
 
     @property
     def F(self) -> int:
-        return len(self.P)
+        return self.V.shape[1]
+
+    @property
+    def P(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        return [(self.V[0, j], self.V[1, j], self.V[2, j]) for j in range(self.F)]
 
     def face_rows(self, face: np.ndarray, rows: np.ndarray):
         """(p0, p1, p2) of face ``face[i]`` for row ``rows[i]`` (each (len(rows), 3))."""
-        stacked = [np.stack([self.P[j][k] for j in range(self.F)]) for k in range(3)]
-        return tuple(st[face, rows] for st in stacked)
+        return tuple(self.V[k, face, rows] for k in range(3))
 
-    def per_face(self, rows: np.ndarray | None = None, *, O=None, D=None, T="batch"):
-        """Oracle results (one :class:`TriangleResult` per face) for ``rows`` (all if None).
+    def per_face(self, rows: np.ndarray | None = None, *, O=None, D=None, T="batch"
+                 ) -> FaceResults:
+        """Oracle results of every face for ``rows`` (all if None), as :class:`FaceResults`.
 
         ``T="batch"`` uses the rays' tmax; None means unbounded (+inf).
         """
-        idx = slice(None) if rows is None else rows
-        o = (self.O if O is None else O)[idx]
-        d = (self.D if D is None else D)[idx]
+        idx = np.arange(self.N) if rows is None else np.asarray(rows)
+        n, F = idx.size, self.F
+        o = np.tile((self.O if O is None else O)[idx], (F, 1))
+        d = np.tile((self.D if D is None else D)[idx], (F, 1))
         t = self.T[idx] if isinstance(T, str) else (None if T is None else T[idx])
-        return [ray_triangle(o, d, p0[idx], p1[idx], p2[idx], t, prec=FLOAT32)
-                for (p0, p1, p2) in self.P]
+        t = None if t is None else np.tile(t, F)
+        p0, p1, p2 = (self.V[k][:, idx].reshape(F * n, 3) for k in range(3))
+        return FaceResults(F, n, ray_triangle(o, d, p0, p1, p2, t, prec=FLOAT32))
 
 
 # ---- running the target --------------------------------------------------------------------
@@ -170,6 +215,13 @@ class SceneRunner:
     whose ``build`` validates answers) or a bare ``factory(vertices, faces)``, which is wrapped
     in the same validation. A build failure propagates (TargetUnusable: exit code 3); a raise
     inside ``intersect``/``occluded`` is confined to its scene's rays.
+
+    Nearly every family holds one ray per scene, so everything here that is per scene rather
+    than per batch is per case: the scenes are checked and copied once per batch
+    (``TargetInfo.build_scenes``), the rays of a call are checked and copied once per call
+    (each scene gets its own slice of the copy), and the answers are gathered into batch
+    arrays once. The target still sees one build and one call per scene, with the same
+    arguments as before.
     """
 
     def __init__(self, batch: Any, target: Any) -> None:
@@ -188,58 +240,84 @@ class SceneRunner:
             def build(v, f):
                 return CheckedIntersector(target(v, f), f.shape[0], label)
 
-        self.scenes = [build(batch.vertices[s], faces) for s in range(self.S)]
+            self.scenes = [build(batch.vertices[s], faces) for s in range(self.S)]
+        elif callable(getattr(target, "build_scenes", None)):
+            self.scenes = target.build_scenes(batch.vertices, faces)
+        else:
+            self.scenes = [build(batch.vertices[s], faces) for s in range(self.S)]
 
     @property
     def has_occluded(self) -> bool:
         return all(sc.has_occluded for sc in self.scenes)
 
+    def _rays(self, O: np.ndarray, D: np.ndarray, T: np.ndarray):
+        """Fresh C-contiguous float32 copies (S, R, 3), (S, R, 3), (S, R), or None.
+
+        None when the arrays are not float32 of those shapes: the per-scene calls then go
+        through :func:`check_rays`, whose InvalidArgument names the problem.
+        """
+        S, R = self.S, self.R
+        for a, shape in ((O, (S, R, 3)), (D, (S, R, 3)), (T, (S, R))):
+            if not isinstance(a, np.ndarray) or a.dtype != np.float32 or a.shape != shape:
+                return None
+        return tuple(np.array(a, dtype=np.float32, order="C", copy=True) for a in (O, D, T))
+
     def intersect(self, O: np.ndarray, D: np.ndarray, T: np.ndarray) -> Answer:
         """Call ``intersect`` per scene; ``O``, ``D`` (S, R, 3) and ``T`` (S, R) float32."""
         S, R = self.S, self.R
-        t = np.full((S, R), np.inf)
-        prim = np.full((S, R), -1, np.int64)
-        b1 = np.full((S, R), np.nan)
-        b2 = np.full((S, R), np.nan)
-        has_b = True
-        raised = np.zeros((S, R), bool)
+        rays = self._rays(O, D, T)
+        answers: list[dict[str, np.ndarray] | None] = []
+        raised = np.zeros(S, bool)
         error = None
         for s, sc in enumerate(self.scenes):
             try:
-                res = sc.intersect(O[s], D[s], T[s])
+                if rays is None:
+                    res = sc.intersect(O[s], D[s], T[s])
+                else:
+                    res = sc.intersect_checked_rays(rays[0][s], rays[1][s], rays[2][s])
             except TargetRaised as exc:
                 raised[s] = True
                 error = error or str(exc)
-                continue
-            t[s] = res["t"].astype(np.float64)  # exact for any float width
-            prim[s] = res["prim"].astype(np.int64)
-            if "b1" in res:
-                b1[s], b2[s] = res["b1"].astype(np.float64), res["b2"].astype(np.float64)
-            else:
-                has_b = False
-        n = S * R
+                res = None
+            answers.append(res)
+        ok = [a for a in answers if a is not None]
+        has_b = all("b1" in a for a in ok)
+
+        def gather(key: str, fill: float, dtype) -> np.ndarray:
+            # float64 holds every float32/float16 t and barycentric exactly, int64 every prim.
+            if not ok:
+                return np.full(S * R, fill, dtype)
+            blank = np.full(R, fill, dtype)
+            return np.concatenate([blank if a is None else a[key] for a in answers]).astype(dtype)
+
         return Answer(
-            t=t.reshape(n),
-            prim=prim.reshape(n),
-            b1=b1.reshape(n) if has_b else None,
-            b2=b2.reshape(n) if has_b else None,
-            raised=raised.reshape(n),
+            t=gather("t", np.inf, np.float64),
+            prim=gather("prim", -1, np.int64),
+            b1=gather("b1", np.nan, np.float64) if has_b else None,
+            b2=gather("b2", np.nan, np.float64) if has_b else None,
+            raised=np.repeat(raised, R),
             error=error,
         )
 
     def occluded(self, O: np.ndarray, D: np.ndarray, T: np.ndarray):
         """(occluded (N,) bool, raised (N,) bool, first error or None), per scene."""
-        S, R = self.S, self.R
-        occ = np.zeros((S, R), bool)
-        raised = np.zeros((S, R), bool)
+        R = self.R
+        rays = self._rays(O, D, T)
+        parts = []
+        raised = np.zeros(self.S, bool)
         error = None
         for s, sc in enumerate(self.scenes):
             try:
-                occ[s] = sc.occluded(O[s], D[s], T[s])
+                if rays is None:
+                    parts.append(sc.occluded(O[s], D[s], T[s]))
+                else:
+                    parts.append(sc.occluded_checked_rays(rays[0][s], rays[1][s], rays[2][s]))
             except TargetRaised as exc:
                 raised[s] = True
                 error = error or str(exc)
-        return occ.reshape(S * R), raised.reshape(S * R), error
+                parts.append(np.zeros(R, bool))
+        occ = np.concatenate(parts) if parts else np.zeros(0, bool)
+        return occ, np.repeat(raised, R), error
 
 
 # ---- tolerances ----------------------------------------------------------------------------

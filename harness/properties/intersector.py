@@ -113,10 +113,9 @@ def _oracle_detail(flat: Flat, i: int, O=None, D=None, T="batch") -> dict[str, A
     """Per face: the exact kind, whether it is hit and the exact t of its plane crossing."""
     rows = np.array([i])
     res = flat.per_face(rows, O=O, D=D, T=T)
-    faces = []
-    for j, r in enumerate(res):
-        faces.append({"face": j, "kind": str(r.kind[0]), "hit": bool(r.hit[0]),
-                      "t": r.t[0]})
+    kind, hit, t = res.kind, res.hit, res.t
+    faces = [{"face": j, "kind": str(kind[j, 0]), "hit": bool(hit[j, 0]), "t": t[j, 0]}
+             for j in range(res.F)]
     return {"faces": faces}
 
 
@@ -180,29 +179,29 @@ def _exact_gt(a: np.ndarray, b: np.ndarray) -> np.ndarray:
                      strict=True)], dtype=bool)
 
 
-def _first_hit_face(res_list) -> tuple[np.ndarray, np.ndarray]:
-    """Per row, the lowest face index the oracle says is hit (-1 if none), and the hit count."""
-    hits = np.stack([r.hit for r in res_list])  # (F, n)
+def _first_hit_face(hits: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per row, the lowest face index hit in ``hits`` (F, n) (-1 if none), and the hit count."""
     count = hits.sum(axis=0)
     first = np.where(count > 0, np.argmax(hits, axis=0), -1)
     return first, count
 
 
-def _nearest_exact(flat: Flat, rows: np.ndarray, res_list):
-    """Exact nearest t (mpq or None) and its face over the faces the oracle says are hit."""
+def _nearest_exact(flat: Flat, rows: np.ndarray, hits: np.ndarray):
+    """Exact nearest t (mpq or None) and its face over the faces ``hits`` (F, n) marks hit.
+
+    Ties go to the lowest face index. The exact t of every hit (face, row) pair comes from
+    one oracle call.
+    """
     n = rows.size
     best_t = np.full(n, None, dtype=object)
     best_f = np.full(n, -1, np.int64)
-    hits = np.stack([r.hit for r in res_list]) if res_list else np.zeros((0, n), bool)
-    for j in range(len(res_list)):
-        sel = np.flatnonzero(hits[j])
-        if not sel.size:
-            continue
-        t_sel = face_oracle(flat, np.full(sel.size, j), rows[sel])[0].t
-        for k, i in enumerate(sel.tolist()):
-            ti = t_sel[k]
-            if best_t[i] is None or ti < best_t[i]:
-                best_t[i], best_f[i] = ti, j
+    faces, ks = np.nonzero(hits)  # face-major: ascending face, then row
+    if not faces.size:
+        return best_t, best_f
+    t_pairs = face_oracle(flat, faces, rows[ks])[0].t
+    for j, k, ti in zip(faces.tolist(), ks.tolist(), t_pairs, strict=True):
+        if best_t[k] is None or ti < best_t[k]:
+            best_t[k], best_f[k] = ti, j
     return best_t, best_f
 
 
@@ -260,7 +259,7 @@ class InteriorHit(IntersectorProperty):
         flat = Flat.of(batch)
         ans = SceneRunner(batch, target).intersect(batch.origins, batch.directions, batch.tmax)
         res = flat.per_face()
-        interior = np.stack([(r.code == _INTERIOR) & r.in_range for r in res])
+        interior = (res.code == _INTERIOR) & res.in_range
         face = np.where(interior.any(0), np.argmax(interior, 0), -1)
         cand = np.flatnonzero((face >= 0) & ~ans.hit & ~ans.raised)
         violated = ans.raised.copy()
@@ -371,9 +370,9 @@ class _MustHit(IntersectorProperty):
         cand = np.flatnonzero(must & ~ans.hit & ~ans.raised)
         info: dict[str, Any] = {}
         if cand.size:
-            res = flat.per_face(cand)
-            first, _ = _first_hit_face(res)
-            t_near, f_near = _nearest_exact(flat, cand, res)
+            hits = flat.per_face(cand).hit
+            first, _ = _first_hit_face(hits)
+            t_near, f_near = _nearest_exact(flat, cand, hits)
             has = first >= 0
             undecided[cand[~has]] = True
             ok = np.flatnonzero(has)
@@ -437,40 +436,42 @@ class Nearest(IntersectorProperty):
                                  "nearer hit) / t tolerance",
     }
 
-    def _judge(self, flat, r, f, t_f, violated, ev, info) -> None:
+    def _judge(self, flat, r, f, t_f, hits, violated, ev, info) -> None:
         """Rows ``r`` reported face ``f`` (exact t ``t_f``) while a nearer face is hit.
 
         A violation needs a face hit nearer than t_f by more than the t tolerance whose
         crossing is also clear of its edges by the lateral tolerance: a crossing within
         rounding of an edge (a ray grazing a box edge, say) may be missed by any float method,
-        and then the next face is the right answer.
+        and then the next face is the right answer. ``hits`` (F, len(r)) marks the faces the
+        oracle says each row hits. Every (row, other hit face) pair is judged at once: one
+        oracle call for their exact t, one tolerance evaluation, exact margins only for the
+        pairs nearer by more than the tolerance.
         """
-        res = flat.per_face(r)
         excess = np.full(r.size, np.nan)
-        for k, i in enumerate(r.tolist()):
-            tf = t_f[k]
-            if tf is None:
-                continue  # the reported face's plane is never met: tri.clear_miss judges it
-            for j, rj in enumerate(res):
-                if not rj.hit[k] or j == f[k]:
-                    continue
-                one = np.array([i])
-                jres, (p0, p1, p2) = face_oracle(flat, np.array([j]), one)
-                tj = jres.t[0]
-                ttol, _, _ = _t_tol_rows(self.tolerances, flat, one, np.array([j]),
-                                         jres.t, _bary64(jres))
-                if tj is None or not math.isfinite(ttol[0]) or tf - tj <= mpq(float(ttol[0])):
-                    continue
-                M = magnitude(flat.O[one], p0, p1, p2)
-                mg = edge_margins(flat.O[one], flat.D[one], p0, p1, p2,
+        judged = hits & (np.arange(flat.F)[:, None] != f[None, :])
+        judged &= np.array([t is not None for t in t_f], bool)[None, :]  # else tri.clear_miss
+        ks, js = np.nonzero(judged.T)  # row-major: each row's faces in ascending order
+        if ks.size:
+            rr = r[ks]
+            jres, (p0, p1, p2) = face_oracle(flat, js, rr)
+            tj = jres.t
+            ttol, _, _ = _t_tol_rows(self.tolerances, flat, rr, js, tj, _bary64(jres))
+            nearer = np.array([
+                tj[m] is not None and math.isfinite(ttol[m])
+                and t_f[ks[m]] - tj[m] > mpq(float(ttol[m])) for m in range(ks.size)], bool)
+            sel = np.flatnonzero(nearer)
+            if sel.size:
+                o = flat.O[rr[sel]]
+                M = magnitude(o, p0[sel], p1[sel], p2[sel])
+                mg = edge_margins(o, flat.D[rr[sel]], p0[sel], p1[sel], p2[sel],
                                   self.tolerances.lateral(M))
-                if not mg.inside[0]:
-                    continue
-                violated[i] = True
-                excess[k] = max(np.nan_to_num(excess[k]), float(tf - tj) / ttol[0])
-                if i == 0:
-                    info.update(nearer_face=j, nearer_t=tj, reported_face_t=tf,
-                                t_tolerance=float(ttol[0]))
+                for m in sel[mg.inside].tolist():
+                    k, j, i = int(ks[m]), int(js[m]), int(rr[m])
+                    violated[i] = True
+                    excess[k] = max(np.nan_to_num(excess[k]), float(t_f[k] - tj[m]) / ttol[m])
+                    if i == 0:
+                        info.update(nearer_face=j, nearer_t=tj[m], reported_face_t=t_f[k],
+                                    t_tolerance=float(ttol[m]))
         ev.metric("excess_over_tolerance", excess, r)
 
     def evaluate(self, batch, target, detail):
@@ -481,8 +482,7 @@ class Nearest(IntersectorProperty):
         rows = np.flatnonzero(ans.hit)
         info: dict[str, Any] = {}
         if rows.size:
-            res = flat.per_face(rows)
-            hits = np.stack([r.hit for r in res])
+            hits = flat.per_face(rows).hit  # (F, rows)
             f = ans.prim[rows]
             f_is_hit = hits[f, np.arange(rows.size)]
             # Only rows where another face is hit need exact t: when the reported face is the
@@ -490,14 +490,14 @@ class Nearest(IntersectorProperty):
             others = hits.sum(0) - f_is_hit
             need = np.flatnonzero(others > 0)
             if need.size:
-                t_near, f_near = _nearest_exact(flat, rows[need], flat.per_face(rows[need]))
+                t_near, f_near = _nearest_exact(flat, rows[need], hits[:, need])
                 fres, _ = face_oracle(flat, f[need], rows[need])
                 t_f = fres.t
                 wrong = np.flatnonzero(np.array([a != b for a, b in zip(t_f, t_near,
                                                  strict=True)]) & (f_near != f[need]))
                 if wrong.size:
                     self._judge(flat, rows[need][wrong], f[need][wrong], t_f[wrong],
-                                violated, ev, info)
+                                hits[:, need][:, wrong], violated, ev, info)
         if detail:
             ev.oracle = {**_oracle_detail(flat, 0), **info}
             ev.target = _answer_detail(ans, 0)
@@ -574,8 +574,7 @@ class TMax(IntersectorProperty):
     def evaluate(self, batch, target, detail):
         flat = Flat.of(batch)
         runner = SceneRunner(batch, target)
-        res = flat.per_face(T=None)
-        t_near, _ = _nearest_exact(flat, np.arange(flat.N), res)
+        t_near, _ = _nearest_exact(flat, np.arange(flat.N), flat.per_face(T=None).hit)
         T = flat.T.copy()
         variant = case_variant(flat, 2)
         for i in np.flatnonzero(np.array([t is not None for t in t_near])).tolist():
@@ -711,8 +710,7 @@ class Degenerate(IntersectorProperty):
         ans = SceneRunner(batch, target).intersect(batch.origins, batch.directions, batch.tmax)
         violated = ans.raised.copy()
         ev = _Eval(flat.N, violated)
-        res = flat.per_face()
-        deg = np.stack([r.code == _DEGENERATE for r in res])  # (F, N)
+        deg = flat.per_face().code == _DEGENERATE  # (F, N)
         rows = np.flatnonzero(ans.hit)
         violated[rows] |= deg[ans.prim[rows], rows]
         anydeg = np.flatnonzero(deg.any(0))

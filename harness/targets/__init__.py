@@ -111,6 +111,30 @@ class TargetInfo:
         raises or returns something without an ``intersect`` method.
         """
         v, f = check_scene(vertices, faces)
+        return self._build_checked(v, f)
+
+    def build_scenes(self, vertices: np.ndarray, faces: np.ndarray) -> list[CheckedIntersector]:
+        """:meth:`build` for every scene of a batch: ``vertices`` (S, V, 3), shared ``faces``.
+
+        The same intersectors as ``[build(v, faces) for v in vertices]`` (one factory call per
+        scene, each given its own copy of the scene), with the scene checks and the vertex
+        copy done once for the batch: with one ray per scene, per-scene checks cost as much
+        as building an Embree scene. A batch that does not pass the checks at once is built
+        scene by scene, so the error is the one :meth:`build` raises.
+        """
+        ok = (isinstance(vertices, np.ndarray) and vertices.dtype == np.float32
+              and vertices.ndim == 3 and vertices.shape[2] == 3
+              and isinstance(faces, np.ndarray) and faces.dtype == np.int32
+              and faces.ndim == 2 and faces.shape[1] == 3
+              and (faces.size == 0 or (faces.min() >= 0 and faces.max() < vertices.shape[1])))
+        if not ok:
+            return [self.build(v, faces) for v in vertices]
+        V = np.array(vertices, dtype=np.float32, order="C", copy=True)  # scene s owns V[s]
+        return [self._build_checked(V[s], np.array(faces, dtype=np.int32, order="C", copy=True))
+                for s in range(V.shape[0])]
+
+    def _build_checked(self, v: np.ndarray, f: np.ndarray) -> CheckedIntersector:
+        """The factory on a scene already in :func:`check_scene`'s form, its result wrapped."""
         try:
             raw = self.factory(v, f)
         except TargetUnusable:

@@ -123,6 +123,36 @@ def _array_of(result: Mapping, key: str, method: str, n: int, kind: str) -> np.n
     return a
 
 
+def _plain_answer(result: object, n_rays: int, n_faces: int) -> dict[str, np.ndarray] | None:
+    """The answer :func:`validate_intersect` returns, when ``result`` is plainly right; else None.
+
+    The common case (a dict of ndarrays of the right shapes and kinds, every prim -1 or a
+    face index, misses exactly where t = +inf) decided in a few array operations. Anything
+    else returns None and goes through the full checks, which either accept it the same way
+    or raise the error that names the problem. Per-scene calls of a one-ray scene make this
+    overhead part of every case (measured: the full checks took as long as Embree itself).
+    """
+    if type(result) is not dict:
+        return None
+    t, prim = result.get("t"), result.get("prim")
+    shape = (n_rays,)
+    if type(t) is not np.ndarray or type(prim) is not np.ndarray or t.shape != shape \
+            or prim.shape != shape or t.dtype.kind != "f" or prim.dtype.kind != "i":
+        return None
+    out = {"t": t, "prim": prim}
+    b1, b2 = result.get("b1"), result.get("b2")
+    if b1 is not None or b2 is not None:
+        for b in (b1, b2):
+            if type(b) is not np.ndarray or b.shape != shape or b.dtype.kind != "f":
+                return None
+        out["b1"], out["b2"] = b1, b2
+    if n_rays and (prim.min() < -1 or prim.max() >= n_faces):
+        return None
+    if not np.array_equal(prim == -1, t == np.inf):
+        return None
+    return out
+
+
 def validate_intersect(result: object, n_rays: int, n_faces: int) -> dict[str, np.ndarray]:
     """Check the form of ``intersect()``'s answer; return its "t", "prim" (and "b1", "b2").
 
@@ -132,6 +162,9 @@ def validate_intersect(result: object, n_rays: int, n_faces: int) -> dict[str, n
     [0, n_faces). Any other hit (t NaN, -inf, negative, beyond tmax) is passed through: those
     are property violations, not form errors. Extra keys are dropped.
     """
+    plain = _plain_answer(result, n_rays, n_faces)
+    if plain is not None:
+        return plain
     if not isinstance(result, Mapping):
         raise TargetUnusable(
             f"intersect() returned {describe(result)}; expected a mapping with keys 't' and "
@@ -182,6 +215,8 @@ def validate_intersect(result: object, n_rays: int, n_faces: int) -> dict[str, n
 
 def validate_occluded(result: object, n_rays: int) -> np.ndarray:
     """Check the form of ``occluded()``'s answer: an (N,) bool array, or TargetUnusable."""
+    if type(result) is np.ndarray and result.shape == (n_rays,) and result.dtype == np.bool_:
+        return result  # the common case, without the conversions below
     a = np.asarray(result) if isinstance(result, np.ndarray | list | tuple) else None
     if a is None or a.shape != (n_rays,) or a.dtype != np.bool_:
         got = describe(result) if a is None else f"shape {a.shape} and dtype {a.dtype}"
@@ -223,7 +258,16 @@ class CheckedIntersector:
 
     def intersect(self, origins, directions, tmax) -> dict[str, np.ndarray]:
         """Nearest hit per ray: {"t", "prim"[, "b1", "b2"]}, validated."""
-        o, d, t = check_rays(origins, directions, tmax)
+        return self.intersect_checked_rays(*check_rays(origins, directions, tmax))
+
+    def intersect_checked_rays(self, o, d, t) -> dict[str, np.ndarray]:
+        """:meth:`intersect` on rays already in :func:`check_rays`'s form.
+
+        ``o``, ``d`` (N, 3) and ``t`` (N,) must be C-contiguous float32 arrays that nothing
+        else reads while the target may write into them (what check_rays returns, or a
+        scene's slice of a fresh copy of a whole batch); skipping the per-call copies matters
+        when every scene holds one ray.
+        """
         res = self._call("intersect", self.raw.intersect, o, d, t)
         return validate_intersect(res, o.shape[0], self.n_faces)
 
@@ -234,6 +278,15 @@ class CheckedIntersector:
                 f"target {self.label!r} has no occluded() method; check "
                 "TargetInfo.capabilities before calling it"
             )
-        o, d, t = check_rays(origins, directions, tmax)
+        return self.occluded_checked_rays(*check_rays(origins, directions, tmax))
+
+    def occluded_checked_rays(self, o, d, t) -> np.ndarray:
+        """:meth:`occluded` on rays in :func:`check_rays`'s form (see
+        :meth:`intersect_checked_rays`)."""
+        if not self.has_occluded:
+            raise InvalidArgument(
+                f"target {self.label!r} has no occluded() method; check "
+                "TargetInfo.capabilities before calling it"
+            )
         res = self._call("occluded", self.raw.occluded, o, d, t)
         return validate_occluded(res, o.shape[0])
