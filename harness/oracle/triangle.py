@@ -231,8 +231,11 @@ def ray_triangle(
             else:
                 sel = [a[part] for a in (O, D, P0, P1, P2)]
             ok, signs = _filter_signs(*sel, Tc)
-            got = start + cand[ok]
-            sub = {k: v[ok] for k, v in signs.items()}
+            if ok.all():
+                got, sub = start + cand, signs
+            else:
+                got = start + cand[ok]
+                sub = {k: v[ok] for k, v in signs.items()}
             _classify(got, sub, T[got], code, which, bary, in_plane, in_range)
             by_filter[got] = True
             todo[got] = False
@@ -275,13 +278,17 @@ def _filter_signs(O, D, P0, P1, P2, T):
         finite_t = np.isfinite(T)
         q = fl.sub(fl.mul(fl.exact(np.where(finite_t, T, 0.0)), den), num)
 
-        n_dec = np.stack([fl.decided(c) for c in nrm], axis=1)
-        n_sgn = np.stack([fl.sign(c) for c in nrm], axis=1)
-        nondeg = (n_dec & (n_sgn != 0)).any(axis=1)
-        deg = (n_dec & (n_sgn == 0)).all(axis=1)
+        # Per-component flags combined column by column (numpy's reductions over a length-3
+        # axis are slow): nondeg = any(decided & sign != 0), deg = all(decided & sign == 0).
+        nondeg = deg = None
+        for c in nrm:
+            dec, nz = fl.decided(c), c[0] != 0  # sign(v) != 0 iff v != 0
+            part_nondeg, part_deg = dec & nz, dec & ~nz
+            nondeg = part_nondeg if nondeg is None else nondeg | part_nondeg
+            deg = part_deg if deg is None else deg & part_deg
         den_dec, den_s = fl.decided(den), fl.sign(den)
         num_dec, num_s = fl.decided(num), fl.sign(num)
-        e_dec = np.stack([fl.decided(x) for x in e], axis=1).all(axis=1)
+        e_dec = fl.decided(e[0]) & fl.decided(e[1]) & fl.decided(e[2])
         e_s = np.stack([fl.sign(x) for x in e], axis=1)
         q_dec, q_s = fl.decided(q) | ~finite_t, fl.sign(q)
     crossing_ok = e_dec & q_dec
@@ -328,21 +335,30 @@ def _exact_signs(rows: np.ndarray, T: np.ndarray):
 
 
 def _classify(idx, s, T, code, which, bary, in_plane, in_range):
-    """Write the classification of rows ``idx`` from their exact signs ``s``."""
+    """Write the classification of rows ``idx`` from their exact signs ``s``.
+
+    Column by column on int8 flags (numpy's reductions over a length-3 axis are slow):
+    with ``z_i = [b_i == 0]`` the kind of a crossing without a negative b_i is
+    ``INTERIOR + z_0 + z_1 + z_2`` (not all three b_i are 0: their sum has the sign of
+    det != 0); the edge is the zero one, ``z_1 + 2 z_2``, the vertex the nonzero one,
+    ``(1 - z_1) + 2 (1 - z_2)``.
+    """
     deg = s["deg"]
     par = ~deg & (s["den"] == 0)
     cross = ~deg & ~par
     b = (s["e"] * s["den"][:, None]).astype(np.int8)
     b[~cross] = 0
-    neg = (b < 0).any(axis=1)
-    zeros = (b == 0).sum(axis=1)
-    c = np.where(deg, DEGENERATE, np.where(par, PARALLEL, MISS)).astype(np.int8)
-    c = np.where(cross & ~neg & (zeros == 0), INTERIOR, c)
-    c = np.where(cross & ~neg & (zeros == 1), EDGE, c)
-    c = np.where(cross & ~neg & (zeros == 2), VERTEX, c)
-    w = np.full(idx.size, -1, dtype=np.int8)
-    w = np.where(c == EDGE, np.argmin(np.abs(b), axis=1), w)
-    w = np.where(c == VERTEX, np.argmax(np.abs(b), axis=1), w)
+    cols = [np.ascontiguousarray(b[:, i]) for i in range(3)]
+    neg = (cols[0] < 0) | (cols[1] < 0) | (cols[2] < 0)
+    z0, z1, z2 = ((x == 0).view(np.int8) for x in cols)
+    zeros = z0 + z1 + z2
+    ok = (cross & ~neg).view(np.int8)
+    c = ok * (INTERIOR + zeros) + par.view(np.int8) * PARALLEL + deg.view(np.int8) * DEGENERATE
+    c = c.astype(np.int8)
+    is_edge = (c == EDGE).view(np.int8)
+    is_vertex = (c == VERTEX).view(np.int8)
+    w = is_edge * (z1 + 2 * z2 + 1) + is_vertex * ((1 - z1) + 2 * (1 - z2) + 1) - 1
+    w = w.astype(np.int8)
     code[idx] = c
     which[idx] = w
     bary[idx] = b
