@@ -20,6 +20,7 @@ TARGET_UNUSABLE = 3  # the target does not import, build or return the documente
 # verb -> "module:attribute". Verbs load lazily so ``robustray --help`` stays fast and a
 # missing optional dependency of one verb does not break the others.
 COMMANDS: dict[str, str] = {
+    "bench": "harness.commands.bench:bench",
     "campaign": "harness.commands.campaign:campaign",
     "compare": "harness.commands.compare:compare",
     "replay": "harness.commands.replay:replay",
