@@ -1,0 +1,200 @@
+"""Campaign speed: cases/s per property, the quick preset's wall time, 10^6 triangle cases.
+
+Run: /work/venv/bin/python bench/campaign.py [WHAT] [--target T] [--property P ...]
+     [--cases N] [--workers K] [--runs R] [--out DIR]
+
+WHAT is one of
+
+- ``table`` (default): ``robustray bench campaign`` as a script: every property applicable
+  to the target (or the --property ones) alone through the runner at N cases (default 10^4),
+  check cases/s (summed per-batch elapsed) and wall cases/s, medians of R runs;
+- ``quick``: the wall time of ``robustray campaign --preset quick`` (the CLI in a fresh
+  process, everything included: worker start-up, shrinking, the throughput measurement), the
+  median of R runs (issue 5 target: < 60 s on two cores);
+- ``triangles``: every ``tri.*`` property on the target in one ``robustray campaign`` at 10^5
+  cases per property (``--preset deep``: no time budget, 20,000-case batches), and the time
+  for 10^6 per property (issue 5 target: < 10 minutes). The rule: if ten times the 10^5 wall
+  time is at most 15 minutes, 10^6 per property is run and measured; otherwise the 10^6 figure
+  is that extrapolation (the work is linear in the cases; the fixed costs, start-up and
+  shrinking, make it an overestimate) and the output says so;
+- ``issue``: quick, then triangles, then quick again if the 1-minute load average is lower
+  than at the first quick run (the machine is shared; a less loaded rerun is the better
+  figure, both are printed).
+
+Every figure is printed with the ``uptime`` load averages before and after it. Speed is only
+ever measured here, never asserted in tests.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from harness.commands.bench import (
+    DEFAULT_CASES,
+    DEFAULT_RUNS,
+    applicable_properties,
+    format_timings,
+    load_average,
+    time_properties,
+)
+
+QUICK_TARGET_SECONDS = 60.0
+TRIANGLE_TARGET_SECONDS = 600.0
+#: Above this estimated time, 10^6 cases per triangle property are extrapolated, not run.
+MEASURE_LIMIT_SECONDS = 900.0
+
+
+def _cli(args: list[str]) -> tuple[int, float, str, str]:
+    """Run ``robustray ARGS`` in a fresh interpreter: (exit code, wall s, load before, after)."""
+    before = load_average()
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-m", "harness.cli", *args],
+                          stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                          stderr=subprocess.PIPE, text=True)
+    wall = time.perf_counter() - t0
+    if proc.returncode not in (0, 2):  # 2: violations found, which is no failure to run
+        raise SystemExit(f"robustray {' '.join(args)} exited with {proc.returncode}:\n"
+                         f"{proc.stderr[-2000:]}")
+    return proc.returncode, wall, before, load_average()
+
+
+def quick(out: Path, runs: int, workers: int | None) -> dict:
+    walls = []
+    for r in range(runs):
+        args = ["campaign", "--preset", "quick", "--out", str(out / f"quick{r}")]
+        if workers:
+            args += ["--workers", str(workers)]
+        code, wall, before, after = _cli(args)
+        summary = json.loads((out / f"quick{r}" / "summary.json").read_text())
+        walls.append({"seconds": wall, "exit_code": code, "load_before": before,
+                      "load_after": after, "complete": summary["complete"]})
+        print(f"quick run {r + 1}/{runs}: {wall:.1f} s (exit {code}, complete "
+              f"{summary['complete']}), load {before} -> {after}", flush=True)
+    med = statistics.median(w["seconds"] for w in walls)
+    verdict = "met" if med < QUICK_TARGET_SECONDS else "NOT met"
+    print(f"robustray campaign --preset quick: median {med:.1f} s over {runs} run(s) "
+          f"(target < {QUICK_TARGET_SECONDS:.0f} s: {verdict})", flush=True)
+    return {"median_seconds": med, "runs": walls}
+
+
+def _tri_properties(target: str) -> list[str]:
+    return [p for p in applicable_properties(target) if p.startswith("tri.")]
+
+
+def _per_property(root: Path) -> dict[str, dict]:
+    rows: dict[str, dict] = {}
+    for line in (root / "results.jsonl").read_text().splitlines():
+        rec = json.loads(line)
+        if rec.get("kind") != "batch":
+            continue
+        r = rows.setdefault(rec["property"], {"cases": 0, "check_seconds": 0.0})
+        r["cases"] += rec["outcome"]["cases"]
+        r["check_seconds"] += rec["elapsed"]
+    return rows
+
+
+def _tri_campaign(target: str, props: list[str], cases: int, out: Path,
+                  workers: int | None) -> dict:
+    args = ["campaign", "--preset", "deep", "--cases", str(cases), "--target", target,
+            "--out", str(out)]
+    for p in props:
+        args += ["--property", p]
+    if workers:
+        args += ["--workers", str(workers)]
+    code, wall, before, after = _cli(args)
+    rows = _per_property(out)
+    print(f"{len(props)} tri.* properties x {cases} cases: wall {wall:.1f} s (exit {code}), "
+          f"load {before} -> {after}", flush=True)
+    for p, r in sorted(rows.items()):
+        print(f"  {p:<22} {r['cases']:>8} cases  check {r['check_seconds']:8.1f} s  "
+              f"{r['cases'] / r['check_seconds']:>9,.0f} cases/s per worker", flush=True)
+    return {"cases_per_property": cases, "seconds": wall, "exit_code": code,
+            "load_before": before, "load_after": after, "properties": rows,
+            "command": "robustray " + " ".join(args)}
+
+
+def triangles(target: str, out: Path, workers: int | None) -> dict:
+    props = _tri_properties(target)
+    first = _tri_campaign(target, props, 100_000, out / "tri_1e5", workers)
+    estimate = 10 * first["seconds"]
+    result = {"measured_1e5": first, "estimated_1e6_seconds": estimate}
+    if estimate <= MEASURE_LIMIT_SECONDS:
+        full = _tri_campaign(target, props, 1_000_000, out / "tri_1e6", workers)
+        result.update(method="measured", measured_1e6=full, seconds_1e6=full["seconds"])
+    else:
+        result.update(method="extrapolated", seconds_1e6=estimate)
+    how = ("measured" if result["method"] == "measured" else
+           f"extrapolated (10 x the 10^5 run; measuring would take over "
+           f"{MEASURE_LIMIT_SECONDS / 60:.0f} min)")
+    ok = result["seconds_1e6"] < TRIANGLE_TARGET_SECONDS
+    print(f"10^6 cases of every tri.* property: {result['seconds_1e6'] / 60:.1f} min, {how} "
+          f"(target < {TRIANGLE_TARGET_SECONDS / 60:.0f} min: {'met' if ok else 'NOT met'})",
+          flush=True)
+    return result
+
+
+def table(args: argparse.Namespace, out: Path) -> dict:
+    from harness.campaign.throughput import measure
+
+    props = args.property or applicable_properties(args.target)
+    tp = measure(args.target)
+    if not tp["ok"]:
+        raise SystemExit(f"throughput of {args.target!r}: {tp['error']}")
+    before = load_average()
+    timings = time_properties(props, args.target, args.cases, out / "table", runs=args.runs,
+                              workers=args.workers,
+                              throughput={"format_version": 1, "targets": {args.target: tp}},
+                              echo=lambda m: print(m, file=sys.stderr, flush=True))
+    print(format_timings(timings))
+    print(f"standard-batch throughput {tp['rays_per_second']:,.0f} rays/s; "
+          f"load {before} -> {load_average()}")
+    return {"throughput": tp, "properties": [t.to_json() for t in timings],
+            "load_before": before, "load_after": load_average()}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("what", nargs="?", default="table",
+                    choices=["table", "quick", "triangles", "issue"])
+    ap.add_argument("--target", default="robustray")
+    ap.add_argument("--property", action="append", help="property id (repeatable; table)")
+    ap.add_argument("--cases", type=int, default=DEFAULT_CASES, help="cases per property (table)")
+    ap.add_argument("--workers", type=int, default=None, help="worker processes [cpu count]")
+    ap.add_argument("--runs", type=int, default=DEFAULT_RUNS,
+                    help="runs per figure (table, quick); figures are medians")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="directory for the results directories and bench_campaign.json")
+    args = ap.parse_args(argv)
+    out = args.out or Path(tempfile.mkdtemp(prefix="bench_campaign_"))
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"{os.cpu_count()} cores; load average {load_average()}; results in {out}", flush=True)
+    report: dict = {"what": args.what, "cores": os.cpu_count(),
+                    "date": time.strftime("%Y-%m-%d %H:%M:%S %Z")}
+    if args.what == "table":
+        report["table"] = table(args, out)
+    if args.what in ("quick", "issue"):
+        report["quick"] = quick(out / "quick", args.runs, args.workers)
+    if args.what in ("triangles", "issue"):
+        report["triangles"] = triangles(args.target, out, args.workers)
+    if args.what == "issue":
+        first_load = float(report["quick"]["runs"][0]["load_before"].split()[0])
+        now = float(load_average().split()[0])
+        if now < first_load:
+            print(f"load dropped ({first_load:.2f} -> {now:.2f}): quick preset again", flush=True)
+            report["quick_rerun"] = quick(out / "quick_rerun", args.runs, args.workers)
+        else:
+            print(f"load did not drop ({first_load:.2f} -> {now:.2f}): no quick rerun")
+    (out / "bench_campaign.json").write_text(json.dumps(report, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

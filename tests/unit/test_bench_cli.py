@@ -1,0 +1,94 @@
+"""``robustray bench``: runs on a tiny budget and reports positive rates (no timing asserted)."""
+
+import json
+import re
+import subprocess
+import sys
+
+from click.testing import CliRunner
+
+from harness.commands import bench as bench_mod
+
+
+def run(*args, timeout=300):
+    return subprocess.run([sys.executable, "-m", "harness.cli", "bench", *args],
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def _rate(text: str) -> float:
+    return float(text.replace(",", ""))
+
+
+def test_campaign_one_property_tiny_budget(tmp_path):
+    out = tmp_path / "b"
+    res = run("campaign", "--property", "tri.tmax", "--cases", "200", "--runs", "2",
+              "--workers", "1", "--out", str(out))
+    assert res.returncode == 0, res.stderr
+    row = next(line for line in res.stdout.splitlines() if line.startswith("tri.tmax "))
+    # property  status  cases  check s  check cases/s  wall s  wall cases/s
+    _, status, cases, check_s, check_rate, wall_s, wall_rate = row.split()
+    assert status == "pass"
+    assert int(cases) == 200
+    assert float(check_s) > 0 and float(wall_s) > 0
+    assert _rate(check_rate) > 0 and _rate(wall_rate) > 0
+    m = re.search(r"standard-batch throughput: ([\d,]+) rays/s", res.stdout)
+    assert m and _rate(m.group(1)) > 0
+    assert "total wall time" in res.stdout and "load average" in res.stdout
+    # The stored figures agree with the runner's own records: both runs, 200 cases each,
+    # the same count the summary reports.
+    data = json.loads((out / "bench.json").read_text())
+    (prop,) = data["properties"]
+    assert prop["cases"] == [200, 200] and len(prop["wall_seconds"]) == 2
+    for r in range(2):
+        summary = json.loads((out / f"run{r}" / "tri.tmax" / "summary.json").read_text())
+        (srow,) = [x for x in summary["properties"] if x["id"] == "tri.tmax"]
+        assert srow["cases"] == 200
+        # The seeded throughput kept the runner from measuring it again.
+        tp = json.loads((out / f"run{r}" / "tri.tmax" / "throughput.json").read_text())
+        assert tp["targets"]["robustray"] == data["throughput"]
+
+
+def test_campaign_bad_arguments_exit_1():
+    res = run("campaign", "--property", "tri.no_such_property", "--cases", "10")
+    assert res.returncode == 1
+    assert "tri.no_such_property" in res.stderr
+    res = run("campaign", "--cases", "0")
+    assert res.returncode == 1 and "--cases" in res.stderr
+
+
+def test_applicable_properties_of_robustray():
+    props = bench_mod.applicable_properties("robustray")
+    # Runner-level properties are reported, never scheduled; reference-level ones apply to
+    # the built-in target.
+    assert "api.no_crash" not in props and "api.no_hang" not in props
+    assert "tri.watertight_edge" in props and "gamma.bound" in props
+
+
+def test_throughput_of_unusable_target_exits_3(tmp_path):
+    bad = tmp_path / "bad_target.py"
+    bad.write_text("raise RuntimeError('cannot build')\n")
+    res = run("throughput", f"{bad}:factory", "--repeats", "1")
+    assert res.returncode == 3
+    assert "measurement failed" in res.stderr
+
+
+def test_script_verbs_run_the_checkout_script():
+    res = run("families", "--help", timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert "usage" in res.stdout.lower()
+
+
+def test_script_verb_without_checkout_says_so(monkeypatch):
+    monkeypatch.setattr(bench_mod, "bench_dir", lambda: None)
+    res = CliRunner().invoke(bench_mod.bench, ["kernels"])
+    assert res.exit_code == 1
+    assert "bench/kernels.py is not available" in res.output
+    assert "source checkout" in res.output
+
+
+def test_timing_medians():
+    t = bench_mod.PropertyTiming("p", "robustray", cases=[100, 100, 100],
+                                 check_seconds=[1.0, 4.0, 2.0], wall_seconds=[5.0, 1.0, 10.0])
+    assert t.check_rate == 50.0 and t.wall_rate == 20.0
+    table = bench_mod.format_timings([t])
+    assert "50" in table.splitlines()[2] and "20" in table.splitlines()[2]
