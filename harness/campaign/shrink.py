@@ -13,7 +13,8 @@ dropped; x rounded to fewer significant bits (toward zero and to nearest); x sca
 power of two so its exponent is nearer 0; the power of two below |x|. Every candidate of a
 float32 value is a float32 value (truncation and power-of-two scaling toward exponent 0 keep
 representability), so a family's ``from_json`` never has to round. Leaves under a key named
-``meta`` are readable parameters, not inputs, and are left alone.
+``meta`` (readable parameters) or ``params`` (the family's settings) are not inputs and are
+left alone.
 
 Passes over all leaves repeat until none changes (a fixpoint) or the time or check budget
 runs out. Modelled on Hypothesis's shrinker, whose passes likewise only ever accept strictly
@@ -33,7 +34,8 @@ from .jsonio import is_hex_float
 
 __all__ = ["ShrinkStats", "complexity", "shrink_json"]
 
-SKIP_KEYS = frozenset({"meta"})
+# meta holds readable parameters and params the family settings: neither is an input.
+SKIP_KEYS = frozenset({"meta", "params"})
 
 
 @dataclass

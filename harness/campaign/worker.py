@@ -82,11 +82,20 @@ class _Worker:
         else:
             case = self.batch(job).take([job["index"]])
         original = case.to_json()
+        # A shrunk case keeps the original's non-degeneracy (harness.families.domain): a
+        # violation on a point box with a zero direction is true but unreadable.
+        from harness.families.domain import admits, features
+
+        keep = features(case)
 
         def still_fails(tree: dict[str, Any]) -> bool:
             try:
                 c = src.from_json(tree)
-                return c.n_cases == 1 and prop.check(c, target).violations > 0
+                return (
+                    c.n_cases == 1
+                    and admits(c, keep)
+                    and prop.check(c, target).violations > 0
+                )
             except TargetUnusable:
                 raise
             except Exception:

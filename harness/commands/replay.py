@@ -70,6 +70,7 @@ def replay(file: Path, timeout: float) -> None:
     click.echo(f"{data['property']} on {data['target']} ({data['family']}, "
                f"{data.get('precision')})")
     click.echo(f"claim: {data.get('claim', '')}")
+    click.echo(_inputs(data.get("case", {})))
     with tempfile.TemporaryDirectory(prefix="robustray-replay-") as logs:
         pool = Pool(1, plugins, Path(logs))
         try:
@@ -104,3 +105,18 @@ def replay(file: Path, timeout: float) -> None:
         sys.exit(VIOLATIONS)
     click.echo(f"\n{prop_id} now holds on this case")
     sys.exit(OK)
+
+
+def _inputs(case: dict) -> str:
+    """The case's input arrays, exact (hex) with the decimal beside, one line per array."""
+    lines = ["inputs (exact):"]
+    for name, arr in (case.get("arrays") or {}).items():
+        if "hex" in arr:
+            vals = [f"{h} ({d})" for h, d in zip(arr["hex"], arr.get("decimal", arr["hex"]),
+                                                strict=False)]
+        else:
+            vals = [str(v) for v in arr.get("values", [])]
+        shown = ", ".join(vals[:12]) + (f", ... ({len(vals)} values)" if len(vals) > 12 else "")
+        lines.append(f"  {name} {tuple(arr.get('shape', ()))}: {shown}")
+    return "\n".join(lines)
+

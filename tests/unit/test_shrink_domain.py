@@ -1,0 +1,36 @@
+"""The shrinker keeps a case's non-degeneracy (harness.families.domain)."""
+
+import numpy as np
+
+from harness.families import gen
+from harness.families.domain import admits, features
+from robustray import FLOAT32
+
+
+def one(family):
+    return gen(family, {}, 0, 0, 1, FLOAT32).take([0])
+
+
+def test_features_of_ordinary_cases():
+    f = features(one("random"))
+    assert f["finite"] and f["nonzero_directions"] and f["nondegenerate_faces"]
+    assert features(one("box_face"))["proper_box"]
+
+
+def test_a_degeneracy_the_original_lacked_is_refused():
+    case = one("random")
+    keep = features(case)
+    leaves = case.float_leaves()
+    flat = leaves["vertices"].copy()
+    flat[0, 1] = flat[0, 0]  # repeat a vertex: zero area
+    assert not admits(case.with_leaves({"vertices": flat}), keep)
+    zero = np.zeros_like(leaves["directions"])
+    assert not admits(case.with_leaves({"directions": zero}), keep)
+    assert admits(case, keep)
+
+
+def test_degenerate_family_may_stay_degenerate():
+    case = one("degenerate")
+    keep = features(case)
+    assert not keep.get("nondegenerate_faces", True)
+    assert admits(case, keep)
