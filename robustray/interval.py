@@ -24,13 +24,24 @@ from .errors import InvalidArgument, PrecisionMismatch, describe
 from .precision import Precision, resolve_precision
 
 __all__ = [
+    "LIBM_ERROR_ULPS",
     "Interval",
+    "acos",
+    "acos_conservative",
+    "ceil",
+    "cos",
+    "cos_conservative",
     "difference_of_products",
     "difference_of_products_conservative",
+    "floor",
     "fma",
     "in_range",
+    "maximum",
+    "minimum",
     "mul_pow2",
     "quadratic",
+    "sin",
+    "sin_conservative",
     "sqr",
     "sqrt",
     "sum_of_products",
@@ -173,6 +184,27 @@ class Interval:
             lo = np.where(point, v, _down(v - err))
             hi = np.where(point, v, _up(v + err))
         return cls._raw(lo, hi, prec)
+
+    @classmethod
+    def pi(cls, prec: Precision) -> Interval:
+        """pbrt-v4 ``Interval::Pi()``: the two floats around pi.
+
+        binary32: [3.1415925, 3.14159274] (the C++ double literals converted to float, the
+        float just below and the float just above pi); binary64: [3.1415926535897931,
+        3.1415926535897936] (the double just below pi and the one above it).
+
+        Error bound
+        -----------
+        Contains pi exactly (each end is within one ulp of pi, on its side). Source:
+        pbrt-v4 ``Interval::Pi``, ``util/math.h``.
+        """
+        if not isinstance(prec, Precision):
+            raise InvalidArgument(f"prec={describe(prec)} must be FLOAT32 or FLOAT64")
+        if prec.dtype == np.float32:
+            lo, hi = prec.type(3.1415925), prec.type(3.14159274)
+        else:
+            lo, hi = prec.type(3.1415926535897931), prec.type(3.1415926535897936)
+        return cls._raw(np.asarray(lo), np.asarray(hi), prec)
 
     # -- accessors --------------------------------------------------------------------
 
@@ -738,3 +770,270 @@ def quadratic(a: Interval, b: Interval, c: Interval):
     n0 = Interval._raw(np.where(swap, t1.low, t0.low), np.where(swap, t1.high, t0.high), prec)
     n1 = Interval._raw(np.where(swap, t0.low, t1.low), np.where(swap, t0.high, t1.high), prec)
     return ok[()] if isinstance(ok, np.ndarray) else ok, n0, n1
+
+
+# ----------------------------------------------------------------------------------------
+# Floor, Ceil, Min, Max (Float results) and the transcendental operations: pbrt-v4
+# ``util/math.h`` (pbrt-robustness.md section 3.3, last rows of the table).
+
+
+def floor(i: Interval):
+    """pbrt-v4 ``Floor(Interval)`` = floor(low), a Float of the working dtype.
+
+    Error bound
+    -----------
+    Exact (floor of a float is a float): a lower bound of floor(x) (and of x) for every x in
+    I. Source: pbrt-v4 ``Floor(Interval)``, ``util/math.h``.
+    """
+    i = _interval(i, "i")
+    return np.floor(i.low)[()]
+
+
+def ceil(i: Interval):
+    """pbrt-v4 ``Ceil(Interval)`` = ceil(high), a Float of the working dtype.
+
+    Error bound
+    -----------
+    Exact: an upper bound of ceil(x) (and of x) for every x in I. Source: pbrt-v4
+    ``Ceil(Interval)``, ``util/math.h``.
+    """
+    i = _interval(i, "i")
+    return np.ceil(i.high)[()]
+
+
+def minimum(a: Interval, b: Interval):
+    """pbrt-v4 ``Min(Interval a, Interval b)`` = std::min(a.low, b.low), a Float.
+
+    ``std::min(x, y)`` is ``y < x ? y : x``: a NaN in b.low is ignored, one in a.low kept.
+
+    Error bound
+    -----------
+    Exact: a lower bound of min(x, y) for every x in a, y in b. Source: pbrt-v4
+    ``Min(Interval, Interval)``, ``util/math.h``.
+    """
+    _same_prec(a=a, b=b)
+    return _cmin(a.low, b.low)[()]
+
+
+def maximum(a: Interval, b: Interval):
+    """pbrt-v4 ``Max(Interval a, Interval b)`` = std::max(a.high, b.high), a Float.
+
+    Error bound
+    -----------
+    Exact: an upper bound of max(x, y) for every x in a, y in b. Source: pbrt-v4
+    ``Max(Interval, Interval)``, ``util/math.h``.
+    """
+    _same_prec(a=a, b=b)
+    return _cmax(a.high, b.high)[()]
+
+
+#: The error bound, in ulps, assumed of numpy's sin, cos and arccos by the ``*_conservative``
+#: variants. numpy's vectorised float64 sin/cos are documented "within ... <4ULP" (numpy PR
+#: #23399, which also reports cos(np.pi) = -0.9999999999999998, 2 ulps from -1); its float32
+#: SIMD sin/cos and SVML arccos are within that too. pbrt's one-ulp nudge assumes a correctly
+#: rounded libm, which numpy (and C's sinf/cosf) is not: docs/findings.md, "Interval
+#: transcendentals".
+LIBM_ERROR_ULPS = 4
+
+
+def _nudge_down(x: np.ndarray, steps: int) -> np.ndarray:
+    for _ in range(steps):
+        x = _down(x)
+    return x
+
+
+def _nudge_up(x: np.ndarray, steps: int) -> np.ndarray:
+    for _ in range(steps):
+        x = _up(x)
+    return x
+
+
+def _libm_steps(conservative: bool) -> int:
+    # An error of k ulps of the exact value can be 2k ulps of the computed one when the two
+    # lie on either side of a power of two (the spacing halves below it), so the corrected
+    # variants step 2k floats outward; pbrt steps one.
+    return 2 * LIBM_ERROR_ULPS if conservative else 1
+
+
+def _check_trig_domain(i: Interval, fn: str) -> None:
+    """pbrt's ``CHECK_GE(low, -1e-16)`` and ``CHECK_LE(high, 2.0001 * Pi)``.
+
+    Both are comparisons in double in either build (the literals are doubles; Pi is the
+    Float constant), so the endpoints are widened exactly to float64 for the comparison only;
+    no result is computed in float64. A NaN endpoint fails, as it fails the CHECK.
+    """
+    limit = np.float64(2.0001) * np.float64(i.prec.type(np.pi))
+    lo = np.asarray(i.low).astype(np.float64)
+    hi = np.asarray(i.high).astype(np.float64)
+    for name, arr, ok, want in (
+        ("i.low", lo, lo >= np.float64(-1e-16), ">= -1e-16"),
+        ("i.high", hi, hi <= limit, f"<= 2.0001*pi = {float(limit)!r}"),
+    ):
+        if not np.all(ok):
+            k = int(np.flatnonzero(~np.ravel(ok))[0])
+            where = f" (element {k} of shape {arr.shape})" if arr.ndim else ""
+            raise InvalidArgument(
+                f"{fn}: {name}={float(np.ravel(arr)[k])!r}{where} must be {want} "
+                f"(pbrt-v4 CHECKs it: {fn}(Interval) is defined on [-1e-16, 2.0001*pi])"
+            )
+
+
+def _sin_cos(i: Interval, fn: str, conservative: bool) -> Interval:
+    i = _interval(i, "i")
+    _check_trig_domain(i, fn)
+    prec = i.prec
+    t = prec.type
+    zero, one = t(0), t(1)
+    steps = _libm_steps(conservative)
+    with np.errstate(all="ignore"):
+        if conservative and fn == "sin":
+            # sin increases through [-1e-16, 0]: evaluate the true low end instead of pbrt's
+            # clamp to 0, which loses sin(low) < 0 for a negative low.
+            lo_arg = i.low
+        else:
+            lo_arg = np.where(zero < i.low, i.low, zero)  # std::max<Float>(0, low)
+        f = np.sin if fn == "sin" else np.cos
+        a, b = f(lo_arg), f(i.high)
+        swap = a > b  # pbrt: if (low > high) swap(low, high)
+        a, b = np.where(swap, b, a), np.where(swap, a, b)
+        a = _cmax(-one, _nudge_down(a, steps))  # std::max<Float>(-1, NextFloatDown(low))
+        b = _cmin(one, _nudge_up(b, steps))  # std::min<Float>(1, NextFloatUp(high))
+        if conservative:
+            # Critical points k*pi/2 tested against Interval::Pi scaled outward, so that a
+            # point is taken whenever I may contain it; cos also peaks at 2*pi (<= 2.0001*pi),
+            # which pbrt does not test.
+            pi = Interval.pi(prec)
+
+            def possibly_in(k):
+                c_lo = _down(t(k) * pi.low)
+                c_hi = _up(t(k) * pi.high)
+                return (i.low <= c_hi) & (i.high >= c_lo)
+
+            if fn == "sin":
+                b = np.where(possibly_in(0.5), one, b)
+                a = np.where(possibly_in(1.5), -one, a)
+            else:
+                a = np.where(possibly_in(1), -one, a)
+                b = np.where(possibly_in(2), one, b)
+        else:
+            pi = t(np.pi)  # pbrt's Float constant Pi
+            if fn == "sin":
+                b = np.where(in_range(pi / t(2), i), one, b)  # InRange(Pi / 2, i)
+                a = np.where(in_range(t(1.5) * pi, i), -one, a)  # InRange((3.f/2.f) * Pi, i)
+            else:
+                a = np.where(in_range(pi, i), -one, a)  # InRange(Pi, i)
+    return Interval._ordered(a, b, prec)
+
+
+def sin(i: Interval) -> Interval:
+    """pbrt-v4 ``Sin(Interval)``, faithful.
+
+    Requires low >= -1e-16 and high <= 2.0001*pi (pbrt CHECKs; InvalidArgument here). low' =
+    sin(max(0, low)), high' = sin(high), swapped if low' > high'; then [max(-1, dn(low')),
+    min(1, up(high'))]; high = 1 if Pi/2 is in I, low = -1 if (3/2)*Pi is in I (Pi the
+    working-dtype constant, inclusive InRange); the result re-ordered by Interval(low, high).
+
+    Error bound
+    -----------
+    pbrt claims an enclosure of {sin x : x in I}: sin is monotonic between pi/2 and 3pi/2 in
+    the allowed domain, so its extremes are at the endpoints or those points, and each
+    endpoint value is nudged one ulp, which assumes a correctly rounded (error < 1 ulp) sin.
+    **Not an enclosure** where numpy's sin errs by more than that, and where low < 0 (the
+    clamp to 0 drops sin(low) < 0): docs/findings.md, "Interval transcendentals";
+    :func:`sin_conservative` is the corrected variant. Source: pbrt-v4 ``Sin(Interval)``,
+    ``util/math.h``.
+    """
+    return _sin_cos(i, "sin", conservative=False)
+
+
+def cos(i: Interval) -> Interval:
+    """pbrt-v4 ``Cos(Interval)``, faithful.
+
+    Same preconditions as :func:`sin`. low' = cos(max(0, low)), high' = cos(high), swapped if
+    low' > high', [max(-1, dn(low')), min(1, up(high'))], low = -1 if Pi is in I.
+
+    Error bound
+    -----------
+    pbrt claims an enclosure of {cos x : x in I} for a correctly rounded cos. **Not an
+    enclosure** where numpy's cos errs by more than one ulp, nor, in float64, when I contains
+    2*pi in its interior (cos peaks there at 1 and pbrt tests only pi; in float32 the
+    2.0001*pi limit keeps cos(high) within one ulp of 1, so the nudge reaches 1):
+    docs/findings.md, "Interval transcendentals"; :func:`cos_conservative` is the corrected
+    variant. Source: pbrt-v4 ``Cos(Interval)``, ``util/math.h``.
+    """
+    return _sin_cos(i, "cos", conservative=False)
+
+
+def sin_conservative(i: Interval) -> Interval:
+    """Corrected ``Sin(Interval)``: an enclosure of {sin x : x in I} with numpy's sin.
+
+    pbrt's algorithm with three changes: the endpoint values are nudged 2 *
+    :data:`LIBM_ERROR_ULPS` floats outward (numpy's documented sin error, across a binade
+    boundary); a negative low (allowed down to -1e-16) is evaluated, not clamped to 0; the
+    critical points pi/2 and 3pi/2 are taken whenever I may contain them, tested against
+    :meth:`Interval.pi` scaled with outward rounding.
+
+    Error bound
+    -----------
+    Encloses {sin x : x in I} for low >= -1e-16, high <= 2.0001*pi, provided numpy's sin is
+    within LIBM_ERROR_ULPS ulps (the harness checks it over endpoint-biased inputs, certified
+    with mpmath). Source: this project (docs/findings.md, "Interval transcendentals"),
+    correcting pbrt-v4 ``Sin(Interval)``.
+    """
+    return _sin_cos(i, "sin", conservative=True)
+
+
+def cos_conservative(i: Interval) -> Interval:
+    """Corrected ``Cos(Interval)``: an enclosure of {cos x : x in I} with numpy's cos.
+
+    pbrt's algorithm with the 2 * :data:`LIBM_ERROR_ULPS` nudge, the minimum -1 taken when I
+    may contain pi, and the maximum 1 taken when I may contain 2*pi (pbrt omits it).
+
+    Error bound
+    -----------
+    As :func:`sin_conservative`, for cos. Source: this project, correcting pbrt-v4
+    ``Cos(Interval)``.
+    """
+    return _sin_cos(i, "cos", conservative=True)
+
+
+def _acos(i: Interval, conservative: bool) -> Interval:
+    i = _interval(i, "i")
+    t = i.prec.type
+    one, zero = t(1), t(0)
+    steps = _libm_steps(conservative)
+    with np.errstate(all="ignore"):
+        lo = np.arccos(_cmin(one, i.high))  # std::acos(std::min<Float>(1, high))
+        hi = np.arccos(_cmax(-one, i.low))  # std::acos(std::max<Float>(-1, low))
+        d = _nudge_down(lo, steps)
+        lo = np.where(zero < d, d, zero)  # std::max<Float>(0, NextFloatDown(low))
+        hi = _nudge_up(hi, steps)
+    return Interval._ordered(lo, hi, i.prec)
+
+
+def acos(i: Interval) -> Interval:
+    """pbrt-v4 ``ACos(Interval)`` = [max(0, dn(acos(min(1, high)))), up(acos(max(-1, low)))].
+
+    No precondition (pbrt has none): an I entirely above 1 gives low = acos(1) = 0 and a NaN
+    high, which Interval(low, high) turns into [0, 0] (std::max(0, NaN) is 0).
+
+    Error bound
+    -----------
+    pbrt claims an enclosure of {acos x : x in I, -1 <= x <= 1} (acos decreases, so its
+    extremes are at the clamped endpoints), assuming acos is correctly rounded before the
+    one-ulp nudge. Where numpy's arccos errs by more, it is not an enclosure:
+    :func:`acos_conservative`. Source: pbrt-v4 ``ACos(Interval)``, ``util/math.h``.
+    """
+    return _acos(i, conservative=False)
+
+
+def acos_conservative(i: Interval) -> Interval:
+    """Corrected ``ACos(Interval)``: pbrt's algorithm with a 2 * :data:`LIBM_ERROR_ULPS`
+    outward nudge.
+
+    Error bound
+    -----------
+    Encloses {acos x : x in I, -1 <= x <= 1} provided numpy's arccos is within
+    LIBM_ERROR_ULPS ulps. Source: this project, correcting pbrt-v4 ``ACos(Interval)``.
+    """
+    return _acos(i, conservative=True)

@@ -357,3 +357,247 @@ def test_efloat_quadratic_with_coefficient_error_encloses_roots():
     # c' = c - err is inside C's interval; its roots are 1 +- sqrt(2^-20 + 2^-12) ~ 1 +- 0.0157
     cp = _ex(c) - _ex(err)
     assert _exact_roots_in(_ex(a), _ex(b), cp, t0, t1)
+
+
+# -- Interval Sin, Cos, ACos, Pi, Floor/Ceil/Min/Max: certified with mpmath ---------------
+# harness.properties.reference_numeric.transcendental_enclosed decides each comparison at
+# raised mpmath precision with a rigorous margin (undecided past its cap, never a pass).
+
+from harness.properties.reference_numeric import (  # noqa: E402
+    certified_pi_multiple_sign,
+    transcendental_enclosed,
+)
+
+_PI_MULTIPLES = (0.0, 0.5, 1.0, 1.5, 2.0)  # the critical points of sin and cos, over pi
+
+
+def _bits_view(prec):
+    return np.int32 if prec is FLOAT32 else np.int64
+
+
+def _trig_limit(prec):
+    return prec.type(2.0001) * prec.type(np.pi)
+
+
+def _step(x, k, prec):
+    """x moved k floats (k < 0: down), in the working dtype."""
+    t = prec.type
+    for _ in range(abs(int(k))):
+        x = np.nextafter(x, t(np.inf) if k > 0 else t(-np.inf))
+    return x
+
+
+@st.composite
+def trig_intervals(draw, prec):
+    """Endpoint-biased Sin/Cos operands: ends within 64 ulps of 0, pi/2, pi, 3pi/2, 2pi or
+    the 2.0001*pi limit, or anywhere; clipped into pbrt's domain [0, 2.0001*pi]."""
+    t = prec.type
+    lim = _trig_limit(prec)
+
+    def end():
+        kind = draw(st.sampled_from(["anchor", "anchor", "limit", "any"]))
+        if kind == "any":
+            return t(draw(st.floats(0, float(lim))))
+        base = lim if kind == "limit" else t(draw(st.sampled_from(_PI_MULTIPLES)) * np.pi)
+        return _step(base, draw(st.integers(-64, 64)), prec)
+
+    a, b = end(), end()
+    a, b = (min(max(x, t(0)), lim) for x in (a, b))
+    return Interval(a, b)
+
+
+@st.composite
+def acos_intervals(draw, prec):
+    t = prec.type
+
+    def end():
+        if draw(st.booleans()):
+            return t(draw(st.floats(-1.0, 1.0)))
+        base = t(draw(st.sampled_from([-1.0, -0.5, 0.0, 0.5, 1.0])))
+        return _step(base, draw(st.integers(-64, 64)), prec)
+
+    return Interval(end(), end())
+
+
+def _enclosed(fn_name, i, r):
+    ok, undecided = transcendental_enclosed(fn_name, i.low, i.high, r.low, r.high)
+    assert not undecided, "undecided at the precision cap"
+    return ok
+
+
+_TRIG = settings(max_examples=150, deadline=None,
+                 suppress_health_check=[HealthCheck.too_slow])
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=str)
+@pytest.mark.parametrize("name", ["sin", "cos"])
+@_TRIG
+@given(data=st.data())
+def test_conservative_sin_cos_enclose(prec, name, data):
+    i = data.draw(trig_intervals(prec))
+    r = getattr(iv, f"{name}_conservative")(i)
+    assert r.low.dtype == prec.dtype and r.high.dtype == prec.dtype
+    assert _enclosed(name, i, r), (i, r)
+
+
+@pytest.mark.parametrize("name", ["sin", "cos"])
+@_TRIG
+@given(data=st.data())
+def test_pbrt_sin_cos_enclose_with_numpy_libm_float64(name, data):
+    """pbrt's one-ulp nudge with numpy's float64 sin/cos, on the domain where pbrt's logic is
+    sound (low >= 0; for cos, no 2*pi strictly inside: that is the finding below). float32:
+    test_pbrt_sin_cos_float32_counterexamples."""
+    prec = FLOAT64
+    i = data.draw(trig_intervals(prec))
+    if name == "cos":
+        # 2*pi inside is the separate logic finding (test_pbrt_cos_misses_2pi_in_float64).
+        two_pi = float(2 * np.pi)
+        if float(i.low) < two_pi and float(i.high) > two_pi:
+            return
+    r = getattr(iv, name)(i)
+    assert r.low.dtype == prec.dtype
+    assert _enclosed(name, i, r), (i, r)
+
+
+def _endpoint_biased_points(prec, anchors, n, seed):
+    rng = np.random.default_rng(seed)
+    view = _bits_view(prec)
+    pts = [(np.full(n, a, prec.dtype).view(view) + rng.integers(-40, 41, n)).view(prec.dtype)
+           for a in anchors]
+    pts = np.concatenate(pts)
+    return pts[np.isfinite(pts)]  # below 0 the stepped bit patterns are NaNs
+
+
+def _batch_violations(name, fn, x, prec):
+    r = fn(Interval(x, x, prec))
+    bad = [float(x[j]).hex() for j in range(len(x))
+           if not _enclosed(name, Interval(x[j], x[j], prec), r.element(j))]
+    return bad
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=str)
+@pytest.mark.parametrize("name", ["sin", "cos"])
+def test_pbrt_sin_cos_batch_near_critical_points(prec, name):
+    """Point operands within 40 ulps of 0, k*pi/2 and 2.0001*pi: numpy's sin/cos plus pbrt's
+    one-ulp nudge enclose every one (measured here; a libm with errors above one ulp at these
+    points would fail this, which would be a finding, not a reason to switch it off)."""
+    anchors = [a * np.pi for a in _PI_MULTIPLES[1:]] + [float(_trig_limit(prec)), 1.0, 3.0]
+    x = _endpoint_biased_points(prec, anchors, 25, seed=7)
+    x = x[(x >= 0) & (x <= _trig_limit(prec))]
+    assert _batch_violations(name, getattr(iv, name), x, prec) == []
+
+
+_ACOS_ANCHORS = [-1.0, -0.5, 0.0, 0.5, 1.0]
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=str)
+def test_conservative_acos_batch(prec):
+    x = _endpoint_biased_points(prec, _ACOS_ANCHORS, 60, seed=3)
+    assert _batch_violations("acos", iv.acos_conservative, x, prec) == []
+
+
+def test_pbrt_acos_batch_float64():
+    x = _endpoint_biased_points(FLOAT64, _ACOS_ANCHORS, 60, seed=3)
+    assert _batch_violations("acos", iv.acos, x, FLOAT64) == []
+
+
+@pytest.mark.xfail(strict=True, reason="numpy's float32 arccos errs by more than one ulp near "
+                   "+-0.5, so pbrt's one-ulp ACos nudge misses acos(x) (docs/findings.md, "
+                   "'Interval transcendentals')")
+def test_pbrt_acos_batch_float32():
+    x = _endpoint_biased_points(FLOAT32, _ACOS_ANCHORS, 60, seed=3)
+    assert _batch_violations("acos", iv.acos, x, FLOAT32) == []
+
+
+# Point operands where numpy's float32 sin / cos / arccos err by more than one ulp, found by
+# a uniform sweep (docs/findings.md, "Interval transcendentals"), with pbrt's function.
+_F32_LIBM_CASES = [
+    ("sin", iv.sin, iv.sin_conservative, "0x1.518p+1"),
+    ("sin", iv.sin, iv.sin_conservative, "0x1.d2c11ap+1"),
+    ("cos", iv.cos, iv.cos_conservative, "0x1.d23b42p+0"),
+    ("acos", iv.acos, iv.acos_conservative, "0x1.ffffcp-2"),
+    ("acos", iv.acos, iv.acos_conservative, "0x1.230166p-1"),
+]
+
+
+@pytest.mark.parametrize(("name", "faithful", "corrected", "x"), _F32_LIBM_CASES,
+                         ids=[c[3] for c in _F32_LIBM_CASES])
+@pytest.mark.xfail(strict=True, reason="numpy's float32 sin/cos/arccos are not correctly "
+                   "rounded (errors above one ulp), so pbrt's one-ulp nudge misses the exact "
+                   "value (docs/findings.md, 'Interval transcendentals')")
+def test_pbrt_trig_float32_counterexamples(name, faithful, corrected, x):
+    i = Interval(np.float32(float.fromhex(x)))
+    assert _enclosed(name, i, corrected(i))  # the corrected variant encloses: not the xfail
+    assert _enclosed(name, i, faithful(i))
+
+
+@pytest.mark.parametrize(("name", "faithful", "corrected", "x"), _F32_LIBM_CASES,
+                         ids=[c[3] for c in _F32_LIBM_CASES])
+def test_conservative_trig_float32_counterexamples(name, faithful, corrected, x):
+    i = Interval(np.float32(float.fromhex(x)))
+    assert _enclosed(name, i, corrected(i))
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=str)
+@settings(max_examples=100, deadline=None)
+@given(data=st.data())
+def test_acos_conservative_encloses(prec, data):
+    i = data.draw(acos_intervals(prec))
+    r = iv.acos_conservative(i)
+    assert r.low.dtype == prec.dtype
+    assert _enclosed("acos", i, r), (i, r)
+
+
+@pytest.mark.xfail(strict=True, reason="pbrt-v4 Cos(Interval) tests only pi, not 2*pi: in "
+                   "float64 an interval with 2*pi inside gets high < 1 (docs/findings.md, "
+                   "'Interval transcendentals')")
+def test_pbrt_cos_misses_2pi_in_float64():
+    i = Interval(np.float64(6.0), np.float64(6.2833))
+    assert _enclosed("cos", i, iv.cos(i))
+
+
+def test_cos_2pi_float32_masked_and_corrected():
+    """In float32 the same operand is enclosed: cos(high) is within one ulp of 1 for every
+    high <= 2.0001*pi, so the nudge reaches 1; the corrected variant encloses in both."""
+    i32 = Interval(np.float32(6.0), np.float32(6.2833))
+    assert _enclosed("cos", i32, iv.cos(i32))
+    for prec in PRECS:
+        i = Interval(prec.type(6.0), prec.type(6.2833))
+        assert _enclosed("cos", i, iv.cos_conservative(i))
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=str)
+@pytest.mark.xfail(strict=True, reason="pbrt-v4 Sin(Interval) allows low >= -1e-16 but "
+                   "evaluates sin(max(0, low)), losing sin(low) < 0 (docs/findings.md, "
+                   "'Interval transcendentals')")
+def test_pbrt_sin_negative_low(prec):
+    i = Interval(prec.type(-9.9e-17), prec.type(1))
+    assert _enclosed("sin", i, iv.sin(i))
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=str)
+def test_sin_conservative_negative_low(prec):
+    i = Interval(prec.type(-9.9e-17), prec.type(1))
+    assert _enclosed("sin", i, iv.sin_conservative(i))
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=str)
+def test_interval_pi_contains_pi(prec):
+    p = Interval.pi(prec)
+    assert certified_pi_multiple_sign(Fraction(1), float(p.low)) == -1
+    assert certified_pi_multiple_sign(Fraction(1), float(p.high)) == 1
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=str)
+@settings(max_examples=100, deadline=None)
+@given(data=st.data())
+def test_floor_ceil_min_max_bound_exact_values(prec, data):
+    a, pa = data.draw(intervals(prec))
+    b, pb = data.draw(intervals(prec))
+    fl, ce, mn, mx = iv.floor(a), iv.ceil(a), iv.minimum(a, b), iv.maximum(a, b)
+    for x in pa:
+        assert exact(fl) <= exact(x) <= exact(ce)
+        assert exact(fl) == int(np.floor(a.low))
+    for x, y in zip(pa, pb, strict=True):
+        assert exact(mn) <= min(exact(x), exact(y))
+        assert exact(mx) >= max(exact(x), exact(y))

@@ -159,3 +159,100 @@ def test_vectorised_shapes_and_errors():
         iv.sqr(np.float32(1))
     with pytest.raises(InvalidArgument, match="other="):
         a + [1.0]
+
+
+# -- Floor, Ceil, Min, Max, Pi, ACos, Sin, Cos (pbrt-robustness.md section 3.3) ----------
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=str)
+def test_floor_ceil_min_max_return_floats(prec):
+    t = prec.type
+    a = Interval(np.array([-1.5, 0.25, 2.0], prec.dtype), np.array([-0.5, 0.75, 2.0], prec.dtype))
+    b = Interval(np.array([-3.0, 1.0, 1.0], prec.dtype), np.array([4.0, 1.5, 1.0], prec.dtype))
+    fl, ce = iv.floor(a), iv.ceil(a)
+    assert fl.tolist() == [-2, 0, 2] and ce.tolist() == [0, 1, 2]
+    mn, mx = iv.minimum(a, b), iv.maximum(a, b)
+    assert mn.tolist() == [-3, 0.25, 1] and mx.tolist() == [4, 1.5, 2]
+    for r in (fl, ce, mn, mx):
+        assert r.dtype == prec.dtype
+    assert iv.floor(Interval(t(-0.0))).dtype == prec.dtype
+    with pytest.raises(PrecisionMismatch):
+        iv.minimum(a, Interval(np.float32(1) if prec is FLOAT64 else np.float64(1)))
+    with pytest.raises(InvalidArgument, match="i="):
+        iv.floor(1.0)
+
+
+def test_pi_literals():
+    p32, p64 = Interval.pi(FLOAT32), Interval.pi(FLOAT64)
+    assert (p32.low, p32.high) == (np.float32(3.1415925), np.float32(3.14159274))
+    assert p32.low.dtype == np.float32 and p64.low.dtype == np.float64
+    # binary32: the floats on either side of pi; binary64: the double below pi and the next.
+    assert up(p32.low) == p32.high and up(p64.low) == p64.high
+    assert p64.low == np.float64(3.1415926535897931)
+    with pytest.raises(InvalidArgument, match="prec"):
+        Interval.pi("float32")
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=str)
+def test_sin_cos_faithful_semantics(prec):
+    t = prec.type
+    x = Interval(t(1))
+    s, c = iv.sin(x), iv.cos(x)
+    assert (s.low, s.high) == (dn(np.sin(t(1))), up(np.sin(t(1))))
+    assert (c.low, c.high) == (dn(np.cos(t(1))), up(np.cos(t(1))))
+    # pi/2 inside: high = 1; 3pi/2 inside: low = -1; pi inside cos: low = -1.
+    w = iv.sin(Interval(t(1), t(5)))
+    assert (w.low, w.high) == (-1, 1)
+    assert iv.cos(Interval(t(3), t(4))).low == -1
+    assert iv.cos(Interval(t(0))).high == 1  # cos(0) = 1, nudged up, clamped to 1
+    assert iv.sin(Interval(t(0))).low == -np.finfo(prec.dtype).smallest_subnormal
+    for r in (s, c, w):
+        assert r.low.dtype == prec.dtype and r.high.dtype == prec.dtype
+    v = iv.cos(Interval(np.array([0.5, 2.0], prec.dtype), np.array([1.0, 6.0], prec.dtype)))
+    assert v.low.dtype == prec.dtype and v.low.shape == (2,)
+    assert v.low[1] == -1 and v.high[1] == up(np.cos(t(6)))
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=str)
+@pytest.mark.parametrize("fn", [iv.sin, iv.cos, iv.sin_conservative, iv.cos_conservative])
+def test_sin_cos_domain_errors(prec, fn):
+    t = prec.type
+    with pytest.raises(InvalidArgument, match=r"i\.high=7\.0.*2\.0001\*pi"):
+        fn(Interval(t(1), t(7)))
+    with pytest.raises(InvalidArgument, match=r"i\.low=-0\.5.*-1e-16"):
+        fn(Interval(t(-0.5), t(1)))
+    with pytest.raises(InvalidArgument, match=r"i\.low=nan"):
+        fn(Interval(t(np.nan), t(1)))
+    with pytest.raises(InvalidArgument, match="element 1"):
+        fn(Interval(np.array([1.0, 6.3], prec.dtype)))
+    limit = t(2.0001) * t(np.pi)
+    fn(Interval(t(0), dn(limit)))  # just inside the allowed domain: no error
+    fn(Interval(t(-9.9e-17), t(1)))
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=str)
+def test_acos_faithful_semantics(prec):
+    t = prec.type
+    r = iv.acos(Interval(t(-0.5), t(0.5)))
+    assert (r.low, r.high) == (dn(np.arccos(t(0.5))), up(np.arccos(t(-0.5))))
+    full = iv.acos(Interval(t(-2), t(2)))  # clamped to [-1, 1]: [max(0, dn(0)), up(pi)]
+    assert full.low == 0 and full.high == up(np.arccos(t(-1)))
+    above = iv.acos(Interval(t(2), t(3)))  # acos(1) = 0 and NaN; Interval(0, NaN) = [0, 0]
+    assert (above.low, above.high) == (0, 0)
+    c = iv.acos_conservative(Interval(t(0.5)))
+    assert c.low < r.low and c.low.dtype == prec.dtype and c.high.dtype == prec.dtype
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=str)
+def test_conservative_trig_widens_and_takes_critical_points(prec):
+    t = prec.type
+    k = 2 * iv.LIBM_ERROR_ULPS
+    s = iv.sin_conservative(Interval(t(1)))
+    lo, hi = np.sin(t(1)), np.sin(t(1))
+    for _ in range(k):
+        lo, hi = dn(lo), up(hi)
+    assert (s.low, s.high) == (lo, hi)
+    # 2*pi inside: the corrected cos has high = 1 (pbrt's does not test 2*pi).
+    assert iv.cos_conservative(Interval(t(6), t(6.2833))).high == 1
+    neg = iv.sin_conservative(Interval(t(-9.9e-17), t(1)))
+    assert neg.low < t(-9e-17)
