@@ -48,13 +48,13 @@ def cases(family: str, n: int, dtype, seed: int = 0):
     return [a.astype(dtype) for a in (o, d, p[0], p[1], p[2])] + [np.full(n, np.inf, dtype)]
 
 
-def rate(args, force_exact: bool, repeats: int) -> tuple[float, dict]:
+def rate(args, force_exact: bool, repeats: int, clock=time.perf_counter) -> tuple[float, dict]:
     times = []
     stats = None
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         res = ray_triangle(*args[:5], args[5], force_exact=force_exact)
-        times.append(time.perf_counter() - t0)
+        times.append(clock() - t0)
         stats = res.stats()
     return args[0].shape[0] / statistics.median(times), stats
 
@@ -87,15 +87,20 @@ def main() -> None:
     ap.add_argument("--n-exact", type=int, default=20_000)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--dtype", choices=["float32", "float64"], default="float32")
+    ap.add_argument(
+        "--clock", choices=["wall", "cpu"], default="wall",
+        help="cpu: this process's CPU time (steadier than wall time on a loaded machine)",
+    )
     a = ap.parse_args()
     dtype = np.dtype(a.dtype)
-    print(f"ray_triangle decided cases/s ({a.dtype}, median of {a.repeats} runs)")
+    clock = time.process_time if a.clock == "cpu" else time.perf_counter
+    print(f"ray_triangle decided cases/s ({a.dtype}, {a.clock} clock, median of {a.repeats} runs)")
     print(f"{'family':<9} {'filter':>12} {'exact only':>12} {'ratio':>8} {'filter fail':>12}")
     for fam in ("random", "grazing", "edge"):
         args = cases(fam, a.n, dtype)
-        fr, st = rate(args, False, a.repeats)
+        fr, st = rate(args, False, a.repeats, clock)
         small = [x[: a.n_exact] for x in args]
-        er, _ = rate(small, True, max(1, a.repeats // 2))
+        er, _ = rate(small, True, max(1, a.repeats // 2), clock)
         print(f"{fam:<9} {fr:>12,.0f} {er:>12,.0f} {fr / er:>7.1f}x "
               f"{st['filter_failure_rate']:>11.2%}")
     print("\nexact number types: 3x3 determinant of float32 inputs, per second")
