@@ -452,8 +452,12 @@ def _enclosure_outcome(ops: list[_Op], n: int) -> Evaluation:
     first_bad = np.full(n, "", dtype=object)
     metrics: dict[str, Metric] = {}
     positions = []
+    undecided = np.zeros(n, dtype=bool)
     for op in ops:
-        if op.kind == "sqrt":
+        if op.kind == "transcendental":
+            ok, und = _transcendental_contained(op.low, op.high, op.exact, op.defined)
+            undecided |= und
+        elif op.kind == "sqrt":
             ok = _sqrt_contained(op.low, op.high, op.exact, op.defined)
         elif op.kind == "roots":
             ok = _roots_contained(*op.low, *op.high, *op.exact, op.defined)
@@ -462,17 +466,31 @@ def _enclosure_outcome(ops: list[_Op], n: int) -> Evaluation:
             positions.append(exact_positions(np.asarray(op.low, np.float64).ravel(),
                                              np.asarray(op.high, np.float64).ravel(),
                                              op.exact)[op.defined])
-        bad = ~ok
+        bad = ~ok & ~undecided
         first_bad[bad & (first_bad == "")] = op.name
         violated |= bad
         metrics[f"violated.{op.name}"] = Metric.of(bad[op.defined].astype(np.int64))
-        if op.kind != "roots":
+        if op.kind not in ("roots", "transcendental"):
             metrics[f"width_ulps.{op.name}"] = Metric.of(
                 _width_ulps(np.asarray(op.low).ravel(), np.asarray(op.high).ravel())[op.defined]
             )
     if positions:
         metrics["position"] = Metric.of(np.concatenate(positions))
-    return Evaluation(violated=violated, metrics=metrics, answer={"first_bad": first_bad})
+    return Evaluation(violated=violated & ~undecided, undecided=undecided, metrics=metrics,
+                      answer={"first_bad": first_bad})
+
+
+def _transcendental_contained(low, high, operand, defined):
+    """Per case, :func:`transcendental_enclosed` of the result [low, high] for the operand
+    interval; ``operand`` is (fn, operand_low, operand_high). Returns (ok, undecided)."""
+    fn, olo, ohi = operand
+    lo, hi = np.asarray(low).ravel(), np.asarray(high).ravel()
+    olo, ohi = np.asarray(olo).ravel(), np.asarray(ohi).ravel()
+    ok = np.ones(len(lo), dtype=bool)
+    und = np.zeros(len(lo), dtype=bool)
+    for i in np.flatnonzero(defined):
+        ok[i], und[i] = transcendental_enclosed(fn, olo[i], ohi[i], lo[i], hi[i])
+    return ok | und, und
 
 
 def _enclosure_scores(ops: list[_Op], n: int) -> np.ndarray:
@@ -585,6 +603,134 @@ class EFloatEnclosure(ReferenceProperty):
 
 
 # ---------------------------------------------------------------------------------------------
+# Certified transcendental comparisons (Interval Sin, Cos, ACos).
+#
+# sin, cos and acos of a nonzero rational are irrational (Lindemann-Weierstrass), so they never
+# equal a float bound and raising the precision eventually decides every comparison; the exact
+# special values (sin 0, cos 0, acos 1) are compared as rationals. mpmath's iv context is not
+# used (field-notes.md section 2.3): each comparison evaluates f(x) in mp at `bits`, takes a
+# margin of 2^4 ulps at that precision around it, and doubles the precision while the bound
+# is inside the margin, up to a cap; past the cap the comparison is undecided, never a pass.
+
+TRIG_START_BITS = 200
+TRIG_MAX_BITS = 6400
+_TRIG_EXACT = {("sin", 0): mpq(0), ("cos", 0): mpq(1), ("acos", 1): mpq(0)}
+
+
+def _mp_eval(fn: str, x: mpq, bits: int):
+    import mpmath
+
+    with mpmath.mp.workprec(bits):
+        arg = mpmath.mpf(x.numerator) / x.denominator  # floats: a dyadic, exact at these bits
+        return {"sin": mpmath.sin, "cos": mpmath.cos, "acos": mpmath.acos}[fn](arg)
+
+
+def certified_sign(fn: str, x: object, bound: object) -> int | None:
+    """Sign of f(x) - bound for f in sin, cos, acos, x and bound exact (floats or mpq).
+
+    Returns -1, 0 or +1, or None when the cap (:data:`TRIG_MAX_BITS`) is reached undecided.
+    """
+    import mpmath
+
+    x, b = mpq(x), mpq(bound)
+    special = _TRIG_EXACT.get((fn, x))
+    if special is not None:
+        return (special > b) - (special < b)
+    bits = TRIG_START_BITS
+    while bits <= TRIG_MAX_BITS:
+        with mpmath.mp.workprec(bits):
+            y = _mp_eval(fn, x, bits + 16)
+            bm = mpmath.mpf(b.numerator) / b.denominator
+            margin = (abs(y) + abs(bm)) * mpmath.ldexp(1, 4 - bits)
+            diff = y - bm
+            if diff > margin:
+                return 1
+            if diff < -margin:
+                return -1
+        bits *= 2
+    return None
+
+
+def certified_pi_multiple_sign(k: mpq, x: object) -> int | None:
+    """Sign of x - k*pi (k rational, nonzero), raising precision as :func:`certified_sign`."""
+    import mpmath
+
+    x = mpq(x)
+    bits = TRIG_START_BITS
+    while bits <= TRIG_MAX_BITS:
+        with mpmath.mp.workprec(bits):
+            c = mpmath.pi * k.numerator / k.denominator
+            xm = mpmath.mpf(x.numerator) / x.denominator
+            margin = (abs(c) + abs(xm)) * mpmath.ldexp(1, 4 - bits)
+            diff = xm - c
+            if diff > margin:
+                return 1
+            if diff < -margin:
+                return -1
+        bits *= 2
+    return None
+
+
+# Critical points of each function in the domain pbrt allows (low >= -1e-16, high <=
+# 2.0001*pi), as multiples of pi, with the extreme value taken there.
+_TRIG_CRITICAL = {
+    "sin": ((mpq(1, 2), mpq(1)), (mpq(3, 2), mpq(-1))),
+    "cos": ((mpq(0), mpq(1)), (mpq(1), mpq(-1)), (mpq(2), mpq(1))),
+}
+
+
+def transcendental_enclosed(fn: str, low: object, high: object, res_low: object,
+                            res_high: object) -> tuple[bool, bool]:
+    """Whether [res_low, res_high] contains {f(x) : x in [low, high]} (acos: x also in
+    [-1, 1]), decided exactly. Returns (enclosed, undecided); undecided cases are not passes.
+
+    The extremes of f over [low, high] are at the endpoints and at the critical points
+    inside (f is monotonic between them), so the check compares res_low <= f(p) <= res_high
+    at each such p; f at a critical point is an exact +-1. A NaN result endpoint fails.
+    """
+    lo, hi = float(low), float(high)
+    rl, rh = float(res_low), float(res_high)
+    if math.isnan(rl) or math.isnan(rh):
+        return False, False
+    if fn == "acos":
+        lo, hi = max(lo, -1.0), min(hi, 1.0)
+        if lo > hi:
+            return True, False  # no x of I in acos's domain: nothing to enclose
+    points = [lo, hi]
+    extremes = []
+    for k, value in _TRIG_CRITICAL.get(fn, ()):
+        if k == 0:
+            inside = lo <= 0 <= hi
+        else:
+            s_lo = certified_pi_multiple_sign(k, lo)
+            s_hi = certified_pi_multiple_sign(k, hi)
+            if s_lo is None or s_hi is None:
+                return False, True
+            inside = s_lo <= 0 <= s_hi
+        if inside:
+            extremes.append(value)
+    for v in extremes:
+        if not (_le_mpq(rl, v) and _le_mpq(-rh, -v)):
+            return False, False
+    for p in points:
+        for bound, want in ((rl, 1), (rh, -1)):
+            if math.isinf(bound):
+                if (bound < 0) != (want == 1):
+                    return False, False
+                continue
+            s = certified_sign(fn, p, bound)
+            if s is None:
+                return False, True
+            if s == -want:
+                return False, False
+    return True, False
+
+
+def _le_mpq(a: float, b: mpq) -> bool:
+    return a == -math.inf or (math.isfinite(a) and mpq(a) <= b)
+
+
+# ---------------------------------------------------------------------------------------------
 # interval.enclosure
 
 
@@ -602,6 +748,39 @@ def _near_tie_b(low_a, high_a, b_low, prec) -> np.ndarray:
     return np.where(valid, cand, b_low).astype(prec.dtype)
 
 
+_TRIG_ANCHORS = (0.0, 0.5, 1.0, 1.5, 2.0, 2.0001)  # multiples of pi; 2.0001*pi is the limit
+_ACOS_ANCHORS = (-1.0, -0.5, 0.0, 0.5, 1.0)
+
+
+def _anchored(anchor: np.ndarray, steps: np.ndarray, prec) -> np.ndarray:
+    """anchor (rounded to the working dtype) moved `steps` spacings: operand generation only."""
+    a = anchor.astype(prec.dtype)
+    return (a.astype(np.float64) + steps * np.spacing(a).astype(np.float64)).astype(prec.dtype)
+
+
+def _derived_operands(x: iv.Interval, y: iv.Interval, prec, fn: str) -> iv.Interval:
+    """Endpoint-biased operands for Sin/Cos (in pbrt's domain [0, 2.0001*pi]) or ACos (around
+    -1, -0.5, 0, 0.5, 1), derived deterministically from the bits of two batch operands: each
+    end lies within 64 spacings of an anchor, or (a third of the cases) the interval is a
+    point. The batch's own operands rarely fall in these domains."""
+    bx = rf.float_to_bits(np.asarray(x.low)).astype(np.int64)
+    by = rf.float_to_bits(np.asarray(y.high)).astype(np.int64)
+    if fn == "acos":
+        anchors = np.array(_ACOS_ANCHORS)
+        a0, a1 = anchors[bx % 5], anchors[by % 5]
+    else:
+        pi = float(prec.type(np.pi))
+        anchors = np.array(_TRIG_ANCHORS) * pi
+        a0, a1 = anchors[bx % 6], anchors[by % 6]
+    lo = _anchored(a0, (bx >> 4) % 129 - 64, prec)
+    hi = _anchored(a1, (by >> 4) % 129 - 64, prec)
+    hi = np.where(by % 3 == 0, lo, hi)
+    if fn != "acos":
+        limit = prec.type(2.0001) * prec.type(np.pi)
+        lo, hi = (np.clip(v, prec.type(0), limit).astype(prec.dtype) for v in (lo, hi))
+    return iv.Interval(lo, hi, prec)
+
+
 class IntervalEnclosure(ReferenceProperty):
     """pbrt-v4 Interval operations enclose the exact result of their operands' exact values."""
 
@@ -609,9 +788,10 @@ class IntervalEnclosure(ReferenceProperty):
     has_corrected = True
     claim = (
         "Every pbrt-v4 Interval operation (+ - * / neg abs Sqr Sqrt FMA MulPow2 "
-        "DifferenceOfProducts SumOfProducts SumSquares Quadratic, the Float shortcuts, and "
-        "chains) returns [low, high] containing the exact result for any exact operand values "
-        "in the operands' intervals."
+        "DifferenceOfProducts SumOfProducts SumSquares Quadratic, the Float shortcuts, "
+        "chains, Floor/Ceil, Min/Max, and Sin/Cos/ACos over their whole operand interval) "
+        "returns [low, high] containing the exact result for any exact operand values in the "
+        "operands' intervals."
     )
     families = ("interval_operands",)
     family_params = {"interval_operands": {"arity": 4}}
@@ -700,6 +880,26 @@ class IntervalEnclosure(ReferenceProperty):
             op("difference_of_products_near_tie", dop(a, bt, z, w),
                _exact(np.asarray(a.low)) * _exact(bt_hi) - _exact(-np.asarray(a.low))
                * _exact(-bt_hi), tie_ok)
+            # Floor/Ceil and Min/Max (Floats): exact bounds of the picks.
+            ops.append(_Op("floor_ceil", np.asarray(iv.floor(a)), np.asarray(iv.ceil(a)), xa,
+                           every))
+            mn, mx = np.asarray(iv.minimum(a, b)), np.asarray(iv.maximum(a, b))
+            both = np.array([p is not None and q is not None for p, q in zip(xa, xb,
+                                                                               strict=True)])
+            for name, pick in (("min", min), ("max", max)):
+                ex = np.array([pick(p, q) if ok_ else None
+                               for p, q, ok_ in zip(xa, xb, both, strict=True)], dtype=object)
+                ops.append(_Op(name, mn, mx, ex, both))
+            # Sin, Cos, ACos on derived domain operands: the whole range {f(x) : x in I} is
+            # checked (endpoints and critical points), certified with mpmath.
+            for name in ("sin", "cos", "acos"):
+                src = _derived_operands(a if name != "cos" else c, b if name != "cos" else d,
+                                        prec, name)
+                f = getattr(iv, name if self.variant == "faithful" else f"{name}_conservative")
+                r = f(src)
+                ops.append(_Op(name, np.asarray(r.low), np.asarray(r.high),
+                               (name, np.asarray(src.low), np.asarray(src.high)), every,
+                               "transcendental"))
             # Quadratic, with the exact picks as the coefficients of the equation to solve.
             ok, t0, t1 = iv.quadratic(a, b, c)
             disc = xb * xb - 4 * xa * xc
