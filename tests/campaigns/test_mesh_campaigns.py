@@ -30,7 +30,18 @@ def figures(tmp_path_factory):
                              2, out)
 
 
-@pytest.mark.parametrize("mesh", list(mesh_campaign.MESHES))
+_VERTEX_LEAK = pytest.mark.xfail(
+    strict=True,
+    reason="pbrt's float32 watertight test misses a ray exactly through a vertex from inside "
+    "(batch 11, ray 28752 of this seeded campaign; docs/findings.md, Meshes)",
+)
+
+
+@pytest.mark.parametrize(
+    "mesh",
+    [pytest.param(m, marks=_VERTEX_LEAK) if m == "uv_watertight" else m
+     for m in mesh_campaign.MESHES],
+)
 def test_robustray_never_leaks(figures, mesh) -> None:
     r = figures[("robustray", f"mesh_{mesh}")]
     assert r["rays"] >= RAYS

@@ -199,3 +199,53 @@ def test_bvh_switch_on_a_closed_mesh_from_inside():
     assert m.bvh() is m.bvh()  # built once
     with pytest.raises(InvalidArgument, match="accel="):
         MeshIntersector(v, f, accel="octree")
+
+
+# Found by bench/mesh_campaign.py (mesh.no_leak, pbrt's Watertight uv sphere, vertex radii
+# 1 + 5U, batch 11, ray 28752): the six faces around vertex 219 of that mesh, renumbered, and
+# a ray from inside passing exactly through the vertex (o + d == vertex, exact).
+_FAN_V = np.array(
+    [[float.fromhex(x) for x in row] for row in (
+        ("-0x1.d881d8p-5", "-0x1.18f9b0p-1", "-0x1.3d4750p+0"),  # the vertex (219)
+        ("-0x1.1fe3c8p-1", "-0x1.f2a3c2p-1", "-0x1.8c3f0ap+0"),  # 202
+        ("-0x1.46adb2p-2", "-0x1.84846ep+1", "-0x1.0cd8ccp+2"),  # 203
+        ("-0x1.767972p-1", "-0x1.444deap+0", "-0x1.a48aa8p+1"),  # 218
+        ("0x1.030246p-1", "-0x1.8e92dcp+0", "-0x1.d6a3ecp+1"),  # 220
+        ("-0x1.05e368p-3", "-0x1.37766ep+0", "-0x1.7058d0p+2"),  # 235
+        ("0x1.27d5dap-2", "-0x1.c73e6cp-1", "-0x1.197f24p+2"),  # 236
+    )],
+    np.float32,
+)
+_FAN_F = np.array([[1, 2, 0], [1, 0, 3], [2, 4, 0], [3, 0, 5], [0, 4, 6], [0, 6, 5]], np.int32)
+_FAN_O = np.array([[0.0, -0.30078125, 0.2890625]], np.float32)  # (0, -0x1.34p-2, 0x1.28p-2)
+_FAN_D = _FAN_V[:1] - _FAN_O
+
+
+def test_vertex_fan_ray_is_an_exact_hit():
+    from fractions import Fraction
+
+    from harness.oracle import nearest_hit
+
+    # The aim is exact: o + d is the vertex in exact arithmetic.
+    pairs = zip(_FAN_O[0].tolist(), _FAN_D[0].tolist(), strict=True)
+    want = [Fraction(x) for x in _FAN_V[0].tolist()]
+    assert [Fraction(a) + Fraction(b) for a, b in pairs] == want
+    tm = np.array([np.inf], np.float32)
+    res = nearest_hit(_FAN_V, _FAN_F, _FAN_O, _FAN_D, tm)
+    assert res.kind[0] == "vertex" and res.t[0] == 1 and len(res.tie_faces[0]) == 6
+    # The float64 kernel finds it (face 4 of the fan, 397 in the mesh).
+    hit64 = MeshIntersector(_FAN_V, _FAN_F, prec=FLOAT64).intersect(_FAN_O, _FAN_D, tm)
+    assert hit64["prim"][0] >= 0
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="pbrt's float32 watertight ray/triangle test (v3 and v4 edge forms) misses a ray "
+    "from inside a closed mesh passing exactly through a vertex of six faces (found by "
+    "mesh.no_leak at 2e-6 on pbrt's Watertight uv sphere; docs/findings.md, Meshes)",
+)
+@pytest.mark.parametrize("accel", ["brute", "bvh"])
+def test_float32_kernel_hits_the_vertex_fan_ray(accel):
+    tm = np.array([np.inf], np.float32)
+    out = MeshIntersector(_FAN_V, _FAN_F, accel=accel).intersect(_FAN_O, _FAN_D, tm)
+    assert out["prim"][0] >= 0
