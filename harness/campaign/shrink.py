@@ -120,10 +120,17 @@ def _leaves(node: Any, path: tuple = ()) -> Iterator[tuple[tuple, float, bool]]:
         yield path, x, True
 
 
-def _set(node: Any, path: tuple, value: Any) -> None:
-    for p in path[:-1]:
-        node = node[p]
-    node[path[-1]] = value
+def _replaced(node: Any, path: tuple, value: Any) -> Any:
+    """A copy of ``node`` with the leaf at ``path`` set to ``value``.
+
+    Only the containers on the path are copied; every other subtree is shared with ``node``.
+    A deep copy per trial took a third of the shrinking time on one-case scene batches.
+    """
+    if not path:
+        return value
+    out = list(node) if isinstance(node, list) else dict(node)
+    out[path[0]] = _replaced(node[path[0]], path[1:], value)
+    return out
 
 
 def shrink_json(
@@ -136,7 +143,8 @@ def shrink_json(
     """Shrink ``case`` (a JSON tree) while ``still_fails`` holds.
 
     ``still_fails(tree)`` must return True only if the rebuilt case still violates the
-    property (and False, not raise, when the tree cannot be rebuilt). The input is not
+    property (and False, not raise, when the tree cannot be rebuilt), and must not modify
+    ``tree``: trials share their unchanged subtrees with the current best. The input is not
     modified; the result always satisfies ``still_fails`` if the input did.
     """
     stats = ShrinkStats()
@@ -157,8 +165,7 @@ def shrink_json(
                     stats.exhausted = True
                     stats.elapsed = time.monotonic() - start
                     return best, stats
-                trial = copy.deepcopy(best)
-                _set(trial, path, float.hex(c) if is_hex else c)
+                trial = _replaced(best, path, float.hex(c) if is_hex else c)
                 stats.checks += 1
                 if still_fails(trial):
                     best = trial

@@ -87,15 +87,15 @@ class _Worker:
         from harness.families.domain import admits, features
 
         keep = features(case)
+        # A property may tell "still violated?" without summarising its metrics (the
+        # shrinker asks thousands of times); otherwise ask check().
+        violated = getattr(prop, "violates", None) or (
+            lambda c, t: prop.check(c, t).violations > 0)
 
         def still_fails(tree: dict[str, Any]) -> bool:
             try:
                 c = src.from_json(tree)
-                return (
-                    c.n_cases == 1
-                    and admits(c, keep)
-                    and prop.check(c, target).violations > 0
-                )
+                return c.n_cases == 1 and admits(c, keep) and violated(c, target)
             except TargetUnusable:
                 raise
             except Exception:

@@ -15,6 +15,7 @@ violations for :mod:`harness.properties` to count, so they pass through untouche
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -34,6 +35,8 @@ __all__ = [
 
 # How many offending rays a message lists before it summarises.
 _SHOWN = 3
+# Up to this many rays, _plain_answer checks values as Python scalars.
+_SCALAR_ROWS = 8
 
 
 def _float32_rows(value: object, name: str, width: int | None) -> np.ndarray:
@@ -146,7 +149,13 @@ def _plain_answer(result: object, n_rays: int, n_faces: int) -> dict[str, np.nda
             if type(b) is not np.ndarray or b.shape != shape or b.dtype.kind != "f":
                 return None
         out["b1"], out["b2"] = b1, b2
-    if n_rays and (prim.min() < -1 or prim.max() >= n_faces):
+    if n_rays <= _SCALAR_ROWS:
+        # A few rays (one per scene is the common case): Python scalars beat array reductions.
+        for p, x in zip(prim.tolist(), t.tolist(), strict=True):
+            if p < -1 or p >= n_faces or (p == -1) != (x == math.inf):
+                return None
+        return out
+    if prim.min() < -1 or prim.max() >= n_faces:
         return None
     if not np.array_equal(prim == -1, t == np.inf):
         return None
