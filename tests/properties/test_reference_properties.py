@@ -65,10 +65,15 @@ def test_faithful_fails_where_pbrt_is_not_conservative_and_corrected_holds(
     assert corrected.id == faithful.id + ".corrected"
 
 
-def test_interval_faithful_failures_are_the_documented_dop_near_tie():
+def test_interval_faithful_failures_are_the_documented_ones():
+    # The DifferenceOfProducts near tie (pbrt-v4) is always found on this budget; numpy's
+    # float32 sin/cos/arccos are not accurate enough for pbrt's one-ulp nudge, and which of
+    # them shows depends on the libm build (docs/findings.md, "Interval transcendentals").
     o = _run(REGISTRY["interval.enclosure"], FLOAT32, n=2000)[0][1]
     bad = {k for k, m in o.metrics.items() if k.startswith("violated.") and m.sum > 0}
-    assert bad == {"violated.difference_of_products_near_tie"}
+    assert "violated.difference_of_products_near_tie" in bad
+    libm = {"violated.acos", "violated.sin", "violated.cos"}
+    assert bad <= {"violated.difference_of_products_near_tie"} | libm
 
 
 def test_interval_checks_every_operation():
