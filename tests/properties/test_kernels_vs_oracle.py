@@ -12,6 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from harness import oracle
+from harness.properties._intersector_common import Tolerances, edge_margins, magnitude
 from robustray import FLOAT32, FLOAT64, intersect_box, intersect_triangle
 from robustray.shapes import hit_point_from_t
 
@@ -99,11 +100,17 @@ def test_tri_interior_hit_found(prec, case):
     o, d, p = o.astype(dt)[None], d.astype(dt)[None], p.astype(dt)
     res = oracle.ray_triangle(o, d, p[0], p[1], p[2], dt.type(tmax)[None])
     if res.hit[0] and res.kind[0] == "interior":
-        # The watertight edge and range tests never lose an exact interior hit; only the
-        # conservative t > delta_t test may reject one (hits very close to the origin), so
-        # the same kernel without that test must report it.
+        # Rounding the translated and sheared vertices moves the projected triangle by a few
+        # ulps of the coordinates, so a crossing that close to an edge may be missed (found
+        # here: exact b1 = 1.08e-8 on a unit triangle, float32): that is what watertight,
+        # not exact, means. A crossing deeper inside than tri.interior_hit's lateral
+        # tolerance (8 ulps of the coordinate magnitude in the working precision, decided
+        # exactly) must be hit by the same kernel without the conservative t > delta_t test.
+        M = magnitude(o, p[0][None], p[1][None], p[2][None])
+        tol = Tolerances().lateral(M) * (2.0 ** (24 - prec.significand_bits))
+        deep = edge_margins(o, d, p[0][None], p[1][None], p[2][None], tol).inside[0]
         h = intersect_triangle(o, d, dt.type(tmax), p[0], p[1], p[2], bounds=False)
-        assert h.hit[0]
+        assert h.hit[0] or not deep
 
 
 @pytest.mark.parametrize("prec", PRECS, ids=str)

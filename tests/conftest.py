@@ -1,0 +1,26 @@
+"""Test-suite settings: every hypothesis test is derandomized and uses no example database.
+
+A failing example saved in ``.hypothesis/`` by one run would otherwise be replayed by later
+runs of the same checkout but not by CI's fresh clone, so the same commit could pass in one
+place and fail in the other. Set HYPOTHESIS_PROFILE to explore instead (e.g. ``dev``).
+"""
+
+import os
+
+from hypothesis import HealthCheck, settings
+
+settings.register_profile(
+    "robustray-tests",
+    derandomize=True,
+    database=None,
+    deadline=None,
+    print_blob=True,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+
+if "HYPOTHESIS_PROFILE" in os.environ:
+    from harness.profiles import load_from_env
+
+    load_from_env()
+else:
+    settings.load_profile("robustray-tests")
