@@ -21,7 +21,9 @@ WHAT is one of
   than at the first quick run (the machine is shared; a less loaded rerun is the better
   figure, both are printed).
 
-Every figure is printed with the ``uptime`` load averages before and after it. Speed is only
+Every figure is printed with the ``uptime`` load averages before and after it, and the CLI
+figures (quick, triangles) with their CPU seconds (user + system of the whole process tree),
+which depend much less on the machine's other users than wall time does. Speed is only
 ever measured here, never asserted in tests.
 """
 
@@ -30,6 +32,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -52,9 +55,21 @@ TRIANGLE_TARGET_SECONDS = 600.0
 MEASURE_LIMIT_SECONDS = 900.0
 
 
-def _cli(args: list[str]) -> tuple[int, float, str, str]:
-    """Run ``robustray ARGS`` in a fresh interpreter: (exit code, wall s, load before, after)."""
+def _children_cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def _cli(args: list[str]) -> tuple[int, float, str, str, float]:
+    """Run ``robustray ARGS`` in a fresh interpreter.
+
+    Returns (exit code, wall s, load before, load after, CPU s). The CPU seconds (user +
+    system of the process and every worker it reaped) depend much less on the other users
+    of a shared machine than the wall time does; CPU s / cores is a floor for the wall time
+    on an idle machine (never reached: the runner has serial parts).
+    """
     before = load_average()
+    cpu0 = _children_cpu()
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-m", "harness.cli", *args],
                           stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
@@ -63,7 +78,7 @@ def _cli(args: list[str]) -> tuple[int, float, str, str]:
     if proc.returncode not in (0, 2):  # 2: violations found, which is no failure to run
         raise SystemExit(f"robustray {' '.join(args)} exited with {proc.returncode}:\n"
                          f"{proc.stderr[-2000:]}")
-    return proc.returncode, wall, before, load_average()
+    return proc.returncode, wall, before, load_average(), _children_cpu() - cpu0
 
 
 def quick(out: Path, runs: int, workers: int | None) -> dict:
@@ -72,12 +87,13 @@ def quick(out: Path, runs: int, workers: int | None) -> dict:
         args = ["campaign", "--preset", "quick", "--out", str(out / f"quick{r}")]
         if workers:
             args += ["--workers", str(workers)]
-        code, wall, before, after = _cli(args)
+        code, wall, before, after, cpu = _cli(args)
         summary = json.loads((out / f"quick{r}" / "summary.json").read_text())
-        walls.append({"seconds": wall, "exit_code": code, "load_before": before,
-                      "load_after": after, "complete": summary["complete"]})
-        print(f"quick run {r + 1}/{runs}: {wall:.1f} s (exit {code}, complete "
-              f"{summary['complete']}), load {before} -> {after}", flush=True)
+        walls.append({"seconds": wall, "cpu_seconds": cpu, "exit_code": code,
+                      "load_before": before, "load_after": after,
+                      "complete": summary["complete"]})
+        print(f"quick run {r + 1}/{runs}: {wall:.1f} s wall, {cpu:.1f} s CPU (exit {code}, "
+              f"complete {summary['complete']}), load {before} -> {after}", flush=True)
     med = statistics.median(w["seconds"] for w in walls)
     verdict = "met" if med < QUICK_TARGET_SECONDS else "NOT met"
     print(f"robustray campaign --preset quick: median {med:.1f} s over {runs} run(s) "
@@ -109,14 +125,14 @@ def _tri_campaign(target: str, props: list[str], cases: int, out: Path,
         args += ["--property", p]
     if workers:
         args += ["--workers", str(workers)]
-    code, wall, before, after = _cli(args)
+    code, wall, before, after, cpu = _cli(args)
     rows = _per_property(out)
-    print(f"{len(props)} tri.* properties x {cases} cases: wall {wall:.1f} s (exit {code}), "
-          f"load {before} -> {after}", flush=True)
+    print(f"{len(props)} tri.* properties x {cases} cases: wall {wall:.1f} s, CPU {cpu:.1f} s "
+          f"(exit {code}), load {before} -> {after}", flush=True)
     for p, r in sorted(rows.items()):
         print(f"  {p:<22} {r['cases']:>8} cases  check {r['check_seconds']:8.1f} s  "
               f"{r['cases'] / r['check_seconds']:>9,.0f} cases/s per worker", flush=True)
-    return {"cases_per_property": cases, "seconds": wall, "exit_code": code,
+    return {"cases_per_property": cases, "seconds": wall, "cpu_seconds": cpu, "exit_code": code,
             "load_before": before, "load_after": after, "properties": rows,
             "command": "robustray " + " ".join(args)}
 
