@@ -43,8 +43,10 @@ N_BUCKETS = 12
 #: ``LinearBVHNode::nPrimitives`` is a uint16 (pbrt CHECKs it is below 65536).
 _MAX_LEAF = 65535
 _BOX_VARIANTS = ("precomputed", "corrected")
-# Rays advanced together: bounds the (rays x stack depth) array and the temporaries.
-_RAYS_PER_CHUNK = 1 << 18
+# Rays in flight at once: bounds the (stack depth x rays) stacks, and keeps a step's
+# temporaries (a few MiB) near the CPU caches while its ~60 numpy calls stay amortised
+# (bench/bvh.py --active compares sizes).
+_ACTIVE_RAYS = 1 << 16
 
 
 def node_dtype(prec: Precision) -> np.dtype:
@@ -433,191 +435,284 @@ class BVH:
         """
         self._check_live()
         o, d, tm = self._rays(origins, directions, tmax)
-        n = o.shape[0]
-        dt = self.prec.dtype
-        out = {
-            "t": np.full(n, np.inf, dt),
-            "prim": np.full(n, -1, np.int64),
-            "b1": np.full(n, np.nan, dt),
-            "b2": np.full(n, np.nan, dt),
-        }
         self.stats = {"box_tests": 0, "triangle_tests": 0, "steps": 0}
-        for s in range(0, n, _RAYS_PER_CHUNK):
-            sl = slice(s, min(n, s + _RAYS_PER_CHUNK))
-            t, prim, b1, b2 = self._traverse(o[sl], d[sl], tm[sl], any_hit=False)
-            out["t"][sl], out["prim"][sl], out["b1"][sl], out["b2"][sl] = t, prim, b1, b2
-        return out
+        t, prim, b1, b2 = self._traverse(o, d, tm, any_hit=False)
+        return {"t": t, "prim": prim, "b1": b1, "b2": b2}
 
     def occluded(self, origins, directions, tmax) -> np.ndarray:
         """(N,) bool: whether any face is hit in (0, tmax] (pbrt's ``IntersectP``)."""
         self._check_live()
         o, d, tm = self._rays(origins, directions, tmax)
-        n = o.shape[0]
-        out = np.zeros(n, bool)
         self.stats = {"box_tests": 0, "triangle_tests": 0, "steps": 0}
-        for s in range(0, n, _RAYS_PER_CHUNK):
-            sl = slice(s, min(n, s + _RAYS_PER_CHUNK))
-            t, _, _, _ = self._traverse(o[sl], d[sl], tm[sl], any_hit=True)
-            out[sl] = np.isfinite(t)
-        return out
+        t, _, _, _ = self._traverse(o, d, tm, any_hit=True)
+        return np.isfinite(t)
 
     def _columns(self):
-        """Node fields unpacked once for traversal (views of the arena nodes, widened ints)."""
+        """Node fields unpacked once for traversal (structure of arrays, widened ints)."""
         if self._cols is None:
             nodes = self._nodes
             # Flat corners: value (side s, axis a) of node i at (3 s + a) n + i, s = 0 for
             # pmin and 1 for pmax, so a ray's near/far corners are a gather at a per-ray
             # offset (pbrt's bounds[dirIsNeg[a]][a]) rather than a select.
             corners = np.concatenate([nodes["pmin"].T, nodes["pmax"].T]).ravel()
-            self._cols = (
-                corners,
-                nodes["n_primitives"].astype(np.int64),
-                nodes["offset"].astype(np.int64),
-                nodes["axis"].astype(np.int64),
-                self._prims.astype(np.int64),
-            )
+            n_prims = nodes["n_primitives"].astype(np.int64)
+            offset = nodes["offset"].astype(np.int64)
+            # Children of node i (rows: first, second) and their primitive counts, for
+            # interior nodes; leaves get the root (never read: only interior nodes are
+            # expanded).
+            inner = n_prims == 0
+            kids = np.zeros((2, nodes.size), np.int64)
+            kids[0, inner] = np.flatnonzero(inner) + 1
+            kids[1, inner] = offset[inner]
+            self._cols = (corners, n_prims, offset, self._prims.astype(np.int64), kids)
+            self._finite_bounds = bool(np.isfinite(corners).all())
         return self._cols
 
     def _traverse(self, o, d, tmax, *, any_hit: bool):
-        """pbrt's stack traversal, one node per active ray per step.
+        """Stack traversal vectorised over rays: one interior node per active ray per step.
 
-        Every step is dense over the active rays (no per-subset scatter): each ray tests its
-        current node, pushes its far child into its free stack slot (a harmless write for
-        rays that do not push) and reads its stack top, and its next node is selected
-        arithmetically. A finished ray becomes inert (cull distance -inf, empty stack) and
-        the state is compacted once enough rays have finished.
+        A step tests both children of every active ray's current (interior) node at once,
+        intersects the triangles of every leaf child in range in one kernel call (all the
+        step's (ray, primitive) pairs), then moves each ray to its nearer interior child in
+        range (by box entry; the first child on equal entries), pushing the other one with
+        its entry. A ray with no child to visit pops entries until one is still in range.
+        A stored entry is the very value the box test compared with the range, and the
+        rest of the test does not depend on the range, so deciding a popped node from its
+        stored entry is deciding it by re-testing its box (what pbrt does).
+
+        At most :data:`_ACTIVE_RAYS` rays are in flight, each owning a stack slot of a
+        preallocated slot-major stack ((depth + 1) x slots; entry s of slot j at
+        s * slots + j). When a quarter of them have finished, the state is compacted and
+        refilled with fresh rays (after their root box test), so the steps stay large and
+        their arrays cache-sized until the last rays. A ray's visits depend on its own hits
+        only, never on which rays share its steps.
         """
         prec = self.prec
         dt = prec.dtype
-        r = o.shape[0]
-        best_t = np.full(r, np.inf, dt)
-        best_prim = np.full(r, -1, np.int64)
-        b1 = np.full(r, np.nan, dt)
-        b2 = np.full(r, np.nan, dt)
-        if r == 0 or self.n_faces == 0:
+        n = o.shape[0]
+        best_t = np.full(n, np.inf, dt)
+        best_prim = np.full(n, -1, np.int64)
+        b1 = np.full(n, np.nan, dt)
+        b2 = np.full(n, np.nan, dt)
+        if n == 0 or self.n_faces == 0:
             return best_t, best_prim, b1, b2
-        corners, n_prims, offset, axis, prims = self._columns()
+        corners, n_prims, offset, prims, kid_table = self._columns()
         n_nodes = self._nodes.size
-        tri = self._tri
         up = dt.type(np.inf)
-        dead_cull = dt.type(-np.inf)
+        dead = dt.type(-np.inf)
         widen = prec.box_enlargement
+        corrected = self.box_variant == "corrected"
+        stats = self.stats
+        best = (best_t, best_prim, b1, b2)
         with np.errstate(all="ignore"):
             # pbrt: invDir = 1 / d and dirIsNeg = invDir < 0 (so d = -0 counts as negative).
             inv_all = dt.type(1) / d
-        # A DFS stack holds at most one entry per level; one spare slot takes the dense
-        # writes of rays that do not push. Slot-major (entry s of ray i at s * r + i), so
-        # rays at the same depth touch neighbouring memory.
-        depth = max(self.depth, 1) + 1
-        stack = np.zeros(depth * r + 1, np.int32)
-        stats = self.stats
-        # Compacted state of the active rays; origin, 1/d and dirIsNeg axis-major (3, A).
-        ray = np.arange(r)
-        ao = np.ascontiguousarray(o.T)
-        ainv = np.ascontiguousarray(inv_all.T)
-        ad = np.ascontiguousarray(d.T)
-        aneg = ainv < 0
+        # Per ray, axis-major (3, N): origin, 1/d (or d) and the flat offsets of the near and
+        # far corners. Box operands get a middle axis of one to broadcast over the children.
+        o_all = np.ascontiguousarray(o.T)
+        dir_all = np.ascontiguousarray((d if corrected else inv_all).T)
+        neg = (inv_all < 0).T
         a3 = np.arange(3)[:, None]
-        near_off = (3 * aneg + a3) * n_nodes
-        far_off = (3 * ~aneg + a3) * n_nodes
+        near_all = (3 * neg + a3) * n_nodes
+        far_all = (3 * ~neg + a3) * n_nodes
         # Box test range: one ulp above tmax before any hit (see the class Notes).
-        acull = np.nextafter(tmax, up)
-        cur = np.zeros(r, np.int64)
-        asp = np.zeros(r, np.int64)
-        n_live = r
-        corrected = self.box_variant == "corrected"
-        while True:
-            stats["steps"] += 1
-            stats["box_tests"] += n_live
-            a = ray.size
-            near = corners.take(near_off + cur)
-            far = corners.take(far_off + cur)
+        cull_all = np.nextafter(tmax, up)
+        slab = _slab_corrected if corrected else _slab_precomputed
+        if self._finite_bounds and all(np.isfinite(x).all() for x in (o, d, inv_all)):
+            # No slab distance can be NaN: the shorter form decides every box the same way.
+            def slab(o, v, near, far, factor):
+                return _slab_finite(o, v, near, far, factor, corrected=corrected)
+
+        def in_range(entry, cull):
+            # The range half of the box test, against the cull distance (class Notes).
             if corrected:
-                hit = _slab_corrected(ao, ad, acull, near, far, widen)
-            else:
-                hit = _slab_precomputed(ao, ainv, acull, near, far, widen)
-            count = n_prims[cur]
-            off = offset[cur]
-            is_leaf = count > 0
+                return entry <= cull * widen
+            return entry < cull
+
+        def box(kids, ao, adir, near_off, far_off):
+            # Node indices (k, A) -> (in the box's slabs, entry), each (k, A).
+            near = corners.take(near_off + kids, mode="wrap")
+            far = corners.take(far_off + kids, mode="wrap")
+            return slab(ao, adir, near, far, widen)
+
+        def fresh(start, stop):
+            # Rays start .. stop - 1 after the root box test: their ids and state columns.
+            sl = slice(start, stop)
+            cols = [x[:, None, sl] for x in (o_all, dir_all, near_all, far_all)]
+            ok, entry = box(np.zeros((1, 1), np.int64), *cols)
+            stats["box_tests"] += stop - start
+            hit = np.flatnonzero(ok[0] & in_range(entry[0], cull_all[sl]))
+            return start + hit, [c.take(hit, axis=2) for c in cols]
+
+        cap = min(n, _ACTIVE_RAYS)
+        if n_prims[0] > 0:
+            # The root is a leaf: one batch of triangles per batch of rays, no traversal.
+            for start in range(0, n, cap):
+                ray, _ = fresh(start, min(n, start + cap))
+                stats["steps"] += 1
+                self._leaves(
+                    np.arange(ray.size),
+                    np.zeros(ray.size, np.int64),
+                    o,
+                    d,
+                    tmax,
+                    ray,
+                    cull_all[ray],
+                    best,
+                    any_hit=any_hit,
+                )
+            return best
+        depth = max(self.depth, 1) + 1
+        stack_node = np.zeros(depth * cap, np.int32)
+        stack_entry = np.zeros(depth * cap, dt)
+        used = np.zeros(cap, bool)
+        # State of the active rays: global id, stack slot, node, stack size, cull distance,
+        # box operands (3, 1, A).
+        ray, slot, cur, sp = (np.zeros(0, np.int64) for _ in range(4))
+        cull = np.zeros(0, dt)
+        ao = adir = np.zeros((3, 1, 0), dt)
+        near_off = far_off = np.zeros((3, 1, 0), np.int64)
+        alive = np.zeros(0, bool)
+        a = 0
+        next_ray = 0
+        while True:
+            n_live = int(np.count_nonzero(alive))
+            refill = next_ray < n and n_live < 0.75 * cap
+            if refill or n_live < 0.75 * a:
+                k = np.flatnonzero(alive)
+                used[slot[~alive]] = False
+                ray, slot, cur, sp, cull = ray[k], slot[k], cur[k], sp[k], cull[k]
+                ao, adir = ao.take(k, axis=2), adir.take(k, axis=2)
+                near_off, far_off = near_off.take(k, axis=2), far_off.take(k, axis=2)
+                if refill:
+                    stop = min(n, next_ray + cap - n_live)
+                    new, cols = fresh(next_ray, stop)
+                    next_ray = stop
+                    m = new.size
+                    free = np.flatnonzero(~used)[:m]
+                    used[free] = True
+                    ray, slot = np.concatenate([ray, new]), np.concatenate([slot, free])
+                    cur = np.concatenate([cur, np.zeros(m, np.int64)])
+                    sp = np.concatenate([sp, np.zeros(m, np.int64)])
+                    cull = np.concatenate([cull, cull_all[new]])
+                    ao, adir, near_off, far_off = (
+                        np.concatenate([x, c], axis=2)
+                        for x, c in zip((ao, adir, near_off, far_off), cols, strict=True)
+                    )
+                a = ray.size
+                if a == 0:
+                    if next_ray < n:
+                        alive = np.zeros(0, bool)
+                        continue
+                    break
+            elif n_live < a:
+                # Finished rays stay in place, inert; their node (possibly a leaf) is
+                # reset to the root so every index of the next step is a node's.
+                np.copyto(cull, dead, where=~alive)
+                np.copyto(cur, 0, where=~alive)
+            stats["steps"] += 1
+            stats["box_tests"] += 2 * a
+            kids = kid_table.take(cur, axis=1, mode="wrap")
+            ok, entry = box(kids, ao, adir, near_off, far_off)
+            hit = ok & in_range(entry, cull)
+            is_leaf = n_prims.take(kids, mode="wrap") > 0
             leaf_hit = hit & is_leaf
+            inner = hit & ~is_leaf
             if leaf_hit.any():
                 pos = np.flatnonzero(leaf_hit)
-                c = count[pos]
-                pair_pos = np.repeat(pos, c)
-                first = np.cumsum(c) - c
-                pair_k = np.repeat(off[pos] - first, c) + np.arange(pair_pos.size)
-                pair_ray = ray[pair_pos]
-                stats["triangle_tests"] += pair_pos.size
-                h = intersect_triangle(
-                    o[pair_ray],
-                    d[pair_ray],
-                    tmax[pair_ray],
-                    tri[pair_k, 0],
-                    tri[pair_k, 1],
-                    tri[pair_k, 2],
-                    edge_form=self.edge_form,
-                    prec=prec,
-                )
-                ok = np.isfinite(h.t)  # NaN (NaN rays) and +inf (misses) are not hits
-                if ok.any():
-                    idx = np.flatnonzero(ok)
-                    pp, pt, face = pair_pos[idx], h.t[idx], prims[pair_k[idx]]
-                    # Per ray: smallest t, then lowest face index.
-                    srt = np.lexsort((face, pt, pp))
-                    pp, pt, face, idx = pp[srt], pt[srt], face[srt], idx[srt]
-                    head = np.r_[True, pp[1:] != pp[:-1]]
-                    pp, pt, face, idx = pp[head], pt[head], face[head], idx[head]
-                    pr = ray[pp]
-                    better = (pt < best_t[pr]) | ((pt == best_t[pr]) & (face < best_prim[pr]))
-                    pp, pr, pt, face, idx = (x[better] for x in (pp, pr, pt, face, idx))
-                    best_t[pr] = pt
-                    best_prim[pr] = face
-                    b1[pr] = h.b1[idx]
-                    b2[pr] = h.b2[idx]
+                if self._leaves(
+                    pos % a, kids.ravel()[pos], o, d, tmax, ray, cull, best, any_hit=any_hit
+                ):
+                    # A hit narrowed some ranges: the interior children face the new cull.
+                    inner &= in_range(entry, cull)
                     if any_hit:
-                        # Occluded: the ray is finished; make it inert.
-                        acull[pp] = dead_cull
-                        asp[pp] = 0
-                    else:
-                        # Upper bound of the best hit's exact t, widened for the box test's
-                        # rounding (see the class Notes).
-                        acull[pp] = np.nextafter((pt + h.delta_t[idx]) * widen, up)
-            # Interior hit: push the far child, visit the near one (pbrt's dirIsNeg[axis]).
-            inner = hit & ~is_leaf
-            neg_axis = aneg.ravel().take(axis[cur] * a + np.arange(a))
-            first = cur + 1
-            swap = (off - first) * neg_axis  # the near child is the second one if negative
-            slot = asp * r + ray
-            stack[slot] = off - swap
-            # The top entry is one slot down. For an empty stack the index is negative and
-            # wraps into the last slot row, which holds node indices or zeros: harmless.
-            top = stack[slot - r]
-            # Leaf or miss: pop, or finish when the stack is empty.
-            pop = ~inner & (asp > 0)
-            cur = top + inner * (first + swap - top)
-            asp = asp + inner - pop
-            keep = inner | pop
-            n_live = int(np.count_nonzero(keep))
-            if n_live == 0:
-                break
-            if n_live < 0.75 * a:
-                k = np.flatnonzero(keep)
-                ray, cur, asp, acull = ray[k], cur[k], asp[k], acull[k]
-                ao, ainv, aneg = ao.take(k, axis=1), ainv.take(k, axis=1), aneg.take(k, axis=1)
-                ad = ad.take(k, axis=1)
-                near_off, far_off = near_off.take(k, axis=1), far_off.take(k, axis=1)
-            elif n_live < a:
-                np.copyto(acull, dead_cull, where=~keep)
-        return best_t, best_prim, b1, b2
+                        sp[cull == dead] = 0
+            i0, i1 = inner
+            e0, e1 = entry
+            second = i1 & (~i0 | (e1 < e0))
+            # Push the farther child when both are in range (a harmless write into the free
+            # slot sp for the other rays), visit the nearer one.
+            top = sp * cap + slot
+            stack_node[top] = np.where(second, kids[0], kids[1])
+            stack_entry[top] = np.where(second, e0, e1)
+            sp += i0 & i1
+            cur = np.where(second, kids[1], kids[0])
+            alive = i0 | i1
+            pop = np.flatnonzero(~alive & (sp > 0))
+            while pop.size:
+                sp[pop] -= 1
+                top = sp[pop] * cap + slot[pop]
+                keep = in_range(stack_entry[top], cull[pop])
+                got = pop[keep]
+                cur[got] = stack_node[top[keep]]
+                alive[got] = True
+                pop = pop[~keep]
+                pop = pop[sp[pop] > 0]
+        return best
+
+    def _leaves(self, pos, nodes, o, d, tmax, ray, cull, best, *, any_hit):
+        """Intersect the primitives of leaf ``nodes[j]`` with active ray ``pos[j]``, all in one
+        kernel call; keep per ray the smallest t, then the lowest face index; narrow ``cull``
+        (indexed like ``pos``) of the improved rays. Returns whether any ray improved."""
+        best_t, best_prim, b1, b2 = best
+        _, n_prims, offset, prims, _ = self._columns()
+        prec = self.prec
+        c = n_prims[nodes]
+        pair_pos = np.repeat(pos, c)
+        first = np.cumsum(c) - c
+        pair_k = np.repeat(offset[nodes] - first, c) + np.arange(pair_pos.size)
+        pair_ray = ray[pair_pos]
+        self.stats["triangle_tests"] += pair_pos.size
+        tri = self._tri[pair_k]
+        h = intersect_triangle(
+            o[pair_ray],
+            d[pair_ray],
+            tmax[pair_ray],
+            tri[:, 0],
+            tri[:, 1],
+            tri[:, 2],
+            edge_form=self.edge_form,
+            prec=prec,
+        )
+        idx = np.flatnonzero(np.isfinite(h.t))  # NaN (NaN rays) and +inf (misses) miss
+        if idx.size == 0:
+            return False
+        pp, pt, face = pair_pos[idx], h.t[idx], prims[pair_k[idx]]
+        # Per ray: smallest t, then lowest face index.
+        srt = np.lexsort((face, pt, pp))
+        pp, pt, face, idx = pp[srt], pt[srt], face[srt], idx[srt]
+        head = np.r_[True, pp[1:] != pp[:-1]]
+        pp, pt, face, idx = pp[head], pt[head], face[head], idx[head]
+        pr = ray[pp]
+        better = (pt < best_t[pr]) | ((pt == best_t[pr]) & (face < best_prim[pr]))
+        if not better.any():
+            return False
+        pp, pr, pt, face, idx = (x[better] for x in (pp, pr, pt, face, idx))
+        best_t[pr] = pt
+        best_prim[pr] = face
+        b1[pr] = h.b1[idx]
+        b2[pr] = h.b2[idx]
+        if any_hit:
+            # Occluded: the ray is finished; make it inert.
+            cull[pp] = prec.type(-np.inf)
+        else:
+            # Upper bound of the best hit's exact t, widened for the box test's rounding
+            # (see the class Notes).
+            with np.errstate(all="ignore"):
+                cull[pp] = np.nextafter((pt + h.delta_t[idx]) * prec.box_enlargement, np.inf)
+        return True
 
 
-def _slab_precomputed(o, inv, ray_tmax, near, far, factor):
+def _slab_precomputed(o, inv, near, far, factor):
     """pbrt's ``Bounds3::IntersectP(ray, invDir, dirIsNeg)``, decision for decision.
 
     ``near`` and ``far`` are the corners already selected by dirIsNeg
-    (``bounds[dirIsNeg[i]][i]`` and ``bounds[1 - dirIsNeg[i]][i]``); every operand is
-    axis-major (3, A). The steps are those of :func:`robustray.shapes.box.intersect_box`
-    with ``variant="precomputed"`` (pbrt-robustness.md section 4.2), with 1/d and dirIsNeg
+    (``bounds[dirIsNeg[i]][i]`` and ``bounds[1 - dirIsNeg[i]][i]``); every operand has the
+    axis first, (3, ...), and broadcasts. Returns ``(slabs, t_min)``: pbrt's answer for a
+    ray range ``tmax`` is ``slabs & (t_min < tmax)`` (the only part that depends on the
+    range, split off so that traversal can decide a node later from its stored entry). The
+    steps are those of :func:`robustray.shapes.box.intersect_box` with
+    ``variant="precomputed"`` (pbrt-robustness.md section 4.2), with 1/d and dirIsNeg
     computed once per ray as pbrt's traversal does; tests/unit/test_bvh.py checks that the
     answers agree, NaN and infinite cases included.
 
@@ -645,23 +740,66 @@ def _slab_precomputed(o, inv, ray_tmax, near, far, factor):
         hit &= ~((t_min > tz_max) | (tz_min > t_max))
         t_min = np.maximum(t_min, np.fmax(tz_min, t_min))
         t_max = np.minimum(t_max, np.fmin(tz_max, t_max))
-        return hit & (t_min < ray_tmax) & (t_max > 0)
+        return hit & (t_max > 0), t_min
 
 
-def _slab_corrected(o, d, ray_tmax, near, far, factor):
-    """:func:`robustray.shapes.box.intersect_box` ``variant="corrected"``, inline.
+def _slab_finite(o, v, near, far, factor, *, corrected: bool):
+    """:func:`_slab_precomputed` (``v`` = 1/d) or :func:`_slab_corrected` (``v`` = d) for
+    finite operands, with the same answers in fewer operations.
 
-    Operands are axis-major (3, A); ``near``/``far`` are the corners selected by dirIsNeg as
-    in :func:`_slab_precomputed`. Per axis the distances are ``(corner - o) / d`` (divided,
-    not multiplied by a precomputed 1/d, exactly as the public kernel: 1/d overflows for a
-    tiny d where the quotient does not); because rounding is monotone the near corner's
-    quotient is the smaller one, as the kernel's min/max selects. A parallel axis (d = +-0)
-    is inside for every t when ``lo <= o <= hi`` and a miss otherwise (no 0 * inf). tests/
-    unit/test_bvh.py checks the answers equal the public kernel's, NaN and inf cases included.
+    Valid when o, d, 1/d and the corners are all finite (the caller checks): then no slab
+    distance is NaN (a difference of finite values may overflow to +-inf, and inf times or
+    over a finite non-zero value is +-inf), and no axis is parallel. Without NaN, pbrt's
+    sequence of early outs and conditional updates (``tMin > tyMax``, ``tyMin > tMin ?
+    tyMin : tMin``, ...) accepts exactly when every near distance is at most every (widened)
+    far distance of the *other* axes, ``max(near) < tmax`` and ``min(far) > 0``, with
+    ``t_min = max(near)``. This tests ``max(near) <= min(far)``, which adds an axis against
+    itself: per axis ``near <= far`` (rounding is monotone and the corners were selected by
+    the sign of d), so widening can break it only when the far distance is negative, and
+    then ``min(far) > 0`` fails in both forms. The corrected variant has no parallel axis
+    here, so its ``where`` and inside tests drop out and the rest is unchanged.
+    tests/unit/test_bvh.py checks both against the general forms and the public kernel.
 
     Error bound
     -----------
-    As :func:`_slab_precomputed`: far distances and ``ray_tmax`` are scaled by
+    That of the general form it replaces (:func:`_slab_precomputed` or
+    :func:`_slab_corrected`): far distances scaled by ``factor = 1 + 2 gamma(3)``, so an exact
+    crossing is never rejected, assuming round to nearest; here every input is finite.
+    Source: PBR 3e section 3.9.2.
+    """
+    with np.errstate(all="ignore"):
+        if corrected:
+            t_near = (near - o) / v
+            t_far = (far - o) / v
+        else:
+            t_near = (near - o) * v
+            t_far = (far - o) * v
+        t_far *= factor
+        t_min = np.maximum(np.maximum(t_near[0], t_near[1]), t_near[2])
+        t_max = np.minimum(np.minimum(t_far[0], t_far[1]), t_far[2])
+        if corrected:
+            t_min = np.maximum(t_min, near.dtype.type(0))
+            return t_min <= t_max, t_min
+        return (t_min <= t_max) & (t_max > 0), t_min
+
+
+def _slab_corrected(o, d, near, far, factor):
+    """:func:`robustray.shapes.box.intersect_box` ``variant="corrected"``, inline.
+
+    Operands have the axis first, (3, ...), and broadcast; ``near``/``far`` are the corners
+    selected by dirIsNeg as in :func:`_slab_precomputed`. Returns ``(slabs, t0)``: the
+    kernel's answer for a ray range ``tmax`` is ``slabs & (t0 <= tmax * factor)`` (split
+    off as in :func:`_slab_precomputed`; ``t0 <= min(t1, x)`` is ``t0 <= t1 and t0 <= x``,
+    NaN included). Per axis the distances are ``(corner - o) / d`` (divided, not multiplied
+    by a precomputed 1/d, exactly as the public kernel: 1/d overflows for a tiny d where the
+    quotient does not); because rounding is monotone the near corner's quotient is the
+    smaller one, as the kernel's min/max selects. A parallel axis (d = +-0) is inside for
+    every t when ``lo <= o <= hi`` and a miss otherwise (no 0 * inf). tests/unit/test_bvh.py
+    checks the answers equal the public kernel's, NaN and inf cases included.
+
+    Error bound
+    -----------
+    As :func:`_slab_precomputed`: far distances and ``tmax`` are scaled by
     ``factor = 1 + 2 gamma(3)``, so an exact crossing of the closed box is never rejected,
     assuming round to nearest and no overflow; parallel rays are decided exactly.
     Source: PBR 3e section 3.9.2, corrected for pbrt-robustness.md section 4.3.
@@ -677,5 +815,4 @@ def _slab_corrected(o, d, ray_tmax, near, far, factor):
         t0 = np.maximum(np.maximum(t_near[0], t_near[1]), t_near[2])
         t0 = np.maximum(t0, near.dtype.type(0))
         t1 = np.minimum(np.minimum(t_far[0], t_far[1]), t_far[2])
-        t1 = np.minimum(t1, ray_tmax * factor)
-        return ~outside.any(axis=0) & (t0 <= t1)
+        return ~outside.any(axis=0) & (t0 <= t1), t0

@@ -348,7 +348,10 @@ def test_inline_slab_test_is_pbrts_precomputed_variant() -> None:
         inv = np.float32(1) / d
     neg = inv < 0
     near, far = np.where(neg, hi, lo), np.where(neg, lo, hi)
-    got = _slab_precomputed(o.T, inv.T, tm, near.T, far.T, FLOAT32.box_enlargement)
+    slabs, entry = _slab_precomputed(o.T, inv.T, near.T, far.T, FLOAT32.box_enlargement)
+    assert entry.dtype == np.float32
+    # The range half, as traversal applies it to the cull distance.
+    got = slabs & (entry < tm)
     np.testing.assert_array_equal(got, want)
     assert want.any() and not want.all()
 
@@ -366,6 +369,60 @@ def test_inline_corrected_slab_test_is_the_public_corrected_variant(dtype) -> No
     with np.errstate(all="ignore"):
         neg = (dtype(1) / d) < 0
     near, far = np.where(neg, hi, lo), np.where(neg, lo, hi)
-    got = _slab_corrected(o.T, d.T, tm, near.T, far.T, prec.box_enlargement)
+    slabs, entry = _slab_corrected(o.T, d.T, near.T, far.T, prec.box_enlargement)
+    assert entry.dtype == dtype
+    got = slabs & (entry <= tm * prec.box_enlargement)
     np.testing.assert_array_equal(got, want)
     assert want.any() and not want.all()
+
+
+def _finite_slab_cases(dtype):
+    """Finite (ray, box) pairs: flat boxes, origins on face planes, tiny (but invertible)
+    directions, huge boxes and origins whose slab distances overflow to +-inf."""
+    rng = np.random.default_rng(13)
+    n = 20000
+    big = np.finfo(dtype).max
+    lo = rng.integers(-4, 4, (n, 3)).astype(dtype)
+    hi = lo + rng.integers(0, 3, (n, 3)).astype(dtype)
+    o = rng.integers(-6, 6, (n, 3)).astype(dtype)
+    d = rng.integers(-2, 3, (n, 3)).astype(dtype)
+    d[d == 0] = rng.choice(np.array([1, -1], dtype), int(np.count_nonzero(d == 0)))
+    scale = rng.random((n, 3)) < 0.05
+    lo[scale], hi[scale] = -big, big
+    far_o = scale & (rng.random((n, 3)) < 0.5)
+    o[far_o] = dtype(0.75) * big * rng.choice(np.array([1, -1], dtype), int(far_o.sum()))
+    d[rng.random((n, 3)) < 0.05] *= dtype(1e-30)
+    tm = rng.choice(np.array([0.5, 1, 3, np.inf], dtype), n)
+    with np.errstate(all="ignore"):
+        inv = dtype(1) / d
+    keep = np.isfinite(inv).all(axis=1)
+    return o[keep], d[keep], inv[keep], tm[keep], lo[keep], hi[keep]
+
+
+@pytest.mark.parametrize("prec", [FLOAT32, FLOAT64], ids=["f32", "f64"])
+@pytest.mark.parametrize("variant", ["precomputed", "corrected"])
+def test_finite_slab_test_equals_the_general_one(prec, variant: str) -> None:
+    from robustray.bvh import _slab_corrected, _slab_finite, _slab_precomputed
+    from robustray.shapes.box import intersect_box
+
+    o, d, inv, tm, lo, hi = _finite_slab_cases(prec.type)
+    neg = inv < 0
+    near, far = np.where(neg, hi, lo).T, np.where(neg, lo, hi).T
+    f = prec.box_enlargement
+    corrected = variant == "corrected"
+    v = d if corrected else inv
+    slabs, entry = _slab_finite(o.T, v.T, near, far, f, corrected=corrected)
+    general = _slab_corrected if corrected else _slab_precomputed
+    g_slabs, g_entry = general(o.T, v.T, near, far, f)
+    assert entry.dtype == prec.dtype
+    in_range = entry <= tm * f if corrected else entry < tm
+    g_in_range = g_entry <= tm * f if corrected else g_entry < tm
+    np.testing.assert_array_equal(slabs & in_range, g_slabs & g_in_range)
+    # Entries agree wherever the box is hit (traversal orders and culls by them).
+    hit = slabs & in_range
+    np.testing.assert_array_equal(entry[hit], g_entry[hit])
+    want, _, _ = intersect_box(o, d, tm, lo, hi, variant=variant, prec=prec)
+    np.testing.assert_array_equal(slabs & in_range, want)
+    assert want.any() and not want.all()
+    with np.errstate(all="ignore"):
+        assert np.isinf(near - o.T).any()  # overflowing distances are exercised
