@@ -209,7 +209,7 @@ class Answer:
 
 
 class SceneRunner:
-    """The target built once per scene of ``batch``; calls run scene by scene.
+    """The target built once per scene of ``batch``; calls run scene by scene or batched.
 
     ``target`` is what the campaign runner passes (a :class:`harness.targets.TargetInfo`,
     whose ``build`` validates answers) or a bare ``factory(vertices, faces)``, which is wrapped
@@ -222,12 +222,23 @@ class SceneRunner:
     (each scene gets its own slice of the copy), and the answers are gathered into batch
     arrays once. The target still sees one build and one call per scene, with the same
     arguments as before.
+
+    Batched targets (docs/architecture.md "Targets"): when ``target`` is a TargetInfo whose
+    factory offers ``build_batch``, the batch is built with one ``build_batch`` call and each
+    ``intersect``/``occluded`` is one call over all S scenes, validated as strictly as the
+    per-scene answers (``harness.targets.validation.validate_intersect_batch``). The per-scene
+    intersectors are then built only if needed: for rays that are not float32 (S, R, ...)
+    arrays (the per-scene path raises the InvalidArgument that names them), and when the
+    batched call raises, in which case the call is redone scene by scene so that the raise
+    stays confined to the scenes that cause it.
     """
 
     def __init__(self, batch: Any, target: Any) -> None:
         _require_scene_batch(batch)
         self.S, self.R = batch.tmax.shape
-        faces = batch.faces
+        self._vertices, self._faces, self._target = batch.vertices, batch.faces, target
+        self._scenes: list | None = None
+        self.batched = None
         build = getattr(target, "build", None)
         if build is None:
             if not callable(target):
@@ -235,19 +246,36 @@ class SceneRunner:
                     f"target={describe(target)} must be a loaded target (harness.targets."
                     "load_target) or a factory(vertices, faces)"
                 )
+            self._scenes = self._build_scenes()
+        elif callable(getattr(target, "build_batch", None)):
+            self.batched = target.build_batch(batch.vertices, batch.faces)
+        if self.batched is None and self._scenes is None:
+            self._scenes = self._build_scenes()
+
+    def _build_scenes(self) -> list:
+        target, faces, S = self._target, self._faces, self.S
+        build = getattr(target, "build", None)
+        if build is None:
             label = str(getattr(target, "name", None) or getattr(target, "__name__", "target"))
 
             def build(v, f):
                 return CheckedIntersector(target(v, f), f.shape[0], label)
 
-            self.scenes = [build(batch.vertices[s], faces) for s in range(self.S)]
         elif callable(getattr(target, "build_scenes", None)):
-            self.scenes = target.build_scenes(batch.vertices, faces)
-        else:
-            self.scenes = [build(batch.vertices[s], faces) for s in range(self.S)]
+            return target.build_scenes(self._vertices, faces)
+        return [build(self._vertices[s], faces) for s in range(S)]
+
+    @property
+    def scenes(self) -> list:
+        """The per-scene checked intersectors (built on first use when batched)."""
+        if self._scenes is None:
+            self._scenes = self._build_scenes()
+        return self._scenes
 
     @property
     def has_occluded(self) -> bool:
+        if self.batched is not None:
+            return self.batched.has_occluded
         return all(sc.has_occluded for sc in self.scenes)
 
     def _rays(self, O: np.ndarray, D: np.ndarray, T: np.ndarray):
@@ -263,9 +291,24 @@ class SceneRunner:
         return tuple(np.array(a, dtype=np.float32, order="C", copy=True) for a in (O, D, T))
 
     def intersect(self, O: np.ndarray, D: np.ndarray, T: np.ndarray) -> Answer:
-        """Call ``intersect`` per scene; ``O``, ``D`` (S, R, 3) and ``T`` (S, R) float32."""
+        """Call ``intersect`` (batched, or per scene); ``O``, ``D`` (S, R, 3), ``T`` (S, R)."""
         S, R = self.S, self.R
         rays = self._rays(O, D, T)
+        if self.batched is not None and rays is not None:
+            try:
+                res = self.batched.intersect_checked_rays(*rays)
+            except TargetRaised:
+                res = None  # redone per scene below, confining the raise to its scenes
+                rays = self._rays(O, D, T)  # the target may have written into the copies
+            if res is not None:
+                has_b = "b1" in res
+                return Answer(
+                    t=res["t"].astype(np.float64),
+                    prim=res["prim"].astype(np.int64),
+                    b1=res["b1"].astype(np.float64) if has_b else None,
+                    b2=res["b2"].astype(np.float64) if has_b else None,
+                    raised=np.zeros(S * R, bool),
+                )
         answers: list[dict[str, np.ndarray] | None] = []
         raised = np.zeros(S, bool)
         error = None
@@ -300,9 +343,15 @@ class SceneRunner:
         )
 
     def occluded(self, O: np.ndarray, D: np.ndarray, T: np.ndarray):
-        """(occluded (N,) bool, raised (N,) bool, first error or None), per scene."""
+        """(occluded (N,) bool, raised (N,) bool, first error or None), batched or per scene."""
         R = self.R
         rays = self._rays(O, D, T)
+        if self.batched is not None and rays is not None and self.batched.has_occluded:
+            try:
+                return (self.batched.occluded_checked_rays(*rays),
+                        np.zeros(self.S * R, bool), None)
+            except TargetRaised:
+                rays = self._rays(O, D, T)  # redone per scene: fresh copies
         parts = []
         raised = np.zeros(self.S, bool)
         error = None

@@ -9,6 +9,10 @@ A target spec (DESIGN.md section 6) is one of
   ``rr_release`` (``robustray verify --c-lib PATH``).
 
 ``attr`` is a factory ``factory(vertices (V, 3) float32, faces (F, 3) int32) -> intersector``.
+A factory may also offer the optional batched protocol: a callable attribute
+``factory.build_batch(vertices (S, V, 3) float32, faces (F, 3) int32)`` returning an object
+whose ``intersect(origins (S, R, 3), directions (S, R, 3), tmax (S, R))`` answers (S, R)
+arrays (docs/architecture.md "Targets"); :meth:`TargetInfo.build_batch` builds it, validated.
 :func:`load_target` resolves it into a :class:`TargetInfo`, which builds validated
 intersectors (:class:`~harness.targets.validation.CheckedIntersector`) and records what the
 environment record needs: name, precision, capabilities, versions.
@@ -36,7 +40,7 @@ import robustray
 from robustray.errors import InvalidArgument, describe
 
 from .errors import TargetRaised, TargetUnusable
-from .validation import CheckedIntersector, check_scene
+from .validation import CheckedBatchIntersector, CheckedIntersector, check_scene
 
 __all__ = [
     "BUILTIN_TARGETS",
@@ -122,16 +126,43 @@ class TargetInfo:
         as building an Embree scene. A batch that does not pass the checks at once is built
         scene by scene, so the error is the one :meth:`build` raises.
         """
-        ok = (isinstance(vertices, np.ndarray) and vertices.dtype == np.float32
-              and vertices.ndim == 3 and vertices.shape[2] == 3
-              and isinstance(faces, np.ndarray) and faces.dtype == np.int32
-              and faces.ndim == 2 and faces.shape[1] == 3
-              and (faces.size == 0 or (faces.min() >= 0 and faces.max() < vertices.shape[1])))
-        if not ok:
+        if not _scene_batch_ok(vertices, faces):
             return [self.build(v, faces) for v in vertices]
         V = np.array(vertices, dtype=np.float32, order="C", copy=True)  # scene s owns V[s]
         return [self._build_checked(V[s], np.array(faces, dtype=np.int32, order="C", copy=True))
                 for s in range(V.shape[0])]
+
+    def build_batch(self, vertices: np.ndarray, faces: np.ndarray
+                    ) -> CheckedBatchIntersector | None:
+        """The target's batched intersector over S scenes, validated, or None.
+
+        None when the factory has no callable ``build_batch`` attribute (the batched
+        protocol is optional) or when the batch fails the scene checks (the per-scene
+        :meth:`build_scenes` then raises the error that names the problem). The target gets
+        its own copies of ``vertices`` (S, V, 3) and ``faces``. A raise in ``build_batch``, or
+        a result without ``intersect``, is TargetUnusable, as for :meth:`build`.
+        """
+        builder = getattr(self.factory, "build_batch", None)
+        if not callable(builder) or not _scene_batch_ok(vertices, faces) or not len(vertices):
+            return None
+        V = np.array(vertices, dtype=np.float32, order="C", copy=True)
+        f = np.array(faces, dtype=np.int32, order="C", copy=True)
+        try:
+            raw = builder(V, f)
+        except TargetUnusable:
+            raise
+        except Exception as exc:
+            raise TargetUnusable(
+                f"target {self.spec!r} does not build: its factory's build_batch raised "
+                f"{type(exc).__name__} on {V.shape[0]} scenes of {V.shape[1]} vertices and "
+                f"{f.shape[0]} faces: {exc}"
+            ) from exc
+        if not callable(getattr(raw, "intersect", None)):
+            raise TargetUnusable(
+                f"target {self.spec!r}: build_batch returned {describe(raw)}, which has no "
+                "intersect(origins, directions, tmax) method"
+            )
+        return CheckedBatchIntersector(raw, V.shape[0], f.shape[0], self.name)
 
     def _build_checked(self, v: np.ndarray, f: np.ndarray) -> CheckedIntersector:
         """The factory on a scene already in :func:`check_scene`'s form, its result wrapped."""
@@ -173,6 +204,7 @@ class TargetInfo:
             if checked.has_occluded:
                 checked.occluded(*rays)
                 caps.add("occluded")
+            self._probe_batch(caps)
         except TargetRaised as exc:
             raise TargetUnusable(
                 f"target {self.spec!r} raised on the one-triangle probe scene: {exc}"
@@ -185,6 +217,35 @@ class TargetInfo:
             self.version.update({str(k): str(v) for k, v in extra().items()})
         return self
 
+    def _probe_batch(self, caps: set[str]) -> None:
+        """Check the batched protocol, if offered, on the probe scene (two copies of it).
+
+        Its answers must have the form of the per-scene ones and the same capabilities
+        (barycentrics, occluded): SceneRunner uses one path or the other, and the properties
+        must not depend on which.
+        """
+        scenes = np.stack([_PROBE_VERTICES, _PROBE_VERTICES])
+        batch = self.build_batch(scenes, _PROBE_FACES)
+        if batch is None:
+            return
+        rays = tuple(np.array(np.stack([a, a]), order="C") for a in
+                     (_PROBE_ORIGINS, _PROBE_DIRECTIONS, _PROBE_TMAX))
+        res = batch.intersect_checked_rays(*rays)
+        if ("b1" in res) != ("barycentrics" in caps):
+            raise TargetUnusable(
+                f"target {self.spec!r}: the batched intersect() "
+                f"{'returns' if 'b1' in res else 'lacks'} barycentrics but the per-scene one "
+                f"{'does not' if 'b1' in res else 'returns them'}; both paths must answer alike"
+            )
+        if batch.has_occluded != ("occluded" in caps):
+            raise TargetUnusable(
+                f"target {self.spec!r}: the batched intersector "
+                f"{'has' if batch.has_occluded else 'lacks'} occluded() but the per-scene one "
+                f"{'does not' if batch.has_occluded else 'has it'}; both paths must answer alike"
+            )
+        if batch.has_occluded:
+            batch.occluded_checked_rays(*rays)
+
     def to_dict(self) -> dict[str, object]:
         """A JSON-ready record of the target for ``campaign.json``."""
         return {
@@ -195,6 +256,15 @@ class TargetInfo:
             "capabilities": None if self.capabilities is None else sorted(self.capabilities),
             "version": dict(self.version),
         }
+
+
+def _scene_batch_ok(vertices: object, faces: object) -> bool:
+    """Whether a batch of scenes passes :func:`check_scene` for every scene at once."""
+    return (isinstance(vertices, np.ndarray) and vertices.dtype == np.float32
+            and vertices.ndim == 3 and vertices.shape[2] == 3
+            and isinstance(faces, np.ndarray) and faces.dtype == np.int32
+            and faces.ndim == 2 and faces.shape[1] == 3
+            and (faces.size == 0 or (faces.min() >= 0 and faces.max() < vertices.shape[1])))
 
 
 def _attribute(obj: object, attr: str, kind: type) -> Any:

@@ -2,6 +2,9 @@
 
 A thin adapter over :class:`robustray.mesh.MeshIntersector` in float32, what pbrt renders
 with; it answers t, b1, b2 in float32 and prim in int64 (NaN barycentrics on a miss).
+``factory.build_batch`` implements the optional batched protocol (docs/architecture.md
+"Targets") with :class:`robustray.mesh.MeshBatchIntersector`, whose answers are the per-scene
+ones bit for bit (tests/unit/targets/test_batched_protocol.py).
 """
 
 from __future__ import annotations
@@ -9,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 import robustray
-from robustray.mesh import MeshIntersector
+from robustray.mesh import MeshBatchIntersector, MeshIntersector
 from robustray.precision import FLOAT32
 
 name = "robustray"
@@ -24,3 +27,11 @@ def version_info() -> dict[str, str]:
 def factory(vertices: np.ndarray, faces: np.ndarray) -> MeshIntersector:
     """A ``robustray`` intersector over one scene (vertices (V, 3) float32, faces (F, 3))."""
     return MeshIntersector(vertices, faces, FLOAT32)
+
+
+def build_batch(vertices: np.ndarray, faces: np.ndarray) -> MeshBatchIntersector:
+    """S ``robustray`` scenes at once (vertices (S, V, 3) float32, shared faces (F, 3))."""
+    return MeshBatchIntersector(vertices, faces, FLOAT32)
+
+
+factory.build_batch = build_batch

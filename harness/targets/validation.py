@@ -26,11 +26,14 @@ from robustray.errors import InvalidArgument, describe
 from .errors import TargetRaised, TargetUnusable
 
 __all__ = [
+    "CheckedBatchIntersector",
     "CheckedIntersector",
     "check_rays",
     "check_scene",
     "validate_intersect",
+    "validate_intersect_batch",
     "validate_occluded",
+    "validate_occluded_batch",
 ]
 
 # How many offending rays a message lists before it summarises.
@@ -299,3 +302,103 @@ class CheckedIntersector:
             )
         res = self._call("occluded", self.raw.occluded, o, d, t)
         return validate_occluded(res, o.shape[0])
+
+
+# ---- the batched protocol (docs/architecture.md "Targets") --------------------------------
+
+
+def _flat_batch(result: object, method: str, S: int, R: int, keys) -> object:
+    """``result`` with each (S, R) array among ``keys`` flattened to (S * R,), or TargetUnusable.
+
+    Only the shape is checked here (it is the one thing the per-ray checks cannot see);
+    everything else is left to the per-ray validators on the flattened arrays. A result that
+    is not a mapping is returned as it is, for them to reject.
+    """
+    if not isinstance(result, Mapping):
+        return result
+    flat = dict(result)
+    for key in keys:
+        if key not in result or result[key] is None:
+            continue
+        a = result[key]
+        shape = getattr(a, "shape", None)
+        if not isinstance(a, np.ndarray) or shape != (S, R):
+            raise TargetUnusable(
+                f"batched {method}() returned {key!r} of shape {shape} "
+                f"({describe(a)}); expected ({S}, {R}): one value per ray of each scene"
+            )
+        flat[key] = a.reshape(S * R)
+    return flat
+
+
+def validate_intersect_batch(result: object, S: int, R: int, n_faces: int
+                             ) -> dict[str, np.ndarray]:
+    """:func:`validate_intersect` for a batched answer: (S, R) arrays, returned as (S * R,).
+
+    The same checks as the per-scene path, on every ray of every scene (ray ``s * R + r`` in
+    the messages is ray r of scene s), plus the (S, R) shape of every array.
+    """
+    flat = _flat_batch(result, "intersect", S, R, ("t", "prim", "b1", "b2"))
+    try:
+        return validate_intersect(flat, S * R, n_faces)
+    except TargetUnusable as exc:
+        raise TargetUnusable(f"batched answer (ray s * {R} + r is ray r of scene s): {exc}"
+                             ) from exc
+
+
+def validate_occluded_batch(result: object, S: int, R: int) -> np.ndarray:
+    """:func:`validate_occluded` for a batched answer: an (S, R) bool array, returned (S * R,)."""
+    if not (isinstance(result, np.ndarray) and result.shape == (S, R)):
+        raise TargetUnusable(
+            f"batched occluded() returned {describe(result)}; expected ({S}, {R}) bool: "
+            "True where something lies between the origin and tmax"
+        )
+    return validate_occluded(result.reshape(S * R), S * R)
+
+
+class CheckedBatchIntersector:
+    """A target's batched intersector (S scenes at once), its outputs validated.
+
+    The batched counterpart of :class:`CheckedIntersector`: ``raw`` answers
+    ``intersect(origins (S, R, 3), directions (S, R, 3), tmax (S, R))`` with (S, R) arrays
+    (and optionally ``occluded`` with an (S, R) bool array). The ``*_checked_rays`` methods
+    take rays already copied and checked (float32, C-contiguous, of those shapes) and return
+    the answers flattened to S * R rays, validated as strictly as the per-scene path; a raise
+    inside the target becomes :class:`TargetRaised`.
+    """
+
+    def __init__(self, raw: Any, n_scenes: int, n_faces: int, label: str) -> None:
+        self.raw = raw
+        self.n_scenes = n_scenes
+        self.n_faces = n_faces
+        self.label = label
+        self.has_occluded = callable(getattr(raw, "occluded", None))
+
+    def _call(self, method: str, fn: Callable, o, d, t) -> object:
+        try:
+            return fn(o, d, t)
+        except TargetUnusable:
+            raise
+        except Exception as exc:
+            raise TargetRaised(
+                f"target {self.label!r} raised {type(exc).__name__} in batched {method}() on "
+                f"{o.shape[0]} scenes of {o.shape[1]} rays: {exc}",
+                method=method,
+                n_rays=o.shape[0] * o.shape[1],
+            ) from exc
+
+    def intersect_checked_rays(self, o, d, t) -> dict[str, np.ndarray]:
+        """``o``, ``d`` (S, R, 3), ``t`` (S, R) -> validated {"t", "prim"[, "b1", "b2"]},
+        each (S * R,)."""
+        res = self._call("intersect", self.raw.intersect, o, d, t)
+        return validate_intersect_batch(res, o.shape[0], o.shape[1], self.n_faces)
+
+    def occluded_checked_rays(self, o, d, t) -> np.ndarray:
+        """``o``, ``d`` (S, R, 3), ``t`` (S, R) -> validated (S * R,) bool."""
+        if not self.has_occluded:
+            raise InvalidArgument(
+                f"target {self.label!r} has no batched occluded() method; check "
+                "has_occluded before calling it"
+            )
+        res = self._call("occluded", self.raw.occluded, o, d, t)
+        return validate_occluded_batch(res, o.shape[0], o.shape[1])

@@ -249,3 +249,81 @@ def test_float32_kernel_hits_the_vertex_fan_ray(accel):
     tm = np.array([np.inf], np.float32)
     out = MeshIntersector(_FAN_V, _FAN_F, accel=accel).intersect(_FAN_O, _FAN_D, tm)
     assert out["prim"][0] >= 0
+
+
+# ---- MeshBatchIntersector: S scenes at once, the per-scene answers bit for bit ------------
+
+
+def _scene_batch(n_scenes, n_rays, seed):
+    """S perturbed copies of sphere_mesh with rays from near the centre (many hits, ties)."""
+    v, f = sphere_mesh(6, 8, seed)
+    rng = np.random.default_rng(seed)
+    V = (v[None] * (1 + 0.05 * rng.random((n_scenes, 1, 1)))).astype(np.float32)
+    O = (0.1 * rng.standard_normal((n_scenes, n_rays, 3))).astype(np.float32)
+    D = rng.standard_normal((n_scenes, n_rays, 3)).astype(np.float32)
+    D[0, 0] = 0  # a zero direction (pbrt's NaN hit: a miss)
+    D[-1, -1] = [0, 0, -1]  # through the pole vertex
+    O[-1, -1] = 0
+    T = np.full((n_scenes, n_rays), np.inf, np.float32)
+    T[1] = 0.5  # some bounded rays
+    return V, f, O, D, T
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=str)
+@pytest.mark.parametrize("accel", ["auto", "brute", "bvh"])
+def test_batch_intersector_equals_per_scene_calls(prec, accel):
+    V, f, O, D, T = _scene_batch(7, 5, 3)
+    mb = mesh_mod.MeshBatchIntersector(V, f, prec, accel)
+    assert mb.name == MeshIntersector(V[0], f, prec).name and mb.precision == prec.name
+    out = mb.intersect(O, D, T)
+    occ = mb.occluded(O, D, T)
+    assert occ.shape == (7, 5) and occ.dtype == np.bool_
+    assert out["prim"].dtype == np.int64 and (out["prim"] >= 0).sum() > 20
+    for s in range(7):
+        m = MeshIntersector(V[s], f, prec, accel)
+        ref = m.intersect(O[s], D[s], T[s])
+        for key in ("t", "prim", "b1", "b2"):
+            assert out[key].shape == (7, 5) and out[key].dtype == ref[key].dtype
+            assert np.array_equal(out[key][s].view(np.uint8), ref[key].view(np.uint8)), key
+        assert np.array_equal(occ[s], m.occluded(O[s], D[s], T[s]))
+    if prec is FLOAT32:
+        assert out["t"].dtype == np.float32
+    else:
+        assert out["t"].dtype == np.float64
+
+
+def test_batch_intersector_chunks_and_threshold(monkeypatch):
+    V, f, O, D, T = _scene_batch(9, 4, 5)
+    ref = mesh_mod.MeshBatchIntersector(V, f).intersect(O, D, T)
+    # Several chunks of scenes (one scene's pairs per chunk) give the same answers.
+    monkeypatch.setattr(mesh_mod, "_PAIRS_PER_CHUNK", 1)
+    small = mesh_mod.MeshBatchIntersector(V, f).intersect(O, D, T)
+    # Above the per-call threshold each scene goes through its own BVH, as per scene.
+    monkeypatch.setattr(mesh_mod, "BVH_MIN_PAIRS", 4 * f.shape[0] - 1)
+    mb = mesh_mod.MeshBatchIntersector(V, f)
+    assert mb.scene(0).uses_bvh(4)
+    via_bvh = mb.intersect(O, D, T)
+    assert mb.scene(3)._bvh is not None
+    for key in ref:
+        assert np.array_equal(small[key], ref[key], equal_nan=True)
+        assert np.array_equal(via_bvh[key], ref[key], equal_nan=True)
+
+
+def test_batch_intersector_bad_arguments():
+    V, f, O, D, T = _scene_batch(3, 2, 1)
+    with pytest.raises(PrecisionMismatch, match="vertices is float64"):
+        mesh_mod.MeshBatchIntersector(V.astype(np.float64), f)
+    with pytest.raises(InvalidArgument, match=r"must have shape \(S, V, 3\)"):
+        mesh_mod.MeshBatchIntersector(V[0], f)
+    with pytest.raises(InvalidArgument, match="holds no scene"):
+        mesh_mod.MeshBatchIntersector(V[:0], f)
+    with pytest.raises(InvalidArgument, match="faces index vertices"):
+        mesh_mod.MeshBatchIntersector(V, f + 1000)
+    mb = mesh_mod.MeshBatchIntersector(V, f)
+    with pytest.raises(InvalidArgument, match=r"must be \(S, R, 3\), \(S, R, 3\) and \(S, R\) "
+                                              "with S = 3"):
+        mb.intersect(O[:2], D[:2], T[:2])
+    with pytest.raises(InvalidArgument, match=r"tmax \(3,\)"):
+        mb.intersect(O, D, T[:, 0])
+    with pytest.raises(PrecisionMismatch, match="origins is float64"):
+        mb.occluded(O.astype(np.float64), D, T)
