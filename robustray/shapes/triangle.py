@@ -78,12 +78,16 @@ def _cross_v3(ax, ay, az, bx, by, bz, prec: Precision):
 
 
 def _cross_v4(ax, ay, az, bx, by, bz, prec: Precision):
-    """pbrt-v4 ``Cross``: each component is a ``DifferenceOfProducts`` in Float."""
-    return (
-        _dop(ay, bz, az, by, prec),
-        _dop(az, bx, ax, bz, prec),
-        _dop(ax, by, ay, bx, prec),
-    )
+    """pbrt-v4 ``Cross``: each component is a ``DifferenceOfProducts`` in Float.
+
+    The three are evaluated in one call on the stacked operands (``DifferenceOfProducts`` is
+    elementwise, so each component gets the value of its own call; one call instead of three
+    is what matters for the one-ray calls of a harness batch).
+    """
+    n = np.shape(ax)[0]
+    r = _dop(np.concatenate((ay, az, ax)), np.concatenate((bz, bx, by)),
+             np.concatenate((az, ax, ay)), np.concatenate((by, bz, bx)), prec)
+    return r[:n], r[n:2 * n], r[2 * n:]
 
 
 def _dop(a, b, c, d, prec: Precision):
@@ -147,20 +151,24 @@ def _edge_functions_v3(x0, y0, x1, y1, x2, y2, prec: Precision):
 def _edge_functions_v4(x0, y0, x1, y1, x2, y2, prec: Precision):
     """pbrt-v4 edge functions, each a ``DifferenceOfProducts`` (Kahan, with an exact fma).
 
-    In float32 the six coordinates are widened to float64 once and shared by the three
-    products (:func:`robustray.eft._difference_of_products32`, bit-identical to the fma form).
+    In float32 the stacked operands are widened to float64 once
+    (:func:`robustray.eft._difference_of_products32`, bit-identical to the fma form).
     """
+    # e0 = DoP(x1, y2, y1, x2), e1 = DoP(x2, y0, y2, x0), e2 = DoP(x0, y1, y0, x1), evaluated
+    # in one elementwise call on the stacked operands (the same values as three calls).
+    n = np.shape(x0)[0]
+    a = np.concatenate((x1, x2, x0))
+    b = np.concatenate((y2, y0, y1))
+    c = np.concatenate((y1, y2, y0))
+    d = np.concatenate((x2, x0, x1))
     if prec is FLOAT32:
-        with np.errstate(all="ignore"):  # signalling NaNs warn when widened
-            X0, Y0, X1, Y1, X2, Y2 = (v.astype(np.float64) for v in (x0, y0, x1, y1, x2, y2))
-        e0 = _difference_of_products32(X1, Y2, Y1, X2)
-        e1 = _difference_of_products32(X2, Y0, Y2, X0)
-        e2 = _difference_of_products32(X0, Y1, Y0, X1)
-        return e0, e1, e2
-    e0 = _dop(x1, y2, y1, x2, prec)
-    e1 = _dop(x2, y0, y2, x0, prec)
-    e2 = _dop(x0, y1, y0, x1, prec)
-    return e0, e1, e2
+        # Widened without an errstate of its own: the only caller, _intersect, runs inside
+        # intersect_triangle's (signalling NaNs warn when widened).
+        a, b, c, d = (v.astype(np.float64) for v in (a, b, c, d))
+        e = _difference_of_products32(a, b, c, d)
+    else:
+        e = _dop(a, b, c, d, prec)
+    return e[:n], e[n:2 * n], e[2 * n:]
 
 
 def _edge_fallback_double(e0, e1, e2, x0, y0, x1, y1, x2, y2, prec: Precision):
@@ -271,12 +279,17 @@ def _max_abs_rows(a):
     return np.maximum(m[0], m[1], out=m[0])
 
 
+def _max3(a, b, c):
+    """pbrt ``MaxComponent``: ``std::max(x, std::max(y, z))``, same as ``np.maximum`` on
+    non-NaN inputs. (Also the helper tests/quality's planted deltaT bug builds on.)"""
+    m = np.maximum(b, c)
+    return np.maximum(a, m, out=m)
+
+
 def _max_abs3(a, b, c):
-    """pbrt ``MaxComponent`` of (|a|, |b|, |c|): ``std::max(x, std::max(y, z))`` (same as
-    ``np.maximum`` on non-NaN inputs; |.| is never -0, so the order of equal zeros is moot)."""
-    out = np.abs(b)
-    np.maximum(out, np.abs(c), out=out)
-    return np.maximum(np.abs(a), out, out=out)
+    """pbrt ``MaxComponent`` of (|a|, |b|, |c|) (|.| is never -0, so the order of equal
+    zeros is moot)."""
+    return _max3(np.abs(a), np.abs(b), np.abs(c))
 
 
 # --------------------------------------------------------------------------------------------
@@ -374,12 +387,22 @@ def intersect_triangle(
     v0 = as_vectors(p0, "p0", prec)
     v1 = as_vectors(p1, "p1", prec)
     v2 = as_vectors(p2, "p2", prec)
-    n, rows = broadcast_rows(origins=o, directions=d, **{"tmax!1d": tm}, p0=v0, p1=v1, p2=v2)
+    n = o.shape[0] if o.ndim == 2 else 0
+    if n and tm.shape == (n,) and all(a.shape == (n, 3) for a in (d, v0, v1, v2)):
+        # One row per ray everywhere (what the mesh intersectors pass): nothing to broadcast,
+        # and broadcast_to of an array to its own shape would return the same values.
+        rows = {"origins": o, "directions": d, "tmax": tm, "p0": v0, "p1": v1, "p2": v2}
+        tris = (v0, v1, v2)
+    else:
+        n, rows = broadcast_rows(origins=o, directions=d, **{"tmax!1d": tm}, p0=v0, p1=v1,
+                                 p2=v2)
+        tris = np.broadcast_arrays(np.atleast_2d(v0), np.atleast_2d(v1), np.atleast_2d(v2))
     with np.errstate(all="ignore"):
         # The degenerate test depends on the triangle only: evaluate it once per distinct
         # triangle (once in all when one triangle is shared by every ray).
-        tris = np.broadcast_arrays(np.atleast_2d(v0), np.atleast_2d(v1), np.atleast_2d(v2))
-        degenerate = np.broadcast_to(_degenerate(*tris, prec, edge_form), (n,))
+        degenerate = _degenerate(*tris, prec, edge_form)
+        if degenerate.shape != (n,):
+            degenerate = np.broadcast_to(degenerate, (n,))
         out = _miss_everywhere(n, prec.dtype)
         names = ("origins", "directions", "tmax", "p0", "p1", "p2")
         for start in range(0, n, _CHUNK):
