@@ -13,10 +13,11 @@ WHAT is one of
   median of R runs (issue 5 target: < 60 s on two cores);
 - ``triangles``: every ``tri.*`` property on the target in one ``robustray campaign`` at 10^5
   cases per property (``--preset deep``: no time budget, 20,000-case batches), and the time
-  for 10^6 per property (issue 5 target: < 10 minutes). The rule: if ten times the 10^5 wall
-  time is at most 15 minutes, 10^6 per property is run and measured; otherwise the 10^6 figure
-  is that extrapolation (the work is linear in the cases; the fixed costs, start-up and
-  shrinking, make it an overestimate) and the output says so;
+  for 10^6 per property (issue 5 target: < 10 minutes). The rule: the 10^6 time is estimated
+  as ten times the 10^5 run's batch phase plus its fixed costs (shrinking one counterexample
+  per violating task, the throughput measurement, the report, start-up: they do not grow with
+  the cases); if that is at most 15 minutes, 10^6 per property is run and measured, otherwise
+  the figure is the estimate and the output says so;
 - ``issue``: quick, then triangles, then quick again if the 1-minute load average is lower
   than at the first quick run (the machine is shared; a less loaded rerun is the better
   figure, both are printed).
@@ -140,15 +141,27 @@ def _tri_campaign(target: str, props: list[str], cases: int, out: Path,
 def triangles(target: str, out: Path, workers: int | None) -> dict:
     props = _tri_properties(target)
     first = _tri_campaign(target, props, 100_000, out / "tri_1e5", workers)
-    estimate = 10 * first["seconds"]
-    result = {"measured_1e5": first, "estimated_1e6_seconds": estimate}
+    # Only the batch phase grows with the cases; shrinking (one counterexample per violating
+    # task), the throughput measurement and the report do not. The batch phase ends with the
+    # last append to results.jsonl; campaign.json is written when the store opens.
+    root = out / "tri_1e5"
+    batches = (root / "results.jsonl").stat().st_mtime - (root / "campaign.json").stat().st_mtime
+    fixed = first["seconds"] - batches
+    estimate = 10 * batches + fixed
+    result = {"measured_1e5": first, "batch_phase_1e5_seconds": batches,
+              "fixed_seconds": fixed, "estimated_1e6_seconds": estimate,
+              "naive_estimate_1e6_seconds": 10 * first["seconds"]}
+    print(f"10^5 run: batch phase {batches:.1f} s, the rest (shrinking, throughput, report, "
+          f"start-up) {fixed:.1f} s; estimate for 10^6: 10 x {batches:.1f} + {fixed:.1f} = "
+          f"{estimate / 60:.1f} min (10 x the whole run: {first['seconds'] / 6:.1f} min)",
+          flush=True)
     if estimate <= MEASURE_LIMIT_SECONDS:
         full = _tri_campaign(target, props, 1_000_000, out / "tri_1e6", workers)
         result.update(method="measured", measured_1e6=full, seconds_1e6=full["seconds"])
     else:
         result.update(method="extrapolated", seconds_1e6=estimate)
     how = ("measured" if result["method"] == "measured" else
-           f"extrapolated (10 x the 10^5 run; measuring would take over "
+           f"extrapolated (10 x the 10^5 batch phase + its fixed costs; measuring would take over "
            f"{MEASURE_LIMIT_SECONDS / 60:.0f} min)")
     ok = result["seconds_1e6"] < TRIANGLE_TARGET_SECONDS
     print(f"10^6 cases of every tri.* property: {result['seconds_1e6'] / 60:.1f} min, {how} "
