@@ -344,6 +344,7 @@ class BVH:
         self.stats: dict[str, int] = {}
         self._released = False
         self._cols = None
+        self._child_box = None
         self._build_arrays(v[fc.astype(np.int64)])
 
     def _widen(self, value, name: str) -> np.ndarray:
@@ -448,25 +449,49 @@ class BVH:
         return np.isfinite(t)
 
     def _columns(self):
-        """Node fields unpacked once for traversal (structure of arrays, widened ints)."""
+        """Node data unpacked once for traversal: structure of arrays, renumbered.
+
+        Traversal numbers the nodes its own way: the interior nodes first, then the leaves
+        (each group in pbrt's order; the root stays 0), so that "is this child a leaf" is a
+        comparison with the interior count rather than a gather. Returns the flat corners
+        (value (side s, axis a) of node q at (3 s + a) n + q, s = 0 for pmin and 1 for pmax,
+        so a ray's near/far corners are a gather at a per-ray offset, pbrt's
+        bounds[dirIsNeg[a]][a], rather than a select), the number of interior nodes, their
+        children (2, interior), and per leaf (numbered q - interior) its first ordered
+        primitive and primitive count, and the face of each ordered primitive.
+        """
         if self._cols is None:
             nodes = self._nodes
-            # Flat corners: value (side s, axis a) of node i at (3 s + a) n + i, s = 0 for
-            # pmin and 1 for pmax, so a ray's near/far corners are a gather at a per-ray
-            # offset (pbrt's bounds[dirIsNeg[a]][a]) rather than a select.
-            corners = np.concatenate([nodes["pmin"].T, nodes["pmax"].T]).ravel()
             n_prims = nodes["n_primitives"].astype(np.int64)
             offset = nodes["offset"].astype(np.int64)
-            # Children of node i (rows: first, second) and their primitive counts, for
-            # interior nodes; leaves get the root (never read: only interior nodes are
-            # expanded).
-            inner = n_prims == 0
-            kids = np.zeros((2, nodes.size), np.int64)
-            kids[0, inner] = np.flatnonzero(inner) + 1
-            kids[1, inner] = offset[inner]
-            self._cols = (corners, n_prims, offset, self._prims.astype(np.int64), kids)
+            inner = np.flatnonzero(n_prims == 0)
+            leaves = np.flatnonzero(n_prims > 0)
+            order = np.concatenate([inner, leaves])
+            q = np.empty(nodes.size, np.int64)
+            q[order] = np.arange(nodes.size)
+            lo, hi = nodes["pmin"][order], nodes["pmax"][order]
+            corners = np.concatenate([lo.T, hi.T]).ravel()
+            kids = np.stack([q[inner + 1], q[offset[inner]]])
+            self._cols = (
+                corners,
+                inner.size,
+                kids,
+                offset[leaves],
+                n_prims[leaves],
+                self._prims.astype(np.int64),
+            )
             self._finite_bounds = bool(np.isfinite(corners).all())
         return self._cols
+
+    def _child_boxes(self) -> np.ndarray:
+        """(2, 3, 2, interior): [side, axis, child, parent] corners of each interior node's
+        children (side 0 pmin, 1 pmax; child 0 first), so that one gather by the parent
+        index fetches a step's twelve corners (traversal numbering, see :meth:`_columns`)."""
+        if self._child_box is None:
+            corners, n_inner, kids, _, _, _ = self._columns()
+            per_node = corners.reshape(2, 3, -1)
+            self._child_box = np.ascontiguousarray(per_node[:, :, kids])
+        return self._child_box
 
     def _traverse(self, o, d, tmax, *, any_hit: bool):
         """Stack traversal vectorised over rays: one interior node per active ray per step.
@@ -496,7 +521,7 @@ class BVH:
         b2 = np.full(n, np.nan, dt)
         if n == 0 or self.n_faces == 0:
             return best_t, best_prim, b1, b2
-        corners, n_prims, offset, prims, kid_table = self._columns()
+        corners, n_inner, kid_table, _, _, _ = self._columns()
         n_nodes = self._nodes.size
         up = dt.type(np.inf)
         dead = dt.type(-np.inf)
@@ -507,21 +532,42 @@ class BVH:
         with np.errstate(all="ignore"):
             # pbrt: invDir = 1 / d and dirIsNeg = invDir < 0 (so d = -0 counts as negative).
             inv_all = dt.type(1) / d
-        # Per ray, axis-major (3, N): origin, 1/d (or d) and the flat offsets of the near and
-        # far corners. Box operands get a middle axis of one to broadcast over the children.
-        o_all = np.ascontiguousarray(o.T)
-        dir_all = np.ascontiguousarray((d if corrected else inv_all).T)
-        neg = (inv_all < 0).T
-        a3 = np.arange(3)[:, None]
-        near_all = (3 * neg + a3) * n_nodes
-        far_all = (3 * ~neg + a3) * n_nodes
+        # Box operands per ray, axis-major (3, N), with a middle axis of one to broadcast
+        # over the children: the origin, 1/d (or d for the corrected test) and, for the
+        # general test, the flat offsets of the near and far corners.
+        o_all = np.ascontiguousarray(o.T)[:, None, :]
+        dir_all = np.ascontiguousarray((d if corrected else inv_all).T)[:, None, :]
+        finite = self._finite_bounds and all(np.isfinite(x).all() for x in (o, d, inv_all))
+        if finite:
+            # No slab distance can be NaN: the shorter form decides every box the same
+            # way, from each child's own corners (one gather by parent, no dirIsNeg).
+            ray_cols = [o_all, dir_all]
+            child_box = self._child_boxes()
+
+            def box_children(cur, kids, ao, adir):
+                g = child_box.take(cur, axis=3, mode="wrap")
+                return _slab_finite(ao, adir, g[0], g[1], widen, corrected=corrected)
+
+            root = corners.reshape(2, 3, n_nodes)[:, :, :1, None]
+
+            def box_root(ao, adir):
+                return _slab_finite(ao, adir, root[0], root[1], widen, corrected=corrected)
+        else:
+            neg = (inv_all < 0).T[:, None, :]
+            a3 = np.arange(3)[:, None, None]
+            ray_cols = [o_all, dir_all, (3 * neg + a3) * n_nodes, (3 * ~neg + a3) * n_nodes]
+            slab = _slab_corrected if corrected else _slab_precomputed
+
+            def box_children(cur, kids, ao, adir, near_off, far_off):
+                near = corners.take(near_off + kids, mode="wrap")
+                far = corners.take(far_off + kids, mode="wrap")
+                return slab(ao, adir, near, far, widen)
+
+            def box_root(ao, adir, near_off, far_off):
+                return slab(ao, adir, corners[near_off], corners[far_off], widen)
+
         # Box test range: one ulp above tmax before any hit (see the class Notes).
         cull_all = np.nextafter(tmax, up)
-        slab = _slab_corrected if corrected else _slab_precomputed
-        if self._finite_bounds and all(np.isfinite(x).all() for x in (o, d, inv_all)):
-            # No slab distance can be NaN: the shorter form decides every box the same way.
-            def slab(o, v, near, far, factor):
-                return _slab_finite(o, v, near, far, factor, corrected=corrected)
 
         def in_range(entry, cull):
             # The range half of the box test, against the cull distance (class Notes).
@@ -529,23 +575,23 @@ class BVH:
                 return entry <= cull * widen
             return entry < cull
 
-        def box(kids, ao, adir, near_off, far_off):
-            # Node indices (k, A) -> (in the box's slabs, entry), each (k, A).
-            near = corners.take(near_off + kids, mode="wrap")
-            far = corners.take(far_off + kids, mode="wrap")
-            return slab(ao, adir, near, far, widen)
+        def leaf_pass(mask, kids, a, ray, cull) -> bool:
+            # Intersect the leaf children selected by ``mask`` (2, A) in one kernel call.
+            pos = np.flatnonzero(mask)
+            leaves = kids.ravel()[pos] - n_inner
+            return self._leaves(pos % a, leaves, o, d, tmax, ray, cull, best, any_hit=any_hit)
 
         def fresh(start, stop):
             # Rays start .. stop - 1 after the root box test: their ids and state columns.
             sl = slice(start, stop)
-            cols = [x[:, None, sl] for x in (o_all, dir_all, near_all, far_all)]
-            ok, entry = box(np.zeros((1, 1), np.int64), *cols)
+            cols = [x[:, :, sl] for x in ray_cols]
+            ok, entry = box_root(*cols)
             stats["box_tests"] += stop - start
             hit = np.flatnonzero(ok[0] & in_range(entry[0], cull_all[sl]))
             return start + hit, [c.take(hit, axis=2) for c in cols]
 
         cap = min(n, _ACTIVE_RAYS)
-        if n_prims[0] > 0:
+        if n_inner == 0:
             # The root is a leaf: one batch of triangles per batch of rays, no traversal.
             for start in range(0, n, cap):
                 ray, _ = fresh(start, min(n, start + cap))
@@ -566,12 +612,11 @@ class BVH:
         stack_node = np.zeros(depth * cap, np.int32)
         stack_entry = np.zeros(depth * cap, dt)
         used = np.zeros(cap, bool)
-        # State of the active rays: global id, stack slot, node, stack size, cull distance,
-        # box operands (3, 1, A).
-        ray, slot, cur, sp = (np.zeros(0, np.int64) for _ in range(4))
+        # State of the active rays: global id, stack slot, node, stack top (the index of
+        # the slot's next free entry, sp * cap + slot), cull distance, box operands.
+        ray, slot, cur, top = (np.zeros(0, np.int64) for _ in range(4))
         cull = np.zeros(0, dt)
-        ao = adir = np.zeros((3, 1, 0), dt)
-        near_off = far_off = np.zeros((3, 1, 0), np.int64)
+        cols = [x[:, :, :0] for x in ray_cols]
         alive = np.zeros(0, bool)
         a = 0
         next_ray = 0
@@ -581,24 +626,22 @@ class BVH:
             if refill or n_live < 0.75 * a:
                 k = np.flatnonzero(alive)
                 used[slot[~alive]] = False
-                ray, slot, cur, sp, cull = ray[k], slot[k], cur[k], sp[k], cull[k]
-                ao, adir = ao.take(k, axis=2), adir.take(k, axis=2)
-                near_off, far_off = near_off.take(k, axis=2), far_off.take(k, axis=2)
+                ray, slot, cur, top, cull = ray[k], slot[k], cur[k], top[k], cull[k]
+                cols = [c.take(k, axis=2) for c in cols]
                 if refill:
                     stop = min(n, next_ray + cap - n_live)
-                    new, cols = fresh(next_ray, stop)
+                    new, new_cols = fresh(next_ray, stop)
                     next_ray = stop
                     m = new.size
                     free = np.flatnonzero(~used)[:m]
                     used[free] = True
                     ray, slot = np.concatenate([ray, new]), np.concatenate([slot, free])
                     cur = np.concatenate([cur, np.zeros(m, np.int64)])
-                    sp = np.concatenate([sp, np.zeros(m, np.int64)])
+                    top = np.concatenate([top, free])
                     cull = np.concatenate([cull, cull_all[new]])
-                    ao, adir, near_off, far_off = (
-                        np.concatenate([x, c], axis=2)
-                        for x, c in zip((ao, adir, near_off, far_off), cols, strict=True)
-                    )
+                    cols = [
+                        np.concatenate([x, c], axis=2) for x, c in zip(cols, new_cols, strict=True)
+                    ]
                 a = ray.size
                 if a == 0:
                     if next_ray < n:
@@ -613,54 +656,52 @@ class BVH:
             stats["steps"] += 1
             stats["box_tests"] += 2 * a
             kids = kid_table.take(cur, axis=1, mode="wrap")
-            ok, entry = box(kids, ao, adir, near_off, far_off)
+            ok, entry = box_children(cur, kids, *cols)
             hit = ok & in_range(entry, cull)
-            is_leaf = n_prims.take(kids, mode="wrap") > 0
+            is_leaf = kids >= n_inner
             leaf_hit = hit & is_leaf
             inner = hit & ~is_leaf
             if leaf_hit.any():
-                pos = np.flatnonzero(leaf_hit)
-                if self._leaves(
-                    pos % a, kids.ravel()[pos], o, d, tmax, ray, cull, best, any_hit=any_hit
-                ):
+                improved = leaf_pass(leaf_hit, kids, a, ray, cull)
+                if improved:
                     # A hit narrowed some ranges: the interior children face the new cull.
                     inner &= in_range(entry, cull)
                     if any_hit:
-                        sp[cull == dead] = 0
+                        done = cull == dead
+                        top[done] = slot[done]
             i0, i1 = inner
             e0, e1 = entry
             second = i1 & (~i0 | (e1 < e0))
             # Push the farther child when both are in range (a harmless write into the free
-            # slot sp for the other rays), visit the nearer one.
-            top = sp * cap + slot
+            # entry for the other rays), visit the nearer one.
             stack_node[top] = np.where(second, kids[0], kids[1])
             stack_entry[top] = np.where(second, e0, e1)
-            sp += i0 & i1
+            top += cap * (i0 & i1)
             cur = np.where(second, kids[1], kids[0])
             alive = i0 | i1
-            pop = np.flatnonzero(~alive & (sp > 0))
+            pop = np.flatnonzero(~alive & (top >= cap))
             while pop.size:
-                sp[pop] -= 1
-                top = sp[pop] * cap + slot[pop]
-                keep = in_range(stack_entry[top], cull[pop])
+                t = top[pop] - cap
+                top[pop] = t
+                keep = in_range(stack_entry[t], cull[pop])
                 got = pop[keep]
-                cur[got] = stack_node[top[keep]]
+                cur[got] = stack_node[t[keep]]
                 alive[got] = True
                 pop = pop[~keep]
-                pop = pop[sp[pop] > 0]
+                pop = pop[top[pop] >= cap]
         return best
 
-    def _leaves(self, pos, nodes, o, d, tmax, ray, cull, best, *, any_hit):
-        """Intersect the primitives of leaf ``nodes[j]`` with active ray ``pos[j]``, all in one
+    def _leaves(self, pos, leaves, o, d, tmax, ray, cull, best, *, any_hit):
+        """Intersect the primitives of leaf ``leaves[j]`` with active ray ``pos[j]``, all in one
         kernel call; keep per ray the smallest t, then the lowest face index; narrow ``cull``
         (indexed like ``pos``) of the improved rays. Returns whether any ray improved."""
         best_t, best_prim, b1, b2 = best
-        _, n_prims, offset, prims, _ = self._columns()
+        _, _, _, leaf_start, leaf_count, prims = self._columns()
         prec = self.prec
-        c = n_prims[nodes]
+        c = leaf_count[leaves]
         pair_pos = np.repeat(pos, c)
         first = np.cumsum(c) - c
-        pair_k = np.repeat(offset[nodes] - first, c) + np.arange(pair_pos.size)
+        pair_k = np.repeat(leaf_start[leaves] - first, c) + np.arange(pair_pos.size)
         pair_ray = ray[pair_pos]
         self.stats["triangle_tests"] += pair_pos.size
         tri = self._tri[pair_k]
@@ -743,21 +784,26 @@ def _slab_precomputed(o, inv, near, far, factor):
         return hit & (t_max > 0), t_min
 
 
-def _slab_finite(o, v, near, far, factor, *, corrected: bool):
+def _slab_finite(o, v, lo, hi, factor, *, corrected: bool):
     """:func:`_slab_precomputed` (``v`` = 1/d) or :func:`_slab_corrected` (``v`` = d) for
-    finite operands, with the same answers in fewer operations.
+    finite operands, from the box's own corners, with the same answers in fewer operations.
 
-    Valid when o, d, 1/d and the corners are all finite (the caller checks): then no slab
-    distance is NaN (a difference of finite values may overflow to +-inf, and inf times or
-    over a finite non-zero value is +-inf), and no axis is parallel. Without NaN, pbrt's
-    sequence of early outs and conditional updates (``tMin > tyMax``, ``tyMin > tMin ?
-    tyMin : tMin``, ...) accepts exactly when every near distance is at most every (widened)
-    far distance of the *other* axes, ``max(near) < tmax`` and ``min(far) > 0``, with
-    ``t_min = max(near)``. This tests ``max(near) <= min(far)``, which adds an axis against
-    itself: per axis ``near <= far`` (rounding is monotone and the corners were selected by
-    the sign of d), so widening can break it only when the far distance is negative, and
-    then ``min(far) > 0`` fails in both forms. The corrected variant has no parallel axis
-    here, so its ``where`` and inside tests drop out and the rest is unchanged.
+    Operands have the axis first, (3, ...), and broadcast; ``lo``/``hi`` are pmin/pmax (not
+    selected by dirIsNeg). Returns ``(slabs, entry)`` as the general forms do. Valid when o,
+    d, 1/d and the corners are all finite (the caller checks): then no slab distance is NaN
+    (a difference of finite values may overflow to +-inf, and inf times or over a finite
+    non-zero value is +-inf) and no axis is parallel. Rounding is monotone, so per axis the
+    distance to the corner dirIsNeg selects as near is the smaller of the two: the near and
+    far distances are the ``minimum`` and ``maximum`` of the two corners' (equal values may
+    differ in the sign of a zero, which no comparison sees), and widening commutes with the
+    minimum over the axes. Without NaN, pbrt's sequence of early outs and conditional
+    updates (``tMin > tyMax``, ``tyMin > tMin ? tyMin : tMin``, ...) accepts exactly when
+    every near distance is at most every widened far distance of the *other* axes,
+    ``max(near) < tmax`` and ``min(far) > 0``, with ``t_min = max(near)``. This tests
+    ``max(near) <= min(far)``, which adds each axis against itself: ``near <= far`` holds,
+    so widening can break it only when the far distance is negative, and then
+    ``min(far) > 0`` fails in both forms. The corrected variant has no parallel axis here,
+    so its ``where`` and inside tests drop out and the rest is unchanged.
     tests/unit/test_bvh.py checks both against the general forms and the public kernel.
 
     Error bound
@@ -768,19 +814,25 @@ def _slab_finite(o, v, near, far, factor, *, corrected: bool):
     Source: PBR 3e section 3.9.2.
     """
     with np.errstate(all="ignore"):
+        # In place where possible: the same roundings, fewer temporaries.
+        scale = np.divide if corrected else np.multiply
+        t_lo = np.subtract(lo, o)
+        scale(t_lo, v, out=t_lo)
+        t_hi = np.subtract(hi, o)
+        scale(t_hi, v, out=t_hi)
+        t_near = np.minimum(t_lo, t_hi)
+        t_far = np.maximum(t_lo, t_hi, out=t_hi)
+        t_min = np.maximum(t_near[0], t_near[1])
+        np.maximum(t_min, t_near[2], out=t_min)
+        t_max = np.minimum(t_far[0], t_far[1])
+        np.minimum(t_max, t_far[2], out=t_max)
+        t_max *= factor
         if corrected:
-            t_near = (near - o) / v
-            t_far = (far - o) / v
-        else:
-            t_near = (near - o) * v
-            t_far = (far - o) * v
-        t_far *= factor
-        t_min = np.maximum(np.maximum(t_near[0], t_near[1]), t_near[2])
-        t_max = np.minimum(np.minimum(t_far[0], t_far[1]), t_far[2])
-        if corrected:
-            t_min = np.maximum(t_min, near.dtype.type(0))
+            np.maximum(t_min, t_min.dtype.type(0), out=t_min)
             return t_min <= t_max, t_min
-        return (t_min <= t_max) & (t_max > 0), t_min
+        hit = t_min <= t_max
+        hit &= t_max > 0
+        return hit, t_min
 
 
 def _slab_corrected(o, d, near, far, factor):

@@ -411,7 +411,7 @@ def test_finite_slab_test_equals_the_general_one(prec, variant: str) -> None:
     f = prec.box_enlargement
     corrected = variant == "corrected"
     v = d if corrected else inv
-    slabs, entry = _slab_finite(o.T, v.T, near, far, f, corrected=corrected)
+    slabs, entry = _slab_finite(o.T, v.T, lo.T, hi.T, f, corrected=corrected)
     general = _slab_corrected if corrected else _slab_precomputed
     g_slabs, g_entry = general(o.T, v.T, near, far, f)
     assert entry.dtype == prec.dtype
