@@ -1,0 +1,83 @@
+"""The README's main job, end to end through the CLI: `robustray campaign --preset quick`.
+
+Runs the real catalogue on the built-in robustray target (not toys), then checks what a user
+gets: the exit code, a summary.json in the documented format, a counterexample file for every
+violated property that replays, and the self-contained report. The statuses pinned here are
+findings (docs/findings.md): pbrt's faithful routines that the exact oracle shows are not
+conservative fail; the bounds that hold pass.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import jsonschema
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+# Faithful pbrt routines the oracle refutes on the quick budget (docs/findings.md).
+MUST_FAIL = {"box.conservative", "interval.enclosure", "tri.p_error", "sphere.t_bound"}
+# Bounds and invariants that hold on every case of the quick budget.
+MUST_HOLD = {
+    "float.next_up_down", "gamma.bound", "efloat.enclosure", "tri.t_bound", "tri.edge_sign",
+    "transform.point_error", "offset.correct_side", "spawn.no_self_hit", "sphere.p_error",
+    "arena.no_overlap", "arena.aligned", "blocked.indexing", "tri.clear_miss",
+    "tri.behind_origin", "tri.degenerate", "tri.watertight_vertex", "mesh.no_leak",
+    "api.no_crash", "api.no_hang", "api.deterministic", "api.occluded_consistent",
+}
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    out = tmp_path_factory.mktemp("quick") / "results"
+    proc = subprocess.run(
+        [sys.executable, "-m", "harness.cli", "campaign", "--preset", "quick", "--out", str(out)],
+        capture_output=True, text=True, timeout=600, cwd=ROOT,
+    )
+    return out, proc
+
+
+def test_exit_code_and_table(quick):
+    out, proc = quick
+    assert proc.returncode == 2, proc.stderr[-2000:]  # violations found: pbrt's findings
+    assert "verdict: fail" in proc.stdout
+
+
+def test_summary_format_and_statuses(quick):
+    out, _ = quick
+    summary = json.loads((out / "summary.json").read_text())
+    schema = json.loads((ROOT / "harness/schemas/summary.schema.json").read_text())
+    jsonschema.validate(summary, schema)
+    status = {p["id"]: p for p in summary["properties"] if p["target"] == "robustray"}
+    for pid in MUST_FAIL:
+        assert status[pid]["status"] == "fail" and status[pid]["violations"] > 0, pid
+        assert status[pid]["counterexamples"], pid
+    for pid in MUST_HOLD:
+        assert status[pid]["status"] == "pass" and status[pid]["violations"] == 0, pid
+        assert status[pid]["cases"] > 0, pid
+    assert summary["verdict"] == "fail"
+
+
+def test_a_counterexample_replays(quick):
+    out, _ = quick
+    files = sorted((out / "counterexamples").glob("tri.p_error__*.json"))
+    assert files
+    proc = subprocess.run(
+        [sys.executable, "-m", "harness.cli", "replay", str(files[0])],
+        capture_output=True, text=True, timeout=300, cwd=ROOT,
+    )
+    assert proc.returncode == 2 and "still violates tri.p_error" in proc.stdout
+
+
+def test_report_is_written_and_self_contained(quick):
+    out, _ = quick
+    html = (out / "report.html").read_text(encoding="utf-8")
+    assert (out / "report.json").exists()
+    assert "<svg" in html and "box.conservative" in html
+    assert "http://" not in html.replace("http://www.w3.org", "")
+    assert "https://" not in html
+    assert (out / "report.html").stat().st_size < 2_000_000
