@@ -1,17 +1,24 @@
 """BVH build time and closest-hit rays/s: robustray's arena-backed BVH against embreex.
 
 Run: /work/venv/bin/python bench/bvh.py [--subdiv 6] [--rays 1000000] [--repeats 3]
+         [--baseline OLD_BVH_PY] [--active LOG2] [--no-embree] [--profile]
 
 The mesh is an icosphere (20 * 4^subdiv triangles: 81920 at the default), the rays start on
 a sphere of radius 3 and aim at random points inside the unit ball, so most of them hit.
-Both intersectors get the same float32 rays. Figures are medians of ``--repeats`` runs;
-the ratio robustray / embreex is the number to read (speed is never asserted in tests).
+Both intersectors get the same float32 rays. Every contender runs once per round, rounds
+``--repeats`` times; figures are medians, with the 1-minute load average beside them (the
+machine is shared). The ratio robustray / embreex is the number to read (speed is never
+asserted in tests). ``--baseline FILE`` times another version of robustray/bvh.py in the
+same rounds (``git show REV:robustray/bvh.py > /tmp/bvh_before.py``) and checks that its
+results are bit-identical.
 """
 
 from __future__ import annotations
 
 import argparse
 import cProfile
+import importlib.util
+import os
 import pstats
 import statistics
 import sys
@@ -99,13 +106,18 @@ def rays(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return o.astype(np.float32), d.astype(np.float32), np.full(n, np.inf, np.float32)
 
 
-def _time(fn, repeats: int) -> tuple[float, object]:
-    times, out = [], None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
+def _load_baseline(path: str):
+    """The ``BVH`` class of another version of robustray/bvh.py (e.g. ``git show
+    REV:robustray/bvh.py > /tmp/bvh_before.py``), imported inside the robustray package so
+    that its relative imports resolve."""
+    spec = importlib.util.spec_from_file_location("robustray._bvh_baseline", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.BVH
+
+
+def _load() -> float:
+    return os.getloadavg()[0]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -113,70 +125,112 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--subdiv", type=int, default=6)
     ap.add_argument("--rays", type=int, default=1_000_000)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument(
+        "--baseline",
+        metavar="FILE",
+        help="another robustray/bvh.py to time in the same rounds (results must be identical)",
+    )
+    ap.add_argument(
+        "--active", type=int, metavar="LOG2", help="override robustray.bvh._ACTIVE_RAYS = 2^LOG2"
+    )
+    ap.add_argument("--no-embree", action="store_true", help="skip the embreex baseline")
     ap.add_argument("--profile", action="store_true", help="cProfile one robustray run")
     args = ap.parse_args(argv)
 
-    from robustray.bvh import BVH
+    import robustray.bvh as bvh_module
     from robustray.memory import MemoryArena
 
+    if args.active is not None:
+        bvh_module._ACTIVE_RAYS = 1 << args.active
     v, f = icosphere(args.subdiv)
     o, d, tm = rays(args.rays)
     print(f"mesh: {f.shape[0]} triangles, {v.shape[0]} vertices; rays: {args.rays}")
 
     arena = MemoryArena()
-
-    def build():
+    builds = []
+    for _ in range(args.repeats):
         arena.reset()
-        return BVH(v, f, arena=arena)
-
-    t_build, bvh = _time(build, args.repeats)
+        t0 = time.perf_counter()
+        bvh = bvh_module.BVH(v, f, arena=arena)
+        builds.append(time.perf_counter() - t0)
     print(
-        f"robustray build: {t_build:.3f} s ({bvh.nodes.size} nodes, depth {bvh.depth}, "
-        f"arena {arena.total_allocated() / 2**20:.1f} MiB)"
+        f"robustray build: {statistics.median(builds):.3f} s ({bvh.nodes.size} nodes, depth "
+        f"{bvh.depth}, arena {arena.total_allocated() / 2**20:.1f} MiB)"
     )
-    t_rr, hits = _time(lambda: bvh.intersect(o, d, tm), args.repeats)
+
+    # Every contender runs once per round, in the same order, so that the load of the
+    # shared machine weighs on all of them alike; figures are medians over the rounds.
+    contenders = {"robustray": lambda: bvh.intersect(o, d, tm)}
+    if args.baseline:
+        before = _load_baseline(args.baseline)(v, f)
+        contenders["baseline"] = lambda: before.intersect(o, d, tm)
+    scenes = {}
+    if not args.no_embree:
+        try:
+            from embreex import rtcore_scene as rtcs
+            from embreex.mesh_construction import TriangleMesh
+        except ImportError:
+            print("embreex is not installed (pip install embreex): no embreex baseline")
+        else:
+            for robust in (True, False):
+                # The robust flag is passed explicitly: embreex's default differs between
+                # its .pyx (False) and its stub (True) (reference/field-notes.md).
+                t0 = time.perf_counter()
+                scene = rtcs.EmbreeScene(robust=robust)
+                TriangleMesh(scene, v[f])
+                t_build = time.perf_counter() - t0
+
+                def run_embree(scene=scene):
+                    # embreex overwrites the dists array it is given with the hit distances.
+                    return scene.run(o, d, dists=tm.copy(), query="INTERSECT", output=True)
+
+                # The first run commits the scene (Embree builds lazily): not timed.
+                t0 = time.perf_counter()
+                run_embree()
+                t_commit = time.perf_counter() - t0
+                name = f"embreex robust={robust}"
+                scenes[name] = (t_build, t_commit)
+                contenders[name] = run_embree
+    times = {k: [] for k in contenders}
+    loads = {k: [] for k in contenders}
+    results = {}
+    for _ in range(args.repeats):
+        for name, fn in contenders.items():
+            time.sleep(0.2)  # let other processes' (and Embree's) spinning threads settle
+            t0 = time.perf_counter()
+            results[name] = fn()
+            times[name].append(time.perf_counter() - t0)
+            loads[name].append(_load())
+    med = {k: statistics.median(x) for k, x in times.items()}
+    prim_rr = results["robustray"]["prim"]
     st = bvh.stats
     print(
-        f"robustray intersect: {t_rr:.3f} s = {args.rays / t_rr:,.0f} rays/s; per ray "
+        f"robustray intersect: {med['robustray']:.3f} s = {args.rays / med['robustray']:,.0f} "
+        f"rays/s (load {statistics.mean(loads['robustray']):.2f}); per ray "
         f"{st['box_tests'] / args.rays:.1f} box tests, "
         f"{st['triangle_tests'] / args.rays:.1f} triangle tests, {st['steps']} steps"
     )
-
-    try:
-        from embreex import rtcore_scene as rtcs
-        from embreex.mesh_construction import TriangleMesh
-    except ImportError:
-        print("embreex is not installed (pip install embreex): no baseline")
-        return 0
-
-    prim_rr = hits["prim"]
-    for robust in (True, False):
-        # The robust flag is passed explicitly: embreex's default differs between its .pyx
-        # (False) and its stub (True) (reference/field-notes.md, embreex specifics).
-
-        def build_embree(robust=robust):
-            scene = rtcs.EmbreeScene(robust=robust)
-            TriangleMesh(scene, v[f])
-            return scene
-
-        t_eb_build, scene = _time(build_embree, args.repeats)
-
-        def run_embree(scene=scene):
-            # embreex overwrites the dists array it is given with the hit distances.
-            dists = tm.copy()
-            return scene.run(o, d, dists=dists, query="INTERSECT", output=True)
-
-        # The first run commits the scene (Embree builds lazily): keep it out of the timing.
-        t_commit, _ = _time(run_embree, 1)
-        t_eb, res = _time(run_embree, args.repeats)
-        prim = np.asarray(res["primID"]).astype(np.int64)
-        prim[prim < 0] = -1
+    if "baseline" in results:
+        same = all(
+            np.array_equal(results["baseline"][k], results["robustray"][k])
+            for k in ("t", "prim", "b1", "b2")
+        )
         print(
-            f"embreex robust={robust}: scene+mesh {t_eb_build:.3f} s, first run (commits "
-            f"the BVH) {t_commit:.3f} s, intersect {t_eb:.3f} s = {args.rays / t_eb:,.0f} "
-            f"rays/s; robustray/embreex rays/s ratio {t_eb / t_rr:.3f} (target >= 0.1); "
-            f"same nearest face {np.mean(prim == prim_rr):.6f}, hit rate "
-            f"{np.mean(prim >= 0):.4f} vs robustray {np.mean(prim_rr >= 0):.4f}"
+            f"baseline intersect: {med['baseline']:.3f} s (load "
+            f"{statistics.mean(loads['baseline']):.2f}); speedup robustray/baseline "
+            f"{med['baseline'] / med['robustray']:.2f}x; identical t/prim/b1/b2: {same}"
+        )
+    for name, (t_build, t_commit) in scenes.items():
+        prim = np.asarray(results[name]["primID"]).astype(np.int64)
+        prim[prim < 0] = -1
+        t_eb = med[name]
+        print(
+            f"{name}: scene+mesh {t_build:.3f} s, first run (commits the BVH) {t_commit:.3f} "
+            f"s, intersect {t_eb:.3f} s = {args.rays / t_eb:,.0f} rays/s (load "
+            f"{statistics.mean(loads[name]):.2f}); robustray/embreex rays/s ratio "
+            f"{t_eb / med['robustray']:.3f} (target >= 0.1); same nearest face "
+            f"{np.mean(prim == prim_rr):.6f}, hit rate {np.mean(prim >= 0):.4f} vs robustray "
+            f"{np.mean(prim_rr >= 0):.4f}"
         )
 
     if args.profile:

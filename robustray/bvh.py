@@ -14,16 +14,19 @@ ordered triangle vertices are allocated from a :class:`~robustray.memory.MemoryA
 freed all at once with it (seed chapter 1.2: the arena's point is the BVH, whose recursive
 destruction it makes unnecessary).
 
-Traversal: pbrt's ``BVHAccel::Intersect`` / ``IntersectP`` order (near child first by the
-sign of the direction along the split axis, an explicit stack), run for many rays at once:
-every active ray advances one node per step. The box test is pbrt's precomputed
+Traversal: pbrt's ``BVHAccel::Intersect`` / ``IntersectP`` (an explicit stack, the near
+child first), run for many rays at once: every active ray expands one interior node per
+step, testing both its children, intersecting the leaf children in range and moving to the
+nearer interior child (by box entry, where pbrt uses the sign of the direction along the
+split axis; see :meth:`BVH._traverse`). The box test is pbrt's precomputed
 ``Bounds3::IntersectP`` written inline (:func:`_slab_precomputed`, checked against
 :func:`robustray.shapes.box.intersect_box` ``variant="precomputed"``: calling the public
 kernel per step re-derived 1/d and re-validated every pair, several times slower), or the
 closed-box ``intersect_box(variant="corrected")`` on request, also inline
-(:func:`_slab_corrected`, checked against the public kernel the same way); the triangle test is
-:func:`robustray.shapes.triangle.intersect_triangle` on the flattened (ray, primitive)
-pairs of the leaves reached in a step.
+(:func:`_slab_corrected`, checked against the public kernel the same way); when every
+operand is finite both run as :func:`_slab_finite`, which decides every box the same way in
+fewer operations. The triangle test is :func:`robustray.shapes.triangle.intersect_triangle`
+on the flattened (ray, primitive) pairs of the leaves reached in a step.
 """
 
 from __future__ import annotations
@@ -261,17 +264,21 @@ class BVH:
 
     Notes
     -----
-    Departure from pbrt, so that the answer depends as little as possible on traversal
-    order. pbrt tests a node against the current best t (strictly) and the triangle against
-    it too. Here the triangle test always gets the ray's own ``tmax``, the hits are reduced
-    to the smallest computed t with the lowest face index on ties (as
+    Departures from pbrt, so that the answer depends as little as possible on traversal
+    order, and the order itself: of two children in range the one with the smaller box
+    entry is visited first (pbrt: by dirIsNeg along the split axis). pbrt tests a node
+    against the current best t (strictly) and the triangle against it too. Here the
+    triangle test always gets the ray's own ``tmax``, the hits are reduced to the smallest
+    computed t with the lowest face index on ties (as
     :func:`robustray.mesh.nearest_hits` does by brute force), and a node is culled only when
     its computed entry exceeds ``T = next_up((t + delta_t) (1 + 2 gamma(3)))`` of the best
     hit so far (``tmax``, one ulp up, before any hit). ``t + delta_t`` bounds the best hit's
     exact t (the kernel's bound), and the factor covers the box entry's three roundings and
     the two in computing T. So no face whose exact t is at most the best hit's exact t is
     culled, and the result equals brute force's unless two faces' computed t order the
-    other way round from their exact t (a near-tie) and the culled one would have won.
+    other way round from their exact t (a near-tie) and the culled one would have won; only
+    there can the visiting order matter (on bench/bvh.py's 10^6 rays and the unit tests'
+    cases the results are bit-identical to those of pbrt's order).
     Hits with t = NaN (NaN rays) are never selected.
 
     Error bound
@@ -481,6 +488,7 @@ class BVH:
                 self._prims.astype(np.int64),
             )
             self._finite_bounds = bool(np.isfinite(corners).all())
+            self._single_prim_leaves = bool(np.all(n_prims[leaves] == 1))
         return self._cols
 
     def _child_boxes(self) -> np.ndarray:
@@ -676,7 +684,7 @@ class BVH:
             # entry for the other rays), visit the nearer one.
             stack_node[top] = np.where(second, kids[0], kids[1])
             stack_entry[top] = np.where(second, e0, e1)
-            top += cap * (i0 & i1)
+            np.add(top, cap, out=top, where=i0 & i1)
             cur = np.where(second, kids[1], kids[0])
             alive = i0 | i1
             pop = np.flatnonzero(~alive & (top >= cap))
@@ -698,16 +706,20 @@ class BVH:
         best_t, best_prim, b1, b2 = best
         _, _, _, leaf_start, leaf_count, prims = self._columns()
         prec = self.prec
-        c = leaf_count[leaves]
-        pair_pos = np.repeat(pos, c)
-        first = np.cumsum(c) - c
-        pair_k = np.repeat(leaf_start[leaves] - first, c) + np.arange(pair_pos.size)
+        if self._single_prim_leaves:
+            pair_pos, pair_k = pos, leaf_start[leaves]
+        else:
+            c = leaf_count[leaves]
+            pair_pos = np.repeat(pos, c)
+            first = np.cumsum(c) - c
+            pair_k = np.repeat(leaf_start[leaves] - first, c) + np.arange(pair_pos.size)
         pair_ray = ray[pair_pos]
         self.stats["triangle_tests"] += pair_pos.size
-        tri = self._tri[pair_k]
+        # take along axis 0 gathers whole rows (faster than fancy indexing).
+        tri = self._tri.take(pair_k, axis=0)
         h = intersect_triangle(
-            o[pair_ray],
-            d[pair_ray],
+            o.take(pair_ray, axis=0),
+            d.take(pair_ray, axis=0),
             tmax[pair_ray],
             tri[:, 0],
             tri[:, 1],

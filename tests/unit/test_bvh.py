@@ -426,3 +426,25 @@ def test_finite_slab_test_equals_the_general_one(prec, variant: str) -> None:
     assert want.any() and not want.all()
     with np.errstate(all="ignore"):
         assert np.isinf(near - o.T).any()  # overflowing distances are exercised
+
+
+@pytest.mark.parametrize("prec", [FLOAT32, FLOAT64], ids=["f32", "f64"])
+@pytest.mark.parametrize("box_variant", ["precomputed", "corrected"])
+def test_few_rays_in_flight_refill_and_reuse_stack_slots(monkeypatch, prec, box_variant) -> None:
+    # With 64 rays in flight, 2000 rays go through many refills: finished rays' stack slots
+    # are handed to fresh rays, which must not see their entries. One ray in 97 gets a zero
+    # direction component, so the general (non-finite) slab test runs too.
+    import robustray.bvh as bvh_module
+
+    monkeypatch.setattr(bvh_module, "_ACTIVE_RAYS", 64)
+    v, f, o, d, tm, want = _icosphere_case(prec)
+    got = BVH(v, f, box_variant=box_variant).intersect(o, d, tm)
+    _assert_same(got, want, prec.dtype)
+    bvh = BVH(v, f, box_variant=box_variant)
+    o0, d0, tm0 = o[::4], d[::4].copy(), tm[::4]
+    d0[::97, 1] = 0
+    _assert_same(bvh.intersect(o0, d0, tm0), _brute(v, f, o0, d0, tm0, prec), prec.dtype)
+    assert bvh.stats["steps"] > 500 / 64
+    tm_half = np.where(np.isfinite(want[0]), want[0] * prec.type(0.5), prec.type(np.inf))
+    occ = bvh.occluded(o, d, tm_half)
+    np.testing.assert_array_equal(occ, bvh.intersect(o, d, tm_half)["prim"] >= 0)
