@@ -53,7 +53,8 @@ __all__ = [
 #: Version of the report's JSON twin (report.json) and of its embedded data island.
 FORMAT_VERSION = 1
 
-_TIGHT_NAME = re.compile(r"(ratio|over_bound|over_tolerance)$|/bound")
+# Any dotted part of the name may carry the marker ("ratio.v4", "object_ratio.v3").
+_TIGHT_NAME = re.compile(r"(ratio|over_bound|over_tolerance)(\.|$)|/bound")
 
 
 def is_tightness_metric(name: str, description: str | None) -> bool:

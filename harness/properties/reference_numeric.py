@@ -475,7 +475,11 @@ def _enclosure_outcome(ops: list[_Op], n: int) -> Evaluation:
                 _width_ulps(np.asarray(op.low).ravel(), np.asarray(op.high).ravel())[op.defined]
             )
     if positions:
-        metrics["position"] = Metric.of(np.concatenate(positions))
+        pos = np.concatenate(positions)
+        metrics["position"] = Metric.of(pos)
+        # Tightness: distance of the exact value from the midpoint over the half-width
+        # (<= 1 inside the interval), the "actual error over claimed bound" the report draws.
+        metrics["ratio"] = Metric.of(np.abs(2 * pos - 1))
     return Evaluation(violated=violated & ~undecided, undecided=undecided, metrics=metrics,
                       answer={"first_bad": first_bad})
 
@@ -542,6 +546,7 @@ class EFloatEnclosure(ReferenceProperty):
     family_params = {"interval_operands": {"arity": 3}}
     metrics = {
         "position": "(exact - low) / (high - low) over every operation",
+        "ratio": "|exact - midpoint| / half-width over every operation (<= 1 when enclosed)",
         "width_ulps.<op>": "result width in ulps per operation",
         "violated.<op>": "1 where the operation does not enclose",
     }

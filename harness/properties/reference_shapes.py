@@ -87,6 +87,7 @@ class BoxConservative(ReferenceProperty):
     metrics = {
         "t0_rel_error": "|t0 - t_enter| / t_enter on hits (exact, rounded once)",
         "t1_over_exit": "t1 / t_exit on hits with a finite exit (>= 1 when t1 is conservative)",
+        "exit_ratio": "t_exit / t1 on hits with a finite exit (<= 1 when t1 is conservative)",
         "oracle.filter_failed": "1 where the float filter sent the case to the exact tier",
         "missed.<variant>": "1 where that kernel variant missed an exact hit",
     }
@@ -118,6 +119,9 @@ class BoxConservative(ReferenceProperty):
                 _ratio(err0, t_enter)[both & np.isfinite(t0)])
             ex1 = _exact(np.where(both, t1, np.nan))
             metrics.setdefault("t1_over_exit", Metric()).add(_ratio(ex1, t_exit)[both])
+            # Tightness of the far-slab enlargement: exact exit over the returned t1 (<= 1
+            # when t1 is conservative).
+            metrics.setdefault("exit_ratio", Metric()).add(_ratio(t_exit, ex1)[both])
         return Evaluation(
             violated=violated,
             metrics=metrics,
@@ -354,6 +358,13 @@ def _side_margins(po, p, pe, nrm, w):
     return margin, ratio
 
 
+
+def _inverse(x: np.ndarray) -> np.ndarray:
+    """1 / x in float64 (inf for 0): a margin read as reach over offset."""
+    with np.errstate(divide="ignore"):
+        return 1.0 / np.asarray(x, np.float64)
+
+
 class OffsetCorrectSide(ReferenceProperty):
     """OffsetRayOrigin puts the origin strictly on w's side of the surface's tangent plane."""
 
@@ -365,6 +376,7 @@ class OffsetCorrectSide(ReferenceProperty):
     families = ("offset_points",)
     metrics = {
         "offset_over_reach": "s (po - p) . n / sum |n_k| e_k (> 1 when the side is right)",
+        "reach_ratio": "sum |n_k| e_k / s (po - p) . n (< 1 when the side is right)",
         "excluded": "1 for a case with a non-finite input or output",
     }
 
@@ -378,6 +390,8 @@ class OffsetCorrectSide(ReferenceProperty):
         return Evaluation(
             violated=violated,
             metrics={"offset_over_reach": Metric.of(ratio[~excluded]),
+                     # Tightness: the error box's reach over the offset (< 1 when right).
+                     "reach_ratio": Metric.of(_inverse(ratio[~excluded])),
                      "excluded": Metric.of(excluded.astype(np.int64))},
             oracle={"margin": margin},
             answer={"origin": po, "p": p, "p_error": pe, "n": nrm, "w": w},
@@ -406,6 +420,8 @@ class SpawnNoSelfHit(ReferenceProperty):
         "self_hit.spawn_ray": "1 where the spawn_ray ray re-hit the triangle",
         "self_hit.spawn_ray_to": "1 where the spawn_ray_to ray re-hit the triangle",
         "offset_over_reach": "s (origin - p) . n / sum |n_k| e_k of the spawned origin",
+        "reach_ratio": "sum |n_k| e_k / s (origin - p) . n of the spawned origin (< 1 when "
+        "the side is right)",
         "primary_hits": "1 where the primary ray hit (only those spawn)",
     }
 
@@ -437,6 +453,7 @@ class SpawnNoSelfHit(ReferenceProperty):
             answer[f"{name}.origin"], answer[f"{name}.t"] = so, re.t
         _, ratio = _side_margins(spawned["spawn_ray"][0], p, pe, nrm, w_out)
         metrics["offset_over_reach"] = Metric.of(ratio[h & ~np.isnan(ratio)])
+        metrics["reach_ratio"] = Metric.of(_inverse(ratio[h & ~np.isnan(ratio)]))
         return Evaluation(violated=violated, metrics=metrics,
                           oracle={"primary_t_exact": ray_triangle(o, d, p0, p1, p2, tm,
                                                                   prec=prec).t},

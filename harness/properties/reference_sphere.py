@@ -113,6 +113,8 @@ class SphereTBound(ReferenceProperty):
     cost = 2.0
     hunt_family = "sphere_random"
     metrics = {
+        "ratio.<variant>": "|t_exact - midpoint| / half-width of [lo, hi] on hits (<= 1 "
+        "when the interval encloses the root)",
         "position.<variant>": "(t_exact - lo) / (hi - lo) on hits: where the root lies in the "
         "interval (in [0, 1] when it holds)",
         "width_ulps.<variant>": "floats from t_low to t_high on hits",
@@ -178,6 +180,8 @@ class SphereTBound(ReferenceProperty):
             metrics[f"violated.{variant}"] = Metric.of(bad.astype(np.int64))
             metrics[f"no_root.{variant}"] = Metric.of(no_root[h].astype(np.int64))
             metrics[f"position.{variant}"] = Metric.of(pos[h & ~np.isnan(pos)])
+            # |t_exact - midpoint| / half-width: <= 1 when the interval encloses the root.
+            metrics[f"ratio.{variant}"] = Metric.of(np.abs(2 * pos[h & ~np.isnan(pos)] - 1))
             metrics[f"outside.{variant}"] = Metric.of(outside[h & ~np.isnan(outside)])
             lo_f = np.where(h, hits["t_low"], 0).astype(batch.prec.dtype)
             hi_f = np.where(h, hits["t_high"], 0).astype(batch.prec.dtype)
