@@ -650,7 +650,7 @@ class BVH:
                     cols = [
                         np.concatenate([x, c], axis=2) for x, c in zip(cols, new_cols, strict=True)
                     ]
-                a = ray.size
+                a = n_live = ray.size
                 if a == 0:
                     if next_ray < n:
                         alive = np.zeros(0, bool)
@@ -662,7 +662,8 @@ class BVH:
                 np.copyto(cull, dead, where=~alive)
                 np.copyto(cur, 0, where=~alive)
             stats["steps"] += 1
-            stats["box_tests"] += 2 * a
+            # Live rays' tests (the inert ones kept in place are computed but not counted).
+            stats["box_tests"] += 2 * n_live
             kids = kid_table.take(cur, axis=1, mode="wrap")
             ok, entry = box_children(cur, kids, *cols)
             hit = ok & in_range(entry, cull)
