@@ -801,3 +801,39 @@ def test_bit_exact_against_straightforward_reference(prec, form, bounds):
             have = getattr(got, field)
             assert have.shape == want.shape and have.dtype == want.dtype, (name, field)
             assert _same_bits(have, want), (name, field)
+
+
+# -- pbrt's deltaT is not an upper bound for long directions ------------------------------------
+# Found by tri.t_bound at 10^6 cases (bench/campaign.py triangles): integer coordinates, so
+# the inputs are exact; the exact t is 103/104.
+_LONG_V = np.array([[8256, 5568, -8192], [8336, 5664, 0], [9472, 7488, -8192]], np.float32)
+_LONG_O = np.array([[19048, 22480, -20480]], np.float32)
+_LONG_D = np.array([[-10540, -16520, 14336]], np.float32)
+
+
+def _t_error_over_delta_t(scale_log2, form):
+    from fractions import Fraction
+
+    d = (_LONG_D * np.float32(2.0**scale_log2)).astype(np.float32)
+    h = intersect_triangle(_LONG_O, d, np.float32(np.inf), *_LONG_V, edge_form=form)
+    assert h.hit[0] and h.t.dtype == np.float32
+    t_exact = Fraction(103, 104) / Fraction(2) ** scale_log2  # scaling d by 2^k is exact
+    return abs(Fraction(float(h.t[0])) - t_exact) / Fraction(float(h.delta_t[0]))
+
+
+@pytest.mark.parametrize("form", ["v4", "v3"])
+def test_delta_t_holds_for_the_same_ray_with_a_short_direction(form):
+    # The same geometry with d scaled by 2^-8: the bound holds, with room to spare.
+    assert _t_error_over_delta_t(-8, form) < 1
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="pbrt's deltaT adds z scaled by Sz = 1/d_z (units of t) to x and y (units of "
+    "length) in delta_x and delta_y, which assumes |d| <= 1: with |d| = 2.4e4 the t error is "
+    "1.13 x deltaT (docs/findings.md, 'Triangle: deltaT is not an upper bound for long "
+    "directions')",
+)
+@pytest.mark.parametrize("form", ["v4", "v3"])
+def test_delta_t_bounds_the_t_error_for_a_long_direction(form):
+    assert _t_error_over_delta_t(0, form) <= 1
