@@ -197,7 +197,7 @@ def _edge_fallback_double(e0, e1, e2, x0, y0, x1, y1, x2, y2, prec: Precision):
     return e0, e1, e2
 
 
-def _delta_t(xs, ys, zs, e0, e1, e2, inv_det, prec: Precision) -> np.ndarray:
+def _delta_t(xs, ys, zs, e0, e1, e2, inv_det, prec: Precision, max_z_length=None) -> np.ndarray:
     """pbrt's conservative bound deltaT on the error of t (step 9), every term named.
 
     ``xs``, ``ys``, ``zs`` are (3, N) stacks (arrays or sequences of three (N,) arrays) of
@@ -211,6 +211,14 @@ def _delta_t(xs, ys, zs, e0, e1, e2, inv_det, prec: Precision) -> np.ndarray:
     - delta_e = 2 (gamma(2) max_xt max_yt + delta_y max_xt + delta_x max_yt)
     - max_e = max|e_i|
     - delta_t = 3 (gamma(3) max_e max_zt + delta_e max_zt + delta_z max_e) |inv_det|
+
+    ``max_z_length`` (the corrected bound, ``t_bound="corrected"``): the z extent *before*
+    scaling by Sz, used in delta_x and delta_y in place of max_zt. The shear's rounding error
+    is of order gamma(n) (|x| + |Sx z|) with |Sx| = |d_x / d_z| <= 1 after the permutation,
+    so it is bounded by gamma(5) (max_xt + max|z|) in units of length; pbrt's max_zt is in
+    units of t (length / |d_z|), which is too small when |d_z| > 1 (docs/findings.md,
+    "Triangle: deltaT is not an upper bound for long directions") and too large when
+    |d_z| < 1.
     """
     g2, g3, g5 = prec.gamma(2), prec.gamma(3), prec.gamma(5)
     two, three = prec.type(2), prec.type(3)
@@ -220,9 +228,10 @@ def _delta_t(xs, ys, zs, e0, e1, e2, inv_det, prec: Precision) -> np.ndarray:
     max_yt = _max_abs_rows(ys)
     max_e = _max_abs3(e0, e1, e2)
     delta_z = g3 * max_zt
-    tmp = max_xt + max_zt
+    shear_z = max_zt if max_z_length is None else max_z_length
+    tmp = max_xt + shear_z
     delta_x = np.multiply(g5, tmp, out=tmp)
-    tmp = max_yt + max_zt
+    tmp = max_yt + shear_z
     delta_y = np.multiply(g5, tmp, out=tmp)
     acc = g2 * max_xt
     acc *= max_yt
@@ -307,6 +316,7 @@ def intersect_triangle(
     *,
     edge_form: str = "v4",
     bounds: bool = True,
+    t_bound: str = "pbrt",
     prec: Precision | None = None,
 ) -> TriangleHits:
     """Watertight ray/triangle intersection, exactly as pbrt computes it.
@@ -328,6 +338,11 @@ def intersect_triangle(
         pError computations (for the benchmark): the conservative ``t > deltaT`` test is
         dropped, so a hit needs only the tScaled sign and range tests, and ``delta_t`` and
         ``p_error`` are NaN.
+    t_bound : {"pbrt", "corrected"}
+        ``"pbrt"`` (default) computes deltaT exactly as pbrt does. ``"corrected"`` uses the
+        unscaled z extent in delta_x and delta_y (units of length, like x and y), because
+        pbrt's bound is exceeded for directions longer than 1 (a finding; see
+        :func:`_delta_t`). Every other step is unchanged.
     prec : Precision, optional
         Working precision; inferred from the array arguments when omitted.
 
@@ -374,6 +389,10 @@ def intersect_triangle(
     """
     if edge_form not in _EDGE_FORMS:
         raise InvalidArgument(f"edge_form={edge_form!r} must be one of {_EDGE_FORMS}")
+    if t_bound not in ("pbrt", "corrected"):
+        raise InvalidArgument(
+            f"t_bound={t_bound!r} must be 'pbrt' (pbrt's deltaT) or 'corrected'"
+        )
     if not isinstance(bounds, bool | np.bool_):
         raise InvalidArgument(f"bounds={describe(bounds)} must be True or False")
     prec = resolve_precision(
@@ -408,7 +427,7 @@ def intersect_triangle(
         for start in range(0, n, _CHUNK):
             part = slice(start, start + _CHUNK)
             args = [rows[k][part] for k in names]
-            _intersect(*args, degenerate[part], prec, edge_form, bounds, out, start)
+            _intersect(*args, degenerate[part], prec, edge_form, bounds, out, start, t_bound)
         return out
 
 
@@ -487,7 +506,8 @@ _NEXT_AXIS = np.array([1, 2, 0], dtype=np.intp)
 _COMPACT_BELOW = 0.75
 
 
-def _intersect(o, d, tmax, p0, p1, p2, degenerate, prec, edge_form, bounds, out, start):
+def _intersect(o, d, tmax, p0, p1, p2, degenerate, prec, edge_form, bounds, out, start,
+               t_bound="pbrt"):
     """pbrt's steps for rays ``start ... start + len(o)``; hits are written into ``out``."""
     n = o.shape[0]
     # Step 0: degenerate triangles never hit.
@@ -542,6 +562,7 @@ def _intersect(o, d, tmax, p0, p1, p2, degenerate, prec, edge_form, bounds, out,
     else:
         rows = None
     # Step 7: scaled z, tScaled and its range tests against tmax * det.
+    max_z_length = _max_abs_rows(Z) if bounds and t_bound == "corrected" else None
     Z *= sz
     t_scaled = e0 * Z[0]
     t_scaled += e1 * Z[1]
@@ -558,7 +579,10 @@ def _intersect(o, d, tmax, p0, p1, p2, degenerate, prec, edge_form, bounds, out,
     # Step 9: the conservative t > deltaT test.
     delta_t = None
     if bounds:
-        delta_t = _delta_t(X, Y, Z, e0, e1, e2, inv_det, prec)
+        if max_z_length is None:
+            delta_t = _delta_t(X, Y, Z, e0, e1, e2, inv_det, prec)
+        else:
+            delta_t = _delta_t(X, Y, Z, e0, e1, e2, inv_det, prec, max_z_length=max_z_length)
         alive &= ~(t <= delta_t)
     # Only hits are reported: keep them, then step 10, the hit point and its error.
     hits = np.flatnonzero(alive)

@@ -837,3 +837,45 @@ def test_delta_t_holds_for_the_same_ray_with_a_short_direction(form):
 @pytest.mark.parametrize("form", ["v4", "v3"])
 def test_delta_t_bounds_the_t_error_for_a_long_direction(form):
     assert _t_error_over_delta_t(0, form) <= 1
+
+
+@pytest.mark.parametrize("form", ["v4", "v3"])
+@pytest.mark.parametrize("scale_log2", [-16, -8, 0, 4, 12])
+def test_corrected_delta_t_bounds_the_long_direction_case(form, scale_log2):
+    from fractions import Fraction
+
+    d = (_LONG_D * np.float32(2.0**scale_log2)).astype(np.float32)
+    h = intersect_triangle(_LONG_O, d, np.float32(np.inf), *_LONG_V, edge_form=form,
+                           t_bound="corrected")
+    assert h.hit[0] and h.delta_t.dtype == np.float32
+    t_exact = Fraction(103, 104) / Fraction(2) ** scale_log2
+    assert abs(Fraction(float(h.t[0])) - t_exact) <= Fraction(float(h.delta_t[0]))
+
+
+@pytest.mark.parametrize("prec", [FLOAT32, FLOAT64], ids=str)
+def test_corrected_delta_t_holds_exactly_over_rescaled_directions(prec):
+    # Directions rescaled by 2^-20 .. 2^20 (exact): pbrt's bound fails on long ones, the
+    # corrected one must hold on every hit (checked against the exact oracle).
+    from harness import oracle
+    from harness.families import gen
+
+    rng = np.random.default_rng(7)
+    for family in ("random", "sliver"):
+        f = gen(family, {}, 3, 0, 1500, prec).flat()
+        P = f["vertices"][:, [0, 1, 2]]
+        D = (f["directions"] * np.exp2(rng.integers(-20, 21, len(P)))[:, None]).astype(prec.dtype)
+        O = f["origins"]
+        T = np.full(len(P), np.inf, prec.dtype)
+        h = intersect_triangle(O, D, T, P[:, 0], P[:, 1], P[:, 2], t_bound="corrected")
+        assert h.delta_t.dtype == prec.dtype
+        res = oracle.ray_triangle(O, D, P[:, 0], P[:, 1], P[:, 2], T)
+        hits = np.flatnonzero(h.hit)
+        assert hits.size > 100
+        for i in hits:
+            assert res.t[i] is not None
+            assert abs(oracle.exact(h.t[i]) - res.t[i]) <= oracle.exact(h.delta_t[i])
+
+
+def test_t_bound_is_validated():
+    with pytest.raises(InvalidArgument, match="t_bound='tight'"):
+        intersect_triangle(_LONG_O, _LONG_D, np.float32(1), *_LONG_V, t_bound="tight")
