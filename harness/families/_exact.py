@@ -1,9 +1,13 @@
 """Exact decisions the generators need to set ``must_hit`` honestly.
 
 Each predicate is a fast vectorised float64 filter with a rigorous error bound; the rows it
-cannot decide are settled with exact rationals (``gmpy2.mpq``, every float converts
-exactly). Nothing is ever guessed: a construction's guarantee is either proved here, proved
-by integer arithmetic in the generator, or not claimed.
+cannot decide are settled exactly, all at once, with Python integers in numpy object arrays
+(:func:`_exact_ints`: every finite float is an integer times a power of two, and the
+predicates are homogeneous, so one power of two per row scales out). The scalar
+``*_exact`` functions decide one case with exact rationals (``gmpy2.mpq``); they are the
+reference the vectorised exact tier is tested against. Nothing is ever guessed: a
+construction's guarantee is either proved here, proved by integer arithmetic in the
+generator, or not claimed.
 """
 
 from __future__ import annotations
@@ -90,6 +94,66 @@ def triangle_crossing_exact(p0, p1, p2, o, d, tmax) -> bool:
     return vol / (e[0] + e[1] + e[2]) <= _q(tmax)
 
 
+def _exact_ints(cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Finite float64 (N, K) as exact Python ints: ``cols[i, k] == X[i, k] * 2**emin[i]``.
+
+    ``frexp`` splits x into m * 2^e with |m| in [0.5, 1) exactly; m * 2^53 is an integer
+    (a double has 53 significand bits, subnormals fewer), so M = m * 2^53 and E = e - 53 give
+    x = M * 2^E with no rounding. Shifting every M of a row to the row's smallest exponent
+    makes the row a vector of integers with one common scale 2^emin (object arrays hold
+    arbitrary-precision ints, so the shifts never overflow).
+    """
+    m, e = np.frexp(cols)
+    mant = (m * 2.0**53).astype(np.int64)
+    ex = e.astype(np.int64) - 53
+    nz = mant != 0
+    emin = np.where(nz, ex, np.iinfo(np.int64).max).min(axis=1, initial=np.iinfo(np.int64).max)
+    emin = np.where(np.any(nz, axis=1), emin, 0)
+    shift = np.where(nz, ex - emin[:, None], 0)
+    return mant.astype(object) << shift.astype(object), emin
+
+
+def _icross(a, b):
+    return (
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    )
+
+
+def _idot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _triangle_crossing_ints(p0, p1, p2, o, d, tmax) -> np.ndarray:
+    """:func:`triangle_crossing_exact` for many rows at once, in exact integers.
+
+    Rows must be finite with tmax > 0 (NaN-free; +inf allowed). The 15 coordinates of a row
+    share one scale s = 2^emin (:func:`_exact_ints`); e_i and V are homogeneous of degree 3,
+    so their signs are those of the integer values and t = V / (e0 + e1 + e2) is the integer
+    ratio itself. t <= tmax = T * 2^k is |V| * 2^-k <= T * |sum e|, shifted to integers.
+    """
+    x, _ = _exact_ints(np.concatenate([p0, p1, p2, o, d], axis=1))
+    col = [x[:, k] for k in range(15)]
+    oq = col[9:12]
+    a = [col[k] - oq[k] for k in range(3)]
+    b = [col[3 + k] - oq[k] for k in range(3)]
+    c = [col[6 + k] - oq[k] for k in range(3)]
+    dq = col[12:15]
+    e = np.stack([_idot(dq, _icross(b, c)), _idot(dq, _icross(c, a)), _idot(dq, _icross(a, b))])
+    vol = _idot(a, _icross(b, c))
+    pos = np.all(e > 0, axis=0).astype(bool) & (vol > 0).astype(bool)
+    neg = np.all(e < 0, axis=0).astype(bool) & (vol < 0).astype(bool)
+    inside = pos | neg
+    finite_t = np.isfinite(tmax)
+    tq, tk = _exact_ints(np.where(finite_t, tmax, 1.0)[:, None])
+    esum = np.abs(e[0] + e[1] + e[2])
+    up = np.maximum(tk, 0).astype(object)
+    down = np.maximum(-tk, 0).astype(object)
+    t_ok = ((np.abs(vol) << down) <= ((tq[:, 0] * esum) << up)).astype(bool)
+    return inside & (~finite_t | t_ok)
+
+
 def triangle_crossing(p0, p1, p2, o, d, tmax) -> np.ndarray:
     """Vectorised :func:`triangle_crossing_exact`: (N, 3) arrays and (N,) tmax -> (N,) bool.
 
@@ -144,8 +208,10 @@ def triangle_crossing(p0, p1, p2, o, d, tmax) -> np.ndarray:
     out = np.zeros(n, dtype=bool)
     decided = finite & ~tiny & (sure_out | (sure_in & (t_ok | t_bad)))
     out[decided] = sure_in[decided] & t_ok[decided]
-    for i in np.flatnonzero(finite & ~decided):
-        out[i] = triangle_crossing_exact(p0[i], p1[i], p2[i], o[i], d[i], tmax[i])
+    rest = np.flatnonzero(finite & ~decided)
+    if rest.size:
+        rows = [x[rest] for x in (p0, p1, p2, o, d, tmax)]
+        out[rest] = _triangle_crossing_ints(*rows)
     return out
 
 
@@ -171,6 +237,33 @@ def sphere_crossing_exact(c, r, o, d) -> int:
     return 1 if (bq < 0 or cq < 0) else -1
 
 
+def _sphere_crossing_ints(c, r, o, d) -> np.ndarray:
+    """:func:`sphere_crossing_exact` for many rows at once, in exact integers.
+
+    The 10 inputs of a row share one scale (:func:`_exact_ints`); b and c of the reduced
+    quadratic are homogeneous of degree 2 and the discriminant of degree 4, so every sign
+    is that of the integer value. Non-finite rows are -1, as in the scalar function.
+    """
+    n = o.shape[0]
+    out = np.full(n, -1, dtype=np.int8)
+    cols = np.concatenate([c, r[:, None], o, d], axis=1)
+    ok = np.flatnonzero(np.all(np.isfinite(cols), axis=1))
+    if not ok.size:
+        return out
+    x, _ = _exact_ints(cols[ok])
+    cq_, rq, oq, dq = [x[:, k] for k in range(3)], x[:, 3], x[:, 4:7], x[:, 7:10]
+    oc = [oq[:, k] - cq_[k] for k in range(3)]
+    dl = [dq[:, k] for k in range(3)]
+    bq = _idot(dl, oc)
+    cq = _idot(oc, oc) - rq * rq
+    disc = bq * bq - _idot(dl, dl) * cq
+    res = np.where(((bq < 0) | (cq < 0)).astype(bool), 1, -1)
+    res = np.where((disc == 0).astype(bool), 0, res)
+    res = np.where((disc < 0).astype(bool), -1, res)
+    out[ok] = res
+    return out
+
+
 def sphere_crossing(c, r, o, d) -> np.ndarray:
     """Vectorised :func:`sphere_crossing_exact`: (N,) int8 of 1 (crossing), 0 (tangent), -1."""
     c, o, d = (np.asarray(x, dtype=np.float64) for x in (c, o, d))
@@ -193,8 +286,10 @@ def sphere_crossing(c, r, o, d) -> np.ndarray:
         miss = (disc < -db) | ((disc > db) & no_pos_root)
     out = np.full(n, -1, dtype=np.int8)
     out[finite & cross] = 1
-    for i in np.flatnonzero(~(finite & (cross | miss))):
-        out[i] = sphere_crossing_exact(c[i], r[i], o[i], d[i])
+    rest = np.flatnonzero(~(finite & (cross | miss)))
+    if rest.size:
+        cb_, rb_ = np.broadcast_to(c, o.shape), np.broadcast_to(r, o.shape[:1])
+        out[rest] = _sphere_crossing_ints(cb_[rest], rb_[rest], o[rest], d[rest])
     return out
 
 

@@ -969,9 +969,10 @@ def degenerate_build(draws, params, prec):
     c = np.where((kind == 3)[:, None], c + nudge, c)
     tri = np.stack([a, b, c], 1)
     tri = np.where((kind == 2)[:, None, None], a[:, None], tri)
-    tri = (
-        np.stack([np.roll(tri[k], -int(draws["order"][k]), axis=0) for k in range(s)]) if s else tri
-    )
+    # rotate each scene's vertex order by ``order``: row i becomes row (i + order) % 3, which
+    # is np.roll(tri[k], -order, axis=0), for all scenes in one gather
+    rot = (np.arange(3)[None, :] + draws["order"][:, None]) % 3
+    tri = np.take_along_axis(tri, rot[:, :, None], axis=1)
     d, _ = _ray_vector(draws, "ray_z", "ray_phi", "distance")
     d[np.all(d == 0, axis=-1), 0] = 1
     n = np.concatenate([tri, -d[:, None]], 1)

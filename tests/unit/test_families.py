@@ -454,3 +454,101 @@ def test_every_family_documents_its_parameters():
         for p in f.parameters.values():
             assert p.doc and p.describe()
             f.resolve({p.name: p.default})
+
+
+# ---- exact tier of the must_hit predicates -------------------------------------------------------
+
+
+def _tri_fraction(p0, p1, p2, o, d, tmax) -> bool:
+    """Ray o + t d, 0 < t <= tmax, crosses the open triangle (Fractions, independent)."""
+    if not all(np.isfinite([*p0, *p1, *p2, *o, *d, tmax])) and not (
+        np.all(np.isfinite([*p0, *p1, *p2, *o, *d])) and tmax == np.inf
+    ):
+        return False
+    if not tmax > 0:
+        return False
+    qo, qd = FV(o), FV(d)
+    a, b, c = sub(FV(p0), qo), sub(FV(p1), qo), sub(FV(p2), qo)
+    e = [dotf(qd, cross(b, c)), dotf(qd, cross(c, a)), dotf(qd, cross(a, b))]
+    vol = dotf(a, cross(b, c))
+    if not ((all(x > 0 for x in e) and vol > 0) or (all(x < 0 for x in e) and vol < 0)):
+        return False
+    return tmax == np.inf or vol / sum(e) <= F(tmax)
+
+
+def _sphere_fraction(c, r, o, d) -> int:
+    if not all(np.isfinite([*c, r, *o, *d])):
+        return -1
+    qd = FV(d)
+    oc = sub(FV(o), FV(c))
+    bq = dotf(qd, oc)
+    cq = dotf(oc, oc) - F(r) ** 2
+    disc = bq * bq - dotf(qd, qd) * cq
+    return -1 if disc < 0 else 0 if disc == 0 else (1 if bq < 0 or cq < 0 else -1)
+
+
+def _lattice_rows(rng, n, k, lo=-2, hi=2):
+    """(n, k) small integers scaled by a per-row power of two from subnormal to huge.
+
+    Small lattices make exact zeros (degenerate triangles, rays through edges and
+    vertices, tangent spheres) common, so the filter leaves many rows to the exact tier.
+    """
+    ints = rng.integers(lo, hi, (n, k), endpoint=True).astype(np.float64)
+    exp = rng.choice([-1070, -600, -30, 0, 1, 40, 500, 960], n)
+    return np.ldexp(ints, exp[:, None])
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_triangle_crossing_exact_tier_matches_fractions(seed):
+    from harness.families._exact import _triangle_crossing_ints, triangle_crossing
+
+    rng = np.random.default_rng(seed)
+    n = 1500
+    pos = _lattice_rows(rng, n, 12)
+    d = _lattice_rows(rng, n, 3)
+    # some directions at another scale than the positions, some rows with extra bits
+    d[: n // 4] = np.ldexp(d[: n // 4], 7)
+    pos[n // 2 : n // 2 + 100] *= 1.0 + 2.0**-30
+    # tmax: +inf, or small dyadics and their neighbours (t is often exactly 1, 1/2, 2)
+    t_choices = np.array([np.inf, 0.5, 1.0, 2.0, 3.0, 0.25])
+    tmax = rng.choice(t_choices, n)
+    nb = rng.integers(-1, 1, n, endpoint=True)
+    tmax = np.where(nb < 0, np.nextafter(tmax, 0), np.where(nb > 0, np.nextafter(tmax, 9), tmax))
+    # rays through a vertex (boundary) or the interior point (p0 + p1 + 2 p2) / 4 (exact):
+    # d = P - O, so t = 1 exactly and tmax = 1 against its lower neighbour decides t <= tmax
+    through = slice(n - 300, n)
+    p0, p1, p2, o = (pos[:, 3 * k : 3 * k + 3] for k in range(4))
+    inner = (p0 + p1 + 2.0 * p2) / 4.0
+    at = np.where(rng.integers(0, 4, (n, 1)) == 0, p0, inner)
+    d[through] = at[through] - o[through]
+    tmax[through] = rng.choice([1.0, np.nextafter(1.0, 0), np.inf], 300)
+    # specials: NaN / inf components, zero directions, non-positive tmax
+    d[:10] = 0.0
+    p0[10:15, 1] = np.nan
+    o[15:20, 2] = np.inf
+    tmax[20:25] = rng.choice([0.0, -1.0, np.nan], 5)
+    want = np.array([_tri_fraction(p0[i], p1[i], p2[i], o[i], d[i], tmax[i]) for i in range(n)])
+    assert 0 < want.sum() < n
+    assert np.array_equal(triangle_crossing(p0, p1, p2, o, d, tmax), want)
+    ok = np.flatnonzero(np.isfinite(pos).all(1) & np.isfinite(d).all(1) & (tmax > 0))
+    got = _triangle_crossing_ints(p0[ok], p1[ok], p2[ok], o[ok], d[ok], tmax[ok])
+    assert got.dtype == bool and np.array_equal(got, want[ok])
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_sphere_crossing_exact_tier_matches_fractions(seed):
+    from harness.families._exact import _sphere_crossing_ints, sphere_crossing
+
+    rng = np.random.default_rng(seed)
+    n = 1500
+    x = _lattice_rows(rng, n, 10, -3, 3)
+    c, r, o, d = x[:, :3], np.abs(x[:, 3]), x[:, 4:7], x[:, 7:10]
+    d[: n // 4] = np.ldexp(d[: n // 4], -9)
+    r[n // 2 : n // 2 + 100] *= 1.0 + 2.0**-40
+    o[:5, 0] = np.nan
+    r[5:10] = np.inf
+    want = np.array([_sphere_fraction(c[i], r[i], o[i], d[i]) for i in range(n)], np.int8)
+    assert set(want.tolist()) == {-1, 0, 1}
+    got = sphere_crossing(c, r, o, d)
+    assert got.dtype == np.int8 and np.array_equal(got, want)
+    assert np.array_equal(_sphere_crossing_ints(c, r, o, d), want)
