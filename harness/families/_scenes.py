@@ -1200,7 +1200,13 @@ def inside_mesh_build(draws, params, prec):
         kind == 1, np.all(d_exact, -1), np.where(kind == 2, np.all(d_exact, -1) & mid_exact, False)
     )
     v64 = verts.astype(np.float64)
-    closest = np.min(_origin_triangle_distance(*(v64[:, faces[:, i]] for i in range(3))), axis=1)
+    # Without jitter every scene has the same vertices; the distance is then computed once
+    # (elementwise IEEE operations give the same bits in every row, so nothing changes).
+    same = s > 1 and bool(np.all(v64 == v64[:1]))
+    v_dist = v64[:1] if same else v64
+    closest = np.min(_origin_triangle_distance(*(v_dist[:, faces[:, i]] for i in range(3))), 1)
+    if same:
+        closest = np.repeat(closest, s)
     onorm = np.linalg.norm(origins.astype(np.float64), axis=-1)
     zero_dir = np.all(directions == 0, -1)
     must = (onorm * (1 + 1e-6) < closest[:, None]) & ~zero_dir

@@ -552,3 +552,15 @@ def test_sphere_crossing_exact_tier_matches_fractions(seed):
     got = sphere_crossing(c, r, o, d)
     assert got.dtype == np.int8 and np.array_equal(got, want)
     assert np.array_equal(_sphere_crossing_ints(c, r, o, d), want)
+
+
+@pytest.mark.parametrize("prec", PRECS)
+def test_inside_mesh_shared_vertices_distance_equals_per_scene(prec):
+    # without jitter the face distance is computed once for all scenes: same bits as per scene
+    from harness.families._scenes import _origin_triangle_distance
+
+    b = gen("inside_mesh", {"rays_per_scene": 2}, 3, 0, 40, prec)
+    v = b.vertices.astype(np.float64)
+    assert np.all(v == v[:1])
+    per_scene = np.min(_origin_triangle_distance(*(v[:, b.faces[:, i]] for i in range(3))), 1)
+    assert b.meta["closest_face"].tobytes() == per_scene.tobytes()
