@@ -126,7 +126,13 @@ def test_profile():
     (("--robustray-profile", "deep"), "campaign"),
     (("--robustray-profile", "deep", "--hypothesis-profile", "dev"), "dev"),
 ])
-def test_profile_option_loads_the_hypothesis_profile(pytester, args, expected):
+def test_profile_option_loads_the_hypothesis_profile(pytester, monkeypatch, args, expected):
+    # Hypothesis loads its own "ci" profile when it sees a CI variable (CI=true in our CI):
+    # the subprocess must not see them, or "default" would read "ci".
+    from hypothesis._settings import _CI_VARS
+
+    for key in _CI_VARS:
+        monkeypatch.delenv(key, raising=False)
     pytester.makeconftest("import harness.profiles  # registers dev, ci, campaign\n")
     pytester.makepyfile(test_p=PROFILE_TEST)
     res = pytester.runpytest_subprocess(*args, "-p", "no:cacheprovider")
