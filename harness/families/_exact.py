@@ -27,26 +27,30 @@ _TINY = 1e-280
 
 
 def _cross(a, b):
-    return np.stack(
-        [
-            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
-        ],
-        axis=-1,
+    """a x b for vectors given as three coordinate rows (contiguous 1-d arrays)."""
+    return (
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
     )
 
 
 def _cross_abs(a, b):
-    a, b = np.abs(a), np.abs(b)
-    return np.stack(
-        [
-            a[..., 1] * b[..., 2] + a[..., 2] * b[..., 1],
-            a[..., 2] * b[..., 0] + a[..., 0] * b[..., 2],
-            a[..., 0] * b[..., 1] + a[..., 1] * b[..., 0],
-        ],
-        axis=-1,
+    """The permanent of a x b, |a1 b2| + |a2 b1|, ..., for rows of absolute values."""
+    return (
+        a[1] * b[2] + a[2] * b[1],
+        a[2] * b[0] + a[0] * b[2],
+        a[0] * b[1] + a[1] * b[0],
     )
+
+
+def _dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _rows(x: np.ndarray) -> np.ndarray:
+    """(N, 3) float64 as three contiguous coordinate rows (3, N)."""
+    return np.ascontiguousarray(np.asarray(x, dtype=np.float64).T)
 
 
 def _q(x) -> mpq:
@@ -167,40 +171,31 @@ def triangle_crossing(p0, p1, p2, o, d, tmax) -> np.ndarray:
     finite = np.all(np.isfinite(np.concatenate(f, axis=1)), axis=1) & ~np.isnan(tmax) & (tmax > 0)
     finite &= np.any(d != 0, axis=1)  # a zero direction crosses nothing
     with np.errstate(all="ignore"):
-        a, b, c = p0 - o, p1 - o, p2 - o
-        e = np.stack(
-            [
-                np.sum(d * _cross(b, c), -1),
-                np.sum(d * _cross(c, a), -1),
-                np.sum(d * _cross(a, b), -1),
-            ],
-            -1,
-        )
-        ad = np.abs(d)
-        perm = np.stack(
-            [
-                np.sum(ad * _cross_abs(b, c), -1),
-                np.sum(ad * _cross_abs(c, a), -1),
-                np.sum(ad * _cross_abs(a, b), -1),
-            ],
-            -1,
-        )
-        eb = _SLACK * perm
-        vol = np.sum(a * _cross(b, c), -1)
-        vb = _SLACK * np.sum(np.abs(a) * _cross_abs(b, c), -1)
-        sure_pos = np.all(e > eb, -1) & (vol > vb)
-        sure_neg = np.all(e < -eb, -1) & (vol < -vb)
+        # coordinate rows: each product below is one contiguous elementwise operation
+        orow, drow = _rows(o), _rows(d)
+        a, b, c = (_rows(p) - orow for p in (p0, p1, p2))
+        bc = _cross(b, c)
+        e = (_dot(drow, bc), _dot(drow, _cross(c, a)), _dot(drow, _cross(a, b)))
+        aa, ab, ac, ad = np.abs(a), np.abs(b), np.abs(c), np.abs(drow)
+        bc_abs = _cross_abs(ab, ac)
+        perm = (_dot(ad, bc_abs), _dot(ad, _cross_abs(ac, aa)), _dot(ad, _cross_abs(aa, ab)))
+        eb = [_SLACK * x for x in perm]
+        vol = _dot(a, bc)
+        vb = _SLACK * _dot(aa, bc_abs)
+        pos = [x > y for x, y in zip(e, eb, strict=True)]
+        neg = [x < -y for x, y in zip(e, eb, strict=True)]
+        all_pos, all_neg = pos[0] & pos[1] & pos[2], neg[0] & neg[1] & neg[2]
+        vol_pos, vol_neg = vol > vb, vol < -vb
+        sure_in = (all_pos & vol_pos) | (all_neg & vol_neg)
         # a strict sign change between two edge volumes, or V against them, is a proven miss
-        any_pos = np.any(e > eb, -1)
-        any_neg = np.any(e < -eb, -1)
-        sure_out = any_pos & any_neg
-        sure_out |= np.all(e > eb, -1) & (vol < -vb)
-        sure_out |= np.all(e < -eb, -1) & (vol > vb)
-        sure_in = sure_pos | sure_neg
-        tiny = (np.max(perm, -1) < _TINY) | (np.abs(vol) + vb < _TINY)
+        sure_out = (pos[0] | pos[1] | pos[2]) & (neg[0] | neg[1] | neg[2])
+        sure_out |= (all_pos & vol_neg) | (all_neg & vol_pos)
+        tiny = ((perm[0] < _TINY) & (perm[1] < _TINY) & (perm[2] < _TINY)) | (
+            np.abs(vol) + vb < _TINY
+        )
         # t <= tmax: |V| <= tmax * |sum e|, decided with the summed bounds
-        esum = np.abs(np.sum(e, -1))
-        ebs = np.sum(eb, -1) + _SLACK * esum
+        esum = np.abs(e[0] + e[1] + e[2])
+        ebs = eb[0] + eb[1] + eb[2] + _SLACK * esum
         av = np.abs(vol)
         finite_t = np.isfinite(tmax)
         t_ok = ~finite_t | ((av + vb) * (1 + _SLACK) < tmax * (esum - ebs) * (1 - _SLACK))
