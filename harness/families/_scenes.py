@@ -411,10 +411,12 @@ def vertex_build(draws, params, prec):
     ]
     ring = _round_int(ring + hgt[..., None] * dh[:, None])
     nxt = np.roll(ring, -1, axis=1)
-    orient = dot(d[:, None, :], cross_int(ring, nxt))  # (S, k) exact int64
+    normals = cross_int(ring, nxt)  # (S, k, 3) exact int64, shared with theta below
+    orient = dot(d[:, None, :], normals)  # (S, k) exact int64
     same_sign = np.all(orient > 0, axis=1) | np.all(orient < 0, axis=1)
-    px = dot(ring.astype(np.float64), u1[:, None])
-    py = dot(ring.astype(np.float64), u2[:, None])
+    ring64 = ring.astype(np.float64)
+    px = dot(ring64, u1[:, None])
+    py = dot(ring64, u2[:, None])
     ang = np.arctan2(py, px)
     step = np.mod(np.roll(ang, -1, axis=1) - ang + math.pi, TAU) - math.pi
     winding = np.round(np.sum(step, axis=1) / TAU).astype(np.int64)
@@ -429,7 +431,7 @@ def vertex_build(draws, params, prec):
         ],
         axis=-1,
     )
-    theta = np.min(angle_to_plane(d[:, None, :], cross_int(ring, nxt)), axis=1)
+    theta = np.min(angle_to_plane(d[:, None, :], normals), axis=1)
     meta = {
         "theta": theta[:, None],
         "winding": winding,
