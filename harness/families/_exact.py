@@ -103,18 +103,28 @@ def _exact_ints(cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
     ``frexp`` splits x into m * 2^e with |m| in [0.5, 1) exactly; m * 2^53 is an integer
     (a double has 53 significand bits, subnormals fewer), so M = m * 2^53 and E = e - 53 give
-    x = M * 2^E with no rounding. Shifting every M of a row to the row's smallest exponent
-    makes the row a vector of integers with one common scale 2^emin (object arrays hold
-    arbitrary-precision ints, so the shifts never overflow).
+    x = M * 2^E with no rounding; M's trailing zero bits are moved into E (the lowest set bit
+    M & -M is a power of two, exact in float64). Shifting every M of a row to the row's
+    smallest exponent makes the row a vector of integers with one common scale 2^emin. A
+    shifted value that fits in 62 bits is shifted in int64; the rest are shifted as Python
+    ints (object arrays hold arbitrary-precision ints, so the shifts never overflow).
     """
     m, e = np.frexp(cols)
     mant = (m * 2.0**53).astype(np.int64)
-    ex = e.astype(np.int64) - 53
     nz = mant != 0
-    emin = np.where(nz, ex, np.iinfo(np.int64).max).min(axis=1, initial=np.iinfo(np.int64).max)
+    tz = np.where(nz, np.frexp((mant & -mant).astype(np.float64))[1] - 1, 0)
+    mant >>= tz
+    ex = e.astype(np.int64) - 53 + tz
+    big = np.iinfo(np.int64).max
+    emin = np.where(nz, ex, big).min(axis=1, initial=big)
     emin = np.where(np.any(nz, axis=1), emin, 0)
     shift = np.where(nz, ex - emin[:, None], 0)
-    return mant.astype(object) << shift.astype(object), emin
+    fits = shift + np.frexp(np.abs(mant).astype(np.float64))[1] <= 62
+    out = (mant << np.where(fits, shift, 0)).astype(object)
+    wide = ~fits
+    if wide.any():
+        out[wide] = mant[wide].astype(object) << shift[wide].astype(object)
+    return out, emin
 
 
 def _icross(a, b):

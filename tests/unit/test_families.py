@@ -564,3 +564,18 @@ def test_inside_mesh_shared_vertices_distance_equals_per_scene(prec):
     assert np.all(v == v[:1])
     per_scene = np.min(_origin_triangle_distance(*(v[:, b.faces[:, i]] for i in range(3))), 1)
     assert b.meta["closest_face"].tobytes() == per_scene.tobytes()
+
+
+def test_exact_ints_represent_every_float_exactly():
+    from harness.families._exact import _exact_ints
+
+    rng = np.random.default_rng(4)
+    x = rng.standard_normal((400, 6)) * np.ldexp(1.0, rng.integers(-1074, 1000, (400, 6)))
+    x[::7, 2] = 0.0
+    x[::11] = 0.0
+    x[3] = [5e-324, -5e-324, 1.7e308, 3.0, 2.0**-1074 * 12, 1.0]
+    x[5, :3] = np.float32(rng.standard_normal(3))
+    ints, emin = _exact_ints(x)
+    for i in range(x.shape[0]):
+        scale = Fraction(2) ** int(emin[i])
+        assert [Fraction(v) * scale for v in ints[i]] == [F(v) for v in x[i]]
