@@ -98,8 +98,10 @@ def triangle_crossing_exact(p0, p1, p2, o, d, tmax) -> bool:
     return vol / (e[0] + e[1] + e[2]) <= _q(tmax)
 
 
-def _exact_ints(cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _exact_ints(cols: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Finite float64 (N, K) as exact Python ints: ``cols[i, k] == X[i, k] * 2**emin[i]``.
+
+    Returns X (object), emin (N,) and width (N,): every |X[i, k]| < 2**width[i].
 
     ``frexp`` splits x into m * 2^e with |m| in [0.5, 1) exactly; m * 2^53 is an integer
     (a double has 53 significand bits, subnormals fewer), so M = m * 2^53 and E = e - 53 give
@@ -119,12 +121,32 @@ def _exact_ints(cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     emin = np.where(nz, ex, big).min(axis=1, initial=big)
     emin = np.where(np.any(nz, axis=1), emin, 0)
     shift = np.where(nz, ex - emin[:, None], 0)
-    fits = shift + np.frexp(np.abs(mant).astype(np.float64))[1] <= 62
+    bits = np.where(nz, shift + np.frexp(np.abs(mant).astype(np.float64))[1], 0)
+    fits = bits <= 62
     out = (mant << np.where(fits, shift, 0)).astype(object)
     wide = ~fits
     if wide.any():
         out[wide] = mant[wide].astype(object) << shift[wide].astype(object)
-    return out, emin
+    return out, emin, bits.max(axis=1, initial=0)
+
+
+def _by_width(x: np.ndarray, width: np.ndarray, limit: int, terms):
+    """``terms(rows)`` on every row, in int64 for rows narrower than ``limit`` bits.
+
+    ``limit`` is the caller's proof that no intermediate of ``terms`` overflows int64 when
+    every input is below 2^limit in magnitude; wider rows use the Python ints. Returns the
+    terms as object arrays (exact either way).
+    """
+    narrow = width <= limit
+    if narrow.all():
+        return [t.astype(object) for t in terms(x.astype(np.int64))]
+    if not narrow.any():
+        return list(terms(x))
+    out = [np.empty(x.shape[0], dtype=object) for _ in terms(x[:0])]
+    for rows, cols in ((narrow, x[narrow].astype(np.int64)), (~narrow, x[~narrow])):
+        for o, t in zip(out, terms(cols), strict=True):
+            o[rows] = t
+    return out
 
 
 def _icross(a, b):
@@ -139,6 +161,18 @@ def _idot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
+def _triangle_terms(x):
+    """(e0, e1, e2, V) of :func:`triangle_crossing_exact` from integer rows (N, 15)."""
+    col = [x[:, k] for k in range(15)]
+    oq = col[9:12]
+    a = [col[k] - oq[k] for k in range(3)]
+    b = [col[3 + k] - oq[k] for k in range(3)]
+    c = [col[6 + k] - oq[k] for k in range(3)]
+    dq = col[12:15]
+    bc = _icross(b, c)
+    return _idot(dq, bc), _idot(dq, _icross(c, a)), _idot(dq, _icross(a, b)), _idot(a, bc)
+
+
 def _triangle_crossing_ints(p0, p1, p2, o, d, tmax) -> np.ndarray:
     """:func:`triangle_crossing_exact` for many rows at once, in exact integers.
 
@@ -147,21 +181,16 @@ def _triangle_crossing_ints(p0, p1, p2, o, d, tmax) -> np.ndarray:
     so their signs are those of the integer values and t = V / (e0 + e1 + e2) is the integer
     ratio itself. t <= tmax = T * 2^k is |V| * 2^-k <= T * |sum e|, shifted to integers.
     """
-    x, _ = _exact_ints(np.concatenate([p0, p1, p2, o, d], axis=1))
-    col = [x[:, k] for k in range(15)]
-    oq = col[9:12]
-    a = [col[k] - oq[k] for k in range(3)]
-    b = [col[3 + k] - oq[k] for k in range(3)]
-    c = [col[6 + k] - oq[k] for k in range(3)]
-    dq = col[12:15]
-    e = np.stack([_idot(dq, _icross(b, c)), _idot(dq, _icross(c, a)), _idot(dq, _icross(a, b))])
-    vol = _idot(a, _icross(b, c))
-    pos = np.all(e > 0, axis=0).astype(bool) & (vol > 0).astype(bool)
-    neg = np.all(e < 0, axis=0).astype(bool) & (vol < 0).astype(bool)
-    inside = pos | neg
+    x, _, width = _exact_ints(np.concatenate([p0, p1, p2, o, d], axis=1))
+    # |coordinate| < 2^19: differences < 2^20, cross products < 2^41, e_i < 3 * 2^60 and
+    # V < 3 * 2^61 < 2^63, so int64 is exact (the sum of the e_i is taken in Python ints)
+    e0, e1, e2, vol = _by_width(x, width, 19, _triangle_terms)
+    pos = (e0 > 0) & (e1 > 0) & (e2 > 0) & (vol > 0)
+    neg = (e0 < 0) & (e1 < 0) & (e2 < 0) & (vol < 0)
+    inside = (pos | neg).astype(bool)
     finite_t = np.isfinite(tmax)
-    tq, tk = _exact_ints(np.where(finite_t, tmax, 1.0)[:, None])
-    esum = np.abs(e[0] + e[1] + e[2])
+    tq, tk, _ = _exact_ints(np.where(finite_t, tmax, 1.0)[:, None])
+    esum = np.abs(e0 + e1 + e2)
     up = np.maximum(tk, 0).astype(object)
     down = np.maximum(-tk, 0).astype(object)
     t_ok = ((np.abs(vol) << down) <= ((tq[:, 0] * esum) << up)).astype(bool)
@@ -242,6 +271,16 @@ def sphere_crossing_exact(c, r, o, d) -> int:
     return 1 if (bq < 0 or cq < 0) else -1
 
 
+def _sphere_terms(x):
+    """(b, c, discriminant) of :func:`sphere_crossing_exact` from integer rows (N, 10)."""
+    cq_, rq, oq, dq = [x[:, k] for k in range(3)], x[:, 3], x[:, 4:7], x[:, 7:10]
+    oc = [oq[:, k] - cq_[k] for k in range(3)]
+    dl = [dq[:, k] for k in range(3)]
+    bq = _idot(dl, oc)
+    cq = _idot(oc, oc) - rq * rq
+    return bq, cq, bq * bq - _idot(dl, dl) * cq
+
+
 def _sphere_crossing_ints(c, r, o, d) -> np.ndarray:
     """:func:`sphere_crossing_exact` for many rows at once, in exact integers.
 
@@ -255,13 +294,10 @@ def _sphere_crossing_ints(c, r, o, d) -> np.ndarray:
     ok = np.flatnonzero(np.all(np.isfinite(cols), axis=1))
     if not ok.size:
         return out
-    x, _ = _exact_ints(cols[ok])
-    cq_, rq, oq, dq = [x[:, k] for k in range(3)], x[:, 3], x[:, 4:7], x[:, 7:10]
-    oc = [oq[:, k] - cq_[k] for k in range(3)]
-    dl = [dq[:, k] for k in range(3)]
-    bq = _idot(dl, oc)
-    cq = _idot(oc, oc) - rq * rq
-    disc = bq * bq - _idot(dl, dl) * cq
+    x, _, width = _exact_ints(cols[ok])
+    # |input| < 2^14: |oc| < 2^15, b < 3 * 2^29, c < 13 * 2^28 and the discriminant below
+    # 75 * 2^56 < 2^63, so int64 is exact
+    bq, cq, disc = _by_width(x, width, 14, _sphere_terms)
     res = np.where(((bq < 0) | (cq < 0)).astype(bool), 1, -1)
     res = np.where((disc == 0).astype(bool), 0, res)
     res = np.where((disc < 0).astype(bool), -1, res)

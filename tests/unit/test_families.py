@@ -575,7 +575,29 @@ def test_exact_ints_represent_every_float_exactly():
     x[::11] = 0.0
     x[3] = [5e-324, -5e-324, 1.7e308, 3.0, 2.0**-1074 * 12, 1.0]
     x[5, :3] = np.float32(rng.standard_normal(3))
-    ints, emin = _exact_ints(x)
+    ints, emin, width = _exact_ints(x)
     for i in range(x.shape[0]):
         scale = Fraction(2) ** int(emin[i])
         assert [Fraction(v) * scale for v in ints[i]] == [F(v) for v in x[i]]
+        # width is the row's largest bit length: what the int64 fast paths rely on
+        assert max(abs(int(v)).bit_length() for v in ints[i]) == width[i]
+
+
+@pytest.mark.parametrize("bits", [14, 15, 19, 20, 26])
+def test_exact_tier_int64_paths_at_their_width_limits(bits):
+    # rows at and just past the widths below which the exact tier computes in int64
+    # (triangle 19 bits, sphere 14): extreme coordinates of both signs, Fractions decide
+    from harness.families._exact import _sphere_crossing_ints, _triangle_crossing_ints
+
+    rng = np.random.default_rng(bits)
+    n = 400
+    top = 2**bits - 1
+    x = rng.choice([-top, top, -(top // 2), top - 1, 0, 1], (n, 15)).astype(np.float64)
+    x[: n // 2] = rng.integers(-top, top, (n // 2, 15), endpoint=True)
+    p0, p1, p2, o, d = (x[:, 3 * k : 3 * k + 3] for k in range(5))
+    tmax = rng.choice([np.inf, 1.0, 0.5, 3.0], n)
+    want = np.array([_tri_fraction(p0[i], p1[i], p2[i], o[i], d[i], tmax[i]) for i in range(n)])
+    assert np.array_equal(_triangle_crossing_ints(p0, p1, p2, o, d, tmax), want)
+    c, r, so, sd = x[:, :3], np.abs(x[:, 3]), x[:, 4:7], x[:, 7:10]
+    swant = np.array([_sphere_fraction(c[i], r[i], so[i], sd[i]) for i in range(n)], np.int8)
+    assert np.array_equal(_sphere_crossing_ints(c, r, so, sd), swant)
