@@ -43,6 +43,7 @@ def _write_report(out: Path) -> None:
         return
     render = importlib.import_module("reports.render")
     render.write_report(out)
+    click.echo(f"report: {Path(out) / 'report.html'} (self-contained; open it from disk)")
 
 
 class UsageExit1(click.Command):
