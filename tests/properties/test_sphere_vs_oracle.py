@@ -520,10 +520,23 @@ def test_spawned_rays_do_not_rehit(prec, variant, transformed, partial):
     assert (fails, truly) == (0, 0)
 
 
+_REHIT_UNDER_TRANSFORM = pytest.mark.xfail(
+    strict=True,
+    reason="at pbrt-v4's counts (1000 trials x 2000 spawned rays) a few randomly transformed "
+    "spheres re-hit with every spawned ray (v3 and v4, float32 and float64; exact "
+    "quadratics confirm the re-hits); cause not isolated: docs/findings.md, 'Ray/sphere: "
+    "spawned rays re-hit randomly transformed spheres'",
+)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("variant", VARIANTS)
 @pytest.mark.parametrize("prec", PRECS, ids=lambda p: p.name)
-@pytest.mark.parametrize("transformed,partial", [(False, False), (True, False), (False, True)])
+@pytest.mark.parametrize("transformed,partial", [
+    (False, False),
+    pytest.param(True, False, marks=_REHIT_UNDER_TRANSFORM),
+    (False, True),
+])
 def test_spawned_rays_do_not_rehit_campaign(prec, variant, transformed, partial):
     """pbrt-v4's counts: 1000 trials x 1000 spawned rays of each kind."""
     trials, fails, truly = reintersect_failures(
