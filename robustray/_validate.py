@@ -7,7 +7,7 @@ import numpy as np
 from .errors import InvalidArgument, PrecisionMismatch, describe
 from .precision import Precision, precision_of
 
-__all__ = ["as_float_array", "as_vectors", "broadcast_rows"]
+__all__ = ["as_float_array", "as_vectors", "broadcast_rows", "check_mesh"]
 
 
 def as_float_array(
@@ -92,3 +92,22 @@ def broadcast_rows(**arrays: np.ndarray) -> tuple[int, dict[str, np.ndarray]]:
         else:
             out[key] = np.broadcast_to(a, (n, 3))
     return n, out
+
+
+def check_mesh(v: np.ndarray, vertices: object, faces: object) -> np.ndarray:
+    """Check a triangle mesh: ``v`` the (V, 3) vertex array already in the working dtype
+    (``vertices`` as the caller passed it, for the message), ``faces`` (F, 3) integer indices
+    into it. Returns the faces as an array."""
+    if v.ndim != 2 or v.shape[1] != 3:
+        raise InvalidArgument(f"vertices={describe(vertices)} must have shape (V, 3)")
+    fc = np.asarray(faces)
+    if fc.ndim != 2 or fc.shape[1] != 3 or fc.dtype.kind not in "iu":
+        raise InvalidArgument(
+            f"faces={describe(faces)} must be an (F, 3) integer array of vertex indices"
+        )
+    if fc.size and (fc.min() < 0 or fc.max() >= v.shape[0]):
+        raise InvalidArgument(
+            f"faces index vertices {int(fc.min())}..{int(fc.max())} but there are "
+            f"{v.shape[0]} vertices"
+        )
+    return fc

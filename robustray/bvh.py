@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._validate import as_float_array, as_vectors
+from ._validate import as_float_array, as_vectors, check_mesh
 from .errors import InvalidArgument, PrecisionMismatch, RobustRayError, describe
 from .memory import MemoryArena
 from .precision import FLOAT32, FLOAT64, Precision
@@ -335,18 +335,7 @@ class BVH:
             raise InvalidArgument(f"arena={describe(arena)} must be a MemoryArena or None")
         self.arena = arena if arena is not None else MemoryArena()
         v = self._widen(vertices, "vertices")
-        if v.ndim != 2 or v.shape[1] != 3:
-            raise InvalidArgument(f"vertices={describe(vertices)} must have shape (V, 3)")
-        fc = np.asarray(faces)
-        if fc.ndim != 2 or fc.shape[1] != 3 or fc.dtype.kind not in "iu":
-            raise InvalidArgument(
-                f"faces={describe(faces)} must be an (F, 3) integer array of vertex indices"
-            )
-        if fc.size and (fc.min() < 0 or fc.max() >= v.shape[0]):
-            raise InvalidArgument(
-                f"faces index vertices {int(fc.min())}..{int(fc.max())} but there are "
-                f"{v.shape[0]} vertices"
-            )
+        fc = check_mesh(v, vertices, faces)
         self.n_faces = fc.shape[0]
         self.stats: dict[str, int] = {}
         self._released = False

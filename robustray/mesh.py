@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._validate import as_float_array, as_vectors
+from ._validate import as_float_array, as_vectors, check_mesh
 from .bvh import BVH
 from .errors import InvalidArgument, PrecisionMismatch, describe
 from .precision import FLOAT32, FLOAT64, Precision
@@ -216,18 +216,7 @@ class MeshIntersector:
         self.name = "robustray" if prec is FLOAT32 else "robustray-float64"
         self.precision = prec.name
         v = self._widen(vertices, "vertices")
-        if v.ndim != 2 or v.shape[1] != 3:
-            raise InvalidArgument(f"vertices={describe(vertices)} must have shape (V, 3)")
-        fc = np.asarray(faces)
-        if fc.ndim != 2 or fc.shape[1] != 3 or fc.dtype.kind not in "iu":
-            raise InvalidArgument(
-                f"faces={describe(faces)} must be an (F, 3) integer array of vertex indices"
-            )
-        if fc.size and (fc.min() < 0 or fc.max() >= v.shape[0]):
-            raise InvalidArgument(
-                f"faces index vertices {int(fc.min())}..{int(fc.max())} but there are "
-                f"{v.shape[0]} vertices"
-            )
+        fc = check_mesh(v, vertices, faces)
         self.vertices = v
         self.faces = fc.astype(np.int64)
         self._p0 = v[self.faces[:, 0]]
