@@ -130,9 +130,11 @@ class FaceResults:
 class Flat:
     """A scene batch as N = S * R rows (row ``n`` is ray ``n % R`` of scene ``n // R``).
 
-    ``P[j]`` is the triple (p0, p1, p2) of face ``j`` for every row, each (N, 3) float32: views
-    of one (3, F, N, 3) array ``V`` (vertex k of face j for row n is ``V[k, j, n]``), which
-    :meth:`face_rows` indexes directly.
+    Face vertices are gathered on demand from the scenes' (S, V, 3) vertices and the shared
+    (F, 3) faces, never materialised for every (face, row) pair: a closed-mesh batch (10
+    scenes of 4000 rays on 1280 faces) would need 1.8 GB for that, and copying it took 96%
+    of mesh.no_leak's time. ``P[j]`` is the triple (p0, p1, p2) of face ``j`` for every row,
+    each (N, 3) in the vertices' dtype.
     """
 
     S: int
@@ -141,7 +143,8 @@ class Flat:
     O: np.ndarray
     D: np.ndarray
     T: np.ndarray
-    V: np.ndarray
+    verts: np.ndarray
+    faces: np.ndarray
 
     @classmethod
     def of(cls, batch: Any, origins=None, directions=None, tmax=None) -> Flat:
@@ -152,21 +155,24 @@ class Flat:
         o = batch.origins if origins is None else origins
         d = batch.directions if directions is None else directions
         t = batch.tmax if tmax is None else tmax
-        per_scene = batch.vertices[:, batch.faces]  # (S, F, 3 vertices, 3 coordinates)
-        V = np.ascontiguousarray(np.repeat(per_scene, R, axis=0).transpose(2, 1, 0, 3))
-        return cls(S, R, N, o.reshape(N, 3), d.reshape(N, 3), t.reshape(N), V)
+        faces = np.asarray(batch.faces, dtype=np.int64)
+        return cls(S, R, N, o.reshape(N, 3), d.reshape(N, 3), t.reshape(N), batch.vertices,
+                   faces)
 
     @property
     def F(self) -> int:
-        return self.V.shape[1]
+        return self.faces.shape[0]
 
     @property
     def P(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-        return [(self.V[0, j], self.V[1, j], self.V[2, j]) for j in range(self.F)]
+        rows = np.arange(self.N)
+        return [self.face_rows(np.full(self.N, j), rows) for j in range(self.F)]
 
     def face_rows(self, face: np.ndarray, rows: np.ndarray):
         """(p0, p1, p2) of face ``face[i]`` for row ``rows[i]`` (each (len(rows), 3))."""
-        return tuple(self.V[k, face, rows] for k in range(3))
+        scene = np.asarray(rows) // self.R
+        face = np.asarray(face)
+        return tuple(self.verts[scene, self.faces[face, k]] for k in range(3))
 
     def per_face(self, rows: np.ndarray | None = None, *, O=None, D=None, T="batch"
                  ) -> FaceResults:
@@ -180,7 +186,9 @@ class Flat:
         d = np.tile((self.D if D is None else D)[idx], (F, 1))
         t = self.T[idx] if isinstance(T, str) else (None if T is None else T[idx])
         t = None if t is None else np.tile(t, F)
-        p0, p1, p2 = (self.V[k][:, idx].reshape(F * n, 3) for k in range(3))
+        # face-major pairs: pair j * n + i is face j with row idx[i]
+        face = np.repeat(np.arange(F), n)
+        p0, p1, p2 = self.face_rows(face, np.tile(idx, F))
         return FaceResults(F, n, ray_triangle(o, d, p0, p1, p2, t, prec=FLOAT32))
 
 

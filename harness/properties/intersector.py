@@ -33,7 +33,9 @@ from typing import Any, ClassVar
 import numpy as np
 from gmpy2 import mpq
 
+from harness.oracle.mesh import BVH_MIN_FACES, nearest_hit
 from robustray.errors import InvalidArgument
+from robustray.precision import FLOAT32
 
 from ._intersector_common import (
     Answer,
@@ -196,13 +198,6 @@ def _exact_gt(a: np.ndarray, b: np.ndarray) -> np.ndarray:
                      strict=True)], dtype=bool)
 
 
-def _first_hit_face(hits: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per row, the lowest face index hit in ``hits`` (F, n) (-1 if none), and the hit count."""
-    count = hits.sum(axis=0)
-    first = np.where(count > 0, np.argmax(hits, axis=0), -1)
-    return first, count
-
-
 def _nearest_exact(flat: Flat, rows: np.ndarray, hits: np.ndarray):
     """Exact nearest t (mpq or None) and its face over the faces ``hits`` (F, n) marks hit.
 
@@ -219,6 +214,27 @@ def _nearest_exact(flat: Flat, rows: np.ndarray, hits: np.ndarray):
     for j, k, ti in zip(faces.tolist(), ks.tolist(), t_pairs, strict=True):
         if best_t[k] is None or ti < best_t[k]:
             best_t[k], best_f[k] = ti, j
+    return best_t, best_f
+
+
+def _nearest_rows(flat: Flat, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Exact nearest t (mpq or None) and face (-1 on a miss) within tmax for ``rows``.
+
+    Ties go to the lowest face index. Meshes of :data:`~harness.oracle.mesh.BVH_MIN_FACES`
+    faces or more are searched scene by scene with the oracle's BVH mode, whose culling is
+    conservative (the answer is the brute-force one); smaller scenes test every face.
+    """
+    if flat.F < BVH_MIN_FACES:
+        return _nearest_exact(flat, rows, flat.per_face(rows).hit)
+    best_t = np.full(rows.size, None, dtype=object)
+    best_f = np.full(rows.size, -1, np.int64)
+    scene = rows // flat.R
+    for s in np.unique(scene).tolist():
+        k = np.flatnonzero(scene == s)
+        r = rows[k]
+        res = nearest_hit(flat.verts[s], flat.faces, flat.O[r], flat.D[r], flat.T[r],
+                          prec=FLOAT32, accel="bvh")
+        best_t[k], best_f[k] = res.t, res.face
     return best_t, best_f
 
 
@@ -387,10 +403,8 @@ class _MustHit(IntersectorProperty):
         cand = np.flatnonzero(must & ~ans.hit & ~ans.raised)
         info: dict[str, Any] = {}
         if cand.size:
-            hits = flat.per_face(cand).hit
-            first, _ = _first_hit_face(hits)
-            t_near, f_near = _nearest_exact(flat, cand, hits)
-            has = first >= 0
+            t_near, f_near = _nearest_rows(flat, cand)
+            has = f_near >= 0
             undecided[cand[~has]] = True
             ok = np.flatnonzero(has)
             if ok.size:
@@ -656,7 +670,7 @@ class BehindOrigin(IntersectorProperty):
         rev = v == 0
         for k in range(3):
             pick = np.flatnonzero((v == 1) & (vv // 3 == k))
-            O[pick] = flat.P[0][k][pick]
+            O[pick] = flat.face_rows(np.zeros(pick.size, np.int64), pick)[k]
         two = np.flatnonzero(v == 2)
         if two.size:
             res = ray_triangle_rows(flat, two)
