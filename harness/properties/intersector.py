@@ -549,6 +549,20 @@ class TAccuracy(IntersectorProperty):
                                    "perturbations' worth of error)",
         "error_over_tolerance": "|t - exact t| / t tolerance (above 1 is a violation)",
     }
+    hunt_family = "grazing"
+
+    def hunt_strategy(self, prec: Any) -> Any:
+        """One-case ``grazing`` batches: the t error of a float method grows as the ray
+        approaches the plane, and the strategy shrinks on the angle to it."""
+        from harness.families import FAMILIES
+
+        return FAMILIES["grazing"].strategy({}, prec)
+
+    def score(self, case: Any, target: Any) -> float:
+        """The case's |t - exact t| / t tolerance (> 1 is a violation; 0 on a miss, inf on a
+        non-finite reported t)."""
+        m = self.evaluate(case, target, detail=False).metrics.get("error_over_tolerance")
+        return 0.0 if m is None or m.max is None else float(m.max)
 
     def evaluate(self, batch, target, detail):
         flat = Flat.of(batch)

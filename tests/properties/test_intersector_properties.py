@@ -161,3 +161,43 @@ def test_a_one_case_batch_is_judged_like_its_batch(targets):
     assert oracle["violated"] is True
     assert answer["prim"] >= 0
     assert isinstance(answer["t"], str) and float.fromhex(answer["t"]) > 0
+
+
+class _LongT:
+    """robustray's target with every reported t stretched by 2^-7 (a planted t error far
+    beyond any tolerance, so its hunt scores exceed 1)."""
+
+    def __init__(self, vertices, faces):
+        self.inner = MeshIntersector(vertices, faces, FLOAT32)
+
+    def intersect(self, o, d, tmax):
+        out = self.inner.intersect(o, d, tmax)
+        return {**out, "t": out["t"] * np.float32(1 + 2.0**-7)}
+
+    def occluded(self, o, d, tmax):
+        return self.inner.occluded(o, d, tmax)
+
+
+@pytest.mark.parametrize("target_name", ["robustray", "mt32", "planted"])
+def test_t_accuracy_hunt_scores_agree_with_the_verdict(target_name):
+    """Hunting on tri.t_accuracy (issue 5's hunting mode for a third-party target): the
+    worker's loop returns a grazing worst case whose score is the t error over the tolerance,
+    and a score above 1 is exactly a violation of the check (the planted target has both)."""
+    from harness.campaign.worker import _hunt
+
+    prop = REGISTRY["tri.t_accuracy"]
+    target = _LongT if target_name == "planted" else load_target(target_name)
+    res = _hunt(prop, target, FLOAT32, 25, 3)
+    worst = res["worst"]
+    assert worst is not None and worst["case"]["family"] == "grazing"
+    assert worst["score"] >= 0 and res["outcome"]["cases"] >= 1
+    assert (worst["score"] > 1) == worst["violates"]
+    batch = gen("grazing", {}, 0, 0, 200, FLOAT32)
+    verdicts = []
+    for i in range(0, 200, 10):
+        case = batch.take([i])
+        score = prop.score(case, target)
+        assert isinstance(score, float)
+        verdicts.append(prop.check(case, target).violations > 0)
+        assert (score > 1) == verdicts[-1]
+    assert any(verdicts) == (target_name == "planted")
