@@ -25,8 +25,10 @@ kernel per step re-derived 1/d and re-validated every pair, several times slower
 closed-box ``intersect_box(variant="corrected")`` on request, also inline
 (:func:`_slab_corrected`, checked against the public kernel the same way); when every
 operand is finite both run as :func:`_slab_finite`, which decides every box the same way in
-fewer operations. The triangle test is :func:`robustray.shapes.triangle.intersect_triangle`
-on the flattened (ray, primitive) pairs of the leaves reached in a step.
+fewer operations. The triangle test is :func:`robustray.shapes.triangle.intersect_triangle`'s
+steps on the flattened (ray, primitive) pairs of the leaves reached in a step, run by
+:func:`_pair_hits` with the per-ray steps done once per ray and the degenerate test once per
+primitive (bit-identical values; tests/unit/test_bvh_kernel.py).
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ from ._validate import as_float_array, as_vectors, check_mesh
 from .errors import InvalidArgument, PrecisionMismatch, RobustRayError, describe
 from .memory import MemoryArena
 from .precision import FLOAT32, FLOAT64, Precision
-from .shapes.triangle import intersect_triangle
+from .shapes import triangle as _tri
 
 __all__ = ["BVH", "node_dtype"]
 
@@ -478,6 +480,15 @@ class BVH:
             )
             self._finite_bounds = bool(np.isfinite(corners).all())
             self._single_prim_leaves = bool(np.all(n_prims[leaves] == 1))
+            self._tri_flat = self._tri.reshape(-1)
+            with np.errstate(all="ignore"):
+                # Step 0 of the kernel depends on the triangle only: decided once per ordered
+                # primitive by the kernel's own function (elementwise, so the same flags as
+                # intersect_triangle computes per pair).
+                t3 = self._tri
+                self._degenerate = _tri._degenerate(
+                    t3[:, 0], t3[:, 1], t3[:, 2], self.prec, self.edge_form
+                )
         return self._cols
 
     def _child_boxes(self) -> np.ndarray:
@@ -565,6 +576,7 @@ class BVH:
 
         # Box test range: one ulp above tmax before any hit (see the class Notes).
         cull_all = np.nextafter(tmax, up)
+        rk = _ray_operands(o, d, tmax, prec)
 
         def in_range(entry, cull):
             # The range half of the box test, against the cull distance (class Notes).
@@ -576,7 +588,7 @@ class BVH:
             # Intersect the leaf children selected by ``mask`` (2, A) in one kernel call.
             pos = np.flatnonzero(mask)
             leaves = kids.ravel()[pos] - n_inner
-            return self._leaves(pos % a, leaves, o, d, tmax, ray, cull, best, any_hit=any_hit)
+            return self._leaves(pos % a, leaves, rk, ray, cull, best, any_hit=any_hit)
 
         def fresh(start, stop):
             # Rays start .. stop - 1 after the root box test: their ids and state columns.
@@ -596,9 +608,7 @@ class BVH:
                 self._leaves(
                     np.arange(ray.size),
                     np.zeros(ray.size, np.int64),
-                    o,
-                    d,
-                    tmax,
+                    rk,
                     ray,
                     cull_all[ray],
                     best,
@@ -689,7 +699,7 @@ class BVH:
                 pop = pop[top[pop] >= cap]
         return best
 
-    def _leaves(self, pos, leaves, o, d, tmax, ray, cull, best, *, any_hit):
+    def _leaves(self, pos, leaves, rk, ray, cull, best, *, any_hit):
         """Intersect the primitives of leaf ``leaves[j]`` with active ray ``pos[j]``, all in one
         kernel call; keep per ray the smallest t, then the lowest face index; narrow ``cull``
         (indexed like ``pos``) of the improved rays. Returns whether any ray improved."""
@@ -705,36 +715,26 @@ class BVH:
             pair_k = np.repeat(leaf_start[leaves] - first, c) + np.arange(pair_pos.size)
         pair_ray = ray[pair_pos]
         self.stats["triangle_tests"] += pair_pos.size
-        # take along axis 0 gathers whole rows (faster than fancy indexing).
-        tri = self._tri.take(pair_k, axis=0)
-        h = intersect_triangle(
-            o.take(pair_ray, axis=0),
-            d.take(pair_ray, axis=0),
-            tmax[pair_ray],
-            tri[:, 0],
-            tri[:, 1],
-            tri[:, 2],
-            edge_form=self.edge_form,
-            prec=prec,
+        hit, pt, delta_t, h_b1, h_b2 = _pair_hits(
+            rk, self._tri_flat, self._degenerate, pair_ray, pair_k, prec, self.edge_form
         )
-        idx = np.flatnonzero(np.isfinite(h.t))  # NaN (NaN rays) and +inf (misses) miss
-        if idx.size == 0:
+        if hit.size == 0:
             return False
-        pp, pt, face = pair_pos[idx], h.t[idx], prims[pair_k[idx]]
-        # Per ray: smallest t, then lowest face index.
-        srt = np.lexsort((face, pt, pp))
-        pp, pt, face, idx = pp[srt], pt[srt], face[srt], idx[srt]
+        # Per ray: smallest t, then lowest face index (j indexes the kernel's hits).
+        pp, face = pair_pos[hit], prims[pair_k[hit]]
+        j = np.lexsort((face, pt, pp))
+        pp, pt, face = pp[j], pt[j], face[j]
         head = np.r_[True, pp[1:] != pp[:-1]]
-        pp, pt, face, idx = pp[head], pt[head], face[head], idx[head]
+        pp, pt, face, j = pp[head], pt[head], face[head], j[head]
         pr = ray[pp]
         better = (pt < best_t[pr]) | ((pt == best_t[pr]) & (face < best_prim[pr]))
         if not better.any():
             return False
-        pp, pr, pt, face, idx = (x[better] for x in (pp, pr, pt, face, idx))
+        pp, pr, pt, face, j = (x[better] for x in (pp, pr, pt, face, j))
         best_t[pr] = pt
         best_prim[pr] = face
-        b1[pr] = h.b1[idx]
-        b2[pr] = h.b2[idx]
+        b1[pr] = h_b1[j]
+        b2[pr] = h_b2[j]
         if any_hit:
             # Occluded: the ray is finished; make it inert.
             cull[pp] = prec.type(-np.inf)
@@ -742,8 +742,121 @@ class BVH:
             # Upper bound of the best hit's exact t, widened for the box test's rounding
             # (see the class Notes).
             with np.errstate(all="ignore"):
-                cull[pp] = np.nextafter((pt + h.delta_t[idx]) * prec.box_enlargement, np.inf)
+                cull[pp] = np.nextafter((pt + delta_t[j]) * prec.box_enlargement, np.inf)
         return True
+
+
+def _ray_operands(o, d, tmax, prec: Precision):
+    """The per-ray part of the triangle kernel's steps 2 and 3, once per ray for
+    :func:`_pair_hits`: ``(floats, axes)`` with ``floats`` (7, N) = the permuted origin
+    (o[kx], o[ky], o[kz]), the shear Sx = -d[kx] / d[kz], Sy = -d[ky] / d[kz], Sz = 1 / d[kz]
+    and tmax, and ``axes`` (3, N) = (kx, ky, kz), kz the dominant axis of |d| by the kernel's
+    own :func:`robustray.shapes.triangle._max_dimension` (ties to the higher index).
+
+    :func:`robustray.shapes.triangle.intersect_triangle` computes the very same values per
+    (ray, triangle) pair (one rounding each: a negation is exact, then one division); a ray
+    meets a few triangles per traversal, so computing them per ray saves the repeats.
+    """
+    n = o.shape[0]
+    with np.errstate(all="ignore"):
+        kz = _tri._max_dimension(np.abs(d))
+        kx = _tri._NEXT_AXIS[kz]
+        ky = _tri._NEXT_AXIS[kx]
+        rows = np.arange(n)
+        floats = np.empty((7, n), prec.dtype)
+        for c, k in enumerate((kx, ky, kz)):
+            floats[c] = o[rows, k]
+        dx, dy, dz = d[rows, kx], d[rows, ky], d[rows, kz]
+        np.divide(-dx, dz, out=floats[3])
+        np.divide(-dy, dz, out=floats[4])
+        np.divide(prec.type(1), dz, out=floats[5])
+        floats[6] = tmax
+    return floats, np.stack([kx, ky, kz])
+
+
+# Offsets of vertex 0, 1, 2 in a flattened (F, 3, 3) [face, vertex, axis] triangle array.
+_VERTEX_OFFSETS = np.array([0, 3, 6], np.intp)[:, None]
+
+
+def _pair_hits(rk, tri_flat, degenerate, pair_ray, pair_k, prec: Precision, edge_form: str):
+    """:func:`robustray.shapes.triangle.intersect_triangle` (``bounds=True``, pbrt's t
+    bound) on (ray ``pair_ray[j]``, ordered primitive ``pair_k[j]``) pairs, reduced to what
+    traversal keeps: ``(hit, t, delta_t, b1, b2)`` of the pairs with a finite t (the pair
+    indices ``hit``, ascending, and their values).
+
+    The same steps as the kernel's ``_intersect``, on the same operands in the same order,
+    so every kept value is bit-identical to the public kernel's (tests/unit/test_bvh_kernel.py
+    compares them on random, degenerate, edge-fallback and NaN cases in both precisions and
+    edge forms). What differs is only the bookkeeping: the per-ray steps come from
+    :func:`_ray_operands`, the degenerate test (step 0) from flags computed once per
+    primitive, the permuted vertex coordinates are gathered straight from the flattened
+    ``tri_flat`` (face k, vertex i, axis a at 9 k + 3 i + a) rather than permuted per pair,
+    no argument is re-validated, and step 10 (the hit point, unused by traversal) is skipped.
+    The steps that tests/quality plants bugs in (edge functions, the double fallback,
+    deltaT) are the kernel module's own functions, looked up at call time.
+
+    Error bound
+    -----------
+    The kernel's: ``|t - t_exact| <= delta_t`` with pbrt's ``delta_t = 3 (gamma(3) max_e
+    max_zt + delta_e max_zt + delta_z max_e) |1/det|`` and a reported hit has ``t > delta_t``;
+    assumptions (round to nearest, finite inputs, no overflow or underflow) and source
+    (PBR 3e section 3.9.6, pbrt-v4 ``IntersectTriangle``) as for
+    :func:`robustray.shapes.triangle.intersect_triangle`.
+    """
+    floats, axes = rk
+    # Indices are in range by construction: mode="wrap" skips take's bounds check.
+    ox, oy, oz, sx, sy, sz, tm = floats.take(pair_ray, axis=1, mode="wrap")
+    ax = axes.take(pair_ray, axis=1, mode="wrap")
+    base = 9 * pair_k
+    with np.errstate(all="ignore"):
+        # Steps 1-3: row i of X, Y, Z holds vertex i, translated by -o, permuted, sheared.
+        X = tri_flat.take((base + ax[0]) + _VERTEX_OFFSETS, mode="wrap")
+        X -= ox
+        Y = tri_flat.take((base + ax[1]) + _VERTEX_OFFSETS, mode="wrap")
+        Y -= oy
+        Z = tri_flat.take((base + ax[2]) + _VERTEX_OFFSETS, mode="wrap")
+        Z -= oz
+        X += sx * Z
+        Y += sy * Z
+        # Steps 4-6: edge functions, the float32 double fallback, signs and det.
+        edges = _tri._edge_functions_v4 if edge_form == "v4" else _tri._edge_functions_v3
+        e0, e1, e2 = edges(X[0], Y[0], X[1], Y[1], X[2], Y[2], prec)
+        e0, e1, e2 = _tri._edge_fallback_double(
+            e0, e1, e2, X[0], Y[0], X[1], Y[1], X[2], Y[2], prec
+        )
+        neg = (e0 < 0) | (e1 < 0) | (e2 < 0)
+        pos = (e0 > 0) | (e1 > 0) | (e2 > 0)
+        det = e0 + e1 + e2
+        alive = ~(neg & pos)
+        alive &= det != 0
+        alive &= ~degenerate.take(pair_k)
+        # The rest is elementwise: on the survivors only (as the kernel does below 75%).
+        rows = np.flatnonzero(alive)
+        e0, e1, e2, det, sz, tm = (x.take(rows) for x in (e0, e1, e2, det, sz, tm))
+        X, Y, Z = (np.take(x, rows, axis=1) for x in (X, Y, Z))
+        # Step 7: scaled z, tScaled and its range tests against tmax * det.
+        Z *= sz
+        t_scaled = e0 * Z[0]
+        t_scaled += e1 * Z[1]
+        t_scaled += e2 * Z[2]
+        tmax_det = tm * det
+        ok = ~((det < 0) & ((t_scaled >= 0) | (t_scaled < tmax_det)))
+        ok &= ~((det > 0) & ((t_scaled <= 0) | (t_scaled > tmax_det)))
+        # Steps 8-9: t and the conservative t > deltaT test; NaN (NaN rays) and +inf miss.
+        inv_det = prec.type(1) / det
+        t = np.multiply(t_scaled, inv_det, out=t_scaled)
+        delta_t = _tri._delta_t(X, Y, Z, e0, e1, e2, inv_det, prec)
+        ok &= ~(t <= delta_t)
+        ok &= np.isfinite(t)
+        keep = np.flatnonzero(ok)
+        inv_det = inv_det[keep]
+        return (
+            rows[keep],
+            t[keep],
+            delta_t[keep],
+            e1[keep] * inv_det,
+            e2[keep] * inv_det,
+        )
 
 
 def _slab_precomputed(o, inv, near, far, factor):
