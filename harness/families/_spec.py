@@ -188,6 +188,49 @@ def draw_strategy(draws: tuple[Draw, ...], params: Mapping[str, Any]):
 
 Builder = Callable[[dict[str, np.ndarray], dict[str, Any], Precision], Any]
 
+#: Cases per build call in :meth:`Family.generate` (see :func:`build_in_chunks`).
+CHUNK_CASES = 16384
+
+
+def build_in_chunks(
+    build: Builder,
+    draws: dict[str, np.ndarray],
+    params: dict[str, Any],
+    prec: Precision,
+    n_lead: int,
+    per_lead: int,
+    chunk_cases: int | None = None,
+):
+    """``build(draws, params, prec)``, run on consecutive slices of the leading axis.
+
+    Every draw has the scene (or operand case) as its leading axis, and every builder
+    computes each output row from that row's draws only (elementwise IEEE operations and
+    per-row reductions, which give the same bits whatever the batch size), so building
+    slices of ``chunk_cases`` cases and concatenating the parts is the same batch, byte for
+    byte (tests/unit/test_families.py checks it for every family). The draws are still
+    sampled for the whole batch at once, so the random stream is unchanged. The point is
+    speed: a slice's temporaries stay in the CPU caches and are recycled by the allocator
+    instead of being fresh pages (measured 2x on ``random`` at 10^6 cases, bench/families.py).
+    ``faces`` is shared by all scenes and taken from the first slice.
+    """
+    step = max(1, (CHUNK_CASES if chunk_cases is None else chunk_cases) // max(1, per_lead))
+    if n_lead <= step:
+        return build(draws, params, prec)
+    pieces = [
+        build({k: v[a : a + step] for k, v in draws.items()}, params, prec)
+        for a in range(0, n_lead, step)
+    ]
+    return _concat(pieces, None)
+
+
+def _concat(pieces: list, key: str | None):
+    first = pieces[0]
+    if isinstance(first, dict):
+        return {k: _concat([p[k] for p in pieces], k) for k in first}
+    if key == "faces":
+        return first
+    return np.concatenate(pieces, axis=0)
+
 
 @dataclass(frozen=True)
 class Family:
@@ -245,7 +288,8 @@ class Family:
         r = self.rays_per_scene(full)
         s = -(-int(n_cases) // r)
         draws = draw_numpy(self.draws(full), full, rng, s, r)
-        return self._finish(self.build(draws, full, prec), full, int(seed), int(batch_index), prec)
+        parts = build_in_chunks(self.build, draws, full, prec, s, r)
+        return self._finish(parts, full, int(seed), int(batch_index), prec)
 
     def build_from_draws(self, draws, params, prec, seed=0, batch_index=0):
         """The batch built from explicit draws (what :meth:`strategy` uses)."""

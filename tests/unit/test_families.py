@@ -601,3 +601,25 @@ def test_exact_tier_int64_paths_at_their_width_limits(bits):
     c, r, so, sd = x[:, :3], np.abs(x[:, 3]), x[:, 4:7], x[:, 7:10]
     swant = np.array([_sphere_fraction(c[i], r[i], so[i], sd[i]) for i in range(n)], np.int8)
     assert np.array_equal(_sphere_crossing_ints(c, r, so, sd), swant)
+
+
+# ---- chunked generation ------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=lambda p: p.name)
+@pytest.mark.parametrize("name", sorted(FAMILIES))
+def test_chunked_build_is_byte_identical_to_one_build(name, prec, monkeypatch):
+    # Family.generate builds slices of CHUNK_CASES cases (harness.families._spec); every
+    # family must give the same bytes as one build over all the draws. Small chunks of an
+    # uneven size make several slices and a short last one.
+    from harness.families import _spec
+
+    fam = FAMILIES[name]
+    full = fam.resolve({})
+    r = fam.rays_per_scene(full)
+    monkeypatch.setattr(_spec, "CHUNK_CASES", 37 * r)
+    chunked = gen(name, {}, 5, 2, 250 * r, prec)
+    s = -(-250 * r // r)
+    draws = _spec.draw_numpy(fam.draws(full), full, _spec.batch_rng(name, full, 5, 2), s, r)
+    whole = fam.build_from_draws(draws, {}, prec, seed=5, batch_index=2)
+    assert _same_bytes(chunked, whole)
