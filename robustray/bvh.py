@@ -720,12 +720,18 @@ class BVH:
         )
         if hit.size == 0:
             return False
-        # Per ray: smallest t, then lowest face index (j indexes the kernel's hits).
+        # Per ray: smallest t, then lowest face index (j indexes the kernel's hits). Scatter
+        # minima instead of a sort: a ray's pairs in one call have distinct faces (distinct
+        # leaves hold distinct primitives), so exactly one hit per ray survives both.
         pp, face = pair_pos[hit], prims[pair_k[hit]]
-        j = np.lexsort((face, pt, pp))
+        n_active = cull.shape[0]
+        t_min = np.full(n_active, np.inf, prec.dtype)
+        np.minimum.at(t_min, pp, pt)
+        j = np.flatnonzero(pt == t_min[pp])
+        face_min = np.full(n_active, np.iinfo(np.int64).max, np.int64)
+        np.minimum.at(face_min, pp[j], face[j])
+        j = j[face[j] == face_min[pp[j]]]
         pp, pt, face = pp[j], pt[j], face[j]
-        head = np.r_[True, pp[1:] != pp[:-1]]
-        pp, pt, face, j = pp[head], pt[head], face[head], j[head]
         pr = ray[pp]
         better = (pt < best_t[pr]) | ((pt == best_t[pr]) & (face < best_prim[pr]))
         if not better.any():
@@ -762,16 +768,20 @@ def _ray_operands(o, d, tmax, prec: Precision):
         kz = _tri._max_dimension(np.abs(d))
         kx = _tri._NEXT_AXIS[kz]
         ky = _tri._NEXT_AXIS[kx]
-        rows = np.arange(n)
+        # Component k of row r at 3 r + k of the flattened rows (a take, not a 2-d index).
+        at = [3 * np.arange(n) + k for k in (kx, ky, kz)]
         floats = np.empty((7, n), prec.dtype)
-        for c, k in enumerate((kx, ky, kz)):
-            floats[c] = o[rows, k]
-        dx, dy, dz = d[rows, kx], d[rows, ky], d[rows, kz]
+        o_flat = np.ascontiguousarray(o).reshape(-1)
+        d_flat = np.ascontiguousarray(d).reshape(-1)
+        for c in range(3):
+            o_flat.take(at[c], out=floats[c], mode="wrap")
+        dx, dy, dz = (d_flat.take(i, mode="wrap") for i in at)
         np.divide(-dx, dz, out=floats[3])
         np.divide(-dy, dz, out=floats[4])
         np.divide(prec.type(1), dz, out=floats[5])
         floats[6] = tmax
-    return floats, np.stack([kx, ky, kz])
+    # One byte per axis index: the pair gathers move less memory.
+    return floats, np.stack([kx, ky, kz]).astype(np.int8)
 
 
 # Offsets of vertex 0, 1, 2 in a flattened (F, 3, 3) [face, vertex, axis] triangle array.
