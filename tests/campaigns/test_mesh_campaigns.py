@@ -32,8 +32,9 @@ def figures(tmp_path_factory):
 
 _VERTEX_LEAK = pytest.mark.xfail(
     strict=True,
-    reason="pbrt's float32 watertight test misses a ray exactly through a vertex from inside "
-    "(batch 11, ray 28752 of this seeded campaign; docs/findings.md, Meshes)",
+    reason="pbrt's float32 watertight test misses rays exactly through a vertex from inside "
+    "when the one face its rounded edge functions accept is seen edge-on: 2 of 10^6 rays "
+    "(batch 11, ray 28752 and batch 17, ray 31651, the pole; docs/findings.md, Meshes)",
 )
 
 
@@ -51,8 +52,8 @@ def test_robustray_never_leaks(figures, mesh) -> None:
 @pytest.mark.xfail(
     strict=True,
     reason="Embree (robust) misses rays passing exactly through a vertex of a closed mesh: "
-    "1.25e-4 on the uv sphere, 5e-5 on the heightfield in the first 40,000 rays, above its "
-    "own 2e-5 verify tolerance (docs/findings.md, Meshes)",
+    "1.86e-4 on icosphere3, 6.4e-5 on the uv sphere, 2.3e-5 on the heightfield at 10^6 rays "
+    "each, above its own 2e-5 verify tolerance (docs/findings.md, Meshes)",
 )
 @pytest.mark.parametrize("mesh", list(mesh_campaign.MESHES))
 def test_embree_within_its_verify_tolerance(figures, mesh) -> None:
