@@ -5,7 +5,8 @@ the violation persists. Left alone it walks a box counterexample down to a point
 origin with a zero direction and tmax = 0: still a violation, but of nothing a user can read.
 A shrunk case is therefore admitted only if it keeps every non-degeneracy *feature* its
 original had (finite inputs, non-zero directions, positive tmax, triangles of non-zero exact
-area, boxes with pmin < pmax on every axis, positive radii). A feature the original lacked
+area, boxes with pmin < pmax on every axis, positive radii, interval operands whose value and
+exact pick lie in [low, high]). A feature the original lacked
 (the ``degenerate`` and ``nonfinite`` families are made of such cases) is not required.
 """
 
@@ -61,6 +62,16 @@ def features(batch: object) -> dict[str, bool]:
         out["proper_box"] = bool((v[:, 0] < v[:, 7]).all())
     elif faces is not None and v is not None and len(faces) and out.get("finite", False):
         out["nondegenerate_faces"] = all(_exact_nonzero_area(vs, faces) for vs in v)
+    lo, hi = arrays.get("low"), arrays.get("high")
+    if lo is not None and hi is not None:
+        # Interval operands: the property checks the result against the exact picks, so a
+        # pick outside its operand's interval (which shrinking one leaf at a time produces)
+        # would make any result a "violation" of nothing.
+        with np.errstate(invalid="ignore"):
+            for name in ("value", "pick"):
+                x = arrays.get(name)
+                if x is not None:
+                    out[f"{name}_in_interval"] = bool(((lo <= x) & (x <= hi)).all())
     r = arrays.get("extras.radius")
     if r is not None:
         with np.errstate(invalid="ignore"):

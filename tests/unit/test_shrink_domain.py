@@ -34,3 +34,19 @@ def test_degenerate_family_may_stay_degenerate():
     keep = features(case)
     assert not keep.get("nondegenerate_faces", True)
     assert admits(case, keep)
+
+
+def test_interval_picks_stay_inside_their_intervals():
+    """Found in a quick preset: shrinking interval.enclosure one leaf at a time reached
+    low = high = 0 with the exact pick 1 (outside), which any result 'violates'."""
+    case = gen("interval_operands", {"arity": 4}, 0, 0, 1, FLOAT32).take([0])
+    keep = features(case)
+    assert keep["value_in_interval"] and keep["pick_in_interval"]
+    leaves = case.float_leaves()
+    lo, hi, pick = (leaves[k].copy() for k in ("low", "high", "pick"))
+    lo[0, 2] = hi[0, 2] = np.float32(0)
+    pick[0, 2] = np.float32(1)
+    bad = case.with_leaves({"low": lo, "high": hi, "pick": pick})
+    assert not features(bad)["pick_in_interval"]
+    assert not admits(bad, keep)
+    assert admits(case, keep)
