@@ -492,13 +492,19 @@ class BVH:
         return self._cols
 
     def _child_boxes(self) -> np.ndarray:
-        """(2, 3, 2, interior): [side, axis, child, parent] corners of each interior node's
-        children (side 0 pmin, 1 pmax; child 0 first), so that one gather by the parent
-        index fetches a step's twelve corners (traversal numbering, see :meth:`_columns`)."""
+        """(14, interior) unsigned ints of the working width: rows 0-11 the bits of the
+        [side, axis, child] corners of each interior node's children (side 0 pmin, 1 pmax;
+        child 0 first), rows 12-13 its two children as signed ints of that width
+        (traversal numbering, see :meth:`_columns`), so that one gather by the parent index
+        fetches a step's twelve corners and two children (views of the gathered rows)."""
         if self._child_box is None:
             corners, n_inner, kids, _, _, _ = self._columns()
             per_node = corners.reshape(2, 3, -1)
-            self._child_box = np.ascontiguousarray(per_node[:, :, kids])
+            w = self.prec.dtype.itemsize
+            table = np.empty((14, n_inner), np.dtype(f"u{w}"))
+            table[:12] = per_node[:, :, kids].reshape(12, n_inner).view(table.dtype)
+            table[12:] = kids.astype(np.dtype(f"i{w}")).view(table.dtype)
+            self._child_box = table
         return self._child_box
 
     def _traverse(self, o, d, tmax, *, any_hit: bool):
@@ -546,14 +552,20 @@ class BVH:
         o_all = np.ascontiguousarray(o.T)[:, None, :]
         dir_all = np.ascontiguousarray((d if corrected else inv_all).T)[:, None, :]
         finite = self._finite_bounds and all(np.isfinite(x).all() for x in (o, d, inv_all))
+        # Node indices are ints of the working width (they share the step table's rows).
+        kt = np.dtype(f"i{dt.itemsize}")
         if finite:
             # No slab distance can be NaN: the shorter form decides every box the same
             # way, from each child's own corners (one gather by parent, no dirIsNeg).
             ray_cols = [o_all, dir_all]
-            child_box = self._child_boxes()
+            table = self._child_boxes()
 
-            def box_children(cur, kids, ao, adir):
-                g = child_box.take(cur, axis=3, mode="wrap")
+            def fetch(cur):
+                # The children of each ray's node and their corners, in one gather.
+                g = table.take(cur, axis=1, mode="wrap")
+                return g[12:].view(kt), g[:12].view(dt).reshape(2, 3, 2, -1)
+
+            def box_children(kids, g, ao, adir):
                 return _slab_finite(ao, adir, g[0], g[1], widen, corrected=corrected)
 
             root = corners.reshape(2, 3, n_nodes)[:, :, :1, None]
@@ -565,8 +577,12 @@ class BVH:
             a3 = np.arange(3)[:, None, None]
             ray_cols = [o_all, dir_all, (3 * neg + a3) * n_nodes, (3 * ~neg + a3) * n_nodes]
             slab = _slab_corrected if corrected else _slab_precomputed
+            kid_rows = kid_table.astype(kt)
 
-            def box_children(cur, kids, ao, adir, near_off, far_off):
+            def fetch(cur):
+                return kid_rows.take(cur, axis=1, mode="wrap"), None
+
+            def box_children(kids, _, ao, adir, near_off, far_off):
                 near = corners.take(near_off + kids, mode="wrap")
                 far = corners.take(far_off + kids, mode="wrap")
                 return slab(ao, adir, near, far, widen)
@@ -616,12 +632,13 @@ class BVH:
                 )
             return best
         depth = max(self.depth, 1) + 1
-        stack_node = np.zeros(depth * cap, np.int32)
+        stack_node = np.zeros(depth * cap, kt)
         stack_entry = np.zeros(depth * cap, dt)
         used = np.zeros(cap, bool)
         # State of the active rays: global id, stack slot, node, stack top (the index of
         # the slot's next free entry, sp * cap + slot), cull distance, box operands.
-        ray, slot, cur, top = (np.zeros(0, np.int64) for _ in range(4))
+        ray, slot, top = (np.zeros(0, np.int64) for _ in range(3))
+        cur = np.zeros(0, kt)
         cull = np.zeros(0, dt)
         cols = [x[:, :, :0] for x in ray_cols]
         alive = np.zeros(0, bool)
@@ -643,7 +660,7 @@ class BVH:
                     free = np.flatnonzero(~used)[:m]
                     used[free] = True
                     ray, slot = np.concatenate([ray, new]), np.concatenate([slot, free])
-                    cur = np.concatenate([cur, np.zeros(m, np.int64)])
+                    cur = np.concatenate([cur, np.zeros(m, kt)])
                     top = np.concatenate([top, free])
                     cull = np.concatenate([cull, cull_all[new]])
                     cols = [
@@ -663,8 +680,8 @@ class BVH:
             stats["steps"] += 1
             # Live rays' tests (the inert ones kept in place are computed but not counted).
             stats["box_tests"] += 2 * n_live
-            kids = kid_table.take(cur, axis=1, mode="wrap")
-            ok, entry = box_children(cur, kids, *cols)
+            kids, boxes = fetch(cur)
+            ok, entry = box_children(kids, boxes, *cols)
             hit = ok & in_range(entry, cull)
             is_leaf = kids >= n_inner
             leaf_hit = hit & is_leaf
