@@ -94,6 +94,25 @@ def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.sum(a * b, axis=-1)
 
 
+def sum3(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """``np.sum`` over a size-3 last axis, bit for bit, from three coordinate rows.
+
+    numpy reduces a short contiguous axis in order from +0: ((0 + a) + b) + c. That is
+    (a + b) + c except that the reduction never returns -0 (a sum of two zeros in round to
+    nearest is -0 only if both are -0, and the chain starts at +0); adding +0 at the end maps
+    -0 to +0 and leaves every other value (and NaN, inf) unchanged. Three elementwise
+    operations on contiguous rows are several times faster than the strided reduction.
+    Integer rows are summed as they are (adding a float would promote them).
+    """
+    total = (a + b) + c
+    return total + 0.0 if total.dtype.kind == "f" else total
+
+
+def norm3(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """``np.linalg.norm(v, axis=-1)`` bit for bit from coordinate rows (sqrt of sum3 of squares)."""
+    return np.sqrt(sum3(x * x, y * y, z * z))
+
+
 def angle_to_plane(d: np.ndarray, n: np.ndarray) -> np.ndarray:
     """Angle (rad, float64) between direction d and the plane of normal n."""
     d = d.astype(np.float64)

@@ -34,6 +34,8 @@ from ._common import (
     fold_barycentrics,
     lattice_frame,
     lattice_world,
+    norm3,
+    sum3,
     unit,
 )
 from ._exact import exact_sum_mask, sphere_crossing
@@ -398,30 +400,40 @@ def vertex_build(draws, params, prec):
     d, _ = _ray_vector(draws, "ray_z", "ray_phi", "distance")
     d[np.all(d == 0, axis=-1), 0] = 1
     df = d.astype(np.float64)
-    dh = df / np.linalg.norm(df, axis=-1, keepdims=True)
+    # the per-scene frame is (S,)-sized work; np.cross with the helper rows fixes the signs
+    # of zero components, which reach arctan2 below
+    dnorm = norm3(df[:, 0], df[:, 1], df[:, 2])
+    dh = df / dnorm[:, None]
     helper = np.where(np.abs(dh[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
     u1 = np.cross(dh, helper)
-    u1 /= np.linalg.norm(u1, axis=-1, keepdims=True)
+    u1 /= norm3(u1[:, 0], u1[:, 1], u1[:, 2])[:, None]
     u2 = np.cross(dh, u1)
     phi = draws["fan_phase"][:, None] + TAU * (np.arange(k) + draws["fan_jitter"]) / k
     rad = draws["fan_radii"] * g
     hgt = draws["fan_heights"] * params["bump"] * rad
-    ring = (rad * np.cos(phi))[..., None] * u1[:, None] + (rad * np.sin(phi))[..., None] * u2[
-        :, None
+    rc, rs = rad * np.cos(phi), rad * np.sin(phi)
+    # the ring as three contiguous (S, k) coordinate rows: every product and sum below is
+    # one elementwise pass instead of a strided reduction over a size-3 axis
+    ring = [
+        _round_int((rc * u1[:, c, None] + rs * u2[:, c, None]) + hgt * dh[:, c, None])
+        for c in range(3)
     ]
-    ring = _round_int(ring + hgt[..., None] * dh[:, None])
-    nxt = np.roll(ring, -1, axis=1)
-    normals = cross_int(ring, nxt)  # (S, k, 3) exact int64, shared with theta below
-    orient = dot(d[:, None, :], normals)  # (S, k) exact int64
+    nxt = [np.roll(x, -1, axis=1) for x in ring]
+    normals = _cross_rows(ring, nxt)  # exact int64 (S, k) rows, shared with theta below
+    orient = d[:, 0, None] * normals[0] + d[:, 1, None] * normals[1] + d[:, 2, None] * normals[2]
     same_sign = np.all(orient > 0, axis=1) | np.all(orient < 0, axis=1)
-    ring64 = ring.astype(np.float64)
-    px = dot(ring64, u1[:, None])
-    py = dot(ring64, u2[:, None])
+    ring64 = [x.astype(np.float64) for x in ring]
+    px = sum3(*(ring64[c] * u1[:, c, None] for c in range(3)))
+    py = sum3(*(ring64[c] * u2[:, c, None] for c in range(3)))
     ang = np.arctan2(py, px)
     step = np.mod(np.roll(ang, -1, axis=1) - ang + math.pi, TAU) - math.pi
     winding = np.round(np.sum(step, axis=1) / TAU).astype(np.int64)
     must = same_sign & (np.abs(winding) == 1)
-    n = np.concatenate([np.zeros((s, 1, 3), np.int64), ring, -d[:, None, :]], axis=1)
+    n = np.empty((s, k + 2, 3), np.int64)
+    n[:, 0] = 0
+    for c in range(3):
+        n[:, 1 : k + 1, c] = ring[c]
+    n[:, k + 1] = -d
     world = lattice_world(prec, n, q, t_int)
     faces = np.stack(
         [
@@ -431,14 +443,21 @@ def vertex_build(draws, params, prec):
         ],
         axis=-1,
     )
-    theta = np.min(angle_to_plane(d[:, None, :], normals), axis=1)
+    # angle_to_plane(d, normals) on rows: |d.n| / (|d| |n|), the same operations
+    nf = [x.astype(np.float64) for x in normals]
+    with np.errstate(all="ignore"):
+        sin_t = np.abs(sum3(*(df[:, c, None] * nf[c] for c in range(3)))) / (
+            dnorm[:, None] * norm3(*nf)
+        )
+    theta = np.min(np.arcsin(np.clip(sin_t, 0.0, 1.0)), axis=1)
+    w0 = world[:, 0].astype(np.float64)
     meta = {
         "theta": theta[:, None],
         "winding": winding,
-        "distance": (np.linalg.norm(df, axis=-1) * q)[:, None],
+        "distance": (dnorm * q)[:, None],
         "scale": q * g,
         "quantum": q,
-        "offset": np.linalg.norm(world[:, 0].astype(np.float64), axis=-1),
+        "offset": norm3(w0[:, 0], w0[:, 1], w0[:, 2]),
     }
     return {
         "vertices": world[:, : k + 1],
@@ -449,6 +468,15 @@ def vertex_build(draws, params, prec):
         "must_hit": must[:, None],
         "meta": meta,
     }
+
+
+def _cross_rows(a, b):
+    """a x b for vectors given as three coordinate rows (any equal shapes)."""
+    return (
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    )
 
 
 # ---- far -------------------------------------------------------------------------------------

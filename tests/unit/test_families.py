@@ -623,3 +623,21 @@ def test_chunked_build_is_byte_identical_to_one_build(name, prec, monkeypatch):
     draws = _spec.draw_numpy(fam.draws(full), full, _spec.batch_rng(name, full, 5, 2), s, r)
     whole = fam.build_from_draws(draws, {}, prec, seed=5, batch_index=2)
     assert _same_bytes(chunked, whole)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64, np.int64])
+def test_sum3_and_norm3_have_the_bits_of_numpy_reductions(dtype):
+    # the generators replace np.sum / np.linalg.norm over a size-3 axis by these row helpers
+    from harness.families._common import norm3, sum3
+
+    rng = np.random.default_rng(11)
+    if dtype is np.int64:
+        x = rng.integers(-(2**40), 2**40, (3000, 3))
+    else:
+        x = (rng.standard_normal((3000, 3)) * 10.0 ** rng.uniform(-30, 30, (3000, 3))).astype(dtype)
+        x[:600] = rng.choice([0.0, -0.0, 1.0, -1.0, np.inf, -np.inf, np.nan], (600, 3))
+    rows = [np.ascontiguousarray(x[:, k]) for k in range(3)]
+    with np.errstate(all="ignore"):
+        assert sum3(*rows).tobytes() == np.sum(x, axis=-1).tobytes()
+        if dtype is not np.int64:
+            assert norm3(*rows).tobytes() == np.linalg.norm(x, axis=-1).tobytes()
