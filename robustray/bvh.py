@@ -697,11 +697,15 @@ class BVH:
             i0, i1 = inner
             e0, e1 = entry
             second = i1 & (~i0 | (e1 < e0))
-            # Push the farther child when both are in range (a harmless write into the free
-            # entry for the other rays), visit the nearer one.
-            stack_node[top] = np.where(second, kids[0], kids[1])
-            stack_entry[top] = np.where(second, e0, e1)
-            np.add(top, cap, out=top, where=i0 & i1)
+            # Push the farther child when both are in range (about a fifth of the rays on
+            # bench/bvh.py's sphere: gathered, not written for every ray), visit the nearer.
+            pb = np.flatnonzero(i0 & i1)
+            if pb.size:
+                tp = top.take(pb)
+                sb = second.take(pb)
+                stack_node[tp] = np.where(sb, kids[0].take(pb), kids[1].take(pb))
+                stack_entry[tp] = np.where(sb, e0.take(pb), e1.take(pb))
+                top[pb] = tp + cap
             cur = np.where(second, kids[1], kids[0])
             alive = i0 | i1
             pop = np.flatnonzero(~alive & (top >= cap))
