@@ -11,10 +11,13 @@ from __future__ import annotations
 import numpy as np
 
 from ._validate import as_float_array, as_vectors
-from .errors import InvalidArgument, describe
+from .eft import inner_product
+from .errors import InvalidArgument, PrecisionMismatch, describe
 from .precision import FLOAT64, Precision, resolve_precision
 
-__all__ = ["Transform", "look_at", "rotate", "scale", "translate"]
+__all__ = ["Transform", "compose", "look_at", "rotate", "scale", "translate"]
+
+_COMPOSE_VARIANTS = ("v3", "v4")
 
 
 def _vec3(value, name: str, prec: Precision | None) -> tuple[np.ndarray, Precision]:
@@ -42,6 +45,16 @@ def _matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return (a[:, 0:1] * b[0:1, :] + a[:, 1:2] * b[1:2, :] + a[:, 2:3] * b[2:3, :]) + a[:, 3:4] * b[
         3:4, :
     ]
+
+
+def _matmul_v4(a: np.ndarray, b: np.ndarray, prec: Precision) -> np.ndarray:
+    """pbrt-v4 ``SquareMatrix<4> operator*``: each entry is
+    ``InnerProduct(a_i0, b_0j, a_i1, b_1j, a_i2, b_2j, a_i3, b_3j)`` (compensated, so within
+    about one rounding of the exact sum; :func:`robustray.eft.inner_product`)."""
+    terms = []
+    for k in range(4):
+        terms += [a[:, k : k + 1], b[k : k + 1, :]]
+    return np.asarray(inner_product(*terms, prec=prec), dtype=prec.dtype)
 
 
 def _invert(m: np.ndarray, prec: Precision) -> np.ndarray:
@@ -138,16 +151,7 @@ class Transform:
         """``self @ other``: apply ``other`` first (pbrt ``operator*``)."""
         if not isinstance(other, Transform):
             return NotImplemented
-        if other.prec is not self.prec:
-            from .errors import PrecisionMismatch
-
-            raise PrecisionMismatch(
-                f"cannot compose a {self.prec.name} transform with a {other.prec.name} one"
-            )
-        with np.errstate(all="ignore"):
-            return Transform(
-                _matmul(self.m, other.m), _matmul(other.m_inv, self.m_inv), prec=self.prec
-            )
+        return compose(self, other, variant="v3")
 
     __mul__ = __matmul__
 
@@ -395,6 +399,57 @@ class Transform:
             self._out(o_err, single),
             self._out(d_err, single),
         )
+
+
+def compose(a: Transform, b: Transform, *, variant: str = "v3") -> Transform:
+    """pbrt ``a * b`` (apply ``b`` first): ``Transform(a.m b.m, b.mInv a.mInv)``.
+
+    ``variant="v3"`` multiplies as pbrt-v3 ``Matrix4x4::Mul`` (plain sums, left to right;
+    what ``a @ b`` does); ``variant="v4"`` as pbrt-v4 ``SquareMatrix<4> operator*``, whose
+    entries are compensated ``InnerProduct`` sums. Neither pbrt checks or bounds how far the
+    composed inverse is from the inverse of the composed matrix: both are rounded products, so
+    ``m @ m_inv`` is the identity only up to rounding, and that gap is amplified by the
+    conditioning of the factors (docs/findings.md, "Ray/sphere: spawned rays re-hit randomly
+    transformed spheres").
+
+    Parameters
+    ----------
+    a, b : Transform
+        Of the same precision (else :class:`~robustray.errors.PrecisionMismatch`).
+    variant : {"v3", "v4"}
+
+    Returns
+    -------
+    Transform
+
+    Error bound
+    -----------
+    v3: each entry is a left-to-right sum of four rounded products, within
+    ``gamma(4) sum_k |a_ik b_kj|`` of the exact entry. v4: within
+    ``u |sum_k a_ik b_kj| + gamma(4)^2 sum_k |a_ik b_kj|`` (the ``InnerProduct`` bound). Both
+    are bounds on the stored matrices' entries; nothing bounds ``m @ m_inv - I``. Round to
+    nearest, finite inputs, no overflow or underflow. Source: pbrt-v3 ``transform.cpp``
+    ``Matrix4x4::Mul`` and ``Transform::operator*``; pbrt-v4 ``util/math.h``
+    ``SquareMatrix<4> operator*``, ``util/transform.cpp`` ``Transform::operator*``; PBR 4e
+    section B.2.9 (InnerProduct).
+    """
+    if not isinstance(a, Transform) or not isinstance(b, Transform):
+        raise InvalidArgument(
+            f"a={describe(a)} and b={describe(b)} must both be robustray Transforms"
+        )
+    if variant not in _COMPOSE_VARIANTS:
+        raise InvalidArgument(f"variant={variant!r} must be one of {_COMPOSE_VARIANTS}")
+    if b.prec is not a.prec:
+        raise PrecisionMismatch(
+            f"cannot compose a {a.prec.name} transform with a {b.prec.name} one"
+        )
+    prec = a.prec
+    with np.errstate(all="ignore"):
+        if variant == "v3":
+            m, m_inv = _matmul(a.m, b.m), _matmul(b.m_inv, a.m_inv)
+        else:
+            m, m_inv = _matmul_v4(a.m, b.m, prec), _matmul_v4(b.m_inv, a.m_inv, prec)
+    return Transform(m, m_inv, prec=prec)
 
 
 # ------------------------------------------------------------------------------------------
