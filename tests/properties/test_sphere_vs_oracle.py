@@ -17,7 +17,11 @@ Claims tested (both precisions, both variants unless marked):
   box, one inside-or-on and one outside-or-on the sphere, so it meets the exact world sphere
   M2(S) too. Fails in float64 at the poles (pbrt's 1e-5 r fix): strict xfail.
 - ``spawn.no_self_hit``: rays spawned from hits (SpawnRay outward, SpawnRayTo toward far
-  points) are not reported as hitting the sphere again (pbrt's Reintersect tests).
+  points) are not reported as hitting the sphere again (pbrt's Reintersect tests, with
+  pbrt-v4's randomTransform S T R for the transformed sphere); a reported re-hit is called true
+  when the exact object-space ray has a root in (0, tmax]. v3 fails under the transforms:
+  strict xfail. On R T S transforms (rotation after a non-uniform scale) pbrt-v4 re-hits too,
+  because the stored inverse matrix is not the inverse: pinned counterexamples, strict xfail.
 - The grazing loss of the conservative discriminant is measured, and every loss is checked to
   be explained by an enclosure that straddles 0 (the exact discriminant is positive and lies in
   v4's discriminant interval).
@@ -43,6 +47,7 @@ from robustray import (
     translate,
 )
 from robustray.shapes import sphere as sph
+from robustray.transform import compose
 
 PRECS = [FLOAT32, FLOAT64]
 VARIANTS = ["v4", "v3"]
@@ -191,25 +196,81 @@ def uniform_sphere(rng, n):
     return np.stack([rad * np.cos(phi), rad * np.sin(phi), z], axis=1)
 
 
-def random_transform(rng, prec):
-    """pbrt-v4 ``randomTransform``: Scale(pExp(4) x 3) then Translate(+-pExp(8) x 3) then
-    Rotate(20 U(-10, 10) degrees, uniform axis); returned as object-to-world."""
+def random_transform(rng, prec, variant="v4", order="pbrt"):
+    """pbrt-v4 ``randomTransform`` (shapes_test.cpp), returned as object-to-world.
+
+    pbrt builds ``t = Transform(); t = t * Scale(pExp(4) x 3); t = t * Translate(+-pExp(8) x 3);
+    t = t * Rotate(20 U(-10, 10) degrees, uniform axis)``, so the matrix is S T R: a point is
+    rotated first, then translated, then scaled (non-uniformly). The products are ``variant``'s
+    (v4: ``InnerProduct`` entries; v3: pbrt-v3's plain sums; :func:`robustray.transform.compose`).
+
+    ``order="rts"`` composes the same factors the other way, R T S (scale first, then rotate:
+    what a scene file's ``Rotate ... Scale ...`` builds). pbrt's test never makes it; there the
+    stored inverse ``S^-1 T^-1 R^T`` is far from the inverse of the stored ``R T S``
+    (docs/findings.md, 'Ray/sphere: spawned rays re-hit randomly transformed spheres').
+    """
     s = p_exp(rng, 4, 3)
     t = p_exp(rng, 8, 3) * np.where(rng.random(3) < 0.5, -1.0, 1.0)
     axis = uniform_sphere(rng, 1)[0]
     theta = float(20 * rng.uniform(-10, 10))
     dt = prec.type
-    return (
-        rotate(theta, axis.astype(dt), prec=prec)
-        @ translate(t.astype(dt), prec=prec)
-        @ scale(s.astype(dt), prec=prec)
-    )
+    factors = [
+        scale(s.astype(dt), prec=prec),
+        translate(t.astype(dt), prec=prec),
+        rotate(theta, axis.astype(dt), prec=prec),
+    ]
+    if order == "rts":
+        factors.reverse()
+    elif order != "pbrt":
+        raise ValueError(f"order={order!r}")
+    eye = np.eye(4, dtype=prec.dtype)
+    out = Transform(eye, eye, prec=prec)
+    for f in factors:
+        out = compose(out, f, variant=variant)
+    return out
 
 
-def reintersect_primaries(rng, prec, n_trials, *, transformed: bool, partial: bool):
+@pytest.mark.parametrize("prec", PRECS, ids=lambda p: p.name)
+def test_random_transform_is_pbrt_v4s_order(prec):
+    """Pins the generator to pbrt-v4's randomTransform: the matrix is S T R (m_ij = s_i R_ij,
+    m_i3 = s_i t_i, one rounding each) and its inverse R^T T^-1 S^-1; ``order="rts"`` is the
+    other order (m_ij = R_ij s_j). The former R T S default caused the recorded re-hits."""
+    for seed in range(5):
+        draws = np.random.default_rng(seed)
+        sv = p_exp(draws, 4, 3).astype(prec.dtype)
+        tv = (p_exp(draws, 8, 3) * np.where(draws.random(3) < 0.5, -1.0, 1.0)).astype(prec.dtype)
+        axis = uniform_sphere(draws, 1)[0].astype(prec.dtype)
+        rot = rotate(float(20 * draws.uniform(-10, 10)), axis, prec=prec)
+        otw = random_transform(np.random.default_rng(seed), prec)
+        assert otw.m.dtype == otw.m_inv.dtype == prec.dtype
+        with np.errstate(all="ignore"):
+            assert np.array_equal(otw.m[:3, :3], sv[:, None] * rot.m[:3, :3])
+            assert np.array_equal(otw.m[:3, 3], sv * tv)
+            assert np.array_equal(otw.m_inv[:3, :3], rot.m_inv[:3, :3] * (prec.type(1) / sv))
+            rts = random_transform(np.random.default_rng(seed), prec, order="rts")
+            assert np.array_equal(rts.m[:3, :3], rot.m[:3, :3] * sv)
+            assert np.array_equal(rts.m_inv[:3, 3], (prec.type(1) / sv) * -tv)
+        lo, hi = world_bounds(otw, prec.type(2), prec)
+        corners = otw.apply_point(np.array([[-2, -2, -2], [2, 2, 2]], prec.dtype))
+        assert lo.dtype == prec.dtype and (lo <= corners).all() and (corners <= hi).all()
+
+
+def world_bounds(otw: Transform, radius, prec):
+    """pbrt ``Sphere::Bounds()``: the object box [-r, r]^3 through ``Transform(Bounds3f)``
+    (its 8 corners by the plain point transform, then their union)."""
+    r = prec.type(radius)
+    corners = np.array([[x, y, z] for x in (-r, r) for y in (-r, r) for z in (-r, r)],
+                       dtype=prec.dtype)
+    w = otw.apply_point(corners)
+    return w.min(axis=0), w.max(axis=0)
+
+
+def reintersect_primaries(rng, prec, n_trials, *, transformed: bool, partial: bool,
+                          variant="v4", order="pbrt"):
     """pbrt's TestReintersectConvex setup: one sphere (radius pExp(4)) per trial, origin
-    (pExp(8), pExp(8), pExp(8)), target uniform in the world bound, d normalised half the
-    time. Yields (kwargs for intersect_sphere, o, d) per trial."""
+    (pExp(8), pExp(8), pExp(8)), target uniform in the sphere's world bounds (pbrt's
+    ``bbox.Lerp(t)``), d normalised half the time. Yields (kwargs for intersect_sphere, o, d)
+    per trial."""
     dt = prec.type
     for _ in range(n_trials):
         r = p_exp(rng, 4)
@@ -218,13 +279,17 @@ def reintersect_primaries(rng, prec, n_trials, *, transformed: bool, partial: bo
             kw["z_min"] = dt(-r if rng.random() < 0.5 else rng.uniform(-r, r))
             kw["z_max"] = dt(r if rng.random() < 0.5 else rng.uniform(-r, r))
             kw["phi_max"] = 360.0 if rng.random() < 0.5 else float(rng.random() * 360)
-        corner = rng.uniform(-r, r, 3)
+        u = rng.random(3)
         if transformed:
-            otw = random_transform(rng, prec)
+            otw = random_transform(rng, prec, variant, order)
             kw["object_from_world"] = otw.inverse()
-            target = otw.m.astype(np.float64)[:3, :3] @ corner + otw.m.astype(np.float64)[:3, 3]
+            lo, hi = world_bounds(otw, r, prec)
+            ut = u.astype(dt)
+            with np.errstate(all="ignore"):
+                # pbrt Bounds3::Lerp: Lerp(t, a, b) = (1 - t) a + t b per axis, in Float.
+                target = ((dt(1) - ut) * lo + ut * hi).astype(np.float64)
         else:
-            target = corner
+            target = (2 * u - 1) * r
         o = p_exp(rng, 8, 3)
         d = target - o
         if rng.random() < 0.5:
@@ -473,73 +538,225 @@ def faceforward(v, n):
     return np.where((np.sum(v * n, axis=1) < 0)[:, None], -v, v)
 
 
-def reintersect_failures(prec, variant, n_trials, n_dirs, *, transformed, partial, seed):
-    """Count spawned rays reported as re-hitting (SpawnRay outward, SpawnRayTo far points),
-    and of those, how many the exact oracle says truly cross the sphere (origin inside)."""
-    rng = np.random.default_rng(seed)
+def exact_root_in_range(quad, tmax) -> bool:
+    """Exactly whether the ray has a root t with 0 < t <= tmax (a true hit of the sphere)."""
+    a, h, disc = quad
+    if disc < 0:
+        return False
+    for sign in (-1, 1):
+        above_zero = not root_le(sign, a, h, disc, mpq(0))
+        if above_zero and (np.isinf(tmax) or root_le(sign, a, h, disc, q(tmax))):
+            return True
+    return False
+
+
+def spawned_rays(h, rng, n_dirs, prec, variant):
+    """pbrt-v4 TestReintersectConvex's spawned rays from hit 0 of ``h``: SpawnRay(w) with
+    w = FaceForward(uniform, n), and SpawnRayTo(p + FaceForward(p2 - p, n)) for p2 = pExp(8)^3
+    (tMax = 1 in v4's test, 1 - ShadowEpsilon from v3's SpawnRayTo)."""
     dt = prec.type
+    p, e, n = h.p[:1], h.p_error[:1], h.normal[:1]
+    w = faceforward(uniform_sphere(rng, n_dirs).astype(dt), n)
+    rep = (np.repeat(p, n_dirs, 0), np.repeat(e, n_dirs, 0), np.repeat(n, n_dirs, 0))
+    so, sd, st = spawn_ray(*rep, w)
+    p2 = p_exp(rng, 8, (n_dirs, 3)).astype(dt)
+    w2 = faceforward(p2 - p, n)
+    to, td, tt = spawn_ray_to(*rep, p + w2)
+    if variant == "v4":
+        tt = np.ones_like(tt)  # pbrt-v4's test uses tMax = 1
+    return (so, sd, st), (to, td, tt)
+
+
+def reintersect_failures(prec, variant, n_trials, n_dirs, *, transformed, partial, seed,
+                         order="pbrt"):
+    """Count spawned rays reported as re-hitting (SpawnRay outward, SpawnRayTo far points),
+    and of those, how many truly hit the sphere (an exact root in (0, tmax] of the exact
+    object-space ray M1 o + t M1 d; ``exact_root_in_range``)."""
+    rng = np.random.default_rng(seed)
     trials = fails = truly = 0
     for kw, o, d in reintersect_primaries(rng, prec, n_trials, transformed=transformed,
-                                          partial=partial):
+                                          partial=partial, variant=variant, order=order):
         h = intersect_sphere(o, d, prec.infinity, variant=variant, **kw)
         if not h.hit[0]:
             continue
+        if not (np.isfinite(h.p).all() and np.isfinite(h.p_error).all()):
+            # A hit whose object-space point overflowed (|pHit|^2 > max float in v3 float32
+            # on the largest transforms): outside every bound's assumptions; no rays spawned.
+            continue
         trials += 1
-        p, e, n = h.p, h.p_error, h.normal
-        w = faceforward(uniform_sphere(rng, n_dirs).astype(dt), n)
-        so, sd, st = spawn_ray(np.repeat(p, n_dirs, 0), np.repeat(e, n_dirs, 0),
-                               np.repeat(n, n_dirs, 0), w)
-        p2 = p_exp(rng, 8, (n_dirs, 3)).astype(dt)
-        w2 = faceforward(p2 - p, n)
-        to, td, tt = spawn_ray_to(np.repeat(p, n_dirs, 0), np.repeat(e, n_dirs, 0),
-                                  np.repeat(n, n_dirs, 0), p + w2)
-        if variant == "v4":
-            tt = np.ones_like(tt)  # pbrt-v4's test uses tMax = 1
-        for ro, rd, rt in ((so, sd, st), (to, td, tt)):
+        for ro, rd, rt in spawned_rays(h, rng, n_dirs, prec, variant):
             again = intersect_sphere(ro, rd, rt, variant=variant, **kw)
             bad = np.flatnonzero(again.hit)
             fails += bad.size
             if bad.size:
                 wto = kw.get("object_from_world")
                 quads = exact_quadratics(ro[bad], rd[bad], kw["radius"], wto)
-                truly += sum(1 for qd in quads if qd[2] > 0)
+                truly += sum(
+                    exact_root_in_range(qd, rt[i]) for qd, i in zip(quads, bad, strict=True)
+                )
     return trials, fails, truly
 
 
-@pytest.mark.parametrize("variant", VARIANTS)
-@pytest.mark.parametrize("prec", PRECS, ids=lambda p: p.name)
-@pytest.mark.parametrize(
-    "transformed,partial", [(False, False), (True, False), (False, True)],
-    ids=["full", "full-transformed", "partial"],
+_V3_REHIT_UNDER_TRANSFORM = (
+    "pbrt-v3 under pbrt-v4's randomTransform (pbrt-v3 has no transformed Reintersect test): "
+    "spawned rays are reported as re-hitting tiny spheres translated far from the origin, "
+    "some with no exact root at all (Quadratic(EFloat) ignores the coefficients' error, "
+    "pbrt-v3#44) and some truly, from an origin the stored inverse matrix puts inside the "
+    "sphere (docs/findings.md, 'Ray/sphere: spawned rays re-hit randomly transformed spheres')"
 )
+
+
+def _rehit_params(v3_transformed_xfail_precs):
+    """(prec, variant, transformed, partial) ids like 'full-transformed-float32-v3', with a
+    strict xfail on v3's transformed case in the given precisions."""
+    out = []
+    for (transformed, partial), name in (((False, False), "full"),
+                                         ((True, False), "full-transformed"),
+                                         ((False, True), "partial")):
+        for prec in PRECS:
+            for variant in VARIANTS:
+                xfail = transformed and variant == "v3" and prec in v3_transformed_xfail_precs
+                marks = [pytest.mark.xfail(strict=True, reason=_V3_REHIT_UNDER_TRANSFORM)]
+                out.append(pytest.param(prec, variant, transformed, partial,
+                                        marks=marks if xfail else [],
+                                        id=f"{name}-{prec.name}-{variant}"))
+    return out
+
+
+@pytest.mark.parametrize("prec,variant,transformed,partial", _rehit_params([FLOAT32]))
 def test_spawned_rays_do_not_rehit(prec, variant, transformed, partial):
+    # Few rays aimed into the world bounds of a transformed sphere hit it (the bounds of a
+    # rotated ellipsoid are much larger than it), hence more trials there.
+    n_trials = 200 if transformed else 40
     trials, fails, truly = reintersect_failures(
-        prec, variant, 40, 64, transformed=transformed, partial=partial, seed=21
+        prec, variant, n_trials, 64, transformed=transformed, partial=partial, seed=21
     )
     assert trials > 5
     assert (fails, truly) == (0, 0)
 
 
-_REHIT_UNDER_TRANSFORM = pytest.mark.xfail(
-    strict=True,
-    reason="at pbrt-v4's counts (1000 trials x 2000 spawned rays) a few randomly transformed "
-    "spheres re-hit with every spawned ray (v3 and v4, float32 and float64; exact "
-    "quadratics confirm the re-hits); cause not isolated: docs/findings.md, 'Ray/sphere: "
-    "spawned rays re-hit randomly transformed spheres'",
-)
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("variant", VARIANTS)
-@pytest.mark.parametrize("prec", PRECS, ids=lambda p: p.name)
-@pytest.mark.parametrize("transformed,partial", [
-    (False, False),
-    pytest.param(True, False, marks=_REHIT_UNDER_TRANSFORM),
-    (False, True),
-])
+@pytest.mark.parametrize("prec,variant,transformed,partial", _rehit_params(PRECS))
 def test_spawned_rays_do_not_rehit_campaign(prec, variant, transformed, partial):
-    """pbrt-v4's counts: 1000 trials x 1000 spawned rays of each kind."""
+    """pbrt-v4's counts: 1000 trials x 1000 spawned rays of each kind, pbrt-v4's
+    randomTransform (S T R) for the transformed sphere."""
     trials, fails, truly = reintersect_failures(
         prec, variant, 1000, 1000, transformed=transformed, partial=partial, seed=22
     )
     assert (fails, truly) == (0, 0)
+
+
+# --------------------------------------------------------------------------------------------
+# The inverse matrix's own error: pinned counterexamples on R T S transforms (pbrt-v4 products)
+# --------------------------------------------------------------------------------------------
+
+# Factors of R T S (Rotate(theta, axis) * Translate(t) * Scale(s), composed with pbrt-v4's
+# InnerProduct matrix products) and the primary ray, found by the campaign's former R T S
+# generator (seed 22: trial 914 in float32, trial 64 in float64). Exact hex floats.
+RTS_CASES = {
+    "float32": {
+        "radius": "0x1.ca1afap+11",
+        "scale": ["0x1.bff47ap-10", "0x1.14a5dap+2", "0x1.3cc64ep+9"],
+        "translate": ["-0x1.4862e2p-18", "-0x1.44ee34p-2", "0x1.aa8146p-27"],
+        "axis": ["-0x1.2bd476p-1", "0x1.66dc7ap-1", "-0x1.a0f6a8p-2"],
+        "theta": "0x1.cf2de374a9a00p-3",
+        "o": ["0x1.b87a86p-5", "0x1.0d213ap-23", "0x1.2267a0p+20"],
+        "d": ["0x1.d85af0p-16", "-0x1.4ba442p-10", "-0x1.ffffe6p-1"],
+    },
+    "float64": {
+        "radius": "0x1.5758a9a76fc44p+1",
+        "scale": ["0x1.b7b1940f46fd2p+1", "0x1.bed1fcc23dc68p-13", "0x1.5f084080919dfp-3"],
+        "translate": ["0x1.cdc4abf38e21cp+13", "0x1.55e359d4892dbp-19", "0x1.106138b24a3d0p-15"],
+        "axis": ["0x1.25cbfad07557fp-1", "-0x1.9c8786f946601p-1", "0x1.2c95976d3dbf8p-3"],
+        "theta": "-0x1.1c8824e70c895p+7",
+        "o": ["0x1.8d3362bd27ddfp-5", "0x1.28d16b6d447fep+3", "0x1.034d9655c338fp-8"],
+        "d": ["-0x1.9bd34619690afp-3", "-0x1.d5f8914fd9d46p-1", "-0x1.5e43af08fddf7p-2"],
+    },
+}
+
+
+def rts_case(prec, variant="v4"):
+    """(object-to-world, intersect_sphere kwargs, primary hit) of the pinned R T S case."""
+    c = RTS_CASES[prec.name]
+
+    def vec(xs):
+        return np.array([float.fromhex(x) for x in xs], dtype=prec.dtype)
+
+    eye = np.eye(4, dtype=prec.dtype)
+    otw = Transform(eye, eye, prec=prec)
+    for f in (rotate(float.fromhex(c["theta"]), vec(c["axis"]), prec=prec),
+              translate(vec(c["translate"]), prec=prec), scale(vec(c["scale"]), prec=prec)):
+        otw = compose(otw, f, variant="v4")
+    kw = {"radius": prec.type(float.fromhex(c["radius"])), "object_from_world": otw.inverse()}
+    h = intersect_sphere(vec(c["o"])[None], vec(c["d"])[None], prec.infinity, variant=variant,
+                         **kw)
+    return otw, kw, h
+
+
+def exact_affine_inverse(mq):
+    """The exact inverse (rationals) of the affine map x -> A x + t given as 3 rows of 4."""
+    a = [row[:3] for row in mq]
+    det = (a[0][0] * (a[1][1] * a[2][2] - a[1][2] * a[2][1])
+           - a[0][1] * (a[1][0] * a[2][2] - a[1][2] * a[2][0])
+           + a[0][2] * (a[1][0] * a[2][1] - a[1][1] * a[2][0]))
+    inv = [[(a[(j + 1) % 3][(i + 1) % 3] * a[(j + 2) % 3][(i + 2) % 3]
+             - a[(j + 1) % 3][(i + 2) % 3] * a[(j + 2) % 3][(i + 1) % 3]) / det
+            for j in range(3)] for i in range(3)]
+    t = [row[3] for row in mq]
+    return [inv[i] + [-(inv[i][0] * t[0] + inv[i][1] * t[1] + inv[i][2] * t[2])]
+            for i in range(3)]
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=lambda p: p.name)
+def test_rts_rehit_cause_is_the_inverse_matrix(prec):
+    """Exact facts of the pinned R T S case, pbrt-v4 arithmetic throughout.
+
+    pbrt's world-space bound holds for the sphere M2(S) of the stored object-to-world matrix
+    M2, and the offset origin is exactly outside M2(S); but intersect_sphere tests against
+    M1^-1(S), M1 the stored world-to-object matrix, and M1 M2 != I by far more than the
+    object-space error box, so the same origin is exactly inside M1^-1(S).
+    """
+    otw, kw, h = rts_case(prec)
+    assert h.hit[0]
+    _check_dtypes(h, prec)
+    r = q(kw["radius"])
+    m1 = exact_matrix(kw["object_from_world"].m)
+    m2 = exact_matrix(otw.m)
+    # The object box meets S and the world box holds the images under M2 (pbrt's claim).
+    assert p_error_violations(h, kw["radius"], otw) == ([], [])
+    # The round trip M1 M2 moves the object hit by more than its error box (x component).
+    po = [q(x) for x in h.p_object[0]]
+    back = apply_point(m1, apply_point(m2, po))
+    gap = [abs(back[k] - po[k]) for k in range(3)]
+    assert gap[0] > 10 * q(h.p_error_object[0][0])
+    # The origin offset along n is outside M2(S) and inside M1^-1(S), exactly.
+    n = h.normal[:1]
+    o_s, _, _ = spawn_ray(h.p[:1], h.p_error[:1], n, n)
+    x = [q(c) for c in o_s[0]]
+    m2_inv = exact_affine_inverse(m2)
+    assert apply_point(m2_inv, apply_point(m2, po)) == po
+    y2, y1 = apply_point(m2_inv, x), apply_point(m1, x)
+    assert dot(y2, y2) > r * r
+    assert dot(y1, y1) < r * r
+
+
+_RTS_REHIT = pytest.mark.xfail(
+    strict=True,
+    reason="pbrt's offset bounds the hit point's error against the sphere of the stored "
+    "object-to-world matrix, but the re-intersection uses the stored inverse, which for R T S "
+    "transforms (a rotation after a non-uniform scale) is far from the exact inverse: the "
+    "offset origin is exactly inside the sphere the intersector sees (docs/findings.md, "
+    "'Ray/sphere: spawned rays re-hit randomly transformed spheres')",
+)
+
+
+@_RTS_REHIT
+@pytest.mark.parametrize("prec", PRECS, ids=lambda p: p.name)
+def test_rts_spawned_rays_do_not_rehit(prec):
+    """pbrt-v4 (its products, its sphere, its SpawnRay/SpawnRayTo) on the pinned R T S case."""
+    _, kw, h = rts_case(prec)
+    assert h.hit[0]
+    rng = np.random.default_rng(0)
+    again = [intersect_sphere(ro, rd, rt, variant="v4", **kw).hit.sum()
+             for ro, rd, rt in spawned_rays(h, rng, 64, prec, "v4")]
+    assert again == [0, 0]
