@@ -34,6 +34,7 @@ from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
+from harness.known_findings import KnownFinding, known_for
 from robustray.errors import InvalidArgument
 
 __all__ = [
@@ -124,6 +125,9 @@ class VerdictRow:
     counterexamples: list[str]
     claim: str | None
     level: str
+    # Documented findings that explain violations of this row (harness.known_findings): an
+    # annotation only; status, counts and counterexamples are shown unchanged.
+    known: list[KnownFinding] = field(default_factory=list)
 
     @property
     def display(self) -> str:
@@ -484,6 +488,7 @@ def load_report_data(results_dir: str | Path) -> ReportData:
                 counterexamples=list(r["counterexamples"]),
                 claim=getattr(p, "claim", None) or claims.get(r["id"]),
                 level=_level(r["id"], reg),
+                known=known_for(r["id"], r["target"]) if int(r["violations"]) else [],
             ))
     props = list(dict.fromkeys(r.prop for r in rows))
     targets = list(summary["targets"]) if summary else list(sweep["sweeps"].values())[0]["targets"]

@@ -12,6 +12,7 @@ import click
 
 from harness.campaign import CampaignSpec, run_campaign
 from harness.campaign.errors import CampaignError
+from harness.known_findings import known_lines
 from robustray.errors import RobustRayError
 
 DEFAULT_OUT = Path("robustray-results")
@@ -123,6 +124,9 @@ def campaign(preset, targets, properties, families, cases, time_budget, seed, wo
         click.echo(f"robustray campaign: {exc}", err=True)
         sys.exit(ERR)
     click.echo(_summary_table(result.summary))
+    known = known_lines(result.summary)
+    if known:
+        click.echo("\n" + "\n".join(known))
     click.echo(f"\nverdict: {result.summary['verdict']}"
                f"{'' if result.summary['complete'] else ' (incomplete: time budget)'}"
                f"; results in {result.root}")

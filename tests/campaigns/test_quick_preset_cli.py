@@ -81,3 +81,19 @@ def test_report_is_written_and_self_contained(quick):
     assert "http://" not in html.replace("http://www.w3.org", "")
     assert "https://" not in html
     assert (out / "report.html").stat().st_size < 2_000_000
+
+
+def test_every_violation_of_the_quick_preset_is_a_documented_finding(quick):
+    """A tripwire: the quick preset on robustray violates only claims that docs/findings.md
+    explains (harness.known_findings). A new failing row fails here until it is analysed and
+    written up; the closing table names the documented ones."""
+    from harness.known_findings import known_for
+
+    out, proc = quick
+    summary = json.loads((out / "summary.json").read_text())
+    failing = [(p["id"], p["target"]) for p in summary["properties"] if p["status"] == "fail"]
+    assert failing
+    assert [f for f in failing if not known_for(*f)] == []
+    assert "documented findings (docs/findings.md)" in proc.stdout
+    html = (out / "report.html").read_text(encoding="utf-8")
+    assert 'id="known-count"' in html
