@@ -23,6 +23,10 @@ from robustray.errors import RobustRayError
 
 from .campaign import UsageExit1
 
+# Widest oracle column before a value gets a line of its own (the target's answer then goes
+# on the next line): one long value, e.g. a mesh's per-face list, must not widen every line.
+_COLUMN = 56
+
 
 def _flatten(value: Any, prefix: str = "") -> list[tuple[str, str]]:
     if isinstance(value, dict):
@@ -30,6 +34,9 @@ def _flatten(value: Any, prefix: str = "") -> list[tuple[str, str]]:
         for k, v in value.items():
             out += _flatten(v, f"{prefix}.{k}" if prefix else str(k))
         return out or [(prefix, "{}")]
+    if isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
+        # One line per element (e.g. per face), not one line for the whole list.
+        return [(f"{prefix}[{i}]", json.dumps(v)) for i, v in enumerate(value)]
     return [(prefix, json.dumps(value) if not isinstance(value, str) else value)]
 
 
@@ -38,12 +45,17 @@ def side_by_side(oracle: dict[str, Any], answer: dict[str, Any]) -> str:
     left, right = dict(_flatten(oracle)), dict(_flatten(answer))
     keys = list(dict.fromkeys([*left, *right]))
     w_key = max([len(k) for k in keys] + [3])
-    w_left = max([len(left.get(k, "")) for k in keys] + [6])
+    w_left = max([len(v) for v in left.values() if len(v) <= _COLUMN] + [6])
     lines = [f"{'key':<{w_key}}  {'oracle':<{w_left}}  target", "-" * (w_key + w_left + 12)]
     for k in keys:
         a, b = left.get(k, ""), right.get(k, "")
         mark = "" if a == b or not a or not b else "   <- differs"
-        lines.append(f"{k:<{w_key}}  {a:<{w_left}}  {b}{mark}")
+        if len(a) > w_left:
+            lines.append(f"{k:<{w_key}}  {a}")
+            if b:
+                lines.append(f"{'':<{w_key}}  {'':<{w_left}}  {b}{mark}")
+        else:
+            lines.append(f"{k:<{w_key}}  {a:<{w_left}}  {b}{mark}")
     return "\n".join(lines)
 
 
