@@ -51,7 +51,9 @@ def lattice_frame(
     what float32 can represent there).
     """
     q = np.exp2(np.round(np.log2(scale / 2.0**E_BITS)))
-    reach = np.max(np.abs(translation), axis=-1)
+    # the largest |coordinate| (np.maximum of the columns is np.max over the axis, NaN too)
+    a = np.abs(translation)
+    reach = np.maximum(np.maximum(a[:, 0], a[:, 1]), a[:, 2])
     with np.errstate(divide="ignore"):
         need = np.exp2(
             np.ceil(np.log2(np.maximum(reach, 1e-300) / 2.0 ** (prec.significand_bits - 2)))
@@ -65,13 +67,22 @@ def lattice_world(prec: Precision, n: np.ndarray, q: np.ndarray, t_int: np.ndarr
     """World coordinates q * (T + n) in the working dtype, checked to be exact.
 
     ``n`` has shape (S, ..., 3); q (S,), t_int (S, 3).
+
+    T + n is summed in float64 rather than int64: n and T are exactly representable (|n| <
+    2^53, and T was rounded from a float64), so the float64 sum is the correctly rounded
+    integer sum, the same bits as converting the int64 sum (and exact wherever that is).
+    In float64 the check cannot fail (the result is the float64 value itself) and is skipped.
     """
     extra = n.ndim - 2
-    tt = t_int.reshape(t_int.shape[:1] + (1,) * extra + (3,))
+    tt = t_int.astype(np.float64).reshape(t_int.shape[:1] + (1,) * extra + (3,))
     qq = q.reshape(q.shape + (1,) * (extra + 1))
-    exact = (tt + n).astype(np.float64) * qq
+    exact = n.astype(np.float64)
+    exact += tt
+    exact *= qq
+    if prec.dtype == np.float64:
+        return exact
     world = cast(prec, exact)
-    if not np.array_equal(world.astype(np.float64), exact):
+    if not np.array_equal(world, exact):
         raise InvalidArgument(
             "lattice coordinates are not exactly representable: the scene is too large for "
             f"{prec.name} at this distance (reduce the distance or the scale range)"
@@ -91,7 +102,18 @@ def cross_int(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.sum(a * b, axis=-1)
+    """``np.sum(a * b, axis=-1)`` over a last axis of 3, bit for bit (:func:`sum3`)."""
+    return sum3(a[..., 0] * b[..., 0], a[..., 1] * b[..., 1], a[..., 2] * b[..., 2])
+
+
+def vnorm(v: np.ndarray) -> np.ndarray:
+    """``np.linalg.norm(v, axis=-1)`` over a last axis of 3, bit for bit (:func:`norm3`)."""
+    return norm3(v[..., 0], v[..., 1], v[..., 2])
+
+
+def all_zero(v: np.ndarray) -> np.ndarray:
+    """``np.all(v == 0, axis=-1)`` over a last axis of 3."""
+    return (v[..., 0] == 0) & (v[..., 1] == 0) & (v[..., 2] == 0)
 
 
 def sum3(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
@@ -118,7 +140,7 @@ def angle_to_plane(d: np.ndarray, n: np.ndarray) -> np.ndarray:
     d = d.astype(np.float64)
     n = n.astype(np.float64)
     with np.errstate(all="ignore"):
-        s = np.abs(dot(d, n)) / (np.linalg.norm(d, axis=-1) * np.linalg.norm(n, axis=-1))
+        s = np.abs(dot(d, n)) / (vnorm(d) * vnorm(n))
     return np.arcsin(np.clip(s, 0.0, 1.0))
 
 

@@ -26,6 +26,7 @@ from ._common import (
     TAU,
     aim_draws,
     aimed_rays,
+    all_zero,
     angle_to_plane,
     cast,
     certify_triangles,
@@ -37,6 +38,7 @@ from ._common import (
     norm3,
     sum3,
     unit,
+    vnorm,
 )
 from ._exact import exact_sum_mask, sphere_crossing
 from ._spec import Draw, Parameter
@@ -109,7 +111,7 @@ def _frame(z, phi, psi):
     e1 = unit(z, phi)
     helper = np.where(np.abs(e1[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
     a = np.cross(e1, helper)
-    a /= np.linalg.norm(a, axis=-1, keepdims=True)
+    a /= vnorm(a)[:, None]
     b = np.cross(e1, a)
     e2 = np.cos(psi)[:, None] * a + np.sin(psi)[:, None] * b
     return e1, e2
@@ -144,8 +146,8 @@ def sliver_build(draws, params, prec):
         tri, scale, draws, params, prec, {"aspect": draws["aspect"], "shape": draws["shape"]}
     )
     v = out["vertices"].astype(np.float64)
-    edges = np.linalg.norm(v - np.roll(v, 1, axis=1), axis=-1)
-    area2 = np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=-1)
+    edges = vnorm(v - np.roll(v, 1, axis=1))
+    area2 = vnorm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]))
     with np.errstate(all="ignore"):
         out["meta"]["aspect_actual"] = area2 / np.max(edges, axis=-1) ** 2
     return out
@@ -190,7 +192,7 @@ def grazing_build(draws, params, prec):
     centre_local = np.take_along_axis(centre, perm, axis=-1)
     if "translation" in draws:
         # far: keep the whole distance but move it into the plane, which stays x_axis = 0
-        reach = np.linalg.norm(centre, axis=-1)
+        reach = vnorm(centre)
         inplane = np.linalg.norm(centre_local[:, :2], axis=-1)
         flat = inplane < 1e-3 * reach
         centre_local[flat, 0] = reach[flat]
@@ -233,7 +235,7 @@ def grazing_build(draws, params, prec):
         "b2": b[:, 2:3],
         "distance": length[:, None],
         "axis": axis,
-        "offset": np.linalg.norm(origins[:, 0].astype(np.float64), axis=-1),
+        "offset": vnorm(origins[:, 0].astype(np.float64)),
     }
     return {
         "vertices": verts,
@@ -320,16 +322,16 @@ def edge_build(draws, params, prec):
     w = _round_int(
         (draws["edge_length"] * g / EDGE_STEPS)[:, None] * unit(draws["edge_z"], draws["edge_phi"])
     )
-    w[np.all(w == 0, axis=-1), 0] = 1
+    w[all_zero(w), 0] = 1
     e = EDGE_STEPS * w
     j = np.clip(np.round(draws["edge_fraction"] * EDGE_STEPS), 1, EDGE_STEPS - 1).astype(np.int64)
     a = -j[:, None] * w
     bvert = a + e
     d, _ = _ray_vector(draws, "ray_z", "ray_phi", "distance")
-    d[np.all(d == 0, axis=-1), 0] = 1
+    d[all_zero(d), 0] = 1
     # a ray along the edge sees no sides: step it off the edge's line, along the axis the
     # edge is least aligned with
-    along = np.all(cross_int(d, e) == 0, axis=-1)
+    along = all_zero(cross_int(d, e))
     d[along, np.argmin(np.abs(e[along]), axis=-1)] += 1
     apex = _round_int(
         (draws["apex_length"] * g)[..., None] * unit(draws["apex_z"], draws["apex_phi"])
@@ -351,10 +353,10 @@ def edge_build(draws, params, prec):
     meta = {
         "edge_fraction": (j / EDGE_STEPS)[:, None],
         "theta": theta[:, None],
-        "distance": (np.linalg.norm(d.astype(np.float64), axis=-1) * q)[:, None],
+        "distance": (vnorm(d.astype(np.float64)) * q)[:, None],
         "scale": q * g,
         "quantum": q,
-        "offset": np.linalg.norm(world[:, 0].astype(np.float64), axis=-1),
+        "offset": vnorm(world[:, 0].astype(np.float64)),
     }
     return {
         "vertices": verts,
@@ -398,7 +400,7 @@ def vertex_build(draws, params, prec):
     q, t_int = lattice_frame(prec, draws["scale"], _translation(draws, params))
     g = 2.0**E_BITS
     d, _ = _ray_vector(draws, "ray_z", "ray_phi", "distance")
-    d[np.all(d == 0, axis=-1), 0] = 1
+    d[all_zero(d), 0] = 1
     df = d.astype(np.float64)
     # the per-scene frame is (S,)-sized work; np.cross with the helper rows fixes the signs
     # of zero components, which reach arctan2 below
@@ -556,9 +558,8 @@ def axis_build(draws, params, prec):
     miss = p.mean(axis=1)[:, None, :] + scale[:, None, None] * draws["miss_target"]
     target = np.where(aimed[..., None], target, miss)
     length = draws["distance"] * scale[:, None]
-    unit_d = directions.astype(np.float64) / np.linalg.norm(
-        directions.astype(np.float64), axis=-1, keepdims=True
-    )
+    d64 = directions.astype(np.float64)
+    unit_d = d64 / vnorm(d64)[..., None]
     origins = cast(prec, target - length[..., None] * unit_d)
     # parallel cases: the triangle takes the origin's coordinate on the first zero axis of d
     parallel = draws["parallel"][:, 0] < params["parallel_fraction"]
@@ -660,7 +661,7 @@ def _box_build(draws, params, prec, n_bound: int):
     ]
     zero_it = in_plane[:, None] & (np.arange(3) == plane_axis[:, None])
     d = np.where(zero_it, 0, d)
-    empty = np.all(d == 0, axis=-1)
+    empty = all_zero(d)
     d[empty, (plane_axis[empty] + 1) % 3] = 1
     corners = np.where(_CORNER_BITS[None].astype(bool), hi[:, None], lo[:, None])
     n = np.concatenate([corners, (p - d)[:, None]], axis=1)
@@ -674,7 +675,7 @@ def _box_build(draws, params, prec, n_bound: int):
         "in_plane": in_plane,
         "plane_axis": plane_axis,
         "axis_only": axis_only,
-        "distance": (np.linalg.norm(d.astype(np.float64), axis=-1) * q)[:, None],
+        "distance": (vnorm(d.astype(np.float64)) * q)[:, None],
         "scale": q * g,
         "quantum": q,
     }
@@ -735,7 +736,7 @@ def sphere_tangent_build(draws, params, prec):
     spin = draws["spin"].astype(np.int64)
     d = cross_int(normal, spin)
     for k in range(3):
-        bad = np.all(d == 0, axis=-1)
+        bad = all_zero(d)
         if not bad.any():
             break
         spin = spin.copy()
@@ -989,7 +990,7 @@ def degenerate_build(draws, params, prec):
     g = 2.0**E_BITS
     kind = draws["kind"]
     w = _round_int((g / EDGE_STEPS) * unit(draws["edge_z"], draws["edge_phi"]))
-    w[np.all(w == 0, axis=-1), 0] = 1
+    w[all_zero(w), 0] = 1
     i, j = draws["positions"][:, 0], draws["positions"][:, 1]
     a = -j[:, None] * w
     b = a + EDGE_STEPS * w
@@ -1004,7 +1005,7 @@ def degenerate_build(draws, params, prec):
     rot = (np.arange(3)[None, :] + draws["order"][:, None]) % 3
     tri = np.take_along_axis(tri, rot[:, :, None], axis=1)
     d, _ = _ray_vector(draws, "ray_z", "ray_phi", "distance")
-    d[np.all(d == 0, axis=-1), 0] = 1
+    d[all_zero(d), 0] = 1
     n = np.concatenate([tri, -d[:, None]], 1)
     world = lattice_world(prec, n, q, t_int)
     verts, origins = world[:, :3].copy(), world[:, 3:].copy()
@@ -1237,8 +1238,8 @@ def inside_mesh_build(draws, params, prec):
     closest = np.min(_origin_triangle_distance(*(v_dist[:, faces[:, i]] for i in range(3))), 1)
     if same:
         closest = np.repeat(closest, s)
-    onorm = np.linalg.norm(origins.astype(np.float64), axis=-1)
-    zero_dir = np.all(directions == 0, -1)
+    onorm = vnorm(origins.astype(np.float64))
+    zero_dir = all_zero(directions)
     must = (onorm * (1 + 1e-6) < closest[:, None]) & ~zero_dir
     meta = {"aim_kind": kind, "exact_aim": exact_aim, "closest_face": closest}
     return {

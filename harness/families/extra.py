@@ -26,7 +26,7 @@ import numpy as np
 
 from robustray.precision import Precision
 
-from ._common import TAU, cast, unit
+from ._common import TAU, cast, unit, vnorm
 from ._spec import Draw, Family, Parameter
 
 __all__ = [
@@ -222,7 +222,7 @@ def box_graze_build(draws, params, prec):
     bits = np.where(edge[:, None] & bound & (rank == 1), 1 - first_bit[:, None], bits)
     mag = np.maximum(np.abs(w), 0.05)
     w = np.where(bound, np.where(bits == 1, inward_sign, -inward_sign) * mag, w)
-    w = w / np.linalg.norm(w, axis=1, keepdims=True)
+    w = w / vnorm(w)[:, None]
     length = draws["distance"] * sc
     p64 = p.astype(np.float64)
     origins = cast(prec, p64 - length[:, None] * w)

@@ -13,7 +13,7 @@ import functools
 
 import numpy as np
 
-from ._common import TAU, cast, p_rays, unit
+from ._common import TAU, all_zero, cast, p_rays, unit
 from ._exact import exact_sum_mask
 from ._spec import Draw, Family, Parameter
 
@@ -134,7 +134,7 @@ def heightfield_build(draws, params, prec):
         & np.all(d_exact & back_exact & (back == aim), -1)
         & np.all(aim.astype(np.float64) == aim64, -1)
     )
-    zero_dir = np.all(directions == 0, -1)
+    zero_dir = all_zero(directions)
     meta = {
         "aim_kind": kind,
         "exact_aim": exact_aim,
