@@ -760,3 +760,15 @@ def test_rts_spawned_rays_do_not_rehit(prec):
     again = [intersect_sphere(ro, rd, rt, variant="v4", **kw).hit.sum()
              for ro, rd, rt in spawned_rays(h, rng, 64, prec, "v4")]
     assert again == [0, 0]
+
+
+@_RTS_REHIT
+@pytest.mark.slow
+def test_rts_spawned_rays_do_not_rehit_campaign():
+    """pbrt-v4's counts on R T S transforms (v4 products and sphere, float64, seed 23, where
+    three trials re-hit with every spawned ray; float32 and other seeds may pass)."""
+    trials, fails, truly = reintersect_failures(
+        FLOAT64, "v4", 1000, 1000, transformed=True, partial=False, seed=23, order="rts"
+    )
+    assert trials > 100
+    assert (fails, truly) == (0, 0)
