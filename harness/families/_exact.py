@@ -101,7 +101,8 @@ def triangle_crossing_exact(p0, p1, p2, o, d, tmax) -> bool:
 def _exact_ints(cols: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Finite float64 (N, K) as exact Python ints: ``cols[i, k] == X[i, k] * 2**emin[i]``.
 
-    Returns X (object), emin (N,) and width (N,): every |X[i, k]| < 2**width[i].
+    Returns X, emin (N,) and width (N,): every |X[i, k]| < 2**width[i]. X is int64 when
+    every shifted value fits in 62 bits, else an object array of Python ints.
 
     ``frexp`` splits x into m * 2^e with |m| in [0.5, 1) exactly; m * 2^53 is an integer
     (a double has 53 significand bits, subnormals fewer), so M = m * 2^53 and E = e - 53 give
@@ -123,27 +124,31 @@ def _exact_ints(cols: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     shift = np.where(nz, ex - emin[:, None], 0)
     bits = np.where(nz, shift + np.frexp(np.abs(mant).astype(np.float64))[1], 0)
     fits = bits <= 62
+    width = bits.max(axis=1, initial=0)
+    if fits.all():
+        return mant << shift, emin, width
     out = (mant << np.where(fits, shift, 0)).astype(object)
     wide = ~fits
-    if wide.any():
-        out[wide] = mant[wide].astype(object) << shift[wide].astype(object)
-    return out, emin, bits.max(axis=1, initial=0)
+    out[wide] = mant[wide].astype(object) << shift[wide].astype(object)
+    return out, emin, width
 
 
-def _by_width(x: np.ndarray, width: np.ndarray, limit: int, terms):
+def _by_width(x: np.ndarray, width: np.ndarray, limit: int, terms, keep_int64: bool = False):
     """``terms(rows)`` on every row, in int64 for rows narrower than ``limit`` bits.
 
     ``limit`` is the caller's proof that no intermediate of ``terms`` overflows int64 when
-    every input is below 2^limit in magnitude; wider rows use the Python ints. Returns the
-    terms as object arrays (exact either way).
+    every input is below 2^limit in magnitude; wider rows use Python ints (object arrays).
+    Returns the terms as object arrays (exact either way), or, with ``keep_int64`` when every
+    row is narrow, as the int64 arrays themselves (for callers that only compare them).
     """
     narrow = width <= limit
     if narrow.all():
-        return [t.astype(object) for t in terms(x.astype(np.int64))]
+        out = terms(x.astype(np.int64, copy=False))
+        return list(out) if keep_int64 else [t.astype(object) for t in out]
     if not narrow.any():
-        return list(terms(x))
+        return list(terms(x.astype(object)))
     out = [np.empty(x.shape[0], dtype=object) for _ in terms(x[:0])]
-    for rows, cols in ((narrow, x[narrow].astype(np.int64)), (~narrow, x[~narrow])):
+    for rows, cols in ((narrow, x[narrow].astype(np.int64)), (~narrow, x[~narrow].astype(object))):
         for o, t in zip(out, terms(cols), strict=True):
             o[rows] = t
     return out
@@ -297,7 +302,7 @@ def _sphere_crossing_ints(c, r, o, d) -> np.ndarray:
     x, _, width = _exact_ints(cols[ok])
     # |input| < 2^14: |oc| < 2^15, b < 3 * 2^29, c < 13 * 2^28 and the discriminant below
     # 75 * 2^56 < 2^63, so int64 is exact
-    bq, cq, disc = _by_width(x, width, 14, _sphere_terms)
+    bq, cq, disc = _by_width(x, width, 14, _sphere_terms, keep_int64=True)
     res = np.where(((bq < 0) | (cq < 0)).astype(bool), 1, -1)
     res = np.where((disc == 0).astype(bool), 0, res)
     res = np.where((disc < 0).astype(bool), -1, res)

@@ -751,7 +751,18 @@ def sphere_tangent_build(draws, params, prec):
     world = lattice_world(prec, np.concatenate([centre, origin[:, None]], 1), q, t_int)
     directions = lattice_world(prec, d[:, None, :], q, np.zeros_like(t_int))
     rad = cast(prec, radius * q)
-    sign = sphere_crossing(world[:, 0], rad, world[:, 1], directions[:, 0])
+    # Unshifted rays are tangent by integer arithmetic: d = normal x spin is exactly
+    # perpendicular to the normal (int64, no overflow at these sizes), |normal| = radius, and
+    # origin = normal - k d, so in lattice units b = d.oc = -k |d|^2, |oc|^2 - r^2 = k^2 |d|^2
+    # and the discriminant is k^2 |d|^4 - |d|^2 k^2 |d|^2 = 0. The world values are q times
+    # the lattice values exactly (lattice_world checks every coordinate; the radius is
+    # checked here), so the exact discriminant is q^4 * 0 = 0 and sphere_crossing would
+    # return 0 for these rows; only the shifted rows (and any inexact radius) need it.
+    tangent = ~near & (rad.astype(np.float64) == radius * q)
+    sign = np.zeros(s, np.int8)
+    rest = np.flatnonzero(~tangent)
+    if rest.size:
+        sign[rest] = sphere_crossing(world[rest, 0], rad[rest], world[rest, 1], directions[rest, 0])
     meta = {
         "discriminant_sign": sign[:, None].astype(np.int64),
         "near": near,

@@ -183,9 +183,12 @@ def test_vertex_ray_exactly_through_surrounded_vertex(prec, fan_size):
         assert bool(b.must_hit[s, 0]) == surrounded
 
 
+@pytest.mark.parametrize("params", [{}, {"quadruple_max": 40, "scale_max": 1e6}])
 @pytest.mark.parametrize("prec", PRECS, ids=lambda p: p.name)
-def test_sphere_tangent_discriminant_exactly_zero(prec):
-    b = gen("sphere_tangent", {}, 5, 0, 80, prec)
+def test_sphere_tangent_discriminant_exactly_zero(prec, params):
+    # the generator proves the unshifted rays tangent by integer arithmetic (no predicate
+    # call); Fractions check it, and the shifted rays' exact signs
+    b = gen("sphere_tangent", params, 5, 0, 80, prec)
     signs = set()
     for s in range(b.n_scenes):
         c, r = FV(b.vertices[s, 0]), F(b.extras["radius"][s])
