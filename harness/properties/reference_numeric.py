@@ -16,10 +16,9 @@ of the catalogue (``reference_shapes``, ``reference_memory``): a property comput
 Variants. Where robustray keeps a faithful pbrt routine and a corrected one because pbrt is
 not conservative (docs/findings.md), the property class takes ``variant="faithful"``
 (default, registered under the stable id) or ``variant="corrected"`` (id suffixed
-``.corrected``, not registered by default; register it from a plugin:
-``register(IntervalEnclosure(variant="corrected"))``). The faithful property then *fails*
-in a campaign with the documented counterexample: that is a finding about pbrt, not a bug of
-the harness.
+``.corrected``, registered beside the faithful one). The faithful property then *fails*
+in a campaign with the documented counterexample, a finding about pbrt, not a bug of the
+harness, and the corrected one holds.
 """
 
 from __future__ import annotations
@@ -929,3 +928,7 @@ class IntervalEnclosure(ReferenceProperty):
 
 for _cls in (NextUpDown, GammaBound, EFloatEnclosure, IntervalEnclosure):
     register(_cls())
+    if _cls.has_corrected:
+        # Beside the faithful routine that fails, the corrected one that holds: a campaign
+        # shows both, so a reader sees the defect and its fix side by side.
+        register(_cls("corrected"))

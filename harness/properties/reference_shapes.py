@@ -595,4 +595,6 @@ class TriEdgeSign(ReferenceProperty):
 for _cls in (BoxConservative, TriTBound, TriPError, TriEdgeSign, TransformPointError,
              OffsetCorrectSide, SpawnNoSelfHit):
     register(_cls())
+    if _cls.has_corrected:
+        register(_cls("corrected"))  # beside the faithful one (see reference_numeric)
 

@@ -28,6 +28,8 @@ MUST_HOLD = {
     "arena.no_overlap", "arena.aligned", "blocked.indexing", "tri.clear_miss",
     "tri.behind_origin", "tri.degenerate", "tri.watertight_vertex", "mesh.no_leak",
     "api.no_crash", "api.no_hang", "api.deterministic", "api.occluded_consistent",
+    # robustray's corrected routines, registered beside the faithful ones that fail
+    "box.conservative.corrected", "tri.p_error.corrected", "interval.enclosure.corrected",
 }
 
 
