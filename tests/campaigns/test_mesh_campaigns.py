@@ -13,7 +13,8 @@ from pathlib import Path
 
 import pytest
 
-pytestmark = pytest.mark.slow
+# 9 million rays: 322 s on 2 idle cores, over 600 s (the default timeout) when they are shared
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(2400)]
 
 _BENCH = Path(__file__).resolve().parents[2] / "bench" / "mesh_campaign.py"
 _spec = importlib.util.spec_from_file_location("bench_mesh_campaign", _BENCH)
