@@ -480,7 +480,7 @@ class BVH:
             )
             self._finite_bounds = bool(np.isfinite(corners).all())
             self._single_prim_leaves = bool(np.all(n_prims[leaves] == 1))
-            self._tri_flat = self._tri.reshape(-1)
+            self._tri_perm = _permuted_triangles(self._tri)
             with np.errstate(all="ignore"):
                 # Step 0 of the kernel depends on the triangle only: decided once per ordered
                 # primitive by the kernel's own function (elementwise, so the same flags as
@@ -737,7 +737,7 @@ class BVH:
         pair_ray = ray[pair_pos]
         self.stats["triangle_tests"] += pair_pos.size
         hit, pt, delta_t, h_b1, h_b2 = _pair_hits(
-            rk, self._tri_flat, self._degenerate, pair_ray, pair_k, prec, self.edge_form
+            rk, self._tri_perm, self._degenerate, pair_ray, pair_k, prec, self.edge_form
         )
         if hit.size == 0:
             return False
@@ -775,10 +775,11 @@ class BVH:
 
 def _ray_operands(o, d, tmax, prec: Precision):
     """The per-ray part of the triangle kernel's steps 2 and 3, once per ray for
-    :func:`_pair_hits`: ``(floats, axes)`` with ``floats`` (7, N) = the permuted origin
+    :func:`_pair_hits`: ``(floats, kz)`` with ``floats`` (7, N) = the permuted origin
     (o[kx], o[ky], o[kz]), the shear Sx = -d[kx] / d[kz], Sy = -d[ky] / d[kz], Sz = 1 / d[kz]
-    and tmax, and ``axes`` (3, N) = (kx, ky, kz), kz the dominant axis of |d| by the kernel's
-    own :func:`robustray.shapes.triangle._max_dimension` (ties to the higher index).
+    and tmax, and ``kz`` (N,) intp the dominant axis of |d| by the kernel's own
+    :func:`robustray.shapes.triangle._max_dimension` (ties to the higher index;
+    kx = kz + 1, ky = kx + 1 mod 3).
 
     :func:`robustray.shapes.triangle.intersect_triangle` computes the very same values per
     (ray, triangle) pair (one rounding each: a negation is exact, then one division); a ray
@@ -801,15 +802,27 @@ def _ray_operands(o, d, tmax, prec: Precision):
         np.divide(-dy, dz, out=floats[4])
         np.divide(prec.type(1), dz, out=floats[5])
         floats[6] = tmax
-    # One byte per axis index: the pair gathers move less memory.
-    return floats, np.stack([kx, ky, kz]).astype(np.int8)
+    return floats, kz
 
 
-# Offsets of vertex 0, 1, 2 in a flattened (F, 3, 3) [face, vertex, axis] triangle array.
-_VERTEX_OFFSETS = np.array([0, 3, 6], np.intp)[:, None]
+def _permuted_triangles(tri: np.ndarray) -> np.ndarray:
+    """(9, 3 F): column ``kz F + k`` holds triangle k's vertex coordinates in the frame of a
+    ray whose dominant axis is kz (kx = kz + 1, ky = kx + 1 mod 3): rows 0-2 the kx
+    coordinates of vertices 0, 1, 2, rows 3-5 the ky ones, rows 6-8 the kz ones. One gather
+    by column then fetches a pair's permuted vertices (the kernel's step 2), in the layout
+    its steps want."""
+    f = tri.shape[0]
+    out = np.empty((9, 3 * f), tri.dtype)
+    for kz in range(3):
+        kx = (kz + 1) % 3
+        ky = (kx + 1) % 3
+        block = out[:, kz * f : (kz + 1) * f]
+        for r, axis in enumerate((kx, ky, kz)):
+            block[3 * r : 3 * r + 3] = tri[:, :, axis].T
+    return out
 
 
-def _pair_hits(rk, tri_flat, degenerate, pair_ray, pair_k, prec: Precision, edge_form: str):
+def _pair_hits(rk, tri_perm, degenerate, pair_ray, pair_k, prec: Precision, edge_form: str):
     """:func:`robustray.shapes.triangle.intersect_triangle` (``bounds=True``, pbrt's t
     bound) on (ray ``pair_ray[j]``, ordered primitive ``pair_k[j]``) pairs, reduced to what
     traversal keeps: ``(hit, t, delta_t, b1, b2)`` of the pairs with a finite t (the pair
@@ -820,8 +833,8 @@ def _pair_hits(rk, tri_flat, degenerate, pair_ray, pair_k, prec: Precision, edge
     compares them on random, degenerate, edge-fallback and NaN cases in both precisions and
     edge forms). What differs is only the bookkeeping: the per-ray steps come from
     :func:`_ray_operands`, the degenerate test (step 0) from flags computed once per
-    primitive, the permuted vertex coordinates are gathered straight from the flattened
-    ``tri_flat`` (face k, vertex i, axis a at 9 k + 3 i + a) rather than permuted per pair,
+    primitive, the permuted vertex coordinates are gathered in one take from ``tri_perm``
+    (:func:`_permuted_triangles`) rather than permuted per pair,
     no argument is re-validated, and step 10 (the hit point, unused by traversal) is skipped.
     The steps that tests/quality plants bugs in (edge functions, the double fallback,
     deltaT) are the kernel module's own functions, looked up at call time.
@@ -834,18 +847,19 @@ def _pair_hits(rk, tri_flat, degenerate, pair_ray, pair_k, prec: Precision, edge
     (PBR 3e section 3.9.6, pbrt-v4 ``IntersectTriangle``) as for
     :func:`robustray.shapes.triangle.intersect_triangle`.
     """
-    floats, axes = rk
+    floats, kz = rk
+    n_tri = tri_perm.shape[1] // 3
     # Indices are in range by construction: mode="wrap" skips take's bounds check.
     ox, oy, oz, sx, sy, sz, tm = floats.take(pair_ray, axis=1, mode="wrap")
-    ax = axes.take(pair_ray, axis=1, mode="wrap")
-    base = 9 * pair_k
+    col = kz.take(pair_ray, mode="wrap")
+    col *= n_tri
+    col += pair_k
     with np.errstate(all="ignore"):
-        # Steps 1-3: row i of X, Y, Z holds vertex i, translated by -o, permuted, sheared.
-        X = tri_flat.take((base + ax[0]) + _VERTEX_OFFSETS, mode="wrap")
+        # Steps 1-3: row i of X, Y, Z holds vertex i, permuted, translated by -o, sheared.
+        P = tri_perm.take(col, axis=1, mode="wrap")
+        X, Y, Z = P[0:3], P[3:6], P[6:9]
         X -= ox
-        Y = tri_flat.take((base + ax[1]) + _VERTEX_OFFSETS, mode="wrap")
         Y -= oy
-        Z = tri_flat.take((base + ax[2]) + _VERTEX_OFFSETS, mode="wrap")
         Z -= oz
         X += sx * Z
         Y += sy * Z

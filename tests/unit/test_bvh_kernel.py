@@ -7,7 +7,7 @@ import pytest
 
 import robustray.shapes.triangle as tri_module
 from robustray import FLOAT32, FLOAT64
-from robustray.bvh import _pair_hits, _ray_operands
+from robustray.bvh import _pair_hits, _permuted_triangles, _ray_operands
 from robustray.shapes.triangle import intersect_triangle
 
 
@@ -71,7 +71,7 @@ def _check(tri, o, d, tm, pair_ray, pair_k, prec, edge_form) -> int:
         degenerate = tri_module._degenerate(tri[:, 0], tri[:, 1], tri[:, 2], prec, edge_form)
     got = _pair_hits(
         _ray_operands(o, d, tm, prec),
-        tri.reshape(-1),
+        _permuted_triangles(tri),
         degenerate,
         pair_ray,
         pair_k,
