@@ -106,6 +106,11 @@ def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return sum3(a[..., 0] * b[..., 0], a[..., 1] * b[..., 1], a[..., 2] * b[..., 2])
 
 
+def mean3(p: np.ndarray) -> np.ndarray:
+    """``p.mean(axis=1)`` of float64 (S, 3, 3) triangles, bit for bit: sum3 of the rows / 3."""
+    return sum3(p[:, 0], p[:, 1], p[:, 2]) / 3
+
+
 def vnorm(v: np.ndarray) -> np.ndarray:
     """``np.linalg.norm(v, axis=-1)`` over a last axis of 3, bit for bit (:func:`norm3`)."""
     return norm3(v[..., 0], v[..., 1], v[..., 2])
@@ -201,7 +206,7 @@ def aimed_rays(
     p = tri.astype(np.float64)
     b = fold_barycentrics(draws["bary"][..., 0], draws["bary"][..., 1])  # (S, R, 3)
     hit_target = np.einsum("srk,skc->src", b, p)
-    centre = p.mean(axis=1)[:, None, :]
+    centre = mean3(p)[:, None, :]
     miss_target = centre + scale[:, None, None] * draws["miss_target"]
     aimed = draws["aim"] < params["aim_fraction"]
     target = np.where(aimed[..., None], hit_target, miss_target)

@@ -49,8 +49,8 @@ def _dot(a, b):
 
 
 def _rows(x: np.ndarray) -> np.ndarray:
-    """(N, 3) float64 as three contiguous coordinate rows (3, N)."""
-    return np.ascontiguousarray(np.asarray(x, dtype=np.float64).T)
+    """(N, 3) float32 or float64 as three contiguous float64 coordinate rows (3, N), one copy."""
+    return np.array(np.asarray(x).T, dtype=np.float64, order="C")
 
 
 def _q(x) -> mpq:
@@ -208,16 +208,18 @@ def triangle_crossing(p0, p1, p2, o, d, tmax) -> np.ndarray:
     Inputs may be float32 or float64; the filter works in float64 (float32 converts
     exactly), and rows whose signs it cannot prove go to the exact tier.
     """
-    f = [np.asarray(x, dtype=np.float64) for x in (p0, p1, p2, o, d)]
-    p0, p1, p2, o, d = f
+    # coordinate rows (3, N): each product below is one contiguous elementwise operation,
+    # and the finiteness checks reduce over the short leading axis (elementwise ANDs)
+    rows5 = [_rows(x) for x in (p0, p1, p2, o, d)]
     tmax = np.asarray(tmax, dtype=np.float64)
-    n = o.shape[0]
-    finite = np.all(np.isfinite(np.concatenate(f, axis=1)), axis=1) & ~np.isnan(tmax) & (tmax > 0)
-    finite &= np.any(d != 0, axis=1)  # a zero direction crosses nothing
+    n = tmax.shape[0]
+    finite = ~np.isnan(tmax) & (tmax > 0)
+    for x in rows5:
+        finite &= np.isfinite(x).all(axis=0)
+    p0r, p1r, p2r, orow, drow = rows5
+    finite &= (drow != 0).any(axis=0)  # a zero direction crosses nothing
     with np.errstate(all="ignore"):
-        # coordinate rows: each product below is one contiguous elementwise operation
-        orow, drow = _rows(o), _rows(d)
-        a, b, c = (_rows(p) - orow for p in (p0, p1, p2))
+        a, b, c = (p - orow for p in (p0r, p1r, p2r))
         bc = _cross(b, c)
         e = (_dot(drow, bc), _dot(drow, _cross(c, a)), _dot(drow, _cross(a, b)))
         aa, ab, ac, ad = np.abs(a), np.abs(b), np.abs(c), np.abs(drow)
@@ -249,8 +251,8 @@ def triangle_crossing(p0, p1, p2, o, d, tmax) -> np.ndarray:
     out[decided] = sure_in[decided] & t_ok[decided]
     rest = np.flatnonzero(finite & ~decided)
     if rest.size:
-        rows = [x[rest] for x in (p0, p1, p2, o, d, tmax)]
-        out[rest] = _triangle_crossing_ints(*rows)
+        rows = [x[:, rest].T for x in rows5]
+        out[rest] = _triangle_crossing_ints(*rows, tmax[rest])
     return out
 
 

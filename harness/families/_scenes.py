@@ -35,6 +35,7 @@ from ._common import (
     fold_barycentrics,
     lattice_frame,
     lattice_world,
+    mean3,
     norm3,
     sum3,
     unit,
@@ -555,7 +556,7 @@ def axis_build(draws, params, prec):
     b = fold_barycentrics(draws["bary"][..., 0], draws["bary"][..., 1])
     target = np.einsum("srk,skc->src", b, p)
     aimed = draws["aim"] < params["aim_fraction"]
-    miss = p.mean(axis=1)[:, None, :] + scale[:, None, None] * draws["miss_target"]
+    miss = mean3(p)[:, None, :] + scale[:, None, None] * draws["miss_target"]
     target = np.where(aimed[..., None], target, miss)
     length = draws["distance"] * scale[:, None]
     d64 = directions.astype(np.float64)
