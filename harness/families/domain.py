@@ -60,6 +60,12 @@ def features(batch: object) -> dict[str, bool]:
     if family.startswith("box") and v is not None and v.shape[1] >= 8:
         # Box scenes store the 8 corners; corner 0 is the minimum and corner 7 the maximum.
         out["proper_box"] = bool((v[:, 0] < v[:, 7]).all())
+        # Corner k takes axis i from corner 7 when bit i of k is set, else from corner 0: a
+        # shrunk "box" with one corner moved is 12 triangles of no box (and the triangulated
+        # box properties then judge a shape the family never makes).
+        bits = ((np.arange(8)[:, None] >> np.arange(3)) & 1).astype(bool)
+        expect = np.where(bits[None], v[:, 7:8, :], v[:, 0:1, :])
+        out["axis_aligned_box"] = bool(np.array_equal(v[:, :8], expect))
     elif faces is not None and v is not None and len(faces) and out.get("finite", False):
         out["nondegenerate_faces"] = all(_exact_nonzero_area(vs, faces) for vs in v)
     lo, hi = arrays.get("low"), arrays.get("high")

@@ -50,3 +50,16 @@ def test_interval_picks_stay_inside_their_intervals():
     assert not features(bad)["pick_in_interval"]
     assert not admits(bad, keep)
     assert admits(case, keep)
+
+
+def test_box_corners_stay_an_axis_aligned_box():
+    """A quick preset once stored a tri.nearest 'box_face' case whose corners had shrunk to
+    mostly zeros (10 of its 12 faces degenerate): the box must stay a box."""
+    case = one("box_face")
+    keep = features(case)
+    assert keep["axis_aligned_box"] and keep["proper_box"]
+    v = case.float_leaves()["vertices"].copy()
+    v[0, 3, 1] = v[0, 0, 1]  # corner 3 takes corner 0's y: still pmin < pmax, not a box
+    moved = case.with_leaves({"vertices": v})
+    assert features(moved)["proper_box"] and not features(moved)["axis_aligned_box"]
+    assert not admits(moved, keep)
