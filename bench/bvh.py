@@ -134,7 +134,11 @@ def main(argv: list[str] | None = None) -> int:
         "--active", type=int, metavar="LOG2", help="override robustray.bvh._ACTIVE_RAYS = 2^LOG2"
     )
     ap.add_argument("--no-embree", action="store_true", help="skip the embreex baseline")
-    ap.add_argument("--profile", action="store_true", help="cProfile one robustray run")
+    ap.add_argument(
+        "--profile",
+        action="store_true",
+        help="cProfile one robustray run: the breakdown (kernel, box tests, bookkeeping), then the top functions",
+    )
     args = ap.parse_args(argv)
 
     import robustray.bvh as bvh_module
@@ -238,8 +242,36 @@ def main(argv: list[str] | None = None) -> int:
         prof.enable()
         bvh.intersect(o, d, tm)
         prof.disable()
-        pstats.Stats(prof, stream=sys.stdout).sort_stats("tottime").print_stats(15)
+        stats = pstats.Stats(prof, stream=sys.stdout)
+        _print_breakdown(stats, bvh_module.__file__)
+        stats.sort_stats("tottime").print_stats(15)
     return 0
+
+
+def _print_breakdown(stats: pstats.Stats, bvh_file: str) -> None:
+    """Where one profiled intersect call's time goes, from cProfile's cumulative times of
+    robustray/bvh.py's functions (closures of ``BVH._traverse`` included, by name)."""
+    cum: dict[str, float] = {}
+    target = os.path.realpath(bvh_file)
+    for (path, _, name), row in stats.stats.items():
+        if os.path.realpath(path) == target:
+            cum[name] = cum.get(name, 0.0) + row[3]  # row[3]: cumulative time
+    total = cum.get("_traverse", 0.0)
+    if not total:
+        return
+    kernel = cum.get("_pair_hits", 0.0)
+    parts = {
+        "triangle kernel (_pair_hits)": kernel,
+        "leaf-pass bookkeeping (pairs, nearest per ray)": cum.get("_leaves", 0.0) - kernel,
+        "box tests: slab arithmetic (_slab_*)": cum.get("box_children", 0.0)
+        + cum.get("box_root", 0.0),
+        "box tests: node/corner gather (fetch)": cum.get("fetch", 0.0),
+        "per-ray setup (_ray_operands)": cum.get("_ray_operands", 0.0),
+    }
+    parts["traversal bookkeeping (the rest of _traverse)"] = total - sum(parts.values())
+    print(f"profile breakdown of one intersect call ({total:.3f} s under cProfile):")
+    for name, sec in parts.items():
+        print(f"  {name:<48} {sec:7.3f} s  {100 * sec / total:5.1f} %")
 
 
 if __name__ == "__main__":
