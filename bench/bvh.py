@@ -137,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--profile",
         action="store_true",
-        help="cProfile one robustray run: the breakdown (kernel, box tests, bookkeeping), then the top functions",
+        help="cProfile one robustray run: time by part (kernel, box tests, bookkeeping)",
     )
     args = ap.parse_args(argv)
 
