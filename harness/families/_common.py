@@ -76,7 +76,8 @@ def lattice_world(prec: Precision, n: np.ndarray, q: np.ndarray, t_int: np.ndarr
     extra = n.ndim - 2
     tt = t_int.astype(np.float64).reshape(t_int.shape[:1] + (1,) * extra + (3,))
     qq = q.reshape(q.shape + (1,) * (extra + 1))
-    exact = n.astype(np.float64)
+    # integer-valued float64 lattice values are consumed (used in place), others converted
+    exact = n if n.dtype == np.float64 else n.astype(np.float64)
     exact += tt
     exact *= qq
     if prec.dtype == np.float64:
@@ -104,6 +105,23 @@ def cross_int(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``np.sum(a * b, axis=-1)`` over a last axis of 3, bit for bit (:func:`sum3`)."""
     return sum3(a[..., 0] * b[..., 0], a[..., 1] * b[..., 1], a[..., 2] * b[..., 2])
+
+
+def mod_tau(x: np.ndarray) -> np.ndarray:
+    """``np.mod(x, TAU)`` bit for bit, without the slow fmod where -TAU < x < 2 TAU.
+
+    numpy's float remainder is fmod(x, TAU) (exact), plus TAU when that is negative, and +0
+    when it is zero. For -TAU < x < 0 fmod returns x, so the result is the rounded x + TAU;
+    for 0 <= x < TAU it is x (+0 for -0: x + 0.0); for TAU <= x < 2 TAU it is x - TAU,
+    which is exact (Sterbenz: TAU / 2 <= x <= 2 TAU), as fmod's is. Other values (and NaN)
+    take np.mod itself.
+    """
+    with np.errstate(invalid="ignore"):
+        out = np.where(x < 0, x + TAU, np.where(x >= TAU, x - TAU, x + 0.0))
+        other = ~((x > -TAU) & (x < 2 * TAU))
+    if other.any():
+        out[other] = np.mod(x[other], TAU)
+    return out
 
 
 def mean3(p: np.ndarray) -> np.ndarray:

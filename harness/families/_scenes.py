@@ -36,6 +36,7 @@ from ._common import (
     lattice_frame,
     lattice_world,
     mean3,
+    mod_tau,
     norm3,
     sum3,
     unit,
@@ -411,32 +412,35 @@ def vertex_build(draws, params, prec):
     u1 = np.cross(dh, helper)
     u1 /= norm3(u1[:, 0], u1[:, 1], u1[:, 2])[:, None]
     u2 = np.cross(dh, u1)
-    phi = draws["fan_phase"][:, None] + TAU * (np.arange(k) + draws["fan_jitter"]) / k
-    rad = draws["fan_radii"] * g
-    hgt = draws["fan_heights"] * params["bump"] * rad
+    # The fan is computed in a (k, S) layout: one contiguous row per fan vertex, so every
+    # product is one elementwise pass and the reductions over the fan (all, min) are
+    # elementwise across k rows; each element sees the same operations as in (S, k).
+    jitter, radii, heights = (
+        np.ascontiguousarray(draws[key].T) for key in ("fan_jitter", "fan_radii", "fan_heights")
+    )
+    phi = draws["fan_phase"] + TAU * (np.arange(k)[:, None] + jitter) / k
+    rad = radii * g
+    hgt = heights * params["bump"] * rad
     rc, rs = rad * np.cos(phi), rad * np.sin(phi)
-    # the ring as three contiguous (S, k) coordinate rows: every product and sum below is
-    # one elementwise pass instead of a strided reduction over a size-3 axis
-    ring = [
-        _round_int((rc * u1[:, c, None] + rs * u2[:, c, None]) + hgt * dh[:, c, None])
-        for c in range(3)
-    ]
-    nxt = [np.roll(x, -1, axis=1) for x in ring]
-    normals = _cross_rows(ring, nxt)  # exact int64 (S, k) rows, shared with theta below
-    orient = d[:, 0, None] * normals[0] + d[:, 1, None] * normals[1] + d[:, 2, None] * normals[2]
-    same_sign = np.all(orient > 0, axis=1) | np.all(orient < 0, axis=1)
-    ring64 = [x.astype(np.float64) for x in ring]
-    px = sum3(*(ring64[c] * u1[:, c, None] for c in range(3)))
-    py = sum3(*(ring64[c] * u2[:, c, None] for c in range(3)))
+    # lattice points as integer-valued float64 (|x| < 2^15, exact) and as int64
+    ringf = [np.round((rc * u1[:, c] + rs * u2[:, c]) + hgt * dh[:, c]) for c in range(3)]
+    ring = [x.astype(np.int64) for x in ringf]
+    nxt = [np.roll(x, -1, axis=0) for x in ring]
+    normals = _cross_rows(ring, nxt)  # exact int64 (k, S) rows, shared with theta below
+    orient = d[:, 0] * normals[0] + d[:, 1] * normals[1] + d[:, 2] * normals[2]
+    same_sign = np.all(orient > 0, axis=0) | np.all(orient < 0, axis=0)
+    px = sum3(*(ringf[c] * u1[:, c] for c in range(3)))
+    py = sum3(*(ringf[c] * u2[:, c] for c in range(3)))
     ang = np.arctan2(py, px)
-    step = np.mod(np.roll(ang, -1, axis=1) - ang + math.pi, TAU) - math.pi
-    winding = np.round(np.sum(step, axis=1) / TAU).astype(np.int64)
+    step = mod_tau(np.roll(ang, -1, axis=0) - ang + math.pi) - math.pi
+    # np.sum over the contiguous (S, k) layout, as before (its order depends on k)
+    winding = np.round(np.sum(np.ascontiguousarray(step.T), axis=1) / TAU).astype(np.int64)
     must = same_sign & (np.abs(winding) == 1)
-    n = np.empty((s, k + 2, 3), np.int64)
-    n[:, 0] = 0
+    n = np.empty((s, k + 2, 3))
+    n[:, 0] = 0.0
     for c in range(3):
-        n[:, 1 : k + 1, c] = ring[c]
-    n[:, k + 1] = -d
+        n[:, 1 : k + 1, c] = ringf[c].T
+    n[:, k + 1] = -df
     world = lattice_world(prec, n, q, t_int)
     faces = np.stack(
         [
@@ -449,10 +453,8 @@ def vertex_build(draws, params, prec):
     # angle_to_plane(d, normals) on rows: |d.n| / (|d| |n|), the same operations
     nf = [x.astype(np.float64) for x in normals]
     with np.errstate(all="ignore"):
-        sin_t = np.abs(sum3(*(df[:, c, None] * nf[c] for c in range(3)))) / (
-            dnorm[:, None] * norm3(*nf)
-        )
-    theta = np.min(np.arcsin(np.clip(sin_t, 0.0, 1.0)), axis=1)
+        sin_t = np.abs(sum3(*(df[:, c] * nf[c] for c in range(3)))) / (dnorm * norm3(*nf))
+    theta = np.min(np.arcsin(np.clip(sin_t, 0.0, 1.0)), axis=0)
     w0 = world[:, 0].astype(np.float64)
     meta = {
         "theta": theta[:, None],

@@ -644,3 +644,26 @@ def test_sum3_and_norm3_have_the_bits_of_numpy_reductions(dtype):
         assert sum3(*rows).tobytes() == np.sum(x, axis=-1).tobytes()
         if dtype is not np.int64:
             assert norm3(*rows).tobytes() == np.linalg.norm(x, axis=-1).tobytes()
+
+
+def test_mean3_has_the_bits_of_np_mean():
+    from harness.families._common import mean3
+
+    rng = np.random.default_rng(12)
+    p = rng.standard_normal((3000, 3, 3)) * 10.0 ** rng.uniform(-300, 300, (3000, 3, 3))
+    p[:600] = rng.choice([0.0, -0.0, 1.0, np.inf, -np.inf, np.nan], (600, 3, 3))
+    with np.errstate(all="ignore"):
+        assert mean3(p).tobytes() == p.mean(axis=1).tobytes()
+
+
+def test_mod_tau_has_the_bits_of_np_mod():
+    import math
+
+    from harness.families._common import TAU, mod_tau
+
+    rng = np.random.default_rng(13)
+    edges = [0.0, -0.0, TAU, -TAU, 2 * TAU, math.pi, -math.pi, 3 * math.pi, 5e-324, 1e300]
+    x = np.concatenate([rng.uniform(-8, 14, 20000), rng.uniform(-1e-12, 1e-12, 2000), edges])
+    x = np.concatenate([x, -x, np.nextafter(x, np.inf), np.nextafter(x, -np.inf), [np.nan, np.inf]])
+    with np.errstate(all="ignore"):
+        assert mod_tau(x).tobytes() == np.mod(x, TAU).tobytes()
