@@ -72,6 +72,11 @@ def arena_draws(params):
     )
 
 
+def _pow2(x: np.ndarray) -> np.ndarray:
+    """``(2 ** x).astype(np.int64)`` for int exponents 0 <= x < 63, as an int64 shift."""
+    return np.left_shift(np.int64(1), x.astype(np.int64))
+
+
 def arena_build(draws, params, prec):
     """Request sequences: ``bytes[k]`` (``2^size_log`` or ``size_uniform`` by ``size_mode``,
     pbrt-v4 NoOverlap's two distributions), ``reset[k]`` (reset the arena *before* request k,
@@ -81,7 +86,7 @@ def arena_build(draws, params, prec):
     (``2^block_log``: the arena's blockSize, the scratch buffer's initial size) and ``tag[k]``
     (a working-precision value written into allocation k, to detect clobbering)."""
     sizes = np.where(
-        draws["size_mode"][:, None] == 0, 2 ** draws["size_log"], draws["size_uniform"]
+        draws["size_mode"][:, None] == 0, _pow2(draws["size_log"]), draws["size_uniform"]
     ).astype(np.int64)
     choice = params["allocator"]
     if choice == "mixed":
@@ -95,9 +100,9 @@ def arena_build(draws, params, prec):
             "bytes": sizes,
             "reset": reset,
             "kind": draws["kind"].astype(np.int64),
-            "align": (2 ** draws["align_log"]).astype(np.int64),
+            "align": _pow2(draws["align_log"]),
             "allocator": alloc,
-            "block_size": (2 ** draws["block_log"]).astype(np.int64),
+            "block_size": _pow2(draws["block_log"]),
             "tag": cast(prec, draws["tag"]),
         },
     }
