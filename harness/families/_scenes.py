@@ -612,6 +612,23 @@ BOX_FACES = np.array(
     dtype=np.int32,
 )
 _CORNER_BITS = (np.arange(8)[:, None] >> np.arange(3)) & 1  # (8, 3)
+# flat indices of corner coordinates in a (lo, hi) pair of 3-vectors laid out as 6 values
+_CORNER_TAKE = (3 * _CORNER_BITS + np.arange(3)).ravel()
+
+
+def _nth_bound_axis(first: np.ndarray, j: np.ndarray, n_bound: int) -> np.ndarray:
+    """The j-th smallest of the bound axes {first + i mod 3 : i < n_bound}, per scene.
+
+    (What ``np.argsort(~bound, kind="stable")[j]`` gives, without sorting S short rows.)
+    """
+    if n_bound == 1:
+        return first.astype(np.int64)
+    if n_bound == 3:
+        return j.astype(np.int64)
+    # two bound axes: {first, first + 1}, or {0, 2} when first is 2
+    low = np.where(first == 2, 0, first)
+    high = np.where(first == 2, 2, first + 1)
+    return np.where(j == 0, low, high).astype(np.int64)
 
 
 def box_draws(params):
@@ -658,17 +675,15 @@ def _box_build(draws, params, prec, n_bound: int):
     axis_only = draws["axis_only"] < params["axis_fraction"]
     d = np.where(axis_only[:, None] & ~bound, 0, d)
     in_plane = draws["in_plane"] < params["in_plane_fraction"]
-    bound_axes = np.argsort(~bound, axis=-1, kind="stable")
-    plane_axis = np.take_along_axis(bound_axes, (draws["in_plane_axis"] % n_bound)[:, None], -1)[
-        :, 0
-    ]
+    plane_axis = _nth_bound_axis(first, draws["in_plane_axis"] % n_bound, n_bound)
     zero_it = in_plane[:, None] & (np.arange(3) == plane_axis[:, None])
     d = np.where(zero_it, 0, d)
     empty = all_zero(d)
     d[empty, (plane_axis[empty] + 1) % 3] = 1
-    corners = np.where(_CORNER_BITS[None].astype(bool), hi[:, None], lo[:, None])
-    n = np.concatenate([corners, (p - d)[:, None]], axis=1)
-    world = lattice_world(prec, n, q, t_int)
+    # the 8 corners only take the lo or hi coordinate on each axis: convert (and check)
+    # lo, hi and the origin, then gather the corners from the converted values
+    world = lattice_world(prec, np.stack([lo, hi, p - d], axis=1), q, t_int)
+    corners = np.take(world.reshape(s, 9), _CORNER_TAKE, axis=1).reshape(s, 8, 3)
     directions = lattice_world(prec, d[:, None, :], q, np.zeros_like(t_int))
     zsign = 1.0 - 2.0 * ((draws["zero_sign"][:, None] >> np.arange(3)) & 1)
     directions = np.where(
@@ -683,9 +698,9 @@ def _box_build(draws, params, prec, n_bound: int):
         "quantum": q,
     }
     return {
-        "vertices": world[:, :8],
+        "vertices": corners,
         "faces": BOX_FACES,
-        "origins": world[:, 8:],
+        "origins": world[:, 2:],
         "directions": directions,
         "tmax": np.full((s, 1), prec.infinity, prec.dtype),
         "must_hit": np.ones((s, 1), bool),

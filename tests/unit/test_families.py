@@ -667,3 +667,17 @@ def test_mod_tau_has_the_bits_of_np_mod():
     x = np.concatenate([x, -x, np.nextafter(x, np.inf), np.nextafter(x, -np.inf), [np.nan, np.inf]])
     with np.errstate(all="ignore"):
         assert mod_tau(x).tobytes() == np.mod(x, TAU).tobytes()
+
+
+@pytest.mark.parametrize("n_bound", [1, 2, 3])
+def test_nth_bound_axis_is_the_stable_argsort_pick(n_bound):
+    from harness.families._scenes import _nth_bound_axis
+
+    first, j = np.meshgrid(np.arange(3), np.arange(n_bound), indexing="ij")
+    first, j = first.ravel(), j.ravel()
+    bound = np.zeros((first.size, 3), bool)
+    for i in range(n_bound):
+        bound[np.arange(first.size), (first + i) % 3] = True
+    want = np.argsort(~bound, axis=-1, kind="stable")[np.arange(first.size), j]
+    got = _nth_bound_axis(first, j, n_bound)
+    assert got.dtype == np.int64 and np.array_equal(got, want)
