@@ -189,17 +189,21 @@ def _triangle_crossing_ints(p0, p1, p2, o, d, tmax) -> np.ndarray:
     x, _, width = _exact_ints(np.concatenate([p0, p1, p2, o, d], axis=1))
     # |coordinate| < 2^19: differences < 2^20, cross products < 2^41, e_i < 3 * 2^60 and
     # V < 3 * 2^61 < 2^63, so int64 is exact (the sum of the e_i is taken in Python ints)
-    e0, e1, e2, vol = _by_width(x, width, 19, _triangle_terms)
+    e0, e1, e2, vol = _by_width(x, width, 19, _triangle_terms, keep_int64=True)
     pos = (e0 > 0) & (e1 > 0) & (e2 > 0) & (vol > 0)
     neg = (e0 < 0) & (e1 < 0) & (e2 < 0) & (vol < 0)
-    inside = (pos | neg).astype(bool)
-    finite_t = np.isfinite(tmax)
-    tq, tk, _ = _exact_ints(np.where(finite_t, tmax, 1.0)[:, None])
-    esum = np.abs(e0 + e1 + e2)
-    up = np.maximum(tk, 0).astype(object)
-    down = np.maximum(-tk, 0).astype(object)
-    t_ok = ((np.abs(vol) << down) <= ((tq[:, 0] * esum) << up)).astype(bool)
-    return inside & (~finite_t | t_ok)
+    out = (pos | neg).astype(bool)
+    # t <= tmax matters only for crossings with a finite tmax; there the sum of the e_i and
+    # the shifts are taken in Python ints (the int64 terms' sum could overflow)
+    ft = np.flatnonzero(out & np.isfinite(tmax))
+    if ft.size:
+        tq, tk, _ = _exact_ints(tmax[ft][:, None])
+        esum = np.abs(e0[ft].astype(object) + e1[ft].astype(object) + e2[ft].astype(object))
+        up = np.maximum(tk, 0).astype(object)
+        down = np.maximum(-tk, 0).astype(object)
+        lhs = np.abs(vol[ft].astype(object)) << down
+        out[ft] = (lhs <= ((tq[:, 0].astype(object) * esum) << up)).astype(bool)
+    return out
 
 
 def triangle_crossing(p0, p1, p2, o, d, tmax) -> np.ndarray:
