@@ -154,8 +154,12 @@ def sum3(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
 
 
 def norm3(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """``np.linalg.norm(v, axis=-1)`` bit for bit from coordinate rows (sqrt of sum3 of squares)."""
-    return np.sqrt(sum3(x * x, y * y, z * z))
+    """``np.linalg.norm(v, axis=-1)`` bit for bit from coordinate rows.
+
+    The sqrt of :func:`sum3` of the squares; a square is never -0, so the sum is not either
+    and sum3's final +0 is not needed.
+    """
+    return np.sqrt((x * x + y * y) + z * z)
 
 
 def angle_to_plane(d: np.ndarray, n: np.ndarray) -> np.ndarray:

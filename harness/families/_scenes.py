@@ -412,6 +412,10 @@ def vertex_build(draws, params, prec):
     u1 = np.cross(dh, helper)
     u1 /= norm3(u1[:, 0], u1[:, 1], u1[:, 2])[:, None]
     u2 = np.cross(dh, u1)
+    # per-scene coordinates as contiguous (S,) rows, broadcast along the fan below
+    u1, u2, dh, dc, df = (
+        [np.ascontiguousarray(v[:, c]) for c in range(3)] for v in (u1, u2, dh, d, df)
+    )
     # The fan is computed in a (k, S) layout: one contiguous row per fan vertex, so every
     # product is one elementwise pass and the reductions over the fan (all, min) are
     # elementwise across k rows; each element sees the same operations as in (S, k).
@@ -423,14 +427,14 @@ def vertex_build(draws, params, prec):
     hgt = heights * params["bump"] * rad
     rc, rs = rad * np.cos(phi), rad * np.sin(phi)
     # lattice points as integer-valued float64 (|x| < 2^15, exact) and as int64
-    ringf = [np.round((rc * u1[:, c] + rs * u2[:, c]) + hgt * dh[:, c]) for c in range(3)]
+    ringf = [np.round((rc * u1[c] + rs * u2[c]) + hgt * dh[c]) for c in range(3)]
     ring = [x.astype(np.int64) for x in ringf]
     nxt = [np.roll(x, -1, axis=0) for x in ring]
     normals = _cross_rows(ring, nxt)  # exact int64 (k, S) rows, shared with theta below
-    orient = d[:, 0] * normals[0] + d[:, 1] * normals[1] + d[:, 2] * normals[2]
+    orient = dc[0] * normals[0] + dc[1] * normals[1] + dc[2] * normals[2]
     same_sign = np.all(orient > 0, axis=0) | np.all(orient < 0, axis=0)
-    px = sum3(*(ringf[c] * u1[:, c] for c in range(3)))
-    py = sum3(*(ringf[c] * u2[:, c] for c in range(3)))
+    px = sum3(*(ringf[c] * u1[c] for c in range(3)))
+    py = sum3(*(ringf[c] * u2[c] for c in range(3)))
     ang = np.arctan2(py, px)
     step = mod_tau(np.roll(ang, -1, axis=0) - ang + math.pi) - math.pi
     # np.sum over the contiguous (S, k) layout, as before (its order depends on k)
@@ -440,7 +444,7 @@ def vertex_build(draws, params, prec):
     n[:, 0] = 0.0
     for c in range(3):
         n[:, 1 : k + 1, c] = ringf[c].T
-    n[:, k + 1] = -df
+    n[:, k + 1] = -d
     world = lattice_world(prec, n, q, t_int)
     faces = np.stack(
         [
@@ -450,10 +454,12 @@ def vertex_build(draws, params, prec):
         ],
         axis=-1,
     )
-    # angle_to_plane(d, normals) on rows: |d.n| / (|d| |n|), the same operations
+    # angle_to_plane(d, normals) on rows: |d.n| / (|d| |n|), the same operations (the sign
+    # of a zero dot product, which sum3 would fix, does not survive the abs)
     nf = [x.astype(np.float64) for x in normals]
     with np.errstate(all="ignore"):
-        sin_t = np.abs(sum3(*(df[:, c] * nf[c] for c in range(3)))) / (dnorm * norm3(*nf))
+        dn = (df[0] * nf[0] + df[1] * nf[1]) + df[2] * nf[2]
+        sin_t = np.abs(dn) / (dnorm * norm3(*nf))
     theta = np.min(np.arcsin(np.clip(sin_t, 0.0, 1.0)), axis=0)
     w0 = world[:, 0].astype(np.float64)
     meta = {
