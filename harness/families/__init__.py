@@ -98,8 +98,15 @@ def _far_params():
     )
 
 
-def _family(name, description, kind, params, draws, build, rays_param=None):
-    return Family(name, description, kind, params, draws, build, rays_param)
+def _family(name, description, kind, params, draws, build, rays_param=None, chunk_weight=None):
+    return Family(
+        name, description, kind, params, draws, build, rays_param, chunk_weight=chunk_weight
+    )
+
+
+def _fan_weight(params) -> float:
+    # a fan's build works on k-wide rows: measured fastest at 8192 cases per slice for k = 6
+    return params["fan_size"] / 3.0
 
 
 _LIST = [
@@ -139,6 +146,7 @@ _LIST = [
         _params(P_SCALE, P_DIST, P_OFFSET, P_FAN),
         sc.vertex_draws,
         sc.vertex_build,
+        chunk_weight=_fan_weight,
     ),
     _family(
         "far",
@@ -148,6 +156,7 @@ _LIST = [
         _far_params(),
         sc.far_draws,
         sc.far_build,
+        chunk_weight=lambda p: _fan_weight(p) if p["base"] == "vertex" else 1.0,
     ),
     _family(
         "tiny",

@@ -250,6 +250,10 @@ class Family:
     build: Builder
     rays_param: str | None = None  # the parameter giving R, or None for R = 1
     tags: tuple[str, ...] = field(default=())
+    # Relative build cost of one case (1 for a one-triangle scene), from the parameters:
+    # generate() builds CHUNK_CASES / weight cases at a time, so that a slice's temporaries
+    # still fit the caches when a case carries more geometry (a fan of k triangles).
+    chunk_weight: Callable[[Mapping[str, Any]], float] | None = None
 
     def resolve(self, params: Mapping[str, Any] | None) -> dict[str, Any]:
         """The full parameter dict: defaults, overridden and checked."""
@@ -288,7 +292,10 @@ class Family:
         r = self.rays_per_scene(full)
         s = -(-int(n_cases) // r)
         draws = draw_numpy(self.draws(full), full, rng, s, r)
-        parts = build_in_chunks(self.build, draws, full, prec, s, r)
+        chunk = None
+        if self.chunk_weight is not None:
+            chunk = max(1, int(CHUNK_CASES / self.chunk_weight(full)))
+        parts = build_in_chunks(self.build, draws, full, prec, s, r, chunk)
         return self._finish(parts, full, int(seed), int(batch_index), prec)
 
     def build_from_draws(self, draws, params, prec, seed=0, batch_index=0):
