@@ -117,7 +117,7 @@ def mod_tau(x: np.ndarray) -> np.ndarray:
     take np.mod itself.
     """
     with np.errstate(invalid="ignore"):
-        out = np.where(x < 0, x + TAU, np.where(x >= TAU, x - TAU, x + 0.0))
+        out = x + np.where(x < 0, TAU, np.where(x >= TAU, -TAU, 0.0))  # x - TAU is x + -TAU
         other = ~((x > -TAU) & (x < 2 * TAU))
     if other.any():
         out[other] = np.mod(x[other], TAU)

@@ -426,12 +426,13 @@ def vertex_build(draws, params, prec):
     rad = radii * g
     hgt = heights * params["bump"] * rad
     rc, rs = rad * np.cos(phi), rad * np.sin(phi)
-    # lattice points as integer-valued float64 (|x| < 2^15, exact) and as int64
+    # lattice points as integer-valued float64: |x| <= 4096 sqrt(1 + bump^2) + 1/2 < 2^15,
+    # so the cross products of neighbours (< 2^31) are exact in float64 too
     ringf = [np.round((rc * u1[c] + rs * u2[c]) + hgt * dh[c]) for c in range(3)]
-    ring = [x.astype(np.int64) for x in ringf]
-    nxt = [np.roll(x, -1, axis=0) for x in ring]
-    normals = _cross_rows(ring, nxt)  # exact int64 (k, S) rows, shared with theta below
-    orient = dc[0] * normals[0] + dc[1] * normals[1] + dc[2] * normals[2]
+    nxt = [np.concatenate([x[1:], x[:1]]) for x in ringf]  # np.roll(x, -1, axis=0)
+    nf = _cross_rows(ringf, nxt)  # exact (k, S) rows, shared with theta below
+    normals = [x.astype(np.int64) for x in nf]
+    orient = dc[0] * normals[0] + dc[1] * normals[1] + dc[2] * normals[2]  # exact int64
     same_sign = np.all(orient > 0, axis=0) | np.all(orient < 0, axis=0)
     px = sum3(*(ringf[c] * u1[c] for c in range(3)))
     py = sum3(*(ringf[c] * u2[c] for c in range(3)))
@@ -456,7 +457,6 @@ def vertex_build(draws, params, prec):
     )
     # angle_to_plane(d, normals) on rows: |d.n| / (|d| |n|), the same operations (the sign
     # of a zero dot product, which sum3 would fix, does not survive the abs)
-    nf = [x.astype(np.float64) for x in normals]
     with np.errstate(all="ignore"):
         dn = (df[0] * nf[0] + df[1] * nf[1]) + df[2] * nf[2]
         sin_t = np.abs(dn) / (dnorm * norm3(*nf))
