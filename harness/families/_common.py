@@ -251,16 +251,24 @@ def aimed_rays(
 
 
 def certify_triangles(
-    tri: np.ndarray, origins: np.ndarray, directions: np.ndarray, tmax: np.ndarray
+    tri: np.ndarray,
+    origins: np.ndarray,
+    directions: np.ndarray,
+    tmax: np.ndarray,
+    known_miss: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Exact must_hit for one triangle per scene, (S, R) rays."""
+    """Exact must_hit for one triangle per scene, (S, R) rays.
+
+    ``known_miss`` (S, R), optional: rays the caller has proved not to cross (they are False
+    without a call to the predicate).
+    """
     s, r = tmax.shape
     p = np.repeat(tri, r, axis=0)
-    return triangle_crossing(
-        p[:, 0],
-        p[:, 1],
-        p[:, 2],
-        origins.reshape(-1, 3),
-        directions.reshape(-1, 3),
-        tmax.reshape(-1),
-    ).reshape(s, r)
+    o, d, t = origins.reshape(-1, 3), directions.reshape(-1, 3), tmax.reshape(-1)
+    if known_miss is None:
+        return triangle_crossing(p[:, 0], p[:, 1], p[:, 2], o, d, t).reshape(s, r)
+    out = np.zeros(s * r, bool)
+    todo = np.flatnonzero(~known_miss.reshape(-1))
+    p = p[todo]
+    out[todo] = triangle_crossing(p[:, 0], p[:, 1], p[:, 2], o[todo], d[todo], t[todo])
+    return out.reshape(s, r)

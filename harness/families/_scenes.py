@@ -577,7 +577,13 @@ def axis_build(draws, params, prec):
     tri = tri.copy()
     tri[rows, :, zero_axis[rows]] = origins[rows, 0, zero_axis[rows]][:, None]
     tmax = np.full((s, r), prec.infinity, prec.dtype)
-    must = certify_triangles(tri, origins, directions, tmax)
+    # Ray 0 of a parallel scene lies in its triangle's plane: d is +-0 on the zero axis and
+    # the vertices were given the origin's coordinate there, so a, b, c = p - o and d all lie
+    # in the plane normal to that axis, every triple product d.(b x c) is exactly 0, and the
+    # strict-sign test of triangle_crossing_exact says no crossing.
+    in_plane = np.zeros((s, r), bool)
+    in_plane[rows, 0] = True
+    must = certify_triangles(tri, origins, directions, tmax, known_miss=in_plane)
     meta = {
         "scale": scale,
         "aimed": aimed,

@@ -681,3 +681,13 @@ def test_nth_bound_axis_is_the_stable_argsort_pick(n_bound):
     want = np.argsort(~bound, axis=-1, kind="stable")[np.arange(first.size), j]
     got = _nth_bound_axis(first, j, n_bound)
     assert got.dtype == np.int64 and np.array_equal(got, want)
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=lambda p: p.name)
+def test_axis_parallel_rays_must_hit_matches_oracle(prec):
+    # ray 0 of a parallel scene is decided by the in-plane argument, the others by the
+    # predicate; the oracle decides them all
+    fl = gen("axis", {"parallel_fraction": 1.0, "rays_per_scene": 3}, 4, 1, 300, prec).flat()
+    v = fl["vertices"]
+    res = ray_triangle(fl["origins"], fl["directions"], v[:, 0], v[:, 1], v[:, 2], fl["tmax"])
+    np.testing.assert_array_equal(fl["must_hit"], (res.kind == "interior") & res.in_range)
