@@ -448,3 +448,20 @@ def test_few_rays_in_flight_refill_and_reuse_stack_slots(monkeypatch, prec, box_
     tm_half = np.where(np.isfinite(want[0]), want[0] * prec.type(0.5), prec.type(np.inf))
     occ = bvh.occluded(o, d, tm_half)
     np.testing.assert_array_equal(occ, bvh.intersect(o, d, tm_half)["prim"] >= 0)
+
+
+@pytest.mark.parametrize("prec", [FLOAT32, FLOAT64], ids=["f32", "f64"])
+def test_coherent_order_is_a_permutation_whatever_the_rays(prec) -> None:
+    # The traversal order of a large batch comes from _coherent_order; NaN and infinite
+    # origins or directions, zero directions and all-equal origins must still give every
+    # ray exactly one place, or a ray would be lost or answered twice.
+    from robustray.bvh import _coherent_order
+
+    rng = np.random.default_rng(5)
+    o = rng.normal(size=(500, 3)).astype(prec.dtype)
+    d = rng.normal(size=(500, 3)).astype(prec.dtype)
+    o[::7, 0], o[::11, 1], d[::13] = np.nan, np.inf, 0
+    d[::17, 2] = -np.inf
+    for oo in (o, np.zeros_like(o), np.full_like(o, np.nan)):
+        order = _coherent_order(oo, d, prec)
+        np.testing.assert_array_equal(np.sort(order), np.arange(500))
