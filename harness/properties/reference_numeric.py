@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
+from contextvars import ContextVar
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -50,6 +51,9 @@ __all__ = [
 ]
 
 _VARIANTS = ("faithful", "corrected")
+# False while the shrinker asks only "still violated?" (ReferenceProperty.violates): the
+# enclosure properties then skip their metrics, most of a check's time on one case.
+_MEASURE: ContextVar[bool] = ContextVar("reference_measure", default=True)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -137,6 +141,16 @@ class ReferenceProperty(Property):
     def check(self, batch: Any, target: Any) -> BatchOutcome:
         ev = self.evaluate(batch)
         return BatchOutcome.from_mask(ev.violated, ev.undecided, ev.metrics)
+
+    def violates(self, batch: Any, target: Any) -> bool:
+        """``check(batch, target).violations > 0``, without the metrics where a subclass can
+        skip them (the shrinker asks this hundreds of times per counterexample)."""
+        token = _MEASURE.set(False)
+        try:
+            ev = self.evaluate(batch)
+        finally:
+            _MEASURE.reset(token)
+        return BatchOutcome.from_mask(ev.violated, ev.undecided).violations > 0
 
     def describe_case(self, case: Any, target: Any) -> tuple[dict, dict]:
         ev = self.evaluate(case)
@@ -452,6 +466,7 @@ def _enclosure_outcome(ops: list[_Op], n: int) -> Evaluation:
     metrics: dict[str, Metric] = {}
     positions = []
     undecided = np.zeros(n, dtype=bool)
+    measure = _MEASURE.get()
     for op in ops:
         if op.kind == "transcendental":
             ok, und = _transcendental_contained(op.low, op.high, op.exact, op.defined)
@@ -462,12 +477,15 @@ def _enclosure_outcome(ops: list[_Op], n: int) -> Evaluation:
             ok = _roots_contained(*op.low, *op.high, *op.exact, op.defined)
         else:
             ok = _contained(op.low, op.high, op.exact, op.defined)
-            positions.append(exact_positions(np.asarray(op.low, np.float64).ravel(),
-                                             np.asarray(op.high, np.float64).ravel(),
-                                             op.exact)[op.defined])
+            if measure:
+                positions.append(exact_positions(np.asarray(op.low, np.float64).ravel(),
+                                                 np.asarray(op.high, np.float64).ravel(),
+                                                 op.exact)[op.defined])
         bad = ~ok & ~undecided
         first_bad[bad & (first_bad == "")] = op.name
         violated |= bad
+        if not measure:
+            continue
         metrics[f"violated.{op.name}"] = Metric.of(bad[op.defined].astype(np.int64))
         if op.kind not in ("roots", "transcendental"):
             metrics[f"width_ulps.{op.name}"] = Metric.of(

@@ -336,3 +336,20 @@ def test_hunt_records_a_worst_case(pid):
     assert res["outcome"]["metrics"]["hunt.score"]["count"] >= 1
     if pid == "sphere.t_bound":
         assert worst["violates"] and worst["score"] > 0
+
+
+@pytest.mark.parametrize("pid,arity", [("interval.enclosure", 4), ("efloat.enclosure", 3),
+                                       ("interval.enclosure.corrected", 4)])
+@pytest.mark.parametrize("prec", [FLOAT32, FLOAT64], ids=["f32", "f64"])
+def test_violates_agrees_with_check_case_by_case(pid, arity, prec):
+    """The shrinker's shortcut (violates: no metrics) must answer exactly as check() does,
+    or a shrunk counterexample would not violate, or a violation would not shrink. The
+    metrics are skipped inside violates() only: check() after it still measures."""
+    prop = REGISTRY[pid]
+    b = gen("interval_operands", {"arity": arity}, 3, 0, 120, prec)
+    verdicts = [prop.violates(b.take([i]), None) for i in range(b.n_cases)]
+    assert verdicts == [prop.check(b.take([i]), None).violations > 0
+                        for i in range(b.n_cases)]
+    if pid == "interval.enclosure" and prec is FLOAT32:
+        assert any(verdicts)  # the mixed-sign DoP tie (docs/findings.md) shows up
+    assert prop.check(b, None).metrics
