@@ -71,7 +71,6 @@ def lattice_world(prec: Precision, n: np.ndarray, q: np.ndarray, t_int: np.ndarr
     T + n is summed in float64 rather than int64: n and T are exactly representable (|n| <
     2^53, and T was rounded from a float64), so the float64 sum is the correctly rounded
     integer sum, the same bits as converting the int64 sum (and exact wherever that is).
-    In float64 the check cannot fail (the result is the float64 value itself) and is skipped.
     """
     extra = n.ndim - 2
     tt = t_int.astype(np.float64).reshape(t_int.shape[:1] + (1,) * extra + (3,))
@@ -80,6 +79,14 @@ def lattice_world(prec: Precision, n: np.ndarray, q: np.ndarray, t_int: np.ndarr
     exact = n if n.dtype == np.float64 else n.astype(np.float64)
     exact += tt
     exact *= qq
+    return exact_cast(prec, exact)
+
+
+def exact_cast(prec: Precision, exact: np.ndarray) -> np.ndarray:
+    """float64 lattice coordinates ``exact`` in the working dtype, checked to be exact.
+
+    In float64 the check cannot fail (the result is the float64 value itself) and is skipped.
+    """
     if prec.dtype == np.float64:
         return exact
     world = cast(prec, exact)

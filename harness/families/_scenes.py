@@ -32,6 +32,7 @@ from ._common import (
     certify_triangles,
     cross_int,
     dot,
+    exact_cast,
     fold_barycentrics,
     lattice_frame,
     lattice_world,
@@ -393,9 +394,9 @@ def vertex_build(draws, params, prec):
     The ring is laid out around d (angles in sectors of 2 pi / k, jittered by at most 0.2 of
     a sector, so gaps stay below pi for k >= 3) with heights along d up to ``bump`` times the
     ring radius, then rounded to the lattice. Surrounded is checked exactly: every
-    d . (W_i x W_i+1) (V at the lattice origin) has the same strict sign (int64), and the
-    projected angles sum to one turn (float64, whose error is far below the pi it would take
-    to change the rounded winding number).
+    d . (W_i x W_i+1) (V at the lattice origin) has the same strict sign, and the projected
+    angles sum to one turn (float64, whose error is far below the pi it would take to change
+    the rounded winding number).
     """
     s = draws["scale"].shape[0]
     k = params["fan_size"]
@@ -403,22 +404,22 @@ def vertex_build(draws, params, prec):
     g = 2.0**E_BITS
     d, _ = _ray_vector(draws, "ray_z", "ray_phi", "distance")
     d[all_zero(d), 0] = 1
-    df = d.astype(np.float64)
-    # the per-scene frame is (S,)-sized work; np.cross with the helper rows fixes the signs
-    # of zero components, which reach arctan2 below
-    dnorm = norm3(df[:, 0], df[:, 1], df[:, 2])
-    dh = df / dnorm[:, None]
-    helper = np.where(np.abs(dh[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
-    u1 = np.cross(dh, helper)
-    u1 /= norm3(u1[:, 0], u1[:, 1], u1[:, 2])[:, None]
-    u2 = np.cross(dh, u1)
-    # per-scene coordinates as contiguous (S,) rows, broadcast along the fan below
-    u1, u2, dh, dc, df = (
-        [np.ascontiguousarray(v[:, c]) for c in range(3)] for v in (u1, u2, dh, d, df)
-    )
-    # The fan is computed in a (k, S) layout: one contiguous row per fan vertex, so every
-    # product is one elementwise pass and the reductions over the fan (all, min) are
-    # elementwise across k rows; each element sees the same operations as in (S, k).
+    # Everything below works on contiguous coordinate rows, (S,) per scene and (k, S) per fan
+    # vertex: every product is one elementwise pass and the reductions over the fan (all, min,
+    # sum) run across k rows. Each element sees the operations it saw in the (S, 3) and (S, k)
+    # arrays of the plain formulas (np.cross is these products and differences), so the bits
+    # are the same.
+    dc = [np.ascontiguousarray(d[:, c]) for c in range(3)]
+    df = [x.astype(np.float64) for x in dc]
+    dnorm = norm3(*df)
+    dh = [x / dnorm for x in df]
+    # the helper axis is x, else y; its zero components fix the signs of zero components of
+    # u1 and u2, which reach arctan2 below
+    on_x = np.abs(dh[0]) < 0.9
+    u1 = _cross_rows(dh, (np.where(on_x, 1.0, 0.0), np.where(on_x, 0.0, 1.0), np.zeros(s)))
+    u1_norm = norm3(*u1)
+    u1 = [x / u1_norm for x in u1]
+    u2 = _cross_rows(dh, u1)
     jitter, radii, heights = (
         np.ascontiguousarray(draws[key].T) for key in ("fan_jitter", "fan_radii", "fan_heights")
     )
@@ -428,25 +429,42 @@ def vertex_build(draws, params, prec):
     rc, rs = rad * np.cos(phi), rad * np.sin(phi)
     # lattice points as integer-valued float64: |x| <= 4096 sqrt(1 + bump^2) + 1/2 < 2^15,
     # so the cross products of neighbours (< 2^31) are exact in float64 too
-    ringf = [np.round((rc * u1[c] + rs * u2[c]) + hgt * dh[c]) for c in range(3)]
+    ringf = []
+    for c in range(3):
+        x = rc * u1[c]
+        x += rs * u2[c]
+        x += hgt * dh[c]
+        ringf.append(np.round(x, out=x))
     nxt = [np.concatenate([x[1:], x[:1]]) for x in ringf]  # np.roll(x, -1, axis=0)
-    nf = _cross_rows(ringf, nxt)  # exact (k, S) rows, shared with theta below
-    normals = [x.astype(np.int64) for x in nf]
-    orient = dc[0] * normals[0] + dc[1] * normals[1] + dc[2] * normals[2]  # exact int64
-    same_sign = np.all(orient > 0, axis=0) | np.all(orient < 0, axis=0)
+    nf = _cross_rows(ringf, nxt)  # exact, shared with theta below
+    # d . n_i in float64 has the sign of the exact integer: |d_c| <= 2^21 and |n_c| < 2^31,
+    # so the products (< 2^52) and the first sum (< 2^53) are exact, and rounding the last
+    # sum keeps its sign (and an exact zero). It decides "surrounded" as the int64 sum would.
+    dn = (df[0] * nf[0] + df[1] * nf[1]) + df[2] * nf[2]
+    same_sign = np.all(dn > 0, axis=0) | np.all(dn < 0, axis=0)
     px = sum3(*(ringf[c] * u1[c] for c in range(3)))
     py = sum3(*(ringf[c] * u2[c] for c in range(3)))
     ang = np.arctan2(py, px)
-    step = mod_tau(np.roll(ang, -1, axis=0) - ang + math.pi) - math.pi
-    # np.sum over the contiguous (S, k) layout, as before (its order depends on k)
-    winding = np.round(np.sum(np.ascontiguousarray(step.T), axis=1) / TAU).astype(np.int64)
+    step = mod_tau(np.concatenate([ang[1:], ang[:1]]) - ang + math.pi) - math.pi
+    winding = np.round(_sum_rows(step) / TAU).astype(np.int64)
     must = same_sign & (np.abs(winding) == 1)
-    n = np.empty((s, k + 2, 3))
-    n[:, 0] = 0.0
+    # angle_to_plane(d, normals) on rows: |d.n| / (|d| |n|), the same operations (the sign
+    # of a zero dot product, which sum3 would fix, does not survive the abs)
+    with np.errstate(all="ignore"):
+        sin_t = np.abs(dn) / (dnorm * norm3(*nf))
+    theta = _min_arcsin(sin_t)
+    # lattice_world's q * (T + n), on rows: V (n = 0), the ring, O (n = -d) and d (T = 0).
+    # A float64 from an int64 is never -0, so T + 0 = T, d + 0 = d and T + (-d) = T - d
+    # bit for bit.
+    tt = [t_int[:, c].astype(np.float64) for c in range(3)]
+    vertices = np.empty((s, k + 1, 3), prec.dtype)
+    origins = np.empty((s, 1, 3), prec.dtype)
+    directions = np.empty((s, 1, 3), prec.dtype)
     for c in range(3):
-        n[:, 1 : k + 1, c] = ringf[c].T
-    n[:, k + 1] = -d
-    world = lattice_world(prec, n, q, t_int)
+        vertices[:, 0, c] = exact_cast(prec, tt[c] * q)
+        vertices[:, 1:, c] = exact_cast(prec, (ringf[c] + tt[c]) * q).T
+        origins[:, 0, c] = exact_cast(prec, (tt[c] - df[c]) * q)
+        directions[:, 0, c] = exact_cast(prec, df[c] * q)
     faces = np.stack(
         [
             np.zeros(k, np.int32),
@@ -455,13 +473,7 @@ def vertex_build(draws, params, prec):
         ],
         axis=-1,
     )
-    # angle_to_plane(d, normals) on rows: |d.n| / (|d| |n|), the same operations (the sign
-    # of a zero dot product, which sum3 would fix, does not survive the abs)
-    with np.errstate(all="ignore"):
-        dn = (df[0] * nf[0] + df[1] * nf[1]) + df[2] * nf[2]
-        sin_t = np.abs(dn) / (dnorm * norm3(*nf))
-    theta = np.min(np.arcsin(np.clip(sin_t, 0.0, 1.0)), axis=0)
-    w0 = world[:, 0].astype(np.float64)
+    w0 = vertices[:, 0].astype(np.float64)
     meta = {
         "theta": theta[:, None],
         "winding": winding,
@@ -471,10 +483,10 @@ def vertex_build(draws, params, prec):
         "offset": norm3(w0[:, 0], w0[:, 1], w0[:, 2]),
     }
     return {
-        "vertices": world[:, : k + 1],
+        "vertices": vertices,
         "faces": faces,
-        "origins": world[:, k + 1 :],
-        "directions": lattice_world(prec, d[:, None, :], q, np.zeros_like(t_int)),
+        "origins": origins,
+        "directions": directions,
         "tmax": np.full((s, 1), prec.infinity, prec.dtype),
         "must_hit": must[:, None],
         "meta": meta,
@@ -488,6 +500,50 @@ def _cross_rows(a, b):
         a[2] * b[0] - a[0] * b[2],
         a[0] * b[1] - a[1] * b[0],
     )
+
+
+def _sum_rows(x: np.ndarray) -> np.ndarray:
+    """``np.sum(x.T, axis=1)`` of float64 (k, S) rows with k < 128, bit for bit.
+
+    numpy sums a contiguous axis of n < 128 elements as +0 + pairwise(x): sequentially for
+    n < 8, else in 8 running sums over whole blocks of 8, combined as ((r0 + r1) + (r2 +
+    r3)) + ((r4 + r5) + (r6 + r7)), then the rest sequentially (tested against np.sum in
+    tests/unit/test_families_perf_identity.py). Here every addition is a pass over S.
+    """
+    k = len(x)
+    if k < 8:
+        res = x[0]
+        for row in x[1:]:
+            res = res + row
+        return res + 0.0
+    whole = k - k % 8
+    r = [x[j] for j in range(8)]
+    for i in range(8, whole, 8):
+        r = [r[j] + x[i + j] for j in range(8)]
+    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    for row in x[whole:]:
+        res = res + row
+    return res + 0.0
+
+
+def _min_arcsin(x: np.ndarray) -> np.ndarray:
+    """``np.min(np.arcsin(np.clip(x, 0, 1)), axis=0)`` of (k, S) rows, bit for bit.
+
+    The arcsin is taken of the S column minima only. arcsin(c) / c increases on (0, 1], so a
+    clipped value c more than 2^-40 c_min above its column's smallest c_min has an exact
+    arcsin more than 2^-40 relatively above, and a computed arcsin (within an ulp, 2^-52
+    relatively) cannot come out at or below that of c_min. Columns with another value that
+    close (ties apart: equal values give equal arcsin) take the formula itself; a NaN makes
+    the minimum NaN either way.
+    """
+    c = np.clip(x, 0.0, 1.0)
+    low = np.min(c, axis=0)
+    close = np.any((c > low) & (c <= low * (1.0 + 2.0**-40)), axis=0)
+    theta = np.arcsin(low)
+    cols = np.flatnonzero(close)
+    if cols.size:
+        theta[cols] = np.min(np.arcsin(c[:, cols]), axis=0)
+    return theta
 
 
 # ---- far -------------------------------------------------------------------------------------
