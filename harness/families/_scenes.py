@@ -444,9 +444,7 @@ def vertex_build(draws, params, prec):
     same_sign = np.all(dn > 0, axis=0) | np.all(dn < 0, axis=0)
     px = sum3(*(ringf[c] * u1[c] for c in range(3)))
     py = sum3(*(ringf[c] * u2[c] for c in range(3)))
-    ang = np.arctan2(py, px)
-    step = mod_tau(np.concatenate([ang[1:], ang[:1]]) - ang + math.pi) - math.pi
-    winding = np.round(_sum_rows(step) / TAU).astype(np.int64)
+    winding = _fan_winding(px, py)
     must = same_sign & (np.abs(winding) == 1)
     # angle_to_plane(d, normals) on rows: |d.n| / (|d| |n|), the same operations (the sign
     # of a zero dot product, which sum3 would fix, does not survive the abs)
@@ -500,6 +498,46 @@ def _cross_rows(a, b):
         a[2] * b[0] - a[0] * b[2],
         a[0] * b[1] - a[1] * b[0],
     )
+
+
+def _winding_atan2(px: np.ndarray, py: np.ndarray) -> np.ndarray:
+    """Winding number of the closed polygons of (k, S) points (px, py) around 0 (int64, S).
+
+    The sum of the turning angles from each point to the next, each in [-pi, pi), in turns.
+    """
+    ang = np.arctan2(py, px)
+    step = mod_tau(np.concatenate([ang[1:], ang[:1]]) - ang + math.pi) - math.pi
+    return np.round(_sum_rows(step) / TAU).astype(np.int64)
+
+
+def _fan_winding(px: np.ndarray, py: np.ndarray) -> np.ndarray:
+    """:func:`_winding_atan2` bit for bit, with arctan2 only where a turn is near 0 or pi.
+
+    Let a_i in (-pi, pi] be the exact angle of point i and t_i the exact turn to point i+1,
+    taken in (-pi, pi). Where every |sin t_i| > 2^-20 (checked with the float cross product
+    cr_i: its error is below 2^-51 (|x_i| + |y_i|)(|x_i+1| + |y_i+1|), which bounds
+    |P_i| |P_i+1| as well), each turn keeps a margin of 9e-7 from 0 and pi. The formula's
+    step is then t_i to within 1e-14 (arctan2 within an ulp, four roundings, no branch of
+    mod_tau changes), so the rounded sum over k <= 32 steps is the exact winding sum(m_i)
+    with a_i+1 = a_i + t_i - 2 pi m_i. And m_i = 1 exactly when t_i > 0, y_i >= 0 and
+    y_i+1 < 0 (a left turn of less than pi from the upper half plane, +0 included, to the
+    lower one passes the cut at pi), m_i = -1 when t_i < 0, y_i < 0 and y_i+1 >= 0, else 0.
+    sum3 never returns -0, so y >= 0 is exactly arctan2's upper half (angle 0 or pi at y = 0).
+    """
+    nx, ny = np.concatenate([px[1:], px[:1]]), np.concatenate([py[1:], py[:1]])
+    cr = px * ny - py * nx
+    l1 = np.abs(px) + np.abs(py)
+    tol = (l1 * np.concatenate([l1[1:], l1[:1]])) * 2.0**-20
+    left = cr > tol
+    right = cr < -tol
+    up = py >= 0
+    nup = np.concatenate([up[1:], up[:1]])
+    cut = (left & up & ~nup).sum(axis=0) - (right & ~up & nup).sum(axis=0)
+    winding = cut.astype(np.int64)
+    unsure = np.flatnonzero(~np.all(left | right, axis=0))
+    if unsure.size:
+        winding[unsure] = _winding_atan2(px[:, unsure], py[:, unsure])
+    return winding
 
 
 def _sum_rows(x: np.ndarray) -> np.ndarray:

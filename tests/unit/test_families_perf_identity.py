@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from harness.families._scenes import _min_arcsin, _sum_rows
+from harness.families._scenes import _fan_winding, _min_arcsin, _sum_rows, _winding_atan2
 
 
 @pytest.mark.parametrize("k", [3, 5, 7, 8, 9, 15, 16, 17, 24, 31, 32, 40, 127])
@@ -38,3 +38,32 @@ def test_min_arcsin_is_min_of_arcsin(k):
     x[1, 600:650] = 1.0 + 2.0**-30
     ref = np.min(np.arcsin(np.clip(x, 0.0, 1.0)), axis=0)
     assert _min_arcsin(x).tobytes() == ref.tobytes()
+
+
+@pytest.mark.parametrize("k", [3, 4, 6, 9, 32])
+def test_fan_winding_is_the_arctan2_sum(k):
+    rng = np.random.default_rng(200 + k)
+    n = 20000
+    # sorted angles (one or more turns, either direction), jittered radii
+    turns = rng.integers(1, 3, n)
+    ang = np.sort(rng.uniform(0.0, 1.0, (k, n)), axis=0) * (2 * np.pi * turns)
+    ang = np.where(rng.uniform(size=n) < 0.5, ang, -ang) + rng.uniform(-np.pi, np.pi, n)
+    r = rng.uniform(0.1, 1e4, (k, n))
+    px, py = r * np.cos(ang), r * np.sin(ang)
+    # points on the axes and the cut, opposite neighbours, repeats, the origin, noise
+    py[0, :1000] = 0.0
+    px[0, 1000:2000] = 0.0
+    px[1, 2000:3000], py[1, 2000:3000] = -px[0, 2000:3000], -py[0, 2000:3000]
+    px[1, 3000:4000], py[1, 3000:4000] = -px[0, 3000:4000] * (1 + 1e-12), -py[0, 3000:4000]
+    px[1, 4000:5000], py[1, 4000:5000] = px[0, 4000:5000], py[0, 4000:5000]
+    px[2, 5000:6000] = py[2, 5000:6000] = 0.0
+    px[:, 6000:8000] = rng.standard_normal((k, 2000))
+    py[:, 6000:8000] = rng.standard_normal((k, 2000))
+    py[0, 8000:9000] = -0.0 + 0.0  # sum3 never gives -0
+    px[0, 9000:10000], py[0, 9000:10000] = -1.0, 0.0  # angle pi
+    px, py = px + 0.0, py + 0.0
+    ref = _winding_atan2(px, py)
+    got = _fan_winding(px, py)
+    assert got.dtype == ref.dtype and np.array_equal(got, ref)
+    # both signs, several turns and non-winding polygons are covered
+    assert {-1, 0, 1} <= set(ref.tolist()) and (k < 6 or np.abs(ref).max() >= 2)
