@@ -842,11 +842,13 @@ def _coherent_order(o: np.ndarray, d: np.ndarray, prec: Precision) -> np.ndarray
 
 def _ray_operands(o, d, tmax, prec: Precision):
     """The per-ray part of the triangle kernel's steps 2 and 3, once per ray for
-    :func:`_pair_hits`: ``(floats, kz)`` with ``floats`` (7, N) = the permuted origin
-    (o[kx], o[ky], o[kz]), the shear Sx = -d[kx] / d[kz], Sy = -d[ky] / d[kz], Sz = 1 / d[kz]
-    and tmax, and ``kz`` (N,) intp the dominant axis of |d| by the kernel's own
-    :func:`robustray.shapes.triangle._max_dimension` (ties to the higher index;
-    kx = kz + 1, ky = kx + 1 mod 3).
+    :func:`_pair_hits`: (N, 8) in the working dtype, row r = ray r's permuted origin
+    (o[kx], o[ky], o[kz]), shear Sx = -d[kx] / d[kz], Sy = -d[ky] / d[kz], Sz = 1 / d[kz],
+    tmax, and last the bits of ``kz`` as a signed int of the working width: the dominant axis
+    of |d| by the kernel's own :func:`robustray.shapes.triangle._max_dimension` (ties to the
+    higher index; kx = kz + 1, ky = kx + 1 mod 3). A row is 32 or 64 bytes, so a pair's
+    operands are one aligned cache line, fetched by one gather of the row (eight gathers
+    from eight rows of all rays each missed the cache in eight places).
 
     :func:`robustray.shapes.triangle.intersect_triangle` computes the very same values per
     (ray, triangle) pair (one rounding each: a negation is exact, then one division); a ray
@@ -859,7 +861,7 @@ def _ray_operands(o, d, tmax, prec: Precision):
         ky = _tri._NEXT_AXIS[kx]
         # Component k of row r at 3 r + k of the flattened rows (a take, not a 2-d index).
         at = [3 * np.arange(n) + k for k in (kx, ky, kz)]
-        floats = np.empty((7, n), prec.dtype)
+        floats = np.empty((8, n), prec.dtype)
         o_flat = np.ascontiguousarray(o).reshape(-1)
         d_flat = np.ascontiguousarray(d).reshape(-1)
         for c in range(3):
@@ -869,15 +871,21 @@ def _ray_operands(o, d, tmax, prec: Precision):
         np.divide(-dy, dz, out=floats[4])
         np.divide(prec.type(1), dz, out=floats[5])
         floats[6] = tmax
-    return floats, kz
+        floats[7] = kz.astype(_int_like(prec)).view(prec.dtype)
+    return np.ascontiguousarray(floats.T)
+
+
+def _int_like(prec: Precision) -> np.dtype:
+    """The signed int dtype as wide as the working float (index bits stored in float rows)."""
+    return np.dtype(f"i{prec.dtype.itemsize}")
 
 
 def _permuted_triangles(tri: np.ndarray) -> np.ndarray:
-    """(9, 3 F): column ``kz F + k`` holds triangle k's vertex coordinates in the frame of a
-    ray whose dominant axis is kz (kx = kz + 1, ky = kx + 1 mod 3): rows 0-2 the kx
-    coordinates of vertices 0, 1, 2, rows 3-5 the ky ones, rows 6-8 the kz ones. One gather
-    by column then fetches a pair's permuted vertices (the kernel's step 2), in the layout
-    its steps want."""
+    """(3 F, 9): row ``kz F + k`` holds triangle k's vertex coordinates in the frame of a
+    ray whose dominant axis is kz (kx = kz + 1, ky = kx + 1 mod 3): columns 0-2 the kx
+    coordinates of vertices 0, 1, 2, columns 3-5 the ky ones, columns 6-8 the kz ones. One
+    gather by row then fetches a pair's permuted vertices (the kernel's step 2) from one
+    place in memory (a gather per coordinate row missed the cache nine times per pair)."""
     f = tri.shape[0]
     out = np.empty((9, 3 * f), tri.dtype)
     for kz in range(3):
@@ -886,7 +894,7 @@ def _permuted_triangles(tri: np.ndarray) -> np.ndarray:
         block = out[:, kz * f : (kz + 1) * f]
         for r, axis in enumerate((kx, ky, kz)):
             block[3 * r : 3 * r + 3] = tri[:, :, axis].T
-    return out
+    return np.ascontiguousarray(out.T)
 
 
 def _pair_hits(rk, tri_perm, degenerate, pair_ray, pair_k, prec: Precision, edge_form: str):
@@ -914,16 +922,17 @@ def _pair_hits(rk, tri_perm, degenerate, pair_ray, pair_k, prec: Precision, edge
     (PBR 3e section 3.9.6, pbrt-v4 ``IntersectTriangle``) as for
     :func:`robustray.shapes.triangle.intersect_triangle`.
     """
-    floats, kz = rk
-    n_tri = tri_perm.shape[1] // 3
-    # Indices are in range by construction: mode="wrap" skips take's bounds check.
-    ox, oy, oz, sx, sy, sz, tm = floats.take(pair_ray, axis=1, mode="wrap")
-    col = kz.take(pair_ray, mode="wrap")
+    n_tri = tri_perm.shape[0] // 3
+    # Indices are in range by construction: mode="wrap" skips take's bounds check. The
+    # gathered rows are turned into one contiguous row per operand for the steps below.
+    ray_ops = np.ascontiguousarray(rk.take(pair_ray, axis=0, mode="wrap").T)
+    ox, oy, oz, sx, sy, sz, tm = ray_ops[:7]
+    col = ray_ops[7].view(_int_like(prec)).astype(np.intp)
     col *= n_tri
     col += pair_k
     with np.errstate(all="ignore"):
         # Steps 1-3: row i of X, Y, Z holds vertex i, permuted, translated by -o, sheared.
-        P = tri_perm.take(col, axis=1, mode="wrap")
+        P = np.ascontiguousarray(tri_perm.take(col, axis=0, mode="wrap").T)
         X, Y, Z = P[0:3], P[3:6], P[6:9]
         X -= ox
         Y -= oy
