@@ -216,20 +216,43 @@ def build_in_chunks(
     step = max(1, (CHUNK_CASES if chunk_cases is None else chunk_cases) // max(1, per_lead))
     if n_lead <= step:
         return build(draws, params, prec)
-    pieces = [
-        build({k: v[a : a + step] for k, v in draws.items()}, params, prec)
-        for a in range(0, n_lead, step)
-    ]
-    return _concat(pieces, None)
+    # Each slice is copied into the whole batch's arrays as soon as it is built, while it is
+    # still in the caches; its memory is then recycled for the next slice, rather than every
+    # slice staying alive (fresh pages) until one concatenation at the end.
+    out = None
+    for a in range(0, n_lead, step):
+        piece = build({k: v[a : a + step] for k, v in draws.items()}, params, prec)
+        if out is None:
+            out = _alloc(piece, n_lead)
+        _put(out, piece, a, min(step, n_lead - a))
+    return out
 
 
-def _concat(pieces: list, key: str | None):
-    first = pieces[0]
+def _alloc(first, n_lead: int):
+    """Empty arrays for the whole batch, shaped like the first slice's (``faces`` itself)."""
     if isinstance(first, dict):
-        return {k: _concat([p[k] for p in pieces], k) for k in first}
-    if key == "faces":
-        return first
-    return np.concatenate(pieces, axis=0)
+        return {k: first[k] if k == "faces" else _alloc(v, n_lead) for k, v in first.items()}
+    return np.empty((n_lead, *first.shape[1:]), first.dtype)
+
+
+def _put(out, piece, a: int, rows: int) -> None:
+    """Copy a slice's arrays into rows a .. a + rows of the batch (what concatenation gives).
+
+    Every array of a slice must lead with its rows and match the first slice's dtype and
+    trailing shape (the builders' contract); anything else would not concatenate to the same
+    bytes, so it is an error.
+    """
+    for k, v in piece.items():
+        if k == "faces":
+            continue
+        if isinstance(v, dict):
+            _put(out[k], v, a, rows)
+            continue
+        dst = out[k]
+        want = (rows, *dst.shape[1:])
+        if v.dtype != dst.dtype or v.shape != want:
+            raise AssertionError(f"slice {k}: {v.dtype}{v.shape}, expected {dst.dtype}{want}")
+        dst[a : a + rows] = v
 
 
 @dataclass(frozen=True)

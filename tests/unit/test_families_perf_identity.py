@@ -67,3 +67,17 @@ def test_fan_winding_is_the_arctan2_sum(k):
     assert got.dtype == ref.dtype and np.array_equal(got, ref)
     # both signs, several turns and non-winding polygons are covered
     assert {-1, 0, 1} <= set(ref.tolist()) and (k < 6 or np.abs(ref).max() >= 2)
+
+
+def test_slices_must_match_the_first():
+    from harness.families._spec import build_in_chunks
+
+    def build(draws, params, prec):
+        n = len(draws["x"])
+        # a slice of another dtype would not concatenate to the same bytes
+        return {"a": draws["x"].astype(np.float32 if n == 2 else np.float64)}
+
+    with pytest.raises(AssertionError, match="slice a"):
+        build_in_chunks(build, {"x": np.arange(8.0)}, {}, None, 8, 1, chunk_cases=3)
+    out = build_in_chunks(build, {"x": np.arange(9.0)}, {}, None, 9, 1, chunk_cases=3)
+    assert out["a"].tobytes() == np.arange(9.0).tobytes()
