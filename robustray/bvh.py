@@ -546,10 +546,14 @@ class BVH:
 
         At most :data:`_ACTIVE_RAYS` rays are in flight, each owning a stack slot of a
         preallocated slot-major stack ((depth + 1) x slots; entry s of slot j at
-        s * slots + j). When a quarter of them have finished, the state is compacted and
-        refilled with fresh rays (after their root box test), so the steps stay large and
-        their arrays cache-sized until the last rays. A ray's visits depend on its own hits
-        only, never on which rays share its steps.
+        s * slots + j). When a tenth of the rays of a step have finished, the state is
+        compacted (finished rays cost a step's work until then: compacting costs about a
+        dozen gathers, a finished ray about a hundred operations per step, and on
+        bench/bvh.py about one ray in 24 finishes per step, so a tenth is near the
+        cheapest), and when a quarter of the slots are free it is refilled with fresh rays
+        (after their root box test), so the steps stay large and their arrays cache-sized
+        until the last rays. A ray's visits depend on its own hits only, never on which rays
+        share its steps.
         """
         prec = self.prec
         dt = prec.dtype
@@ -672,7 +676,7 @@ class BVH:
         while True:
             n_live = int(np.count_nonzero(alive))
             refill = next_ray < n and n_live < 0.75 * cap
-            if refill or n_live < 0.75 * a:
+            if refill or n_live < 0.9 * a:
                 k = np.flatnonzero(alive)
                 used[slot[~alive]] = False
                 ray, slot, cur, top, cull = ray[k], slot[k], cur[k], top[k], cull[k]
