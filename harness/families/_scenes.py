@@ -974,22 +974,33 @@ def sphere_far_build(draws, params, prec):
     s, r = draws["impact"].shape
     rad = cast(prec, draws["radius"])
     u = unit(draws["far_z"], draws["far_phi"])
-    e1, e2 = _frame(draws["far_z"], draws["far_phi"], np.zeros(s))
-    perp = (
-        np.cos(draws["impact_psi"])[..., None] * e2[:, None]
-        + np.sin(draws["impact_psi"])[..., None] * np.cross(e1, e2)[:, None]
-    )
+    # _frame(far_z, far_phi, 0) and the perpendicular directions on coordinate rows, with the
+    # same operations as its (S, 3) arrays (np.cross is these products and differences);
+    # e1 = u, and cos 0 = 1, sin 0 = 0 exactly, so e2 = 1 * a + 0 * b = a + 0 * b
+    e1 = [np.ascontiguousarray(u[:, c]) for c in range(3)]
+    on_x = np.abs(e1[0]) < 0.9
+    a = _cross_rows(e1, (np.where(on_x, 1.0, 0.0), np.where(on_x, 0.0, 1.0), np.zeros(s)))
+    a_norm = norm3(*a)
+    a = [x / a_norm for x in a]
+    e2 = [x + 0.0 * y for x, y in zip(a, _cross_rows(e1, a), strict=True)]
+    e3 = _cross_rows(e1, e2)
+    cos_psi, sin_psi = np.cos(draws["impact_psi"]), np.sin(draws["impact_psi"])
+    reach = draws["impact"] * rad.astype(np.float64)[:, None]
     far = draws["far_distance"][:, None] * u
     if params["frame"] == "object":
         centre = np.zeros((s, 3))
-        o64 = np.broadcast_to(far[:, None], (s, r, 3))
+        origins = np.broadcast_to(cast(prec, far)[:, None], (s, r, 3))
     else:
         centre = far
-        o64 = np.zeros((s, r, 3))
+        origins = np.zeros((s, r, 3), prec.dtype)
     centre_r = cast(prec, centre).astype(np.float64)
-    aim = centre_r[:, None] + (draws["impact"] * rad.astype(np.float64)[:, None])[..., None] * perp
-    origins = cast(prec, o64)
-    directions = cast(prec, aim - origins.astype(np.float64))
+    o_r = origins.astype(np.float64)
+    directions = np.empty((s, r, 3), prec.dtype)
+    for c in range(3):
+        perp = cos_psi * e2[c][:, None] + sin_psi * e3[c][:, None]
+        aim = centre_r[:, c, None] + reach * perp
+        directions[..., c] = cast(prec, aim - o_r[..., c])
+    origins = np.ascontiguousarray(origins)
     return _sphere_scene(
         centre,
         rad,
