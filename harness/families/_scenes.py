@@ -460,7 +460,10 @@ def vertex_build(draws, params, prec):
     directions = np.empty((s, 1, 3), prec.dtype)
     for c in range(3):
         vertices[:, 0, c] = exact_cast(prec, tt[c] * q)
-        vertices[:, 1:, c] = exact_cast(prec, (ringf[c] + tt[c]) * q).T
+        ring = ringf[c]  # not needed any more: consumed in place
+        ring += tt[c]
+        ring *= q
+        vertices[:, 1:, c] = exact_cast(prec, ring).T
         origins[:, 0, c] = exact_cast(prec, (tt[c] - df[c]) * q)
         directions[:, 0, c] = exact_cast(prec, df[c] * q)
     faces = np.stack(
