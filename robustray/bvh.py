@@ -811,16 +811,17 @@ def _spread5(x: np.ndarray) -> np.ndarray:
     return x
 
 
-def _morton15(a: np.ndarray, lo: np.ndarray, hi: np.ndarray, prec: Precision) -> np.ndarray:
-    """15-bit Morton code of the rows of ``a`` (N, 3) on a 32^3 grid over [lo, hi]; NaN
-    goes to cell 0 and values outside (infinities included) to the nearest cell."""
+def _morton15(a, lo: np.ndarray, hi: np.ndarray, prec: Precision) -> np.ndarray:
+    """15-bit Morton code of the points whose coordinates along axis k are ``a[k]`` (three
+    (N,) arrays) on a 32^3 grid over [lo, hi]; NaN goes to cell 0 and values outside
+    (infinities included) to the nearest cell."""
     dt = prec.type
-    code = np.zeros(a.shape[0], np.uint32)
+    code = np.zeros(a[0].shape[0], np.uint32)
     with np.errstate(all="ignore"):
         for axis in range(3):
             span = hi[axis] - lo[axis]
             scale = dt(32) / span if span > 0 else dt(0)
-            q = np.nan_to_num((a[:, axis] - lo[axis]) * scale, nan=0.0)
+            q = np.nan_to_num((a[axis] - lo[axis]) * scale, nan=0.0)
             np.clip(q, dt(0), dt(31), out=q)
             code |= _spread5(q.astype(np.uint32)) << np.uint32(axis)
     return code
@@ -830,16 +831,27 @@ def _coherent_order(o: np.ndarray, d: np.ndarray, prec: Precision) -> np.ndarray
     """A permutation of the rays that puts rays with nearby origins and directions next to
     each other: by a 30-bit key, the Morton code of the origin on a 32^3 grid over the
     finite origins' bounds, then that of the direction scaled to max |component| = 1 on a
-    32^3 grid over [-1, 1]^3. Only the order of the work depends on it, never a result."""
-    finite = np.isfinite(o).all(axis=1)
-    if finite.any():
-        lo, hi = o[finite].min(axis=0), o[finite].max(axis=0)
+    32^3 grid over [-1, 1]^3. Only the order of the work depends on it, never a result.
+
+    Computed per coordinate column: a reduction or broadcast over the short axis of the
+    (N, 3) rows loops once per row, several times slower (this was a tenth of an
+    intersect call on bench/bvh.py)."""
+    oc, dc = o.T, d.T
+    finite = np.isfinite(oc[0]) & np.isfinite(oc[1]) & np.isfinite(oc[2])
+    if finite.all():
+        lo = np.array([c.min() for c in oc], prec.dtype)
+        hi = np.array([c.max() for c in oc], prec.dtype)
+    elif finite.any():
+        lo = np.array([c[finite].min() for c in oc], prec.dtype)
+        hi = np.array([c[finite].max() for c in oc], prec.dtype)
     else:
         lo = hi = np.zeros(3, prec.dtype)
     with np.errstate(all="ignore"):
-        unit = d / np.abs(d).max(axis=1, keepdims=True)
+        ad = [np.abs(c) for c in dc]
+        longest = np.maximum(np.maximum(ad[0], ad[1]), ad[2])
+        unit = [c / longest for c in dc]
     one = np.ones(3, prec.dtype)
-    key = _morton15(o, lo, hi, prec) << np.uint32(15)
+    key = _morton15(oc, lo, hi, prec) << np.uint32(15)
     key |= _morton15(unit, -one, one, prec)
     return np.argsort(key)
 
