@@ -48,10 +48,11 @@ N_BUCKETS = 12
 #: ``LinearBVHNode::nPrimitives`` is a uint16 (pbrt CHECKs it is below 65536).
 _MAX_LEAF = 65535
 _BOX_VARIANTS = ("precomputed", "corrected")
-# Rays in flight at once: bounds the (stack depth x rays) stacks, and keeps a step's
-# temporaries (a few MiB) near the CPU caches while its ~60 numpy calls stay amortised
-# (bench/bvh.py --active compares sizes).
-_ACTIVE_RAYS = 1 << 16
+# Rays in flight at once: bounds the (stack depth x rays) stacks (12 bytes an entry: 32 MiB
+# at depth 20) and a step's temporaries. Fewer steps of more rays amortise a step's ~100
+# numpy calls and the kernel call's: on bench/bvh.py 2^17 was about 5 % faster than 2^16,
+# 2^18 no faster than 2^17, 2^15 no faster than 2^16 (bench/bvh.py --active compares sizes).
+_ACTIVE_RAYS = 1 << 17
 
 
 def node_dtype(prec: Precision) -> np.dtype:
