@@ -238,10 +238,12 @@ def _alloc(first, n_lead: int):
 def _put(out, piece, a: int, rows: int) -> None:
     """Copy a slice's arrays into rows a .. a + rows of the batch (what concatenation gives).
 
-    Every array of a slice must lead with its rows and match the first slice's dtype and
-    trailing shape (the builders' contract); anything else would not concatenate to the same
-    bytes, so it is an error.
+    Every slice must have the first slice's keys, and every array must lead with its rows and
+    match the first slice's dtype and trailing shape (the builders' contract); anything else
+    would not concatenate to the same bytes (or leave rows unset), so it is an error.
     """
+    if piece.keys() != out.keys():
+        raise AssertionError(f"slice keys {sorted(piece)}, expected {sorted(out)}")
     for k, v in piece.items():
         if k == "faces":
             continue

@@ -81,3 +81,16 @@ def test_slices_must_match_the_first():
         build_in_chunks(build, {"x": np.arange(8.0)}, {}, None, 8, 1, chunk_cases=3)
     out = build_in_chunks(build, {"x": np.arange(9.0)}, {}, None, 9, 1, chunk_cases=3)
     assert out["a"].tobytes() == np.arange(9.0).tobytes()
+
+
+def test_slices_must_have_the_first_keys():
+    from harness.families._spec import build_in_chunks
+
+    def build(draws, params, prec):
+        out = {"meta": {"a": draws["x"].copy()}}
+        if len(draws["x"]) == 3:
+            out["meta"]["b"] = draws["x"].copy()
+        return out
+
+    with pytest.raises(AssertionError, match="slice keys"):
+        build_in_chunks(build, {"x": np.arange(8.0)}, {}, None, 8, 1, chunk_cases=5)
