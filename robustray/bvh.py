@@ -864,8 +864,8 @@ def _ray_operands(o, d, tmax, prec: Precision):
     tmax, and last the bits of ``kz`` as a signed int of the working width: the dominant axis
     of |d| by the kernel's own :func:`robustray.shapes.triangle._max_dimension` (ties to the
     higher index; kx = kz + 1, ky = kx + 1 mod 3). A row is 32 or 64 bytes, so a pair's
-    operands are one aligned cache line, fetched by one gather of the row (eight gathers
-    from eight rows of all rays each missed the cache in eight places).
+    operands are one cache line (large arrays are line-aligned), fetched by one gather of
+    the row (one gather per operand, from a row per operand, missed the cache per operand).
 
     :func:`robustray.shapes.triangle.intersect_triangle` computes the very same values per
     (ray, triangle) pair (one rounding each: a negation is exact, then one division); a ray
