@@ -582,8 +582,10 @@ class BVH:
         o_all = np.ascontiguousarray(o.T)[:, None, :]
         dir_all = np.ascontiguousarray((d if corrected else inv_all).T)[:, None, :]
         finite = self._finite_bounds and all(np.isfinite(x).all() for x in (o, d, inv_all))
-        # Node indices are stored as ints of the working width (they share the step table's
-        # rows) and used as intp (take casts any other index type, a third slower).
+        # Node indices are ints of the working width (they share the step table's rows) and
+        # stay so in the traversal state and stack: take then casts the one index per ray of
+        # a gather to intp itself, which costs less than widening both children of every ray
+        # each step (bench/bvh.py: about 3 % of an intersect call).
         kt = np.dtype(f"i{dt.itemsize}")
         if finite:
             # No slab distance can be NaN: the shorter form decides every box the same
@@ -594,7 +596,7 @@ class BVH:
             def fetch(cur):
                 # The children of each ray's node and their corners, in one gather.
                 g = table.take(cur, axis=1, mode="wrap")
-                return g[12:].view(kt).astype(np.intp), g[:12].view(dt).reshape(2, 3, 2, -1)
+                return g[12:].view(kt), g[:12].view(dt).reshape(2, 3, 2, -1)
 
             def box_children(kids, g, ao, adir):
                 return _slab_finite(ao, adir, g[0], g[1], widen, corrected=corrected)
@@ -662,13 +664,14 @@ class BVH:
                 )
             return best
         depth = max(self.depth, 1) + 1
-        stack_node = np.zeros(depth * cap, np.intp)
+        node_t = kt if finite else np.intp
+        stack_node = np.zeros(depth * cap, node_t)
         stack_entry = np.zeros(depth * cap, dt)
         used = np.zeros(cap, bool)
         # State of the active rays: global id, stack slot, node, stack top (the index of
         # the slot's next free entry, sp * cap + slot), cull distance, box operands.
         ray, slot, top = (np.zeros(0, np.int64) for _ in range(3))
-        cur = np.zeros(0, np.intp)
+        cur = np.zeros(0, node_t)
         cull = np.zeros(0, dt)
         cols = [x[:, :, :0] for x in ray_cols]
         alive = np.zeros(0, bool)
@@ -690,7 +693,7 @@ class BVH:
                     free = np.flatnonzero(~used)[:m]
                     used[free] = True
                     ray, slot = np.concatenate([ray, new]), np.concatenate([slot, free])
-                    cur = np.concatenate([cur, np.zeros(m, np.intp)])
+                    cur = np.concatenate([cur, np.zeros(m, node_t)])
                     top = np.concatenate([top, free])
                     cull = np.concatenate([cull, cull_all[new]])
                     cols = [
