@@ -501,12 +501,39 @@ def test_pbrt_acos_batch_float64():
     assert _batch_violations("acos", iv.acos, x, FLOAT64) == []
 
 
-@pytest.mark.xfail(strict=True, reason="numpy's float32 arccos errs by more than one ulp near "
-                   "+-0.5, so pbrt's one-ulp ACos nudge misses acos(x) (docs/findings.md, "
-                   "'Interval transcendentals')")
+def _numpy_f32_nudge_misses(name, xs) -> bool:
+    """Whether numpy's float32 ``name`` (sin, cos, arccos) rounded one float outward misses
+    the exact value at any of the float32 points ``xs``, decided with mpmath at 120 bits,
+    independently of robustray. numpy's float32 transcendentals are SIMD kernels chosen at
+    run time by CPU: with AVX-512 (an Intel Xeon, 2026-12-13) arccos errs by more than one
+    ulp near +-0.5; with AVX2 only (an AMD EPYC, 2026-12-17) it does not at these points,
+    and pbrt's ACos nudge then holds (docs/findings.md, 'Interval transcendentals')."""
+    import mpmath
+
+    fn = {"sin": np.sin, "cos": np.cos, "acos": np.arccos}[name]
+    ref = {"sin": mpmath.sin, "cos": mpmath.cos, "acos": mpmath.acos}[name]
+    xs = np.atleast_1d(np.asarray(xs, np.float32))
+    with np.errstate(all="ignore"):
+        f = fn(xs)
+    keep = np.isfinite(f)  # outside arccos's domain there is no exact value to miss
+    xs, f = xs[keep], f[keep]
+    lo, hi = np.nextafter(f, np.float32(-np.inf)), np.nextafter(f, np.float32(np.inf))
+    with mpmath.workprec(120):
+        return any(not (mpmath.mpf(float(a)) <= ref(mpmath.mpf(float(x))) <= mpmath.mpf(float(b)))
+                   for x, a, b in zip(xs, lo, hi, strict=True))
+
+
+_ACOS_F32_POINTS = _endpoint_biased_points(FLOAT32, _ACOS_ANCHORS, 60, seed=3)
+
+
+# A strict xfail where this machine's numpy misses (the finding), a plain test where it does
+# not: either way a change in robustray's ACos shows.
+@pytest.mark.xfail(_numpy_f32_nudge_misses("acos", _ACOS_F32_POINTS), strict=True,
+                   reason="numpy's float32 arccos errs by more than one ulp near +-0.5 on "
+                   "this CPU (AVX-512 kernels), so pbrt's one-ulp ACos nudge misses acos(x) "
+                   "(docs/findings.md, 'Interval transcendentals')")
 def test_pbrt_acos_batch_float32():
-    x = _endpoint_biased_points(FLOAT32, _ACOS_ANCHORS, 60, seed=3)
-    assert _batch_violations("acos", iv.acos, x, FLOAT32) == []
+    assert _batch_violations("acos", iv.acos, _ACOS_F32_POINTS, FLOAT32) == []
 
 
 # Point operands where numpy's float32 sin / cos / arccos err by more than one ulp, found by
@@ -520,11 +547,17 @@ _F32_LIBM_CASES = [
 ]
 
 
-@pytest.mark.parametrize(("name", "faithful", "corrected", "x"), _F32_LIBM_CASES,
-                         ids=[c[3] for c in _F32_LIBM_CASES])
-@pytest.mark.xfail(strict=True, reason="numpy's float32 sin/cos/arccos are not correctly "
-                   "rounded (errors above one ulp), so pbrt's one-ulp nudge misses the exact "
-                   "value (docs/findings.md, 'Interval transcendentals')")
+_LIBM_MISS = ("numpy's float32 sin/cos/arccos are not correctly rounded (errors above one "
+              "ulp on this CPU), so pbrt's one-ulp nudge misses the exact value "
+              "(docs/findings.md, 'Interval transcendentals')")
+
+
+@pytest.mark.parametrize(
+    ("name", "faithful", "corrected", "x"),
+    [pytest.param(*c, marks=pytest.mark.xfail(strict=True, reason=_LIBM_MISS))
+     if _numpy_f32_nudge_misses(c[0], [float.fromhex(c[3])]) else c
+     for c in _F32_LIBM_CASES],
+    ids=[c[3] for c in _F32_LIBM_CASES])
 def test_pbrt_trig_float32_counterexamples(name, faithful, corrected, x):
     i = Interval(np.float32(float.fromhex(x)))
     assert _enclosed(name, i, corrected(i))  # the corrected variant encloses: not the xfail
