@@ -505,9 +505,9 @@ def _numpy_f32_nudge_misses(name, xs) -> bool:
     """Whether numpy's float32 ``name`` (sin, cos, arccos) rounded one float outward misses
     the exact value at any of the float32 points ``xs``, decided with mpmath at 120 bits,
     independently of robustray. numpy's float32 transcendentals are SIMD kernels chosen at
-    run time by CPU: with AVX-512 (an Intel Xeon, 2026-12-13) arccos errs by more than one
-    ulp near +-0.5; with AVX2 only (an AMD EPYC, 2026-12-17) it does not at these points,
-    and pbrt's ACos nudge then holds (docs/findings.md, 'Interval transcendentals')."""
+    run time by CPU: on an Intel Xeon (2026-12-13) arccos erred by more than one ulp near
+    +-0.5; on an AVX2-only AMD EPYC (2026-12-17) it does not at these points, and pbrt's
+    ACos nudge then holds (docs/findings.md, 'Interval transcendentals')."""
     import mpmath
 
     fn = {"sin": np.sin, "cos": np.cos, "acos": np.arccos}[name]
@@ -530,7 +530,7 @@ _ACOS_F32_POINTS = _endpoint_biased_points(FLOAT32, _ACOS_ANCHORS, 60, seed=3)
 # not: either way a change in robustray's ACos shows.
 @pytest.mark.xfail(_numpy_f32_nudge_misses("acos", _ACOS_F32_POINTS), strict=True,
                    reason="numpy's float32 arccos errs by more than one ulp near +-0.5 on "
-                   "this CPU (AVX-512 kernels), so pbrt's one-ulp ACos nudge misses acos(x) "
+                   "this CPU (numpy's SIMD kernels), so pbrt's one-ulp ACos nudge misses acos(x) "
                    "(docs/findings.md, 'Interval transcendentals')")
 def test_pbrt_acos_batch_float32():
     assert _batch_violations("acos", iv.acos, _ACOS_F32_POINTS, FLOAT32) == []
