@@ -12,6 +12,22 @@ SPECS = [*BUILTIN_TARGETS, "c-example"]
 FLOAT64_TARGETS = {"mt64", "exact"}
 
 
+# Embree computes t with its SIMD reciprocal plus a Newton step, whose last bit depends on the
+# CPU's kernels: exact on an Intel Xeon (2026-12-13), one float below on an AVX2-only AMD EPYC
+# (2026-12-17: 0.99999994 for t = 1). The other targets divide once and are exact here.
+EMBREE_T_ULPS = 2
+
+
+def _assert_t(target, got, want) -> None:
+    got = np.asarray(got)
+    want = np.asarray(want, got.dtype)
+    if target.spec.startswith("embree"):
+        step = np.spacing(np.abs(want))
+        assert (np.abs(got - want) <= EMBREE_T_ULPS * step).all(), (got.tolist(), want.tolist())
+    else:
+        assert got.tolist() == want.tolist()
+
+
 @pytest.fixture(params=SPECS)
 def target(request):
     spec = request.param
@@ -49,7 +65,7 @@ def test_hit_in_the_middle_and_miss_beside(target):
     d = [[0, 0, -1], [0, 0, -1], [0, 0, -1], [0, 0, 1]]  # the last points away
     res = scene.intersect(*rays(o, d, [10] * 4))
     assert res["prim"].tolist() == [0, -1, -1, -1]
-    assert res["t"][0] == 1
+    _assert_t(target, res["t"][:1], [1])
     assert np.isinf(res["t"][1:]).all()
     np.testing.assert_allclose([res["b1"][0], res["b2"][0]], [0.25, 0.25], rtol=1e-6)
 
@@ -60,7 +76,7 @@ def test_nearest_of_two_not_lowest_index(target):
     scene = target.build(v, f)
     res = scene.intersect(*rays([[0.2, 0.3, 1], [0.2, 0.3, -0.5]], [[0, 0, -1]] * 2, [10, 10]))
     assert res["prim"].tolist() == [1, 0]
-    assert res["t"].tolist() == [1, 0.5]
+    _assert_t(target, res["t"], [1, 0.5])
 
 
 def test_tmax_is_inclusive_and_respected(target):
