@@ -87,10 +87,8 @@ class _Worker:
         from harness.families.domain import admits, features
 
         keep = features(case)
-        # A property may tell "still violated?" without summarising its metrics (the
-        # shrinker asks thousands of times); otherwise ask check().
-        violated = getattr(prop, "violates", None) or (
-            lambda c, t: prop.check(c, t).violations > 0)
+        # Property.violates: check() with the metrics off (the shrinker asks thousands of times)
+        violated = prop.violates
 
         def still_fails(tree: dict[str, Any]) -> bool:
             try:

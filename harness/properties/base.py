@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Mapping
+from contextvars import ContextVar
 from dataclasses import dataclass, field
 from fractions import Fraction
 from typing import Any, ClassVar, Literal
@@ -442,6 +443,12 @@ class TargetInfo:
         )
 
 
+#: False while :meth:`Property.violates` runs: checks may then skip their metrics (a Metric
+#: costs ~0.1 ms to build, more than judging a one-case batch, and the shrinker asks
+#: hundreds to thousands of times per counterexample whether a case still violates).
+MEASURE: ContextVar[bool] = ContextVar("robustray_measure", default=True)
+
+
 class Property:
     """Base class of every property; subclass it and :func:`register` an instance.
 
@@ -494,6 +501,15 @@ class Property:
     hunt_family: ClassVar[str | None] = None
     #: Properties the runner reports itself instead of scheduling (api.no_crash, api.no_hang).
     runner_level: ClassVar[bool] = False
+
+    def violates(self, batch: Any, target: Any) -> bool:
+        """``check(batch, target).violations > 0``, with :data:`MEASURE` off so that checks
+        which read it skip their metrics."""
+        token = MEASURE.set(False)
+        try:
+            return self.check(batch, target).violations > 0
+        finally:
+            MEASURE.reset(token)
 
     def applies_to(self, target: TargetInfo) -> bool:
         """Whether the property is about this target (default: by :attr:`level`)."""

@@ -25,7 +25,6 @@ exception text (the runner itself reports deaths and hangs as api.no_crash / api
 
 from __future__ import annotations
 
-import contextvars
 import math
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
@@ -49,7 +48,7 @@ from ._intersector_common import (
     mpq_json,
     ulp32,
 )
-from .base import BatchOutcome, Metric, Property, register
+from .base import MEASURE, BatchOutcome, Metric, Property, register
 
 __all__ = [
     "INTERSECTOR_PROPERTIES",
@@ -57,11 +56,6 @@ __all__ = [
 ]
 
 _MPQ = type(mpq(0))
-# False while IntersectorProperty.violates runs: metrics are then not summarised (a Metric
-# costs ~0.1 ms to build, more than judging a one-case batch, and the shrinker asks
-# thousands of times whether a case still violates).
-_MEASURE: contextvars.ContextVar[bool] = contextvars.ContextVar("robustray_measure",
-                                                                default=True)
 _INTERIOR, _EDGE, _VERTEX, _PARALLEL, _DEGENERATE = 1, 2, 3, 4, 5  # harness.oracle KINDS
 
 
@@ -81,7 +75,7 @@ class _Eval:
 
     def metric(self, name: str, values: np.ndarray, rows: np.ndarray) -> None:
         """Add metric ``name`` over ``values`` (one per row of ``rows``, batch indices)."""
-        if not _MEASURE.get():
+        if not MEASURE.get():
             return
         m = Metric.of(np.asarray(values, np.float64))
         if m.worst is not None and len(rows):
@@ -153,15 +147,6 @@ class IntersectorProperty(Property):
     def check(self, batch: Any, target: Any) -> BatchOutcome:
         ev = self.evaluate(batch, target, detail=False)
         return BatchOutcome.from_mask(ev.violated, ev.undecided, ev.metrics)
-
-    def violates(self, batch: Any, target: Any) -> bool:
-        """``check(batch, target).violations > 0``, without summarising the metrics."""
-        token = _MEASURE.set(False)
-        try:
-            ev = self.evaluate(batch, target, detail=False)
-        finally:
-            _MEASURE.reset(token)
-        return BatchOutcome.from_mask(ev.violated, ev.undecided).violations > 0
 
     def describe_case(self, case: Any, target: Any) -> tuple[dict, dict]:
         if case.n_cases != 1:

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from contextvars import ContextVar
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -37,7 +36,7 @@ import robustray.floats as rf
 import robustray.interval as iv
 from harness.oracle.exact import mpq_array
 
-from .base import BatchOutcome, Metric, Property, TargetInfo, register
+from .base import MEASURE, BatchOutcome, Metric, Property, TargetInfo, register
 
 __all__ = [
     "EFloatEnclosure",
@@ -51,9 +50,6 @@ __all__ = [
 ]
 
 _VARIANTS = ("faithful", "corrected")
-# False while the shrinker asks only "still violated?" (ReferenceProperty.violates): the
-# enclosure properties then skip their metrics, most of a check's time on one case.
-_MEASURE: ContextVar[bool] = ContextVar("reference_measure", default=True)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -141,16 +137,6 @@ class ReferenceProperty(Property):
     def check(self, batch: Any, target: Any) -> BatchOutcome:
         ev = self.evaluate(batch)
         return BatchOutcome.from_mask(ev.violated, ev.undecided, ev.metrics)
-
-    def violates(self, batch: Any, target: Any) -> bool:
-        """``check(batch, target).violations > 0``, without the metrics where a subclass can
-        skip them (the shrinker asks this hundreds of times per counterexample)."""
-        token = _MEASURE.set(False)
-        try:
-            ev = self.evaluate(batch)
-        finally:
-            _MEASURE.reset(token)
-        return BatchOutcome.from_mask(ev.violated, ev.undecided).violations > 0
 
     def describe_case(self, case: Any, target: Any) -> tuple[dict, dict]:
         ev = self.evaluate(case)
@@ -466,7 +452,7 @@ def _enclosure_outcome(ops: list[_Op], n: int) -> Evaluation:
     metrics: dict[str, Metric] = {}
     positions = []
     undecided = np.zeros(n, dtype=bool)
-    measure = _MEASURE.get()
+    measure = MEASURE.get()  # off in Property.violates: the metrics are most of the time
     for op in ops:
         if op.kind == "transcendental":
             ok, und = _transcendental_contained(op.low, op.high, op.exact, op.defined)
