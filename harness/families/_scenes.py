@@ -413,12 +413,9 @@ def vertex_build(draws, params, prec):
     df = [x.astype(np.float64) for x in dc]
     dnorm = norm3(*df)
     dh = [x / dnorm for x in df]
-    # the helper axis is x, else y; its zero components fix the signs of zero components of
-    # u1 and u2, which reach arctan2 below
-    on_x = np.abs(dh[0]) < 0.9
-    u1 = _cross_rows(dh, (np.where(on_x, 1.0, 0.0), np.where(on_x, 0.0, 1.0), np.zeros(s)))
-    u1_norm = norm3(*u1)
-    u1 = [x / u1_norm for x in u1]
+    # the helper axis's zero components fix the signs of zero components of u1 and u2, which
+    # reach arctan2 below
+    u1 = _perpendicular_rows(dh)
     u2 = _cross_rows(dh, u1)
     jitter, radii, heights = (
         np.ascontiguousarray(draws[key].T) for key in ("fan_jitter", "fan_radii", "fan_heights")
@@ -501,6 +498,17 @@ def _cross_rows(a, b):
         a[2] * b[0] - a[0] * b[2],
         a[0] * b[1] - a[1] * b[0],
     )
+
+
+def _perpendicular_rows(e):
+    """The unit vector e x h / |e x h| on coordinate rows (three (S,) arrays), with the
+    helper axis h = x where |e_x| < 0.9, else y: the first axis of the frames of
+    :func:`_frame`, with the same operations as its (S, 3) form."""
+    on_x = np.abs(e[0]) < 0.9
+    h = (np.where(on_x, 1.0, 0.0), np.where(on_x, 0.0, 1.0), np.zeros(e[0].shape[0]))
+    p = _cross_rows(e, h)
+    p_norm = norm3(*p)
+    return [x / p_norm for x in p]
 
 
 def _winding_atan2(px: np.ndarray, py: np.ndarray) -> np.ndarray:
@@ -981,10 +989,7 @@ def sphere_far_build(draws, params, prec):
     # same operations as its (S, 3) arrays (np.cross is these products and differences);
     # e1 = u, and cos 0 = 1, sin 0 = 0 exactly, so e2 = 1 * a + 0 * b = a + 0 * b
     e1 = [np.ascontiguousarray(u[:, c]) for c in range(3)]
-    on_x = np.abs(e1[0]) < 0.9
-    a = _cross_rows(e1, (np.where(on_x, 1.0, 0.0), np.where(on_x, 0.0, 1.0), np.zeros(s)))
-    a_norm = norm3(*a)
-    a = [x / a_norm for x in a]
+    a = _perpendicular_rows(e1)
     e2 = [x + 0.0 * y for x, y in zip(a, _cross_rows(e1, a), strict=True)]
     e3 = _cross_rows(e1, e2)
     cos_psi, sin_psi = np.cos(draws["impact_psi"]), np.sin(draws["impact_psi"])
