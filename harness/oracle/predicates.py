@@ -119,21 +119,24 @@ def contains(interval_low, interval_high, exact_value) -> np.ndarray:
             f"interval_low {lo.shape}, interval_high {hi.shape} and exact_value {ex.shape} "
             "do not broadcast together"
         ) from None
-    out = np.zeros(ex.shape, dtype=bool)
-    for idx in np.ndindex(ex.shape):
-        out[idx] = _le_float(lo[idx], ex[idx], lower=True) and _le_float(
-            hi[idx], ex[idx], lower=False
-        )
+    shape = ex.shape
+    values = ex.ravel()
+    ok = _bound_holds(lo.ravel(), values, lower=True)
+    ok &= _bound_holds(hi.ravel(), values, lower=False)
+    return ok.reshape(shape)
+
+
+def _bound_holds(bound: np.ndarray, values: np.ndarray, *, lower: bool) -> np.ndarray:
+    """Exact ``bound <= value`` (lower) or ``value <= bound`` elementwise: NaN bounds fail,
+    infinite ones hold on their own side; finite ones compare as exact rationals."""
+    b = bound.astype(np.float64)
+    out = np.isneginf(b) if lower else np.isposinf(b)
+    fin = np.flatnonzero(np.isfinite(b))
+    if fin.size:
+        q = np.empty(fin.size, dtype=object)
+        q[:] = [mpq(x) for x in b[fin].tolist()]
+        out[fin] = (q <= values[fin]) if lower else (values[fin] <= q)
     return out
-
-
-def _le_float(bound, value, *, lower):
-    b = float(bound)
-    if np.isnan(b):
-        return False
-    if np.isinf(b):
-        return (b < 0) if lower else (b > 0)
-    return mpq(b) <= value if lower else value <= mpq(b)
 
 
 def in_error_box(point, p_error, exact_point) -> np.ndarray:

@@ -51,10 +51,15 @@ def exact_positions(low: np.ndarray, high: np.ndarray, ex: np.ndarray) -> np.nda
     """(exact - low) / (high - low) as float64 (computed exactly, rounded once); NaN where an
     endpoint is not finite, the interval is a point, or there is no exact value."""
     out = np.full(low.shape, np.nan)
-    for i, (a, b, x) in enumerate(zip(low.tolist(), high.tolist(), ex.tolist(), strict=True)):
-        if x is None or not (math.isfinite(a) and math.isfinite(b)) or a >= b:
-            continue
-        out[i] = float((x - mpq(a)) / (mpq(b) - mpq(a)))
+    with np.errstate(invalid="ignore"):
+        keep = np.isfinite(low) & np.isfinite(high) & (low < high)
+    keep &= np.array([x is not None for x in ex.tolist()], dtype=bool)
+    idx = np.flatnonzero(keep)
+    if idx.size:
+        a = [mpq(v) for v in low[idx].tolist()]
+        b = [mpq(v) for v in high[idx].tolist()]
+        x = ex[idx].tolist()
+        out[idx] = [float((xi - ai) / (bi - ai)) for xi, ai, bi in zip(x, a, b, strict=True)]
     return out
 
 
@@ -260,19 +265,41 @@ def _roots_contained(lo0, hi0, lo1, hi1, A, B, C, defined) -> np.ndarray:
 def _products_in_range(prec, *pairs) -> np.ndarray:
     """Cases where every exact endpoint product x*y of the given interval pairs is 0 or lies
     in [tiny / u, max]: the "no underflow or overflow" assumption of Kahan's
-    DifferenceOfProducts (its fma residual must be exact) and of everything built on it."""
-    tiny = mpq(float(np.finfo(prec.dtype).tiny)) / mpq(float(prec.unit_roundoff))
-    big = mpq(float(np.finfo(prec.dtype).max))
+    DifferenceOfProducts (its fma residual must be exact) and of everything built on it.
+
+    Filter: the float64 product ``p = fl(x y)`` is within a relative ``2^-53`` of the exact
+    one when it is normal, so ``2 tiny/u <= |p| <= max / 2`` (or an exact zero factor)
+    certifies the product inside, and ``|p| < tiny/u / 2`` (p subnormal or zero included: the
+    exact product is then below the least normal) or ``|p| > 2 max`` certifies it outside
+    (an overflowed ``p`` of float64 operands is left to the exact tier); only products
+    within a factor 2 of either end are compared exactly (``mpq``), and every product under
+    :func:`harness.oracle.force_exact`."""
+    tiny_f = float(np.finfo(prec.dtype).tiny) / float(prec.unit_roundoff)  # a power of two
+    big_f = float(np.finfo(prec.dtype).max)
+    tiny, big = mpq(tiny_f), mpq(big_f)
+    forced = fl.exact_forced()
     ok = None
     for x, y in pairs:
         for ex in (np.asarray(x.low), np.asarray(x.high)):
             for ey in (np.asarray(y.low), np.asarray(y.high)):
                 fin = np.isfinite(ex) & np.isfinite(ey)
-                px = exact_or_none(np.where(fin, ex, 0).astype(prec.dtype))
-                py = exact_or_none(np.where(fin, ey, 0).astype(prec.dtype))
-                good = fin & np.array(
-                    [p == 0 or tiny <= abs(p) <= big for p in (px * py).tolist()], dtype=bool
-                )
+                x64 = np.where(fin, ex, 0).astype(prec.dtype).astype(np.float64)
+                y64 = np.where(fin, ey, 0).astype(prec.dtype).astype(np.float64)
+                with np.errstate(all="ignore"):
+                    mag = np.abs(x64 * y64)
+                zero = (x64 == 0) | (y64 == 0)
+                inside = zero | ((mag >= 2 * tiny_f) & (mag <= big_f / 2))
+                outside = ~zero & ((mag < tiny_f / 2) | (mag > 2 * big_f))
+                if forced:
+                    good = np.zeros_like(fin)
+                    near = np.flatnonzero(fin)
+                else:
+                    good = fin & inside
+                    near = np.flatnonzero(fin & ~(inside | outside))
+                if near.size:
+                    px = exact_or_none(x64[near])
+                    py = exact_or_none(y64[near])
+                    good[near] = [p == 0 or tiny <= abs(p) <= big for p in (px * py).tolist()]
                 ok = good if ok is None else ok & good
     return ok
 
