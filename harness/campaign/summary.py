@@ -229,11 +229,11 @@ def counterexample_lines(row: PropertyRow) -> list[str]:
     """The stored counterexamples of a row, one per line: each first one, then the worst
     with its score."""
     lines = [f"first: {c}" for c in row.counterexamples]
-    text = worst_text(row)
+    text = _worst_text(row)
     return [*lines, text] if text else lines
 
 
-def worst_text(row: PropertyRow) -> str | None:
+def _worst_text(row: PropertyRow) -> str | None:
     """ "worst (score S): FILE", or "... the first, FILE" when a first counterexample is the
     worst too; None without a stored worst."""
     w = row.worst

@@ -106,7 +106,7 @@ def test_fixture_and_marker_pass_good_and_fail_bad_readably(project):
         assert int(row.group(1)) > 0
         # A readable message, not a traceback into the harness.
         assert "Traceback" not in text and "harness/pytest_plugin.py" not in text
-        paths = re.findall(r"^\s+(/\S+\.json)$", text, re.M)
+        paths = re.findall(r"^\s+(?:first|worst): (/\S+\.json)$", text, re.M)
         assert paths and "robustray replay FILE" in text
         for p in paths:
             data = json.loads(Path(p).read_text())
