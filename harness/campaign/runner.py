@@ -14,7 +14,10 @@ Flow of :func:`run_campaign`:
    the parts that survive still count for the property, and each killing ray is stored as an
    ``api.no_crash`` / ``api.no_hang`` counterexample;
 5. shrink the first violation of the first ``counterexamples_per_task`` violating batches of
-   each task (in a worker, so a crash while shrinking is contained) and store it;
+   each task (in a worker, so a crash while shrinking is contained) and store it; beside
+   them, the worst violation of each (property, target) row by the property's score, over
+   every batch of every task: regenerated from its batch's seed and shrunk keeping its
+   score (docs/design.md section 7.2);
 6. with ``hunt``, run hypothesis-guided hunting for properties with a score;
 7. write summary.json from the stored records.
 
@@ -58,7 +61,7 @@ from .progress import Progress
 from .registry import case_granularity, get_family, import_plugins, precision_named
 from .spec import CampaignSpec, batch_key, batch_seed, cpu_count, max_workers
 from .store import FORMAT_VERSION, ResultsStore
-from .summary import Entry, build_summary
+from .summary import Entry, build_summary, kept_score, worst_violation
 
 __all__ = ["PROBE_PROPERTY", "CampaignResult", "Executor", "counterexample_name", "run_campaign"]
 
@@ -103,10 +106,18 @@ def _slug(text: str) -> str:
 
 
 def counterexample_name(
-    prop: str, target: str, family: str, precision: str, k: int | str, index: int
+    prop: str,
+    target: str,
+    family: str,
+    precision: str,
+    k: int | str,
+    index: int,
+    role: str = "first",
 ) -> str:
-    """The file name of a counterexample (stable, so resuming never stores one twice)."""
-    return f"{prop}__{_slug(target)}__{family}__{precision}__b{k}__i{index}.json"
+    """The file name of a counterexample (stable, so resuming never stores one twice); the
+    worst violation of a row (``role="worst"``) is named apart from a first one."""
+    tail = "__worst" if role == "worst" else ""
+    return f"{prop}__{_slug(target)}__{family}__{precision}__b{k}__i{index}{tail}.json"
 
 
 @dataclass
@@ -489,6 +500,7 @@ class _Run:
         data = {
             "format_version": FORMAT_VERSION,
             "property": body["property"],
+            "role": "first",
             "claim": get_property(body["property"]).claim,
             "target": job["target"],
             "family": job["family"],
@@ -508,13 +520,14 @@ class _Run:
     # -- 5. shrinking ----------------------------------------------------------------------
 
     def shrink_all(self, entries: list[Entry]) -> None:
-        wanted: list[tuple[str, dict[str, Any]]] = []
         # One pass over the records: the violating batches of each task, in batch order.
         violating: dict[tuple[str, str, str, str], list[dict[str, Any]]] = {}
         for r in self.records.values():
             if r["kind"] == "batch" and r["outcome"]["failures"]:
                 task = (r["property"], r["target"], r["family"], r["precision"])
                 violating.setdefault(task, []).append(r)
+        firsts: dict[str, dict[str, Any]] = {}
+        worsts: dict[str, dict[str, Any]] = {}
         for e in entries:
             if e.status is not None or e.prop not in REGISTRY or REGISTRY[e.prop].runner_level:
                 continue
@@ -528,13 +541,31 @@ class _Run:
                     index = r["outcome"]["failures"][0]
                     name = counterexample_name(e.prop, e.target, fam, prec, r["batch"], index)
                     if self._needs_shrinking(name):
-                        job = {k: r[k] for k in _SHRINK_JOB_KEYS}
-                        wanted.append((name, {**job, "index": index}))
-        if not wanted:
+                        firsts[name] = _cx_job(r, index)
+            found = worst_violation(e, self.records)
+            if found is not None:
+                r, w = found
+                where = (e.prop, e.target, r["family"], r["precision"], r["batch"], w.index)
+                name = counterexample_name(*where, "worst")
+                first = self.store.counterexamples / counterexample_name(*where)
+                if not self._needs_shrinking(name) or (
+                    first.exists() and kept_score(read_json(first))
+                ):
+                    continue  # stored, or a stored first that is the worst too
+                worsts[name] = {**_cx_job(r, w.index), "role": "worst", "keep_score": True}
+        if not firsts and not worsts:
             return
-        self.log(f"shrinking {len(wanted)} counterexample(s)")
+        self.log(
+            f"shrinking {len(firsts)} first and {len(worsts)} worst counterexample(s)"
+            if worsts
+            else f"shrinking {len(firsts)} counterexample(s)"
+        )
         failed: dict[str, str] = {}
-        pending = {}
+        pending: dict[str, dict[str, Any]] = {}
+        # A worst violation that is also the first of its task waits for that shrink: when
+        # it kept its score, the first is the worst too (build_summary names it so) and is
+        # not shrunk again.
+        waiting: dict[str, str] = {}
 
         def submit(name: str, job: dict[str, Any], shrink: bool) -> None:
             rem = self.remaining()
@@ -543,27 +574,28 @@ class _Run:
             pending[name] = job
             self.pool.submit(("shrink", name, shrink), full, t + self.spec.batch_timeout)
 
-        for name, job in wanted:
+        first_of = {_case_key(job): name for name, job in firsts.items()}
+        for name, job in firsts.items():
             submit(name, job, True)
+        for name, job in worsts.items():
+            key = _case_key(job)
+            if key in first_of:
+                waiting[first_of[key]] = name
+            else:
+                submit(name, job, True)
 
         def handle(ev: Event) -> None:
             _, name, shrink = ev.job_id
             job = pending.pop(name)
             if ev.kind == "ok":
-                res = ev.reply["result"]
-                body = {
-                    "property": job["property"],
-                    "case": res["case"],
-                    "original_case": res["original_case"],
-                    "shrunk": res["shrink"] is not None,
-                    "shrink": res["shrink"],
-                    "still_violates": res["violates"],
-                    "oracle_answer": res["oracle_answer"],
-                    "target_answer": res["target_answer"],
-                }
+                body = _shrunk_body(job, ev.reply["result"])
                 if name in failed:  # stored unshrunk: a resumed campaign shrinks it again
                     body["shrink_failed"] = failed[name]
                 self._write_cx(name, job, job["index"], body)
+                if name in waiting:
+                    worst = waiting.pop(name)
+                    if not kept_score(body):
+                        submit(worst, worsts[worst], True)
             elif shrink:
                 failed[name] = _job_failure(ev, self.spec.shrink_time + self.spec.batch_timeout)
                 self.log(f"shrinking {name} failed ({failed[name]}); storing it unshrunk")
@@ -578,6 +610,7 @@ class _Run:
                     job["index"],
                     {
                         "property": job["property"],
+                        "role": job.get("role", "first"),
                         "case": case,
                         "original_case": case,
                         "shrunk": False,
@@ -588,6 +621,9 @@ class _Run:
                         "shrink_failed": failed[name],
                     },
                 )
+                if name in waiting:
+                    worst = waiting.pop(name)
+                    submit(worst, worsts[worst], True)
 
         self.drain(handle, lambda: not pending)
 
@@ -663,6 +699,7 @@ class _Run:
                         None,
                         {
                             "property": job["property"],
+                            "role": "hunt",
                             "case": worst["case"],
                             "original_case": worst["original_case"],
                             "shrunk": worst["shrink"] is not None,
@@ -699,16 +736,6 @@ class _Run:
 _RUNNER_PROPERTY = {"crash": "api.no_crash", "hang": "api.no_hang"}
 #: The property a stored probe fault replays under once the target survives the probe.
 PROBE_PROPERTY = "tri.interior_hit"
-_SHRINK_JOB_KEYS = (
-    "property",
-    "target",
-    "family",
-    "params",
-    "precision",
-    "batch",
-    "seed",
-    "n_cases",
-)
 
 
 def _fault_body(
@@ -718,6 +745,7 @@ def _fault_body(
     ``fault`` holds its ``kind`` ("crash" or "hang"), ``exitcode`` and ``log``."""
     return {
         "property": prop_id,
+        "role": "crash",
         "via_property": via,
         "case": case,
         "original_case": case,
@@ -750,6 +778,40 @@ def _stderr_log(msg: str) -> None:
         print(f"robustray: {msg}", file=sys.stderr, flush=True)
     except (OSError, ValueError):
         pass
+
+
+def _cx_job(record: dict[str, Any], index: int) -> dict[str, Any]:
+    """The shrink job of case ``index`` of the batch ``record``."""
+    keys = ("property", "target", "family", "params", "precision", "batch", "seed", "n_cases")
+    return {**{k: record[k] for k in keys}, "index": index}
+
+
+def _case_key(job: dict[str, Any]) -> tuple:
+    """What identifies a case of a campaign: its task, batch and index."""
+    keys = ("property", "target", "family", "precision", "batch", "index")
+    return tuple(job[k] for k in keys)
+
+
+def _shrunk_body(job: dict[str, Any], res: dict[str, Any]) -> dict[str, Any]:
+    """A counterexample file's content from a shrink job's answer."""
+    body = {
+        "property": job["property"],
+        "role": job.get("role", "first"),
+        "score_description": get_property(job["property"]).score_description,
+        "original_score": res["original_score"],
+        "score": res["score"],
+        "case": res["case"],
+        "original_case": res["original_case"],
+        "shrunk": res["shrink"] is not None,
+        "shrink": res["shrink"],
+        "still_violates": res["violates"],
+        "oracle_answer": res["oracle_answer"],
+        "target_answer": res["target_answer"],
+        "target_rays": res["target_rays"],
+    }
+    if "original" in res:
+        body["original"] = res["original"]
+    return body
 
 
 def _resolve_properties(spec: CampaignSpec) -> list[Property]:

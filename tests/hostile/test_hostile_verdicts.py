@@ -118,7 +118,10 @@ def test_a_worker_killed_while_shrinking_is_shrunk_on_resume(
     out = tmp_path / "run"
     run_campaign(spec, out, log=lambda m: None, measure=False)
     assert not flag.exists()  # the shrinking worker was killed
-    (path,) = (out / "counterexamples").glob("toy.poisoned__*.json")
+    # The first counterexample; the row's worst is stored beside it under its own name.
+    (path,) = [
+        p for p in (out / "counterexamples").glob("toy.poisoned__*.json") if "__worst" not in p.name
+    ]
     first = json.loads(path.read_text())
     assert first["shrunk"] is False and "died" in first["shrink_failed"]
     assert first["still_violates"]
