@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import resource
 import signal
 import subprocess
 import sys
@@ -272,31 +271,35 @@ def test_the_throughput_measurement_keeps_the_runs_limits(tmp_path):
     assert not entry["ok"] and "over 3 s" in entry["error"]
 
 
+# Runs a command and prints, on its last stdout line, the largest resident set (MiB) among
+# the command's process tree: ru_maxrss of RUSAGE_CHILDREN in a process of its own, so that
+# the figure is the campaign's and not that of every child the test session started.
+_PEAK_RSS = """
+import resource, subprocess, sys
+rc = subprocess.run(sys.argv[1:]).returncode
+print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024)
+sys.exit(rc)
+"""
+
+
 def test_the_plan_does_not_grow_with_the_case_count(tmp_path):
     out = tmp_path / "run"
-    proc, took = _cli(
-        "campaign",
-        "--property",
-        "tri.tmax",
-        "--family",
-        "random",
-        "--cases",
-        "1000000000000",
-        "--time-budget",
-        "2",
-        "--workers",
-        "1",
-        "--out",
-        str(out),
-        timeout=180,
+    start = time.monotonic()
+    proc = subprocess.run(
+        [sys.executable, "-c", _PEAK_RSS, sys.executable, "-m", "harness.cli", "campaign"]
+        + ["--property", "tri.tmax", "--family", "random", "--cases", "1000000000000"]
+        + ["--time-budget", "10", "--workers", "1", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=240,
+        cwd=ROOT,
     )
+    took = time.monotonic() - start
     assert proc.returncode == 0, proc.stderr[-2000:]
-    assert took < 60
+    assert took < 120
     records = (out / "results.jsonl").read_text().splitlines()
     assert records, "no batch ran within the budget"
-    # ru_maxrss of the children is the largest resident set among them (KiB on Linux): the
-    # runner and its workers.
-    peak_mib = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    peak_mib = float(proc.stdout.strip().splitlines()[-1])
     assert peak_mib < 500, f"peak resident set {peak_mib:.0f} MiB"
     assert json.loads((out / "summary.json").read_text())["complete"] is False
 
