@@ -151,6 +151,9 @@ def load_counterexample(file: str | Path, *, original: bool = False) -> Countere
             "family": data["family"],
             "case": data["original_case"] if original else data["case"],
         }
+        if data.get("contract"):
+            # Judged by the contract it was found under (docs/design.md section 6.6).
+            job["contract"] = data["contract"]
         plugins = list(data.get("plugins", []))
         import_plugins(plugins)
         get_property(prop_id)

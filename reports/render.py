@@ -100,7 +100,7 @@ def build_html(data: ReportData) -> str:
                     "+inf": m.pos_inf,
                     "-inf": m.neg_inf,
                 },
-                title=f"{m.prop} {m.name} on {m.target}",
+                title=f"{m.prop} {m.name} on {data.label(m.target)}",
                 tightness=m.tightness,
             )
         )
@@ -108,7 +108,7 @@ def build_html(data: ReportData) -> str:
         (i, f.name): Markup(
             charts.geometry_svg(
                 f.geometry,
-                title=f"{c.prop} on {c.target} ({f.name}): the scene seen along the ray",
+                title=f"{c.prop} on {c.label or c.target} ({f.name}): the scene seen along the ray",
             )
         )
         for i, c in enumerate(data.counterexamples)

@@ -43,13 +43,15 @@ from typing import Any, TextIO
 import numpy as np
 
 from harness.families import array_to_json
-from harness.properties import BatchOutcome, Metric, Worst, get_property
+from harness.properties import MAX_FAILURES, BatchOutcome, Metric, Worst, get_property
+from harness.targets import fpenv
 from harness.targets.validation import recording_rays
 
 from .errors import TargetUnusable
 from .jsonio import dumps
 from .procs import die_with_parent, end_own_group, watch_parent
 from .registry import get_family, import_plugins, load_target, precision_named, target_info
+from .sameanswers import compare_case
 from .shrink import shrink_json
 
 __all__ = ["OUTPUT_CAP", "SELF_KILL_AFTER", "worker_main"]
@@ -180,18 +182,24 @@ def _timed(target: Any, clock: _TargetClock) -> Any:
 
 class _Worker:
     def __init__(self, note: Callable[[dict[str, Any]], None]) -> None:
-        self.targets: dict[str, Any] = {}
+        self.targets: dict[tuple[str, str], Any] = {}
         self.note = note
         self.clock: _TargetClock | None = None
+        self.contract: dict[str, str] | None = None
 
     def _timing(self) -> contextlib.AbstractContextManager[None]:
         return contextlib.nullcontext() if self.clock is None else self.clock.running()
 
+    def _key(self, spec: str) -> tuple[str, str]:
+        return (spec, json.dumps(self.contract, sort_keys=True))
+
     def target(self, spec: str) -> Any:
-        if spec not in self.targets:
+        """The loaded target, with the contract terms of the current job over its own."""
+        key = self._key(spec)
+        if key not in self.targets:
             with self._timing():  # loading runs the target's code (import, probe)
-                self.targets[spec] = load_target(spec)
-        t = self.targets[spec]
+                self.targets[key] = load_target(spec, self.contract)
+        t = self.targets[key]
         return t if self.clock is None else _timed(t, self.clock)
 
     def batch(self, job: dict[str, Any]) -> Any:
@@ -220,14 +228,15 @@ class _Worker:
         from harness.targets import TargetInfo as LoadedTarget
 
         spec = job["target"]
-        if spec not in self.targets:
+        key = self._key(spec)
+        if key not in self.targets:
             self.note({"stage": "import"})
-            loaded = load_target(spec, probe=False)
+            loaded = load_target(spec, self.contract, probe=False)
             if isinstance(loaded, LoadedTarget):
                 self.note({"stage": "probe"})
                 loaded.probe()
-            self.targets[spec] = loaded
-        return target_info(spec, self.targets[spec]).to_json()
+            self.targets[key] = loaded
+        return target_info(spec, self.targets[key]).to_json()
 
     def op_batch(self, job: dict[str, Any]) -> dict[str, Any]:
         prop = get_property(job["property"])
@@ -237,10 +246,22 @@ class _Worker:
         if indices is not None:
             b = b.take(indices)
         start = time.perf_counter()
-        outcome = _checked(prop, b, target)
+        with fpenv.collect() as changed:
+            outcome = _checked(prop, b, target)
         if indices is not None:
             outcome = outcome.remap(indices)
-        return {"outcome": outcome.to_json(), "elapsed": time.perf_counter() - start}
+        result = {"outcome": outcome.to_json(), "elapsed": time.perf_counter() - start}
+        if changed.rows:
+            rows = sorted(changed.rows)
+            if indices is not None:
+                rows = sorted(indices[i] for i in rows)
+            # api.fp_environment: the cases answered by calls that changed the environment.
+            result["fp_environment"] = {
+                "cases": len(rows),
+                "rows": rows[:MAX_FAILURES],
+                "first": changed.first,
+            }
+        return result
 
     def op_shrink(self, job: dict[str, Any]) -> dict[str, Any]:
         """Shrink one case (``job["case"]``, or case ``index`` of the job's batch) and describe
@@ -329,6 +350,27 @@ class _Worker:
             "target_answer": answer,
             "target_rays": rays,
         }
+
+    def op_same_answers(self, job: dict[str, Any]) -> dict[str, Any]:
+        """Whether each built-in target of ``job["builtins"]`` answers the stored case's calls
+        as the target did (:mod:`harness.campaign.sameanswers`)."""
+        from harness.targets import load_target as load_builtin
+
+        prop = get_property(job["property"])
+        target = self.target(job["target"])
+        case = get_family(job["family"]).from_json(job["case"])
+        others: dict[str, Any] = {}
+        unavailable: dict[str, str] = {}
+        for name in job["builtins"]:
+            key = (name, "builtin")
+            try:
+                if key not in self.targets:
+                    self.targets[key] = load_builtin(name)
+                others[name] = self.targets[key]
+            except TargetUnusable as exc:
+                others[name] = None
+                unavailable[name] = str(exc).splitlines()[0]
+        return {"same_as": compare_case(prop, case, target, others), "unavailable": unavailable}
 
     def op_hunt(self, job: dict[str, Any]) -> dict[str, Any]:
         prop = get_property(job["property"])
@@ -481,6 +523,7 @@ def worker_main(
             faulthandler.dump_traceback_later(timeout, exit=False, file=log)
             guard.deadline = time.monotonic() + timeout + SELF_KILL_AFTER
         try:
+            worker.contract = job.get("contract")
             result = getattr(worker, f"op_{job['op']}")(job)
             reply = {"ok": True, "result": result}
         except TargetUnusable as exc:

@@ -35,7 +35,7 @@ from typing import Any, ClassVar, Literal
 
 import numpy as np
 
-from harness.targets import TargetInfo
+from harness.targets import Contract, TargetInfo, contract_of
 from robustray.errors import InvalidArgument, describe
 
 __all__ = [
@@ -372,6 +372,10 @@ class BatchOutcome:
         Cases where the claim failed (decided by the oracle).
     undecided : int
         Cases the oracle could not decide within its precision cap (counted, never guessed).
+    conventions : int
+        Cases where the only thing wrong was a convention the target's contract declares
+        (a hit at exactly t = 0 on a target whose interval is closed at 0): counted apart,
+        never violations (docs/design.md section 6.6).
     metrics : dict[str, Metric]
         Measured quantities, merged across batches.
     failures : list[int]
@@ -390,17 +394,19 @@ class BatchOutcome:
     failures: list[int] = field(default_factory=list)
     errors: str | None = None
     worst: Worst | None = None
+    conventions: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("cases", "violations", "undecided"):
+        for name in ("cases", "violations", "undecided", "conventions"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
                 raise InvalidArgument(f"{name}={describe(v)} must be a non-negative int")
             setattr(self, name, int(v))
-        if self.violations + self.undecided > self.cases:
+        if self.violations + self.undecided + self.conventions > self.cases:
             raise InvalidArgument(
-                f"violations={self.violations} + undecided={self.undecided} exceed "
-                f"cases={self.cases}; each case is one of held, violated, undecided"
+                f"violations={self.violations} + undecided={self.undecided} + "
+                f"conventions={self.conventions} exceed cases={self.cases}; each case is one "
+                "of held, violated, undecided, convention event"
             )
         self.failures = sorted(int(i) for i in self.failures)[:MAX_FAILURES]
 
@@ -411,6 +417,7 @@ class BatchOutcome:
         undecided: object | None = None,
         metrics: Mapping[str, Metric] | None = None,
         score: object | None = None,
+        conventions: object | None = None,
     ) -> BatchOutcome:
         """Build an outcome from boolean per-case arrays (flattened in C order).
 
@@ -418,13 +425,19 @@ class BatchOutcome:
         outcome's :attr:`worst` is the violating case with the largest one.
         """
         v = np.asarray(violated, dtype=bool).ravel()
-        u = np.zeros_like(v) if undecided is None else np.asarray(undecided, dtype=bool).ravel()
-        if u.shape != v.shape:
+        flags = {}
+        for name, a in (("undecided", undecided), ("conventions", conventions)):
+            flags[name] = np.zeros_like(v) if a is None else np.asarray(a, dtype=bool).ravel()
+            if flags[name].shape != v.shape:
+                raise InvalidArgument(
+                    f"{name} has {flags[name].size} cases but violated has {v.size}; give "
+                    "one flag per case"
+                )
+        u, c = flags["undecided"], flags["conventions"]
+        if (v & u).any() or (v & c).any() or (u & c).any():
             raise InvalidArgument(
-                f"undecided has {u.size} cases but violated has {v.size}; give one flag per case"
+                "a case cannot be both: it is one of violated, undecided or a convention event"
             )
-        if (v & u).any():
-            raise InvalidArgument("a case cannot be both violated and undecided")
         idx = np.flatnonzero(v)[:MAX_FAILURES].tolist()
         return cls(
             cases=int(v.size),
@@ -433,6 +446,7 @@ class BatchOutcome:
             metrics=dict(metrics or {}),
             failures=idx,
             worst=_worst_of(v, score),
+            conventions=int(c.sum()),
         )
 
     def merge(self, other: BatchOutcome) -> BatchOutcome:
@@ -454,6 +468,7 @@ class BatchOutcome:
             failures=failures,
             errors=errors,
             worst=self.worst.worse(other.worst) if self.worst is not None else other.worst,
+            conventions=self.conventions + other.conventions,
         )
 
     def remap(self, indices: list[int]) -> BatchOutcome:
@@ -469,6 +484,7 @@ class BatchOutcome:
             worst=None
             if self.worst is None
             else Worst(indices[self.worst.index], self.worst.score),
+            conventions=self.conventions,
         )
 
     def to_json(self) -> dict[str, Any]:
@@ -476,6 +492,7 @@ class BatchOutcome:
             "cases": self.cases,
             "violations": self.violations,
             "undecided": self.undecided,
+            "conventions": self.conventions,
             "metrics": {k: m.to_json() for k, m in sorted(self.metrics.items())},
             "failures": list(self.failures),
             "errors": self.errors,
@@ -492,6 +509,8 @@ class BatchOutcome:
             failures=list(data["failures"]),
             errors=data["errors"],
             worst=Worst.from_json(data.get("worst")),
+            # Records written before convention events were counted have none.
+            conventions=data.get("conventions", 0),
         )
 
 
@@ -557,7 +576,8 @@ class Property:
     family_params: ClassVar[Mapping[str, Mapping[str, Any]]] = {}
     hunt_family: ClassVar[str | None] = None
     score_description: ClassVar[str | None] = None
-    #: Properties the runner reports itself instead of scheduling (api.no_crash, api.no_hang).
+    #: Properties the runner reports itself instead of scheduling (api.no_crash, api.no_hang,
+    #: api.fp_environment).
     runner_level: ClassVar[bool] = False
 
     def judge(self, batch: Any, target: Any) -> BatchOutcome:
@@ -578,6 +598,11 @@ class Property:
         """Whether the property is about this target (default: by :attr:`level`)."""
         return target.builtin if self.level == "reference" else True
 
+    def contract_reason(self, contract: Contract) -> str | None:
+        """Why the property does not apply to a target with this contract (docs/design.md
+        section 6.6), e.g. ``"contract: tmax none"``; None when it applies (default)."""
+        return None
+
     def skip_reason(self, target: TargetInfo) -> str | None:
         """Why the property is skipped on ``target``, or None when it runs."""
         if not self.applies_to(target):
@@ -587,6 +612,9 @@ class Property:
                     f"built-in robustray target, not {target.spec!r}"
                 )
             return f"{self.id} does not apply to target {target.spec!r}"
+        reason = self.contract_reason(contract_of(target))
+        if reason is not None:
+            return reason
         offered = target.capabilities or frozenset()  # None: not probed, nothing known
         missing = sorted(self.requires - offered)
         if missing:
@@ -626,7 +654,8 @@ class Property:
 
 
 class _RunnerProperty(Property):
-    """A property the runner reports from worker deaths rather than from a check."""
+    """A property the runner reports from what it sees of a target (worker deaths, the
+    floating-point environment) rather than from a check."""
 
     level = "intersector"
     families = ()
@@ -651,6 +680,20 @@ class NoCrash(_RunnerProperty):
 class NoHang(_RunnerProperty):
     id = "api.no_hang"
     claim = "The target answers every batch within the per-batch timeout."
+    metrics = {}
+
+
+class FpEnvironment(_RunnerProperty):
+    """Reported by the worker from :mod:`harness.targets.fpenv`: the cases answered by a
+    target call (build, intersect, occluded) after which the floating-point environment
+    differed from the harness's. The harness restores it before judging anything, so the
+    other properties' verdicts on those cases stand."""
+
+    id = "api.fp_environment"
+    claim = (
+        "No call into the target leaves the floating-point environment changed "
+        "(flush-to-zero, denormals-are-zero, rounding mode, exception masks)."
+    )
     metrics = {}
 
 
@@ -695,6 +738,6 @@ def unregister(prop_ids: Iterable[str]) -> None:
 
 
 #: Properties the runner reports itself (never scheduled as tasks).
-RUNNER_PROPERTIES: tuple[Property, ...] = (NoCrash(), NoHang())
+RUNNER_PROPERTIES: tuple[Property, ...] = (NoCrash(), NoHang(), FpEnvironment())
 for _p in RUNNER_PROPERTIES:
     register(_p)
