@@ -3,9 +3,10 @@
 Each property's batches (every default family, both of its precisions) are checked twice on
 the built-in target, once as campaigns run them (filters in front of the exact tier) and once
 inside :func:`harness.oracle.force_exact` (every oracle question answered by the exact tier).
-The outcomes must be identical: verdict counts, violation indices, and every metric (its
-count, exact sum, extremes, worst case and histogram) but the filters' own failure counts
-(``oracle.filter_failed*``), which differ by design.
+The outcomes must be identical: verdict counts, the index of every violating case (the
+outcome's list of failures is not cut at ``MAX_FAILURES`` here), the worst violation and its
+score, and every metric (its count, exact sum, extremes, worst case and histogram) but the
+filters' own failure counts (``oracle.filter_failed*``), which differ by design.
 
 Beside the families' own cases, adversarial versions of each batch are checked: its float
 inputs rounded to a lattice of quarters (exact ties, exact zeros, degenerate and point
@@ -20,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import harness.properties.base as property_base
 from harness.families import gen
 from harness.oracle import force_exact
 from harness.properties import load_catalogue
@@ -83,12 +85,25 @@ def _compare(pid: str, n: int, seed: int) -> None:
                 assert filtered == exact, (pid, pname, fam, kind)
 
 
+@pytest.fixture
+def every_failure(monkeypatch):
+    """Outcomes list every violating case, not only the first ``MAX_FAILURES``."""
+    monkeypatch.setattr(property_base, "MAX_FAILURES", 1 << 30)
+
+
 @pytest.mark.parametrize("pid", _IDS)
-def test_filters_change_no_outcome(pid):
+def test_filters_change_no_outcome(pid, every_failure):
     _compare(pid, 12, 11)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("pid", _IDS)
-def test_filters_change_no_outcome_large(pid):
+def test_filters_change_no_outcome_large(pid, every_failure):
     _compare(pid, 300, 12)
+
+
+def test_every_failure_is_listed(every_failure):
+    """The fixture the comparisons rely on: more than ``MAX_FAILURES`` indices survive."""
+    n = 40  # above the cut of a campaign's outcomes (16)
+    out = property_base.BatchOutcome.from_mask(np.ones(n, dtype=bool))
+    assert out.failures == list(range(n))
