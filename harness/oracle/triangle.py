@@ -38,6 +38,7 @@ __all__ = [
     "PARALLEL",
     "VERTEX",
     "TriangleResult",
+    "exact_core_ints",
     "plane_crossing_dd",
     "ray_triangle",
 ]
@@ -341,7 +342,14 @@ def _filter_signs(O, D, P0, P1, P2, T):
 
 def _exact_core(rows: np.ndarray) -> dict:
     """Exact integer n, det, e_i and numerator of t for finite rows (N, 15) (common scale)."""
-    I = scaled_ints(rows)
+    return exact_core_ints(scaled_ints(rows))
+
+
+def exact_core_ints(I: np.ndarray) -> dict:
+    """The exact quantities of the module for rows of integers (object array (N, 15): o, d,
+    p0, p1, p2 at one scale per row, as :func:`~harness.oracle.exact.scaled_ints` gives):
+    the normal ``n`` (N, 3), ``den``, the edge functions ``e`` (N, 3) and ``num`` of
+    ``t = num / den``, all exact integers (object arrays)."""
     o, d = I[:, 0:3], I[:, 3:6]
     P = [I[:, 6:9], I[:, 9:12], I[:, 12:15]]
     A = [p - o for p in P]

@@ -34,7 +34,8 @@ import robustray.shapes.triangle as rtri
 import robustray.transform as rtf
 from harness.oracle import filters as fl
 from harness.oracle import ray_box, ray_triangle
-from harness.oracle.triangle import VERTEX, plane_crossing_dd
+from harness.oracle.exact import scaled_ints
+from harness.oracle.triangle import VERTEX, exact_core_ints, plane_crossing_dd
 
 from .base import Metric
 from .reference import (
@@ -369,6 +370,8 @@ class TriPError(ReferenceProperty):
     metrics = {
         "ratio": "max_k |p_k - p_exact_k| / p_error_k on hits (<= 1 when the bound holds)",
         "oracle.filter_failed": "1 where the float filter sent the case to the exact tier",
+        "oracle.filter_failed.p_error": "1 per judged hit whose verdict and reading the "
+        "double-double filter left to the exact tier",
     }
     score_description = (
         "max_k |p_k - p_exact_k| / p_error_k, the larger over the faces (float64 reading; inf "
@@ -382,43 +385,172 @@ class TriPError(ReferenceProperty):
         score = np.full(n, np.nan)
         ratio = Metric()
         orcs = []
+        unsure = []
         answer: dict[str, Any] = {}
-        eo, ed = exact_or_none(o), exact_or_none(d)
-        for f, _, hits, orc in _tri_hits(batch, "v4"):
+        for f, (p0, p1, p2), hits, orc in _tri_hits(batch, "v4"):
             orcs.append(orc)
             if self.variant == "faithful":
                 p, pe = hits.p, hits.p_error
             else:
                 p, pe = rtri.hit_point_from_t(o, d, hits, prec=batch.prec)
             h = hits.hit
-            ep, ee = exact_or_none(np.where(h[:, None], p, np.nan)), exact_or_none(pe)
-            t_ex = orc.t
-            worst = np.full(n, np.nan)
-            for i in np.flatnonzero(h):
-                if t_ex[i] is None or ep[i, 0] is None or ee[i, 0] is None:
-                    violated[i] = True
-                    score[i] = np.inf
-                    continue
-                r = []
-                for k in range(3):
-                    dev = abs(eo[i, k] + t_ex[i] * ed[i, k] - ep[i, k])
-                    if dev > ee[i, k]:
-                        violated[i] = True
-                    r.append(
-                        float(dev / ee[i, k]) if ee[i, k] != 0 else (0.0 if dev == 0 else np.inf)
-                    )
-                worst[i] = max(r)
-                score[i] = np.fmax(score[i], worst[i])
+            bad, worst, missing, exact_tier = _p_error_rows(o, d, p0, p1, p2, p, pe, h, orc)
+            violated |= bad
+            score = np.fmax(score, np.where(missing, np.inf, worst))
             ratio.add(worst[h])
+            unsure.append(exact_tier[h])
             if f == 0:
                 answer.update({"hit": h, "p": p, "p_error": pe, "t": hits.t})
         return Evaluation(
             violated=violated,
             score=np.where(violated, score, np.nan),
-            metrics={"ratio": ratio, "oracle.filter_failed": _filter_metric(*orcs)},
-            oracle={"t_exact_face0": orcs[0].t},
+            metrics={
+                "ratio": ratio,
+                "oracle.filter_failed": _filter_metric(*orcs),
+                "oracle.filter_failed.p_error": Metric.of(np.concatenate(unsure).astype(np.int64)),
+            },
+            oracle={"t_exact_face0": orcs[0].t} if DETAIL.get() else {},
             answer=answer,
         )
+
+
+def _p_error_rows(o, d, p0, p1, p2, p, pe, hit, orc):
+    """tri.p_error's verdict and reading on the rows ``hit``, (N,) each: (violated,
+    max_k |p_k - p_exact_k| / p_error_k, a hit without an exact plane point or with a NaN
+    point or bound (violated, no reading), decided by the exact tier).
+
+    The filter (:func:`_p_error_filter`) decides what it can; the exact tier (``mpq``,
+    :meth:`~harness.oracle.TriangleResult.t_at`) the rest, and every row when
+    :func:`harness.oracle.force_exact` is on."""
+    n = o.shape[0]
+    bad = np.zeros(n, dtype=bool)
+    worst = np.full(n, np.nan)
+    missing = np.zeros(n, dtype=bool)
+    exact_tier = np.zeros(n, dtype=bool)
+    rest = np.flatnonzero(hit)
+    if rest.size and not fl.exact_forced():
+        dec, b, w = _p_error_filter(
+            *(x[rest] for x in (o, d, p0, p1, p2, p, pe)), orc.has_plane_point[rest]
+        )
+        got = rest[dec]
+        bad[got], worst[got] = b[dec], w[dec]
+        rest = rest[~dec]
+    exact_tier[rest] = True
+    if rest.size:
+        parts = (x[rest] for x in (o, d, p0, p1, p2, p, pe))
+        bad[rest], worst[rest], missing[rest] = _p_error_exact(*parts, orc.has_plane_point[rest])
+    return bad, worst, missing, exact_tier
+
+
+def _p_error_exact(o, d, p0, p1, p2, p, pe, plane):
+    """The exact tier of :func:`_p_error_rows` on m hit rows: (violated, worst ratio,
+    missing), each (m,).
+
+    Every input of a row is an integer at one scale (:func:`~harness.oracle.exact.scaled_ints`),
+    ``num`` and ``den`` of ``t_exact`` are exact integers
+    (:func:`~harness.oracle.triangle.exact_core_ints`), and so is ``w_k = (o_k - p_k) den +
+    num d_k = (p_exact_k - p_k) den``: component k fails where ``|w_k| > p_error_k |den|``
+    and its ratio is ``|w_k| / (p_error_k |den|)``, a quotient of integers of degree 4 (the
+    scale cancels), which Python's int division rounds correctly. A ratio past the float64
+    range reads as +-inf; a zero bound reads 0 for a zero deviation and inf otherwise. Rows
+    without an exact plane point or with a non-finite point or bound are ``missing``:
+    violated, no reading."""
+    m = o.shape[0]
+    with np.errstate(invalid="ignore"):
+        finite = plane & np.isfinite(p).all(axis=1) & np.isfinite(pe).all(axis=1)
+    missing = ~finite
+    bad = missing.copy()
+    worst = np.full(m, np.nan)
+    rows = np.flatnonzero(finite)
+    if not rows.size:
+        return bad, worst, missing
+    cols = [x[rows].astype(np.float64) for x in (o, d, p0, p1, p2, p, pe)]
+    I = scaled_ints(np.concatenate(cols, axis=1))
+    core = exact_core_ints(I[:, :15])
+    num, den = core["num"], core["den"]
+    abs_den = np.abs(den)
+    ratios = []
+    fails = np.zeros(rows.size, dtype=bool)
+    for k in range(3):
+        w = np.abs((I[:, k] - I[:, 15 + k]) * den + num * I[:, 3 + k])
+        bound = I[:, 18 + k] * abs_den
+        fails |= (w > bound).astype(bool)
+        ratios.append([_int_ratio(a, b) for a, b in zip(w.tolist(), bound.tolist(), strict=True)])
+    bad[rows] = fails
+    worst[rows] = np.max(np.array(ratios, dtype=np.float64), axis=0)
+    return bad, worst, missing
+
+
+def _int_ratio(a: int, b: int) -> float:
+    """``a / b`` of integers (``a >= 0``) rounded once: 0 or inf for ``b == 0``, +-inf past
+    the float64 range."""
+    if b == 0:
+        return np.inf if a else 0.0
+    try:
+        return a / b  # int true division rounds correctly
+    except OverflowError:
+        return np.inf if b > 0 else -np.inf
+
+
+def _p_error_filter(o, d, p0, p1, p2, p, pe, plane):
+    """The filtered tier of :func:`_p_error_rows` on m hit rows: (decided, violated, worst
+    ratio), each (m,).
+
+    With ``t_exact = num / den`` (:func:`~harness.oracle.triangle.plane_crossing_dd`) and
+    ``w_k = (o_k - p_k) den + num d_k = (p_exact_k - p_k) den``: component k fails where
+    ``|w_k| - p_error_k |den| > 0``, and its ratio is the correctly rounded
+    ``|w_k| / (p_error_k |den|)`` (:func:`~harness.oracle.filters.round_quotient`); the
+    largest of the three correctly rounded ratios is the correctly rounded largest ratio
+    (rounding is monotone), the exact tier's reading.
+
+    Error bound
+    -----------
+    ``o_k - p_k`` is an exact :func:`~harness.oracle.filters.two_sum`; ``num`` and ``den``
+    carry the bounds of :func:`plane_crossing_dd`; every product and sum after them the
+    :class:`~harness.oracle.filters.DD` bound of its operation. ``w_k`` and ``p_error_k
+    den`` have degree 4 in the inputs, checked by
+    :func:`~harness.oracle.filters.safe_degree`. ``w_k`` is exactly 0 below the inputs'
+    grid threshold of degree 4 (:func:`~harness.oracle.filters.zero_threshold`: a point
+    computed exactly). A row is undecided where a sign or a rounding is not certified, or
+    it has no exact plane point, a non-finite point or bound, or a bound component that is
+    not positive (those are left to the exact tier)."""
+    m = o.shape[0]
+    decided = np.zeros(m, dtype=bool)
+    bad = np.zeros(m, dtype=bool)
+    worst = np.full(m, np.nan)
+    wide = [x.astype(np.float64) for x in (o, d, p0, p1, p2, p)]
+    e64 = pe.astype(np.float64)
+    with np.errstate(invalid="ignore"):
+        ok = plane & np.isfinite(wide[5]).all(axis=1) & np.isfinite(e64).all(axis=1)
+        ok &= (e64 > 0).all(axis=1)
+    ok &= fl.safe_degree(*wide, e64, degree=4, float32=p.dtype == np.float32)
+    idx = np.flatnonzero(ok)
+    if not idx.size:
+        return decided, bad, worst
+    ow, dw, pw, ew = (x[idx] for x in (wide[0], wide[1], wide[5], e64))
+    known = np.ones(idx.size, dtype=bool)
+    fails = np.zeros(idx.size, dtype=bool)
+    ratios = []
+    with np.errstate(all="ignore"):
+        num, den = plane_crossing_dd(*(w[idx] for w in wide[:5]))
+        sd, dd_ = den.sign()
+        known &= dd_ & (sd != 0)
+        abs_den = den.times_sign(sd)
+        zero = fl.zero_threshold(fl.grid_exponent(*(w[idx] for w in wide)), 4, 4)
+        for k in range(3):
+            w = den * (fl.DD(ow[:, k]) - pw[:, k]) + num * dw[:, k]
+            sw, dw_ = w.sign(zero)
+            abs_w = w.times_sign(sw)
+            bound = abs_den * ew[:, k]
+            so, do = (abs_w - bound).sign()
+            r, dr = fl.round_quotient(abs_w, bound, zero)
+            known &= dw_ & do & dr
+            fails |= so > 0
+            ratios.append(r)
+    decided[idx] = known
+    bad[idx] = fails
+    worst[idx] = np.maximum.reduce(ratios)
+    return decided, bad, worst
 
 
 # ---------------------------------------------------------------------------------------------

@@ -1,0 +1,99 @@
+"""tri.p_error's two tiers against exact rationals, row by row.
+
+The double-double filter (``_p_error_filter``) and the integer exact tier
+(``_p_error_exact``) must give, on every row the filter decides and on every row at all,
+the verdict ``|o_k + t_exact d_k - p_k| > p_error_k`` for some k and the reading
+``max_k float(|...| / p_error_k)`` that ``gmpy2.mpq`` gives. Inputs: the triangle families
+in both precisions, pbrt's point box and the corrected one, each also rounded to a lattice
+of quarters (exact ties and exact points), scaled up past the filter's safe range and down
+into the subnormals, and with bounds replaced by zeros and negatives.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import robustray.shapes.triangle as rtri
+from harness.families import gen
+from harness.properties.reference import exact_or_none
+from harness.properties.reference_shapes import (
+    _TRI_FAMILIES,
+    _p_error_exact,
+    _p_error_filter,
+    _rays,
+    _tri_hits,
+)
+from robustray.precision import FLOAT32, FLOAT64
+
+
+def _mpq_reference(o, d, p, pe, t_ex):
+    """The verdict and reading per row, with mpq throughout (None t: violated, NaN)."""
+    eo, ed, ep, ee = (exact_or_none(x) for x in (o, d, p, pe))
+    bad = np.zeros(o.shape[0], dtype=bool)
+    worst = np.full(o.shape[0], np.nan)
+    for i in range(o.shape[0]):
+        if t_ex[i] is None or ep[i, 0] is None or ee[i, 0] is None:
+            bad[i] = True
+            continue
+        r = []
+        for k in range(3):
+            dev = abs(eo[i, k] + t_ex[i] * ed[i, k] - ep[i, k])
+            bad[i] |= dev > ee[i, k]
+            r.append(float(dev / ee[i, k]) if ee[i, k] != 0 else (0.0 if dev == 0 else np.inf))
+        worst[i] = max(r)
+    return bad, worst
+
+
+def _scaled(batch, kind):
+    dt = batch.prec.dtype
+    shift = {"huge": {"float32": 60, "float64": 600}, "tiny": {"float32": -100, "float64": -1040}}
+    out = {}
+    with np.errstate(all="ignore"):
+        for k, a in batch.float_leaves().items():
+            if kind == "lattice":
+                out[k] = (np.round(a * dt.type(4)) / dt.type(4)).astype(dt)
+            else:
+                out[k] = np.ldexp(a, shift[kind][batch.prec.name]).astype(dt)
+    return batch.with_leaves(out)
+
+
+def _cases(prec, fam, kind, bounds):
+    batch = gen(fam, {}, 5, 0, 60, prec)
+    if kind != "plain":
+        batch = _scaled(batch, kind)
+    o, d, _ = _rays(batch)
+    for _, (p0, p1, p2), hits, orc in _tri_hits(batch, "v4"):
+        rows = np.flatnonzero(hits.hit)
+        if bounds == "corrected":
+            p, pe = rtri.hit_point_from_t(o, d, hits, prec=prec)
+        else:
+            p, pe = hits.p, hits.p_error
+        pe = np.array(pe)
+        if bounds == "zero_and_negative":
+            pe[::3, 0] = 0
+            pe[1::3, 1] = -pe[1::3, 1]
+        parts = [x[rows] for x in (o, d, p0, p1, p2, p, pe)]
+        yield parts, orc.has_plane_point[rows], orc.t_at(rows)
+
+
+@pytest.mark.parametrize("prec", [FLOAT32, FLOAT64], ids=lambda p: p.name)
+@pytest.mark.parametrize("kind", ["plain", "lattice", "huge", "tiny"])
+@pytest.mark.parametrize("bounds", ["pbrt", "corrected", "zero_and_negative"])
+def test_both_tiers_match_mpq(prec, kind, bounds):
+    decided_rows = 0
+    for fam in _TRI_FAMILIES:
+        for parts, plane, t_ex in _cases(prec, fam, kind, bounds):
+            o, d, _, _, _, p, pe = parts
+            want_bad, want_worst = _mpq_reference(o, d, p, pe, t_ex)
+            bad, worst, missing = _p_error_exact(*parts, plane)
+            assert bad.dtype == bool and worst.dtype == np.float64
+            np.testing.assert_array_equal(bad, want_bad)
+            np.testing.assert_array_equal(worst, want_worst)  # NaN where missing
+            assert np.array_equal(missing, np.isnan(want_worst))
+            dec, fbad, fworst = _p_error_filter(*parts, plane)
+            np.testing.assert_array_equal(fbad[dec], want_bad[dec])
+            np.testing.assert_array_equal(fworst[dec], want_worst[dec])
+            decided_rows += int(dec.sum())
+    if prec is FLOAT32 and kind in ("plain", "lattice") and bounds != "zero_and_negative":
+        assert decided_rows > 0  # the filter is exercised, not only the exact tier
