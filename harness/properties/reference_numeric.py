@@ -268,10 +268,11 @@ def _roots_contained(lo0, hi0, lo1, hi1, A, B, C, defined) -> np.ndarray:
     return ok
 
 
-def _products_in_range(prec, *pairs) -> np.ndarray:
+def _products_in_range(prec, *pairs) -> tuple[np.ndarray, np.ndarray]:
     """Cases where every exact endpoint product x*y of the given interval pairs is 0 or lies
     in [tiny / u, max]: the "no underflow or overflow" assumption of Kahan's
     DifferenceOfProducts (its fma residual must be exact) and of everything built on it.
+    Returns (in range, sent to the exact tier), (N,) bool each.
 
     Filter: the float64 product ``p = fl(x y)`` is within a relative ``2^-53`` of the exact
     one when it is normal, so ``2 tiny/u <= |p| <= max / 2`` (or an exact zero factor)
@@ -284,7 +285,7 @@ def _products_in_range(prec, *pairs) -> np.ndarray:
     big_f = float(np.finfo(prec.dtype).max)
     tiny, big = mpq(tiny_f), mpq(big_f)
     forced = fl.exact_forced()
-    ok = None
+    ok = sent = None
     for x, y in pairs:
         for ex in (np.asarray(x.low), np.asarray(x.high)):
             for ey in (np.asarray(y.low), np.asarray(y.high)):
@@ -307,7 +308,10 @@ def _products_in_range(prec, *pairs) -> np.ndarray:
                     py = exact_or_none(y64[near])
                     good[near] = [p == 0 or tiny <= abs(p) <= big for p in (px * py).tolist()]
                 ok = good if ok is None else ok & good
-    return ok
+                asked = np.zeros(fin.shape, dtype=bool)
+                asked[near] = True
+                sent = asked if sent is None else sent | asked
+    return ok, sent
 
 
 @dataclass
@@ -607,7 +611,14 @@ class IntervalEnclosure(ReferenceProperty):
     )
     families = ("interval_operands",)
     family_params = {"interval_operands": {"arity": 4}}
-    metrics = EFloatEnclosure.metrics
+    metrics = {
+        **EFloatEnclosure.metrics,
+        "oracle.filter_failed.<fn>": "1 per Sin, Cos or ACos case whose enclosure the "
+        "double-double filter left to mpmath",
+        "oracle.filter_failed.products_in_range": "1 per case with an endpoint product "
+        "(DifferenceOfProducts, SumOfProducts, Quadratic) the float64 range filter left to "
+        "mpq",
+    }
     score_description = EFloatEnclosure.score_description
 
     def _dop(self) -> Callable:
@@ -668,7 +679,7 @@ class IntervalEnclosure(ReferenceProperty):
             prod = xa * mpq(0.25)
             normal = np.array([p == 0 or abs(p) >= tiny for p in prod], dtype=bool)
             op("mul_pow2", iv.mul_pow2(s, a), prod, normal)
-            in_range = _products_in_range(prec, (a, b), (c, d))
+            in_range, sent = _products_in_range(prec, (a, b), (c, d))
             op("difference_of_products", dop(a, b, c, d), xa * xb - xc * xd, in_range)
             op("sum_of_products", sop(a, b, c, d), xa * xb + xc * xd, in_range)
             op("sum_squares", iv.sum_squares(a, b, c), xa * xa + xb * xb + xc * xc)
@@ -692,7 +703,7 @@ class IntervalEnclosure(ReferenceProperty):
             bt = iv.Interval(b.low, bt_hi, prec)
             z = iv.Interval(-np.asarray(a.low), None, prec)
             w = iv.Interval(-bt_hi, None, prec)
-            tie_ok = _products_in_range(prec, (a, bt), (z, w))
+            tie_ok, sent_tie = _products_in_range(prec, (a, bt), (z, w))
             op(
                 "difference_of_products_near_tie",
                 dop(a, bt, z, w),
@@ -732,11 +743,15 @@ class IntervalEnclosure(ReferenceProperty):
                 )
             # Quadratic, with the exact picks as the coefficients of the equation to solve.
             four_a = iv.mul_pow2(prec.type(4), a)
-            claimed = _products_in_range(prec, (b, b), (four_a, c))
+            claimed, sent_quadratic = _products_in_range(prec, (b, b), (four_a, c))
             ops.append(_quadratic_op(iv.quadratic(a, b, c), (xa, xb, xc), nz[0], claimed))
         ev = _enclosure_outcome(ops, n)
         ev.score = _enclosure_scores(ops, n, np.flatnonzero(ev.violated))
         ev.metrics["excluded.products_out_of_range"] = Metric.of((~in_range).astype(np.int64))
+        if MEASURE.get():
+            ev.metrics["oracle.filter_failed.products_in_range"] = Metric.of(
+                (sent | sent_tie | sent_quadratic).astype(np.int64)
+            )
         ev.oracle = {"a": xa, "b": xb, "c": xc, "d": xd}
         if scores:
             ev.oracle["enclosure_score"] = _enclosure_scores(ops, n)
