@@ -102,6 +102,12 @@ def scaled_ints(rows: np.ndarray) -> np.ndarray:
     triangle's t and barycentrics) and the signs of any homogeneous polynomial are the same
     for ``I`` as for ``rows``.
     """
+    return scaled_ints_and_scale(rows)[0]
+
+
+def scaled_ints_and_scale(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`scaled_ints` and the scales: ``(I, S)`` with ``rows[r, k] = I[r, k] * 2^S[r]``
+    (``S`` (N,) int64, 0 for a row of zeros)."""
     mant, ex = np.frexp(rows)  # rows = mant * 2^ex, 0.5 <= |mant| < 1 (exact)
     m = (mant * 2.0**53).astype(np.int64)  # an integer below 2^53: exact
     e = ex.astype(np.int64) - 53
@@ -110,7 +116,7 @@ def scaled_ints(rows: np.ndarray) -> np.ndarray:
     s = e_nonzero.min(axis=1, keepdims=True)
     s = np.where(s == big, 0, s)
     shift = np.where(m != 0, e - s, 0)
-    return m.astype(object) << shift.astype(object)
+    return m.astype(object) << shift.astype(object), s[:, 0]
 
 
 def sign_of(x: np.ndarray) -> np.ndarray:

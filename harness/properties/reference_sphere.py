@@ -27,11 +27,12 @@ from gmpy2 import mpq
 
 import robustray.shapes.sphere as rsph
 from harness.oracle import compare_root, ray_sphere, sqrt_enclosure
+from harness.oracle.exact import scaled_ints_and_scale
 from robustray.floats import ulp_distance
 from robustray.transform import translate
 
 from .base import Metric
-from .reference import Evaluation, ReferenceProperty, exact_or_none, register_reference
+from .reference import Evaluation, ReferenceProperty, register_reference
 
 __all__ = ["SpherePError", "SphereTBound", "sphere_hits"]
 
@@ -203,24 +204,86 @@ class SphereTBound(ReferenceProperty):
         )
 
 
-def _box_meets_sphere(p, e, r) -> bool:
-    """min over the box p +- e of |x|^2 <= r^2 <= max over it, exactly."""
-    lo2 = hi2 = mpq(0)
-    for k in range(3):
-        lo, hi = p[k] - e[k], p[k] + e[k]
-        lo2 += mpq(0) if lo <= 0 <= hi else min(lo * lo, hi * hi)
-        hi2 += max(lo * lo, hi * hi)
-    return lo2 <= r * r <= hi2
+def _p_error_exact(hits: dict, centre: np.ndarray, rad: np.ndarray, hit: np.ndarray):
+    """sphere.p_error's verdict and readings on the rows ``hit``, (N,) each: (violated,
+    object_ratio, world_ratio, missing: a hit with a non-finite point, bound, centre or
+    radius, violated with no readings).
+
+    Exact, vectorised: every input of a row is an integer at one scale ``2^S``
+    (:func:`~harness.oracle.exact.scaled_ints_and_scale`), and every quantity below is an
+    integer polynomial of degree <= 2 in them. The object box ``p +- e`` meets the sphere
+    iff ``min |x|^2 <= r^2 <= max |x|^2`` over the box (per component: 0 where the box
+    straddles 0, else the smaller square; the larger square); the world box must contain
+    the exact images ``x + c`` of the box's nearest point and farthest corner (the inverse
+    of ``translate(-c)``). Readings: ``world_ratio = max(0, dev_k / e_k)`` over both
+    witnesses, a quotient of integers at one scale (Python's int division rounds correctly:
+    the float64 of the exact ratio); ``object_ratio`` is ``fl(| |p|^2 - r^2 |) / (2 r)``
+    over ``sqrt(sum e_k^2)`` in float64, the exact ``| |p|^2 - r^2 |`` rounded once
+    (``2^(2S)`` applied by an int division, so subnormal results round once too)."""
+    n = hit.shape[0]
+    fields = ("p_object", "p_error_object", "p", "p_error")
+    cols = [np.asarray(hits[f], dtype=np.float64) for f in fields]
+    cols += [np.asarray(centre, np.float64), np.asarray(rad, np.float64).reshape(n, 1)]
+    bad = np.zeros(n, dtype=bool)
+    missing = np.zeros(n, dtype=bool)
+    obj_ratio = np.full(n, np.nan)
+    world_ratio = np.full(n, np.nan)
+    with np.errstate(invalid="ignore"):
+        finite = np.concatenate([np.isfinite(c) for c in cols], axis=1).all(axis=1)
+    missing[hit & ~finite] = True
+    bad |= missing
+    rows = np.flatnonzero(hit & finite)
+    if not rows.size:
+        return bad, obj_ratio, world_ratio, missing
+    I, S = scaled_ints_and_scale(np.concatenate([c[rows] for c in cols], axis=1))
+    P, E, PW, EW, C, R = I[:, 0:3], I[:, 3:6], I[:, 6:9], I[:, 9:12], I[:, 12:15], I[:, 15]
+    lo, hi = P - E, P + E
+    sq_lo, sq_hi = lo * lo, hi * hi
+    straddle = ((lo <= 0) & (hi >= 0)).astype(bool)
+    r2 = R * R
+    lo2 = np.where(straddle, 0, np.minimum(sq_lo, sq_hi)).sum(axis=1)
+    hi2 = np.maximum(sq_lo, sq_hi).sum(axis=1)
+    ok = ((lo2 <= r2) & (r2 <= hi2)).astype(bool)
+    near = np.where(straddle, 0, np.where((lo > 0).astype(bool), lo, hi))
+    far = np.where((np.abs(hi) >= np.abs(lo)).astype(bool), hi, lo)
+    worst = np.zeros(rows.size)
+    for w in (near, far):
+        dev = np.abs(w + C - PW)
+        ok &= ~(dev > EW).astype(bool).any(axis=1)
+        for k in range(3):
+            ratio = [
+                _int_ratio(a, b) for a, b in zip(dev[:, k].tolist(), EW[:, k].tolist(), strict=True)
+            ]
+            worst = np.maximum(worst, np.array(ratio, dtype=np.float64))
+    bad[rows] = ~ok
+    world_ratio[rows] = worst
+    gap = np.abs((P * P).sum(axis=1) - r2)
+    dist = np.array(
+        [_scaled_float(g, 2 * s) for g, s in zip(gap.tolist(), S.tolist(), strict=True)]
+    )
+    dist /= 2 * cols[5][rows, 0]
+    # sqrt(sum e_k^2) as Python floats evaluate it, in the same order.
+    reach = np.array([math.sqrt(sum(x**2 for x in e)) for e in cols[1][rows].tolist()])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        obj = np.where(reach != 0, dist / np.where(reach != 0, reach, 1), 0.0)
+    obj_ratio[rows] = np.where((reach == 0) & (dist != 0), np.inf, obj)
+    return bad, obj_ratio, world_ratio, missing
 
 
-def _witnesses(p, e):
-    """The point of the box p +- e nearest to 0 and its farthest corner (exact)."""
-    near, far = [], []
-    for k in range(3):
-        lo, hi = p[k] - e[k], p[k] + e[k]
-        near.append(mpq(0) if lo <= 0 <= hi else (lo if lo > 0 else hi))
-        far.append(hi if abs(hi) >= abs(lo) else lo)
-    return near, far
+def _int_ratio(a: int, b: int) -> float:
+    """``a / b`` of integers (``a >= 0``) rounded once: 0 or inf for ``b == 0``, +-inf past
+    the float64 range."""
+    if b == 0:
+        return math.inf if a else 0.0
+    try:
+        return a / b  # int true division rounds correctly
+    except OverflowError:
+        return math.inf if b > 0 else -math.inf
+
+
+def _scaled_float(x: int, e: int) -> float:
+    """The float64 nearest to ``x 2^e`` (one rounding; OverflowError past the range)."""
+    return float(x << e) if e >= 0 else x / (1 << -e)
 
 
 class SpherePError(ReferenceProperty):
@@ -255,40 +318,9 @@ class SpherePError(ReferenceProperty):
         for variant in _VARIANTS:
             hits, centre, rad = sphere_hits(batch, variant)
             h = hits["hit"]
-            po, eo = exact_or_none(hits["p_object"]), exact_or_none(hits["p_error_object"])
-            pw, ew = exact_or_none(hits["p"]), exact_or_none(hits["p_error"])
-            qc, qr = exact_or_none(centre), exact_or_none(rad)
-            bad = np.zeros(n, dtype=bool)
-            obj_ratio = np.full(n, np.nan)
-            world_ratio = np.full(n, np.nan)
-            for i in np.flatnonzero(h):
-                row = [*po[i], *eo[i], *pw[i], *ew[i]]
-                if any(v is None for v in row):
-                    bad[i] = True
-                    score[i] = np.inf
-                    continue
-                p, e = list(po[i]), list(eo[i])
-                ok = _box_meets_sphere(p, e, qr[i])
-                near, far = _witnesses(p, e)
-                # object_from_world.inverse() = translate(+c): exact images are x + c.
-                worst = 0.0
-                for w in (near, far):
-                    for k in range(3):
-                        dev = abs(w[k] + qc[i][k] - pw[i][k])
-                        if dev > ew[i][k]:
-                            ok = False
-                        worst = max(
-                            worst,
-                            float(dev / ew[i][k]) if ew[i][k] else (0.0 if dev == 0 else math.inf),
-                        )
-                bad[i] = not ok
-                world_ratio[i] = worst
-                p2 = sum(x * x for x in p)
-                dist = float(abs(p2 - qr[i] * qr[i])) / (2 * float(qr[i]))
-                reach = math.sqrt(sum(float(x) ** 2 for x in e))
-                obj_ratio[i] = dist / reach if reach else (0.0 if dist == 0 else math.inf)
-                if bad[i]:
-                    score[i] = np.fmax(score[i], max(obj_ratio[i], world_ratio[i]))
+            bad, obj_ratio, world_ratio, missing = _p_error_exact(hits, centre, rad, h)
+            worse = np.fmax(obj_ratio, world_ratio)
+            score = np.fmax(score, np.where(missing, np.inf, np.where(bad, worse, np.nan)))
             violated |= bad
             metrics[f"violated.{variant}"] = Metric.of(bad.astype(np.int64))
             metrics[f"object_ratio.{variant}"] = Metric.of(obj_ratio[h])
