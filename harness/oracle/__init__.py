@@ -13,7 +13,7 @@ and each result's ``stats()`` reports the filter-failure rate.
 
 from __future__ import annotations
 
-from ._result import filter_stats
+from ._result import collect_results, filter_failed, filter_stats
 from .box import BoxResult, ray_box
 from .crossing import crossing as crossing
 from .exact import (
@@ -41,6 +41,7 @@ __all__ = [
     "TriangleResult",
     "certified_pi_multiple_sign",
     "certified_sign",
+    "collect_results",
     "compare_root",
     "contains",
     "evaluate",
@@ -48,6 +49,7 @@ __all__ = [
     "exact_product",
     "exact_quotient",
     "exact_sum",
+    "filter_failed",
     "filter_stats",
     "force_exact",
     "in_error_box",

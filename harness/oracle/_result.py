@@ -2,18 +2,50 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
+from contextvars import ContextVar
+
 import numpy as np
 
-__all__ = ["FilterStatsMixin", "filter_stats"]
+__all__ = ["FilterStatsMixin", "collect_results", "filter_failed", "filter_stats"]
+
+_COLLECTED: ContextVar[list | None] = ContextVar("robustray_oracle_results", default=None)
+
+
+@contextmanager
+def collect_results() -> Iterator[list]:
+    """Within the block, every oracle result made (with filter statistics) is appended to
+    the list it yields: how a property reports the filter-failure rate of every oracle
+    question its check asked, whichever helper asked it."""
+    got: list = []
+    token = _COLLECTED.set(got)
+    try:
+        yield got
+    finally:
+        _COLLECTED.reset(token)
+
+
+def filter_failed(results: list) -> np.ndarray:
+    """1 (int64) per finite case of ``results`` that the float filter sent to the exact
+    tier, 0 per case it decided, concatenated."""
+    parts = [~r.filter_decided[~r.nonfinite] for r in results]
+    return np.concatenate(parts).astype(np.int64) if parts else np.zeros(0, dtype=np.int64)
 
 
 class FilterStatsMixin:
-    """Adds :meth:`stats` to a result with ``filter_decided``, ``undecided``, ``nonfinite``."""
+    """Adds :meth:`stats` to a result with ``filter_decided``, ``undecided``, ``nonfinite``
+    (and registers it with :func:`collect_results` when one is active)."""
 
     filter_decided: np.ndarray
     undecided: np.ndarray
     nonfinite: np.ndarray
     forced_exact: bool
+
+    def __post_init__(self) -> None:
+        got = _COLLECTED.get()
+        if got is not None:
+            got.append(self)
 
     def stats(self) -> dict:
         """Counts of cases decided by the filter, by the exact tier, and left undecided.

@@ -45,7 +45,7 @@ from typing import Any, ClassVar
 import numpy as np
 from gmpy2 import mpq
 
-from harness.oracle import TriangleResult, nearest_hit
+from harness.oracle import TriangleResult, collect_results, filter_failed, nearest_hit
 from harness.oracle.mesh import BVH_MIN_FACES
 from harness.targets.contract import contract_of
 from robustray.errors import InvalidArgument
@@ -186,7 +186,12 @@ class IntersectorProperty(Property):
         raise NotImplementedError(f"{type(self).__name__} must implement evaluate()")
 
     def check(self, batch: Any, target: Any) -> BatchOutcome:
-        ev = self.evaluate(judged_batch(batch, target), target, detail=False)
+        with collect_results() as asked:
+            ev = self.evaluate(judged_batch(batch, target), target, detail=False)
+        if asked:
+            # Every oracle question of the check (docs/design.md section 3): the filter's
+            # failure rate, 1 per case it sent to the exact tier.
+            ev.metrics.setdefault("oracle.filter_failed", Metric.of(filter_failed(asked)))
         return BatchOutcome.from_mask(
             ev.violated, ev.undecided, ev.metrics, ev.score, conventions=ev.conventions
         )

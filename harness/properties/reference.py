@@ -32,6 +32,7 @@ from typing import Any, ClassVar
 import numpy as np
 from gmpy2 import mpq
 
+from harness.oracle import collect_results, filter_failed
 from harness.oracle.exact import mpq_array
 from harness.targets import TargetInfo
 
@@ -140,9 +141,14 @@ class ReferenceProperty(Property):
     def check(self, batch: Any, target: Any) -> BatchOutcome:
         token = DETAIL.set(False)
         try:
-            ev = self.evaluate(batch)
+            with collect_results() as asked:
+                ev = self.evaluate(batch)
         finally:
             DETAIL.reset(token)
+        if asked:
+            # Every filtered oracle question of the check (docs/design.md section 3), unless
+            # the property reports its own: 1 per case the filter sent to the exact tier.
+            ev.metrics.setdefault("oracle.filter_failed", Metric.of(filter_failed(asked)))
         return BatchOutcome.from_mask(ev.violated, ev.undecided, ev.metrics, ev.score)
 
     def describe_case(self, case: Any, target: Any) -> tuple[dict, dict]:

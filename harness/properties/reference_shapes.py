@@ -32,8 +32,8 @@ import robustray.offset as roff
 import robustray.shapes.box as rbox
 import robustray.shapes.triangle as rtri
 import robustray.transform as rtf
+from harness.oracle import filter_failed, ray_box, ray_triangle
 from harness.oracle import filters as fl
-from harness.oracle import ray_box, ray_triangle
 from harness.oracle.exact import scaled_ints
 from harness.oracle.triangle import VERTEX, exact_core_ints, plane_crossing_dd
 
@@ -61,8 +61,7 @@ _TRI_FAMILIES = ("random", "grazing", "edge", "vertex", "far", "tiny", "sliver")
 
 
 def _filter_metric(*results: Any) -> Metric:
-    failed = [~r.filter_decided[~r.nonfinite] for r in results]
-    return Metric.of(np.concatenate(failed).astype(np.int64) if failed else np.zeros(0))
+    return Metric.of(filter_failed(list(results)))
 
 
 def _rays(batch: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
