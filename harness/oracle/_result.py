@@ -17,7 +17,7 @@ _COLLECTED: ContextVar[list | None] = ContextVar("robustray_oracle_results", def
 def collect_results() -> Iterator[list]:
     """Within the block, every oracle result made (with filter statistics) is appended to
     the list it yields: how a property reports the filter-failure rate of every oracle
-    question its check asked, whichever helper asked it."""
+    question its check asked, whichever function asked it."""
     got: list = []
     token = _COLLECTED.set(got)
     try:
