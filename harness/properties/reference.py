@@ -44,6 +44,7 @@ __all__ = [
     "ReferenceProperty",
     "exact_or_none",
     "exact_ratio",
+    "int_ratio",
     "jsonable",
     "register_reference",
 ]
@@ -175,6 +176,17 @@ def exact_or_none(a: np.ndarray) -> np.ndarray:
     if fin.any():
         out[fin] = mpq_array(a[fin])
     return out
+
+
+def int_ratio(a: int, b: int) -> float:
+    """``a / b`` of integers (``a >= 0``) rounded once: 0 or inf for ``b == 0``, +-inf past
+    the float64 range (Python's int true division rounds correctly)."""
+    if b == 0:
+        return math.inf if a else 0.0
+    try:
+        return a / b
+    except OverflowError:
+        return math.inf if b > 0 else -math.inf
 
 
 def exact_ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:

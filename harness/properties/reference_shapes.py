@@ -44,6 +44,7 @@ from .reference import (
     ReferenceProperty,
     exact_or_none,
     exact_ratio,
+    int_ratio,
     register_reference,
 )
 
@@ -474,21 +475,10 @@ def _p_error_exact(o, d, p0, p1, p2, p, pe, plane):
         w = np.abs((I[:, k] - I[:, 15 + k]) * den + num * I[:, 3 + k])
         bound = I[:, 18 + k] * abs_den
         fails |= (w > bound).astype(bool)
-        ratios.append([_int_ratio(a, b) for a, b in zip(w.tolist(), bound.tolist(), strict=True)])
+        ratios.append([int_ratio(a, b) for a, b in zip(w.tolist(), bound.tolist(), strict=True)])
     bad[rows] = fails
     worst[rows] = np.max(np.array(ratios, dtype=np.float64), axis=0)
     return bad, worst, missing
-
-
-def _int_ratio(a: int, b: int) -> float:
-    """``a / b`` of integers (``a >= 0``) rounded once: 0 or inf for ``b == 0``, +-inf past
-    the float64 range."""
-    if b == 0:
-        return np.inf if a else 0.0
-    try:
-        return a / b  # int true division rounds correctly
-    except OverflowError:
-        return np.inf if b > 0 else -np.inf
 
 
 def _p_error_filter(o, d, p0, p1, p2, p, pe, plane):

@@ -32,7 +32,7 @@ from robustray.floats import ulp_distance
 from robustray.transform import translate
 
 from .base import Metric
-from .reference import Evaluation, ReferenceProperty, register_reference
+from .reference import Evaluation, ReferenceProperty, int_ratio, register_reference
 
 __all__ = ["SpherePError", "SphereTBound", "sphere_hits"]
 
@@ -252,7 +252,7 @@ def _p_error_exact(hits: dict, centre: np.ndarray, rad: np.ndarray, hit: np.ndar
         ok &= ~(dev > EW).astype(bool).any(axis=1)
         for k in range(3):
             ratio = [
-                _int_ratio(a, b) for a, b in zip(dev[:, k].tolist(), EW[:, k].tolist(), strict=True)
+                int_ratio(a, b) for a, b in zip(dev[:, k].tolist(), EW[:, k].tolist(), strict=True)
             ]
             worst = np.maximum(worst, np.array(ratio, dtype=np.float64))
     bad[rows] = ~ok
@@ -268,17 +268,6 @@ def _p_error_exact(hits: dict, centre: np.ndarray, rad: np.ndarray, hit: np.ndar
         obj = np.where(reach != 0, dist / np.where(reach != 0, reach, 1), 0.0)
     obj_ratio[rows] = np.where((reach == 0) & (dist != 0), np.inf, obj)
     return bad, obj_ratio, world_ratio, missing
-
-
-def _int_ratio(a: int, b: int) -> float:
-    """``a / b`` of integers (``a >= 0``) rounded once: 0 or inf for ``b == 0``, +-inf past
-    the float64 range."""
-    if b == 0:
-        return math.inf if a else 0.0
-    try:
-        return a / b  # int true division rounds correctly
-    except OverflowError:
-        return math.inf if b > 0 else -math.inf
 
 
 def _scaled_float(x: int, e: int) -> float:

@@ -169,3 +169,28 @@ def triangle_cases(family: str, n: int, dtype, seed: int = 0):
         d = np.where((d == 0) & neg0, -0.0, d).astype(dt)
         return o, d, p[0], p[1], p[2], tmax
     raise ValueError(family)
+
+
+#: Scale exponents of the "huge" and "tiny" adversarial variants, per working precision.
+VARIANT_SCALE = {"float32": 60, "float64": 600}
+VARIANT_SHRINK = {"float32": -100, "float64": -1040}
+
+
+def adversarial_variant(batch, kind: str):
+    """``batch`` with its float inputs mapped monotonically (intervals stay ordered, bounds
+    non-negative): "plain" (unchanged), "lattice" (rounded to quarters: exact ties, exact
+    zeros, degenerate and point cases), "huge" (scaled up by a large power of two, past the
+    filters' safe ranges) or "tiny" (scaled down into the subnormals)."""
+    if kind == "plain":
+        return batch
+    dt = batch.prec.dtype
+    out = {}
+    with np.errstate(all="ignore"):
+        for k, a in batch.float_leaves().items():
+            if kind == "lattice":
+                out[k] = (np.round(a * dt.type(4)) / dt.type(4)).astype(dt)
+            elif kind == "huge":
+                out[k] = np.ldexp(a, VARIANT_SCALE[batch.prec.name]).astype(dt)
+            else:
+                out[k] = np.ldexp(a, VARIANT_SHRINK[batch.prec.name]).astype(dt)
+    return batch.with_leaves(out)

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from oracle_cases import adversarial_variant
 
 import harness.properties.base as property_base
 from harness.families import gen
@@ -36,28 +37,6 @@ _IDS = sorted(
     for pid, p in _REGISTRY.items()
     if not p.runner_level and p.families and p.skip_reason(_TARGET) is None
 )
-
-#: Scale exponents of the "huge" and "tiny" variants, per working precision.
-_SCALE = {"float32": 60, "float64": 600}
-_SHRINK = {"float32": -100, "float64": -1040}
-
-
-def _variant(batch, kind: str):
-    """``batch`` with its float inputs mapped monotonically (see module docs)."""
-    if kind == "plain":
-        return batch
-    leaves = batch.float_leaves()
-    dt = batch.prec.dtype
-    out = {}
-    with np.errstate(all="ignore"):
-        for k, a in leaves.items():
-            if kind == "lattice":
-                out[k] = (np.round(a * dt.type(4)) / dt.type(4)).astype(dt)
-            elif kind == "huge":
-                out[k] = np.ldexp(a, _SCALE[batch.prec.name]).astype(dt)
-            else:
-                out[k] = np.ldexp(a, _SHRINK[batch.prec.name]).astype(dt)
-    return batch.with_leaves(out)
 
 
 def _outcome(prop, batch):
@@ -78,7 +57,7 @@ def _compare(pid: str, n: int, seed: int) -> None:
         for fam in prop.families:
             base = gen(fam, dict(prop.family_params.get(fam, {})), seed, 0, n, prec)
             for kind in ("plain", "lattice", "huge", "tiny"):
-                batch = _variant(base, kind)
+                batch = adversarial_variant(base, kind)
                 filtered = _outcome(prop, batch)
                 with force_exact():
                     exact = _outcome(prop, batch)

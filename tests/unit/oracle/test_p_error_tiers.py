@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from oracle_cases import adversarial_variant
 
 import robustray.shapes.triangle as rtri
 from harness.families import gen
@@ -45,23 +46,9 @@ def _mpq_reference(o, d, p, pe, t_ex):
     return bad, worst
 
 
-def _scaled(batch, kind):
-    dt = batch.prec.dtype
-    shift = {"huge": {"float32": 60, "float64": 600}, "tiny": {"float32": -100, "float64": -1040}}
-    out = {}
-    with np.errstate(all="ignore"):
-        for k, a in batch.float_leaves().items():
-            if kind == "lattice":
-                out[k] = (np.round(a * dt.type(4)) / dt.type(4)).astype(dt)
-            else:
-                out[k] = np.ldexp(a, shift[kind][batch.prec.name]).astype(dt)
-    return batch.with_leaves(out)
-
-
 def _cases(prec, fam, kind, bounds):
     batch = gen(fam, {}, 5, 0, 60, prec)
-    if kind != "plain":
-        batch = _scaled(batch, kind)
+    batch = adversarial_variant(batch, kind)
     o, d, _ = _rays(batch)
     for _, (p0, p1, p2), hits, orc in _tri_hits(batch, "v4"):
         rows = np.flatnonzero(hits.hit)

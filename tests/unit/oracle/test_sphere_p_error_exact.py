@@ -15,6 +15,7 @@ import math
 import numpy as np
 import pytest
 from gmpy2 import mpq
+from oracle_cases import adversarial_variant
 
 from harness.families import gen
 from harness.properties.reference import exact_or_none
@@ -60,28 +61,13 @@ def _mpq_reference(hits, centre, rad, hit):
     return bad, obj, world
 
 
-def _variant(batch, kind):
-    if kind == "plain":
-        return batch
-    dt = batch.prec.dtype
-    shift = {"huge": {"float32": 60, "float64": 600}, "tiny": {"float32": -100, "float64": -1040}}
-    out = {}
-    with np.errstate(all="ignore"):
-        for k, a in batch.float_leaves().items():
-            if kind == "lattice":
-                out[k] = (np.round(a * dt.type(4)) / dt.type(4)).astype(dt)
-            else:
-                out[k] = np.ldexp(a, shift[kind][batch.prec.name]).astype(dt)
-    return batch.with_leaves(out)
-
-
 @pytest.mark.parametrize("prec", [FLOAT32, FLOAT64], ids=lambda p: p.name)
 @pytest.mark.parametrize("kind", ["plain", "lattice", "huge", "tiny"])
 @pytest.mark.parametrize("zero_bounds", [False, True])
 def test_integer_tier_matches_mpq(prec, kind, zero_bounds):
     hits_seen = 0
     for fam in _FAMILIES:
-        batch = _variant(gen(fam, {}, 7, 0, 40, prec), kind)
+        batch = adversarial_variant(gen(fam, {}, 7, 0, 40, prec), kind)
         for variant in ("v4", "v3"):
             try:
                 with np.errstate(all="ignore"):
