@@ -392,6 +392,7 @@ def verify(
     tolerate_rate: float = 0.0,
     max_self_hit_rate: float | None = None,
     shrink_time: float = 10.0,
+    shrink_budget: float | None = None,
     log: Callable[[str], None] | None = None,
     measure: bool = True,
     tolerate: Mapping[str, float] | None = None,
@@ -430,6 +431,7 @@ def verify(
         plugins=tuple(plugins),
         batch_timeout=batch_timeout,
         shrink_time=shrink_time,
+        shrink_budget=shrink_budget,
         exclude=exclude,
         contract=dict(contract) if contract else None,
     )

@@ -268,6 +268,8 @@ class Counterexample:
     score_description: str | None = None
     also_worst: bool = False
     forms: list[CaseForm] = field(default_factory=list)
+    # The shrink stopped at its share of the shrink budget: simpler, not necessarily simplest.
+    shrunk_partially: bool = False
 
     @property
     def replay_original(self) -> str:
@@ -492,6 +494,7 @@ def _counterexample(root: Path, rel: str) -> Counterexample | None:
         precision=str(cx.get("precision")),
         params=cx.get("params") or {},
         shrunk=bool(cx.get("shrunk")),
+        shrunk_partially=bool(cx.get("shrunk_partially")),
         still_violates=cx.get("still_violates"),
         replay=str(cx.get("replay", f"robustray replay {p}")),
         oracle_answer=cx.get("oracle_answer"),

@@ -19,7 +19,10 @@ Flow of :func:`run_campaign`:
    worker, so a crash while shrinking is contained) and store it; beside them, the worst
    violation of each (property, target) row by the property's score, over every batch of
    every task: regenerated from its batch's seed and shrunk keeping its score
-   (docs/design.md section 7.2);
+   (docs/design.md section 7.2). The shrink jobs run on every worker within one shared wall
+   budget (:attr:`~.spec.CampaignSpec.shrink_phase_budget`): a job starting gets its share
+   of the time left, and one stopped by it stores its best-so-far case, marked
+   ``shrunk_partially``;
 6. with ``hunt``, run hypothesis-guided hunting for properties with a score;
 7. run every stored counterexample again on the built-in targets and record which answer it
    bit for bit the same way (same_answers.json, :mod:`.sameanswers`);
@@ -46,7 +49,7 @@ import math
 import re
 import sys
 import time
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -645,18 +648,43 @@ class _Run:
             else f"shrinking {len(firsts)} counterexample(s)"
         )
         failed: dict[str, str] = {}
-        pending: dict[str, dict[str, Any]] = {}
+        pending: dict[str, dict[str, Any]] = {}  # started on a worker, not yet answered
+        ready: deque[tuple[str, dict[str, Any], bool]] = deque()  # not started yet
         # A worst violation that is also the first of its task waits for that shrink: when
         # it kept its score, the first is the worst too (build_summary names it so) and is
         # not shrunk again.
         waiting: dict[str, str] = {}
+        # One wall budget for the whole phase, shared by every job on every worker.
+        deadline = time.monotonic() + self.spec.shrink_phase_budget
+        started: dict[str, float] = {}
+        # Seconds of each answered job outside its shrink loop (regenerating the batch,
+        # judging and describing the original and the shrunk case, the round trip): the
+        # share of a job is its shrink loop's limit, so this cost is set aside for it.
+        fixed_costs: list[float] = []
+
+        def share() -> float:
+            """The shrink loop's time limit of a job starting now: the workers' time left
+            before the deadline split evenly over the jobs not finished (started ones hold
+            a worker each), less a job's measured fixed cost, at most ``shrink_time`` and
+            never past the deadline. A job that reaches its fixpoint early leaves its unused
+            time to the jobs that start after it."""
+            left = deadline - time.monotonic()
+            jobs = len(ready) + len(pending) + len(waiting)
+            fixed = sum(fixed_costs) / len(fixed_costs) if fixed_costs else 0.0
+            even = left * self.pool.size / max(jobs, 1)
+            return max(0.0, min(self.spec.shrink_time, left - fixed, even - fixed))
+
+        def start_ready() -> None:
+            while ready and self.pool.free:
+                t = share()
+                name, job, shrink = ready.popleft()
+                full = {**job, "op": "shrink", "shrink": shrink, "shrink_time": t}
+                pending[name] = job
+                started[name] = time.monotonic()
+                self.submit(("shrink", name, shrink), full, t + self.spec.batch_timeout)
 
         def submit(name: str, job: dict[str, Any], shrink: bool) -> None:
-            rem = self.remaining()
-            t = self.spec.shrink_time if rem is None else max(1.0, min(self.spec.shrink_time, rem))
-            full = {**job, "op": "shrink", "shrink": shrink, "shrink_time": t}
-            pending[name] = job
-            self.submit(("shrink", name, shrink), full, t + self.spec.batch_timeout)
+            ready.append((name, job, shrink))
 
         first_of = {_case_key(job): name for name, job in firsts.items()}
         for name, job in firsts.items():
@@ -667,11 +695,16 @@ class _Run:
                 waiting[first_of[key]] = name
             else:
                 submit(name, job, True)
+        start_ready()
 
         def handle(ev: Event) -> None:
             _, name, shrink = ev.job_id
             job = pending.pop(name)
             if ev.kind == "ok":
+                stats = ev.reply["result"]["shrink"]
+                if stats is not None:
+                    took = time.monotonic() - started[name]
+                    fixed_costs.append(max(0.0, took - stats["elapsed"]))
                 body = _shrunk_body(job, ev.reply["result"])
                 if name in failed:  # stored unshrunk: a resumed campaign shrinks it again
                     body["shrink_failed"] = failed[name]
@@ -709,7 +742,11 @@ class _Run:
                     worst = waiting.pop(name)
                     submit(worst, worsts[worst], True)
 
-        self.drain(handle, lambda: not pending)
+        def handle_and_start(ev: Event) -> None:
+            handle(ev)
+            start_ready()
+
+        self.drain(handle_and_start, lambda: not pending and not ready)
 
     def _needs_shrinking(self, name: str) -> bool:
         """The counterexample is not stored yet, or was stored unshrunk because its shrinking
@@ -787,6 +824,7 @@ class _Run:
                             "case": worst["case"],
                             "original_case": worst["original_case"],
                             "shrunk": worst["shrink"] is not None,
+                            "shrunk_partially": shrunk_partially(worst["shrink"]),
                             "shrink": worst["shrink"],
                             "still_violates": True,
                             "oracle_answer": worst["oracle_answer"],
@@ -924,6 +962,12 @@ def _case_key(job: dict[str, Any]) -> tuple:
     return tuple(job[k] for k in keys)
 
 
+def shrunk_partially(stats: dict[str, Any] | None) -> bool:
+    """Whether a shrink stopped at its time or check limit before a fixpoint: the stored case
+    is the simplest failing one it reached, still a violation, but maybe not the simplest."""
+    return stats is not None and not stats["fixpoint"]
+
+
 def _shrunk_body(job: dict[str, Any], res: dict[str, Any]) -> dict[str, Any]:
     """A counterexample file's content from a shrink job's answer."""
     body = {
@@ -935,6 +979,7 @@ def _shrunk_body(job: dict[str, Any], res: dict[str, Any]) -> dict[str, Any]:
         "case": res["case"],
         "original_case": res["original_case"],
         "shrunk": res["shrink"] is not None,
+        "shrunk_partially": shrunk_partially(res["shrink"]),
         "shrink": res["shrink"],
         "still_violates": res["violates"],
         "oracle_answer": res["oracle_answer"],

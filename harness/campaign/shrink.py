@@ -17,13 +17,21 @@ representability), so a family's ``from_json`` never has to round. Leaves under 
 left alone.
 
 Passes over all leaves repeat until none changes (a fixpoint) or the time or check budget
-runs out. Modelled on Hypothesis's shrinker, whose passes likewise only ever accept strictly
-simpler values (hypothesis ``internal/conjecture/shrinker.py``, "Designing Shrink Passes").
+runs out; then the simplest failing case reached so far is the answer, and its statistics say
+why the search stopped (``stopped``: ``"time"`` or ``"checks"``; None at a fixpoint). A trial
+tree the search has judged before (the last pass re-tries every leaf after the last accepted
+change against the same case) is answered from a memo keyed by the tree's JSON text, not
+checked again (by a digest of the text, so the memo stays small for large scenes).
+
+Modelled on Hypothesis's shrinker, whose passes likewise only ever accept strictly simpler
+values (hypothesis ``internal/conjecture/shrinker.py``, "Designing Shrink Passes").
 """
 
 from __future__ import annotations
 
 import copy
+import hashlib
+import json
 import math
 import time
 from collections.abc import Callable, Iterator
@@ -44,15 +52,23 @@ class ShrinkStats:
     accepted: int = 0
     passes: int = 0
     elapsed: float = 0.0
-    exhausted: bool = False  # True when the budget ran out before a fixpoint
+    memo_hits: int = 0  # trials answered from the memo instead of a check
+    stopped: str | None = None  # "time" or "checks" when a budget ran out before a fixpoint
+
+    @property
+    def exhausted(self) -> bool:
+        """True when a budget ran out before a fixpoint (the case is shrunk partially)."""
+        return self.stopped is not None
 
     def to_json(self) -> dict[str, Any]:
         return {
             "checks": self.checks,
             "accepted": self.accepted,
             "passes": self.passes,
+            "memo_hits": self.memo_hits,
             "elapsed": round(self.elapsed, 3),
             "fixpoint": not self.exhausted,
+            "stopped": self.stopped,
         }
 
 
@@ -145,11 +161,15 @@ def shrink_json(
     ``still_fails(tree)`` must return True only if the rebuilt case still violates the
     property (and False, not raise, when the tree cannot be rebuilt), and must not modify
     ``tree``: trials share their unchanged subtrees with the current best. The input is not
-    modified; the result always satisfies ``still_fails`` if the input did.
+    modified; the result always satisfies ``still_fails`` if the input did. ``time_limit``
+    may be 0 (no trial at all: the input comes back, marked as stopped by time).
     """
     stats = ShrinkStats()
     start = time.monotonic()
     best = copy.deepcopy(case)
+    # Verdicts by the trial's JSON text: sorting keys makes equal trees equal text, and the
+    # exact leaves (hex strings, JSON numbers) round-trip, so equal text is an equal case.
+    seen: dict[bytes, bool] = {}
     changed = True
     while changed:
         changed = False
@@ -161,13 +181,20 @@ def shrink_json(
                 if c in tried or complexity(c) >= current:
                     continue
                 tried.add(c)
-                if time.monotonic() - start > time_limit or stats.checks >= max_checks:
-                    stats.exhausted = True
-                    stats.elapsed = time.monotonic() - start
-                    return best, stats
                 trial = _replaced(best, path, float.hex(c) if is_hex else c)
-                stats.checks += 1
-                if still_fails(trial):
+                text = hashlib.blake2b(json.dumps(trial, sort_keys=True).encode()).digest()
+                if text in seen:
+                    stats.memo_hits += 1
+                    fails = seen[text]
+                else:
+                    if time.monotonic() - start >= time_limit or stats.checks >= max_checks:
+                        out_of_time = time.monotonic() - start >= time_limit
+                        stats.stopped = "time" if out_of_time else "checks"
+                        stats.elapsed = time.monotonic() - start
+                        return best, stats
+                    stats.checks += 1
+                    fails = seen[text] = still_fails(trial)
+                if fails:
                     best = trial
                     stats.accepted += 1
                     changed = True

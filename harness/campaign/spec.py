@@ -5,13 +5,13 @@ Presets
 Case counts are per property and are divided by the property's :attr:`~Property.cost`
 (rounded, at least one batch's worth is never forced: at least 1 case):
 
-========  ===========  ==========  ===========  =============
-preset    cases/prop   batch size  time budget  hunt examples
-========  ===========  ==========  ===========  =============
-quick     2,000        500         50 s         100
-standard  100,000      5,000       none         1,000
-deep      1,000,000    20,000      none         10,000
-========  ===========  ==========  ===========  =============
+========  ===========  ==========  ===========  =============  =============
+preset    cases/prop   batch size  time budget  shrink budget  hunt examples
+========  ===========  ==========  ===========  =============  =============
+quick     2,000        500         50 s         6 s            100
+standard  100,000      5,000       none         60 s           1,000
+deep      1,000,000    20,000      none         120 s          10,000
+========  ===========  ==========  ===========  =============  =============
 
 A preset names a campaign size only; the pytest plugin's run profiles and the hypothesis
 settings profiles are other tables (:mod:`harness.profiles` says how their names relate).
@@ -20,6 +20,13 @@ settings profiles are other tables (:mod:`harness.profiles` says how their names
 built-in robustray target: 2,000 cases of a vectorised check with an exact oracle on flagged
 cases take well under a second per property, and the 50 s budget stops scheduling new batches
 if the catalogue grows past that (the summary then says ``"complete": false``).
+
+The shrink budget bounds the whole shrink phase, all counterexamples on all workers together
+(:meth:`CampaignSpec.shrink_phase_budget`): each shrink job gets its share of what is left when
+it starts, so the phase ends near the budget however many tasks fail, and a shrink stopped by
+its share stores the simplest failing case it reached (docs/design.md section 7.1). Without it
+the quick preset's shrinking (one job of up to ``shrink_time`` per failing task and row) took
+longer than its checks.
 
 Batch seeds
 -----------
@@ -79,20 +86,31 @@ class Preset:
     cases: int
     batch_size: int
     time_budget: float | None
+    shrink_budget: float
     hunt_examples: int
 
 
 #: The presets by name (the table above).
 PRESETS: dict[str, Preset] = {
-    "quick": Preset(cases=2_000, batch_size=500, time_budget=50.0, hunt_examples=100),
-    "standard": Preset(cases=100_000, batch_size=5_000, time_budget=None, hunt_examples=1_000),
-    "deep": Preset(cases=1_000_000, batch_size=20_000, time_budget=None, hunt_examples=10_000),
+    "quick": Preset(
+        cases=2_000, batch_size=500, time_budget=50.0, shrink_budget=6.0, hunt_examples=100
+    ),
+    "standard": Preset(
+        cases=100_000, batch_size=5_000, time_budget=None, shrink_budget=60.0, hunt_examples=1_000
+    ),
+    "deep": Preset(
+        cases=1_000_000,
+        batch_size=20_000,
+        time_budget=None,
+        shrink_budget=120.0,
+        hunt_examples=10_000,
+    ),
 }
 
 
 # Spec fields that do not change which cases run or what they count; a resumed campaign may
 # change them freely.
-_RUNTIME = ("workers", "time_budget", "batch_timeout", "shrink_time")
+_RUNTIME = ("workers", "time_budget", "batch_timeout", "shrink_time", "shrink_budget")
 
 
 def _positive_int(value: object, name: str, *, allow_none: bool = True) -> None:
@@ -161,7 +179,10 @@ class CampaignSpec:
         an ``api.no_hang`` failure (default 120 s: far above the seconds a standard batch
         takes, short enough that a hang costs little).
     shrink_time : float
-        Seconds the shrinker may spend on one counterexample (default 10 s).
+        Seconds the shrinker may spend on one counterexample at most (default 10 s).
+    shrink_budget : float or None
+        Wall seconds of the whole shrink phase, shared by every counterexample on every
+        worker (:meth:`shrink_phase_budget`); None uses the preset's.
     counterexamples_per_task : int
         Violating batches per (property, target, family, precision) whose first violation is
         shrunk and stored (default 1).
@@ -187,6 +208,7 @@ class CampaignSpec:
     max_crash_rays: int = 3
     exclude: tuple[str, ...] = ()
     contract: dict[str, str] | None = None
+    shrink_budget: float | None = None
 
     def __post_init__(self) -> None:
         targets = _names(self.targets, "targets", allow_none=False)
@@ -213,6 +235,7 @@ class CampaignSpec:
         _positive_float(self.time_budget, "time_budget")
         _positive_float(self.batch_timeout, "batch_timeout", allow_none=False)
         _positive_float(self.shrink_time, "shrink_time", allow_none=False)
+        _positive_float(self.shrink_budget, "shrink_budget")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise InvalidArgument(f"seed={describe(self.seed)} must be a non-negative int")
         if self.preset not in PRESETS:
@@ -239,6 +262,13 @@ class CampaignSpec:
         return PRESETS[self.preset].time_budget
 
     @property
+    def shrink_phase_budget(self) -> float:
+        """Wall seconds of the shrink phase: ``shrink_budget``, else the preset's."""
+        if self.shrink_budget is not None:
+            return self.shrink_budget
+        return PRESETS[self.preset].shrink_budget
+
+    @property
     def cases_per_property(self) -> int:
         return self.cases or PRESETS[self.preset].cases
 
@@ -257,7 +287,7 @@ class CampaignSpec:
             if data[k] is not None:
                 data[k] = list(data[k])
         # Absent when unused, so campaign.json of a campaign without them reads as before.
-        for k in ("exclude", "contract"):
+        for k in ("exclude", "contract", "shrink_budget"):
             if not data[k]:
                 del data[k]
         return data
@@ -266,7 +296,7 @@ class CampaignSpec:
         """The fields that decide which batches exist and what they contain."""
         data = self.to_json()
         for k in _RUNTIME:
-            data.pop(k)
+            data.pop(k, None)  # shrink_budget is absent when unset
         return data
 
     @classmethod

@@ -48,8 +48,13 @@ __all__ = ["campaign"]
 @options.BATCH_TIMEOUT
 @options.seconds(
     "--shrink-time",
-    "Time to shrink each counterexample (less when the time budget runs out first).",
+    "Time to shrink each counterexample at most (less when the shrink budget runs short).",
     10.0,
+)
+@options.seconds(
+    "--shrink-budget",
+    "Wall time of the whole shrink phase, shared by all counterexamples and workers "
+    "[the preset's: quick 6, standard 60, deep 120].",
 )
 @click.option(
     "--out",

@@ -59,7 +59,12 @@ __all__ = ["verify_cmd"]
     "--family", "families", "F", "Run every property on these families instead of its defaults."
 )
 @options.plugins("Module or .py file registering properties, families, targets or options.")
-@options.seconds("--shrink-time", "Time to shrink each counterexample.", 10.0)
+@options.seconds("--shrink-time", "Time to shrink each counterexample at most.", 10.0)
+@options.seconds(
+    "--shrink-budget",
+    "Wall time of the whole shrink phase, shared by all counterexamples and workers "
+    "[the preset's].",
+)
 @options.EXCLUDE
 @click.option(
     "--tolerate",

@@ -34,8 +34,9 @@ ROOT = HERE.parents[1]
 EXPECTED = HERE / "expected"
 
 #: A small campaign whose every counterexample shrinks to a fixpoint well inside the shrink
-#: budget (so its shrunk form does not depend on the machine's speed) and that still covers a
-#: failing reference property, a failing intersector property on two targets and a pass.
+#: time and the shared shrink budget (so its shrunk form does not depend on the machine's
+#: speed or load) and that still covers a failing reference property, a failing intersector
+#: property on two targets and a pass.
 CAMPAIGN_ARGS = (
     "campaign",
     "--preset",
@@ -60,6 +61,8 @@ CAMPAIGN_ARGS = (
     "2",
     "--shrink-time",
     "60",
+    "--shrink-budget",
+    "100000",
 )
 
 #: A verify run on the naive float32 Moller-Trumbore target: a failing and a passing claim.
@@ -78,6 +81,8 @@ VERIFY_ARGS = (
     "2",
     "--shrink-time",
     "60",
+    "--shrink-budget",
+    "100000",
 )
 
 _VOLATILE_KEYS = frozenset(

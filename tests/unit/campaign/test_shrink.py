@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 import math
+import time
 
 import numpy as np
 
@@ -67,3 +69,43 @@ def test_non_finite_and_special_values():
     assert complexity(0.0) < complexity(5e-324) < complexity(math.inf)
     out, _ = shrink_json({"v": "nan"}, lambda t: True)
     assert out == {"v": float.hex(0.0)}
+
+
+def test_a_shrink_stopped_by_time_returns_its_best_so_far():
+    # Each check takes 20 ms and every trial with x0 * x1 > 100 fails: the time limit stops
+    # the search long before its fixpoint, after some accepted steps.
+    def fails(t):
+        time.sleep(0.02)
+        a, b = _x(t)
+        return a * b > 100
+
+    start = _tree(1234.56789, 0.9876543)
+    out, stats = shrink_json(start, fails, time_limit=0.5)
+    assert stats.stopped == "time" and stats.exhausted
+    assert stats.to_json()["fixpoint"] is False and stats.to_json()["stopped"] == "time"
+    assert stats.accepted >= 1 and fails(out)  # simpler than the input, and still failing
+    assert out != start
+    full, done = shrink_json(start, lambda t: _x(t)[0] * _x(t)[1] > 100)
+    assert done.stopped is None and full != out  # the fixpoint is simpler still
+
+
+def test_the_check_budget_stops_a_shrink_too():
+    out, stats = shrink_json(_tree(*([1.2345] * 5)), lambda t: True, max_checks=3)
+    assert stats.stopped == "checks" and stats.checks == 3
+    assert _x(out)[:3] == [0.0, 0.0, 0.0] and _x(out)[3:] == [1.2345, 1.2345]
+
+
+def test_no_trial_is_checked_twice():
+    # The last pass re-tries every leaf after the last accepted change against the same case:
+    # the memo answers those; every check is of a tree never checked before.
+    checked = []
+
+    def fails(t):
+        checked.append(json.dumps(t, sort_keys=True))
+        a, b = _x(t)
+        return a > 0.5 and b == 0.93  # b cannot shrink: every pass-2 trial of b is a repeat
+
+    out, stats = shrink_json({"x": [float.hex(0.91), float.hex(0.93)]}, fails)
+    assert _x(out) == [1.0, 0.93] and stats.passes == 2 and stats.stopped is None
+    assert len(checked) == len(set(checked)) == stats.checks
+    assert stats.memo_hits > 10

@@ -13,7 +13,8 @@ imported as a normal module, so registration happens once per process.
   the hunting score are the value), ``toy.flat`` (the same, every violation scoring 1),
   ``toy.needs_occ`` (requires "occluded"), ``toy.ref`` (reference level), ``toy.rate``
   (metric only: counts x > 0.5 as events), ``toy.undecided`` (its oracle cannot decide
-  x > 0.9: an inconclusive property).
+  x > 0.9: an inconclusive property), ``toy.slow_shrink`` (reference level: x in (0.5, 0.9)
+  violates it, and every one-case check, the shrinker's, takes :data:`SLOW_CHECK` seconds).
 """
 
 from __future__ import annotations
@@ -233,6 +234,29 @@ class AllPoisoned(Small):
     claim = "The toy target's value is below 10, on a batch of planted large values."
     precisions = ("float32",)
     family_params = {"toy.unit": {"poison": [[0, i, 2000.0] for i in range(8)]}}
+
+
+#: Seconds of one one-case check of toy.slow_shrink: a shrink to its fixpoint takes about 25.
+SLOW_CHECK = 0.05
+
+
+@register
+class SlowShrink(Property):
+    """A claim whose counterexamples shrink slowly: the shrinker judges one-case batches."""
+
+    id = "toy.slow_shrink"
+    claim = "Toy: x is at most one half or at least 0.9 (slow to shrink)."
+    families = ("toy.unit",)
+    level = "reference"
+    precisions = ("float32", "float64")
+
+    def check(self, batch, target):
+        if batch.n_cases == 1:
+            time.sleep(SLOW_CHECK)
+        return BatchOutcome.from_mask((batch.x > 0.5) & (batch.x < 0.9))
+
+    def describe_case(self, case, target):
+        return {"excluded": [float.hex(0.5), float.hex(0.9)]}, {"x": _hexes(case.x)}
 
 
 @register
