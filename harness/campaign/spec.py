@@ -8,7 +8,7 @@ Case counts are per property and are divided by the property's :attr:`~Property.
 ========  ===========  ==========  ===========  =============  =============
 preset    cases/prop   batch size  time budget  shrink budget  hunt examples
 ========  ===========  ==========  ===========  =============  =============
-quick     2,000        500         50 s         6 s            100
+quick     2,000        500         50 s         5 s            100
 standard  100,000      5,000       none         60 s           1,000
 deep      1,000,000    20,000      none         120 s          10,000
 ========  ===========  ==========  ===========  =============  =============
@@ -16,17 +16,18 @@ deep      1,000,000    20,000      none         120 s          10,000
 A preset names a campaign size only; the pytest plugin's run profiles and the hypothesis
 settings profiles are other tables (:mod:`harness.profiles` says how their names relate).
 
-``quick`` is sized to finish within 60 s on two cores with every applicable property on the
-built-in robustray target: 2,000 cases of a vectorised check with an exact oracle on flagged
-cases take well under a second per property, and the 50 s budget stops scheduling new batches
-if the catalogue grows past that (the summary then says ``"complete": false``).
+``quick`` is sized to finish within 30 s on two idle cores with every applicable property on
+the built-in robustray target: about 30 CPU seconds of checks over two workers, 5 s of
+shrinking, and start-up, throughput measurement and report of a few seconds each
+(docs/benchmarks.md). The 50 s budget stops scheduling new batches on a loaded machine or if
+the catalogue grows past that (the summary then says ``"complete": false``).
 
 The shrink budget bounds the whole shrink phase, all counterexamples on all workers together
 (:meth:`CampaignSpec.shrink_phase_budget`): each shrink job gets its share of what is left when
 it starts, so the phase ends near the budget however many tasks fail, and a shrink stopped by
 its share stores the simplest failing case it reached (docs/design.md section 7.1). Without it
-the quick preset's shrinking (one job of up to ``shrink_time`` per failing task and row) took
-longer than its checks.
+the quick preset's shrinking (37 jobs of up to ``shrink_time`` = 10 s each) took longer than
+its checks.
 
 Batch seeds
 -----------
@@ -93,7 +94,7 @@ class Preset:
 #: The presets by name (the table above).
 PRESETS: dict[str, Preset] = {
     "quick": Preset(
-        cases=2_000, batch_size=500, time_budget=50.0, shrink_budget=6.0, hunt_examples=100
+        cases=2_000, batch_size=500, time_budget=50.0, shrink_budget=5.0, hunt_examples=100
     ),
     "standard": Preset(
         cases=100_000, batch_size=5_000, time_budget=None, shrink_budget=60.0, hunt_examples=1_000

@@ -54,7 +54,7 @@ __all__ = ["campaign"]
 @options.seconds(
     "--shrink-budget",
     "Wall time of the whole shrink phase, shared by all counterexamples and workers "
-    "[the preset's: quick 6, standard 60, deep 120].",
+    "[the preset's: quick 5, standard 60, deep 120].",
 )
 @click.option(
     "--out",
