@@ -327,7 +327,15 @@ class _Worker:
             "original_score": _hex(original_score),
             "score": _hex(original_score),
         }
-        if stats is not None:
+        if stats is not None and stats.accepted == 0:
+            # Nothing accepted: the shrunk form is the original, judged and described above
+            # (a shrink stopped early by the shared budget often ends so: not twice the work).
+            result["original"] = {
+                "oracle_answer": oracle,
+                "target_answer": answer,
+                "target_rays": rays,
+            }
+        elif stats is not None:
             now = verdict(shrunk)
             result["score"] = _hex(None if now is None else now.score)
             oracle0, answer0, rays0 = _described(prop, src.from_json(original), target)
