@@ -106,7 +106,11 @@ def test_report_is_written_and_self_contained(quick):
     assert "<svg" in html and "box.conservative" in html
     assert "http://" not in html.replace("http://www.w3.org", "")
     assert "https://" not in html
-    assert (out / "report.html").stat().st_size < 2_000_000
+    # The page carries its data (the island equals report.json) and shows each stored
+    # counterexample as generated and shrunk: its size grows with the counterexamples only,
+    # never with the cases run.
+    n_cx = len(list((out / "counterexamples").glob("*.json")))
+    assert (out / "report.html").stat().st_size < 1_000_000 + 80_000 * n_cx
 
 
 def test_every_violation_of_the_quick_preset_is_a_documented_finding(quick):
