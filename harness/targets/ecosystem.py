@@ -27,7 +27,8 @@ from robustray.errors import InvalidArgument
 from .errors import TargetUnusable
 
 __all__ = [
-    "check_choice",
+    "check_bool",
+    "check_string",
     "check_tolerance",
     "clip_to_tmax",
     "distribution_versions",
@@ -120,13 +121,22 @@ def t_from_points(points: np.ndarray, origins: np.ndarray, directions: np.ndarra
         return np.einsum("ij,ij->i", x - o, d) / np.einsum("ij,ij->i", d, d)
 
 
-def check_choice(target: str, name: str, value: object, choices: tuple) -> None:
-    """InvalidArgument unless ``value`` is one of ``choices``."""
-    if value not in choices:
+def check_bool(target: str, name: str, value: object) -> bool:
+    """``value``, or InvalidArgument unless it is a bool (``true``/``false`` in a spec)."""
+    if not isinstance(value, bool):
         raise InvalidArgument(
-            f"target {target!r}: parameter {name}={value!r} must be one of "
-            + ", ".join(repr(c) for c in choices)
+            f"target {target!r}: parameter {name}={value!r} must be true or false"
         )
+    return value
+
+
+def check_string(target: str, name: str, value: object) -> str:
+    """``value``, or InvalidArgument unless it is a non-empty string."""
+    if not isinstance(value, str) or not value:
+        raise InvalidArgument(
+            f"target {target!r}: parameter {name}={value!r} must be a non-empty string"
+        )
+    return value
 
 
 def check_tolerance(target: str, name: str, value: object) -> float:

@@ -44,7 +44,7 @@ import functools
 
 import numpy as np
 
-from .ecosystem import distribution_versions, import_library, miss_answer
+from .ecosystem import check_bool, check_string, distribution_versions, import_library, miss_answer
 from .errors import TargetUnusable
 
 __all__ = ["MitsubaIntersector", "factory", "version_info"]
@@ -71,17 +71,14 @@ class MitsubaIntersector:
     precision = "float32"
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, variant: str, robust: bool) -> None:
+        self.variant = check_string("mitsuba", "variant", variant)
+        self.robust = check_bool("mitsuba", "robust", robust)
         mi = self._mi = _mitsuba()
-        if not isinstance(variant, str) or variant not in mi.variants():
+        if variant not in mi.variants():
             raise TargetUnusable(
                 f"target 'mitsuba': parameter variant={variant!r} is not a variant of this "
                 f"Mitsuba build; it has: {', '.join(mi.variants())}"
             )
-        if not isinstance(robust, bool):
-            raise TargetUnusable(
-                f"target 'mitsuba': parameter robust={robust!r} must be true or false"
-            )
-        self.variant, self.robust = variant, robust
         self.contract = _ROBUST if robust else _FAST
         self._scalar = variant.startswith("scalar_")
         self._select()

@@ -34,13 +34,13 @@ import functools
 import numpy as np
 
 from .ecosystem import (
+    check_bool,
     clip_to_tmax,
     distribution_versions,
     import_library,
     miss_answer,
     t_from_points,
 )
-from .errors import TargetUnusable
 
 __all__ = ["PyVistaIntersector", "factory", "version_info"]
 
@@ -76,11 +76,7 @@ class PyVistaIntersector:
     contract = CONTRACT
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, retry: bool = False) -> None:
-        if not isinstance(retry, bool):
-            raise TargetUnusable(
-                f"target 'pyvista': parameter retry={retry!r} must be true or false"
-            )
-        self.retry = retry
+        self.retry = check_bool("pyvista", "retry", retry)
         # multi_ray_trace imports trimesh only when called: fail here, naming the extra.
         import_library("trimesh", target="pyvista", extra="pyvista")
         self._mesh = _pyvista().PolyData.from_regular_faces(

@@ -44,13 +44,13 @@ import functools
 import numpy as np
 
 from .ecosystem import (
+    check_bool,
     clip_to_tmax,
     distribution_versions,
     import_library,
     miss_answer,
     t_from_points,
 )
-from .errors import TargetUnusable
 
 __all__ = ["CHUNK", "TrimeshIntersector", "embree_factory", "factory", "version_info"]
 
@@ -76,7 +76,7 @@ def version_info() -> dict[str, str]:
     return distribution_versions("trimesh", "rtree", "embreex")
 
 
-def first_hits(intersector, origins, directions, chunk: int | None) -> dict[str, np.ndarray]:
+def _first_hits(intersector, origins, directions, chunk: int | None) -> dict[str, np.ndarray]:
     """trimesh's closest hit per ray: prim and t from ``intersects_id``'s locations (float64).
 
     ``chunk`` rays per call (None: one call).
@@ -123,12 +123,7 @@ class TrimeshIntersector:
             ).RayMeshIntersector(mesh)
             self._chunk = CHUNK
         else:
-            if not isinstance(scale_to_box, bool):
-                raise TargetUnusable(
-                    f"target {self.name!r}: parameter scale_to_box={scale_to_box!r} must be "
-                    "true or false"
-                )
-            self.scale_to_box = scale_to_box
+            self.scale_to_box = check_bool(self.name, "scale_to_box", scale_to_box)
             self._ray = import_library(
                 "trimesh.ray.ray_pyembree", target=self.name, extra="trimesh"
             ).RayMeshIntersector(mesh, scale_to_box=scale_to_box)
@@ -140,7 +135,7 @@ class TrimeshIntersector:
 
     def intersect(self, origins, directions, tmax) -> dict[str, np.ndarray]:
         """trimesh's closest hit, t from its location, clipped at tmax (module docs)."""
-        return clip_to_tmax(first_hits(self._ray, origins, directions, self._chunk), tmax)
+        return clip_to_tmax(_first_hits(self._ray, origins, directions, self._chunk), tmax)
 
 
 def factory(vertices: np.ndarray, faces: np.ndarray) -> TrimeshIntersector:

@@ -41,7 +41,7 @@ import functools
 
 import numpy as np
 
-from .ecosystem import distribution_versions, import_library
+from .ecosystem import check_string, distribution_versions, import_library
 from .errors import TargetUnusable
 
 __all__ = ["WarpIntersector", "factory", "version_info"]
@@ -109,10 +109,9 @@ class WarpIntersector:
     contract = CONTRACT
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, device: str = "cpu") -> None:
+        check_string("warp", "device", device)
         wp, self._closest, self._anyhit = _kernels()
         self._wp = wp
-        if not isinstance(device, str):
-            raise TargetUnusable(f"target 'warp': parameter device={device!r} must be a string")
         try:
             self.device = str(wp.get_device(device))
         except (ValueError, RuntimeError) as exc:

@@ -21,6 +21,7 @@ from ecosystem_helpers import (
 
 from harness.targets import TargetUnusable
 from harness.targets.mitsuba import factory
+from robustray.errors import InvalidArgument
 
 mi = require("mitsuba")
 
@@ -52,6 +53,12 @@ def test_declared_contract_follows_the_robust_flag(config):
 def test_an_unknown_variant_is_unusable_naming_the_variants():
     with pytest.raises(TargetUnusable, match=r"variant='rgb_ray'.*it has: scalar_rgb"):
         factory(*one_triangle(), variant="rgb_ray")
+
+
+@pytest.mark.parametrize(("key", "value"), [("robust", "yes"), ("robust", 1), ("variant", 3)])
+def test_a_malformed_parameter_names_it(key, value):
+    with pytest.raises(InvalidArgument, match=rf"parameter {key}="):
+        factory(*one_triangle(), **{key: value})
 
 
 def test_hit_dtypes_t_in_units_of_d_and_barycentrics(config):

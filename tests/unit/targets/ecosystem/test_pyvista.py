@@ -18,6 +18,7 @@ from ecosystem_helpers import (
 )
 
 from harness.targets.pyvista import factory
+from robustray.errors import InvalidArgument
 
 require("pyvista")
 require("trimesh")
@@ -36,6 +37,11 @@ def test_declared_contract_precision_version_and_engine():
     assert info.version["trimesh_engine"] == "trimesh.ray.ray_pyembree"  # embreex imports
     assert info.version["retry"] == "False"
     assert_contract(factory, "closed", "clipped", "miss", "float32")
+
+
+def test_a_malformed_retry_names_the_parameter():
+    with pytest.raises(InvalidArgument, match=r"parameter retry=1 must be true or false"):
+        factory(*one_triangle(), retry=1)
 
 
 @pytest.mark.parametrize("retry", [False, True])

@@ -18,6 +18,7 @@ from ecosystem_helpers import (
 )
 
 from harness.targets.trimesh import CHUNK, embree_factory, factory
+from robustray.errors import InvalidArgument
 
 require("trimesh")
 require("rtree")
@@ -139,6 +140,11 @@ def test_embree_engine_scale_to_box_parameter():
     assert info.version.get("scale_to_box") == "True"
     res = cast("trimesh:embree", one_triangle(), [[0.2, 0.3, 1]], DOWN, [10], scale_to_box=False)
     assert res["prim"].tolist() == [0]
+
+
+def test_a_malformed_scale_to_box_names_the_parameter():
+    with pytest.raises(InvalidArgument, match=r"parameter scale_to_box='no' must be true"):
+        embree_factory(*one_triangle(), scale_to_box="no")
 
 
 @pytest.mark.xfail(

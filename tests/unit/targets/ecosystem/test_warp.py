@@ -22,6 +22,7 @@ from ecosystem_helpers import (
 )
 
 from harness.targets import TargetUnusable
+from robustray.errors import InvalidArgument
 
 require("warp")
 
@@ -45,6 +46,13 @@ def test_a_device_warp_lacks_is_unusable_naming_its_devices():
     v, f = one_triangle()
     with pytest.raises(TargetUnusable, match=r"no device 'nonesuch:7'.*devices: cpu"):
         factory(v, f, device="nonesuch:7")
+
+
+def test_a_malformed_device_names_the_parameter():
+    from harness.targets.warp import factory
+
+    with pytest.raises(InvalidArgument, match=r"parameter device=0 must be a non-empty string"):
+        factory(*one_triangle(), device=0)
 
 
 def test_hit_dtypes_t_in_units_of_d_and_barycentrics_converted():
