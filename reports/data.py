@@ -12,7 +12,11 @@ display-honesty rules of docs/design.md section 8 (after coverage.py's
 - a ratio of error to bound is rounded *up* (:func:`fmt_up`), so a worst case above 1 never
   reads as 1;
 - "held" is printed only when the stored status is pass and every case held (no violation,
-  no undecided case, at least one case).
+  no undecided case, at least one case); a row with undecided cases and no violation reads
+  "inconclusive", a metric-only row "measured";
+- targets are shown by their label (name and parameters, never a file path), with their
+  declared contract, versions, and the built-in targets that answer their counterexamples
+  the same way.
 
 Which metrics are bound-tightness metrics
 -----------------------------------------
@@ -40,20 +44,24 @@ from harness.results import (
     PropertyInfo,
     PropertyRow,
     Summary,
+    WorstViolation,
     describe_properties,
     read_json,
     read_records,
+    read_same_answers,
     read_summary,
 )
 from robustray.errors import InvalidArgument
 
 __all__ = [
     "FORMAT_VERSION",
+    "CaseForm",
     "Counterexample",
     "MetricView",
     "ReportData",
     "SpeedPoint",
     "SweepView",
+    "TargetView",
     "VerdictRow",
     "fmt_rate",
     "fmt_up",
@@ -143,9 +151,13 @@ class VerdictRow:
     counterexamples: list[str]
     claim: str | None
     level: str
+    # The row's worst violation by the property's score (harness.results.WorstViolation).
+    worst: WorstViolation | None = None
     # Documented findings that explain violations of this row (harness.known_findings): an
     # annotation only; status, counts and counterexamples are shown unchanged.
     known: list[KnownFinding] = field(default_factory=list)
+    conventions: int = 0
+    label: str = ""  # the target as shown (name and parameters)
 
     @property
     def display(self) -> str:
@@ -156,7 +168,9 @@ class VerdictRow:
             return "error"
         if self.status == "skipped":
             return "skipped"
-        if self.violations:
+        if self.status == "inconclusive":
+            return "inconclusive"
+        if self.status == "measured" or self.violations:
             return "measured"  # a metric-only property: its events are counted, not claimed
         if self.cases == 0:
             return "no cases"
@@ -206,8 +220,34 @@ class MetricView:
 
 
 @dataclass
+class CaseForm:
+    """One form of a counterexample's case (as generated, or shrunk) and what was answered."""
+
+    name: str  # "original" or "shrunk"
+    oracle_answer: Any
+    target_answer: Any
+    inputs: list[tuple[str, str, list[tuple[str, str]]]]  # (name, shape, [(hex, decimal)])
+    case_json: str
+    geometry: dict[str, Any] | None  # vertices, faces, origin, direction (float64 lists)
+    # The calls the target received for this case: (method, [(origin, direction, tmax)]),
+    # each component a (hex, decimal) pair, after every harness-side transform of the rays.
+    rays: list[
+        tuple[str, list[tuple[list[tuple[str, str]], list[tuple[str, str]], tuple[str, str]]]]
+    ]
+    score: float | None = None
+
+
+@dataclass
 class Counterexample:
-    """One stored counterexample file, as the report shows it."""
+    """One stored counterexample file, as the report shows it.
+
+    ``role`` is "first" (the first violation of a task, shrunk to a simple case), "worst" (a
+    row's worst violation by the property's score, shrunk keeping it), "hunt" or "crash".
+    ``forms`` holds the case as generated and, when it was shrunk, the shrunk case, side by
+    side; the fields from ``oracle_answer`` to ``geometry`` describe the stored (shrunk)
+    case. ``also_worst`` marks a first counterexample that is its row's worst too (its
+    shrinking kept the worst violation's score).
+    """
 
     path: str
     prop: str
@@ -224,6 +264,25 @@ class Counterexample:
     inputs: list[tuple[str, str, list[tuple[str, str]]]]  # (name, shape, [(hex, decimal)])
     case_json: str
     geometry: dict[str, Any] | None  # vertices, faces, origin, direction (float64 lists)
+    role: str = "first"
+    score_description: str | None = None
+    also_worst: bool = False
+    forms: list[CaseForm] = field(default_factory=list)
+
+    @property
+    def replay_original(self) -> str:
+        """The command that replays the case as generated."""
+        return f"{self.replay} --original"
+
+    @property
+    def score(self) -> float | None:
+        """The stored case's score (the shrunk one's when it was shrunk)."""
+        return self.forms[-1].score if self.forms else None
+
+    # Built-in target -> whether it gave the same answers on this case (None: it could not
+    # run it), from same_answers.json.
+    same_as: dict[str, bool | None] = field(default_factory=dict)
+    label: str = ""  # the target as shown
 
 
 @dataclass
@@ -239,6 +298,7 @@ class SpeedPoint:
     violations: int
     by_family: dict[str, tuple[int, int]]  # family -> (violations, cases)
     pareto: bool = False
+    label: str = ""  # the target as shown (name and parameters); the id when empty
 
     @property
     def rate(self) -> float | None:
@@ -261,6 +321,19 @@ class SweepView:
 
 
 @dataclass
+class TargetView:
+    """A target as the report shows it: label, declared contract, versions, parameters and
+    the built-in targets that answer its counterexamples the same way."""
+
+    id: str
+    label: str
+    contract: str
+    version: dict[str, str]
+    parameters: dict[str, Any]
+    same_answers: str | None
+
+
+@dataclass
 class ReportData:
     """Everything the report shows."""
 
@@ -277,6 +350,12 @@ class ReportData:
     sweeps: list[SweepView]
     environments: dict[str, Any] = field(default_factory=dict)  # where recorded -> record
     warnings: list[str] = field(default_factory=list)
+    target_views: list[TargetView] = field(default_factory=list)
+    labels: dict[str, str] = field(default_factory=dict)  # target id -> label
+
+    def label(self, target: str) -> str:
+        """What a target is shown as (its id when the run recorded no label)."""
+        return self.labels.get(target, target)
 
     def row(self, prop: str, target: str) -> VerdictRow | None:
         for r in self.rows:
@@ -331,6 +410,73 @@ def _geometry(case: dict[str, Any]) -> dict[str, Any] | None:
     return {"vertices": verts, "faces": tris, "origin": o, "direction": d}
 
 
+def _pair(h: Any) -> tuple[str, str]:
+    """A stored hex float with its decimal (the text itself when it is not a hex float)."""
+    try:
+        return (str(h), repr(float.fromhex(h)))
+    except (TypeError, ValueError):
+        return (str(h), str(h))
+
+
+def _rays(calls: Any) -> list:
+    """The calls a target received (harness.campaign.worker), as (method, rays) pairs."""
+    out = []
+    for c in calls if isinstance(calls, list) else []:
+        try:
+            o, d, t = (c[k]["hex"] for k in ("origins", "directions", "tmax"))
+            rays = [
+                (
+                    [_pair(x) for x in o[3 * i : 3 * i + 3]],
+                    [_pair(x) for x in d[3 * i : 3 * i + 3]],
+                    _pair(t[i]),
+                )
+                for i in range(len(t))
+            ]
+        except (KeyError, TypeError, IndexError):
+            continue
+        out.append((str(c.get("method")), rays))
+    return out
+
+
+def _score(text: Any) -> float | None:
+    try:
+        return float.fromhex(text)
+    except (TypeError, ValueError):
+        return None
+
+
+def _forms(cx: dict[str, Any]) -> list[CaseForm]:
+    """The case as generated and, when it was shrunk, the shrunk case (module docs)."""
+    shrunk = CaseForm(
+        name="shrunk",
+        oracle_answer=cx.get("oracle_answer"),
+        target_answer=cx.get("target_answer"),
+        inputs=_inputs(cx.get("case", {})),
+        case_json=json.dumps(cx.get("case", {}), indent=1, sort_keys=True),
+        geometry=_geometry(cx.get("case", {})),
+        rays=_rays(cx.get("target_rays")),
+        score=_score(cx.get("score")),
+    )
+    original = cx.get("original")
+    if not cx.get("shrunk"):
+        shrunk.name = "original"
+        return [shrunk]
+    if not isinstance(original, dict):
+        return [shrunk]  # a file that stored no answers for the case as generated
+    case = cx.get("original_case", {})
+    first = CaseForm(
+        name="original",
+        oracle_answer=original.get("oracle_answer"),
+        target_answer=original.get("target_answer"),
+        inputs=_inputs(case),
+        case_json=json.dumps(case, indent=1, sort_keys=True),
+        geometry=_geometry(case),
+        rays=_rays(original.get("target_rays")),
+        score=_score(cx.get("original_score")),
+    )
+    return [first, shrunk]
+
+
 def _counterexample(root: Path, rel: str) -> Counterexample | None:
     p = root / rel
     if not p.exists():
@@ -353,6 +499,9 @@ def _counterexample(root: Path, rel: str) -> Counterexample | None:
         inputs=_inputs(case),
         case_json=json.dumps(case, indent=1, sort_keys=True),
         geometry=_geometry(case),
+        role=str(cx.get("role", "first")),
+        score_description=cx.get("score_description"),
+        forms=_forms(cx),
     )
 
 
@@ -446,10 +595,15 @@ def _speed(
 
 
 def _metric_only_ids(summary: Summary | None) -> set[str]:
-    """Rows whose stored status is pass while events were counted: metric-only properties."""
+    """Metric-only properties: rows stored as "measured" (or, in summaries written before that
+    status, as pass while events were counted)."""
     if not summary:
         return set()
-    return {r.id for r in summary.rows if r.status == "pass" and r.violations}
+    return {
+        r.id
+        for r in summary.rows
+        if r.status == "measured" or (r.status == "pass" and r.violations)
+    }
 
 
 def _optional(path: Path) -> Any:
@@ -474,6 +628,8 @@ def load_report_data(results_dir: str | Path) -> ReportData:
     warnings = []
     rows: list[VerdictRow] = []
     cxs: list[Counterexample] = []
+    labels = summary.labels() if summary is not None else {}
+    same = read_same_answers(root).get("counterexamples", {})
     if summary is not None:
         if not summary.complete:
             warnings.append(
@@ -482,11 +638,15 @@ def load_report_data(results_dir: str | Path) -> ReportData:
             )
         claims: dict[str, str] = {}
         for r in summary.rows:
-            for rel in r.counterexamples:
+            worst = None if r.worst is None else r.worst.counterexample
+            for rel in dict.fromkeys([*r.counterexamples, *([worst] if worst else [])]):
                 cx = _counterexample(root, rel)
                 if cx is None:
                     warnings.append(f"{rel} is listed in summary.json but missing")
                     continue
+                cx.also_worst = rel == worst and cx.role != "worst"
+                cx.same_as = dict((same.get(rel) or {}).get("same_as") or {})
+                cx.label = labels.get(cx.target, cx.target)
                 cxs.append(cx)
                 if cx.claim:
                     claims[cx.prop] = cx.claim
@@ -506,6 +666,9 @@ def load_report_data(results_dir: str | Path) -> ReportData:
                     claim=(info.claim if info is not None else None) or claims.get(r.id),
                     level=_level(info),
                     known=r.known_findings() if r.violations else [],
+                    worst=r.worst,
+                    conventions=r.conventions,
+                    label=labels.get(r.target, r.target),
                 )
             )
     props = list(dict.fromkeys(r.prop for r in rows))
@@ -525,6 +688,23 @@ def load_report_data(results_dir: str | Path) -> ReportData:
                 curves=entry["curves"],
             )
         )
+    views = []
+    if summary is not None:
+        for t in summary.targets:
+            rec = summary.target_info.get(t)
+            views.append(
+                TargetView(
+                    id=t,
+                    label=labels.get(t, t),
+                    contract=rec.contract_text() if rec else "unknown (the target did not load)",
+                    version=dict(rec.version) if rec else {},
+                    parameters=dict(rec.parameters) if rec else {},
+                    same_answers=summary.same_answers_text(t),
+                )
+            )
+    speed = _speed(root, summary, throughput, infos)
+    for p in speed:
+        p.label = labels.get(p.target, p.target)
     if throughput is None:
         warnings.append(
             "No throughput was measured for this directory, so the accuracy "
@@ -541,7 +721,7 @@ def load_report_data(results_dir: str | Path) -> ReportData:
         targets=targets,
         counterexamples=cxs,
         metrics=_metric_views(summary.rows if summary else [], infos),
-        speed=_speed(root, summary, throughput, infos),
+        speed=speed,
         throughput=throughput,
         sweeps=sweeps,
         environments={
@@ -554,4 +734,6 @@ def load_report_data(results_dir: str | Path) -> ReportData:
             if v
         },
         warnings=warnings,
+        target_views=views,
+        labels=labels,
     )
