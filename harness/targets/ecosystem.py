@@ -6,11 +6,14 @@ and never repairs an answer, so a defect that a property finds is the library's.
 convention cannot be converted exactly (a segment instead of a ray, a t recomputed from a hit
 point) the adapter's docstring says where rounding enters.
 
-Every adapter declares a ``contract`` (the target contract: ``t_min`` "open" or "closed",
-``tmax`` "native", "clipped" or "none", ``nonfinite`` "miss", "unspecified" or "may_raise",
-``precision``) and a ``version_info()`` hook, and imports its library only when a scene is
-built (:func:`import_library`), so a missing library is a :class:`TargetUnusable` naming the
-extra to install.
+Every adapter declares its conventions as a :class:`~harness.targets.contract.Contract`
+(docs/design.md section 6.6) on the factory, and on the intersector where a parameter changes
+them (Mitsuba's ``robust``), so that properties judge the library by its own documented
+semantics; it has a ``version_info()`` hook, takes its parameters as keyword arguments of the
+factory (``SPEC?key=value``: they are part of the target's id), checks them with the
+``check_*`` helpers here, and imports its library only when a scene is built
+(:func:`import_library`), so a missing library is a :class:`TargetUnusable` naming the extra
+to install.
 """
 
 from __future__ import annotations

@@ -39,6 +39,7 @@ import functools
 
 import numpy as np
 
+from .contract import Contract
 from .ecosystem import clip_to_tmax, distribution_versions, import_library, miss_answer
 
 __all__ = [
@@ -49,13 +50,8 @@ __all__ = [
     "version_info",
 ]
 
-CONTRACT = {"t_min": "open", "tmax": "clipped", "nonfinite": "miss", "precision": "float64"}
-EMBREE_CONTRACT = {
-    "t_min": "closed",
-    "tmax": "native",
-    "nonfinite": "miss",
-    "precision": "float32",
-}
+CONTRACT = Contract(t_min="open", tmax="clipped", nonfinite="miss", precision="float64")
+EMBREE_CONTRACT = Contract(t_min="closed", tmax="native", nonfinite="miss", precision="float32")
 
 
 @functools.cache
@@ -81,7 +77,7 @@ class LibiglIntersector:
         self.method = method
         self.name = {"aabb": "libigl"}.get(method, f"libigl:{method}")
         self.contract = EMBREE_CONTRACT if method == "embree" else CONTRACT
-        self.precision = self.contract["precision"]
+        self.precision = self.contract.precision
         igl = _igl()
         self._V = np.ascontiguousarray(vertices, np.float64)
         self._F = np.ascontiguousarray(faces, np.int64)
@@ -156,6 +152,6 @@ for _factory, _contract in (
     (embree_factory, EMBREE_CONTRACT),
 ):
     _factory.contract = _contract
-    _factory.precision = _contract["precision"]
+    _factory.precision = _contract.precision
     _factory.version_info = version_info
 del _factory, _contract

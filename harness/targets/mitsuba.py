@@ -40,17 +40,19 @@ Semantics, each checked by tests/unit/targets/ecosystem/test_mitsuba.py on Mitsu
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import numpy as np
 
+from .contract import Contract
 from .ecosystem import check_bool, check_string, distribution_versions, import_library, miss_answer
 from .errors import TargetUnusable
 
 __all__ = ["MitsubaIntersector", "factory", "version_info"]
 
-_FAST = {"t_min": "open", "tmax": "native", "nonfinite": "miss", "precision": "float32"}
-_ROBUST = {**_FAST, "t_min": "closed"}
+_FAST = Contract(t_min="open", tmax="native", nonfinite="miss", precision="float32")
+_ROBUST = dataclasses.replace(_FAST, t_min="closed")
 CONTRACT = _FAST
 
 

@@ -31,6 +31,7 @@ import functools
 
 import numpy as np
 
+from .contract import Contract
 from .ecosystem import clip_to_tmax, distribution_versions, import_library, tmax_groups
 
 __all__ = ["Open3DIntersector", "factory", "version_info"]
@@ -38,7 +39,7 @@ __all__ = ["Open3DIntersector", "factory", "version_info"]
 #: Open3D's ``RaycastingScene.INVALID_ID``: the primitive id of a miss.
 _INVALID_ID = 0xFFFFFFFF
 
-CONTRACT = {"t_min": "closed", "tmax": "clipped", "nonfinite": "miss", "precision": "float32"}
+CONTRACT = Contract(t_min="closed", tmax="clipped", nonfinite="miss", precision="float32")
 
 
 @functools.cache

@@ -34,11 +34,12 @@ import functools
 
 import numpy as np
 
+from .contract import Contract
 from .ecosystem import distribution_versions, import_library, miss_answer, tmax_groups
 
 __all__ = ["PCUIntersector", "factory", "version_info"]
 
-CONTRACT = {"t_min": "closed", "tmax": "native", "nonfinite": "miss", "precision": "float32"}
+CONTRACT = Contract(t_min="closed", tmax="native", nonfinite="miss", precision="float32")
 
 
 @functools.cache

@@ -33,6 +33,7 @@ import functools
 
 import numpy as np
 
+from .contract import Contract
 from .ecosystem import (
     check_bool,
     clip_to_tmax,
@@ -44,7 +45,7 @@ from .ecosystem import (
 
 __all__ = ["PyVistaIntersector", "factory", "version_info"]
 
-CONTRACT = {"t_min": "closed", "tmax": "clipped", "nonfinite": "miss", "precision": "float32"}
+CONTRACT = Contract(t_min="closed", tmax="clipped", nonfinite="miss", precision="float32")
 
 
 @functools.cache

@@ -43,6 +43,7 @@ import functools
 
 import numpy as np
 
+from .contract import Contract
 from .ecosystem import (
     check_bool,
     clip_to_tmax,
@@ -57,13 +58,8 @@ __all__ = ["CHUNK", "TrimeshIntersector", "embree_factory", "factory", "version_
 #: Rays per call of the numpy engine (its memory grows as rays x candidate faces).
 CHUNK = 500
 
-CONTRACT = {"t_min": "closed", "tmax": "clipped", "nonfinite": "may_raise", "precision": "float64"}
-EMBREE_CONTRACT = {
-    "t_min": "closed",
-    "tmax": "clipped",
-    "nonfinite": "miss",
-    "precision": "float32",
-}
+CONTRACT = Contract(t_min="closed", tmax="clipped", nonfinite="may_raise", precision="float64")
+EMBREE_CONTRACT = Contract(t_min="closed", tmax="clipped", nonfinite="miss", precision="float32")
 
 
 @functools.cache
@@ -109,7 +105,7 @@ class TrimeshIntersector:
         self.engine = engine
         self.name = "trimesh" if engine == "numpy" else "trimesh:embree"
         self.contract = CONTRACT if engine == "numpy" else EMBREE_CONTRACT
-        self.precision = self.contract["precision"]
+        self.precision = self.contract.precision
         mesh = trimesh.Trimesh(
             np.asarray(vertices, np.float64),
             np.asarray(faces, np.int64),
@@ -154,6 +150,6 @@ factory.name = "trimesh"
 embree_factory.name = "trimesh:embree"
 for _factory, _contract in ((factory, CONTRACT), (embree_factory, EMBREE_CONTRACT)):
     _factory.contract = _contract
-    _factory.precision = _contract["precision"]
+    _factory.precision = _contract.precision
     _factory.version_info = version_info
 del _factory, _contract

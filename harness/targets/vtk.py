@@ -45,6 +45,7 @@ import functools
 
 import numpy as np
 
+from .contract import Contract
 from .ecosystem import (
     check_tolerance,
     clip_to_tmax,
@@ -55,7 +56,7 @@ from .ecosystem import (
 
 __all__ = ["VTKIntersector", "cell_locator_factory", "obb_tree_factory", "version_info"]
 
-CONTRACT = {"t_min": "closed", "tmax": "clipped", "nonfinite": "miss", "precision": "float64"}
+CONTRACT = Contract(t_min="closed", tmax="clipped", nonfinite="miss", precision="float64")
 
 
 @functools.cache

@@ -41,12 +41,13 @@ import functools
 
 import numpy as np
 
+from .contract import Contract
 from .ecosystem import check_string, distribution_versions, import_library
 from .errors import TargetUnusable
 
 __all__ = ["WarpIntersector", "factory", "version_info"]
 
-CONTRACT = {"t_min": "closed", "tmax": "native", "nonfinite": "miss", "precision": "float32"}
+CONTRACT = Contract(t_min="closed", tmax="native", nonfinite="miss", precision="float32")
 
 
 @functools.cache

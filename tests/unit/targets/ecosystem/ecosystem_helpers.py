@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from targets_helpers import one_triangle, rays
 
-from harness.targets import load_target
+from harness.targets import Contract, load_target
 from harness.verify import verify
 
 __all__ = [
@@ -105,9 +105,11 @@ NONFINITE = (
 
 
 def assert_contract(factory, t_min: str, tmax: str, nonfinite: str, precision: str) -> None:
-    """The factory's declared contract is exactly this."""
-    want = {"t_min": t_min, "tmax": tmax, "nonfinite": nonfinite, "precision": precision}
+    """The factory declares exactly this contract, and the loader's effective contract for
+    the built-in of the factory's name (factory, then probed intersector) is the same."""
+    want = Contract(t_min=t_min, tmax=tmax, nonfinite=nonfinite, precision=precision)
     assert factory.contract == want
+    assert load_target(factory.name).contract == want
 
 
 def empty_scene_in_a_child(module: str, factory: str) -> subprocess.CompletedProcess:

@@ -19,7 +19,7 @@ from ecosystem_helpers import (
     stacked_pair,
 )
 
-from harness.targets import TargetUnusable
+from harness.targets import Contract, TargetUnusable, load_target
 from harness.targets.mitsuba import factory
 from robustray.errors import InvalidArgument
 
@@ -43,11 +43,17 @@ def cast(config, scene, o, d, tmax):
 
 def test_declared_contract_follows_the_robust_flag(config):
     scene = factory(*one_triangle(), **config)
-    want = {"t_min": "closed" if config["robust"] else "open", "tmax": "native"}
-    assert scene.contract == {**want, "nonfinite": "miss", "precision": "float32"}
-    assert factory.contract["t_min"] == "open"  # the defaults: scalar_rgb, robust off
+    t_min = "closed" if config["robust"] else "open"
+    assert scene.contract == Contract(t_min=t_min, tmax="native", precision="float32")
+    assert factory.contract.t_min == "open"  # the defaults: scalar_rgb, robust off
     assert scene.version_info()["variant"] == config["variant"]
     assert scene.version_info()["mitsuba"].count(".") == 2
+
+
+def test_robust_is_a_spec_parameter_that_sets_the_effective_contract():
+    fast, robust = load_target("mitsuba"), load_target("mitsuba?robust=true")
+    assert (fast.contract.t_min, robust.contract.t_min) == ("open", "closed")
+    assert robust.spec == "mitsuba?robust=true" and robust.version["robust"] == "True"
 
 
 def test_an_unknown_variant_is_unusable_naming_the_variants():

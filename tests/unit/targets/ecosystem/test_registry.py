@@ -11,14 +11,8 @@ import pytest
 from ecosystem_helpers import run_isolated
 from targets_helpers import REPO
 
-from harness.targets import BUILTIN_TARGETS, ECOSYSTEM_TARGETS
+from harness.targets import BUILTIN_TARGETS, ECOSYSTEM_TARGETS, Contract
 
-CHOICES = {
-    "t_min": {"open", "closed"},
-    "tmax": {"native", "clipped", "none"},
-    "nonfinite": {"miss", "unspecified", "may_raise"},
-    "precision": {"float32", "float64"},
-}
 # The Python modules each extra provides (hidden from the child process below).
 LIBRARIES = ["open3d", "warp", "mitsuba", "vtkmodules", "igl", "point_cloud_utils", "trimesh"]
 LIBRARIES += ["pyvista", "rtree"]
@@ -62,10 +56,9 @@ def test_every_extra_is_in_pyproject_and_in_the_ecosystem_extra():
 def test_factory_declares_name_contract_precision_and_version_hook(name):
     factory = factory_of(name)
     assert factory.name == name
-    assert set(factory.contract) == set(CHOICES)
-    for key, value in factory.contract.items():
-        assert value in CHOICES[key], (key, value)
-    assert factory.precision == factory.contract["precision"]
+    # A Contract checks its terms when it is made: a declared one is a valid one.
+    assert isinstance(factory.contract, Contract)
+    assert factory.precision == factory.contract.precision
     assert callable(factory.version_info)
 
 

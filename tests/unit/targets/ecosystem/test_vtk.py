@@ -21,6 +21,7 @@ from ecosystem_helpers import (
     target,
 )
 
+from harness.targets import load_target
 from harness.targets.vtk import cell_locator_factory, obb_tree_factory
 from robustray.errors import InvalidArgument
 
@@ -45,6 +46,21 @@ def test_declared_contract_precision_and_version(name):
     assert info.capabilities == {"barycentrics"}  # no any-hit query in VTK's locators
     assert info.version["vtk"].count(".") == 2 and info.version["tol"] == "0.0"
     assert_contract(FACTORIES[name], "closed", "clipped", "miss", "float64")
+
+
+def test_the_tolerance_is_a_spec_parameter_and_part_of_the_id(name):
+    info = load_target(f"{name}?tol=1e-6")
+    assert info.spec == f"{name}?tol=1e-06" and info.label == f"{name}?tol=1e-06"
+    assert info.version["tol"] == "1e-06"
+    # Half a micrometre outside the edge x + y = 1: inside the widened triangle only.
+    o, d, tmax = rays([[0.5, 0.5 + 5e-7, 1]], [[0, 0, -1]], [10])
+    assert info.build(*one_triangle()).intersect(o, d, tmax)["prim"].tolist() == [0]
+    assert target(name).build(*one_triangle()).intersect(o, d, tmax)["prim"].tolist() == [-1]
+
+
+def test_an_unknown_spec_parameter_names_the_accepted_one(name):
+    with pytest.raises(InvalidArgument, match=r"unknown parameter 'tolerance'.*accepts 'tol'"):
+        load_target(f"{name}?tolerance=1e-6")
 
 
 @pytest.mark.parametrize("tol", [-1e-6, float("nan"), float("inf"), "small", True])
