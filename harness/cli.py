@@ -26,6 +26,7 @@ COMMANDS: dict[str, str] = {
     "verify": "harness.commands.verify:verify_cmd",
     "report": "harness.commands.report:report",
     "sweep": "harness.commands.sweep:sweep",
+    "survey": "harness.commands.survey:survey_cmd",
 }
 
 

@@ -1,0 +1,77 @@
+"""``robustray survey``: the intersector-level suite on every built-in target, one report."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+
+from harness.exitcodes import ERR, OK, UsageExit1
+from harness.results import read_json
+from harness.survey import DEFAULT_SHRINK_TIME, leaderboard_table, survey
+from harness.verify import DEFAULT_CASES
+from reports.survey import render_survey
+from robustray.errors import RobustRayError
+
+from . import options
+
+__all__ = ["survey_cmd"]
+
+
+@click.command("survey", cls=UsageExit1)
+@click.option(
+    "--targets",
+    "targets",
+    multiple=True,
+    metavar="all|T",
+    help="Targets to survey (repeatable, or comma-separated); 'all' is every built-in "
+    "target but exact [all].",
+)
+@options.count("--cases", DEFAULT_CASES, "Cases per property and target.")
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False, path_type=Path),
+    help=f"Results directory; re-use one to resume [{options.DEFAULT_OUT}/survey-<UTC time>].",
+)
+@click.option(
+    "--html",
+    "html",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Where to write the survey report [OUT/survey.html].",
+)
+@options.SEED
+@options.WORKERS
+@options.BATCH_TIMEOUT
+@options.seconds("--shrink-time", "Time to shrink each counterexample.", DEFAULT_SHRINK_TIME)
+@options.seconds("--time-budget", "Stop scheduling batches after this long (this run).")
+def survey_cmd(targets, cases, out, html, seed, workers, batch_timeout, shrink_time, time_budget):
+    """Survey the built-in targets with the same cases; write the leaderboard report.
+
+    Exit 0 when the survey ran and its report is written (violations are its findings, not
+    an error), 1 on a usage or internal error.
+    """
+    out = out or options.default_out("survey-")
+    names = [n.strip() for item in targets for n in item.split(",") if n.strip()]
+    try:
+        result = survey(
+            out,
+            targets=names or ("all",),
+            cases=cases,
+            seed=seed,
+            workers=workers,
+            batch_timeout=batch_timeout,
+            shrink_time=shrink_time,
+            time_budget=time_budget,
+            measure=True,
+        )
+        throughput_file = result.root / "throughput.json"
+        throughput = read_json(throughput_file) if throughput_file.exists() else None
+        options.echo(leaderboard_table(result.summary, throughput))
+        page = render_survey(result.root, html)
+    except RobustRayError as exc:
+        click.echo(f"robustray survey: {exc}", err=True)
+        sys.exit(ERR)
+    options.echo(f"survey report: {page} (self-contained; open it from disk)")
+    options.echo(f"results: {result.root}")
+    sys.exit(OK)
