@@ -1,6 +1,6 @@
 """Survey the built-in targets: one campaign of the intersector-level suite over all of them.
 
-One home for ``robustray survey`` (docs/design.md section 7.5). :func:`survey` runs the
+One home for ``robustray survey`` (docs/design.md section 7.4). :func:`survey` runs the
 properties of verify's suite (:func:`harness.verify.verify_properties`) on every target it is
 given, with one seed and each property's default families, as ONE campaign: every target
 meets the same cases, the results directory resumes like any campaign's, the built-in targets
