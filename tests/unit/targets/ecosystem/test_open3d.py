@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from ecosystem_helpers import (
     NONFINITE,
+    ChildKilled,
+    assert_child_survived,
     assert_contract,
     cast,
     next_down,
@@ -12,6 +15,7 @@ from ecosystem_helpers import (
     one_triangle,
     permuted_triangle,
     require,
+    run_isolated,
     smoke,
     stacked_pair,
     target,
@@ -100,3 +104,23 @@ def test_empty_scene_and_empty_batch():
 def test_verify_smoke(tmp_path):
     res = smoke("open3d", tmp_path, ("tri.interior_hit", "ray.nonfinite", "tri.tmax"))
     assert res.exit_code == 0, res.report()
+
+
+@pytest.mark.xfail(
+    strict=True,
+    raises=ChildKilled,
+    reason="Open3D 0.20.0 kills the process with SIGSEGV in the RaycastingScene constructor "
+    "once about 1011 scenes are alive in it (measured: the 1012th call; file descriptors, "
+    "threads and memory maps stay flat); a campaign batch of 2000 cases builds 2000 scenes",
+)
+def test_many_scenes_alive_in_one_process():
+    code = """
+from harness.targets.open3d import factory
+import numpy as np
+v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
+f = np.array([[0, 1, 2]], np.int32)
+scenes = [factory(v, f) for _ in range(1100)]
+o, d = np.array([[0.2, 0.3, 1]], np.float32), np.array([[0, 0, -1]], np.float32)
+assert scenes[-1].intersect(o, d, np.full(1, 10, np.float32))["prim"].tolist() == [0]
+"""
+    assert_child_survived(run_isolated(code))
