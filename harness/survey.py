@@ -14,6 +14,12 @@ that target answers with the oracle's own exact arithmetic, so the survey would 
 the oracle with itself, at milliseconds per ray. A built-in whose library is not installed
 stays in the run: the runner records it as unusable with the reason (the extra to install),
 and the report lists it apart, so a survey of this machine says what it could not measure.
+
+With ``sweeps`` the survey also runs the stability sweeps (:mod:`harness.campaign.sweep`:
+grazing angle, distance from the origin, triangle size) on every target that loaded, into
+the same directory's ``sweep.json``, so the report charts all targets on one chart per
+parameter with each onset marked. A sweep already stored there is kept, as a campaign keeps
+its finished batches: re-running the survey resumes with the sweeps it lacks.
 """
 
 from __future__ import annotations
@@ -24,7 +30,9 @@ from pathlib import Path
 from typing import Any
 
 from harness.campaign import CampaignResult, CampaignSpec, run_campaign
-from harness.results import Summary
+from harness.campaign.spec import cpu_count
+from harness.campaign.sweep import SWEEP_PARAMS, run_sweep
+from harness.results import Summary, read_json
 from harness.tables import text_table
 from harness.targets import BUILTIN_TARGETS, canonical_spec
 from harness.verify import DEFAULT_CASES, MAX_BATCH, verify_properties
@@ -32,11 +40,13 @@ from robustray.errors import InvalidArgument, describe
 
 __all__ = [
     "DEFAULT_SHRINK_TIME",
+    "DEFAULT_SWEEP_CASES",
     "SURVEY_ALL",
     "SurveyResult",
     "leaderboard_table",
     "survey",
     "survey_targets",
+    "sweep_params",
 ]
 
 #: The targets ``--targets all`` stands for (module docs: every built-in but ``exact``).
@@ -44,6 +54,24 @@ SURVEY_ALL: tuple[str, ...] = tuple(t for t in BUILTIN_TARGETS if t != "exact")
 #: Seconds to shrink each counterexample. A survey stores a first and a worst counterexample
 #: for every failing task of a dozen targets; verify's 10 s each would outlast the cases.
 DEFAULT_SHRINK_TIME = 2.0
+#: Cases per point of a survey's stability sweep (``robustray sweep``'s own default is 2000:
+#: a survey sweeps every target).
+DEFAULT_SWEEP_CASES = 500
+
+
+def sweep_params(names: Iterable[str]) -> tuple[str, ...]:
+    """The sweep parameters ``names`` stands for (``all``: every one), checked."""
+    out: list[str] = []
+    for name in names:
+        if name == "all":
+            out.extend(SWEEP_PARAMS)
+        elif name in SWEEP_PARAMS:
+            out.append(name)
+        else:
+            raise InvalidArgument(
+                f"sweeps={name!r} must be 'all' or one of {', '.join(SWEEP_PARAMS)}"
+            )
+    return tuple(dict.fromkeys(out))
 
 
 def survey_targets(names: Iterable[str]) -> tuple[str, ...]:
@@ -92,16 +120,20 @@ def survey(
     shrink_time: float = DEFAULT_SHRINK_TIME,
     time_budget: float | None = None,
     measure: bool = True,
+    sweeps: Iterable[str] = (),
+    sweep_cases: int = DEFAULT_SWEEP_CASES,
     log: Callable[[str], None] | None = None,
 ) -> SurveyResult:
     """Run (or resume) the survey of ``targets`` into ``out``; see the module docs.
 
     ``cases`` per property and target, in batches of at most verify's
     :data:`~harness.verify.MAX_BATCH`. ``measure=False`` leaves the throughput measurement
-    to the caller (``result.campaign.measure_throughput()``).
+    to the caller (``result.campaign.measure_throughput()``). ``sweeps`` names the sweep
+    parameters to run (``all``: every one), ``sweep_cases`` cases per point (module docs).
     """
     if isinstance(cases, bool) or not isinstance(cases, int) or cases < 1:
         raise InvalidArgument(f"cases={describe(cases)} must be a whole number >= 1")
+    params = sweep_params(sweeps)
     spec = CampaignSpec(
         targets=survey_targets(targets),
         properties=verify_properties("verify"),
@@ -114,7 +146,24 @@ def survey(
         batch_timeout=batch_timeout,
         shrink_time=shrink_time,
     )
-    return SurveyResult(run_campaign(spec, out, log=log, measure=measure))
+    result = run_campaign(spec, out, log=log, measure=measure)
+    if params:
+        stored = result.root / "sweep.json"
+        done = set(read_json(stored).get("sweeps", {})) if stored.exists() else set()
+        loaded = [t for t in spec.targets if t in result.measurable]
+        for param in params:
+            if param not in done and loaded:
+                run_sweep(
+                    param,
+                    result.root,
+                    targets=loaded,
+                    cases=sweep_cases,
+                    seed=seed,
+                    workers=workers or cpu_count(),
+                    batch_timeout=batch_timeout,
+                    log=log,
+                )
+    return SurveyResult(result)
 
 
 def leaderboard_table(summary: Summary, throughput: dict[str, Any] | None = None) -> str:

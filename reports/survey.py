@@ -12,7 +12,10 @@ It shows
   (:func:`reports.charts.speed_chart`, the campaign report's chart);
 - per target its violated properties, each with its worst counterexample (the violation of
   largest score, shrunk keeping it) and its first one, linked relative to the page;
-- the "same answers as" matrix: targets against the built-in engines of same_answers.json.
+- the "same answers as" matrix: targets against the built-in engines of same_answers.json;
+- the stability sweeps stored in the directory (``robustray survey --sweep``): violation rate
+  against each swept parameter, all targets on one chart per parameter, onsets marked
+  (:func:`reports.charts.sweep_chart`, the campaign report's chart), and the onsets as a table.
 
 The page is written like the campaign report (:mod:`reports.render`): jinja2 with
 autoescaping on, ASCII with ``xmlcharrefreplace``, no network reference.
@@ -173,6 +176,7 @@ def build_survey_html(data: SurveyData, link_base: str = "") -> str:
         d=data.report,
         link=link,
         speed_svg=Markup(speed_svg) if speed_svg else None,
+        sweep_svgs=[Markup(charts.sweep_chart(sw, i)) for i, sw in enumerate(data.report.sweeps)],
     )
     return html.encode("ascii", "xmlcharrefreplace").decode("ascii")
 

@@ -9,7 +9,12 @@ import click
 
 from harness.exitcodes import ERR, OK, UsageExit1
 from harness.results import read_json
-from harness.survey import DEFAULT_SHRINK_TIME, leaderboard_table, survey
+from harness.survey import (
+    DEFAULT_SHRINK_TIME,
+    DEFAULT_SWEEP_CASES,
+    leaderboard_table,
+    survey,
+)
 from harness.verify import DEFAULT_CASES
 from reports.survey import render_survey
 from robustray.errors import RobustRayError
@@ -45,7 +50,27 @@ __all__ = ["survey_cmd"]
 @options.BATCH_TIMEOUT
 @options.seconds("--shrink-time", "Time to shrink each counterexample.", DEFAULT_SHRINK_TIME)
 @options.seconds("--time-budget", "Stop scheduling batches after this long (this run).")
-def survey_cmd(targets, cases, out, html, seed, workers, batch_timeout, shrink_time, time_budget):
+@click.option(
+    "--sweep",
+    "sweeps",
+    multiple=True,
+    type=click.Choice(["all", "grazing_angle", "distance", "size"]),
+    help="Also run this stability sweep on every target that loaded (repeatable; 'all').",
+)
+@options.count("--sweep-cases", DEFAULT_SWEEP_CASES, "Cases per point of each sweep.")
+def survey_cmd(
+    targets,
+    cases,
+    out,
+    html,
+    seed,
+    workers,
+    batch_timeout,
+    shrink_time,
+    time_budget,
+    sweeps,
+    sweep_cases,
+):
     """Survey the built-in targets with the same cases; write the leaderboard report.
 
     Exit 0 when the survey ran and its report is written (violations are its findings, not
@@ -64,6 +89,8 @@ def survey_cmd(targets, cases, out, html, seed, workers, batch_timeout, shrink_t
             shrink_time=shrink_time,
             time_budget=time_budget,
             measure=True,
+            sweeps=sweeps,
+            sweep_cases=sweep_cases,
         )
         throughput_file = result.root / "throughput.json"
         throughput = read_json(throughput_file) if throughput_file.exists() else None

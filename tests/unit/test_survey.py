@@ -158,3 +158,35 @@ def test_a_bad_case_count_is_a_usage_error(tmp_path):
 def test_survey_needs_a_results_directory_to_report():
     with pytest.raises(InvalidArgument, match="holds neither summary.json"):
         load_survey(Path(__file__).parent)
+
+
+def test_sweeps_chart_every_target_and_resume(tmp_path):
+    out, page = tmp_path / "res", tmp_path / "survey.html"
+    args = ["survey", "--targets", "mt32,mt64", "--cases", "10", "--workers", "2"]
+    args += ["--sweep", "size", "--sweep-cases", "20", "--out", str(out), "--html", str(page)]
+    r = CliRunner().invoke(main, args)
+    assert r.exit_code == 0, r.output
+    entry = read_json(out / "sweep.json")["sweeps"]["size"]
+    assert {c["target"] for c in entry["curves"]} == {"mt32", "mt64"}
+    html = page.read_text()
+    table = re.search(r'<table class="onsets" data-param="size">(.*?)</table>', html, re.S)
+    assert len(re.findall(r"<tr data-target=", table.group(1))) == len(entry["curves"])
+    assert html.count('class="chart sweep-chart"') == 1
+    # Run again: the stored sweep is kept, not redone.
+    r = CliRunner().invoke(main, args)
+    assert r.exit_code == 0, r.output
+    assert read_json(out / "sweep.json")["sweeps"]["size"]["started_at"] == entry["started_at"]
+
+
+def test_an_unknown_sweep_is_a_usage_error(tmp_path):
+    r = CliRunner().invoke(main, ["survey", "--sweep", "tilt", "--out", str(tmp_path / "x")])
+    assert r.exit_code == 1 and "--sweep" in r.output
+
+
+def test_sweep_params_all_and_a_bad_name():
+    from harness.campaign.sweep import SWEEP_PARAMS
+    from harness.survey import sweep_params
+
+    assert sweep_params(["all", "size"]) == tuple(SWEEP_PARAMS)
+    with pytest.raises(InvalidArgument, match=r"sweeps='tilt' must be 'all' or one of"):
+        sweep_params(["tilt"])
