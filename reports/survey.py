@@ -150,10 +150,20 @@ def load_survey(results_dir: str | os.PathLike[str]) -> SurveyData:
     return SurveyData(report=d, properties=props, leaders=leaders, builtins=builtins, matrix=matrix)
 
 
+def _read(name: str) -> str:
+    return resources.files("reports").joinpath(f"templates/{name}").read_text("utf-8")
+
+
+def _report_css() -> Markup:
+    """The campaign report's stylesheet (templates/report.html), so both pages read alike."""
+    page = _read("report.html")
+    return Markup(page[page.index("<style>") + len("<style>") : page.index("</style>")].strip())
+
+
 def _template() -> Any:
     import jinja2
 
-    text = resources.files("reports").joinpath("templates/survey.html").read_text("utf-8")
+    text = _read("survey.html")
     env = jinja2.Environment(
         autoescape=True, undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True
     )
@@ -176,6 +186,7 @@ def build_survey_html(data: SurveyData, link_base: str = "") -> str:
         d=data.report,
         link=link,
         speed_svg=Markup(speed_svg) if speed_svg else None,
+        report_css=_report_css(),
         sweep_svgs=[Markup(charts.sweep_chart(sw, i)) for i, sw in enumerate(data.report.sweeps)],
     )
     return html.encode("ascii", "xmlcharrefreplace").decode("ascii")
