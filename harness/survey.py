@@ -118,6 +118,7 @@ def survey(
     workers: int | None = None,
     batch_timeout: float = 120.0,
     shrink_time: float = DEFAULT_SHRINK_TIME,
+    shrink_budget: float | None = None,
     time_budget: float | None = None,
     measure: bool = True,
     sweeps: Iterable[str] = (),
@@ -127,7 +128,9 @@ def survey(
     """Run (or resume) the survey of ``targets`` into ``out``; see the module docs.
 
     ``cases`` per property and target, in batches of at most verify's
-    :data:`~harness.verify.MAX_BATCH`. ``measure=False`` leaves the throughput measurement
+    :data:`~harness.verify.MAX_BATCH`; each counterexample is shrunk for at most
+    ``shrink_time`` seconds within ``shrink_budget`` for the whole phase (None: the standard
+    preset's). ``measure=False`` leaves the throughput measurement
     to the caller (``result.campaign.measure_throughput()``). ``sweeps`` names the sweep
     parameters to run (``all``: every one), ``sweep_cases`` cases per point (module docs).
     """
@@ -145,6 +148,7 @@ def survey(
         preset="standard",
         batch_timeout=batch_timeout,
         shrink_time=shrink_time,
+        shrink_budget=shrink_budget,
     )
     result = run_campaign(spec, out, log=log, measure=measure)
     if params:

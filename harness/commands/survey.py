@@ -48,7 +48,14 @@ __all__ = ["survey_cmd"]
 @options.SEED
 @options.WORKERS
 @options.BATCH_TIMEOUT
-@options.seconds("--shrink-time", "Time to shrink each counterexample.", DEFAULT_SHRINK_TIME)
+@options.seconds(
+    "--shrink-time", "Time to shrink each counterexample at most.", DEFAULT_SHRINK_TIME
+)
+@options.seconds(
+    "--shrink-budget",
+    "Wall time of the whole shrink phase, shared by all counterexamples and workers "
+    "[the standard preset's].",
+)
 @options.seconds("--time-budget", "Stop scheduling batches after this long (this run).")
 @click.option(
     "--sweep",
@@ -67,6 +74,7 @@ def survey_cmd(
     workers,
     batch_timeout,
     shrink_time,
+    shrink_budget,
     time_budget,
     sweeps,
     sweep_cases,
@@ -87,6 +95,7 @@ def survey_cmd(
             workers=workers,
             batch_timeout=batch_timeout,
             shrink_time=shrink_time,
+            shrink_budget=shrink_budget,
             time_budget=time_budget,
             measure=True,
             sweeps=sweeps,
