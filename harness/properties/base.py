@@ -10,6 +10,18 @@ Merging must not depend on the order batches finish in, so results do not depend
 of workers. Counts are integers; :class:`Metric` keeps its sum *exactly* (an integer multiple of
 2^-1126, the smallest power of two below every float64 subnormal times 2^-53) instead of a
 rounded float, and its worst case is chosen by value with ties broken by the case reference.
+A :class:`BatchOutcome`'s worst violation (:class:`Worst`) is chosen the same way: by score,
+ties to the smaller case index.
+
+Scores
+------
+Every property that can fail ranks its violations by a per-case score, larger is worse
+(:attr:`Property.score_description` says what it measures: an error over its tolerance, a
+bound ratio, a depth behind the origin). The runner stores the first violation of a task and,
+beside it, the worst one over all the batches of the property and target
+(docs/design.md section 7.2). A claim without a magnitude (a hit on a degenerate face, two
+calls that answer differently) scores nothing: its violations rank equally, and the first one
+is also the worst.
 """
 
 from __future__ import annotations
@@ -23,7 +35,7 @@ from typing import Any, ClassVar, Literal
 
 import numpy as np
 
-from harness.targets import TargetInfo
+from harness.targets import Contract, TargetInfo, contract_of
 from robustray.errors import InvalidArgument, describe
 
 __all__ = [
@@ -33,6 +45,7 @@ __all__ = [
     "BatchOutcome",
     "Metric",
     "Property",
+    "Worst",
     "get_property",
     "unregister",
     "register",
@@ -276,6 +289,77 @@ def _json_float(x: float | None) -> float | str | None:
     return "inf" if x > 0 else "-inf"
 
 
+def _remap_worst(m: Metric, indices: list[int]) -> Metric:
+    """A copy of ``m`` whose worst-case reference, an index into ``batch.take(indices)``, is
+    the index in the full batch."""
+    if m.worst is None or not m.worst.isdigit():
+        return m
+    out = m.merge(Metric())
+    out.worst = str(indices[int(m.worst)])
+    return out
+
+
+@dataclass(frozen=True)
+class Worst:
+    """The worst violating case of a batch: its flat index and its score.
+
+    ``score`` is None for a violation the property gives no score (a claim without a
+    magnitude, or a scene whose call raised): such a violation ranks below every scored one.
+    Ties go to the smaller index, so merging parts of a batch does not depend on their order.
+    """
+
+    index: int
+    score: float | None
+
+    def rank(self) -> tuple[bool, float, int]:
+        """Sort key, larger is worse: scored before unscored, then the score, then the
+        smaller index."""
+        return (
+            self.score is not None,
+            -math.inf if self.score is None else self.score,
+            -self.index,
+        )
+
+    def worse(self, other: Worst | None) -> Worst:
+        """The worse of the two (``other`` may be None)."""
+        return self if other is None or self.rank() >= other.rank() else other
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "index": self.index,
+            "score": None if self.score is None else float.hex(self.score),
+            "score_decimal": _json_float(self.score),
+        }
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any] | None) -> Worst | None:
+        if data is None:
+            return None
+        score = data["score"]
+        return cls(int(data["index"]), None if score is None else float.fromhex(score))
+
+
+def _worst_of(violated: np.ndarray, score: object | None) -> Worst | None:
+    """The worst of the violating cases ``violated`` (flat bool) by ``score`` (one per case,
+    NaN where there is none; None: no case has one)."""
+    rows = np.flatnonzero(violated)
+    if not rows.size:
+        return None
+    if score is not None:
+        s = np.asarray(score, dtype=np.float64).ravel()
+        if s.shape != violated.shape:
+            raise InvalidArgument(
+                f"score has {s.size} values but violated has {violated.size}; give one score "
+                "per case (NaN where the case has none)"
+            )
+        sv = s[rows]
+        scored = ~np.isnan(sv)
+        if scored.any():
+            k = int(rows[scored][np.argmax(sv[scored])])  # argmax: the first of equal maxima
+            return Worst(k, float(s[k]))
+    return Worst(int(rows[0]), None)
+
+
 @dataclass
 class BatchOutcome:
     """What one property check found on one batch.
@@ -288,6 +372,10 @@ class BatchOutcome:
         Cases where the claim failed (decided by the oracle).
     undecided : int
         Cases the oracle could not decide within its precision cap (counted, never guessed).
+    conventions : int
+        Cases where the only thing wrong was a convention the target's contract declares
+        (a hit at exactly t = 0 on a target whose interval is closed at 0): counted apart,
+        never violations (docs/design.md section 6.6).
     metrics : dict[str, Metric]
         Measured quantities, merged across batches.
     failures : list[int]
@@ -295,6 +383,8 @@ class BatchOutcome:
         at most :data:`MAX_FAILURES`.
     errors : str or None
         Text of the exception if the target (or the check) raised.
+    worst : Worst or None
+        The violating case with the largest score (module docs), None without violations.
     """
 
     cases: int = 0
@@ -303,17 +393,20 @@ class BatchOutcome:
     metrics: dict[str, Metric] = field(default_factory=dict)
     failures: list[int] = field(default_factory=list)
     errors: str | None = None
+    worst: Worst | None = None
+    conventions: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("cases", "violations", "undecided"):
+        for name in ("cases", "violations", "undecided", "conventions"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
                 raise InvalidArgument(f"{name}={describe(v)} must be a non-negative int")
             setattr(self, name, int(v))
-        if self.violations + self.undecided > self.cases:
+        if self.violations + self.undecided + self.conventions > self.cases:
             raise InvalidArgument(
-                f"violations={self.violations} + undecided={self.undecided} exceed "
-                f"cases={self.cases}; each case is one of held, violated, undecided"
+                f"violations={self.violations} + undecided={self.undecided} + "
+                f"conventions={self.conventions} exceed cases={self.cases}; each case is one "
+                "of held, violated, undecided, convention event"
             )
         self.failures = sorted(int(i) for i in self.failures)[:MAX_FAILURES]
 
@@ -323,16 +416,28 @@ class BatchOutcome:
         violated: object,
         undecided: object | None = None,
         metrics: Mapping[str, Metric] | None = None,
+        score: object | None = None,
+        conventions: object | None = None,
     ) -> BatchOutcome:
-        """Build an outcome from boolean per-case arrays (flattened in C order)."""
+        """Build an outcome from boolean per-case arrays (flattened in C order).
+
+        ``score`` (one float per case, NaN where a case has none) ranks the violations; the
+        outcome's :attr:`worst` is the violating case with the largest one.
+        """
         v = np.asarray(violated, dtype=bool).ravel()
-        u = np.zeros_like(v) if undecided is None else np.asarray(undecided, dtype=bool).ravel()
-        if u.shape != v.shape:
+        flags = {}
+        for name, a in (("undecided", undecided), ("conventions", conventions)):
+            flags[name] = np.zeros_like(v) if a is None else np.asarray(a, dtype=bool).ravel()
+            if flags[name].shape != v.shape:
+                raise InvalidArgument(
+                    f"{name} has {flags[name].size} cases but violated has {v.size}; give "
+                    "one flag per case"
+                )
+        u, c = flags["undecided"], flags["conventions"]
+        if (v & u).any() or (v & c).any() or (u & c).any():
             raise InvalidArgument(
-                f"undecided has {u.size} cases but violated has {v.size}; give one flag per case"
+                "a case cannot be both: it is one of violated, undecided or a convention event"
             )
-        if (v & u).any():
-            raise InvalidArgument("a case cannot be both violated and undecided")
         idx = np.flatnonzero(v)[:MAX_FAILURES].tolist()
         return cls(
             cases=int(v.size),
@@ -340,6 +445,8 @@ class BatchOutcome:
             undecided=int(u.sum()),
             metrics=dict(metrics or {}),
             failures=idx,
+            worst=_worst_of(v, score),
+            conventions=int(c.sum()),
         )
 
     def merge(self, other: BatchOutcome) -> BatchOutcome:
@@ -360,17 +467,24 @@ class BatchOutcome:
             metrics=metrics,
             failures=failures,
             errors=errors,
+            worst=self.worst.worse(other.worst) if self.worst is not None else other.worst,
+            conventions=self.conventions + other.conventions,
         )
 
     def remap(self, indices: list[int]) -> BatchOutcome:
-        """This outcome of ``batch.take(indices)`` expressed in the full batch's indices."""
+        """This outcome of ``batch.take(indices)`` expressed in the full batch's indices: the
+        failures and each metric's worst case (a case index of the part) alike."""
         return BatchOutcome(
             cases=self.cases,
             violations=self.violations,
             undecided=self.undecided,
-            metrics=self.metrics,
+            metrics={k: _remap_worst(m, indices) for k, m in self.metrics.items()},
             failures=[indices[i] for i in self.failures],
             errors=self.errors,
+            worst=None
+            if self.worst is None
+            else Worst(indices[self.worst.index], self.worst.score),
+            conventions=self.conventions,
         )
 
     def to_json(self) -> dict[str, Any]:
@@ -378,9 +492,11 @@ class BatchOutcome:
             "cases": self.cases,
             "violations": self.violations,
             "undecided": self.undecided,
+            "conventions": self.conventions,
             "metrics": {k: m.to_json() for k, m in sorted(self.metrics.items())},
             "failures": list(self.failures),
             "errors": self.errors,
+            "worst": None if self.worst is None else self.worst.to_json(),
         }
 
     @classmethod
@@ -392,6 +508,9 @@ class BatchOutcome:
             metrics={k: Metric.from_json(v) for k, v in data["metrics"].items()},
             failures=list(data["failures"]),
             errors=data["errors"],
+            worst=Worst.from_json(data.get("worst")),
+            # Records written before convention events were counted have none.
+            conventions=data.get("conventions", 0),
         )
 
 
@@ -435,6 +554,11 @@ class Property:
     hunt_family : str or None
         The family whose ``from_json`` rebuilds the cases :meth:`hunt_strategy` draws
         (default: the first of :attr:`families`).
+    score_description : str or None
+        What the per-case score of a violation measures (larger is worse), which the check
+        passes to :meth:`BatchOutcome.from_mask`; None for a claim without a magnitude, whose
+        violations rank equally (module docs). Every property that can fail states it in its
+        own class, even when it is None.
 
     Methods to implement: :meth:`check` and :meth:`describe_case`; optionally
     :meth:`hunt_strategy` and :meth:`score` for hunting mode.
@@ -451,21 +575,33 @@ class Property:
     cost: ClassVar[float] = 1.0
     family_params: ClassVar[Mapping[str, Mapping[str, Any]]] = {}
     hunt_family: ClassVar[str | None] = None
-    #: Properties the runner reports itself instead of scheduling (api.no_crash, api.no_hang).
+    score_description: ClassVar[str | None] = None
+    #: Properties the runner reports itself instead of scheduling (api.no_crash, api.no_hang,
+    #: api.fp_environment).
     runner_level: ClassVar[bool] = False
 
-    def violates(self, batch: Any, target: Any) -> bool:
-        """``check(batch, target).violations > 0``, with :data:`MEASURE` off so that checks
-        which read it skip their metrics."""
+    def judge(self, batch: Any, target: Any) -> BatchOutcome:
+        """``check(batch, target)`` with :data:`MEASURE` off, so that checks which read it
+        skip their metrics; the verdicts and the worst violation's score are computed all
+        the same (what the shrinker asks, thousands of times per counterexample)."""
         token = MEASURE.set(False)
         try:
-            return self.check(batch, target).violations > 0
+            return self.check(batch, target)
         finally:
             MEASURE.reset(token)
+
+    def violates(self, batch: Any, target: Any) -> bool:
+        """``judge(batch, target).violations > 0``."""
+        return self.judge(batch, target).violations > 0
 
     def applies_to(self, target: TargetInfo) -> bool:
         """Whether the property is about this target (default: by :attr:`level`)."""
         return target.builtin if self.level == "reference" else True
+
+    def contract_reason(self, contract: Contract) -> str | None:
+        """Why the property does not apply to a target with this contract (docs/design.md
+        section 6.6), e.g. ``"contract: tmax none"``; None when it applies (default)."""
+        return None
 
     def skip_reason(self, target: TargetInfo) -> str | None:
         """Why the property is skipped on ``target``, or None when it runs."""
@@ -476,6 +612,9 @@ class Property:
                     f"built-in robustray target, not {target.spec!r}"
                 )
             return f"{self.id} does not apply to target {target.spec!r}"
+        reason = self.contract_reason(contract_of(target))
+        if reason is not None:
+            return reason
         offered = target.capabilities or frozenset()  # None: not probed, nothing known
         missing = sorted(self.requires - offered)
         if missing:
@@ -515,7 +654,8 @@ class Property:
 
 
 class _RunnerProperty(Property):
-    """A property the runner reports from worker deaths rather than from a check."""
+    """A property the runner reports from what it sees of a target (worker deaths, the
+    floating-point environment) rather than from a check."""
 
     level = "intersector"
     families = ()
@@ -540,6 +680,20 @@ class NoCrash(_RunnerProperty):
 class NoHang(_RunnerProperty):
     id = "api.no_hang"
     claim = "The target answers every batch within the per-batch timeout."
+    metrics = {}
+
+
+class FpEnvironment(_RunnerProperty):
+    """Reported by the worker from :mod:`harness.targets.fpenv`: the cases answered by a
+    target call (build, intersect, occluded) after which the floating-point environment
+    differed from the harness's. The harness restores it before judging anything, so the
+    other properties' verdicts on those cases stand."""
+
+    id = "api.fp_environment"
+    claim = (
+        "No call into the target leaves the floating-point environment changed "
+        "(flush-to-zero, denormals-are-zero, rounding mode, exception masks)."
+    )
     metrics = {}
 
 
@@ -584,6 +738,6 @@ def unregister(prop_ids: Iterable[str]) -> None:
 
 
 #: Properties the runner reports itself (never scheduled as tasks).
-RUNNER_PROPERTIES: tuple[Property, ...] = (NoCrash(), NoHang())
+RUNNER_PROPERTIES: tuple[Property, ...] = (NoCrash(), NoHang(), FpEnvironment())
 for _p in RUNNER_PROPERTIES:
     register(_p)
