@@ -19,6 +19,7 @@ __all__ = ["COMMANDS", "main"]
 #: missing optional dependency of one verb does not break the others.
 COMMANDS: dict[str, str] = {
     "bench": "harness.commands.bench:bench",
+    "bug-report": "harness.commands.bugreport:bug_report",
     "campaign": "harness.commands.campaign:campaign",
     "compare": "harness.commands.compare:compare",
     "list": "harness.commands.list:list_cmd",

@@ -1,0 +1,567 @@
+"""File-ready bug reports (``robustray bug-report FILE``) for the ecosystem built-in targets.
+
+From one stored counterexample of a built-in target that wraps a third-party library
+(:data:`harness.targets.ECOSYSTEM_TARGETS`), :func:`write_report` writes two files:
+
+- ``<stem>.py``: a standalone Python script that rebuilds the scene and casts the rays with
+  the library's own public API only (it imports numpy and the library, never robustray),
+  every input a ``float.fromhex`` literal of the exact float32 value the target received,
+  and prints, per ray, what the library answers beside the exact answer;
+- ``<stem>.md``: what fails, the exact oracle's reasoning in one paragraph, the versions and
+  the command that found it.
+
+The rays are those the target received (``target_rays`` of the file: after the property's
+own derivations, e.g. ``tri.behind_origin``'s reversed rays), not the family's draw, so the
+script asks the library exactly what robustray asked it. The exact answer is computed now,
+by :func:`harness.oracle.nearest_hit` (exact rationals) on those rays, and written into the
+script as literals; the reasoning paragraph uses the must-hit certificate of
+:func:`harness.oracle.crossing.crossing` where one holds.
+
+Each library has a writer module (``harness/bugreport/<library>.py``) that knows how its
+adapter calls the library and what it converts (a segment for a ray, t from a hit point,
+tmax applied on the returned t); the script performs the same conversions, in the open, so
+its printed answer is the adapter's answer, which the counterexample recorded.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.metadata
+import json
+import platform
+import textwrap
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from harness.families import array_from_json
+from harness.oracle import nearest_hit
+from harness.oracle.crossing import EDGE, INSIDE_MESH, INTERIOR, NO_WINDING, VERTEX, crossing
+from harness.results import read_json
+from harness.targets import ECOSYSTEM_TARGETS, split_spec
+from robustray.errors import InvalidArgument, describe
+
+__all__ = [
+    "WRITER_MODULES",
+    "Call",
+    "Exact",
+    "Stored",
+    "Writer",
+    "exact_answers",
+    "load_stored",
+    "render",
+    "write_report",
+]
+
+#: Ecosystem built-in target -> the writer module that knows its library.
+WRITER_MODULES: dict[str, str] = {
+    "open3d": "harness.bugreport.open3d",
+    "warp": "harness.bugreport.warp",
+    "mitsuba": "harness.bugreport.mitsuba",
+    "vtk:obb_tree": "harness.bugreport.vtk",
+    "vtk:cell_locator": "harness.bugreport.vtk",
+    "libigl": "harness.bugreport.libigl",
+    "libigl:ray_mesh_intersect": "harness.bugreport.libigl",
+    "libigl:embree": "harness.bugreport.libigl",
+    "pcu": "harness.bugreport.pcu",
+    "trimesh": "harness.bugreport.trimesh",
+    "trimesh:embree": "harness.bugreport.trimesh",
+    "pyvista": "harness.bugreport.pyvista",
+}
+
+
+#: Properties whose claim is that a ray must be reported as a hit (the ones the must-hit
+#: certificate of :func:`harness.oracle.crossing.crossing` speaks to).
+MUST_HIT = ("tri.interior_hit", "tri.watertight_edge", "tri.watertight_vertex", "mesh.no_leak")
+
+
+@dataclass(frozen=True)
+class Writer:
+    """How one target's reproducer calls its library.
+
+    ``code`` is the script's library part: Python source that reads the float32 arrays ``V``
+    (V, 3), ``F`` (F, 3) int32, ``O``, ``D`` (N, 3) and ``TMAX`` (N,) and sets the lists
+    ``face`` (int, -1 on a miss) and ``t`` (float, ``math.inf`` on a miss) in robustray's
+    reading of the library's answer; ``imports`` are its import lines. ``conversions`` are
+    sentences, one per convention the script converts, for the report.
+    """
+
+    library: str
+    distributions: tuple[str, ...]
+    pip: str
+    api: str
+    imports: str
+    code: str
+    conversions: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Call:
+    """One call into the target as recorded: rays exactly as the target received them."""
+
+    method: str
+    origins: np.ndarray
+    directions: np.ndarray
+    tmax: np.ndarray
+
+
+@dataclass
+class Stored:
+    """A counterexample file, read and checked for a bug report."""
+
+    path: Path
+    data: dict[str, Any]
+    target: str
+    base: str
+    params: dict[str, Any]
+    vertices: np.ndarray
+    faces: np.ndarray
+    calls: list[Call]
+    original: bool = False
+    recorded: dict[str, Any] | None = None  # {"prim", "t"} for a one-ray case, else None
+
+    @property
+    def origins(self) -> np.ndarray:
+        return np.concatenate([c.origins for c in self.calls])
+
+    @property
+    def directions(self) -> np.ndarray:
+        return np.concatenate([c.directions for c in self.calls])
+
+    @property
+    def tmax(self) -> np.ndarray:
+        return np.concatenate([c.tmax for c in self.calls])
+
+
+@dataclass
+class Exact:
+    """The exact nearest hit of each ray (:func:`exact_answers`)."""
+
+    face: list[int]
+    t: list[Any]  # gmpy2.mpq, None on a miss
+    tie_faces: list[tuple[int, ...]]
+    kind: list[str | None]
+    certificate: list[str] = field(default_factory=list)
+    must_hit: list[bool] = field(default_factory=list)
+
+
+def _bad(path: Path, why: str) -> InvalidArgument:
+    return InvalidArgument(f"file={str(path)!r} cannot be turned into a bug report: {why}")
+
+
+def load_stored(path: str | Path, *, original: bool = False) -> Stored:
+    """Read the counterexample ``path``; InvalidArgument naming the file and what it lacks
+    when it is not one stored for an ecosystem built-in target, or holds no ``intersect``
+    call (occlusion queries and crashes are not written as reproducers). With ``original``,
+    the case as generated (before shrinking) and the rays the target received for it."""
+    path = Path(path)
+    try:
+        data = read_json(path)
+    except (OSError, ValueError) as exc:
+        raise _bad(path, f"it is not a readable JSON file ({exc})") from exc
+    if not isinstance(data, dict) or "target" not in data or "case" not in data:
+        raise _bad(path, "it is not a counterexample (no 'target' and 'case' keys)")
+    target = data["target"]
+    base, params = split_spec(target)
+    if base not in ECOSYSTEM_TARGETS:
+        raise _bad(
+            path,
+            f"its target {target!r} is not an ecosystem built-in; expected one of "
+            + ", ".join(sorted(ECOSYSTEM_TARGETS)),
+        )
+    rays, answer = data.get("target_rays"), data.get("target_answer")
+    case = data["case"]
+    if original and data.get("shrunk"):
+        case = data.get("original_case") or {}
+        before = data.get("original") or {}
+        rays, answer = before.get("target_rays"), before.get("target_answer")
+    try:
+        arrays = case["arrays"]
+        vertices = array_from_json(arrays["vertices"])
+        faces = array_from_json(arrays["faces"]).astype(np.int32)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise _bad(path, f"its case has no readable vertices and faces ({exc})") from exc
+    if vertices.ndim != 3 or vertices.shape[0] != 1 or vertices.dtype != np.float32:
+        raise _bad(
+            path,
+            f"its case holds vertices of shape {vertices.shape} and dtype {vertices.dtype}; "
+            "expected one float32 scene (1, V, 3)",
+        )
+    calls = []
+    for c in rays or []:
+        if c.get("method") != "intersect":
+            continue
+        o, d, t = (array_from_json(c[k]) for k in ("origins", "directions", "tmax"))
+        calls.append(Call("intersect", o.reshape(-1, 3), d.reshape(-1, 3), t.reshape(-1)))
+    if not calls or not sum(c.tmax.size for c in calls):
+        methods = sorted({c.get("method", "?") for c in rays or []})
+        raise _bad(
+            path,
+            "it records no intersect call into the target (calls: "
+            + (", ".join(methods) or "none")
+            + "); a reproducer replays intersect calls",
+        )
+    stored = Stored(path, data, target, base, params, vertices[0], faces, calls, original)
+    if (
+        isinstance(answer, dict)
+        and {"prim", "t"} <= answer.keys()
+        and stored.tmax.size == 1
+        and not isinstance(answer["prim"], list)
+    ):
+        stored.recorded = {"prim": int(answer["prim"]), "t": _read_float(answer["t"])}
+    return stored
+
+
+def _read_float(text: Any) -> float:
+    """A stored float: a hex string, "inf"/"-inf"/"nan", or a number."""
+    if isinstance(text, str):
+        try:
+            return float.fromhex(text)
+        except ValueError:
+            return float(text)
+    return float(text)
+
+
+def writer_for(stored: Stored) -> Writer:
+    """The writer of the stored target, with the target's parameters."""
+    module = importlib.import_module(WRITER_MODULES[stored.base])
+    try:
+        return module.writer(stored.base, **stored.params)
+    except TypeError as exc:
+        raise _bad(stored.path, f"its target {stored.target!r} has parameters {exc}") from exc
+
+
+def exact_answers(stored: Stored) -> Exact:
+    """The exact nearest hit of every recorded ray, and its must-hit certificate."""
+    v, f = stored.vertices, stored.faces
+    o, d, t = stored.origins, stored.directions, stored.tmax
+    near = nearest_hit(v, f, o, d, t)
+    cert = crossing(v, f, o, d, t, parity=True)
+    return Exact(
+        face=[int(x) for x in near.face],
+        t=list(near.t),
+        tie_faces=[tuple(int(i) for i in x) for x in near.tie_faces],
+        kind=list(near.kind),
+        certificate=[_certificate(cert, i, v, f, o[i], d[i], near) for i in range(o.shape[0])],
+        must_hit=[bool(x) for x in cert.must_hit],
+    )
+
+
+def _q(t: Any) -> str:
+    """An exact rational as text: ``p/q``, or ``p`` for an integer."""
+    return str(t.numerator) if t.denominator == 1 else f"{t.numerator}/{t.denominator}"
+
+
+def _fmt_t(t: Any) -> str:
+    """An exact t: the rational, and its nearest double in hex."""
+    return f"{_q(t)} (~ {float(t)!r}, {float(t).hex()})"
+
+
+def _faces_text(faces: tuple[int, ...]) -> str:
+    return "face " + str(faces[0]) if len(faces) == 1 else "faces " + ", ".join(map(str, faces))
+
+
+def _shared(v: np.ndarray, f: np.ndarray, faces: tuple[int, ...]) -> list[int]:
+    """Vertex indices (of the first face) whose position all ``faces`` share."""
+    first = f[faces[0]]
+    out = []
+    for k in first:
+        p = v[k]
+        if all(any(np.array_equal(v[j], p) for j in f[g]) for g in faces):
+            out.append(int(k))
+    return out
+
+
+def _certificate(cert, i: int, v, f, o, d, near) -> str:
+    """One paragraph: why the exact answer of ray ``i`` is what it is."""
+    kind = int(cert.kind[i])
+    t = near.t[i]
+    ties = tuple(int(x) for x in near.tie_faces[i])
+    where = f"at exact t = {_fmt_t(t)}" if t is not None else ""
+    if kind == INTERIOR:
+        return (
+            f"The ray meets the open interior of face {int(cert.face[i])} {where}, within "
+            "its [0, tmax] interval and away from every edge: any ray caster must report a "
+            "hit there, whatever its edge rules."
+        )
+    if kind == EDGE:
+        edge = _shared(v, f, ties) if len(ties) > 1 else []
+        between = f" between vertices {edge[0]} and {edge[1]}" if len(edge) == 2 else ""
+        return (
+            f"The ray passes exactly through the edge{between}, shared by {_faces_text(ties)}, "
+            f"{where}. The two faces' third vertices lie strictly on opposite sides of the "
+            "plane through the edge and the ray's direction, so seen along the ray the faces "
+            "cover a neighbourhood of the crossing point: every ray near this one meets one "
+            "of their interiors, and a watertight ray caster must report one of them."
+        )
+    if kind == VERTEX:
+        shared = _shared(v, f, ties) if ties else []
+        vx = f" {shared[0]}" if len(shared) == 1 else ""
+        w = int(cert.winding[i])
+        winds = "once" if abs(w) == 1 else f"{abs(w)} times"
+        return (
+            f"The ray passes exactly through vertex{vx} {where}. The {len(ties)} faces around "
+            f"it ({_faces_text(ties)}) form a closed, consistently oriented fan that, seen "
+            f"along the ray, winds {winds} around it, all "
+            "facing the same way: they cover a neighbourhood of the vertex exactly once, so "
+            "a watertight ray caster must report one of them."
+        )
+    if kind == INSIDE_MESH:
+        w = int(cert.mesh_winding[i])
+        count = (
+            f"its exact winding number is {w}"
+            if w != NO_WINDING
+            else "a generic ray from it crosses the surface an odd number of times"
+        )
+        return (
+            "The origin lies strictly inside the closed mesh (every edge is shared by exactly "
+            f"two faces; {count}) and tmax is infinite, so every ray from it must leave "
+            f"through some face; the nearest is {_faces_text(ties)} {where}."
+        )
+    reason = str(cert.reason_name[i]).replace("_", " ")
+    if t is None:
+        return (
+            "The exact ray/triangle tests in rationals find no face at 0 < t <= tmax: the "
+            f"ray misses every face (the oracle's classification: {reason})."
+        )
+    return (
+        f"The exact ray/triangle tests in rationals put the nearest hit on "
+        f"{_faces_text(ties)} ({near.kind[i]}) {where}. No must-hit certificate holds "
+        f"({reason}), so a miss may be allowed, but a hit elsewhere or at another t is not "
+        "the exact answer."
+    )
+
+
+def _hex_list(a: np.ndarray, per_line: int) -> str:
+    vals = [f'"{float(x).hex()}"' for x in np.asarray(a, np.float64).reshape(-1).tolist()]
+    rows = [", ".join(vals[i : i + per_line]) for i in range(0, len(vals), per_line)]
+    return "\n".join(f"    {r}," for r in rows)
+
+
+def _exact_literal(stored: Stored, exact: Exact) -> str:
+    lines = []
+    for i, (face, t, ties) in enumerate(zip(exact.face, exact.t, exact.tie_faces, strict=True)):
+        if t is None:
+            lines.append(f"    # ray {i}: no face at exact 0 < t <= tmax")
+            lines.append("    (-1, (), None, math.inf),")
+        else:
+            lines.append(
+                f"    # ray {i}: nearest {_faces_text(ties)} ({exact.kind[i]}) at exact t = {_q(t)}"
+            )
+            lines.append(f'    ({face}, {ties!r}, "{_q(t)}", ')
+            lines[-1] += f'float.fromhex("{float(t).hex()}")),'
+    return "\n".join(lines)
+
+
+def title(stored: Stored, writer: Writer) -> str:
+    claim = stored.data.get("property", "?")
+    return f"{writer.library}: {claim} fails ({stored.target})"
+
+
+def script(stored: Stored, writer: Writer, exact: Exact) -> str:
+    """The standalone reproducer's source."""
+    prop = stored.data.get("property", "?")
+    conv = "".join(
+        textwrap.fill(c, 96, initial_indent="# - ", subsequent_indent="#   ") + "\n"
+        for c in writer.conversions
+    )
+    claim = textwrap.fill(f"Property {prop}: {stored.data.get('claim', '')}", 92)
+    faces = textwrap.fill(
+        repr(stored.faces.tolist()), 92, initial_indent="    ", subsequent_indent="    "
+    )
+    intro = textwrap.fill(
+        "Standalone reproducer written by `robustray bug-report`: it needs numpy and "
+        f"{writer.library} only (`{writer.pip}`). Every input is the exact float32 value "
+        "the ray caster received, written as a float.fromhex literal.",
+        92,
+    )
+    api = textwrap.fill(
+        f"{writer.library}'s answer through {writer.api}, read as robustray reads it:",
+        96,
+        initial_indent="# ",
+        subsequent_indent="# ",
+    )
+    stdlib = "import importlib.metadata\n" if "importlib.metadata" in writer.code else ""
+    return f'''#!/usr/bin/env python3
+"""{title(stored, writer)}
+
+{intro}
+
+{claim}
+"""
+
+{stdlib}import math
+
+import numpy as np
+{writer.imports}
+
+
+def f32(values):
+    return np.array([float.fromhex(h) for h in values], dtype=np.float32)
+
+
+V = f32([
+{_hex_list(stored.vertices, 3)}
+]).reshape(-1, 3)
+F = np.array(
+{faces},
+    dtype=np.int32,
+).reshape(-1, 3)
+O = f32([
+{_hex_list(stored.origins, 3)}
+]).reshape(-1, 3)
+D = f32([
+{_hex_list(stored.directions, 3)}
+]).reshape(-1, 3)
+TMAX = f32([
+{_hex_list(stored.tmax, 4)}
+])
+
+# The exact answer, per ray: (nearest face, every face at that t, exact t, its nearest
+# double). Computed by robustray's exact oracle (ray/triangle tests in exact rationals on
+# these float32 inputs; a hit needs 0 < t <= tmax) and written here as literals.
+EXACT = [
+{_exact_literal(stored, exact)}
+]
+
+{api}
+{conv}{writer.code.rstrip()}
+
+print("{writer.library}", VERSION)
+for i in range(len(O)):
+    ef, ties, et, et_float = EXACT[i]
+    lib = f"face={{face[i]}} t={{float(t[i]).hex()}}"
+    want = f"face={{ef}} t={{et}} ({{et_float.hex()}})" if et else "miss"
+    wrong = (face[i] >= 0) != (ef >= 0) or (ef >= 0 and face[i] not in ties)
+    mark = "   <- differs" if wrong else ""
+    print(f"ray {{i}}: {writer.library}: {{lib}} | exact: {{want}}{{mark}}")
+'''
+
+
+def _version(writer: Writer, stored: Stored) -> str:
+    """The library's version: as recorded beside the counterexample (campaign.json), else as
+    installed now."""
+    recorded = {}
+    info = stored.path.parent.parent / "campaign.json"
+    if info.is_file():
+        try:
+            rec = read_json(info).get("targets", {}).get(stored.target, {})
+            recorded = rec.get("version") or {}
+        except (OSError, ValueError, AttributeError):
+            recorded = {}
+    parts = []
+    for dist in writer.distributions:
+        version = recorded.get(dist)
+        if version is None:
+            try:
+                version = importlib.metadata.version(dist)
+            except importlib.metadata.PackageNotFoundError:
+                version = "not installed here"
+        parts.append(f"{dist} {version}")
+    return ", ".join(parts)
+
+
+def found_by(stored: Stored) -> str:
+    """The command that found the counterexample, from its results directory when it holds
+    the run's spec, else the campaign that regenerates the case's batch."""
+    d = stored.data
+    out = stored.path.parent.parent
+    verify = out / "verify.json"
+    spec: dict[str, Any] = {}
+    if (out / "campaign.json").is_file():
+        try:
+            spec = read_json(out / "campaign.json").get("spec", {})
+        except (OSError, ValueError, AttributeError):
+            spec = {}
+    seed = spec.get("seed", d.get("seed", 0))
+    cases = spec.get("cases")
+    if verify.is_file():
+        cmd = f"robustray verify '{stored.target}' --seed {seed}"
+        return cmd + (f" --cases {cases}" if cases else "")
+    cmd = (
+        f"robustray campaign --target '{stored.target}' --property {d.get('property')} "
+        f"--family {d.get('family')} --seed {seed}"
+    )
+    return cmd + (f" --cases {cases}" if cases else "")
+
+
+def _answer_text(prim: int, t: float) -> str:
+    return "a miss" if prim < 0 else f"face {prim} at t = {t!r} ({t.hex()})"
+
+
+def markdown(stored: Stored, writer: Writer, exact: Exact, script_name: str) -> str:
+    """The report's text."""
+    d = stored.data
+    i = 0
+    exact_text = (
+        "a miss"
+        if exact.t[i] is None
+        else f"{_faces_text(exact.tie_faces[i])} at exact t = {_fmt_t(exact.t[i])}"
+    )
+    n = stored.tmax.size
+    rays = "the ray" if n == 1 else f"ray 0 of the {n} rays"
+    if stored.recorded is not None:
+        got = _answer_text(stored.recorded["prim"], stored.recorded["t"])
+    else:
+        got = "`" + json.dumps(d.get("target_answer"), sort_keys=True)[:400] + "`"
+    conv = "".join(f"- {c}\n" for c in writer.conversions)
+    caution = ""
+    if d.get("property") in MUST_HIT and not exact.must_hit[i]:
+        caution = (
+            "\n**Caution.** The property counted this ray as one that must be hit, but no "
+            "exact must-hit certificate holds for it (the reasoning below): on this case a "
+            "miss is not proven to be a defect. `robustray bug-report --original` writes the "
+            "case as generated, before shrinking.\n"
+        )
+    form = " (the case as generated, before shrinking)" if stored.original else ""
+    return f"""# {title(stored, writer)}{form}
+{caution}
+
+**What fails.** {d.get("claim", "")} (robustray property `{d.get("property")}`, family
+`{d.get("family")}`.) On {rays} of `{script_name}`, {writer.library} ({writer.api}) answers
+{got}; the exact answer is {exact_text}.
+
+**Why the exact answer is right.** {exact.certificate[i]}
+
+**Reproduce.** `python {script_name}` needs numpy and {writer.library} only
+(`{writer.pip}`); it prints, per ray, the library's answer beside the exact one and marks
+the rays where they differ. The inputs are the exact float32 values the library received.
+How the script reads the library's answer:
+
+{conv}
+**Versions.** {_version(writer, stored)}; Python {platform.python_version()}, numpy
+{np.__version__}, {platform.machine()}.
+
+**Found by.** `{found_by(stored)}` (seed {d.get("seed")}, batch {d.get("batch")}, case
+{d.get("index")}; a {d.get("role", "first")} counterexample{", shrunk" if d.get("shrunk") else ""}).
+`robustray replay {stored.path.name}` re-runs it through robustray.
+"""
+
+
+def render(path: str | Path, *, original: bool = False) -> tuple[str, str, str]:
+    """(file stem, script source, markdown) for the counterexample ``path`` (``original``:
+    its case as generated, before shrinking)."""
+    stored = load_stored(path, original=original)
+    writer = writer_for(stored)
+    exact = exact_answers(stored)
+    stem = "bugreport_" + Path(stored.path).stem.replace(".", "_")
+    if stored.original:
+        stem += "__original"
+    src = script(stored, writer, exact)
+    return stem, src, markdown(stored, writer, exact, f"{stem}.py")
+
+
+def write_report(path: str | Path, out: str | Path, *, original: bool = False) -> tuple[Path, Path]:
+    """Write ``<stem>.py`` and ``<stem>.md`` for the counterexample ``path`` into ``out``
+    (created if needed); returns their paths. ``original``: the case before shrinking."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InvalidArgument(f"out={describe(str(out))} must be a directory")
+    stem, src, text = render(path, original=original)
+    out.mkdir(parents=True, exist_ok=True)
+    py, md = out / f"{stem}.py", out / f"{stem}.md"
+    py.write_text(src)
+    md.write_text(text)
+    return py, md

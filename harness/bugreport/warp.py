@@ -1,0 +1,75 @@
+"""Reproducer for the ``warp`` target (``wp.mesh_query_ray`` in a kernel; the calls of
+:mod:`harness.targets.warp`)."""
+
+from __future__ import annotations
+
+from harness.bugreport import Writer
+
+__all__ = ["writer"]
+
+_CODE = """\
+wp.config.log_level = wp.LOG_WARNING
+wp.init()
+DEVICE = {device!r}
+
+
+@wp.kernel
+def closest(
+    mesh: wp.uint64,
+    origins: wp.array(dtype=wp.vec3),
+    directions: wp.array(dtype=wp.vec3),
+    max_t: wp.array(dtype=wp.float32),
+    t_out: wp.array(dtype=wp.float32),
+    face_out: wp.array(dtype=wp.int32),
+):
+    i = wp.tid()
+    q = wp.mesh_query_ray(mesh, origins[i], directions[i], max_t[i])
+    if q.result:
+        t_out[i] = q.t
+        face_out[i] = q.face
+    else:
+        t_out[i] = wp.inf
+        face_out[i] = -1
+
+
+mesh = wp.Mesh(
+    points=wp.array(V, dtype=wp.vec3, device=DEVICE),
+    indices=wp.array(F.reshape(-1), dtype=wp.int32, device=DEVICE),
+)
+# Warp accepts t < max_t: max_t = the next float32 above tmax makes that t <= tmax.
+max_t = np.nextafter(TMAX, np.float32(np.inf))
+t_out = wp.empty(len(O), dtype=wp.float32, device=DEVICE)
+face_out = wp.empty(len(O), dtype=wp.int32, device=DEVICE)
+wp.launch(
+    closest,
+    dim=len(O),
+    inputs=[
+        mesh.id,
+        wp.array(O, dtype=wp.vec3, device=DEVICE),
+        wp.array(D, dtype=wp.vec3, device=DEVICE),
+        wp.array(max_t, dtype=wp.float32, device=DEVICE),
+    ],
+    outputs=[t_out, face_out],
+    device=DEVICE,
+)
+face = [int(x) for x in face_out.numpy()]
+t = [float(x) for x in t_out.numpy()]
+VERSION = wp.config.version
+"""
+
+
+def writer(base: str, device: str = "cpu") -> Writer:
+    """The reproducer of the ``warp`` target on Warp device ``device``."""
+    return Writer(
+        library="Warp",
+        distributions=("warp-lang",),
+        pip="pip install warp-lang numpy",
+        api=f"`wp.mesh_query_ray` in a kernel on device {device!r}",
+        imports="import warp as wp",
+        code=_CODE.format(device=device),
+        conversions=(
+            "tmax: Warp's max_t is exclusive (t < max_t); max_t = nextafter(tmax, +inf) "
+            "asks for t <= tmax, as robustray's adapter does.",
+            "A miss (q.result false) is written as face -1, t = inf by the kernel.",
+        ),
+    )
