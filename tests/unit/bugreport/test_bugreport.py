@@ -287,3 +287,36 @@ def test_script_is_valid_python_without_the_library(tmp_path, spec):
     _, src, text = render(path)
     compile(src, "reproducer.py", "exec")
     assert "answers\na miss" in text or "answers a miss" in text.replace("\n", " ")
+
+
+@pytest.mark.slow
+def test_stored_campaign_counterexample_reproduces(tmp_path):
+    """A counterexample as a campaign stores it (libigl on the tiny-triangle family; about
+    45 s): both forms, shrunk and original, reproduce the recorded answer."""
+    _require(("igl",))
+    from harness.campaign.runner import run_campaign
+    from harness.campaign.spec import CampaignSpec
+
+    spec = CampaignSpec(
+        targets=("libigl",),
+        properties=("tri.interior_hit",),
+        families=("tiny",),
+        cases=40,
+        batch_size=40,
+        workers=1,
+        shrink_time=5.0,
+    )
+    result = run_campaign(spec, tmp_path / "run", log=lambda msg: None, measure=False)
+    (row,) = [r for r in result.summary["properties"] if r["id"] == "tri.interior_hit"]
+    assert row["status"] == "fail", row
+    path = tmp_path / "run" / row["counterexamples"][0]
+    data = json.loads(path.read_text())
+    for original in (False, True):
+        py, md = write_report(path, tmp_path / "out", original=original)
+        out, rows = run_script(py, tmp_path)
+        recorded = data["original"]["target_answer"] if original else data["target_answer"]
+        ((_, face, t, _),) = rows
+        assert int(face) == recorded["prim"] and t == recorded["t"], (out, recorded)
+        text = md.read_text()
+        assert "robustray campaign --target 'libigl' --property tri.interior_hit" in text
+        assert "libigl 2." in text  # the version recorded in campaign.json
