@@ -321,6 +321,17 @@ def _certificate(cert, i: int, v, f, o, d, near) -> str:
             f"through some face; the nearest is {_faces_text(ties)} {where}."
         )
     reason = str(cert.reason_name[i]).replace("_", " ")
+    if not np.isfinite(np.concatenate([o, d])).all():
+        return (
+            "The ray has a NaN or infinite component, so o + t d is no point of space for any "
+            "t > 0: it meets no face, and the exact answer is a miss (robustray's claim for "
+            "such rays is that they are answered as a miss, without raising)."
+        )
+    if not np.any(d):
+        return (
+            "The direction is zero, so the ray is the single point o for every t: it crosses "
+            "no face, and the exact answer is a miss."
+        )
     if t is None:
         return (
             "The exact ray/triangle tests in rationals find no face at 0 < t <= tmax: the "
@@ -506,38 +517,45 @@ def markdown(stored: Stored, writer: Writer, exact: Exact, script_name: str) -> 
         got = _answer_text(stored.recorded["prim"], stored.recorded["t"])
     else:
         got = "`" + json.dumps(d.get("target_answer"), sort_keys=True)[:400] + "`"
-    conv = "".join(f"- {c}\n" for c in writer.conversions)
     caution = ""
     if d.get("property") in MUST_HIT and not exact.must_hit[i]:
         caution = (
-            "\n**Caution.** The property counted this ray as one that must be hit, but no "
-            "exact must-hit certificate holds for it (the reasoning below): on this case a "
-            "miss is not proven to be a defect. `robustray bug-report --original` writes the "
-            "case as generated, before shrinking.\n"
+            "**Caution.** The property counted this ray as one that must be hit, but no exact "
+            "must-hit certificate holds for it (the reasoning below): on this case a miss is "
+            "not proven to be a defect. `robustray bug-report --original` writes the case as "
+            "generated, before shrinking."
         )
     form = " (the case as generated, before shrinking)" if stored.original else ""
-    return f"""# {title(stored, writer)}{form}
-{caution}
-
-**What fails.** {d.get("claim", "")} (robustray property `{d.get("property")}`, family
-`{d.get("family")}`.) On {rays} of `{script_name}`, {writer.library} ({writer.api}) answers
-{got}; the exact answer is {exact_text}.
-
-**Why the exact answer is right.** {exact.certificate[i]}
-
-**Reproduce.** `python {script_name}` needs numpy and {writer.library} only
-(`{writer.pip}`); it prints, per ray, the library's answer beside the exact one and marks
-the rays where they differ. The inputs are the exact float32 values the library received.
-How the script reads the library's answer:
-
-{conv}
-**Versions.** {_version(writer, stored)}; Python {platform.python_version()}, numpy
-{np.__version__}, {platform.machine()}.
-
-**Found by.** `{found_by(stored)}` (seed {d.get("seed")}, batch {d.get("batch")}, case
-{d.get("index")}; a {d.get("role", "first")} counterexample{", shrunk" if d.get("shrunk") else ""}).
-`robustray replay {stored.path.name}` re-runs it through robustray.
-"""
+    shrunk = ", shrunk" if d.get("shrunk") and not stored.original else ""
+    paragraphs = [
+        caution,
+        f"**What fails.** {d.get('claim', '')} (robustray property `{d.get('property')}`, "
+        f"family `{d.get('family')}`.) On {rays} of `{script_name}`, {writer.library} "
+        f"({writer.api}) answers {got}; the exact answer is {exact_text}.",
+        f"**Why the exact answer is right.** {exact.certificate[i]}",
+        f"**Reproduce.** `python {script_name}` needs numpy and {writer.library} only "
+        f"(`{writer.pip}`); it prints, per ray, the library's answer beside the exact one and "
+        "marks the rays where they differ. The inputs are the exact float32 values the "
+        "library received. How the script reads the library's answer:",
+    ]
+    text = [f"# {title(stored, writer)}{form}", ""]
+    for par in paragraphs:
+        if par:
+            text += [textwrap.fill(par, 96), ""]
+    text += [
+        textwrap.fill(c, 96, initial_indent="- ", subsequent_indent="  ")
+        for c in writer.conversions
+    ]
+    tail = [
+        f"**Versions.** {_version(writer, stored)}; Python {platform.python_version()}, "
+        f"numpy {np.__version__}, {platform.machine()}.",
+        f"**Found by.** `{found_by(stored)}` (seed {d.get('seed')}, batch {d.get('batch')}, "
+        f"case {d.get('index')}; a {d.get('role', 'first')} counterexample{shrunk}). "
+        f"`robustray replay {stored.path.name}` re-runs it through robustray.",
+    ]
+    for par in tail:
+        text += ["", textwrap.fill(par, 96, break_on_hyphens=False, break_long_words=False)]
+    return "\n".join(text) + "\n"
 
 
 def render(path: str | Path, *, original: bool = False) -> tuple[str, str, str]:
