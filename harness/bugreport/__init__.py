@@ -120,6 +120,7 @@ class Stored:
     faces: np.ndarray
     calls: list[Call]
     original: bool = False
+    skipped_methods: list[str] = field(default_factory=list)  # calls not replayed (occluded)
     recorded: dict[str, Any] | None = None  # {"prim", "t"} for a one-ray case, else None
 
     @property
@@ -190,8 +191,10 @@ def load_stored(path: str | Path, *, original: bool = False) -> Stored:
             "expected one float32 scene (1, V, 3)",
         )
     calls = []
+    skipped = []
     for c in rays or []:
         if c.get("method") != "intersect":
+            skipped.append(str(c.get("method")))
             continue
         o, d, t = (array_from_json(c[k]) for k in ("origins", "directions", "tmax"))
         calls.append(Call("intersect", o.reshape(-1, 3), d.reshape(-1, 3), t.reshape(-1)))
@@ -204,6 +207,7 @@ def load_stored(path: str | Path, *, original: bool = False) -> Stored:
             + "); a reproducer replays intersect calls",
         )
     stored = Stored(path, data, target, base, params, vertices[0], faces, calls, original)
+    stored.skipped_methods = sorted(set(skipped))
     if (
         isinstance(answer, dict)
         and {"prim", "t"} <= answer.keys()
@@ -538,6 +542,21 @@ def markdown(stored: Stored, writer: Writer, exact: Exact, script_name: str) -> 
         "marks the rays where they differ. The inputs are the exact float32 values the "
         "library received. How the script reads the library's answer:",
     ]
+    calls = len(stored.calls)
+    if calls > 1:
+        paragraphs.insert(
+            -1,
+            f"The target received these rays in {calls} intersect calls; the script casts them "
+            "in one batch, so a library whose answer depends on the batch may answer "
+            "otherwise (`robustray replay` makes the calls one by one).",
+        )
+    skipped = stored.skipped_methods
+    if skipped:
+        paragraphs.insert(
+            -1,
+            "The property also asked the target " + ", ".join(skipped) + " queries, which the "
+            "script does not make: it replays the intersect calls only.",
+        )
     text = [f"# {title(stored, writer)}{form}", ""]
     for par in paragraphs:
         if par:

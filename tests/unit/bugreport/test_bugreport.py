@@ -320,3 +320,37 @@ def test_stored_campaign_counterexample_reproduces(tmp_path):
         text = md.read_text()
         assert "robustray campaign --target 'libigl' --property tri.interior_hit" in text
         assert "libigl 2." in text  # the version recorded in campaign.json
+
+
+def test_several_calls_are_cast_in_one_batch_and_said_so(tmp_path):
+    """Rays of several intersect calls become one batch; occluded calls are not replayed,
+    and the report says both."""
+    o, d, t = OUTSIDE
+    call = {
+        "origins": array_to_json(o),
+        "directions": array_to_json(d),
+        "tmax": array_to_json(t),
+    }
+    body = {
+        "property": "api.occluded_consistent",
+        "target": "open3d",
+        "family": "planted",
+        "case": {
+            "arrays": {"vertices": array_to_json(UNIT[None]), "faces": array_to_json(ONE_FACE)}
+        },
+        "target_rays": [
+            {"method": "intersect", **call},
+            {"method": "occluded", **call},
+            {"method": "intersect", **call},
+        ],
+        "target_answer": {"hit": [False], "occluded": [True]},
+    }
+    path = tmp_path / "case.json"
+    path.write_text(json.dumps(body))
+    stored = load_stored(path)
+    assert stored.origins.shape == (2, 3) and stored.recorded is None
+    _, src, text = render(path)
+    compile(src, "reproducer.py", "exec")
+    flat = text.replace("\n", " ")
+    assert "in 2 intersect calls" in flat and "occluded queries" in flat
+    assert src.count("# ray ") == 2
