@@ -6,11 +6,14 @@ and never repairs an answer, so a defect that a property finds is the library's.
 convention cannot be converted exactly (a segment instead of a ray, a t recomputed from a hit
 point) the adapter's docstring says where rounding enters.
 
-Every adapter declares a ``contract`` (the target contract: ``t_min`` "open" or "closed",
-``tmax`` "native", "clipped" or "none", ``nonfinite`` "miss", "unspecified" or "may_raise",
-``precision``) and a ``version_info()`` hook, and imports its library only when a scene is
-built (:func:`import_library`), so a missing library is a :class:`TargetUnusable` naming the
-extra to install.
+Every adapter declares its conventions as a :class:`~harness.targets.contract.Contract`
+(docs/design.md section 6.6) on the factory, and on the intersector where a parameter changes
+them (Mitsuba's ``robust``), so that properties judge the library by its own documented
+semantics; it has a ``version_info()`` hook, takes its parameters as keyword arguments of the
+factory (``SPEC?key=value``: they are part of the target's id), checks them with the
+``check_*`` helpers here, and imports its library only when a scene is built
+(:func:`import_library`), so a missing library is a :class:`TargetUnusable` naming the extra
+to install.
 """
 
 from __future__ import annotations
@@ -27,7 +30,8 @@ from robustray.errors import InvalidArgument
 from .errors import TargetUnusable
 
 __all__ = [
-    "check_choice",
+    "check_bool",
+    "check_string",
     "check_tolerance",
     "clip_to_tmax",
     "distribution_versions",
@@ -120,13 +124,22 @@ def t_from_points(points: np.ndarray, origins: np.ndarray, directions: np.ndarra
         return np.einsum("ij,ij->i", x - o, d) / np.einsum("ij,ij->i", d, d)
 
 
-def check_choice(target: str, name: str, value: object, choices: tuple) -> None:
-    """InvalidArgument unless ``value`` is one of ``choices``."""
-    if value not in choices:
+def check_bool(target: str, name: str, value: object) -> bool:
+    """``value``, or InvalidArgument unless it is a bool (``true``/``false`` in a spec)."""
+    if not isinstance(value, bool):
         raise InvalidArgument(
-            f"target {target!r}: parameter {name}={value!r} must be one of "
-            + ", ".join(repr(c) for c in choices)
+            f"target {target!r}: parameter {name}={value!r} must be true or false"
         )
+    return value
+
+
+def check_string(target: str, name: str, value: object) -> str:
+    """``value``, or InvalidArgument unless it is a non-empty string."""
+    if not isinstance(value, str) or not value:
+        raise InvalidArgument(
+            f"target {target!r}: parameter {name}={value!r} must be a non-empty string"
+        )
+    return value
 
 
 def check_tolerance(target: str, name: str, value: object) -> float:

@@ -43,27 +43,23 @@ import functools
 
 import numpy as np
 
+from .contract import Contract
 from .ecosystem import (
+    check_bool,
     clip_to_tmax,
     distribution_versions,
     import_library,
     miss_answer,
     t_from_points,
 )
-from .errors import TargetUnusable
 
 __all__ = ["CHUNK", "TrimeshIntersector", "embree_factory", "factory", "version_info"]
 
 #: Rays per call of the numpy engine (its memory grows as rays x candidate faces).
 CHUNK = 500
 
-CONTRACT = {"t_min": "closed", "tmax": "clipped", "nonfinite": "may_raise", "precision": "float64"}
-EMBREE_CONTRACT = {
-    "t_min": "closed",
-    "tmax": "clipped",
-    "nonfinite": "miss",
-    "precision": "float32",
-}
+CONTRACT = Contract(t_min="closed", tmax="clipped", nonfinite="may_raise", precision="float64")
+EMBREE_CONTRACT = Contract(t_min="closed", tmax="clipped", nonfinite="miss", precision="float32")
 
 
 @functools.cache
@@ -76,7 +72,7 @@ def version_info() -> dict[str, str]:
     return distribution_versions("trimesh", "rtree", "embreex")
 
 
-def first_hits(intersector, origins, directions, chunk: int | None) -> dict[str, np.ndarray]:
+def _first_hits(intersector, origins, directions, chunk: int | None) -> dict[str, np.ndarray]:
     """trimesh's closest hit per ray: prim and t from ``intersects_id``'s locations (float64).
 
     ``chunk`` rays per call (None: one call).
@@ -109,7 +105,7 @@ class TrimeshIntersector:
         self.engine = engine
         self.name = "trimesh" if engine == "numpy" else "trimesh:embree"
         self.contract = CONTRACT if engine == "numpy" else EMBREE_CONTRACT
-        self.precision = self.contract["precision"]
+        self.precision = self.contract.precision
         mesh = trimesh.Trimesh(
             np.asarray(vertices, np.float64),
             np.asarray(faces, np.int64),
@@ -123,12 +119,7 @@ class TrimeshIntersector:
             ).RayMeshIntersector(mesh)
             self._chunk = CHUNK
         else:
-            if not isinstance(scale_to_box, bool):
-                raise TargetUnusable(
-                    f"target {self.name!r}: parameter scale_to_box={scale_to_box!r} must be "
-                    "true or false"
-                )
-            self.scale_to_box = scale_to_box
+            self.scale_to_box = check_bool(self.name, "scale_to_box", scale_to_box)
             self._ray = import_library(
                 "trimesh.ray.ray_pyembree", target=self.name, extra="trimesh"
             ).RayMeshIntersector(mesh, scale_to_box=scale_to_box)
@@ -140,7 +131,7 @@ class TrimeshIntersector:
 
     def intersect(self, origins, directions, tmax) -> dict[str, np.ndarray]:
         """trimesh's closest hit, t from its location, clipped at tmax (module docs)."""
-        return clip_to_tmax(first_hits(self._ray, origins, directions, self._chunk), tmax)
+        return clip_to_tmax(_first_hits(self._ray, origins, directions, self._chunk), tmax)
 
 
 def factory(vertices: np.ndarray, faces: np.ndarray) -> TrimeshIntersector:
@@ -159,6 +150,6 @@ factory.name = "trimesh"
 embree_factory.name = "trimesh:embree"
 for _factory, _contract in ((factory, CONTRACT), (embree_factory, EMBREE_CONTRACT)):
     _factory.contract = _contract
-    _factory.precision = _contract["precision"]
+    _factory.precision = _contract.precision
     _factory.version_info = version_info
 del _factory, _contract
