@@ -21,6 +21,7 @@ import os
 import re
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -35,6 +36,7 @@ from harness.targets.errors import TargetUnusable
 from robustray.errors import InvalidArgument
 
 load_catalogue()
+ROOT = Path(__file__).resolve().parents[3]
 
 UNIT = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
 TINY = UNIT * np.float32(2.0**-14)
@@ -354,3 +356,30 @@ def test_several_calls_are_cast_in_one_batch_and_said_so(tmp_path):
     flat = text.replace("\n", " ")
     assert "in 2 intersect calls" in flat and "occluded queries" in flat
     assert src.count("# ray ") == 2
+
+
+SURVEY = ROOT / "docs" / "findings" / "survey"
+STORED = sorted(
+    p
+    for p in SURVEY.glob("*/*.json")
+    if p.parent.name.replace("_", ":", 1) in ECOSYSTEM_TARGETS or p.parent.name in ECOSYSTEM_TARGETS
+)
+#: target -> the modules its reproducer imports
+MODULES = {spec.partition("?")[0]: mods for spec, (mods, *_) in PLANTED.items()}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path", STORED, ids=lambda p: f"{p.parent.name}/{p.stem[:40]}")
+def test_stored_survey_counterexamples_reproduce(tmp_path, path):
+    """Every counterexample the survey stored for an ecosystem target (docs/findings/survey):
+    its script prints the answer the campaign recorded, bit for bit."""
+    data = json.loads(path.read_text())
+    _require(MODULES[data["target"].partition("?")[0]])
+    stored = load_stored(path)
+    py, _ = write_report(path, tmp_path)
+    out, rows = run_script(py, tmp_path)
+    assert len(rows) == stored.tmax.size, out
+    if stored.recorded is not None:
+        ((_, face, t, _),) = rows
+        assert int(face) == stored.recorded["prim"], out
+        assert t == data["target_answer"]["t"], (out, data["target_answer"])
