@@ -478,6 +478,11 @@ def _version(writer: Writer, stored: Stored) -> str:
     return ", ".join(parts)
 
 
+def _has_spec(stored: Stored) -> bool:
+    """Whether the results directory of the file holds its run's spec (campaign.json)."""
+    return (stored.path.parent.parent / "campaign.json").is_file()
+
+
 def found_by(stored: Stored) -> str:
     """The command that found the counterexample, from its results directory when it holds
     the run's spec, else the campaign that regenerates the case's batch."""
@@ -568,7 +573,8 @@ def markdown(stored: Stored, writer: Writer, exact: Exact, script_name: str) -> 
     tail = [
         f"**Versions.** {_version(writer, stored)}; Python {platform.python_version()}, "
         f"numpy {np.__version__}, {platform.machine()}.",
-        f"**Found by.** `{found_by(stored)}` (seed {d.get('seed')}, batch {d.get('batch')}, "
+        f"**{'Found by' if _has_spec(stored) else 'Task (no run spec beside the file)'}.** "
+        f"`{found_by(stored)}` (seed {d.get('seed')}, batch {d.get('batch')}, "
         f"case {d.get('index')}; a {d.get('role', 'first')} counterexample{shrunk}). "
         f"`robustray replay {stored.path.name}` re-runs it through robustray.",
     ]
