@@ -146,6 +146,9 @@ class _Group:
     crashes: list[dict[str, Any]] = field(default_factory=list)
     unresolved: list[dict[str, Any]] = field(default_factory=list)
     parts: list[list[int]] = field(default_factory=list)  # still to run after a death
+    #: The first death of each kind ("crash", "hang"): kept so that a death no part of the
+    #: batch reproduces is still recorded (:meth:`_Run._finish`).
+    deaths: dict[str, dict[str, Any]] = field(default_factory=dict)
     elapsed: float = 0.0
     fp_environment: dict[str, Any] | None = None  # cases whose calls changed it (merged)
 
@@ -469,6 +472,7 @@ class _Run:
 
     def _death(self, g: _Group, ev: Event, indices: list[int]) -> None:
         kind = "hang" if ev.kind == "timeout" else "crash"
+        g.deaths.setdefault(kind, {"kind": kind, "cases": len(indices), "exitcode": ev.exitcode})
         if len(g.crashes) >= self.spec.max_crash_rays:
             g.unresolved.append({"kind": kind, "cases": len(indices)})
         elif len(indices) == 1:
@@ -494,6 +498,17 @@ class _Run:
                 f"{prop_id}: {job['target']} {verb} on case {c['index']} of "
                 f"{job['property']}/{job['family']} batch {job['batch']}: {name}"
             )
+        # A worker that died on the batch while none of its parts dies again alone (a crash
+        # that depends on the process's state: what earlier calls built or leaked) is still
+        # the target's api.no_crash / api.no_hang violation, never silently a pass.
+        explained = {c["kind"] for c in g.crashes} | {u["kind"] for u in g.unresolved}
+        unreproduced = [d for k, d in sorted(g.deaths.items()) if k not in explained]
+        for d in unreproduced:
+            self.log(
+                f"{_RUNNER_PROPERTY[d['kind']]}: {job['target']}'s worker died "
+                f"({d['kind']}, exit code {d['exitcode']}) on {job['property']}/"
+                f"{job['family']} batch {job['batch']}, and no part of it dies again alone"
+            )
         outcome = g.outcome
         outcome.metrics = {k: m.relabel(g.key) for k, m in outcome.metrics.items()}
         record = {
@@ -509,6 +524,8 @@ class _Run:
             "unresolved": g.unresolved,
             "elapsed": round(g.elapsed, 6),
         }
+        if unreproduced:
+            record["unreproduced"] = unreproduced
         if g.fp_environment:
             record["fp_environment"] = g.fp_environment
         self.store.append(record)

@@ -32,7 +32,8 @@ else "pass". Convention events (``conventions``) never change a status. ``verdic
 when any entry is "fail" or "error", else "inconclusive" when any entry is, else "pass".
 ``api.no_crash`` / ``api.no_hang`` / ``api.fp_environment`` are reported per usable target:
 their cases are every case run on it; a violation is an isolated ray (or a crashing part of a
-batch left unresolved after ``max_crash_rays``; its other cases count as undecided), or for
+batch left unresolved after ``max_crash_rays``; its other cases count as undecided; or a batch
+that killed a worker although none of its parts does so alone, ``unreproduced``), or for
 ``api.fp_environment`` a case answered by a call that changed the floating-point environment.
 
 ``counterexamples`` lists the first counterexample of each task (and those of hunting and of
@@ -246,8 +247,15 @@ def build_summary(
             row["violations"] = sum(
                 sum(c["kind"] == kind for c in r["crashes"])
                 + sum(u["kind"] == kind for u in r["unresolved"])
+                + sum(u["kind"] == kind for u in r.get("unreproduced", ()))
                 for r in recs
             )
+            lost = sum(u["kind"] == kind for r in recs for u in r.get("unreproduced", ()))
+            if lost:
+                row["reason"] = (
+                    f"{lost} batch(es) killed a worker although no part of them does so alone "
+                    "(a death that depends on the process's state); workers/ holds the logs"
+                )
             row["undecided"] = sum(
                 u["cases"] - 1 for r in recs for u in r["unresolved"] if u["kind"] == kind
             )

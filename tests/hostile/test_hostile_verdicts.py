@@ -204,3 +204,34 @@ def test_a_target_unusable_mid_run_says_so_on_every_row(hostile_plugins, tmp_pat
         assert "time budget" not in row["reason"]
     reasons = [rows[(p, "hostile:breaks")]["reason"] for p in ("toy.small", "toy.poisoned")]
     assert any("became unusable during the run" in r for r in reasons), reasons
+
+
+def test_a_death_no_part_of_the_batch_reproduces_still_fails_no_crash(tmp_path, monkeypatch):
+    # Before: the batch was split, both halves ran, and api.no_crash read "pass".
+    flag = tmp_path / "crash-once"
+    flag.write_text("")
+    monkeypatch.setenv("ROBUSTRAY_HOSTILE_FLAG", str(flag))
+    target = f"{HERE / 'crashes_once.py'}:factory"
+    res = verify(
+        target,
+        tmp_path / "run",
+        properties=("tri.tmax",),
+        cases=20,
+        workers=1,
+        log=lambda m: None,
+        measure=False,
+    )
+    assert not flag.exists()  # the worker did die once
+    rows = _rows(res.summary)
+    (full,) = [t for (_, t) in rows if t != "robustray"][:1]
+    crash = rows[("api.no_crash", full)]
+    assert (crash["status"], crash["violations"]) == ("fail", 1)
+    assert "no part of them does so alone" in crash["reason"]
+    assert rows[("tri.tmax", full)]["status"] == "pass"  # the halves' answers still count
+    (rec,) = [
+        json.loads(line)
+        for line in (res.root / "results.jsonl").read_text().splitlines()
+        if json.loads(line).get("unreproduced")
+    ]
+    assert rec["unreproduced"][0]["kind"] == "crash" and rec["crashes"] == []
+    assert res.exit_code == VIOLATIONS
