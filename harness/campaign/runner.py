@@ -841,7 +841,7 @@ class _Run:
                             "case": worst["case"],
                             "original_case": worst["original_case"],
                             "shrunk": worst["shrink"] is not None,
-                            "shrunk_partially": shrunk_partially(worst["shrink"]),
+                            "shrunk_partially": _shrunk_partially(worst["shrink"]),
                             "shrink": worst["shrink"],
                             "still_violates": True,
                             "oracle_answer": worst["oracle_answer"],
@@ -979,7 +979,7 @@ def _case_key(job: dict[str, Any]) -> tuple:
     return tuple(job[k] for k in keys)
 
 
-def shrunk_partially(stats: dict[str, Any] | None) -> bool:
+def _shrunk_partially(stats: dict[str, Any] | None) -> bool:
     """Whether a shrink stopped at its time or check limit before a fixpoint: the stored case
     is the simplest failing one it reached, still a violation, but maybe not the simplest."""
     return stats is not None and not stats["fixpoint"]
@@ -996,7 +996,7 @@ def _shrunk_body(job: dict[str, Any], res: dict[str, Any]) -> dict[str, Any]:
         "case": res["case"],
         "original_case": res["original_case"],
         "shrunk": res["shrink"] is not None,
-        "shrunk_partially": shrunk_partially(res["shrink"]),
+        "shrunk_partially": _shrunk_partially(res["shrink"]),
         "shrink": res["shrink"],
         "still_violates": res["violates"],
         "oracle_answer": res["oracle_answer"],
