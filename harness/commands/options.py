@@ -1,23 +1,45 @@
-"""Options that several verbs share, declared once; and the default results directory."""
+"""Options that several verbs share, declared once; the default results directory; and
+:func:`echo`, the output of verbs that run campaigns."""
 
 from __future__ import annotations
 
 import datetime
+import os
+import sys
 from pathlib import Path
 
 import click
 
+from harness.campaign.spec import MAX_WORKERS_PER_CPU
+
 __all__ = [
     "BATCH_TIMEOUT",
+    "CONTRACT",
     "DEFAULT_OUT",
+    "EXCLUDE",
     "SEED",
     "WORKERS",
     "count",
     "default_out",
+    "echo",
     "names",
     "plugins",
     "seconds",
 ]
+
+
+def echo(text: str, err: bool = False) -> None:
+    """``click.echo`` that survives a closed output (``robustray verify ... | head -c 100``):
+    the verb goes on to measure, write its report and exit with its run's own code, and
+    later writes to the stream go to the null device instead of raising again."""
+    try:
+        click.echo(text, err=err)
+    except BrokenPipeError:
+        stream = sys.stderr if err else sys.stdout
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, stream.fileno())
+        os.close(devnull)
+
 
 #: Where results directories go when ``--out`` is not given.
 DEFAULT_OUT = Path("robustray-results")
@@ -50,8 +72,11 @@ def count(flag: str, default: int | None, help: str):
     )
 
 
-#: ``--workers K``: worker processes (default: the cpu count).
-WORKERS = count("--workers", None, "Worker processes [cpu count].")
+#: ``--workers K``: worker processes (default: the cpu count; capped, see
+#: :func:`harness.campaign.spec.max_workers`).
+WORKERS = count(
+    "--workers", None, f"Worker processes [cpu count; at most {MAX_WORKERS_PER_CPU} per CPU]."
+)
 
 
 def default_out(prefix: str = "") -> Path:
@@ -68,6 +93,26 @@ def names(flag: str, dest: str, metavar: str, help: str):
 def plugins(help: str = "Module or .py file registering extra properties, families, targets."):
     """``--plugin MODULE_OR_FILE`` (repeatable), collected as ``plugins``."""
     return names("--plugin", "plugins", "MODULE_OR_FILE", help)
+
+
+#: ``--contract KEY=VALUE`` (repeatable): contract terms over what the target declares.
+CONTRACT = click.option(
+    "--contract",
+    "contract",
+    multiple=True,
+    metavar="KEY=VALUE",
+    help="A contract term the target keeps, over what it declares (repeatable): "
+    "t_min=open|closed, tmax=native|clipped|none, nonfinite=miss|unspecified|may_raise, "
+    "precision=float32|float64 (docs/design.md section 6.6).",
+)
+#: ``--exclude-property P`` (repeatable): properties left out of the run.
+EXCLUDE = click.option(
+    "--exclude-property",
+    "exclude",
+    multiple=True,
+    metavar="P",
+    help="Leave this property out (repeatable).",
+)
 
 
 def seconds(flag: str, help: str, default: float | None = None):

@@ -56,7 +56,9 @@ class Evaluation:
     ``violated`` and ``undecided`` are (N,) bool; ``metrics`` name -> Metric; ``oracle`` and
     ``answer`` name -> (N, ...) arrays (float, int, bool or object arrays of mpq / None) of the
     exact answer and of robustray's answer, shown for one case by ``describe_case``;
-    ``signature`` name -> (N,) columns of the failure signature
+    ``score`` (N,) float64 ranks the violations (:attr:`Property.score_description`; NaN
+    where a case has none), or None for a claim without a magnitude; ``signature`` name ->
+    (N,) columns of the failure signature
     (:meth:`~harness.properties.base.Property.failure_signature`: str, int or bool per
     violated case, None where a column says nothing).
     """
@@ -66,6 +68,7 @@ class Evaluation:
     metrics: dict[str, Metric] = field(default_factory=dict)
     oracle: dict[str, Any] = field(default_factory=dict)
     answer: dict[str, Any] = field(default_factory=dict)
+    score: np.ndarray | None = None
     signature: dict[str, Any] = field(default_factory=dict)
 
 
@@ -133,24 +136,25 @@ class ReferenceProperty(Property):
 
     def check(self, batch: Any, target: Any) -> BatchOutcome:
         ev = self.evaluate(batch)
-        return BatchOutcome.from_mask(ev.violated, ev.undecided, ev.metrics)
+        return BatchOutcome.from_mask(ev.violated, ev.undecided, ev.metrics, ev.score)
 
-    def failure_signature(self, case: Any, target: Any) -> dict[str, Any] | None:
-        """Case 0's signature columns of :meth:`evaluate` (metrics off), None if it holds."""
+    def judge_signed(self, case: Any, target: Any) -> tuple[BatchOutcome, dict[str, Any] | None]:
+        """One :meth:`evaluate` (metrics off): the outcome and case 0's signature columns."""
         token = MEASURE.set(False)
         try:
             ev = self.evaluate(case)
         finally:
             MEASURE.reset(token)
+        outcome = BatchOutcome.from_mask(ev.violated, ev.undecided, ev.metrics, ev.score)
         if not np.asarray(ev.violated).ravel()[0]:
-            return None
+            return outcome, None
         sig = signature_of(ev.signature, 0)
         if not sig:
             raise RuntimeError(
                 f"{self.id} flagged a violation without a failure signature; its evaluate() "
                 "must fill Evaluation.signature for every violated case"
             )
-        return sig
+        return outcome, sig
 
     def describe_case(self, case: Any, target: Any) -> tuple[dict, dict]:
         ev = self.evaluate(case)

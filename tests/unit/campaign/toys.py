@@ -9,9 +9,11 @@ imported as a normal module, so registration happens once per process.
   flagged built-in), ``toy:segv`` / ``toy:abort`` / ``toy:exit`` / ``toy:hang`` (misbehave on
   any x >= 1000, like foreign code on a poisonous ray), ``toy:raise`` (always raises),
   ``toy:unusable`` (raises TargetUnusable on load), ``toy:loadcrash`` (segfaults on load).
-- properties ``toy.small`` (evaluate(x) < 10; metric "value"; hunting score = value),
+- properties ``toy.small`` (evaluate(x) < 10; metric "value"; the score of a violation and
+  the hunting score are the value), ``toy.flat`` (the same, every violation scoring 1),
   ``toy.needs_occ`` (requires "occluded"), ``toy.ref`` (reference level), ``toy.rate``
-  (metric only: counts x > 0.5 as events).
+  (metric only: counts x > 0.5 as events), ``toy.undecided`` (its oracle cannot decide
+  x > 0.9: an inconclusive property).
 """
 
 from __future__ import annotations
@@ -129,10 +131,16 @@ class Small(Property):
     level = "intersector"
     metrics = {"value": "the target's value"}
     precisions = ("float32", "float64")
+    score_description = "the target's value"
+
+    def scores(self, v):
+        return v
 
     def check(self, batch, target):
         v = target.evaluate(batch.x)
-        return BatchOutcome.from_mask(v >= 10, metrics={"value": Metric.of(v)})
+        return BatchOutcome.from_mask(
+            v >= 10, metrics={"value": Metric.of(v)}, score=self.scores(v)
+        )
 
     def describe_case(self, case, target):
         return {"bound": float.hex(10.0)}, {"value": _hexes(target.evaluate(case.x))}
@@ -204,6 +212,20 @@ class Poisoned(Small):
 
 
 @register
+class Flat(Small):
+    """toy.poisoned whose violations all score 1: the worst is the first."""
+
+    id = "toy.flat"
+    claim = "The toy target's value is below 10 (every violation scores 1)."
+    precisions = ("float32",)
+    family_params = Poisoned.family_params
+    score_description = "1 for every violation"
+
+    def scores(self, v):
+        return np.ones(v.shape)
+
+
+@register
 class AllPoisoned(Small):
     """toy.small on a batch 0 whose eight cases are all planted large values."""
 
@@ -211,3 +233,22 @@ class AllPoisoned(Small):
     claim = "The toy target's value is below 10, on a batch of planted large values."
     precisions = ("float32",)
     family_params = {"toy.unit": {"poison": [[0, i, 2000.0] for i in range(8)]}}
+
+
+@register
+class Undecided(Property):
+    """A claim whose toy oracle cannot decide the cases with x > 0.9 (and finds no
+    violation): what a property with undecided cases looks like to the runner."""
+
+    id = "toy.undecided"
+    claim = "Toy: x < 10, decided only for x <= 0.9."
+    families = ("toy.unit",)
+    level = "intersector"
+    precisions = ("float32",)
+
+    def check(self, batch, target):
+        x = target.evaluate(batch.x)
+        return BatchOutcome.from_mask(x >= 10, undecided=(x > 0.9) & (x < 10))
+
+    def describe_case(self, case, target):
+        return {}, {}
