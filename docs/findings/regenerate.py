@@ -8,8 +8,9 @@ Run from the repository root:
 For each target it runs ``robustray verify TARGET --seed 0 --workers W --shrink-time 2`` with
 the README's case counts (``embree`` 100,000 cases per property, ``exact`` 200, the others
 2,000) into a results directory under ``--out`` (a temporary directory unless given), copies
-the counterexamples of every failing property into ``docs/findings/verify/TARGET/`` (their
-``replay`` command rewritten to name the copy), and rewrites the table of README.md section
+the counterexamples of every failing property (the first of each task and the property's
+worst, ``__worst.json``) into ``docs/findings/verify/TARGET/`` (their ``replay`` command
+rewritten to name the copy), and rewrites the table of README.md section
 "What `robustray verify TARGET` reports" and the two sentences under it.
 
 Without ``--property`` a target's directory is emptied first and its table rows are
@@ -45,7 +46,7 @@ TARGETS = {
 SHRINK_TIME = 2.0
 SEED = 0
 HEADER = "| target | property | status | cases | violations | rate | counterexample |"
-_RUNNER_ROWS = ("api.no_crash", "api.no_hang")
+_RUNNER_ROWS = ("api.fp_environment", "api.no_crash", "api.no_hang")
 _SELF_HIT = "spawn.self_hit_rate"
 
 
@@ -63,6 +64,7 @@ def run_target(target: str, props: list[str] | None, out: Path, workers: int) ->
         seed=SEED,
         workers=workers,
         shrink_time=SHRINK_TIME,
+        measure=False,  # the table shows no throughput
         log=lambda msg: print(f"  [{target}] {msg}", file=sys.stderr),
     )
     for row in result.rows:
@@ -82,11 +84,27 @@ def store(target: str, rows: list[dict], props: list[str] | None) -> None:
     for row in rows:
         if row["status"] != "fail":
             continue
-        for rel in row["counterexamples"]:
+        for rel in _files(row):
             data = json.loads((Path(row["root"]) / rel).read_text())
             name = Path(rel).name
             data["replay"] = f"robustray replay {(dest / name).relative_to(ROOT)}"
             (dest / name).write_text(json.dumps(data, indent=1) + "\n")
+
+
+def _files(row: dict) -> list[str]:
+    """A failing row's counterexamples: the first of each task, then the row's worst when
+    it is a file of its own (docs/design.md section 7.2)."""
+    worst = (row.get("worst") or {}).get("counterexample")
+    return [
+        *row["counterexamples"],
+        *([worst] if worst not in (None, *row["counterexamples"]) else []),
+    ]
+
+
+def _link(target: str, rel: str) -> str:
+    name = Path(rel).name
+    family = json.loads((FINDINGS / target / name).read_text())["family"]
+    return f"[{family}](docs/findings/verify/{target}/{name})"
 
 
 def table_row(target: str, row: dict) -> str:
@@ -101,9 +119,10 @@ def table_row(target: str, row: dict) -> str:
         rate = "" if row["rate"] is None else f"{row['rate']:.2e}"
     link = ""
     if row["status"] == "fail" and row["counterexamples"]:
-        name = Path(row["counterexamples"][0]).name
-        family = json.loads((FINDINGS / target / name).read_text())["family"]
-        link = f"[{family}](docs/findings/verify/{target}/{name})"
+        link = _link(target, row["counterexamples"][0])
+        worst = (row.get("worst") or {}).get("counterexample")
+        if worst is not None and worst != row["counterexamples"][0]:
+            link += f", worst {_link(target, worst)}"
     status = row["status"] if row["status"] != "skipped" else f"skipped: {row['reason']}"
     return (
         f"| `{target}` | {row['id']} | {status} | {row['cases']} | {row['violations']} | "
@@ -135,7 +154,7 @@ def _summary(rows: dict[tuple[str, str], str]) -> list[str]:
     clean = sorted(set(verify_properties()) - named - {_SELF_HIT})
     first = "Rows not shown passed with 0 violations"
     if len(runner) == len(_RUNNER_ROWS):
-        first += f" ({' and '.join(runner)} passed for every target)"
+        first += f" ({', '.join(runner[:-1])} and {runner[-1]} passed for every target)"
     if not clean:
         return [f"{first}.", "No property passes on every target at these budgets."]
     listed = ", ".join(clean[:-1]) + (" and " if len(clean) > 1 else "") + clean[-1]
