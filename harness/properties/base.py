@@ -50,6 +50,7 @@ __all__ = [
     "unregister",
     "failed_labels",
     "register",
+    "first_signature",
     "signature_of",
 ]
 
@@ -549,6 +550,22 @@ def signature_of(columns: Mapping[str, Any], i: int) -> dict[str, Any]:
             )
         out[name] = v
     return out
+
+
+def first_signature(
+    prop_id: str, violated: bool, columns: Mapping[str, Any], fill: str
+) -> dict[str, Any] | None:
+    """Case 0's failure signature from the signature ``columns`` (:func:`signature_of`), None
+    when case 0 holds; a violation without one is the property's bug (``fill`` says how its
+    evaluation must record one)."""
+    if not violated:
+        return None
+    sig = signature_of(columns, 0)
+    if not sig:
+        raise RuntimeError(
+            f"{prop_id} flagged a violation without a failure signature; its evaluate() {fill}"
+        )
+    return sig
 
 
 #: False while :meth:`Property.violates` runs: checks may then skip their metrics (a Metric

@@ -51,7 +51,7 @@ from harness.targets.contract import contract_of
 from robustray.errors import InvalidArgument
 from robustray.precision import FLOAT32
 
-from .base import MEASURE, BatchOutcome, Metric, Property, signature_of
+from .base import MEASURE, BatchOutcome, Metric, Property, first_signature
 from .scenes import Answer, Flat, SceneRunner, face_oracle
 from .tolerances import Tolerances, conditioning
 
@@ -216,15 +216,8 @@ class IntersectorProperty(Property):
         outcome = BatchOutcome.from_mask(
             ev.violated, ev.undecided, ev.metrics, ev.score, conventions=ev.conventions
         )
-        if not ev.violated[0]:
-            return outcome, None
-        sig = signature_of(ev.signature, 0)
-        if not sig:
-            raise RuntimeError(
-                f"{self.id} flagged a violation without a failure signature; its evaluate() "
-                "must call IntersectorEvaluation.why for every violated row"
-            )
-        return outcome, sig
+        fill = "must call IntersectorEvaluation.why for every violated row"
+        return outcome, first_signature(self.id, bool(ev.violated[0]), ev.signature, fill)
 
     def describe_case(self, case: Any, target: Any) -> tuple[dict, dict]:
         if case.n_cases != 1:

@@ -34,7 +34,7 @@ from gmpy2 import mpq
 from harness.oracle.exact import mpq_array
 from harness.targets import TargetInfo
 
-from .base import MEASURE, BatchOutcome, Metric, Property, register, signature_of
+from .base import MEASURE, BatchOutcome, Metric, Property, first_signature, register
 
 __all__ = [
     "Evaluation",
@@ -146,15 +146,9 @@ class ReferenceProperty(Property):
         finally:
             MEASURE.reset(token)
         outcome = BatchOutcome.from_mask(ev.violated, ev.undecided, ev.metrics, ev.score)
-        if not np.asarray(ev.violated).ravel()[0]:
-            return outcome, None
-        sig = signature_of(ev.signature, 0)
-        if not sig:
-            raise RuntimeError(
-                f"{self.id} flagged a violation without a failure signature; its evaluate() "
-                "must fill Evaluation.signature for every violated case"
-            )
-        return outcome, sig
+        violated = bool(np.asarray(ev.violated).ravel()[0])
+        fill = "must fill Evaluation.signature for every violated case"
+        return outcome, first_signature(self.id, violated, ev.signature, fill)
 
     def describe_case(self, case: Any, target: Any) -> tuple[dict, dict]:
         ev = self.evaluate(case)
