@@ -59,6 +59,7 @@ __all__ = [
     "BUILTIN_TARGETS",
     "Contract",
     "DEFAULT_CONTRACT",
+    "ECOSYSTEM_TARGETS",
     "TargetInfo",
     "TargetRaised",
     "TargetUnusable",
@@ -79,6 +80,36 @@ BUILTIN_TARGETS: dict[str, str] = {
     "embree": "harness.targets.embree:robust_factory",
     "embree-fast": "harness.targets.embree:fast_factory",
     "exact": "harness.targets.exact_target:factory",
+    # Third-party ray casters, each an optional extra (harness/targets/ecosystem.py).
+    "open3d": "harness.targets.open3d:factory",
+    "warp": "harness.targets.warp:factory",
+    "mitsuba": "harness.targets.mitsuba:factory",
+    "vtk:obb_tree": "harness.targets.vtk:obb_tree_factory",
+    "vtk:cell_locator": "harness.targets.vtk:cell_locator_factory",
+    "libigl": "harness.targets.libigl:factory",
+    "libigl:ray_mesh_intersect": "harness.targets.libigl:ray_mesh_intersect_factory",
+    "libigl:embree": "harness.targets.libigl:embree_factory",
+    "pcu": "harness.targets.pcu:factory",
+    "trimesh": "harness.targets.trimesh:factory",
+    "trimesh:embree": "harness.targets.trimesh:embree_factory",
+    "pyvista": "harness.targets.pyvista:factory",
+}
+
+#: Built-in targets that wrap a third-party library -> the extra that installs it
+#: (``pip install 'robustray[EXTRA]'``; ``robustray[ecosystem]`` installs them all).
+ECOSYSTEM_TARGETS: dict[str, str] = {
+    "open3d": "open3d",
+    "warp": "warp",
+    "mitsuba": "mitsuba",
+    "vtk:obb_tree": "vtk",
+    "vtk:cell_locator": "vtk",
+    "libigl": "libigl",
+    "libigl:ray_mesh_intersect": "libigl",
+    "libigl:embree": "libigl",
+    "pcu": "pcu",
+    "trimesh": "trimesh",
+    "trimesh:embree": "trimesh",
+    "pyvista": "pyvista",
 }
 
 _FORMS = "a built-in name ({}), package.module:factory, path/to/file.py:factory or c:path/to/lib.so"

@@ -1,0 +1,153 @@
+"""Shared pieces of the ecosystem adapter tests: the library guard, small scenes, the smoke."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from targets_helpers import one_triangle, rays
+
+from harness.targets import Contract, load_target
+from harness.verify import verify
+
+__all__ = [
+    "NONFINITE",
+    "ChildKilled",
+    "assert_child_survived",
+    "assert_contract",
+    "cast",
+    "empty_scene_in_a_child",
+    "next_down",
+    "occlude",
+    "one_triangle",
+    "permuted_triangle",
+    "rays",
+    "require",
+    "run_isolated",
+    "smoke",
+    "stacked_pair",
+    "target",
+]
+
+
+def require(module: str):
+    """Import ``module`` or skip; under CI (which installs robustray[ecosystem]) fail instead,
+    so a broken install step cannot pass as a run of skipped tests."""
+    if os.environ.get("CI"):
+        __import__(module)
+    return pytest.importorskip(module)
+
+
+class ChildKilled(Exception):
+    """The child interpreter was killed by a signal (a crash inside a library)."""
+
+
+def assert_child_survived(proc: subprocess.CompletedProcess) -> None:
+    """ChildKilled when the child died of a signal, AssertionError when it exited non-zero:
+    a strict xfail with ``raises=ChildKilled`` expects exactly the crash, nothing else."""
+    if proc.returncode < 0:
+        raise ChildKilled(f"killed by signal {-proc.returncode}: {proc.stderr[-300:]}")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+
+
+def run_isolated(code: str, timeout: float = 120) -> subprocess.CompletedProcess:
+    """Run ``code`` in a fresh interpreter: for library calls that may kill the process."""
+    return subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        stdin=subprocess.DEVNULL,
+    )
+
+
+def target(spec: str):
+    """The loaded (probed) target: the loader's checks run too."""
+    return load_target(spec)
+
+
+def cast(spec_or_info, vertices, faces, origins, directions, tmax):
+    """Build the target over the scene (validated) and intersect the rays."""
+    info = load_target(spec_or_info) if isinstance(spec_or_info, str) else spec_or_info
+    return info.build(vertices, faces).intersect(*rays(origins, directions, tmax))
+
+
+def occlude(spec_or_info, vertices, faces, origins, directions, tmax):
+    info = load_target(spec_or_info) if isinstance(spec_or_info, str) else spec_or_info
+    return info.build(vertices, faces).occluded(*rays(origins, directions, tmax))
+
+
+def stacked_pair():
+    """Two parallel triangles: face 0 at z = -1 (the farther from above), face 1 at z = 0."""
+    v = np.array([[0, 0, -1], [1, 0, -1], [0, 1, -1], [0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
+    return v, np.array([[0, 1, 2], [3, 4, 5]], np.int32)
+
+
+def permuted_triangle():
+    """A scene of three faces whose hit face 2 lists its vertices in the order (1, 2, 0):
+    b1 weights vertex (0, 1, 0) and b2 vertex (0, 0, 0) of the unit triangle."""
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [5, 5, 5], [6, 5, 5], [5, 6, 5]], np.float32)
+    f = np.array([[3, 4, 5], [5, 4, 3], [1, 2, 0]], np.int32)
+    return v, f
+
+
+#: Five rays at the unit triangle from above, each with one non-finite part: a NaN origin, a NaN
+#: direction, an infinite origin, a zero direction, and the direction (0, 0, -inf). (origins,
+#: directions, tmax) for :func:`cast`.
+NONFINITE = (
+    [[np.nan, 0.3, 1], [0.2, 0.3, 1], [np.inf, 0.3, 1], [0.2, 0.3, 1], [0.2, 0.3, 1]],
+    [[0, 0, -1], [0, np.nan, -1], [0, 0, -1], [0, 0, 0], [0, 0, -np.inf]],
+    [10] * 5,
+)
+
+
+def assert_contract(factory, t_min: str, tmax: str, nonfinite: str, precision: str) -> None:
+    """The factory declares exactly this contract, and the loader's effective contract for
+    the built-in of the factory's name (factory, then probed intersector) is the same."""
+    want = Contract(t_min=t_min, tmax=tmax, nonfinite=nonfinite, precision=precision)
+    assert factory.contract == want
+    assert load_target(factory.name).contract == want
+
+
+def empty_scene_in_a_child(module: str, factory: str) -> subprocess.CompletedProcess:
+    """``harness.targets.<module>.<factory>`` over a scene without faces, one ray through where
+    the unit triangle would be, in a fresh interpreter (the library may kill the process);
+    the child exits 0 when the ray misses."""
+    code = f"""
+import numpy as np
+from harness.targets.{module} import {factory} as factory
+v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
+scene = factory(v, np.zeros((0, 3), np.int32))
+o = np.array([[0.2, 0.3, 1]], np.float32)
+d = np.array([[0, 0, -1]], np.float32)
+assert scene.intersect(o, d, np.array([10], np.float32))["prim"].tolist() == [-1]
+"""
+    return run_isolated(code)
+
+
+def next_down(x) -> np.float32:
+    """The float32 just below ``x``."""
+    return np.nextafter(np.float32(x), np.float32(-np.inf))
+
+
+def smoke(spec: str, tmp_path, properties: tuple[str, ...], cases: int = 200):
+    """A short ``verify`` run: the target is usable in the campaign's workers and each
+    property runs to completion (a status other than error). Returns the VerifyResult."""
+    res = verify(
+        spec,
+        tmp_path / "out",
+        properties=properties,
+        cases=cases,
+        workers=1,
+        shrink_time=0.5,
+        log=lambda _m: None,
+    )
+    assert not res.unusable, res.unusable
+    rows = {r["id"]: r for r in res.rows}
+    for prop in properties:
+        assert rows[prop]["status"] in ("pass", "fail"), rows[prop]
+        assert rows[prop]["cases"] >= cases, rows[prop]
+    return res
