@@ -284,29 +284,37 @@ class _Worker:
         keep = features(case)
         floor: list[float] = []  # the original's score, when the shrunk case must keep it
 
-        def verdict(tree: dict[str, Any]) -> Worst | None:
-            """The case's violation with its score; None when it holds or is no case."""
+        def verdict(tree: dict[str, Any]) -> tuple[Worst, dict[str, Any]] | None:
+            """The case's violation with its score, and its failure signature; None when it
+            holds or is no case."""
             try:
                 c = src.from_json(tree)
                 if c.n_cases != 1 or not admits(c, keep):
                     return None
-                # Property.judge: check() with the metrics off (asked thousands of times).
-                outcome = prop.judge(c, target)
+                # Property.judge_signed: one check() with the metrics off (asked thousands of
+                # times), its outcome and the case's failure signature.
+                outcome, sig = prop.judge_signed(c, target)
             except TargetUnusable:
                 raise
             except Exception:
                 return None  # a candidate the family or the check rejects is not simpler
-            return outcome.worst if outcome.violations else None
-
-        def still_fails(tree: dict[str, Any]) -> bool:
-            w = verdict(tree)
-            return w is not None and (not floor or (w.score is not None and w.score >= floor[0]))
+            return (outcome.worst, sig) if outcome.violations else None
 
         first = verdict(original)
         violates = first is not None
-        original_score = None if first is None else first.score
+        original_score = None if first is None else first[0].score
+        # A shrunk case must fail the same way, not merely fail: the same sub-claim, oracle
+        # kind and crossing certificate (Property.failure_signature).
+        signature = None if first is None else first[1]
         if job.get("keep_score") and original_score is not None:
             floor.append(original_score)
+
+        def still_fails(tree: dict[str, Any]) -> bool:
+            v = verdict(tree)
+            if v is None or v[1] != signature:
+                return False
+            return not floor or (v[0].score is not None and v[0].score >= floor[0])
+
         stats = None
         shrunk = original
         if violates and job.get("shrink", True):
@@ -320,6 +328,7 @@ class _Worker:
             "case": shrunk,
             "original_case": original,
             "violates": violates,
+            "signature": signature,
             "shrink": None if stats is None else stats.to_json(),
             "oracle_answer": oracle,
             "target_answer": answer,
@@ -337,7 +346,7 @@ class _Worker:
             }
         elif stats is not None:
             now = verdict(shrunk)
-            result["score"] = _hex(None if now is None else now.score)
+            result["score"] = _hex(None if now is None else now[0].score)
             oracle0, answer0, rays0 = _described(prop, src.from_json(original), target)
             result["original"] = {
                 "oracle_answer": oracle0,
@@ -354,6 +363,7 @@ class _Worker:
         oracle, answer, rays = _described(prop, case, target)
         return {
             "outcome": outcome.to_json(),
+            "signature": prop.failure_signature(case, target),
             "oracle_answer": oracle,
             "target_answer": answer,
             "target_rays": rays,

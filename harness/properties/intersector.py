@@ -51,7 +51,7 @@ from harness.targets.contract import contract_of
 from robustray.errors import InvalidArgument
 from robustray.precision import FLOAT32
 
-from .base import MEASURE, BatchOutcome, Metric, Property
+from .base import MEASURE, BatchOutcome, Metric, Property, first_signature
 from .scenes import Answer, Flat, SceneRunner, face_oracle
 from .tolerances import Tolerances, conditioning
 
@@ -68,6 +68,7 @@ __all__ = [
     "nearest_exact",
     "nearest_rows",
     "oracle_detail",
+    "raised_evaluation",
     "ray_detail",
     "t_tolerance_rows",
 ]
@@ -80,9 +81,10 @@ _MPQ = type(mpq(0))
 
 @dataclass
 class IntersectorEvaluation:
-    """What a property found on a batch: per-row flags, scores, metrics and (on request)
-    details. ``score`` holds each row's score (:attr:`Property.score_description`; NaN where
-    a row has none), or None when no row has one.
+    """What a property found on a batch: per-row flags, scores, metrics, the failure
+    signature's columns (:meth:`why`) and (on request) details. ``score`` holds each row's
+    score (:attr:`Property.score_description`; NaN where a row has none), or None when no row
+    has one.
 
     ``conventions`` marks rows where the only thing wrong was a convention the target's
     contract declares (never also violated)."""
@@ -95,6 +97,7 @@ class IntersectorEvaluation:
     oracle: dict[str, Any] = field(default_factory=dict)
     target: dict[str, Any] = field(default_factory=dict)
     score: np.ndarray | None = None
+    signature: dict[str, np.ndarray] = field(default_factory=dict)
 
     def scored(self, rows: np.ndarray, values: np.ndarray) -> None:
         """Set the score of batch rows ``rows`` to ``values`` (float64). Unlike metrics,
@@ -102,6 +105,18 @@ class IntersectorEvaluation:
         if self.score is None:
             self.score = np.full(self.n, np.nan)
         self.score[np.asarray(rows, np.int64)] = np.asarray(values, np.float64)
+
+    def why(self, rows, **values: Any) -> None:
+        """Record signature fields for batch ``rows`` (an index array or a bool mask): each
+        value a scalar for all of them or one per row (str, int or bool)."""
+        idx = np.flatnonzero(rows) if np.asarray(rows).dtype == bool else np.asarray(rows)
+        for name, v in values.items():
+            col = self.signature.setdefault(name, np.full(self.n, None, dtype=object))
+            if np.ndim(v):
+                for i, x in zip(idx.tolist(), list(v), strict=True):
+                    col[i] = x.item() if isinstance(x, np.generic) else x
+            else:
+                col[idx] = v.item() if isinstance(v, np.generic) else v
 
     def metric(self, name: str, values: np.ndarray, rows: np.ndarray) -> None:
         """Add metric ``name`` over ``values`` (one per row of ``rows``, batch indices)."""
@@ -196,6 +211,19 @@ class IntersectorProperty(Property):
             ev.violated, ev.undecided, ev.metrics, ev.score, conventions=ev.conventions
         )
 
+    def judge_signed(self, case: Any, target: Any) -> tuple[BatchOutcome, dict[str, Any] | None]:
+        """One :meth:`evaluate` (metrics off): the outcome and row 0's signature fields."""
+        token = MEASURE.set(False)
+        try:
+            ev = self.evaluate(judged_batch(case, target), target, detail=False)
+        finally:
+            MEASURE.reset(token)
+        outcome = BatchOutcome.from_mask(
+            ev.violated, ev.undecided, ev.metrics, ev.score, conventions=ev.conventions
+        )
+        fill = "must call IntersectorEvaluation.why for every violated row"
+        return outcome, first_signature(self.id, bool(ev.violated[0]), ev.signature, fill)
+
     def describe_case(self, case: Any, target: Any) -> tuple[dict, dict]:
         if case.n_cases != 1:
             raise InvalidArgument(
@@ -229,7 +257,15 @@ def answered(batch: Any, target: Any) -> tuple[Flat, Answer, IntersectorEvaluati
     scene)."""
     flat = Flat.of(batch)
     ans = SceneRunner(batch, target).intersect(batch.origins, batch.directions, batch.tmax)
-    return flat, ans, IntersectorEvaluation(flat.N, ans.raised.copy())
+    return flat, ans, raised_evaluation(flat.N, ans.raised)
+
+
+def raised_evaluation(n: int, raised: np.ndarray) -> IntersectorEvaluation:
+    """An evaluation of ``n`` rows whose violations start as the ``raised`` rows, with the
+    sub-claim "raised" (the target gave no answer for them)."""
+    ev = IntersectorEvaluation(n, np.array(raised, dtype=bool))
+    ev.why(ev.violated, sub_claim="raised")
+    return ev
 
 
 def t_tolerance_rows(tol: Tolerances, flat: Flat, rows, face, t_exact, b64, O=None, D=None):
@@ -313,8 +349,9 @@ class JudgedHits:
     ``rows`` are batch rows (ascending), ``t_exact`` the exact t (``mpq``) at which each
     row's ray meets its reported face's plane, ``tolerance`` the t tolerance there (float64,
     +inf where the conditioning is not finite), ``conditioning`` and ``t64`` (the float64
-    rounding of ``t_exact``) what it was computed from, and ``readings`` what the judge
-    measured for each (a metric's values).
+    rounding of ``t_exact``) what it was computed from, ``readings`` what the judge
+    measured for each (a metric's values), ``face_kind`` the oracle's kind of the reported
+    face (:data:`harness.oracle.KINDS`: interior, edge, vertex, miss...).
     """
 
     rows: np.ndarray
@@ -323,6 +360,7 @@ class JudgedHits:
     conditioning: np.ndarray
     t64: np.ndarray
     readings: np.ndarray
+    face_kind: np.ndarray
 
 
 def judge_reported_hits(
@@ -361,4 +399,4 @@ def judge_reported_hits(
     readings = np.full(picked.size, np.nan)
     for k, i in enumerate(r.tolist()):
         violated[i], readings[k] = judge(i, t_exact[k], tol[k])
-    return JudgedHits(r, t_exact, tol, cond, t64, readings)
+    return JudgedHits(r, t_exact, tol, cond, t64, readings, res.kind[picked])

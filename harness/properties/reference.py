@@ -36,7 +36,7 @@ from harness.oracle import collect_results, filter_failed
 from harness.oracle.exact import mpq_array
 from harness.targets import TargetInfo
 
-from .base import BatchOutcome, Metric, Property, register
+from .base import MEASURE, BatchOutcome, Metric, Property, first_signature, register
 
 __all__ = [
     "DETAIL",
@@ -66,7 +66,10 @@ class Evaluation:
     ``answer`` name -> (N, ...) arrays (float, int, bool or object arrays of mpq / None) of the
     exact answer and of robustray's answer, shown for one case by ``describe_case``;
     ``score`` (N,) float64 ranks the violations (:attr:`Property.score_description`; NaN
-    where a case has none), or None for a claim without a magnitude.
+    where a case has none), or None for a claim without a magnitude; ``signature`` name ->
+    (N,) columns of the failure signature
+    (:meth:`~harness.properties.base.Property.failure_signature`: str, int or bool per
+    violated case, None where a column says nothing).
     """
 
     violated: np.ndarray
@@ -75,6 +78,7 @@ class Evaluation:
     oracle: dict[str, Any] = field(default_factory=dict)
     answer: dict[str, Any] = field(default_factory=dict)
     score: np.ndarray | None = None
+    signature: dict[str, Any] = field(default_factory=dict)
 
 
 def _json_value(x: Any) -> Any:
@@ -151,6 +155,18 @@ class ReferenceProperty(Property):
             # the property reports its own: 1 per case the filter sent to the exact tier.
             ev.metrics.setdefault("oracle.filter_failed", Metric.of(filter_failed(asked)))
         return BatchOutcome.from_mask(ev.violated, ev.undecided, ev.metrics, ev.score)
+
+    def judge_signed(self, case: Any, target: Any) -> tuple[BatchOutcome, dict[str, Any] | None]:
+        """One :meth:`evaluate` (metrics off): the outcome and case 0's signature columns."""
+        token = MEASURE.set(False)
+        try:
+            ev = self.evaluate(case)
+        finally:
+            MEASURE.reset(token)
+        outcome = BatchOutcome.from_mask(ev.violated, ev.undecided, ev.metrics, ev.score)
+        violated = bool(np.asarray(ev.violated).ravel()[0])
+        fill = "must fill Evaluation.signature for every violated case"
+        return outcome, first_signature(self.id, violated, ev.signature, fill)
 
     def describe_case(self, case: Any, target: Any) -> tuple[dict, dict]:
         ev = self.evaluate(case)

@@ -37,7 +37,7 @@ from harness.oracle import filters as fl
 from harness.oracle.exact import scaled_ints
 from harness.oracle.triangle import VERTEX, exact_core_ints, plane_crossing_dd
 
-from .base import Metric
+from .base import Metric, failed_labels
 from .reference import (
     DETAIL,
     Evaluation,
@@ -119,9 +119,11 @@ class BoxConservative(ReferenceProperty):
         metrics: dict[str, Metric] = {"oracle.filter_failed": _filter_metric(oracle)}
         answer: dict[str, Any] = {}
         t_enter, t_exit = oracle.t_enter, oracle.t_exit
+        misses = []
         for kern in self._kernels():
             hit, t0, t1 = rbox.intersect_box(o, d, tm, lo, hi, variant=kern, prec=batch.prec)
             missed = oracle.hit & ~hit
+            misses.append((kern, missed))
             violated |= missed
             metrics[f"missed.{kern}"] = Metric.of(missed.astype(np.int64))
             answer[f"{kern}.hit"], answer[f"{kern}.t0"], answer[f"{kern}.t1"] = hit, t0, t1
@@ -159,6 +161,12 @@ class BoxConservative(ReferenceProperty):
                 "pmax": hi,
             },
             answer=answer,
+            # which kernels miss, and whether the exact segment only touches the box (meets
+            # its boundary alone) or passes through its interior
+            signature={
+                "kernels": failed_labels(misses),
+                "touch": np.where(violated, oracle.touch.astype(object), None),
+            },
         )
 
 
@@ -221,12 +229,22 @@ class TriTBound(ReferenceProperty):
         answer: dict[str, Any] = {}
         orcs = []
         unsure = []
+        # signature: per edge form, which part of the claim fails on some face
+        fails = {
+            (form, part): np.zeros(n, dtype=bool)
+            for form in ("v4", "v3")
+            for part in _T_BOUND_PARTS
+        }
         for form in ("v4", "v3"):
             for f, (p0, p1, p2), hits, orc in _tri_hits(batch, form):
                 orcs.append(orc)
                 h = hits.hit
-                bad, ratio, ulps, exact_tier, worse = _t_bound_rows(o, d, p0, p1, p2, hits, orc)
+                bad, ratio, ulps, exact_tier, worse, parts = _t_bound_rows(
+                    o, d, p0, p1, p2, hits, orc
+                )
                 score = np.fmax(score, worse)
+                for part, failed in parts.items():
+                    fails[form, part] |= failed
                 violated |= bad
                 metrics.setdefault("ratio", Metric()).add(ratio[h])
                 metrics.setdefault("error_ulps", Metric()).add(ulps[h])
@@ -245,6 +263,11 @@ class TriTBound(ReferenceProperty):
             metrics=metrics,
             oracle={"t_exact_face0": orcs[0].t} if DETAIL.get() else {},
             answer=answer,
+            signature={
+                "sub_claim": failed_labels(
+                    (f"{form}.{part}", m) for (form, part), m in fails.items()
+                )
+            },
         )
 
 
@@ -265,7 +288,8 @@ def _t_bound_rows(o, d, p0, p1, p2, hits, orc):
     exact_tier = np.zeros(n, dtype=bool)
     rows = np.flatnonzero(hits.hit)
     if not rows.size:
-        return bad, ratio, ulps, exact_tier, np.full(n, np.nan)
+        parts = {k: np.zeros(n, dtype=bool) for k in _T_BOUND_PARTS}
+        return bad, ratio, ulps, exact_tier, np.full(n, np.nan), parts
     t, dt = hits.t[rows], hits.delta_t[rows]
     with np.errstate(invalid="ignore"):
         spacing = np.abs(np.spacing(t))
@@ -291,23 +315,34 @@ def _t_bound_rows(o, d, p0, p1, p2, hits, orc):
             bad[rest[k]] = err[k] > dt_q[k] or t_ex[k] <= 0
         ratio[rest] = exact_ratio(err, dt_q)
         ulps[rest] = exact_ratio(err, exact_or_none(spacing))
-    return bad, ratio, ulps, exact_tier, _t_bound_scores(hits, orc, np.flatnonzero(bad))
+    return (bad, ratio, ulps, exact_tier, *_t_bound_scores(hits, orc, np.flatnonzero(bad)))
+
+
+#: The parts of tri.t_bound's claim a violated row can fail (its failure signature).
+_T_BOUND_PARTS = ("no_plane_point", "t_error_over_delta_t", "t_exact_not_positive")
 
 
 def _t_bound_scores(hits, orc, rows):
-    """(N,) float64: tri.t_bound's score on the violated ``rows`` (see :func:`_t_bound_rows`),
-    NaN elsewhere."""
-    score = np.full(hits.hit.shape[0], np.nan)
+    """tri.t_bound's score on the violated ``rows`` (see :func:`_t_bound_rows`), (N,) float64
+    with NaN elsewhere, and which parts of the claim (:data:`_T_BOUND_PARTS`) each fails,
+    (N,) bool each: both exact."""
+    n = hits.hit.shape[0]
+    score = np.full(n, np.nan)
+    parts = {k: np.zeros(n, dtype=bool) for k in _T_BOUND_PARTS}
     if not rows.size:
-        return score
+        return score, parts
     t_ex = orc.t_at(rows)
     tt, dt_q = exact_or_none(hits.t[rows]), exact_or_none(hits.delta_t[rows])
     for k, i in enumerate(rows.tolist()):
         if t_ex[k] is None or tt[k] is None or dt_q[k] is None:
             score[i] = np.inf
+            parts["no_plane_point"][i] = True
         else:
-            score[i] = _ratio(max(abs(tt[k] - t_ex[k]), -t_ex[k]), dt_q[k])
-    return score
+            err = abs(tt[k] - t_ex[k])
+            parts["t_error_over_delta_t"][i] = err > dt_q[k]
+            parts["t_exact_not_positive"][i] = t_ex[k] <= 0
+            score[i] = _ratio(max(err, -t_ex[k]), dt_q[k])
+    return score, parts
 
 
 def _t_bound_filter(o, d, p0, p1, p2, t, dt, spacing, code):
@@ -387,6 +422,8 @@ class TriPError(ReferenceProperty):
         orcs = []
         unsure = []
         answer: dict[str, Any] = {}
+        # signature: which components of the box miss the exact point (on some face)
+        fails = {k: np.zeros(n, dtype=bool) for k in ("no_plane_point", "x", "y", "z")}
         for f, (p0, p1, p2), hits, orc in _tri_hits(batch, "v4"):
             orcs.append(orc)
             if self.variant == "faithful":
@@ -397,6 +434,17 @@ class TriPError(ReferenceProperty):
             bad, worst, missing, exact_tier = _p_error_rows(o, d, p0, p1, p2, p, pe, h, orc)
             violated |= bad
             score = np.fmax(score, np.where(missing, np.inf, worst))
+            # The sub-claims, exactly, on the violated rows only (violations are rare).
+            rows = np.flatnonzero(bad)
+            if rows.size:
+                *_, miss, comp = _p_error_exact(
+                    *(x[rows] for x in (o, d, p0, p1, p2, p, pe)),
+                    orc.has_plane_point[rows],
+                    parts=True,
+                )
+                fails["no_plane_point"][rows] |= miss
+                for k in range(3):
+                    fails["xyz"[k]][rows] |= comp[:, k]
             ratio.add(worst[h])
             unsure.append(exact_tier[h])
             if f == 0:
@@ -411,6 +459,7 @@ class TriPError(ReferenceProperty):
             },
             oracle={"t_exact_face0": orcs[0].t} if DETAIL.get() else {},
             answer=answer,
+            signature={"component": failed_labels(fails.items())},
         )
 
 
@@ -442,9 +491,9 @@ def _p_error_rows(o, d, p0, p1, p2, p, pe, hit, orc):
     return bad, worst, missing, exact_tier
 
 
-def _p_error_exact(o, d, p0, p1, p2, p, pe, plane):
+def _p_error_exact(o, d, p0, p1, p2, p, pe, plane, *, parts=False):
     """The exact tier of :func:`_p_error_rows` on m hit rows: (violated, worst ratio,
-    missing), each (m,).
+    missing), each (m,); with ``parts``, also (m, 3) bool: which components fail.
 
     Every input of a row is an integer at one scale (:func:`~harness.oracle.exact.scaled_ints`),
     ``num`` and ``den`` of ``t_exact`` are exact integers
@@ -461,9 +510,10 @@ def _p_error_exact(o, d, p0, p1, p2, p, pe, plane):
     missing = ~finite
     bad = missing.copy()
     worst = np.full(m, np.nan)
+    comp = np.zeros((m, 3), dtype=bool)
     rows = np.flatnonzero(finite)
     if not rows.size:
-        return bad, worst, missing
+        return (bad, worst, missing, comp) if parts else (bad, worst, missing)
     cols = [x[rows].astype(np.float64) for x in (o, d, p0, p1, p2, p, pe)]
     I = scaled_ints(np.concatenate(cols, axis=1))
     core = exact_core_ints(I[:, :15])
@@ -474,11 +524,12 @@ def _p_error_exact(o, d, p0, p1, p2, p, pe, plane):
     for k in range(3):
         w = np.abs((I[:, k] - I[:, 15 + k]) * den + num * I[:, 3 + k])
         bound = I[:, 18 + k] * abs_den
-        fails |= (w > bound).astype(bool)
+        comp[rows, k] = (w > bound).astype(bool)
+        fails |= comp[rows, k]
         ratios.append([int_ratio(a, b) for a, b in zip(w.tolist(), bound.tolist(), strict=True)])
     bad[rows] = fails
     worst[rows] = np.max(np.array(ratios, dtype=np.float64), axis=0)
-    return bad, worst, missing
+    return (bad, worst, missing, comp) if parts else (bad, worst, missing)
 
 
 def _p_error_filter(o, d, p0, p1, p2, p, pe, plane):
@@ -580,6 +631,8 @@ class TransformPointError(ReferenceProperty):
         outs = {k: np.full((n, 3), np.nan, dtype=prec.dtype) for k in ratios}
         errs = {k: np.full((n, 3), np.nan, dtype=prec.dtype) for k in ratios}
         zero = np.zeros(3, dtype=prec.dtype)
+        # signature: which of the four bounds fails, and in which components
+        fails = {f"{kind}.{'xyz'[r]}": np.zeros(n, dtype=bool) for kind in ratios for r in range(3)}
         for i in range(n):
             t = rtf.Transform(m_all[i], m_all[i], prec=prec)  # m_inv unused by the checks
             em = exact_or_none(m_all[i].astype(prec.dtype))
@@ -607,6 +660,7 @@ class TransformPointError(ReferenceProperty):
                     dev = abs(image - eo[r]) + sum(abs(em[r, j]) * ee[j] for j in range(3))
                     if dev > eerr[r]:
                         violated[i] = True
+                        fails[f"{kind}.{'xyz'[r]}"][i] = True
                     worst = max(
                         worst, float(dev / eerr[r]) if eerr[r] else (0.0 if dev == 0 else np.inf)
                     )
@@ -622,6 +676,7 @@ class TransformPointError(ReferenceProperty):
                 **{f"{k}.out": v for k, v in outs.items()},
                 **{f"{k}.error": v for k, v in errs.items()},
             },
+            signature={"bound": failed_labels(fails.items())},
         )
 
 
@@ -713,6 +768,16 @@ class OffsetCorrectSide(ReferenceProperty):
             },
             oracle={"margin": margin},
             answer={"origin": po, "p": p, "p_error": pe, "n": nrm, "w": w},
+            # margin 0: the origin lies on the plane through a corner of the box; < 0: beyond
+            signature={
+                "sub_claim": np.array(
+                    [
+                        None if not v else ("on_plane" if m == 0 else "wrong_side")
+                        for v, m in zip(violated.tolist(), margin.tolist(), strict=True)
+                    ],
+                    dtype=object,
+                )
+            },
         )
 
 
@@ -764,9 +829,11 @@ class SpawnNoSelfHit(ReferenceProperty):
                 "spawn_ray": roff.spawn_ray(p, pe, nrm, w_out, prec=prec),
                 "spawn_ray_to": roff.spawn_ray_to(p, pe, nrm, p_to, prec=prec),
             }
+        rehits = []
         for name, (so, sd, stm) in spawned.items():
             re = rtri.intersect_triangle(so, sd, stm, p0, p1, p2, prec=prec)
             bad = h & re.hit
+            rehits.append((name, bad))
             violated |= bad
             metrics[f"self_hit.{name}"] = Metric.of(bad[h].astype(np.int64))
             answer[f"{name}.origin"], answer[f"{name}.t"] = so, re.t
@@ -778,6 +845,7 @@ class SpawnNoSelfHit(ReferenceProperty):
             metrics=metrics,
             oracle={"primary_t_exact": ray_triangle(o, d, p0, p1, p2, tm, prec=prec).t},
             answer=answer,
+            signature={"spawned_ray": failed_labels(rehits)},
         )
 
 
@@ -866,6 +934,11 @@ class TriEdgeSign(ReferenceProperty):
         oracle: dict[str, Any] = {}
         tiny = mpq(float(np.finfo(prec.dtype).tiny))
         excluded_all = np.zeros(n, dtype=bool)
+        fails = {
+            f"{form}.{part}": np.zeros(n, dtype=bool)
+            for form in ("v4", "v3")
+            for part in ("mixed_signs", "zero_mismatch")
+        }
         for f in range(batch.faces.shape[0]):
             p0, p1, p2 = _face_vertices(batch, f)
             xs, ys = _sheared(o, d, p0, p1, p2, prec)
@@ -901,6 +974,9 @@ class TriEdgeSign(ReferenceProperty):
                     mixed = signs[i].max() > 0 and signs[i].min() < 0
                     zero_mismatch = any((bs[k][i] == 0) != (ex[k] == 0) for k in range(3))
                     bad[i] = mixed or zero_mismatch
+                    if claimed:
+                        fails[f"{form}.mixed_signs"][i] |= mixed
+                        fails[f"{form}.zero_mismatch"][i] |= zero_mismatch
                 key = f"{form}.face{f}"
                 for name, vals in (
                     (f"rounded_to_zero.{form}", zero),
@@ -926,7 +1002,13 @@ class TriEdgeSign(ReferenceProperty):
                     answer[f"{key}.float_edges"] = np.stack(fe, axis=1)
                     oracle[f"{key}.exact_edge_signs"] = signs
         metrics["excluded.underflow"] = Metric.of(excluded_all.astype(np.int64))
-        return Evaluation(violated=violated, metrics=metrics, oracle=oracle, answer=answer)
+        return Evaluation(
+            violated=violated,
+            metrics=metrics,
+            oracle=oracle,
+            answer=answer,
+            signature={"sub_claim": failed_labels(fails.items())},
+        )
 
 
 register_reference(

@@ -31,7 +31,7 @@ from harness.oracle.exact import scaled_ints_and_scale
 from robustray.floats import ulp_distance
 from robustray.transform import translate
 
-from .base import Metric
+from .base import Metric, failed_labels
 from .reference import Evaluation, ReferenceProperty, int_ratio, register_reference
 
 __all__ = ["SpherePError", "SphereTBound", "sphere_hits"]
@@ -142,6 +142,7 @@ class SphereTBound(ReferenceProperty):
         score = np.full(n, -np.inf)
         violation_score = np.full(n, np.nan)
         first = True
+        fails = []  # signature: per variant, which part of the claim fails
         for variant in _VARIANTS:
             hits, centre, rad = sphere_hits(batch, variant)
             if first:
@@ -149,6 +150,8 @@ class SphereTBound(ReferenceProperty):
                 first = False
             bad = np.zeros(n, dtype=bool)
             no_root = np.zeros(n, dtype=bool)
+            unbounded_ = np.zeros(n, dtype=bool)
+            below, above = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
             pos = np.full(n, np.nan)
             outside = np.full(n, np.nan)
             h = hits["hit"]
@@ -156,7 +159,7 @@ class SphereTBound(ReferenceProperty):
                 a, hh, disc = ex.a[i], ex.h[i], ex.disc[i]
                 vals = (hits["t_offset"][i], hits["t_low"][i], hits["t_high"][i])
                 if disc is None or a == 0 or not all(math.isfinite(float(v)) for v in vals):
-                    bad[i] = True
+                    bad[i] = unbounded_[i] = True
                     continue
                 if disc < 0:
                     bad[i] = no_root[i] = True
@@ -165,10 +168,9 @@ class SphereTBound(ReferenceProperty):
                 sign = -1 if hits["root"][i] == 0 else 1
                 off = mpq(float(vals[0]))
                 lo, hi = off + mpq(float(vals[1])), off + mpq(float(vals[2]))
-                ok = (
-                    compare_root(a, hh, disc, sign, lo) >= 0
-                    and compare_root(a, hh, disc, sign, hi) <= 0
-                )
+                below[i] = compare_root(a, hh, disc, sign, lo) < 0
+                above[i] = compare_root(a, hh, disc, sign, hi) > 0
+                ok = not (below[i] or above[i])
                 bad[i] = not ok
                 t_ex = _root_value(sign, a, hh, disc)
                 if hi > lo:
@@ -177,6 +179,15 @@ class SphereTBound(ReferenceProperty):
                 else:
                     outside[i] = 0.0 if ok else math.inf
             violated |= bad
+            fails += [
+                (f"{variant}.{part}", m)
+                for part, m in (
+                    ("not_finite", unbounded_),
+                    ("no_root", no_root),
+                    ("root_below_low", below),
+                    ("root_above_high", above),
+                )
+            ]
             score = np.fmax(score, outside)
             # A hit with no finite interval to measure is as far outside as it gets.
             violation_score = np.fmax(
@@ -201,13 +212,16 @@ class SphereTBound(ReferenceProperty):
             metrics=metrics,
             oracle={"disc": ex.disc, "a": ex.a, "h": ex.h, "outside_score": score},
             answer=answer,
+            signature={"sub_claim": failed_labels(fails)},
         )
 
 
 def _p_error_exact(hits: dict, centre: np.ndarray, rad: np.ndarray, hit: np.ndarray):
     """sphere.p_error's verdict and readings on the rows ``hit``, (N,) each: (violated,
     object_ratio, world_ratio, missing: a hit with a non-finite point, bound, centre or
-    radius, violated with no readings).
+    radius, violated with no readings, and the parts of the claim that fail: a dict of (N,)
+    bool "not_finite", "object" (the object box misses the sphere) and "world" (the world box
+    misses a witness's image)).
 
     Exact, vectorised: every input of a row is an integer at one scale ``2^S``
     (:func:`~harness.oracle.exact.scaled_ints_and_scale`), and every quantity below is an
@@ -232,9 +246,10 @@ def _p_error_exact(hits: dict, centre: np.ndarray, rad: np.ndarray, hit: np.ndar
         finite = np.concatenate([np.isfinite(c) for c in cols], axis=1).all(axis=1)
     missing[hit & ~finite] = True
     bad |= missing
+    part = {"not_finite": missing.copy(), "object": np.zeros(n, bool), "world": np.zeros(n, bool)}
     rows = np.flatnonzero(hit & finite)
     if not rows.size:
-        return bad, obj_ratio, world_ratio, missing
+        return bad, obj_ratio, world_ratio, missing, part
     I, S = scaled_ints_and_scale(np.concatenate([c[rows] for c in cols], axis=1))
     P, E, PW, EW, C, R = I[:, 0:3], I[:, 3:6], I[:, 6:9], I[:, 9:12], I[:, 12:15], I[:, 15]
     lo, hi = P - E, P + E
@@ -244,18 +259,21 @@ def _p_error_exact(hits: dict, centre: np.ndarray, rad: np.ndarray, hit: np.ndar
     lo2 = np.where(straddle, 0, np.minimum(sq_lo, sq_hi)).sum(axis=1)
     hi2 = np.maximum(sq_lo, sq_hi).sum(axis=1)
     ok = ((lo2 <= r2) & (r2 <= hi2)).astype(bool)
+    part["object"][rows] = ~ok
+    world_ok = np.ones(rows.size, dtype=bool)
     near = np.where(straddle, 0, np.where((lo > 0).astype(bool), lo, hi))
     far = np.where((np.abs(hi) >= np.abs(lo)).astype(bool), hi, lo)
     worst = np.zeros(rows.size)
     for w in (near, far):
         dev = np.abs(w + C - PW)
-        ok &= ~(dev > EW).astype(bool).any(axis=1)
+        world_ok &= ~(dev > EW).astype(bool).any(axis=1)
         for k in range(3):
             ratio = [
                 int_ratio(a, b) for a, b in zip(dev[:, k].tolist(), EW[:, k].tolist(), strict=True)
             ]
             worst = np.maximum(worst, np.array(ratio, dtype=np.float64))
-    bad[rows] = ~ok
+    part["world"][rows] = ~world_ok
+    bad[rows] = ~(ok & world_ok)
     world_ratio[rows] = worst
     gap = np.abs((P * P).sum(axis=1) - r2)
     dist = np.array(
@@ -267,7 +285,7 @@ def _p_error_exact(hits: dict, centre: np.ndarray, rad: np.ndarray, hit: np.ndar
     with np.errstate(divide="ignore", invalid="ignore"):
         obj = np.where(reach != 0, dist / np.where(reach != 0, reach, 1), 0.0)
     obj_ratio[rows] = np.where((reach == 0) & (dist != 0), np.inf, obj)
-    return bad, obj_ratio, world_ratio, missing
+    return bad, obj_ratio, world_ratio, missing, part
 
 
 def _scaled_float(x: int, e: int) -> float:
@@ -304,13 +322,15 @@ class SpherePError(ReferenceProperty):
         score = np.full(n, np.nan)
         metrics: dict[str, Metric] = {}
         answer: dict[str, Any] = {}
+        fails = []  # signature: per variant, which box fails
         for variant in _VARIANTS:
             hits, centre, rad = sphere_hits(batch, variant)
             h = hits["hit"]
-            bad, obj_ratio, world_ratio, missing = _p_error_exact(hits, centre, rad, h)
+            bad, obj_ratio, world_ratio, missing, part = _p_error_exact(hits, centre, rad, h)
             worse = np.fmax(obj_ratio, world_ratio)
             score = np.fmax(score, np.where(missing, np.inf, np.where(bad, worse, np.nan)))
             violated |= bad
+            fails += [(f"{variant}.{k}", m) for k, m in part.items()]
             metrics[f"violated.{variant}"] = Metric.of(bad.astype(np.int64))
             metrics[f"object_ratio.{variant}"] = Metric.of(obj_ratio[h])
             metrics[f"world_ratio.{variant}"] = Metric.of(world_ratio[h])
@@ -322,6 +342,7 @@ class SpherePError(ReferenceProperty):
             metrics=metrics,
             oracle={"centre": centre, "radius": rad},
             answer=answer,
+            signature={"box": failed_labels(fails)},
         )
 
 

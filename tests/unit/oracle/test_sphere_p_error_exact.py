@@ -83,7 +83,7 @@ def test_integer_tier_matches_mpq(prec, kind, zero_bounds):
             h = np.asarray(hits["hit"], dtype=bool)
             hits_seen += int(h.sum())
             want_bad, want_obj, want_world = _mpq_reference(hits, centre, rad, h)
-            bad, obj, world, missing = _p_error_exact(hits, centre, rad, h)
+            bad, obj, world, missing, _ = _p_error_exact(hits, centre, rad, h)
             assert obj.dtype == world.dtype == np.float64
             np.testing.assert_array_equal(bad, want_bad)
             np.testing.assert_array_equal(obj, want_obj)
