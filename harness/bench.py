@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from harness.campaign.pool import SAFE_PATH
 from harness.results import read_records
 from harness.tables import text_table
 from robustray.errors import InvalidArgument, RobustRayError
@@ -92,7 +93,7 @@ def applicable_properties(
     target: str, plugins: tuple[str, ...] = (), timeout: float = 300.0
 ) -> list[str]:
     """Ids of the scheduled properties that apply to ``target`` (loaded in a fresh process)."""
-    cmd = [sys.executable, "-c", _APPLICABLE, target, json.dumps(list(plugins))]
+    cmd = [sys.executable, *SAFE_PATH, "-c", _APPLICABLE, target, json.dumps(list(plugins))]
     try:
         proc = subprocess.run(
             cmd, capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL

@@ -26,7 +26,7 @@ from typing import Any
 from .errors import CampaignError
 from .jsonio import dumps
 
-__all__ = ["Event", "Pool"]
+__all__ = ["SAFE_PATH", "Event", "Pool"]
 
 #: Seconds a fresh worker may take to import numpy, the harness and the plugins.
 STARTUP_TIMEOUT = 120.0
@@ -34,6 +34,11 @@ STARTUP_TIMEOUT = 120.0
 KILL_GRACE = 1.0
 # ``-c`` rather than ``-m harness.campaign.worker``: running a package's submodule as
 # __main__ imports it twice (runpy warns).
+#: Interpreter options of every process that loads targets: ``-P`` keeps the working
+#: directory off ``sys.path`` (Python documentation, "Command line and environment"), as it
+#: is for the ``robustray`` command, so a file there named like an installed package (a
+#: target's ``pybullet.py``) cannot shadow it.
+SAFE_PATH = ("-P",)
 _ENTRY = "import sys; from harness.campaign.worker import main; main(sys.argv[1:])"
 #: Bytes of a dead worker's log kept in the record.
 LOG_TAIL = 4000
@@ -58,6 +63,7 @@ class _Handle:
         self.proc = subprocess.Popen(
             [
                 sys.executable,
+                *SAFE_PATH,
                 "-c",
                 _ENTRY,
                 str(to_child_r),

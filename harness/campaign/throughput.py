@@ -44,6 +44,7 @@ from robustray.errors import InvalidArgument, describe
 
 from .environment import environment
 from .jsonio import atomic_write_json
+from .pool import SAFE_PATH
 
 __all__ = [
     "FORMAT_VERSION",
@@ -180,6 +181,7 @@ def measure(
         out = Path(tmp) / "result.json"
         cmd = [
             sys.executable,
+            *SAFE_PATH,
             "-c",
             _ENTRY,
             target_spec,

@@ -5,7 +5,9 @@ A target spec (docs/design.md section 6) is one of
 
 - a built-in name, a key of :data:`BUILTIN_TARGETS`;
 - ``package.module:attr`` (``attr`` may be dotted: ``module:Class.create``);
-- ``path/to/file.py:attr``, loaded as a module without leaving its directory on ``sys.path``;
+- ``path/to/file.py:attr``, loaded under a private module name; it may import its siblings,
+  but never shadows an installed package (a ``pybullet.py`` doing ``import pybullet`` gets
+  the library);
 - ``c:path/to/lib.so``, a shared library exporting ``rr_build``, ``rr_intersect`` and
   ``rr_release`` (``robustray verify --c-lib PATH``).
 
@@ -26,6 +28,8 @@ from __future__ import annotations
 
 import hashlib
 import importlib
+import importlib.abc
+import importlib.machinery
 import importlib.metadata
 import importlib.util
 import os
@@ -85,8 +89,29 @@ def parse_spec(spec: str) -> tuple[str, str, str]:
     return "module", location, attr
 
 
+class _SiblingFinder(importlib.abc.MetaPathFinder):
+    """Finds a target file's siblings while the file executes, after every other finder.
+
+    Installed packages and the standard library come first, so a target file named like the
+    library it wraps (``pybullet.py`` doing ``import pybullet``) imports the library, not
+    itself; and the file's own name is never found here, so without the library installed
+    that import fails instead of importing the file a second time.
+    """
+
+    def __init__(self, directory: str, own_name: str) -> None:
+        self.directory = directory
+        self.own_name = own_name
+
+    def find_spec(self, fullname: str, path: Any = None, target: Any = None) -> Any:
+        if path is not None or fullname == self.own_name:
+            return None  # submodules are found through their package; the file is not its own
+        return importlib.machinery.PathFinder.find_spec(fullname, [self.directory])
+
+
 def _import_file(path: Path) -> Any:
-    """Import ``path`` as a module; its directory is on sys.path only while it executes."""
+    """Import ``path`` under a private module name; while it executes it may import its
+    siblings (found after installed packages: :class:`_SiblingFinder`), and nothing of it is
+    left on ``sys.path`` or ``sys.meta_path``."""
     if not path.is_file():
         raise TargetUnusable(f"target file {str(path)!r} does not exist")
     digest = hashlib.sha1(str(path).encode()).hexdigest()[:12]
@@ -99,15 +124,15 @@ def _import_file(path: Path) -> Any:
     module = importlib.util.module_from_spec(mod_spec)
     # Registered before exec, as importlib does, so dataclasses and pickling inside it work.
     sys.modules[mod_name] = module
-    directory = str(path.parent)
-    sys.path.insert(0, directory)  # lets the file import its siblings while it loads
+    finder = _SiblingFinder(str(path.parent), path.stem)
+    sys.meta_path.append(finder)
     try:
         mod_spec.loader.exec_module(module)
     except BaseException:
         del sys.modules[mod_name]
         raise
     finally:
-        sys.path.remove(directory)
+        sys.meta_path.remove(finder)
     return module
 
 
