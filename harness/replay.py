@@ -9,19 +9,32 @@ file is not a counterexample (or the check raised).
 from __future__ import annotations
 
 import json
+import shlex
 import tempfile
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import jsonschema
+
 from harness.campaign.pool import Pool
-from harness.campaign.registry import import_plugins
+from harness.campaign.registry import get_family, import_plugins
 from harness.exitcodes import ERR, OK, TARGET_UNUSABLE, VIOLATIONS
 from harness.properties import BatchOutcome, get_property
 from harness.results import read_json
+from harness.targets import BUILTIN_TARGETS, parse_spec
 from robustray.errors import InvalidArgument, RobustRayError
 
-__all__ = ["Counterexample", "Outcome", "load_counterexample", "replay", "side_by_side"]
+__all__ = [
+    "Counterexample",
+    "Outcome",
+    "UntrustedFile",
+    "load_counterexample",
+    "replay",
+    "side_by_side",
+    "validate_counterexample",
+]
 
 # Widest oracle column before a value gets a line of its own (the target's answer then goes
 # on the next line): one long value, e.g. a mesh's per-face list, must not widen every line.
@@ -78,44 +91,171 @@ def _inputs(case: dict) -> str:
 @dataclass
 class Counterexample:
     """A counterexample file, ready to replay: ``prop_id`` is the property the case runs
-    under (for a stored crash or hang, the property whose batch crashed)."""
+    under (for a stored crash, hang, raise or refused build, the property whose check ran
+    it); ``target`` is what the worker loads (``target_source`` says why it may:
+    "built-in", "--target" or "--trust-file"); ``plugins`` are the command line's."""
 
     data: dict[str, Any]
     prop_id: str
     job: dict[str, Any]
     plugins: list[str]
+    target: str = ""
+    target_source: str = "built-in"
+    notes: list[str] = field(default_factory=list)
 
     def describe(self) -> str:
         """Property, target, family, precision, claim and the exact inputs."""
         d = self.data
+        target = d["target"]
+        if self.target != target:
+            target = f"{self.target} (--target; the file names {d['target']!r})"
+        elif self.target_source == "--trust-file":
+            target = f"{target} (named by the file, loaded on --trust-file)"
         return "\n".join(
             [
-                f"{d['property']} on {d['target']} ({d['family']}, {d.get('precision')})",
+                f"{d['property']} on {target} ({d['family']}, {d.get('precision')})",
                 f"claim: {d.get('claim', '')}",
                 _inputs(d.get("case", {})),
             ]
         )
 
 
-def load_counterexample(file: str | Path) -> Counterexample:
-    """Read ``file`` and import the plugins it names; InvalidArgument when it is not a
-    usable counterexample."""
+class UntrustedFile(InvalidArgument):
+    """The counterexample names a target that replaying would load (run), and the command
+    line neither named a target nor trusted the file."""
+
+
+def _schema() -> dict[str, Any]:
+    text = resources.files("harness").joinpath("schemas/counterexample.schema.json").read_text()
+    return json.loads(text)
+
+
+def validate_counterexample(data: Any, where: str) -> None:
+    """InvalidArgument, naming the field, unless ``data`` matches
+    ``harness/schemas/counterexample.schema.json``."""
+    validator = jsonschema.Draft202012Validator(_schema())
+    error = jsonschema.exceptions.best_match(validator.iter_errors(data))
+    if error is None:
+        return
+    field = "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in error.absolute_path)
+    message, shown = error.message, repr(error.instance)
+    if message.startswith(shown):  # jsonschema leads with the value, which may be the file
+        message = _short(error.instance) + message[len(shown) :]
+    raise InvalidArgument(
+        f"{where} is not a robustray counterexample: at {field.lstrip('.') or 'the top level'}: "
+        f"{message}"
+    )
+
+
+def _short(value: Any) -> str:
+    """A value of a foreign file, shown in a line of an error message."""
+    if isinstance(value, dict):
+        return f"an object with {len(value)} keys"
+    if isinstance(value, list):
+        return f"a list of {len(value)} items"
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _load_what(data: dict[str, Any], where: str, plugins: list[str]) -> list[str]:
+    """What replaying ``data`` would load, and how to allow it (the lines of UntrustedFile)."""
+    spec = data["target"]
+    try:
+        kind = parse_spec(spec)[0]
+    except InvalidArgument:
+        kind = "unknown"
+    what = {
+        "file": "a Python file (loading it runs its code)",
+        "module": "a Python module (importing it runs its code)",
+        "c": "a shared library (loading it runs its code)",
+    }.get(kind, "a target registered by a plugin, or no target this robustray knows")
+    command = f"robustray replay {shlex.quote(where)}"
+    ways = [
+        (f"--target {shlex.quote(spec)}", "to load it (if you trust it)"),
+        ("--target T", "to replay the case on another target T"),
+        ("--trust-file", "to load what the file names"),
+    ]
+    width = max(len(flag) for flag, _ in ways)
+    return [
+        f"{where} names target {spec!r}: {what}.",
+        "A counterexample file is data: replay loads no target it names other than a built-in "
+        f"one ({', '.join(BUILTIN_TARGETS)}).",
+        *(f"  {command} {flag:<{width}}  {why}" for flag, why in ways),
+        *_plugin_lines(data, where, plugins),
+    ]
+
+
+def _plugin_lines(data: dict[str, Any], where: str, plugins: list[str]) -> list[str]:
+    missing = [p for p in data.get("plugins", []) if p not in plugins]
+    if not missing:
+        return []
+    flags = " ".join(f"--plugin {shlex.quote(p)}" for p in missing)
+    return [
+        f"It was written with plugins {', '.join(map(repr, missing))}, which replay never "
+        f"imports from a file; if its property or family needs them, add {flags}."
+    ]
+
+
+def load_counterexample(
+    file: str | Path,
+    *,
+    target: str | None = None,
+    trust_file: bool = False,
+    plugins: list[str] | tuple[str, ...] = (),
+) -> Counterexample:
+    """Read and check ``file``; nothing it names is loaded unless the caller allows it.
+
+    The whole file is validated against the counterexample schema and its cases are read
+    back (exact floats, shapes, dtypes) before any of it is used. ``plugins`` (the command
+    line's) are imported; the file's own ``"plugins"`` never are. The target replayed is
+    ``target`` when given, else the file's when it is a built-in name or ``trust_file`` is
+    set; otherwise :class:`UntrustedFile` says what the file would load and how to allow it.
+    InvalidArgument when the file is not a usable counterexample.
+    """
+    where = str(file)
     try:
         data = read_json(file)
-        prop_id = data.get("via_property") or data["property"]
-        job = {
-            "op": "replay",
-            "property": prop_id,
-            "target": data["target"],
-            "family": data["family"],
-            "case": data["case"],
-        }
-        plugins = list(data.get("plugins", []))
-        import_plugins(plugins)
+    except OSError as exc:
+        raise InvalidArgument(f"{where} cannot be read: {exc}") from exc
+    except ValueError as exc:
+        raise InvalidArgument(f"{where} is not a robustray counterexample: {exc}") from exc
+    validate_counterexample(data, where)
+    plugins = list(plugins)
+    import_plugins(plugins)
+    prop_id = data.get("via_property") or data["property"]
+    try:
         get_property(prop_id)
-    except (ValueError, KeyError, TypeError, AttributeError, RobustRayError) as exc:
-        raise InvalidArgument(f"{file} is not a usable counterexample: {exc}") from exc
-    return Counterexample(data, prop_id, job, plugins)
+        family = get_family(data["family"])
+    except RobustRayError as exc:
+        raise InvalidArgument(
+            " ".join(
+                [f"{where} cannot be replayed here: {exc}", *_plugin_lines(data, where, plugins)]
+            )
+        ) from exc
+    for key in ("case", "original_case"):
+        try:
+            family.from_json(data[key])
+        except Exception as exc:  # the family's reader on foreign data: any failure is "unusable"
+            why = str(exc) if isinstance(exc, RobustRayError) else f"{type(exc).__name__}: {exc}"
+            raise InvalidArgument(f"{where} is not a usable counterexample: {key}: {why}") from exc
+    if target is not None:
+        source = "--target"
+    elif data["target"] in BUILTIN_TARGETS:
+        target, source = data["target"], "built-in"
+    elif trust_file:
+        target, source = data["target"], "--trust-file"
+    else:
+        raise UntrustedFile("\n".join(_load_what(data, where, plugins)))
+    job = {
+        "op": "replay",
+        "property": prop_id,
+        "target": target,
+        "family": data["family"],
+        "case": data["case"],
+    }
+    return Counterexample(
+        data, prop_id, job, plugins, target, source, _plugin_lines(data, where, plugins)
+    )
 
 
 @dataclass

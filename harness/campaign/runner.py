@@ -26,6 +26,7 @@ from __future__ import annotations
 import hashlib
 import math
 import re
+import shlex
 import sys
 import time
 from collections import deque
@@ -36,6 +37,7 @@ from typing import Any
 
 from harness.exitcodes import exit_code
 from harness.properties import REGISTRY, BatchOutcome, Property, TargetInfo, get_property
+from harness.targets import BUILTIN_TARGETS
 
 from .environment import environment
 from .jsonio import decimal_view
@@ -46,7 +48,7 @@ from .spec import CampaignSpec, batch_key, batch_seed
 from .store import FORMAT_VERSION, ResultsStore
 from .summary import Entry, build_summary
 
-__all__ = ["CampaignResult", "Executor", "counterexample_name", "run_campaign"]
+__all__ = ["CampaignResult", "Executor", "counterexample_name", "replay_command", "run_campaign"]
 
 #: Builds the job runner of a campaign from (spec, worker log directory); None is the local Pool.
 Executor = Callable[[CampaignSpec, Path], Any]
@@ -66,6 +68,17 @@ class CampaignResult:
 def _slug(text: str) -> str:
     short = re.sub(r"[^A-Za-z0-9._-]+", "_", text).strip("_")[:40]
     return f"{short}-{hashlib.sha256(text.encode()).hexdigest()[:6]}"
+
+
+def replay_command(path: Path, target: str, plugins: tuple[str, ...]) -> str:
+    """The command that replays a stored counterexample: ``robustray replay`` loads no target
+    a file names but a built-in one, and no plugin, so the campaign's own are on its line."""
+    words = ["robustray", "replay", str(path)]
+    if target not in BUILTIN_TARGETS:
+        words += ["--target", target]
+    for plugin in plugins:
+        words += ["--plugin", plugin]
+    return shlex.join(words)
 
 
 def counterexample_name(
@@ -363,7 +376,7 @@ class _Run:
             "batch_seed": job.get("seed"),
             "index": index,
             "plugins": list(self.spec.plugins),
-            "replay": f"robustray replay {path}",
+            "replay": replay_command(path, job["target"], self.spec.plugins),
             **body,
             "case_decimal": decimal_view(body["case"]),
         }

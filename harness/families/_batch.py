@@ -15,8 +15,11 @@ Both implement the batch protocol the campaign runner and the shrinker use
 from __future__ import annotations
 
 import json
+import math
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
+from fractions import Fraction
 from typing import Any
 
 import numpy as np
@@ -24,7 +27,7 @@ import numpy as np
 from robustray.errors import InvalidArgument, describe
 from robustray.precision import FLOAT32, FLOAT64, Precision
 
-__all__ = ["CaseBatch", "OperandBatch", "array_from_json", "array_to_json"]
+__all__ = ["STORED_DTYPES", "CaseBatch", "OperandBatch", "array_from_json", "array_to_json"]
 
 FORMAT_VERSION = 1
 _PRECISIONS = {"float32": FLOAT32, "float64": FLOAT64}
@@ -46,15 +49,139 @@ def array_to_json(a: np.ndarray) -> dict[str, Any]:
     return out
 
 
-def array_from_json(d: Mapping[str, Any]) -> np.ndarray:
-    """The inverse of :func:`array_to_json` (bit-exact for floats other than NaN payloads)."""
-    dtype = np.dtype(d["dtype"])
-    shape = tuple(d["shape"])
-    if dtype.kind == "f":
-        values = [float.fromhex(h) for h in d["hex"]]
+#: The dtypes a stored array may have (what :func:`array_to_json` writes for the families).
+STORED_DTYPES = (
+    "float32",
+    "float64",
+    "bool",
+    "int8",
+    "int16",
+    "int32",
+    "int64",
+    "uint8",
+    "uint16",
+    "uint32",
+    "uint64",
+)
+# float.hex()'s form (and the specials): sign, integer digits, fraction digits, exponent.
+_HEX = re.compile(r"^(-?)0x([0-9a-f]+)(?:\.([0-9a-f]*))?p([+-]?[0-9]+)$", re.IGNORECASE)
+_SPECIAL = {"inf": math.inf, "-inf": -math.inf, "nan": math.nan, "-nan": math.nan}
+
+
+def _float_error(text: object, dtype: np.dtype, where: str) -> InvalidArgument | None:
+    """Why the stored hex float ``text`` is not exactly a value of ``dtype`` (None if it is).
+
+    Stored floats are exact (docs/design.md section 2.6): a value that would round, overflow
+    to inf or underflow to zero in its dtype was not written by robustray.
+    """
+    if not isinstance(text, str):
+        return InvalidArgument(
+            f"{where}={describe(text)} must be a hex float string like '0x1.8p+1'"
+        )
+    if text.lower() in _SPECIAL:
+        return None
+    m = _HEX.match(text)
+    if m is None:
+        return InvalidArgument(
+            f"{where}={text!r} is not a hex float (float.hex() writes '0x1.8p+1')"
+        )
+    sign, whole, frac, exp = m.groups()
+    frac = frac or ""
+    exact = Fraction(int(whole + frac, 16)) * Fraction(2) ** (int(exp) - 4 * len(frac))
+    try:
+        x = float(exact)
+    except OverflowError:
+        x = math.inf
+    with np.errstate(over="ignore"):
+        rounded = float(dtype.type(x)) if math.isfinite(x) else x
+    if rounded == exact:
+        return None
+    finfo = np.finfo(dtype)
+    if not math.isfinite(rounded):
+        why = f"overflows {dtype.name} (its largest value is {float(finfo.max).hex()})"
+    elif rounded == 0:
+        why = f"underflows {dtype.name} (its smallest is {float(finfo.smallest_subnormal).hex()})"
     else:
-        values = d["values"]
-    return np.asarray(values, dtype=dtype).reshape(shape)
+        near = (-rounded if sign else rounded).hex()
+        why = f"is not a {dtype.name} value (it would round to {near})"
+    return InvalidArgument(f"{where}={text!r} {why}; stored floats are exact")
+
+
+def _floats_from_hex(stored: list, dtype: np.dtype, where: str) -> np.ndarray:
+    """The hex floats ``stored`` as an array of ``dtype``, each checked by :func:`_float_error`.
+
+    The fast path is float.fromhex plus a round trip: a string that float.hex() writes back
+    unchanged is an exact float64, and a cast that changes no value is exact in ``dtype``;
+    anything else takes the exact reading, which says what is wrong.
+    """
+    values = np.empty(len(stored), np.float64)
+    for i, h in enumerate(stored):
+        try:
+            x = float.fromhex(h)
+            canonical = x.hex() == h or (x != x and h.lower() in _SPECIAL)
+        except (TypeError, ValueError, OverflowError):
+            canonical = False
+        if not canonical:
+            err = _float_error(h, dtype, f"{where}[{i}]")
+            if err is not None:
+                raise err
+            x = float.fromhex(h)
+        values[i] = x
+    with np.errstate(over="ignore"):
+        cast = values.astype(dtype)
+    lost = (cast.astype(np.float64) != values) & ~np.isnan(values)
+    if lost.any():
+        i = int(np.flatnonzero(lost)[0])
+        raise _float_error(stored[i], dtype, f"{where}[{i}]")  # type: ignore[misc]
+    return cast
+
+
+def array_from_json(d: Mapping[str, Any], where: str = "array") -> np.ndarray:
+    """The inverse of :func:`array_to_json` (bit-exact for floats other than NaN payloads).
+
+    Everything is checked, since a stored array may come from a file written elsewhere: the
+    dtype is one of :data:`STORED_DTYPES`, the shape a list of sizes, there are as many
+    values as the shape holds, integers fit the dtype, and every hex float is exactly a value
+    of the dtype. InvalidArgument names the field (``where`` is the array's own name).
+    """
+    if not isinstance(d, Mapping):
+        raise InvalidArgument(
+            f"{where}={describe(d)} must be a stored array: an object with 'dtype', 'shape' "
+            "and 'hex' (floats) or 'values' (integers, bools)"
+        )
+    name = d.get("dtype")
+    if name not in STORED_DTYPES:
+        raise InvalidArgument(
+            f"{where}.dtype={describe(name)} is not a stored dtype; expected one of "
+            f"{', '.join(STORED_DTYPES)}"
+        )
+    dtype = np.dtype(name)
+    shape = d.get("shape")
+    if not isinstance(shape, list) or not all(
+        isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in shape
+    ):
+        raise InvalidArgument(f"{where}.shape={describe(shape)} must be a list of sizes >= 0")
+    size = math.prod(shape)
+    key = "hex" if dtype.kind == "f" else "values"
+    stored = d.get(key)
+    if not isinstance(stored, list) or len(stored) != size:
+        got = f"{len(stored)} values" if isinstance(stored, list) else describe(stored)
+        raise InvalidArgument(
+            f"{where}.{key} holds {got}; shape {shape} and dtype {name} need a list of {size}"
+        )
+    if dtype.kind == "f":
+        return _floats_from_hex(stored, dtype, f"{where}.hex").reshape(shape)
+    lo, hi = (0, 1) if dtype.kind == "b" else (np.iinfo(dtype).min, np.iinfo(dtype).max)
+    for i, v in enumerate(stored):
+        if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+            raise InvalidArgument(
+                f"{where}.values[{i}]={describe(v)} must be an integer in [{lo}, {hi}] ({name})"
+            )
+    return (
+        np.asarray(stored, dtype=np.int64 if dtype.kind == "b" else dtype)
+        .astype(dtype)
+        .reshape(shape)
+    )
 
 
 def _params_to_json(params: Mapping[str, Any]) -> dict[str, Any]:
@@ -68,10 +195,12 @@ def _params_to_json(params: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def _params_from_json(d: Mapping[str, Any]) -> dict[str, Any]:
-    return {
-        k: float.fromhex(v["float"]) if isinstance(v, dict) and "float" in v else v
-        for k, v in d.items()
-    }
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict) and "float" in v:
+            v = float(_floats_from_hex([v["float"]], np.dtype(np.float64), f"params.{k}.float")[0])
+        out[k] = v
+    return out
 
 
 def _identity_to_json(batch: CaseBatch | OperandBatch) -> dict[str, Any]:
@@ -88,19 +217,45 @@ def _identity_to_json(batch: CaseBatch | OperandBatch) -> dict[str, Any]:
 
 
 def _identity_from_json(d: Mapping[str, Any] | str, kind: str) -> tuple[Mapping, dict]:
-    """The parsed record of a ``kind`` batch and its identity fields (constructor keywords)."""
+    """The parsed record of a ``kind`` batch and its identity fields (constructor keywords);
+    InvalidArgument names a field that is missing or of the wrong type."""
     if isinstance(d, str):
         d = json.loads(d)
+    if not isinstance(d, Mapping):
+        raise InvalidArgument(f"batch record={describe(d)} must be an object")
     if d.get("type") != kind:
         article = "an" if kind[0] in "AEIOU" else "a"
         raise InvalidArgument(f"type={d.get('type')!r}: expected {article} {kind!r} record")
+    for key, want in (("family", str), ("params", Mapping), ("seed", int), ("batch_index", int)):
+        value = d.get(key)
+        if not isinstance(value, want) or isinstance(value, bool):
+            raise InvalidArgument(f"{key}={describe(value)} must be a {want.__name__}")
+    if d.get("prec") not in _PRECISIONS:
+        raise InvalidArgument(f"prec={describe(d.get('prec'))} must be 'float32' or 'float64'")
     return d, {
         "family": d["family"],
         "params": _params_from_json(d["params"]),
-        "seed": int(d["seed"]),
-        "batch_index": int(d["batch_index"]),
+        "seed": d["seed"],
+        "batch_index": d["batch_index"],
         "prec": _PRECISIONS[d["prec"]],
     }
+
+
+def _arrays_from_json(d: Mapping[str, Any], key: str) -> dict[str, np.ndarray]:
+    """The stored arrays of the record's ``key`` ("arrays", "meta", "extras") by name."""
+    group = d.get(key)
+    if not isinstance(group, Mapping):
+        raise InvalidArgument(f"{key}={describe(group)} must be an object of stored arrays")
+    return {k: array_from_json(v, f"{key}.{k}") for k, v in group.items()}
+
+
+def _levels_from_json(levels: object) -> dict[str, str]:
+    """``meta_levels``: each meta or extras name -> "ray" or "scene"."""
+    if not isinstance(levels, Mapping) or any(v not in ("ray", "scene") for v in levels.values()):
+        raise InvalidArgument(
+            f"meta_levels={describe(levels)} must map each meta/extras name to 'ray' or 'scene'"
+        )
+    return dict(levels)
 
 
 def _checked_leaves(
@@ -323,12 +478,12 @@ class CaseBatch:
     @classmethod
     def from_json(cls, d: Mapping[str, Any] | str) -> CaseBatch:
         d, identity = _identity_from_json(d, "CaseBatch")
-        arrays = {k: array_from_json(v) for k, v in d["arrays"].items()}
+        arrays = _arrays_from_json(d, "arrays")
         return cls(
             **identity,
-            meta={k: array_from_json(v) for k, v in d["meta"].items()},
-            extras={k: array_from_json(v) for k, v in d["extras"].items()},
-            meta_levels=dict(d["meta_levels"]),
+            meta=_arrays_from_json(d, "meta"),
+            extras=_arrays_from_json(d, "extras"),
+            meta_levels=_levels_from_json(d.get("meta_levels")),
             **arrays,
         )
 
@@ -389,6 +544,6 @@ class OperandBatch:
         d, identity = _identity_from_json(d, "OperandBatch")
         return cls(
             **identity,
-            arrays={k: array_from_json(v) for k, v in d["arrays"].items()},
+            arrays=_arrays_from_json(d, "arrays"),
             readable=frozenset(d.get("readable", ())),
         )

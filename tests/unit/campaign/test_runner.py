@@ -74,10 +74,10 @@ def test_cli_campaign_end_to_end(toys, tmp_path):
     assert cx["case"]["x"] == [float.hex(16.0)] and cx["case_decimal"]["x"] == [16.0]
     assert (cx["batch"], cx["index"], cx["still_violates"]) == (1, 7, True)
     assert cx["target_answer"] == {"value": [float.hex(16.0)]}
-    assert cx["replay"] == f"robustray replay {out / cx_rel}"
+    assert cx["replay"] == f"robustray replay {out / cx_rel} --target toy:ok --plugin {toys}"
     assert "verdict: fail" in res.output and "toy.poisoned" in res.output
 
-    rep = _cli("replay", str(out / cx_rel))
+    rep = _cli(*cx["replay"].split()[1:])
     assert rep.exit_code == 2, rep.output
     assert "still violates toy.poisoned" in rep.output and "0x1.0000000000000p+4" in rep.output
 
@@ -85,7 +85,7 @@ def test_cli_campaign_end_to_end(toys, tmp_path):
     cx["case"]["x"] = [float.hex(1.0)]
     fixed = tmp_path / "fixed.json"
     fixed.write_text(json.dumps(cx))
-    rep = _cli("replay", str(fixed))
+    rep = _cli("replay", str(fixed), "--target", "toy:ok", "--plugin", toys)
     assert rep.exit_code == 0 and "now holds" in rep.output
 
 
