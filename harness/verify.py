@@ -21,13 +21,14 @@ property errored), 2 violations, 3 target unusable.
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from harness.campaign import CampaignResult, CampaignSpec, run_campaign
+from harness.campaign.errors import ResultsNotWritable
+from harness.campaign.jsonio import atomic_write_json
 from harness.campaign.registry import import_plugins
 from harness.exitcodes import ERR, OK, TARGET_UNUSABLE, VIOLATIONS, exit_code
 from harness.properties import REGISTRY
@@ -218,7 +219,10 @@ class VerifyResult:
     def verdict_text(self) -> str:
         """What ``robustray verify`` prints: the verdict table, unusable targets, the verdict."""
         parts = [verdict_table(self.rows), *self._unusable_lines("")]
-        incomplete = "" if self.summary.get("complete", True) else " (incomplete: time budget)"
+        if self.campaign.write_error is not None:
+            parts.append(self.campaign.write_error)
+        why = "time budget" if self.campaign.write_error is None else "results not written"
+        incomplete = "" if self.summary.get("complete", True) else f" (incomplete: {why})"
         parts.append(
             f"verdict: {_VERDICT_WORDS[self.exit_code]}{incomplete}; results in {self.root}"
         )
@@ -303,6 +307,8 @@ def verify(
     result = run_campaign(spec, out, log=log)
     rows = verdicts(Summary.from_json(result.summary).rows, tolerate_rate, max_self_hit_rate)
     code = exit_code((r["status"] for r in rows), bool(result.unusable))
+    if result.write_error is not None:
+        code = max(code, ERR)  # an error, below violations and unusable targets
     thresholds = {"tolerate_rate": tolerate_rate, "max_self_hit_rate": max_self_hit_rate}
     record = {
         "format_version": 1,
@@ -316,5 +322,9 @@ def verify(
         "unusable": result.unusable,
         "verdicts": rows,
     }
-    (result.root / "verify.json").write_text(json.dumps(record, indent=1) + "\n")
+    try:
+        atomic_write_json(result.root / "verify.json", record)
+    except ResultsNotWritable as exc:
+        result.write_error = result.write_error or str(exc)
+        code = max(code, ERR)
     return VerifyResult(target, result, rows, code, thresholds)

@@ -17,6 +17,7 @@ the environment.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import os
@@ -26,6 +27,8 @@ from pathlib import Path
 from typing import Any
 
 from markupsafe import Markup
+
+from harness.results import ResultsError
 
 from . import charts
 from .data import FORMAT_VERSION, ReportData, fmt_rate, fmt_up, load_report_data
@@ -136,17 +139,27 @@ def render(
     and its JSON twin beside it (same name, ``.json``); return the HTML path.
 
     A half-written file is never left behind: both are written to temporary names and
-    renamed.
+    renamed, and a write that fails (a full disk, a read-only directory) removes its
+    temporary file and raises :class:`~harness.results.ResultsError` naming the file and
+    what to do.
     """
     data = load_report_data(results_dir)
     out = Path(out_file) if out_file is not None else Path(results_dir) / REPORT_NAME
-    out.parent.mkdir(parents=True, exist_ok=True)
     page = build_html(data)
     twin = json.dumps(twin_data(data), indent=1, sort_keys=True, allow_nan=False)
     for path, text in ((out.with_suffix(".json"), twin + "\n"), (out, page)):
         tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-        tmp.write_text(text, encoding="ascii", errors="xmlcharrefreplace")
-        os.replace(tmp, path)
+        try:
+            out.parent.mkdir(parents=True, exist_ok=True)
+            tmp.write_text(text, encoding="ascii", errors="xmlcharrefreplace")
+            os.replace(tmp, path)
+        except OSError as exc:
+            with contextlib.suppress(OSError):
+                tmp.unlink(missing_ok=True)
+            raise ResultsError(
+                f"cannot write the report {path}: {exc.strerror or exc}; free space or choose "
+                f"a writable place, then run: robustray report {results_dir} [-o FILE]"
+            ) from exc
     return out
 
 
@@ -158,5 +171,10 @@ def write_report(
     Returns the path of the page in the results directory."""
     out = render(results_dir)
     if copy_to is not None and Path(copy_to) != out:
-        shutil.copyfile(out, copy_to)
+        try:
+            shutil.copyfile(out, copy_to)
+        except OSError as exc:
+            raise ResultsError(
+                f"cannot copy the report to {copy_to}: {exc.strerror or exc}; it is in {out}"
+            ) from exc
     return out

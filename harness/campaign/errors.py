@@ -9,7 +9,7 @@ from __future__ import annotations
 from harness.targets.errors import TargetUnusable
 from robustray.errors import InvalidArgument, RobustRayError
 
-__all__ = ["CampaignError", "ResumeMismatch", "TargetUnusable"]
+__all__ = ["CampaignError", "ResultsNotWritable", "ResumeMismatch", "TargetUnusable"]
 
 
 class CampaignError(RobustRayError):
@@ -18,3 +18,16 @@ class CampaignError(RobustRayError):
 
 class ResumeMismatch(InvalidArgument):
     """A results directory was made by a campaign with a different spec."""
+
+
+class ResultsNotWritable(CampaignError):
+    """A file of the results directory cannot be written (a full disk, a read-only
+    directory); the message names the file and what to do."""
+
+    @classmethod
+    def of(cls, path: object, exc: OSError, what: str = "write") -> ResultsNotWritable:
+        why = exc.strerror or str(exc)
+        return cls(
+            f"cannot {what} {path}: {why}; free space or make the directory writable, then "
+            "run the same command again: the campaign resumes from what is stored"
+        )

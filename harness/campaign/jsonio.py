@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
 import re
 from pathlib import Path
 from typing import Any
+
+from .errors import ResultsNotWritable
 
 __all__ = [
     "atomic_write_json",
@@ -68,12 +71,19 @@ def atomic_write_json(path: Path, value: Any) -> None:
     """Write ``value`` to ``path`` so readers see the old file or the new one, never a torn one.
 
     Written to a temporary file beside it, fsynced, renamed over ``path``, directory fsynced.
+    A write that fails (a full disk, a read-only directory) removes the temporary file and
+    raises :class:`~.errors.ResultsNotWritable` naming ``path``.
     """
+    text = dumps(value, indent=1, sort_keys=False) + "\n"
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    with open(tmp, "w", encoding="utf-8") as f:
-        f.write(dumps(value, indent=1, sort_keys=False))
-        f.write("\n")
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-    fsync_dir(path.parent)
+    try:
+        with open(tmp, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+        fsync_dir(path.parent)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
+        raise ResultsNotWritable.of(path, exc) from exc

@@ -35,11 +35,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from harness.exitcodes import exit_code
+from harness.exitcodes import ERR, exit_code
 from harness.properties import REGISTRY, BatchOutcome, Property, TargetInfo, get_property
 from harness.targets import BUILTIN_TARGETS
 
 from .environment import environment
+from .errors import ResultsNotWritable
 from .jsonio import decimal_view
 from .pool import Event, Pool
 from .progress import Progress
@@ -63,6 +64,8 @@ class CampaignResult:
     exit_code: int
     resumed: bool
     unusable: dict[str, str] = field(default_factory=dict)
+    #: Why the run stopped early, when a write to the results directory failed.
+    write_error: str | None = None
 
 
 def _slug(text: str) -> str:
@@ -122,6 +125,9 @@ class _Run:
         self.unusable: dict[str, str] = {}
         self.infos: dict[str, TargetInfo] = {}
         self.start = time.monotonic()
+        # The first write to the results directory that failed (a full disk): the run then
+        # schedules nothing more, and what it could not store is run again on resume.
+        self.write_error: str | None = None
 
     # -- helpers ---------------------------------------------------------------------------
 
@@ -137,6 +143,18 @@ class _Run:
 
     def tick(self) -> None:
         """Periodic hook (progress lines)."""
+
+    def stored(self, write: Callable[..., Any], *args: Any, **kwargs: Any) -> bool:
+        """Run one write of the results directory; False (and the run stops scheduling)
+        when it fails."""
+        try:
+            write(*args, **kwargs)
+        except ResultsNotWritable as exc:
+            if self.write_error is None:
+                self.write_error = str(exc)
+                self.log(f"{exc}; stopping this run")
+            return False
+        return True
 
     # -- 2. targets ------------------------------------------------------------------------
 
@@ -223,15 +241,13 @@ class _Run:
         groups: dict[str, _Group] = {}
 
         def submit_ready() -> None:
-            while todo and self.pool.free:
-                rem = self.remaining()
-                if rem is not None and rem <= 0:
-                    return
+            while todo and self.pool.free and not self._stopped():
                 job = todo.popleft()
                 if job["target"] in self.unusable:
                     continue
                 key = self._key(job)
-                self.store.write_inflight(key, job)  # on disk before the worker sees it
+                if not self.stored(self.store.write_inflight, key, job):
+                    return  # on disk before the worker sees it, or not at all
                 groups[key] = _Group(key, job, pending=1)
                 self.pool.submit((key, None), job, self.spec.batch_timeout)
 
@@ -269,7 +285,7 @@ class _Run:
 
     def _stopped(self) -> bool:
         rem = self.remaining()
-        return rem is not None and rem <= 0
+        return self.write_error is not None or (rem is not None and rem <= 0)
 
     def _key(self, job: dict[str, Any]) -> str:
         return batch_key(
@@ -342,9 +358,9 @@ class _Run:
             "unresolved": g.unresolved,
             "elapsed": round(g.elapsed, 6),
         }
-        self.store.append(record)
-        self.records[g.key] = record
-        self.store.clear_inflight(g.key)
+        if self.stored(self.store.append, record):
+            self.records[g.key] = record
+            self.stored(self.store.clear_inflight, g.key)
 
     def _case(self, job: dict[str, Any], index: int) -> dict[str, Any]:
         """One case of a batch, regenerated in this process (families are harness code)."""
@@ -380,11 +396,13 @@ class _Run:
             **body,
             "case_decimal": decimal_view(body["case"]),
         }
-        self.store.write_counterexample(name, data)
+        self.stored(self.store.write_counterexample, name, data)
 
     # -- 5. shrinking ----------------------------------------------------------------------
 
     def shrink_all(self, entries: list[Entry]) -> None:
+        if self.write_error is not None:
+            return  # nothing more can be stored; resume shrinks them
         wanted: list[tuple[str, dict[str, Any]]] = []
         for e in entries:
             if e.status is not None or e.prop not in REGISTRY or REGISTRY[e.prop].runner_level:
@@ -492,6 +510,8 @@ class _Run:
     # -- 6. hunting ------------------------------------------------------------------------
 
     def hunt_all(self, entries: list[Entry]) -> bool:
+        if self.write_error is not None:
+            return False
         pending: dict[str, dict[str, Any]] = {}
         for e in entries:
             prop = REGISTRY.get(e.prop)
@@ -529,8 +549,9 @@ class _Run:
                 worst = res["worst"]
             hunt_name = f"{job['property']}__{_slug(job['target'])}__{job['precision']}.json"
             ref = None
-            if worst is not None:
-                self.store.write_hunt(
+            if worst is not None and self.write_error is None:
+                self.stored(
+                    self.store.write_hunt,
                     hunt_name,
                     {
                         "format_version": FORMAT_VERSION,
@@ -575,8 +596,8 @@ class _Run:
                 "outcome": outcome.to_json(),
                 "worst": None if worst is None else {"score": worst["score"], "file": ref},
             }
-            self.store.append(record)
-            self.records[key] = record
+            if self.stored(self.store.append, record):
+                self.records[key] = record
 
         self.drain(handle, lambda: not pending)
         return True
@@ -627,11 +648,14 @@ def run_campaign(
     finally:
         run.pool.close()
     summary = build_summary(spec, entries, run.records, store.list_counterexamples(), complete)
-    store.write_summary(summary)
-    # The report's accuracy-against-speed chart needs each target's throughput measured in
-    # the same run; record() skips targets already stored, so a resumed campaign is cheap.
-    from .throughput import record
+    if run.stored(store.write_summary, summary) and run.write_error is None:
+        # The report's accuracy-against-speed chart needs each target's throughput measured
+        # in the same run; record() skips targets already stored, so a resume is cheap.
+        from .throughput import record
 
-    record(store.root, [t for t in spec.targets if t not in run.unusable], plugins=spec.plugins)
+        usable = [t for t in spec.targets if t not in run.unusable]
+        run.stored(record, store.root, usable, plugins=spec.plugins)
     code = exit_code((r["status"] for r in summary["properties"]), bool(run.unusable))
-    return CampaignResult(store.root, summary, code, resumed, dict(run.unusable))
+    if run.write_error is not None:
+        code = max(code, ERR)  # an error, below violations and unusable targets (section 7.5)
+    return CampaignResult(store.root, summary, code, resumed, dict(run.unusable), run.write_error)

@@ -21,17 +21,27 @@ damaged: that is an error, not something to skip silently). A key seen twice cou
 
 from __future__ import annotations
 
+import contextlib
 import os
 from pathlib import Path
 from typing import Any
 
 from harness.results import FORMAT_VERSION, ResultsError, read_campaign, read_json, read_records
 
-from .errors import CampaignError, ResumeMismatch
+from .errors import CampaignError, ResultsNotWritable, ResumeMismatch
 from .jsonio import atomic_write_json, dumps, fsync_dir
 from .spec import CampaignSpec, key_digest
 
 __all__ = ["FORMAT_VERSION", "ResultsStore"]
+
+
+def _probe_write(directory: Path) -> None:
+    """Create and remove a file in ``directory``: OSError unless the run can write there (a
+    resume reads before it writes, and a worker must not be the first to find out)."""
+    probe = directory / f".write-probe-{os.getpid()}"
+    fd = os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    os.close(fd)
+    os.unlink(probe)
 
 
 class ResultsStore:
@@ -50,7 +60,16 @@ class ResultsStore:
         if self.root.exists() and not self.root.is_dir():
             raise ResumeMismatch(f"out={str(self.root)!r} exists and is not a directory")
         for d in (self.root, self.inflight, self.counterexamples, self.hunt, self.workers):
-            d.mkdir(parents=True, exist_ok=True)
+            try:
+                d.mkdir(parents=True, exist_ok=True)
+                _probe_write(d)
+            except OSError as exc:
+                raise ResultsNotWritable(
+                    f"results directory {str(self.root)!r} is not writable ({d}: "
+                    f"{exc.strerror or exc}): a campaign stores every batch there as it runs; "
+                    "pick a writable --out, or copy the directory somewhere writable and "
+                    "resume it there"
+                ) from exc
         meta = self.root / "campaign.json"
         if meta.exists():
             try:
@@ -92,15 +111,27 @@ class ResultsStore:
         return out
 
     def append(self, record: dict[str, Any]) -> None:
-        """Append one record durably (one write of the whole line, then fsync)."""
+        """Append one record durably (one write of the whole line, then fsync).
+
+        A write that fails (a full disk) cuts the file back to its size before the append, so
+        no part of the line stays, and raises :class:`ResultsNotWritable`.
+        """
         line = (dumps(record, sort_keys=True) + "\n").encode()
-        fd = os.open(self.results, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
         try:
+            fd = os.open(self.results, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise ResultsNotWritable.of(self.results, exc, "append to") from exc
+        try:
+            size = os.fstat(fd).st_size
             view = memoryview(line)
             while view:
                 n = os.write(fd, view)
                 view = view[n:]
             os.fsync(fd)
+        except OSError as exc:
+            with contextlib.suppress(OSError):
+                os.ftruncate(fd, size)
+            raise ResultsNotWritable.of(self.results, exc, "append to") from exc
         finally:
             os.close(fd)
 
@@ -113,9 +144,12 @@ class ResultsStore:
 
     def clear_inflight(self, key: str) -> None:
         p = self.inflight_path(key)
-        if p.exists():
-            p.unlink()
-            fsync_dir(self.inflight)
+        try:
+            if p.exists():
+                p.unlink()
+                fsync_dir(self.inflight)
+        except OSError as exc:
+            raise ResultsNotWritable.of(p, exc, "remove") from exc
 
     def write_counterexample(self, name: str, data: dict[str, Any]) -> Path:
         p = self.counterexamples / name

@@ -145,9 +145,10 @@ def build_summary(
     }
 
 
-def closing_text(summary: Summary, root: str | Path) -> str:
+def closing_text(summary: Summary, root: str | Path, write_error: str | None = None) -> str:
     """What ``robustray campaign`` prints at the end: a table of the rows, the documented
-    findings that explain violated rows (:mod:`harness.known_findings`) and the verdict."""
+    findings that explain violated rows (:mod:`harness.known_findings`) and the verdict;
+    ``write_error`` is why an incomplete run stopped when it was not the time budget."""
     rows = [("property", "target", "status", "cases", "violations", "undecided")]
     rows += [
         (r.id, r.target, r.status, str(r.cases), str(r.violations), str(r.undecided))
@@ -157,6 +158,7 @@ def closing_text(summary: Summary, root: str | Path) -> str:
     known = known_lines(summary.rows)
     if known:
         parts.append("\n".join(known))
-    incomplete = "" if summary.complete else " (incomplete: time budget)"
+    why = "time budget" if write_error is None else "the results could not be written"
+    incomplete = "" if summary.complete else f" (incomplete: {why})"
     parts.append(f"verdict: {summary.verdict}{incomplete}; results in {root}")
     return "\n\n".join(parts)

@@ -91,7 +91,16 @@ def campaign(out, executor, scheduler, targets, properties, families, plugins, *
     except RobustRayError as exc:
         click.echo(f"robustray campaign: {exc}", err=True)
         sys.exit(ERR)
-    click.echo(closing_text(Summary.from_json(result.summary), result.root))
-    report = write_report(result.root)
-    click.echo(f"report: {report} (self-contained; open it from disk)")
+    click.echo(closing_text(Summary.from_json(result.summary), result.root, result.write_error))
+    if result.write_error is not None:
+        click.echo(f"robustray campaign: {result.write_error}", err=True)
+        click.echo("report: not written (the run could not store its results)", err=True)
+        sys.exit(result.exit_code)
+    try:
+        report = write_report(result.root)
+    except RobustRayError as exc:
+        # The verdict stands without the report: exit with the run's own code.
+        click.echo(f"robustray campaign: {exc}", err=True)
+    else:
+        click.echo(f"report: {report} (self-contained; open it from disk)")
     sys.exit(result.exit_code)

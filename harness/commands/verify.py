@@ -90,6 +90,11 @@ def verify_cmd(target, c_lib, out, html_out, properties, families, plugins, **kw
         sys.exit(ERR)
     click.echo(res.verdict_text())
     if html_out is not None:
-        write_report(res.root, copy_to=html_out)
-        click.echo(f"report: {html_out} (self-contained; open it from disk)")
+        try:
+            write_report(res.root, copy_to=html_out)
+        except RobustRayError as exc:
+            # The verdict stands without the report: exit with the run's own code.
+            click.echo(f"robustray verify: {exc}", err=True)
+        else:
+            click.echo(f"report: {html_out} (self-contained; open it from disk)")
     sys.exit(res.exit_code)
