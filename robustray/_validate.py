@@ -80,14 +80,15 @@ def float_operands(
     prec = resolve_precision(prec, **args)
     arrays = [as_float_array(v, name, prec) for name, v in args.items()]
     scalar = all(a.ndim == 0 for a in arrays)
-    try:
-        arrays = np.broadcast_arrays(*arrays)
-    except ValueError:
-        shapes = ", ".join(f"{n} {a.shape}" for n, a in zip(args, arrays, strict=True))
+    # The documented shapes are one shape for every array, or scalars: numpy's own rules
+    # would also stretch a (1,) or (2, 1) array, and silently answer for more cases than given.
+    shapes = {a.shape for a in arrays if a.ndim}
+    if len(shapes) > 1:
+        given = ", ".join(f"{n} {a.shape}" for n, a in zip(args, arrays, strict=True))
         raise InvalidArgument(
-            f"arguments do not broadcast ({shapes}); give arrays of one shape or scalars"
-        ) from None
-    return prec, arrays, scalar
+            f"arguments do not broadcast ({given}); give arrays of one shape or scalars"
+        )
+    return prec, np.broadcast_arrays(*arrays), scalar
 
 
 def as_vectors(value: object, name: str, prec: Precision) -> np.ndarray:
@@ -147,7 +148,8 @@ def broadcast_rows(**arrays: np.ndarray) -> tuple[int, dict[str, np.ndarray]]:
     """Broadcast per-row arrays ((N, ...) or unbatched) to a common N.
 
     Returns N and the arrays reshaped so their first axis is N. An array without the row axis
-    (a (3,) vector or a 0-d scalar) is shared by every row.
+    (a (3,) vector or a 0-d scalar) is shared by every row; every array with the row axis must
+    have the same N (the documented shapes: a (1, 3) array is one ray, not one for all).
     """
     sizes = {}
     for name, a in arrays.items():
@@ -156,11 +158,14 @@ def broadcast_rows(**arrays: np.ndarray) -> tuple[int, dict[str, np.ndarray]]:
         batched = a.ndim == 2 or (a.ndim == 1 and name.endswith("!1d"))
         if batched:
             sizes[name] = a.shape[0]
-    distinct = {n for n in sizes.values() if n != 1}
+    distinct = set(sizes.values())
     if len(distinct) > 1:
-        detail = ", ".join(f"{k.rstrip('!1d')} has {v}" for k, v in sizes.items())
-        raise InvalidArgument(f"row counts differ ({detail}); give every batched argument N rows")
-    n = distinct.pop() if distinct else (1 if sizes else 1)
+        detail = ", ".join(f"{k.removesuffix('!1d')} has {v}" for k, v in sizes.items())
+        raise InvalidArgument(
+            f"row counts differ ({detail}); give every batched argument N rows, or a (3,) "
+            "vector / scalar shared by every row"
+        )
+    n = distinct.pop() if distinct else 1
     out = {}
     for name, a in arrays.items():
         key = name.removesuffix("!1d")

@@ -54,7 +54,11 @@ def _matmul_v4(a: np.ndarray, b: np.ndarray, prec: Precision) -> np.ndarray:
     about one rounding of the exact sum; :func:`robustray.eft.inner_product`)."""
     terms = []
     for k in range(4):
-        terms += [a[:, k : k + 1], b[k : k + 1, :]]
+        # (4, 4) operands: inner_product takes arrays of one shape, not numpy's outer products.
+        terms += [
+            np.broadcast_to(a[:, k : k + 1], (4, 4)),
+            np.broadcast_to(b[k : k + 1, :], (4, 4)),
+        ]
     return np.asarray(inner_product(*terms, prec=prec), dtype=prec.dtype)
 
 
