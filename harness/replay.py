@@ -21,7 +21,7 @@ import jsonschema
 from harness.campaign.pool import Pool
 from harness.campaign.registry import get_family, import_plugins
 from harness.exitcodes import ERR, OK, TARGET_UNUSABLE, VIOLATIONS
-from harness.properties import BatchOutcome, get_property
+from harness.properties import UNANSWERED_KINDS, BatchOutcome, get_property
 from harness.results import read_json
 from harness.targets import BUILTIN_TARGETS, parse_spec
 from robustray.errors import InvalidArgument, RobustRayError
@@ -35,6 +35,15 @@ __all__ = [
     "side_by_side",
     "validate_counterexample",
 ]
+
+# What the target did, for each property a counterexample can be stored under while another
+# property's check ran the case.
+_RUNNER_VERBS = {
+    "api.no_crash": "crashes",
+    "api.no_hang": "hangs",
+    "api.no_raise": "raises",
+    "api.builds": "refuses the scene",
+}
 
 # Widest oracle column before a value gets a line of its own (the target's answer then goes
 # on the next line): one long value, e.g. a mesh's per-face list, must not widen every line.
@@ -292,13 +301,20 @@ def replay(cx: Counterexample, timeout: float) -> Outcome:
         return Outcome(code, err=[f"robustray replay: {ev.reply['error']}"])
     res = ev.reply["result"]
     outcome = BatchOutcome.from_json(res["outcome"])
-    out = []
-    if cx.data["property"] != cx.prop_id:
-        # A stored crash or hang that no longer happens: the property it ran under decides.
-        out.append(f"the target no longer crashes or hangs; {cx.prop_id} on the case:")
-    out.append(side_by_side(res["oracle_answer"], res["target_answer"]))
+    stored = cx.data["property"]
+    out = [side_by_side(res["oracle_answer"], res["target_answer"])]
     if outcome.errors:
         return Outcome(ERR, out, [f"the check raised: {outcome.errors.strip().splitlines()[0]}"])
+    for kind, u in outcome.unanswered.items():
+        # The target raised on the case, or refused its scene: nothing was judged.
+        prop_id = UNANSWERED_KINDS[kind]
+        again = "still violates" if stored == prop_id else "now violates"
+        return Outcome(VIOLATIONS, [*out, f"\n{again} {prop_id}: {u.error}"])
+    if stored != cx.prop_id:
+        # A stored crash, hang, raise or refusal that no longer happens: the property it ran
+        # under decides.
+        did = _RUNNER_VERBS.get(stored, f"violates {stored}")
+        out.insert(0, f"the target no longer {did}; {cx.prop_id} on the case:")
     if outcome.violations:
         return Outcome(VIOLATIONS, [*out, f"\nstill violates {cx.prop_id}"])
     return Outcome(OK, [*out, f"\n{cx.prop_id} now holds on this case"])

@@ -36,7 +36,14 @@ from pathlib import Path
 from typing import Any
 
 from harness.exitcodes import ERR, exit_code
-from harness.properties import REGISTRY, BatchOutcome, Property, TargetInfo, get_property
+from harness.properties import (
+    REGISTRY,
+    UNANSWERED_KINDS,
+    BatchOutcome,
+    Property,
+    TargetInfo,
+    get_property,
+)
 from harness.targets import BUILTIN_TARGETS
 
 from .environment import environment
@@ -66,6 +73,10 @@ class CampaignResult:
     unusable: dict[str, str] = field(default_factory=dict)
     #: Why the run stopped early, when a write to the results directory failed.
     write_error: str | None = None
+
+
+#: The rows the runner reports itself for every target, from what the batches saw.
+RUNNER_ROWS = ("api.no_crash", "api.no_hang", *UNANSWERED_KINDS.values())
 
 
 def _slug(text: str) -> str:
@@ -202,7 +213,7 @@ class _Run:
                     n = -(-per_task // g) * g  # whole scenes only
                     bs = -(-self.spec.batch_size_for(n) // g) * g
                     e.tasks.append((fam, prec, n, bs))
-            for runner_prop in ("api.no_crash", "api.no_hang"):
+            for runner_prop in RUNNER_ROWS:
                 e = Entry(runner_prop, t)
                 if t in self.unusable:
                     e.status, e.reason = "error", self.unusable[t].strip().splitlines()[0]
@@ -398,7 +409,67 @@ class _Run:
         }
         self.stored(self.store.write_counterexample, name, data)
 
-    # -- 5. shrinking ----------------------------------------------------------------------
+    # -- 5. unanswered cases and shrinking ---------------------------------------------------
+
+    def store_unanswered(self, entries: list[Entry]) -> None:
+        """Store a counterexample for the first unanswered case (a raise, a refused scene) of
+        the first ``counterexamples_per_task`` batches of each task that had one, under
+        api.no_raise / api.builds with the property that ran it as ``via_property``.
+
+        The case is regenerated here and stored as it was (a raise narrowed to one ray
+        replays on that ray alone); the batches are taken in batch order, so which cases are
+        stored does not depend on the number of workers.
+        """
+        for e in entries:
+            if e.status is not None:
+                continue
+            for fam, prec, _, _ in e.tasks:
+                recs = sorted(
+                    (
+                        r
+                        for r in self.records.values()
+                        if r["kind"] == "batch"
+                        and (r["property"], r["target"], r["family"], r["precision"])
+                        == (e.prop, e.target, fam, prec)
+                        and r["outcome"].get("unanswered")
+                    ),
+                    key=lambda r: r["batch"],
+                )
+                for kind, prop_id in UNANSWERED_KINDS.items():
+                    found = [r for r in recs if kind in r["outcome"]["unanswered"]]
+                    for r in found[: self.spec.counterexamples_per_task]:
+                        self._write_unanswered(r, kind, prop_id)
+
+    def _write_unanswered(self, rec: dict[str, Any], kind: str, prop_id: str) -> None:
+        u = rec["outcome"]["unanswered"][kind]
+        index = u["failures"][0]
+        name = counterexample_name(
+            prop_id, rec["target"], rec["family"], rec["precision"], rec["batch"], index
+        )
+        if (self.store.counterexamples / name).exists() or self.write_error is not None:
+            return
+        what = "its intersect() or occluded() raised" if kind == "raise" else "its factory raised"
+        case = self._case(rec, index)
+        self._write_cx(
+            name,
+            rec,
+            index,
+            {
+                "property": prop_id,
+                "via_property": rec["property"],
+                "case": case,
+                "original_case": case,
+                "shrunk": False,
+                "shrink": None,
+                "still_violates": True,
+                "oracle_answer": {"expected": "an answer"},
+                "target_answer": {"outcome": kind, "detail": f"{what}: {u['error']}"},
+            },
+        )
+        self.log(
+            f"{prop_id}: {rec['target']} {'raised' if kind == 'raise' else 'refused the scene'} "
+            f"on case {index} of {rec['property']}/{rec['family']} batch {rec['batch']}: {name}"
+        )
 
     def shrink_all(self, entries: list[Entry]) -> None:
         if self.write_error is not None:
@@ -642,6 +713,7 @@ def run_campaign(
         entries = run.plan(props)
         jobs = run.batch_jobs(entries)
         complete = run.run_batches(jobs)
+        run.store_unanswered(entries)
         run.shrink_all(entries)
         if spec.hunt:
             run.hunt_all(entries)

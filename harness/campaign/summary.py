@@ -20,6 +20,9 @@ or a check raised (``reason`` holds the first line); else "fail" when a violatio
 "fail" or "error". ``api.no_crash`` / ``api.no_hang`` are reported per usable target: their
 cases are every case run on it, a violation is an isolated ray (or a crashing part of a batch
 left unresolved after ``max_crash_rays``; its other cases count as undecided).
+``api.no_raise`` / ``api.builds`` likewise: a violation is a case some property's check found
+unanswered because the target raised on it (narrowed to the ray) or refused its scene; that
+property does not count the case, and a row whose every case was unanswered is "skipped".
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ from typing import Any
 
 import robustray
 from harness.known_findings import known_lines
-from harness.properties import BatchOutcome, get_property
+from harness.properties import UNANSWERED_KINDS, BatchOutcome, get_property
 from harness.results import Summary
 from harness.tables import text_table
 
@@ -40,6 +43,8 @@ from .spec import CampaignSpec
 __all__ = ["Entry", "build_summary", "closing_text"]
 
 _RUNNER_KINDS = {"api.no_crash": "crash", "api.no_hang": "hang"}
+#: api.no_raise / api.builds -> the unanswered kind it counts ("raise", "build").
+_UNANSWERED_ROWS = {prop: kind for kind, prop in UNANSWERED_KINDS.items()}
 
 
 @dataclass
@@ -59,7 +64,7 @@ def _merge(outcomes: Iterable[BatchOutcome]) -> BatchOutcome:
     for o in outcomes:
         # Failure indices are per batch; the summary lists counterexample files instead.
         total = total.merge(
-            BatchOutcome(o.cases, o.violations, o.undecided, o.metrics, [], o.errors)
+            BatchOutcome(o.cases, o.violations, o.undecided, o.metrics, [], o.errors, o.unanswered)
         )
     return total
 
@@ -111,6 +116,14 @@ def build_summary(
                 u["cases"] - 1 for r in recs for u in r["unresolved"] if u["kind"] == kind
             )
             row["status"] = "fail" if row["violations"] else "pass"
+        elif e.status is None and e.prop in _UNANSWERED_ROWS:
+            kind = _UNANSWERED_ROWS[e.prop]
+            recs = by_target.get(e.target, [])
+            row["cases"] = sum(r["n_cases"] for r in recs)
+            row["violations"] = sum(
+                (r["outcome"].get("unanswered") or {}).get(kind, {}).get("count", 0) for r in recs
+            )
+            row["status"] = "fail" if row["violations"] else "pass"
         elif e.status is None:
             prop = get_property(e.prop)
             recs = by_pt.get((e.prop, e.target), [])
@@ -127,6 +140,10 @@ def build_summary(
             elif not recs:
                 row["status"] = "skipped"
                 row["reason"] = "the time budget ran out before any batch of it ran"
+            elif total.cases == 0 and total.unanswered:
+                kinds = " and ".join(UNANSWERED_KINDS[k] for k in sorted(total.unanswered))
+                row["status"] = "skipped"
+                row["reason"] = f"the target answered none of its cases (see {kinds})"
             else:
                 row["status"] = "pass"
         rows.append(row)

@@ -151,9 +151,10 @@ def _checked(prop: Any, batch: Any, target: Any) -> BatchOutcome:
         return BatchOutcome(errors=f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}")
     if not isinstance(outcome, BatchOutcome):
         raise TypeError(f"{prop.id}.check returned {type(outcome).__name__}, not BatchOutcome")
-    if outcome.cases != batch.n_cases and outcome.errors is None:
+    if outcome.cases + outcome.n_unanswered != batch.n_cases and outcome.errors is None:
         raise ValueError(
-            f"{prop.id}.check counted {outcome.cases} cases on a batch of {batch.n_cases}"
+            f"{prop.id}.check counted {outcome.cases} cases and {outcome.n_unanswered} "
+            f"unanswered on a batch of {batch.n_cases}"
         )
     return outcome
 

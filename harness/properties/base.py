@@ -30,9 +30,11 @@ __all__ = [
     "MAX_FAILURES",
     "REGISTRY",
     "RUNNER_PROPERTIES",
+    "UNANSWERED_KINDS",
     "BatchOutcome",
     "Metric",
     "Property",
+    "Unanswered",
     "get_property",
     "unregister",
     "register",
@@ -276,6 +278,60 @@ def _json_float(x: float | None) -> float | str | None:
     return "inf" if x > 0 else "-inf"
 
 
+#: The kinds of case a target gave no answer for, and the runner property reporting each.
+UNANSWERED_KINDS: dict[str, str] = {"raise": "api.no_raise", "build": "api.builds"}
+
+
+@dataclass
+class Unanswered:
+    """Cases of a batch the target gave no answer for, of one kind (:data:`UNANSWERED_KINDS`):
+    "raise", its ``intersect``/``occluded`` raised on the ray (narrowed to the ray by
+    bisection); "build", its factory refused the ray's scene.
+
+    They are not evaluated by the property that ran them (neither held nor violated); the
+    runner reports them under ``api.no_raise`` / ``api.builds``.
+
+    Attributes
+    ----------
+    count : int
+        How many cases.
+    failures : list[int]
+        Flat batch indices of the first ones, ascending, at most :data:`MAX_FAILURES`.
+    error : str or None
+        The first message (the exception the target raised).
+    """
+
+    count: int = 0
+    failures: list[int] = field(default_factory=list)
+    error: str | None = None
+
+    def __post_init__(self) -> None:
+        c = self.count
+        if isinstance(c, bool) or not isinstance(c, (int, np.integer)) or c < 0:
+            raise InvalidArgument(f"count={describe(c)} must be a non-negative int")
+        self.count = int(c)
+        self.failures = sorted(int(i) for i in self.failures)[:MAX_FAILURES]
+
+    @classmethod
+    def from_mask(cls, mask: object, error: str | None) -> Unanswered:
+        m = np.asarray(mask, dtype=bool).ravel()
+        return cls(int(m.sum()), np.flatnonzero(m)[:MAX_FAILURES].tolist(), error)
+
+    def merge(self, other: Unanswered) -> Unanswered:
+        return Unanswered(
+            self.count + other.count,
+            sorted(set(self.failures) | set(other.failures)),
+            self.error or other.error,
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        return {"count": self.count, "failures": list(self.failures), "error": self.error}
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> Unanswered:
+        return cls(data["count"], list(data["failures"]), data["error"])
+
+
 @dataclass
 class BatchOutcome:
     """What one property check found on one batch.
@@ -294,7 +350,10 @@ class BatchOutcome:
         Flat indices (in the batch, ``s * R + r``) of the first violating cases, ascending,
         at most :data:`MAX_FAILURES`.
     errors : str or None
-        Text of the exception if the target (or the check) raised.
+        Text of the exception if the check raised (a raise of the target is ``unanswered``).
+    unanswered : dict[str, Unanswered]
+        Cases the target gave no answer for, by kind ("raise", "build"); they are not among
+        ``cases``, so ``cases`` plus their counts is the batch's size.
     """
 
     cases: int = 0
@@ -303,6 +362,7 @@ class BatchOutcome:
     metrics: dict[str, Metric] = field(default_factory=dict)
     failures: list[int] = field(default_factory=list)
     errors: str | None = None
+    unanswered: dict[str, Unanswered] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for name in ("cases", "violations", "undecided"):
@@ -316,6 +376,17 @@ class BatchOutcome:
                 f"cases={self.cases}; each case is one of held, violated, undecided"
             )
         self.failures = sorted(int(i) for i in self.failures)[:MAX_FAILURES]
+        unknown = set(self.unanswered) - set(UNANSWERED_KINDS)
+        if unknown:
+            raise InvalidArgument(
+                f"unanswered kinds {sorted(unknown)}; expected {sorted(UNANSWERED_KINDS)}"
+            )
+        self.unanswered = {k: u for k, u in sorted(self.unanswered.items()) if u.count}
+
+    @property
+    def n_unanswered(self) -> int:
+        """Cases the target gave no answer for (every kind)."""
+        return sum(u.count for u in self.unanswered.values())
 
     @classmethod
     def from_mask(
@@ -353,6 +424,9 @@ class BatchOutcome:
             metrics[k] = metrics[k].merge(m) if k in metrics else m
         errors = "\n".join(e for e in (self.errors, other.errors) if e) or None
         failures = sorted(set(self.failures) | set(other.failures))
+        unanswered = dict(self.unanswered)
+        for k, u in other.unanswered.items():
+            unanswered[k] = unanswered[k].merge(u) if k in unanswered else u
         return BatchOutcome(
             cases=self.cases + other.cases,
             violations=self.violations + other.violations,
@@ -360,6 +434,7 @@ class BatchOutcome:
             metrics=metrics,
             failures=failures,
             errors=errors,
+            unanswered=unanswered,
         )
 
     def remap(self, indices: list[int]) -> BatchOutcome:
@@ -371,10 +446,16 @@ class BatchOutcome:
             metrics=self.metrics,
             failures=[indices[i] for i in self.failures],
             errors=self.errors,
+            unanswered={
+                k: Unanswered(u.count, [indices[i] for i in u.failures], u.error)
+                for k, u in self.unanswered.items()
+            },
         )
 
     def to_json(self) -> dict[str, Any]:
-        return {
+        """The stored form; ``unanswered`` only when some case was (so a batch the target
+        answered in full is stored as it was before the key existed)."""
+        out = {
             "cases": self.cases,
             "violations": self.violations,
             "undecided": self.undecided,
@@ -382,6 +463,9 @@ class BatchOutcome:
             "failures": list(self.failures),
             "errors": self.errors,
         }
+        if self.unanswered:
+            out["unanswered"] = {k: u.to_json() for k, u in self.unanswered.items()}
+        return out
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> BatchOutcome:
@@ -392,6 +476,9 @@ class BatchOutcome:
             metrics={k: Metric.from_json(v) for k, v in data["metrics"].items()},
             failures=list(data["failures"]),
             errors=data["errors"],
+            unanswered={
+                k: Unanswered.from_json(v) for k, v in (data.get("unanswered") or {}).items()
+            },
         )
 
 
@@ -451,7 +538,8 @@ class Property:
     cost: ClassVar[float] = 1.0
     family_params: ClassVar[Mapping[str, Mapping[str, Any]]] = {}
     hunt_family: ClassVar[str | None] = None
-    #: Properties the runner reports itself instead of scheduling (api.no_crash, api.no_hang).
+    #: Properties the runner reports itself instead of scheduling (api.no_crash, api.no_hang,
+    #: api.no_raise, api.builds).
     runner_level: ClassVar[bool] = False
 
     def violates(self, batch: Any, target: Any) -> bool:
@@ -515,7 +603,8 @@ class Property:
 
 
 class _RunnerProperty(Property):
-    """A property the runner reports from worker deaths rather than from a check."""
+    """A property the runner reports itself, from worker deaths (api.no_crash, api.no_hang)
+    or from the cases other checks found unanswered (api.no_raise, api.builds)."""
 
     level = "intersector"
     families = ()
@@ -523,8 +612,8 @@ class _RunnerProperty(Property):
 
     def check(self, batch: Any, target: Any) -> BatchOutcome:
         raise InvalidArgument(
-            f"{self.id} is reported by the campaign runner from worker deaths; it has no "
-            "check() of its own: run any other property on the target to exercise it"
+            f"{self.id} is reported by the campaign runner from what the other checks see; it "
+            "has no check() of its own: run any other property on the target to exercise it"
         )
 
     def describe_case(self, case: Any, target: Any) -> tuple[dict, dict]:
@@ -540,6 +629,24 @@ class NoCrash(_RunnerProperty):
 class NoHang(_RunnerProperty):
     id = "api.no_hang"
     claim = "The target answers every batch within the per-batch timeout."
+    metrics = {}
+
+
+class NoRaise(_RunnerProperty):
+    """Reported from the rays whose ``intersect``/``occluded`` call raised, in any property's
+    check (narrowed to the ray by bisection); those rays count for no other property."""
+
+    id = "api.no_raise"
+    claim = "The target's intersect() and occluded() answer every ray without raising."
+    metrics = {}
+
+
+class Builds(_RunnerProperty):
+    """Reported from the scenes whose factory call raised, in any property's check, once the
+    target built the one-triangle probe; their rays count for no other property."""
+
+    id = "api.builds"
+    claim = "The target's factory builds every scene it is given."
     metrics = {}
 
 
@@ -584,6 +691,6 @@ def unregister(prop_ids: Iterable[str]) -> None:
 
 
 #: Properties the runner reports itself (never scheduled as tasks).
-RUNNER_PROPERTIES: tuple[Property, ...] = (NoCrash(), NoHang())
+RUNNER_PROPERTIES: tuple[Property, ...] = (NoCrash(), NoHang(), NoRaise(), Builds())
 for _p in RUNNER_PROPERTIES:
     register(_p)

@@ -18,9 +18,10 @@ plugin (``--plugin``) that assigns them, e.g.
 ``REGISTRY["tri.clear_miss"].tolerances = Tolerances(lateral_ulps=32)``, changes them in the
 runner and in every worker.
 
-A target that raises on a scene gives no answer for that scene's rays: they count as
-violations of the property being checked, and the counterexample's target answer holds the
-exception text (the runner itself reports deaths and hangs as api.no_crash / api.no_hang).
+A target that raises on a ray (narrowed from the call by bisection) or refuses to build a scene
+gives no answer for those rays: the property that ran them does not evaluate them (neither
+held nor violated), and the runner reports them as api.no_raise / api.builds, as it reports
+deaths and hangs as api.no_crash / api.no_hang.
 
 The properties are in :mod:`.intersector_hits` (each ray's answer: hits, misses, the nearest
 face, t) and :mod:`.intersector_api` (the interface over calls); this module holds their base
@@ -42,7 +43,7 @@ from harness.oracle.mesh import BVH_MIN_FACES
 from robustray.errors import InvalidArgument
 from robustray.precision import FLOAT32
 
-from .base import MEASURE, BatchOutcome, Metric, Property
+from .base import MEASURE, BatchOutcome, Metric, Property, Unanswered
 from .scenes import Answer, Flat, SceneRunner, face_oracle
 from .tolerances import Tolerances, conditioning
 
@@ -70,7 +71,13 @@ _MPQ = type(mpq(0))
 
 @dataclass
 class IntersectorEvaluation:
-    """What a property found on a batch: per-row flags, metrics and (on request) details."""
+    """What a property found on a batch: per-row flags, metrics and (on request) details.
+
+    ``raised`` and ``refused`` mark the rows the target gave no answer for (it raised on
+    them, or refused their scene; :meth:`unanswered_by` collects them from the answers): they
+    are not evaluated, whatever ``violated`` says of them, and :meth:`outcome` reports them
+    as unanswered cases.
+    """
 
     n: int
     violated: np.ndarray
@@ -78,6 +85,50 @@ class IntersectorEvaluation:
     metrics: dict[str, Metric] = field(default_factory=dict)
     oracle: dict[str, Any] = field(default_factory=dict)
     target: dict[str, Any] = field(default_factory=dict)
+    raised: np.ndarray | None = None
+    refused: np.ndarray | None = None
+    raise_error: str | None = None
+    refuse_error: str | None = None
+
+    def unanswered_by(self, *answers: Answer) -> None:
+        """The rows any of ``answers`` left unanswered (in batch row order) are not evaluated."""
+        for a in answers:
+            self.note_raised(a.raised, a.error)
+            self.refused = a.refused if self.refused is None else self.refused | a.refused
+            self.refuse_error = self.refuse_error or a.refuse_error
+
+    def note_raised(self, rows: np.ndarray, error: str | None) -> None:
+        """Rows (an (n,) mask) on which a call of the target raised."""
+        self.raised = rows if self.raised is None else self.raised | rows
+        if rows.any():
+            self.raise_error = self.raise_error or error
+
+    @property
+    def unanswered(self) -> np.ndarray:
+        """(n,) rows not evaluated: the target raised on them or refused their scene."""
+        out = np.zeros(self.n, bool)
+        for m in (self.raised, self.refused):
+            if m is not None:
+                out |= m
+        return out
+
+    def outcome(self) -> BatchOutcome:
+        """The batch's outcome: the evaluated rows' verdicts, the unanswered ones by kind (a
+        row of a refused scene is "build", any other row the target raised on "raise")."""
+        gone = self.unanswered
+        refused = np.zeros(self.n, bool) if self.refused is None else self.refused
+        undecided = None if self.undecided is None else self.undecided & ~gone
+        out = BatchOutcome.from_mask(self.violated & ~gone, undecided, self.metrics)
+        out.cases -= int(gone.sum())
+        out.unanswered = {
+            k: u
+            for k, u in (
+                ("build", Unanswered.from_mask(refused, self.refuse_error)),
+                ("raise", Unanswered.from_mask(gone & ~refused, self.raise_error)),
+            )
+            if u.count
+        }
+        return out
 
     def metric(self, name: str, values: np.ndarray, rows: np.ndarray) -> None:
         """Add metric ``name`` over ``values`` (one per row of ``rows``, batch indices)."""
@@ -124,6 +175,8 @@ def answer_detail(ans: Answer, i: int) -> dict[str, Any]:
         out["b1"], out["b2"] = float(ans.b1[i]), float(ans.b2[i])
     if ans.raised[i]:
         out["raised"] = ans.error
+    if ans.refused[i]:
+        out["refused"] = ans.refuse_error
     return out
 
 
@@ -162,8 +215,7 @@ class IntersectorProperty(Property):
         raise NotImplementedError(f"{type(self).__name__} must implement evaluate()")
 
     def check(self, batch: Any, target: Any) -> BatchOutcome:
-        ev = self.evaluate(batch, target, detail=False)
-        return BatchOutcome.from_mask(ev.violated, ev.undecided, ev.metrics)
+        return self.evaluate(batch, target, detail=False).outcome()
 
     def describe_case(self, case: Any, target: Any) -> tuple[dict, dict]:
         if case.n_cases != 1:
@@ -171,7 +223,11 @@ class IntersectorProperty(Property):
                 f"describe_case takes a one-case batch; got {case.n_cases} cases (use take([i]))"
             )
         ev = self.evaluate(case, target, detail=True)
-        oracle = {"violated": bool(ev.violated[0]), **ev.oracle}
+        if ev.unanswered[0]:
+            # Nothing to judge: the target's answer (the raise or the refusal) says why.
+            oracle = {"violated": False, "not_evaluated": True, **ev.oracle}
+        else:
+            oracle = {"violated": bool(ev.violated[0]), **ev.oracle}
         if ev.undecided is not None and ev.undecided[0]:
             oracle["undecided"] = True
         oracle["tolerances"] = self.tolerances.to_json()
@@ -180,11 +236,13 @@ class IntersectorProperty(Property):
 
 def answered(batch: Any, target: Any) -> tuple[Flat, Answer, IntersectorEvaluation]:
     """The batch flattened, the target's answers to the batch's own rays, and an evaluation
-    whose violations start as the rows the target gave no answer for (it raised on their
-    scene)."""
+    with no violation yet, whose unanswered rows (the target raised on them or refused their
+    scene) are not evaluated."""
     flat = Flat.of(batch)
     ans = SceneRunner(batch, target).intersect(batch.origins, batch.directions, batch.tmax)
-    return flat, ans, IntersectorEvaluation(flat.N, ans.raised.copy())
+    ev = IntersectorEvaluation(flat.N, np.zeros(flat.N, bool))
+    ev.unanswered_by(ans)
+    return flat, ans, ev
 
 
 def t_tolerance_rows(tol: Tolerances, flat: Flat, rows, face, t_exact, b64, O=None, D=None):

@@ -28,7 +28,7 @@ def _same(a: Answer, b: Answer) -> np.ndarray:
     def eq(x, y):
         return ((x == y) & (np.signbit(x) == np.signbit(y))) | (np.isnan(x) & np.isnan(y))
 
-    same = eq(a.t, b.t) & (a.prim == b.prim) & (a.raised == b.raised)
+    same = eq(a.t, b.t) & (a.prim == b.prim)
     if a.b1 is not None and b.b1 is not None:
         same &= eq(a.b1, b.b1) & eq(a.b2, b.b2)
     return same
@@ -65,9 +65,12 @@ class Deterministic(IntersectorProperty):
             back(c_rev.b2),
             back(c_rev.raised),
             c_rev.error,
+            back(c_rev.refused),
+            c_rev.refuse_error,
         )
-        violated = a.raised | b.raised | c.raised | ~_same(a, b) | ~_same(a, c)
+        violated = ~_same(a, b) | ~_same(a, c)
         ev = IntersectorEvaluation(flat.N, violated)
+        ev.unanswered_by(a, b, c)
         if detail:
             ev.oracle = {"expected": "three identical answers"}
             ev.target = {
@@ -102,18 +105,19 @@ class OccludedConsistent(IntersectorProperty):
             )
         O, D, T0 = batch.origins, batch.directions, batch.tmax
         a0 = runner.intersect(O, D, T0)
-        occ0, r0, _ = runner.occluded(O, D, T0)
+        occ0, r0, e0 = runner.occluded(O, D, T0)
         with np.errstate(all="ignore"):
             own = np.where(a0.hit & np.isfinite(a0.t), a0.t.astype(np.float32), flat.T).astype(
                 np.float32
             )
         T1 = own.reshape(S, R)
         a1 = runner.intersect(O, D, T1)
-        occ1, r1, _ = runner.occluded(O, D, T1)
+        occ1, r1, e1 = runner.occluded(O, D, T1)
         bad0 = occ0 != a0.hit
         bad1 = occ1 != a1.hit
-        violated = a0.raised | a1.raised | r0 | r1 | bad0 | bad1
-        ev = IntersectorEvaluation(flat.N, violated)
+        ev = IntersectorEvaluation(flat.N, bad0 | bad1)
+        ev.unanswered_by(a0, a1)
+        ev.note_raised(r0 | r1, e0 or e1)
         ev.metric(
             "disagreement_rate",
             np.concatenate([bad0, bad1]).astype(float),
@@ -192,6 +196,7 @@ class SelfHitRate(IntersectorProperty):
             selfhit |= again
             answers[name] = b
             ev.metric(f"self_hit_rate_{name}", again[rows].astype(float), rows)
+        ev.unanswered_by(a, *answers.values())
         if detail:
             ev.oracle = {
                 "spawn_origin": p[0],

@@ -76,7 +76,7 @@ class InteriorHit(IntersectorProperty):
         res = flat.per_face()
         interior = (res.code == INTERIOR) & res.in_range
         face = np.where(interior.any(0), np.argmax(interior, 0), -1)
-        cand = np.flatnonzero((face >= 0) & ~ans.hit & ~ans.raised)
+        cand = np.flatnonzero((face >= 0) & ~ans.hit & ~ans.unanswered)
         if cand.size:
             f = face[cand]
             p0, p1, p2 = flat.face_rows(f, cand)
@@ -180,7 +180,7 @@ class _MustHit(IntersectorProperty):
         violated = ev.violated
         must = batch.must_hit.reshape(flat.N)
         undecided = ev.undecided = np.zeros(flat.N, bool)
-        cand = np.flatnonzero(must & ~ans.hit & ~ans.raised)
+        cand = np.flatnonzero(must & ~ans.hit & ~ans.unanswered)
         info: dict[str, Any] = {}
         if cand.size:
             t_near, f_near = nearest_rows(flat, cand)
@@ -434,8 +434,9 @@ class TMax(IntersectorProperty):
         for i in np.flatnonzero(np.array([t is not None for t in t_near])).tolist():
             T[i] = _pred32(t_near[i]) if variant[i] == 0 else _floor32(t_near[i] / 2)
         ans = runner.intersect(batch.origins, batch.directions, T.reshape(flat.S, flat.R))
-        violated = ans.raised.copy()
+        violated = np.zeros(flat.N, bool)
         ev = IntersectorEvaluation(flat.N, violated)
+        ev.unanswered_by(ans)
 
         def beyond(res, rows):
             return np.array(
@@ -518,8 +519,9 @@ class BehindOrigin(IntersectorProperty):
         ans = SceneRunner(batch, target).intersect(
             O.reshape(S, R, 3), D.reshape(S, R, 3), batch.tmax
         )
-        violated = ans.raised.copy()
+        violated = np.zeros(flat.N, bool)
         ev = IntersectorEvaluation(flat.N, violated)
+        ev.unanswered_by(ans)
 
         def judge(i, t_exact, tol):
             if not math.isfinite(tol):
@@ -614,8 +616,9 @@ class NonFinite(IntersectorProperty):
         flat = Flat.of(batch)
         ans = SceneRunner(batch, target).intersect(batch.origins, batch.directions, batch.tmax)
         special = nonfinite_rays(flat.O, flat.D, flat.T)
-        violated = ans.raised | (special & ans.hit)
+        violated = special & ans.hit
         ev = IntersectorEvaluation(flat.N, violated)
+        ev.unanswered_by(ans)
         sp = np.flatnonzero(special)
         ev.metric("special_hit_rate", ans.hit[sp].astype(float), sp)
         if detail:

@@ -5,20 +5,22 @@
   oracle's answers for every face (:meth:`Flat.per_face`) or for chosen (face, row) pairs
   (:func:`face_oracle`);
 - :class:`SceneRunner`: the target built once per scene (the factory contract of
-  docs/design.md section 6) and called per scene or batched, with a raise on one scene
-  confined to that scene's rays; its :class:`Answer` holds what the target said.
+  docs/design.md section 6) and called per scene or batched, a scene the factory refuses and
+  a raise narrowed to the rays that cause it left unanswered; its :class:`Answer` holds what
+  the target said.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from harness.oracle import TriangleResult, ray_triangle
-from harness.targets.errors import TargetRaised
-from harness.targets.validation import CheckedIntersector
+from harness.targets.errors import SceneRefused, TargetRaised, TargetUnusable
+from harness.targets.validation import CheckedIntersector, check_rays
 from robustray.errors import InvalidArgument, describe
 from robustray.precision import FLOAT32
 
@@ -156,9 +158,10 @@ class Flat:
 class Answer:
     """What the target answered for every row (float64 copies; conversions are exact).
 
-    ``raised`` marks rows of scenes whose call raised (their t/prim read as a miss, and the
-    property counts them as violations: the target gave no answer); ``error`` is the first
-    such message.
+    ``raised`` marks the rows whose call raised, narrowed to the ray (:class:`SceneRunner`),
+    and ``refused`` the rows of scenes the factory would not build; neither is an answer (their
+    t/prim read as a miss), and the properties count them as not evaluated. ``error`` and
+    ``refuse_error`` are the first such messages.
     """
 
     t: np.ndarray
@@ -167,10 +170,58 @@ class Answer:
     b2: np.ndarray | None
     raised: np.ndarray
     error: str | None = None
+    refused: np.ndarray | None = None
+    refuse_error: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.refused is None:
+            self.refused = np.zeros(self.raised.shape, bool)
+
+    @property
+    def unanswered(self) -> np.ndarray:
+        """Rows the target gave no answer for: it raised on them, or refused their scene."""
+        return self.raised | self.refused
 
     @property
     def hit(self) -> np.ndarray:
-        return (self.prim >= 0) & ~self.raised
+        return (self.prim >= 0) & ~self.unanswered
+
+
+def _copy_rows(rays: tuple[np.ndarray, ...], idx: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Fresh C-contiguous copies of rows ``idx`` of each array (the target may write into
+    what it is given)."""
+    return tuple(np.array(a[idx], order="C", copy=True) for a in rays)
+
+
+def _narrowed(call: Callable, rays: tuple[np.ndarray, ...], first: TargetRaised):
+    """The rays of one call that raised ``first`` as a whole, bisected to the rays that raise.
+
+    ``call(o, d, t)`` is the target's checked method on (n, 3), (n, 3), (n,) rays; each part is
+    called on its own copies, depth first in index order, so the same rays are found whatever
+    ran before. Returns (answered parts [(indices, answer)], raised (n,) bool, first message).
+    A raise that no single ray reproduces (the call raised, every part it was split into
+    answered) marks every ray of the call: the raise is real, and no ray can be blamed.
+    """
+    n = rays[0].shape[0]
+    raised = np.zeros(n, bool)
+    error = str(first)
+    parts: list[tuple[np.ndarray, Any]] = []
+    if n > 1:
+        half = n // 2
+        stack = [np.arange(half, n), np.arange(half)]
+        while stack:
+            idx = stack.pop()
+            try:
+                parts.append((idx, call(*_copy_rows(rays, idx))))
+            except TargetRaised:
+                if idx.size == 1:
+                    raised[idx] = True
+                else:
+                    h = idx.size // 2
+                    stack += [idx[h:], idx[:h]]
+    if not raised.any():
+        return [], np.ones(n, bool), error
+    return parts, raised, error
 
 
 class SceneRunner:
@@ -178,8 +229,12 @@ class SceneRunner:
 
     ``target`` is what the campaign runner passes (a :class:`harness.targets.TargetInfo`,
     whose ``build`` validates answers) or a bare ``factory(vertices, faces)``, which is wrapped
-    in the same validation. A build failure propagates (TargetUnusable: exit code 3); a raise
-    inside ``intersect``/``occluded`` is confined to its scene's rays.
+    in the same validation. A factory that raises on a scene refuses that scene
+    (:class:`~harness.targets.errors.SceneRefused`): its rays are unanswered (``api.builds``),
+    the other scenes build. A form error of the factory's result propagates (TargetUnusable:
+    exit code 3). A raise inside ``intersect``/``occluded`` is confined to the rays that cause
+    it: the scene's rays are bisected, each part called on its own, down to the rays that
+    raise on their own (``api.no_raise``); the other rays keep the answers of their parts.
 
     Nearly every family holds one ray per scene, so everything here that is per scene rather
     than per batch is per case: the scenes are checked and copied once per batch
@@ -193,9 +248,10 @@ class SceneRunner:
     ``intersect``/``occluded`` is one call over all S scenes, validated as strictly as the
     per-scene answers (``harness.targets.validation.validate_intersect_batch``). The per-scene
     intersectors are then built only if needed: for rays that are not float32 (S, R, ...)
-    arrays (the per-scene path raises the InvalidArgument that names them), and when the
+    arrays (the per-scene path raises the InvalidArgument that names them), when
+    ``build_batch`` raises (the scenes that refuse are then found one by one), and when the
     batched call raises, in which case the call is redone scene by scene so that the raise
-    stays confined to the scenes that cause it.
+    stays confined to the rays that cause it.
     """
 
     def __init__(self, batch: Any, target: Any) -> None:
@@ -213,35 +269,64 @@ class SceneRunner:
                 )
             self._scenes = self._build_scenes()
         elif callable(getattr(target, "build_batch", None)):
-            self.batched = target.build_batch(batch.vertices, batch.faces)
+            try:
+                self.batched = target.build_batch(batch.vertices, batch.faces)
+            except SceneRefused:
+                self.batched = None  # built scene by scene below, which names the refusals
         if self.batched is None and self._scenes is None:
             self._scenes = self._build_scenes()
 
     def _build_scenes(self) -> list:
+        """One checked intersector per scene, or the scene's SceneRefused."""
         target, faces, S = self._target, self._faces, self.S
         build = getattr(target, "build", None)
         if build is None:
             label = str(getattr(target, "name", None) or getattr(target, "__name__", "target"))
 
             def build(v, f):
-                return CheckedIntersector(target(v, f), f.shape[0], label)
+                try:
+                    raw = target(v, f)
+                except TargetUnusable:
+                    raise
+                except Exception as exc:
+                    raise SceneRefused(
+                        f"target {label!r} does not build: its factory raised "
+                        f"{type(exc).__name__} on a scene of {v.shape[0]} vertices: {exc}"
+                    ) from exc
+                return CheckedIntersector(raw, f.shape[0], label)
 
         elif callable(getattr(target, "build_scenes", None)):
             return target.build_scenes(self._vertices, faces)
-        return [build(self._vertices[s], faces) for s in range(S)]
+        scenes = []
+        for s in range(S):
+            try:
+                scenes.append(build(self._vertices[s], faces))
+            except SceneRefused as exc:
+                scenes.append(exc)
+        return scenes
 
     @property
     def scenes(self) -> list:
-        """The per-scene checked intersectors (built on first use when batched)."""
+        """The per-scene checked intersectors, a SceneRefused for a refused scene (built on
+        first use when batched)."""
         if self._scenes is None:
             self._scenes = self._build_scenes()
         return self._scenes
+
+    def _refusals(self) -> tuple[np.ndarray, str | None]:
+        """(N,) rows of the refused scenes, and the first refusal's message."""
+        if self._scenes is None:
+            return np.zeros(self.S * self.R, bool), None
+        refused = [isinstance(sc, SceneRefused) for sc in self._scenes]
+        first = next((str(sc) for sc in self._scenes if isinstance(sc, SceneRefused)), None)
+        return np.repeat(np.array(refused, bool), self.R), first
 
     @property
     def has_occluded(self) -> bool:
         if self.batched is not None:
             return self.batched.has_occluded
-        return all(sc.has_occluded for sc in self.scenes)
+        built = [sc for sc in self.scenes if not isinstance(sc, SceneRefused)]
+        return bool(built) and all(sc.has_occluded for sc in built)
 
     def _rays(self, O: np.ndarray, D: np.ndarray, T: np.ndarray):
         """Fresh C-contiguous float32 copies (S, R, 3), (S, R, 3), (S, R), or None.
@@ -255,6 +340,27 @@ class SceneRunner:
                 return None
         return tuple(np.array(a, dtype=np.float32, order="C", copy=True) for a in (O, D, T))
 
+    def _per_scene(self, method: str, O, D, T, rays):
+        """``method`` ("intersect" or "occluded") scene by scene: per scene its answer (None
+        for a refused scene), the (S, R) raised rays and the first raise's message."""
+        answers: list[Any] = []
+        raised = np.zeros((self.S, self.R), bool)
+        error = None
+        for s, sc in enumerate(self.scenes):
+            if isinstance(sc, SceneRefused):
+                answers.append(None)
+                continue
+            call = getattr(sc, f"{method}_checked_rays")
+            scene_rays = check_rays(O[s], D[s], T[s]) if rays is None else tuple(a[s] for a in rays)
+            try:
+                answers.append(call(*scene_rays))
+                continue
+            except TargetRaised as exc:
+                parts, raised[s], text = _narrowed(call, scene_rays, exc)
+                error = error or text
+            answers.append(parts)
+        return answers, raised.reshape(-1), error
+
     def intersect(self, O: np.ndarray, D: np.ndarray, T: np.ndarray) -> Answer:
         """Call ``intersect`` (batched, or per scene); ``O``, ``D`` (S, R, 3), ``T`` (S, R)."""
         S, R = self.S, self.R
@@ -263,7 +369,7 @@ class SceneRunner:
             try:
                 res = self.batched.intersect_checked_rays(*rays)
             except TargetRaised:
-                res = None  # redone per scene below, confining the raise to its scenes
+                res = None  # redone per scene below, confining the raise to its rays
                 rays = self._rays(O, D, T)  # the target may have written into the copies
             if res is not None:
                 has_b = "b1" in res
@@ -274,63 +380,55 @@ class SceneRunner:
                     b2=res["b2"].astype(np.float64) if has_b else None,
                     raised=np.zeros(S * R, bool),
                 )
-        answers: list[dict[str, np.ndarray] | None] = []
-        raised = np.zeros(S, bool)
-        error = None
-        for s, sc in enumerate(self.scenes):
-            try:
-                if rays is None:
-                    res = sc.intersect(O[s], D[s], T[s])
-                else:
-                    res = sc.intersect_checked_rays(rays[0][s], rays[1][s], rays[2][s])
-            except TargetRaised as exc:
-                raised[s] = True
-                error = error or str(exc)
-                res = None
-            answers.append(res)
-        ok = [a for a in answers if a is not None]
-        has_b = all("b1" in a for a in ok)
+        answers, raised, error = self._per_scene("intersect", O, D, T, rays)
+        refused, refuse_error = self._refusals()
+        pieces = [
+            p for a in answers if a is not None for p in ([(None, a)] if isinstance(a, dict) else a)
+        ]
+        has_b = bool(pieces) and all("b1" in res for _, res in pieces)
 
         def gather(key: str, fill: float, dtype) -> np.ndarray:
             # float64 holds every float32/float16 t and barycentric exactly, int64 every prim.
-            if not ok:
-                return np.full(S * R, fill, dtype)
-            blank = np.full(R, fill, dtype)
-            return np.concatenate([blank if a is None else a[key] for a in answers]).astype(dtype)
+            out = np.full((S, R), fill, dtype)
+            for s, a in enumerate(answers):
+                if isinstance(a, dict):
+                    out[s] = a[key]
+                elif a is not None:
+                    for idx, res in a:
+                        out[s, idx] = res[key]
+            return out.reshape(-1)
 
         return Answer(
             t=gather("t", np.inf, np.float64),
             prim=gather("prim", -1, np.int64),
             b1=gather("b1", np.nan, np.float64) if has_b else None,
             b2=gather("b2", np.nan, np.float64) if has_b else None,
-            raised=np.repeat(raised, R),
+            raised=raised,
             error=error,
+            refused=refused,
+            refuse_error=refuse_error,
         )
 
     def occluded(self, O: np.ndarray, D: np.ndarray, T: np.ndarray):
-        """(occluded (N,) bool, raised (N,) bool, first error or None), batched or per scene."""
-        R = self.R
+        """(occluded (N,) bool, unanswered (N,) bool, first message or None), batched or per
+        scene; unanswered rows (a raise, narrowed to the ray, or a refused scene) read False."""
+        S, R = self.S, self.R
         rays = self._rays(O, D, T)
         if self.batched is not None and rays is not None and self.batched.has_occluded:
             try:
-                return (self.batched.occluded_checked_rays(*rays), np.zeros(self.S * R, bool), None)
+                return (self.batched.occluded_checked_rays(*rays), np.zeros(S * R, bool), None)
             except TargetRaised:
                 rays = self._rays(O, D, T)  # redone per scene: fresh copies
-        parts = []
-        raised = np.zeros(self.S, bool)
-        error = None
-        for s, sc in enumerate(self.scenes):
-            try:
-                if rays is None:
-                    parts.append(sc.occluded(O[s], D[s], T[s]))
-                else:
-                    parts.append(sc.occluded_checked_rays(rays[0][s], rays[1][s], rays[2][s]))
-            except TargetRaised as exc:
-                raised[s] = True
-                error = error or str(exc)
-                parts.append(np.zeros(R, bool))
-        occ = np.concatenate(parts) if parts else np.zeros(0, bool)
-        return occ, np.repeat(raised, R), error
+        answers, raised, error = self._per_scene("occluded", O, D, T, rays)
+        refused, refuse_error = self._refusals()
+        occ = np.zeros((S, R), bool)
+        for s, a in enumerate(answers):
+            if isinstance(a, np.ndarray):
+                occ[s] = a
+            elif a is not None:
+                for idx, res in a:
+                    occ[s, idx] = res
+        return occ.reshape(-1), raised | refused, error or refuse_error
 
 
 def face_oracle(flat: Flat, face: np.ndarray, rows: np.ndarray, O=None, D=None):

@@ -40,11 +40,12 @@ from typing import Any
 import robustray
 from robustray.errors import InvalidArgument, describe
 
-from .errors import TargetRaised, TargetUnusable
+from .errors import SceneRefused, TargetRaised, TargetUnusable
 from .info import TargetInfo, declared_precision, typed_attribute
 
 __all__ = [
     "BUILTIN_TARGETS",
+    "SceneRefused",
     "TargetInfo",
     "TargetRaised",
     "TargetUnusable",

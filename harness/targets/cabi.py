@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 from numpy.ctypeslib import ndpointer
 
-from .errors import TargetUnusable
+from .errors import SceneRefused, TargetUnusable
 
 __all__ = ["SYMBOLS", "CIntersector", "CLibrary", "c_factory"]
 
@@ -104,7 +104,9 @@ class CIntersector:
         f = np.ascontiguousarray(faces)
         handle = self._lib.rr_build(v, v.shape[0], f, f.shape[0])
         if not handle:
-            raise TargetUnusable(
+            # A refusal of this scene: on the probe the target is unusable, on a later scene
+            # it is an api.builds event (some libraries refuse tiny or zero-area triangles).
+            raise SceneRefused(
                 f"rr_build of {str(library.path)!r} returned NULL for a scene of "
                 f"{v.shape[0]} vertices and {f.shape[0]} faces"
             )

@@ -7,14 +7,19 @@ keys. It is defined here, beside the loader and validators that raise it, and
 is caught).
 
 ``TargetRaised`` is different in kind: the target loaded and answered before, but raised on a
-particular call. That is material for the ``api.no_crash`` property, not a reason to stop.
+particular call. That is material for the ``api.no_raise`` property, not a reason to stop.
+
+``SceneRefused`` is the factory raising on one scene. On the one-triangle probe it makes the
+target unusable (it is a ``TargetUnusable``); on a scene of a batch, once the probe built, it
+is material for the ``api.builds`` property: some libraries refuse tiny or zero-area
+triangles at build time.
 """
 
 from __future__ import annotations
 
 from robustray.errors import RobustRayError
 
-__all__ = ["TargetRaised", "TargetUnusable"]
+__all__ = ["SceneRefused", "TargetRaised", "TargetUnusable"]
 
 
 class TargetUnusable(RobustRayError):
@@ -32,3 +37,8 @@ class TargetRaised(RobustRayError):
         super().__init__(message)
         self.method = method
         self.n_rays = n_rays
+
+
+class SceneRefused(TargetUnusable):
+    """The factory (or the batched ``build_batch``) raised on the scene it was given; the
+    original exception is chained as ``__cause__``."""

@@ -17,7 +17,7 @@ import numpy as np
 
 from robustray.errors import InvalidArgument, describe
 
-from .errors import TargetRaised, TargetUnusable
+from .errors import SceneRefused, TargetRaised, TargetUnusable
 from .validation import CheckedBatchIntersector, CheckedIntersector, check_scene
 
 __all__ = ["TargetInfo", "declared_precision", "typed_attribute"]
@@ -86,22 +86,35 @@ class TargetInfo:
         v, f = check_scene(vertices, faces)
         return self._build_checked(v, f)
 
-    def build_scenes(self, vertices: np.ndarray, faces: np.ndarray) -> list[CheckedIntersector]:
+    def build_scenes(
+        self, vertices: np.ndarray, faces: np.ndarray
+    ) -> list[CheckedIntersector | SceneRefused]:
         """:meth:`build` for every scene of a batch: ``vertices`` (S, V, 3), shared ``faces``.
 
         The same intersectors as ``[build(v, faces) for v in vertices]`` (one factory call per
         scene, each given its own copy of the scene), with the scene checks and the vertex
         copy done once for the batch: with one ray per scene, per-scene checks cost as much
-        as building an Embree scene. A batch that does not pass the checks at once is built
-        scene by scene, so the error is the one :meth:`build` raises.
+        as building an Embree scene. A scene the factory raised on holds its
+        :class:`SceneRefused` instead of an intersector (the other scenes still build); any
+        other TargetUnusable propagates. A batch that does not pass the checks at once is
+        built scene by scene, so the error is the one :meth:`build` raises.
         """
         if not _scene_batch_ok(vertices, faces):
-            return [self.build(v, faces) for v in vertices]
+            return [self._refusing(self.build, v, faces) for v in vertices]
         V = np.array(vertices, dtype=np.float32, order="C", copy=True)  # scene s owns V[s]
         return [
-            self._build_checked(V[s], np.array(faces, dtype=np.int32, order="C", copy=True))
+            self._refusing(
+                self._build_checked, V[s], np.array(faces, dtype=np.int32, order="C", copy=True)
+            )
             for s in range(V.shape[0])
         ]
+
+    @staticmethod
+    def _refusing(build: Callable, v: np.ndarray, f: np.ndarray) -> Any:
+        try:
+            return build(v, f)
+        except SceneRefused as exc:
+            return exc
 
     def build_batch(
         self, vertices: np.ndarray, faces: np.ndarray
@@ -139,16 +152,16 @@ class TargetInfo:
     ) -> Any:
         """``builder(v, f)``, which must return an object with an ``intersect`` method.
 
-        Anything it raises (but TargetUnusable) becomes TargetUnusable naming ``who`` raised it
-        on ``given``; a result without ``intersect`` is TargetUnusable naming ``what`` returned
-        it.
+        Anything it raises (but TargetUnusable) becomes :class:`SceneRefused`, a TargetUnusable
+        naming ``who`` raised it on ``given``; a result without ``intersect`` is TargetUnusable
+        naming ``what`` returned it.
         """
         try:
             raw = builder(v, f)
         except TargetUnusable:
             raise
         except Exception as exc:
-            raise TargetUnusable(
+            raise SceneRefused(
                 f"target {self.spec!r} does not build: {who} raised "
                 f"{type(exc).__name__} on {given}: {exc}"
             ) from exc

@@ -212,7 +212,10 @@ def test_batched_build_errors_and_bad_rays():
 
     info.factory.build_batch = broken
     with pytest.raises(TargetUnusable, match="build_batch raised ValueError.*8 scenes"):
-        SceneRunner(batch, info)
+        info.build_batch(batch.vertices, batch.faces)
+    # The runner then builds scene by scene, where a refusal is the scene's own (api.builds).
+    runner = SceneRunner(batch, info)
+    assert runner.batched is None and len(runner.scenes) == 8
     info.factory.build_batch = lambda V, f: object()
     with pytest.raises(TargetUnusable, match="build_batch returned .*no intersect"):
         SceneRunner(batch, info)
