@@ -1,5 +1,10 @@
 """Replay one stored counterexample (``robustray replay FILE``) and show both answers.
 
+A counterexample file holds the case as it was generated (``original_case``) and as it was
+shrunk (``case``); the shrunk form is replayed unless ``original`` is asked for (``robustray
+replay FILE --original``). Either form shows the rays the target received and, for a
+property with a score, the violation's score.
+
 The case runs in a worker process, as in the campaign, so a case that crashes or hangs the
 target is reported as such (exit 2) instead of killing the caller. Exit codes: 2 the case
 still violates (or still crashes / hangs), 0 it now holds, 3 the target is unusable, 1 the
@@ -31,6 +36,7 @@ __all__ = [
     "Outcome",
     "UntrustedFile",
     "load_counterexample",
+    "rays_text",
     "replay",
     "side_by_side",
     "validate_counterexample",
@@ -43,6 +49,7 @@ _RUNNER_VERBS = {
     "api.no_hang": "hangs",
     "api.no_raise": "raises",
     "api.builds": "refuses the scene",
+    "api.fp_environment": "changes the floating-point environment",
 }
 
 # Widest oracle column before a value gets a line of its own (the target's answer then goes
@@ -81,6 +88,19 @@ def side_by_side(oracle: dict[str, Any], answer: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def rays_text(calls: list[dict[str, Any]]) -> list[str]:
+    """The rays the target received, one line per ray of each call, exact (hex)."""
+    lines = []
+    for k, c in enumerate(calls):
+        o, d, t = (c[key]["hex"] for key in ("origins", "directions", "tmax"))
+        n = len(t)
+        lines.append(f"call {k + 1}: {c['method']} on {n} ray{'s' if n != 1 else ''}")
+        for i in range(n):
+            oi, di = ", ".join(o[3 * i : 3 * i + 3]), ", ".join(d[3 * i : 3 * i + 3])
+            lines.append(f"  o = ({oi})  d = ({di})  tmax = {t[i]}")
+    return (["", "rays the target received:", *lines]) if lines else []
+
+
 def _inputs(case: dict) -> str:
     """The case's input arrays, exact (hex) with the decimal beside, one line per array."""
     lines = ["inputs (exact):"]
@@ -100,9 +120,11 @@ def _inputs(case: dict) -> str:
 @dataclass
 class Counterexample:
     """A counterexample file, ready to replay: ``prop_id`` is the property the case runs
-    under (for a stored crash, hang, raise or refused build, the property whose check ran
-    it); ``target`` is what the worker loads (``target_source`` says why it may:
-    "built-in", "--target" or "--trust-file"); ``plugins`` are the command line's."""
+    under (for a stored crash, hang, raise, refused build or changed floating-point
+    environment, the property whose check ran it); ``target`` is what the worker loads
+    (``target_source`` says why it may: "built-in", "--target" or "--trust-file");
+    ``plugins`` are the command line's; ``original`` says whether the case as generated is
+    replayed instead of the shrunk one."""
 
     data: dict[str, Any]
     prop_id: str
@@ -111,22 +133,36 @@ class Counterexample:
     target: str = ""
     target_source: str = "built-in"
     notes: list[str] = field(default_factory=list)
+    original: bool = False
 
     def describe(self) -> str:
-        """Property, target, family, precision, claim and the exact inputs."""
+        """Property, target, family, precision, claim, which form is replayed and its exact
+        inputs."""
         d = self.data
+        role = d.get("role", "first")
+        form = "the original case (before shrinking)" if self.original else "the shrunk case"
+        if not d.get("shrunk"):
+            form = "the case (it was not shrunk)"
         target = d["target"]
         if self.target != target:
             target = f"{self.target} (--target; the file names {d['target']!r})"
         elif self.target_source == "--trust-file":
             target = f"{target} (named by the file, loaded on --trust-file)"
-        return "\n".join(
-            [
-                f"{d['property']} on {target} ({d['family']}, {d.get('precision')})",
-                f"claim: {d.get('claim', '')}",
-                _inputs(d.get("case", {})),
-            ]
-        )
+        lines = [
+            f"{d['property']} on {target} ({d['family']}, {d.get('precision')})",
+            f"claim: {d.get('claim', '')}",
+            f"{role} counterexample; replaying {form}",
+        ]
+        score = d.get("original_score") if self.original else d.get("score")
+        if score is not None and d.get("score_description"):
+            lines.append(f"stored score: {_score(score)} ({d['score_description']})")
+        lines.append(_inputs(self.job["case"]))
+        return "\n".join(lines)
+
+
+def _score(text: str) -> str:
+    x = float.fromhex(text)
+    return f"{x!r} ({text})"
 
 
 class UntrustedFile(InvalidArgument):
@@ -211,6 +247,7 @@ def load_counterexample(
     target: str | None = None,
     trust_file: bool = False,
     plugins: list[str] | tuple[str, ...] = (),
+    original: bool = False,
 ) -> Counterexample:
     """Read and check ``file``; nothing it names is loaded unless the caller allows it.
 
@@ -219,7 +256,8 @@ def load_counterexample(
     line's) are imported; the file's own ``"plugins"`` never are. The target replayed is
     ``target`` when given, else the file's when it is a built-in name or ``trust_file`` is
     set; otherwise :class:`UntrustedFile` says what the file would load and how to allow it.
-    InvalidArgument when the file is not a usable counterexample.
+    InvalidArgument when the file is not a usable counterexample. With ``original``, the case
+    as generated (``original_case``) is the one to replay, not the shrunk ``case``.
     """
     where = str(file)
     try:
@@ -260,10 +298,13 @@ def load_counterexample(
         "property": prop_id,
         "target": target,
         "family": data["family"],
-        "case": data["case"],
+        "case": data["original_case"] if original else data["case"],
     }
+    if data.get("contract"):
+        # Judged by the contract it was found under (docs/design.md section 6.6).
+        job["contract"] = data["contract"]
     return Counterexample(
-        data, prop_id, job, plugins, target, source, _plugin_lines(data, where, plugins)
+        data, prop_id, job, plugins, target, source, _plugin_lines(data, where, plugins), original
     )
 
 
@@ -277,11 +318,13 @@ class Outcome:
 
 
 def replay(cx: Counterexample, timeout: float) -> Outcome:
-    """Run the case of ``cx`` in a worker; a run longer than ``timeout`` seconds is a hang."""
+    """Run the case of ``cx`` in a worker; a target that spends more than ``timeout`` seconds
+    in its own calls is a hang. Only the target's time counts (the pool's ``clock="target"``):
+    the check's own work, the exact oracle on a large case, never makes a target "hang"."""
     with tempfile.TemporaryDirectory(prefix="robustray-replay-") as logs:
         pool = Pool(1, cx.plugins, Path(logs))
         try:
-            pool.submit("replay", cx.job, timeout)
+            pool.submit("replay", cx.job, timeout, clock="target")
             events = []
             while not events:
                 events = pool.wait(1.0)
@@ -303,6 +346,9 @@ def replay(cx: Counterexample, timeout: float) -> Outcome:
     outcome = BatchOutcome.from_json(res["outcome"])
     stored = cx.data["property"]
     out = [side_by_side(res["oracle_answer"], res["target_answer"])]
+    out.extend(rays_text(res.get("target_rays", [])))
+    if outcome.worst is not None and outcome.worst.score is not None:
+        out.append(f"score: {_score(float.hex(outcome.worst.score))}")
     if outcome.errors:
         return Outcome(ERR, out, [f"the check raised: {outcome.errors.strip().splitlines()[0]}"])
     for kind, u in outcome.unanswered.items():

@@ -8,36 +8,199 @@ SIGILL it dumps the Python stacks, and each job arms ``dump_traceback_later(time
 hang leaves its stacks there too before the runner kills the process (a process killed
 without a dump leaves no trace of where it hung).
 The log is truncated when a job starts, so after a death it holds that job's story only.
+
+The target's prints go to the worker's stdout and stderr, a file of the results directory
+(``workers/worker-N.out``, opened by the pool), truncated when a job starts and capped at
+:data:`OUTPUT_CAP` bytes per job: a target that prints a lot fills neither the disk nor a
+pipe, and where the harness's own output goes never reaches a check.
+
+The worker ends with the runner (:mod:`.procs`): the kernel kills it when its parent dies
+(Linux), and a watchdog thread ends its process group when the control pipe hangs up or when
+a job overruns its timeout by :data:`SELF_KILL_AFTER` seconds without the runner having
+killed it. The same thread enforces the output cap.
+
+With ``"clock": "target"`` (``robustray replay``) only the target's own calls count against
+the job's timeout: the worker times every call into the target (loading it, building
+scenes, ``intersect``, ``occluded``, a plugin target's methods) and tells the runner when one
+starts, with the time left, and when it ends.
 """
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 import faulthandler
 import json
 import os
+import stat
+import sys
 import time
 import traceback
+from collections.abc import Callable, Iterator
 from multiprocessing.connection import Connection
-from typing import Any
+from typing import Any, TextIO
 
-from harness.properties import BatchOutcome, Metric, get_property
+import numpy as np
+
+from harness.families import array_to_json
+from harness.properties import MAX_FAILURES, BatchOutcome, Metric, Worst, get_property
+from harness.targets import fpenv
+from harness.targets.validation import recording_rays
 
 from .errors import TargetUnusable
 from .jsonio import dumps
+from .procs import die_with_parent, end_own_group, watch_parent
 from .registry import get_family, import_plugins, load_target, precision_named, target_info
+from .sameanswers import compare_case
 from .shrink import shrink_json
 
-__all__ = ["worker_main"]
+__all__ = ["OUTPUT_CAP", "SELF_KILL_AFTER", "worker_main"]
+
+#: Bytes of a job's stdout and stderr kept in workers/worker-N.out; the rest is discarded.
+OUTPUT_CAP = 1 << 20
+#: Seconds past a job's timeout after which the worker ends itself (the runner kills it one
+#: second after the timeout; this only acts when the runner cannot).
+SELF_KILL_AFTER = 10.0
+_DISCARDED = f"\n[robustray: output beyond {OUTPUT_CAP} bytes discarded]\n".encode()
+
+
+class _Guard:
+    """State the watchdog thread acts on: the job's own deadline and the output cap."""
+
+    def __init__(self, log: TextIO) -> None:
+        self.log = log
+        self.deadline: float | None = None  # time.monotonic() after which the worker ends
+
+    def tick(self) -> None:
+        cap_output()
+        deadline = self.deadline
+        if deadline is not None and time.monotonic() > deadline:
+            with contextlib.suppress(Exception):
+                self.log.write("robustray: the job overran its timeout; the worker ends\n")
+                self.log.flush()
+                faulthandler.dump_traceback(file=self.log, all_threads=True)
+            end_own_group()
+
+
+def cap_output(fd: int = 1, cap: int = OUTPUT_CAP) -> None:
+    """Cut the output file on ``fd`` back to ``cap`` bytes (keeping the first ones) and
+    mark the cut; the file is in append mode, so later writes follow the mark."""
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode) or st.st_size <= cap:
+            return
+        os.ftruncate(fd, cap - len(_DISCARDED))
+        os.write(fd, _DISCARDED)
+    except OSError:
+        pass  # the target closed or replaced its stdout: nothing of ours to cap
+
+
+def _reset_output() -> None:
+    """Empty the output file when a job starts, as the log is."""
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    with contextlib.suppress(OSError):
+        if stat.S_ISREG(os.fstat(1).st_mode):
+            os.ftruncate(1, 0)
+
+
+class _TargetClock:
+    """The target's share of a ``"clock": "target"`` job (module docs)."""
+
+    def __init__(
+        self, limit: float, note: Callable[[dict[str, Any]], None], log: TextIO, guard: _Guard
+    ) -> None:
+        self.left = limit
+        self.note, self.log, self.guard = note, log, guard
+        self.depth = 0
+        self.t0 = 0.0
+
+    @contextlib.contextmanager
+    def running(self) -> Iterator[None]:
+        if self.depth == 0:
+            self.note({"clock": "start", "left": self.left})
+            faulthandler.dump_traceback_later(max(self.left, 1e-3), exit=False, file=self.log)
+            self.guard.deadline = time.monotonic() + max(self.left, 0.0) + SELF_KILL_AFTER
+            self.t0 = time.perf_counter()
+        self.depth += 1
+        try:
+            yield
+        finally:
+            self.depth -= 1
+            if self.depth == 0:
+                self.left -= time.perf_counter() - self.t0
+                faulthandler.cancel_dump_traceback_later()
+                self.guard.deadline = None
+                self.note({"clock": "stop"})
+
+
+class _TimedObject:
+    """A target object whose method calls run on the target clock.
+
+    ``builds``: the object is a factory, so what its calls return (an intersector) is timed
+    too; an intersector's answers are data and are returned as they are.
+    """
+
+    def __init__(self, obj: Any, clock: _TargetClock, builds: bool) -> None:
+        object.__setattr__(self, "_obj", obj)
+        object.__setattr__(self, "_clock", clock)
+        object.__setattr__(self, "_builds", builds)
+
+    def __getattr__(self, name: str) -> Any:
+        value = getattr(self._obj, name)
+        return _TimedCallable(value, self._clock, self._builds) if callable(value) else value
+
+
+class _TimedCallable(_TimedObject):
+    """A target callable (a factory, a method) that runs on the target clock."""
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        with self._clock.running():
+            out = self._obj(*args, **kwargs)
+        return _timed_object(out, self._clock) if self._builds else out
+
+
+def _timed_object(obj: Any, clock: _TargetClock) -> Any:
+    """What a factory built, with its methods on ``clock`` (plain data is returned as is)."""
+    if obj is None or isinstance(obj, (dict, list, tuple, str, bytes, int, float, np.ndarray)):
+        return obj
+    cls = _TimedCallable if callable(obj) else _TimedObject
+    return cls(obj, clock, builds=False)
+
+
+def _timed(target: Any, clock: _TargetClock) -> Any:
+    """``target`` with every call into foreign code on ``clock``."""
+    from harness.targets import TargetInfo as LoadedTarget
+
+    if isinstance(target, LoadedTarget):
+        # Harness code (validation, the scene runner) stays outside; the raw factory is timed.
+        return dataclasses.replace(target, factory=_TimedCallable(target.factory, clock, True))
+    cls = _TimedCallable if callable(target) else _TimedObject
+    return cls(target, clock, builds=True)
 
 
 class _Worker:
-    def __init__(self) -> None:
-        self.targets: dict[str, Any] = {}
+    def __init__(self, note: Callable[[dict[str, Any]], None]) -> None:
+        self.targets: dict[tuple[str, str], Any] = {}
+        self.note = note
+        self.clock: _TargetClock | None = None
+        self.contract: dict[str, str] | None = None
+
+    def _timing(self) -> contextlib.AbstractContextManager[None]:
+        return contextlib.nullcontext() if self.clock is None else self.clock.running()
+
+    def _key(self, spec: str) -> tuple[str, str]:
+        return (spec, json.dumps(self.contract, sort_keys=True))
 
     def target(self, spec: str) -> Any:
-        if spec not in self.targets:
-            self.targets[spec] = load_target(spec)
-        return self.targets[spec]
+        """The loaded target, with the contract terms of the current job over its own."""
+        key = self._key(spec)
+        if key not in self.targets:
+            with self._timing():  # loading runs the target's code (import, probe)
+                self.targets[key] = load_target(spec, self.contract)
+        t = self.targets[key]
+        return t if self.clock is None else _timed(t, self.clock)
 
     def batch(self, job: dict[str, Any]) -> Any:
         src = get_family(job["family"])
@@ -59,7 +222,21 @@ class _Worker:
     # -- operations ------------------------------------------------------------------------
 
     def op_info(self, job: dict[str, Any]) -> dict[str, Any]:
-        return target_info(job["target"], self.target(job["target"])).to_json()
+        """Load a target in two announced stages, so that a death tells which one it was:
+        "import" (import and resolve the factory) and "probe" (build the one-triangle probe
+        scene and call it: a crash there is the target's ``api.no_crash`` on that ray)."""
+        from harness.targets import TargetInfo as LoadedTarget
+
+        spec = job["target"]
+        key = self._key(spec)
+        if key not in self.targets:
+            self.note({"stage": "import"})
+            loaded = load_target(spec, self.contract, probe=False)
+            if isinstance(loaded, LoadedTarget):
+                self.note({"stage": "probe"})
+                loaded.probe()
+            self.targets[key] = loaded
+        return target_info(spec, self.targets[key]).to_json()
 
     def op_batch(self, job: dict[str, Any]) -> dict[str, Any]:
         prop = get_property(job["property"])
@@ -69,12 +246,29 @@ class _Worker:
         if indices is not None:
             b = b.take(indices)
         start = time.perf_counter()
-        outcome = _checked(prop, b, target)
+        with fpenv.collect() as changed:
+            outcome = _checked(prop, b, target)
         if indices is not None:
             outcome = outcome.remap(indices)
-        return {"outcome": outcome.to_json(), "elapsed": time.perf_counter() - start}
+        result = {"outcome": outcome.to_json(), "elapsed": time.perf_counter() - start}
+        if changed.rows:
+            rows = sorted(changed.rows)
+            if indices is not None:
+                rows = sorted(indices[i] for i in rows)
+            # api.fp_environment: the cases answered by calls that changed the environment.
+            result["fp_environment"] = {
+                "cases": len(rows),
+                "rows": rows[:MAX_FAILURES],
+                "first": changed.first,
+            }
+        return result
 
     def op_shrink(self, job: dict[str, Any]) -> dict[str, Any]:
+        """Shrink one case (``job["case"]``, or case ``index`` of the job's batch) and describe
+        the original and the shrunk form. With ``keep_score`` a step is kept only if the
+        shrunk case scores at least as high as the original (the worst counterexample of a
+        row, docs/design.md section 7.2: shrinking toward simpler values must not trade its
+        magnitude for simplicity)."""
         prop = get_property(job["property"])
         target = self.target(job["target"])
         src = get_family(job["family"])
@@ -88,19 +282,31 @@ class _Worker:
         from harness.families.domain import admits, features
 
         keep = features(case)
-        # Property.violates: check() with the metrics off (the shrinker asks thousands of times)
-        violated = prop.violates
+        floor: list[float] = []  # the original's score, when the shrunk case must keep it
 
-        def still_fails(tree: dict[str, Any]) -> bool:
+        def verdict(tree: dict[str, Any]) -> Worst | None:
+            """The case's violation with its score; None when it holds or is no case."""
             try:
                 c = src.from_json(tree)
-                return c.n_cases == 1 and admits(c, keep) and violated(c, target)
+                if c.n_cases != 1 or not admits(c, keep):
+                    return None
+                # Property.judge: check() with the metrics off (asked thousands of times).
+                outcome = prop.judge(c, target)
             except TargetUnusable:
                 raise
             except Exception:
-                return False  # a candidate the family or the check rejects is not simpler
+                return None  # a candidate the family or the check rejects is not simpler
+            return outcome.worst if outcome.violations else None
 
-        violates = still_fails(original)
+        def still_fails(tree: dict[str, Any]) -> bool:
+            w = verdict(tree)
+            return w is not None and (not floor or (w.score is not None and w.score >= floor[0]))
+
+        first = verdict(original)
+        violates = first is not None
+        original_score = None if first is None else first.score
+        if job.get("keep_score") and original_score is not None:
+            floor.append(original_score)
         stats = None
         shrunk = original
         if violates and job.get("shrink", True):
@@ -109,23 +315,62 @@ class _Worker:
             # Re-serialise: the shrinker edits the exact leaves only, and a family may write
             # derived text (decimals) beside them.
             shrunk = case.to_json()
-        oracle, answer = prop.describe_case(case, target)
-        return {
+        oracle, answer, rays = _described(prop, case, target)
+        result = {
             "case": shrunk,
             "original_case": original,
             "violates": violates,
             "shrink": None if stats is None else stats.to_json(),
             "oracle_answer": oracle,
             "target_answer": answer,
+            "target_rays": rays,
+            "original_score": _hex(original_score),
+            "score": _hex(original_score),
         }
+        if stats is not None:
+            now = verdict(shrunk)
+            result["score"] = _hex(None if now is None else now.score)
+            oracle0, answer0, rays0 = _described(prop, src.from_json(original), target)
+            result["original"] = {
+                "oracle_answer": oracle0,
+                "target_answer": answer0,
+                "target_rays": rays0,
+            }
+        return result
 
     def op_replay(self, job: dict[str, Any]) -> dict[str, Any]:
         prop = get_property(job["property"])
         target = self.target(job["target"])
         case = get_family(job["family"]).from_json(job["case"])
         outcome = prop.check(case, target)
-        oracle, answer = prop.describe_case(case, target)
-        return {"outcome": outcome.to_json(), "oracle_answer": oracle, "target_answer": answer}
+        oracle, answer, rays = _described(prop, case, target)
+        return {
+            "outcome": outcome.to_json(),
+            "oracle_answer": oracle,
+            "target_answer": answer,
+            "target_rays": rays,
+        }
+
+    def op_same_answers(self, job: dict[str, Any]) -> dict[str, Any]:
+        """Whether each built-in target of ``job["builtins"]`` answers the stored case's calls
+        as the target did (:mod:`harness.campaign.sameanswers`)."""
+        from harness.targets import load_target as load_builtin
+
+        prop = get_property(job["property"])
+        target = self.target(job["target"])
+        case = get_family(job["family"]).from_json(job["case"])
+        others: dict[str, Any] = {}
+        unavailable: dict[str, str] = {}
+        for name in job["builtins"]:
+            key = (name, "builtin")
+            try:
+                if key not in self.targets:
+                    self.targets[key] = load_builtin(name)
+                others[name] = self.targets[key]
+            except TargetUnusable as exc:
+                others[name] = None
+                unavailable[name] = str(exc).splitlines()[0]
+        return {"same_as": compare_case(prop, case, target, others), "unavailable": unavailable}
 
     def op_hunt(self, job: dict[str, Any]) -> dict[str, Any]:
         prop = get_property(job["property"])
@@ -139,6 +384,25 @@ class _Worker:
             described = self.op_shrink({**job, "case": worst["case"], "shrink": worst["violates"]})
             worst.update(described)
         return result
+
+
+def _hex(x: float | None) -> str | None:
+    return None if x is None else float.hex(x)
+
+
+def _described(prop: Any, case: Any, target: Any) -> tuple[Any, Any, list[dict[str, Any]]]:
+    """``prop.describe_case`` and the rays the target received while it ran
+    (:func:`harness.targets.validation.recording_rays`), arrays in exact JSON form."""
+    with recording_rays() as calls:
+        oracle, answer = prop.describe_case(case, target)
+    rays = [
+        {
+            "method": c["method"],
+            **{k: array_to_json(c[k]) for k in ("origins", "directions", "tmax")},
+        }
+        for c in calls
+    ]
+    return oracle, answer, rays
 
 
 def _checked(prop: Any, batch: Any, target: Any) -> BatchOutcome:
@@ -208,21 +472,38 @@ def _hunt(prop: Any, target: Any, prec: Any, examples: int, seed: int) -> dict[s
     return result
 
 
-def worker_main(conn: Any, plugins: list[str], log_path: str) -> None:
+def worker_main(
+    conn: Any,
+    plugins: list[str],
+    log_path: str,
+    control_fd: int | None = None,
+    parent_death_signal: bool = False,
+) -> None:
     """Serve jobs read from ``conn`` until "stop" or EOF; answers go to ``conn`` too.
 
     ``conn`` needs ``recv_bytes`` and ``send_bytes``; :func:`main` builds it from two pipe
-    descriptors.
+    descriptors and passes the reading one as ``control_fd`` for the watchdog.
+    ``parent_death_signal``: the parent started this worker from its main thread, so the
+    kernel's parent-death signal may be used (:func:`~.procs.die_with_parent`).
     """
+    if parent_death_signal:
+        die_with_parent()
     # Kept open for the life of the process: faulthandler writes into its descriptor.
     log = open(log_path, "w", encoding="utf-8")
     faulthandler.enable(file=log, all_threads=True)
+    guard = _Guard(log)
+    if control_fd is not None:
+        watch_parent(control_fd, guard.tick)
     try:
         import_plugins(plugins)
     except Exception:
         conn.send_bytes(json.dumps({"ready": False, "error": traceback.format_exc()}).encode())
         return
-    worker = _Worker()
+
+    def note(progress: dict[str, Any]) -> None:
+        conn.send_bytes(json.dumps({"progress": progress}).encode())
+
+    worker = _Worker(note)
     conn.send_bytes(json.dumps({"ready": True, "pid": os.getpid()}).encode())
     while True:
         try:
@@ -234,10 +515,16 @@ def worker_main(conn: Any, plugins: list[str], log_path: str) -> None:
         log.seek(0)
         log.truncate()
         log.flush()
+        _reset_output()
         timeout = job.get("timeout")
-        if timeout:
+        worker.clock = None
+        if timeout and job.get("clock") == "target":
+            worker.clock = _TargetClock(timeout, note, log, guard)
+        elif timeout:
             faulthandler.dump_traceback_later(timeout, exit=False, file=log)
+            guard.deadline = time.monotonic() + timeout + SELF_KILL_AFTER
         try:
+            worker.contract = job.get("contract")
             result = getattr(worker, f"op_{job['op']}")(job)
             reply = {"ok": True, "result": result}
         except TargetUnusable as exc:
@@ -251,6 +538,11 @@ def worker_main(conn: Any, plugins: list[str], log_path: str) -> None:
             }
         finally:
             faulthandler.cancel_dump_traceback_later()
+            guard.deadline = None
+            for stream in (sys.stdout, sys.stderr):
+                with contextlib.suppress(Exception):
+                    stream.flush()
+            cap_output()
         conn.send_bytes(dumps(reply).encode())
 
 
@@ -269,6 +561,13 @@ class _Duplex:
 
 
 def main(argv: list[str]) -> None:
-    """Worker entry point; ``argv`` is ``READ_FD WRITE_FD LOG_PATH PLUGINS_JSON``."""
-    rfd, wfd, log_path, plugins = argv
-    worker_main(_Duplex(int(rfd), int(wfd)), json.loads(plugins), log_path)
+    """Worker entry point; ``argv`` is ``READ_FD WRITE_FD LOG_PATH PLUGINS_JSON PDEATHSIG``
+    (PDEATHSIG "1": ask the kernel to kill the worker when its parent dies)."""
+    rfd, wfd, log_path, plugins, pdeathsig = argv
+    worker_main(
+        _Duplex(int(rfd), int(wfd)),
+        json.loads(plugins),
+        log_path,
+        int(rfd),
+        parent_death_signal=pdeathsig == "1",
+    )

@@ -38,12 +38,24 @@ __all__ = ["replay"]
 )
 @options.plugins("Module or .py file the case's property, family or target needs (repeatable).")
 @options.seconds("--timeout", "A longer run counts as a hang.", 120.0)
+@click.option(
+    "--original",
+    is_flag=True,
+    help="Replay the case as it was generated, before shrinking (default: the shrunk case).",
+)
 def replay(
-    file: Path, target: str | None, trust_file: bool, plugins: tuple[str, ...], timeout: float
+    file: Path,
+    target: str | None,
+    trust_file: bool,
+    plugins: tuple[str, ...],
+    timeout: float,
+    original: bool,
 ) -> None:
     """Re-run the counterexample FILE: exit 2 if it still violates, 0 if it now holds."""
     try:
-        cx = load_counterexample(file, target=target, trust_file=trust_file, plugins=plugins)
+        cx = load_counterexample(
+            file, target=target, trust_file=trust_file, plugins=plugins, original=original
+        )
     except RobustRayError as exc:
         click.echo(f"robustray replay: {exc}", err=True)
         sys.exit(ERR)

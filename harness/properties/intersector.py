@@ -23,6 +23,13 @@ gives no answer for those rays: the property that ran them does not evaluate the
 held nor violated), and the runner reports them as api.no_raise / api.builds, as it reports
 deaths and hangs as api.no_crash / api.no_hang.
 
+Each target is judged by its contract (docs/design.md section 6.6,
+:class:`harness.targets.Contract`): a target without a per-ray tmax (``tmax: none``) is
+judged on rays with tmax = +inf, which is also what :class:`~.scenes.SceneRunner` passes it;
+a property that does not apply under a contract says why (:meth:`Property.contract_reason`);
+a case where the only thing wrong is a declared convention is a convention event
+(:attr:`IntersectorEvaluation.conventions`), counted apart from the violations.
+
 The properties are in :mod:`.intersector_hits` (each ray's answer: hits, misses, the nearest
 face, t) and :mod:`.intersector_api` (the interface over calls); this module holds their base
 class, :func:`judge_reported_hits` (a reported hit judged against the t tolerance) and the
@@ -31,6 +38,7 @@ exact nearest-hit searches they share.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
@@ -40,6 +48,7 @@ from gmpy2 import mpq
 
 from harness.oracle import TriangleResult, nearest_hit
 from harness.oracle.mesh import BVH_MIN_FACES
+from harness.targets.contract import contract_of
 from robustray.errors import InvalidArgument
 from robustray.precision import FLOAT32
 
@@ -55,6 +64,7 @@ __all__ = [
     "answered",
     "barycentrics64",
     "case_variant",
+    "judged_batch",
     "judge_reported_hits",
     "nearest_exact",
     "nearest_rows",
@@ -71,7 +81,12 @@ _MPQ = type(mpq(0))
 
 @dataclass
 class IntersectorEvaluation:
-    """What a property found on a batch: per-row flags, metrics and (on request) details.
+    """What a property found on a batch: per-row flags, scores, metrics and (on request)
+    details. ``score`` holds each row's score (:attr:`Property.score_description`; NaN where
+    a row has none), or None when no row has one.
+
+    ``conventions`` marks rows where the only thing wrong was a convention the target's
+    contract declares (never also violated).
 
     ``raised`` and ``refused`` mark the rows the target gave no answer for (it raised on
     them, or refused their scene; :meth:`unanswered_by` collects them from the answers): they
@@ -82,9 +97,11 @@ class IntersectorEvaluation:
     n: int
     violated: np.ndarray
     undecided: np.ndarray | None = None
+    conventions: np.ndarray | None = None
     metrics: dict[str, Metric] = field(default_factory=dict)
     oracle: dict[str, Any] = field(default_factory=dict)
     target: dict[str, Any] = field(default_factory=dict)
+    score: np.ndarray | None = None
     raised: np.ndarray | None = None
     refused: np.ndarray | None = None
     raise_error: str | None = None
@@ -118,7 +135,10 @@ class IntersectorEvaluation:
         gone = self.unanswered
         refused = np.zeros(self.n, bool) if self.refused is None else self.refused
         undecided = None if self.undecided is None else self.undecided & ~gone
-        out = BatchOutcome.from_mask(self.violated & ~gone, undecided, self.metrics)
+        conventions = None if self.conventions is None else self.conventions & ~gone
+        out = BatchOutcome.from_mask(
+            self.violated & ~gone, undecided, self.metrics, self.score, conventions=conventions
+        )
         out.cases -= int(gone.sum())
         out.unanswered = {
             k: u
@@ -129,6 +149,13 @@ class IntersectorEvaluation:
             if u.count
         }
         return out
+
+    def scored(self, rows: np.ndarray, values: np.ndarray) -> None:
+        """Set the score of batch rows ``rows`` to ``values`` (float64). Unlike metrics,
+        scores are kept with :data:`~.base.MEASURE` off: the shrinker ranks by them."""
+        if self.score is None:
+            self.score = np.full(self.n, np.nan)
+        self.score[np.asarray(rows, np.int64)] = np.asarray(values, np.float64)
 
     def metric(self, name: str, values: np.ndarray, rows: np.ndarray) -> None:
         """Add metric ``name`` over ``values`` (one per row of ``rows``, batch indices)."""
@@ -215,14 +242,14 @@ class IntersectorProperty(Property):
         raise NotImplementedError(f"{type(self).__name__} must implement evaluate()")
 
     def check(self, batch: Any, target: Any) -> BatchOutcome:
-        return self.evaluate(batch, target, detail=False).outcome()
+        return self.evaluate(judged_batch(batch, target), target, detail=False).outcome()
 
     def describe_case(self, case: Any, target: Any) -> tuple[dict, dict]:
         if case.n_cases != 1:
             raise InvalidArgument(
                 f"describe_case takes a one-case batch; got {case.n_cases} cases (use take([i]))"
             )
-        ev = self.evaluate(case, target, detail=True)
+        ev = self.evaluate(judged_batch(case, target), target, detail=True)
         if ev.unanswered[0]:
             # Nothing to judge: the target's answer (the raise or the refusal) says why.
             oracle = {"violated": False, "not_evaluated": True, **ev.oracle}
@@ -230,8 +257,22 @@ class IntersectorProperty(Property):
             oracle = {"violated": bool(ev.violated[0]), **ev.oracle}
         if ev.undecided is not None and ev.undecided[0]:
             oracle["undecided"] = True
+        if ev.conventions is not None and ev.conventions[0]:
+            oracle["convention_event"] = True
+        declared = contract_of(target).differences()
+        if declared:
+            oracle["contract"] = declared
         oracle["tolerances"] = self.tolerances.to_json()
         return _json(oracle), _json(ev.target)
+
+
+def judged_batch(batch: Any, target: Any) -> Any:
+    """The batch as ``target``'s contract has it judged: with tmax = +inf on every ray for a
+    target without a per-ray tmax (``tmax: none``), since that is what it is asked; else
+    ``batch`` itself."""
+    if contract_of(target).has_tmax:
+        return batch
+    return dataclasses.replace(batch, tmax=np.full_like(batch.tmax, np.inf))
 
 
 def answered(batch: Any, target: Any) -> tuple[Flat, Answer, IntersectorEvaluation]:

@@ -43,6 +43,7 @@ class Deterministic(IntersectorProperty):
     families = ("random", "inside_mesh", "edge")
     family_params = {"random": {"rays_per_scene": 16}}
     metrics = {}
+    score_description = None  # answers are bit-identical, or they are not
 
     def evaluate(self, batch, target, detail):
         flat = Flat.of(batch)
@@ -59,14 +60,15 @@ class Deterministic(IntersectorProperty):
             return None if x is None else x.reshape(S, R)[:, rev].reshape(-1)
 
         c = Answer(
-            back(c_rev.t),
-            back(c_rev.prim),
-            back(c_rev.b1),
-            back(c_rev.b2),
-            back(c_rev.raised),
-            c_rev.error,
-            back(c_rev.refused),
-            c_rev.refuse_error,
+            t=back(c_rev.t),
+            prim=back(c_rev.prim),
+            b1=back(c_rev.b1),
+            b2=back(c_rev.b2),
+            raised=back(c_rev.raised),
+            error=c_rev.error,
+            excused=back(c_rev.excused),
+            refused=back(c_rev.refused),
+            refuse_error=c_rev.refuse_error,
         )
         violated = ~_same(a, b) | ~_same(a, c)
         ev = IntersectorEvaluation(flat.N, violated)
@@ -93,6 +95,7 @@ class OccludedConsistent(IntersectorProperty):
     families = ("random", "edge", "vertex", "inside_mesh")
     requires = frozenset({"occluded"})
     metrics = {"disagreement_rate": "fraction of (ray, tmax) pairs where the two disagree"}
+    score_description = None  # the two queries agree, or they do not
 
     def evaluate(self, batch, target, detail):
         flat = Flat.of(batch)

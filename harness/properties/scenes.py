@@ -7,11 +7,16 @@
 - :class:`SceneRunner`: the target built once per scene (the factory contract of
   docs/design.md section 6) and called per scene or batched, a scene the factory refuses and
   a raise narrowed to the rays that cause it left unanswered; its :class:`Answer` holds what
-  the target said.
+  the target said. It keeps
+  the target's contract (docs/design.md section 6.6) where the calls are concerned: a target
+  without a per-ray tmax gets tmax = +inf, and one that may raise on non-finite rays has
+  such raises excused; calls that change the floating-point environment are marked
+  (:mod:`harness.targets.fpenv`).
 """
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -19,6 +24,8 @@ from typing import Any
 import numpy as np
 
 from harness.oracle import TriangleResult, ray_triangle
+from harness.targets import fpenv
+from harness.targets.contract import contract_of
 from harness.targets.errors import SceneRefused, TargetRaised, TargetUnusable
 from harness.targets.validation import CheckedIntersector, check_rays
 from robustray.errors import InvalidArgument, describe
@@ -30,7 +37,22 @@ __all__ = [
     "Flat",
     "SceneRunner",
     "face_oracle",
+    "nonfinite_rays",
 ]
+
+
+def nonfinite_rays(O: np.ndarray, D: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """Rows the documented non-finite contract applies to (docs/design.md section 9): a NaN
+    or infinite origin or direction component, a NaN tmax, tmax = -inf, or a zero
+    direction (+-0 in every component)."""
+    with np.errstate(all="ignore"):
+        return (
+            ~np.isfinite(O).all(1)
+            | ~np.isfinite(D).all(1)
+            | np.isnan(T)
+            | (T == -np.inf)
+            | (D == 0).all(1)
+        )
 
 
 # ---- flattened batches ---------------------------------------------------------------------
@@ -160,8 +182,11 @@ class Answer:
 
     ``raised`` marks the rows whose call raised, narrowed to the ray (:class:`SceneRunner`),
     and ``refused`` the rows of scenes the factory would not build; neither is an answer (their
-    t/prim read as a miss), and the properties count them as not evaluated. ``error`` and
-    ``refuse_error`` are the first such messages.
+    t/prim read as a miss), and the properties count them as not evaluated (the runner reports
+    them as api.no_raise / api.builds). ``error`` and ``refuse_error`` are the first such
+    messages. ``excused`` marks non-finite rays whose call raised on a target whose contract
+    allows it (``nonfinite: may_raise``): they read as a miss and are neither raised nor
+    unanswered.
     """
 
     t: np.ndarray
@@ -170,6 +195,7 @@ class Answer:
     b2: np.ndarray | None
     raised: np.ndarray
     error: str | None = None
+    excused: np.ndarray | None = None
     refused: np.ndarray | None = None
     refuse_error: str | None = None
 
@@ -224,6 +250,17 @@ def _narrowed(call: Callable, rays: tuple[np.ndarray, ...], first: TargetRaised)
     return parts, raised, error
 
 
+@dataclass
+class _SceneAnswer:
+    """One scene's call: the answered parts [(row indices, result)], the rows it raised on
+    (narrowed), the non-finite rows whose raise the contract excuses, the first message."""
+
+    parts: list[tuple[np.ndarray, Any]]
+    raised: np.ndarray
+    excused: np.ndarray
+    error: str | None = None
+
+
 class SceneRunner:
     """The target built once per scene of ``batch``; calls run scene by scene or batched.
 
@@ -234,7 +271,10 @@ class SceneRunner:
     the other scenes build. A form error of the factory's result propagates (TargetUnusable:
     exit code 3). A raise inside ``intersect``/``occluded`` is confined to the rays that cause
     it: the scene's rays are bisected, each part called on its own, down to the rays that
-    raise on their own (``api.no_raise``); the other rays keep the answers of their parts.
+    raise on their own (``api.no_raise``); the other rays keep the answers of their parts. On
+    a target whose contract allows raising on non-finite rays (``nonfinite: may_raise``), a
+    call holding such rays that raises is redone on the other rays alone, and the non-finite
+    ones are excused (answered as a miss).
 
     Nearly every family holds one ray per scene, so everything here that is per scene rather
     than per batch is per case: the scenes are checked and copied once per batch
@@ -258,6 +298,7 @@ class SceneRunner:
         _require_scene_batch(batch)
         self.S, self.R = batch.tmax.shape
         self._vertices, self._faces, self._target = batch.vertices, batch.faces, target
+        self.contract = contract_of(target)
         self._scenes: list | None = None
         self.batched = None
         build = getattr(target, "build", None)
@@ -270,40 +311,55 @@ class SceneRunner:
             self._scenes = self._build_scenes()
         elif callable(getattr(target, "build_batch", None)):
             try:
-                self.batched = target.build_batch(batch.vertices, batch.faces)
+                with self._watch(range(self.S * self.R)):
+                    self.batched = target.build_batch(batch.vertices, batch.faces)
             except SceneRefused:
                 self.batched = None  # built scene by scene below, which names the refusals
         if self.batched is None and self._scenes is None:
             self._scenes = self._build_scenes()
 
+    @staticmethod
+    @contextlib.contextmanager
+    def _watch(rows: range):
+        """Mark ``rows`` when a target call in the block changed the floating-point
+        environment (:func:`harness.targets.fpenv.check` has restored it already)."""
+        before = fpenv.changes()
+        try:
+            yield
+        finally:
+            if fpenv.changes() != before:
+                fpenv.mark(rows)
+
     def _build_scenes(self) -> list:
         """One checked intersector per scene, or the scene's SceneRefused."""
         target, faces, S = self._target, self._faces, self.S
         build = getattr(target, "build", None)
-        if build is None:
-            label = str(getattr(target, "name", None) or getattr(target, "__name__", "target"))
+        with self._watch(range(S * self.R)):
+            if build is None:
+                label = str(getattr(target, "name", None) or getattr(target, "__name__", "target"))
 
-            def build(v, f):
+                def build(v, f):
+                    try:
+                        with fpenv.guard(f"target {label!r}: the factory"):
+                            raw = target(v, f)
+                    except TargetUnusable:
+                        raise
+                    except Exception as exc:
+                        raise SceneRefused(
+                            f"target {label!r} does not build: its factory raised "
+                            f"{type(exc).__name__} on a scene of {v.shape[0]} vertices: {exc}"
+                        ) from exc
+                    return CheckedIntersector(raw, f.shape[0], label)
+
+            elif callable(getattr(target, "build_scenes", None)):
+                return target.build_scenes(self._vertices, faces)
+            scenes = []
+            for s in range(S):
                 try:
-                    raw = target(v, f)
-                except TargetUnusable:
-                    raise
-                except Exception as exc:
-                    raise SceneRefused(
-                        f"target {label!r} does not build: its factory raised "
-                        f"{type(exc).__name__} on a scene of {v.shape[0]} vertices: {exc}"
-                    ) from exc
-                return CheckedIntersector(raw, f.shape[0], label)
-
-        elif callable(getattr(target, "build_scenes", None)):
-            return target.build_scenes(self._vertices, faces)
-        scenes = []
-        for s in range(S):
-            try:
-                scenes.append(build(self._vertices[s], faces))
-            except SceneRefused as exc:
-                scenes.append(exc)
-        return scenes
+                    scenes.append(build(self._vertices[s], faces))
+                except SceneRefused as exc:
+                    scenes.append(exc)
+            return scenes
 
     @property
     def scenes(self) -> list:
@@ -328,6 +384,13 @@ class SceneRunner:
         built = [sc for sc in self.scenes if not isinstance(sc, SceneRefused)]
         return bool(built) and all(sc.has_occluded for sc in built)
 
+    def _tmax(self, T: Any) -> Any:
+        """The tmax the target gets: +inf for a target without a per-ray tmax (contract
+        ``tmax: none``), in the same array form so that the checks still see the caller's."""
+        if self.contract.has_tmax or not isinstance(T, np.ndarray):
+            return T
+        return np.full(T.shape, np.inf, T.dtype)
+
     def _rays(self, O: np.ndarray, D: np.ndarray, T: np.ndarray):
         """Fresh C-contiguous float32 copies (S, R, 3), (S, R, 3), (S, R), or None.
 
@@ -340,34 +403,75 @@ class SceneRunner:
                 return None
         return tuple(np.array(a, dtype=np.float32, order="C", copy=True) for a in (O, D, T))
 
+    def _excusable(self, O: Any, D: Any, T: Any) -> np.ndarray | None:
+        """The non-finite rays of one scene's call, when the contract lets the target raise
+        on them (``nonfinite: may_raise``) and there are some; else None."""
+        if not self.contract.may_raise_on_nonfinite:
+            return None
+        try:
+            special = nonfinite_rays(
+                np.asarray(O, np.float64), np.asarray(D, np.float64), np.asarray(T, np.float64)
+            )
+        except (ValueError, TypeError):
+            return None
+        return special if special.any() else None
+
+    def _scene_call(self, s: int, method: str, O, D, T, rays) -> _SceneAnswer:
+        """One scene's ``method`` call (``rays`` its checked copies, or None: the caller's
+        arrays, checked here), a raise narrowed to the rays that cause it. A raise on a call
+        holding non-finite rays that the contract allows is excused: the call is redone on
+        the other rays alone, and only a raise there is narrowed."""
+        R = self.R
+        call = getattr(self.scenes[s], f"{method}_checked_rays")
+        scene_rays = check_rays(O[s], D[s], T[s]) if rays is None else tuple(a[s] for a in rays)
+        no = np.zeros(R, bool)
+        with self._watch(range(s * R, (s + 1) * R)):
+            try:
+                return _SceneAnswer([(np.arange(R), call(*scene_rays))], no, no)
+            except TargetRaised as exc:
+                first = exc
+            special = self._excusable(O[s], D[s], T[s])
+            if special is None:
+                parts, raised, error = _narrowed(call, scene_rays, first)
+                return _SceneAnswer(parts, raised, no, error)
+            keep = np.flatnonzero(~special)
+            if not keep.size:
+                return _SceneAnswer([], no, special)
+            kept = _copy_rows(scene_rays, keep)
+            try:
+                return _SceneAnswer([(keep, call(*kept))], no, special)
+            except TargetRaised as again:
+                parts, raised_kept, error = _narrowed(call, kept, again)
+            raised = no.copy()
+            raised[keep] = raised_kept
+            return _SceneAnswer([(keep[i], res) for i, res in parts], raised, special, error)
+
     def _per_scene(self, method: str, O, D, T, rays):
-        """``method`` ("intersect" or "occluded") scene by scene: per scene its answer (None
-        for a refused scene), the (S, R) raised rays and the first raise's message."""
-        answers: list[Any] = []
+        """``method`` scene by scene: per scene its :class:`_SceneAnswer` (None for a refused
+        scene), and the (N,) raised and excused rows and the first raise's message."""
+        answers: list[_SceneAnswer | None] = []
         raised = np.zeros((self.S, self.R), bool)
+        excused = np.zeros((self.S, self.R), bool)
         error = None
         for s, sc in enumerate(self.scenes):
             if isinstance(sc, SceneRefused):
                 answers.append(None)
                 continue
-            call = getattr(sc, f"{method}_checked_rays")
-            scene_rays = check_rays(O[s], D[s], T[s]) if rays is None else tuple(a[s] for a in rays)
-            try:
-                answers.append(call(*scene_rays))
-                continue
-            except TargetRaised as exc:
-                parts, raised[s], text = _narrowed(call, scene_rays, exc)
-                error = error or text
-            answers.append(parts)
-        return answers, raised.reshape(-1), error
+            a = self._scene_call(s, method, O, D, T, rays)
+            raised[s], excused[s] = a.raised, a.excused
+            error = error or a.error
+            answers.append(a)
+        return answers, raised.reshape(-1), excused.reshape(-1), error
 
     def intersect(self, O: np.ndarray, D: np.ndarray, T: np.ndarray) -> Answer:
         """Call ``intersect`` (batched, or per scene); ``O``, ``D`` (S, R, 3), ``T`` (S, R)."""
         S, R = self.S, self.R
+        T = self._tmax(T)
         rays = self._rays(O, D, T)
         if self.batched is not None and rays is not None:
             try:
-                res = self.batched.intersect_checked_rays(*rays)
+                with self._watch(range(S * R)):
+                    res = self.batched.intersect_checked_rays(*rays)
             except TargetRaised:
                 res = None  # redone per scene below, confining the raise to its rays
                 rays = self._rays(O, D, T)  # the target may have written into the copies
@@ -380,22 +484,16 @@ class SceneRunner:
                     b2=res["b2"].astype(np.float64) if has_b else None,
                     raised=np.zeros(S * R, bool),
                 )
-        answers, raised, error = self._per_scene("intersect", O, D, T, rays)
+        answers, raised, excused, error = self._per_scene("intersect", O, D, T, rays)
         refused, refuse_error = self._refusals()
-        pieces = [
-            p for a in answers if a is not None for p in ([(None, a)] if isinstance(a, dict) else a)
-        ]
-        has_b = bool(pieces) and all("b1" in res for _, res in pieces)
+        has_b = all("b1" in res for a in answers if a is not None for _, res in a.parts)
 
         def gather(key: str, fill: float, dtype) -> np.ndarray:
             # float64 holds every float32/float16 t and barycentric exactly, int64 every prim.
             out = np.full((S, R), fill, dtype)
             for s, a in enumerate(answers):
-                if isinstance(a, dict):
-                    out[s] = a[key]
-                elif a is not None:
-                    for idx, res in a:
-                        out[s, idx] = res[key]
+                for idx, res in a.parts if a is not None else ():
+                    out[s, idx] = res[key]
             return out.reshape(-1)
 
         return Answer(
@@ -405,29 +503,31 @@ class SceneRunner:
             b2=gather("b2", np.nan, np.float64) if has_b else None,
             raised=raised,
             error=error,
+            excused=excused if excused.any() else None,
             refused=refused,
             refuse_error=refuse_error,
         )
 
     def occluded(self, O: np.ndarray, D: np.ndarray, T: np.ndarray):
         """(occluded (N,) bool, unanswered (N,) bool, first message or None), batched or per
-        scene; unanswered rows (a raise, narrowed to the ray, or a refused scene) read False."""
+        scene; unanswered rows (a raise, narrowed to the ray, or a refused scene) read False,
+        and so do non-finite rays whose raise the contract excuses."""
         S, R = self.S, self.R
+        T = self._tmax(T)
         rays = self._rays(O, D, T)
         if self.batched is not None and rays is not None and self.batched.has_occluded:
             try:
-                return (self.batched.occluded_checked_rays(*rays), np.zeros(S * R, bool), None)
+                with self._watch(range(S * R)):
+                    occ = self.batched.occluded_checked_rays(*rays)
+                return occ, np.zeros(S * R, bool), None
             except TargetRaised:
                 rays = self._rays(O, D, T)  # redone per scene: fresh copies
-        answers, raised, error = self._per_scene("occluded", O, D, T, rays)
+        answers, raised, _, error = self._per_scene("occluded", O, D, T, rays)
         refused, refuse_error = self._refusals()
         occ = np.zeros((S, R), bool)
         for s, a in enumerate(answers):
-            if isinstance(a, np.ndarray):
-                occ[s] = a
-            elif a is not None:
-                for idx, res in a:
-                    occ[s, idx] = res
+            for idx, res in a.parts if a is not None else ():
+                occ[s, idx] = res
         return occ.reshape(-1), raised | refused, error or refuse_error
 
 
