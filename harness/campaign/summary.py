@@ -236,9 +236,10 @@ def build_summary(
             "status": e.status,
             "reason": e.reason,
             "families": list(e.families),
-            "cases": 0,
-            "violations": 0,
-            "undecided": 0,
+            # A row the runner preset from what it saw itself (a crash on the probe) has counts.
+            "cases": e.cases,
+            "violations": e.violations,
+            "undecided": e.undecided,
             "conventions": 0,
             "counterexamples": sorted(files.get((e.prop, e.target), [])),
             "worst": None,
