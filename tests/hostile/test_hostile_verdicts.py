@@ -60,7 +60,8 @@ def test_a_death_on_the_probe_is_the_targets_no_crash_or_no_hang(tmp_path, name,
     assert rows[(other, full)]["status"] == "skipped"
     if prop == "api.no_crash":
         # The stored probe replays as the same crash.
-        outcome = replay(load_counterexample(res.root / cx_rel), timeout=5.0)
+        # The target is a file the counterexample names: replay loads it on --trust-file only.
+        outcome = replay(load_counterexample(res.root / cx_rel, trust_file=True), timeout=5.0)
         assert outcome.exit_code == VIOLATIONS
         assert "still crashed" in outcome.out[0]
 
@@ -132,32 +133,52 @@ def test_a_worker_killed_while_shrinking_is_shrunk_on_resume(
 
 
 def _cx_file(tmp_path, prop, target, x, plugins):
+    case = {"family": "toy.unit", "dtype": "float32", "x": [float.hex(x)], "meta": {}}
     data = {
         "format_version": 1,
         "property": prop,
+        "claim": "",
         "target": target,
         "family": "toy.unit",
+        "params": {},
         "precision": "float32",
+        "seed": 0,
+        "batch": 0,
+        "batch_seed": 0,
+        "index": 0,
         "plugins": list(plugins),
-        "case": {"family": "toy.unit", "dtype": "float32", "x": [float.hex(x)], "meta": {}},
+        "replay": "",
+        "case": case,
+        "original_case": case,
+        "shrunk": False,
+        "shrink": None,
+        "still_violates": True,
+        "oracle_answer": {},
+        "target_answer": {},
     }
     path = tmp_path / f"{prop}.json"
     path.write_text(json.dumps(data))
     return path
 
 
+def _load(path, target, plugins):
+    # A plugin's target is not built-in: replay loads it when the command line names it, and
+    # imports the plugins the command line gives.
+    return load_counterexample(path, target=target, plugins=plugins)
+
+
 def test_replay_times_the_target_not_the_check(hostile_plugins, tmp_path):
     # hostile.slowcheck spends 2 s of its own before asking the (instant) target. Before,
     # the whole job counted, and a 1 s timeout reported "the target still hung".
     path = _cx_file(tmp_path, "hostile.slowcheck", "toy:ok", 0.5, hostile_plugins)
-    outcome = replay(load_counterexample(path), timeout=1.0)
+    outcome = replay(_load(path, "toy:ok", hostile_plugins), timeout=1.0)
     assert outcome.exit_code == OK, outcome
     assert "now holds" in outcome.out[-1]
 
 
 def test_replay_still_reports_a_target_that_hangs(hostile_plugins, tmp_path):
     path = _cx_file(tmp_path, "toy.small", "toy:hang", 2000.0, hostile_plugins)
-    outcome = replay(load_counterexample(path), timeout=1.0)
+    outcome = replay(_load(path, "toy:hang", hostile_plugins), timeout=1.0)
     assert outcome.exit_code == VIOLATIONS
     assert "still hung" in outcome.out[0]
 

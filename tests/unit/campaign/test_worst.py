@@ -120,12 +120,18 @@ def test_both_forms_replay_and_a_resume_shrinks_nothing_again(toy_run, toys):
     root = toy_run.root
     rel = _rows(toy_run.summary)[("toy.poisoned", "toy:ok")]["worst"]["counterexample"]
     runner = CliRunner()
+    # A plugin's target and the plugin itself come from the command line, never the file.
+    trusted = ["--target", "toy:ok", "--plugin", toys]
     for extra in ([], ["--original"]):
-        res = runner.invoke(main, ["replay", str(root / rel), *extra], catch_exceptions=False)
+        res = runner.invoke(
+            main, ["replay", str(root / rel), *trusted, *extra], catch_exceptions=False
+        )
         assert res.exit_code == VIOLATIONS, res.output
         assert "still violates toy.poisoned" in res.output
         assert "worst counterexample" in res.output
-    res = runner.invoke(main, ["replay", str(root / rel), "--original"], catch_exceptions=False)
+    res = runner.invoke(
+        main, ["replay", str(root / rel), *trusted, "--original"], catch_exceptions=False
+    )
     assert "replaying the original case" in res.output
     stamps = {p.name: p.stat().st_mtime_ns for p in (root / "counterexamples").iterdir()}
     logs = []
@@ -198,7 +204,14 @@ def test_behind_origin_worst_is_the_deepest_and_replays_both_ways(behind):
         -1.0,
     ]
     for original in (False, True):
-        outcome = replay(load_counterexample(root / worst["counterexample"], original=original), 60)
+        # A plugin's target is not built-in: replay loads it when the command line names it.
+        cx = load_counterexample(
+            root / worst["counterexample"],
+            original=original,
+            target="worst:two_sided",
+            plugins=(PLUGIN,),
+        )
+        outcome = replay(cx, 60)
         assert outcome.exit_code == VIOLATIONS, outcome.out + outcome.err
         text = "\n".join(outcome.out)
         assert "rays the target received:" in text and "score: " in text
