@@ -156,11 +156,15 @@ def counterexample_name(
     k: int | str,
     index: int,
     role: str = "first",
+    via: str | None = None,
 ) -> str:
     """The file name of a counterexample (stable, so resuming never stores one twice); the
-    worst violation of a row (``role="worst"``) is named apart from a first one."""
+    worst violation of a row (``role="worst"``) is named apart from a first one, and a case
+    of a runner row (``prop``) by the property whose check ran it (``via``): two properties'
+    batches of one task share family, batch and index but not the case."""
     tail = "__worst" if role == "worst" else ""
-    return f"{prop}__{_slug(target)}__{family}__{precision}__b{k}__i{index}{tail}.json"
+    head = prop if via is None else f"{prop}__{via}"
+    return f"{head}__{_slug(target)}__{family}__{precision}__b{k}__i{index}{tail}.json"
 
 
 @dataclass
@@ -640,7 +644,13 @@ class _Run:
         u = rec["outcome"]["unanswered"][kind]
         index = u["failures"][0]
         name = counterexample_name(
-            prop_id, rec["target"], rec["family"], rec["precision"], rec["batch"], index
+            prop_id,
+            rec["target"],
+            rec["family"],
+            rec["precision"],
+            rec["batch"],
+            index,
+            via=rec["property"],
         )
         if (self.store.counterexamples / name).exists() or self.write_error is not None:
             return

@@ -87,10 +87,14 @@ def test_a_target_that_raises_is_reported_with_the_exception(tmp_path):
         families=("planted",),
     )
     assert res.exit_code == 2
-    row = res.row("tri.clear_miss")
-    assert row["violations"] >= 1
-    cx = counterexample(res, "tri.clear_miss")
-    assert "tmax == 7" in cx["target_answer"]["raised"]
+    # The raise is api.no_raise's, narrowed to the one ray with tmax 7; tri.clear_miss does
+    # not count that ray.
+    row = res.row("api.no_raise")
+    assert row["status"] == "fail" and row["violations"] >= 1
+    assert res.row("tri.clear_miss")["violations"] == 0
+    cx = counterexample(res, "api.no_raise")
+    assert cx["via_property"] == "tri.clear_miss"
+    assert "tmax == 7" in cx["target_answer"]["detail"]
     assert cx["case"]["arrays"]["tmax"]["hex"] == [float(7).hex()]
 
 
