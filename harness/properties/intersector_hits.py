@@ -638,8 +638,9 @@ class NonFinite(IntersectorProperty):
 
     A ray with a NaN or infinite origin or direction component, a NaN tmax, tmax = -inf, or a
     zero direction (+-0 in every component) is a miss: t = +inf and prim = -1, and answering
-    it must not raise (crashes and hangs are api.no_crash / api.no_hang). tmax = +inf is an
-    ordinary unbounded ray and is judged by the other properties.
+    it must not raise (a raise is api.no_raise's, crashes and hangs are api.no_crash /
+    api.no_hang). tmax = +inf is an ordinary unbounded ray and is judged by the other
+    properties.
     """
 
     id = "ray.nonfinite"
