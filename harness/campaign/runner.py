@@ -657,22 +657,8 @@ class _Run:
         what = "its intersect() or occluded() raised" if kind == "raise" else "its factory raised"
         job = _cx_job(rec, index)
         case = self._case(job, index)
-        self._write_cx(
-            name,
-            job,
-            index,
-            {
-                "property": prop_id,
-                "via_property": rec["property"],
-                "case": case,
-                "original_case": case,
-                "shrunk": False,
-                "shrink": None,
-                "still_violates": True,
-                "oracle_answer": {"expected": "an answer"},
-                "target_answer": {"outcome": kind, "detail": f"{what}: {u['error']}"},
-            },
-        )
+        answer = {"outcome": kind, "detail": f"{what}: {u['error']}"}
+        self._write_cx(name, job, index, _runner_body(prop_id, rec["property"], case, answer))
         self.log(
             f"{prop_id}: {rec['target']} {'raised' if kind == 'raise' else 'refused the scene'} "
             f"on case {index} of {rec['property']}/{rec['family']} batch {rec['batch']}: {name}"
@@ -996,9 +982,22 @@ def _fault_body(
 ) -> dict[str, Any]:
     """The counterexample of a worker death on ``case`` while running property ``via``:
     ``fault`` holds its ``kind`` ("crash" or "hang"), ``exitcode`` and ``log``."""
+    answer = {"outcome": fault["kind"], "detail": detail, "exitcode": fault["exitcode"]}
+    return {
+        **_runner_body(prop_id, via, case, answer),
+        "role": "crash",
+        "worker_log": fault["log"],
+    }
+
+
+def _runner_body(
+    prop_id: str, via: str, case: dict[str, Any], answer: dict[str, Any]
+) -> dict[str, Any]:
+    """The counterexample of a runner row (a death, a raise, a refused scene) on ``case``,
+    unshrunk, while property ``via`` ran it; ``answer`` is what the target did instead of
+    answering."""
     return {
         "property": prop_id,
-        "role": "crash",
         "via_property": via,
         "case": case,
         "original_case": case,
@@ -1006,12 +1005,7 @@ def _fault_body(
         "shrink": None,
         "still_violates": True,
         "oracle_answer": {"expected": "an answer"},
-        "target_answer": {
-            "outcome": fault["kind"],
-            "detail": detail,
-            "exitcode": fault["exitcode"],
-        },
-        "worker_log": fault["log"],
+        "target_answer": answer,
     }
 
 
