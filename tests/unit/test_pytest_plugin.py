@@ -99,9 +99,9 @@ def test_fixture_and_marker_pass_good_and_fail_bad_readably(project):
 
     for name in ("test_fixture_bad", "test_marker_bad"):
         text = _failure_section(out, name)
-        # The target by its label, never its file path; api.no_crash, api.no_hang and
-        # api.fp_environment beside the property.
-        assert "robustray: target 'factory': 1 of 4 properties failed" in text
+        # The target by its label, never its file path; the runner's rows (api.no_crash,
+        # api.no_hang, api.no_raise, api.builds, api.fp_environment) beside the property.
+        assert "robustray: target 'factory': 1 of 6 properties failed" in text
         assert "(seed 5, 123 cases/property" in text
         # violations, then 0 convention events and 0 undecided
         row = re.search(rf"^\s+{re.escape(PROP)}\s+fail\s+123\s+(\d+)\s+0\s+0\s*$", text, re.M)
