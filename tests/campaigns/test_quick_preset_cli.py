@@ -42,6 +42,8 @@ MUST_HOLD = {
     "mesh.no_leak",
     "api.no_crash",
     "api.no_hang",
+    "api.no_raise",
+    "api.builds",
     "api.deterministic",
     "api.occluded_consistent",
     # robustray's corrected routines, registered beside the faithful ones that fail
