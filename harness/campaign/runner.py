@@ -129,7 +129,7 @@ class CampaignResult:
 
 
 #: The rows the runner reports itself for every target, from what the batches saw.
-RUNNER_ROWS = ("api.no_crash", "api.no_hang", *UNANSWERED_KINDS.values(), "api.fp_environment")
+_RUNNER_ROWS = ("api.no_crash", "api.no_hang", *UNANSWERED_KINDS.values(), "api.fp_environment")
 
 
 def _slug(text: str) -> str:
@@ -361,7 +361,7 @@ class _Run:
                     n = -(-per_task // g) * g  # whole scenes only
                     bs = -(-self.spec.batch_size_for(n) // g) * g
                     e.tasks.append((fam, prec, n, bs))
-            for runner_prop in RUNNER_ROWS:
+            for runner_prop in _RUNNER_ROWS:
                 if runner_prop in self.spec.exclude:
                     continue
                 e = Entry(runner_prop, t)
