@@ -19,6 +19,7 @@ __all__ = ["COMMANDS", "main"]
 #: missing optional dependency of one verb does not break the others.
 COMMANDS: dict[str, str] = {
     "bench": "harness.commands.bench:bench",
+    "bug-report": "harness.commands.bugreport:bug_report",
     "campaign": "harness.commands.campaign:campaign",
     "compare": "harness.commands.compare:compare",
     "list": "harness.commands.list:list_cmd",
@@ -26,6 +27,7 @@ COMMANDS: dict[str, str] = {
     "verify": "harness.commands.verify:verify_cmd",
     "report": "harness.commands.report:report",
     "sweep": "harness.commands.sweep:sweep",
+    "survey": "harness.commands.survey:survey_cmd",
 }
 
 
