@@ -89,6 +89,7 @@ __all__ = [
     "counterexample_name",
     "replay_command",
     "run_campaign",
+    "shrunk_partially",
 ]
 
 #: Builds the job runner of a campaign from (spec, worker log directory); None is the local Pool.

@@ -15,6 +15,7 @@ from click.testing import CliRunner
 
 from harness.cli import main
 from harness.exitcodes import ERR, VIOLATIONS
+from harness.replay import validate_counterexample
 
 HERE = Path(__file__).resolve().parent
 BASE = json.loads((HERE / "sec_files" / "edge_mt32.json").read_text())
@@ -166,3 +167,14 @@ def test_a_bad_file_is_a_clear_error_naming_the_file_and_the_field(tmp_path, wha
     assert res.output.startswith(f"robustray replay: {cx}"), res.output
     assert "Traceback" not in res.output
     assert re.search(message, res.output), res.output
+
+
+def test_every_counterexample_the_repository_stores_matches_the_schema():
+    # The schema is strict (no unknown keys): a field the runner starts writing must be
+    # described there, or replay would refuse the files it writes itself.
+    root = Path(__file__).resolve().parents[2]
+    files = sorted(root.glob("tests/golden/expected/**/counterexamples/*.json"))
+    files += sorted(root.glob("docs/findings/survey/**/*.json"))
+    assert files
+    for path in files:
+        validate_counterexample(json.loads(path.read_text()), str(path))
