@@ -2,10 +2,11 @@
 
 One home for ``robustray verify TARGET`` and the pytest plugin (:mod:`harness.pytest_plugin`):
 :func:`verify` runs the properties of the suite that the target's capabilities allow, plus
-``api.no_crash`` / ``api.no_hang`` from the runner's worker isolation, on each property's
-default families; it writes the results directory (campaign.json, results.jsonl,
-counterexamples/, summary.json) and ``verify.json`` beside it, and returns a
-:class:`VerifyResult` with verify's verdict per row.
+the rows the runner reports itself (``api.no_crash`` / ``api.no_hang`` from its worker
+isolation, ``api.no_raise`` / ``api.builds`` from the cases the checks found unanswered,
+``api.fp_environment``), on each property's default families; it writes the results
+directory (campaign.json, results.jsonl, counterexamples/, summary.json) and ``verify.json``
+beside it, and returns a :class:`VerifyResult` with verify's verdict per row.
 
 Suites: "verify" is every registered intersector-level property (plugins imported first, so
 their properties count); "all" is every property.
@@ -24,17 +25,18 @@ internal error (or a property errored), 2 violations, 3 target unusable, 4 incon
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from harness.campaign import CampaignResult, CampaignSpec, run_campaign
+from harness.campaign.errors import ResultsNotWritable
+from harness.campaign.jsonio import atomic_write_json
 from harness.campaign.registry import import_plugins
-from harness.exitcodes import OK, VERDICT_WORDS, exit_code
+from harness.exitcodes import ERR, OK, VERDICT_WORDS, exit_code
 from harness.known_findings import known_lines
-from harness.properties import REGISTRY
+from harness.properties import REGISTRY, RUNNER_PROPERTIES
 from harness.results import PropertyRow, Summary
 from harness.tables import score_text, text_table
 from robustray.errors import InvalidArgument, describe
@@ -61,7 +63,7 @@ MAX_BATCH = 2_500
 SUITES = ("verify", "all")
 
 _SELF_HIT = "spawn.self_hit_rate"
-_RUNNER_IDS = ("api.no_crash", "api.no_hang", "api.fp_environment")
+_RUNNER_IDS = tuple(p.id for p in RUNNER_PROPERTIES)
 
 
 def verify_properties(suite: str = "verify", plugins: Iterable[str] = ()) -> tuple[str, ...] | None:
@@ -324,7 +326,10 @@ class VerifyResult:
         defects and conventions, unusable targets, the verdict."""
         parts = [verdict_table(self.rows), "\n".join(self.contract_lines())]
         parts += self._unusable_lines("")
-        incomplete = "" if self.summary.get("complete", True) else " (incomplete: time budget)"
+        if self.campaign.write_error is not None:
+            parts.append(self.campaign.write_error)
+        why = "time budget" if self.campaign.write_error is None else "results not written"
+        incomplete = "" if self.summary.get("complete", True) else f" (incomplete: {why})"
         parts.append(
             f"verdict: {VERDICT_WORDS[self.exit_code]}{incomplete}; results in {self.root}"
         )
@@ -440,6 +445,8 @@ def verify(
         Summary.from_json(result.summary).rows, tolerate_rate, max_self_hit_rate, tolerated
     )
     code = exit_code((r["status"] for r in rows), bool(result.unusable))
+    if result.write_error is not None:
+        code = max(code, ERR)  # an error, below violations and unusable targets
     thresholds = {
         "tolerate_rate": tolerate_rate,
         "tolerate": tolerated,
@@ -458,5 +465,9 @@ def verify(
         "unusable": result.unusable,
         "verdicts": rows,
     }
-    (result.root / "verify.json").write_text(json.dumps(record, indent=1) + "\n")
+    try:
+        atomic_write_json(result.root / "verify.json", record)
+    except ResultsNotWritable as exc:
+        result.write_error = result.write_error or str(exc)
+        code = max(code, ERR)
     return VerifyResult(target, result, rows, code, thresholds)

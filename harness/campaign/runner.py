@@ -47,6 +47,7 @@ from __future__ import annotations
 import hashlib
 import math
 import re
+import shlex
 import sys
 import time
 from collections import Counter, deque
@@ -57,18 +58,21 @@ from typing import Any
 
 import numpy as np
 
-from harness.exitcodes import exit_code
+from harness.exitcodes import ERR, exit_code
 from harness.properties import (
     MAX_FAILURES,
     REGISTRY,
+    UNANSWERED_KINDS,
     BatchOutcome,
     Property,
     TargetInfo,
     get_property,
 )
 from harness.results import ResultsError, read_json
+from harness.targets import BUILTIN_TARGETS
 
 from .environment import environment
+from .errors import ResultsNotWritable
 from .jsonio import decimal_view
 from .pool import Event, Pool
 from .progress import Progress
@@ -78,7 +82,14 @@ from .spec import CampaignSpec, batch_key, batch_seed, cpu_count, max_workers
 from .store import FORMAT_VERSION, ResultsStore
 from .summary import Entry, build_summary, kept_score, worst_violation
 
-__all__ = ["PROBE_PROPERTY", "CampaignResult", "Executor", "counterexample_name", "run_campaign"]
+__all__ = [
+    "PROBE_PROPERTY",
+    "CampaignResult",
+    "Executor",
+    "counterexample_name",
+    "replay_command",
+    "run_campaign",
+]
 
 #: Builds the job runner of a campaign from (spec, worker log directory); None is the local Pool.
 Executor = Callable[[CampaignSpec, Path], Any]
@@ -96,12 +107,17 @@ class CampaignResult:
     spec: CampaignSpec | None = None
     #: Targets whose throughput the report can show: those that loaded and passed the probe.
     measurable: list[str] = field(default_factory=list)
+    #: Why the run stopped early, when a write to the results directory failed.
+    write_error: str | None = None
 
     def measure_throughput(self, log: Callable[[str], None] | None = None) -> None:
         """Measure the throughput of :attr:`measurable` into throughput.json (targets already
-        stored are skipped), each within the run's limits (module docs)."""
+        stored are skipped), each within the run's limits (module docs); nothing after a
+        failed write (the directory cannot take it either)."""
         from .throughput import record
 
+        if self.write_error is not None:
+            return
         spec = self.spec or CampaignSpec()
         timeout = spec.batch_timeout
         if spec.budget is not None:
@@ -115,9 +131,24 @@ class CampaignResult:
         )
 
 
+#: The rows the runner reports itself for every target, from what the batches saw.
+_RUNNER_ROWS = ("api.no_crash", "api.no_hang", *UNANSWERED_KINDS.values(), "api.fp_environment")
+
+
 def _slug(text: str) -> str:
     short = re.sub(r"[^A-Za-z0-9._-]+", "_", text).strip("_")[:40]
     return f"{short}-{hashlib.sha256(text.encode()).hexdigest()[:6]}"
+
+
+def replay_command(path: Path, target: str, plugins: tuple[str, ...]) -> str:
+    """The command that replays a stored counterexample: ``robustray replay`` loads no target
+    a file names but a built-in one, and no plugin, so the campaign's own are on its line."""
+    words = ["robustray", "replay", str(path)]
+    if target not in BUILTIN_TARGETS:
+        words += ["--target", target]
+    for plugin in plugins:
+        words += ["--plugin", plugin]
+    return shlex.join(words)
 
 
 def counterexample_name(
@@ -128,11 +159,15 @@ def counterexample_name(
     k: int | str,
     index: int,
     role: str = "first",
+    via: str | None = None,
 ) -> str:
     """The file name of a counterexample (stable, so resuming never stores one twice); the
-    worst violation of a row (``role="worst"``) is named apart from a first one."""
+    worst violation of a row (``role="worst"``) is named apart from a first one, and a case
+    of a runner row (``prop``) by the property whose check ran it (``via``): two properties'
+    batches of one task share family, batch and index but not the case."""
     tail = "__worst" if role == "worst" else ""
-    return f"{prop}__{_slug(target)}__{family}__{precision}__b{k}__i{index}{tail}.json"
+    head = prop if via is None else f"{prop}__{via}"
+    return f"{head}__{_slug(target)}__{family}__{precision}__b{k}__i{index}{tail}.json"
 
 
 @dataclass
@@ -187,6 +222,9 @@ class _Run:
         self.probe_faults: dict[str, dict[str, Any]] = {}
         self.infos: dict[str, TargetInfo] = {}
         self.start = time.monotonic()
+        # The first write to the results directory that failed (a full disk): the run then
+        # schedules nothing more, and what it could not store is run again on resume.
+        self.write_error: str | None = None
 
     # -- helpers ---------------------------------------------------------------------------
 
@@ -209,6 +247,18 @@ class _Run:
 
     def tick(self) -> None:
         """Periodic hook (progress lines)."""
+
+    def stored(self, write: Callable[..., Any], *args: Any, **kwargs: Any) -> bool:
+        """Run one write of the results directory; False (and the run stops scheduling)
+        when it fails."""
+        try:
+            write(*args, **kwargs)
+        except ResultsNotWritable as exc:
+            if self.write_error is None:
+                self.write_error = str(exc)
+                self.log(f"{exc}; stopping this run")
+            return False
+        return True
 
     # -- 2. targets ------------------------------------------------------------------------
 
@@ -317,7 +367,7 @@ class _Run:
                     n = -(-per_task // g) * g  # whole scenes only
                     bs = -(-self.spec.batch_size_for(n) // g) * g
                     e.tasks.append((fam, prec, n, bs))
-            for runner_prop in ("api.no_crash", "api.no_hang", "api.fp_environment"):
+            for runner_prop in _RUNNER_ROWS:
                 if runner_prop in self.spec.exclude:
                     continue
                 e = Entry(runner_prop, t)
@@ -387,8 +437,7 @@ class _Run:
 
         def submit_ready() -> None:
             while not state["exhausted"] and self.pool.free:
-                rem = self.remaining()
-                if rem is not None and rem <= 0:
+                if self._stopped():
                     return
                 job = next(todo, None)
                 if job is None:
@@ -400,7 +449,8 @@ class _Run:
                     state["skipped"] = True
                     continue
                 key = self._key(job)
-                self.store.write_inflight(key, job)  # on disk before the worker sees it
+                if not self.stored(self.store.write_inflight, key, job):
+                    return  # on disk before the worker sees it, or not at all
                 groups[key] = _Group(key, job, pending=1)
                 self.submit((key, None), job, self.spec.batch_timeout)
 
@@ -463,7 +513,7 @@ class _Run:
 
     def _stopped(self) -> bool:
         rem = self.remaining()
-        return rem is not None and rem <= 0
+        return self.write_error is not None or (rem is not None and rem <= 0)
 
     def _key(self, job: dict[str, Any]) -> str:
         return batch_key(
@@ -528,9 +578,9 @@ class _Run:
             record["unreproduced"] = unreproduced
         if g.fp_environment:
             record["fp_environment"] = g.fp_environment
-        self.store.append(record)
-        self.records[g.key] = record
-        self.store.clear_inflight(g.key)
+        if self.stored(self.store.append, record):
+            self.records[g.key] = record
+            self.stored(self.store.clear_inflight, g.key)
 
     def _fault_detail(self, fault: dict[str, Any]) -> str:
         """What a worker death (``kind`` "crash" or "hang") was, in words."""
@@ -575,13 +625,64 @@ class _Run:
             "plugins": list(self.spec.plugins),
             # The effective contract the case was judged by; replay judges it the same way.
             "contract": self._contract_of(job["target"]),
-            "replay": f"robustray replay {path}",
+            "replay": replay_command(path, job["target"], self.spec.plugins),
             **body,
             "case_decimal": decimal_view(body["case"]),
         }
-        self.store.write_counterexample(name, data)
+        self.stored(self.store.write_counterexample, name, data)
 
-    # -- 5. the floating-point environment -------------------------------------------------
+    # -- 5. unanswered cases, the floating-point environment, shrinking ---------------------
+
+    def store_unanswered(self, entries: list[Entry]) -> None:
+        """Store a counterexample for the first unanswered case (a raise, a refused scene) of
+        the first ``counterexamples_per_task`` batches of each task that had one, under
+        api.no_raise / api.builds with the property that ran it as ``via_property``.
+
+        The case is regenerated here and stored as it was (a raise narrowed to one ray
+        replays on that ray alone); the batches are taken in batch order, so which cases are
+        stored does not depend on the number of workers.
+        """
+        # One pass over the records: the batches of each task with unanswered cases.
+        by_task: dict[tuple[str, str, str, str], list[dict[str, Any]]] = {}
+        for r in self.records.values():
+            if r["kind"] == "batch" and r["outcome"].get("unanswered"):
+                task = (r["property"], r["target"], r["family"], r["precision"])
+                by_task.setdefault(task, []).append(r)
+        for e in entries:
+            if e.status is not None:
+                continue
+            for fam, prec, _, _ in e.tasks:
+                recs = sorted(
+                    by_task.get((e.prop, e.target, fam, prec), []), key=lambda r: r["batch"]
+                )
+                for kind, prop_id in UNANSWERED_KINDS.items():
+                    found = [r for r in recs if kind in r["outcome"]["unanswered"]]
+                    for r in found[: self.spec.counterexamples_per_task]:
+                        self._write_unanswered(r, kind, prop_id)
+
+    def _write_unanswered(self, rec: dict[str, Any], kind: str, prop_id: str) -> None:
+        u = rec["outcome"]["unanswered"][kind]
+        index = u["failures"][0]
+        name = counterexample_name(
+            prop_id,
+            rec["target"],
+            rec["family"],
+            rec["precision"],
+            rec["batch"],
+            index,
+            via=rec["property"],
+        )
+        if (self.store.counterexamples / name).exists() or self.write_error is not None:
+            return
+        what = "its intersect() or occluded() raised" if kind == "raise" else "its factory raised"
+        job = _cx_job(rec, index)
+        case = self._case(job, index)
+        answer = {"outcome": kind, "detail": f"{what}: {u['error']}"}
+        self._write_cx(name, job, index, _runner_body(prop_id, rec["property"], case, answer))
+        self.log(
+            f"{prop_id}: {rec['target']} {'raised' if kind == 'raise' else 'refused the scene'} "
+            f"on case {index} of {rec['property']}/{rec['family']} batch {rec['batch']}: {name}"
+        )
 
     def fp_counterexamples(self) -> None:
         """Store, per target, the first case (in batch-key order, so it does not depend on
@@ -600,7 +701,7 @@ class _Run:
             name = counterexample_name(
                 "api.fp_environment", target, job["family"], job["precision"], rec["batch"], index
             )
-            if (self.store.counterexamples / name).exists():
+            if (self.store.counterexamples / name).exists() or self.write_error is not None:
                 continue
             case = self._case(job, index)
             self._write_cx(
@@ -621,9 +722,9 @@ class _Run:
             )
             self.log(f"api.fp_environment: {fp['first']}: {name}")
 
-    # -- 5. shrinking ----------------------------------------------------------------------
-
     def shrink_all(self, entries: list[Entry]) -> None:
+        if self.write_error is not None:
+            return  # nothing more can be stored; resume shrinks them
         # One pass over the records: the violating batches of each task, in batch order.
         violating: dict[tuple[str, str, str, str], list[dict[str, Any]]] = {}
         for r in self.records.values():
@@ -779,6 +880,8 @@ class _Run:
     # -- 6. hunting ------------------------------------------------------------------------
 
     def hunt_all(self, entries: list[Entry]) -> bool:
+        if self.write_error is not None:
+            return False
         pending: dict[str, dict[str, Any]] = {}
         for e in entries:
             prop = REGISTRY.get(e.prop)
@@ -816,8 +919,9 @@ class _Run:
                 worst = res["worst"]
             hunt_name = f"{job['property']}__{_slug(job['target'])}__{job['precision']}.json"
             ref = None
-            if worst is not None:
-                self.store.write_hunt(
+            if worst is not None and self.write_error is None:
+                self.stored(
+                    self.store.write_hunt,
                     hunt_name,
                     {
                         "format_version": FORMAT_VERSION,
@@ -865,8 +969,8 @@ class _Run:
                 "outcome": outcome.to_json(),
                 "worst": None if worst is None else {"score": worst["score"], "file": ref},
             }
-            self.store.append(record)
-            self.records[key] = record
+            if self.stored(self.store.append, record):
+                self.records[key] = record
 
         self.drain(handle, lambda: not pending)
         return True
@@ -875,8 +979,11 @@ class _Run:
 
     def same_answers(self) -> dict[str, Any]:
         """Compare every stored counterexample's calls on the built-in targets (in workers);
-        record and return same_answers.json (:mod:`.sameanswers`)."""
+        record and return same_answers.json (:mod:`.sameanswers`); after a failed write,
+        what is stored."""
         data = self.store.read_same_answers()
+        if self.write_error is not None:
+            return data
         done = data.setdefault("counterexamples", {})
         data["builtins"] = list(BUILTINS)
         unavailable = data.setdefault("unavailable", {})
@@ -916,7 +1023,7 @@ class _Run:
             self.drain(handle, lambda: not pending)
         data["counterexamples"] = {k: done[k] for k in sorted(done)}
         data["unavailable"] = {k: unavailable[k] for k in sorted(unavailable)}
-        self.store.write_same_answers(data)
+        self.stored(self.store.write_same_answers, data)
         return data
 
 
@@ -931,9 +1038,22 @@ def _fault_body(
 ) -> dict[str, Any]:
     """The counterexample of a worker death on ``case`` while running property ``via``:
     ``fault`` holds its ``kind`` ("crash" or "hang"), ``exitcode`` and ``log``."""
+    answer = {"outcome": fault["kind"], "detail": detail, "exitcode": fault["exitcode"]}
+    return {
+        **_runner_body(prop_id, via, case, answer),
+        "role": "crash",
+        "worker_log": fault["log"],
+    }
+
+
+def _runner_body(
+    prop_id: str, via: str, case: dict[str, Any], answer: dict[str, Any]
+) -> dict[str, Any]:
+    """The counterexample of a runner row (a death, a raise, a refused scene) on ``case``,
+    unshrunk, while property ``via`` ran it; ``answer`` is what the target did instead of
+    answering."""
     return {
         "property": prop_id,
-        "role": "crash",
         "via_property": via,
         "case": case,
         "original_case": case,
@@ -941,12 +1061,7 @@ def _fault_body(
         "shrink": None,
         "still_violates": True,
         "oracle_answer": {"expected": "an answer"},
-        "target_answer": {
-            "outcome": fault["kind"],
-            "detail": detail,
-            "exitcode": fault["exitcode"],
-        },
-        "worker_log": fault["log"],
+        "target_answer": answer,
     }
 
 
@@ -1059,6 +1174,7 @@ def run_campaign(
             entries = run.plan(props)
             complete = run.run_batches(entries)
             run.mark_unfinished(entries)
+            run.store_unanswered(entries)
             run.fp_counterexamples()
             run.shrink_all(entries)
             if spec.hunt:
@@ -1069,18 +1185,31 @@ def run_campaign(
         summary = build_summary(
             spec, entries, run.records, store.list_counterexamples(), complete, run.infos, same
         )
-        store.write_summary(summary)
+        run.stored(store.write_summary, summary)
         code = exit_code((r["status"] for r in summary["properties"]), bool(run.unusable))
+        if run.write_error is not None:
+            code = max(code, ERR)  # an error, below violations and unusable targets (section 7.5)
         measurable = [
             t for t in spec.targets if t not in run.unusable and t not in run.probe_faults
         ]
         result = CampaignResult(
-            store.root, summary, code, resumed, dict(run.unusable), spec, measurable
+            store.root,
+            summary,
+            code,
+            resumed,
+            dict(run.unusable),
+            spec,
+            measurable,
+            run.write_error,
         )
         # The report's accuracy-against-speed chart needs each target's throughput measured
         # in the same run; already stored targets are skipped, so a resumed campaign is cheap.
         if measure:
-            result.measure_throughput(log)
+            try:
+                result.measure_throughput(log)
+            except ResultsNotWritable as exc:
+                result.write_error = str(exc)
+                result.exit_code = max(code, ERR)
     finally:
         store.close()
     return result

@@ -35,6 +35,9 @@ their cases are every case run on it; a violation is an isolated ray (or a crash
 batch left unresolved after ``max_crash_rays``; its other cases count as undecided; or a batch
 that killed a worker although none of its parts does so alone, ``unreproduced``), or for
 ``api.fp_environment`` a case answered by a call that changed the floating-point environment.
+``api.no_raise`` / ``api.builds`` likewise: a violation is a case some property's check found
+unanswered because the target raised on it (narrowed to the ray) or refused its scene; that
+property does not count the case, and a row whose every case was unanswered is "skipped".
 
 ``counterexamples`` lists the first counterexample of each task (and those of hunting and of
 crashes); ``worst`` is the row's worst violation by the property's score over every batch of
@@ -59,7 +62,7 @@ from typing import Any
 import robustray
 from harness.exitcodes import VERDICT_WORDS
 from harness.known_findings import known_lines
-from harness.properties import BatchOutcome, Worst, get_property
+from harness.properties import UNANSWERED_KINDS, BatchOutcome, Worst, get_property
 from harness.results import PropertyRow, Summary, WorstViolation
 from harness.tables import score_text, text_table
 
@@ -77,6 +80,8 @@ __all__ = [
 ]
 
 _RUNNER_KINDS = {"api.no_crash": "crash", "api.no_hang": "hang"}
+#: api.no_raise / api.builds -> the unanswered kind it counts ("raise", "build").
+_UNANSWERED_ROWS = {prop: kind for kind, prop in UNANSWERED_KINDS.items()}
 _FP = "api.fp_environment"
 
 
@@ -170,6 +175,9 @@ def _status(
         return "error", unfinished
     if not ran:
         return "skipped", "the time budget ran out before any batch of it ran"
+    if total.cases == 0 and total.unanswered:
+        kinds = " and ".join(UNANSWERED_KINDS[k] for k in sorted(total.unanswered))
+        return "skipped", f"the target answered none of its cases (see {kinds})"
     if prop.metric_only:
         return "measured", None
     if total.undecided:
@@ -229,6 +237,7 @@ def build_summary(
             "status": e.status,
             "reason": e.reason,
             "families": list(e.families),
+            # A row the runner preset from what it saw itself (a crash on the probe) has counts.
             "cases": e.cases,
             "violations": e.violations,
             "undecided": e.undecided,
@@ -258,6 +267,14 @@ def build_summary(
                 )
             row["undecided"] = sum(
                 u["cases"] - 1 for r in recs for u in r["unresolved"] if u["kind"] == kind
+            )
+            row["status"] = "fail" if row["violations"] else "pass"
+        elif e.status is None and e.prop in _UNANSWERED_ROWS:
+            kind = _UNANSWERED_ROWS[e.prop]
+            recs = by_target.get(e.target, [])
+            row["cases"] = sum(r["n_cases"] for r in recs)
+            row["violations"] = sum(
+                (r["outcome"].get("unanswered") or {}).get(kind, {}).get("count", 0) for r in recs
             )
             row["status"] = "fail" if row["violations"] else "pass"
         elif e.status is None:
@@ -331,7 +348,9 @@ def _same_answers(row_files: list[str], compared: Mapping[str, Any]) -> dict[str
     return {k: out[k] for k in sorted(out)}
 
 
-def closing_text(summary: Summary, root: str | Path, code: int | None = None) -> str:
+def closing_text(
+    summary: Summary, root: str | Path, code: int | None = None, write_error: str | None = None
+) -> str:
     """What ``robustray campaign`` prints at the end: a table of the rows (targets by their
     label, never a file path), the targets' contracts, how much of each failing row is
     defect and how much convention, which built-in targets answer the counterexamples the
@@ -340,7 +359,8 @@ def closing_text(summary: Summary, root: str | Path, code: int | None = None) ->
 
     With the run's exit ``code`` the verdict is the word of that code
     (:data:`harness.exitcodes.VERDICT_WORDS`: "error" for a run whose worst row errored,
-    which summary.json's two-valued verdict calls "fail"); else summary.json's verdict."""
+    which summary.json's two-valued verdict calls "fail"); else summary.json's verdict.
+    ``write_error`` is why an incomplete run stopped when it was not the time budget."""
     labels = summary.labels()
     head = (
         "property",
@@ -386,7 +406,8 @@ def closing_text(summary: Summary, root: str | Path, code: int | None = None) ->
     known = known_lines(summary.rows)
     if known:
         parts.append("\n".join(known))
-    incomplete = "" if summary.complete else " (incomplete: time budget)"
+    why = "time budget" if write_error is None else "the results could not be written"
+    incomplete = "" if summary.complete else f" (incomplete: {why})"
     word = summary.verdict if code is None else VERDICT_WORDS[code]
     parts.append(f"verdict: {word}{incomplete}; results in {root}")
     return "\n\n".join(parts)

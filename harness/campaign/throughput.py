@@ -50,6 +50,7 @@ from robustray.errors import InvalidArgument, describe
 
 from .environment import environment
 from .jsonio import atomic_write_json
+from .pool import SAFE_PATH
 from .procs import Reaper, die_with_parent, kill_group
 
 __all__ = [
@@ -191,6 +192,7 @@ def measure(
         output = Path(tmp) / "output.txt"
         cmd = [
             sys.executable,
+            *SAFE_PATH,
             "-c",
             _ENTRY,
             target_spec,

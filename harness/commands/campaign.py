@@ -107,8 +107,23 @@ def campaign(
     # The verdict first: the throughput measurement runs the targets again and must not be
     # able to hold it back.
     summary = Summary.from_json(result.summary)
-    options.echo(closing_text(summary, result.root, result.exit_code))
-    result.measure_throughput()
-    report = write_report(result.root)
-    options.echo(f"report: {report} (self-contained; open it from disk)")
-    sys.exit(result.exit_code)
+    options.echo(closing_text(summary, result.root, result.exit_code, result.write_error))
+    if result.write_error is not None:
+        options.echo(f"robustray campaign: {result.write_error}", err=True)
+        options.echo("report: not written (the run could not store its results)", err=True)
+        sys.exit(result.exit_code)
+    code = result.exit_code
+    try:
+        result.measure_throughput()
+    except RobustRayError as exc:
+        # A directory that cannot take throughput.json: said, and an error (below violations).
+        options.echo(f"robustray campaign: {exc}", err=True)
+        code = max(code, ERR)
+    try:
+        report = write_report(result.root)
+    except RobustRayError as exc:
+        # The verdict stands without the report: exit with the run's own code.
+        options.echo(f"robustray campaign: {exc}", err=True)
+    else:
+        options.echo(f"report: {report} (self-contained; open it from disk)")
+    sys.exit(code)

@@ -112,8 +112,19 @@ def verify_cmd(
     # The verdict first: the throughput measurement runs the target again and must not be
     # able to hold it back.
     options.echo(res.verdict_text())
-    res.campaign.measure_throughput()
+    code = res.exit_code
+    try:
+        res.campaign.measure_throughput()
+    except RobustRayError as exc:
+        # A directory that cannot take throughput.json: said, and an error (below violations).
+        options.echo(f"robustray verify: {exc}", err=True)
+        code = max(code, ERR)
     if html_out is not None:
-        write_report(res.root, copy_to=html_out)
-        options.echo(f"report: {html_out} (self-contained; open it from disk)")
-    sys.exit(res.exit_code)
+        try:
+            write_report(res.root, copy_to=html_out)
+        except RobustRayError as exc:
+            # The verdict stands without the report: exit with the run's own code.
+            options.echo(f"robustray verify: {exc}", err=True)
+        else:
+            options.echo(f"report: {html_out} (self-contained; open it from disk)")
+    sys.exit(code)

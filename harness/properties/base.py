@@ -42,9 +42,11 @@ __all__ = [
     "MAX_FAILURES",
     "REGISTRY",
     "RUNNER_PROPERTIES",
+    "UNANSWERED_KINDS",
     "BatchOutcome",
     "Metric",
     "Property",
+    "Unanswered",
     "Worst",
     "get_property",
     "unregister",
@@ -292,6 +294,67 @@ def _json_float(x: float | None) -> float | str | None:
     return "inf" if x > 0 else "-inf"
 
 
+#: The kinds of case a target gave no answer for, and the runner property reporting each.
+UNANSWERED_KINDS: dict[str, str] = {"raise": "api.no_raise", "build": "api.builds"}
+
+
+@dataclass
+class Unanswered:
+    """Cases of a batch the target gave no answer for, of one kind (:data:`UNANSWERED_KINDS`):
+    "raise", its ``intersect``/``occluded`` raised on the ray (narrowed to the ray by
+    bisection); "build", its factory refused the ray's scene.
+
+    They are not evaluated by the property that ran them (neither held nor violated); the
+    runner reports them under ``api.no_raise`` / ``api.builds``.
+
+    Attributes
+    ----------
+    count : int
+        How many cases.
+    failures : list[int]
+        Flat batch indices of the first ones, ascending, at most :data:`MAX_FAILURES`.
+    error : str or None
+        The first message (the exception the target raised).
+    """
+
+    count: int = 0
+    failures: list[int] = field(default_factory=list)
+    error: str | None = None
+
+    def __post_init__(self) -> None:
+        c = self.count
+        if isinstance(c, bool) or not isinstance(c, (int, np.integer)) or c < 0:
+            raise InvalidArgument(f"count={describe(c)} must be a non-negative int")
+        self.count = int(c)
+        self.failures = sorted(int(i) for i in self.failures)[:MAX_FAILURES]
+
+    @classmethod
+    def from_mask(cls, mask: object, error: str | None) -> Unanswered:
+        m = np.asarray(mask, dtype=bool).ravel()
+        return cls(int(m.sum()), np.flatnonzero(m)[:MAX_FAILURES].tolist(), error)
+
+    def merge(self, other: Unanswered) -> Unanswered:
+        """Both together; the message is the one of the smaller first index (then the smaller
+        text), so that merging does not depend on the order the parts come in."""
+        first = min(
+            (u for u in (self, other) if u.count),
+            key=lambda u: (u.failures[0] if u.failures else math.inf, u.error or ""),
+            default=self,
+        )
+        return Unanswered(
+            self.count + other.count,
+            sorted(set(self.failures) | set(other.failures)),
+            first.error,
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        return {"count": self.count, "failures": list(self.failures), "error": self.error}
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> Unanswered:
+        return cls(data["count"], list(data["failures"]), data["error"])
+
+
 def _remap_worst(m: Metric, indices: list[int]) -> Metric:
     """A copy of ``m`` whose worst-case reference, an index into ``batch.take(indices)``, is
     the index in the full batch."""
@@ -385,7 +448,10 @@ class BatchOutcome:
         Flat indices (in the batch, ``s * R + r``) of the first violating cases, ascending,
         at most :data:`MAX_FAILURES`.
     errors : str or None
-        Text of the exception if the target (or the check) raised.
+        Text of the exception if the check raised (a raise of the target is ``unanswered``).
+    unanswered : dict[str, Unanswered]
+        Cases the target gave no answer for, by kind ("raise", "build"); they are not among
+        ``cases``, so ``cases`` plus their counts is the batch's size.
     worst : Worst or None
         The violating case with the largest score (module docs), None without violations.
     """
@@ -396,6 +462,7 @@ class BatchOutcome:
     metrics: dict[str, Metric] = field(default_factory=dict)
     failures: list[int] = field(default_factory=list)
     errors: str | None = None
+    unanswered: dict[str, Unanswered] = field(default_factory=dict)
     worst: Worst | None = None
     conventions: int = 0
 
@@ -412,6 +479,17 @@ class BatchOutcome:
                 "of held, violated, undecided, convention event"
             )
         self.failures = sorted(int(i) for i in self.failures)[:MAX_FAILURES]
+        unknown = set(self.unanswered) - set(UNANSWERED_KINDS)
+        if unknown:
+            raise InvalidArgument(
+                f"unanswered kinds {sorted(unknown)}; expected {sorted(UNANSWERED_KINDS)}"
+            )
+        self.unanswered = {k: u for k, u in sorted(self.unanswered.items()) if u.count}
+
+    @property
+    def n_unanswered(self) -> int:
+        """Cases the target gave no answer for (every kind)."""
+        return sum(u.count for u in self.unanswered.values())
 
     @classmethod
     def from_mask(
@@ -463,6 +541,9 @@ class BatchOutcome:
             metrics[k] = metrics[k].merge(m) if k in metrics else m
         errors = "\n".join(e for e in (self.errors, other.errors) if e) or None
         failures = sorted(set(self.failures) | set(other.failures))
+        unanswered = dict(self.unanswered)
+        for k, u in other.unanswered.items():
+            unanswered[k] = unanswered[k].merge(u) if k in unanswered else u
         return BatchOutcome(
             cases=self.cases + other.cases,
             violations=self.violations + other.violations,
@@ -470,6 +551,7 @@ class BatchOutcome:
             metrics=metrics,
             failures=failures,
             errors=errors,
+            unanswered=unanswered,
             worst=self.worst.worse(other.worst) if self.worst is not None else other.worst,
             conventions=self.conventions + other.conventions,
         )
@@ -484,6 +566,10 @@ class BatchOutcome:
             metrics={k: _remap_worst(m, indices) for k, m in self.metrics.items()},
             failures=[indices[i] for i in self.failures],
             errors=self.errors,
+            unanswered={
+                k: Unanswered(u.count, [indices[i] for i in u.failures], u.error)
+                for k, u in self.unanswered.items()
+            },
             worst=None
             if self.worst is None
             else Worst(indices[self.worst.index], self.worst.score),
@@ -491,7 +577,9 @@ class BatchOutcome:
         )
 
     def to_json(self) -> dict[str, Any]:
-        return {
+        """The stored form; ``unanswered`` only when some case was (so a batch the target
+        answered in full is stored as it was before the key existed)."""
+        out = {
             "cases": self.cases,
             "violations": self.violations,
             "undecided": self.undecided,
@@ -501,6 +589,9 @@ class BatchOutcome:
             "errors": self.errors,
             "worst": None if self.worst is None else self.worst.to_json(),
         }
+        if self.unanswered:
+            out["unanswered"] = {k: u.to_json() for k, u in self.unanswered.items()}
+        return out
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> BatchOutcome:
@@ -511,6 +602,9 @@ class BatchOutcome:
             metrics={k: Metric.from_json(v) for k, v in data["metrics"].items()},
             failures=list(data["failures"]),
             errors=data["errors"],
+            unanswered={
+                k: Unanswered.from_json(v) for k, v in (data.get("unanswered") or {}).items()
+            },
             worst=Worst.from_json(data.get("worst")),
             # Records written before convention events were counted have none.
             conventions=data.get("conventions", 0),
@@ -631,7 +725,7 @@ class Property:
     hunt_family: ClassVar[str | None] = None
     score_description: ClassVar[str | None] = None
     #: Properties the runner reports itself instead of scheduling (api.no_crash, api.no_hang,
-    #: api.fp_environment).
+    #: api.no_raise, api.builds, api.fp_environment).
     runner_level: ClassVar[bool] = False
 
     def judge(self, batch: Any, target: Any) -> BatchOutcome:
@@ -728,8 +822,9 @@ class Property:
 
 
 class _RunnerProperty(Property):
-    """A property the runner reports from what it sees of a target (worker deaths, the
-    floating-point environment) rather than from a check."""
+    """A property the runner reports from what it sees of a target rather than from a check:
+    worker deaths (api.no_crash, api.no_hang), the cases other checks found unanswered
+    (api.no_raise, api.builds), the floating-point environment (api.fp_environment)."""
 
     level = "intersector"
     families = ()
@@ -737,8 +832,8 @@ class _RunnerProperty(Property):
 
     def check(self, batch: Any, target: Any) -> BatchOutcome:
         raise InvalidArgument(
-            f"{self.id} is reported by the campaign runner from worker deaths; it has no "
-            "check() of its own: run any other property on the target to exercise it"
+            f"{self.id} is reported by the campaign runner from what the other checks see; it "
+            "has no check() of its own: run any other property on the target to exercise it"
         )
 
     def describe_case(self, case: Any, target: Any) -> tuple[dict, dict]:
@@ -754,6 +849,24 @@ class NoCrash(_RunnerProperty):
 class NoHang(_RunnerProperty):
     id = "api.no_hang"
     claim = "The target answers every batch within the per-batch timeout."
+    metrics = {}
+
+
+class NoRaise(_RunnerProperty):
+    """Reported from the rays whose ``intersect``/``occluded`` call raised, in any property's
+    check (narrowed to the ray by bisection); those rays count for no other property."""
+
+    id = "api.no_raise"
+    claim = "The target's intersect() and occluded() answer every ray without raising."
+    metrics = {}
+
+
+class Builds(_RunnerProperty):
+    """Reported from the scenes whose factory call raised, in any property's check, once the
+    target built the one-triangle probe; their rays count for no other property."""
+
+    id = "api.builds"
+    claim = "The target's factory builds every scene it is given."
     metrics = {}
 
 
@@ -812,6 +925,12 @@ def unregister(prop_ids: Iterable[str]) -> None:
 
 
 #: Properties the runner reports itself (never scheduled as tasks).
-RUNNER_PROPERTIES: tuple[Property, ...] = (NoCrash(), NoHang(), FpEnvironment())
+RUNNER_PROPERTIES: tuple[Property, ...] = (
+    NoCrash(),
+    NoHang(),
+    NoRaise(),
+    Builds(),
+    FpEnvironment(),
+)
 for _p in RUNNER_PROPERTIES:
     register(_p)

@@ -18,9 +18,10 @@ plugin (``--plugin``) that assigns them, e.g.
 ``REGISTRY["tri.clear_miss"].tolerances = Tolerances(lateral_ulps=32)``, changes them in the
 runner and in every worker.
 
-A target that raises on a scene gives no answer for that scene's rays: they count as
-violations of the property being checked, and the counterexample's target answer holds the
-exception text (the runner itself reports deaths and hangs as api.no_crash / api.no_hang).
+A target that raises on a ray (narrowed from the call by bisection) or refuses to build a scene
+gives no answer for those rays: the property that ran them does not evaluate them (neither
+held nor violated), and the runner reports them as api.no_raise / api.builds, as it reports
+deaths and hangs as api.no_crash / api.no_hang.
 
 Each target is judged by its contract (docs/design.md section 6.6,
 :class:`harness.targets.Contract`): a target without a per-ray tmax (``tmax: none``) is
@@ -51,7 +52,7 @@ from harness.targets.contract import contract_of
 from robustray.errors import InvalidArgument
 from robustray.precision import FLOAT32
 
-from .base import MEASURE, BatchOutcome, Metric, Property, first_signature
+from .base import MEASURE, BatchOutcome, Metric, Property, Unanswered, first_signature
 from .scenes import Answer, Flat, SceneRunner, face_oracle
 from .tolerances import Tolerances, conditioning
 
@@ -68,7 +69,6 @@ __all__ = [
     "nearest_exact",
     "nearest_rows",
     "oracle_detail",
-    "raised_evaluation",
     "ray_detail",
     "t_tolerance_rows",
 ]
@@ -87,7 +87,13 @@ class IntersectorEvaluation:
     has one.
 
     ``conventions`` marks rows where the only thing wrong was a convention the target's
-    contract declares (never also violated)."""
+    contract declares (never also violated).
+
+    ``raised`` and ``refused`` mark the rows the target gave no answer for (it raised on
+    them, or refused their scene; :meth:`unanswered_by` collects them from the answers): they
+    are not evaluated, whatever ``violated`` says of them, and :meth:`outcome` reports them
+    as unanswered cases.
+    """
 
     n: int
     violated: np.ndarray
@@ -98,6 +104,53 @@ class IntersectorEvaluation:
     target: dict[str, Any] = field(default_factory=dict)
     score: np.ndarray | None = None
     signature: dict[str, np.ndarray] = field(default_factory=dict)
+    raised: np.ndarray | None = None
+    refused: np.ndarray | None = None
+    raise_error: str | None = None
+    refuse_error: str | None = None
+
+    def unanswered_by(self, *answers: Answer) -> None:
+        """The rows any of ``answers`` left unanswered (in batch row order) are not evaluated."""
+        for a in answers:
+            self.note_raised(a.raised, a.error)
+            self.refused = a.refused if self.refused is None else self.refused | a.refused
+            self.refuse_error = self.refuse_error or a.refuse_error
+
+    def note_raised(self, rows: np.ndarray, error: str | None) -> None:
+        """Rows (an (n,) mask) on which a call of the target raised."""
+        self.raised = rows if self.raised is None else self.raised | rows
+        if rows.any():
+            self.raise_error = self.raise_error or error
+
+    @property
+    def unanswered(self) -> np.ndarray:
+        """(n,) rows not evaluated: the target raised on them or refused their scene."""
+        out = np.zeros(self.n, bool)
+        for m in (self.raised, self.refused):
+            if m is not None:
+                out |= m
+        return out
+
+    def outcome(self) -> BatchOutcome:
+        """The batch's outcome: the evaluated rows' verdicts, the unanswered ones by kind (a
+        row of a refused scene is "build", any other row the target raised on "raise")."""
+        gone = self.unanswered
+        refused = np.zeros(self.n, bool) if self.refused is None else self.refused
+        undecided = None if self.undecided is None else self.undecided & ~gone
+        conventions = None if self.conventions is None else self.conventions & ~gone
+        out = BatchOutcome.from_mask(
+            self.violated & ~gone, undecided, self.metrics, self.score, conventions=conventions
+        )
+        out.cases -= int(gone.sum())
+        out.unanswered = {
+            k: u
+            for k, u in (
+                ("build", Unanswered.from_mask(refused, self.refuse_error)),
+                ("raise", Unanswered.from_mask(gone & ~refused, self.raise_error)),
+            )
+            if u.count
+        }
+        return out
 
     def scored(self, rows: np.ndarray, values: np.ndarray) -> None:
         """Set the score of batch rows ``rows`` to ``values`` (float64). Unlike metrics,
@@ -163,6 +216,8 @@ def answer_detail(ans: Answer, i: int) -> dict[str, Any]:
         out["b1"], out["b2"] = float(ans.b1[i]), float(ans.b2[i])
     if ans.raised[i]:
         out["raised"] = ans.error
+    if ans.refused[i]:
+        out["refused"] = ans.refuse_error
     return out
 
 
@@ -207,9 +262,7 @@ class IntersectorProperty(Property):
             # Every oracle question of the check (docs/design.md section 3): the filter's
             # failure rate, 1 per case it sent to the exact tier.
             ev.metrics.setdefault("oracle.filter_failed", Metric.of(filter_failed(asked)))
-        return BatchOutcome.from_mask(
-            ev.violated, ev.undecided, ev.metrics, ev.score, conventions=ev.conventions
-        )
+        return ev.outcome()
 
     def judge_signed(self, case: Any, target: Any) -> tuple[BatchOutcome, dict[str, Any] | None]:
         """One :meth:`evaluate` (metrics off): the outcome and row 0's signature fields."""
@@ -230,7 +283,11 @@ class IntersectorProperty(Property):
                 f"describe_case takes a one-case batch; got {case.n_cases} cases (use take([i]))"
             )
         ev = self.evaluate(judged_batch(case, target), target, detail=True)
-        oracle = {"violated": bool(ev.violated[0]), **ev.oracle}
+        if ev.unanswered[0]:
+            # Nothing to judge: the target's answer (the raise or the refusal) says why.
+            oracle = {"violated": False, "not_evaluated": True, **ev.oracle}
+        else:
+            oracle = {"violated": bool(ev.violated[0]), **ev.oracle}
         if ev.undecided is not None and ev.undecided[0]:
             oracle["undecided"] = True
         if ev.conventions is not None and ev.conventions[0]:
@@ -253,19 +310,13 @@ def judged_batch(batch: Any, target: Any) -> Any:
 
 def answered(batch: Any, target: Any) -> tuple[Flat, Answer, IntersectorEvaluation]:
     """The batch flattened, the target's answers to the batch's own rays, and an evaluation
-    whose violations start as the rows the target gave no answer for (it raised on their
-    scene)."""
+    with no violation yet, whose unanswered rows (the target raised on them or refused their
+    scene) are not evaluated."""
     flat = Flat.of(batch)
     ans = SceneRunner(batch, target).intersect(batch.origins, batch.directions, batch.tmax)
-    return flat, ans, raised_evaluation(flat.N, ans.raised)
-
-
-def raised_evaluation(n: int, raised: np.ndarray) -> IntersectorEvaluation:
-    """An evaluation of ``n`` rows whose violations start as the ``raised`` rows, with the
-    sub-claim "raised" (the target gave no answer for them)."""
-    ev = IntersectorEvaluation(n, np.array(raised, dtype=bool))
-    ev.why(ev.violated, sub_claim="raised")
-    return ev
+    ev = IntersectorEvaluation(flat.N, np.zeros(flat.N, bool))
+    ev.unanswered_by(ans)
+    return flat, ans, ev
 
 
 def t_tolerance_rows(tol: Tolerances, flat: Flat, rows, face, t_exact, b64, O=None, D=None):

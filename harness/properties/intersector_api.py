@@ -17,7 +17,6 @@ from .intersector import (
     IntersectorEvaluation,
     IntersectorProperty,
     answer_detail,
-    raised_evaluation,
 )
 from .scenes import Answer, Flat, SceneRunner
 
@@ -33,7 +32,7 @@ def _same(a: Answer, b: Answer) -> np.ndarray:
     def eq(x, y):
         return ((x == y) & (np.signbit(x) == np.signbit(y))) | (np.isnan(x) & np.isnan(y))
 
-    same = eq(a.t, b.t) & (a.prim == b.prim) & (a.raised == b.raised)
+    same = eq(a.t, b.t) & (a.prim == b.prim)
     if a.b1 is not None and b.b1 is not None:
         same &= eq(a.b1, b.b1) & eq(a.b2, b.b2)
     return same
@@ -65,22 +64,24 @@ class Deterministic(IntersectorProperty):
             return None if x is None else x.reshape(S, R)[:, rev].reshape(-1)
 
         c = Answer(
-            back(c_rev.t),
-            back(c_rev.prim),
-            back(c_rev.b1),
-            back(c_rev.b2),
-            back(c_rev.raised),
-            c_rev.error,
+            t=back(c_rev.t),
+            prim=back(c_rev.prim),
+            b1=back(c_rev.b1),
+            b2=back(c_rev.b2),
+            raised=back(c_rev.raised),
+            error=c_rev.error,
+            excused=back(c_rev.excused),
+            refused=back(c_rev.refused),
+            refuse_error=c_rev.refuse_error,
         )
         again, rebuilt = ~_same(a, b), ~_same(a, c)
-        raised = a.raised | b.raised | c.raised
-        ev = raised_evaluation(flat.N, raised)
-        ev.violated |= again | rebuilt
+        ev = IntersectorEvaluation(flat.N, again | rebuilt)
+        ev.unanswered_by(a, b, c)
         ev.why(
-            ~raised & (again | rebuilt),
+            again | rebuilt,
             sub_claim=failed_labels(
                 (("differs_when_asked_again", again), ("differs_rebuilt_reordered", rebuilt))
-            )[~raised & (again | rebuilt)],
+            )[again | rebuilt],
         )
         if detail:
             ev.oracle = {"expected": "three identical answers"}
@@ -117,19 +118,19 @@ class OccludedConsistent(IntersectorProperty):
             )
         O, D, T0 = batch.origins, batch.directions, batch.tmax
         a0 = runner.intersect(O, D, T0)
-        occ0, r0, _ = runner.occluded(O, D, T0)
+        occ0, r0, e0 = runner.occluded(O, D, T0)
         with np.errstate(all="ignore"):
             own = np.where(a0.hit & np.isfinite(a0.t), a0.t.astype(np.float32), flat.T).astype(
                 np.float32
             )
         T1 = own.reshape(S, R)
         a1 = runner.intersect(O, D, T1)
-        occ1, r1, _ = runner.occluded(O, D, T1)
+        occ1, r1, e1 = runner.occluded(O, D, T1)
         bad0 = occ0 != a0.hit
         bad1 = occ1 != a1.hit
-        raised = a0.raised | a1.raised | r0 | r1
-        ev = raised_evaluation(flat.N, raised)
-        ev.violated |= bad0 | bad1
+        ev = IntersectorEvaluation(flat.N, bad0 | bad1)
+        ev.unanswered_by(a0, a1)
+        ev.note_raised(r0 | r1, e0 or e1)
         # which tmax disagrees, and which way (occluded without a hit, or the reverse)
         labels = failed_labels(
             (
@@ -139,7 +140,7 @@ class OccludedConsistent(IntersectorProperty):
                 ("own_t.hit_not_occluded", bad1 & ~occ1),
             )
         )
-        judged = ~raised & (bad0 | bad1)
+        judged = bad0 | bad1
         ev.why(judged, sub_claim=labels[judged])
         ev.metric(
             "disagreement_rate",
@@ -220,6 +221,7 @@ class SelfHitRate(IntersectorProperty):
             ev.why(again, **{f"rehit_{name}": True})
             answers[name] = b
             ev.metric(f"self_hit_rate_{name}", again[rows].astype(float), rows)
+        ev.unanswered_by(a, *answers.values())
         if detail:
             ev.oracle = {
                 "spawn_origin": p[0],

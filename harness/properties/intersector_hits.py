@@ -31,7 +31,6 @@ from .intersector import (
     judge_reported_hits,
     nearest_exact,
     nearest_rows,
-    raised_evaluation,
     ray_detail,
     t_tolerance_rows,
 )
@@ -84,7 +83,7 @@ class InteriorHit(IntersectorProperty):
         res = flat.per_face()
         interior = (res.code == INTERIOR) & res.in_range
         face = np.where(interior.any(0), np.argmax(interior, 0), -1)
-        cand = np.flatnonzero((face >= 0) & ~ans.hit & ~ans.raised)
+        cand = np.flatnonzero((face >= 0) & ~ans.hit & ~ans.unanswered)
         if cand.size:
             f = face[cand]
             p0, p1, p2 = flat.face_rows(f, cand)
@@ -223,7 +222,7 @@ class _MustHit(IntersectorProperty):
         flat, ans, ev = answered(batch, target)
         violated = ev.violated
         hinted = batch.must_hit.reshape(flat.N)
-        cand = np.flatnonzero(hinted & ~ans.hit & ~ans.raised)
+        cand = np.flatnonzero(hinted & ~ans.hit & ~ans.unanswered)
         info: dict[str, Any] = {}
         if cand.size:
             cr = crossing_rows(flat, cand)
@@ -534,8 +533,9 @@ class TMax(IntersectorProperty):
         for i in np.flatnonzero(np.array([t is not None for t in t_near]) & ~given).tolist():
             T[i] = _pred32(t_near[i]) if variant[i] == 0 else _floor32(t_near[i] / 2)
         ans = runner.intersect(batch.origins, batch.directions, T.reshape(flat.S, flat.R))
-        ev = raised_evaluation(flat.N, ans.raised)
-        violated = ev.violated
+        violated = np.zeros(flat.N, bool)
+        ev = IntersectorEvaluation(flat.N, violated)
+        ev.unanswered_by(ans)
         rule = np.where(
             given, "family_tmax", np.where(variant == 0, "just_below_nearest_t", "half_nearest_t")
         )
@@ -634,11 +634,11 @@ class BehindOrigin(IntersectorProperty):
         S, R = flat.S, flat.R
         runner = SceneRunner(batch, target)
         ans = runner.intersect(O.reshape(S, R, 3), D.reshape(S, R, 3), batch.tmax)
-        ev = raised_evaluation(flat.N, ans.raised)
-        violated = ev.violated
+        violated = np.zeros(flat.N, bool)
         closed = runner.contract.closed_at_zero
         conventions = np.zeros(flat.N, bool)
-        ev.conventions = conventions
+        ev = IntersectorEvaluation(flat.N, violated, conventions=conventions)
+        ev.unanswered_by(ans)
         why: dict[int, str] = {}
 
         def judge(i, t_exact, tol):
@@ -744,8 +744,9 @@ class NonFinite(IntersectorProperty):
 
     A ray with a NaN or infinite origin or direction component, a NaN tmax, tmax = -inf, or a
     zero direction (+-0 in every component) is a miss: t = +inf and prim = -1, and answering
-    it must not raise (crashes and hangs are api.no_crash / api.no_hang). tmax = +inf is an
-    ordinary unbounded ray and is judged by the other properties.
+    it must not raise (a raise is api.no_raise's, crashes and hangs are api.no_crash /
+    api.no_hang). tmax = +inf is an ordinary unbounded ray and is judged by the other
+    properties.
     """
 
     id = "ray.nonfinite"
@@ -768,11 +769,11 @@ class NonFinite(IntersectorProperty):
         flat = Flat.of(batch)
         ans = SceneRunner(batch, target).intersect(batch.origins, batch.directions, batch.tmax)
         special = nonfinite_rays(flat.O, flat.D, flat.T)
-        ev = raised_evaluation(flat.N, ans.raised)
         hit = special & ans.hit
-        ev.violated |= hit
+        ev = IntersectorEvaluation(flat.N, hit)
+        ev.unanswered_by(ans)
         ev.why(hit, sub_claim="hit")
-        ev.why(ev.violated, inputs=_special_inputs(flat.O, flat.D, flat.T, ev.violated))
+        ev.why(hit, inputs=_special_inputs(flat.O, flat.D, flat.T, hit))
         sp = np.flatnonzero(special)
         ev.metric("special_hit_rate", ans.hit[sp].astype(float), sp)
         if detail:

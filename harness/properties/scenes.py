@@ -6,8 +6,9 @@
   (:func:`face_oracle`), and the exact must-hit certificates of chosen rows
   (:func:`crossing_rows`);
 - :class:`SceneRunner`: the target built once per scene (the factory contract of
-  docs/design.md section 6) and called per scene or batched, with a raise on one scene
-  confined to that scene's rays; its :class:`Answer` holds what the target said. It keeps
+  docs/design.md section 6) and called per scene or batched, a scene the factory refuses and
+  a raise narrowed to the rays that cause it left unanswered; its :class:`Answer` holds what
+  the target said. It keeps
   the target's contract (docs/design.md section 6.6) where the calls are concerned: a target
   without a per-ray tmax gets tmax = +inf, and one that may raise on non-finite rays has
   such raises excused; calls that change the floating-point environment are marked
@@ -17,6 +18,7 @@
 from __future__ import annotations
 
 import contextlib
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -26,8 +28,8 @@ from harness.oracle import TriangleResult, crossing, ray_triangle
 from harness.oracle.crossing import CrossingResult
 from harness.targets import fpenv
 from harness.targets.contract import contract_of
-from harness.targets.errors import TargetRaised
-from harness.targets.validation import CheckedIntersector
+from harness.targets.errors import SceneRefused, TargetRaised, TargetUnusable
+from harness.targets.validation import CheckedIntersector, check_rays
 from robustray.errors import InvalidArgument, describe
 from robustray.precision import FLOAT32
 
@@ -181,10 +183,13 @@ class Flat:
 class Answer:
     """What the target answered for every row (float64 copies; conversions are exact).
 
-    ``raised`` marks rows of scenes whose call raised (their t/prim read as a miss, and the
-    property counts them as violations: the target gave no answer); ``error`` is the first
-    such message. ``excused`` marks non-finite rays whose call raised on a target whose
-    contract allows it (``nonfinite: may_raise``): they read as a miss and are not raised.
+    ``raised`` marks the rows whose call raised, narrowed to the ray (:class:`SceneRunner`),
+    and ``refused`` the rows of scenes the factory would not build; neither is an answer (their
+    t/prim read as a miss), and the properties count them as not evaluated (the runner reports
+    them as api.no_raise / api.builds). ``error`` and ``refuse_error`` are the first such
+    messages. ``excused`` marks non-finite rays whose call raised on a target whose contract
+    allows it (``nonfinite: may_raise``): they read as a miss and are neither raised nor
+    unanswered.
     """
 
     t: np.ndarray
@@ -194,10 +199,69 @@ class Answer:
     raised: np.ndarray
     error: str | None = None
     excused: np.ndarray | None = None
+    refused: np.ndarray | None = None
+    refuse_error: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.refused is None:
+            self.refused = np.zeros(self.raised.shape, bool)
+
+    @property
+    def unanswered(self) -> np.ndarray:
+        """Rows the target gave no answer for: it raised on them, or refused their scene."""
+        return self.raised | self.refused
 
     @property
     def hit(self) -> np.ndarray:
-        return (self.prim >= 0) & ~self.raised
+        return (self.prim >= 0) & ~self.unanswered
+
+
+def _copy_rows(rays: tuple[np.ndarray, ...], idx: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Fresh C-contiguous copies of rows ``idx`` of each array (the target may write into
+    what it is given)."""
+    return tuple(np.array(a[idx], order="C", copy=True) for a in rays)
+
+
+def _narrowed(call: Callable, rays: tuple[np.ndarray, ...], first: TargetRaised):
+    """The rays of one call that raised ``first`` as a whole, bisected to the rays that raise.
+
+    ``call(o, d, t)`` is the target's checked method on (n, 3), (n, 3), (n,) rays; each part is
+    called on its own copies, depth first in index order, so the same rays are found whatever
+    ran before. Returns (answered parts [(indices, answer)], raised (n,) bool, first message).
+    A raise that no single ray reproduces (the call raised, every part it was split into
+    answered) marks every ray of the call: the raise is real, and no ray can be blamed.
+    """
+    n = rays[0].shape[0]
+    raised = np.zeros(n, bool)
+    error = str(first)
+    parts: list[tuple[np.ndarray, Any]] = []
+    if n > 1:
+        half = n // 2
+        stack = [np.arange(half, n), np.arange(half)]
+        while stack:
+            idx = stack.pop()
+            try:
+                parts.append((idx, call(*_copy_rows(rays, idx))))
+            except TargetRaised:
+                if idx.size == 1:
+                    raised[idx] = True
+                else:
+                    h = idx.size // 2
+                    stack += [idx[h:], idx[:h]]
+    if not raised.any():
+        return [], np.ones(n, bool), error
+    return parts, raised, error
+
+
+@dataclass
+class _SceneAnswer:
+    """One scene's call: the answered parts [(row indices, result)], the rows it raised on
+    (narrowed), the non-finite rows whose raise the contract excuses, the first message."""
+
+    parts: list[tuple[np.ndarray, Any]]
+    raised: np.ndarray
+    excused: np.ndarray
+    error: str | None = None
 
 
 class SceneRunner:
@@ -205,8 +269,15 @@ class SceneRunner:
 
     ``target`` is what the campaign runner passes (a :class:`harness.targets.TargetInfo`,
     whose ``build`` validates answers) or a bare ``factory(vertices, faces)``, which is wrapped
-    in the same validation. A build failure propagates (TargetUnusable: exit code 3); a raise
-    inside ``intersect``/``occluded`` is confined to its scene's rays.
+    in the same validation. A factory that raises on a scene refuses that scene
+    (:class:`~harness.targets.errors.SceneRefused`): its rays are unanswered (``api.builds``),
+    the other scenes build. A form error of the factory's result propagates (TargetUnusable:
+    exit code 3). A raise inside ``intersect``/``occluded`` is confined to the rays that cause
+    it: the scene's rays are bisected, each part called on its own, down to the rays that
+    raise on their own (``api.no_raise``); the other rays keep the answers of their parts. On
+    a target whose contract allows raising on non-finite rays (``nonfinite: may_raise``), a
+    call holding such rays that raises is redone on the other rays alone, and the non-finite
+    ones are excused (answered as a miss).
 
     Nearly every family holds one ray per scene, so everything here that is per scene rather
     than per batch is per case: the scenes are checked and copied once per batch
@@ -220,9 +291,10 @@ class SceneRunner:
     ``intersect``/``occluded`` is one call over all S scenes, validated as strictly as the
     per-scene answers (``harness.targets.validation.validate_intersect_batch``). The per-scene
     intersectors are then built only if needed: for rays that are not float32 (S, R, ...)
-    arrays (the per-scene path raises the InvalidArgument that names them), and when the
+    arrays (the per-scene path raises the InvalidArgument that names them), when
+    ``build_batch`` raises (the scenes that refuse are then found one by one), and when the
     batched call raises, in which case the call is redone scene by scene so that the raise
-    stays confined to the scenes that cause it.
+    stays confined to the rays that cause it.
     """
 
     def __init__(self, batch: Any, target: Any) -> None:
@@ -241,8 +313,11 @@ class SceneRunner:
                 )
             self._scenes = self._build_scenes()
         elif callable(getattr(target, "build_batch", None)):
-            with self._watch(range(self.S * self.R)):
-                self.batched = target.build_batch(batch.vertices, batch.faces)
+            try:
+                with self._watch(range(self.S * self.R)):
+                    self.batched = target.build_batch(batch.vertices, batch.faces)
+            except SceneRefused:
+                self.batched = None  # built scene by scene below, which names the refusals
         if self.batched is None and self._scenes is None:
             self._scenes = self._build_scenes()
 
@@ -259,6 +334,7 @@ class SceneRunner:
                 fpenv.mark(rows)
 
     def _build_scenes(self) -> list:
+        """One checked intersector per scene, or the scene's SceneRefused."""
         target, faces, S = self._target, self._faces, self.S
         build = getattr(target, "build", None)
         with self._watch(range(S * self.R)):
@@ -266,26 +342,50 @@ class SceneRunner:
                 label = str(getattr(target, "name", None) or getattr(target, "__name__", "target"))
 
                 def build(v, f):
-                    with fpenv.guard(f"target {label!r}: the factory"):
-                        raw = target(v, f)
+                    try:
+                        with fpenv.guard(f"target {label!r}: the factory"):
+                            raw = target(v, f)
+                    except TargetUnusable:
+                        raise
+                    except Exception as exc:
+                        raise SceneRefused(
+                            f"target {label!r} does not build: its factory raised "
+                            f"{type(exc).__name__} on a scene of {v.shape[0]} vertices: {exc}"
+                        ) from exc
                     return CheckedIntersector(raw, f.shape[0], label)
 
             elif callable(getattr(target, "build_scenes", None)):
                 return target.build_scenes(self._vertices, faces)
-            return [build(self._vertices[s], faces) for s in range(S)]
+            scenes = []
+            for s in range(S):
+                try:
+                    scenes.append(build(self._vertices[s], faces))
+                except SceneRefused as exc:
+                    scenes.append(exc)
+            return scenes
 
     @property
     def scenes(self) -> list:
-        """The per-scene checked intersectors (built on first use when batched)."""
+        """The per-scene checked intersectors, a SceneRefused for a refused scene (built on
+        first use when batched)."""
         if self._scenes is None:
             self._scenes = self._build_scenes()
         return self._scenes
+
+    def _refusals(self) -> tuple[np.ndarray, str | None]:
+        """(N,) rows of the refused scenes, and the first refusal's message."""
+        if self._scenes is None:
+            return np.zeros(self.S * self.R, bool), None
+        refused = [isinstance(sc, SceneRefused) for sc in self._scenes]
+        first = next((str(sc) for sc in self._scenes if isinstance(sc, SceneRefused)), None)
+        return np.repeat(np.array(refused, bool), self.R), first
 
     @property
     def has_occluded(self) -> bool:
         if self.batched is not None:
             return self.batched.has_occluded
-        return all(sc.has_occluded for sc in self.scenes)
+        built = [sc for sc in self.scenes if not isinstance(sc, SceneRefused)]
+        return bool(built) and all(sc.has_occluded for sc in built)
 
     def _tmax(self, T: Any) -> Any:
         """The tmax the target gets: +inf for a target without a per-ray tmax (contract
@@ -319,29 +419,52 @@ class SceneRunner:
             return None
         return special if special.any() else None
 
-    def _scene_call(self, s: int, method: str, O, D, T, rays):
-        """One scene's ``method`` call: (answer or None when it raised, excused rows or None,
-        the error text or None). A raise on a call holding non-finite rays that the contract
-        allows is excused: the call is redone on the other rays alone."""
-        sc = self.scenes[s]
-        plain = getattr(sc, method)
-        checked = getattr(sc, f"{method}_checked_rays")
-        with self._watch(range(s * self.R, (s + 1) * self.R)):
+    def _scene_call(self, s: int, method: str, O, D, T, rays) -> _SceneAnswer:
+        """One scene's ``method`` call (``rays`` its checked copies, or None: the caller's
+        arrays, checked here), a raise narrowed to the rays that cause it. A raise on a call
+        holding non-finite rays that the contract allows is excused: the call is redone on
+        the other rays alone, and only a raise there is narrowed."""
+        R = self.R
+        call = getattr(self.scenes[s], f"{method}_checked_rays")
+        scene_rays = check_rays(O[s], D[s], T[s]) if rays is None else tuple(a[s] for a in rays)
+        no = np.zeros(R, bool)
+        with self._watch(range(s * R, (s + 1) * R)):
             try:
-                if rays is None:
-                    return plain(O[s], D[s], T[s]), None, None
-                return checked(rays[0][s], rays[1][s], rays[2][s]), None, None
+                return _SceneAnswer([(np.arange(R), call(*scene_rays))], no, no)
             except TargetRaised as exc:
-                special = self._excusable(O[s], D[s], T[s])
-                if special is None:
-                    return None, None, str(exc)
-                keep = ~special
-                if not keep.any():
-                    return "excused", special, None
-                try:
-                    return plain(O[s][keep], D[s][keep], T[s][keep]), special, None
-                except TargetRaised as again:
-                    return None, None, str(again)
+                first = exc
+            special = self._excusable(O[s], D[s], T[s])
+            if special is None:
+                parts, raised, error = _narrowed(call, scene_rays, first)
+                return _SceneAnswer(parts, raised, no, error)
+            keep = np.flatnonzero(~special)
+            if not keep.size:
+                return _SceneAnswer([], no, special)
+            kept = _copy_rows(scene_rays, keep)
+            try:
+                return _SceneAnswer([(keep, call(*kept))], no, special)
+            except TargetRaised as again:
+                parts, raised_kept, error = _narrowed(call, kept, again)
+            raised = no.copy()
+            raised[keep] = raised_kept
+            return _SceneAnswer([(keep[i], res) for i, res in parts], raised, special, error)
+
+    def _per_scene(self, method: str, O, D, T, rays):
+        """``method`` scene by scene: per scene its :class:`_SceneAnswer` (None for a refused
+        scene), and the (N,) raised and excused rows and the first raise's message."""
+        answers: list[_SceneAnswer | None] = []
+        raised = np.zeros((self.S, self.R), bool)
+        excused = np.zeros((self.S, self.R), bool)
+        error = None
+        for s, sc in enumerate(self.scenes):
+            if isinstance(sc, SceneRefused):
+                answers.append(None)
+                continue
+            a = self._scene_call(s, method, O, D, T, rays)
+            raised[s], excused[s] = a.raised, a.excused
+            error = error or a.error
+            answers.append(a)
+        return answers, raised.reshape(-1), excused.reshape(-1), error
 
     def intersect(self, O: np.ndarray, D: np.ndarray, T: np.ndarray) -> Answer:
         """Call ``intersect`` (batched, or per scene); ``O``, ``D`` (S, R, 3), ``T`` (S, R)."""
@@ -353,7 +476,7 @@ class SceneRunner:
                 with self._watch(range(S * R)):
                     res = self.batched.intersect_checked_rays(*rays)
             except TargetRaised:
-                res = None  # redone per scene below, confining the raise to its scenes
+                res = None  # redone per scene below, confining the raise to its rays
                 rays = self._rays(O, D, T)  # the target may have written into the copies
             if res is not None:
                 has_b = "b1" in res
@@ -364,70 +487,51 @@ class SceneRunner:
                     b2=res["b2"].astype(np.float64) if has_b else None,
                     raised=np.zeros(S * R, bool),
                 )
-        answers: list[dict[str, np.ndarray] | None] = []
-        raised = np.zeros(S, bool)
-        excused = np.zeros((S, R), bool)
-        error = None
-        for s in range(S):
-            res, special, err = self._scene_call(s, "intersect", O, D, T, rays)
-            if err is not None:
-                raised[s] = True
-                error = error or err
-            if special is not None:
-                excused[s] = special
-                res = _spread(res, special, R)
-            answers.append(res)
-        ok = [a for a in answers if a is not None]
-        has_b = all("b1" in a for a in ok)
+        answers, raised, excused, error = self._per_scene("intersect", O, D, T, rays)
+        refused, refuse_error = self._refusals()
+        has_b = all("b1" in res for a in answers if a is not None for _, res in a.parts)
 
         def gather(key: str, fill: float, dtype) -> np.ndarray:
             # float64 holds every float32/float16 t and barycentric exactly, int64 every prim.
-            if not ok:
-                return np.full(S * R, fill, dtype)
-            blank = np.full(R, fill, dtype)
-            return np.concatenate([blank if a is None else a[key] for a in answers]).astype(dtype)
+            out = np.full((S, R), fill, dtype)
+            for s, a in enumerate(answers):
+                for idx, res in a.parts if a is not None else ():
+                    out[s, idx] = res[key]
+            return out.reshape(-1)
 
         return Answer(
             t=gather("t", np.inf, np.float64),
             prim=gather("prim", -1, np.int64),
             b1=gather("b1", np.nan, np.float64) if has_b else None,
             b2=gather("b2", np.nan, np.float64) if has_b else None,
-            raised=np.repeat(raised, R),
+            raised=raised,
             error=error,
-            excused=excused.reshape(-1) if excused.any() else None,
+            excused=excused if excused.any() else None,
+            refused=refused,
+            refuse_error=refuse_error,
         )
 
     def occluded(self, O: np.ndarray, D: np.ndarray, T: np.ndarray):
-        """(occluded (N,) bool, raised (N,) bool, first error or None), batched or per scene.
-
-        Non-finite rays whose raise the contract excuses read as not occluded."""
-        R = self.R
+        """(occluded (N,) bool, unanswered (N,) bool, first message or None), batched or per
+        scene; unanswered rows (a raise, narrowed to the ray, or a refused scene) read False,
+        and so do non-finite rays whose raise the contract excuses."""
+        S, R = self.S, self.R
         T = self._tmax(T)
         rays = self._rays(O, D, T)
         if self.batched is not None and rays is not None and self.batched.has_occluded:
             try:
-                with self._watch(range(self.S * R)):
+                with self._watch(range(S * R)):
                     occ = self.batched.occluded_checked_rays(*rays)
-                return occ, np.zeros(self.S * R, bool), None
+                return occ, np.zeros(S * R, bool), None
             except TargetRaised:
                 rays = self._rays(O, D, T)  # redone per scene: fresh copies
-        parts = []
-        raised = np.zeros(self.S, bool)
-        error = None
-        for s in range(self.S):
-            res, special, err = self._scene_call(s, "occluded", O, D, T, rays)
-            if err is not None:
-                raised[s] = True
-                error = error or err
-                res = np.zeros(R, bool)
-            elif special is not None:
-                full = np.zeros(R, bool)
-                if not isinstance(res, str):
-                    full[~special] = res
-                res = full
-            parts.append(res)
-        occ = np.concatenate(parts) if parts else np.zeros(0, bool)
-        return occ, np.repeat(raised, R), error
+        answers, raised, _, error = self._per_scene("occluded", O, D, T, rays)
+        refused, refuse_error = self._refusals()
+        occ = np.zeros((S, R), bool)
+        for s, a in enumerate(answers):
+            for idx, res in a.parts if a is not None else ():
+                occ[s, idx] = res
+        return occ.reshape(-1), raised | refused, error or refuse_error
 
 
 def crossing_rows(flat: Flat, rows: np.ndarray) -> CrossingResult:
@@ -437,23 +541,6 @@ def crossing_rows(flat: Flat, rows: np.ndarray) -> CrossingResult:
     return crossing(
         flat.verts[rows // flat.R], flat.faces, flat.O[rows], flat.D[rows], flat.T[rows]
     )
-
-
-def _spread(res: Any, special: np.ndarray, R: int) -> dict[str, np.ndarray]:
-    """An answer for the rays ``~special`` of a scene spread over its R rays, the excused
-    ``special`` rays answered as a miss (t = +inf, prim = -1, no barycentrics)."""
-    out = {"t": np.full(R, np.inf), "prim": np.full(R, -1, np.int64)}
-    if isinstance(res, str):  # every ray was excused: no barycentrics to lose either
-        out["b1"], out["b2"] = np.full(R, np.nan), np.full(R, np.nan)
-        return out
-    keep = ~special
-    out["t"][keep] = res["t"]
-    out["prim"][keep] = res["prim"]
-    if "b1" in res:
-        for k in ("b1", "b2"):
-            out[k] = np.full(R, np.nan)
-            out[k][keep] = res[k]
-    return out
 
 
 def face_oracle(flat: Flat, face: np.ndarray, rows: np.ndarray, O=None, D=None):
