@@ -31,12 +31,12 @@ import numpy as np
 
 from ._bvh_build import build_sah
 from ._bvh_kernel import pair_hits, permuted_triangles, ray_operands
-from ._validate import check_mesh, target_rays, widen_to
 from .errors import InvalidArgument, PrecisionMismatch, RobustRayError, describe
 from .memory import MemoryArena
 from .precision import FLOAT32, FLOAT64, Precision
 from .shapes import _slab
 from .shapes import _watertight as wt
+from .validate import check_mesh, target_rays, widen_to
 
 __all__ = ["BVH", "node_dtype"]
 

@@ -15,9 +15,9 @@ from __future__ import annotations
 import numpy as np
 
 from ._enclosure import Enclosure, next_down, next_up, std_max, std_min
-from ._validate import as_float_array, float_operands, scalar_as_array
 from .errors import InvalidArgument, PrecisionMismatch, describe
 from .precision import Precision
+from .validate import as_float_array, float_operands, scalar_as_array
 
 __all__ = ["EFloat", "quadratic", "sqrt"]
 

@@ -16,9 +16,9 @@ from __future__ import annotations
 import numpy as np
 
 from . import _eft
-from ._validate import as_float_array, float_operands
 from .errors import InvalidArgument
 from .precision import Precision, resolve_precision
+from .validate import as_float_array, float_operands
 
 __all__ = [
     "compensated_sum",

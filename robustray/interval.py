@@ -28,9 +28,9 @@ from ._enclosure import (
     std_min,
     std_min_list,
 )
-from ._validate import as_float_array, float_operands, scalar_as_array
 from .errors import InvalidArgument, PrecisionMismatch, describe
 from .precision import Precision, resolve_precision
+from .validate import as_float_array, float_operands, scalar_as_array
 
 __all__ = [
     "LIBM_ERROR_ULPS",

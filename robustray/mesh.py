@@ -16,11 +16,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._validate import check_mesh, target_rays, widen_to
 from .bvh import BVH
 from .errors import InvalidArgument, describe
 from .precision import FLOAT32, FLOAT64, Precision
 from .shapes.triangle import intersect_triangle
+from .validate import check_mesh, target_rays, widen_to
 
 __all__ = [
     "BVH_MIN_PAIRS",

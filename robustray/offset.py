@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._validate import as_vectors, broadcast_rows
 from .floats import next_float_down, next_float_up
 from .precision import Precision, resolve_precision
+from .validate import as_vectors, broadcast_rows
 
 __all__ = ["offset_ray_origin", "spawn_ray", "spawn_ray_to", "spawn_ray_to_interaction"]
 

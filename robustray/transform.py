@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._validate import as_float_array, as_vectors
 from .eft import inner_product
 from .errors import InvalidArgument, PrecisionMismatch, describe
 from .precision import FLOAT64, Precision, resolve_precision
+from .validate import as_float_array, as_vectors
 
 __all__ = ["Transform", "compose", "look_at", "rotate", "scale", "translate"]
 

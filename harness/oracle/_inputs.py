@@ -1,7 +1,7 @@
 """Argument checking and broadcasting shared by the oracle's public functions.
 
 Every oracle function takes float32 or float64 arrays (one precision per call, no silent
-promotion: robustray._validate), broadcasts them over N rays, and works internally on float64
+promotion: robustray.validate), broadcasts them over N rays, and works internally on float64
 copies. Converting float32 to float64 is exact, so the float64 copies denote the same rationals
 as the inputs (docs/design.md section 3.1: every finite float is an exact dyadic rational).
 """
@@ -11,12 +11,11 @@ from __future__ import annotations
 import numpy as np
 
 from robustray import InvalidArgument, Precision, resolve_precision
+from robustray.errors import describe
 
 # The library's own argument checks, so that the oracle rejects bad input with the same
-# messages as the kernels it judges. This is the oracle's one import of a private robustray
-# module: robustray does not export these checks.
-from robustray._validate import as_float_array, as_vectors
-from robustray.errors import describe
+# messages as the kernels it judges.
+from robustray.validate import as_float_array, as_vectors
 
 __all__ = ["Prepared", "as_float_array", "prepare"]
 

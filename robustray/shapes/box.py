@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validate import as_vectors, broadcast_rows, ray_arguments
 from ..errors import InvalidArgument
 from ..precision import Precision, resolve_precision
+from ..validate import as_vectors, broadcast_rows, ray_arguments
 from . import _slab
 
 __all__ = ["intersect_box"]

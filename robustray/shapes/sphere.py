@@ -27,7 +27,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import as_float_array, broadcast_rows, ray_arguments
 from ..efloat import EFloat
 from ..efloat import quadratic as efloat_quadratic
 from ..errors import InvalidArgument, PrecisionMismatch, describe
@@ -35,6 +34,7 @@ from ..interval import Interval, sqr
 from ..interval import sqrt as interval_sqrt
 from ..precision import FLOAT32, Precision, resolve_precision
 from ..transform import Transform
+from ..validate import as_float_array, broadcast_rows, ray_arguments
 
 __all__ = ["SphereHits", "intersect_sphere"]
 

@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import as_vectors, broadcast_rows, ray_arguments
 from ..errors import InvalidArgument, describe
 from ..precision import Precision, resolve_precision
+from ..validate import as_vectors, broadcast_rows, ray_arguments
 from . import _watertight as wt
 
 __all__ = ["TriangleHits", "hit_point_from_t", "intersect_triangle"]

@@ -1,10 +1,10 @@
-"""Argument checking: precision inference and mixed-width errors (robustray._validate)."""
+"""Argument checking: precision inference and mixed-width errors (robustray.validate)."""
 
 import numpy as np
 import pytest
 
 from robustray import FLOAT32, FLOAT64, InvalidArgument, PrecisionMismatch, resolve_precision
-from robustray._validate import as_float_array, as_vectors
+from robustray.validate import as_float_array, as_vectors
 
 
 @pytest.mark.parametrize("prec", [FLOAT32, FLOAT64])

@@ -1,4 +1,10 @@
-"""Central argument checks shared by every public kernel (errors name argument, value, fix)."""
+"""The argument checks every public kernel shares: an error names the argument, its value and
+what was expected.
+
+Public so that code judging the kernels (the harness's oracle, target adapters) rejects bad
+input with the very same messages and the same precision rules: one precision per call, no
+silent promotion or demotion (docs/design.md section 2).
+"""
 
 from __future__ import annotations
 
