@@ -2,3 +2,5 @@
 
 Imports robustray, never the other way round (docs/design.md section 1).
 """
+
+__all__: list[str] = []

@@ -118,19 +118,23 @@ class PropertyTiming:
 
     @property
     def median_cases(self) -> int:
+        """The median number of cases a round checked."""
         return int(statistics.median(self.cases))
 
     @property
     def check_rate(self) -> float | None:
+        """Cases per second of check time (the median round), or None for a zero time."""
         s = statistics.median(self.check_seconds)
         return self.median_cases / s if s > 0 else None
 
     @property
     def wall_rate(self) -> float | None:
+        """Cases per second of wall time (the median round), or None for a zero time."""
         s = statistics.median(self.wall_seconds)
         return self.median_cases / s if s > 0 else None
 
     def to_json(self) -> dict[str, Any]:
+        """The record as the bench JSON writes it."""
         return {
             "property": self.prop,
             "target": self.target,

@@ -98,6 +98,7 @@ class MetricChange:
 
     @property
     def changed(self) -> bool:
+        """Whether the metric's max or mean moved."""
         return self.old_max != self.new_max or self.old_mean != self.new_mean
 
     def means(self) -> tuple[str, str]:
@@ -125,10 +126,12 @@ class RowChange:
 
     @property
     def old_status(self) -> str:
+        """The old run's status, ``-`` where the row is new."""
         return "-" if self.old is None else self.old.status
 
     @property
     def new_status(self) -> str:
+        """The new run's status, ``-`` where the row is gone."""
         return "-" if self.new is None else self.new.status
 
     def cells(self) -> tuple[str, ...]:
@@ -177,13 +180,16 @@ class Comparison:
 
     @property
     def regressions(self) -> list[RowChange]:
+        """The rows whose verdict got worse."""
         return [r for r in self.rows if r.kind == "regression"]
 
     @property
     def exit_code(self) -> int:
+        """VIOLATIONS when anything regressed, else OK."""
         return VIOLATIONS if self.regressions else OK
 
     def verdict(self) -> str:
+        """One line: how many regressions."""
         n = len(self.regressions)
         return f"{n} regression(s)" if n else "no regression"
 

@@ -40,6 +40,7 @@ class KnownFinding:
     item: str | None = None
 
     def where(self) -> str:
+        """Where the finding is written up: the findings document, section and item."""
         ref = f'{FINDINGS_DOC}, "{self.section}"'
         return f'{ref}, item "{self.item}"' if self.item else ref
 

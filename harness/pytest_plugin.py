@@ -116,6 +116,7 @@ class Verifier:
 
     @property
     def profile(self) -> RunProfile:
+        """The run profile the ``--robustray-profile`` option selects."""
         return RUN_PROFILES[self.config.getoption("robustray_profile") or DEFAULT_RUN_PROFILE]
 
     def __call__(

@@ -108,6 +108,7 @@ class PropertyRow:
 
     @property
     def key(self) -> tuple[str, str]:
+        """(property id, target): a row's identity across runs."""
         return (self.id, self.target)
 
     @property
@@ -165,6 +166,7 @@ class Summary:
     data: dict[str, Any] = field(repr=False, default_factory=dict)
 
     def row(self, prop: str, target: str) -> PropertyRow | None:
+        """The row of ``prop`` on ``target``, or None."""
         for r in self.rows:
             if r.key == (prop, target):
                 return r
@@ -237,14 +239,17 @@ class BatchRecord:
 
     @property
     def cases(self) -> int:
+        """Cases the batch checked."""
         return int(self.outcome["cases"])
 
     @property
     def violations(self) -> int:
+        """Violations the batch found."""
         return int(self.outcome["violations"])
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> BatchRecord:
+        """The record of one results.jsonl line."""
         elapsed = data.get("elapsed")
         return cls(
             kind=str(data["kind"]),

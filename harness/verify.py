@@ -190,6 +190,7 @@ class VerifyResult:
 
     @property
     def passed(self) -> bool:
+        """Whether the run found no violation (exit code OK)."""
         return self.exit_code == OK
 
     @property

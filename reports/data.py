@@ -202,6 +202,7 @@ class MetricView:
 
     @property
     def exceeds(self) -> bool:
+        """Whether the metric's maximum is past its bound (ratio scores: above 1)."""
         return self.max is not None and self.max > 1
 
 
@@ -242,6 +243,7 @@ class SpeedPoint:
 
     @property
     def rate(self) -> float | None:
+        """Violations per case, or None without cases."""
         return self.violations / self.cases if self.cases else None
 
 
@@ -279,6 +281,7 @@ class ReportData:
     warnings: list[str] = field(default_factory=list)
 
     def row(self, prop: str, target: str) -> VerdictRow | None:
+        """The verdict row of ``prop`` on ``target``, or None."""
         for r in self.rows:
             if r.prop == prop and r.target == target:
                 return r

@@ -37,6 +37,7 @@ from .shapes.sphere import SphereHits, intersect_sphere
 from .shapes.triangle import TriangleHits, intersect_triangle
 from .transform import Transform, look_at, rotate, scale, translate
 
+#: The package version (the project's version in pyproject.toml).
 __version__ = "0.1.0"
 
 __all__ = [

@@ -54,8 +54,17 @@ from .jsonio import dumps
 from .pool import Event, Pool
 from .spec import CampaignSpec
 
-__all__ = ["EXTRA_HINT", "DaskPool", "dask_executor", "import_distributed", "run_job"]
+__all__ = [
+    "EXTRA_HINT",
+    "SIZE_REFRESH",
+    "WORKER_WAIT",
+    "DaskPool",
+    "dask_executor",
+    "import_distributed",
+    "run_job",
+]
 
+#: What a missing dask[distributed] error tells the user to do.
 EXTRA_HINT = 'install the optional extra: pip install "robustray[dask]"'
 
 #: Seconds a driver waits for a remote scheduler to have at least one worker.
@@ -211,19 +220,24 @@ class DaskPool:
 
     @property
     def size(self) -> int:
+        """The cluster's thread count (refreshed every SIZE_REFRESH seconds unless fixed)."""
         if self._fixed_size is None and time.monotonic() - self._size_at > SIZE_REFRESH:
             self._refresh_size()
         return self._size
 
     @property
     def busy(self) -> int:
+        """How many jobs are running."""
         return len(self._running)
 
     @property
     def free(self) -> int:
+        """How many more jobs the cluster can take now."""
         return max(0, self.size - self.busy)
 
     def submit(self, job_id: Any, job: dict[str, Any], timeout: float) -> None:
+        """Send ``job`` to the cluster; its end is an :class:`Event` of :meth:`wait`, as for
+        :class:`~harness.campaign.pool.Pool`."""
         self._submit(job_id, job, timeout, 0)
 
     def wait(self, timeout: float) -> list[Event]:
@@ -246,6 +260,7 @@ class DaskPool:
         return events
 
     def close(self) -> None:
+        """Cancel the running jobs and close the client and cluster this pool started."""
         for future, *_ in self._running.values():
             future.cancel()
         self._running.clear()

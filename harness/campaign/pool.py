@@ -26,7 +26,7 @@ from typing import Any
 from .errors import CampaignError
 from .jsonio import dumps
 
-__all__ = ["Event", "Pool"]
+__all__ = ["KILL_GRACE", "LOG_TAIL", "STARTUP_TIMEOUT", "Event", "Pool"]
 
 #: Seconds a fresh worker may take to import numpy, the harness and the plugins.
 STARTUP_TIMEOUT = 120.0
@@ -149,6 +149,7 @@ class Pool:
         return events
 
     def close(self) -> None:
+        """Stop idle workers politely, then kill every worker still alive."""
         for h in self._handles:
             try:
                 if h.alive() and h.job_id is None:

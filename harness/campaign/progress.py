@@ -6,7 +6,7 @@ import sys
 import time
 from typing import TextIO
 
-__all__ = ["Progress"]
+__all__ = ["PLAIN_INTERVAL", "Progress"]
 
 #: Seconds between plain progress lines when stderr is not a terminal.
 PLAIN_INTERVAL = 10.0
@@ -29,6 +29,7 @@ class Progress:
             )
 
     def update(self, violations: int) -> None:
+        """Count one finished batch and its violations."""
         self.done += 1
         self.violations += violations
         if self.bar is not None:
@@ -38,6 +39,7 @@ class Progress:
             self.tick()
 
     def tick(self) -> None:
+        """Print a plain progress line if PLAIN_INTERVAL seconds have passed (no terminal)."""
         now = time.monotonic()
         if self.bar is None and now - self.last >= PLAIN_INTERVAL:
             self.last = now
@@ -53,6 +55,7 @@ class Progress:
         )
 
     def close(self) -> None:
+        """Close the bar, or print the last plain line."""
         if self.bar is not None:
             self.bar.close()
         else:

@@ -27,11 +27,14 @@ class Batch(Protocol):
     """
 
     @property
-    def n_cases(self) -> int: ...
+    def n_cases(self) -> int:
+        """How many cases the batch holds."""
 
-    def take(self, indices: Sequence[int]) -> Batch: ...
+    def take(self, indices: Sequence[int]) -> Batch:
+        """A batch of the cases at ``indices`` (a one-case batch for the shrinker)."""
 
-    def to_json(self) -> dict[str, Any]: ...
+    def to_json(self) -> dict[str, Any]:
+        """The batch as JSON (a counterexample's case)."""
 
 
 #: gen(family, params, seed, batch_index, n_cases, prec) -> Batch with exactly n_cases cases.

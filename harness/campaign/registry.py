@@ -25,6 +25,7 @@ from robustray.precision import FLOAT32, FLOAT64, Precision
 from .protocols import Batch, FamilySource, Generator
 
 __all__ = [
+    "case_granularity",
     "get_family",
     "import_plugins",
     "load_target",

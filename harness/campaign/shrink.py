@@ -32,9 +32,10 @@ from typing import Any
 
 from .jsonio import is_hex_float
 
-__all__ = ["ShrinkStats", "complexity", "shrink_json"]
+__all__ = ["SKIP_KEYS", "ShrinkStats", "candidates", "complexity", "shrink_json"]
 
-# meta holds readable parameters and params the family settings: neither is an input.
+#: Case keys the shrinker leaves alone: meta holds readable parameters and params the
+#: family settings; neither is an input.
 SKIP_KEYS = frozenset({"meta", "params"})
 
 
@@ -47,6 +48,7 @@ class ShrinkStats:
     exhausted: bool = False  # True when the budget ran out before a fixpoint
 
     def to_json(self) -> dict[str, Any]:
+        """The statistics as a counterexample records them."""
         return {
             "checks": self.checks,
             "accepted": self.accepted,

@@ -176,20 +176,24 @@ class CampaignSpec:
 
     @property
     def preset_values(self) -> Preset:
+        """The :class:`Preset` this spec names."""
         return PRESETS[self.preset]
 
     @property
     def n_workers(self) -> int:
+        """Worker processes: as given, else the machine's CPU count."""
         return self.workers or os.cpu_count() or 1
 
     @property
     def budget(self) -> float | None:
+        """The time budget in seconds: as given, else the preset's (None: unlimited)."""
         if self.time_budget is not None:
             return self.time_budget
         return PRESETS[self.preset].time_budget
 
     @property
     def cases_per_property(self) -> int:
+        """Cases per (property, target): as given, else the preset's."""
         return self.cases or PRESETS[self.preset].cases
 
     def cases_for(self, cost: float) -> int:
@@ -199,9 +203,11 @@ class CampaignSpec:
         return max(1, round(PRESETS[self.preset].cases / max(cost, 1e-9)))
 
     def batch_size_for(self, n_cases: int) -> int:
+        """The batch size for a task of ``n_cases`` cases (never more than the task)."""
         return min(n_cases, self.batch_size or PRESETS[self.preset].batch_size)
 
     def to_json(self) -> dict[str, Any]:
+        """The spec as spec.json stores it (tuples as lists)."""
         data = asdict(self)
         for k in ("targets", "properties", "families", "plugins"):
             if data[k] is not None:
@@ -217,6 +223,7 @@ class CampaignSpec:
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> CampaignSpec:
+        """The spec :meth:`to_json` wrote."""
         kw = dict(data)
         for k in ("targets", "properties", "families", "plugins"):
             if kw.get(k) is not None:

@@ -105,6 +105,7 @@ class ResultsStore:
             os.close(fd)
 
     def inflight_path(self, key: str) -> Path:
+        """Where the in-flight marker of the task ``key`` lives."""
         return self.inflight / f"{key_digest(key)}.json"
 
     def write_inflight(self, key: str, description: dict[str, Any]) -> None:
@@ -112,17 +113,20 @@ class ResultsStore:
         atomic_write_json(self.inflight_path(key), {"key": key, **description})
 
     def clear_inflight(self, key: str) -> None:
+        """Remove the in-flight marker of ``key``, durably."""
         p = self.inflight_path(key)
         if p.exists():
             p.unlink()
             fsync_dir(self.inflight)
 
     def write_counterexample(self, name: str, data: dict[str, Any]) -> Path:
+        """Write a counterexample atomically under counterexamples/; returns its path."""
         p = self.counterexamples / name
         atomic_write_json(p, data)
         return p
 
     def write_hunt(self, name: str, data: dict[str, Any]) -> Path:
+        """Write a hunting record atomically under hunt/; returns its path."""
         p = self.hunt / name
         atomic_write_json(p, data)
         return p
@@ -137,6 +141,7 @@ class ResultsStore:
         return out
 
     def write_summary(self, summary: dict[str, Any]) -> Path:
+        """Write summary.json atomically; returns its path."""
         p = self.root / "summary.json"
         atomic_write_json(p, summary)
         return p

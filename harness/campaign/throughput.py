@@ -46,7 +46,9 @@ from .environment import environment
 from .jsonio import atomic_write_json
 
 __all__ = [
+    "DEFAULT_TIMEOUT",
     "FORMAT_VERSION",
+    "MIN_RUN_SECONDS",
     "STANDARD_RAYS",
     "STANDARD_SEED",
     "load",

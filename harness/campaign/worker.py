@@ -27,7 +27,7 @@ from .jsonio import dumps
 from .registry import get_family, import_plugins, load_target, precision_named, target_info
 from .shrink import shrink_json
 
-__all__ = ["worker_main"]
+__all__ = ["main", "worker_main"]
 
 
 class _Worker:

@@ -33,7 +33,18 @@ from ._common import (
 from ._lattice import E_BITS, lattice_frame, lattice_ray_draws, lattice_world, ray_vector, round_int
 from ._spec import Draw, Family, Parameter, parameters
 
-__all__ = ["BOX_FACES", "CORNER_BITS", "FAMILIES", "GRAZE_BOX_FACES", "nth_bound_axis"]
+__all__ = [
+    "BOX_FACES",
+    "CORNER_BITS",
+    "FAMILIES",
+    "GRAZE_BOX_FACES",
+    "P_BOX",
+    "box_builder",
+    "box_draws",
+    "box_graze_build",
+    "box_graze_draws",
+    "nth_bound_axis",
+]
 
 P_BOX = [
     Parameter(
@@ -259,6 +270,7 @@ def box_graze_build(draws, params, prec):
     )
 
 
+#: The families this module declares (collected by harness.families.FAMILIES).
 FAMILIES = (
     *[
         Family(

@@ -354,6 +354,7 @@ def min_arcsin(x: np.ndarray) -> np.ndarray:
     return theta
 
 
+#: The families this module declares (collected by harness.families.FAMILIES).
 FAMILIES = (
     Family(
         "edge",

@@ -34,10 +34,16 @@ __all__ = [
     "FAMILIES",
     "NEEDLE",
     "P_THETA",
+    "axis_build",
+    "axis_draws",
     "grazing_build",
     "grazing_draws",
     "random_build",
     "random_draws",
+    "sliver_build",
+    "sliver_draws",
+    "tiny_build",
+    "tiny_draws",
 ]
 
 P_THETA = [
@@ -303,6 +309,7 @@ def axis_build(draws, params, prec):
     return scene_parts(tri, ONE_TRIANGLE, origins, directions, tmax, must, meta)
 
 
+#: The families this module declares (collected by harness.families.FAMILIES).
 FAMILIES = (
     Family(
         "random",

@@ -32,6 +32,10 @@ __all__ = [
     "STORAGE_ALIGNED",
     "STORAGE_ARENA",
     "STORAGE_SCRATCH",
+    "arena_build",
+    "arena_draws",
+    "blocked_build",
+    "blocked_draws",
     "structured_dtype",
 ]
 
@@ -60,6 +64,7 @@ def structured_dtype(prec: Precision) -> np.dtype:
 
 
 def arena_draws(params):
+    """The draws of an ``arena_sequences`` case: block size, request sizes, kinds, resets."""
     return (
         Draw("block_log", "int", "block_log_min", "block_log_max", level="case"),
         Draw("size_mode", "int", 0, 1, level="case"),
@@ -114,6 +119,7 @@ def arena_build(draws, params, prec):
 
 
 def blocked_draws(params):
+    """The draws of a ``blocked_arrays`` case: resolution, block size, element, storage, data."""
     return (
         Draw("u_res", "int", 1, "res_max", level="case"),
         Draw("v_res", "int", 1, "res_max", level="case"),
@@ -152,6 +158,7 @@ def blocked_build(draws, params, prec):
     }
 
 
+#: The families this module declares (collected by harness.families.FAMILIES).
 FAMILIES = (
     Family(
         "arena_sequences",

@@ -26,8 +26,12 @@ __all__ = [
     "AIM_RANDOM",
     "AIM_VERTEX",
     "FAMILIES",
+    "heightfield_build",
+    "heightfield_draws",
     "heightfield_mesh",
     "icosphere",
+    "inside_mesh_build",
+    "inside_mesh_draws",
     "origin_triangle_distance",
     "uv_sphere",
 ]
@@ -41,6 +45,7 @@ _ORIGIN_QUANTUM = 2.0**-8
 #: The ``aim_kind`` of a ray from inside a mesh: a uniform direction, d = vertex - o, or
 #: d = (a point of an edge) - o.
 AIM_KINDS = ("random", "vertex", "edge")
+#: The ``aim_kind`` codes, named as in :data:`AIM_KINDS`.
 AIM_RANDOM, AIM_VERTEX, AIM_EDGE = range(len(AIM_KINDS))
 
 
@@ -167,6 +172,7 @@ def _edge_key(params):
 
 
 def inside_mesh_draws(params):
+    """The draws of an ``inside_mesh`` scene (per-vertex radius noise) and its rays."""
     v, _ = _mesh(params)
     n_edges = len(_mesh_edges(_edge_key(params)))
     return (
@@ -317,6 +323,7 @@ def heightfield_mesh(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def heightfield_draws(params):
+    """The draws of a ``heightfield`` scene (the heights) and its rays."""
     n = params["grid"]
     faces, _, edges = heightfield_mesh(n)
     n_vertices = 2 * (n + 1) ** 2
@@ -410,6 +417,7 @@ def heightfield_build(draws, params, prec):
     return scene_parts(verts, faces, origins, directions, unbounded(prec, s, r), ~zero_dir, meta)
 
 
+#: The families this module declares (collected by harness.families.FAMILIES).
 FAMILIES = (
     Family(
         "inside_mesh",

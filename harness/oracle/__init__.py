@@ -41,6 +41,7 @@ __all__ = [
     "certified_sign",
     "compare_root",
     "contains",
+    "crossing",
     "evaluate",
     "exact",
     "exact_product",

@@ -130,6 +130,7 @@ __all__ = [
 
 #: Names of the ``kind`` codes of :class:`CrossingResult` (``KINDS[kind]``).
 KINDS = ("none", "interior", "edge", "vertex", "inside_mesh")
+#: The ``kind`` codes, named as in :data:`KINDS`.
 NONE, INTERIOR, EDGE, VERTEX, INSIDE_MESH = range(5)
 
 #: Names of the ``reason`` and ``mesh_reason`` codes (``REASONS[code]``). A row's ``reason``
@@ -159,6 +160,7 @@ REASONS = (
     "outside",  # winding number 0 (even parity with ``parity=True``)
     "tmax_finite",  # inside a closed mesh, but tmax is finite
 )
+#: The ``reason`` codes, named as in :data:`REASONS`.
 (
     OK,
     NONFINITE,

@@ -40,7 +40,20 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["U", "add", "decided", "div_exact", "mul", "safe_rows", "sign", "sub"]
+__all__ = [
+    "U",
+    "Value",
+    "add",
+    "cross3",
+    "decided",
+    "div_exact",
+    "dot3",
+    "exact",
+    "mul",
+    "safe_rows",
+    "sign",
+    "sub",
+]
 
 #: Unit roundoff of float64, the arithmetic of the filter.
 U = 2.0**-53
@@ -48,6 +61,8 @@ _INFLATE = 1.0 + 2.0**-45
 _LOW = 2.0**-150
 _HIGH = 2.0**200
 
+#: A filtered value: its float64 approximation and the rigorous bound on its error (None
+#: where the value is exact).
 Value = tuple[np.ndarray, np.ndarray | None]
 
 

@@ -72,6 +72,7 @@ class NearestHit:
 
     @property
     def hit(self) -> np.ndarray:
+        """Rays that hit a face."""
         return self.face >= 0
 
 

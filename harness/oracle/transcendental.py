@@ -28,9 +28,9 @@ __all__ = [
     "transcendental_enclosed",
 ]
 
-#: Working precision (bits) of the first evaluation, and the cap past which a comparison is
-#: reported undecided.
+#: Working precision (bits) of the first evaluation.
 TRIG_START_BITS = 200
+#: The precision (bits) past which a comparison is reported undecided.
 TRIG_MAX_BITS = 6400
 
 _TRIG_EXACT = {("sin", 0): mpq(0), ("cos", 0): mpq(1), ("acos", 1): mpq(0)}

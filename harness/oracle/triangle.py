@@ -99,6 +99,7 @@ class TriangleResult(FilterStatsMixin):
 
     @property
     def hit(self) -> np.ndarray:
+        """Rays whose exact crossing lies on the closed triangle within the ray's range."""
         return (self.code >= INTERIOR) & (self.code <= VERTEX) & self.in_range
 
     @property

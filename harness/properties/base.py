@@ -28,14 +28,17 @@ from robustray.errors import InvalidArgument, describe
 
 __all__ = [
     "MAX_FAILURES",
+    "MEASURE",
     "REGISTRY",
     "RUNNER_PROPERTIES",
     "BatchOutcome",
     "Metric",
+    "NoCrash",
+    "NoHang",
     "Property",
     "get_property",
-    "unregister",
     "register",
+    "unregister",
 ]
 
 #: How many violating case indices a :class:`BatchOutcome` keeps (the first ones, ascending).
@@ -190,6 +193,7 @@ class Metric:
 
     @property
     def finite_count(self) -> int:
+        """How many measured values were finite."""
         return self.count - self.nan - self.pos_inf - self.neg_inf
 
     @property
@@ -222,6 +226,7 @@ class Metric:
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> Metric:
+        """The metric :meth:`to_json` wrote (exact: sums and bounds travel as hex)."""
         h = data["histogram"]
         return cls(
             count=int(data["count"]),
@@ -374,6 +379,7 @@ class BatchOutcome:
         )
 
     def to_json(self) -> dict[str, Any]:
+        """The outcome as a results.jsonl record holds it."""
         return {
             "cases": self.cases,
             "violations": self.violations,
@@ -385,6 +391,7 @@ class BatchOutcome:
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> BatchOutcome:
+        """The outcome :meth:`to_json` wrote."""
         return cls(
             cases=data["cases"],
             violations=data["violations"],

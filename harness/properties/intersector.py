@@ -159,6 +159,8 @@ class IntersectorProperty(Property):
     tolerances: ClassVar[Tolerances] = Tolerances()
 
     def evaluate(self, batch: Any, target: Any, detail: bool) -> IntersectorEvaluation:
+        """The target's answers on ``batch`` judged against the oracle, ray by ray; with
+        ``detail`` the evaluation also carries what a counterexample shows."""
         raise NotImplementedError(f"{type(self).__name__} must implement evaluate()")
 
     def check(self, batch: Any, target: Any) -> BatchOutcome:

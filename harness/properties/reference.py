@@ -125,6 +125,7 @@ class ReferenceProperty(Property):
         return target.builtin
 
     def evaluate(self, batch: Any) -> Evaluation:
+        """The routine's answers on ``batch`` judged against the oracle, case by case."""
         raise NotImplementedError(f"{type(self).__name__} must implement evaluate()")
 
     def check(self, batch: Any, target: Any) -> BatchOutcome:

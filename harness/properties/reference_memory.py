@@ -37,6 +37,7 @@ __all__ = [
     "ArenaReuse",
     "BlockedIndexing",
     "BlockedRoundtrip",
+    "build_blocked",
     "replay_sequence",
 ]
 
@@ -65,9 +66,11 @@ class _ReplayedProperty(ReferenceProperty):
     answer_keys: ClassVar[tuple[str, ...]]
 
     def replay(self, arrays: dict[str, np.ndarray], i: int, prec) -> Any:
+        """Case ``i`` of the batch's ``arrays`` rebuilt and run."""
         raise NotImplementedError(f"{type(self).__name__} must implement replay()")
 
     def judge(self, replayed: Any) -> tuple[list[omem.Violation], dict[str, float]]:
+        """The violations found in one replayed case and the metric values measured there."""
         raise NotImplementedError(f"{type(self).__name__} must implement judge()")
 
     def evaluate(self, batch: Any) -> Evaluation:
@@ -357,6 +360,7 @@ class _BlockedProperty(_ReplayedProperty):
         return found, {"storage_over_elements": ba.storage.size / (ba.u_size() * ba.v_size())}
 
     def judge_array(self, ba, data) -> list[omem.Violation]:
+        """The violations of the blocked array ``ba`` built from ``data``."""
         raise NotImplementedError(f"{type(self).__name__} must implement judge_array()")
 
 

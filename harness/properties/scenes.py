@@ -119,10 +119,12 @@ class Flat:
 
     @property
     def F(self) -> int:
+        """Faces per scene."""
         return self.faces.shape[0]
 
     @property
     def P(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """Every face's vertices for every row (F triples of (N, 3) arrays): for small scenes."""
         rows = np.arange(self.N)
         return [self.face_rows(np.full(self.N, j), rows) for j in range(self.F)]
 
@@ -170,6 +172,7 @@ class Answer:
 
     @property
     def hit(self) -> np.ndarray:
+        """Rows the target reported a hit for (not those whose scene raised)."""
         return (self.prim >= 0) & ~self.raised
 
 
@@ -239,6 +242,7 @@ class SceneRunner:
 
     @property
     def has_occluded(self) -> bool:
+        """Whether the target answers ``occluded`` for every scene."""
         if self.batched is not None:
             return self.batched.has_occluded
         return all(sc.has_occluded for sc in self.scenes)

@@ -111,6 +111,7 @@ class Tolerances:
         return np.where(np.isnan(tol), np.inf, tol)
 
     def to_json(self) -> dict[str, float]:
+        """The tolerances as a counterexample records them."""
         return {"lateral_ulps": self.lateral_ulps, "t_cond": self.t_cond, "t_ulps": self.t_ulps}
 
 

@@ -44,8 +44,10 @@ __all__ = [
     "TargetInfo",
     "TargetRaised",
     "TargetUnusable",
+    "declared_precision",
     "load_target",
     "parse_spec",
+    "typed_attribute",
 ]
 
 #: Built-in target name -> ``module:factory`` (imported only when the target is loaded).

@@ -35,6 +35,7 @@ from .errors import TargetUnusable
 
 __all__ = ["SYMBOLS", "CIntersector", "CLibrary", "c_factory"]
 
+#: The functions a C target library exports (docs/design.md section 6.3).
 SYMBOLS = ("rr_build", "rr_intersect", "rr_release")
 
 _F32_2D = ndpointer(np.float32, ndim=2, flags="C_CONTIGUOUS")

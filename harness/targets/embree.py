@@ -156,6 +156,7 @@ class EmbreeIntersector:
         self._occluded_by_query = _measured()["occluded_via"].startswith("rtcOccluded1")
 
     def version_info(self) -> dict[str, str]:
+        """Embree's versions and whether the robust flag is set."""
         return {**version_info(), "robust_flag": str(self.robust)}
 
     def intersect(self, origins, directions, tmax) -> dict[str, np.ndarray]:

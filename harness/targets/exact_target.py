@@ -20,9 +20,11 @@ import gmpy2
 import numpy as np
 from gmpy2 import mpq
 
-__all__ = ["ExactIntersector", "factory"]
+__all__ = ["ExactIntersector", "factory", "name", "precision", "version_info"]
 
+#: The target's name (the target protocol, docs/design.md section 6).
 name = "exact"
+#: The precision the target declares (its answers are checked against it).
 precision = "float64"
 
 _ZERO = mpq(0)

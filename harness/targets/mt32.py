@@ -14,10 +14,14 @@ from robustray.precision import FLOAT32
 
 from .moller_trumbore import MollerTrumbore
 
+__all__ = ["DET_EPSILON", "T_EPSILON", "factory", "name", "precision"]
+
 DET_EPSILON = 1e-8
 T_EPSILON = 1e-6
 
+#: The target's name (the target protocol, docs/design.md section 6).
 name = "mt32"
+#: The precision the target declares (its answers are checked against it).
 precision = "float32"
 
 

@@ -12,7 +12,11 @@ from robustray.precision import FLOAT32
 
 from .moller_trumbore import MollerTrumbore
 
+__all__ = ["factory", "name", "precision"]
+
+#: The target's name (the target protocol, docs/design.md section 6).
 name = "mt32-exact"
+#: The precision the target declares (its answers are checked against it).
 precision = "float32"
 
 

@@ -13,7 +13,11 @@ from robustray.precision import FLOAT64
 
 from .moller_trumbore import MollerTrumbore
 
+__all__ = ["factory", "name", "precision"]
+
+#: The target's name (the target protocol, docs/design.md section 6).
 name = "mt64"
+#: The precision the target declares (its answers are checked against it).
 precision = "float64"
 
 

@@ -15,7 +15,11 @@ import robustray
 from robustray.mesh import MeshBatchIntersector, MeshIntersector
 from robustray.precision import FLOAT32
 
+__all__ = ["build_batch", "factory", "name", "precision", "version_info"]
+
+#: The target's name (the target protocol, docs/design.md section 6).
 name = "robustray"
+#: The precision the target declares (its answers are checked against it).
 precision = "float32"
 
 
