@@ -186,7 +186,7 @@ class BVH:
     def _build_arrays(self, tri: np.ndarray) -> None:
         arena = self.arena
         if self.n_faces == 0:
-            self._nodes = arena.alloc_array(0, node_dtype(self.prec))
+            self._nodes = np.zeros(0, node_dtype(self.prec))
             self._prims = np.zeros(0, np.int32)
             self._tri = np.zeros((0, 3, 3), self.prec.dtype)
             self.depth = 0

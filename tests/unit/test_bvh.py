@@ -282,6 +282,9 @@ def test_small_bvh_reuses_the_same_addresses() -> None:
 
 def test_empty_mesh_and_nan_rays_miss() -> None:
     bvh = BVH(np.zeros((0, 3), np.float32), np.zeros((0, 3), np.int32))
+    # Its arrays are empty arrays of their dtypes (a fresh arena's Alloc(0) is pbrt's nullptr).
+    assert bvh.nodes.shape == (0,) and bvh.nodes.dtype == node_dtype(FLOAT32)
+    assert bvh.primitives.shape == (0,)
     o = np.zeros((3, 3), np.float32)
     d = np.ones((3, 3), np.float32)
     got = bvh.intersect(o, d, np.full(3, np.inf, np.float32))
