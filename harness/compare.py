@@ -22,7 +22,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from fractions import Fraction
 from pathlib import Path
-from typing import ClassVar
+from typing import Any, ClassVar
 
 from harness.exitcodes import OK, VIOLATIONS
 from harness.results import PropertyRow, Summary, read_records, read_summary
@@ -194,7 +194,7 @@ class Comparison:
         return f"{n} regression(s)" if n else "no regression"
 
 
-def _metric_values(data: dict | None) -> tuple[float | None, Fraction | None]:
+def _metric_values(data: dict[str, Any] | None) -> tuple[float | None, Fraction | None]:
     if data is None:
         return None, None
     from harness.properties import Metric

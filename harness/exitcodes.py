@@ -52,7 +52,9 @@ class _UsageErrorsExit1:
         try:
             return super().parse_args(ctx, args)  # type: ignore[misc]
         except click.UsageError as exc:
-            exc.exit_code = ERR
+            # click declares exit_code on the class; an instance overriding it is what
+            # click's own subclasses do.
+            exc.exit_code = ERR  # type: ignore[misc]
             raise
 
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from harness.campaign.pool import Pool
+from harness.campaign.pool import Event, Pool
 from harness.campaign.registry import import_plugins
 from harness.exitcodes import ERR, OK, TARGET_UNUSABLE, VIOLATIONS
 from harness.properties import BatchOutcome, get_property
@@ -59,7 +59,7 @@ def side_by_side(oracle: dict[str, Any], answer: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def _inputs(case: dict) -> str:
+def _inputs(case: dict[str, Any]) -> str:
     """The case's input arrays, exact (hex) with the decimal beside, one line per array."""
     lines = ["inputs (exact):"]
     for name, arr in (case.get("arrays") or {}).items():
@@ -133,7 +133,7 @@ def replay(cx: Counterexample, timeout: float) -> Outcome:
         pool = Pool(1, cx.plugins, Path(logs))
         try:
             pool.submit("replay", cx.job, timeout)
-            events = []
+            events: list[Event] = []
             while not events:
                 events = pool.wait(1.0)
         finally:
@@ -141,8 +141,8 @@ def replay(cx: Counterexample, timeout: float) -> Outcome:
     ev = events[0]
     if ev.kind in ("died", "timeout"):
         what = "crashed" if ev.kind == "died" else f"hung (no answer in {timeout:g} s)"
-        code = f" (exit code {ev.exitcode})" if ev.kind == "died" else ""
-        out = [f"the target still {what}{code}"]
+        exit_note = f" (exit code {ev.exitcode})" if ev.kind == "died" else ""
+        out = [f"the target still {what}{exit_note}"]
         if ev.log.strip():
             out.append(ev.log.rstrip())
         return Outcome(VIOLATIONS, out)

@@ -38,6 +38,7 @@ not parse as a record means that the file was edited or damaged: that is a
 
 from __future__ import annotations
 
+import builtins
 import json
 import os
 from collections.abc import Mapping
@@ -237,12 +238,13 @@ class BatchRecord:
     elapsed: float | None
     data: dict[str, Any] = field(repr=False, default_factory=dict)
 
-    @property
+    # builtins.property: the field ``property`` above shadows the name in the class body.
+    @builtins.property
     def cases(self) -> int:
         """Cases the batch checked."""
         return int(self.outcome["cases"])
 
-    @property
+    @builtins.property
     def violations(self) -> int:
         """Violations the batch found."""
         return int(self.outcome["violations"])

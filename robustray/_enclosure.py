@@ -9,7 +9,12 @@ helpers, in the working dtype.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
+
+if TYPE_CHECKING:
+    from .precision import Precision
 
 __all__ = [
     "Enclosure",
@@ -33,12 +38,12 @@ def next_down(x: np.ndarray) -> np.ndarray:
     return np.nextafter(x, x.dtype.type(-np.inf))
 
 
-def std_min(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def std_min(a: np.ndarray | np.floating, b: np.ndarray | np.floating) -> np.ndarray:
     """C++ ``std::min(a, b)`` = ``b < a ? b : a`` (a NaN in b is ignored, a NaN in a kept)."""
     return np.where(b < a, b, a)
 
 
-def std_max(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def std_max(a: np.ndarray | np.floating, b: np.ndarray | np.floating) -> np.ndarray:
     """C++ ``std::max(a, b)`` = ``a < b ? b : a``."""
     return np.where(a < b, b, a)
 
@@ -66,9 +71,14 @@ class Enclosure:
     operators (``__array_ufunc__ = None``), and, being mutable arrays, they are unhashable.
     """
 
+    # Declared for the accessors below; the subclasses hold them.
+    prec: Precision
+    low: Any
+    high: Any
+
     __slots__ = ()
     __array_ufunc__ = None
-    __hash__ = None
+    __hash__ = None  # type: ignore[assignment]  # unhashable, as Python's own mutable types
 
     @property
     def dtype(self) -> np.dtype:

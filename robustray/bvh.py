@@ -27,7 +27,11 @@ flattened (ray, primitive) pairs of the leaves reached in a step
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 import numpy as np
+import numpy.typing as npt
 
 from ._bvh_build import build_sah
 from ._bvh_kernel import pair_hits, permuted_triangles, ray_operands
@@ -65,6 +69,14 @@ def node_dtype(prec: Precision) -> np.dtype:
             "itemsize": (size + 31) // 32 * 32,
         }
     )
+
+
+def _alloc(arena: MemoryArena, count: int, dtype: npt.DTypeLike) -> np.ndarray:
+    """``arena.alloc_array`` of ``count >= 1`` elements: always a view (never pbrt's nullptr,
+    which only ``Alloc(0)`` on a fresh arena gives)."""
+    out = arena.alloc_array(count, dtype)
+    assert out is not None
+    return out
 
 
 class BVH:
@@ -176,8 +188,10 @@ class BVH:
         self.n_faces = fc.shape[0]
         self.stats: dict[str, int] = {}
         self._released = False
+        # Traversal tables, built on first use (:meth:`_columns`, :meth:`_child_boxes`).
+        self._cols: tuple[np.ndarray, int, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None
         self._cols = None
-        self._child_box = None
+        self._child_box: np.ndarray | None = None
         self._build_arrays(v[fc.astype(np.int64)])
 
     def _widen(self, value, name: str) -> np.ndarray:
@@ -194,7 +208,7 @@ class BVH:
         b = build_sah(tri, self.prec, self.max_prims_in_node)
         n = b["n_nodes"]
         pre = b["pre"]
-        nodes = arena.alloc_array(n, node_dtype(self.prec))
+        nodes = _alloc(arena, n, node_dtype(self.prec))
         nodes["pmin"][pre] = b["lo"]
         nodes["pmax"][pre] = b["hi"]
         is_leaf = b["left"] < 0
@@ -202,9 +216,9 @@ class BVH:
         nodes["offset"][pre] = offset
         nodes["n_primitives"][pre] = np.where(is_leaf, b["leaf_n"], 0)
         nodes["axis"][pre] = np.where(is_leaf, 0, b["axis"])
-        prims = arena.alloc_array(self.n_faces, np.int32)
+        prims = _alloc(arena, self.n_faces, np.int32)
         prims[:] = b["order"]
-        ordered = arena.alloc_array(self.n_faces * 9, self.prec.dtype).reshape(-1, 3, 3)
+        ordered = _alloc(arena, self.n_faces * 9, self.prec.dtype).reshape(-1, 3, 3)
         ordered[:] = tri[b["order"]]
         self._nodes, self._prims, self._tri = nodes, prims, ordered
         self.depth = b["depth"]
@@ -399,6 +413,10 @@ class BVH:
         # a gather to intp itself, which costs less than widening both children of every ray
         # each step (bench/bvh.py: about 3 % of an intersect call).
         kt = np.dtype(f"i{dt.itemsize}")
+        # One of three box tests, each with the ray operands it needs (``ray_cols``).
+        fetch: Callable[[np.ndarray], tuple[np.ndarray, Any]]
+        box_children: Callable[..., tuple[np.ndarray, np.ndarray]]
+        box_root: Callable[..., tuple[np.ndarray, np.ndarray]]
         if finite:
             # No slab distance can be NaN: the shorter form decides every box the same
             # way, from each child's own corners (one gather by parent, no dirIsNeg).

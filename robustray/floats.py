@@ -7,6 +7,8 @@ scalar input, is a numpy scalar.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from .errors import PrecisionMismatch, describe
@@ -33,7 +35,8 @@ def _as_float(value: object, name: str) -> np.ndarray:
     )
 
 
-def _out(result: np.ndarray, like: object) -> np.ndarray | np.generic:
+def _out(result: np.ndarray, like: Any) -> Any:
+    # The array, or its element (a numpy scalar of the array's dtype) for a 0-d ``like``.
     return result[()] if np.ndim(like) == 0 else result
 
 
@@ -77,7 +80,7 @@ def next_float_down(v: object) -> np.ndarray | np.floating:
     return _step(v, up=False)
 
 
-def _step(v: object, *, up: bool) -> np.ndarray | np.floating:
+def _step(v: Any, *, up: bool) -> np.ndarray | np.floating:
     a = _as_float(v, "v")
     prec = precision_of(a)
     a = np.array(a, dtype=prec.dtype, copy=True, ndmin=1)
@@ -96,7 +99,7 @@ def _step(v: object, *, up: bool) -> np.ndarray | np.floating:
     return _out(bits.view(prec.dtype).reshape(np.shape(v)), v)
 
 
-def ordered_int(v: object) -> np.ndarray | np.integer:
+def ordered_int(v: Any) -> np.ndarray | np.integer:
     """A signed integer that orders like ``v`` and steps by one per float (-0 maps like +0).
 
     Used to count ulps between floats, the way Herbie counts "floats apart".

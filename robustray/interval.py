@@ -866,12 +866,12 @@ def _sin_cos(i: Interval, fn: str, conservative: bool) -> Interval:
                 a = np.where(possibly_in(1), -one, a)
                 b = np.where(possibly_in(2), one, b)
         else:
-            pi = t(np.pi)  # pbrt's Float constant Pi
+            pi_float = t(np.pi)  # pbrt's Float constant Pi
             if fn == "sin":
-                b = np.where(in_range(pi / t(2), i), one, b)  # InRange(Pi / 2, i)
-                a = np.where(in_range(t(1.5) * pi, i), -one, a)  # InRange((3.f/2.f) * Pi, i)
+                b = np.where(in_range(pi_float / t(2), i), one, b)  # InRange(Pi / 2, i)
+                a = np.where(in_range(t(1.5) * pi_float, i), -one, a)  # InRange((3.f/2.f) * Pi, i)
             else:
-                a = np.where(in_range(pi, i), -one, a)  # InRange(Pi, i)
+                a = np.where(in_range(pi_float, i), -one, a)  # InRange(Pi, i)
     return Interval._ordered(a, b, prec)
 
 

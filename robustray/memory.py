@@ -18,7 +18,10 @@ The arena's use in pbrt is the BVH: pbrt-v3's ``BVHAccel`` allocates its build n
 
 from __future__ import annotations
 
+from typing import Any, TypeVar
+
 import numpy as np
+import numpy.typing as npt
 
 from .errors import InvalidArgument, describe
 
@@ -33,6 +36,9 @@ __all__ = [
     "alloc_aligned",
     "span_of",
 ]
+
+# An index or an array of indices (BlockedArray's block and offset maps work on either).
+_IntOrArray = TypeVar("_IntOrArray", int, np.ndarray)
 
 #: pbrt's ``PBRT_L1_CACHE_LINE_SIZE`` (pbrt.h): AllocAligned's alignment, 64 bytes.
 CACHE_LINE = 64
@@ -113,7 +119,7 @@ def _typed(raw: np.ndarray, count: int, dtype: np.dtype, construct: bool) -> np.
     return out
 
 
-def _check_dtype(dtype: object, limit: int, who: str) -> np.dtype:
+def _check_dtype(dtype: npt.DTypeLike, limit: int, who: str) -> np.dtype:
     try:
         dt = np.dtype(dtype)
     except TypeError as exc:
@@ -207,7 +213,7 @@ class MemoryArena:
         return self.current_block.data[pos : pos + n_bytes]
 
     def alloc_array(
-        self, count: int, dtype: object, *, construct: bool = True
+        self, count: int, dtype: npt.DTypeLike, *, construct: bool = True
     ) -> np.ndarray | None:
         """``MemoryArena::Alloc<T>(count, runConstructor)`` as a typed numpy view.
 
@@ -309,7 +315,9 @@ class ScratchBuffer:
         self.offset += size
         return self.current_block.data[pos : pos + size]
 
-    def alloc_array(self, count: int, dtype: object, *, construct: bool = True) -> np.ndarray:
+    def alloc_array(
+        self, count: int, dtype: npt.DTypeLike, *, construct: bool = True
+    ) -> np.ndarray:
         """``Alloc<T[]>(count)``: aligned to ``alignof(T)``, default-constructed (zeroed)."""
         count = _check_count(count, "count")
         dt = _check_dtype(dtype, self.align, "ScratchBuffer")
@@ -385,7 +393,7 @@ class BlockedArray:
         v_res: int,
         data: object = None,
         *,
-        dtype: object = None,
+        dtype: npt.DTypeLike | None = None,
         log_block_size: int = 2,
         arena: MemoryArena | ScratchBuffer | None = None,
     ) -> None:
@@ -447,11 +455,11 @@ class BlockedArray:
         B = self.block_size
         return (x + B - 1) & ~(B - 1)
 
-    def block(self, a: object) -> object:
+    def block(self, a: _IntOrArray) -> _IntOrArray:
         """pbrt's ``Block(a) = a >> logBlockSize`` (ints or integer arrays)."""
         return a >> self.log_block_size
 
-    def offset(self, a: object) -> object:
+    def offset(self, a: _IntOrArray) -> _IntOrArray:
         """pbrt's ``Offset(a) = a & (B - 1)`` (ints or integer arrays)."""
         return a & (self.block_size - 1)
 
@@ -508,7 +516,8 @@ class BlockedArray:
             )
         return self.index(*key)
 
-    def __getitem__(self, key: object) -> object:
+    def __getitem__(self, key: object) -> Any:
+        # An element (a numpy scalar) for a (u, v) pair of ints, an array for arrays of them.
         return self.storage[self._key(key)]
 
     def __setitem__(self, key: object, value: object) -> None:

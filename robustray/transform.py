@@ -162,7 +162,7 @@ class Transform:
             np.array_equal(self.m, other.m) and np.array_equal(self.m_inv, other.m_inv)
         )
 
-    __hash__ = None  # mutable-looking numpy payload; compare with ==
+    __hash__ = None  # type: ignore[assignment]  # mutable-looking numpy payload; compare with ==
 
     # -- algebra ---------------------------------------------------------------------------
 

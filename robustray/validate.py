@@ -8,6 +8,8 @@ silent promotion or demotion (docs/design.md section 2).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from .errors import InvalidArgument, PrecisionMismatch, describe
@@ -78,13 +80,13 @@ def scalar_as_array(x: object) -> object:
 
 def float_operands(
     prec: Precision | None, **args: object
-) -> tuple[Precision, list[np.ndarray], bool]:
+) -> tuple[Precision, Sequence[np.ndarray], bool]:
     """The named operands in the working precision (given, or inferred from them), broadcast
     to one shape, and whether every one was 0-d; a clear error names any that do not fit."""
     # A numpy scalar as a 0-d array, so that validation sees its dtype.
     args = {k: scalar_as_array(v) for k, v in args.items()}
     prec = resolve_precision(prec, **args)
-    arrays = [as_float_array(v, name, prec) for name, v in args.items()]
+    arrays: Sequence[np.ndarray] = [as_float_array(v, name, prec) for name, v in args.items()]
     scalar = all(a.ndim == 0 for a in arrays)
     try:
         arrays = np.broadcast_arrays(*arrays)

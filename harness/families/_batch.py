@@ -87,7 +87,9 @@ def _identity_to_json(batch: CaseBatch | OperandBatch) -> dict[str, Any]:
     }
 
 
-def _identity_from_json(d: Mapping[str, Any] | str, kind: str) -> tuple[Mapping, dict]:
+def _identity_from_json(
+    d: Mapping[str, Any] | str, kind: str
+) -> tuple[Mapping[str, Any], dict[str, Any]]:
     """The parsed record of a ``kind`` batch and its identity fields (constructor keywords)."""
     if isinstance(d, str):
         d = json.loads(d)
@@ -222,9 +224,9 @@ class CaseBatch:
                 if level is None:
                     level = "ray" if a.shape[:2] == (s, r) and a.ndim >= 2 else "scene"
                     self.meta_levels[k] = level
-                want = (s, r) if level == "ray" else (s,)
-                if a.shape[: len(want)] != want:
-                    raise InvalidArgument(f"meta/extras {k}={describe(a)} must start with {want}")
+                lead = (s, r) if level == "ray" else (s,)
+                if a.shape[: len(lead)] != lead:
+                    raise InvalidArgument(f"meta/extras {k}={describe(a)} must start with {lead}")
         for k, a in self.extras.items():
             if a.dtype != dt:
                 raise InvalidArgument(f"extras {k}={describe(a)} must have dtype {prec.name}")
@@ -323,7 +325,7 @@ class CaseBatch:
     @classmethod
     def from_json(cls, d: Mapping[str, Any] | str) -> CaseBatch:
         d, identity = _identity_from_json(d, "CaseBatch")
-        arrays = {k: array_from_json(v) for k, v in d["arrays"].items()}
+        arrays: dict[str, Any] = {k: array_from_json(v) for k, v in d["arrays"].items()}
         return cls(
             **identity,
             meta={k: array_from_json(v) for k, v in d["meta"].items()},

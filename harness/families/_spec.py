@@ -13,6 +13,7 @@ strategy share the same readable parameters (docs/design.md section 4):
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
@@ -187,6 +188,15 @@ def draw_numpy(
     return out
 
 
+def _from_log10(e: float, lo: float, hi: float) -> float:
+    # A log-uniform draw's value, clamped into [lo, hi] against the rounding of 10**e.
+    return min(max(10.0**e, lo), hi)
+
+
+def _as_shaped(v: list[Any], shape: tuple[int, ...], dtype: type) -> np.ndarray:
+    return np.asarray(v, dtype=dtype).reshape(shape)
+
+
 def draw_strategy(draws: tuple[Draw, ...], params: Mapping[str, Any]):
     """A hypothesis strategy for one case's draws (S = R = 1, or N = 1 for operands).
 
@@ -202,7 +212,7 @@ def draw_strategy(draws: tuple[Draw, ...], params: Mapping[str, Any]):
             elem = st.floats(lo, hi, allow_nan=False, allow_infinity=False)
         elif d.kind == "log":
             elem = st.floats(math.log10(lo), math.log10(hi), allow_nan=False).map(
-                lambda e, lo=lo, hi=hi: min(max(10.0**e, lo), hi)
+                functools.partial(_from_log10, lo=lo, hi=hi)
             )
         else:
             elem = st.integers(int(lo), int(hi))
@@ -211,7 +221,7 @@ def draw_strategy(draws: tuple[Draw, ...], params: Mapping[str, Any]):
         lead = (1,) if d.level in ("scene", "case") else (1, 1)
         dtype = np.int64 if d.kind == "int" else np.float64
         parts[d.name] = st.lists(elem, min_size=count, max_size=count).map(
-            lambda v, shape=lead + trailing, dtype=dtype: np.asarray(v, dtype=dtype).reshape(shape)
+            functools.partial(_as_shaped, shape=lead + trailing, dtype=dtype)
         )
     return st.fixed_dictionaries(parts)
 

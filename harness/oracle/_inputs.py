@@ -8,6 +8,8 @@ as the inputs (docs/design.md section 3.1: every finite float is an exact dyadic
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from robustray import InvalidArgument, Precision, resolve_precision
@@ -21,14 +23,17 @@ __all__ = ["Prepared", "as_float_array", "prepare"]
 
 
 class Prepared:
-    """Broadcast float64 copies of the inputs of one call (attributes named like the args)."""
+    """Broadcast float64 copies of the inputs of one call (attributes named like the args);
+    an optional scalar the caller did not give is None."""
 
-    def __init__(self, prec: Precision, n: int, arrays: dict[str, np.ndarray]):
+    def __init__(self, prec: Precision, n: int, arrays: dict[str, np.ndarray | None]):
         self.prec = prec
         self.n = n
         self.arrays = arrays
 
-    def __getitem__(self, name: str) -> np.ndarray:
+    def __getitem__(self, name: str) -> Any:
+        # An (N, 3) or (N,) float64 array, or None: the caller knows which of its inputs are
+        # optional.
         return self.arrays[name]
 
 
@@ -46,7 +51,7 @@ def prepare(
     present = {k: v for k, v in {**vectors, **scalars}.items() if v is not None}
     prec = resolve_precision(prec, **present)
     vec = {k: as_vectors(v, k, prec) for k, v in vectors.items()}
-    sca = {}
+    sca: dict[str, np.ndarray | None] = {}
     for k, v in scalars.items():
         if v is None:
             sca[k] = None
@@ -67,9 +72,9 @@ def prepare(
             "or a single shared row"
         )
     n = distinct.pop() if distinct else 1
-    out: dict[str, np.ndarray] = {}
+    out: dict[str, np.ndarray | None] = {}
     for k, a in vec.items():
         out[k] = np.ascontiguousarray(np.broadcast_to(a, (n, 3)), dtype=np.float64)
-    for k, a in sca.items():
-        out[k] = None if a is None else np.ascontiguousarray(np.broadcast_to(a, (n,)), np.float64)
+    for k, x in sca.items():
+        out[k] = None if x is None else np.ascontiguousarray(np.broadcast_to(x, (n,)), np.float64)
     return Prepared(prec, n, out)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 __all__ = ["FilterStatsMixin", "filter_stats"]
@@ -15,7 +17,7 @@ class FilterStatsMixin:
     nonfinite: np.ndarray
     forced_exact: bool
 
-    def stats(self) -> dict:
+    def stats(self) -> dict[str, Any]:
         """Counts of cases decided by the filter, by the exact tier, and left undecided.
 
         ``filter_failure_rate`` is the fraction of finite cases the filter sent to the exact
@@ -42,9 +44,15 @@ class FilterStatsMixin:
         }
 
 
-def filter_stats(*results: FilterStatsMixin) -> dict:
+def filter_stats(*results: FilterStatsMixin) -> dict[str, Any]:
     """Merged :meth:`FilterStatsMixin.stats` of several oracle results (of any kind)."""
-    total = {"cases": 0, "nonfinite": 0, "filter_decided": 0, "exact_decided": 0, "undecided": 0}
+    total: dict[str, Any] = {
+        "cases": 0,
+        "nonfinite": 0,
+        "filter_decided": 0,
+        "exact_decided": 0,
+        "undecided": 0,
+    }
     forced = False
     for r in results:
         s = r.stats()

@@ -11,6 +11,7 @@ exit over the non-parallel axes.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from gmpy2 import mpq
@@ -50,8 +51,8 @@ class BoxResult(FilterStatsMixin):
     nonfinite: np.ndarray
     forced_exact: bool
     precision: Precision
-    _inputs: tuple = field(repr=False)
-    _cache: dict = field(default_factory=dict, repr=False)
+    _inputs: tuple[Any, ...] = field(repr=False)
+    _cache: dict[str, Any] = field(default_factory=dict, repr=False)
 
     def _exact(self):
         if "values" not in self._cache:
@@ -252,7 +253,7 @@ def _filter(O, D, T, lo, hi):
                 active & dec & (s == 0),
             )
 
-        pairs = []
+        pairs: list[tuple[fl.Value, fl.Value, np.ndarray]] = []
         zero = (np.zeros(m), None)
         t_val = (np.where(finite_t, T, 0.0), None)
         for i in range(3):

@@ -78,6 +78,7 @@ entry of ``(R . x, x_x, x_y, x_z)`` (``R`` makes the first entry nonzero for nea
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from gmpy2 import mpq
@@ -260,7 +261,7 @@ class CrossingResult(FilterStatsMixin):
     nonfinite: np.ndarray
     forced_exact: bool
     precision: Precision
-    evaluations: dict = field(default_factory=dict)
+    evaluations: dict[str, Any] = field(default_factory=dict)
 
     @property
     def kind_name(self) -> np.ndarray:
@@ -645,12 +646,12 @@ def _on_line(O, D, W, T, is32: bool, force_exact: bool):
         if cand.size:
             r = rows[cand]
             with np.errstate(all="ignore"):
-                o, d, w = (
+                ob, db, wb = (
                     [_Bounded(fl.exact(np.ascontiguousarray(r[:, 3 * g + k]))) for k in range(3)]
                     for g in range(3)
                 )
                 off = np.zeros(cand.size, bool)
-                for x in _cross(_sub3(w, o), d):
+                for x in _cross(_sub3(wb, ob), db):
                     off |= fl.decided(x.x) & (x.x[0] != 0)
             by_filter[cand[off]] = True
             left = cand[~off]
@@ -869,10 +870,13 @@ def _chunk(out: _Output, rows: slice, X, faces, O, D, T, prec, force_exact, pari
     rt_r, rt_f = np.nonzero(valid[:, None] & ~incident)
     range_pairs = []  # (rows, faces) of touched points out of range: where on the line?
     if rt_r.size:
+        c0, c1, c2 = corners(rt_r, rt_f)
         res = tri.ray_triangle(
             O[rt_r].astype(dt),
             D[rt_r].astype(dt),
-            *(p.astype(dt) for p in corners(rt_r, rt_f)),
+            c0.astype(dt),
+            c1.astype(dt),
+            c2.astype(dt),
             T[rt_r].astype(dt),
             prec=prec,
             force_exact=force_exact,

@@ -72,7 +72,7 @@ def safe_rows(*arrays: np.ndarray, float32: bool) -> np.ndarray:
     ``arrays`` are float64 arrays of shape (N,) or (N, k) holding the case's inputs (already
     widened from the working precision; ``float32`` says whether they came from float32).
     """
-    ok = None
+    ok: np.ndarray | None = None
     for a in arrays:
         mag = np.abs(a)
         good = mag <= _HIGH
@@ -81,6 +81,7 @@ def safe_rows(*arrays: np.ndarray, float32: bool) -> np.ndarray:
         if good.ndim == 2:
             good = good.all(axis=1)
         ok = good if ok is None else ok & good
+    assert ok is not None, "safe_rows takes at least one array"
     return ok
 
 
@@ -137,7 +138,7 @@ def mul(x: Value, y: Value) -> Value:
     return v, e
 
 
-def div_exact(x: Value, y: np.ndarray) -> Value:
+def div_exact(x: Value, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Rounded quotient by an exact nonzero divisor, with its error bound."""
     xv, ex = x
     v = xv / y

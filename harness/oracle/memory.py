@@ -37,6 +37,10 @@ __all__ = [
 ]
 
 
+# An allocation as the checks take it: a view into an arena block, or (address, nbytes).
+_Allocation = np.ndarray | tuple[int, int]
+
+
 @dataclass(frozen=True)
 class Violation:
     """One broken claim: ``kind`` names the claim, ``indices`` the allocations involved."""
@@ -46,7 +50,7 @@ class Violation:
     message: str
 
 
-def _spans(allocations: list) -> tuple[np.ndarray, np.ndarray]:
+def _spans(allocations: list[_Allocation]) -> tuple[np.ndarray, np.ndarray]:
     starts, sizes = [], []
     for a in allocations:
         if isinstance(a, np.ndarray):
@@ -58,7 +62,7 @@ def _spans(allocations: list) -> tuple[np.ndarray, np.ndarray]:
     return np.array(starts, dtype=np.int64), np.array(sizes, dtype=np.int64)
 
 
-def check_no_overlap(allocations: list) -> list[Violation]:
+def check_no_overlap(allocations: list[_Allocation]) -> list[Violation]:
     """Live allocations (views or ``(address, nbytes)`` pairs) that overlap another one.
 
     Sort by start address and sweep: an allocation overlaps an earlier one iff it starts
@@ -89,7 +93,7 @@ def check_no_overlap(allocations: list) -> list[Violation]:
     return out
 
 
-def check_alignment(allocations: list, alignment: int) -> list[Violation]:
+def check_alignment(allocations: list[_Allocation], alignment: int) -> list[Violation]:
     """Non-empty allocations whose address is not a multiple of ``alignment``."""
     if isinstance(alignment, bool) or not isinstance(alignment, int | np.integer) or alignment < 1:
         raise InvalidArgument(f"alignment={describe(alignment)} must be an int >= 1")
@@ -107,7 +111,9 @@ def check_alignment(allocations: list, alignment: int) -> list[Violation]:
     ]
 
 
-def check_in_blocks(arena: MemoryArena | ScratchBuffer, allocations: list) -> list[Violation]:
+def check_in_blocks(
+    arena: MemoryArena | ScratchBuffer, allocations: list[_Allocation]
+) -> list[Violation]:
     """Non-empty allocations not wholly inside one of the arena's live blocks."""
     starts, sizes = _spans(allocations)
     blocks = sorted(arena.live_blocks(), key=lambda b: b.address)

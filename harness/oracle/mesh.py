@@ -191,8 +191,10 @@ def nearest_hit(
     cases = decided = 0
     n = None
     for j in range(f.shape[0]):
-        tri = [verts[f[j, k]] for k in range(3)]
-        res = ray_triangle(origins, directions, *tri, tmax, prec=prec, force_exact=force_exact)
+        p0, p1, p2 = (verts[f[j, k]] for k in range(3))
+        res = ray_triangle(
+            origins, directions, p0, p1, p2, tmax, prec=prec, force_exact=force_exact
+        )
         n = res.code.size
         cases += n
         decided += int(np.count_nonzero(res.filter_decided))

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import Any
+from typing import Any, SupportsFloat
 
 from gmpy2 import mpq
 
@@ -85,11 +85,11 @@ def certified_sign(fn: str, x: object, bound: object) -> int | None:
 
     Returns -1, 0 or +1, or None when the cap (:data:`TRIG_MAX_BITS`) is reached undecided.
     """
-    x, b = mpq(x), mpq(bound)
-    special = _TRIG_EXACT.get((fn, x))
+    xq, b = mpq(x), mpq(bound)
+    special = _TRIG_EXACT.get((fn, xq))
     if special is not None:
         return (special > b) - (special < b)
-    return _sign_of_difference(lambda bits: (_mp_eval(fn, x, bits + 16), _mp_rational(b)))
+    return _sign_of_difference(lambda bits: (_mp_eval(fn, xq, bits + 16), _mp_rational(b)))
 
 
 def certified_pi_multiple_sign(k: mpq, x: object) -> int | None:
@@ -103,7 +103,11 @@ def certified_pi_multiple_sign(k: mpq, x: object) -> int | None:
 
 
 def transcendental_enclosed(
-    fn: str, low: object, high: object, res_low: object, res_high: object
+    fn: str,
+    low: SupportsFloat,
+    high: SupportsFloat,
+    res_low: SupportsFloat,
+    res_high: SupportsFloat,
 ) -> tuple[bool, bool]:
     """Whether [res_low, res_high] contains {f(x) : x in [low, high]} (acos: x also in
     [-1, 1]), decided exactly. Returns (enclosed, undecided); undecided cases are not passes.

@@ -17,6 +17,7 @@ edge 1 joins p2 and p0, edge 2 joins p0 and p1.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from gmpy2 import mpq
@@ -90,7 +91,7 @@ class TriangleResult(FilterStatsMixin):
     forced_exact: bool
     precision: Precision
     _rows: np.ndarray = field(repr=False)
-    _cache: dict = field(default_factory=dict, repr=False)
+    _cache: dict[str, Any] = field(default_factory=dict, repr=False)
 
     @property
     def kind(self) -> np.ndarray:
@@ -241,11 +242,11 @@ def ray_triangle(
             if not cand.size:
                 continue
             if cand.size < Tc.size:
-                sel = [a[part][cand] for a in (O, D, P0, P1, P2)]
+                o, d, p0, p1, p2 = (a[part][cand] for a in (O, D, P0, P1, P2))
                 Tc = Tc[cand]
             else:
-                sel = [a[part] for a in (O, D, P0, P1, P2)]
-            ok, signs = _filter_signs(*sel, Tc)
+                o, d, p0, p1, p2 = (a[part] for a in (O, D, P0, P1, P2))
+            ok, signs = _filter_signs(o, d, p0, p1, p2, Tc)
             if ok.all():
                 got, sub = start + cand, signs
             else:
@@ -311,7 +312,7 @@ def _filter_signs(O, D, P0, P1, P2, T):
     return ok, {"deg": deg, "den": den_s, "e": e_s, "num": num_s, "t_le_tmax": t_le_tmax}
 
 
-def _exact_core(rows: np.ndarray) -> dict:
+def _exact_core(rows: np.ndarray) -> dict[str, Any]:
     """Exact integer n, det, e_i and numerator of t for finite rows (N, 15) (common scale)."""
     I = scaled_ints(rows)
     o, d = I[:, 0:3], I[:, 3:6]

@@ -19,7 +19,7 @@ from collections.abc import Iterable, Mapping
 from contextvars import ContextVar
 from dataclasses import dataclass, field
 from fractions import Fraction
-from typing import Any, ClassVar, Literal
+from typing import Any, ClassVar, Literal, NoReturn, TypeVar
 
 import numpy as np
 
@@ -175,7 +175,7 @@ class Metric:
         for target, src in ((out.pos, other.pos), (out.neg, other.neg)):
             for k, c in src.items():
                 target[k] = target.get(k, 0) + c
-        if other.min is not None:
+        if other.min is not None and other.max is not None:  # both set by the first value
             out._merge_extremes(other.min, other.max, other.worst)
         return out
 
@@ -496,7 +496,7 @@ class Property:
         """Check the claim on every case of ``batch`` against ``target``."""
         raise NotImplementedError(f"{type(self).__name__} must implement check()")
 
-    def describe_case(self, case: Any, target: Any) -> tuple[dict, dict]:
+    def describe_case(self, case: Any, target: Any) -> tuple[dict[str, Any], dict[str, Any]]:
         """(oracle answer, target answer) for a one-case batch, JSON-safe, floats as hex."""
         raise NotImplementedError(f"{type(self).__name__} must implement describe_case()")
 
@@ -528,13 +528,13 @@ class _RunnerProperty(Property):
     families = ()
     runner_level = True
 
-    def check(self, batch: Any, target: Any) -> BatchOutcome:
+    def check(self, batch: Any, target: Any) -> NoReturn:
         raise InvalidArgument(
             f"{self.id} is reported by the campaign runner from worker deaths; it has no "
             "check() of its own: run any other property on the target to exercise it"
         )
 
-    def describe_case(self, case: Any, target: Any) -> tuple[dict, dict]:
+    def describe_case(self, case: Any, target: Any) -> tuple[dict[str, Any], dict[str, Any]]:
         return self.check(case, target)  # raises the same explanation
 
 
@@ -554,7 +554,11 @@ class NoHang(_RunnerProperty):
 REGISTRY: dict[str, Property] = {}
 
 
-def register(prop: Property | type[Property]) -> Property:
+# A Property instance or subclass: register returns what it is given (a class decorator).
+_P = TypeVar("_P", bound="Property | type[Property]")
+
+
+def register(prop: _P) -> _P:
     """Register a property (an instance, or a class instantiated with no arguments).
 
     Usable as a class decorator. Ids are unique: registering an id twice is an error.
@@ -572,7 +576,7 @@ def register(prop: Property | type[Property]) -> Property:
     if inst.id in REGISTRY:
         raise InvalidArgument(f"property id {inst.id!r} is already registered")
     REGISTRY[inst.id] = inst
-    return prop if isinstance(prop, type) else inst
+    return prop  # the class for a class decorator, else the instance registered
 
 
 def get_property(prop_id: str) -> Property:

@@ -135,7 +135,13 @@ class TargetInfo:
         return CheckedIntersector(raw, f.shape[0], self.name)
 
     def _intersector(
-        self, builder: Callable, v: np.ndarray, f: np.ndarray, who: str, what: str, given: str
+        self,
+        builder: Callable[..., Any],
+        v: np.ndarray,
+        f: np.ndarray,
+        who: str,
+        what: str,
+        given: str,
     ) -> Any:
         """``builder(v, f)``, which must return an object with an ``intersect`` method.
 

@@ -30,6 +30,8 @@ v3 cross product and the float32 edge fallback), which are written out and cast 
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from .. import _eft
@@ -174,21 +176,22 @@ class Permutation:
             base = 3 * self.minor
             self.minor_flat = tuple(base + k for k in self.minor_axes)
 
-    def __call__(self, a: np.ndarray):
+    def __call__(self, a: np.ndarray) -> tuple[Any, Any, Any]:
         """Columns (kx, ky, kz) of ``a`` as three (N,) arrays (or, when every ray has the
         same permutation, views, or scalars for a shared vector)."""
         shared = self.n > 0 and a.strides[0] == 0
+        kx, ky, kz = self.axes
         if self.minor is None:
             if shared:
-                return tuple(a[0, k] for k in self.axes)
-            return tuple(a[:, k] for k in self.axes)
+                return a[0, kx], a[0, ky], a[0, kz]
+            return a[:, kx], a[:, ky], a[:, kz]
         if shared:
             row = a[0]
-            cols = tuple(np.full(self.n, row[k]) for k in self.axes)
+            cols = np.full(self.n, row[kx]), np.full(self.n, row[ky]), np.full(self.n, row[kz])
             for col, k in zip(cols, self.minor_axes, strict=True):
                 col[self.minor] = np.take(row, k, mode="clip")
             return cols
-        cols = tuple(a[:, k].copy() for k in self.axes)
+        cols = a[:, kx].copy(), a[:, ky].copy(), a[:, kz].copy()
         flat = np.ascontiguousarray(a).reshape(-1)
         for col, i in zip(cols, self.minor_flat, strict=True):
             col[self.minor] = np.take(flat, i, mode="wrap")

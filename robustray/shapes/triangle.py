@@ -167,7 +167,8 @@ def intersect_triangle(
         tris = (v0, v1, v2)
     else:
         n, rows = broadcast_rows(origins=o, directions=d, **{"tmax!1d": tm}, p0=v0, p1=v1, p2=v2)
-        tris = np.broadcast_arrays(np.atleast_2d(v0), np.atleast_2d(v1), np.atleast_2d(v2))
+        b0, b1, b2 = np.broadcast_arrays(np.atleast_2d(v0), np.atleast_2d(v1), np.atleast_2d(v2))
+        tris = (b0, b1, b2)
     with np.errstate(all="ignore"):
         # The degenerate test depends on the triangle only: evaluate it once per distinct
         # triangle (once in all when one triangle is shared by every ray).
@@ -178,8 +179,22 @@ def intersect_triangle(
         names = ("origins", "directions", "tmax", "p0", "p1", "p2")
         for start in range(0, n, _CHUNK):
             part = slice(start, start + _CHUNK)
-            args = [rows[k][part] for k in names]
-            _intersect(*args, degenerate[part], prec, edge_form, bounds, out, start, t_bound)
+            o_, d_, tm_, p0_, p1_, p2_ = (rows[k][part] for k in names)
+            _intersect(
+                o_,
+                d_,
+                tm_,
+                p0_,
+                p1_,
+                p2_,
+                degenerate[part],
+                prec,
+                edge_form,
+                bounds,
+                out,
+                start,
+                t_bound,
+            )
         return out
 
 
@@ -230,8 +245,10 @@ def _intersect(
     inside, det = wt.edge_and_determinant_test(e0, e1, e2)
     alive &= inside
     # The remaining steps are elementwise: run them on the surviving rays only.
-    rows = np.flatnonzero(alive)
-    if rows.size < _COMPACT_BELOW * n:
+    rows: np.ndarray | None = None
+    survivors = np.flatnonzero(alive)
+    if survivors.size < _COMPACT_BELOW * n:
+        rows = survivors
 
         def pick(a):
             return a if np.ndim(a) == 0 else a[rows]
@@ -244,8 +261,6 @@ def _intersect(
             Y = np.take(Y, rows, axis=1, mode="wrap")
         p0, p1, p2 = (a if a.strides[0] == 0 else a[rows] for a in (p0, p1, p2))
         alive = np.ones(rows.size, dtype=bool)
-    else:
-        rows = None
     # Steps 7-8: scaled z, tScaled and its range tests against tmax * det; t, barycentrics.
     max_z_length = wt.max_abs_rows(Z) if bounds and t_bound == "corrected" else None
     in_range, t, inv_det = wt.hit_distance(e0, e1, e2, det, Z, sz, tmax, prec)

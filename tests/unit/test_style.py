@@ -1,11 +1,14 @@
-"""The tree stays formatted and lint-clean: CI runs the same ruff checks as a developer.
+"""The tree stays formatted, lint-clean and type-checked: CI runs the same ruff and mypy
+checks as a developer.
 
-ruff's settings are in pyproject.toml ([tool.ruff]); fix a failure with
-``ruff format . && ruff check --fix .``.
+The settings are in pyproject.toml: [tool.ruff] (fix a failure with
+``ruff format . && ruff check --fix .``) and [tool.mypy], which names the checked files
+(robustray and the harness's public API; run ``mypy`` in the checkout).
 """
 
 from __future__ import annotations
 
+import importlib.util
 import shutil
 import subprocess
 import sys
@@ -32,3 +35,13 @@ def _ruff() -> list[str]:
 def test_ruff(args):
     proc = subprocess.run([*_ruff(), *args], cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-2000:]
+
+
+def test_mypy():
+    if importlib.util.find_spec("mypy") is None:
+        pytest.fail("mypy is not installed: pip install -e '.[test]' installs it")
+    # The files and settings come from [tool.mypy]; the cache is the checkout's .mypy_cache.
+    proc = subprocess.run(
+        [sys.executable, "-m", "mypy"], cwd=ROOT, capture_output=True, text=True, timeout=540
+    )
+    assert proc.returncode == 0, proc.stdout[-6000:] + proc.stderr[-2000:]
