@@ -24,7 +24,7 @@ import numpy as np
 from robustray.errors import InvalidArgument, describe
 from robustray.precision import FLOAT32, FLOAT64, Precision
 
-__all__ = ["FORMAT_VERSION", "CaseBatch", "OperandBatch", "array_from_json", "array_to_json"]
+__all__ = ["CaseBatch", "OperandBatch", "array_from_json", "array_to_json"]
 
 FORMAT_VERSION = 1
 _PRECISIONS = {"float32": FLOAT32, "float64": FLOAT64}

@@ -33,18 +33,7 @@ from ._common import (
 from ._lattice import E_BITS, lattice_frame, lattice_ray_draws, lattice_world, ray_vector, round_int
 from ._spec import Draw, Family, Parameter, parameters
 
-__all__ = [
-    "BOX_FACES",
-    "CORNER_BITS",
-    "FAMILIES",
-    "GRAZE_BOX_FACES",
-    "P_BOX",
-    "box_builder",
-    "box_draws",
-    "box_graze_build",
-    "box_graze_draws",
-    "nth_bound_axis",
-]
+__all__ = ["BOX_FACES", "CORNER_BITS", "FAMILIES", "GRAZE_BOX_FACES", "nth_bound_axis"]
 
 P_BOX = [
     Parameter(

@@ -26,18 +26,9 @@ __all__ = [
     "PICK_INSIDE",
     "PICK_KINDS",
     "PICK_LOW",
-    "P_POINT",
     "SUBNORMAL",
     "TINY",
     "ZERO",
-    "chain_build",
-    "chain_draws",
-    "interval_build",
-    "interval_draws",
-    "offset_build",
-    "offset_draws",
-    "transform_build",
-    "transform_draws",
 ]
 
 # The codes of interval_operands' readable arrays (``magnitude_class``, ``error_kind``,

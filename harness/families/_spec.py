@@ -29,14 +29,10 @@ from robustray.precision import Precision
 from ._batch import CaseBatch, OperandBatch
 
 __all__ = [
-    "CHUNK_CASES",
-    "Bound",
-    "Builder",
     "Draw",
     "Family",
     "Parameter",
     "batch_rng",
-    "build_in_chunks",
     "draw_numpy",
     "draw_strategy",
     "parameters",

@@ -36,32 +36,19 @@ from ._spheres import P_SPHERE_R, sphere_random_build, sphere_random_draws
 from ._triangles import P_THETA, grazing_build, grazing_draws, random_build, random_draws
 
 __all__ = [
-    "BAD_CASE_DIRECTION",
-    "BAD_CASE_ORIGIN",
-    "BAD_CASE_TMAX",
     "BAD_CASE_VERTICES",
     "COLLINEAR",
     "DEGENERATE_KINDS",
     "FAMILIES",
-    "FAR_BASES",
     "NEAR",
     "PBRT_BAD_CASE",
     "POINT",
-    "P_REL",
     "REPEATED",
     "SLOT_DIRECTION",
     "SLOT_ORIGIN",
     "SLOT_TMAX",
     "SLOT_ZERO_DIRECTION",
     "SPECIALS",
-    "degenerate_build",
-    "degenerate_draws",
-    "far_build",
-    "far_draws",
-    "nonfinite_build",
-    "nonfinite_draws",
-    "spawned_build",
-    "spawned_draws",
 ]
 
 # ---- far -------------------------------------------------------------------------------------

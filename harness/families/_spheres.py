@@ -25,16 +25,7 @@ from ._lattice import cross_int, lattice_frame, lattice_world
 from ._rows import cross_rows, frame_axis
 from ._spec import Draw, Family, Parameter, parameters
 
-__all__ = [
-    "FAMILIES",
-    "P_SPHERE_R",
-    "sphere_far_build",
-    "sphere_far_draws",
-    "sphere_random_build",
-    "sphere_random_draws",
-    "sphere_tangent_build",
-    "sphere_tangent_draws",
-]
+__all__ = ["FAMILIES", "P_SPHERE_R", "sphere_random_build", "sphere_random_draws"]
 
 P_SPHERE_R = [
     Parameter("radius_min", 1e-4, "smallest radius (pbrt: pExp(4))", 1e-30, 1e30),

@@ -34,16 +34,10 @@ __all__ = [
     "FAMILIES",
     "NEEDLE",
     "P_THETA",
-    "axis_build",
-    "axis_draws",
     "grazing_build",
     "grazing_draws",
     "random_build",
     "random_draws",
-    "sliver_build",
-    "sliver_draws",
-    "tiny_build",
-    "tiny_draws",
 ]
 
 P_THETA = [

@@ -16,7 +16,9 @@ is compared exactly. Lines of results.jsonl are sorted by key: their order is th
 which workers finished.
 
 ``python tests/golden/golden.py --write`` regenerates ``tests/golden/expected/`` (do that only
-when an output is meant to change, and say why in the commit).
+when an output is meant to change, and say why in the commit). An expected output whose name
+ends like source code (the report's ``.html``) is stored as ``<name>.expected``: it is data,
+and tools that read source by its suffix (linters, the duplicate finder) leave it alone.
 """
 
 from __future__ import annotations
@@ -32,6 +34,15 @@ from typing import Any
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 EXPECTED = HERE / "expected"
+#: The suffix of a stored expected output whose own name ends like source code.
+STORED_SUFFIX = ".expected"
+_SOURCE_SUFFIXES = (".html",)
+
+
+def stored_name(rel: str) -> str:
+    """The name under ``expected/`` of the output ``rel``."""
+    return rel + STORED_SUFFIX if rel.endswith(_SOURCE_SUFFIXES) else rel
+
 
 #: A small campaign whose every counterexample shrinks to a fixpoint well inside the shrink
 #: budget (so its shrunk form does not depend on the machine's speed) and that still covers a
@@ -276,22 +287,26 @@ def write_expected(work: Path) -> None:
         shutil.rmtree(EXPECTED)
     for name, files in produce(work).items():
         for rel, text in files.items():
-            dest = EXPECTED / name / rel
+            dest = EXPECTED / name / stored_name(rel)
             dest.parent.mkdir(parents=True, exist_ok=True)
             dest.write_text(text, encoding="utf-8")
     report = render_report(stored_results(work / "stored"))
     for rel, text in report.items():
-        (EXPECTED / "report" / rel).parent.mkdir(parents=True, exist_ok=True)
-        (EXPECTED / "report" / rel).write_text(text, encoding="utf-8")
+        dest = EXPECTED / "report" / stored_name(rel)
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        dest.write_text(text, encoding="utf-8")
 
 
 def read_expected(name: str) -> dict[str, str]:
+    """The stored outputs of workload ``name`` by their own relative names."""
     base = EXPECTED / name
-    return {
-        str(p.relative_to(base)): p.read_text(encoding="utf-8")
-        for p in sorted(base.rglob("*"))
-        if p.is_file()
-    }
+    out = {}
+    for p in sorted(base.rglob("*")):
+        if p.is_file():
+            rel = str(p.relative_to(base))
+            stored = rel.removesuffix(STORED_SUFFIX)
+            out[stored if stored_name(stored) == rel else rel] = p.read_text(encoding="utf-8")
+    return out
 
 
 if __name__ == "__main__":

@@ -4,12 +4,14 @@ After Hypothesis's ``_check_exports`` (``hypothesis/strategies/__init__.py``), w
 that a package's ``__all__`` equals the public names it binds. One mechanism covers every
 module of ``robustray``, ``harness`` and ``reports``:
 
-- a module lists in ``__all__`` exactly the public names its own code defines, and any name
-  it passes on from another module's ``__all__``; a package also lists every public name it
-  takes from its own modules (what it imports from elsewhere, it uses);
-- every export of a public module (no component of its dotted name starts with an
-  underscore) is documented: a docstring for a function or class and for each public method
-  of a class, a ``#:`` comment above a constant, or a mention in the module docstring;
+- a public module (no component of its dotted name starts with an underscore) lists in
+  ``__all__`` exactly the public names its own code defines, and any name it passes on from
+  another module's ``__all__``; a public package also lists every public name it takes from
+  its own modules (what it imports from elsewhere, it uses). A private module lists what its
+  siblings take from it, every name of it defined there or passed on;
+- every export of a public module is documented: a docstring for a function or class and for
+  each public method of a class, a ``#:`` comment above a constant, or a mention in the module
+  docstring;
   robustray's numeric kernels also state an "Error bound" (docs/design.md section 2);
 - no module imports another module's underscore names or reaches into them through a module
   alias: private modules (``shapes/_watertight``, ``families/_spec``...) share their parts
@@ -154,14 +156,36 @@ def test_all_is_what_the_module_defines_or_reexports(name):
             and not n.startswith("_")
             and not isinstance(getattr(module, n), types.ModuleType)
         }
-    assert set(exported) == public, (
-        f"{name}: in __all__ but not defined: {sorted(set(exported) - public)}; "
-        f"defined but not in __all__: {sorted(public - set(exported))}"
-    )
+    assert set(exported) <= public, f"{name}: in __all__ but not defined: {set(exported) - public}"
+    if name in PUBLIC:
+        # A private module's __all__ is what its siblings take from it; a public one's is
+        # its whole public surface.
+        assert set(exported) == public, f"{name}: not in __all__: {sorted(public - set(exported))}"
     for n in set(exported) - _defined(name):
         if n in imported:
             source = importlib.import_module(imported[n])
             assert n in source.__all__, f"{name} passes on {n}, not in {imported[n]}.__all__"
+
+
+@pytest.mark.parametrize("name", MODULES)
+def test_what_a_module_takes_from_a_private_module_is_in_its_all(name):
+    # A private module's __all__ is its siblings' interface: each name taken from it is listed.
+    missing = []
+    for node in ast.walk(_tree(name)):
+        if not isinstance(node, ast.ImportFrom) or node.module == "__future__":
+            continue
+        source = _resolve(name, node)
+        if source not in MODULES or source in PUBLIC:
+            continue
+        exported = importlib.import_module(source).__all__
+        missing += [
+            f"{a.name} (from {source})"
+            for a in node.names
+            if a.name != "*"
+            and a.name not in exported
+            and f"{source}.{a.name}" not in MODULES  # a submodule, not a name
+        ]
+    assert not missing, f"{name} takes names its private source does not list: {missing}"
 
 
 @pytest.mark.parametrize("name", PACKAGES)
