@@ -37,9 +37,39 @@ import os
 from dataclasses import asdict, dataclass
 from typing import Any
 
+from harness.targets import canonical_spec
+from harness.targets.contract import parse_contract_options
 from robustray.errors import InvalidArgument, describe
 
-__all__ = ["PRESETS", "CampaignSpec", "Preset", "batch_key", "batch_seed", "key_digest"]
+__all__ = [
+    "MAX_WORKERS_PER_CPU",
+    "PRESETS",
+    "CampaignSpec",
+    "Preset",
+    "batch_key",
+    "batch_seed",
+    "cpu_count",
+    "key_digest",
+    "max_workers",
+]
+
+#: Local worker processes per CPU at most. Checks are CPU-bound: past a few per core more
+#: workers only share the cores, each holding its own interpreter, numpy and targets
+#: (about 30 MB), so ``--workers 1000`` on 2 cores would start hundreds for nothing.
+MAX_WORKERS_PER_CPU = 4
+
+
+def cpu_count() -> int:
+    """CPUs this process may run on (its affinity mask where the OS has one)."""
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def max_workers() -> int:
+    """The cap on local worker processes: :data:`MAX_WORKERS_PER_CPU` per CPU."""
+    return MAX_WORKERS_PER_CPU * cpu_count()
 
 
 @dataclass(frozen=True)
@@ -96,10 +126,17 @@ class CampaignSpec:
     Attributes
     ----------
     targets : tuple[str, ...]
-        Target specs (docs/design.md section 6); default the built-in ``"robustray"``.
+        Target specs (docs/design.md section 6); default the built-in ``"robustray"``. Each
+        is kept as its canonical spec, the target's id (parameters sorted,
+        :func:`harness.targets.canonical_spec`).
     properties : tuple[str, ...] or None
         Property ids; None runs every registered property (runner-level ones are reported,
         not scheduled).
+    exclude : tuple[str, ...]
+        Property ids left out of ``properties`` (or of every registered property).
+    contract : dict of str or None
+        Contract terms that override what every target declares (``--contract``;
+        docs/design.md section 6.6), e.g. ``{"t_min": "closed"}``.
     families : tuple[str, ...] or None
         Families for every property; None uses each property's defaults.
     cases : int or None
@@ -107,7 +144,8 @@ class CampaignSpec:
     seed : int
         Campaign seed (batch seeds derive from it, see module docs).
     workers : int or None
-        Worker processes; None is ``os.cpu_count()``.
+        Worker processes; None is the CPU count. At most :func:`max_workers` run
+        (:attr:`n_workers`); the runner says so when it caps the request.
     time_budget : float or None
         Seconds after which no new batch is scheduled in this run; None uses the preset's.
     batch_size : int or None
@@ -147,11 +185,21 @@ class CampaignSpec:
     shrink_time: float = 10.0
     counterexamples_per_task: int = 1
     max_crash_rays: int = 3
+    exclude: tuple[str, ...] = ()
+    contract: dict[str, str] | None = None
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "targets", _names(self.targets, "targets", allow_none=False))
+        targets = _names(self.targets, "targets", allow_none=False)
+        object.__setattr__(self, "targets", tuple(canonical_spec(t) for t in targets))
         if not self.targets:
             raise InvalidArgument("targets=() is empty; name at least one target")
+        if len(set(self.targets)) != len(self.targets):
+            raise InvalidArgument(
+                f"targets={list(self.targets)!r} names a target twice (ids are canonical specs)"
+            )
+        object.__setattr__(self, "exclude", _names(self.exclude, "exclude", allow_none=False))
+        terms = parse_contract_options(self.contract)
+        object.__setattr__(self, "contract", terms or None)
         object.__setattr__(
             self, "properties", _names(self.properties, "properties", allow_none=True)
         )
@@ -181,8 +229,9 @@ class CampaignSpec:
 
     @property
     def n_workers(self) -> int:
-        """Worker processes: as given, else the machine's CPU count."""
-        return self.workers or os.cpu_count() or 1
+        """Worker processes to run: ``workers`` (default the CPU count), capped at
+        :func:`max_workers`."""
+        return min(self.workers or cpu_count(), max_workers())
 
     @property
     def budget(self) -> float | None:
@@ -209,9 +258,13 @@ class CampaignSpec:
     def to_json(self) -> dict[str, Any]:
         """The spec as spec.json stores it (tuples as lists)."""
         data = asdict(self)
-        for k in ("targets", "properties", "families", "plugins"):
+        for k in ("targets", "properties", "families", "plugins", "exclude"):
             if data[k] is not None:
                 data[k] = list(data[k])
+        # Absent when unused, so campaign.json of a campaign without them reads as before.
+        for k in ("exclude", "contract"):
+            if not data[k]:
+                del data[k]
         return data
 
     def identity(self) -> dict[str, Any]:
@@ -225,7 +278,7 @@ class CampaignSpec:
     def from_json(cls, data: dict[str, Any]) -> CampaignSpec:
         """The spec :meth:`to_json` wrote."""
         kw = dict(data)
-        for k in ("targets", "properties", "families", "plugins"):
+        for k in ("targets", "properties", "families", "plugins", "exclude"):
             if kw.get(k) is not None:
                 kw[k] = tuple(kw[k])
         return cls(**kw)

@@ -64,6 +64,7 @@ class _ReplayedProperty(ReferenceProperty):
 
     cost = 4.0
     answer_keys: ClassVar[tuple[str, ...]]
+    score_description = None  # an allocator invariant holds, or it does not
 
     def replay(self, arrays: dict[str, np.ndarray], i: int, prec) -> Any:
         """Case ``i`` of the batch's ``arrays`` rebuilt and run."""

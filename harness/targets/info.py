@@ -17,21 +17,38 @@ import numpy as np
 
 from robustray.errors import InvalidArgument, describe
 
+from . import fpenv
+from .contract import DEFAULT_CONTRACT, Contract, declared_terms
 from .errors import TargetRaised, TargetUnusable
 from .validation import CheckedBatchIntersector, CheckedIntersector, check_scene
 
-__all__ = ["TargetInfo", "declared_precision", "typed_attribute"]
+__all__ = [
+    "PROBE_DIRECTIONS",
+    "PROBE_FACES",
+    "PROBE_ORIGINS",
+    "PROBE_TMAX",
+    "PROBE_VERTICES",
+    "TargetInfo",
+    "declared_precision",
+    "typed_attribute",
+]
 
 _PRECISIONS = ("float32", "float64")
 
 # The probe scene used to discover capabilities: one triangle, a ray through its middle and
 # one beside it. Its answers are checked for form only; whether they are right is a matter
-# for the properties.
-_PROBE_VERTICES = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
-_PROBE_FACES = np.array([[0, 1, 2]], np.int32)
-_PROBE_ORIGINS = np.array([[0.25, 0.25, 1.0], [2.0, 2.0, 1.0]], np.float32)
-_PROBE_DIRECTIONS = np.array([[0, 0, -1], [0, 0, -1]], np.float32)
-_PROBE_TMAX = np.array([10, 10], np.float32)
+# for the properties. The campaign runner stores it as the counterexample of a target that
+# dies on it.
+#: The probe scene's vertices: one triangle.
+PROBE_VERTICES = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
+#: The probe scene's one face.
+PROBE_FACES = np.array([[0, 1, 2]], np.int32)
+#: The probe rays' origins: above the triangle's middle, and beside it.
+PROBE_ORIGINS = np.array([[0.25, 0.25, 1.0], [2.0, 2.0, 1.0]], np.float32)
+#: The probe rays' directions: straight down.
+PROBE_DIRECTIONS = np.array([[0, 0, -1], [0, 0, -1]], np.float32)
+#: The probe rays' tmax.
+PROBE_TMAX = np.array([10, 10], np.float32)
 
 
 @dataclass
@@ -60,8 +77,18 @@ class TargetInfo:
     factory : callable or None
         The raw factory (None when not loaded here). Prefer :meth:`build`, which validates.
     version : dict of str
-        Version information for the environment record (package versions, Embree version,
-        library path and SHA-256, ...).
+        Provenance: the versions of the library under test (a module target's top-level
+        distribution, or what a ``version_info()`` hook of the factory, its module or the
+        intersector returns), a file's or library's path and SHA-256, ...
+    parameters : dict
+        The spec's parameters (``SPEC?key=value``), bound to the factory as keyword
+        arguments; part of the id (:attr:`spec`).
+    contract : Contract
+        The effective contract (docs/design.md section 6.6): the default, overridden field by
+        field by :attr:`declared` (the factory's ``contract`` attribute), the intersector's
+        own (read on the probe scene) and :attr:`overrides` (command line or API).
+    declared, overrides : dict of str
+        The factory's declared terms and those given on the command line or API.
     """
 
     spec: str
@@ -72,10 +99,39 @@ class TargetInfo:
     kind: str | None = None
     factory: Callable[[np.ndarray, np.ndarray], Any] | None = field(default=None, repr=False)
     version: dict[str, str] = field(default_factory=dict)
+    parameters: dict[str, Any] = field(default_factory=dict)
+    contract: Contract = DEFAULT_CONTRACT
+    declared: dict[str, str] = field(default_factory=dict)
+    overrides: dict[str, str] = field(default_factory=dict)
+    _probed_terms: dict[str, str] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
         if self.builtin is None:
             self.builtin = self.spec == "robustray"
+
+    @property
+    def label(self) -> str:
+        """What tables and reports show: the name with the parameters (never a file path)."""
+        _, sep, query = self.spec.partition("?")
+        return f"{self.name}?{query}" if sep else self.name
+
+    def resolve_contract(self) -> Contract:
+        """Set and return :attr:`contract` from its sources (see the class docs).
+
+        ``precision`` defaults to the target's ``precision`` attribute; a contract that
+        declares it also sets :attr:`precision`.
+        """
+        base = DEFAULT_CONTRACT.override(
+            {"precision": self.precision} if self.precision else None, "precision"
+        )
+        where = f"target {self.spec!r}"
+        c = base.override(self.declared, f"{where}: the factory's contract attribute")
+        c = c.override(self._probed_terms, f"{where}: the intersector's contract attribute")
+        c = c.override(self.overrides, f"{where}: --contract")
+        if any("precision" in t for t in (self.declared, self._probed_terms, self.overrides)):
+            self.precision = c.precision
+        self.contract = c
+        return c
 
     def build(self, vertices: np.ndarray, faces: np.ndarray) -> CheckedIntersector:
         """Build the target over one scene; the result validates every answer.
@@ -158,6 +214,8 @@ class TargetInfo:
                 f"target {self.spec!r} does not build: {who} raised "
                 f"{type(exc).__name__} on {given}: {exc}"
             ) from exc
+        finally:
+            fpenv.check(f"target {self.spec!r}: {what} on {given}")
         if not callable(getattr(raw, "intersect", None)):
             raise TargetUnusable(
                 f"target {self.spec!r}: {what} returned {describe(raw)}, which has no "
@@ -172,9 +230,9 @@ class TargetInfo:
 
         This runs the target's code: for untrusted native code, call it in a worker process.
         """
-        checked = self.build(_PROBE_VERTICES, _PROBE_FACES)
+        checked = self.build(PROBE_VERTICES, PROBE_FACES)
         raw = checked.raw
-        rays = (_PROBE_ORIGINS, _PROBE_DIRECTIONS, _PROBE_TMAX)
+        rays = (PROBE_ORIGINS, PROBE_DIRECTIONS, PROBE_TMAX)
         try:
             res = checked.intersect(*rays)
             caps = {"barycentrics"} if "b1" in res else set()
@@ -189,9 +247,13 @@ class TargetInfo:
         self.capabilities = frozenset(caps)
         self.name = typed_attribute(raw, "name", str) or self.name
         self.precision = declared_precision(raw, self.spec) or self.precision
-        extra = getattr(raw, "version_info", None)
-        if callable(extra):
-            self.version.update({str(k): str(v) for k, v in extra().items()})
+        from . import version_hook
+
+        self.version.update(version_hook(raw, self.spec, "the intersector"))
+        self._probed_terms = declared_terms(
+            raw, f"target {self.spec!r}: the intersector's contract attribute"
+        )
+        self.resolve_contract()
         return self
 
     def _probe_batch(self, caps: set[str]) -> None:
@@ -201,13 +263,13 @@ class TargetInfo:
         (barycentrics, occluded): SceneRunner uses one path or the other, and the properties
         must not depend on which.
         """
-        scenes = np.stack([_PROBE_VERTICES, _PROBE_VERTICES])
-        batch = self.build_batch(scenes, _PROBE_FACES)
+        scenes = np.stack([PROBE_VERTICES, PROBE_VERTICES])
+        batch = self.build_batch(scenes, PROBE_FACES)
         if batch is None:
             return
         rays = tuple(
             np.array(np.stack([a, a]), order="C")
-            for a in (_PROBE_ORIGINS, _PROBE_DIRECTIONS, _PROBE_TMAX)
+            for a in (PROBE_ORIGINS, PROBE_DIRECTIONS, PROBE_TMAX)
         )
         res = batch.intersect_checked_rays(*rays)
         if ("b1" in res) != ("barycentrics" in caps):
@@ -226,8 +288,8 @@ class TargetInfo:
             batch.occluded_checked_rays(*rays)
 
     def to_json(self) -> dict[str, Any]:
-        """A JSON-ready record: everything but the factory (the environment record, and what
-        a worker sends the runner)."""
+        """A JSON-ready record: everything but the factory (campaign.json and summary.json
+        keep it per target, and it is what a worker sends the runner)."""
         return {
             "spec": self.spec,
             "kind": self.kind,
@@ -236,11 +298,15 @@ class TargetInfo:
             "capabilities": None if self.capabilities is None else sorted(self.capabilities),
             "builtin": self.builtin,
             "version": dict(self.version),
+            "parameters": dict(self.parameters),
+            "contract": self.contract.to_json(),
+            "label": self.label,
         }
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> TargetInfo:
-        """The record :meth:`to_json` wrote, without a factory."""
+        """The record :meth:`to_json` wrote, without a factory; its contract is the effective
+        one stored (re-applied by :meth:`resolve_contract` only when loaded again)."""
         caps = data["capabilities"]
         return cls(
             spec=data["spec"],
@@ -250,6 +316,8 @@ class TargetInfo:
             precision=data["precision"],
             kind=data.get("kind"),
             version=dict(data.get("version") or {}),
+            parameters=dict(data.get("parameters") or {}),
+            contract=Contract.from_json(data.get("contract")),
         )
 
 
