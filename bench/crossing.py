@@ -26,13 +26,12 @@ import argparse
 import glob
 import json
 import statistics
-import time
 from collections import Counter
 from pathlib import Path
 
 import numpy as np
 
-from harness.commands.bench import load_average
+from harness.bench import CLOCKS, add_clock_argument, load_average
 from harness.families import CaseBatch, gen
 from harness.oracle import crossing
 from harness.oracle.crossing import KINDS, NO_WINDING, REASONS
@@ -56,7 +55,7 @@ def _run(batch: CaseBatch, **kw):
 
 
 def speed(args) -> None:
-    clock = time.process_time if args.clock == "cpu" else time.perf_counter
+    clock = CLOCKS[args.clock]
     print(
         f"crossing() on {args.n:,} {args.family} cases ({args.clock} clock, median of "
         f"{args.repeats} runs)"
@@ -145,12 +144,7 @@ def main() -> None:
     ap.add_argument("--n-exact", type=int, default=10_000, help="cases of the force_exact run")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--family", default="vertex")
-    ap.add_argument(
-        "--clock",
-        choices=["wall", "cpu"],
-        default="wall",
-        help="cpu: this process's CPU time (steadier on a loaded machine)",
-    )
+    add_clock_argument(ap)
     args = ap.parse_args()
     if args.n is None:
         args.n = 100_000 if args.what == "speed" else 5_000

@@ -7,23 +7,12 @@ against plain numpy float32 arithmetic on the same data in the same run (medians
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 
 import numpy as np
 
+from harness.bench import median_seconds
 from robustray import interval as iv
 from robustray.interval import Interval
-
-
-def _median_seconds(fn, runs: int) -> float:
-    fn()  # warm-up
-    times = []
-    for _ in range(runs):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def main() -> None:
@@ -53,8 +42,8 @@ def main() -> None:
     print(f"n = {n}, median of {args.runs} runs, float32")
     print(f"{'operation':38s} {'numpy Mop/s':>12s} {'Interval Mop/s':>15s} {'slowdown':>9s}")
     for name, base, interval in cases:
-        tb = _median_seconds(base, args.runs)
-        ti = _median_seconds(interval, args.runs)
+        tb = median_seconds(base, args.runs)
+        ti = median_seconds(interval, args.runs)
         print(f"{name:38s} {n / tb / 1e6:12.1f} {n / ti / 1e6:15.2f} {ti / tb:8.1f}x")
 
 

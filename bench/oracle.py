@@ -18,6 +18,7 @@ from fractions import Fraction
 
 import numpy as np
 
+from harness.bench import CLOCKS, add_clock_argument
 from harness.oracle import ray_triangle
 
 
@@ -93,15 +94,10 @@ def main() -> None:
     ap.add_argument("--n-exact", type=int, default=20_000)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--dtype", choices=["float32", "float64"], default="float32")
-    ap.add_argument(
-        "--clock",
-        choices=["wall", "cpu"],
-        default="wall",
-        help="cpu: this process's CPU time (steadier than wall time on a loaded machine)",
-    )
+    add_clock_argument(ap)
     a = ap.parse_args()
     dtype = np.dtype(a.dtype)
-    clock = time.process_time if a.clock == "cpu" else time.perf_counter
+    clock = CLOCKS[a.clock]
     print(f"ray_triangle decided cases/s ({a.dtype}, {a.clock} clock, median of {a.repeats} runs)")
     print(f"{'family':<9} {'filter':>12} {'exact only':>12} {'ratio':>8} {'filter fail':>12}")
     for fam in ("random", "grazing", "edge"):

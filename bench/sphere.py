@@ -17,15 +17,14 @@ delta log-uniform in [1e-12, 1e-1]) and on pbrt's random spheres (origins up to 
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from harness.bench import median_seconds
 from robustray import FLOAT32, FLOAT64, intersect_sphere
 
 
@@ -49,27 +48,18 @@ def rays(n, rng, dtype):
     return o.astype(dtype), (target - o).astype(dtype)
 
 
-def median_time(fn, runs):
-    times = []
-    for _ in range(runs):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
-
-
 def speed(n, runs):
     rng = np.random.default_rng(0)
     print(f"rays/s, median of {runs} runs on {n} rays (ratio = baseline speed / kernel speed)")
     o32, d32 = rays(n, rng, np.float32)
     r32 = np.float32(1)
-    base = median_time(lambda: baseline(o32, d32, r32), runs)
+    base = median_seconds(lambda: baseline(o32, d32, r32), runs)
     print(f"  baseline float32 quadratic, no bounds : {n / base:12.3e}")
     for prec in (FLOAT32, FLOAT64):
         o, d = o32.astype(prec.dtype), d32.astype(prec.dtype)
         tmax = np.full(n, np.inf, prec.dtype)
         for variant in ("v4", "v3"):
-            el = median_time(
+            el = median_seconds(
                 lambda o=o, d=d, tmax=tmax, prec=prec, variant=variant: intersect_sphere(
                     o, d, tmax, prec.type(1), variant=variant
                 ),

@@ -23,6 +23,7 @@ Speed is measured here and in bench/, never asserted in tests (project rule).
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import shutil
@@ -43,13 +44,16 @@ from robustray.errors import InvalidArgument, RobustRayError
 __all__ = [
     "DEFAULT_CASES",
     "DEFAULT_RUNS",
+    "CLOCKS",
     "BenchError",
     "CampaignBench",
     "PropertyTiming",
     "applicable_properties",
     "bench_campaign",
     "format_timings",
+    "add_clock_argument",
     "load_average",
+    "median_seconds",
     "run_property",
     "time_properties",
 ]
@@ -78,6 +82,34 @@ _Echo = Callable[[str], None]
 class BenchError(RobustRayError):
     """The benchmark cannot run on the target (it does not load, or its throughput cannot
     be measured): exit code 3."""
+
+
+#: The clocks a benchmark may time with: wall time, or this process's CPU time (steadier than
+#: wall time on a loaded machine, blind to time spent waiting).
+CLOCKS: dict[str, Callable[[], float]] = {"wall": time.perf_counter, "cpu": time.process_time}
+
+
+def add_clock_argument(parser: argparse.ArgumentParser) -> None:
+    """Give a benchmark script's ``parser`` the ``--clock {wall,cpu}`` option (a key of
+    :data:`CLOCKS`, default ``wall``)."""
+    parser.add_argument(
+        "--clock",
+        choices=sorted(CLOCKS),
+        default="wall",
+        help="cpu: this process's CPU time (steadier than wall time on a loaded machine)",
+    )
+
+
+def median_seconds(fn: Callable[[], object], runs: int) -> float:
+    """The median wall time (``time.perf_counter``) of ``runs`` calls of ``fn``, after one
+    untimed warm-up call (first-call costs: imports, caches, page faults)."""
+    fn()
+    times = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
 
 
 def load_average() -> str:
