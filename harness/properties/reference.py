@@ -40,6 +40,7 @@ __all__ = [
     "Evaluation",
     "ReferenceProperty",
     "exact_or_none",
+    "exact_quotient",
     "exact_ratio",
     "jsonable",
     "register_reference",
@@ -161,20 +162,23 @@ def exact_or_none(a: np.ndarray) -> np.ndarray:
     return out
 
 
+def exact_quotient(num: Any, den: Any) -> float:
+    """float64 of the exact quotient num / den of non-negative rationals, rounded once: 0 where
+    num == 0 (also over 0), inf for a positive num over 0 or when the quotient overflows."""
+    if num == 0:
+        return 0.0
+    if den == 0:
+        return math.inf
+    try:
+        return float(num / den)
+    except OverflowError:
+        return math.inf
+
+
 def exact_ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:
-    """float64 of exact num / den (object arrays); 0 where num == 0, inf where den == 0, NaN
-    where either is None."""
+    """:func:`exact_quotient` elementwise over object arrays; NaN where either is None."""
     out = np.full(num.shape, np.nan)
     for i, (a, b) in enumerate(zip(num.tolist(), den.tolist(), strict=True)):
-        if a is None or b is None:
-            continue
-        if a == 0:
-            out[i] = 0.0
-        elif b == 0:
-            out[i] = math.inf
-        else:
-            try:
-                out[i] = float(a / b)
-            except OverflowError:
-                out[i] = math.inf
+        if a is not None and b is not None:
+            out[i] = exact_quotient(a, b)
     return out

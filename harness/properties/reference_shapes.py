@@ -35,7 +35,14 @@ import robustray.transform as rtf
 from harness.oracle import ray_box, ray_triangle
 
 from .base import Metric
-from .reference import Evaluation, ReferenceProperty, exact_or_none, exact_ratio, register_reference
+from .reference import (
+    Evaluation,
+    ReferenceProperty,
+    exact_or_none,
+    exact_quotient,
+    exact_ratio,
+    register_reference,
+)
 
 __all__ = [
     "BoxConservative",
@@ -224,7 +231,7 @@ class TriTBound(ReferenceProperty):
                     bad[i] = err[i] > dt[i] or t_ex[i] <= 0
                     if bad[i]:
                         worse = max(err[i], -t_ex[i])
-                        score[i] = np.fmax(score[i], _ratio(worse, dt[i]))
+                        score[i] = np.fmax(score[i], exact_quotient(worse, dt[i]))
                 violated |= bad
                 metrics.setdefault("ratio", Metric()).add(exact_ratio(err, dt)[h])
                 ulps = exact_or_none(np.where(h, np.asarray(np.abs(np.spacing(hits.t))), np.nan))
@@ -295,9 +302,7 @@ class TriPError(ReferenceProperty):
                     dev = abs(eo[i, k] + t_ex[i] * ed[i, k] - ep[i, k])
                     if dev > ee[i, k]:
                         violated[i] = True
-                    r.append(
-                        float(dev / ee[i, k]) if ee[i, k] != 0 else (0.0 if dev == 0 else np.inf)
-                    )
+                    r.append(exact_quotient(dev, ee[i, k]))
                 worst[i] = max(r)
                 score[i] = np.fmax(score[i], worst[i])
             ratio.add(worst[h])
@@ -377,9 +382,7 @@ class TransformPointError(ReferenceProperty):
                     dev = abs(image - eo[r]) + sum(abs(em[r, j]) * ee[j] for j in range(3))
                     if dev > eerr[r]:
                         violated[i] = True
-                    worst = max(
-                        worst, float(dev / eerr[r]) if eerr[r] else (0.0 if dev == 0 else np.inf)
-                    )
+                    worst = max(worst, exact_quotient(dev, eerr[r]))
                 ratios[kind][i] = worst
         with np.errstate(all="ignore"):
             score = np.fmax.reduce(np.stack(list(ratios.values())), axis=0)
@@ -426,17 +429,6 @@ def _side_margins(po, p, pe, nrm, w):
         else:
             shortfall[i] = -np.inf if moved > 0 else (np.inf if moved < 0 else 0.0)
     return margin, ratio, shortfall
-
-
-def _ratio(num: Any, den: Any) -> float:
-    """float64 of the exact ratio num / den of non-negative rationals, rounded once (0 for
-    0 / 0, inf for a positive num over 0 or when it overflows)."""
-    if den == 0:
-        return np.inf if num else 0.0
-    try:
-        return float(num / den)
-    except OverflowError:
-        return np.inf
 
 
 def _inverse(x: np.ndarray) -> np.ndarray:

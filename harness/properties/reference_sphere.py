@@ -31,7 +31,13 @@ from robustray.floats import ulp_distance
 from robustray.transform import translate
 
 from .base import Metric
-from .reference import Evaluation, ReferenceProperty, exact_or_none, register_reference
+from .reference import (
+    Evaluation,
+    ReferenceProperty,
+    exact_or_none,
+    exact_quotient,
+    register_reference,
+)
 
 __all__ = ["SpherePError", "SphereTBound", "sphere_hits"]
 
@@ -277,10 +283,7 @@ class SpherePError(ReferenceProperty):
                         dev = abs(w[k] + qc[i][k] - pw[i][k])
                         if dev > ew[i][k]:
                             ok = False
-                        worst = max(
-                            worst,
-                            float(dev / ew[i][k]) if ew[i][k] else (0.0 if dev == 0 else math.inf),
-                        )
+                        worst = max(worst, exact_quotient(dev, ew[i][k]))
                 bad[i] = not ok
                 world_ratio[i] = worst
                 p2 = sum(x * x for x in p)
