@@ -46,10 +46,9 @@ def _score(text: str | None) -> float | None:
     return None if text is None else float.fromhex(text)
 
 
-@pytest.fixture(scope="module")
-def toy_run(toys, tmp_path_factory):
-    root = tmp_path_factory.mktemp("worst") / "toys"
-    spec = CampaignSpec(
+def _toy_spec(toys: str) -> CampaignSpec:
+    """Three toy properties with planted scores, three batches each (the resumed run reuses it)."""
+    return CampaignSpec(
         targets=("toy:ok",),
         properties=("toy.poisoned", "toy.flat", "toy.allpoison"),
         cases=300,
@@ -57,7 +56,12 @@ def toy_run(toys, tmp_path_factory):
         plugins=(toys,),
         workers=2,
     )
-    return run_campaign(spec, root, log=_quiet)
+
+
+@pytest.fixture(scope="module")
+def toy_run(toys, tmp_path_factory):
+    root = tmp_path_factory.mktemp("worst") / "toys"
+    return run_campaign(_toy_spec(toys), root, log=_quiet)
 
 
 def test_worst_is_chosen_over_every_batch_and_keeps_its_score(toy_run):
@@ -130,14 +134,7 @@ def test_both_forms_replay_and_a_resume_shrinks_nothing_again(toy_run, toys):
     stamps = {p.name: p.stat().st_mtime_ns for p in (root / "counterexamples").iterdir()}
     logs = []
     again = run_campaign(
-        CampaignSpec(
-            targets=("toy:ok",),
-            properties=("toy.poisoned", "toy.flat", "toy.allpoison"),
-            cases=300,
-            batch_size=100,
-            plugins=(toys,),
-            workers=2,
-        ),
+        _toy_spec(toys),
         root,
         log=logs.append,
     )
