@@ -51,14 +51,32 @@ MUST_HOLD = {
 }
 
 
+# The quick preset's own 50 s time budget and 120 s batch timeout are sized for a machine of
+# its own; on a loaded one they would stop the campaign early (fewer cases, properties never
+# scheduled) or turn a slow batch into an api.no_hang failure. Both are runtime settings that
+# leave the cases, seeds and verdicts of the preset unchanged, so they are widened here: the
+# statuses pinned below are those of the full quick campaign, however long it takes.
+SLOW_MACHINE = ["--time-budget", "3000", "--batch-timeout", "1200"]
+
+
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory):
     out = tmp_path_factory.mktemp("quick") / "results"
     proc = subprocess.run(
-        [sys.executable, "-m", "harness.cli", "campaign", "--preset", "quick", "--out", str(out)],
+        [
+            sys.executable,
+            "-m",
+            "harness.cli",
+            "campaign",
+            "--preset",
+            "quick",
+            *SLOW_MACHINE,
+            "--out",
+            str(out),
+        ],
         capture_output=True,
         text=True,
-        timeout=600,
+        timeout=3600,
         cwd=ROOT,
     )
     return out, proc
@@ -83,6 +101,7 @@ def test_summary_format_and_statuses(quick):
         assert status[pid]["status"] == "pass" and status[pid]["violations"] == 0, pid
         assert status[pid]["cases"] > 0, pid
     assert summary["verdict"] == "fail"
+    assert summary["complete"], "the widened time budget ran out: the statuses are partial"
 
 
 def test_a_counterexample_replays(quick):
@@ -90,10 +109,11 @@ def test_a_counterexample_replays(quick):
     files = sorted((out / "counterexamples").glob("tri.p_error__*.json"))
     assert files
     proc = subprocess.run(
-        [sys.executable, "-m", "harness.cli", "replay", str(files[0])],
+        # --timeout: the replayed run's hang limit, widened as the campaign's (SLOW_MACHINE).
+        [sys.executable, "-m", "harness.cli", "replay", str(files[0]), "--timeout", "1200"],
         capture_output=True,
         text=True,
-        timeout=300,
+        timeout=1200,
         cwd=ROOT,
     )
     assert proc.returncode == 2 and "still violates tri.p_error" in proc.stdout

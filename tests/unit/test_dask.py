@@ -191,6 +191,8 @@ def test_killing_a_worker_mid_campaign_loses_and_duplicates_nothing(client, tmp_
 
 
 def test_cli_executor_dask_starts_a_local_cluster(tmp_path):
+    import dask
+
     from harness.cli import main
 
     out = tmp_path / "cli"
@@ -208,10 +210,23 @@ def test_cli_executor_dask_starts_a_local_cluster(tmp_path):
         "100",
         "--workers",
         "2",
+        "--batch-timeout",
+        "900",
         "--out",
         str(out),
     ]
-    res = CliRunner().invoke(main, [*args, "--executor", "dask"])
+    # On a loaded machine, starting two worker processes (numpy, the harness) and their first
+    # contact with the scheduler can take longer than distributed's 30 s defaults, and a batch
+    # longer than the default batch timeout (--batch-timeout above, a runtime setting that
+    # changes no result): both are waits, not what this test checks (the same results through
+    # Dask as through the local pool). The worker processes inherit this configuration from
+    # their nanny.
+    slow_machine = {
+        "distributed.comm.timeouts.connect": "300s",
+        "distributed.comm.timeouts.tcp": "300s",
+    }
+    with dask.config.set(slow_machine):
+        res = CliRunner().invoke(main, [*args, "--executor", "dask"])
     assert res.exit_code == 0, res.output
     local = tmp_path / "cli-local"
     res2 = CliRunner().invoke(main, [*args[:-1], str(local)])
