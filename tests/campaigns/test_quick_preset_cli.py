@@ -57,23 +57,14 @@ MUST_HOLD = {
 # leave the cases, seeds and verdicts of the preset unchanged, so they are widened here: the
 # statuses pinned below are those of the full quick campaign, however long it takes.
 SLOW_MACHINE = ["--time-budget", "3000", "--batch-timeout", "1200"]
+CLI = [sys.executable, "-m", "harness.cli"]
 
 
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory):
     out = tmp_path_factory.mktemp("quick") / "results"
     proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "harness.cli",
-            "campaign",
-            "--preset",
-            "quick",
-            *SLOW_MACHINE,
-            "--out",
-            str(out),
-        ],
+        [*CLI, "campaign", "--preset", "quick", *SLOW_MACHINE, "--out", str(out)],
         capture_output=True,
         text=True,
         timeout=3600,
@@ -110,7 +101,7 @@ def test_a_counterexample_replays(quick):
     assert files
     proc = subprocess.run(
         # --timeout: the replayed run's hang limit, widened as the campaign's (SLOW_MACHINE).
-        [sys.executable, "-m", "harness.cli", "replay", str(files[0]), "--timeout", "1200"],
+        [*CLI, "replay", str(files[0]), "--timeout", "1200"],
         capture_output=True,
         text=True,
         timeout=1200,

@@ -90,75 +90,11 @@ from robustray import InvalidArgument, Precision
 from robustray.errors import describe
 
 from .._inputs import as_float_array, prepare
-from . import _certify
-from ._codes import (
-    AT_ORIGIN,
-    BEHIND_ORIGIN,
-    BEYOND_TMAX,
-    DEGENERATE_FACE,
-    EDGE,
-    FAN_NOT_CLOSED,
-    FLIPPED_FACE,
-    FOLDED,
-    IN_PLANE,
-    INSIDE_MESH,
-    INTERIOR,
-    KINDS,
-    MESH_NOT_CLOSED,
-    MESH_NOT_ORIENTED,
-    MISS,
-    MIXED_ORIENTATION,
-    NO_WINDING,
-    NONE,
-    NONFINITE,
-    OK,
-    OPEN_EDGE,
-    ORIGIN_ON_SURFACE,
-    OUTSIDE,
-    PARALLEL_FACE,
-    REASONS,
-    TMAX_FINITE,
-    VERTEX,
-    WINDING_NOT_UNIT,
-    ZERO_DIRECTION,
-    CrossingResult,
-)
+from . import _certify, _codes
+from ._codes import *  # noqa: F403  (the codes and CrossingResult are this package's API)
+from ._codes import CrossingResult
 
-__all__ = [
-    "KINDS",
-    "NO_WINDING",
-    "REASONS",
-    "CrossingResult",
-    "crossing",
-    # kind codes
-    "NONE",
-    "INTERIOR",
-    "EDGE",
-    "VERTEX",
-    "INSIDE_MESH",
-    # reason codes
-    "OK",
-    "NONFINITE",
-    "ZERO_DIRECTION",
-    "DEGENERATE_FACE",
-    "OPEN_EDGE",
-    "FAN_NOT_CLOSED",
-    "FLIPPED_FACE",
-    "PARALLEL_FACE",
-    "FOLDED",
-    "MIXED_ORIENTATION",
-    "WINDING_NOT_UNIT",
-    "AT_ORIGIN",
-    "BEYOND_TMAX",
-    "BEHIND_ORIGIN",
-    "IN_PLANE",
-    "MISS",
-    "MESH_NOT_CLOSED",
-    "MESH_NOT_ORIENTED",
-    "ORIGIN_ON_SURFACE",
-    "OUTSIDE",
-    "TMAX_FINITE",
-]
+__all__ = ["crossing", *_codes.__all__]
 
 
 def crossing(

@@ -8,36 +8,7 @@ import numpy as np
 from robustray import Precision
 
 from .. import triangle as tri
-from ._codes import (
-    AT_ORIGIN,
-    BEHIND_ORIGIN,
-    BEYOND_TMAX,
-    DEGENERATE_FACE,
-    EDGE,
-    FAN_NOT_CLOSED,
-    FLIPPED_FACE,
-    FOLDED,
-    IN_PLANE,
-    INSIDE_MESH,
-    INTERIOR,
-    MESH_NOT_CLOSED,
-    MESH_NOT_ORIENTED,
-    MISS,
-    MIXED_ORIENTATION,
-    NO_WINDING,
-    NONE,
-    NONFINITE,
-    OK,
-    OPEN_EDGE,
-    ORIGIN_ON_SURFACE,
-    OUTSIDE,
-    PARALLEL_FACE,
-    TMAX_FINITE,
-    VERTEX,
-    WINDING_NOT_UNIT,
-    ZERO_DIRECTION,
-    CrossingResult,
-)
+from . import _codes as codes
 from ._signs import (
     R0,
     all_decided,
@@ -69,8 +40,8 @@ class Output:
         self.certificates = np.zeros(n, np.uint8)
         self.reason = np.zeros(n, np.int8)
         self.mesh_reason = np.zeros(n, np.int8)
-        self.winding = np.full(n, NO_WINDING, np.int32)
-        self.mesh_winding = np.full(n, NO_WINDING, np.int32)
+        self.winding = np.full(n, codes.NO_WINDING, np.int32)
+        self.mesh_winding = np.full(n, codes.NO_WINDING, np.int32)
         self.mesh_parity = np.full(n, -1, np.int8)
         self.face = np.full(n, -1, np.int64)
         self.filter_decided = np.zeros(n, bool)
@@ -83,8 +54,8 @@ class Output:
         self.evaluations[name][0] += int(decided.size)
         self.evaluations[name][1] += int(decided.size - np.count_nonzero(decided))
 
-    def result(self, force_exact: bool, prec: Precision) -> CrossingResult:
-        return CrossingResult(
+    def result(self, force_exact: bool, prec: Precision) -> codes.CrossingResult:
+        return codes.CrossingResult(
             must_hit=self.must_hit,
             kind=self.kind,
             certificates=self.certificates,
@@ -156,7 +127,9 @@ def _sum_by(index: np.ndarray, values: np.ndarray, size: int) -> np.ndarray:
 
 def _range_reason(t_sign: np.ndarray) -> np.ndarray:
     """The reason for a touched point with exact t of sign ``t_sign`` that is not in range."""
-    return np.where(t_sign == 0, AT_ORIGIN, np.where(t_sign < 0, BEHIND_ORIGIN, BEYOND_TMAX))
+    return np.where(
+        t_sign == 0, codes.AT_ORIGIN, np.where(t_sign < 0, codes.BEHIND_ORIGIN, codes.BEYOND_TMAX)
+    )
 
 
 def certify_chunk(out: Output, rows: slice, X, faces, O, D, T, prec, force_exact, parity) -> None:
@@ -186,8 +159,8 @@ def certify_chunk(out: Output, rows: slice, X, faces, O, D, T, prec, force_exact
         """The three corners of faces ``fc`` in the scenes of rows ``r``."""
         return [X[r, faces[fc, k]] for k in range(3)]
 
-    reason = np.full(m, MISS, np.int8)
-    winding = np.full(m, NO_WINDING, np.int32)
+    reason = np.full(m, codes.MISS, np.int8)
+    winding = np.full(m, codes.NO_WINDING, np.int32)
     face = np.full(m, -1, np.int64)
     interior_ok = np.zeros(m, bool)
     edge_ok = np.zeros(m, bool)
@@ -239,18 +212,24 @@ def certify_chunk(out: Output, rows: slice, X, faces, O, D, T, prec, force_exact
         defined = cycle & ~_any_by(ci, ~avoids, nvc)
         structural = np.select(
             [any_deg, not_closed, flipped, parallel, w == 0, pos & neg, np.abs(w) != 1],
-            [DEGENERATE_FACE, FAN_NOT_CLOSED, FLIPPED_FACE, PARALLEL_FACE, FOLDED]
-            + [MIXED_ORIENTATION, WINDING_NOT_UNIT],
-            OK,
+            [
+                codes.DEGENERATE_FACE,
+                codes.FAN_NOT_CLOSED,
+                codes.FLIPPED_FACE,
+                codes.PARALLEL_FACE,
+                codes.FOLDED,
+            ]
+            + [codes.MIXED_ORIENTATION, codes.WINDING_NOT_UNIT],
+            codes.OK,
         )
         vc_reason = np.where(vc_in, structural, _range_reason(vc_t)).astype(np.int8)
-        vc_wind = np.where(defined, w, NO_WINDING)
+        vc_wind = np.where(defined, w, codes.NO_WINDING)
         np.minimum.at(reason, vc_row, vc_reason)
         # the winding of the vertex behind each row's reason (lowest reason, then lowest id)
         order = np.lexsort((vc_reason, vc_row))
         firsts = order[np.r_[True, vc_row[order][1:] != vc_row[order][:-1]]]
         winding[vc_row[firsts]] = vc_wind[firsts]
-        ok_c = vc_reason == OK
+        ok_c = vc_reason == codes.OK
         vertex_ok[vc_row[ok_c]] = True
         fan_face = np.full(nvc, np.iinfo(np.int64).max)
         np.minimum.at(fan_face, ci, fj)
@@ -281,7 +260,7 @@ def certify_chunk(out: Output, rows: slice, X, faces, O, D, T, prec, force_exact
         np.minimum.at(iface, rt_r[ih], rt_f[ih])
         in_plane = np.zeros(m, bool)
         in_plane[rt_r[res.in_plane]] = True
-        reason = np.where(in_plane & (reason == MISS), IN_PLANE, reason).astype(np.int8)
+        reason = np.where(in_plane & (reason == codes.MISS), codes.IN_PLANE, reason).astype(np.int8)
         io = np.flatnonzero(hit & ~inr)
         range_pairs.append((rt_r[io], rt_f[io]))
 
@@ -329,10 +308,10 @@ def certify_chunk(out: Output, rows: slice, X, faces, O, D, T, prec, force_exact
                     np.bincount(ci, minlength=nec) == 1,
                     _any_by(ci, side == 0, nec),
                 ],
-                [OK, DEGENERATE_FACE, OPEN_EDGE, PARALLEL_FACE],
-                FOLDED,
+                [codes.OK, codes.DEGENERATE_FACE, codes.OPEN_EDGE, codes.PARALLEL_FACE],
+                codes.FOLDED,
             )
-            ec_reason = np.where(ec_in, structural, MISS).astype(np.int8)
+            ec_reason = np.where(ec_in, structural, codes.MISS).astype(np.int8)
             np.minimum.at(reason, ec_row, ec_reason)
             ok_c = ec_in & ok
             edge_ok[ec_row[ok_c]] = True
@@ -387,18 +366,26 @@ def certify_chunk(out: Output, rows: slice, X, faces, O, D, T, prec, force_exact
             ~inside,
             np.isfinite(T),
         ],
-        [NONFINITE, ZERO_DIRECTION, MESH_NOT_CLOSED, MESH_NOT_ORIENTED, ORIGIN_ON_SURFACE]
-        + [OUTSIDE, TMAX_FINITE],
-        OK,
+        [
+            codes.NONFINITE,
+            codes.ZERO_DIRECTION,
+            codes.MESH_NOT_CLOSED,
+            codes.MESH_NOT_ORIENTED,
+            codes.ORIGIN_ON_SURFACE,
+        ]
+        + [codes.OUTSIDE, codes.TMAX_FINITE],
+        codes.OK,
     ).astype(np.int8)
-    mesh_ok = mesh_reason == OK
+    mesh_ok = mesh_reason == codes.OK
 
     # -- per row ---------------------------------------------------------------------------------
-    reason[interior_ok | edge_ok | vertex_ok] = OK
-    reason[~finite] = NONFINITE
-    reason[zero_dir] = ZERO_DIRECTION
+    reason[interior_ok | edge_ok | vertex_ok] = codes.OK
+    reason[~finite] = codes.NONFINITE
+    reason[zero_dir] = codes.ZERO_DIRECTION
     kind = np.select(
-        [interior_ok, edge_ok, vertex_ok, mesh_ok], [INTERIOR, EDGE, VERTEX, INSIDE_MESH], NONE
+        [interior_ok, edge_ok, vertex_ok, mesh_ok],
+        [codes.INTERIOR, codes.EDGE, codes.VERTEX, codes.INSIDE_MESH],
+        codes.NONE,
     ).astype(np.int8)
     bits = (
         interior_ok.astype(np.uint8)
@@ -407,14 +394,14 @@ def certify_chunk(out: Output, rows: slice, X, faces, O, D, T, prec, force_exact
         | (mesh_ok.astype(np.uint8) << 3)
     )
     if rt_r.size:
-        face = np.where(kind == INTERIOR, iface, face)
+        face = np.where(kind == codes.INTERIOR, iface, face)
         if ep.size:
-            face = np.where(kind == EDGE, efrow, face)
+            face = np.where(kind == codes.EDGE, efrow, face)
     if nvc:
-        face = np.where(kind == VERTEX, vface, face)
-    face = np.where(kind == NONE, -1, np.where(kind == INSIDE_MESH, -1, face))
+        face = np.where(kind == codes.VERTEX, vface, face)
+    face = np.where(kind == codes.NONE, -1, np.where(kind == codes.INSIDE_MESH, -1, face))
 
-    out.must_hit[rows] = kind != NONE
+    out.must_hit[rows] = kind != codes.NONE
     out.kind[rows] = kind
     out.certificates[rows] = bits
     out.reason[rows] = reason
@@ -422,7 +409,7 @@ def certify_chunk(out: Output, rows: slice, X, faces, O, D, T, prec, force_exact
     out.winding[rows] = winding
     # (no winding number exists for an origin on the surface)
     counted = mesh_rows & ~on_surface
-    out.mesh_winding[rows] = np.where(counted & (status == 0), wind, NO_WINDING)
+    out.mesh_winding[rows] = np.where(counted & (status == 0), wind, codes.NO_WINDING)
     out.mesh_parity[rows] = np.where(counted, count % 2, -1)
     out.face[rows] = face
     out.filter_decided[rows] = (exact_rows == 0) & (~force_exact | ~finite)
