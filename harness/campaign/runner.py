@@ -78,7 +78,14 @@ from .spec import CampaignSpec, batch_key, batch_seed, cpu_count, max_workers
 from .store import FORMAT_VERSION, ResultsStore
 from .summary import Entry, build_summary, kept_score, worst_violation
 
-__all__ = ["PROBE_PROPERTY", "CampaignResult", "Executor", "counterexample_name", "run_campaign"]
+__all__ = [
+    "PROBE_PROPERTY",
+    "CampaignResult",
+    "Executor",
+    "counterexample_name",
+    "run_campaign",
+    "shrunk_partially",
+]
 
 #: Builds the job runner of a campaign from (spec, worker log directory); None is the local Pool.
 Executor = Callable[[CampaignSpec, Path], Any]
