@@ -39,6 +39,8 @@ __all__ = [
     "PARALLEL",
     "VERTEX",
     "TriangleResult",
+    "exact_core_ints",
+    "plane_crossing_dd",
     "ray_triangle",
 ]
 
@@ -126,6 +128,19 @@ class TriangleResult(FilterStatsMixin):
             self._cache["t"] = out
         return self._cache["t"]
 
+    def t_at(self, rows: np.ndarray) -> np.ndarray:
+        """Exact t (``mpq`` or None) of the given rows only: what :attr:`t` holds there,
+        without the exact arithmetic of every other row."""
+        rows = np.asarray(rows, dtype=np.int64)
+        if "t" in self._cache:
+            return self._cache["t"][rows]
+        out = np.full(rows.size, None, dtype=object)
+        plane = np.flatnonzero(self.has_plane_point[rows])
+        if plane.size:
+            parts = _exact_core(self._rows[rows[plane]])
+            out[plane] = _ratio(parts["num"], parts["den"])
+        return out
+
     @property
     def t_float64(self) -> np.ndarray:
         """(N,) float64: the float64 nearest to the exact t; NaN where t is None."""
@@ -156,7 +171,7 @@ def ray_triangle(
     tmax=None,
     *,
     prec: Precision | None = None,
-    force_exact: bool = False,
+    force_exact: bool | None = None,
 ) -> TriangleResult:
     """Exact classification of N rays against triangles (closed: edges and vertices belong).
 
@@ -172,8 +187,9 @@ def ray_triangle(
     prec : Precision, optional
         Inferred from the arrays when None; mixing float32 and float64 raises
         :class:`~robustray.PrecisionMismatch`.
-    force_exact : bool
-        Send every finite case through the exact tier (for tests and the benchmark).
+    force_exact : bool or None
+        Send every finite case through the exact tier (for tests and the benchmark); None
+        (default) follows :func:`harness.oracle.filters.force_exact`.
 
     Returns
     -------
@@ -194,15 +210,18 @@ def ray_triangle(
     ``tmax * det - det(A_0, A_1, A_2)`` in float64 with the running error bound of
     :mod:`harness.oracle.filters` (each rounding adds ``u |v|``, u = 2^-53; products propagate
     ``(|x^| + ex) ey + |y^| ex``); a sign is used only where ``|v| > e (1 + 2^-45)`` or
-    ``e = 0``. For comparison with a static bound: ``e_i`` has at most 7 roundings per
-    expanded term, so ``|e^_i - e_i| <= gamma(7) sum |d_a A_jb A_kc|``. Assumptions: round to
-    nearest, no underflow or overflow, guaranteed by admitting only cases whose nonzero
-    inputs lie in [2^-150, 2^200] (every finite float32 input does); other cases, and every
-    case the filter cannot decide, are decided by exact integer arithmetic (one power-of-two
-    scale per case). Source: Shewchuk (1997) stage-A filters and CGAL's filtered predicates
-    (``Filtered_predicate``); the quantities are those of pbrt 3e section 3.9.2 /
-    pbrt 4e section 6.5.3 (the watertight test of Woop, Benthin and Wald 2013).
+    ``e = 0``, or where ``|v| + e (1 + 2^-45)`` is below ``2^(g k)`` for a quantity of degree
+    k in inputs that are all multiples of ``2^g``: its exact value is then 0
+    (:func:`~harness.oracle.filters.certify_zero`). For comparison with a static bound:
+    ``e_i`` has at most 7 roundings per expanded term, so ``|e^_i - e_i| <= gamma(7) sum |d_a
+    A_jb A_kc|``. Assumptions: round to nearest, no underflow or overflow, guaranteed by
+    admitting only cases whose nonzero inputs lie in [2^-150, 2^200] (every finite float32 input
+    does); other cases, and every case the filter cannot decide, are decided by exact integer
+    arithmetic (one power-of-two scale per case). Source: Shewchuk (1997) stage-A filters and
+    CGAL's filtered predicates (``Filtered_predicate``); the quantities are those of pbrt 3e
+    section 3.9.2 / pbrt 4e section 6.5.3 (the watertight test of Woop, Benthin and Wald 2013).
     """
+    force_exact = fl.resolve_force(force_exact)
     prep = prepare(
         prec,
         {"origins": origins, "directions": directions, "p0": p0, "p1": p1, "p2": p2},
@@ -291,7 +310,18 @@ def _filter_signs(O, D, P0, P1, P2, T):
         e = [fl.dot3(d, c12), fl.dot3(d, fl.cross3(A[2], A[0])), fl.dot3(d, fl.cross3(A[0], A[1]))]
         num = fl.dot3(A[0], c12)
         finite_t = np.isfinite(T)
-        q = fl.sub(fl.mul(fl.exact(np.where(finite_t, T, 0.0)), den), num)
+        t0 = np.where(finite_t, T, 0.0)
+        q = fl.sub(fl.mul(fl.exact(t0), den), num)
+        # Exact zeros (lattice geometry: a ray through an edge or a vertex, a plane through
+        # the origin) are below the filter's bound; they are certified by the inputs' grid:
+        # every input is a multiple of 2^g, so a quantity of degree k is a multiple of
+        # 2^(g k) and one smaller than that in magnitude is 0.
+        g = fl.grid_exponent(O, D, P0, P1, P2, t0)
+        z2, z3 = fl.zero_threshold(g, 2, 2), fl.zero_threshold(g, 3, 3)
+        nrm = [fl.certify_zero(c, z2) for c in nrm]
+        den, num = fl.certify_zero(den, z3), fl.certify_zero(num, z3)
+        e = [fl.certify_zero(x, z3) for x in e]
+        q = fl.certify_zero(q, fl.zero_threshold(g, 3, 4))
 
         # Per-component flags combined column by column (numpy's reductions over a length-3
         # axis are slow): nondeg = any(decided & sign != 0), deg = all(decided & sign == 0).
@@ -314,7 +344,14 @@ def _filter_signs(O, D, P0, P1, P2, T):
 
 def _exact_core(rows: np.ndarray) -> dict[str, Any]:
     """Exact integer n, det, e_i and numerator of t for finite rows (N, 15) (common scale)."""
-    I = scaled_ints(rows)
+    return exact_core_ints(scaled_ints(rows))
+
+
+def exact_core_ints(I: np.ndarray) -> dict[str, Any]:
+    """The exact quantities of the module for rows of integers (object array (N, 15): o, d,
+    p0, p1, p2 at one scale per row, as :func:`~harness.oracle.exact.scaled_ints` gives):
+    the normal ``n`` (N, 3), ``den``, the edge functions ``e`` (N, 3) and ``num`` of
+    ``t = num / den``, all exact integers (object arrays)."""
     o, d = I[:, 0:3], I[:, 3:6]
     P = [I[:, 6:9], I[:, 9:12], I[:, 12:15]]
     A = [p - o for p in P]
@@ -381,3 +418,37 @@ def _classify(idx, s, T, code, which, bary, in_plane, in_range):
     bary[idx] = b
     in_plane[idx] = par & (s["num"] == 0)
     in_range[idx] = cross & (s["num"] * s["den"] > 0) & s["t_le_tmax"]
+
+
+def _cross_dd(a, b):
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
+def _dot_dd(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def plane_crossing_dd(O, D, P0, P1, P2) -> tuple[fl.DD, fl.DD]:
+    """``num`` and ``den`` of the exact ``t = num / den`` as double-doubles with running bounds.
+
+    ``num = A_0 . (A_1 x A_2)`` with ``A_i = p_i - o`` and ``den = d . ((p1 - p0) x (p2 -
+    p0))`` (the module's quantities; their quotient is :attr:`TriangleResult.t`), from (N, 3)
+    float64 arrays holding the exact inputs.
+
+    Error bound
+    -----------
+    Each ``A_i`` and edge is an exact :func:`~harness.oracle.filters.two_sum`; every product
+    and sum after it carries the :class:`~harness.oracle.filters.DD` bound (about ``3 u^2``
+    relative per operation, u = 2^-53, on the magnitudes of its operands), so ``|num^ - num|
+    <= err`` with err of order ``30 u^2 sum |A_0a A_1b A_2c|``, and likewise for den.
+    Assumptions: those of :class:`~harness.oracle.filters.DD` for an expression of degree 3
+    (:func:`~harness.oracle.filters.safe_degree`); callers check them and send other rows
+    to the exact tier.
+    """
+    A = [[fl.DD(P[:, k]) - O[:, k] for k in range(3)] for P in (P0, P1, P2)]
+    E1 = [fl.DD(P1[:, k]) - P0[:, k] for k in range(3)]
+    E2 = [fl.DD(P2[:, k]) - P0[:, k] for k in range(3)]
+    nrm = _cross_dd(E1, E2)
+    den = nrm[0] * D[:, 0] + nrm[1] * D[:, 1] + nrm[2] * D[:, 2]
+    num = _dot_dd(A[0], _cross_dd(A[1], A[2]))
+    return num, den

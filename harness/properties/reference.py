@@ -25,28 +25,37 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from contextvars import ContextVar
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
 from gmpy2 import mpq
 
+from harness.oracle import collect_results, filter_failed
 from harness.oracle.exact import mpq_array
 from harness.targets import TargetInfo
 
 from .base import BatchOutcome, Metric, Property, register
 
 __all__ = [
+    "DETAIL",
     "Evaluation",
     "ReferenceProperty",
     "exact_or_none",
     "exact_quotient",
     "exact_ratio",
+    "int_ratio",
     "jsonable",
     "register_reference",
 ]
 
 _VARIANTS = ("faithful", "corrected")
+
+#: False while :meth:`ReferenceProperty.check` runs: an evaluation may then leave out the
+#: per-case ``oracle`` and ``answer`` values that only :meth:`ReferenceProperty.describe_case`
+#: shows (the exact t of every row, say), which can cost more than the verdicts.
+DETAIL: ContextVar[bool] = ContextVar("robustray_detail", default=True)
 _MPQ = type(mpq(0))
 
 
@@ -133,7 +142,16 @@ class ReferenceProperty(Property):
         raise NotImplementedError(f"{type(self).__name__} must implement evaluate()")
 
     def check(self, batch: Any, target: Any) -> BatchOutcome:
-        ev = self.evaluate(batch)
+        token = DETAIL.set(False)
+        try:
+            with collect_results() as asked:
+                ev = self.evaluate(batch)
+        finally:
+            DETAIL.reset(token)
+        if asked:
+            # Every filtered oracle question of the check (docs/design.md section 3), unless
+            # the property reports its own: 1 per case the filter sent to the exact tier.
+            ev.metrics.setdefault("oracle.filter_failed", Metric.of(filter_failed(asked)))
         return BatchOutcome.from_mask(ev.violated, ev.undecided, ev.metrics, ev.score)
 
     def describe_case(self, case: Any, target: Any) -> tuple[dict, dict]:
@@ -173,6 +191,17 @@ def exact_quotient(num: Any, den: Any) -> float:
         return float(num / den)
     except OverflowError:
         return math.inf
+
+
+def int_ratio(a: int, b: int) -> float:
+    """``a / b`` of integers (``a >= 0``) rounded once: 0 or inf for ``b == 0``, +-inf past
+    the float64 range (Python's int true division rounds correctly)."""
+    if b == 0:
+        return math.inf if a else 0.0
+    try:
+        return a / b
+    except OverflowError:
+        return math.inf if b > 0 else -math.inf
 
 
 def exact_ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:

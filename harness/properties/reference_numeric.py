@@ -28,6 +28,8 @@ import robustray.efloat as ef
 import robustray.floats as rf
 import robustray.interval as iv
 from harness.oracle import compare_root, contains, transcendental_enclosed
+from harness.oracle import filters as fl
+from harness.oracle.transcendental import enclosed_filtered
 
 from .base import MEASURE, Metric
 from .reference import Evaluation, ReferenceProperty, exact_or_none, exact_ratio, register_reference
@@ -49,10 +51,15 @@ def exact_positions(low: np.ndarray, high: np.ndarray, ex: np.ndarray) -> np.nda
     """(exact - low) / (high - low) as float64 (computed exactly, rounded once); NaN where an
     endpoint is not finite, the interval is a point, or there is no exact value."""
     out = np.full(low.shape, np.nan)
-    for i, (a, b, x) in enumerate(zip(low.tolist(), high.tolist(), ex.tolist(), strict=True)):
-        if x is None or not (math.isfinite(a) and math.isfinite(b)) or a >= b:
-            continue
-        out[i] = float((x - mpq(a)) / (mpq(b) - mpq(a)))
+    with np.errstate(invalid="ignore"):
+        keep = np.isfinite(low) & np.isfinite(high) & (low < high)
+    keep &= np.array([x is not None for x in ex.tolist()], dtype=bool)
+    idx = np.flatnonzero(keep)
+    if idx.size:
+        a = [mpq(v) for v in low[idx].tolist()]
+        b = [mpq(v) for v in high[idx].tolist()]
+        x = ex[idx].tolist()
+        out[idx] = [float((xi - ai) / (bi - ai)) for xi, ai, bi in zip(x, a, b, strict=True)]
     return out
 
 
@@ -261,24 +268,50 @@ def _roots_contained(lo0, hi0, lo1, hi1, A, B, C, defined) -> np.ndarray:
     return ok
 
 
-def _products_in_range(prec, *pairs) -> np.ndarray:
+def _products_in_range(prec, *pairs) -> tuple[np.ndarray, np.ndarray]:
     """Cases where every exact endpoint product x*y of the given interval pairs is 0 or lies
     in [tiny / u, max]: the "no underflow or overflow" assumption of Kahan's
-    DifferenceOfProducts (its fma residual must be exact) and of everything built on it."""
-    tiny = mpq(float(np.finfo(prec.dtype).tiny)) / mpq(float(prec.unit_roundoff))
-    big = mpq(float(np.finfo(prec.dtype).max))
-    ok = None
+    DifferenceOfProducts (its fma residual must be exact) and of everything built on it.
+    Returns (in range, sent to the exact tier), (N,) bool each.
+
+    Filter: the float64 product ``p = fl(x y)`` is within a relative ``2^-53`` of the exact
+    one when it is normal, so ``2 tiny/u <= |p| <= max / 2`` (or an exact zero factor)
+    certifies the product inside, and ``|p| < tiny/u / 2`` (p subnormal or zero included: the
+    exact product is then below the least normal) or ``|p| > 2 max`` certifies it outside
+    (an overflowed ``p`` of float64 operands is left to the exact tier); only products
+    within a factor 2 of either end are compared exactly (``mpq``), and every product under
+    :func:`harness.oracle.force_exact`."""
+    tiny_f = float(np.finfo(prec.dtype).tiny) / float(prec.unit_roundoff)  # a power of two
+    big_f = float(np.finfo(prec.dtype).max)
+    tiny, big = mpq(tiny_f), mpq(big_f)
+    forced = fl.exact_forced()
+    ok = sent = None
     for x, y in pairs:
         for ex in (np.asarray(x.low), np.asarray(x.high)):
             for ey in (np.asarray(y.low), np.asarray(y.high)):
                 fin = np.isfinite(ex) & np.isfinite(ey)
-                px = exact_or_none(np.where(fin, ex, 0).astype(prec.dtype))
-                py = exact_or_none(np.where(fin, ey, 0).astype(prec.dtype))
-                good = fin & np.array(
-                    [p == 0 or tiny <= abs(p) <= big for p in (px * py).tolist()], dtype=bool
-                )
+                x64 = np.where(fin, ex, 0).astype(prec.dtype).astype(np.float64)
+                y64 = np.where(fin, ey, 0).astype(prec.dtype).astype(np.float64)
+                with np.errstate(all="ignore"):
+                    mag = np.abs(x64 * y64)
+                zero = (x64 == 0) | (y64 == 0)
+                inside = zero | ((mag >= 2 * tiny_f) & (mag <= big_f / 2))
+                outside = ~zero & ((mag < tiny_f / 2) | (mag > 2 * big_f))
+                if forced:
+                    good = np.zeros_like(fin)
+                    near = np.flatnonzero(fin)
+                else:
+                    good = fin & inside
+                    near = np.flatnonzero(fin & ~(inside | outside))
+                if near.size:
+                    px = exact_or_none(x64[near])
+                    py = exact_or_none(y64[near])
+                    good[near] = [p == 0 or tiny <= abs(p) <= big for p in (px * py).tolist()]
                 ok = good if ok is None else ok & good
-    return ok
+                asked = np.zeros(fin.shape, dtype=bool)
+                asked[near] = True
+                sent = asked if sent is None else sent | asked
+    return ok, sent
 
 
 @dataclass
@@ -320,8 +353,11 @@ def _enclosure_outcome(ops: list[_Op], n: int) -> Evaluation:
     measure = MEASURE.get()  # off in Property.violates: the metrics are most of the time
     for op in ops:
         if op.kind == "transcendental":
-            ok, und = _transcendental_contained(op.low, op.high, op.exact, op.defined)
+            ok, und, sent = _transcendental_contained(op.low, op.high, op.exact, op.defined)
             undecided |= und
+            if measure:
+                name = f"oracle.filter_failed.{op.name}"
+                metrics[name] = Metric.of(sent[op.defined].astype(np.int64))
         elif op.kind == "sqrt":
             ok = _sqrt_contained(op.low, op.high, op.exact, op.defined)
         elif op.kind == "roots":
@@ -362,15 +398,25 @@ def _enclosure_outcome(ops: list[_Op], n: int) -> Evaluation:
 
 def _transcendental_contained(low, high, operand, defined):
     """Per case, :func:`transcendental_enclosed` of the result [low, high] for the operand
-    interval; ``operand`` is (fn, operand_low, operand_high). Returns (ok, undecided)."""
+    interval; ``operand`` is (fn, operand_low, operand_high). Returns (ok, undecided, sent
+    to the exact tier): the double-double filter
+    (:func:`~harness.oracle.transcendental.enclosed_filtered`) decides first, mpmath the
+    rest (every case under :func:`harness.oracle.force_exact`)."""
     fn, olo, ohi = operand
     lo, hi = np.asarray(low).ravel(), np.asarray(high).ravel()
     olo, ohi = np.asarray(olo).ravel(), np.asarray(ohi).ravel()
     ok = np.ones(len(lo), dtype=bool)
     und = np.zeros(len(lo), dtype=bool)
-    for i in np.flatnonzero(defined):
+    rows = np.flatnonzero(defined)
+    exact_tier = np.zeros(len(lo), dtype=bool)
+    if rows.size and not fl.exact_forced():
+        enc, dec = enclosed_filtered(fn, olo[rows], ohi[rows], lo[rows], hi[rows])
+        ok[rows[dec]] = enc[dec]
+        rows = rows[~dec]
+    exact_tier[rows] = True
+    for i in rows:
         ok[i], und[i] = transcendental_enclosed(fn, olo[i], ohi[i], lo[i], hi[i])
-    return ok | und, und
+    return ok | und, und, exact_tier
 
 
 def _enclosure_scores(ops: list[_Op], n: int, rows: np.ndarray | None = None) -> np.ndarray:
@@ -565,7 +611,14 @@ class IntervalEnclosure(ReferenceProperty):
     )
     families = ("interval_operands",)
     family_params = {"interval_operands": {"arity": 4}}
-    metrics = EFloatEnclosure.metrics
+    metrics = {
+        **EFloatEnclosure.metrics,
+        "oracle.filter_failed.<fn>": "1 per Sin, Cos or ACos case whose enclosure the "
+        "double-double filter left to mpmath",
+        "oracle.filter_failed.products_in_range": "1 per case with an endpoint product "
+        "(DifferenceOfProducts, SumOfProducts, Quadratic) the float64 range filter left to "
+        "mpq",
+    }
     score_description = EFloatEnclosure.score_description
 
     def _dop(self) -> Callable:
@@ -626,7 +679,7 @@ class IntervalEnclosure(ReferenceProperty):
             prod = xa * mpq(0.25)
             normal = np.array([p == 0 or abs(p) >= tiny for p in prod], dtype=bool)
             op("mul_pow2", iv.mul_pow2(s, a), prod, normal)
-            in_range = _products_in_range(prec, (a, b), (c, d))
+            in_range, sent = _products_in_range(prec, (a, b), (c, d))
             op("difference_of_products", dop(a, b, c, d), xa * xb - xc * xd, in_range)
             op("sum_of_products", sop(a, b, c, d), xa * xb + xc * xd, in_range)
             op("sum_squares", iv.sum_squares(a, b, c), xa * xa + xb * xb + xc * xc)
@@ -650,7 +703,7 @@ class IntervalEnclosure(ReferenceProperty):
             bt = iv.Interval(b.low, bt_hi, prec)
             z = iv.Interval(-np.asarray(a.low), None, prec)
             w = iv.Interval(-bt_hi, None, prec)
-            tie_ok = _products_in_range(prec, (a, bt), (z, w))
+            tie_ok, sent_tie = _products_in_range(prec, (a, bt), (z, w))
             op(
                 "difference_of_products_near_tie",
                 dop(a, bt, z, w),
@@ -690,11 +743,15 @@ class IntervalEnclosure(ReferenceProperty):
                 )
             # Quadratic, with the exact picks as the coefficients of the equation to solve.
             four_a = iv.mul_pow2(prec.type(4), a)
-            claimed = _products_in_range(prec, (b, b), (four_a, c))
+            claimed, sent_quadratic = _products_in_range(prec, (b, b), (four_a, c))
             ops.append(_quadratic_op(iv.quadratic(a, b, c), (xa, xb, xc), nz[0], claimed))
         ev = _enclosure_outcome(ops, n)
         ev.score = _enclosure_scores(ops, n, np.flatnonzero(ev.violated))
         ev.metrics["excluded.products_out_of_range"] = Metric.of((~in_range).astype(np.int64))
+        if MEASURE.get():
+            ev.metrics["oracle.filter_failed.products_in_range"] = Metric.of(
+                (sent | sent_tie | sent_quadratic).astype(np.int64)
+            )
         ev.oracle = {"a": xa, "b": xb, "c": xc, "d": xd}
         if scores:
             ev.oracle["enclosure_score"] = _enclosure_scores(ops, n)
