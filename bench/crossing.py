@@ -32,13 +32,12 @@ import argparse
 import glob
 import json
 import statistics
-import time
 from collections import Counter
 from pathlib import Path
 
 import numpy as np
 
-from harness.commands.bench import load_average
+from harness.bench import CLOCKS, add_clock_argument, load_average
 from harness.families import CaseBatch, gen
 from harness.oracle import crossing
 from harness.oracle.crossing import KINDS, NO_WINDING, REASONS
@@ -65,7 +64,7 @@ def _run(batch: CaseBatch, **kw):
 
 
 def speed(args) -> None:
-    clock = time.process_time if args.clock == "cpu" else time.perf_counter
+    clock = CLOCKS[args.clock]
     print(
         f"crossing() on {args.n:,} {args.family} cases ({args.clock} clock, median of "
         f"{args.repeats} runs)"
@@ -146,7 +145,7 @@ def findings(args) -> None:
 
 
 def prop_speed(args) -> None:
-    clock = time.process_time if args.clock == "cpu" else time.perf_counter
+    clock = CLOCKS[args.clock]
     load_catalogue()
     prop = get_property(args.property)
     print(
@@ -192,12 +191,7 @@ def main() -> None:
         default=["robustray", "mt32", "embree"],
         help="targets (property)",
     )
-    ap.add_argument(
-        "--clock",
-        choices=["wall", "cpu"],
-        default="wall",
-        help="cpu: this process's CPU time (steadier on a loaded machine)",
-    )
+    add_clock_argument(ap)
     args = ap.parse_args()
     if args.n is None:
         args.n = {"speed": 100_000, "property": 20_000}.get(args.what, 5_000)

@@ -22,7 +22,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from fractions import Fraction
 from pathlib import Path
-from typing import ClassVar
+from typing import Any, ClassVar
 
 from harness.exitcodes import OK, VIOLATIONS
 from harness.results import PropertyRow, Summary, distinct_labels, read_records, read_summary
@@ -98,6 +98,7 @@ class MetricChange:
 
     @property
     def changed(self) -> bool:
+        """Whether the metric's max or mean moved."""
         return self.old_max != self.new_max or self.old_mean != self.new_mean
 
     def means(self) -> tuple[str, str]:
@@ -126,14 +127,17 @@ class RowChange:
 
     @property
     def shown(self) -> str:
+        """The target as a table shows it: its label, else its spec."""
         return self.label or self.target
 
     @property
     def old_status(self) -> str:
+        """The old run's status, ``-`` where the row is new."""
         return "-" if self.old is None else self.old.status
 
     @property
     def new_status(self) -> str:
+        """The new run's status, ``-`` where the row is gone."""
         return "-" if self.new is None else self.new.status
 
     def cells(self) -> tuple[str, ...]:
@@ -182,18 +186,21 @@ class Comparison:
 
     @property
     def regressions(self) -> list[RowChange]:
+        """The rows whose verdict got worse."""
         return [r for r in self.rows if r.kind == "regression"]
 
     @property
     def exit_code(self) -> int:
+        """VIOLATIONS when anything regressed, else OK."""
         return VIOLATIONS if self.regressions else OK
 
     def verdict(self) -> str:
+        """One line: how many regressions."""
         n = len(self.regressions)
         return f"{n} regression(s)" if n else "no regression"
 
 
-def _metric_values(data: dict | None) -> tuple[float | None, Fraction | None]:
+def _metric_values(data: dict[str, Any] | None) -> tuple[float | None, Fraction | None]:
     if data is None:
         return None, None
     from harness.properties import Metric

@@ -43,6 +43,7 @@ not parse as a record means that the file was edited or damaged: that is a
 
 from __future__ import annotations
 
+import builtins
 import json
 import math
 import os
@@ -132,6 +133,7 @@ class WorstViolation:
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any] | None) -> WorstViolation | None:
+        """The stored worst violation; None when the row has none."""
         if data is None:
             return None
         return cls(
@@ -175,6 +177,7 @@ class PropertyRow:
 
     @property
     def key(self) -> tuple[str, str]:
+        """(property id, target): a row's identity across runs."""
         return (self.id, self.target)
 
     @property
@@ -299,6 +302,7 @@ class TargetRecord:
 
     @classmethod
     def from_json(cls, target: str, data: Mapping[str, Any]) -> TargetRecord:
+        """The record summary.json keeps of ``target``."""
         name = str(data.get("name") or _spec_label(target))
         return cls(
             id=target,
@@ -329,6 +333,7 @@ class Summary:
     target_info: dict[str, TargetRecord] = field(default_factory=dict)
 
     def row(self, prop: str, target: str) -> PropertyRow | None:
+        """The row of ``prop`` on ``target``, or None."""
         for r in self.rows:
             if r.key == (prop, target):
                 return r
@@ -447,16 +452,20 @@ class BatchRecord:
     elapsed: float | None
     data: dict[str, Any] = field(repr=False, default_factory=dict)
 
-    @property
+    # builtins.property: the field ``property`` above shadows the name in the class body.
+    @builtins.property
     def cases(self) -> int:
+        """Cases the batch checked."""
         return int(self.outcome["cases"])
 
-    @property
+    @builtins.property
     def violations(self) -> int:
+        """Violations the batch found."""
         return int(self.outcome["violations"])
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> BatchRecord:
+        """The record of one results.jsonl line."""
         elapsed = data.get("elapsed")
         return cls(
             kind=str(data["kind"]),

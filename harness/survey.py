@@ -97,10 +97,12 @@ class SurveyResult:
 
     @property
     def root(self) -> Path:
+        """The survey's results directory."""
         return self.campaign.root
 
     @property
     def summary(self) -> Summary:
+        """The survey's summary.json, read through the results model."""
         return Summary.from_json(self.campaign.summary)
 
     @property

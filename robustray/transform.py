@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._validate import as_float_array, as_vectors
 from .eft import inner_product
 from .errors import InvalidArgument, PrecisionMismatch, describe
 from .precision import FLOAT64, Precision, resolve_precision
+from .validate import as_float_array, as_vectors
 
 __all__ = ["Transform", "compose", "look_at", "rotate", "scale", "translate"]
 
@@ -166,7 +166,7 @@ class Transform:
             np.array_equal(self.m, other.m) and np.array_equal(self.m_inv, other.m_inv)
         )
 
-    __hash__ = None  # mutable-looking numpy payload; compare with ==
+    __hash__ = None  # type: ignore[assignment]  # mutable-looking numpy payload; compare with ==
 
     # -- algebra ---------------------------------------------------------------------------
 

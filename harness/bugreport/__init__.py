@@ -44,15 +44,21 @@ from harness.targets import ECOSYSTEM_TARGETS, split_spec
 from robustray.errors import InvalidArgument, describe
 
 __all__ = [
+    "MUST_HIT",
     "WRITER_MODULES",
     "Call",
     "Exact",
     "Stored",
     "Writer",
     "exact_answers",
+    "found_by",
     "load_stored",
+    "markdown",
     "render",
+    "script",
+    "title",
     "write_report",
+    "writer_for",
 ]
 
 #: Ecosystem built-in target -> the writer module that knows its library.
@@ -125,14 +131,17 @@ class Stored:
 
     @property
     def origins(self) -> np.ndarray:
+        """The ray origins of every recorded call, in order."""
         return np.concatenate([c.origins for c in self.calls])
 
     @property
     def directions(self) -> np.ndarray:
+        """The ray directions of every recorded call, in order."""
         return np.concatenate([c.directions for c in self.calls])
 
     @property
     def tmax(self) -> np.ndarray:
+        """The tmax of every recorded call, in order."""
         return np.concatenate([c.tmax for c in self.calls])
 
 
@@ -371,6 +380,7 @@ def _exact_literal(stored: Stored, exact: Exact) -> str:
 
 
 def title(stored: Stored, writer: Writer) -> str:
+    """The bug report's title: the library, the failing claim and the target."""
     claim = stored.data.get("property", "?")
     return f"{writer.library}: {claim} fails ({stored.target})"
 

@@ -9,8 +9,11 @@ import os
 import signal
 import sys
 
+__all__ = ["main"]
+
 
 def main() -> None:
+    """Collect the listed process groups until end of input, then kill those still listed."""
     for sig in (signal.SIGINT, signal.SIGHUP, signal.SIGTERM):
         signal.signal(sig, signal.SIG_IGN)
     groups: set[int] = set()

@@ -26,6 +26,8 @@ class ResultsNotWritable(CampaignError):
 
     @classmethod
     def of(cls, path: object, exc: OSError, what: str = "write") -> ResultsNotWritable:
+        """The error for the OSError ``exc`` raised on ``what``-ing ``path``, naming the file,
+        the reason and the fix."""
         why = exc.strerror or str(exc)
         return cls(
             f"cannot {what} {path}: {why}; free space or make the directory writable, then "

@@ -42,7 +42,15 @@ from .errors import CampaignError
 from .jsonio import dumps
 from .procs import Reaper, kill_group
 
-__all__ = ["SAFE_PATH", "Event", "Pool"]
+__all__ = [
+    "HARNESS_TIME_LIMIT",
+    "KILL_GRACE",
+    "LOG_TAIL",
+    "SAFE_PATH",
+    "STARTUP_TIMEOUT",
+    "Event",
+    "Pool",
+]
 
 #: Seconds a fresh worker may take to import numpy, the harness and the plugins.
 STARTUP_TIMEOUT = 120.0
@@ -200,6 +208,7 @@ class Pool:
         return events
 
     def close(self) -> None:
+        """Stop idle workers politely, then kill every worker still alive."""
         for h in self._handles:
             try:
                 if h.alive() and h.job_id is None:

@@ -300,13 +300,7 @@ class _Run:
 
         # The loader's own probe scene (read, never redefined here, so the stored case is
         # exactly what the target was given).
-        from harness.targets.info import (
-            _PROBE_DIRECTIONS,
-            _PROBE_FACES,
-            _PROBE_ORIGINS,
-            _PROBE_TMAX,
-            _PROBE_VERTICES,
-        )
+        from harness.targets import info
         from robustray.precision import FLOAT32
 
         case = CaseBatch(
@@ -315,11 +309,11 @@ class _Run:
             seed=0,
             batch_index=0,
             prec=FLOAT32,
-            vertices=_PROBE_VERTICES[None].copy(),
-            faces=_PROBE_FACES.copy(),
-            origins=_PROBE_ORIGINS[None].copy(),
-            directions=_PROBE_DIRECTIONS[None].copy(),
-            tmax=_PROBE_TMAX[None].copy(),
+            vertices=info.PROBE_VERTICES[None].copy(),
+            faces=info.PROBE_FACES.copy(),
+            origins=info.PROBE_ORIGINS[None].copy(),
+            directions=info.PROBE_DIRECTIONS[None].copy(),
+            tmax=info.PROBE_TMAX[None].copy(),
             must_hit=np.array([[True, False]]),
         ).to_json()
         prop_id = _RUNNER_PROPERTY[fault["kind"]]

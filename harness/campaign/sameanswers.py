@@ -86,6 +86,7 @@ class Recorder:
         self.capabilities = getattr(target, "capabilities", None)
 
     def build(self, vertices: np.ndarray, faces: np.ndarray) -> _RecordingIntersector:
+        """The target's intersector for one scene, with its calls recorded."""
         return _RecordingIntersector(
             self._target.build(vertices, faces), vertices, faces, self.calls
         )

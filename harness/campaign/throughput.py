@@ -54,7 +54,9 @@ from .pool import SAFE_PATH
 from .procs import Reaper, die_with_parent, kill_group
 
 __all__ = [
+    "DEFAULT_TIMEOUT",
     "FORMAT_VERSION",
+    "MIN_RUN_SECONDS",
     "STANDARD_RAYS",
     "STANDARD_SEED",
     "load",

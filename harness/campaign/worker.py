@@ -54,7 +54,7 @@ from .registry import get_family, import_plugins, load_target, precision_named, 
 from .sameanswers import compare_case
 from .shrink import shrink_json
 
-__all__ = ["OUTPUT_CAP", "SELF_KILL_AFTER", "worker_main"]
+__all__ = ["OUTPUT_CAP", "SELF_KILL_AFTER", "cap_output", "main", "worker_main"]
 
 #: Bytes of a job's stdout and stderr kept in workers/worker-N.out; the rest is discarded.
 OUTPUT_CAP = 1 << 20

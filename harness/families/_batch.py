@@ -107,7 +107,7 @@ def _float_error(text: object, dtype: np.dtype, where: str) -> InvalidArgument |
     return InvalidArgument(f"{where}={text!r} {why}; stored floats are exact")
 
 
-def _floats_from_hex(stored: list, dtype: np.dtype, where: str) -> np.ndarray:
+def _floats_from_hex(stored: list[Any], dtype: np.dtype, where: str) -> np.ndarray:
     """The hex floats ``stored`` as an array of ``dtype``, each checked by :func:`_float_error`.
 
     The fast path is float.fromhex plus a round trip: a string that float.hex() writes back
@@ -171,7 +171,8 @@ def array_from_json(d: Mapping[str, Any], where: str = "array") -> np.ndarray:
         )
     if dtype.kind == "f":
         return _floats_from_hex(stored, dtype, f"{where}.hex").reshape(shape)
-    lo, hi = (0, 1) if dtype.kind == "b" else (np.iinfo(dtype).min, np.iinfo(dtype).max)
+    info = None if dtype.kind == "b" else np.iinfo(dtype)  # type: ignore[type-var]
+    lo, hi = (0, 1) if info is None else (int(info.min), int(info.max))
     for i, v in enumerate(stored):
         if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
             raise InvalidArgument(
@@ -216,7 +217,9 @@ def _identity_to_json(batch: CaseBatch | OperandBatch) -> dict[str, Any]:
     }
 
 
-def _identity_from_json(d: Mapping[str, Any] | str, kind: str) -> tuple[Mapping, dict]:
+def _identity_from_json(
+    d: Mapping[str, Any] | str, kind: str
+) -> tuple[Mapping[str, Any], dict[str, Any]]:
     """The parsed record of a ``kind`` batch and its identity fields (constructor keywords);
     InvalidArgument names a field that is missing or of the wrong type."""
     if isinstance(d, str):
@@ -377,9 +380,9 @@ class CaseBatch:
                 if level is None:
                     level = "ray" if a.shape[:2] == (s, r) and a.ndim >= 2 else "scene"
                     self.meta_levels[k] = level
-                want = (s, r) if level == "ray" else (s,)
-                if a.shape[: len(want)] != want:
-                    raise InvalidArgument(f"meta/extras {k}={describe(a)} must start with {want}")
+                lead = (s, r) if level == "ray" else (s,)
+                if a.shape[: len(lead)] != lead:
+                    raise InvalidArgument(f"meta/extras {k}={describe(a)} must start with {lead}")
         for k, a in self.extras.items():
             if a.dtype != dt:
                 raise InvalidArgument(f"extras {k}={describe(a)} must have dtype {prec.name}")
@@ -479,12 +482,12 @@ class CaseBatch:
     def from_json(cls, d: Mapping[str, Any] | str) -> CaseBatch:
         d, identity = _identity_from_json(d, "CaseBatch")
         arrays = _arrays_from_json(d, "arrays")
+        fields: dict[str, Any] = {**identity, **arrays}
         return cls(
-            **identity,
             meta=_arrays_from_json(d, "meta"),
             extras=_arrays_from_json(d, "extras"),
             meta_levels=_levels_from_json(d.get("meta_levels")),
-            **arrays,
+            **fields,
         )
 
 

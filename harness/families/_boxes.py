@@ -259,6 +259,7 @@ def box_graze_build(draws, params, prec):
     )
 
 
+#: The families this module declares (collected by harness.families.FAMILIES).
 FAMILIES = (
     *[
         Family(

@@ -270,6 +270,7 @@ def offset_build(draws, params, prec):
     }
 
 
+#: The families this module declares (collected by harness.families.FAMILIES).
 FAMILIES = (
     Family(
         "interval_operands",

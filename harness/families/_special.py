@@ -266,6 +266,7 @@ def degenerate_build(draws, params, prec):
     return scene_parts(verts, ONE_TRIANGLE, origins, directions, tmax, must, meta)
 
 
+#: The families this module declares (collected by harness.families.FAMILIES).
 FAMILIES = (
     Family(
         "far",

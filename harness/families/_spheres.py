@@ -230,6 +230,7 @@ def sphere_far_build(draws, params, prec):
     )
 
 
+#: The families this module declares (collected by harness.families.FAMILIES).
 FAMILIES = (
     Family(
         "sphere_tangent",

@@ -303,6 +303,7 @@ def axis_build(draws, params, prec):
     return scene_parts(tri, ONE_TRIANGLE, origins, directions, tmax, must, meta)
 
 
+#: The families this module declares (collected by harness.families.FAMILIES).
 FAMILIES = (
     Family(
         "random",

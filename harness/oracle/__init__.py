@@ -44,6 +44,7 @@ __all__ = [
     "collect_results",
     "compare_root",
     "contains",
+    "crossing",
     "evaluate",
     "exact",
     "exact_product",

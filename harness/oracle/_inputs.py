@@ -1,35 +1,39 @@
 """Argument checking and broadcasting shared by the oracle's public functions.
 
 Every oracle function takes float32 or float64 arrays (one precision per call, no silent
-promotion: robustray._validate), broadcasts them over N rays, and works internally on float64
+promotion: robustray.validate), broadcasts them over N rays, and works internally on float64
 copies. Converting float32 to float64 is exact, so the float64 copies denote the same rationals
 as the inputs (docs/design.md section 3.1: every finite float is an exact dyadic rational).
 """
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from robustray import InvalidArgument, Precision, resolve_precision
+from robustray.errors import describe
 
 # The library's own argument checks, so that the oracle rejects bad input with the same
-# messages as the kernels it judges. This is the oracle's one import of a private robustray
-# module: robustray does not export these checks.
-from robustray._validate import as_float_array, as_vectors
-from robustray.errors import describe
+# messages as the kernels it judges.
+from robustray.validate import as_float_array, as_vectors
 
 __all__ = ["Prepared", "as_float_array", "prepare"]
 
 
 class Prepared:
-    """Broadcast float64 copies of the inputs of one call (attributes named like the args)."""
+    """Broadcast float64 copies of the inputs of one call (attributes named like the args);
+    an optional scalar the caller did not give is None."""
 
-    def __init__(self, prec: Precision, n: int, arrays: dict[str, np.ndarray]):
+    def __init__(self, prec: Precision, n: int, arrays: dict[str, np.ndarray | None]):
         self.prec = prec
         self.n = n
         self.arrays = arrays
 
-    def __getitem__(self, name: str) -> np.ndarray:
+    def __getitem__(self, name: str) -> Any:
+        # An (N, 3) or (N,) float64 array, or None: the caller knows which of its inputs are
+        # optional.
         return self.arrays[name]
 
 
@@ -47,7 +51,7 @@ def prepare(
     present = {k: v for k, v in {**vectors, **scalars}.items() if v is not None}
     prec = resolve_precision(prec, **present)
     vec = {k: as_vectors(v, k, prec) for k, v in vectors.items()}
-    sca = {}
+    sca: dict[str, np.ndarray | None] = {}
     for k, v in scalars.items():
         if v is None:
             sca[k] = None
@@ -68,9 +72,9 @@ def prepare(
             "or a single shared row"
         )
     n = distinct.pop() if distinct else 1
-    out: dict[str, np.ndarray] = {}
+    out: dict[str, np.ndarray | None] = {}
     for k, a in vec.items():
         out[k] = np.ascontiguousarray(np.broadcast_to(a, (n, 3)), dtype=np.float64)
-    for k, a in sca.items():
-        out[k] = None if a is None else np.ascontiguousarray(np.broadcast_to(a, (n,)), np.float64)
+    for k, x in sca.items():
+        out[k] = None if x is None else np.ascontiguousarray(np.broadcast_to(x, (n,)), np.float64)
     return Prepared(prec, n, out)

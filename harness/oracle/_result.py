@@ -5,20 +5,21 @@ from __future__ import annotations
 from collections.abc import Iterator
 from contextlib import contextmanager
 from contextvars import ContextVar
+from typing import Any
 
 import numpy as np
 
 __all__ = ["FilterStatsMixin", "collect_results", "filter_failed", "filter_stats"]
 
-_COLLECTED: ContextVar[list | None] = ContextVar("robustray_oracle_results", default=None)
+_COLLECTED: ContextVar[list[Any] | None] = ContextVar("robustray_oracle_results", default=None)
 
 
 @contextmanager
-def collect_results() -> Iterator[list]:
+def collect_results() -> Iterator[list[Any]]:
     """Within the block, every oracle result made (with filter statistics) is appended to
     the list it yields: how a property reports the filter-failure rate of every oracle
     question its check asked, whichever function asked it."""
-    got: list = []
+    got: list[Any] = []
     token = _COLLECTED.set(got)
     try:
         yield got
@@ -26,7 +27,7 @@ def collect_results() -> Iterator[list]:
         _COLLECTED.reset(token)
 
 
-def filter_failed(results: list) -> np.ndarray:
+def filter_failed(results: list[Any]) -> np.ndarray:
     """1 (int64) per finite case of ``results`` that the float filter sent to the exact
     tier, 0 per case it decided, concatenated."""
     parts = [~r.filter_decided[~r.nonfinite] for r in results]
@@ -47,7 +48,7 @@ class FilterStatsMixin:
         if got is not None:
             got.append(self)
 
-    def stats(self) -> dict:
+    def stats(self) -> dict[str, Any]:
         """Counts of cases decided by the filter, by the exact tier, and left undecided.
 
         ``filter_failure_rate`` is the fraction of finite cases the filter sent to the exact
@@ -74,9 +75,15 @@ class FilterStatsMixin:
         }
 
 
-def filter_stats(*results: FilterStatsMixin) -> dict:
+def filter_stats(*results: FilterStatsMixin) -> dict[str, Any]:
     """Merged :meth:`FilterStatsMixin.stats` of several oracle results (of any kind)."""
-    total = {"cases": 0, "nonfinite": 0, "filter_decided": 0, "exact_decided": 0, "undecided": 0}
+    total: dict[str, Any] = {
+        "cases": 0,
+        "nonfinite": 0,
+        "filter_decided": 0,
+        "exact_decided": 0,
+        "undecided": 0,
+    }
     forced = False
     for r in results:
         s = r.stats()

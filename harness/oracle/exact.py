@@ -31,6 +31,7 @@ __all__ = [
     "exact_sum",
     "mpq_array",
     "scaled_ints",
+    "scaled_ints_and_scale",
     "sign_of",
     "to_float64",
     "transform_point",

@@ -62,6 +62,7 @@ import os
 from collections.abc import Iterator
 from contextlib import contextmanager
 from contextvars import ContextVar
+from typing import cast
 
 import numpy as np
 
@@ -69,11 +70,15 @@ __all__ = [
     "DD",
     "ENV_FORCE_EXACT",
     "U",
+    "Value",
     "add",
+    "certify_zero",
+    "cross3",
     "decided",
     "div_exact",
+    "dot3",
+    "exact",
     "exact_forced",
-    "certify_zero",
     "force_exact",
     "grid_exponent",
     "mul",
@@ -94,6 +99,8 @@ _INFLATE = 1.0 + 2.0**-45
 _LOW = 2.0**-150
 _HIGH = 2.0**200
 
+#: A filtered value: its float64 approximation and the rigorous bound on its error (None
+#: where the value is exact).
 Value = tuple[np.ndarray, np.ndarray | None]
 
 
@@ -103,7 +110,7 @@ def safe_rows(*arrays: np.ndarray, float32: bool) -> np.ndarray:
     ``arrays`` are float64 arrays of shape (N,) or (N, k) holding the case's inputs (already
     widened from the working precision; ``float32`` says whether they came from float32).
     """
-    ok = None
+    ok: np.ndarray | None = None
     for a in arrays:
         mag = np.abs(a)
         good = mag <= _HIGH
@@ -112,6 +119,7 @@ def safe_rows(*arrays: np.ndarray, float32: bool) -> np.ndarray:
         if good.ndim == 2:
             good = good.all(axis=1)
         ok = good if ok is None else ok & good
+    assert ok is not None, "safe_rows takes at least one array"
     return ok
 
 
@@ -168,7 +176,7 @@ def mul(x: Value, y: Value) -> Value:
     return v, e
 
 
-def div_exact(x: Value, y: np.ndarray) -> Value:
+def div_exact(x: Value, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Rounded quotient by an exact nonzero divisor, with its error bound."""
     xv, ex = x
     v = xv / y
@@ -299,7 +307,7 @@ def safe_degree(*arrays: np.ndarray, degree: int, float32: bool) -> np.ndarray:
         if good.ndim == 2:
             good = good.all(axis=1)
         ok = good if ok is None else ok & good
-    return ok
+    return cast(np.ndarray, ok)  # callers pass at least one array
 
 
 # ---------------------------------------------------------------------------------------------
@@ -321,7 +329,7 @@ def grid_exponent(*arrays: np.ndarray) -> np.ndarray:
         _, tz = np.frexp(low.astype(np.float64))  # low = 2^(tz - 1): exact
         bit = np.where(mant != 0, e.astype(np.int64) - 54 + tz, _NO_BIT).min(axis=1)
         g = bit if g is None else np.minimum(g, bit)
-    return g
+    return cast(np.ndarray, g)  # callers pass at least one array
 
 
 def zero_threshold(g: np.ndarray, low_degree: int, high_degree: int) -> np.ndarray:
@@ -401,6 +409,7 @@ class DD:
 
     @staticmethod
     def of(x: DD | np.ndarray) -> DD:
+        """``x`` as a double-double (a float64 array gets a zero low part)."""
         return x if isinstance(x, DD) else DD(np.asarray(x, dtype=np.float64))
 
     def __neg__(self) -> DD:

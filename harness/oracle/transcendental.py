@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from fractions import Fraction
-from typing import Any
+from typing import Any, SupportsFloat, cast
 
 import numpy as np
 from gmpy2 import mpq
@@ -34,9 +34,9 @@ __all__ = [
     "transcendental_enclosed",
 ]
 
-#: Working precision (bits) of the first evaluation, and the cap past which a comparison is
-#: reported undecided.
+#: Working precision (bits) of the first evaluation.
 TRIG_START_BITS = 200
+#: The precision (bits) past which a comparison is reported undecided.
 TRIG_MAX_BITS = 6400
 
 _TRIG_EXACT = {("sin", 0): mpq(0), ("cos", 0): mpq(1), ("acos", 1): mpq(0)}
@@ -91,11 +91,11 @@ def certified_sign(fn: str, x: object, bound: object) -> int | None:
 
     Returns -1, 0 or +1, or None when the cap (:data:`TRIG_MAX_BITS`) is reached undecided.
     """
-    x, b = mpq(x), mpq(bound)
-    special = _TRIG_EXACT.get((fn, x))
+    xq, b = mpq(x), mpq(bound)
+    special = _TRIG_EXACT.get((fn, xq))
     if special is not None:
         return (special > b) - (special < b)
-    return _sign_of_difference(lambda bits: (_mp_eval(fn, x, bits + 16), _mp_rational(b)))
+    return _sign_of_difference(lambda bits: (_mp_eval(fn, xq, bits + 16), _mp_rational(b)))
 
 
 def certified_pi_multiple_sign(k: mpq, x: object) -> int | None:
@@ -109,7 +109,11 @@ def certified_pi_multiple_sign(k: mpq, x: object) -> int | None:
 
 
 def transcendental_enclosed(
-    fn: str, low: object, high: object, res_low: object, res_high: object
+    fn: str,
+    low: SupportsFloat,
+    high: SupportsFloat,
+    res_low: SupportsFloat,
+    res_high: SupportsFloat,
 ) -> tuple[bool, bool]:
     """Whether [res_low, res_high] contains {f(x) : x in [low, high]} (acos: x also in
     [-1, 1]), decided exactly. Returns (enclosed, undecided); undecided cases are not passes.
@@ -205,7 +209,7 @@ def _series(r2: fl.DD, coeffs) -> fl.DD:
     for hi, lo, err in reversed(coeffs):
         c = fl.DD(np.full(r2.hi.shape, hi), np.full(r2.hi.shape, lo), np.full(r2.hi.shape, err))
         acc = c if acc is None else acc * r2 + c
-    return acc
+    return cast(fl.DD, acc)  # coeffs is never empty
 
 
 def _with_extra_error(x: fl.DD, extra: np.ndarray) -> fl.DD:
@@ -249,7 +253,7 @@ def sin_cos_dd(x: np.ndarray) -> tuple[fl.DD, fl.DD, np.ndarray]:
     r2 = r * r
     sin_r = r * _series(r2, _SIN_C)
     cos_r = _series(r2, _COS_C)
-    mag = np.abs(r.hi) + np.abs(r.lo) + r_err
+    mag = np.abs(r.hi) + np.abs(cast(np.ndarray, r.lo)) + r_err  # a difference has a low part
     # r's own error is already inside sin_r (products propagate it) and enters cos only
     # through r2, which also propagates it: nothing more to add for it. The truncated tails:
     sin_r = _with_extra_error(sin_r, mag**31 * _SIN_REST * (1 + 2.0**-40))
@@ -314,7 +318,7 @@ def enclosed_filtered(fn: str, low, high, res_low, res_high) -> tuple[np.ndarray
 
     def settle(mask: np.ndarray, value: bool | np.ndarray, known: bool = True) -> None:
         m = mask & open_
-        enclosed[m] = value if np.isscalar(value) else value[m]
+        enclosed[m] = value if np.isscalar(value) else cast(np.ndarray, value)[m]
         decided[m] = known
         open_[m] = False
 

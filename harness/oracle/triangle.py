@@ -17,6 +17,7 @@ edge 1 joins p2 and p0, edge 2 joins p0 and p1.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from gmpy2 import mpq
@@ -92,7 +93,7 @@ class TriangleResult(FilterStatsMixin):
     forced_exact: bool
     precision: Precision
     _rows: np.ndarray = field(repr=False)
-    _cache: dict = field(default_factory=dict, repr=False)
+    _cache: dict[str, Any] = field(default_factory=dict, repr=False)
 
     @property
     def kind(self) -> np.ndarray:
@@ -101,6 +102,7 @@ class TriangleResult(FilterStatsMixin):
 
     @property
     def hit(self) -> np.ndarray:
+        """Rays whose exact crossing lies on the closed triangle within the ray's range."""
         return (self.code >= INTERIOR) & (self.code <= VERTEX) & self.in_range
 
     @property
@@ -259,11 +261,11 @@ def ray_triangle(
             if not cand.size:
                 continue
             if cand.size < Tc.size:
-                sel = [a[part][cand] for a in (O, D, P0, P1, P2)]
+                o, d, p0, p1, p2 = (a[part][cand] for a in (O, D, P0, P1, P2))
                 Tc = Tc[cand]
             else:
-                sel = [a[part] for a in (O, D, P0, P1, P2)]
-            ok, signs = _filter_signs(*sel, Tc)
+                o, d, p0, p1, p2 = (a[part] for a in (O, D, P0, P1, P2))
+            ok, signs = _filter_signs(o, d, p0, p1, p2, Tc)
             if ok.all():
                 got, sub = start + cand, signs
             else:
@@ -340,12 +342,12 @@ def _filter_signs(O, D, P0, P1, P2, T):
     return ok, {"deg": deg, "den": den_s, "e": e_s, "num": num_s, "t_le_tmax": t_le_tmax}
 
 
-def _exact_core(rows: np.ndarray) -> dict:
+def _exact_core(rows: np.ndarray) -> dict[str, Any]:
     """Exact integer n, det, e_i and numerator of t for finite rows (N, 15) (common scale)."""
     return exact_core_ints(scaled_ints(rows))
 
 
-def exact_core_ints(I: np.ndarray) -> dict:
+def exact_core_ints(I: np.ndarray) -> dict[str, Any]:
     """The exact quantities of the module for rows of integers (object array (N, 15): o, d,
     p0, p1, p2 at one scale per row, as :func:`~harness.oracle.exact.scaled_ints` gives):
     the normal ``n`` (N, 3), ``den``, the edge functions ``e`` (N, 3) and ``num`` of

@@ -31,7 +31,7 @@ from collections.abc import Iterable, Mapping
 from contextvars import ContextVar
 from dataclasses import dataclass, field
 from fractions import Fraction
-from typing import Any, ClassVar, Literal
+from typing import Any, ClassVar, Literal, NoReturn, TypeVar
 
 import numpy as np
 
@@ -40,20 +40,26 @@ from robustray.errors import InvalidArgument, describe
 
 __all__ = [
     "MAX_FAILURES",
+    "MEASURE",
     "REGISTRY",
     "RUNNER_PROPERTIES",
     "UNANSWERED_KINDS",
     "BatchOutcome",
+    "FpEnvironment",
     "Metric",
+    "NoCrash",
+    "NoHang",
     "Property",
     "Unanswered",
     "Worst",
     "get_property",
-    "unregister",
+    "Builds",
+    "NoRaise",
     "failed_labels",
-    "register",
     "first_signature",
+    "register",
     "signature_of",
+    "unregister",
 ]
 
 #: How many violating case indices a :class:`BatchOutcome` keeps (the first ones, ascending).
@@ -190,7 +196,7 @@ class Metric:
         for target, src in ((out.pos, other.pos), (out.neg, other.neg)):
             for k, c in src.items():
                 target[k] = target.get(k, 0) + c
-        if other.min is not None:
+        if other.min is not None and other.max is not None:  # both set by the first value
             out._merge_extremes(other.min, other.max, other.worst)
         return out
 
@@ -208,6 +214,7 @@ class Metric:
 
     @property
     def finite_count(self) -> int:
+        """How many measured values were finite."""
         return self.count - self.nan - self.pos_inf - self.neg_inf
 
     @property
@@ -240,6 +247,7 @@ class Metric:
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> Metric:
+        """The metric :meth:`to_json` wrote (exact: sums and bounds travel as hex)."""
         h = data["histogram"]
         return cls(
             count=int(data["count"]),
@@ -330,6 +338,8 @@ class Unanswered:
 
     @classmethod
     def from_mask(cls, mask: object, error: str | None) -> Unanswered:
+        """The unanswered cases of a batch from a per-case bool ``mask`` (flattened in C
+        order) and the first message."""
         m = np.asarray(mask, dtype=bool).ravel()
         return cls(int(m.sum()), np.flatnonzero(m)[:MAX_FAILURES].tolist(), error)
 
@@ -348,10 +358,12 @@ class Unanswered:
         )
 
     def to_json(self) -> dict[str, Any]:
+        """The stored form (in a results.jsonl record's outcome)."""
         return {"count": self.count, "failures": list(self.failures), "error": self.error}
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> Unanswered:
+        """The inverse of :meth:`to_json`."""
         return cls(data["count"], list(data["failures"]), data["error"])
 
 
@@ -391,6 +403,7 @@ class Worst:
         return self if other is None or self.rank() >= other.rank() else other
 
     def to_json(self) -> dict[str, Any]:
+        """JSON-safe form (the score as exact hex)."""
         return {
             "index": self.index,
             "score": None if self.score is None else float.hex(self.score),
@@ -399,6 +412,7 @@ class Worst:
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any] | None) -> Worst | None:
+        """The record :meth:`to_json` wrote; None for None."""
         if data is None:
             return None
         score = data["score"]
@@ -595,6 +609,7 @@ class BatchOutcome:
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> BatchOutcome:
+        """The outcome :meth:`to_json` wrote."""
         return cls(
             cases=data["cases"],
             violations=data["violations"],
@@ -796,7 +811,7 @@ class Property:
         """Check the claim on every case of ``batch`` against ``target``."""
         raise NotImplementedError(f"{type(self).__name__} must implement check()")
 
-    def describe_case(self, case: Any, target: Any) -> tuple[dict, dict]:
+    def describe_case(self, case: Any, target: Any) -> tuple[dict[str, Any], dict[str, Any]]:
         """(oracle answer, target answer) for a one-case batch, JSON-safe, floats as hex."""
         raise NotImplementedError(f"{type(self).__name__} must implement describe_case()")
 
@@ -830,13 +845,13 @@ class _RunnerProperty(Property):
     families = ()
     runner_level = True
 
-    def check(self, batch: Any, target: Any) -> BatchOutcome:
+    def check(self, batch: Any, target: Any) -> NoReturn:
         raise InvalidArgument(
             f"{self.id} is reported by the campaign runner from what the other checks see; it "
             "has no check() of its own: run any other property on the target to exercise it"
         )
 
-    def describe_case(self, case: Any, target: Any) -> tuple[dict, dict]:
+    def describe_case(self, case: Any, target: Any) -> tuple[dict[str, Any], dict[str, Any]]:
         return self.check(case, target)  # raises the same explanation
 
 
@@ -888,7 +903,11 @@ class FpEnvironment(_RunnerProperty):
 REGISTRY: dict[str, Property] = {}
 
 
-def register(prop: Property | type[Property]) -> Property:
+# A Property instance or subclass: register returns what it is given (a class decorator).
+_P = TypeVar("_P", bound="Property | type[Property]")
+
+
+def register(prop: _P) -> _P:
     """Register a property (an instance, or a class instantiated with no arguments).
 
     Usable as a class decorator. Ids are unique: registering an id twice is an error.
@@ -906,7 +925,7 @@ def register(prop: Property | type[Property]) -> Property:
     if inst.id in REGISTRY:
         raise InvalidArgument(f"property id {inst.id!r} is already registered")
     REGISTRY[inst.id] = inst
-    return prop if isinstance(prop, type) else inst
+    return prop  # the class for a class decorator, else the instance registered
 
 
 def get_property(prop_id: str) -> Property:

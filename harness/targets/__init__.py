@@ -70,9 +70,13 @@ __all__ = [
     "TargetUnusable",
     "canonical_spec",
     "contract_of",
+    "declared_precision",
+    "declared_terms",
     "load_target",
+    "parse_contract_options",
     "parse_spec",
     "split_spec",
+    "typed_attribute",
     "version_hook",
 ]
 

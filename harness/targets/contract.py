@@ -97,6 +97,7 @@ class Contract:
 
     @property
     def may_raise_on_nonfinite(self) -> bool:
+        """Whether the target may raise on non-finite input rather than answer."""
         return self.nonfinite == "may_raise"
 
     def override(self, terms: Mapping[str, Any] | Contract | None, where: str) -> Contract:
@@ -117,6 +118,7 @@ class Contract:
         return ", ".join(f"{k}={v}" for k, v in diff.items()) or "default"
 
     def to_json(self) -> dict[str, str]:
+        """The contract's terms by name."""
         return asdict(self)
 
     @classmethod

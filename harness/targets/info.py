@@ -22,18 +22,33 @@ from .contract import DEFAULT_CONTRACT, Contract, declared_terms
 from .errors import SceneRefused, TargetRaised, TargetUnusable
 from .validation import CheckedBatchIntersector, CheckedIntersector, check_scene
 
-__all__ = ["TargetInfo", "declared_precision", "typed_attribute"]
+__all__ = [
+    "PROBE_DIRECTIONS",
+    "PROBE_FACES",
+    "PROBE_ORIGINS",
+    "PROBE_TMAX",
+    "PROBE_VERTICES",
+    "TargetInfo",
+    "declared_precision",
+    "typed_attribute",
+]
 
 _PRECISIONS = ("float32", "float64")
 
 # The probe scene used to discover capabilities: one triangle, a ray through its middle and
 # one beside it. Its answers are checked for form only; whether they are right is a matter
-# for the properties.
-_PROBE_VERTICES = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
-_PROBE_FACES = np.array([[0, 1, 2]], np.int32)
-_PROBE_ORIGINS = np.array([[0.25, 0.25, 1.0], [2.0, 2.0, 1.0]], np.float32)
-_PROBE_DIRECTIONS = np.array([[0, 0, -1], [0, 0, -1]], np.float32)
-_PROBE_TMAX = np.array([10, 10], np.float32)
+# for the properties. The campaign runner stores it as the counterexample of a target that
+# dies on it.
+#: The probe scene's vertices: one triangle.
+PROBE_VERTICES = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
+#: The probe scene's one face.
+PROBE_FACES = np.array([[0, 1, 2]], np.int32)
+#: The probe rays' origins: above the triangle's middle, and beside it.
+PROBE_ORIGINS = np.array([[0.25, 0.25, 1.0], [2.0, 2.0, 1.0]], np.float32)
+#: The probe rays' directions: straight down.
+PROBE_DIRECTIONS = np.array([[0, 0, -1], [0, 0, -1]], np.float32)
+#: The probe rays' tmax.
+PROBE_TMAX = np.array([10, 10], np.float32)
 
 
 @dataclass
@@ -152,7 +167,7 @@ class TargetInfo:
         ]
 
     @staticmethod
-    def _refusing(build: Callable, v: np.ndarray, f: np.ndarray) -> Any:
+    def _refusing(build: Callable[..., Any], v: np.ndarray, f: np.ndarray) -> Any:
         try:
             return build(v, f)
         except SceneRefused as exc:
@@ -191,7 +206,13 @@ class TargetInfo:
         return CheckedIntersector(raw, f.shape[0], self.name)
 
     def _intersector(
-        self, builder: Callable, v: np.ndarray, f: np.ndarray, who: str, what: str, given: str
+        self,
+        builder: Callable[..., Any],
+        v: np.ndarray,
+        f: np.ndarray,
+        who: str,
+        what: str,
+        given: str,
     ) -> Any:
         """``builder(v, f)``, which must return an object with an ``intersect`` method.
 
@@ -224,9 +245,9 @@ class TargetInfo:
 
         This runs the target's code: for untrusted native code, call it in a worker process.
         """
-        checked = self.build(_PROBE_VERTICES, _PROBE_FACES)
+        checked = self.build(PROBE_VERTICES, PROBE_FACES)
         raw = checked.raw
-        rays = (_PROBE_ORIGINS, _PROBE_DIRECTIONS, _PROBE_TMAX)
+        rays = (PROBE_ORIGINS, PROBE_DIRECTIONS, PROBE_TMAX)
         try:
             res = checked.intersect(*rays)
             caps = {"barycentrics"} if "b1" in res else set()
@@ -257,13 +278,13 @@ class TargetInfo:
         (barycentrics, occluded): SceneRunner uses one path or the other, and the properties
         must not depend on which.
         """
-        scenes = np.stack([_PROBE_VERTICES, _PROBE_VERTICES])
-        batch = self.build_batch(scenes, _PROBE_FACES)
+        scenes = np.stack([PROBE_VERTICES, PROBE_VERTICES])
+        batch = self.build_batch(scenes, PROBE_FACES)
         if batch is None:
             return
         rays = tuple(
             np.array(np.stack([a, a]), order="C")
-            for a in (_PROBE_ORIGINS, _PROBE_DIRECTIONS, _PROBE_TMAX)
+            for a in (PROBE_ORIGINS, PROBE_DIRECTIONS, PROBE_TMAX)
         )
         res = batch.intersect_checked_rays(*rays)
         if ("b1" in res) != ("barycentrics" in caps):

@@ -43,6 +43,8 @@ from .contract import Contract
 from .ecosystem import clip_to_tmax, distribution_versions, import_library, miss_answer
 
 __all__ = [
+    "CONTRACT",
+    "EMBREE_CONTRACT",
     "LibiglIntersector",
     "embree_factory",
     "factory",
@@ -50,7 +52,9 @@ __all__ = [
     "version_info",
 ]
 
+#: The target's contract (docs/design.md section 6.6).
 CONTRACT = Contract(t_min="open", tmax="clipped", nonfinite="miss", precision="float64")
+#: The contract of the target's Embree-backed variant.
 EMBREE_CONTRACT = Contract(t_min="closed", tmax="native", nonfinite="miss", precision="float32")
 
 
@@ -93,6 +97,7 @@ class LibiglIntersector:
             )
 
     def version_info(self) -> dict[str, str]:
+        """The versions of the wrapped library (:func:`version_info`)."""
         return version_info()
 
     def intersect(self, origins, directions, tmax) -> dict[str, np.ndarray]:

@@ -49,10 +49,11 @@ from .contract import Contract
 from .ecosystem import check_bool, check_string, distribution_versions, import_library, miss_answer
 from .errors import TargetUnusable
 
-__all__ = ["MitsubaIntersector", "factory", "version_info"]
+__all__ = ["CONTRACT", "MitsubaIntersector", "factory", "version_info"]
 
 _FAST = Contract(t_min="open", tmax="native", nonfinite="miss", precision="float32")
 _ROBUST = dataclasses.replace(_FAST, t_min="closed")
+#: The target's contract (docs/design.md section 6.6).
 CONTRACT = _FAST
 
 
@@ -104,6 +105,7 @@ class MitsubaIntersector:
             ) from exc
 
     def version_info(self) -> dict[str, str]:
+        """The wrapped library\'s versions and this intersector\'s settings."""
         return {**version_info(), "variant": self.variant, "robust": str(self.robust)}
 
     def _vector_ray(self, origins, directions, tmax):

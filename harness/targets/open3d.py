@@ -34,11 +34,12 @@ import numpy as np
 from .contract import Contract
 from .ecosystem import clip_to_tmax, distribution_versions, import_library, tmax_groups
 
-__all__ = ["Open3DIntersector", "factory", "version_info"]
+__all__ = ["CONTRACT", "Open3DIntersector", "factory", "version_info"]
 
 #: Open3D's ``RaycastingScene.INVALID_ID``: the primitive id of a miss.
 _INVALID_ID = 0xFFFFFFFF
 
+#: The target's contract (docs/design.md section 6.6).
 CONTRACT = Contract(t_min="closed", tmax="clipped", nonfinite="miss", precision="float32")
 
 
@@ -73,6 +74,7 @@ class Open3DIntersector:
         )
 
     def version_info(self) -> dict[str, str]:
+        """The versions of the wrapped library (:func:`version_info`)."""
         return version_info()
 
     def _rays(self, origins: np.ndarray, directions: np.ndarray):

@@ -37,8 +37,9 @@ import numpy as np
 from .contract import Contract
 from .ecosystem import distribution_versions, import_library, miss_answer, tmax_groups
 
-__all__ = ["PCUIntersector", "factory", "version_info"]
+__all__ = ["CONTRACT", "PCUIntersector", "factory", "version_info"]
 
+#: The target's contract (docs/design.md section 6.6).
 CONTRACT = Contract(t_min="closed", tmax="native", nonfinite="miss", precision="float32")
 
 
@@ -65,6 +66,7 @@ class PCUIntersector:
         )
 
     def version_info(self) -> dict[str, str]:
+        """The versions of the wrapped library (:func:`version_info`)."""
         return version_info()
 
     def intersect(self, origins, directions, tmax) -> dict[str, np.ndarray]:

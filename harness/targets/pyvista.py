@@ -43,8 +43,9 @@ from .ecosystem import (
     t_from_points,
 )
 
-__all__ = ["PyVistaIntersector", "factory", "version_info"]
+__all__ = ["CONTRACT", "PyVistaIntersector", "factory", "trimesh_engine", "version_info"]
 
+#: The target's contract (docs/design.md section 6.6).
 CONTRACT = Contract(t_min="closed", tmax="clipped", nonfinite="miss", precision="float32")
 
 
@@ -85,6 +86,7 @@ class PyVistaIntersector:
         )
 
     def version_info(self) -> dict[str, str]:
+        """The wrapped library\'s versions and this intersector\'s settings."""
         return {**version_info(), "retry": str(self.retry)}
 
     def intersect(self, origins, directions, tmax) -> dict[str, np.ndarray]:

@@ -53,12 +53,22 @@ from .ecosystem import (
     t_from_points,
 )
 
-__all__ = ["CHUNK", "TrimeshIntersector", "embree_factory", "factory", "version_info"]
+__all__ = [
+    "CHUNK",
+    "CONTRACT",
+    "EMBREE_CONTRACT",
+    "TrimeshIntersector",
+    "embree_factory",
+    "factory",
+    "version_info",
+]
 
 #: Rays per call of the numpy engine (its memory grows as rays x candidate faces).
 CHUNK = 500
 
+#: The target's contract (docs/design.md section 6.6).
 CONTRACT = Contract(t_min="closed", tmax="clipped", nonfinite="may_raise", precision="float64")
+#: The contract of the target's Embree-backed variant.
 EMBREE_CONTRACT = Contract(t_min="closed", tmax="clipped", nonfinite="miss", precision="float32")
 
 
@@ -126,6 +136,7 @@ class TrimeshIntersector:
             self._chunk = None
 
     def version_info(self) -> dict[str, str]:
+        """The wrapped library\'s versions and this intersector\'s settings."""
         extra = {} if self.engine == "numpy" else {"scale_to_box": str(self.scale_to_box)}
         return {**version_info(), **extra}
 

@@ -54,8 +54,9 @@ from .ecosystem import (
     miss_answer,
 )
 
-__all__ = ["VTKIntersector", "cell_locator_factory", "obb_tree_factory", "version_info"]
+__all__ = ["CONTRACT", "VTKIntersector", "cell_locator_factory", "obb_tree_factory", "version_info"]
 
+#: The target's contract (docs/design.md section 6.6).
 CONTRACT = Contract(t_min="closed", tmax="clipped", nonfinite="miss", precision="float64")
 
 
@@ -128,6 +129,7 @@ class VTKIntersector:
         self._centre, self._radius = _bounding_sphere(vertices)
 
     def version_info(self) -> dict[str, str]:
+        """The wrapped library\'s versions and this intersector\'s settings."""
         return {**version_info(), "tol": repr(self.tol)}
 
     def _segment_lengths(self, o: np.ndarray, d: np.ndarray) -> np.ndarray:

@@ -45,8 +45,9 @@ from .contract import Contract
 from .ecosystem import check_string, distribution_versions, import_library
 from .errors import TargetUnusable
 
-__all__ = ["WarpIntersector", "factory", "version_info"]
+__all__ = ["CONTRACT", "WarpIntersector", "factory", "version_info"]
 
+#: The target's contract (docs/design.md section 6.6).
 CONTRACT = Contract(t_min="closed", tmax="native", nonfinite="miss", precision="float32")
 
 
@@ -129,6 +130,7 @@ class WarpIntersector:
         self._mesh = wp.Mesh(points=self._points, indices=self._indices)
 
     def version_info(self) -> dict[str, str]:
+        """The wrapped library\'s versions and this intersector\'s settings."""
         return {**version_info(), "device": self.device}
 
     def _inputs(self, origins, directions, tmax):

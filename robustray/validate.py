@@ -1,6 +1,14 @@
-"""Central argument checks shared by every public kernel (errors name argument, value, fix)."""
+"""The argument checks every public kernel shares: an error names the argument, its value and
+what was expected.
+
+Public so that code judging the kernels (the harness's oracle, target adapters) rejects bad
+input with the very same messages and the same precision rules: one precision per call, no
+silent promotion or demotion (docs/design.md section 2).
+"""
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -72,13 +80,13 @@ def scalar_as_array(x: object) -> object:
 
 def float_operands(
     prec: Precision | None, **args: object
-) -> tuple[Precision, list[np.ndarray], bool]:
+) -> tuple[Precision, Sequence[np.ndarray], bool]:
     """The named operands in the working precision (given, or inferred from them), broadcast
     to one shape, and whether every one was 0-d; a clear error names any that do not fit."""
     # A numpy scalar as a 0-d array, so that validation sees its dtype.
     args = {k: scalar_as_array(v) for k, v in args.items()}
     prec = resolve_precision(prec, **args)
-    arrays = [as_float_array(v, name, prec) for name, v in args.items()]
+    arrays: Sequence[np.ndarray] = [as_float_array(v, name, prec) for name, v in args.items()]
     scalar = all(a.ndim == 0 for a in arrays)
     # The documented shapes are one shape for every array, or scalars: numpy's own rules
     # would also stretch a (1,) or (2, 1) array, and silently answer for more cases than given.
