@@ -24,7 +24,7 @@ tests/unit/targets/ecosystem/test_pcu.py on point-cloud-utils 0.34.0:
   the scene on every call and, given ONE ray as (1, 3) arrays, reads its origin as a
   single-origin (3,) column (``ray_o.size() == 3``: ``ray_o(1, 0)``, ``ray_o(2, 0)``), out of
   bounds, and answers with garbage (point-cloud-utils 0.34.0; fwilliams/point-cloud-utils
-  issue 101). ``RayMeshIntersector`` answers one (1, 3) ray correctly (measured, with a
+  #101). ``RayMeshIntersector`` answers one (1, 3) ray correctly (measured, with a
   garbage-filled buffer after the ray).
 """
 

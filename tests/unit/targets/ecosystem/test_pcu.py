@@ -89,7 +89,7 @@ def test_one_ray_alone_is_answered_right():
     strict=True,
     raises=AssertionError,
     reason="point-cloud-utils 0.34.0: ray_mesh_intersection given one ray as (1, 3) arrays "
-    "treats it as a single (3,) origin and reads it out of bounds (issue 101)",
+    "treats it as a single (3,) origin and reads it out of bounds (point-cloud-utils#101)",
 )
 def test_raw_ray_mesh_intersection_with_one_ray():
     v, f = one_triangle()
