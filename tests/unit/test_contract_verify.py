@@ -88,7 +88,8 @@ def test_tmax_none_and_may_raise_make_their_properties_not_applicable(tmp_path):
         families=("nonfinite",),
     )
     assert mixed.row("tri.interior_hit")["violations"] == 0 and mixed.exit_code == OK
-    # Held to the default contract, the raises are violations of ray.nonfinite.
+    # Held to the default contract, the raises are api.no_raise violations (a raise is
+    # reported there, never as the running property's violation).
     strict = run(
         tmp_path,
         spec("raises_on_nan"),
@@ -97,7 +98,8 @@ def test_tmax_none_and_may_raise_make_their_properties_not_applicable(tmp_path):
         cases=100,
         contract={"nonfinite": "miss"},
     )
-    assert strict.row("ray.nonfinite")["violations"] > 0 and strict.exit_code == VIOLATIONS
+    assert strict.row("api.no_raise")["violations"] > 0 and strict.exit_code == VIOLATIONS
+    assert strict.row("ray.nonfinite")["violations"] == 0
 
 
 def test_a_property_with_undecided_cases_is_inconclusive_not_a_pass(tmp_path):
