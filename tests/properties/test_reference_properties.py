@@ -397,7 +397,12 @@ def test_hunt_records_a_worst_case(pid):
 
 @pytest.mark.parametrize(
     "pid,arity",
-    [("interval.enclosure", 4), ("efloat.enclosure", 3), ("interval.enclosure.corrected", 4)],
+    [
+        # The Interval pair takes about 10 s a precision (it checks about 1,000 cases/s): slow.
+        pytest.param("interval.enclosure", 4, marks=pytest.mark.slow),
+        ("efloat.enclosure", 3),
+        pytest.param("interval.enclosure.corrected", 4, marks=pytest.mark.slow),
+    ],
 )
 @pytest.mark.parametrize("prec", [FLOAT32, FLOAT64], ids=["f32", "f64"])
 def test_violates_agrees_with_check_case_by_case(pid, arity, prec):

@@ -140,6 +140,8 @@ def test_a_wrapper_of_embree_gets_same_answers_as_embree(tmp_path):
         assert same["counterexamples"][rel]["same_as"]["mt32"] is False
 
 
+# About 17 s (four verify runs); parameterised ids are also tested in tests/unit/targets.
+@pytest.mark.slow
 def test_two_parameterisations_are_two_targets_in_compare(tmp_path):
     a = run(tmp_path, spec("epsilon") + "?t_epsilon=0", ["tri.clear_miss"], "a", cases=100)
     b = run(tmp_path, spec("epsilon") + "?t_epsilon=1e-6", ["tri.clear_miss"], "b", cases=100)

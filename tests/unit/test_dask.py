@@ -92,6 +92,8 @@ def _same(a: Path, b: Path) -> None:
     assert names == sorted(p.name for p in (b / "counterexamples").glob("*.json"))
 
 
+# About 30 s; the default run keeps the CLI test of the Dask executor.
+@pytest.mark.slow
 def test_identical_to_the_local_pool_with_crashes_and_a_file_target(client, tmp_path, monkeypatch):
     src = tmp_path / "src"
     src.mkdir()
@@ -121,6 +123,8 @@ def test_identical_to_the_local_pool_with_crashes_and_a_file_target(client, tmp_
     assert len(client.nthreads()) == 2
 
 
+# Kept with the other long Dask runs; resume itself is tested on the local pool.
+@pytest.mark.slow
 def test_resume_on_dask_runs_only_the_missing_batches(client, tmp_path):
     spec = CampaignSpec(
         targets=("toy:ok",),
@@ -142,6 +146,8 @@ def test_resume_on_dask_runs_only_the_missing_batches(client, tmp_path):
     _same(full.root, part)
 
 
+# About 15 s with a cluster start; worker kills are tested on the local pool by default.
+@pytest.mark.slow
 def test_killing_a_worker_mid_campaign_loses_and_duplicates_nothing(client, tmp_path):
     plugin = tmp_path / "slow_plugin.py"
     plugin.write_text(SLOW_PLUGIN)

@@ -79,6 +79,9 @@ def _failure_section(output: str, name: str) -> str:
     return sections[name]
 
 
+# About 50 s: a whole pytest session running verify on two targets; the fixture, marker and
+# options are covered by the quicker tests beside it.
+@pytest.mark.slow
 def test_fixture_and_marker_pass_good_and_fail_bad_readably(project):
     res = project.runpytest_subprocess(
         "--robustray-cases",

@@ -160,6 +160,8 @@ def test_survey_needs_a_results_directory_to_report():
         load_survey(Path(__file__).parent)
 
 
+# About 30 s of sweeps; the survey command itself runs end to end by default.
+@pytest.mark.slow
 def test_sweeps_chart_every_target_and_resume(tmp_path):
     out, page = tmp_path / "res", tmp_path / "survey.html"
     args = ["survey", "--targets", "mt32,mt64", "--cases", "10", "--workers", "2"]
