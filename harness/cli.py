@@ -66,7 +66,8 @@ def main() -> None:
 
     \b
     Exit codes: 0 all claims held, 1 usage or internal error,
-                2 violations found, 3 target unusable.
+                2 violations found, 3 target unusable,
+                4 inconclusive (no violation, but some cases undecided).
     """
 
 

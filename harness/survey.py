@@ -34,7 +34,7 @@ from harness.campaign.spec import cpu_count
 from harness.campaign.sweep import SWEEP_PARAMS, run_sweep
 from harness.results import Summary, read_json
 from harness.tables import text_table
-from harness.targets import BUILTIN_TARGETS, canonical_spec
+from harness.targets import BUILTIN_TARGETS, canonical_spec, parse_spec
 from harness.verify import DEFAULT_CASES, MAX_BATCH, verify_properties
 from robustray.errors import InvalidArgument, describe
 
@@ -85,7 +85,13 @@ def survey_targets(names: Iterable[str]) -> tuple[str, ...]:
             raise InvalidArgument(
                 f"targets={describe(name)}: each target must be 'all' or a target spec"
             )
-        out.extend(SURVEY_ALL if name == "all" else [canonical_spec(name)])
+        if name == "all":
+            out.extend(SURVEY_ALL)
+            continue
+        # A spec that names no target at all is a usage error, found before anything runs;
+        # a well-formed one whose library is missing is the survey's "not run" row.
+        parse_spec(name)
+        out.append(canonical_spec(name))
     return tuple(dict.fromkeys(out))
 
 

@@ -43,6 +43,13 @@ class EFloat(Enclosure):
 
     def __init__(self, v: object, err: object = 0, prec: Precision | None = None):
         prec, (v, err), _ = float_operands(prec, v=v, err=err)
+        # pbrt-v3 only CHECKs low <= high in debug builds; a negative err would silently make
+        # an empty enclosure here.
+        if np.any(err < 0):
+            raise InvalidArgument(
+                f"err={describe(err)} must be >= 0: it is the half-width of the enclosure "
+                "around v; pass abs(err)"
+            )
         with np.errstate(all="ignore"):
             point = err == 0
             lo = np.where(point, v, next_down(v - err))

@@ -27,6 +27,7 @@ from .protocols import Batch, FamilySource, Generator
 
 __all__ = [
     "case_granularity",
+    "check_family_kinds",
     "get_family",
     "import_plugins",
     "load_target",
@@ -59,6 +60,26 @@ def register_target(spec: str, loader: Callable[[], Any]) -> None:
     if not isinstance(spec, str) or not spec:
         raise InvalidArgument(f"spec={describe(spec)} must be a non-empty target spec")
     _TARGETS[spec] = loader
+
+
+def check_family_kinds(props: Iterable[Any], families: Iterable[str] | None) -> None:
+    """Refuse, before anything is written, a ``--family`` whose cases a chosen property
+    cannot take: an intersector property checks scenes (triangles and rays), and an operand
+    family holds numbers for a reference kernel. Plugin families are not catalogued here."""
+    from harness.families import FAMILIES
+
+    for fam in families or ():
+        entry = FAMILIES.get(fam)
+        if entry is None or entry.kind != "operand":
+            continue
+        scene_level = [p.id for p in props if p.level == "intersector"]
+        if scene_level:
+            raise InvalidArgument(
+                f"family={fam!r} makes operand cases, but {', '.join(scene_level)} "
+                f"{'checks' if len(scene_level) == 1 else 'check'} an intersector on scenes; "
+                "give a scene family (see "
+                "`robustray list families`) or leave --family out for their own"
+            )
 
 
 def get_family(name: str) -> FamilySource:

@@ -76,7 +76,13 @@ from .errors import ResultsNotWritable
 from .jsonio import decimal_view
 from .pool import Event, Pool
 from .progress import Progress
-from .registry import case_granularity, get_family, import_plugins, precision_named
+from .registry import (
+    case_granularity,
+    check_family_kinds,
+    get_family,
+    import_plugins,
+    precision_named,
+)
 from .sameanswers import BUILTINS
 from .spec import CampaignSpec, batch_key, batch_seed, cpu_count, max_workers
 from .store import FORMAT_VERSION, ResultsStore
@@ -1152,6 +1158,7 @@ def run_campaign(
     props = _resolve_properties(spec)  # unknown ids fail here, before anything is written
     for fam in sorted({f for p in props for f in (spec.families or p.families)}):
         get_family(fam)
+    check_family_kinds(props, spec.families)
     if executor is None and spec.workers is not None and spec.workers > spec.n_workers:
         log(
             f"--workers {spec.workers} capped at {spec.n_workers} ({max_workers() // cpu_count()}"

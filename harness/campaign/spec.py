@@ -41,6 +41,7 @@ workers, and the *same for every target*, so targets are compared on identical c
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -124,8 +125,16 @@ def _positive_int(value: object, name: str, *, allow_none: bool = True) -> None:
 def _positive_float(value: object, name: str, *, allow_none: bool = True) -> None:
     if value is None and allow_none:
         return
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
-        raise InvalidArgument(f"{name}={describe(value)} must be a positive number of seconds")
+    # inf is refused too: campaign.json stores the spec as strict JSON, which has no inf, and
+    # "no limit" is spelled by leaving the option out (where the option allows that).
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float))
+        or not (value > 0 and math.isfinite(value))
+    ):
+        raise InvalidArgument(
+            f"{name}={describe(value)} must be a positive, finite number of seconds"
+        )
 
 
 def _names(value: object, name: str, *, allow_none: bool) -> tuple[str, ...] | None:

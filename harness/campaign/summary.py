@@ -23,7 +23,8 @@ documented extensions ``preset``, ``complete``, ``target_info``, and per propert
 
 Status rules: "skipped" when the property does not apply (by its level, a missing
 capability or the target's contract), the target crashed or hung on the one-triangle probe,
-or no batch ran within the time budget (``reason`` says which); "error" when the target is
+no batch ran within the time budget, or its batches ran but every case crashed or hung the
+target (``reason`` says which); "error" when the target is
 unusable, a check raised (``reason`` holds the first line) or the target became unusable
 before the row's batches all ran (``reason`` says so); else "fail" when a violation was
 counted (never for metric-only properties); else "measured" for a metric-only property (its
@@ -178,6 +179,13 @@ def _status(
     if total.cases == 0 and total.unanswered:
         kinds = " and ".join(UNANSWERED_KINDS[k] for k in sorted(total.unanswered))
         return "skipped", f"the target answered none of its cases (see {kinds})"
+    if total.cases == 0:
+        # Its batches ran, but every case went to the target's crash or hang rows: nothing
+        # was checked, and a row that checked nothing must not read "pass".
+        return "skipped", (
+            "none of its cases was checked: the target crashed or hung on them "
+            "(see api.no_crash and api.no_hang)"
+        )
     if prop.metric_only:
         return "measured", None
     if total.undecided:
@@ -403,6 +411,14 @@ def closing_text(
             "counterexamples (replay one with `robustray replay FILE`; `--original` replays "
             "the case before shrinking):\n" + "\n".join(listed)
         )
+    errored = [
+        f"  {r.id} on {labels.get(r.target, r.target)}: {(r.reason or 'no reason stored')[:300]}"
+        for r in summary.rows
+        if r.status == "error"
+    ]
+    if errored:
+        # An error row has no verdict; without its reason the table says nothing of why.
+        parts.append("errors (the property did not run to completion):\n" + "\n".join(errored))
     known = known_lines(summary.rows)
     if known:
         parts.append("\n".join(known))

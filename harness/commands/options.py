@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import datetime
+import math
 import os
 import sys
 from pathlib import Path
@@ -50,10 +51,26 @@ SEED = click.option("--seed", type=click.IntRange(min=0), default=0, show_defaul
 WORKERS = click.option(
     "--workers", type=click.IntRange(min=1), help="Worker processes [cpu count]."
 )
+
+
+class _Seconds(click.FloatRange):
+    """A positive, finite float: click's FloatRange lets ``inf`` and ``nan`` through, and a
+    time limit of either has no meaning (leaving the option out is "no limit")."""
+
+    def __init__(self) -> None:
+        super().__init__(min=0, min_open=True)
+
+    def convert(self, value, param, ctx):
+        out = super().convert(value, param, ctx)
+        if not math.isfinite(out):
+            self.fail(f"{value!r} is not a finite number of seconds", param, ctx)
+        return out
+
+
 #: ``--batch-timeout SECONDS``: past it a batch is an api.no_hang failure.
 BATCH_TIMEOUT = click.option(
     "--batch-timeout",
-    type=click.FloatRange(min=0, min_open=True),
+    type=_Seconds(),
     default=120.0,
     show_default=True,
     metavar="SECONDS",
@@ -116,10 +133,10 @@ EXCLUDE = click.option(
 
 
 def seconds(flag: str, help: str, default: float | None = None):
-    """A positive number of seconds (shown with its default when it has one)."""
+    """A positive, finite number of seconds (shown with its default when it has one)."""
     return click.option(
         flag,
-        type=click.FloatRange(min=0, min_open=True),
+        type=_Seconds(),
         default=default,
         show_default=default is not None,
         metavar="SECONDS",

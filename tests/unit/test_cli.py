@@ -25,3 +25,26 @@ def test_usage_errors_exit_1_not_2():
     assert out.returncode == 1 and "No such command" in out.stderr
     out = run("campaign", "--preset", "nope")
     assert out.returncode == 1 and "--preset" in out.stderr
+
+
+def test_time_limits_must_be_finite():
+    # click's FloatRange lets inf and nan through; a time limit of either has no meaning, and
+    # an inf batch timeout used to make a campaign.json its own resume refused.
+    for flag in ("--batch-timeout", "--time-budget", "--shrink-time", "--shrink-budget"):
+        for value in ("inf", "nan"):
+            out = run("campaign", flag, value, "--out", "unused-results")
+            assert out.returncode == 1, (flag, value, out.stderr)
+            assert flag in out.stderr and "not a finite number of seconds" in out.stderr
+
+
+def test_an_operand_family_for_an_intersector_property_is_refused_up_front(tmp_path):
+    # Before: the campaign ran, the row was "error" and the printed text did not say why.
+    out = tmp_path / "x"
+    res = run(
+        "campaign", "--property", "tri.tmax", "--family", "arena_sequences", "--out", str(out)
+    )
+    assert res.returncode == 1
+    assert "family='arena_sequences' makes operand cases, but tri.tmax checks an intersector" in (
+        res.stderr
+    )
+    assert not out.exists()

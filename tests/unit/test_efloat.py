@@ -93,3 +93,8 @@ def test_errors():
         EFloat(np.arange(2))
     with pytest.raises(InvalidArgument, match="must be a robustray.efloat.EFloat"):
         quadratic(1.0, a, a)
+    # A negative error would make an empty enclosure (pbrt only CHECKs it in debug builds).
+    with pytest.raises(InvalidArgument, match=r"err=.* must be >= 0"):
+        EFloat(np.float64(1), np.float64(-1))
+    with pytest.raises(InvalidArgument, match=r"err=.* must be >= 0"):
+        EFloat(np.float32([1, 2]), np.float32([0.5, -0.5]))

@@ -149,6 +149,15 @@ def test_a_bad_target_name_is_named(bad):
         survey_targets([bad])
 
 
+def test_a_spec_that_names_no_target_is_a_usage_error_before_anything_runs(tmp_path):
+    # Before: the survey ran, showed the row as "not run" and exited 0.
+    out = tmp_path / "x"
+    r = CliRunner().invoke(main, ["survey", "--targets", "no_such_target", "--out", str(out)])
+    assert r.exit_code == 1
+    assert "target='no_such_target' is not a built-in target" in r.output
+    assert not out.exists()
+
+
 def test_a_bad_case_count_is_a_usage_error(tmp_path):
     r = CliRunner().invoke(main, ["survey", "--cases", "0", "--out", str(tmp_path / "x")])
     assert r.exit_code == 1

@@ -71,4 +71,7 @@ def test_crash_in_every_case_is_capped(toys, tmp_path, workers):
     assert [c.rsplit("__", 1)[1] for c in row["counterexamples"]] == ["i0.json"]
     rec = json.loads((tmp_path / "results.jsonl").read_text())
     assert [u["cases"] for u in rec["unresolved"]] == [1, 2, 4]
-    assert rows[("toy.allpoison", "toy:segv")]["cases"] == 0
+    checked = rows[("toy.allpoison", "toy:segv")]
+    # Nothing was checked: the row must not read "pass" (it did).
+    assert checked["cases"] == 0 and checked["status"] == "skipped"
+    assert "none of its cases was checked" in checked["reason"]

@@ -8,6 +8,7 @@ forms side by side with the rays the target received.
 
 from __future__ import annotations
 
+import copy
 import json
 from html.parser import HTMLParser
 from pathlib import Path
@@ -118,6 +119,19 @@ def test_closing_table_lists_first_and_worst(toy_run):
     flat = _rows(toy_run.summary)[("toy.flat", "toy:ok")]
     assert f"worst (score 1): the first, {flat['counterexamples'][0]}" in text
     assert "worst score" in text.splitlines()[0]
+
+
+def test_closing_text_says_why_a_row_errored(toy_run):
+    data = copy.deepcopy(toy_run.summary)
+    row = next(r for r in data["properties"] if r["id"] == "toy.flat")
+    row.update(status="error", reason="ValueError: planted: the check raised")
+    text = closing_text(Summary.from_json(data), toy_run.root)
+    assert "errors (the property did not run to completion):" in text
+    section = text.split("errors (the property did not run to completion):\n", 1)[1]
+    line = section.split("\n\n", 1)[0]
+    assert line.startswith("  toy.flat on ")
+    assert line.endswith(": ValueError: planted: the check raised")
+    assert "errors (" not in closing_text(Summary.from_json(toy_run.summary), toy_run.root)
 
 
 def test_both_forms_replay_and_a_resume_shrinks_nothing_again(toy_run, toys):
