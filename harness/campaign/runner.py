@@ -163,8 +163,10 @@ def counterexample_name(
 ) -> str:
     """The file name of a counterexample (stable, so resuming never stores one twice); the
     worst violation of a row (``role="worst"``) is named apart from a first one, and a case
-    of a runner row (``prop``) by the property whose check ran it (``via``): two properties'
-    batches of one task share family, batch and index but not the case."""
+    of a runner row (``prop``: a crash, a hang, a raise, a refused scene, a changed
+    floating-point environment) by the property whose check ran it (``via``): two
+    properties' batches of one family, precision and batch number share family, batch and
+    index but not the case, so without it one death's file would overwrite the other's."""
     tail = "__worst" if role == "worst" else ""
     head = prop if via is None else f"{prop}__{via}"
     return f"{head}__{_slug(target)}__{family}__{precision}__b{k}__i{index}{tail}.json"
@@ -532,7 +534,13 @@ class _Run:
         for c in g.crashes:
             prop_id = "api.no_crash" if c["kind"] == "crash" else "api.no_hang"
             name = counterexample_name(
-                prop_id, job["target"], job["family"], job["precision"], job["batch"], c["index"]
+                prop_id,
+                job["target"],
+                job["family"],
+                job["precision"],
+                job["batch"],
+                c["index"],
+                via=job["property"],
             )
             case = self._case(job, c["index"])
             body = _fault_body(prop_id, job["property"], case, c, self._fault_detail(c))
@@ -693,7 +701,13 @@ class _Run:
             job = {k: rec[k] for k in ("property", "target", "family", "params", "precision")}
             job.update(batch=rec["batch"], seed=rec["seed"], n_cases=rec["n_cases"])
             name = counterexample_name(
-                "api.fp_environment", target, job["family"], job["precision"], rec["batch"], index
+                "api.fp_environment",
+                target,
+                job["family"],
+                job["precision"],
+                rec["batch"],
+                index,
+                via=job["property"],
             )
             if (self.store.counterexamples / name).exists() or self.write_error is not None:
                 continue

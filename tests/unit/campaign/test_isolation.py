@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -49,6 +50,29 @@ def test_fault_becomes_a_narrowed_counterexample(toys, tmp_path, target, prop, e
     if target != "toy:exit":  # faulthandler's dump of the Python stack, kept in the record
         assert "evaluate" in cx["worker_log"]
     assert not list((tmp_path / "inflight").iterdir())  # every sent batch finished
+
+
+def test_deaths_in_two_properties_keep_two_files(toys, tmp_path):
+    # toy.poisoned and toy.flat plant the same poison in the same family, precision and
+    # batches: the worker dies on batch 1 case 7 and batch 2 case 3 of each property.
+    spec = CampaignSpec(
+        targets=("toy:segv",),
+        properties=("toy.poisoned", "toy.flat"),
+        cases=24,
+        batch_size=8,
+        workers=2,
+        plugins=(toys,),
+    )
+    res = run_campaign(spec, tmp_path, log=lambda m: None)
+    rows = {(r["id"], r["target"]): r for r in res.summary["properties"]}
+    row = rows[("api.no_crash", "toy:segv")]
+    assert row["violations"] == 4
+    found = sorted(row["counterexamples"])
+    assert len(set(found)) == 4 and len(list((tmp_path / "counterexamples").iterdir())) == 4
+    via = [json.loads((tmp_path / f).read_text())["via_property"] for f in found]
+    assert via == ["toy.flat", "toy.flat", "toy.poisoned", "toy.poisoned"]
+    for f, v in zip(found, via, strict=True):
+        assert Path(f).name.startswith(f"api.no_crash__{v}__toy_segv-")
 
 
 @pytest.mark.parametrize("workers", [1, 2])
