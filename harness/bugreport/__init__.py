@@ -12,7 +12,14 @@ From one stored counterexample of a built-in target that wraps a third-party lib
 
 The rays are those the target received (``target_rays`` of the file: after the property's
 own derivations, e.g. ``tri.behind_origin``'s reversed rays), not the family's draw, so the
-script asks the library exactly what robustray asked it. The exact answer is computed now,
+script asks the library exactly what robustray asked it. Occlusion queries are replayed too,
+for the libraries whose writer knows their occlusion call (``Writer.occluded_code``). A
+counterexample of a runner row (:data:`RUNNER_ROWS`: the worker died or hung, the call raised,
+the factory refused the scene) records no call, since none returned: its calls are
+re-derived by running the property that was running (``via_property``) on the case against
+the built-in ``exact`` target (:func:`derived_calls`), so the script makes the calls the
+property makes of a correct ray caster, the first of them exactly the first the library
+received. The exact answer is computed now,
 by :func:`harness.oracle.nearest_hit` (exact rationals) on those rays, and written into the
 script as literals; the reasoning paragraph uses the must-hit certificate of
 :func:`harness.oracle.crossing.crossing` where one holds.
@@ -45,11 +52,13 @@ from robustray.errors import InvalidArgument, describe
 
 __all__ = [
     "MUST_HIT",
+    "RUNNER_ROWS",
     "WRITER_MODULES",
     "Call",
     "Exact",
     "Stored",
     "Writer",
+    "derived_calls",
     "exact_answers",
     "found_by",
     "load_stored",
@@ -82,6 +91,18 @@ WRITER_MODULES: dict[str, str] = {
 #: certificate of :func:`harness.oracle.crossing.crossing` speaks to).
 MUST_HIT = ("tri.interior_hit", "tri.watertight_edge", "tri.watertight_vertex", "mesh.no_leak")
 
+#: Rows the campaign runner reports itself when the target gave no answer (docs/design.md
+#: section 7.2), -> what the target did; their counterexamples record no call into it.
+RUNNER_ROWS = {
+    "api.no_crash": "the worker process died (a crash in the library)",
+    "api.no_hang": "the call did not return within the batch timeout",
+    "api.no_raise": "the call raised",
+    "api.builds": "the library refused to build the scene",
+}
+
+#: The built-in target whose calls stand in for those a runner row's target received.
+STAND_IN = "exact"
+
 
 @dataclass(frozen=True)
 class Writer:
@@ -91,7 +112,10 @@ class Writer:
     (V, 3), ``F`` (F, 3) int32, ``O``, ``D`` (N, 3) and ``TMAX`` (N,) and sets the lists
     ``face`` (int, -1 on a miss) and ``t`` (float, ``math.inf`` on a miss) in robustray's
     reading of the library's answer; ``imports`` are its import lines. ``conversions`` are
-    sentences, one per convention the script converts, for the report.
+    sentences, one per convention the script converts, for the report. ``occluded_code``,
+    for a library with an occlusion query, runs after ``code`` (on the scene it built),
+    reads ``OCC_O``, ``OCC_D`` (M, 3) and ``OCC_TMAX`` (M,) and sets the list ``occluded``
+    (bool); None when the target has no occlusion query.
     """
 
     library: str
@@ -101,6 +125,7 @@ class Writer:
     imports: str
     code: str
     conversions: tuple[str, ...] = ()
+    occluded_code: str | None = None
 
 
 @dataclass(frozen=True)
@@ -128,6 +153,11 @@ class Stored:
     original: bool = False
     skipped_methods: list[str] = field(default_factory=list)  # calls not replayed (occluded)
     recorded: dict[str, Any] | None = None  # {"prim", "t"} for a one-ray case, else None
+    occluded: list[Call] = field(default_factory=list)  # the occlusion queries, in order
+    #: The file records only occlusion queries: ``calls`` are their rays, cast with intersect.
+    occluded_only: bool = False
+    #: A runner row's calls, re-derived (:func:`derived_calls`): the property that ran.
+    derived_via: str | None = None
 
     @property
     def origins(self) -> np.ndarray:
@@ -155,17 +185,46 @@ class Exact:
     kind: list[str | None]
     certificate: list[str] = field(default_factory=list)
     must_hit: list[bool] = field(default_factory=list)
+    #: Per occlusion query: whether a face lies at exact 0 < t <= tmax.
+    occluded: list[bool] = field(default_factory=list)
 
 
 def _bad(path: Path, why: str) -> InvalidArgument:
     return InvalidArgument(f"file={str(path)!r} cannot be turned into a bug report: {why}")
 
 
+def derived_calls(data: dict[str, Any], case: dict[str, Any]) -> list[dict[str, Any]]:
+    """The calls (``target_rays`` form) that the property ``data["via_property"]`` makes of
+    the built-in :data:`STAND_IN` target on ``case``: what a runner row's target was asked,
+    exactly so up to the first call that did not return (a call's rays depend only on the
+    case and the answers before it, and those the stand-in gives are the exact ones)."""
+    from harness.campaign.registry import get_family
+    from harness.families import array_to_json
+    from harness.properties import get_property, load_catalogue
+    from harness.targets import load_target
+    from harness.targets.validation import recording_rays
+
+    load_catalogue()
+    prop = get_property(data["via_property"])
+    batch = get_family(data["family"]).from_json(case)
+    stand_in = load_target(STAND_IN)  # outside the recording: loading probes the target
+    with recording_rays() as calls:
+        prop.check(batch, stand_in)
+    return [
+        {
+            "method": c["method"],
+            **{k: array_to_json(c[k]) for k in ("origins", "directions", "tmax")},
+        }
+        for c in calls
+    ]
+
+
 def load_stored(path: str | Path, *, original: bool = False) -> Stored:
     """Read the counterexample ``path``; InvalidArgument naming the file and what it lacks
-    when it is not one stored for an ecosystem built-in target, or holds no ``intersect``
-    call (occlusion queries and crashes are not written as reproducers). With ``original``,
-    the case as generated (before shrinking) and the rays the target received for it."""
+    when it is not one stored for an ecosystem built-in target, or holds no call into the
+    target and is no runner row whose calls :func:`derived_calls` re-derives. With
+    ``original``, the case as generated (before shrinking) and the rays the target received
+    for it."""
     path = Path(path)
     try:
         data = read_json(path)
@@ -199,23 +258,54 @@ def load_stored(path: str | Path, *, original: bool = False) -> Stored:
             f"its case holds vertices of shape {vertices.shape} and dtype {vertices.dtype}; "
             "expected one float32 scene (1, V, 3)",
         )
-    calls = []
+    via = None
+    if not rays and data.get("property") in RUNNER_ROWS:
+        if not data.get("via_property"):
+            raise _bad(
+                path,
+                f"it is a {data['property']} counterexample ({RUNNER_ROWS[data['property']]}) "
+                "that names no property that was running (via_property), so the calls the "
+                "library was asked cannot be re-derived",
+            )
+        via = data["via_property"]
+        try:
+            rays = derived_calls(data, case)
+        except Exception as exc:
+            raise _bad(
+                path,
+                f"it is a {data['property']} counterexample, which records no call into the "
+                f"library, and re-deriving the calls {via} makes of the built-in "
+                f"{STAND_IN!r} target on its case failed ({type(exc).__name__}: {exc})",
+            ) from exc
+    calls: dict[str, list[Call]] = {"intersect": [], "occluded": []}
     skipped = []
     for c in rays or []:
-        if c.get("method") != "intersect":
-            skipped.append(str(c.get("method")))
+        method = c.get("method")
+        if method not in calls:
+            skipped.append(str(method))
             continue
         o, d, t = (array_from_json(c[k]) for k in ("origins", "directions", "tmax"))
-        calls.append(Call("intersect", o.reshape(-1, 3), d.reshape(-1, 3), t.reshape(-1)))
-    if not calls or not sum(c.tmax.size for c in calls):
+        calls[method].append(Call(method, o.reshape(-1, 3), d.reshape(-1, 3), t.reshape(-1)))
+    occluded_only = not calls["intersect"]
+    cast = calls["occluded"] if occluded_only else calls["intersect"]
+    if not cast or not sum(c.tmax.size for c in cast):
         methods = sorted({c.get("method", "?") for c in rays or []})
+        what = (
+            f"; it is a {data['property']} counterexample whose property {via} makes no call "
+            "into the target on its case"
+            if via
+            else ""
+        )
         raise _bad(
             path,
-            "it records no intersect call into the target (calls: "
+            "it records no call of a ray into the target (calls: "
             + (", ".join(methods) or "none")
-            + "); a reproducer replays intersect calls",
+            + f"){what}; a reproducer replays intersect and occluded calls",
         )
-    stored = Stored(path, data, target, base, params, vertices[0], faces, calls, original)
+    stored = Stored(path, data, target, base, params, vertices[0], faces, cast, original)
+    stored.occluded = calls["occluded"]
+    stored.occluded_only = occluded_only
+    stored.derived_via = via
     stored.skipped_methods = sorted(set(skipped))
     if (
         isinstance(answer, dict)
@@ -252,6 +342,10 @@ def exact_answers(stored: Stored) -> Exact:
     o, d, t = stored.origins, stored.directions, stored.tmax
     near = nearest_hit(v, f, o, d, t)
     cert = crossing(v, f, o, d, t, parity=True)
+    occluded = []
+    if stored.occluded:
+        occ = [np.concatenate([getattr(c, k) for c in stored.occluded]) for k in _RAYS]
+        occluded = [int(x) >= 0 for x in nearest_hit(v, f, *occ).face]
     return Exact(
         face=[int(x) for x in near.face],
         t=list(near.t),
@@ -259,7 +353,11 @@ def exact_answers(stored: Stored) -> Exact:
         kind=list(near.kind),
         certificate=[_certificate(cert, i, v, f, o[i], d[i], near) for i in range(o.shape[0])],
         must_hit=[bool(x) for x in cert.must_hit],
+        occluded=occluded,
     )
+
+
+_RAYS = ("origins", "directions", "tmax")
 
 
 def _q(t: Any) -> str:
@@ -409,6 +507,7 @@ def script(stored: Stored, writer: Writer, exact: Exact) -> str:
         subsequent_indent="# ",
     )
     stdlib = "import importlib.metadata\n" if "importlib.metadata" in writer.code else ""
+    occluded = _occluded_section(stored, writer, exact) if stored.occluded else ""
     return f'''#!/usr/bin/env python3
 """{title(stored, writer)}
 
@@ -462,7 +561,51 @@ for i in range(len(O)):
     wrong = (face[i] >= 0) != (ef >= 0) or (ef >= 0 and face[i] not in ties)
     mark = "   <- differs" if wrong else ""
     print(f"ray {{i}}: {writer.library}: {{lib}} | exact: {{want}}{{mark}}")
-'''
+{occluded}'''
+
+
+def _occluded_section(stored: Stored, writer: Writer, exact: Exact) -> str:
+    """The script's occlusion queries: each ray's answer beside the exact one and beside the
+    library's own intersect answer on the same ray and tmax, where the script cast one."""
+    occ = {k: np.concatenate([getattr(c, k) for c in stored.occluded]) for k in _RAYS}
+    cast = {k: getattr(stored, k) for k in _RAYS}
+    same = []
+    for i in range(occ["tmax"].size):
+        match = [
+            j
+            for j in range(cast["tmax"].size)
+            if all(occ[k][i].tobytes() == cast[k][j].tobytes() for k in _RAYS)
+        ]
+        same.append(match[0] if match else None)
+    return f"""
+
+# The occlusion queries. OCC_EXACT: whether a face lies at exact 0 < t <= tmax. SAME: the
+# index of the intersect ray above with the same origin, direction and tmax (None: none),
+# whose answer the occlusion query must agree with.
+OCC_O = f32([
+{_hex_list(occ["origins"], 3)}
+]).reshape(-1, 3)
+OCC_D = f32([
+{_hex_list(occ["directions"], 3)}
+]).reshape(-1, 3)
+OCC_TMAX = f32([
+{_hex_list(occ["tmax"], 4)}
+])
+OCC_EXACT = {exact.occluded!r}
+SAME = {same!r}
+
+{writer.occluded_code.rstrip()}
+
+for i in range(len(OCC_O)):
+    j = SAME[i]
+    own = "" if j is None else f"; its intersect (ray {{j}}): {{'hit' if face[j] >= 0 else 'miss'}}"
+    wrong = occluded[i] != OCC_EXACT[i] or (j is not None and occluded[i] != (face[j] >= 0))
+    mark = "   <- differs" if wrong else ""
+    print(
+        f"occluded ray {{i}}: {writer.library}: occluded={{bool(occluded[i])}}{{own}} | "
+        f"exact: {{'hit' if OCC_EXACT[i] else 'miss'}}{{mark}}"
+    )
+"""
 
 
 def _version(writer: Writer, stored: Stored) -> str:
@@ -510,8 +653,10 @@ def found_by(stored: Stored) -> str:
     if verify.is_file():
         cmd = f"robustray verify '{stored.target}' --seed {seed}"
         return cmd + (f" --cases {cases}" if cases else "")
+    # A runner row is no property a campaign runs: the property that was running found it.
+    prop = d.get("via_property") if d.get("property") in RUNNER_ROWS else d.get("property")
     cmd = (
-        f"robustray campaign --target '{stored.target}' --property {d.get('property')} "
+        f"robustray campaign --target '{stored.target}' --property {prop} "
         f"--family {d.get('family')} --seed {seed}"
     )
     return cmd + (f" --cases {cases}" if cases else "")
@@ -532,8 +677,11 @@ def markdown(stored: Stored, writer: Writer, exact: Exact, script_name: str) -> 
     )
     n = stored.tmax.size
     rays = "the ray" if n == 1 else f"ray 0 of the {n} rays"
+    answer = d.get("target_answer")
     if stored.recorded is not None:
         got = _answer_text(stored.recorded["prim"], stored.recorded["t"])
+    elif d.get("property") in RUNNER_ROWS and isinstance(answer, dict):
+        got = f"nothing: {RUNNER_ROWS[d['property']]} ({answer.get('detail', 'no detail')})"
     else:
         got = "`" + json.dumps(d.get("target_answer"), sort_keys=True)[:400] + "`"
     caution = ""
@@ -564,6 +712,32 @@ def markdown(stored: Stored, writer: Writer, exact: Exact, script_name: str) -> 
             f"The target received these rays in {calls} intersect calls; the script casts them "
             "in one batch, so a library whose answer depends on the batch may answer "
             "otherwise (`robustray replay` makes the calls one by one).",
+        )
+    if stored.derived_via is not None:
+        paragraphs.insert(
+            -1,
+            f"The counterexample records no call into {writer.library}, since none returned. "
+            f"The script makes the calls that robustray's property `{stored.derived_via}` "
+            f"makes of a correct ray caster (robustray's exact target) on this case: the first "
+            f"is exactly the first {writer.library} received, and the others are the ones it "
+            "would have received had it answered exactly. A failure that depends on the "
+            "process's state (what the worker built before this case) may not recur in a "
+            "fresh process.",
+        )
+    if stored.occluded:
+        n_occ = sum(c.tmax.size for c in stored.occluded)
+        paragraphs.insert(
+            -1,
+            f"The script also makes the property's {n_occ} occlusion "
+            f"quer{'y' if n_occ == 1 else 'ies'} and prints each answer beside the exact one "
+            f"(a face at exact 0 < t <= tmax) and beside {writer.library}'s own intersect "
+            "answer on the same ray and tmax, which it must agree with.",
+        )
+    if stored.occluded_only:
+        paragraphs.insert(
+            -1,
+            "The property made occlusion queries only; the script casts the same rays with "
+            "intersect first, to compare.",
         )
     skipped = stored.skipped_methods
     if skipped:
@@ -598,6 +772,9 @@ def render(path: str | Path, *, original: bool = False) -> tuple[str, str, str]:
     its case as generated, before shrinking)."""
     stored = load_stored(path, original=original)
     writer = writer_for(stored)
+    if stored.occluded and writer.occluded_code is None:
+        stored.skipped_methods = sorted({*stored.skipped_methods, "occluded"})
+        stored.occluded = []
     exact = exact_answers(stored)
     stem = "bugreport_" + Path(stored.path).stem.replace(".", "_")
     if stored.original:

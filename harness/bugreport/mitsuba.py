@@ -28,6 +28,15 @@ for i in range(len(O)):
 VERSION = mi.__version__
 """
 
+# Scene.ray_test with ray.maxt = tmax, one ray per call, as the adapter asks it.
+_OCCLUDED = """\
+occluded = []
+for i in range(len(OCC_O)):
+    ray = mi.Ray3f(mi.Point3f(*OCC_O[i].tolist()), mi.Vector3f(*OCC_D[i].tolist()))
+    ray.maxt = float(OCC_TMAX[i])
+    occluded.append(bool(np.asarray(scene.ray_test(ray)).reshape(-1)[0]))
+"""
+
 
 def writer(base: str, variant: str = "scalar_rgb", robust: bool = False) -> Writer:
     """The reproducer of the ``mitsuba`` target in ``variant``, robust Embree if ``robust``."""
@@ -44,5 +53,7 @@ def writer(base: str, variant: str = "scalar_rgb", robust: bool = False) -> Writ
         conversions=(
             "One ray per call with ray.maxt = tmax (per-ray, inclusive: Embree's tfar).",
             "A miss (pi.is_valid() false) is face -1, t = inf.",
+            "Occlusion: Scene.ray_test with ray.maxt = tmax.",
         ),
+        occluded_code=_OCCLUDED,
     )

@@ -21,6 +21,16 @@ for i in range(len(O)):
 VERSION = o3d.__version__
 """
 
+# RaycastingScene.test_occlusions with tfar = the ray's tmax (one call per ray: tfar is one
+# number per call), as the adapter asks it.
+_OCCLUDED = """\
+occluded = []
+for i in range(len(OCC_O)):
+    ray = o3d.core.Tensor(np.concatenate([OCC_O[i : i + 1], OCC_D[i : i + 1]], axis=1))
+    got = scene.test_occlusions(ray, tnear=0.0, tfar=float(OCC_TMAX[i])).numpy()
+    occluded.append(bool(got[0]))
+"""
+
 
 def writer(base: str) -> Writer:
     """The reproducer of the ``open3d`` target (no parameters)."""
@@ -36,5 +46,7 @@ def writer(base: str) -> Writer:
             "beyond the ray's tmax is read as a miss (t > TMAX[i]), as robustray's adapter "
             "does.",
             "A miss is face -1 (Open3D's primitive id INVALID_ID).",
+            "Occlusion: test_occlusions with tnear = 0 and tfar = the ray's tmax.",
         ),
+        occluded_code=_OCCLUDED,
     )

@@ -57,6 +57,38 @@ t = [float(x) for x in t_out.numpy()]
 VERSION = wp.config.version
 """
 
+# wp.mesh_query_ray_anyhit with the same exclusive max_t as the closest-hit kernel above.
+_OCCLUDED = """\
+
+
+@wp.kernel
+def anyhit(
+    mesh: wp.uint64,
+    origins: wp.array(dtype=wp.vec3),
+    directions: wp.array(dtype=wp.vec3),
+    max_t: wp.array(dtype=wp.float32),
+    hit_out: wp.array(dtype=wp.int32),
+):
+    i = wp.tid()
+    hit_out[i] = wp.where(wp.mesh_query_ray_anyhit(mesh, origins[i], directions[i], max_t[i]), 1, 0)
+
+
+hit_out = wp.empty(len(OCC_O), dtype=wp.int32, device=DEVICE)
+wp.launch(
+    anyhit,
+    dim=len(OCC_O),
+    inputs=[
+        mesh.id,
+        wp.array(OCC_O, dtype=wp.vec3, device=DEVICE),
+        wp.array(OCC_D, dtype=wp.vec3, device=DEVICE),
+        wp.array(np.nextafter(OCC_TMAX, np.float32(np.inf)), dtype=wp.float32, device=DEVICE),
+    ],
+    outputs=[hit_out],
+    device=DEVICE,
+)
+occluded = [bool(x) for x in hit_out.numpy()]
+"""
+
 
 def writer(base: str, device: str = "cpu") -> Writer:
     """The reproducer of the ``warp`` target on Warp device ``device``."""
@@ -71,5 +103,7 @@ def writer(base: str, device: str = "cpu") -> Writer:
             "tmax: Warp's max_t is exclusive (t < max_t); max_t = nextafter(tmax, +inf) "
             "asks for t <= tmax, as robustray's adapter does.",
             "A miss (q.result false) is written as face -1, t = inf by the kernel.",
+            "Occlusion: wp.mesh_query_ray_anyhit with the same max_t.",
         ),
+        occluded_code=_OCCLUDED,
     )

@@ -243,8 +243,13 @@ def test_refuses_other_targets_and_files_without_intersect_calls(tmp_path):
         "target_rays": [],
     }
     (tmp_path / "b.json").write_text(json.dumps(body))
-    with pytest.raises(InvalidArgument, match="records no intersect call"):
+    with pytest.raises(InvalidArgument, match="records no call of a ray into the target"):
         load_stored(tmp_path / "b.json")
+    # A runner row that names no running property: its calls cannot be re-derived.
+    body.update(property="api.no_crash", target_answer={"outcome": "crash", "exitcode": -11})
+    (tmp_path / "d.json").write_text(json.dumps(body))
+    with pytest.raises(InvalidArgument, match="names no property that was running"):
+        load_stored(tmp_path / "d.json")
     (tmp_path / "c.json").write_text("[1, 2")
     with pytest.raises(InvalidArgument, match="not a readable JSON file"):
         load_stored(tmp_path / "c.json")
@@ -325,7 +330,7 @@ def test_stored_campaign_counterexample_reproduces(tmp_path):
 
 
 def test_several_calls_are_cast_in_one_batch_and_said_so(tmp_path):
-    """Rays of several intersect calls become one batch; occluded calls are not replayed,
+    """Rays of several intersect calls become one batch, the occlusion queries follow them,
     and the report says both."""
     o, d, t = OUTSIDE
     call = {
@@ -351,11 +356,88 @@ def test_several_calls_are_cast_in_one_batch_and_said_so(tmp_path):
     path.write_text(json.dumps(body))
     stored = load_stored(path)
     assert stored.origins.shape == (2, 3) and stored.recorded is None
+    assert [c.tmax.size for c in stored.occluded] == [1]
     _, src, text = render(path)
     compile(src, "reproducer.py", "exec")
     flat = text.replace("\n", " ")
-    assert "in 2 intersect calls" in flat and "occluded queries" in flat
-    assert src.count("# ray ") == 2
+    assert "in 2 intersect calls" in flat and "1 occlusion query" in flat
+    assert src.count("# ray ") == 2 and "test_occlusions" in src
+    assert "OCC_EXACT = [False]" in src and "SAME = [0]" in src  # the ray outside the face
+
+
+_OCC_LINE = re.compile(r"^occluded ray (\d+): .*?: occluded=(True|False)(.*) \| exact: (hit|miss)")
+
+
+@pytest.mark.parametrize("spec", ["open3d", "warp", "mitsuba"])
+def test_occlusion_queries_are_replayed(tmp_path, spec):
+    """api.occluded_consistent asks intersect and occluded: the script makes both calls, and
+    prints the library's occlusion answer as the adapter recorded it."""
+    modules = PLANTED[spec][0]
+    _require(modules)
+    o, d, t = _ray((0.25, 0.25, 1.0), (0, 0, -1.0))
+    target = load_target(spec)
+    scene = target.build(UNIT, ONE_FACE)
+    occluded = bool(scene.occluded(o, d, t)[0])
+    path, _ = plant(tmp_path, spec, "api.occluded_consistent", UNIT, (o, d, t))
+    data = json.loads(path.read_text())
+    data["target_rays"].append({**data["target_rays"][0], "method": "occluded"})
+    path.write_text(json.dumps(data))
+    py, md = write_report(path, tmp_path / "out")
+    out, rows = run_script(py, tmp_path)
+    occ = [m.groups() for m in map(_OCC_LINE.match, out.splitlines()) if m]
+    assert occ == [("0", str(occluded), "; its intersect (ray 0): hit", "hit")], out
+    assert "occlusion query" in md.read_text().replace("\n", " ")
+
+
+def _crash_file(tmp_path: Path, prop_id: str, target: str) -> Path:
+    """A runner-row counterexample as the campaign stores one (no calls recorded), made from
+    a stored verify counterexample of tri.interior_hit: its case and its recorded rays."""
+    src = ROOT / "docs" / "findings" / "verify" / "mt32"
+    (path,) = sorted(src.glob("tri.interior_hit__*__axis__*.json"))[:1]
+    data = json.loads(path.read_text())
+    body = {
+        **{k: data[k] for k in ("family", "params", "precision", "seed", "batch", "index")},
+        "property": prop_id,
+        "via_property": "tri.interior_hit",
+        "claim": get_property(prop_id).claim,
+        "role": "crash",
+        "target": target,
+        "case": data["case"],
+        "original_case": data["case"],
+        "shrunk": False,
+        "still_violates": True,
+        "target_answer": {"outcome": "crash", "detail": "SIGSEGV", "exitcode": -11},
+    }
+    out = tmp_path / f"{prop_id}__tri.interior_hit__case.json"
+    out.write_text(json.dumps(body))
+    return out, data["target_rays"]
+
+
+def test_crash_counterexample_gets_the_calls_its_property_makes(tmp_path):
+    """A worker death records no call: the script makes the calls tri.interior_hit makes of
+    the exact target on the case, which are the rays mt32 received for it (the first call
+    depends on the case alone), and the report says where they come from."""
+    path, recorded = _crash_file(tmp_path, "api.no_crash", "open3d")
+    stored = load_stored(path)
+    assert stored.derived_via == "tri.interior_hit"
+    first = recorded[0]
+    for k in ("origins", "directions", "tmax"):
+        want = np.array([float.fromhex(h) for h in first[k]["hex"]], np.float32)
+        assert getattr(stored.calls[0], k).reshape(-1).tobytes() == want.tobytes(), k
+    _, src, text = render(path)
+    compile(src, "reproducer.py", "exec")
+    flat = text.replace("\n", " ")
+    assert "records no call into Open3D" in flat and "`tri.interior_hit`" in flat
+    assert "answers nothing: the worker process died" in flat
+    assert "--property tri.interior_hit --family axis" in flat
+
+
+def test_crash_counterexample_script_runs(tmp_path):
+    _require(("open3d",))
+    path, _ = _crash_file(tmp_path, "api.no_crash", "open3d")
+    py, _ = write_report(path, tmp_path / "out")
+    out, rows = run_script(py, tmp_path)
+    assert len(rows) == load_stored(path).tmax.size, out
 
 
 SURVEY = ROOT / "docs" / "findings" / "survey"
