@@ -1,9 +1,11 @@
-"""Rebuild docs/findings/verify/ and the README's verify table from scratch.
+"""Rebuild docs/findings/verify/ and the README's verify table from scratch, or
+docs/findings/survey/ and the README's survey table from a survey's results directory.
 
 Run from the repository root:
 
     python docs/findings/regenerate.py                       # every built-in target
     python docs/findings/regenerate.py --target mt32 --property tri.watertight_edge
+    python docs/findings/regenerate.py --survey DIR          # after robustray survey --out DIR
 
 For each target it runs ``robustray verify TARGET --seed 0 --workers W --shrink-time 2`` with
 the README's case counts (``embree`` 100,000 cases per property, ``exact`` 200, the others
@@ -18,6 +20,16 @@ replaced; with it only those properties are re-run, their files replaced and the
 merged with the rows already in the README (so a long target such as ``embree`` can be
 refreshed property by property). tests/unit/test_stored_findings.py then re-checks every
 stored file.
+
+``--survey DIR`` reads the finished survey in DIR (``robustray survey --cases 2000
+--time-budget 1500 --out DIR``, README section "Survey of the Python ray casters"; it runs
+for about half an hour, so it is run apart): it empties docs/findings/survey/, copies there,
+per target and violated property, the row's worst counterexample (the first when the row
+has no worst: a runner row such as api.no_crash), in a directory named after the target
+(``:`` written ``_``), and rewrites the rows of the README's survey table: versions, defects
+(violations), convention events, rays/s, the built-in engines with the same answers on
+every compared counterexample, and a link per violated property. The prose around the
+table (wall time, load, the properties that passed everywhere) is the reader's to update.
 """
 
 from __future__ import annotations
@@ -32,7 +44,12 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 FINDINGS = ROOT / "docs" / "findings" / "verify"
+SURVEY = ROOT / "docs" / "findings" / "survey"
 README = ROOT / "README.md"
+SURVEY_HEADER = (
+    "| target | versions | defects | convention events | rays/s | same answers as | "
+    "violated properties (worst counterexample) |"
+)
 
 #: Built-in targets in the README's order, with their cases per property.
 TARGETS = {
@@ -186,13 +203,94 @@ def rewrite_readme(results: dict[str, list[dict]], props: list[str] | None) -> N
     README.write_text("\n".join(lines))
 
 
+def survey_dir(target: str) -> Path:
+    """docs/findings/survey/<target>, ``:`` and ``?`` written ``_``."""
+    return SURVEY / re.sub(r"[:?&=]", "_", target)
+
+
+def store_survey(root: Path) -> list[str]:
+    """Copy the survey's counterexamples (module docs) into docs/findings/survey/ and return
+    the README table's rows, in the survey's target order."""
+    from harness.results import read_json, read_summary
+
+    summary = read_summary(root)
+    labels = summary.labels()
+    throughput = root / "throughput.json"
+    speeds = read_json(throughput).get("targets", {}) if throughput.exists() else {}
+    if SURVEY.exists():
+        shutil.rmtree(SURVEY)
+    out = []
+    for t in summary.targets:
+        rows = [r for r in summary.rows if r.target == t]
+        links = []
+        for r in sorted(rows, key=lambda r: r.id):
+            if r.status not in ("fail", "error"):
+                continue
+            rel = (r.worst.counterexample if r.worst else None) or next(
+                iter(r.counterexamples), None
+            )
+            text = f"{r.id} {r.violations}/{r.cases}"
+            if rel is None:
+                links.append(text)
+                continue
+            data = json.loads((root / rel).read_text())
+            dest = survey_dir(t) / Path(rel).name
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            data["replay"] = f"robustray replay {dest.relative_to(ROOT)}"
+            dest.write_text(json.dumps(data, indent=1) + "\n")
+            links.append(f"[{text}]({dest.relative_to(ROOT)})")
+        versions = _versions(summary.target_info.get(t))
+        tp = speeds.get(t, {})
+        rate = f"{tp['rays_per_second']:.3g}" if tp.get("ok") else "-"
+        same = [
+            f"{b} ({c['same']}/{c['of']})"
+            for b, c in sorted(summary.same_answers(t).items())
+            if c["of"] and c["same"] == c["of"]
+        ]
+        defects = sum(r.violations for r in rows if r.status != "measured")
+        conventions = sum(r.conventions for r in rows)
+        out.append(
+            f"| `{labels.get(t, t)}` | {versions or '-'} | {defects} | {conventions} | {rate} | "
+            f"{', '.join(same) or '-'} | {'; '.join(links) or 'none'} |"
+        )
+    return out
+
+
+def _versions(info) -> str:
+    """The library versions a target records, without its settings (``tol 0.0``, ``variant
+    scalar_rgb``) and without robustray's own version beside a third-party library's."""
+    found = {
+        k: v
+        for k, v in (info.version if info else {}).items()
+        if re.fullmatch(r"\d+\.\d+\.\d+\S*", v)
+    }
+    if len(found) > 1:
+        found.pop("robustray", None)
+    return ", ".join(f"{k} {v}" for k, v in found.items())
+
+
+def rewrite_survey_table(rows: list[str]) -> None:
+    """Replace the rows of the README's survey table with ``rows``."""
+    lines = README.read_text().split("\n")
+    start = lines.index(SURVEY_HEADER)
+    end = start + 2
+    while end < len(lines) and lines[end].startswith("|"):
+        end += 1
+    lines[start + 2 : end] = rows
+    README.write_text("\n".join(lines))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--survey", type=Path, help="a finished survey's results directory")
     ap.add_argument("--target", action="append", choices=list(TARGETS), help="repeatable")
     ap.add_argument("--property", action="append", help="only these properties (repeatable)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=None, help="keep the results directories here")
     args = ap.parse_args()
+    if args.survey is not None:
+        rewrite_survey_table(store_survey(args.survey))
+        return
     out = args.out or Path(tempfile.mkdtemp(prefix="robustray-findings-"))
     try:
         for target in args.target or list(TARGETS):

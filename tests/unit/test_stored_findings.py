@@ -60,23 +60,6 @@ def _linked() -> dict[Path, Path]:
 LINKED = _linked()
 FILES = sorted({*FINDINGS.rglob("*.json"), *(p for p in LINKED if p.is_file())})
 IDS = [str(p.relative_to(ROOT)) for p in FILES]
-#: docs/findings/survey/ was written by ``robustray survey`` before counterexample files
-#: recorded their failure signature, and its must-hit cases were shrunk with the family's
-#: flag as the verdict: 18 of its 67 files no longer show a certified crossing (a folded
-#: fan, an interior instead of an edge or vertex crossing, a ray not inside a closed mesh).
-#: They fail this re-check until the survey is run again with this code.
-_UNSIGNED = pytest.mark.xfail(
-    strict=True,
-    reason="stored before failure signatures (robustray survey): re-run the survey "
-    "(README, 'Survey of the Python ray casters') to re-derive it",
-)
-
-
-def _params() -> list:
-    return [
-        pytest.param(p, id=i, marks=() if "signature" in _read(p) else _UNSIGNED)
-        for p, i in zip(FILES, IDS, strict=True)
-    ]
 
 
 @cache
@@ -256,7 +239,7 @@ def test_every_link_to_a_finding_names_a_stored_counterexample() -> None:
         assert path.name.startswith(f"{data['property']}__"), path
 
 
-@pytest.mark.parametrize("path", _params())
+@pytest.mark.parametrize("path", FILES, ids=IDS)
 def test_stored_counterexample_shows_its_failure_live(path: Path) -> None:
     data = _read(path)
     assert data["target"] in BUILTIN_TARGETS, "a stored counterexample names a built-in target"
@@ -267,7 +250,7 @@ def test_stored_counterexample_shows_its_failure_live(path: Path) -> None:
     assert recheck_live(path, target) == []
 
 
-@pytest.mark.parametrize("path", _params())
+@pytest.mark.parametrize("path", FILES, ids=IDS)
 def test_stored_counterexample_shows_its_failure_from_its_stored_answer(path: Path) -> None:
     data = _read(path)
     why = stored_answer_suffices(data)

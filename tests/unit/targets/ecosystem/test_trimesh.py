@@ -6,12 +6,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from ecosystem_helpers import (
+    ChildKilled,
+    assert_child_survived,
     assert_contract,
     next_down,
     one_triangle,
     permuted_triangle,
     rays,
     require,
+    run_isolated,
     smoke,
     stacked_pair,
     target,
@@ -170,3 +173,28 @@ def test_embree_engine_empty_scene_and_empty_batches(name):
 
 def test_verify_smoke(tmp_path):
     smoke("trimesh", tmp_path, ("tri.interior_hit", "tri.tmax"))
+
+
+@pytest.mark.xfail(
+    strict=True,
+    raises=ChildKilled,
+    reason="trimesh 5.2.5's embree engine (trimesh.ray.ray_pyembree) builds each scene with "
+    "embreex 4.4.0.post1's EmbreeScene() and no device, so each makes its own Embree device, "
+    "and the process dies of SIGSEGV once about 1013 are alive (measured: the 1014th scene's "
+    "first intersect; embreex scenes sharing one device: 1100 run); a campaign batch of 2000 "
+    "cases builds 2000 scenes",
+)
+def test_embree_engine_many_scenes_alive_in_one_process():
+    code = """
+from harness.targets.trimesh import embree_factory
+import numpy as np
+v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
+f = np.array([[0, 1, 2]], np.int32)
+o, d = np.array([[0.2, 0.3, 1]], np.float32), np.array([[0, 0, -1]], np.float32)
+scenes = []
+for _ in range(1100):
+    scenes.append(embree_factory(v, f))
+    # trimesh builds its Embree scene on the first query
+    assert scenes[-1].intersect(o, d, np.full(1, 10, np.float32))["prim"].tolist() == [0]
+"""
+    assert_child_survived(run_isolated(code))
