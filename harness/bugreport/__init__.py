@@ -14,15 +14,14 @@ The rays are those the target received (``target_rays`` of the file: after the p
 own derivations, e.g. ``tri.behind_origin``'s reversed rays), not the family's draw, so the
 script asks the library exactly what robustray asked it. Occlusion queries are replayed too,
 for the libraries whose writer knows their occlusion call (``Writer.occluded_code``). A
-counterexample of a runner row (:data:`RUNNER_ROWS`: the worker died or hung, the call raised,
-the factory refused the scene) records no call, since none returned: its calls are
+counterexample of a runner row (:data:`RUNNER_ROWS`: the worker died or hung, the call
+raised, the factory refused the scene) records no call, since none returned: its calls are
 re-derived by running the property that was running (``via_property``) on the case against
 the built-in ``exact`` target (:func:`derived_calls`), so the script makes the calls the
 property makes of a correct ray caster, the first of them exactly the first the library
-received. The exact answer is computed now,
-by :func:`harness.oracle.nearest_hit` (exact rationals) on those rays, and written into the
-script as literals; the reasoning paragraph uses the must-hit certificate of
-:func:`harness.oracle.crossing.crossing` where one holds.
+received. The exact answer is computed now, by :func:`harness.oracle.nearest_hit` (exact
+rationals) on those rays, and written into the script as literals; the reasoning paragraph
+uses the must-hit certificate of :func:`harness.oracle.crossing.crossing` where one holds.
 
 Each library has a writer module (``harness/bugreport/<library>.py``) that knows how its
 adapter calls the library and what it converts (a segment for a ray, t from a hit point,
