@@ -119,20 +119,19 @@ def synthesise(template: Path, dest: Path, cases: int) -> int:
     """Write the results directory of a finished deep campaign of ``cases`` per property
     into ``dest`` from ``template`` (module docs); the number of batch records."""
     from harness.campaign import CampaignSpec, ResultsStore, batch_key, batch_seed
+    from harness.campaign.counterexamples import counterexample_name
     from harness.campaign.environment import environment
+    from harness.campaign.planning import plan, resolve_properties
     from harness.campaign.registry import import_plugins
-    from harness.campaign.runner import _resolve_properties, _Run, counterexample_name
     from harness.properties import TargetInfo
     from harness.targets import load_target
 
     spec = CampaignSpec(preset="deep", cases=cases)
     import_plugins(())
-    props = _resolve_properties(spec)
+    props = resolve_properties(spec)
     caps = load_target("robustray").capabilities
-    run = _Run.__new__(_Run)  # only its planning: no pool, no store
-    run.spec, run.unusable, run.probe_faults = spec, {}, {}
-    run.infos = {"robustray": TargetInfo("robustray", "robustray", caps, True, "float32")}
-    entries = run.plan(props)
+    infos = {"robustray": TargetInfo("robustray", "robustray", caps, True, "float32")}
+    entries = plan(spec, props, infos, {}, {})
 
     by_task: dict[tuple[str, str, str], dict] = {}
     for line in (template / "results.jsonl").read_text().splitlines():

@@ -16,10 +16,11 @@ directory layout and resume rules, :mod:`.summary` for summary.json.
 
 from __future__ import annotations
 
+from .counterexamples import counterexample_name
 from .errors import CampaignError, ResumeMismatch, TargetUnusable
 from .protocols import Batch, FamilySource, Generator
 from .registry import get_family, load_target, register_family, register_target
-from .runner import CampaignResult, counterexample_name, run_campaign
+from .runner import CampaignResult, run_campaign
 from .shrink import shrink_json
 from .spec import PRESETS, CampaignSpec, batch_key, batch_seed
 from .store import ResultsStore

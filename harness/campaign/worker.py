@@ -50,7 +50,14 @@ from harness.targets.validation import recording_rays
 from .errors import TargetUnusable
 from .jsonio import dumps
 from .procs import die_with_parent, end_own_group, watch_parent
-from .registry import get_family, import_plugins, load_target, precision_named, target_info
+from .registry import (
+    get_family,
+    import_plugins,
+    job_batch,
+    load_target,
+    precision_named,
+    target_info,
+)
 from .sameanswers import compare_case
 from .shrink import shrink_json
 
@@ -203,15 +210,7 @@ class _Worker:
         return t if self.clock is None else _timed(t, self.clock)
 
     def batch(self, job: dict[str, Any]) -> Any:
-        src = get_family(job["family"])
-        b = src.gen(
-            job["family"],
-            job["params"],
-            job["seed"],
-            job["batch"],
-            job["n_cases"],
-            precision_named(job["precision"]),
-        )
+        b = job_batch(job)
         if b.n_cases != job["n_cases"]:
             raise RuntimeError(
                 f"family {job['family']!r} generated {b.n_cases} cases; {job['n_cases']} "
