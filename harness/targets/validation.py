@@ -294,7 +294,25 @@ def _call_target(label: str, method: str, fn: Callable, rays: tuple, where: str,
         fpenv.check(f"target {label!r}: {where}")
 
 
-class CheckedIntersector:
+class _Checked:
+    """What both checked intersectors hold: the target's object ``raw``, the scene's face
+    count its answers are checked against, the label its errors name, and whether it has
+    ``occluded``."""
+
+    def __init__(self, raw: Any, n_faces: int, label: str) -> None:
+        self.raw = raw
+        self.n_faces = n_faces
+        self.label = label
+        self.has_occluded = callable(getattr(raw, "occluded", None))
+
+    def _require_occluded(self, what: str, hint: str) -> None:
+        if not self.has_occluded:
+            raise InvalidArgument(
+                f"target {self.label!r} has no {what} method; check {hint} before calling it"
+            )
+
+
+class CheckedIntersector(_Checked):
     """A target's intersector with its inputs copied and its outputs validated.
 
     ``intersect`` and ``occluded`` take float32 rays (copied, C-contiguous, so the target
@@ -304,22 +322,9 @@ class CheckedIntersector:
     (``api.no_crash``) from "the target answers in the wrong form" (TargetUnusable).
     """
 
-    def __init__(self, raw: Any, n_faces: int, label: str) -> None:
-        self.raw = raw
-        self.n_faces = n_faces
-        self.label = label
-        self.has_occluded = callable(getattr(raw, "occluded", None))
-
     def _call(self, method: str, fn: Callable, o, d, t) -> object:
         where = f"{method}() on a batch of {o.shape[0]} rays"
         return _call_target(self.label, method, fn, (o, d, t), where, o.shape[0])
-
-    def _require_occluded(self) -> None:
-        if not self.has_occluded:
-            raise InvalidArgument(
-                f"target {self.label!r} has no occluded() method; check "
-                "TargetInfo.capabilities before calling it"
-            )
 
     def intersect(self, origins, directions, tmax) -> dict[str, np.ndarray]:
         """Nearest hit per ray: {"t", "prim"[, "b1", "b2"]}, validated."""
@@ -338,13 +343,13 @@ class CheckedIntersector:
 
     def occluded(self, origins, directions, tmax) -> np.ndarray:
         """Whether anything lies in (0, tmax] along each ray, validated."""
-        self._require_occluded()
+        self._require_occluded("occluded()", "TargetInfo.capabilities")
         return self.occluded_checked_rays(*check_rays(origins, directions, tmax))
 
     def occluded_checked_rays(self, o, d, t) -> np.ndarray:
         """:meth:`occluded` on rays in :func:`check_rays`'s form (see
         :meth:`intersect_checked_rays`)."""
-        self._require_occluded()
+        self._require_occluded("occluded()", "TargetInfo.capabilities")
         res = self._call("occluded", self.raw.occluded, o, d, t)
         return validate_occluded(res, o.shape[0])
 
@@ -401,7 +406,7 @@ def validate_occluded_batch(result: object, S: int, R: int) -> np.ndarray:
     return validate_occluded(result.reshape(S * R), S * R)
 
 
-class CheckedBatchIntersector:
+class CheckedBatchIntersector(_Checked):
     """A target's batched intersector (S scenes at once), its outputs validated.
 
     The batched counterpart of :class:`CheckedIntersector`: ``raw`` answers
@@ -413,11 +418,8 @@ class CheckedBatchIntersector:
     """
 
     def __init__(self, raw: Any, n_scenes: int, n_faces: int, label: str) -> None:
-        self.raw = raw
+        super().__init__(raw, n_faces, label)
         self.n_scenes = n_scenes
-        self.n_faces = n_faces
-        self.label = label
-        self.has_occluded = callable(getattr(raw, "occluded", None))
 
     def _call(self, method: str, fn: Callable, o, d, t) -> object:
         where = f"batched {method}() on {o.shape[0]} scenes of {o.shape[1]} rays"
@@ -431,10 +433,6 @@ class CheckedBatchIntersector:
 
     def occluded_checked_rays(self, o, d, t) -> np.ndarray:
         """``o``, ``d`` (S, R, 3), ``t`` (S, R) -> validated (S * R,) bool."""
-        if not self.has_occluded:
-            raise InvalidArgument(
-                f"target {self.label!r} has no batched occluded() method; check "
-                "has_occluded before calling it"
-            )
+        self._require_occluded("batched occluded()", "has_occluded")
         res = self._call("occluded", self.raw.occluded, o, d, t)
         return validate_occluded_batch(res, o.shape[0], o.shape[1])
