@@ -1,9 +1,11 @@
 """Reproducer for the ``warp`` target (``wp.mesh_query_ray`` in a kernel; the calls of
-:mod:`harness.targets.warp`)."""
+:mod:`harness.targets.warp`, whose closest-hit kernel the script holds as the adapter
+defines it, :func:`harness.targets.warp.kernel_source`)."""
 
 from __future__ import annotations
 
 from harness.bugreport import Writer
+from harness.targets.warp import kernel_source
 
 __all__ = ["writer"]
 
@@ -13,24 +15,7 @@ wp.init()
 DEVICE = {device!r}
 
 
-@wp.kernel
-def closest(
-    mesh: wp.uint64,
-    origins: wp.array(dtype=wp.vec3),
-    directions: wp.array(dtype=wp.vec3),
-    max_t: wp.array(dtype=wp.float32),
-    t_out: wp.array(dtype=wp.float32),
-    face_out: wp.array(dtype=wp.int32),
-):
-    i = wp.tid()
-    q = wp.mesh_query_ray(mesh, origins[i], directions[i], max_t[i])
-    if q.result:
-        t_out[i] = q.t
-        face_out[i] = q.face
-    else:
-        t_out[i] = wp.inf
-        face_out[i] = -1
-
+{kernel}
 
 mesh = wp.Mesh(
     points=wp.array(V, dtype=wp.vec3, device=DEVICE),
@@ -40,6 +25,8 @@ mesh = wp.Mesh(
 max_t = np.nextafter(TMAX, np.float32(np.inf))
 t_out = wp.empty(len(O), dtype=wp.float32, device=DEVICE)
 face_out = wp.empty(len(O), dtype=wp.int32, device=DEVICE)
+u_out = wp.empty(len(O), dtype=wp.float32, device=DEVICE)
+v_out = wp.empty(len(O), dtype=wp.float32, device=DEVICE)
 wp.launch(
     closest,
     dim=len(O),
@@ -49,7 +36,7 @@ wp.launch(
         wp.array(D, dtype=wp.vec3, device=DEVICE),
         wp.array(max_t, dtype=wp.float32, device=DEVICE),
     ],
-    outputs=[t_out, face_out],
+    outputs=[t_out, face_out, u_out, v_out],
     device=DEVICE,
 )
 face = [int(x) for x in face_out.numpy()]
@@ -66,7 +53,7 @@ def writer(base: str, device: str = "cpu") -> Writer:
         pip="pip install warp-lang numpy",
         api=f"`wp.mesh_query_ray` in a kernel on device {device!r}",
         imports="import warp as wp",
-        code=_CODE.format(device=device),
+        code=_CODE.format(device=device, kernel=kernel_source("closest")),
         conversions=(
             "tmax: Warp's max_t is exclusive (t < max_t); max_t = nextafter(tmax, +inf) "
             "asks for t <= tmax, as robustray's adapter does.",

@@ -37,7 +37,10 @@ has. Semantics, each checked by tests/unit/targets/ecosystem/test_warp.py on War
 
 from __future__ import annotations
 
+import ast
 import functools
+import inspect
+import textwrap
 
 import numpy as np
 
@@ -45,7 +48,7 @@ from .contract import Contract
 from .ecosystem import check_string, distribution_versions, import_library
 from .errors import TargetUnusable
 
-__all__ = ["CONTRACT", "WarpIntersector", "factory", "version_info"]
+__all__ = ["CONTRACT", "WarpIntersector", "factory", "kernel_source", "version_info"]
 
 #: The target's contract (docs/design.md section 6.6).
 CONTRACT = Contract(t_min="closed", tmax="native", nonfinite="miss", precision="float32")
@@ -96,6 +99,20 @@ def _kernels():
         )
 
     return wp, closest, anyhit
+
+
+def kernel_source(name: str) -> str:
+    """The source of the adapter's Warp kernel ``name`` ("closest" or "anyhit"), decorator
+    included, dedented: read from this module's text (Warp need not be installed), so that
+    a bug report's reproducer (:mod:`harness.bugreport.warp`) runs this very kernel."""
+    src = textwrap.dedent(inspect.getsource(_kernels))
+    for node in ast.walk(ast.parse(src)):
+        if isinstance(node, ast.FunctionDef) and node.name == name and node.decorator_list:
+            lines = src.splitlines()[node.decorator_list[0].lineno - 1 : node.end_lineno]
+            return textwrap.dedent("\n".join(lines)) + "\n"
+    raise ValueError(
+        f"name={name!r} is not a kernel of the warp adapter; expected 'closest' or 'anyhit'"
+    )
 
 
 def version_info() -> dict[str, str]:
