@@ -66,9 +66,7 @@ def bench() -> None:
 @options.WORKERS
 @options.count("--runs", DEFAULT_RUNS, "Runs per property; figures are medians.")
 @options.plugins()
-@click.option(
-    "--out",
-    type=click.Path(file_okay=False, path_type=Path),
+@options.out_dir(
     help="Keep the results directories and bench.json here [a temporary directory, "
     "removed afterwards].",
 )

@@ -12,14 +12,14 @@ from harness.bugreport import write_report
 from harness.exitcodes import ERR, UsageExit1
 from robustray.errors import RobustRayError
 
+from . import options
+
 __all__ = ["bug_report"]
 
 
 @click.command("bug-report", cls=UsageExit1)
 @click.argument("file", type=click.Path(exists=True, dir_okay=False, path_type=Path))
-@click.option(
-    "--out",
-    type=click.Path(file_okay=False, path_type=Path),
+@options.out_dir(
     default=Path("."),
     show_default=True,
     help="Directory for the script (.py) and the report (.md).",

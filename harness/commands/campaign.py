@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 import click
 
@@ -56,9 +55,7 @@ __all__ = ["campaign"]
     "Wall time of the whole shrink phase, shared by all counterexamples and workers "
     "[the preset's: quick 5, standard 60, deep 120].",
 )
-@click.option(
-    "--out",
-    type=click.Path(file_okay=False, path_type=Path),
+@options.out_dir(
     help=f"Results directory; re-use one to resume [{options.DEFAULT_OUT}/<UTC time>].",
 )
 @click.option("--hunt", is_flag=True, help="Also hunt for the worst case with hypothesis.")

@@ -16,16 +16,17 @@ from harness.exitcodes import ERR, UsageExit1
 from harness.results import ResultsError
 from reports.compare import comparison_html
 
+from . import options
+
 __all__ = ["compare"]
 
 
 @click.command("compare", cls=UsageExit1)
 @click.argument("old_dir", type=click.Path(file_okay=False, path_type=Path))
 @click.argument("new_dir", type=click.Path(file_okay=False, path_type=Path))
-@click.option(
+@options.file_path(
     "--html",
     "html_file",
-    type=click.Path(dir_okay=False, path_type=Path),
     help="Also write the comparison as a self-contained HTML page.",
 )
 def compare(old_dir: Path, new_dir: Path, html_file: Path | None) -> None:

@@ -22,7 +22,9 @@ __all__ = [
     "count",
     "default_out",
     "echo",
+    "file_path",
     "names",
+    "out_dir",
     "plugins",
     "seconds",
 ]
@@ -83,6 +85,20 @@ def default_out(prefix: str = "") -> Path:
     """``robustray-results/<prefix><UTC time>``."""
     stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%dT%H%M%SZ")
     return DEFAULT_OUT / f"{prefix}{stamp}"
+
+
+def out_dir(help: str, **kwargs):
+    """``--out DIR``: where a verb writes its results directory (a path that is not a file);
+    ``kwargs`` go to ``click.option`` (a default)."""
+    return click.option(
+        "--out", type=click.Path(file_okay=False, path_type=Path), help=help, **kwargs
+    )
+
+
+def file_path(*decls: str, help: str):
+    """An option naming a file (``--html FILE``, ``--c-lib FILE``...): a path that is not a
+    directory; ``decls`` are the flags and the parameter name, as ``click.option`` takes them."""
+    return click.option(*decls, type=click.Path(dir_okay=False, path_type=Path), help=help)
 
 
 def names(flag: str, dest: str, metavar: str, help: str):

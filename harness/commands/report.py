@@ -41,11 +41,10 @@ def _campaign_targets(results_dir: Path) -> tuple[str, ...]:
 
 @click.command("report", cls=UsageExit1)
 @click.argument("results_dir", type=click.Path(file_okay=False, exists=True, path_type=Path))
-@click.option(
+@options.file_path(
     "-o",
     "--output",
     "out_file",
-    type=click.Path(dir_okay=False, path_type=Path),
     help="HTML file to write [DIR/report.html]; the JSON twin goes beside it.",
 )
 @click.option(

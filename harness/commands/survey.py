@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 import click
 
@@ -34,15 +33,12 @@ __all__ = ["survey_cmd"]
     "target but exact [all].",
 )
 @options.count("--cases", DEFAULT_CASES, "Cases per property and target.")
-@click.option(
-    "--out",
-    type=click.Path(file_okay=False, path_type=Path),
+@options.out_dir(
     help=f"Results directory; re-use one to resume [{options.DEFAULT_OUT}/survey-<UTC time>].",
 )
-@click.option(
+@options.file_path(
     "--html",
     "html",
-    type=click.Path(dir_okay=False, path_type=Path),
     help="Where to write the survey report [OUT/survey.html].",
 )
 @options.SEED

@@ -51,9 +51,7 @@ __all__ = ["sweep"]
 @options.SEED
 @options.WORKERS
 @options.plugins()
-@click.option(
-    "--out",
-    type=click.Path(file_okay=False, path_type=Path),
+@options.out_dir(
     help=f"Results directory (a campaign's, to report both) [{options.DEFAULT_OUT}/sweep-<UTC>].",
 )
 @click.option("--no-throughput", is_flag=True, help="Do not measure the targets' throughput.")

@@ -7,7 +7,6 @@ report (:mod:`reports.render`).
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 import click
 
@@ -24,10 +23,9 @@ __all__ = ["verify_cmd"]
 
 @click.command("verify", cls=UsageExit1)
 @click.argument("target", required=False)
-@click.option(
+@options.file_path(
     "--c-lib",
     "c_lib",
-    type=click.Path(dir_okay=False, path_type=Path),
     help="A C shared library with rr_build / rr_intersect / rr_release.",
 )
 @click.option(
@@ -43,15 +41,12 @@ __all__ = ["verify_cmd"]
 @options.WORKERS
 @options.count("--batch-size", None, f"Cases per batch [{MAX_BATCH}].")
 @options.BATCH_TIMEOUT
-@click.option(
-    "--out",
-    type=click.Path(file_okay=False, path_type=Path),
+@options.out_dir(
     help=f"Results directory [{options.DEFAULT_OUT}/<UTC time>].",
 )
-@click.option(
+@options.file_path(
     "--html",
     "html_out",
-    type=click.Path(dir_okay=False, path_type=Path),
     help="Also write an HTML report here.",
 )
 @options.names("--property", "properties", "P", "Only these property ids (repeatable).")
