@@ -227,15 +227,8 @@ def fp_body(via: str, case: dict[str, Any], changed: Any) -> dict[str, Any]:
     """The api.fp_environment counterexample of ``case``, run by property ``via``, whose
     answering call changed the floating-point environment as ``changed`` says; unshrunk."""
     return {
-        "property": "api.fp_environment",
-        "via_property": via,
-        "case": case,
-        "original_case": case,
-        "shrunk": False,
-        "shrink": None,
-        "still_violates": True,
+        **runner_body("api.fp_environment", via, case, {"changed": changed}),
         "oracle_answer": {"expected": "the floating-point environment unchanged"},
-        "target_answer": {"changed": changed},
     }
 
 
