@@ -9,13 +9,13 @@ Figures are ratios within one run; absolute rays/s depend on the machine and its
 
 from __future__ import annotations
 
-import argparse
 import random
 import statistics
 import time
 
 import numpy as np
 
+from harness.bench import array_arguments
 from robustray import intersect_triangle
 
 # Pause before each timed call: Embree's worker threads keep spinning for a moment after a
@@ -70,10 +70,7 @@ def rays(n: int, rng):
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--n", type=int, default=1_000_000)
-    ap.add_argument("--runs", type=int, default=5)
-    args = ap.parse_args()
+    args = array_arguments(__doc__)
     rng = np.random.default_rng(0)
     o, d, tmax, p0, p1, p2 = rays(args.n, rng)
     with np.errstate(all="ignore"):

@@ -6,20 +6,15 @@ against plain numpy float32 arithmetic on the same data in the same run (medians
 
 from __future__ import annotations
 
-import argparse
-
 import numpy as np
 
-from harness.bench import median_seconds
+from harness.bench import array_arguments, median_seconds
 from robustray import interval as iv
 from robustray.interval import Interval
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--n", type=int, default=1_000_000)
-    ap.add_argument("--runs", type=int, default=5)
-    args = ap.parse_args()
+    args = array_arguments(__doc__)
     rng = np.random.default_rng(0)
     n = args.n
     x = [rng.uniform(-2, 2, n).astype(np.float32) for _ in range(8)]

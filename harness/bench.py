@@ -53,6 +53,7 @@ __all__ = [
     "bench_campaign",
     "format_timings",
     "add_clock_argument",
+    "array_arguments",
     "load_average",
     "median_seconds",
     "run_property",
@@ -99,6 +100,15 @@ def add_clock_argument(parser: argparse.ArgumentParser) -> None:
         default="wall",
         help="cpu: this process's CPU time (steadier than wall time on a loaded machine)",
     )
+
+
+def array_arguments(description: str) -> argparse.Namespace:
+    """The command line of a benchmark script that times vectorised kernels on ``--n``
+    elements (default 10^6), ``--runs`` times (default 5; figures are medians)."""
+    ap = argparse.ArgumentParser(description=description)
+    ap.add_argument("--n", type=int, default=1_000_000)
+    ap.add_argument("--runs", type=int, default=5)
+    return ap.parse_args()
 
 
 def median_seconds(fn: Callable[[], object], runs: int) -> float:
