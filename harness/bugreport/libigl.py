@@ -50,33 +50,38 @@ VERSION = importlib.metadata.version("libigl")
 """
 
 
+#: Each target's call into libigl: (api, imports, code, conversions).
+_CALLS = {
+    "libigl": (
+        "`igl.AABB().intersect_ray_first`",
+        "import igl",
+        _AABB,
+        (_CLIP, _FLOAT, "A miss is face -1 (libigl gives t = NaN there)."),
+    ),
+    "libigl:ray_mesh_intersect": (
+        "`igl.ray_mesh_intersect`, all hits, first taken",
+        "import igl",
+        _BRUTE,
+        (_CLIP, _FLOAT, "An empty hit list is a miss."),
+    ),
+    "libigl:embree": (
+        "`igl.embree.EmbreeIntersector.intersectRay_first` with tfar = tmax",
+        "import igl\nimport igl.embree",
+        _EMBREE,
+        ("A miss is face -1 (libigl leaves t uninitialised there).",),
+    ),
+}
+
+
 def writer(base: str) -> Writer:
     """The reproducer of target ``base`` (no parameters)."""
-    common = {
-        "library": "libigl",
-        "distributions": ("libigl",),
-        "pip": "pip install libigl numpy",
-    }
-    if base == "libigl":
-        return Writer(
-            **common,
-            api="`igl.AABB().intersect_ray_first`",
-            imports="import igl",
-            code=_AABB,
-            conversions=(_CLIP, _FLOAT, "A miss is face -1 (libigl gives t = NaN there)."),
-        )
-    if base == "libigl:ray_mesh_intersect":
-        return Writer(
-            **common,
-            api="`igl.ray_mesh_intersect`, all hits, first taken",
-            imports="import igl",
-            code=_BRUTE,
-            conversions=(_CLIP, _FLOAT, "An empty hit list is a miss."),
-        )
+    api, imports, code, conversions = _CALLS.get(base, _CALLS["libigl:embree"])
     return Writer(
-        **common,
-        api="`igl.embree.EmbreeIntersector.intersectRay_first` with tfar = tmax",
-        imports="import igl\nimport igl.embree",
-        code=_EMBREE,
-        conversions=("A miss is face -1 (libigl leaves t uninitialised there).",),
+        library="libigl",
+        distributions=("libigl",),
+        pip="pip install libigl numpy",
+        api=api,
+        imports=imports,
+        code=code,
+        conversions=conversions,
     )
