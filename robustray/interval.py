@@ -12,6 +12,13 @@ re-ordered with ``std::min`` / ``std::max`` exactly as pbrt does, including thei
 Where the harness found a pbrt routine that is not an enclosure, the faithful routine keeps
 pbrt's name and a corrected variant carries its own name (``*_conservative``); see
 docs/findings.md, section "Numeric core".
+
+The module is one concept, as ``math.h`` has it: the ``Interval`` class with its operators,
+and the free functions pbrt-v4 defines on it (``Sqr``, ``Sqrt``, ``FMA``,
+``DifferenceOfProducts``, ``SumOfProducts``, ``Quadratic``, the trigonometric functions),
+each beside its corrected variant. It is kept whole although it is long: the operators and
+the free functions share the precision checks and the outward-rounding steps, and a reader
+checks them against the one pbrt-v4 section they follow.
 """
 
 from __future__ import annotations
