@@ -66,6 +66,7 @@ from harness.properties import UNANSWERED_KINDS, BatchOutcome, Worst, get_proper
 from harness.results import PropertyRow, Summary, WorstViolation
 from harness.tables import score_text, text_table
 
+from .narrowing import DEATH_PROPERTY
 from .spec import CampaignSpec
 
 __all__ = [
@@ -79,7 +80,8 @@ __all__ = [
     "worst_violation",
 ]
 
-_RUNNER_KINDS = {"api.no_crash": "crash", "api.no_hang": "hang"}
+#: api.no_crash / api.no_hang -> the kind of worker death it counts ("crash", "hang").
+_RUNNER_KINDS = {prop: kind for kind, prop in DEATH_PROPERTY.items()}
 #: api.no_raise / api.builds -> the unanswered kind it counts ("raise", "build").
 _UNANSWERED_ROWS = {prop: kind for kind, prop in UNANSWERED_KINDS.items()}
 _FP = "api.fp_environment"
