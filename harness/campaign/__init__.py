@@ -10,8 +10,10 @@ Public API::
     shrink_json                                              the generic shrinker
     TargetUnusable, ResumeMismatch, CampaignError            errors
 
-See :mod:`.runner` for the flow, :mod:`.spec` for presets and seeds, :mod:`.store` for the
-directory layout and resume rules, :mod:`.summary` for summary.json.
+See :mod:`.runner` for the flow, :mod:`.spec` for presets and seeds, :mod:`.planning` for the
+rows, tasks and batches of a run, :mod:`.narrowing` for worker deaths, :mod:`.counterexamples`
+and :mod:`.shrinkjobs` for the stored cases, :mod:`.store` for the directory layout and
+resume rules, :mod:`.summary` for summary.json.
 """
 
 from __future__ import annotations
