@@ -27,9 +27,10 @@ __all__ = ["DEATH_PROPERTY", "BatchGroup", "death_detail", "death_kind"]
 DEATH_PROPERTY = {"crash": "api.no_crash", "hang": "api.no_hang"}
 
 
-def death_kind(timed_out: bool) -> str:
-    """The kind of a worker death: "hang" when it overran its time, else "crash"."""
-    return "hang" if timed_out else "crash"
+def death_kind(event: str) -> str:
+    """The kind of the worker death a pool event of kind ``event`` reports: "hang" when the
+    worker overran its time ("timeout"), else "crash"."""
+    return "hang" if event == "timeout" else "crash"
 
 
 def death_detail(fault: dict[str, Any], timeout: float) -> str:

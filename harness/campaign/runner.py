@@ -207,7 +207,7 @@ class _Run:
             elif ev.kind == "error":
                 self.unusable[t] = ev.reply["error"]
             elif ev.stage == "probe":
-                kind = "hang" if ev.kind == "timeout" else "crash"
+                kind = death_kind(ev.kind)
                 self.probe_faults[t] = {"kind": kind, "exitcode": ev.exitcode, "log": ev.log}
                 self._probe_counterexample(t, self.probe_faults[t])
             else:
@@ -292,9 +292,8 @@ class _Run:
                 text = ev.reply.get("traceback") or ev.reply["error"]
                 g.outcome = g.outcome.merge(BatchOutcome(errors=text))
             else:
-                part = list(range(g.job["n_cases"])) if indices is None else indices
-                kind = death_kind(ev.kind == "timeout")
-                g.died(kind, part, ev.exitcode, ev.log, self.spec.max_crash_rays)
+                dead = list(range(g.job["n_cases"])) if indices is None else indices
+                g.died(death_kind(ev.kind), dead, ev.exitcode, ev.log, self.spec.max_crash_rays)
             part = g.next_part()
             if part is not None:
                 self.submit((key, part), {**g.job, "indices": part}, self.spec.batch_timeout)
