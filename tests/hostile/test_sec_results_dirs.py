@@ -20,7 +20,8 @@ SPEC = dict(targets=("robustray",), properties=("tri.tmax",), cases=20, workers=
 @pytest.fixture(scope="module")
 def clean_run(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("sec") / "run"
-    run_campaign(CampaignSpec(**SPEC), out, log=lambda m: None)
+    # No throughput.json: the report's --measure-throughput below has every target to decide on.
+    run_campaign(CampaignSpec(**SPEC), out, log=lambda m: None, measure=False)
     return out
 
 
@@ -33,7 +34,6 @@ def planted(clean_run, tmp_path, monkeypatch):
     target = shutil.copy(HERE / "sec_marker_target.py", tmp_path / "sec_marker_target.py")
     plugin = shutil.copy(HERE / "sec_marker_plugin.py", tmp_path / "sec_marker_plugin.py")
     run = shutil.copytree(clean_run, tmp_path / "run")
-    (run / "throughput.json").unlink()
     meta = json.loads((run / "campaign.json").read_text())
     meta["spec"]["targets"].append(f"{target}:factory")
     meta["spec"]["plugins"] = [str(plugin)]

@@ -45,7 +45,7 @@ def _run(
         families=families,
         shrink_time=5.0,
     )
-    result = run_campaign(spec, tmp_path, log=lambda msg: None)
+    result = run_campaign(spec, tmp_path, log=lambda msg: None, measure=False)
     return {e["id"]: e for e in result.summary["properties"]} | {"_root": result.root}
 
 

@@ -43,6 +43,7 @@ def test_fattened_triangles_fail_clear_miss_on_the_outside_family(tmp_path) -> N
         cases=1000,
         workers=1,
         shrink_time=2.0,
+        measure=False,
     )
     row = res.row("tri.clear_miss")
     assert row["status"] == "fail" and row["violations"] > 50, row

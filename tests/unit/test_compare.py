@@ -44,7 +44,8 @@ def _campaign(base: Path, name: str, drop_below: float, monkeypatch) -> Path:
         workers=1,
         time_budget=600.0,
     )
-    res = run_campaign(spec, base / name, log=lambda _msg: None)
+    # The compared throughput is the check time of results.jsonl, not throughput.json.
+    res = run_campaign(spec, base / name, log=lambda _msg: None, measure=False)
     return res.root
 
 

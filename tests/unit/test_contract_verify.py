@@ -31,6 +31,7 @@ def run(tmp_path, target, props, name="out", **kw):
     kw.setdefault("cases", 200)
     kw.setdefault("workers", 2)
     kw.setdefault("shrink_time", 1.0)
+    kw.setdefault("measure", False)  # the verdicts are tested here, not the throughput
     return verify(target, tmp_path / name, properties=tuple(props), log=lambda _m: None, **kw)
 
 

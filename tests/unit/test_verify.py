@@ -33,6 +33,7 @@ def run(tmp_path, target, props, **kw):
     kw.setdefault("cases", 200)
     kw.setdefault("workers", 2)
     kw.setdefault("shrink_time", 1.0)
+    kw.setdefault("measure", False)  # the verdicts are tested here, not the throughput
     return verify(target, tmp_path / "out", properties=tuple(props), log=lambda _m: None, **kw)
 
 

@@ -1,4 +1,8 @@
-"""Worker isolation: a target that segfaults, aborts, exits or hangs on one ray."""
+"""Worker isolation: a target that segfaults, aborts, exits or hangs on one ray.
+
+The runs leave out the throughput measurement (``measure=False``): the tests read the
+verdicts, and the measurement's own isolation is tested in tests/hostile.
+"""
 
 from __future__ import annotations
 
@@ -29,7 +33,7 @@ def test_fault_becomes_a_narrowed_counterexample(toys, tmp_path, target, prop, e
         plugins=(toys,),
         batch_timeout=1.0,
     )
-    res = run_campaign(spec, tmp_path, log=lambda m: None)
+    res = run_campaign(spec, tmp_path, log=lambda m: None, measure=False)
     assert res.exit_code == 2
     rows = {(r["id"], r["target"]): r for r in res.summary["properties"]}
     fault = rows[(prop, target)]
@@ -64,7 +68,7 @@ def test_crash_in_every_case_is_capped(toys, tmp_path, workers):
         plugins=(toys,),
         max_crash_rays=1,
     )
-    res = run_campaign(spec, tmp_path, log=lambda m: None)
+    res = run_campaign(spec, tmp_path, log=lambda m: None, measure=False)
     rows = {(r["id"], r["target"]): r for r in res.summary["properties"]}
     row = rows[("api.no_crash", "toy:segv")]
     assert (row["cases"], row["violations"], row["undecided"]) == (8, 4, 4)

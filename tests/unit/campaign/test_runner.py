@@ -102,13 +102,15 @@ def _spec(toys, **kw):
     return CampaignSpec(**base)
 
 
+# measure=False: these tests read verdicts and records, not the throughput (its measurement
+# is tested in tests/hostile/test_hostile_processes.py and drawn in tests/unit/reports).
 def _quiet(msg):
     pass
 
 
 def test_same_seed_same_summary_whatever_the_workers(toys, tmp_path):
-    one = run_campaign(_spec(toys, workers=1), tmp_path / "w1", log=_quiet)
-    two = run_campaign(_spec(toys, workers=2), tmp_path / "w2", log=_quiet)
+    one = run_campaign(_spec(toys, workers=1), tmp_path / "w1", log=_quiet, measure=False)
+    two = run_campaign(_spec(toys, workers=2), tmp_path / "w2", log=_quiet, measure=False)
     assert one.summary == two.summary
     w1, w2 = (tmp_path / d / "summary.json" for d in ("w1", "w2"))
     assert w1.read_bytes() == w2.read_bytes()
@@ -118,36 +120,36 @@ def test_same_seed_same_summary_whatever_the_workers(toys, tmp_path):
         return {r["key"]: (r["seed"], r["outcome"]) for r in recs}
 
     assert cases(tmp_path / "w1") == cases(tmp_path / "w2")
-    other = run_campaign(_spec(toys, seed=1), tmp_path / "s1", log=_quiet)
+    other = run_campaign(_spec(toys, seed=1), tmp_path / "s1", log=_quiet, measure=False)
     small = _rows(other.summary)[("toy.small", "toy:ok")]["metrics"]["value"]
     assert small != _rows(one.summary)[("toy.small", "toy:ok")]["metrics"]["value"]
 
 
 def test_resume_drops_torn_line_and_counts_once(toys, tmp_path):
-    ref = run_campaign(_spec(toys), tmp_path / "ref", log=_quiet)
+    ref = run_campaign(_spec(toys), tmp_path / "ref", log=_quiet, measure=False)
     out = tmp_path / "run"
-    run_campaign(_spec(toys), out, log=_quiet)
+    run_campaign(_spec(toys), out, log=_quiet, measure=False)
     lines = (out / "results.jsonl").read_text().splitlines(keepends=True)
     # As after a kill -9: the last 5 batches lost, the one before torn in mid-write.
     torn = "".join(lines[:-6]) + lines[-6][: len(lines[-6]) // 2]
     (out / "results.jsonl").write_text(torn)
     for p in (out / "counterexamples").glob("*.json"):
         p.unlink()
-    again = run_campaign(_spec(toys, workers=2), out, log=_quiet)
+    again = run_campaign(_spec(toys, workers=2), out, log=_quiet, measure=False)
     assert again.resumed
     assert again.summary == ref.summary
     keys = [json.loads(line)["key"] for line in (out / "results.jsonl").read_text().splitlines()]
     assert len(keys) == len(set(keys)) == len(lines)
     # A finished campaign resumed runs nothing and gives the same summary.
     before = (out / "results.jsonl").read_bytes()
-    assert run_campaign(_spec(toys), out, log=_quiet).summary == ref.summary
+    assert run_campaign(_spec(toys), out, log=_quiet, measure=False).summary == ref.summary
     assert (out / "results.jsonl").read_bytes() == before
 
 
 def test_resume_with_another_spec_is_an_error(toys, tmp_path):
-    run_campaign(_spec(toys, cases=50), tmp_path, log=_quiet)
+    run_campaign(_spec(toys, cases=50), tmp_path, log=_quiet, measure=False)
     with pytest.raises(ResumeMismatch, match="cases: stored 50, now 60"):
-        run_campaign(_spec(toys, cases=60), tmp_path, log=_quiet)
+        run_campaign(_spec(toys, cases=60), tmp_path, log=_quiet, measure=False)
     res = _cli(
         "campaign",
         "--target",
@@ -163,12 +165,17 @@ def test_resume_with_another_spec_is_an_error(toys, tmp_path):
     )
     assert res.exit_code == 1 and "different spec" in res.output
     # Runtime fields may change on resume.
-    run_campaign(_spec(toys, cases=50, workers=2, time_budget=100.0), tmp_path, log=_quiet)
+    run_campaign(
+        _spec(toys, cases=50, workers=2, time_budget=100.0), tmp_path, log=_quiet, measure=False
+    )
 
 
 def test_time_budget_makes_an_incomplete_summary(toys, tmp_path):
     res = run_campaign(
-        _spec(toys, cases=100_000, batch_size=10, time_budget=0.5), tmp_path, log=_quiet
+        _spec(toys, cases=100_000, batch_size=10, time_budget=0.5),
+        tmp_path,
+        log=_quiet,
+        measure=False,
     )
     assert not res.summary["complete"]
     jsonschema.validate(res.summary, SCHEMA)
@@ -189,6 +196,7 @@ def test_target_states_and_exit_codes(toys, tmp_path, target, prop, code, status
         _spec(toys, targets=(target,), properties=(prop,), cases=20, batch_size=10),
         tmp_path,
         log=_quiet,
+        measure=False,
     )
     assert res.exit_code == code
     row = _rows(res.summary)[(prop, target)]
@@ -209,6 +217,7 @@ def test_hunting_finds_the_worst_case(toys, tmp_path):
         _spec(toys, properties=("toy.small",), cases=20, batch_size=20, hunt=True),
         tmp_path,
         log=_quiet,
+        measure=False,
     )
     row = _rows(res.summary)[("toy.small", "toy:ok")]
     hunt = row["metrics"]["hunt.score"]

@@ -30,6 +30,8 @@ SCHEMA = json.loads((ROOT / "harness" / "schemas" / "summary.schema.json").read_
 PLUGIN = str(Path(__file__).with_name("worst_plugin.py"))
 
 
+# measure=False: these tests read verdicts and records, not the throughput (its measurement
+# is tested in tests/hostile/test_hostile_processes.py and drawn in tests/unit/reports).
 def _quiet(msg):
     pass
 
@@ -61,7 +63,7 @@ def _toy_spec(toys: str) -> CampaignSpec:
 @pytest.fixture(scope="module")
 def toy_run(toys, tmp_path_factory):
     root = tmp_path_factory.mktemp("worst") / "toys"
-    return run_campaign(_toy_spec(toys), root, log=_quiet)
+    return run_campaign(_toy_spec(toys), root, log=_quiet, measure=False)
 
 
 def test_worst_is_chosen_over_every_batch_and_keeps_its_score(toy_run):
@@ -143,6 +145,7 @@ def test_both_forms_replay_and_a_resume_shrinks_nothing_again(toy_run, toys):
         _toy_spec(toys),
         root,
         log=logs.append,
+        measure=False,
     )
     assert again.resumed and not any("shrinking" in m for m in logs)
     assert {p.name: p.stat().st_mtime_ns for p in (root / "counterexamples").iterdir()} == stamps
@@ -165,7 +168,7 @@ def behind(tmp_path_factory):
         workers=2,
         shrink_time=30.0,
     )
-    run = run_campaign(spec, root, log=_quiet)
+    run = run_campaign(spec, root, log=_quiet, measure=False)
     render(root)
     return run
 

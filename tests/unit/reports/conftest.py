@@ -32,7 +32,9 @@ def results(tmp_path_factory) -> Path:
         plugins=(PLUGIN,),
         preset="quick",
     )
-    run_campaign(spec, root, log=lambda m: None)
+    # The throughput is measured once, by record() below (one timed run per target is enough
+    # for the report's speed chart), not also by the campaign.
+    run_campaign(spec, root, log=lambda m: None, measure=False)
     record(root, TARGETS, plugins=(PLUGIN,), repeats=1)
     run_sweep(
         "grazing_angle",

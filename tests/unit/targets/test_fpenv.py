@@ -121,6 +121,7 @@ def test_verify_reports_api_fp_environment(daz_lib, tmp_path):
         workers=1,
         shrink_time=1.0,
         log=lambda _m: None,
+        measure=False,
     )
     row = res.row("api.fp_environment")
     assert row["status"] == "fail" and row["violations"] == row["cases"] > 0
