@@ -1,4 +1,5 @@
-"""Shared pieces of the ecosystem adapter tests: the library guard, small scenes, the smoke."""
+"""Shared pieces of the ecosystem adapter tests: the library guard, small scenes and the rays
+every adapter is asked about, the answers those claims share, the smoke."""
 
 from __future__ import annotations
 
@@ -14,12 +15,24 @@ from harness.targets import Contract, load_target
 from harness.verify import verify
 
 __all__ = [
+    "AT_ZERO",
+    "DOWN",
+    "EMPTY_BATCH",
+    "HIT_AT_HALF",
+    "NEAREST_OF_TWO",
     "NONFINITE",
+    "PERMUTED",
     "ChildKilled",
     "assert_child_survived",
+    "assert_closed_at_zero",
     "assert_contract",
+    "assert_empty_batch",
+    "assert_hit_at_half",
+    "assert_permuted_answer",
+    "build_cast",
     "cast",
     "empty_scene_in_a_child",
+    "factory_names",
     "next_down",
     "occlude",
     "one_triangle",
@@ -80,6 +93,21 @@ def occlude(spec_or_info, vertices, faces, origins, directions, tmax):
     return info.build(vertices, faces).occluded(*rays(origins, directions, tmax))
 
 
+def build_cast(factory, scene, origins, directions, tmax, **params):
+    """The adapter's factory called directly over ``scene`` (with spec ``params``), rays cast."""
+    return factory(*scene, **params).intersect(*rays(origins, directions, tmax))
+
+
+def factory_names(factories):
+    """A module's ``name`` fixture: each key of ``factories`` (the built-ins it tests) in turn."""
+
+    @pytest.fixture(params=list(factories))
+    def name(request):
+        return request.param
+
+    return name
+
+
 def stacked_pair():
     """Two parallel triangles: face 0 at z = -1 (the farther from above), face 1 at z = 0."""
     v = np.array([[0, 0, -1], [1, 0, -1], [0, 1, -1], [0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
@@ -94,6 +122,20 @@ def permuted_triangle():
     return v, f
 
 
+DOWN = [[0, 0, -1]]
+
+# The rays of the claims every adapter is tested on, as (origins, directions, tmax) for
+# :func:`cast`. A ray at the unit triangle with |d| = 2, hitting (0.2, 0.3, 0) at t = 0.5:
+HIT_AT_HALF = ([[0.2, 0.3, 1]], [[0, 0, -2]], [10])
+#: At :func:`permuted_triangle`: a hit of face 2 at (0.2, 0.3, 0), and a miss.
+PERMUTED = ([[0.2, 0.3, 1], [3, 3, 1]], DOWN * 2, [10, 10])
+#: At :func:`stacked_pair`: from above both faces (face 1 is nearer), and between them.
+NEAREST_OF_TWO = ([[0.2, 0.3, 1], [0.2, 0.3, -0.5]], DOWN * 2, [10, 10])
+#: From a point of the unit triangle, down and up: t = 0 on a closed interval.
+AT_ZERO = ([[0.2, 0.3, 0], [0.2, 0.3, 0]], [[0, 0, -1], [0, 0, 1]], [10, 10])
+#: No rays at all.
+EMPTY_BATCH = (np.zeros((0, 3)), np.zeros((0, 3)), [])
+
 #: Five rays at the unit triangle from above, each with one non-finite part: a NaN origin, a NaN
 #: direction, an infinite origin, a zero direction, and the direction (0, 0, -inf). (origins,
 #: directions, tmax) for :func:`cast`.
@@ -102,6 +144,35 @@ NONFINITE = (
     [[0, 0, -1], [0, np.nan, -1], [0, 0, -1], [0, 0, 0], [0, 0, -np.inf]],
     [10] * 5,
 )
+
+
+def assert_hit_at_half(res, t_dtype, b_dtype=None, atol: float = 1e-6) -> None:
+    """The answer to :data:`HIT_AT_HALF`: t in units of d (0.5, not 1) in ``t_dtype``, face 0,
+    and (when ``b_dtype``) the barycentrics (0.2, 0.3) in ``b_dtype``."""
+    assert res["t"].dtype == t_dtype and res["prim"].dtype.kind == "i"
+    assert res["prim"].tolist() == [0]
+    np.testing.assert_allclose(res["t"], [0.5], rtol=3e-7)
+    if b_dtype is not None:
+        assert res["b1"].dtype == b_dtype and res["b2"].dtype == b_dtype
+        np.testing.assert_allclose([res["b1"][0], res["b2"][0]], [0.2, 0.3], atol=atol)
+
+
+def assert_permuted_answer(res, atol: float = 1e-6) -> None:
+    """The answer to :data:`PERMUTED`: face 2 and then a miss. Face 2 is (1, 2, 0), so b1
+    weights vertex 2 = (0, 1, 0) and b2 vertex 0 = (0, 0, 0); a miss has t = inf, b1 = 0."""
+    assert res["prim"].tolist() == [2, -1]
+    np.testing.assert_allclose([res["b1"][0], res["b2"][0]], [0.3, 0.5], atol=atol)
+    assert np.isinf(res["t"][1]) and res["b1"][1] == 0
+
+
+def assert_closed_at_zero(res) -> None:
+    """The answer of a closed interval to :data:`AT_ZERO`: both rays hit at t = 0."""
+    assert res["prim"].tolist() == [0, 0] and res["t"].tolist() == [0, 0]
+
+
+def assert_empty_batch(res) -> None:
+    """The answer to :data:`EMPTY_BATCH`: empty arrays."""
+    assert res["t"].shape == (0,) and res["prim"].shape == (0,)
 
 
 def assert_contract(factory, t_min: str, tmax: str, nonfinite: str, precision: str) -> None:
@@ -144,6 +215,7 @@ def smoke(spec: str, tmp_path, properties: tuple[str, ...], cases: int = 200):
         workers=1,
         shrink_time=0.5,
         log=lambda _m: None,
+        measure=False,  # the properties are smoked here; the throughput is not asserted
     )
     assert not res.unusable, res.unusable
     rows = {r["id"]: r for r in res.rows}

@@ -3,51 +3,35 @@ harness/targets/libigl.py on explicit rays."""
 
 from __future__ import annotations
 
+import ecosystem_helpers as eco
 import numpy as np
 import pytest
-from ecosystem_helpers import (
-    NONFINITE,
-    assert_contract,
-    next_down,
-    one_triangle,
-    permuted_triangle,
-    rays,
-    require,
-    smoke,
-    stacked_pair,
-    target,
-)
 
 from harness.targets.libigl import embree_factory, factory, ray_mesh_intersect_factory
 
-igl = require("igl")
+igl = eco.require("igl")
 
-DOWN = [[0, 0, -1]]
 FACTORIES = {
     "libigl": factory,
     "libigl:ray_mesh_intersect": ray_mesh_intersect_factory,
     "libigl:embree": embree_factory,
 }
 OWN_TEST = ["libigl", "libigl:ray_mesh_intersect"]  # libigl's Moller-Trumbore, not Embree
-
-
-@pytest.fixture(params=list(FACTORIES))
-def name(request):
-    return request.param
+name = eco.factory_names(FACTORIES)
 
 
 def cast(name, scene, o, d, tmax):
-    return FACTORIES[name](*scene).intersect(*rays(o, d, tmax))
+    return eco.build_cast(FACTORIES[name], scene, o, d, tmax)
 
 
 def test_declared_contract_precision_and_version(name):
-    info = target(name)
+    info = eco.target(name)
     embree = name == "libigl:embree"
     assert info.name == name
     assert info.precision == ("float32" if embree else "float64")
     assert info.capabilities == {"barycentrics"}
     assert info.version["libigl"].count(".") == 2
-    assert_contract(
+    eco.assert_contract(
         FACTORIES[name],
         "closed" if embree else "open",
         "native" if embree else "clipped",
@@ -57,71 +41,63 @@ def test_declared_contract_precision_and_version(name):
 
 
 def test_hit_dtypes_t_in_units_of_d_and_barycentrics(name):
-    res = cast(name, one_triangle(), [[0.2, 0.3, 1]], [[0, 0, -2]], [10])
     want = np.float32 if name == "libigl:embree" else np.float64
-    assert res["t"].dtype == want and res["b1"].dtype == want
-    assert res["prim"].dtype.kind == "i" and res["prim"].tolist() == [0]
-    np.testing.assert_allclose(res["t"], [0.5], rtol=3e-7)
-    np.testing.assert_allclose([res["b1"][0], res["b2"][0]], [0.2, 0.3], atol=1e-6)
+    eco.assert_hit_at_half(cast(name, eco.one_triangle(), *eco.HIT_AT_HALF), want, want)
 
 
 @pytest.mark.parametrize("name", OWN_TEST)
 def test_results_are_float32_numbers_in_float64(name):
     """igl::Hit stores t, u, v as float: the double results are rounded once to float32."""
-    res = cast(name, one_triangle(), [[0.2, 0.3, 1.1]], DOWN, [10])
+    res = cast(name, eco.one_triangle(), [[0.2, 0.3, 1.1]], eco.DOWN, [10])
     for key in ("t", "b1", "b2"):
         assert res[key][0] == np.float64(np.float32(res[key][0]))
     assert res["b2"][0] == np.float64(np.float32(0.3))
 
 
 def test_prim_index_and_barycentrics_follow_the_face_vertex_order(name):
-    res = cast(name, permuted_triangle(), [[0.2, 0.3, 1], [3, 3, 1]], DOWN * 2, [10, 10])
-    assert res["prim"].tolist() == [2, -1]
-    np.testing.assert_allclose([res["b1"][0], res["b2"][0]], [0.3, 0.5], atol=1e-6)
-    assert np.isinf(res["t"][1]) and res["b1"][1] == 0
+    eco.assert_permuted_answer(cast(name, eco.permuted_triangle(), *eco.PERMUTED))
 
 
 def test_t_at_zero_is_open_for_libigls_test_and_closed_for_embree(name):
-    o = [[0.2, 0.3, 0], [0.2, 0.3, 0]]
-    res = cast(name, one_triangle(), o, [[0, 0, -1], [0, 0, 1]], [10, 10])
+    res = cast(name, eco.one_triangle(), *eco.AT_ZERO)
     if name == "libigl:embree":
-        assert res["prim"].tolist() == [0, 0] and res["t"].tolist() == [0, 0]
+        eco.assert_closed_at_zero(res)
     else:
         assert res["prim"].tolist() == [-1, -1]
 
 
 def test_nearest_of_two_not_lowest_index(name):
-    res = cast(name, stacked_pair(), [[0.2, 0.3, 1], [0.2, 0.3, -0.5]], DOWN * 2, [10, 10])
-    assert res["prim"].tolist() == [1, 0]
+    assert cast(name, eco.stacked_pair(), *eco.NEAREST_OF_TWO)["prim"].tolist() == [1, 0]
 
 
 def test_tmax(name):
-    v, f = one_triangle()
-    t = cast(name, (v, f), [[0.2, 0.3, 1]], DOWN, [np.inf])["t"][0]
-    res = cast(name, (v, f), [[0.2, 0.3, 1]] * 5, DOWN * 5, [1, next_down(1), np.nan, -1, np.inf])
+    v, f = eco.one_triangle()
+    t = cast(name, (v, f), [[0.2, 0.3, 1]], eco.DOWN, [np.inf])["t"][0]
+    res = cast(
+        name, (v, f), [[0.2, 0.3, 1]] * 5, eco.DOWN * 5, [1, eco.next_down(1), np.nan, -1, np.inf]
+    )
     # Clipped on libigl's exact t = 1; Embree compares its own rounded t with tfar.
-    below = name == "libigl:embree" and t <= next_down(1)
+    below = name == "libigl:embree" and t <= eco.next_down(1)
     assert res["prim"].tolist() == [0, 0 if below else -1, -1, -1, 0]
 
 
 def test_nonfinite_rays_miss(name):
-    res = cast(name, one_triangle(), *NONFINITE)
+    res = cast(name, eco.one_triangle(), *eco.NONFINITE)
     assert res["prim"].tolist() == [-1] * 5
 
 
 def test_absolute_determinant_epsilon_hides_small_triangles(name):
     """det = e1 . (d x e2) ~ 1e-8 < 1e-6 here: libigl's own test calls it parallel."""
-    v, f = one_triangle()
-    res = cast(name, (v * np.float32(1e-4), f), [[2e-5, 3e-5, 1]], DOWN, [10])
+    v, f = eco.one_triangle()
+    res = cast(name, (v * np.float32(1e-4), f), [[2e-5, 3e-5, 1]], eco.DOWN, [10])
     assert res["prim"].tolist() == ([0] if name == "libigl:embree" else [-1])
 
 
 def test_empty_scene_and_empty_batch(name):
-    v, _ = one_triangle()
-    res = cast(name, (v, np.zeros((0, 3), np.int32)), [[0.2, 0.3, 1]], DOWN, [10])
+    v, _ = eco.one_triangle()
+    res = cast(name, (v, np.zeros((0, 3), np.int32)), [[0.2, 0.3, 1]], eco.DOWN, [10])
     assert res["prim"].tolist() == [-1]
-    empty = cast(name, one_triangle(), np.zeros((0, 3)), np.zeros((0, 3)), [])
-    assert empty["t"].shape == (0,) and empty["prim"].shape == (0,)
+    eco.assert_empty_batch(cast(name, eco.one_triangle(), *eco.EMPTY_BATCH))
 
 
 @pytest.mark.xfail(
@@ -131,7 +107,7 @@ def test_empty_scene_and_empty_batch(name):
     "result: on a miss it returns [(0, <uninitialised t>, ...)]",
 )
 def test_raw_ray_mesh_intersect_first_true_on_a_miss():
-    v, f = one_triangle()
+    v, f = eco.one_triangle()
     hits = igl.ray_mesh_intersect(
         np.array([3.0, 3, 1]),
         np.array([0.0, 0, -1]),
@@ -143,4 +119,4 @@ def test_raw_ray_mesh_intersect_first_true_on_a_miss():
 
 
 def test_verify_smoke(tmp_path):
-    smoke("libigl", tmp_path, ("tri.interior_hit", "tri.tmax", "tri.nearest"))
+    eco.smoke("libigl", tmp_path, ("tri.interior_hit", "tri.tmax", "tri.nearest"))

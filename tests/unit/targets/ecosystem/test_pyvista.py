@@ -2,84 +2,69 @@
 
 from __future__ import annotations
 
+import ecosystem_helpers as eco
 import numpy as np
 import pytest
-from ecosystem_helpers import (
-    NONFINITE,
-    assert_contract,
-    next_down,
-    one_triangle,
-    permuted_triangle,
-    rays,
-    require,
-    smoke,
-    stacked_pair,
-    target,
-)
 
 from harness.targets.pyvista import factory
 from robustray.errors import InvalidArgument
 
-require("pyvista")
-require("trimesh")
-
-DOWN = [[0, 0, -1]]
+eco.require("pyvista")
+eco.require("trimesh")
 
 
 def cast(scene, o, d, tmax, **params):
-    return factory(*scene, **params).intersect(*rays(o, d, tmax))
+    return eco.build_cast(factory, scene, o, d, tmax, **params)
 
 
 def test_declared_contract_precision_version_and_engine():
-    info = target("pyvista")
+    info = eco.target("pyvista")
     assert info.precision == "float32" and info.capabilities == frozenset()
     assert info.version["pyvista"].count(".") == 2
     assert info.version["trimesh_engine"] == "trimesh.ray.ray_pyembree"  # embreex imports
     assert info.version["retry"] == "False"
-    assert_contract(factory, "closed", "clipped", "miss", "float32")
+    eco.assert_contract(factory, "closed", "clipped", "miss", "float32")
 
 
 def test_a_malformed_retry_names_the_parameter():
     with pytest.raises(InvalidArgument, match=r"parameter retry=1 must be true or false"):
-        factory(*one_triangle(), retry=1)
+        factory(*eco.one_triangle(), retry=1)
 
 
 @pytest.mark.parametrize("retry", [False, True])
 def test_hit_t_from_the_point_in_float64(retry):
-    res = cast(one_triangle(), [[0.2, 0.3, 1]], [[0, 0, -2]], [10], retry=retry)
+    res = cast(eco.one_triangle(), [[0.2, 0.3, 1]], [[0, 0, -2]], [10], retry=retry)
     assert set(res) == {"t", "prim"}
     assert res["t"].dtype == np.float64 and res["prim"].dtype.kind == "i"
     assert res["prim"].tolist() == [0] and res["t"].tolist() == [0.5]
 
 
 def test_prim_index_is_the_cell_index():
-    res = cast(permuted_triangle(), [[0.2, 0.3, 1], [3, 3, 1]], DOWN * 2, [10, 10])
+    res = cast(eco.permuted_triangle(), *eco.PERMUTED)
     assert res["prim"].tolist() == [2, -1] and np.isinf(res["t"][1])
 
 
 def test_a_face_with_a_nan_vertex_renumbers_the_others():
     """trimesh's process=True drops face 0 (NaN vertex): face 1's hit is reported as cell 0."""
-    v, f = stacked_pair()
+    v, f = eco.stacked_pair()
     v = v[[3, 4, 5, 0, 1, 2]]  # face 0 at z = 0 now, face 1 at z = -1
     v[0, 0] = np.nan
-    res = cast((v, f), [[0.2, 0.3, 1]], DOWN, [10])
+    res = cast((v, f), [[0.2, 0.3, 1]], eco.DOWN, [10])
     assert res["prim"].tolist() == [0] and res["t"].tolist() == [2]
 
 
 def test_closed_at_zero_origin_on_the_triangle():
-    o = [[0.2, 0.3, 0], [0.2, 0.3, 0]]
-    res = cast(one_triangle(), o, [[0, 0, -1], [0, 0, 1]], [10, 10])
-    assert res["prim"].tolist() == [0, 0] and res["t"].tolist() == [0, 0]
+    eco.assert_closed_at_zero(cast(eco.one_triangle(), *eco.AT_ZERO))
 
 
 def test_nearest_of_two_not_lowest_index():
-    res = cast(stacked_pair(), [[0.2, 0.3, 1], [0.2, 0.3, -0.5]], DOWN * 2, [10, 10])
+    res = cast(eco.stacked_pair(), *eco.NEAREST_OF_TWO)
     assert res["prim"].tolist() == [1, 0] and res["t"].tolist() == [1, 0.5]
 
 
 def test_tmax_clipped_on_the_computed_t():
-    tmaxes = [1, next_down(1), np.nan, -1, np.inf]
-    res = cast(one_triangle(), [[0.2, 0.3, 1]] * 5, DOWN * 5, tmaxes)
+    tmaxes = [1, eco.next_down(1), np.nan, -1, np.inf]
+    res = cast(eco.one_triangle(), [[0.2, 0.3, 1]] * 5, eco.DOWN * 5, tmaxes)
     assert res["prim"].tolist() == [0, -1, -1, -1, 0]
 
 
@@ -94,13 +79,12 @@ def test_grazing_hit_dropped_unless_retried_with_vtk():
 
 
 def test_nonfinite_rays_miss():
-    res = cast(one_triangle(), *NONFINITE)
+    res = cast(eco.one_triangle(), *eco.NONFINITE)
     assert res["prim"].tolist() == [-1] * 5
 
 
 def test_empty_batch():
-    empty = cast(one_triangle(), np.zeros((0, 3)), np.zeros((0, 3)), [])
-    assert empty["t"].shape == (0,) and empty["prim"].shape == (0,)
+    eco.assert_empty_batch(cast(eco.one_triangle(), *eco.EMPTY_BATCH))
 
 
 @pytest.mark.xfail(
@@ -110,11 +94,11 @@ def test_empty_batch():
     "NotAllTrianglesError ('Input mesh for multi_ray_trace must be all triangles')",
 )
 def test_empty_scene_misses():
-    v, _ = one_triangle()
-    assert cast((v, np.zeros((0, 3), np.int32)), [[0.2, 0.3, 1]], DOWN, [10])["prim"].tolist() == [
-        -1
-    ]
+    v, _ = eco.one_triangle()
+    assert cast((v, np.zeros((0, 3), np.int32)), [[0.2, 0.3, 1]], eco.DOWN, [10])[
+        "prim"
+    ].tolist() == [-1]
 
 
 def test_verify_smoke(tmp_path):
-    smoke("pyvista", tmp_path, ("tri.interior_hit", "tri.nearest"))
+    eco.smoke("pyvista", tmp_path, ("tri.interior_hit", "tri.nearest"))

@@ -3,47 +3,32 @@ harness/targets/trimesh.py on explicit rays."""
 
 from __future__ import annotations
 
+import ecosystem_helpers as eco
 import numpy as np
 import pytest
-from ecosystem_helpers import (
-    assert_contract,
-    next_down,
-    one_triangle,
-    permuted_triangle,
-    rays,
-    require,
-    smoke,
-    stacked_pair,
-    target,
-)
 
 from harness.targets.trimesh import CHUNK, embree_factory, factory
 from robustray.errors import InvalidArgument
 
-require("trimesh")
-require("rtree")
-require("embreex")
+eco.require("trimesh")
+eco.require("rtree")
+eco.require("embreex")
 
-DOWN = [[0, 0, -1]]
 FACTORIES = {"trimesh": factory, "trimesh:embree": embree_factory}
-
-
-@pytest.fixture(params=list(FACTORIES))
-def name(request):
-    return request.param
+name = eco.factory_names(FACTORIES)
 
 
 def cast(name, scene, o, d, tmax, **params):
-    return FACTORIES[name](*scene, **params).intersect(*rays(o, d, tmax))
+    return eco.build_cast(FACTORIES[name], scene, o, d, tmax, **params)
 
 
 def test_declared_contract_precision_and_version(name):
-    info = target(name)
+    info = eco.target(name)
     numpy_engine = name == "trimesh"
     assert info.name == name and info.capabilities == frozenset()  # no b1/b2, no occluded
     assert info.precision == ("float64" if numpy_engine else "float32")
     assert info.version["trimesh"].count(".") == 2
-    assert_contract(
+    eco.assert_contract(
         FACTORIES[name],
         "closed",
         "clipped",
@@ -53,38 +38,36 @@ def test_declared_contract_precision_and_version(name):
 
 
 def test_hit_t_from_the_location_in_float64_no_barycentrics(name):
-    res = cast(name, one_triangle(), [[0.2, 0.3, 1]], [[0, 0, -2]], [10])
+    res = cast(name, eco.one_triangle(), [[0.2, 0.3, 1]], [[0, 0, -2]], [10])
     assert set(res) == {"t", "prim"}
     assert res["t"].dtype == np.float64 and res["prim"].dtype.kind == "i"
     assert res["prim"].tolist() == [0] and res["t"].tolist() == [0.5]
 
 
 def test_prim_index_is_the_face_index(name):
-    res = cast(name, permuted_triangle(), [[0.2, 0.3, 1], [3, 3, 1]], DOWN * 2, [10, 10])
+    res = cast(name, eco.permuted_triangle(), *eco.PERMUTED)
     assert res["prim"].tolist() == [2, -1] and np.isinf(res["t"][1])
 
 
 def test_closed_at_zero_origin_on_the_triangle(name):
-    o = [[0.2, 0.3, 0], [0.2, 0.3, 0]]
-    res = cast(name, one_triangle(), o, [[0, 0, -1], [0, 0, 1]], [10, 10])
-    assert res["prim"].tolist() == [0, 0] and res["t"].tolist() == [0, 0]
+    eco.assert_closed_at_zero(cast(name, eco.one_triangle(), *eco.AT_ZERO))
 
 
 def test_nearest_of_two_not_lowest_index(name):
-    res = cast(name, stacked_pair(), [[0.2, 0.3, 1], [0.2, 0.3, -0.5]], DOWN * 2, [10, 10])
+    res = cast(name, eco.stacked_pair(), *eco.NEAREST_OF_TWO)
     assert res["prim"].tolist() == [1, 0] and res["t"].tolist() == [1, 0.5]
 
 
 def test_tmax_clipped_on_the_computed_t(name):
-    tmaxes = [1, next_down(1), np.nan, -1, np.inf]
-    res = cast(name, one_triangle(), [[0.2, 0.3, 1]] * 5, DOWN * 5, tmaxes)
+    tmaxes = [1, eco.next_down(1), np.nan, -1, np.inf]
+    res = cast(name, eco.one_triangle(), [[0.2, 0.3, 1]] * 5, eco.DOWN * 5, tmaxes)
     assert res["prim"].tolist() == [0, -1, -1, -1, 0]
 
 
 def test_short_direction_misses_in_the_numpy_engine_only(name):
     """|d . n| = 1e-6 <= 1e-5: the numpy engine's plane test calls the ray parallel; the
     embree engine normalises d first and hits at t = 1e6."""
-    res = cast(name, one_triangle(), [[0.2, 0.3, 1]], [[0, 0, -1e-6]], [np.inf])
+    res = cast(name, eco.one_triangle(), [[0.2, 0.3, 1]], [[0, 0, -1e-6]], [np.inf])
     if name == "trimesh":
         assert res["prim"].tolist() == [-1]
     else:
@@ -107,7 +90,7 @@ def test_grazing_hit_dropped_by_the_location_step(name):
 def test_nonfinite_rays(name):
     o = [[0.2, 0.3, 1], [np.inf, 0.3, 1], [0.2, 0.3, 1], [0.2, 0.3, 1]]
     d = [[0, 0, -1], [0, 0, -1], [0, 0, 0], [0, 0, -np.inf]]
-    res = cast(name, one_triangle(), o, d, [10] * 4)
+    res = cast(name, eco.one_triangle(), o, d, [10] * 4)
     assert res["prim"].tolist() == [0, -1, -1, -1]
     nan_rays = ([[np.nan, 0.3, 1], [0.2, 0.3, 1]], [[0, 0, -1], [0, 0, -1]], [10, 10])
     if name == "trimesh":
@@ -115,19 +98,19 @@ def test_nonfinite_rays(name):
 
         # One NaN ray makes the numpy engine raise for the whole call (contract may_raise).
         with pytest.raises(RTreeError, match="minimums more than maximums"):
-            cast(name, one_triangle(), *nan_rays)
+            cast(name, eco.one_triangle(), *nan_rays)
     else:
-        assert cast(name, one_triangle(), *nan_rays)["prim"].tolist() == [-1, 0]
+        assert cast(name, eco.one_triangle(), *nan_rays)["prim"].tolist() == [-1, 0]
 
 
 def test_numpy_engine_answers_do_not_depend_on_the_chunks():
     rng = np.random.default_rng(3)
-    v, f = stacked_pair()
+    v, f = eco.stacked_pair()
     n = CHUNK + 37
     o = np.column_stack([rng.uniform(-0.2, 1, (n, 2)), np.ones(n)])
     whole = factory(v, f)
     whole._chunk = None  # one call for every ray
-    r = rays(o, DOWN * n, [10] * n)
+    r = eco.rays(o, eco.DOWN * n, [10] * n)
     one_call = whole.intersect(*r)
     chunked = factory(v, f).intersect(*r)
     assert 0 < (chunked["prim"] >= 0).sum() < n
@@ -136,15 +119,17 @@ def test_numpy_engine_answers_do_not_depend_on_the_chunks():
 
 
 def test_embree_engine_scale_to_box_parameter():
-    info = target("trimesh:embree")
+    info = eco.target("trimesh:embree")
     assert info.version.get("scale_to_box") == "True"
-    res = cast("trimesh:embree", one_triangle(), [[0.2, 0.3, 1]], DOWN, [10], scale_to_box=False)
+    res = cast(
+        "trimesh:embree", eco.one_triangle(), [[0.2, 0.3, 1]], eco.DOWN, [10], scale_to_box=False
+    )
     assert res["prim"].tolist() == [0]
 
 
 def test_a_malformed_scale_to_box_names_the_parameter():
     with pytest.raises(InvalidArgument, match=r"parameter scale_to_box='no' must be true"):
-        embree_factory(*one_triangle(), scale_to_box="no")
+        embree_factory(*eco.one_triangle(), scale_to_box="no")
 
 
 @pytest.mark.xfail(
@@ -154,19 +139,18 @@ def test_a_malformed_scale_to_box_names_the_parameter():
     "(from rtree) for a mesh without faces instead of missing",
 )
 def test_numpy_engine_empty_scene_misses():
-    v, _ = one_triangle()
-    res = cast("trimesh", (v, np.zeros((0, 3), np.int32)), [[0.2, 0.3, 1]], DOWN, [10])
+    v, _ = eco.one_triangle()
+    res = cast("trimesh", (v, np.zeros((0, 3), np.int32)), [[0.2, 0.3, 1]], eco.DOWN, [10])
     assert res["prim"].tolist() == [-1]
 
 
 def test_embree_engine_empty_scene_and_empty_batches(name):
-    v, _ = one_triangle()
+    v, _ = eco.one_triangle()
     if name == "trimesh:embree":
-        res = cast(name, (v, np.zeros((0, 3), np.int32)), [[0.2, 0.3, 1]], DOWN, [10])
+        res = cast(name, (v, np.zeros((0, 3), np.int32)), [[0.2, 0.3, 1]], eco.DOWN, [10])
         assert res["prim"].tolist() == [-1]
-    empty = cast(name, one_triangle(), np.zeros((0, 3)), np.zeros((0, 3)), [])
-    assert empty["t"].shape == (0,) and empty["prim"].shape == (0,)
+    eco.assert_empty_batch(cast(name, eco.one_triangle(), *eco.EMPTY_BATCH))
 
 
 def test_verify_smoke(tmp_path):
-    smoke("trimesh", tmp_path, ("tri.interior_hit", "tri.tmax"))
+    eco.smoke("trimesh", tmp_path, ("tri.interior_hit", "tri.tmax"))

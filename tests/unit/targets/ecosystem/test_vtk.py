@@ -3,49 +3,30 @@ explicit rays."""
 
 from __future__ import annotations
 
+import ecosystem_helpers as eco
 import numpy as np
 import pytest
-from ecosystem_helpers import (
-    NONFINITE,
-    ChildKilled,
-    assert_child_survived,
-    assert_contract,
-    empty_scene_in_a_child,
-    next_down,
-    one_triangle,
-    permuted_triangle,
-    rays,
-    require,
-    smoke,
-    stacked_pair,
-    target,
-)
 
 from harness.targets import load_target
 from harness.targets.vtk import cell_locator_factory, obb_tree_factory
 from robustray.errors import InvalidArgument
 
-require("vtkmodules")
+eco.require("vtkmodules")
 
-DOWN = [[0, 0, -1]]
 FACTORIES = {"vtk:obb_tree": obb_tree_factory, "vtk:cell_locator": cell_locator_factory}
-
-
-@pytest.fixture(params=list(FACTORIES))
-def name(request):
-    return request.param
+name = eco.factory_names(FACTORIES)
 
 
 def cast(name, scene, o, d, tmax, **params):
-    return FACTORIES[name](*scene, **params).intersect(*rays(o, d, tmax))
+    return eco.build_cast(FACTORIES[name], scene, o, d, tmax, **params)
 
 
 def test_declared_contract_precision_and_version(name):
-    info = target(name)
+    info = eco.target(name)
     assert info.name == name and info.precision == "float64"
     assert info.capabilities == {"barycentrics"}  # no any-hit query in VTK's locators
     assert info.version["vtk"].count(".") == 2 and info.version["tol"] == "0.0"
-    assert_contract(FACTORIES[name], "closed", "clipped", "miss", "float64")
+    eco.assert_contract(FACTORIES[name], "closed", "clipped", "miss", "float64")
 
 
 def test_the_tolerance_is_a_spec_parameter_and_part_of_the_id(name):
@@ -53,9 +34,11 @@ def test_the_tolerance_is_a_spec_parameter_and_part_of_the_id(name):
     assert info.spec == f"{name}?tol=1e-06" and info.label == f"{name}?tol=1e-06"
     assert info.version["tol"] == "1e-06"
     # Half a micrometre outside the edge x + y = 1: inside the widened triangle only.
-    o, d, tmax = rays([[0.5, 0.5 + 5e-7, 1]], [[0, 0, -1]], [10])
-    assert info.build(*one_triangle()).intersect(o, d, tmax)["prim"].tolist() == [0]
-    assert target(name).build(*one_triangle()).intersect(o, d, tmax)["prim"].tolist() == [-1]
+    o, d, tmax = eco.rays([[0.5, 0.5 + 5e-7, 1]], [[0, 0, -1]], [10])
+    assert info.build(*eco.one_triangle()).intersect(o, d, tmax)["prim"].tolist() == [0]
+    assert eco.target(name).build(*eco.one_triangle()).intersect(o, d, tmax)["prim"].tolist() == [
+        -1
+    ]
 
 
 def test_an_unknown_spec_parameter_names_the_accepted_one(name):
@@ -66,52 +49,44 @@ def test_an_unknown_spec_parameter_names_the_accepted_one(name):
 @pytest.mark.parametrize("tol", [-1e-6, float("nan"), float("inf"), "small", True])
 def test_a_bad_tolerance_names_the_parameter(name, tol):
     with pytest.raises(InvalidArgument, match=r"parameter tol="):
-        FACTORIES[name](*one_triangle(), tol=tol)
+        FACTORIES[name](*eco.one_triangle(), tol=tol)
 
 
 def test_hit_dtypes_t_in_units_of_d_and_barycentrics(name):
-    res = cast(name, one_triangle(), [[0.2, 0.3, 1]], [[0, 0, -2]], [10])
-    assert res["t"].dtype == np.float64 and res["b1"].dtype == np.float64
-    assert res["prim"].dtype.kind == "i" and res["prim"].tolist() == [0]
+    res = cast(name, eco.one_triangle(), *eco.HIT_AT_HALF)
+    eco.assert_hit_at_half(res, np.float64, np.float64, atol=1e-7)
     assert res["t"].tolist() == [0.5]  # t_seg times a power-of-two L: exact here
-    np.testing.assert_allclose([res["b1"][0], res["b2"][0]], [0.2, 0.3], atol=1e-7)
 
 
 def test_prim_index_and_barycentrics_follow_the_cell_point_order(name):
-    res = cast(name, permuted_triangle(), [[0.2, 0.3, 1], [3, 3, 1]], DOWN * 2, [10, 10])
-    assert res["prim"].tolist() == [2, -1]
-    np.testing.assert_allclose([res["b1"][0], res["b2"][0]], [0.3, 0.5], atol=1e-7)
-    assert np.isinf(res["t"][1]) and res["b1"][1] == 0
+    eco.assert_permuted_answer(cast(name, eco.permuted_triangle(), *eco.PERMUTED), atol=1e-7)
 
 
 def test_closed_at_zero_origin_on_the_triangle(name):
-    o = [[0.2, 0.3, 0], [0.2, 0.3, 0]]
-    res = cast(name, one_triangle(), o, [[0, 0, -1], [0, 0, 1]], [10, 10])
-    assert res["prim"].tolist() == [0, 0] and res["t"].tolist() == [0, 0]
+    eco.assert_closed_at_zero(cast(name, eco.one_triangle(), *eco.AT_ZERO))
 
 
 def test_nearest_of_two_not_lowest_index(name):
-    res = cast(name, stacked_pair(), [[0.2, 0.3, 1], [0.2, 0.3, -0.5]], DOWN * 2, [10, 10])
-    assert res["prim"].tolist() == [1, 0]
-    assert res["t"].tolist() == [1, 0.5]
+    res = cast(name, eco.stacked_pair(), *eco.NEAREST_OF_TWO)
+    assert res["prim"].tolist() == [1, 0] and res["t"].tolist() == [1, 0.5]
 
 
 def test_tmax_clipped_on_the_exact_t(name):
-    tmaxes = [1, next_down(1), np.nan, -1, np.inf, 3.0e38]
-    res = cast(name, one_triangle(), [[0.2, 0.3, 1]] * 6, DOWN * 6, tmaxes)
+    tmaxes = [1, eco.next_down(1), np.nan, -1, np.inf, 3.0e38]
+    res = cast(name, eco.one_triangle(), [[0.2, 0.3, 1]] * 6, eco.DOWN * 6, tmaxes)
     assert res["prim"].tolist() == [0, -1, -1, -1, 0, 0]
     assert res["t"][0] == 1
 
 
 def test_the_segment_does_not_depend_on_tmax(name):
     """The answer below tmax is the same for every tmax: the segment always spans the scene."""
-    v, f = stacked_pair()
-    res = cast(name, (v, f), [[0.2, 0.3, 1]] * 3, DOWN * 3, [1.5, 2.5, np.inf])
+    v, f = eco.stacked_pair()
+    res = cast(name, (v, f), [[0.2, 0.3, 1]] * 3, eco.DOWN * 3, [1.5, 2.5, np.inf])
     assert res["prim"].tolist() == [1, 1, 1] and res["t"].tolist() == [1, 1, 1]
 
 
 def test_nonfinite_rays_as_vtk_answers_them(name):
-    res = cast(name, one_triangle(), *NONFINITE)
+    res = cast(name, eco.one_triangle(), *eco.NONFINITE)
     # The segment o -> o + d with d = (0, 0, -inf): the OBB tree reports a hit at t = 0.
     infinite_end = [0] if name == "vtk:obb_tree" else [-1]
     assert res["prim"].tolist() == [-1] * 4 + infinite_end
@@ -126,30 +101,29 @@ def test_nonfinite_rays_as_vtk_answers_them(name):
 def test_tolerance_widens_the_triangle_by_about_tol(name, tol, delta, hit):
     """A ray just outside the hypotenuse x + y = 1, by delta along the normal of the edge."""
     p = 0.5 + delta / np.sqrt(2)
-    res = cast(name, one_triangle(), [[p, p, 1]], DOWN, [10], tol=tol)
+    res = cast(name, eco.one_triangle(), [[p, p, 1]], eco.DOWN, [10], tol=tol)
     assert res["prim"].tolist() == ([0] if hit else [-1])
 
 
 def test_empty_scene_cell_locator_misses():
-    v, _ = one_triangle()
-    res = cast("vtk:cell_locator", (v, np.zeros((0, 3), np.int32)), [[0.2, 0.3, 1]], DOWN, [10])
+    v, _ = eco.one_triangle()
+    res = cast("vtk:cell_locator", (v, np.zeros((0, 3), np.int32)), [[0.2, 0.3, 1]], eco.DOWN, [10])
     assert res["prim"].tolist() == [-1]
 
 
 @pytest.mark.xfail(
     strict=True,
-    raises=ChildKilled,
+    raises=eco.ChildKilled,
     reason="VTK 9.7.2: vtkOBBTree over a polydata without cells logs 'Can't build OBB tree - no "
     "data available!' and IntersectWithLine then kills the process (SIGSEGV)",
 )
 def test_empty_scene_obb_tree_misses():
-    assert_child_survived(empty_scene_in_a_child("vtk", "obb_tree_factory"))
+    eco.assert_child_survived(eco.empty_scene_in_a_child("vtk", "obb_tree_factory"))
 
 
 def test_empty_batch(name):
-    empty = cast(name, one_triangle(), np.zeros((0, 3)), np.zeros((0, 3)), [])
-    assert empty["t"].shape == (0,) and empty["prim"].shape == (0,)
+    eco.assert_empty_batch(cast(name, eco.one_triangle(), *eco.EMPTY_BATCH))
 
 
 def test_verify_smoke(tmp_path):
-    smoke("vtk:cell_locator", tmp_path, ("tri.interior_hit", "tri.tmax", "tri.nearest"))
+    eco.smoke("vtk:cell_locator", tmp_path, ("tri.interior_hit", "tri.tmax", "tri.nearest"))
