@@ -44,6 +44,10 @@ def stored_name(rel: str) -> str:
     return rel + STORED_SUFFIX if rel.endswith(_SOURCE_SUFFIXES) else rel
 
 
+#: Both workloads: two workers, and a shrink time and shared shrink budget far above what their
+#: counterexamples need to reach a fixpoint, so the shrunk forms do not depend on the machine.
+SHRINK_ARGS = ("--workers", "2", "--shrink-time", "60", "--shrink-budget", "100000")
+
 #: A small campaign whose every counterexample shrinks to a fixpoint well inside the shrink
 #: time and the shared shrink budget (so its shrunk form does not depend on the machine's
 #: speed or load) and that still covers a failing reference property, a failing intersector
@@ -68,12 +72,7 @@ CAMPAIGN_ARGS = (
     "1000",
     "--time-budget",
     "100000",
-    "--workers",
-    "2",
-    "--shrink-time",
-    "60",
-    "--shrink-budget",
-    "100000",
+    *SHRINK_ARGS,
 )
 
 #: A verify run on the naive float32 Moller-Trumbore target: a failing and a passing claim.
@@ -88,12 +87,7 @@ VERIFY_ARGS = (
     "1000",
     "--seed",
     "5",
-    "--workers",
-    "2",
-    "--shrink-time",
-    "60",
-    "--shrink-budget",
-    "100000",
+    *SHRINK_ARGS,
 )
 
 _VOLATILE_KEYS = frozenset(

@@ -1,8 +1,16 @@
-"""A target that starts a long-sleeping child process on its first intersect call, then
-answers honestly. Its child must not outlive the worker (or the throughput measurement)."""
+"""Targets that start a long-sleeping child process (as a careless library might) and note its
+pid in the file named by $ROBUSTRAY_HOSTILE_PIDS, which the tests read:
+
+- ``factory`` starts it on its first intersect call, then answers honestly: the child must not
+  outlive the worker (or the throughput measurement);
+- ``hangs_and_forks`` passes the probe, then on its first batch starts the child and hangs:
+  after the runner is killed with kill -9, neither the worker nor its child may survive, and
+  after a batch timeout the child must die with the worker.
+"""
 
 import os
 import subprocess
+import time
 
 from harness.targets import load_target
 
@@ -10,15 +18,18 @@ from harness.targets import load_target
 _honest = load_target("robustray", probe=False).factory
 
 
-def _note_pid(pid):
-    """Append ``pid`` to the file named by $ROBUSTRAY_HOSTILE_PIDS (the test reads it)."""
+def _start_child() -> subprocess.Popen:
+    # The child inherits the process's stdout and stderr, as a careless library's would.
+    child = subprocess.Popen(["sleep", "600"])
     path = os.environ.get("ROBUSTRAY_HOSTILE_PIDS")
     if path:
         with open(path, "a", encoding="utf-8") as f:
-            f.write(f"{pid}\n")
+            f.write(f"{child.pid}\n")
+    return child
 
 
 _started = []
+_calls = []
 
 
 class _Forking:
@@ -27,12 +38,25 @@ class _Forking:
 
     def intersect(self, origins, directions, tmax):
         if not _started:
-            # The child inherits the process's stdout and stderr, as a careless library's would.
-            child = subprocess.Popen(["sleep", "600"])
-            _started.append(child)
-            _note_pid(child.pid)
+            _started.append(_start_child())
+        return self.inner.intersect(origins, directions, tmax)
+
+
+class _HangsAndForks:
+    def __init__(self, inner):
+        self.inner = inner
+
+    def intersect(self, origins, directions, tmax):
+        _calls.append(len(origins))
+        if len(_calls) > 1:  # the probe (the first call) answers, the first batch hangs
+            _start_child()
+            time.sleep(3600)
         return self.inner.intersect(origins, directions, tmax)
 
 
 def factory(vertices, faces):
     return _Forking(_honest(vertices, faces))
+
+
+def hangs_and_forks(vertices, faces):
+    return _HangsAndForks(_honest(vertices, faces))

@@ -29,8 +29,8 @@ ROOT = HERE.parents[1]
 TOYS = str(ROOT / "tests" / "unit" / "campaign" / "toys.py")
 
 
-def _target(name: str) -> str:
-    return f"{HERE / name}:factory"
+def _target(name: str, factory: str = "factory") -> str:
+    return f"{HERE / name}:{factory}"
 
 
 def _alive(pid: int) -> bool:
@@ -133,7 +133,7 @@ def test_kill_9_of_the_runner_leaves_no_worker_and_no_target_child(tmp_path, pid
             "harness.cli",
             "campaign",
             "--target",
-            _target("hangs_and_forks.py"),
+            _target("forks_child.py", "hangs_and_forks"),
             "--property",
             "tri.tmax",
             "--family",
@@ -204,7 +204,7 @@ def test_the_watchdog_ends_the_group_when_the_control_pipe_hangs_up():
 
 def test_a_timed_out_batch_ends_its_worker_and_what_the_target_started(tmp_path, pid_file):
     spec = CampaignSpec(
-        targets=(_target("hangs_and_forks.py"),),
+        targets=(_target("forks_child.py", "hangs_and_forks"),),
         properties=("tri.tmax",),
         families=("random",),
         cases=2,

@@ -24,26 +24,22 @@ def _rows(summary):
     return {(r["id"], r["target"]): r for r in summary["properties"]}
 
 
+def _verify_tmax(target: str, out: Path, cases: int, **kw):
+    """tri.tmax alone on ``target``, one worker, no throughput measurement."""
+    kw.setdefault("log", lambda m: None)
+    return verify(
+        target, out, properties=("tri.tmax",), cases=cases, workers=1, measure=False, **kw
+    )
+
+
 @pytest.mark.parametrize(
     "name, prop, other",
-    [
-        ("crashes_on_probe.py", "api.no_crash", "api.no_hang"),
-        ("hangs_on_probe.py", "api.no_hang", "api.no_crash"),
-    ],
+    [("crashes", "api.no_crash", "api.no_hang"), ("hangs", "api.no_hang", "api.no_crash")],
 )
 def test_a_death_on_the_probe_is_the_targets_no_crash_or_no_hang(tmp_path, name, prop, other):
     # Before: exit code 3, "target unusable", and no counterexample.
-    target = f"{HERE / name}:factory"
-    res = verify(
-        target,
-        tmp_path / "run",
-        properties=("tri.tmax",),
-        cases=10,
-        workers=1,
-        batch_timeout=2.0,
-        log=lambda m: None,
-        measure=False,
-    )
+    target = f"{HERE / 'dies_on_probe.py'}:{name}"
+    res = _verify_tmax(target, tmp_path / "run", 10, batch_timeout=2.0)
     assert res.exit_code == VIOLATIONS
     assert res.unusable == {}
     rows = _rows(res.summary)
@@ -232,16 +228,7 @@ def test_a_death_no_part_of_the_batch_reproduces_still_fails_no_crash(tmp_path, 
     flag = tmp_path / "crash-once"
     flag.write_text("")
     monkeypatch.setenv("ROBUSTRAY_HOSTILE_FLAG", str(flag))
-    target = f"{HERE / 'crashes_once.py'}:factory"
-    res = verify(
-        target,
-        tmp_path / "run",
-        properties=("tri.tmax",),
-        cases=20,
-        workers=1,
-        log=lambda m: None,
-        measure=False,
-    )
+    res = _verify_tmax(f"{HERE / 'crashes_once.py'}:factory", tmp_path / "run", 20)
     assert not flag.exists()  # the worker did die once
     rows = _rows(res.summary)
     (full,) = [t for (_, t) in rows if t != "robustray"][:1]
