@@ -65,12 +65,14 @@ def test_planted_bug_is_caught_and_shrunk(tmp_path, plugin, prop, families):
 
 
 def test_unmodified_routines_pass_the_same_budget(tmp_path):
-    props = tuple(p for _, p, fams in CASES if fams is None)
-    entries = _run(tmp_path / "default", props, ())
-    for p in props:
-        assert entries[p]["status"] == "pass", entries[p]
-        assert entries[p]["violations"] == 0
-        assert entries[p]["cases"] > 0
+    """The control: the same campaign without the plugin holds. On a property's own families
+    that campaign is the quick preset's run of it on robustray (same seed, cases and
+    batches; widened time budget), whose rows tests/campaigns/test_quick_preset_cli.py
+    requires to pass with no violation: each such property must be one of them. A property
+    planted on other families gets its own control run here."""
+    from tests.campaigns.test_quick_preset_cli import MUST_HOLD
+
+    assert {p for _, p, fams in CASES if fams is None} <= MUST_HOLD
     for _, p, fams in CASES:
         if fams is not None:
             e = _run(tmp_path / p, (p,), (), fams)[p]
