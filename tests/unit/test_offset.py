@@ -9,10 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from gmpy2 import mpq
+from transform_helpers import PRECS, q
 
 from robustray import (
-    FLOAT32,
     FLOAT64,
     PrecisionMismatch,
     intersect_triangle,
@@ -24,12 +23,6 @@ from robustray import (
     spawn_ray_to_interaction,
     translate,
 )
-
-PRECS = [FLOAT32, FLOAT64]
-
-
-def q(x) -> mpq:
-    return mpq(float(x))
 
 
 def pexp(rng, size, e=8):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from gmpy2 import mpq
+from transform_helpers import PRECS, q, signed_exp
 
 from robustray import (
     FLOAT32,
@@ -18,18 +19,12 @@ from robustray import (
     translate,
 )
 
-PRECS = [FLOAT32, FLOAT64]
-
-
-def q(x) -> mpq:
-    return mpq(float(x))
-
 
 def random_transform(rng, prec):
     """pbrt-v4's randomTransform idea: non-uniform log-uniform scale, log-uniform translation
     of random sign, a rotation about a uniform axis (src/pbrt/shapes_test.cpp)."""
     s = 10.0 ** rng.uniform(-4, 4, 3)
-    t = rng.choice([-1, 1], 3) * 10.0 ** rng.uniform(-8, 8, 3)
+    t = signed_exp(rng, 3, 8)
     axis = rng.normal(size=3)
     return (
         translate(t.astype(prec.dtype))
@@ -109,7 +104,7 @@ def test_point_error_bound_holds_exactly(prec):
     rng = np.random.default_rng(1)
     for _ in range(40):
         t = random_transform(rng, prec)
-        p = (rng.choice([-1, 1], (20, 3)) * 10.0 ** rng.uniform(-8, 8, (20, 3))).astype(prec.dtype)
+        p = signed_exp(rng, (20, 3), 8).astype(prec.dtype)
         out, err = t.apply_point_with_error(p)
         for i in range(20):
             assert inside(exact_apply(t.m, p[i]), out[i], err[i])
@@ -121,7 +116,7 @@ def test_point_error_bound_with_incoming_error(prec):
     rng = np.random.default_rng(2)
     for _ in range(25):
         t = random_transform(rng, prec)
-        p = (rng.choice([-1, 1], (8, 3)) * 10.0 ** rng.uniform(-6, 6, (8, 3))).astype(prec.dtype)
+        p = signed_exp(rng, (8, 3), 6).astype(prec.dtype)
         e = (np.abs(p) * 10.0 ** rng.uniform(-7, -2, (8, 3))).astype(prec.dtype)
         out, err = t.apply_point_with_error(p, e)
         for i in range(8):
@@ -139,7 +134,7 @@ def test_vector_error_bound_holds_exactly(prec):
     rng = np.random.default_rng(3)
     for _ in range(40):
         t = random_transform(rng, prec)
-        v = (rng.choice([-1, 1], (20, 3)) * 10.0 ** rng.uniform(-8, 8, (20, 3))).astype(prec.dtype)
+        v = signed_exp(rng, (20, 3), 8).astype(prec.dtype)
         out, err = t.apply_vector_with_error(v)
         assert np.array_equal(out, t.apply_vector(v))
         for i in range(20):
@@ -153,7 +148,7 @@ def test_ray_origin_advanced_past_its_error_box(prec):
     rng = np.random.default_rng(4)
     for _ in range(30):
         t = random_transform(rng, prec)
-        o = (rng.choice([-1, 1], (10, 3)) * 10.0 ** rng.uniform(-6, 6, (10, 3))).astype(prec.dtype)
+        o = signed_exp(rng, (10, 3), 6).astype(prec.dtype)
         d = rng.normal(size=(10, 3)).astype(prec.dtype)
         tmax = np.full(10, 1e3, prec.dtype)
         o2, d2, tmax2 = t.apply_ray(o, d, tmax)

@@ -5,10 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from gmpy2 import mpq
+from transform_helpers import PRECS, q, signed_exp
 
 from robustray import (
-    FLOAT32,
-    FLOAT64,
     InvalidArgument,
     PrecisionMismatch,
     Transform,
@@ -18,17 +17,11 @@ from robustray import (
 )
 from robustray.transform import compose
 
-PRECS = [FLOAT32, FLOAT64]
-
-
-def q(x) -> mpq:
-    return mpq(float(x))
-
 
 def random_factors(rng, prec):
     dt = prec.dtype
     s = (10.0 ** rng.uniform(-4, 4, 3)).astype(dt)
-    t = (rng.choice([-1, 1], 3) * 10.0 ** rng.uniform(-8, 8, 3)).astype(dt)
+    t = signed_exp(rng, 3, 8).astype(dt)
     axis = rng.normal(size=3).astype(dt)
     return [scale(s), translate(t), rotate(float(rng.uniform(-200, 200)), axis)]
 
@@ -39,7 +32,7 @@ def random_matrices(rng, prec, n):
     for _ in range(n):
         a, b = (np.eye(4, dtype=prec.dtype) for _ in range(2))
         for m in (a, b):
-            m[:3, :] = rng.choice([-1, 1], (3, 4)) * 10.0 ** rng.uniform(-3, 3, (3, 4))
+            m[:3, :] = signed_exp(rng, (3, 4), 3)
         out.append((Transform(a, a, prec=prec), Transform(b, b, prec=prec)))
     return out
 
