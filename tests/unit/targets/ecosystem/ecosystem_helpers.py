@@ -30,9 +30,9 @@ __all__ = [
     "assert_hit_at_half",
     "assert_permuted_answer",
     "build_cast",
+    "by_name",
     "cast",
     "empty_scene_in_a_child",
-    "factory_names",
     "next_down",
     "occlude",
     "one_triangle",
@@ -98,14 +98,18 @@ def build_cast(factory, scene, origins, directions, tmax, **params):
     return factory(*scene, **params).intersect(*rays(origins, directions, tmax))
 
 
-def factory_names(factories):
-    """A module's ``name`` fixture: each key of ``factories`` (the built-ins it tests) in turn."""
+def by_name(factories):
+    """A module's ``name`` fixture (each key of ``factories``, the built-ins it tests, in
+    turn) and its ``cast(name, scene, origins, directions, tmax, **params)``."""
 
     @pytest.fixture(params=list(factories))
     def name(request):
         return request.param
 
-    return name
+    def cast(name, scene, origins, directions, tmax, **params):
+        return build_cast(factories[name], scene, origins, directions, tmax, **params)
+
+    return name, cast
 
 
 def stacked_pair():

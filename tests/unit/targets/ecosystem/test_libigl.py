@@ -17,11 +17,7 @@ FACTORIES = {
     "libigl:embree": embree_factory,
 }
 OWN_TEST = ["libigl", "libigl:ray_mesh_intersect"]  # libigl's Moller-Trumbore, not Embree
-name = eco.factory_names(FACTORIES)
-
-
-def cast(name, scene, o, d, tmax):
-    return eco.build_cast(FACTORIES[name], scene, o, d, tmax)
+name, cast = eco.by_name(FACTORIES)
 
 
 def test_declared_contract_precision_and_version(name):

@@ -15,11 +15,7 @@ eco.require("rtree")
 eco.require("embreex")
 
 FACTORIES = {"trimesh": factory, "trimesh:embree": embree_factory}
-name = eco.factory_names(FACTORIES)
-
-
-def cast(name, scene, o, d, tmax, **params):
-    return eco.build_cast(FACTORIES[name], scene, o, d, tmax, **params)
+name, cast = eco.by_name(FACTORIES)
 
 
 def test_declared_contract_precision_and_version(name):

@@ -14,11 +14,7 @@ from robustray.errors import InvalidArgument
 eco.require("vtkmodules")
 
 FACTORIES = {"vtk:obb_tree": obb_tree_factory, "vtk:cell_locator": cell_locator_factory}
-name = eco.factory_names(FACTORIES)
-
-
-def cast(name, scene, o, d, tmax, **params):
-    return eco.build_cast(FACTORIES[name], scene, o, d, tmax, **params)
+name, cast = eco.by_name(FACTORIES)
 
 
 def test_declared_contract_precision_and_version(name):
