@@ -584,14 +584,14 @@ def _hostile_targets(work: Path) -> list[Hostile]:
     out = [
         Hostile(
             "segfaults on the probe",
-            f"{h}/crashes_on_probe.py:factory",
+            f"{h}/dies_on_probe.py:crashes",
             ("tri.tmax",),
             2,
             fail=("api.no_crash",),
         ),
         Hostile(
             "hangs on the probe",
-            f"{h}/hangs_on_probe.py:factory",
+            f"{h}/dies_on_probe.py:hangs",
             ("tri.tmax",),
             2,
             fail=("api.no_hang",),
@@ -614,7 +614,7 @@ def _hostile_targets(work: Path) -> list[Hostile]:
         ),
         Hostile(
             "hangs and starts a child",
-            f"{h}/hangs_and_forks.py:factory",
+            f"{h}/forks_child.py:hangs_and_forks",
             ("tri.tmax",),
             2,
             fail=("api.no_hang",),
