@@ -996,7 +996,6 @@ def _start(out: Path) -> subprocess.Popen:
         cwd=out.parent,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
-        text=True,
         start_new_session=True,
     )
 
@@ -1019,9 +1018,9 @@ def _interrupt(
     os.set_blocking(proc.stderr.fileno(), False)
     landed, group = False, []
     while proc.poll() is None:
-        chunk = proc.stderr.read()
+        chunk = proc.stderr.read()  # bytes, or None when nothing is waiting
         if chunk:
-            lines.extend(chunk.splitlines())
+            lines.extend(chunk.decode(errors="replace").splitlines())
         if when(out, lines):
             group = _group(proc.pid)
             if whole_group:
@@ -1031,9 +1030,12 @@ def _interrupt(
             landed = True
             break
         time.sleep(0.02)
-    try:
-        proc.wait(60)
-    except subprocess.TimeoutExpired:
+    # Keep draining stderr while the run winds down (a full pipe would stall its exit).
+    end = time.monotonic() + 60
+    while proc.poll() is None and time.monotonic() < end:
+        proc.stderr.read()
+        time.sleep(0.05)
+    if proc.poll() is None:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait(30)
     return landed, group
