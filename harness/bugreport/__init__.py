@@ -52,6 +52,7 @@ from robustray.errors import InvalidArgument, describe
 __all__ = [
     "MUST_HIT",
     "RUNNER_ROWS",
+    "STAND_IN",
     "WRITER_MODULES",
     "Call",
     "Exact",
