@@ -38,9 +38,12 @@ __all__ = [
     "NONFINITE",
     "PARALLEL",
     "VERTEX",
+    "Readings",
     "TriangleResult",
     "exact_core_ints",
     "plane_crossing_dd",
+    "plane_parts_dd",
+    "plane_readings",
     "ray_triangle",
 ]
 
@@ -141,6 +144,35 @@ class TriangleResult(FilterStatsMixin):
             out[plane] = _ratio(parts["num"], parts["den"])
         return out
 
+    def t_minus64(self, rows: np.ndarray, c: np.ndarray | None = None) -> np.ndarray:
+        """The float64 nearest to the exact ``t - c`` (ties to even) for each of ``rows``.
+
+        ``c`` (one float64 per row, exact; None: 0, giving t itself) is what a claim measures
+        t against: a reported t, a tmax, a tolerance. NaN where the row has no plane point or
+        c is not finite. Since rounding is monotone and odd, ``RN(t - c) > x`` implies ``t - c
+        > x`` for every float64 ``x`` (and ``<`` likewise): comparisons of the reading with a
+        float decide the exact comparison except where they are equal, and its sign is the
+        sign of ``t - c``. See :func:`plane_readings`.
+        """
+        return self.readings(rows, c, bary=False)[1]
+
+    def readings(self, rows: np.ndarray, c: np.ndarray | None = None, *, bary: bool = True):
+        """``(t64, offset, b64)`` for ``rows``: the float64 nearest to the exact t, to ``t - c``
+        (:meth:`t_minus64`; ``t64`` itself when c is None) and, with ``bary``, to the exact
+        barycentrics ((n, 3), else None), all from one evaluation (:func:`plane_readings`)."""
+        rows = np.asarray(rows, dtype=np.int64)
+        asked = self.has_plane_point[rows]
+        if c is not None:
+            c = np.asarray(c, dtype=np.float64)
+        return plane_readings(self._rows[rows], c, self.precision, asked, bary=bary)
+
+    def barycentrics64(self, rows: np.ndarray | None = None) -> np.ndarray:
+        """(n, 3) float64 nearest to the exact b0, b1, b2 of ``rows`` (all if None); NaN
+        without a plane point: what ``float`` gives of :meth:`barycentrics`, through the
+        filter of :func:`plane_readings`."""
+        rows = np.arange(self.code.size) if rows is None else np.asarray(rows, dtype=np.int64)
+        return self.readings(rows)[2]
+
     @property
     def t_float64(self) -> np.ndarray:
         """(N,) float64: the float64 nearest to the exact t; NaN where t is None."""
@@ -154,6 +186,111 @@ class TriangleResult(FilterStatsMixin):
             for i in range(3):
                 out[rows, i] = _ratio(parts["e"][:, i], parts["den"])
         return out
+
+
+@dataclass(eq=False)
+class Readings(FilterStatsMixin):
+    """The filter statistics of one :func:`plane_readings` question: ``value`` the t read
+    per row, ``filter_decided`` the rows the double-double filter decided. ``nonfinite``
+    marks the rows asked nothing (no plane point): they are left out of the statistics."""
+
+    value: np.ndarray
+    filter_decided: np.ndarray
+    undecided: np.ndarray
+    nonfinite: np.ndarray
+    forced_exact: bool
+
+
+def _wide(rows: np.ndarray) -> list[np.ndarray]:
+    """o, d, p0, p1, p2 of (n, 15) input rows as contiguous (n, 3) float64 arrays."""
+    return [np.ascontiguousarray(rows[:, 3 * i : 3 * i + 3]) for i in range(5)]
+
+
+def _filter_rows(rows, asked, prec, degree, *extra) -> np.ndarray:
+    """Rows of ``asked`` whose inputs (and the float64 ``extra`` values, exact and finite) keep
+    every double-double expression of ``degree`` exact (:func:`~harness.oracle.filters.
+    safe_degree`: the inputs on their precision's grid, ``extra`` on float64's; the two grids'
+    argument holds for the union, the finer float64 one deciding the lowest magnitude)."""
+    with np.errstate(all="ignore"):
+        ok = asked & np.isfinite(rows).all(axis=1)
+        ok &= fl.safe_degree(rows, degree=degree, float32=prec.name == "float32")
+        for x in extra:
+            ok &= np.isfinite(x) & fl.safe_degree(x, degree=degree, float32=False)
+    return ok
+
+
+def plane_readings(rows: np.ndarray, c, prec: Precision, asked: np.ndarray, *, bary: bool):
+    """Correctly rounded float64 readings of the exact crossing of (n, 15) input rows (o, d,
+    p0, p1, p2) with a plane point (``asked``; NaN elsewhere): ``(t64, offset, b64)``, the
+    float64 nearest (ties to even) to ``t``, to ``t - c`` (``c`` (n,) float64 or None: then
+    ``offset`` is ``t64``; NaN where c is not finite) and, with ``bary``, to each ``b_i``
+    ((n, 3); else None). The question is recorded (:func:`~harness.oracle.collect_results`)
+    as a :class:`Readings`, a row decided by the filter when all its readings are.
+
+    Error bound
+    -----------
+    ``num``, ``den`` and ``e_i`` (:func:`plane_parts_dd`) and ``x = num - c den`` are
+    double-doubles with the running bound of :class:`~harness.oracle.filters.DD`; each
+    quotient ``num / den``, ``x / den``, ``e_i / den`` is rounded by
+    :func:`~harness.oracle.filters.round_quotient`, which certifies the rounding by the signs
+    of ``y - m den`` at the rounding midpoints ``m`` (never by the size of the bound alone)
+    and an exact 0 numerator below the inputs' grid (:func:`~harness.oracle.filters.
+    zero_threshold`: degree 3, and 3 to 4 for x). Assumptions: those of the DD arithmetic
+    for degree 3, or 4 with c (:func:`~harness.oracle.filters.safe_degree`, checked per row,
+    c on float64's grid). Rows it leaves undecided, and every row when the exact tier is
+    forced (:func:`~harness.oracle.filters.force_exact`), are computed in exact rationals
+    and rounded by gmpy2 (correctly rounded).
+    """
+    n = rows.shape[0]
+    t64 = np.full(n, np.nan)
+    off = t64 if c is None else np.full(n, np.nan)
+    b64 = np.full((n, 3), np.nan) if bary else None
+    with_c = asked if c is None else asked & np.isfinite(c)
+    decided = np.zeros(n, bool)
+    forced = fl.resolve_force(None)
+    if not forced:
+        extra = () if c is None else (np.where(with_c, c, 0.0),)
+        ok = np.flatnonzero(_filter_rows(rows, asked, prec, 3 if c is None else 4, *extra))
+        if ok.size:
+            W = _wide(rows[ok])
+            with np.errstate(all="ignore"):
+                num, den, e = plane_parts_dd(*W, edges=bary)
+                g = fl.grid_exponent(*W)
+                zero3 = fl.zero_threshold(g, 3, 3)
+                q, dec = fl.round_quotient(num, den, zero3)
+                got = [(t64, q)]
+                if c is not None:
+                    ck = np.where(with_c[ok], c[ok], 0.0)
+                    zero = fl.zero_threshold(np.minimum(g, fl.grid_exponent(ck)), 3, 4)
+                    qc, dc = fl.round_quotient(num - den * ck, den, zero)
+                    dec &= dc
+                    got.append((off, qc))
+                if bary:
+                    for i in range(3):
+                        qi, di = fl.round_quotient(e[i], den, zero3)
+                        dec &= di
+                        got.append((b64[:, i], qi))
+            sel = ok[dec]
+            for dst, v in got:
+                dst[sel] = v[dec]
+            decided[sel] = True
+    rest = np.flatnonzero(asked & ~decided)
+    if rest.size:
+        parts = _exact_core(rows[rest])
+        t = _ratio(parts["num"], parts["den"])
+        t64[rest] = to_float64(t)
+        if c is not None:
+            has = with_c[rest]
+            diff = np.full(rest.size, None, dtype=object)
+            diff[has] = [x - mpq(float(y)) for x, y in zip(t[has], c[rest][has], strict=True)]
+            off[rest] = to_float64(diff)
+        if b64 is not None:
+            for i in range(3):
+                b64[rest, i] = to_float64(_ratio(parts["e"][:, i], parts["den"]))
+    if c is not None:
+        off[~with_c] = np.nan
+    Readings(t64, decided | ~asked, np.zeros(n, bool), ~asked, forced)
+    return t64, off, b64
 
 
 def _ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:
@@ -445,10 +582,43 @@ def plane_crossing_dd(O, D, P0, P1, P2) -> tuple[fl.DD, fl.DD]:
     (:func:`~harness.oracle.filters.safe_degree`); callers check them and send other rows
     to the exact tier.
     """
-    A = [[fl.DD(P[:, k]) - O[:, k] for k in range(3)] for P in (P0, P1, P2)]
+    num, den, _ = plane_parts_dd(O, D, P0, P1, P2, edges=False)
+    return num, den
+
+
+def _offsets_dd(O, P0, P1, P2):
+    return [[fl.DD(P[:, k]) - O[:, k] for k in range(3)] for P in (P0, P1, P2)]
+
+
+def _den_dd(D, P0, P1, P2):
     E1 = [fl.DD(P1[:, k]) - P0[:, k] for k in range(3)]
     E2 = [fl.DD(P2[:, k]) - P0[:, k] for k in range(3)]
     nrm = _cross_dd(E1, E2)
-    den = nrm[0] * D[:, 0] + nrm[1] * D[:, 1] + nrm[2] * D[:, 2]
-    num = _dot_dd(A[0], _cross_dd(A[1], A[2]))
-    return num, den
+    return nrm[0] * D[:, 0] + nrm[1] * D[:, 1] + nrm[2] * D[:, 2]
+
+
+def plane_parts_dd(O, D, P0, P1, P2, *, edges: bool = True):
+    """``num``, ``den`` and (with ``edges``, else None) the edge functions ``e_i = d . (A_j x
+    A_k)`` (a list of 3) as double-doubles with running bounds, from (N, 3) float64 arrays
+    holding the exact inputs (``e_0 + e_1 + e_2 = den`` exactly; ``t = num / den``, the
+    barycentrics are ``e_i / den``).
+
+    Error bound
+    -----------
+    As :func:`plane_crossing_dd`: exact differences, then the :class:`~harness.oracle.
+    filters.DD` bound of each product and sum (degree 3; assumptions checked by
+    :func:`~harness.oracle.filters.safe_degree`).
+    """
+    A = _offsets_dd(O, P0, P1, P2)
+    c12 = _cross_dd(A[1], A[2])
+    num = _dot_dd(A[0], c12)
+    den = _den_dd(D, P0, P1, P2)
+    if not edges:
+        return num, den, None
+    d = [D[:, k] for k in range(3)]
+
+    def along_d(c):
+        return c[0] * d[0] + c[1] * d[1] + c[2] * d[2]
+
+    e = [along_d(c12), along_d(_cross_dd(A[2], A[0])), along_d(_cross_dd(A[0], A[1]))]
+    return num, den, e

@@ -62,11 +62,11 @@ __all__ = [
     "JudgedHits",
     "answer_detail",
     "answered",
-    "barycentrics64",
     "case_variant",
     "judged_batch",
     "judge_reported_hits",
     "nearest_exact",
+    "nearest_filtered",
     "nearest_rows",
     "oracle_detail",
     "ray_detail",
@@ -321,29 +321,66 @@ def answered(batch: Any, target: Any) -> tuple[Flat, Answer, IntersectorEvaluati
     return flat, ans, ev
 
 
-def t_tolerance_rows(tol: Tolerances, flat: Flat, rows, face, t_exact, b64, O=None, D=None):
-    """float64 t tolerance for (row, face) pairs with exact t ``t_exact`` (object array)."""
+def t_tolerance_rows(tol: Tolerances, flat: Flat, rows, face, t64, b64, O=None, D=None):
+    """float64 t tolerance and conditioning for (row, face) pairs whose exact t rounds to
+    ``t64`` (float64) with barycentrics rounding to ``b64`` (n, 3)."""
     p0, p1, p2 = flat.face_rows(face, rows)
     o = (flat.O if O is None else O)[rows]
     d = (flat.D if D is None else D)[rows]
-    t64 = np.array([float(t) if t is not None else np.nan for t in t_exact])
     cond = conditioning(o, d, p0, p1, p2, t64, b64)
-    return tol.t_tolerance(cond, t64), cond, t64
+    return tol.t_tolerance(cond, t64), cond
 
 
-def barycentrics64(res: TriangleResult) -> np.ndarray:
-    """(N, 3) float64 roundings of the oracle's exact barycentrics (NaN without a plane point)."""
-    b = res.barycentrics()
-    return np.array(
-        [[float(x) if x is not None else np.nan for x in row] for row in b], dtype=np.float64
-    ).reshape(-1, 3)
+@dataclass
+class NearestHits:
+    """The exact nearest hit of each row over a set of (face, row) pairs (:func:`nearest_exact`).
+
+    ``face`` (-1 without a hit) and ``t64`` (the float64 nearest to its exact t, NaN without
+    a hit) per row; ``pairs`` is the oracle's result over the pairs and ``pair`` the index of
+    each row's nearest pair in it (-1 without a hit), so that exact comparisons of the
+    nearest t (:meth:`compare`) and its exact value (:meth:`t_exact`) are asked of those
+    pairs alone.
+    """
+
+    face: np.ndarray
+    t64: np.ndarray
+    pairs: TriangleResult | None
+    pair: np.ndarray
+    _residual: dict[int, int] = field(default_factory=dict, repr=False)
+
+    def compare(self, k: np.ndarray, c: np.ndarray) -> np.ndarray:
+        """The exact sign (int8) of (nearest t - ``c``) for rows ``k`` (which have a hit) and
+        float64 values ``c``.
+
+        Rounding is monotone, so ``c`` below (above) the float64 reading of t is below
+        (above) t; only where they are equal is the exact sign of ``t - t64`` asked
+        (:meth:`~harness.oracle.TriangleResult.t_minus64`, once per row)."""
+        assert self.pairs is not None, "no row has a hit"
+        t64 = self.t64[k]
+        out = np.sign(t64 - c).astype(np.int8)
+        eq = np.flatnonzero(t64 == c)
+        if eq.size:
+            rows = k[eq]
+            todo = np.flatnonzero(~np.isin(rows, list(self._residual)))
+            if todo.size:
+                got = self.pairs.t_minus64(self.pair[rows[todo]], t64[eq[todo]])
+                self._residual.update(zip(rows[todo].tolist(), np.sign(got).tolist(), strict=True))
+            out[eq] = [self._residual[r] for r in rows.tolist()]
+        return out
+
+    def t_exact(self, k: int) -> Any:
+        """The exact nearest t (mpq) of row ``k``, None without a hit."""
+        if self.pairs is None or self.pair[k] < 0:
+            return None
+        return self.pairs.t_at(self.pair[k : k + 1])[0]
 
 
 def nearest_exact(flat: Flat, rows: np.ndarray, hits: np.ndarray):
     """Exact nearest t (mpq or None) and its face over the faces ``hits`` (F, n) marks hit.
 
     Ties go to the lowest face index. The exact t of every hit (face, row) pair comes from
-    one oracle call.
+    one oracle call. :func:`nearest_filtered` answers the same question through the float
+    filter, asking exact t of tied pairs only.
     """
     n = rows.size
     best_t = np.full(n, None, dtype=object)
@@ -356,6 +393,51 @@ def nearest_exact(flat: Flat, rows: np.ndarray, hits: np.ndarray):
         if best_t[k] is None or ti < best_t[k]:
             best_t[k], best_f[k] = ti, j
     return best_t, best_f
+
+
+def nearest_filtered(flat: Flat, rows: np.ndarray, hits: np.ndarray) -> NearestHits:
+    """The exact nearest hit over the faces ``hits`` (F, n) marks hit, for each of ``rows``
+    (what :func:`nearest_exact` finds).
+
+    Ties go to the lowest face index. One oracle call holds every hit (face, row) pair; the
+    order is read from the correctly rounded t of each pair: rounding is monotone, so a pair
+    whose float64 t is below another's is nearer exactly. Only the pairs sharing a row's
+    least float64 t are compared further: exactly equal to it (a tie) when the rounding of
+    their ``t - t64`` is 0 for all of them, else by their exact t.
+    """
+    n = rows.size
+    best_f = np.full(n, -1, np.int64)
+    best_t = np.full(n, np.nan)
+    pair = np.full(n, -1, np.int64)
+    faces, ks = np.nonzero(hits)  # face-major: ascending face, then row
+    if not faces.size:
+        return NearestHits(best_f, best_t, None, pair)
+    res = face_oracle(flat, faces, rows[ks])[0]
+    idx = np.arange(faces.size)
+    t64 = res.t_minus64(idx)
+    # least t64 per row, then the pairs attaining it (ascending face within each row)
+    np.fmin.at(best_t, ks, t64)
+    at_min = t64 == best_t[ks]
+    cand = idx[at_min]
+    count = np.bincount(ks[cand], minlength=n)
+    first = np.full(n, faces.size, np.int64)
+    np.minimum.at(first, ks[cand], cand)  # the lowest face attaining the least t64
+    pair[count > 0] = first[count > 0]
+    multi = np.flatnonzero(count > 1)
+    if multi.size:
+        sel = cand[np.isin(ks[cand], multi)]
+        exact_tie = res.t_minus64(sel, t64[sel]) == 0
+        still = np.unique(ks[sel[~exact_tie]])  # rows whose tied floats hide an order
+        if still.size:
+            grp = sel[np.isin(ks[sel], still)]
+            t_ex = res.t_at(grp)
+            for k in still.tolist():
+                mine = grp[ks[grp] == k]  # ascending face
+                vals = t_ex[np.isin(grp, mine)]
+                pair[k] = mine[min(range(mine.size), key=lambda m: (vals[m], m))]
+    has = pair >= 0
+    best_f[has] = faces[pair[has]]
+    return NearestHits(best_f, best_t, res, pair)
 
 
 def nearest_rows(flat: Flat, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -399,42 +481,73 @@ def case_variant(flat: Flat, k: int) -> np.ndarray:
 class JudgedHits:
     """The reported hits :func:`judge_reported_hits` judged, one entry each.
 
-    ``rows`` are batch rows (ascending), ``t_exact`` the exact t (``mpq``) at which each
-    row's ray meets its reported face's plane, ``tolerance`` the t tolerance there (float64,
+    ``rows`` are batch rows (ascending); ``offset`` the float64 nearest to the exact
+    ``t - c`` (t: where each row's ray meets its reported face's plane; c: the float the
+    claim measures it against, ``against``), ``tolerance`` the t tolerance there (float64,
     +inf where the conditioning is not finite), ``conditioning`` and ``t64`` (the float64
-    rounding of ``t_exact``) what it was computed from, ``readings`` what the judge
-    measured for each (a metric's values), ``face_kind`` the oracle's kind of the reported
-    face (:data:`harness.oracle.KINDS`: interior, edge, vertex, miss...).
+    nearest to the exact t) what it was computed from, ``readings`` what the property
+    measured for each (a metric's values; the property fills them), ``face_kind`` the
+    oracle's kind of the reported face (:data:`harness.oracle.KINDS`: interior, edge,
+    vertex, miss...).
     """
 
     rows: np.ndarray
-    t_exact: np.ndarray
+    offset: np.ndarray
     tolerance: np.ndarray
     conditioning: np.ndarray
     t64: np.ndarray
     readings: np.ndarray
     face_kind: np.ndarray
+    _result: TriangleResult = field(repr=False)
+    _picked: np.ndarray = field(repr=False)
+    _against: np.ndarray | None = field(repr=False)
+
+    def t_exact(self, k: int) -> Any:
+        """The exact t (mpq) of judged hit ``k``."""
+        return self._result.t_at(self._picked[k : k + 1])[0]
+
+    def beyond(self, sign: int) -> np.ndarray:
+        """Exactly ``sign (t - c) > tolerance`` per judged hit (``|t - c|`` for sign 0);
+        False where the tolerance is not finite or c was not.
+
+        Rounding is monotone and odd, so the float64 reading :attr:`offset` decides the
+        comparison with the float64 tolerance wherever they differ; where they are equal
+        the exact ``t - c`` is compared."""
+        x = np.abs(self.offset) if sign == 0 else sign * self.offset
+        tol = self.tolerance
+        out = x > tol
+        tie = np.flatnonzero((x == tol) & np.isfinite(tol))
+        if tie.size:
+            t = self._result.t_at(self._picked[tie])
+            c = np.zeros(tie.size) if self._against is None else self._against[tie]
+            for m, k in enumerate(tie.tolist()):
+                e = t[m] - mpq(float(c[m]))
+                out[k] = (abs(e) if sign == 0 else sign * e) > mpq(float(tol[k]))
+        return out
 
 
 def judge_reported_hits(
     tolerances: Tolerances,
     flat: Flat,
     ans: Answer,
-    violated: np.ndarray,
     *,
     select: Callable[[TriangleResult, np.ndarray], np.ndarray],
-    judge: Callable[[int, Any, float], tuple[bool, float]],
+    against: np.ndarray | None = None,
     O: np.ndarray | None = None,
     D: np.ndarray | None = None,
 ) -> JudgedHits | None:
-    """Judge each reported hit against the t tolerance of its reported face.
+    """The reported hits a claim on t is about, with what judging them against the t tolerance
+    of their reported face needs.
 
     The oracle answers, for every row the target reported a hit on, where its ray (``O``,
-    ``D`` (N, 3) when the property derived its own rays) meets the reported face's plane.
+    ``D`` (N, 3) when the property derived its own rays) meets the reported face's plane;
     ``select(result, rows)`` picks, as a bool mask over those rows, the hits the claim is
-    about; for each picked row ``i``, ``judge(i, t_exact, tolerance)`` returns whether the
-    hit violates the claim and the value it reads for the metric, and ``violated[i]`` is set
-    to the verdict. Returns what was judged, or None when no hit was picked.
+    about (from the oracle's exact classification). For each picked hit the oracle reads the
+    float64 nearest to its exact t, to ``t - c`` with ``c = against[row]`` (``against``
+    (N,) float64; 0 when None; NaN where c is not finite) and to its barycentrics, which
+    give its t tolerance. The property then decides its verdicts from
+    :attr:`JudgedHits.offset` and :meth:`JudgedHits.beyond` (exact) and fills
+    :attr:`JudgedHits.readings`. Returns None when no hit was picked.
     """
     rows = np.flatnonzero(ans.hit)
     if not rows.size:
@@ -445,11 +558,18 @@ def judge_reported_hits(
     if not picked.size:
         return None
     r = rows[picked]
-    t_exact = res.t[picked]
-    tol, cond, t64 = t_tolerance_rows(
-        tolerances, flat, r, face[picked], t_exact, barycentrics64(res)[picked], O=O, D=D
+    c = None if against is None else np.asarray(against, np.float64)[r]
+    t64, offset, b64 = res.readings(picked, c)
+    tol, cond = t_tolerance_rows(tolerances, flat, r, face[picked], t64, b64, O=O, D=D)
+    return JudgedHits(
+        r,
+        offset,
+        tol,
+        cond,
+        t64,
+        np.full(picked.size, np.nan),
+        res.kind[picked],
+        res,
+        picked,
+        c,
     )
-    readings = np.full(picked.size, np.nan)
-    for k, i in enumerate(r.tolist()):
-        violated[i], readings[k] = judge(i, t_exact[k], tol[k])
-    return JudgedHits(r, t_exact, tol, cond, t64, readings, res.kind[picked])

@@ -14,6 +14,7 @@ from typing import Any, ClassVar
 import numpy as np
 from gmpy2 import mpq
 
+from harness.oracle import to_float64
 from harness.oracle.crossing import EDGE as CROSS_EDGE
 from harness.oracle.crossing import INSIDE_MESH, NO_WINDING
 from harness.oracle.crossing import VERTEX as CROSS_VERTEX
@@ -24,12 +25,13 @@ from .intersector import (
     IntersectorEvaluation,
     IntersectorProperty,
     JudgedHits,
+    NearestHits,
     answer_detail,
     answered,
-    barycentrics64,
     case_variant,
     judge_reported_hits,
     nearest_exact,
+    nearest_filtered,
     nearest_rows,
     ray_detail,
     t_tolerance_rows,
@@ -90,7 +92,7 @@ class InteriorHit(IntersectorProperty):
             M = magnitude(flat.O[cand], p0, p1, p2)
             lat = self.tolerances.lateral(M)
             mg = edge_margins(flat.O[cand], flat.D[cand], p0, p1, p2, lat)
-            ttol, _, _ = t_tolerance_rows(self.tolerances, flat, cand, f, mg.t, mg.b)
+            ttol, _ = t_tolerance_rows(self.tolerances, flat, cand, f, to_float64(mg.t), mg.b)
             lo = np.array([mpq(float(x)) if math.isfinite(x) else None for x in ttol], dtype=object)
             T = flat.T[cand]
             ok_t = np.zeros(cand.size, bool)
@@ -243,8 +245,13 @@ class _MustHit(IntersectorProperty):
             if ok.size:
                 r, f = r_c[ok], f_near[ok]
                 fres, (p0, p1, p2) = face_oracle(flat, f, r)
-                ttol, _, _ = t_tolerance_rows(
-                    self.tolerances, flat, r, f, t_near[ok], barycentrics64(fres)
+                ttol, _ = t_tolerance_rows(
+                    self.tolerances,
+                    flat,
+                    r,
+                    f,
+                    to_float64(t_near[ok]),
+                    to_float64(fres.barycentrics()),
                 )
                 lat = self.tolerances.lateral(magnitude(flat.O[r], p0, p1, p2))
                 mg = edge_margins(flat.O[r], flat.D[r], p0, p1, p2, lat)
@@ -348,7 +355,9 @@ class Nearest(IntersectorProperty):
             rr = r[ks]
             jres, (p0, p1, p2) = face_oracle(flat, js, rr)
             tj = jres.t
-            ttol, _, _ = t_tolerance_rows(self.tolerances, flat, rr, js, tj, barycentrics64(jres))
+            ttol, _ = t_tolerance_rows(
+                self.tolerances, flat, rr, js, to_float64(tj), to_float64(jres.barycentrics())
+            )
             nearer = np.array(
                 [
                     tj[m] is not None
@@ -453,29 +462,25 @@ class TAccuracy(IntersectorProperty):
     def evaluate(self, batch, target, detail):
         flat, ans, ev = answered(batch, target)
         violated = ev.violated
-        why: dict[int, str] = {}
-
-        def judge(i, t_exact, tol):
-            tr = float(ans.t[i])
-            if not math.isfinite(tr):
-                why[i] = "t_not_finite"
-                return True, math.inf
-            e = abs(mpq(tr) - t_exact)
-            why[i] = "t_too_large" if mpq(tr) > t_exact else "t_too_small"
-            return math.isfinite(tol) and e > mpq(float(tol)), float(e)
-
+        tr = ans.t
         hits = judge_reported_hits(
             self.tolerances,
             flat,
             ans,
-            violated,
             select=lambda res, rows: res.has_plane_point,
-            judge=judge,
+            against=np.where(np.isfinite(tr), tr, np.nan),
         )
         info: dict[str, Any] = {}
         if hits is not None:
+            # offset = t - t_reported, to the nearest float64 (exact sign; |offset| is the
+            # float64 reading of the exact error)
+            finite = np.isfinite(tr[hits.rows])
+            violated[hits.rows] = ~finite | (np.isfinite(hits.tolerance) & hits.beyond(0))
+            why = np.where(
+                finite, np.where(hits.offset < 0, "t_too_large", "t_too_small"), "t_not_finite"
+            )
+            err = hits.readings = np.where(finite, np.abs(hits.offset), np.inf)
             _why_judged(ev, hits, why)
-            err = hits.readings
             with np.errstate(all="ignore"):
                 ev.scored(hits.rows, np.where(np.isinf(err), np.inf, err / hits.tolerance))
                 ev.metric("error_ulps", err / ulp32(hits.t64), hits.rows)
@@ -483,7 +488,7 @@ class TAccuracy(IntersectorProperty):
                 ev.metric("error_over_tolerance", err / hits.tolerance, hits.rows)
             if hits.rows[0] == 0:
                 info = {
-                    "exact_t": hits.t_exact[0],
+                    "exact_t": hits.t_exact(0),
                     "conditioning": float(hits.conditioning[0]),
                     "t_tolerance": float(hits.tolerance[0]),
                     "error": float(err[0]),
@@ -526,12 +531,15 @@ class TMax(IntersectorProperty):
     def evaluate(self, batch, target, detail):
         flat = Flat.of(batch)
         runner = SceneRunner(batch, target)
-        t_near, _ = nearest_exact(flat, np.arange(flat.N), flat.per_face(T=None).hit)
+        near = nearest_filtered(flat, np.arange(flat.N), flat.per_face(T=None).hit)
         T = flat.T.copy()
         variant = case_variant(flat, 2)
         given = np.isfinite(flat.T)
-        for i in np.flatnonzero(np.array([t is not None for t in t_near]) & ~given).tolist():
-            T[i] = _pred32(t_near[i]) if variant[i] == 0 else _floor32(t_near[i] / 2)
+        derive = np.flatnonzero((near.face >= 0) & ~given)
+        below = derive[variant[derive] == 0]
+        half = derive[variant[derive] != 0]
+        T[below] = _pred32(near, below)
+        T[half] = _floor32_half(near, half)
         ans = runner.intersect(batch.origins, batch.directions, T.reshape(flat.S, flat.R))
         violated = np.zeros(flat.N, bool)
         ev = IntersectorEvaluation(flat.N, violated)
@@ -541,32 +549,31 @@ class TMax(IntersectorProperty):
         )
 
         def beyond(res, rows):
-            return np.array(
-                [
-                    t is not None and math.isfinite(float(T[i])) and t > mpq(float(T[i]))
-                    for t, i in zip(res.t, rows.tolist(), strict=True)
-                ],
-                dtype=bool,
-            )
+            # exact t > tmax: for tmax > 0, 0 < t (the oracle without tmax) but not 0 < t <=
+            # tmax (with it); for tmax <= 0 the sign of the rounded t - tmax
+            Tr = T[rows]
+            within = face_oracle(flat, ans.prim[rows], rows, T=Tr)[0].in_range
+            out = res.in_range & ~within & np.isfinite(Tr)
+            low = np.flatnonzero(res.has_plane_point & np.isfinite(Tr) & (Tr <= 0))
+            if low.size:
+                out[low] = res.t_minus64(low, Tr[low]) > 0
+            return out
 
-        why: dict[int, str] = {}
-
-        def judge(i, t_exact, tol):
-            d = t_exact - mpq(float(T[i]))
-            if not math.isfinite(tol):
-                why[i] = "beyond_tmax_tolerance_not_finite"
-                return True, np.inf
-            why[i] = "beyond_tmax"
-            return d > mpq(float(tol)), float(d) / tol
-
-        hits = judge_reported_hits(self.tolerances, flat, ans, violated, select=beyond, judge=judge)
+        # offset: t - tmax to the nearest float64, the reading of the overshoot
+        hits = judge_reported_hits(self.tolerances, flat, ans, select=beyond, against=T)
         info = _reported_t_info(hits)
         if hits is not None:
+            finite = np.isfinite(hits.tolerance)
+            violated[hits.rows] = ~finite | hits.beyond(1)
+            with np.errstate(all="ignore"):
+                hits.readings = np.where(finite, hits.offset / hits.tolerance, np.inf)
+            why = np.where(finite, "beyond_tmax", "beyond_tmax_tolerance_not_finite")
             _why_judged(ev, hits, why, tmax_rule=rule[hits.rows])
             ev.scored(hits.rows, hits.readings)
             ev.metric("overshoot_over_tolerance", hits.readings, hits.rows)
         if detail:
-            ev.show(flat, ans, {"nearest_t": t_near[0], "tmax_used": T[0], **info}, T=None)
+            nearest_t = near.t_exact(0)
+            ev.show(flat, ans, {"nearest_t": nearest_t, "tmax_used": T[0], **info}, T=None)
             ev.target["tmax_given"] = T[0]
         return ev
 
@@ -639,45 +646,43 @@ class BehindOrigin(IntersectorProperty):
         conventions = np.zeros(flat.N, bool)
         ev = IntersectorEvaluation(flat.N, violated, conventions=conventions)
         ev.unanswered_by(ans)
-        why: dict[int, str] = {}
-
-        def judge(i, t_exact, tol):
-            if t_exact == 0 and closed:
-                conventions[i] = True
-                return False, 0.0
-            why[i] = "at_origin" if t_exact == 0 else "behind_origin"
-            if not math.isfinite(tol):
-                return True, np.inf
-            return t_exact == 0 or -t_exact > mpq(float(tol)), float(-t_exact) / tol
-
+        # exact t <= 0: a plane point, not 0 < t (the oracle is asked without tmax); offset
+        # is t to the nearest float64 (0 exactly where t = 0)
         hits = judge_reported_hits(
             self.tolerances,
             flat,
             ans,
-            violated,
-            select=lambda res, rows: np.array([t is not None and t <= 0 for t in res.t], bool),
-            judge=judge,
+            select=lambda res, rows: res.has_plane_point & ~res.in_range,
             O=O,
             D=D,
         )
-        info = _reported_t_info(hits)
         if hits is not None:
+            at_zero = hits.offset == 0
+            finite = np.isfinite(hits.tolerance)
+            convention = at_zero & closed
+            conventions[hits.rows] = convention
+            bad = ~finite | at_zero | hits.beyond(-1)
+            violated[hits.rows] = bad & ~convention
+            with np.errstate(all="ignore"):
+                reading = np.where(at_zero, 0.0, -hits.offset / hits.tolerance)
+            hits.readings = np.where(finite | convention, reading, np.inf)
+            why = np.where(at_zero, "at_origin", "behind_origin")
             _why_judged(ev, hits, why, derivation=how[hits.rows])
             ev.scored(hits.rows, hits.readings)
             ev.metric("behind_over_tolerance", hits.readings, hits.rows)
+        info = _reported_t_info(hits)
         if detail:
             ev.show(flat, ans, {"ray_used": ray_detail(O, D, flat.T, 0), **info}, O=O, D=D)
         return ev
 
 
-def _why_judged(ev: IntersectorEvaluation, hits: JudgedHits, why: dict[int, str], **extra) -> None:
-    """Signature of the violated judged hits: the judge's sub-claim (``why`` by row), the
+def _why_judged(ev: IntersectorEvaluation, hits: JudgedHits, why: np.ndarray, **extra) -> None:
+    """Signature of the violated judged hits: the sub-claim (``why``, one per judged hit), the
     reported face's oracle kind, and ``extra`` columns (one value per judged hit)."""
     bad = ev.violated[hits.rows]
-    rows = hits.rows[bad]
     ev.why(
-        rows,
-        sub_claim=[why[i] for i in rows.tolist()],
+        hits.rows[bad],
+        sub_claim=np.asarray(why)[bad],
         reported_face_kind=hits.face_kind[bad],
         **{k: np.asarray(v)[bad] for k, v in extra.items()},
     )
@@ -687,7 +692,7 @@ def _reported_t_info(hits: JudgedHits | None) -> dict[str, Any]:
     """describe_case's detail of a judged hit on row 0: its face's exact t and tolerance."""
     if hits is None or hits.rows[0] != 0:
         return {}
-    return {"reported_face_t": hits.t_exact[0], "t_tolerance": float(hits.tolerance[0])}
+    return {"reported_face_t": hits.t_exact(0), "t_tolerance": float(hits.tolerance[0])}
 
 
 def ray_triangle_rows(flat: Flat, rows: np.ndarray):
@@ -786,21 +791,35 @@ class NonFinite(IntersectorProperty):
         return ev
 
 
-def _pred32(q: _MPQ) -> np.float32:
-    """The largest float32 strictly below the exact positive rational ``q``."""
-    c = np.float32(float(q))
-    while mpq(float(c)) >= q:
-        c = np.nextafter(c, np.float32(-np.inf))
-    while mpq(float(np.nextafter(c, np.float32(np.inf)))) < q:
-        c = np.nextafter(c, np.float32(np.inf))
+def _pred32(near: NearestHits, k: np.ndarray) -> np.ndarray:
+    """The largest float32 strictly below the exact positive nearest t of rows ``k``: from
+    the float32 nearest to its float64 reading, stepped down while not below t and up while
+    the next float32 is still below it, each step an exact comparison
+    (:meth:`NearestHits.compare`)."""
+    with np.errstate(over="ignore"):
+        c = near.t64[k].astype(np.float32)
+    down = np.arange(k.size)
+    while down.size:
+        down = down[near.compare(k[down], c[down].astype(np.float64)) <= 0]
+        c[down] = np.nextafter(c[down], np.float32(-np.inf))
+    up = np.arange(k.size)
+    while up.size:
+        nxt = np.nextafter(c[up], np.float32(np.inf))
+        go = near.compare(k[up], nxt.astype(np.float64)) > 0
+        up = up[go]
+        c[up] = nxt[go]
     return c
 
 
-def _floor32(q: _MPQ) -> np.float32:
-    """The largest float32 at or below ``q``."""
-    c = np.float32(float(q))
-    while mpq(float(c)) > q:
-        c = np.nextafter(c, np.float32(-np.inf))
+def _floor32_half(near: NearestHits, k: np.ndarray) -> np.ndarray:
+    """The largest float32 at or below half the exact nearest t of rows ``k`` (t / 2 - c has
+    the sign of t - 2 c, and 2 c is exact)."""
+    with np.errstate(over="ignore"):
+        c = (near.t64[k] / 2).astype(np.float32)
+    down = np.arange(k.size)
+    while down.size:
+        down = down[near.compare(k[down], 2 * c[down].astype(np.float64)) < 0]
+        c[down] = np.nextafter(c[down], np.float32(-np.inf))
     return c
 
 

@@ -547,10 +547,11 @@ def crossing_rows(flat: Flat, rows: np.ndarray) -> CrossingResult:
     )
 
 
-def face_oracle(flat: Flat, face: np.ndarray, rows: np.ndarray, O=None, D=None):
-    """The oracle's TriangleResult (tmax unbounded) of face ``face[i]`` for row ``rows[i]``,
-    and those faces' vertices; ``O``/``D`` (N, 3) replace the rays. ``.t`` is computed lazily."""
+def face_oracle(flat: Flat, face: np.ndarray, rows: np.ndarray, O=None, D=None, T=None):
+    """The oracle's TriangleResult of face ``face[i]`` for row ``rows[i]``, and those faces'
+    vertices; ``O``/``D`` (N, 3) replace the rays, ``T`` (one per row of ``rows``) is the
+    tmax (None: unbounded). ``.t`` is computed lazily."""
     p0, p1, p2 = flat.face_rows(face, rows)
     o = (flat.O if O is None else O)[rows]
     d = (flat.D if D is None else D)[rows]
-    return ray_triangle(o, d, p0, p1, p2, None, prec=FLOAT32), (p0, p1, p2)
+    return ray_triangle(o, d, p0, p1, p2, T, prec=FLOAT32), (p0, p1, p2)

@@ -1,17 +1,20 @@
 """judge_reported_hits, the skeleton tri.tmax, tri.behind_origin and tri.t_accuracy share.
 
 The helper is checked against the oracle directly: the hits it judges are the reported hits
-the selection keeps, each with the exact t of its reported face (harness.oracle.ray_triangle)
-and the t tolerance of harness.properties.tolerances, and only their verdicts are written.
+the selection keeps, each with the float64 readings of the exact t of its reported face
+(harness.oracle.ray_triangle), of t - c, of its barycentrics and the t tolerance of
+harness.properties.tolerances computed from them; :meth:`JudgedHits.beyond` is the exact
+comparison.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from gmpy2 import mpq
 
 from harness import families
-from harness.oracle import ray_triangle
+from harness.oracle import force_exact, ray_triangle, to_float64
 from harness.properties.intersector import judge_reported_hits, t_tolerance_rows
 from harness.properties.scenes import Flat, SceneRunner
 from harness.properties.tolerances import Tolerances
@@ -30,52 +33,60 @@ def answered():
     return flat, ans
 
 
-def test_judges_exactly_the_selected_reported_hits(answered):
+@pytest.mark.parametrize("forced", [False, True])
+def test_judges_exactly_the_selected_reported_hits(answered, forced):
     flat, ans = answered
     tol = Tolerances()
-    calls = []
-
-    def judge(i, t_exact, tolerance):
-        calls.append((i, t_exact, tolerance))
-        return i % 2 == 0, float(i)
 
     def two_in_three(res, rows):
+        assert res.code.size == rows.size
         return rows % 3 != 0
 
-    violated = np.full(flat.N, False)
-    hits = judge_reported_hits(tol, flat, ans, violated, select=two_in_three, judge=judge)
+    with force_exact(forced):
+        hits = judge_reported_hits(tol, flat, ans, select=two_in_three, against=ans.t)
 
     rows = np.flatnonzero(ans.hit)
     rows = rows[rows % 3 != 0]
     np.testing.assert_array_equal(hits.rows, rows)
-    assert [c[0] for c in calls] == rows.tolist()  # one call per judged hit, ascending
     face = ans.prim[rows]
     p0, p1, p2 = flat.face_rows(face, rows)
     oracle = ray_triangle(flat.O[rows], flat.D[rows], p0, p1, p2, None, prec=FLOAT32)
-    assert list(hits.t_exact) == list(oracle.t)
-    assert [c[1] for c in calls] == list(oracle.t)
-    b64 = np.array([[np.nan if x is None else float(x) for x in r] for r in oracle.barycentrics()])
-    want_tol, want_cond, want_t64 = t_tolerance_rows(tol, flat, rows, face, oracle.t, b64)
+    assert [hits.t_exact(k) for k in range(rows.size)] == list(oracle.t)
+    t64 = to_float64(oracle.t)
+    b64 = to_float64(oracle.barycentrics())
+    np.testing.assert_array_equal(hits.t64, t64)
+    diff = np.array([t - mpq(float(c)) for t, c in zip(oracle.t, ans.t[rows], strict=True)])
+    np.testing.assert_array_equal(hits.offset, to_float64(diff))
+    want_tol, want_cond = t_tolerance_rows(tol, flat, rows, face, t64, b64)
     np.testing.assert_array_equal(hits.tolerance, want_tol)
     np.testing.assert_array_equal(hits.conditioning, want_cond)
-    np.testing.assert_array_equal(hits.t64, want_t64)
-    assert hits.tolerance.dtype == np.float64
-    np.testing.assert_array_equal(hits.readings, rows.astype(np.float64))
-    # Verdicts are written on the judged rows only.
-    np.testing.assert_array_equal(np.flatnonzero(violated), rows[rows % 2 == 0])
+    assert hits.tolerance.dtype == np.float64 and hits.offset.dtype == np.float64
+    for sign in (-1, 0, 1):
+        want = [
+            (abs(d) if sign == 0 else sign * d) > mpq(float(x))
+            for d, x in zip(diff, want_tol, strict=True)
+        ]
+        np.testing.assert_array_equal(hits.beyond(sign), want)
 
 
-def test_nothing_selected_leaves_the_verdicts_alone(answered):
+def test_beyond_is_exact_where_the_reading_equals_the_tolerance(answered):
+    """A tolerance equal to the float64 reading of |t - c| leaves the comparison to the exact
+    t: a violation only where |t - c| exceeds its own rounding."""
     flat, ans = answered
-    violated = ans.raised.copy()
-    before = violated.copy()
+    hits = judge_reported_hits(
+        Tolerances(), flat, ans, select=lambda res, rows: res.has_plane_point, against=ans.t
+    )
+    hits.tolerance = np.abs(hits.offset)
+    exact = [hits.t_exact(k) - mpq(float(ans.t[r])) for k, r in enumerate(hits.rows)]
+    want = [abs(d) > mpq(float(x)) for d, x in zip(exact, hits.tolerance, strict=True)]
+    np.testing.assert_array_equal(hits.beyond(0), want)
+    assert any(want) and not all(want)  # both sides of the rounding occur
 
-    def judge(i, t_exact, tolerance):
-        raise AssertionError("no hit was selected, so none is judged")
+
+def test_nothing_selected_gives_none(answered):
+    flat, ans = answered
 
     def none(res, rows):
         return np.zeros(rows.size, bool)
 
-    got = judge_reported_hits(Tolerances(), flat, ans, violated, select=none, judge=judge)
-    assert got is None
-    np.testing.assert_array_equal(violated, before)
+    assert judge_reported_hits(Tolerances(), flat, ans, select=none) is None
