@@ -166,6 +166,13 @@ class TriangleResult(FilterStatsMixin):
             c = np.asarray(c, dtype=np.float64)
         return plane_readings(self._rows[rows], c, self.precision, asked, bary=bary)
 
+    def point32(self, rows: np.ndarray) -> np.ndarray:
+        """(n, 3) float32: the exact line/plane point ``o + t d`` of each of ``rows`` where all
+        its coordinates are float32 numbers, NaN elsewhere (and without a plane point). See
+        :func:`plane_point32`."""
+        rows = np.asarray(rows, dtype=np.int64)
+        return plane_point32(self._rows[rows], self.precision, self.has_plane_point[rows])
+
     def barycentrics64(self, rows: np.ndarray | None = None) -> np.ndarray:
         """(n, 3) float64 nearest to the exact b0, b1, b2 of ``rows`` (all if None); NaN
         without a plane point: what ``float`` gives of :meth:`barycentrics`, through the
@@ -291,6 +298,73 @@ def plane_readings(rows: np.ndarray, c, prec: Precision, asked: np.ndarray, *, b
         off[~with_c] = np.nan
     Readings(t64, decided | ~asked, np.zeros(n, bool), ~asked, forced)
     return t64, off, b64
+
+
+def plane_point32(rows: np.ndarray, prec: Precision, asked: np.ndarray) -> np.ndarray:
+    """(n, 3) float32: the exact point ``P = o + t d`` (t = num / den) of (n, 15) input rows of
+    ``asked`` rows where every ``P_k`` is a float32 number; NaN elsewhere.
+
+    ``P_k = y_k / den`` with ``y_k = o_k den + num d_k``. If ``P_k`` is a float32 number it
+    is its own float64 rounding ``q_k``, so ``P_k`` is one iff ``q_k`` is a float32 number
+    and ``y_k - q_k den = 0``. A face whose vertices share coordinate k lies in the plane
+    ``x_k = p0_k``: there ``P_k = p0_k``.
+
+    Error bound
+    -----------
+    ``y_k`` and ``y_k - q_k den`` are :class:`~harness.oracle.filters.DD` with their running
+    bounds (degree 4 in the inputs and q_k, whose range :func:`~harness.oracle.filters.
+    safe_degree` checks); ``q_k`` is certified by :func:`~harness.oracle.filters.
+    round_quotient`, the last sign by :meth:`~harness.oracle.filters.DD.sign` (0 certified
+    below the grid of the inputs and q_k). Undecided rows, and all under
+    :func:`~harness.oracle.filters.force_exact`, are decided in exact rationals. Recorded as
+    a :class:`Readings`.
+    """
+    n = rows.shape[0]
+    out = np.full((n, 3), np.nan, dtype=np.float32)
+    decided = np.zeros(n, bool)
+    forced = fl.resolve_force(None)
+    if not forced:
+        ok = np.flatnonzero(_filter_rows(rows, asked, prec, 4))
+        if ok.size:
+            W = _wide(rows[ok])
+            with np.errstate(all="ignore"):
+                num, den, _ = plane_parts_dd(*W, edges=False)
+                g = fl.grid_exponent(*W)
+                dec = np.ones(ok.size, bool)
+                is32 = np.ones(ok.size, bool)
+                q = np.empty((ok.size, 3))
+                for k in range(3):
+                    # a face whose vertices share coordinate k lies in the plane x_k = p0_k,
+                    # which holds P_k exactly (cancellation would leave y_k = 0 uncertified)
+                    c = W[2][:, k]
+                    flat_k = (c == W[3][:, k]) & (c == W[4][:, k])
+                    y = den * W[0][:, k] + num * W[1][:, k]
+                    qk, dk = fl.round_quotient(y, den, fl.zero_threshold(g, 4, 4))
+                    q[:, k] = np.where(flat_k, c, qk)
+                    dec &= (dk & fl.safe_degree(qk, degree=4, float32=False)) | flat_k
+                    is32 &= q[:, k].astype(np.float32) == q[:, k]
+                    zero = fl.zero_threshold(np.minimum(g, fl.grid_exponent(q[:, k])), 4, 4)
+                    s_r, d_r = (y - den * q[:, k]).sign(zero)
+                    dec &= ~is32 | d_r | flat_k
+                    is32 &= (s_r == 0) | flat_k
+            hit = dec & is32
+            out[ok[hit]] = q[hit].astype(np.float32)
+            decided[ok[dec]] = True
+    rest = np.flatnonzero(asked & ~decided)
+    if rest.size:
+        parts = _exact_core(rows[rest])
+        t = _ratio(parts["num"], parts["den"])
+        for m, i in enumerate(rest.tolist()):
+            P = [mpq(float(rows[i, c])) + t[m] * mpq(float(rows[i, 3 + c])) for c in range(3)]
+            f = np.array([float(x) for x in P])
+            with np.errstate(over="ignore"):
+                f32 = f.astype(np.float32)
+            if np.isfinite(f32).all() and all(
+                mpq(float(v)) == x for v, x in zip(f32, P, strict=True)
+            ):
+                out[i] = f32
+    Readings(out[:, 0], decided | ~asked, np.zeros(n, bool), ~asked, forced)
+    return out
 
 
 def _ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:

@@ -18,7 +18,8 @@ from harness.oracle import to_float64
 from harness.oracle.crossing import EDGE as CROSS_EDGE
 from harness.oracle.crossing import INSIDE_MESH, NO_WINDING
 from harness.oracle.crossing import VERTEX as CROSS_VERTEX
-from harness.oracle.triangle import DEGENERATE, EDGE, INTERIOR, MISS, PARALLEL, VERTEX
+from harness.oracle.triangle import DEGENERATE, INTERIOR, MISS, PARALLEL, VERTEX
+from robustray.precision import FLOAT32
 
 from .base import register
 from .intersector import (
@@ -37,7 +38,7 @@ from .intersector import (
     t_tolerance_rows,
 )
 from .scenes import Flat, SceneRunner, crossing_rows, face_oracle, nonfinite_rays
-from .tolerances import edge_margins, magnitude, ulp32
+from .tolerances import edge_margins, interior_margins, magnitude, ulp32
 
 __all__ = [
     "BehindOrigin",
@@ -79,6 +80,28 @@ class InteriorHit(IntersectorProperty):
         "the lateral tolerance (float64 reading; above 1 for every violation)"
     )
 
+    def _clear_of_ends(self, flat: Flat, rows: np.ndarray, face: np.ndarray) -> np.ndarray:
+        """Exactly ``tol < t`` and ``t + tol <= tmax`` (tmax finite) with ``tol`` the t
+        tolerance of each (row, face) crossing: from the float64 readings of ``t - tol`` (its
+        sign) and ``t - tmax`` (compared with ``-tol``; exact where they are equal)."""
+        res = face_oracle(flat, face, rows)[0]
+        idx = np.arange(rows.size)
+        t64, _, b64 = res.readings(idx)
+        ttol, _ = t_tolerance_rows(self.tolerances, flat, rows, face, t64, b64)
+        finite = np.isfinite(ttol)
+        above = res.t_minus64(idx, np.where(finite, ttol, np.nan)) > 0
+        T = flat.T[rows].astype(np.float64)
+        bounded = np.isfinite(T)
+        x = res.t_minus64(idx, np.where(bounded, T, np.nan))
+        upper = ~bounded | (x < -ttol)
+        tie = np.flatnonzero(bounded & finite & (x == -ttol))
+        if tie.size:
+            t = res.t_at(tie)
+            upper[tie] = [
+                t[m] + mpq(float(ttol[k])) <= mpq(float(T[k])) for m, k in enumerate(tie.tolist())
+            ]
+        return finite & above & upper
+
     def evaluate(self, batch, target, detail):
         flat, ans, ev = answered(batch, target)
         violated = ev.violated
@@ -91,21 +114,19 @@ class InteriorHit(IntersectorProperty):
             p0, p1, p2 = flat.face_rows(f, cand)
             M = magnitude(flat.O[cand], p0, p1, p2)
             lat = self.tolerances.lateral(M)
-            mg = edge_margins(flat.O[cand], flat.D[cand], p0, p1, p2, lat)
-            ttol, _ = t_tolerance_rows(self.tolerances, flat, cand, f, to_float64(mg.t), mg.b)
-            lo = np.array([mpq(float(x)) if math.isfinite(x) else None for x in ttol], dtype=object)
-            T = flat.T[cand]
+            inside, distance = interior_margins(
+                flat.O[cand], flat.D[cand], p0, p1, p2, lat, FLOAT32
+            )
+            # t clear of the ray's ends matters only where the crossing is inside by more
+            # than the tolerance (and for the detail of a described case)
             ok_t = np.zeros(cand.size, bool)
-            for k in range(cand.size):
-                t = mg.t[k]
-                if t is None or lo[k] is None:
-                    continue
-                upper = math.isinf(float(T[k])) or t + lo[k] <= mpq(float(T[k]))
-                ok_t[k] = t > lo[k] and upper
-            violated[cand] = mg.inside & ok_t
-            ev.scored(cand, -mg.distance / lat)
-            ev.metric("missed_depth_ulps", -mg.distance / ulp32(M), cand)
-            missed = cand[mg.inside & ok_t]
+            ask = np.flatnonzero(inside | detail)
+            if ask.size:
+                ok_t[ask] = self._clear_of_ends(flat, cand[ask], f[ask])
+            violated[cand] = inside & ok_t
+            ev.scored(cand, -distance / lat)
+            ev.metric("missed_depth_ulps", -distance / ulp32(M), cand)
+            missed = cand[inside & ok_t]
             if missed.size:
                 # the verdict is the interior certificate itself (an exact interior crossing
                 # in range); the signature adds what else certifies the ray (crossing())
@@ -122,10 +143,10 @@ class InteriorHit(IntersectorProperty):
             extra: dict[str, Any] = {"interior_face": int(face[0])}
             if cand.size:
                 extra.update(
-                    inside_by_more_than_tolerance=bool(mg.inside[0]),
+                    inside_by_more_than_tolerance=bool(inside[0]),
                     t_clear_of_ends=bool(ok_t[0]),
                     lateral_tolerance=float(lat[0]),
-                    depth_ulps=float(-mg.distance[0] / ulp32(M)[0]),
+                    depth_ulps=float(-distance[0] / ulp32(M)[0]),
                 )
             ev.show(flat, ans, extra)
         return ev
@@ -619,17 +640,10 @@ class BehindOrigin(IntersectorProperty):
         two = np.flatnonzero(v == 2)
         if two.size:
             res = ray_triangle_rows(flat, two)
-            t = res.t
-            for k, i in enumerate(two.tolist()):
-                moved = False
-                if res.code[k] in (INTERIOR, EDGE, VERTEX) and t[k] is not None:
-                    P = [
-                        mpq(float(flat.O[i, c])) + t[k] * mpq(float(flat.D[i, c])) for c in range(3)
-                    ]
-                    if all(_is_float32(x) for x in P):
-                        O[i] = np.array([float(x) for x in P], np.float32)
-                        moved = True
-                rev[i] = not moved
+            P = res.point32(np.arange(two.size))
+            moved = (res.code >= INTERIOR) & (res.code <= VERTEX) & ~np.isnan(P).any(axis=1)
+            O[two[moved]] = P[moved]
+            rev[two] = ~moved
         with np.errstate(all="ignore"):
             D[rev] = -D[rev]  # exact: negation
         how = np.where(rev, "reversed", np.where(v == 1, "origin_at_vertex", "origin_on_crossing"))
@@ -821,11 +835,6 @@ def _floor32_half(near: NearestHits, k: np.ndarray) -> np.ndarray:
         down = down[near.compare(k[down], 2 * c[down].astype(np.float64)) < 0]
         c[down] = np.nextafter(c[down], np.float32(-np.inf))
     return c
-
-
-def _is_float32(q: _MPQ) -> bool:
-    f = float(q)
-    return math.isfinite(f) and mpq(float(np.float32(f))) == q
 
 
 for _cls in (

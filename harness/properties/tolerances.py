@@ -20,11 +20,16 @@ from dataclasses import dataclass, field
 import numpy as np
 from gmpy2 import mpq
 
+from harness.oracle import filters as fl
+from harness.oracle.triangle import Readings, plane_parts_dd
+from robustray.precision import Precision
+
 __all__ = [
     "Margins",
     "Tolerances",
     "conditioning",
     "edge_margins",
+    "interior_margins",
     "magnitude",
     "ulp32",
 ]
@@ -214,3 +219,97 @@ def edge_margins(O, D, p0, p1, p2, tol: np.ndarray) -> Margins:
         ins[r] = all_in
         dist[r] = max(signed) if signed else np.nan
     return Margins(out, ins, par, deg, dist, ts, bs)
+
+
+def interior_margins(O, D, p0, p1, p2, tol: np.ndarray, prec: Precision):
+    """:func:`edge_margins`' ``inside`` and ``distance`` for rows whose ray line crosses the
+    interior of its face, through a double-double filter (the exact function decides the
+    rest): ``(inside, distance)``, identical to ``edge_margins(...)``'s.
+
+    With ``s = sign(det)``, edge i's exact edge function ``e_i`` (:func:`~harness.oracle.
+    triangle.plane_parts_dd`) and ``L_i = d x (p_k - p_j)``: the line is more than ``tol``
+    inside iff every ``s e_i > 0``, ``|L_i|^2 > 0`` and ``e_i^2 - tol^2 |L_i|^2 > 0`` (no
+    tol condition where tol is not finite); ``distance`` is the largest ``-fl(s e_i) /
+    sqrt(fl(|L_i|^2))`` over the edges with ``|L_i| > 0``, from the correctly rounded
+    readings.
+
+    Error bound
+    -----------
+    Every quantity is a :class:`~harness.oracle.filters.DD` with its running bound
+    (differences of inputs exact, then the bound of each product and sum); a sign is used
+    where :meth:`~harness.oracle.filters.DD.sign` decides it (or certifies 0 below the grid
+    of the inputs and tol, :func:`~harness.oracle.filters.zero_threshold`), a reading where
+    :func:`~harness.oracle.filters.round_quotient` certifies its rounding. Assumptions: the
+    DD arithmetic's for degree 6 in the inputs and tol (:func:`~harness.oracle.filters.
+    safe_degree`, checked per row). Rows with any quantity undecided, a non-positive edge
+    function, or under :func:`~harness.oracle.filters.force_exact` go to
+    :func:`edge_margins`. The question is recorded as a :class:`~harness.oracle.triangle.
+    Readings` (oracle.filter_failed).
+    """
+    n = O.shape[0]
+    inside = np.zeros(n, bool)
+    dist = np.full(n, np.nan)
+    decided = np.zeros(n, bool)
+    W = [np.asarray(a, np.float64) for a in (O, D, p0, p1, p2)]
+    tol = np.asarray(tol, np.float64)
+    forced = fl.resolve_force(None)
+    if not forced and n:
+        finite_tol = np.isfinite(tol)
+        tq = np.where(finite_tol, tol, 0.0)
+        with np.errstate(all="ignore"):
+            ok = np.isfinite(np.concatenate(W, axis=1)).all(axis=1)
+            ok &= fl.safe_degree(*W, degree=6, float32=prec.name == "float32")
+            ok &= fl.safe_degree(tq, degree=6, float32=False)
+        idx = np.flatnonzero(ok)
+        if idx.size:
+            w = [a[idx] for a in W]
+            with np.errstate(all="ignore"):
+                dec, ins, dd = _interior_margins_dd(w, tq[idx], finite_tol[idx])
+            inside[idx[dec]] = ins[dec]
+            dist[idx[dec]] = dd[dec]
+            decided[idx[dec]] = True
+    rest = np.flatnonzero(~decided)
+    if rest.size:
+        mg = edge_margins(*(a[rest] for a in W), tol[rest])
+        inside[rest], dist[rest] = mg.inside, mg.distance
+    Readings(dist, decided, np.zeros(n, bool), np.zeros(n, bool), forced)
+    return inside, dist
+
+
+def _interior_margins_dd(w, tq, finite_tol):
+    """The filtered tier of :func:`interior_margins` on rows ``w`` (o, d, p0, p1, p2 float64
+    (m, 3) arrays): (decided, inside, distance)."""
+    o, d, P = w[0], w[1], w[2:]
+    m = o.shape[0]
+    _, den, e = plane_parts_dd(*w)
+    s_den, ok = den.sign()
+    ok &= s_den != 0
+    g = fl.grid_exponent(*w, tq)
+    zero4, zero6 = fl.zero_threshold(g, 4, 4), fl.zero_threshold(g, 6, 6)
+    one = fl.DD(np.ones(m))
+    tq2 = fl.DD(*fl.two_prod(tq, tq))
+    inside = np.ones(m, bool)
+    signed = np.full((m, 3), -np.inf)
+    for i, (j, k) in enumerate(((1, 2), (2, 0), (0, 1))):
+        ei = e[i].times_sign(s_den)
+        s_e, dec = ei.sign()
+        ok &= dec & (s_e > 0)
+        E = [fl.DD(P[k][:, c]) - P[j][:, c] for c in range(3)]
+        L = [E[2] * d[:, 1] - E[1] * d[:, 2], E[0] * d[:, 2] - E[2] * d[:, 0]]
+        L.append(E[1] * d[:, 0] - E[0] * d[:, 1])
+        L2 = L[0] * L[0] + L[1] * L[1] + L[2] * L[2]
+        s_l, dec = L2.sign(zero4)
+        ok &= dec
+        s_b, dec = (ei * ei - L2 * tq2).sign(zero6)
+        beyond = ~finite_tol | (s_b > 0)
+        ok &= dec | ~finite_tol
+        r_e, dec = fl.round_quotient(ei, one)
+        ok &= dec
+        r_l, dec = fl.round_quotient(L2, one, zero4)
+        ok &= dec | (s_l == 0)
+        edge = s_l != 0
+        inside &= edge & beyond
+        signed[:, i] = np.where(edge, -r_e / np.sqrt(np.where(edge, r_l, 1.0)), -np.inf)
+    dist = signed.max(axis=1)
+    dist[dist == -np.inf] = np.nan
+    return ok, inside, dist
