@@ -486,6 +486,31 @@ def ray_triangle(
             by_filter[got] = True
             todo[got] = False
     rest = np.flatnonzero(todo)
+    if rest.size and not force_exact:
+        # Second stage: the same signs from double-doubles, whose evaluation is often exact
+        # where float64's is not (a ray exactly through an edge or a vertex off the lattice)
+        Tr = T[rest]
+        t_finite = np.where(np.isfinite(Tr), Tr, 0.0)
+        is32 = prep.prec.name == "float32"
+        with np.errstate(all="ignore"):
+            safe = fl.safe_degree(rows[rest], t_finite, degree=4, float32=is32)
+        cand = rest[safe]
+        if cand.size:
+            ok, signs = _dd_signs(*(a[cand] for a in (O, D, P0, P1, P2)), T[cand])
+            got = cand[ok]
+            _classify(
+                got,
+                {k: v[ok] for k, v in signs.items()},
+                T[got],
+                code,
+                which,
+                bary,
+                in_plane,
+                in_range,
+            )
+            by_filter[got] = True
+            todo[got] = False
+            rest = np.flatnonzero(todo)
     if rest.size:
         signs = _exact_signs(rows[rest], T[rest])
         _classify(rest, signs, T[rest], code, which, bary, in_plane, in_range)
@@ -547,6 +572,49 @@ def _filter_signs(O, D, P0, P1, P2, T):
         e_dec = fl.decided(e[0]) & fl.decided(e[1]) & fl.decided(e[2])
         e_s = np.stack([fl.sign(x) for x in e], axis=1)
         q_dec, q_s = fl.decided(q) | ~finite_t, fl.sign(q)
+    crossing_ok = e_dec & q_dec
+    ok = deg | (nondeg & den_dec & num_dec & ((den_s == 0) | crossing_ok))
+    t_le_tmax = ~finite_t | (q_s * den_s >= 0)
+    return ok, {"deg": deg, "den": den_s, "e": e_s, "num": num_s, "t_le_tmax": t_le_tmax}
+
+
+def _dd_signs(O, D, P0, P1, P2, T):
+    """The signs of :func:`_filter_signs` from double-doubles (second stage); returns
+    (decided rows, dict of sign arrays) in the same form.
+
+    Error bound: every quantity is a :class:`~harness.oracle.filters.DD` with its running
+    bound (differences exact, then each product and sum's bound); a sign is used where
+    :meth:`~harness.oracle.filters.DD.sign` decides it or certifies 0 below the inputs'
+    grid (degree 2 for n, 3 for det, e_i and num, 3 to 4 for ``tmax det - num``). The caller
+    checks :func:`~harness.oracle.filters.safe_degree` (degree 4).
+    """
+    with np.errstate(all="ignore"):
+        finite_t = np.isfinite(T)
+        t0 = np.where(finite_t, T, 0.0)
+        A = _offsets_dd(O, P0, P1, P2)
+        E1 = [fl.DD(P1[:, k]) - P0[:, k] for k in range(3)]
+        E2 = [fl.DD(P2[:, k]) - P0[:, k] for k in range(3)]
+        nrm = _cross_dd(E1, E2)
+        den = nrm[0] * D[:, 0] + nrm[1] * D[:, 1] + nrm[2] * D[:, 2]
+        c12 = _cross_dd(A[1], A[2])
+        num = _dot_dd(A[0], c12)
+        d = [D[:, k] for k in range(3)]
+        e = [_dot_dd(c, d) for c in (c12, _cross_dd(A[2], A[0]), _cross_dd(A[0], A[1]))]
+        q = den * t0 - num
+        g = fl.grid_exponent(O, D, P0, P1, P2, t0)
+        z2, z3 = fl.zero_threshold(g, 2, 2), fl.zero_threshold(g, 3, 3)
+        n_s = [c.sign(z2) for c in nrm]
+        nondeg = (n_s[0][1] & (n_s[0][0] != 0)) | (n_s[1][1] & (n_s[1][0] != 0))
+        nondeg |= n_s[2][1] & (n_s[2][0] != 0)
+        deg = n_s[0][1] & n_s[1][1] & n_s[2][1]
+        deg &= (n_s[0][0] == 0) & (n_s[1][0] == 0) & (n_s[2][0] == 0)
+        den_s, den_dec = den.sign(z3)
+        num_s, num_dec = num.sign(z3)
+        e_sd = [x.sign(z3) for x in e]
+        e_dec = e_sd[0][1] & e_sd[1][1] & e_sd[2][1]
+        e_s = np.stack([x[0] for x in e_sd], axis=1)
+        q_s, q_dec = q.sign(fl.zero_threshold(g, 3, 4))
+        q_dec = q_dec | ~finite_t
     crossing_ok = e_dec & q_dec
     ok = deg | (nondeg & den_dec & num_dec & ((den_s == 0) | crossing_ok))
     t_le_tmax = ~finite_t | (q_s * den_s >= 0)

@@ -46,8 +46,14 @@ from typing import Any, ClassVar
 import numpy as np
 from gmpy2 import mpq
 
-from harness.oracle import TriangleResult, collect_results, filter_failed, nearest_hit
-from harness.oracle.mesh import BVH_MIN_FACES
+from harness.oracle import (
+    TriangleResult,
+    collect_results,
+    filter_failed,
+    nearest_hit,
+    ray_triangle,
+)
+from harness.oracle.mesh import BVH_MIN_FACES, cull_boxes
 from harness.targets.contract import contract_of
 from robustray.errors import InvalidArgument
 from robustray.precision import FLOAT32
@@ -65,6 +71,7 @@ __all__ = [
     "case_variant",
     "judged_batch",
     "judge_reported_hits",
+    "hit_faces",
     "nearest_exact",
     "nearest_filtered",
     "nearest_rows",
@@ -438,6 +445,30 @@ def nearest_filtered(flat: Flat, rows: np.ndarray, hits: np.ndarray) -> NearestH
     has = pair >= 0
     best_f[has] = faces[pair[has]]
     return NearestHits(best_f, best_t, res, pair)
+
+
+def hit_faces(flat: Flat, rows: np.ndarray) -> np.ndarray:
+    """(F, n) bool: the faces each of ``rows`` hits within its tmax (``flat.per_face(rows)
+    .hit``), without the triangle test on the (face, row) pairs whose segment provably misses
+    the face's bounding box (:func:`harness.oracle.mesh.cull_boxes`, a rigorous slab test: a
+    hit point lies on the closed face, inside its box)."""
+    rows = np.asarray(rows, np.int64)
+    n, F = rows.size, flat.F
+    tri = flat.verts[:, flat.faces]  # (S, F, 3 vertices, 3)
+    lo, hi = tri.min(axis=2), tri.max(axis=2)
+    face = np.repeat(np.arange(F), n)
+    rr = np.tile(rows, F)
+    scene = rr // flat.R
+    T = flat.T[rr].astype(np.float64)
+    O64, D64 = flat.O[rr].astype(np.float64), flat.D[rr].astype(np.float64)
+    box_lo, box_hi = lo[scene, face].astype(np.float64), hi[scene, face].astype(np.float64)
+    keep = np.flatnonzero(~cull_boxes(O64, D64, T, box_lo, box_hi))
+    out = np.zeros(F * n, bool)
+    if keep.size:
+        r, j = rr[keep], face[keep]
+        p0, p1, p2 = flat.face_rows(j, r)
+        out[keep] = ray_triangle(flat.O[r], flat.D[r], p0, p1, p2, flat.T[r], prec=FLOAT32).hit
+    return out.reshape(F, n)
 
 
 def nearest_rows(flat: Flat, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -14,6 +14,7 @@ from typing import Any, ClassVar
 import numpy as np
 from gmpy2 import mpq
 
+from harness.oracle import filters as fl
 from harness.oracle import to_float64
 from harness.oracle.crossing import EDGE as CROSS_EDGE
 from harness.oracle.crossing import INSIDE_MESH, NO_WINDING
@@ -30,8 +31,8 @@ from .intersector import (
     answer_detail,
     answered,
     case_variant,
+    hit_faces,
     judge_reported_hits,
-    nearest_exact,
     nearest_filtered,
     nearest_rows,
     ray_detail,
@@ -356,55 +357,60 @@ class Nearest(IntersectorProperty):
         "(float64 reading; above 1 for every violation)"
     )
 
-    def _judge(self, flat, r, f, t_f, hits, violated, ev, info) -> None:
-        """Rows ``r`` reported face ``f`` (exact t ``t_f``) while a nearer face is hit.
+    def _judge(self, flat, r, f, fres, fk, t_f64, hits, violated, ev, info) -> None:
+        """Rows ``r`` reported face ``f`` while a nearer face is hit; ``fres`` is the oracle's
+        result on the reported (face, row) pairs, ``fk`` these rows' indices in it and
+        ``t_f64`` the float64 readings of their exact t (NaN without a plane point).
 
         A violation needs a face hit nearer than t_f by more than the t tolerance whose
         crossing is also clear of its edges by the lateral tolerance: a crossing within
         rounding of an edge (a ray grazing a box edge, say) may be missed by any float method,
         and then the next face is the right answer. ``hits`` (F, len(r)) marks the faces the
         oracle says each row hits. Every (row, other hit face) pair is judged at once: one
-        oracle call for their exact t, one tolerance evaluation, exact margins only for the
-        pairs nearer by more than the tolerance.
+        oracle call for their t readings and one tolerance evaluation; ``t_f - t_j >
+        tolerance`` is decided from the readings (:func:`_exceeds`), margins only for the
+        pairs nearer by more than the tolerance, exact values only for the violations.
         """
         excess = np.full(r.size, np.nan)
-        kinds = face_oracle(flat, f, r)[0].kind  # the reported faces' kinds (signature)
+        kinds = fres.kind[fk]  # the reported faces' kinds (signature)
         judged = hits & (np.arange(flat.F)[:, None] != f[None, :])
-        judged &= np.array([t is not None for t in t_f], bool)[None, :]  # else tri.clear_miss
+        judged &= ~np.isnan(t_f64)[None, :]  # no plane point: tri.clear_miss's
         ks, js = np.nonzero(judged.T)  # row-major: each row's faces in ascending order
         if ks.size:
             rr = r[ks]
             jres, (p0, p1, p2) = face_oracle(flat, js, rr)
-            tj = jres.t
-            ttol, _ = t_tolerance_rows(
-                self.tolerances, flat, rr, js, to_float64(tj), to_float64(jres.barycentrics())
-            )
-            nearer = np.array(
-                [
-                    tj[m] is not None
-                    and math.isfinite(ttol[m])
-                    and t_f[ks[m]] - tj[m] > mpq(float(ttol[m]))
-                    for m in range(ks.size)
-                ],
-                bool,
+            pairs = np.arange(ks.size)
+            tj64, _, bj64 = jres.readings(pairs)
+            ttol, _ = t_tolerance_rows(self.tolerances, flat, rr, js, tj64, bj64)
+            finite = np.isfinite(ttol)
+            nearer = np.zeros(ks.size, bool)
+            nearer[finite] = _exceeds(
+                fres, fk[ks[finite]], t_f64[ks[finite]], jres, pairs[finite], ttol[finite]
             )
             sel = np.flatnonzero(nearer)
             if sel.size:
                 o = flat.O[rr[sel]]
                 M = magnitude(o, p0[sel], p1[sel], p2[sel])
-                mg = edge_margins(
-                    o, flat.D[rr[sel]], p0[sel], p1[sel], p2[sel], self.tolerances.lateral(M)
+                inside, _ = interior_margins(
+                    o,
+                    flat.D[rr[sel]],
+                    p0[sel],
+                    p1[sel],
+                    p2[sel],
+                    self.tolerances.lateral(M),
+                    FLOAT32,
                 )
-                for m in sel[mg.inside].tolist():
+                for m in sel[inside].tolist():
                     k, j, i = int(ks[m]), int(js[m]), int(rr[m])
+                    t_f, t_j = fres.t_at(fk[k : k + 1])[0], jres.t_at(pairs[m : m + 1])[0]
                     violated[i] = True
                     ev.why([i], sub_claim="nearer_face_hit", reported_face_kind=kinds[k])
-                    excess[k] = max(np.nan_to_num(excess[k]), float(t_f[k] - tj[m]) / ttol[m])
+                    excess[k] = max(np.nan_to_num(excess[k]), float(t_f - t_j) / ttol[m])
                     if i == 0:
                         info.update(
                             nearer_face=j,
-                            nearer_t=tj[m],
-                            reported_face_t=t_f[k],
+                            nearer_t=t_j,
+                            reported_face_t=t_f,
                             t_tolerance=float(ttol[m]),
                         )
         ev.scored(r, excess)
@@ -416,7 +422,7 @@ class Nearest(IntersectorProperty):
         rows = np.flatnonzero(ans.hit)
         info: dict[str, Any] = {}
         if rows.size:
-            hits = flat.per_face(rows).hit  # (F, rows)
+            hits = hit_faces(flat, rows)  # (F, rows)
             f = ans.prim[rows]
             f_is_hit = hits[f, np.arange(rows.size)]
             # Only rows where another face is hit need exact t: when the reported face is the
@@ -424,19 +430,19 @@ class Nearest(IntersectorProperty):
             others = hits.sum(0) - f_is_hit
             need = np.flatnonzero(others > 0)
             if need.size:
-                t_near, f_near = nearest_exact(flat, rows[need], hits[:, need])
+                near = nearest_filtered(flat, rows[need], hits[:, need])
                 fres, _ = face_oracle(flat, f[need], rows[need])
-                t_f = fres.t
-                wrong = np.flatnonzero(
-                    np.array([a != b for a, b in zip(t_f, t_near, strict=True)])
-                    & (f_near != f[need])
-                )
+                t_f64 = fres.t_minus64(np.arange(need.size))
+                differ = _t_differs(fres, t_f64, near)
+                wrong = np.flatnonzero(differ & (near.face != f[need]))
                 if wrong.size:
                     self._judge(
                         flat,
                         rows[need][wrong],
                         f[need][wrong],
-                        t_f[wrong],
+                        fres,
+                        wrong,
+                        t_f64[wrong],
                         hits[:, need][:, wrong],
                         violated,
                         ev,
@@ -445,6 +451,61 @@ class Nearest(IntersectorProperty):
         if detail:
             ev.show(flat, ans, info)
         return ev
+
+
+def _t_differs(fres, t_f64: np.ndarray, near: NearestHits) -> np.ndarray:
+    """Exactly ``t_f != t_near`` per row (True where t_f does not exist): readings that
+    differ belong to different values; equal ones are compared through the exact signs of
+    ``t - t64`` of both, and by their exact values where those agree but are not 0."""
+    k = np.arange(t_f64.size)
+    out = np.isnan(t_f64) | (t_f64 != near.t64)
+    same = np.flatnonzero(~out)
+    if same.size:
+        s_f = np.sign(fres.t_minus64(same, t_f64[same]))
+        s_n = near.compare(k[same], t_f64[same])
+        out[same] = s_f != s_n
+        hard = same[(s_f == s_n) & (s_f != 0)]
+        if hard.size:
+            t_f = fres.t_at(hard)
+            out[hard] = [t_f[m] != near.t_exact(int(i)) for m, i in enumerate(hard.tolist())]
+    return out
+
+
+#: Float64 magnitudes within which :func:`_exceeds`' float bound holds (no underflow of a
+#: reading's spacing, no overflow of a difference).
+_T_LOW, _T_HIGH = 2.0**-900, 2.0**900
+
+
+def _exceeds(fres, fk, t_f64, jres, jk, tol) -> np.ndarray:
+    """Exactly ``t_f - t_j > tol`` for pairs of exact t (``fres`` rows ``fk``, ``jres`` rows
+    ``jk``) read as ``t_f64``, ``t_j64`` (their float64 roundings) and float64 ``tol``.
+
+    Error bound
+    -----------
+    A correctly rounded reading ``a`` of t satisfies ``|t - a| <= spacing(|a|) / 2`` (half
+    the larger gap around ``a``). :func:`harness.oracle.filters.sub` of the two readings with
+    those bounds, then of ``tol``, carries the running bound of :mod:`harness.oracle.
+    filters`; the sign is used where :func:`~harness.oracle.filters.decided` holds. The
+    model's assumption (no underflow, no overflow) holds for readings and a nonzero
+    tolerance in [2^-900, 2^900]; other pairs and undecided ones are compared exactly.
+    """
+    t_j64 = jres.t_minus64(jk)
+    out = np.zeros(fk.size, bool)
+    with np.errstate(all="ignore"):
+        a, b = np.abs(t_f64), np.abs(t_j64)
+        safe = (a >= _T_LOW) & (a <= _T_HIGH) & (b >= _T_LOW) & (b <= _T_HIGH)
+        safe &= (tol == 0) | ((np.abs(tol) >= _T_LOW) & (np.abs(tol) <= _T_HIGH))
+        diff = fl.sub((t_f64, np.spacing(a) * 0.5), (t_j64, np.spacing(b) * 0.5))
+        z = fl.sub(diff, fl.exact(tol))
+        dec = safe & fl.decided(z) & (not fl.exact_forced())
+    out[dec] = z[0][dec] > 0
+    rest = np.flatnonzero(~dec)
+    if rest.size:
+        t_f, t_j = fres.t_at(fk[rest]), jres.t_at(jk[rest])
+        out[rest] = [
+            x - y > mpq(float(tol[i])) for x, y, i in zip(t_f, t_j, rest.tolist(), strict=True)
+        ]
+    return out
 
 
 # ---- tri.t_accuracy ------------------------------------------------------------------------
