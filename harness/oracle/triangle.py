@@ -356,7 +356,9 @@ def plane_point32(rows: np.ndarray, prec: Precision, asked: np.ndarray) -> np.nd
         t = _ratio(parts["num"], parts["den"])
         for m, i in enumerate(rest.tolist()):
             P = [mpq(float(rows[i, c])) + t[m] * mpq(float(rows[i, 3 + c])) for c in range(3)]
-            f = np.array([float(x) for x in P])
+            exact = np.empty(3, dtype=object)
+            exact[:] = P
+            f = to_float64(exact)
             with np.errstate(over="ignore"):
                 f32 = f.astype(np.float32)
             if np.isfinite(f32).all() and all(

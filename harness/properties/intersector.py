@@ -377,9 +377,15 @@ class NearestHits:
 
     def t_exact(self, k: int) -> Any:
         """The exact nearest t (mpq) of row ``k``, None without a hit."""
-        if self.pairs is None or self.pair[k] < 0:
-            return None
-        return self.pairs.t_at(self.pair[k : k + 1])[0]
+        return self.t_exact_rows(np.array([k]))[0]
+
+    def t_exact_rows(self, k: np.ndarray) -> np.ndarray:
+        """The exact nearest t (mpq; None without a hit) of rows ``k``, in one oracle call."""
+        out = np.full(k.size, None, dtype=object)
+        has = np.flatnonzero(self.pair[k] >= 0) if self.pairs is not None else k[:0]
+        if has.size:
+            out[has] = self.pairs.t_at(self.pair[k[has]])
+        return out
 
 
 def nearest_exact(flat: Flat, rows: np.ndarray, hits: np.ndarray):

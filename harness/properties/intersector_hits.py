@@ -466,8 +466,7 @@ def _t_differs(fres, t_f64: np.ndarray, near: NearestHits) -> np.ndarray:
         out[same] = s_f != s_n
         hard = same[(s_f == s_n) & (s_f != 0)]
         if hard.size:
-            t_f = fres.t_at(hard)
-            out[hard] = [t_f[m] != near.t_exact(int(i)) for m, i in enumerate(hard.tolist())]
+            out[hard] = fres.t_at(hard) != near.t_exact_rows(hard)
     return out
 
 
