@@ -253,6 +253,8 @@ def plane_readings(rows: np.ndarray, c, prec: Precision, asked: np.ndarray, *, b
     off = t64 if c is None else np.full(n, np.nan)
     b64 = np.full((n, 3), np.nan) if bary else None
     with_c = asked if c is None else asked & np.isfinite(c)
+    if c is not None and not with_c.any():
+        c = None  # nothing to measure against: the offsets stay NaN
     decided = np.zeros(n, bool)
     forced = fl.resolve_force(None)
     if not forced:

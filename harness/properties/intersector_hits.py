@@ -83,14 +83,18 @@ class InteriorHit(IntersectorProperty):
 
     def _clear_of_ends(self, flat: Flat, rows: np.ndarray, face: np.ndarray) -> np.ndarray:
         """Exactly ``tol < t`` and ``t + tol <= tmax`` (tmax finite) with ``tol`` the t
-        tolerance of each (row, face) crossing: from the float64 readings of ``t - tol`` (its
-        sign) and ``t - tmax`` (compared with ``-tol``; exact where they are equal)."""
+        tolerance of each (row, face) crossing: from the float64 readings of ``t`` (compared
+        with ``tol``) and ``t - tmax`` (compared with ``-tol``), exact where they are equal."""
         res = face_oracle(flat, face, rows)[0]
         idx = np.arange(rows.size)
         t64, _, b64 = res.readings(idx)
         ttol, _ = t_tolerance_rows(self.tolerances, flat, rows, face, t64, b64)
         finite = np.isfinite(ttol)
-        above = res.t_minus64(idx, np.where(finite, ttol, np.nan)) > 0
+        # rounding is monotone: t64 above (below) the float tol means t is
+        above = t64 > ttol
+        level = np.flatnonzero(finite & (t64 == ttol))
+        if level.size:
+            above[level] = res.t_at(level) > [mpq(float(x)) for x in ttol[level]]
         T = flat.T[rows].astype(np.float64)
         bounded = np.isfinite(T)
         x = res.t_minus64(idx, np.where(bounded, T, np.nan))
