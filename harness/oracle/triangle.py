@@ -274,7 +274,7 @@ def plane_readings(rows: np.ndarray, c, prec: Precision, asked: np.ndarray, *, b
                     qc, dc = fl.round_quotient(num - den * ck, den, zero)
                     dec &= dc
                     got.append((off, qc))
-                if bary:
+                if b64 is not None and e is not None:
                     for i in range(3):
                         qi, di = fl.round_quotient(e[i], den, zero3)
                         dec &= di
@@ -500,7 +500,7 @@ def ray_triangle(
             safe = fl.safe_degree(rows[rest], t_finite, degree=4, float32=is32)
         cand = rest[safe]
         if cand.size:
-            ok, signs = _dd_signs(*(a[cand] for a in (O, D, P0, P1, P2)), T[cand])
+            ok, signs = _dd_signs(O[cand], D[cand], P0[cand], P1[cand], P2[cand], T[cand])
             got = cand[ok]
             _classify(
                 got,
