@@ -340,7 +340,8 @@ def t_tolerance_rows(tol: Tolerances, flat: Flat, rows, face, t64, b64, O=None, 
 
 @dataclass
 class NearestHits:
-    """The exact nearest hit of each row over a set of (face, row) pairs (:func:`nearest_exact`).
+    """The exact nearest hit of each row over a set of (face, row) pairs
+    (:func:`nearest_filtered`).
 
     ``face`` (-1 without a hit) and ``t64`` (the float64 nearest to its exact t, NaN without
     a hit) per row; ``pairs`` is the oracle's result over the pairs and ``pair`` the index of
