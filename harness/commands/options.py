@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import datetime
+import math
 import os
 import sys
 from pathlib import Path
@@ -22,7 +23,9 @@ __all__ = [
     "count",
     "default_out",
     "echo",
+    "file_path",
     "names",
+    "out_dir",
     "plugins",
     "seconds",
 ]
@@ -50,10 +53,26 @@ SEED = click.option("--seed", type=click.IntRange(min=0), default=0, show_defaul
 WORKERS = click.option(
     "--workers", type=click.IntRange(min=1), help="Worker processes [cpu count]."
 )
+
+
+class _Seconds(click.FloatRange):
+    """A positive, finite float: click's FloatRange lets ``inf`` and ``nan`` through, and a
+    time limit of either has no meaning (leaving the option out is "no limit")."""
+
+    def __init__(self) -> None:
+        super().__init__(min=0, min_open=True)
+
+    def convert(self, value, param, ctx):
+        out = super().convert(value, param, ctx)
+        if not math.isfinite(out):
+            self.fail(f"{value!r} is not a finite number of seconds", param, ctx)
+        return out
+
+
 #: ``--batch-timeout SECONDS``: past it a batch is an api.no_hang failure.
 BATCH_TIMEOUT = click.option(
     "--batch-timeout",
-    type=click.FloatRange(min=0, min_open=True),
+    type=_Seconds(),
     default=120.0,
     show_default=True,
     metavar="SECONDS",
@@ -83,6 +102,20 @@ def default_out(prefix: str = "") -> Path:
     """``robustray-results/<prefix><UTC time>``."""
     stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%dT%H%M%SZ")
     return DEFAULT_OUT / f"{prefix}{stamp}"
+
+
+def out_dir(help: str, **kwargs):
+    """``--out DIR``: where a verb writes its results directory (a path that is not a file);
+    ``kwargs`` go to ``click.option`` (a default)."""
+    return click.option(
+        "--out", type=click.Path(file_okay=False, path_type=Path), help=help, **kwargs
+    )
+
+
+def file_path(*decls: str, help: str):
+    """An option naming a file (``--html FILE``, ``--c-lib FILE``...): a path that is not a
+    directory; ``decls`` are the flags and the parameter name, as ``click.option`` takes them."""
+    return click.option(*decls, type=click.Path(dir_okay=False, path_type=Path), help=help)
 
 
 def names(flag: str, dest: str, metavar: str, help: str):
@@ -116,10 +149,10 @@ EXCLUDE = click.option(
 
 
 def seconds(flag: str, help: str, default: float | None = None):
-    """A positive number of seconds (shown with its default when it has one)."""
+    """A positive, finite number of seconds (shown with its default when it has one)."""
     return click.option(
         flag,
-        type=click.FloatRange(min=0, min_open=True),
+        type=_Seconds(),
         default=default,
         show_default=default is not None,
         metavar="SECONDS",
