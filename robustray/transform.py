@@ -122,7 +122,11 @@ def _row_error(row, abs_sum, e, g, prec: Precision):
     propagated error's own terms)."""
     if e is None:
         return g * abs_sum
-    in_err = np.abs(row[0]) * e[:, 0] + np.abs(row[1]) * e[:, 1] + np.abs(row[2]) * e[:, 2]
+    in_err = (
+        np.abs(row[..., 0]) * e[:, 0]
+        + np.abs(row[..., 1]) * e[:, 1]
+        + np.abs(row[..., 2]) * e[:, 2]
+    )
     return (g + prec.type(1)) * in_err + g * abs_sum
 
 
@@ -135,6 +139,12 @@ class Transform:
     ``a @ b`` or ``a * b`` (apply b first), invert with :meth:`inverse`.
 
     Every ``apply`` method takes (N, 3) or (3,) arrays of the transform's dtype.
+
+    A row-wise transform holds one matrix per row, ``m`` and ``m_inv`` of shape (N, 4, 4)
+    (:attr:`rows`): row k of every argument goes through matrix k, entry by entry with the
+    arithmetic of a single transform, so each row's result is bit for bit that of
+    ``Transform(m[k], m_inv[k])`` (how a batch of differently placed shapes is intersected
+    in one call); a (3,) argument is shared by every row. Row-wise transforms do not compose.
     """
 
     __slots__ = ("m", "m_inv", "prec")
@@ -142,19 +152,25 @@ class Transform:
     def __init__(self, m, m_inv=None, *, prec: Precision | None = None):
         prec = resolve_precision(prec, m=m, m_inv=m_inv)
         m = as_float_array(m, "m", prec, allow_scalar=False)
-        if m.shape != (4, 4):
-            raise InvalidArgument(f"m={describe(m)} must have shape (4, 4)")
+        if m.shape[-2:] != (4, 4) or m.ndim not in (2, 3) or (m.ndim == 3 and not m.shape[0]):
+            raise InvalidArgument(f"m={describe(m)} must have shape (4, 4) or (N, 4, 4), N >= 1")
         if m_inv is None:
             with np.errstate(all="ignore"):
-                m_inv = _invert(m, prec)
+                m_inv = _invert(m, prec) if m.ndim == 2 else np.stack([_invert(x, prec) for x in m])
         m_inv = as_float_array(m_inv, "m_inv", prec, allow_scalar=False)
-        if m_inv.shape != (4, 4):
-            raise InvalidArgument(f"m_inv={describe(m_inv)} must have shape (4, 4)")
+        if m_inv.shape != m.shape:
+            raise InvalidArgument(f"m_inv={describe(m_inv)} must have the shape of m, {m.shape}")
         self.m = np.array(m, dtype=prec.dtype)
         self.m_inv = np.array(m_inv, dtype=prec.dtype)
         self.m.flags.writeable = False
         self.m_inv.flags.writeable = False
         self.prec = prec
+
+    @property
+    def rows(self) -> int | None:
+        """N for a transform of one matrix per row ((N, 4, 4): row k of every input goes
+        through matrix k, with the arithmetic of a single transform), None for one matrix."""
+        return self.m.shape[0] if self.m.ndim == 3 else None
 
     def __repr__(self) -> str:
         return f"Transform(prec={self.prec!r}, m={self.m.tolist()})"
@@ -183,22 +199,29 @@ class Transform:
         return Transform(self.m_inv, self.m, prec=self.prec)
 
     def is_identity(self) -> bool:
-        """True when the matrix is exactly the identity."""
-        return bool(np.array_equal(self.m, np.eye(4, dtype=self.prec.dtype)))
+        """True when the matrix (every matrix of a row-wise transform) is exactly the
+        identity."""
+        return bool((self.m == np.eye(4, dtype=self.prec.dtype)).all())
 
     # -- helpers ---------------------------------------------------------------------------
 
     def _rows(self, value, name: str) -> tuple[np.ndarray, bool]:
         a = as_vectors(value, name, self.prec)
-        return np.atleast_2d(a), a.ndim == 1
+        n = self.rows
+        if n is None:
+            return np.atleast_2d(a), a.ndim == 1
+        if a.ndim == 1:
+            return np.broadcast_to(a, (n, 3)), False
+        if a.shape[0] != n:
+            raise InvalidArgument(
+                f"{name}={describe(value)} has {a.shape[0]} rows but the transform has {n} "
+                "matrices; pass one row per matrix"
+            )
+        return a, False
 
     @staticmethod
     def _out(a: np.ndarray, single: bool) -> np.ndarray:
         return a[0] if single else a
-
-    def _affine_parts(self, p: np.ndarray, m: np.ndarray):
-        """The products m_ij x_j for i, j < 3 as an (N, 3, 3) array (one rounding each)."""
-        return p[:, None, :] * m[None, :3, :3]
 
     # -- points ----------------------------------------------------------------------------
 
@@ -217,7 +240,10 @@ class Transform:
         m = self.m
         with np.errstate(all="ignore"):
             x, y, z = q[:, 0], q[:, 1], q[:, 2]
-            cols = [m[i, 0] * x + m[i, 1] * y + m[i, 2] * z + m[i, 3] for i in range(4)]
+            cols = [
+                m[..., i, 0] * x + m[..., i, 1] * y + m[..., i, 2] * z + m[..., i, 3]
+                for i in range(4)
+            ]
             out = self._divide(np.stack(cols[:3], axis=1), cols[3])
         return self._out(out, single)
 
@@ -260,12 +286,12 @@ class Transform:
             x, y, z = q[:, 0], q[:, 1], q[:, 2]
             vals, errs = [], []
             for i in range(4):
-                a, b, c = m[i, 0] * x, m[i, 1] * y, m[i, 2] * z
-                vals.append((a + b) + (c + m[i, 3]))
+                a, b, c = m[..., i, 0] * x, m[..., i, 1] * y, m[..., i, 2] * z
+                vals.append((a + b) + (c + m[..., i, 3]))
                 if i == 3:
                     break
-                abs_sum = np.abs(a) + np.abs(b) + np.abs(c) + np.abs(m[i, 3])
-                errs.append(_row_error(m[i], abs_sum, e, g, prec))
+                abs_sum = np.abs(a) + np.abs(b) + np.abs(c) + np.abs(m[..., i, 3])
+                errs.append(_row_error(m[..., i, :], abs_sum, e, g, prec))
             out = self._divide(np.stack(vals[:3], axis=1), vals[3])
             err = np.stack(errs, axis=1)
         return self._out(out, single), self._out(err, single)
@@ -287,7 +313,9 @@ class Transform:
         m = self.m
         with np.errstate(all="ignore"):
             x, y, z = q[:, 0], q[:, 1], q[:, 2]
-            return np.stack([m[i, 0] * x + m[i, 1] * y + m[i, 2] * z for i in range(3)], axis=1)
+            return np.stack(
+                [m[..., i, 0] * x + m[..., i, 1] * y + m[..., i, 2] * z for i in range(3)], axis=1
+            )
 
     def apply_vector_with_error(self, v, v_error=None) -> tuple[np.ndarray, np.ndarray]:
         """pbrt-v3 ``Transform(v, &vError)`` and ``Transform(v, vErrIn, &vErrOut)``.
@@ -311,8 +339,10 @@ class Transform:
             x, y, z = q[:, 0], q[:, 1], q[:, 2]
             errs = []
             for i in range(3):
-                abs_sum = np.abs(m[i, 0] * x) + np.abs(m[i, 1] * y) + np.abs(m[i, 2] * z)
-                errs.append(_row_error(m[i], abs_sum, e, g3, prec))
+                abs_sum = (
+                    np.abs(m[..., i, 0] * x) + np.abs(m[..., i, 1] * y) + np.abs(m[..., i, 2] * z)
+                )
+                errs.append(_row_error(m[..., i, :], abs_sum, e, g3, prec))
             err = np.stack(errs, axis=1)
         return self._out(out, single), self._out(err, single)
 
@@ -328,7 +358,10 @@ class Transform:
         mi = self.m_inv
         with np.errstate(all="ignore"):
             x, y, z = q[:, 0], q[:, 1], q[:, 2]
-            out = np.stack([mi[0, i] * x + mi[1, i] * y + mi[2, i] * z for i in range(3)], axis=1)
+            out = np.stack(
+                [mi[..., 0, i] * x + mi[..., 1, i] * y + mi[..., 2, i] * z for i in range(3)],
+                axis=1,
+            )
         return self._out(out, single)
 
     # -- rays ------------------------------------------------------------------------------
@@ -449,6 +482,11 @@ def compose(a: Transform, b: Transform, *, variant: str = "v3") -> Transform:
     if b.prec is not a.prec:
         raise PrecisionMismatch(
             f"cannot compose a {a.prec.name} transform with a {b.prec.name} one"
+        )
+    if a.rows is not None or b.rows is not None:
+        raise InvalidArgument(
+            f"a has {a.rows} and b has {b.rows} matrices; compose takes single-matrix "
+            "transforms (rows None)"
         )
     prec = a.prec
     with np.errstate(all="ignore"):

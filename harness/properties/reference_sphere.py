@@ -29,7 +29,7 @@ import robustray.shapes.sphere as rsph
 from harness.oracle import compare_root, ray_sphere, sqrt_enclosure
 from harness.oracle.exact import scaled_ints_and_scale
 from robustray.floats import ulp_distance
-from robustray.transform import translate
+from robustray.transform import Transform
 
 from .base import Metric, failed_labels
 from .reference import Evaluation, ReferenceProperty, int_ratio, register_reference
@@ -41,11 +41,11 @@ _FAMILIES = ("sphere_random", "sphere_far", "sphere_tangent")
 
 
 def sphere_hits(batch: Any, variant: str):
-    """intersect_sphere on every ray of a sphere batch, and the object-to-world matrices.
+    """intersect_sphere on every ray of a sphere batch, and the centres and radii.
 
-    Returns (hits fields as (N, ...) arrays in a dict, centres (N, 3)). Rays of scenes centred
-    at the origin go through one call with the identity (None); the others per scene with
-    ``translate(-centre)``.
+    Returns (hits fields as (N, ...) arrays in a dict, centres (N, 3), radii (N,)). One call
+    with a row-wise transform: ``translate(-centre)`` per ray (its matrix, entry for entry),
+    the identity where the centre is the origin, so each row is what a call per scene gives.
     """
     prec = batch.prec
     n, r = batch.n_cases, batch.rays_per_scene
@@ -54,6 +54,14 @@ def sphere_hits(batch: Any, variant: str):
     tm = batch.tmax.reshape(n)
     rad = np.repeat(batch.extras["radius"], r)
     centre = np.repeat(batch.vertices[:, 0, :], r, axis=0)
+    placed = centre.any(axis=1)[:, None]
+    m = np.tile(np.eye(4, dtype=prec.dtype), (n, 1, 1))
+    m_inv = m.copy()
+    # translate(delta) stores delta and -delta; delta = -centre, both negations exact.
+    m[:, :3, 3] = np.where(placed, -centre, 0)
+    m_inv[:, :3, 3] = np.where(placed, centre, 0)
+    wto = Transform(m, m_inv, prec=prec)
+    h = rsph.intersect_sphere(o, d, tm, rad, object_from_world=wto, variant=variant, prec=prec)
     fields = (
         "hit",
         "t",
@@ -66,24 +74,7 @@ def sphere_hits(batch: Any, variant: str):
         "p_object",
         "p_error_object",
     )
-    at_zero = ~centre.any(axis=1)
-    out: dict[str, np.ndarray] = {}
-    groups = [np.flatnonzero(at_zero)] if at_zero.any() else []
-    for s in np.unique(np.flatnonzero(~at_zero) // r):
-        groups.append(np.arange(s * r, (s + 1) * r))
-    for idx in groups:
-        if idx.size == 0:
-            continue
-        wto = None if not centre[idx[0]].any() else translate(-centre[idx[0]], prec=prec)
-        h = rsph.intersect_sphere(
-            o[idx], d[idx], tm[idx], rad[idx], object_from_world=wto, variant=variant, prec=prec
-        )
-        for f in fields:
-            a = getattr(h, f)
-            if f not in out:
-                out[f] = np.zeros((n,) + a.shape[1:], dtype=a.dtype)
-            out[f][idx] = a
-    return out, centre, rad
+    return {f: getattr(h, f) for f in fields}, centre, rad
 
 
 def _root_value(sign: int, a, h, disc) -> mpq:

@@ -245,8 +245,10 @@ def _to_world_v4(p, p_err, object_to_world: Transform):
     exact_rows = (half == 0).all(axis=1)
     pw, ew = object_to_world.apply_point_with_error(mid, half)
     if exact_rows.any():
-        pw0, ew0 = object_to_world.apply_point_with_error(mid[exact_rows])
-        pw[exact_rows], ew[exact_rows] = pw0, ew0
+        # Every row through the transform, then the exact ones kept: a row-wise transform
+        # (one matrix per row) takes all of its rows.
+        pw0, ew0 = object_to_world.apply_point_with_error(mid)
+        pw[exact_rows], ew[exact_rows] = pw0[exact_rows], ew0[exact_rows]
     out = Interval.from_value_and_error(pw, ew, prec)
     return out.midpoint(), out.width() / prec.type(2)
 
@@ -314,7 +316,8 @@ def intersect_sphere(
         pbrt's ``WorldToObject`` (v4: ``objectFromRender``); its inverse places the hit in
         world space. None means the identity *matrix*, processed like any transform (pbrt
         always transforms; even the identity contributes its gamma(3) error terms and, in v3,
-        the origin advance).
+        the origin advance). A row-wise transform (:attr:`Transform.rows` = N) gives each
+        ray its own matrix, with the arithmetic of one call per ray.
     variant : {"v4", "v3"}
         pbrt-v4 ``Sphere::BasicIntersect`` + ``InteractionFromIntersection`` (Interval) or
         pbrt-v3 ``Sphere::Intersect`` (EFloat). pbrt-v3's EFloat is always float32; robustray
@@ -398,6 +401,11 @@ def intersect_sphere(
         directions=d,
         **{"tmax!1d": tm, "radius!1d": r, "zlo!1d": zlo, "zhi!1d": zhi, "phi!1d": phi_deg},
     )
+    if object_from_world.rows not in (None, n):
+        raise InvalidArgument(
+            f"object_from_world has {object_from_world.rows} matrices for {n} rays; a "
+            "row-wise transform needs one matrix per ray"
+        )
     with np.errstate(all="ignore"):
         # pbrt's Sphere constructor: order and clamp zMin/zMax, clamp and convert phiMax.
         rr = rows["radius"]

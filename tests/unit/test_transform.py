@@ -180,3 +180,56 @@ def test_pairwise_sum_is_what_pbrt_computes():
     assert left != pair
     assert t.apply_point(p)[0] == left
     assert t.apply_point_with_error(p)[0][0] == pair
+
+
+def _same_bits(a, b) -> bool:
+    a, b = np.asarray(a), np.asarray(b)
+    return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=str)
+def test_row_wise_transform_is_one_transform_per_row(prec):
+    """A row-wise transform gives, row for row and bit for bit (NaN, inf, signed zeros
+    too), what each row's own Transform gives, for every apply method."""
+    rng = np.random.default_rng(5)
+    dt = prec.dtype
+    ts = [random_transform(rng, prec) for _ in range(6)]
+    ts.append(translate(np.array([-0.0, 0.0, 1.0], dt)))
+    n = len(ts)
+    rows = Transform(np.stack([t.m for t in ts]), np.stack([t.m_inv for t in ts]), prec=prec)
+    assert rows.rows == n and ts[0].rows is None
+    p = (rng.choice([-1, 1], (n, 3)) * 10.0 ** rng.uniform(-6, 6, (n, 3))).astype(dt)
+    p[0] = [np.inf, -0.0, np.nan]
+    e = (np.abs(p) * 1e-3).astype(dt)
+    tmax = np.full(n, 1e3, dt)
+    calls = [
+        lambda t, s: t.apply_point(p[s]),
+        lambda t, s: t.apply_point_with_error(p[s]),
+        lambda t, s: t.apply_point_with_error(p[s], e[s]),
+        lambda t, s: t.apply_vector(p[s]),
+        lambda t, s: t.apply_vector_with_error(p[s], e[s]),
+        lambda t, s: t.apply_normal(p[s]),
+        lambda t, s: t.apply_ray(p[s], p[::-1][s], tmax[s]),
+        lambda t, s: t.apply_ray_with_error(p[s], p[::-1][s], e[s], e[s]),
+        lambda t, s: t.inverse().apply_point_with_error(p[s], e[s]),
+    ]
+    for call in calls:
+        together = call(rows, slice(None))
+        for k, t in enumerate(ts):
+            alone = call(t, slice(k, k + 1))
+            if isinstance(alone, tuple):
+                assert all(
+                    _same_bits(x[k : k + 1], y) for x, y in zip(together, alone, strict=True)
+                )
+            else:
+                assert _same_bits(together[k : k + 1], alone)
+    # A (3,) argument is shared by every row.
+    assert _same_bits(rows.apply_point(p[1]), rows.apply_point(np.repeat(p[1:2], n, axis=0)))
+    with pytest.raises(InvalidArgument, match="rows"):
+        rows.apply_point(p[:2])
+    with pytest.raises(InvalidArgument, match="compose"):
+        rows @ ts[0]
+    with pytest.raises(InvalidArgument, match="m_inv"):
+        Transform(rows.m, ts[0].m_inv)
+    with pytest.raises(InvalidArgument, match="N >= 1"):
+        Transform(np.zeros((0, 4, 4), dt), np.zeros((0, 4, 4), dt))
