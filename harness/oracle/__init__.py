@@ -29,7 +29,14 @@ from .exact import (
 from .filters import force_exact
 from .mesh import NearestHit, nearest_hit
 from .predicates import contains, in_error_box, side_of_plane, side_of_sphere
-from .sphere import SphereResult, compare_root, ray_sphere, sqrt_enclosure
+from .sphere import (
+    RootPosition,
+    SphereResult,
+    compare_root,
+    ray_sphere,
+    root_position,
+    sqrt_enclosure,
+)
 from .transcendental import certified_pi_multiple_sign, certified_sign, transcendental_enclosed
 from .triangle import KINDS, TriangleResult, ray_triangle
 
@@ -37,6 +44,7 @@ __all__ = [
     "KINDS",
     "BoxResult",
     "NearestHit",
+    "RootPosition",
     "SphereResult",
     "TriangleResult",
     "certified_pi_multiple_sign",
@@ -59,6 +67,7 @@ __all__ = [
     "ray_box",
     "ray_sphere",
     "ray_triangle",
+    "root_position",
     "side_of_plane",
     "side_of_sphere",
     "sqrt_enclosure",

@@ -26,13 +26,15 @@ import numpy as np
 from gmpy2 import mpq
 
 import robustray.shapes.sphere as rsph
-from harness.oracle import compare_root, ray_sphere, sqrt_enclosure
+from harness.oracle import filters as fl
+from harness.oracle import ray_sphere, root_position, sqrt_enclosure
 from harness.oracle.exact import scaled_ints_and_scale
+from harness.oracle.sphere import exact_sphere_row, root_estimate_exact_disc
 from robustray.floats import ulp_distance
 from robustray.transform import Transform
 
 from .base import Metric, failed_labels
-from .reference import Evaluation, ReferenceProperty, int_ratio, register_reference
+from .reference import DETAIL, Evaluation, ReferenceProperty, int_ratio, register_reference
 
 __all__ = ["SpherePError", "SphereTBound", "sphere_hits"]
 
@@ -132,43 +134,35 @@ class SphereTBound(ReferenceProperty):
         answer: dict[str, Any] = {}
         score = np.full(n, -np.inf)
         violation_score = np.full(n, np.nan)
-        first = True
         fails = []  # signature: per variant, which part of the claim fails
         for variant in _VARIANTS:
             hits, centre, rad = sphere_hits(batch, variant)
-            if first:
-                ex = ray_sphere(o, d, centre, rad, batch.tmax.reshape(n), prec=batch.prec)
-                first = False
-            bad = np.zeros(n, dtype=bool)
-            no_root = np.zeros(n, dtype=bool)
-            unbounded_ = np.zeros(n, dtype=bool)
-            below, above = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
-            pos = np.full(n, np.nan)
-            outside = np.full(n, np.nan)
             h = hits["hit"]
-            for i in np.flatnonzero(h):
-                a, hh, disc = ex.a[i], ex.h[i], ex.disc[i]
-                vals = (hits["t_offset"][i], hits["t_low"][i], hits["t_high"][i])
-                if disc is None or a == 0 or not all(math.isfinite(float(v)) for v in vals):
-                    bad[i] = unbounded_[i] = True
-                    continue
-                if disc < 0:
-                    bad[i] = no_root[i] = True
-                    outside[i] = math.inf
-                    continue
-                sign = -1 if hits["root"][i] == 0 else 1
-                off = mpq(float(vals[0]))
-                lo, hi = off + mpq(float(vals[1])), off + mpq(float(vals[2]))
-                below[i] = compare_root(a, hh, disc, sign, lo) < 0
-                above[i] = compare_root(a, hh, disc, sign, hi) > 0
-                ok = not (below[i] or above[i])
-                bad[i] = not ok
-                t_ex = _root_value(sign, a, hh, disc)
-                if hi > lo:
-                    pos[i] = float((t_ex - lo) / (hi - lo))
-                    outside[i] = float(max(lo - t_ex, t_ex - hi) / (hi - lo))
-                else:
-                    outside[i] = 0.0 if ok else math.inf
+            rows = np.flatnonzero(h)
+            sign = np.where(hits["root"][rows] == 0, -1, 1)
+            off, t_lo, t_hi = (hits[f][rows] for f in ("t_offset", "t_low", "t_high"))
+            pos_of = root_position(
+                o[rows],
+                d[rows],
+                centre[rows],
+                rad[rows],
+                sign,
+                (off, t_lo),
+                (off, t_hi),
+                prec=batch.prec,
+            )
+            unb = pos_of.nonfinite | pos_of.zero_direction
+            no_r = ~unb & (pos_of.disc_sign < 0)
+            lo_b, hi_b = ~unb & pos_of.below, ~unb & pos_of.above
+            pos_r, out_r = _t_readings(o, d, centre, rad, rows, sign, off, t_lo, t_hi, pos_of)
+            out_r = np.where(no_r, np.inf, np.where(unb, np.nan, out_r))
+            pos_r = np.where(no_r | unb, np.nan, pos_r)
+            bad = np.zeros(n, dtype=bool)
+            no_root, unbounded_, below, above = (np.zeros(n, dtype=bool) for _ in range(4))
+            pos, outside = np.full(n, np.nan), np.full(n, np.nan)
+            bad[rows] = unb | no_r | lo_b | hi_b
+            no_root[rows], unbounded_[rows], below[rows], above[rows] = no_r, unb, lo_b, hi_b
+            pos[rows], outside[rows] = pos_r, out_r
             violated |= bad
             fails += [
                 (f"{variant}.{part}", m)
@@ -197,14 +191,83 @@ class SphereTBound(ReferenceProperty):
             )
             for f in ("hit", "t", "t_low", "t_high", "t_offset", "root"):
                 answer[f"{variant}.{f}"] = hits[f]
+        oracle: dict[str, Any] = {"outside_score": score}
+        if DETAIL.get():  # the exact coefficients, for one case's description
+            ex = ray_sphere(o, d, centre, rad, batch.tmax.reshape(n), prec=batch.prec)
+            oracle.update(disc=ex.disc, a=ex.a, h=ex.h)
         return Evaluation(
             violated=violated,
             score=np.where(violated, violation_score, np.nan),
             metrics=metrics,
-            oracle={"disc": ex.disc, "a": ex.a, "h": ex.h, "outside_score": score},
+            oracle=oracle,
             answer=answer,
             signature={"sub_claim": failed_labels(fails)},
         )
+
+
+#: An estimate of the root serves the readings where its proven bound is within this
+#: fraction of the interval's width: the readings are then within 2^-50 of the exact ratios
+#: (before their own two roundings).
+_READING_BOUND = 2.0**-50
+
+
+def _t_readings(o, d, centre, rad, rows, sign, off, t_lo, t_hi, pos_of):
+    """(position, outside) readings of the hits ``rows`` (float64, (len(rows),)):
+    ``(t - lo) / (hi - lo)`` and ``max(lo - t, t - hi) / (hi - lo)`` for the exact root
+    ``t``; where ``hi <= lo``, ``outside`` is 0 inside the interval and inf outside (from
+    the exact verdicts) and ``position`` NaN. Meaningful only where the root is real (the
+    caller masks the others).
+
+    ``t`` is, first choice first, the filter's double-double estimate
+    (:func:`~harness.oracle.root_position`) or the estimate from the exact integer
+    coefficients (:func:`~harness.oracle.sphere.root_estimate_exact_disc`, where ``D``
+    cancels too much for the first), each where its proven bound is within 2^-50 of the
+    interval's width, and the root of :func:`_root_value` (exact rationals, within 2^-83)
+    elsewhere: the choice depends on the inputs alone, never on which tier decided the
+    verdicts. From an estimate, ``t - lo`` and ``hi - t`` are double-double differences
+    rounded once and ``hi - lo`` is exact (Sterbenz: the endpoints are within a factor 2)
+    or rounded once."""
+    m = rows.size
+    pos = np.full(m, np.nan)
+    outside = np.full(m, np.nan)
+    live = ~(pos_of.nonfinite | pos_of.zero_direction) & (pos_of.disc_sign >= 0)
+    width = t_hi.astype(np.float64) - t_lo.astype(np.float64)
+    wide = t_hi.astype(np.float64) > t_lo.astype(np.float64)
+    flat = live & ~wide
+    outside[flat] = np.where(pos_of.below[flat] | pos_of.above[flat], np.inf, 0.0)
+    est_t, est_lo, est_err = pos_of.t.copy(), pos_of.t_lo.copy(), pos_of.t_err.copy()
+    want = live & wide
+    with np.errstate(invalid="ignore"):
+        near = want & (est_err <= _READING_BOUND * width)
+    redo = np.flatnonzero(want & ~near)
+    if redo.size:
+        r = rows[redo]
+        tt, tl, te = root_estimate_exact_disc(
+            o[r].astype(np.float64),
+            d[r].astype(np.float64),
+            centre[r].astype(np.float64),
+            rad[r].astype(np.float64),
+            sign[redo],
+        )
+        est_t[redo], est_lo[redo], est_err[redo] = tt, tl, te
+        with np.errstate(invalid="ignore"):
+            near[redo] = te <= _READING_BOUND * width[redo]
+    if near.any():
+        k = np.flatnonzero(near)
+        est = fl.DD(est_t[k], est_lo[k])
+        o64 = off[k].astype(np.float64)
+        from_lo = (est - fl.DD(*fl.two_sum(o64, t_lo[k].astype(np.float64)))).hi
+        to_hi = (fl.DD(*fl.two_sum(o64, t_hi[k].astype(np.float64))) - est).hi
+        pos[k] = from_lo / width[k]
+        outside[k] = np.maximum(-from_lo, -to_hi) / width[k]
+    for j in np.flatnonzero(want & ~near).tolist():
+        a, hh, disc = exact_sphere_row(o[rows[j]], d[rows[j]], centre[rows[j]], rad[rows[j]])
+        t_ex = _root_value(int(sign[j]), a, hh, disc)
+        oq = mpq(float(off[j]))
+        lo, hi = oq + mpq(float(t_lo[j])), oq + mpq(float(t_hi[j]))
+        pos[j] = float((t_ex - lo) / (hi - lo))
+        outside[j] = float(max(lo - t_ex, t_ex - hi) / (hi - lo))
+    return pos, outside
 
 
 def _p_error_exact(hits: dict, centre: np.ndarray, rad: np.ndarray, hit: np.ndarray):
@@ -270,13 +333,142 @@ def _p_error_exact(hits: dict, centre: np.ndarray, rad: np.ndarray, hit: np.ndar
     dist = np.array(
         [_scaled_float(g, 2 * s) for g, s in zip(gap.tolist(), S.tolist(), strict=True)]
     )
-    dist /= 2 * cols[5][rows, 0]
-    # sqrt(sum e_k^2) as Python floats evaluate it, in the same order.
-    reach = np.array([math.sqrt(sum(x**2 for x in e)) for e in cols[1][rows].tolist()])
+    obj_ratio[rows] = _object_ratio(dist, cols[5][rows, 0], cols[1][rows])
+    return bad, obj_ratio, world_ratio, missing, part
+
+
+def _object_ratio(gap: np.ndarray, r: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """``gap / (2 r)`` over ``sqrt(e_x^2 + e_y^2 + e_z^2)`` in float64 (left to right; inf
+    for a zero reach and a nonzero gap, 0 for both zero): ``gap`` is ``| |p|^2 - r^2 |``
+    rounded once, whichever tier computed it, so the reading is the same."""
+    reach = np.sqrt(e[:, 0] * e[:, 0] + e[:, 1] * e[:, 1] + e[:, 2] * e[:, 2])
+    dist = gap / (2 * r)
     with np.errstate(divide="ignore", invalid="ignore"):
         obj = np.where(reach != 0, dist / np.where(reach != 0, reach, 1), 0.0)
-    obj_ratio[rows] = np.where((reach == 0) & (dist != 0), np.inf, obj)
-    return bad, obj_ratio, world_ratio, missing, part
+    return np.where((reach == 0) & (dist != 0), np.inf, obj)
+
+
+def _expansion_sum(terms: list[np.ndarray], passes: int | None = None) -> fl.DD:
+    """The exact sum ``X`` of two or more float64 arrays as a
+    :class:`~harness.oracle.filters.DD` ``(S, L, err)`` with ``|S + L - X| <= err``, however
+    much the terms cancel.
+
+    Passes of the cascade ``(t_i, t_(i-1)) = two_sum(t_(i-1), t_i)`` (Ogita, Rump and
+    Oishi, "Accurate sum and dot product", SIAM J. Sci. Comput. 26 (2005), Algorithm 4.1,
+    VecSum) keep the exact sum of the terms (every two_sum is exact: no overflow on the
+    admitted inputs) and push it into the last ones; ``S`` and ``L`` are the last two terms
+    (the last two_sum made them, so ``S`` is the float nearest to ``S + L``) and ``err`` the
+    sum of the other terms' magnitudes, inflated by ``1 + 2^-40`` for its own roundings
+    (fewer than 2^10 of them, each a factor ``1 - u`` at worst;
+    :meth:`~harness.oracle.filters.DD.sign`'s floor absorbs underflow). ``passes`` (as many
+    as terms by default) only sets how small ``err`` gets.
+    """
+    t = [np.asarray(x, dtype=np.float64) for x in terms]
+    for _ in range(len(t) if passes is None else passes):
+        for i in range(1, len(t)):
+            t[i], t[i - 1] = fl.two_sum(t[i - 1], t[i])
+    err = np.zeros_like(t[0])
+    for x in t[:-2]:
+        err = err + np.abs(x)
+    return fl.DD(t[-1], t[-2], err * (1.0 + 2.0**-40))
+
+
+def _sign(x: fl.DD) -> tuple[np.ndarray, np.ndarray]:
+    """:meth:`~harness.oracle.filters.DD.sign`, also decided where the bound is 0: the value
+    is then exactly ``hi + lo`` and ``hi``, the float nearest to it, has its sign."""
+    s, d = x.sign()
+    return s, d if x.err is None else d | (x.err == 0)
+
+
+def _p_error_filter(hits: dict, centre: np.ndarray, rad: np.ndarray, hit: np.ndarray, prec):
+    """The double-double filter of :func:`_p_error_exact`: ``(decided, bad, object_ratio,
+    world_ratio, part)`` (N,) each, meaningful on the rows ``decided`` (finite hits whose
+    verdict and readings it settled; the exact tier takes the others).
+
+    Every quantity of the claim is exact or a polynomial of degree <= 2 in the inputs:
+    ``p -+ e`` are exact double-doubles (:func:`~harness.oracle.filters.two_sum`); which
+    endpoint is nearest to 0 follows from their signs, the farthest is ``p + e`` iff
+    ``p e >= 0``; ``|x|^2`` of both witnesses and ``r^2`` are double-double sums with
+    running bounds, the world deviations ``dev = w + c - p_w`` and ``|p|^2 - r^2`` sums of
+    exact terms by :func:`_expansion_sum` (they cancel to a relative u), all decided by
+    :meth:`~harness.oracle.filters.DD.sign` (``|dev| <= e_w`` as the two signs of ``e_w -+
+    dev``). Readings: ``dev / e_w`` and ``| |p|^2 - r^2 |`` rounded once by
+    :func:`~harness.oracle.filters.round_quotient` (undecided where it cannot certify the
+    rounding). Inputs admitted by :func:`~harness.oracle.filters.safe_degree` of degree 2.
+    """
+    n = hit.shape[0]
+    fields = ("p_object", "p_error_object", "p", "p_error")
+    P, E, PW, EW = (np.asarray(hits[f], dtype=np.float64) for f in fields)
+    C = np.asarray(centre, np.float64)
+    R = np.asarray(rad, np.float64)
+    decided = np.zeros(n, dtype=bool)
+    bad = np.zeros(n, dtype=bool)
+    obj_ratio = np.full(n, np.nan)
+    world_ratio = np.full(n, np.nan)
+    part = {
+        "not_finite": np.zeros(n, bool),
+        "object": np.zeros(n, bool),
+        "world": np.zeros(n, bool),
+    }
+    with np.errstate(invalid="ignore"):
+        finite = np.isfinite(np.concatenate([P, E, PW, EW, C, R[:, None]], axis=1)).all(axis=1)
+    rows = hit & finite
+    rows &= fl.safe_degree(P, E, PW, EW, C, R, degree=2, float32=prec.dtype == np.float32)
+    i = np.flatnonzero(rows)
+    if not i.size:
+        return decided, bad, obj_ratio, world_ratio, part
+    p, e, pw, ew, c, r = P[i], E[i], PW[i], EW[i], C[i], R[i]
+    lo = [fl.DD(*fl.two_sum(p[:, k], -e[:, k])) for k in range(3)]
+    hi = [fl.DD(*fl.two_sum(p[:, k], e[:, k])) for k in range(3)]
+    zero = np.zeros(i.size)
+
+    def pick(mask, x, y):
+        # The double-double x where mask, else y (both exact).
+        return fl.DD(np.where(mask, x.hi, y.hi), np.where(mask, x.lo, y.lo))
+
+    near, far = [], []
+    for k in range(3):
+        lo_pos, hi_neg = lo[k].hi > 0, hi[k].hi < 0
+        straddle = ~lo_pos & ~hi_neg
+        near.append(pick(straddle, fl.DD(zero, zero), pick(lo_pos, lo[k], hi[k])))
+        far.append(pick(np.sign(p[:, k]) * np.sign(e[:, k]) >= 0, hi[k], lo[k]))
+    rd = fl.DD(r)
+    r2 = rd * rd
+    lo2 = near[0] * near[0] + near[1] * near[1] + near[2] * near[2]
+    hi2 = far[0] * far[0] + far[1] * far[1] + far[2] * far[2]
+    s_in, d_in = (r2 - lo2).sign()
+    s_out, d_out = (hi2 - r2).sign()
+    known = d_in & d_out
+    ok_obj = (s_in >= 0) & (s_out >= 0)
+    world_ok = np.ones(i.size, dtype=bool)
+    worst = np.zeros(i.size)
+    for w in (near, far):
+        for k in range(3):
+            terms = [w[k].hi, w[k].lo, c[:, k], -pw[:, k]]
+            dev = _expansion_sum(terms)
+            s_dev, d_dev = _sign(dev)
+            s_up, d_up = _sign(_expansion_sum([ew[:, k]] + [-x for x in terms]))
+            s_dn, d_dn = _sign(_expansion_sum([ew[:, k]] + terms))
+            known &= d_up & d_dn & d_dev & (ew[:, k] > 0)
+            world_ok &= (s_up >= 0) & (s_dn >= 0)
+            q, d_q = fl.round_quotient(dev.times_sign(s_dev), fl.DD(ew[:, k]))
+            known &= d_q | (s_dev == 0)
+            worst = np.maximum(worst, np.where(s_dev == 0, 0.0, q))
+    squares = [x for k in range(3) for x in fl.two_prod(p[:, k], p[:, k])]
+    gap = _expansion_sum(squares + [-r2.hi, -r2.lo])
+    s_gap, d_gap = _sign(gap)
+    whole = gap.err == 0
+    g_val, d_g = fl.round_quotient(gap.times_sign(s_gap), fl.DD(np.ones(i.size)))
+    # With no other term left, S is fl(S + L) of the exact sum: its rounding, ties included.
+    known &= d_gap & (d_g | whole | (s_gap == 0))
+    g_val = np.where(s_gap == 0, 0.0, np.where(whole, np.abs(gap.hi), g_val))
+    decided[i] = known
+    bad[i] = ~(ok_obj & world_ok)
+    part["object"][i] = ~ok_obj
+    part["world"][i] = ~world_ok
+    world_ratio[i] = worst
+    obj_ratio[i] = _object_ratio(g_val, r, e)
+    return decided, bad, obj_ratio, world_ratio, part
 
 
 def _scaled_float(x: int, e: int) -> float:
@@ -301,6 +493,8 @@ class SpherePError(ReferenceProperty):
         "from the sphere in units of the box's reach)",
         "world_ratio.<variant>": "max_k |image_k - p_k| / p_error_k over both witnesses",
         "violated.<variant>": "1 where the claim fails for that variant",
+        "oracle.filter_failed": "1 per judged hit whose verdict and readings the float filter "
+        "left to the exact tier",
     }
     score_description = (
         "the larger of object_ratio and world_ratio, over v4 and v3 (float64 reading; inf for "
@@ -314,10 +508,21 @@ class SpherePError(ReferenceProperty):
         metrics: dict[str, Metric] = {}
         answer: dict[str, Any] = {}
         fails = []  # signature: per variant, which box fails
+        failed = []  # per judged hit: 1 where the filter left it to the exact tier
         for variant in _VARIANTS:
             hits, centre, rad = sphere_hits(batch, variant)
             h = hits["hit"]
-            bad, obj_ratio, world_ratio, missing, part = _p_error_exact(hits, centre, rad, h)
+            decided, bad, obj_ratio, world_ratio, part = _p_error_filter(
+                hits, centre, rad, h, batch.prec
+            )
+            if fl.exact_forced():
+                decided[:] = False
+            failed.append(~decided[h])
+            bad_x, obj_x, world_x, missing, part_x = _p_error_exact(hits, centre, rad, h & ~decided)
+            rest = ~decided
+            bad[rest], obj_ratio[rest], world_ratio[rest] = bad_x[rest], obj_x[rest], world_x[rest]
+            for key, m in part_x.items():
+                part[key][rest] = m[rest]
             worse = np.fmax(obj_ratio, world_ratio)
             score = np.fmax(score, np.where(missing, np.inf, np.where(bad, worse, np.nan)))
             violated |= bad
@@ -327,6 +532,7 @@ class SpherePError(ReferenceProperty):
             metrics[f"world_ratio.{variant}"] = Metric.of(world_ratio[h])
             for f in ("hit", "p", "p_error", "p_object", "p_error_object"):
                 answer[f"{variant}.{f}"] = hits[f]
+        metrics["oracle.filter_failed"] = Metric.of(np.concatenate(failed).astype(np.int64))
         return Evaluation(
             violated=violated,
             score=score,
