@@ -79,6 +79,8 @@ __all__ = [
     "dot3",
     "exact",
     "exact_forced",
+    "exact_sign",
+    "expansion_sum",
     "force_exact",
     "grid_exponent",
     "mul",
@@ -581,3 +583,39 @@ def round_quotient(
         retry = known & ~final  # moved one float: test the new candidate
         todo = todo[retry]
     return q, decided
+
+
+# ---------------------------------------------------------------------------------------------
+# Exact sums of many terms.
+
+
+def expansion_sum(terms: list[np.ndarray], passes: int | None = None) -> DD:
+    """The exact sum ``X`` of two or more float64 arrays as a
+    :class:`DD` ``(S, L, err)`` with ``|S + L - X| <= err``, however
+    much the terms cancel.
+
+    Passes of the cascade ``(t_i, t_(i-1)) = two_sum(t_(i-1), t_i)`` (Ogita, Rump and
+    Oishi, "Accurate sum and dot product", SIAM J. Sci. Comput. 26 (2005), Algorithm 4.1,
+    VecSum) keep the exact sum of the terms (every two_sum is exact: no overflow on the
+    admitted inputs) and push it into the last ones; ``S`` and ``L`` are the last two terms
+    (the last two_sum made them, so ``S`` is the float nearest to ``S + L``) and ``err`` the
+    sum of the other terms' magnitudes, inflated by ``1 + 2^-40`` for its own roundings
+    (fewer than 2^10 of them, each a factor ``1 - u`` at worst;
+    :meth:`DD.sign`'s floor absorbs underflow). ``passes`` (as many
+    as terms by default) only sets how small ``err`` gets.
+    """
+    t = [np.asarray(x, dtype=np.float64) for x in terms]
+    for _ in range(len(t) if passes is None else passes):
+        for i in range(1, len(t)):
+            t[i], t[i - 1] = two_sum(t[i - 1], t[i])
+    err = np.zeros_like(t[0])
+    for x in t[:-2]:
+        err = err + np.abs(x)
+    return DD(t[-1], t[-2], err * (1.0 + 2.0**-40))
+
+
+def exact_sign(x: DD) -> tuple[np.ndarray, np.ndarray]:
+    """:meth:`DD.sign`, also decided where the bound is 0: the value
+    is then exactly ``hi + lo`` and ``hi``, the float nearest to it, has its sign."""
+    s, d = x.sign()
+    return s, d if x.err is None else d | (x.err == 0)

@@ -31,6 +31,7 @@ CATALOGUE = (
     "reference_memory",
     "reference_shapes",
     "reference_sphere",
+    "reference_transform",
 )
 
 

@@ -6,7 +6,7 @@ target) and decides its claim exactly (:mod:`harness.oracle`). It computes an
 :meth:`~harness.properties.base.Property.describe_case` shows), and the base turns it into a
 :class:`~harness.properties.base.BatchOutcome`. The catalogue modules
 (:mod:`.reference_numeric`, :mod:`.reference_shapes`, :mod:`.reference_sphere`,
-:mod:`.reference_memory`) define the properties and register them with
+:mod:`.reference_transform`, :mod:`.reference_memory`) define the properties and register them with
 :func:`register_reference`.
 
 Variants. Where robustray keeps a faithful pbrt routine and a corrected one because pbrt is

@@ -1,8 +1,9 @@
-"""Reference-level shape properties: box, triangle bounds, transforms, offsetting, spawning.
+"""Reference-level shape properties: box, triangle bounds, offsetting, spawning.
 
 Properties (docs/design.md section 5): ``box.conservative``, ``tri.t_bound``, ``tri.p_error``,
-``tri.edge_sign``, ``transform.point_error``, ``offset.correct_side``, ``spawn.no_self_hit``
-(``sphere.t_bound`` and ``sphere.p_error`` are in :mod:`.reference_sphere`). Each runs in both
+``tri.edge_sign``, ``offset.correct_side``, ``spawn.no_self_hit`` (``sphere.t_bound`` and
+``sphere.p_error`` are in :mod:`.reference_sphere`, ``transform.point_error`` in
+:mod:`.reference_transform`). Each runs in both
 precisions; each decides its claim exactly
 (:mod:`harness.oracle`: the filtered triangle and box oracles, or mpq arithmetic), and reports
 the oracle's filter-failure rate as the metric ``oracle.filter_failed`` (1 per case the
@@ -31,7 +32,6 @@ import robustray.eft as reft
 import robustray.offset as roff
 import robustray.shapes.box as rbox
 import robustray.shapes.triangle as rtri
-import robustray.transform as rtf
 from harness.oracle import filter_failed, ray_box, ray_triangle
 from harness.oracle import filters as fl
 from harness.oracle.exact import scaled_ints
@@ -52,7 +52,6 @@ __all__ = [
     "BoxConservative",
     "OffsetCorrectSide",
     "SpawnNoSelfHit",
-    "TransformPointError",
     "TriEdgeSign",
     "TriPError",
     "TriTBound",
@@ -594,93 +593,6 @@ def _p_error_filter(o, d, p0, p1, p2, p, pe, plane):
 
 
 # ---------------------------------------------------------------------------------------------
-# transform.point_error
-
-
-class TransformPointError(ReferenceProperty):
-    """pbrt-v3's transformed-point (and vector) error bounds hold, with and without input error."""
-
-    base_id = "transform.point_error"
-    claim = (
-        "Transform.apply_point_with_error / apply_vector_with_error return a componentwise "
-        "bound on the distance from the exact image (under the stored matrix) of every point "
-        "of the input error box, with and without incoming error."
-    )
-    families = ("transforms",)
-    metrics = {
-        "ratio.point": "worst |exact - computed| / bound over the components (no input error)",
-        "ratio.point_with_error": "the same with incoming error (worst corner of the box)",
-        "ratio.vector": "the same for vectors (no input error)",
-        "ratio.vector_with_error": "vectors with incoming error",
-    }
-    score_description = (
-        "worst |exact - computed| / bound over the components, points and vectors, with and "
-        "without input error (float64 reading)"
-    )
-
-    def evaluate(self, batch: Any) -> Evaluation:
-        prec = batch.prec
-        a = batch.arrays
-        n = batch.n_cases
-        m_all, pts, perr, vec = a["matrix"], a["point"], a["point_error"], a["vector"]
-        violated = np.zeros(n, dtype=bool)
-        ratios = {
-            k: np.full(n, np.nan)
-            for k in ("point", "point_with_error", "vector", "vector_with_error")
-        }
-        outs = {k: np.full((n, 3), np.nan, dtype=prec.dtype) for k in ratios}
-        errs = {k: np.full((n, 3), np.nan, dtype=prec.dtype) for k in ratios}
-        zero = np.zeros(3, dtype=prec.dtype)
-        # signature: which of the four bounds fails, and in which components
-        fails = {f"{kind}.{'xyz'[r]}": np.zeros(n, dtype=bool) for kind in ratios for r in range(3)}
-        for i in range(n):
-            t = rtf.Transform(m_all[i], m_all[i], prec=prec)  # m_inv unused by the checks
-            em = exact_or_none(m_all[i].astype(prec.dtype))
-            for kind, x, e in (
-                ("point", pts[i], None),
-                ("point_with_error", pts[i], perr[i]),
-                ("vector", vec[i], None),
-                ("vector_with_error", vec[i], perr[i]),
-            ):
-                with np.errstate(all="ignore"):
-                    if kind.startswith("point"):
-                        out, err = t.apply_point_with_error(x, e)
-                    else:
-                        out, err = t.apply_vector_with_error(x, e)
-                outs[kind][i], errs[kind][i] = out, err
-                ex, ee = exact_or_none(x), exact_or_none(e if e is not None else zero)
-                eo, eerr = exact_or_none(out), exact_or_none(err)
-                if any(v is None for v in (*eo, *eerr, *em.ravel(), *ex)):
-                    continue  # overflow: outside the bound's assumptions
-                worst = 0.0
-                for r in range(3):
-                    image = sum(em[r, j] * ex[j] for j in range(3))
-                    if kind.startswith("point"):
-                        image += em[r, 3]
-                    dev = abs(image - eo[r]) + sum(abs(em[r, j]) * ee[j] for j in range(3))
-                    if dev > eerr[r]:
-                        violated[i] = True
-                        fails[f"{kind}.{'xyz'[r]}"][i] = True
-                    worst = max(
-                        worst, float(dev / eerr[r]) if eerr[r] else (0.0 if dev == 0 else np.inf)
-                    )
-                ratios[kind][i] = worst
-        with np.errstate(all="ignore"):
-            score = np.fmax.reduce(np.stack(list(ratios.values())), axis=0)
-        return Evaluation(
-            violated=violated,
-            score=np.where(violated, score, np.nan),
-            metrics={f"ratio.{k}": Metric.of(v[~np.isnan(v)]) for k, v in ratios.items()},
-            oracle={"matrix": m_all.reshape(n, 16), "point": pts, "point_error": perr},
-            answer={
-                **{f"{k}.out": v for k, v in outs.items()},
-                **{f"{k}.error": v for k, v in errs.items()},
-            },
-            signature={"bound": failed_labels(fails.items())},
-        )
-
-
-# ---------------------------------------------------------------------------------------------
 # offset.correct_side and spawn.no_self_hit
 
 
@@ -1016,7 +928,6 @@ register_reference(
     TriTBound,
     TriPError,
     TriEdgeSign,
-    TransformPointError,
     OffsetCorrectSide,
     SpawnNoSelfHit,
 )

@@ -348,38 +348,6 @@ def _object_ratio(gap: np.ndarray, r: np.ndarray, e: np.ndarray) -> np.ndarray:
     return np.where((reach == 0) & (dist != 0), np.inf, obj)
 
 
-def _expansion_sum(terms: list[np.ndarray], passes: int | None = None) -> fl.DD:
-    """The exact sum ``X`` of two or more float64 arrays as a
-    :class:`~harness.oracle.filters.DD` ``(S, L, err)`` with ``|S + L - X| <= err``, however
-    much the terms cancel.
-
-    Passes of the cascade ``(t_i, t_(i-1)) = two_sum(t_(i-1), t_i)`` (Ogita, Rump and
-    Oishi, "Accurate sum and dot product", SIAM J. Sci. Comput. 26 (2005), Algorithm 4.1,
-    VecSum) keep the exact sum of the terms (every two_sum is exact: no overflow on the
-    admitted inputs) and push it into the last ones; ``S`` and ``L`` are the last two terms
-    (the last two_sum made them, so ``S`` is the float nearest to ``S + L``) and ``err`` the
-    sum of the other terms' magnitudes, inflated by ``1 + 2^-40`` for its own roundings
-    (fewer than 2^10 of them, each a factor ``1 - u`` at worst;
-    :meth:`~harness.oracle.filters.DD.sign`'s floor absorbs underflow). ``passes`` (as many
-    as terms by default) only sets how small ``err`` gets.
-    """
-    t = [np.asarray(x, dtype=np.float64) for x in terms]
-    for _ in range(len(t) if passes is None else passes):
-        for i in range(1, len(t)):
-            t[i], t[i - 1] = fl.two_sum(t[i - 1], t[i])
-    err = np.zeros_like(t[0])
-    for x in t[:-2]:
-        err = err + np.abs(x)
-    return fl.DD(t[-1], t[-2], err * (1.0 + 2.0**-40))
-
-
-def _sign(x: fl.DD) -> tuple[np.ndarray, np.ndarray]:
-    """:meth:`~harness.oracle.filters.DD.sign`, also decided where the bound is 0: the value
-    is then exactly ``hi + lo`` and ``hi``, the float nearest to it, has its sign."""
-    s, d = x.sign()
-    return s, d if x.err is None else d | (x.err == 0)
-
-
 def _p_error_filter(hits: dict, centre: np.ndarray, rad: np.ndarray, hit: np.ndarray, prec):
     """The double-double filter of :func:`_p_error_exact`: ``(decided, bad, object_ratio,
     world_ratio, part)`` (N,) each, meaningful on the rows ``decided`` (finite hits whose
@@ -390,9 +358,9 @@ def _p_error_filter(hits: dict, centre: np.ndarray, rad: np.ndarray, hit: np.nda
     endpoint is nearest to 0 follows from their signs, the farthest is ``p + e`` iff
     ``p e >= 0``; ``|x|^2`` of both witnesses and ``r^2`` are double-double sums with
     running bounds, the world deviations ``dev = w + c - p_w`` and ``|p|^2 - r^2`` sums of
-    exact terms by :func:`_expansion_sum` (they cancel to a relative u), all decided by
-    :meth:`~harness.oracle.filters.DD.sign` (``|dev| <= e_w`` as the two signs of ``e_w -+
-    dev``). Readings: ``dev / e_w`` and ``| |p|^2 - r^2 |`` rounded once by
+    exact terms by :func:`~harness.oracle.filters.expansion_sum` (they cancel to a relative
+    u), all decided by :func:`~harness.oracle.filters.exact_sign` (``|dev| <= e_w`` as the
+    two signs of ``e_w -+ dev``). Readings: ``dev / e_w`` and ``| |p|^2 - r^2 |`` rounded once by
     :func:`~harness.oracle.filters.round_quotient` (undecided where it cannot certify the
     rounding). Inputs admitted by :func:`~harness.oracle.filters.safe_degree` of degree 2.
     """
@@ -445,18 +413,18 @@ def _p_error_filter(hits: dict, centre: np.ndarray, rad: np.ndarray, hit: np.nda
     for w in (near, far):
         for k in range(3):
             terms = [w[k].hi, w[k].lo, c[:, k], -pw[:, k]]
-            dev = _expansion_sum(terms)
-            s_dev, d_dev = _sign(dev)
-            s_up, d_up = _sign(_expansion_sum([ew[:, k]] + [-x for x in terms]))
-            s_dn, d_dn = _sign(_expansion_sum([ew[:, k]] + terms))
+            dev = fl.expansion_sum(terms)
+            s_dev, d_dev = fl.exact_sign(dev)
+            s_up, d_up = fl.exact_sign(fl.expansion_sum([ew[:, k]] + [-x for x in terms]))
+            s_dn, d_dn = fl.exact_sign(fl.expansion_sum([ew[:, k]] + terms))
             known &= d_up & d_dn & d_dev & (ew[:, k] > 0)
             world_ok &= (s_up >= 0) & (s_dn >= 0)
             q, d_q = fl.round_quotient(dev.times_sign(s_dev), fl.DD(ew[:, k]))
             known &= d_q | (s_dev == 0)
             worst = np.maximum(worst, np.where(s_dev == 0, 0.0, q))
     squares = [x for k in range(3) for x in fl.two_prod(p[:, k], p[:, k])]
-    gap = _expansion_sum(squares + [-r2.hi, -r2.lo])
-    s_gap, d_gap = _sign(gap)
+    gap = fl.expansion_sum(squares + [-r2.hi, -r2.lo])
+    s_gap, d_gap = fl.exact_sign(gap)
     whole = gap.err == 0
     g_val, d_g = fl.round_quotient(gap.times_sign(s_gap), fl.DD(np.ones(i.size)))
     # With no other term left, S is fl(S + L) of the exact sum: its rounding, ties included.
@@ -512,9 +480,10 @@ class SpherePError(ReferenceProperty):
         for variant in _VARIANTS:
             hits, centre, rad = sphere_hits(batch, variant)
             h = hits["hit"]
-            decided, bad, obj_ratio, world_ratio, part = _p_error_filter(
-                hits, centre, rad, h, batch.prec
-            )
+            with np.errstate(all="ignore"):  # rows past the range go to the exact tier
+                decided, bad, obj_ratio, world_ratio, part = _p_error_filter(
+                    hits, centre, rad, h, batch.prec
+                )
             if fl.exact_forced():
                 decided[:] = False
             failed.append(~decided[h])
