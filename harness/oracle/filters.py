@@ -86,6 +86,8 @@ __all__ = [
     "mul",
     "resolve_force",
     "round_quotient",
+    "round_ratio",
+    "rounded_ratio",
     "safe_degree",
     "safe_rows",
     "sign",
@@ -619,3 +621,67 @@ def exact_sign(x: DD) -> tuple[np.ndarray, np.ndarray]:
     is then exactly ``hi + lo`` and ``hi``, the float nearest to it, has its sign."""
     s, d = x.sign()
     return s, d if x.err is None else d | (x.err == 0)
+
+
+def round_ratio(num: DD, den: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(q, decided)``: the float64 nearest to ``num / den`` (ties to even) where decided,
+    for a float64 divisor; unlike :func:`round_quotient` it settles exact ties.
+
+    The test of :func:`round_quotient` (the sign of ``num - m den`` at the midpoints ``m``
+    around a candidate) is evaluated exactly: ``m den`` is the four parts of
+    :func:`two_prod` of ``den`` with the candidate and with the half spacing (a power of two),
+    so ``num - m den`` is the exact sum of six floats (:func:`expansion_sum`), and its sign is
+    certain where :func:`exact_sign` says so with ``num``'s own bound added. A sign of 0 is a
+    tie, settled by parity. Undecided: a sign left uncertain, ``den`` zero or beyond
+    ``[2^-900, 2^900]``, ``|num.hi|`` or ``|q|`` beyond ``[2^-900, 2^900]`` (the products
+    stay normal and their :func:`two_prod` exact).
+    """
+    n = np.shape(num.hi)[0]
+    lo = np.zeros(n) if num.lo is None else num.lo
+    err = np.zeros(n) if num.err is None else num.err
+    with np.errstate(all="ignore"):
+        q = num.hi / den
+        box = 2.0**-900, 2.0**900
+        ok = np.ones(n, dtype=bool)
+        for v in (den, num.hi, q):
+            ok &= (np.abs(v) >= box[0]) & (np.abs(v) <= box[1])
+    q = np.where(ok, q, 1.0)
+    decided = np.zeros(n, dtype=bool)
+    sd = np.sign(den)
+    todo = np.flatnonzero(ok)
+    for _ in range(3):
+        if not todo.size:
+            break
+        qt, dt = q[todo], den[todo]
+        up = np.nextafter(qt, np.inf)
+        down = np.nextafter(qt, -np.inf)
+        p1, p2 = two_prod(dt, qt)
+        signs = []
+        for h in ((up - qt) * 0.5, (down - qt) * 0.5):
+            p3, p4 = two_prod(dt, h)
+            s = expansion_sum([num.hi[todo], lo[todo], -p1, -p2, -p3, -p4])
+            signs.append(exact_sign(DD(s.hi, s.lo, s.err + err[todo])))
+        (s_hi, d_hi), (s_lo, d_lo) = signs
+        s_hi = s_hi * sd[todo]
+        s_lo = s_lo * sd[todo]
+        known = d_hi & d_lo
+        odd = (qt.view(np.int64) & 1) == 1
+        go_up = known & ((s_hi > 0) | ((s_hi == 0) & odd))
+        go_down = known & ~go_up & ((s_lo < 0) | ((s_lo == 0) & odd))
+        final = known & (s_hi <= 0) & (s_lo >= 0)  # includes the ties, settled by parity
+        q[todo] = np.where(go_up, up, np.where(go_down, down, qt))
+        decided[todo[final]] = True
+        todo = todo[known & ~final]
+    return q, decided
+
+
+def rounded_ratio(num: DD, den: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`round_quotient` of ``num / den`` for a float64 divisor, then
+    :func:`round_ratio` (which settles ties, at a higher cost) on the rows it left."""
+    q, decided = round_quotient(num, DD(den))
+    rest = np.flatnonzero(~decided)
+    if rest.size:
+        q2, d2 = round_ratio(num.take(rest), den[rest])
+        q[rest] = np.where(d2, q2, q[rest])
+        decided[rest] = d2
+    return q, decided

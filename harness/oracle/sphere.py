@@ -341,8 +341,8 @@ def _dd_roots(O, D, C, r, sign, ok):
     """The double-double filter of :func:`root_position` on the rows ``ok`` (float64
     inputs, admitted ranges): ``(disc_sign, disc_decided, t, t_lo, t_err)``.
 
-    ``f = o - c`` (exact, two_sum), ``a = d.d``, ``h = d.f``, ``k = f.f - r^2`` and
-    ``D = h^2 - a k`` as :class:`~harness.oracle.filters.DD` values with their running
+    ``f = o - c`` (exact, two_sum), ``a = d.d``, ``h = d.f`` and ``D = h^2 - a (f.f - r^2)
+    = a r^2 - |d x f|^2`` as :class:`~harness.oracle.filters.DD` values with their running
     bounds; the sign of ``D`` by :meth:`~harness.oracle.filters.DD.sign` with the exact-zero
     certificate of :func:`~harness.oracle.filters.zero_threshold` (``D`` is homogeneous of
     degree 4); the root ``(-h + sign sqrt(D)) / a`` by :func:`_dd_sqrt` and :func:`_dd_div`
@@ -353,9 +353,11 @@ def _dd_roots(O, D, C, r, sign, ok):
     dd = [fl.DD(d[:, j]) for j in range(3)]
     a = dd[0] * dd[0] + dd[1] * dd[1] + dd[2] * dd[2]
     h = dd[0] * f[0] + dd[1] * f[1] + dd[2] * f[2]
+    # D = h^2 - a k = a r^2 - |d x f|^2 (Lagrange's identity): no cancellation between
+    # h^2 and a |f|^2 when the origin is far from the sphere, only the true one at tangency.
+    g = [dd[1] * f[2] - dd[2] * f[1], dd[2] * f[0] - dd[0] * f[2], dd[0] * f[1] - dd[1] * f[0]]
     rd = fl.DD(rr)
-    k = f[0] * f[0] + f[1] * f[1] + f[2] * f[2] - rd * rd
-    disc = h * h - a * k
+    disc = a * (rd * rd) - (g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
     zero_below = fl.zero_threshold(fl.grid_exponent(o, d, c, rr), 4, 4)
     ds, dec = disc.sign(zero_below)
     m = ok.sum()

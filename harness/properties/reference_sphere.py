@@ -361,7 +361,8 @@ def _p_error_filter(hits: dict, centre: np.ndarray, rad: np.ndarray, hit: np.nda
     exact terms by :func:`~harness.oracle.filters.expansion_sum` (they cancel to a relative
     u), all decided by :func:`~harness.oracle.filters.exact_sign` (``|dev| <= e_w`` as the
     two signs of ``e_w -+ dev``). Readings: ``dev / e_w`` and ``| |p|^2 - r^2 |`` rounded once by
-    :func:`~harness.oracle.filters.round_quotient` (undecided where it cannot certify the
+    :func:`~harness.oracle.filters.rounded_ratio` and
+    :func:`~harness.oracle.filters.round_quotient` (undecided where they cannot certify the
     rounding). Inputs admitted by :func:`~harness.oracle.filters.safe_degree` of degree 2.
     """
     n = hit.shape[0]
@@ -415,15 +416,18 @@ def _p_error_filter(hits: dict, centre: np.ndarray, rad: np.ndarray, hit: np.nda
             terms = [w[k].hi, w[k].lo, c[:, k], -pw[:, k]]
             dev = fl.expansion_sum(terms)
             s_dev, d_dev = fl.exact_sign(dev)
-            s_up, d_up = fl.exact_sign(fl.expansion_sum([ew[:, k]] + [-x for x in terms]))
-            s_dn, d_dn = fl.exact_sign(fl.expansion_sum([ew[:, k]] + terms))
-            known &= d_up & d_dn & d_dev & (ew[:, k] > 0)
+            s_up, d_up = fl.exact_sign(fl.DD(ew[:, k]) - dev)
+            s_dn, d_dn = fl.exact_sign(fl.DD(ew[:, k]) + dev)
+            known &= d_up & d_dn & d_dev
             world_ok &= (s_up >= 0) & (s_dn >= 0)
-            q, d_q = fl.round_quotient(dev.times_sign(s_dev), fl.DD(ew[:, k]))
-            known &= d_q | (s_dev == 0)
+            q, d_q = fl.rounded_ratio(dev.times_sign(s_dev), ew[:, k])
+            # over a zero bound the reading is inf, 0 for a zero deviation (int_ratio's)
+            no_bound = ew[:, k] == 0
+            q = np.where(no_bound, np.inf, q)
+            known &= d_q | (s_dev == 0) | no_bound
             worst = np.maximum(worst, np.where(s_dev == 0, 0.0, q))
     squares = [x for k in range(3) for x in fl.two_prod(p[:, k], p[:, k])]
-    gap = fl.expansion_sum(squares + [-r2.hi, -r2.lo])
+    gap = fl.expansion_sum(squares + [-r2.hi, -r2.lo], passes=3)
     s_gap, d_gap = fl.exact_sign(gap)
     whole = gap.err == 0
     g_val, d_g = fl.round_quotient(gap.times_sign(s_gap), fl.DD(np.ones(i.size)))

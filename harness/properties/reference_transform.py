@@ -45,9 +45,9 @@ def _deviation_filter(m, x, e, out, err, translate: bool, float32: bool):
     ``|m_rj| e_j`` the deviation is one more exact expansion, as is ``bound_r -
     deviation``. Decided where both signs are certain (:func:`~harness.oracle.filters.exact_sign`)
     and the rounding of ``deviation / bound_r`` is
-    (:func:`~harness.oracle.filters.round_quotient`; a zero deviation reads 0). Rows with a
-    zero bound, or inputs outside :func:`~harness.oracle.filters.safe_degree` of degree 2,
-    are left to the exact tier.
+    (:func:`~harness.oracle.filters.rounded_ratio`; a zero deviation reads 0, a nonzero one
+    over a zero bound inf). Rows with inputs outside
+    :func:`~harness.oracle.filters.safe_degree` of degree 2 are left to the exact tier.
     """
     n = x.shape[0]
     cols = [m.reshape(n, 16), x, out, err] + ([] if e is None else [e])
@@ -74,11 +74,12 @@ def _deviation_filter(m, x, e, out, err, translate: bool, float32: bool):
         dev = fl.expansion_sum(dev_terms)
         s_gap, d_gap = fl.exact_sign(fl.expansion_sum([err[:, r]] + [-t for t in dev_terms]))
         s_zero, d_zero = fl.exact_sign(dev)
-        q, d_q = fl.round_quotient(dev, fl.DD(err[:, r]))
+        q, d_q = fl.rounded_ratio(dev, err[:, r])
         zero = d_zero & (s_zero == 0)
-        decided &= d_dev & d_gap & (d_q | zero) & (err[:, r] > 0)
+        no_bound = err[:, r] == 0  # the reading is then inf (0 for a zero deviation)
+        decided &= d_dev & d_gap & (d_q | zero | no_bound)
         violated[:, r] = s_gap < 0
-        ratio = np.maximum(ratio, np.where(zero, 0.0, q))
+        ratio = np.maximum(ratio, np.where(zero, 0.0, np.where(no_bound, np.inf, q)))
     return decided, violated, ratio
 
 

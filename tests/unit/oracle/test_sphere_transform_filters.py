@@ -178,3 +178,26 @@ def test_filtered_properties_change_no_outcome(pid, monkeypatch):
                 if kind == "plain":
                     failed = prop.check(batch, _TARGET).metrics["oracle.filter_failed"]
                     assert failed.sum <= 0.1 * failed.count, (pid, pname, fam)
+
+
+def test_rounded_ratio_rounds_correctly_ties_included():
+    rng = np.random.default_rng(4)
+    n = 600
+    den = np.round(rng.uniform(1, 64, n)) * 2.0 ** rng.integers(-40, 40, n)  # few bits
+    cand = rng.uniform(0.5, 2, n) * 2.0 ** rng.integers(-30, 30, n)
+    half = (np.nextafter(cand, np.inf) - cand) * 0.5
+    p1, p2 = fl.two_prod(den, cand)
+    p3, p4 = fl.two_prod(den, half)
+    # Every third an exact tie, the others off the midpoint by a tiny or a large amount.
+    kind = np.arange(n) % 3
+    shift = np.where(kind == 0, 0.0, np.where(kind == 1, 1e-6, 0.3)) * p3
+    num = fl.expansion_sum([p1, p2, p3, p4, shift])
+    got, decided = fl.rounded_ratio(num, den)
+    assert decided.mean() > 0.95
+    for i in np.flatnonzero(decided):
+        exact = (_value(num, i)) / q(den[i])
+        assert got[i] == float(exact), i  # gmpy2 rounds to nearest, ties to even
+    # Undecidable inputs are not decided: a zero divisor, an inexact numerator.
+    blurred = fl.DD(num.hi, num.lo, np.abs(num.hi))
+    assert not fl.rounded_ratio(blurred, den)[1].any()
+    assert not fl.round_ratio(num, np.zeros(n))[1].any()
