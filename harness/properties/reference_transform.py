@@ -40,13 +40,13 @@ def _deviation_filter(m, x, e, out, err, translate: bool, float32: bool):
 
     Per component r: ``image_r - out_r = sum_j m_rj x_j (+ m_r3) - out_r`` is the exact sum
     of the two parts of each :func:`~harness.oracle.filters.two_prod` and of the floats
-    ``m_r3`` and ``-out_r`` (:func:`~harness.oracle.filters.expansion_sum`); its exact sign
-    turns ``|image_r - out_r|`` into the same terms with signs, and with the parts of
-    ``|m_rj| e_j`` the deviation is one more exact expansion, as is ``bound_r -
-    deviation``. Decided where both signs are certain (:func:`~harness.oracle.filters.exact_sign`)
-    and the rounding of ``deviation / bound_r`` is
-    (:func:`~harness.oracle.filters.rounded_ratio`; a zero deviation reads 0, a nonzero one
-    over a zero bound inf). Rows with inputs outside
+    ``m_r3`` and ``-out_r``, distilled by :func:`~harness.oracle.filters.expansion_sum` to a
+    double-double with a bound; times its sign it is ``|image_r - out_r|``, and with the
+    parts of ``|m_rj| e_j`` the deviation is one more expansion (the bounds added), as is
+    ``bound_r - deviation``. Decided where both signs are certain
+    (:func:`~harness.oracle.filters.exact_sign`) and the rounding of ``deviation / bound_r``
+    is (:func:`~harness.oracle.filters.rounded_ratio`; a zero deviation reads 0, a nonzero
+    one over a zero bound inf). Rows with inputs outside
     :func:`~harness.oracle.filters.safe_degree` of degree 2 are left to the exact tier.
     """
     n = x.shape[0]
@@ -64,15 +64,18 @@ def _deviation_filter(m, x, e, out, err, translate: bool, float32: bool):
         if translate:
             terms.append(m[:, r, 3])
         terms.append(-out[:, r])
-        s_dev, d_dev = fl.exact_sign(fl.expansion_sum(terms))
-        # |image - out| as the same exact terms, each times the sign of their sum
+        diff = fl.expansion_sum(terms, passes=3)
+        s_dev, d_dev = fl.exact_sign(diff)
+        # |image - out| is diff times its sign; the incoming error's terms are added exactly
         f = np.where(s_dev < 0, -1.0, 1.0)
-        dev_terms = [t * f for t in terms]
+        dev_terms = [diff.hi * f, diff.lo * f]
         if e is not None:
             for j in range(3):
                 dev_terms += list(fl.two_prod(np.abs(m[:, r, j]), e[:, j]))
-        dev = fl.expansion_sum(dev_terms)
-        s_gap, d_gap = fl.exact_sign(fl.expansion_sum([err[:, r]] + [-t for t in dev_terms]))
+        dev = fl.expansion_sum(dev_terms, passes=3)
+        dev = fl.DD(dev.hi, dev.lo, dev.err + diff.err)
+        gap = fl.expansion_sum([err[:, r], -dev.hi, -dev.lo], passes=3)
+        s_gap, d_gap = fl.exact_sign(fl.DD(gap.hi, gap.lo, gap.err + dev.err))
         s_zero, d_zero = fl.exact_sign(dev)
         q, d_q = fl.rounded_ratio(dev, err[:, r])
         zero = d_zero & (s_zero == 0)
