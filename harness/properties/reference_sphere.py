@@ -409,23 +409,30 @@ def _p_error_filter(hits: dict, centre: np.ndarray, rad: np.ndarray, hit: np.nda
     s_out, d_out = (hi2 - r2).sign()
     known = d_in & d_out
     ok_obj = (s_in >= 0) & (s_out >= 0)
-    world_ok = np.ones(i.size, dtype=bool)
-    worst = np.zeros(i.size)
-    for w in (near, far):
-        for k in range(3):
-            terms = [w[k].hi, w[k].lo, c[:, k], -pw[:, k]]
-            dev = fl.expansion_sum(terms)
-            s_dev, d_dev = fl.exact_sign(dev)
-            s_up, d_up = fl.exact_sign(fl.DD(ew[:, k]) - dev)
-            s_dn, d_dn = fl.exact_sign(fl.DD(ew[:, k]) + dev)
-            known &= d_up & d_dn & d_dev
-            world_ok &= (s_up >= 0) & (s_dn >= 0)
-            q, d_q = fl.rounded_ratio(dev.times_sign(s_dev), ew[:, k])
-            # over a zero bound the reading is inf, 0 for a zero deviation (int_ratio's)
-            no_bound = ew[:, k] == 0
-            q = np.where(no_bound, np.inf, q)
-            known &= d_q | (s_dev == 0) | no_bound
-            worst = np.maximum(worst, np.where(s_dev == 0, 0.0, q))
+
+    # The six deviations (two witnesses, three components) side by side, one pass for all.
+    def six(cols):
+        return np.concatenate(cols)
+
+    terms = [
+        six([w[k].hi for w in (near, far) for k in range(3)]),
+        six([w[k].lo for w in (near, far) for k in range(3)]),
+        six([c[:, k] for _ in range(2) for k in range(3)]),
+        six([-pw[:, k] for _ in range(2) for k in range(3)]),
+    ]
+    ew6 = six([ew[:, k] for _ in range(2) for k in range(3)])
+    dev = fl.expansion_sum(terms)
+    s_dev, d_dev = fl.exact_sign(dev)
+    s_up, d_up = fl.exact_sign(fl.DD(ew6) - dev)
+    s_dn, d_dn = fl.exact_sign(fl.DD(ew6) + dev)
+    q, d_q = fl.rounded_ratio(dev.times_sign(s_dev), ew6)
+    # over a zero bound the reading is inf, 0 for a zero deviation (int_ratio's)
+    no_bound = ew6 == 0
+    q = np.where(s_dev == 0, 0.0, np.where(no_bound, np.inf, q))
+    good = d_up & d_dn & d_dev & (d_q | (s_dev == 0) | no_bound)
+    known &= good.reshape(6, -1).all(axis=0)
+    world_ok = ((s_up >= 0) & (s_dn >= 0)).reshape(6, -1).all(axis=0)
+    worst = np.maximum(q.reshape(6, -1).max(axis=0), 0.0)
     squares = [x for k in range(3) for x in fl.two_prod(p[:, k], p[:, k])]
     gap = fl.expansion_sum(squares + [-r2.hi, -r2.lo], passes=3)
     s_gap, d_gap = fl.exact_sign(gap)
