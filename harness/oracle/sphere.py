@@ -280,9 +280,9 @@ class RootPosition(FilterStatsMixin):
     precision: Precision
 
 
-def _dd_sqrt(x: fl.DD) -> tuple[fl.DD, np.ndarray]:
-    """sqrt of a certainly positive double-double: ``(S, bound)`` with ``|S - sqrt(X)| <=
-    bound`` for the exact ``X`` (``|x.hi + x.lo - X| <= x.err``).
+def _dd_sqrt(x: fl.DD) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """sqrt of a certainly positive double-double: ``(S, S_lo, bound)`` with ``|S + S_lo -
+    sqrt(X)| <= bound`` for the exact ``X`` (``|x.hi + x.lo - X| <= x.err``).
 
     One Newton step from ``s0 = fl(sqrt(x.hi))``: ``rho = X - s0^2`` and ``sqrt(X) - s0 =
     rho / (s0 + sqrt(X))``. With ``R`` the double-double ``x - s0 s0`` (``|R - rho| <=
@@ -300,7 +300,7 @@ def _dd_sqrt(x: fl.DD) -> tuple[fl.DD, np.ndarray]:
     rho = (np.abs(r.hi) + r_lo + r_err) / s0
     bound = fl.U * np.abs(delta) + (r_lo + r_err) / (2.0 * s0) + rho * rho / (2.0 * s0)
     hi, lo = fl.two_sum(s0, delta)
-    return fl.DD(hi, lo), bound * _SLACK + _TINY
+    return hi, lo, bound * _SLACK + _TINY
 
 
 def _dd_div(n: fl.DD, a: fl.DD) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -368,11 +368,10 @@ def _dd_roots(O, D, C, r, sign, ok):
     if pos.any():
         i = np.flatnonzero(pos)
         dp = disc.take(i)
-        root, e_s = _dd_sqrt(fl.DD(np.where(ds[i] > 0, dp.hi, 1.0), dp.lo, dp.err))
+        s_hi, s_lo, e_s = _dd_sqrt(fl.DD(np.where(ds[i] > 0, dp.hi, 1.0), dp.lo, dp.err))
         zero = ds[i] == 0
-        root = fl.DD(np.where(zero, 0.0, root.hi), np.where(zero, 0.0, root.lo), None)
-        e_s = np.where(zero, 0.0, e_s)
-        num = fl.DD(root.hi, root.lo, e_s).times_sign(sign[ok][i]) - h.take(i)
+        root = fl.DD(np.where(zero, 0.0, s_hi), np.where(zero, 0.0, s_lo), np.where(zero, 0.0, e_s))
+        num = root.times_sign(sign[ok][i]) - h.take(i)
         tt, tl, te, good = _dd_div(num, a.take(i))
         t[i] = np.where(good, tt, np.nan)
         t_lo[i] = np.where(good, tl, np.nan)
@@ -433,8 +432,8 @@ def root_estimate_exact_disc(origins, directions, center, radius, sign):
     i = np.flatnonzero(ok)
     dq = _int_dd(disc[i])
     pos = dq.hi > 0
-    root, e_s = _dd_sqrt(fl.DD(np.where(pos, dq.hi, 1.0), dq.lo, dq.err))
-    root = fl.DD(np.where(pos, root.hi, 0.0), np.where(pos, root.lo, 0.0), np.where(pos, e_s, 0.0))
+    s_hi, s_lo, e_s = _dd_sqrt(fl.DD(np.where(pos, dq.hi, 1.0), dq.lo, dq.err))
+    root = fl.DD(np.where(pos, s_hi, 0.0), np.where(pos, s_lo, 0.0), np.where(pos, e_s, 0.0))
     num = root.times_sign(np.asarray(sign)[i]) - _int_dd(h[i])
     tt, tl, te, good = _dd_div(num, _int_dd(a[i]))
     t[i] = np.where(good, tt, np.nan)

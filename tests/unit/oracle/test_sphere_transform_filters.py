@@ -77,7 +77,8 @@ def test_dd_sqrt_and_div_bounds_hold_exactly():
     lo = hi * rng.uniform(-1, 1, size=n) * 2.0**-54
     err = np.where(np.arange(n) % 2 == 0, 0.0, hi * 2.0**-100)
     x = fl.DD(hi, lo, err)
-    s, bound = _dd_sqrt(x)
+    s_hi, s_lo, bound = _dd_sqrt(x)
+    s = fl.DD(s_hi, s_lo)
     for i in range(n):
         for xv in (_value(x, i) - q(err[i]), _value(x, i) + q(err[i])):
             lo_s, hi_s = _value(s, i) - q(bound[i]), _value(s, i) + q(bound[i])
