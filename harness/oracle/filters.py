@@ -534,6 +534,20 @@ _TINY = 2.0**-1000
 _LEAST = 2.0**-960
 
 
+def _midpoint_step(qt, up, down, s_hi, d_hi, s_lo, d_lo):
+    """One step of the rounding search: the signs (decided where ``d_*``) of ``quotient -
+    m`` at the upper and lower midpoints of the candidates ``qt`` (neighbours ``up``,
+    ``down``) give ``(next candidates, final, retry)``: final where ``qt`` is the rounding
+    (ties settled by parity: to the even neighbour), retry where the quotient is past a
+    midpoint and the candidate moved one float toward it."""
+    known = d_hi & d_lo
+    odd = (qt.view(np.int64) & 1) == 1
+    go_up = known & ((s_hi > 0) | ((s_hi == 0) & odd))
+    go_down = known & ~go_up & ((s_lo < 0) | ((s_lo == 0) & odd))
+    final = known & (s_hi <= 0) & (s_lo >= 0)  # includes the ties, settled by parity
+    return np.where(go_up, up, np.where(go_down, down, qt)), final, known & ~final
+
+
 def round_quotient(
     num: DD, den: DD, num_zero_below: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -573,17 +587,9 @@ def round_quotient(
         down = np.nextafter(qt, -np.inf)
         s_hi, d_hi = (num_t - den_t * DD(qt, (up - qt) * 0.5)).sign()
         s_lo, d_lo = (num_t - den_t * DD(qt, (down - qt) * 0.5)).sign()
-        s_hi = s_hi * sdt
-        s_lo = s_lo * sdt
-        known = d_hi & d_lo
-        odd = (qt.view(np.int64) & 1) == 1
-        go_up = known & ((s_hi > 0) | ((s_hi == 0) & odd))
-        go_down = known & ~go_up & ((s_lo < 0) | ((s_lo == 0) & odd))
-        final = known & (s_hi <= 0) & (s_lo >= 0)  # includes the ties, settled by parity
-        q[todo] = np.where(go_up, up, np.where(go_down, down, qt))
+        q[todo], final, retry = _midpoint_step(qt, up, down, s_hi * sdt, d_hi, s_lo * sdt, d_lo)
         decided[todo[final]] = True
-        retry = known & ~final  # moved one float: test the new candidate
-        todo = todo[retry]
+        todo = todo[retry]  # moved one float: test the new candidate
     return q, decided
 
 
@@ -662,16 +668,10 @@ def round_ratio(num: DD, den: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             s = expansion_sum([num.hi[todo], lo[todo], -p1, -p2, -p3, -p4])
             signs.append(exact_sign(DD(s.hi, s.lo, s.err + err[todo])))
         (s_hi, d_hi), (s_lo, d_lo) = signs
-        s_hi = s_hi * sd[todo]
-        s_lo = s_lo * sd[todo]
-        known = d_hi & d_lo
-        odd = (qt.view(np.int64) & 1) == 1
-        go_up = known & ((s_hi > 0) | ((s_hi == 0) & odd))
-        go_down = known & ~go_up & ((s_lo < 0) | ((s_lo == 0) & odd))
-        final = known & (s_hi <= 0) & (s_lo >= 0)  # includes the ties, settled by parity
-        q[todo] = np.where(go_up, up, np.where(go_down, down, qt))
+        sdt = sd[todo]
+        q[todo], final, retry = _midpoint_step(qt, up, down, s_hi * sdt, d_hi, s_lo * sdt, d_lo)
         decided[todo[final]] = True
-        todo = todo[known & ~final]
+        todo = todo[retry]
     return q, decided
 
 
