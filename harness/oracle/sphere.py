@@ -358,8 +358,11 @@ def _dd_roots(O, D, C, r, sign, ok):
     g = [dd[1] * f[2] - dd[2] * f[1], dd[2] * f[0] - dd[0] * f[2], dd[0] * f[1] - dd[1] * f[0]]
     rd = fl.DD(rr)
     disc = a * (rd * rd) - (g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
-    zero_below = fl.zero_threshold(fl.grid_exponent(o, d, c, rr), 4, 4)
-    ds, dec = disc.sign(zero_below)
+    ds, dec = disc.sign()
+    if not dec.all():  # the exact-zero certificate, on the rows the bound left
+        j = np.flatnonzero(~dec)
+        zero_below = fl.zero_threshold(fl.grid_exponent(o[j], d[j], c[j], rr[j]), 4, 4)
+        ds[j], dec[j] = disc.take(j).sign(zero_below)
     m = ok.sum()
     t = np.full(m, np.nan)
     t_lo = np.full(m, np.nan)

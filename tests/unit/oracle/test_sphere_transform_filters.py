@@ -94,7 +94,8 @@ def test_dd_sqrt_and_div_bounds_hold_exactly():
 
 
 def _sphere_rows(fam, prec, kind, variant, n=250, seed=3):
-    b = adversarial_variant(gen(fam, {}, seed, 0, n, prec), kind)
+    base = gen(fam, {}, seed, 0, n, prec)
+    b = _positive_lattice(base) if kind == "lattice" else adversarial_variant(base, kind)
     m = b.n_cases
     o, d = b.origins.reshape(m, 3), b.directions.reshape(m, 3)
     hits, c, r = sphere_hits(b, variant)
@@ -119,7 +120,7 @@ def _check_estimate(o, d, c, r, sign, t, t_lo, t_err):
 @pytest.mark.parametrize("fam", ["sphere_random", "sphere_far", "sphere_tangent"])
 def test_root_position_is_exact_and_its_estimates_hold(pname, fam):
     prec = _PRECISIONS[pname]
-    for kind in ("plain", "huge", "tiny"):
+    for kind in ("plain", "lattice", "huge", "tiny"):
         for variant in ("v4", "v3"):
             o, d, c, r, sign, (off, lo, hi) = _sphere_rows(fam, prec, kind, variant)
             if not sign.size:
