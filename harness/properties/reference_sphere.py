@@ -3,11 +3,15 @@
 Both check :func:`robustray.shapes.sphere.intersect_sphere` in its two faithful variants,
 ``"v4"`` (pbrt-v4, Interval) and ``"v3"`` (pbrt-v3, EFloat), on the sphere families
 (``sphere_random``, ``sphere_far``, ``sphere_tangent``), in both precisions, and decide every
-claim exactly (``gmpy2.mpq``; roots by exact comparisons of squares, as in
-``tests/properties/test_sphere_vs_oracle.py``). A sphere centred at c (the scene's vertex 0)
-is intersected through ``object_from_world = translate(-c)``, whose matrix is exact, so the
-exact object-space ray is ``(o - c, d)`` and the exact answers are those of
-:func:`harness.oracle.ray_sphere`.
+claim exactly: a certified double-double filter first (:func:`harness.oracle.root_position`
+for the roots, :func:`_p_error_filter` for the boxes), the exact tier (``gmpy2.mpq`` and
+integers; roots by exact comparisons of squares, as in
+``tests/properties/test_sphere_vs_oracle.py``) on what it leaves, the fraction recorded as
+``oracle.filter_failed``. A sphere centred at c (the scene's vertex 0) is intersected
+through ``object_from_world = translate(-c)``, whose matrix is exact, so the exact
+object-space ray is ``(o - c, d)`` and the exact answers are those of
+:func:`harness.oracle.ray_sphere`; a whole batch goes through one call with a row-wise
+transform (one such matrix per ray).
 
 pbrt-v3's t interval is not an enclosure (pbrt-v3#44: its double discriminant ignores the
 coefficients' error; docs/findings.md, "Ray/sphere"), so the faithful ``sphere.t_bound``

@@ -211,3 +211,47 @@ def test_random_transform_is_affine_and_invertible():
     otw = random_transform(rng, FLOAT64)
     assert np.array_equal(otw.m[3], [0, 0, 0, 1])
     assert np.allclose(otw.m @ otw.m_inv, np.eye(4), atol=1e-6 * np.abs(otw.m).max())
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=str)
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_row_wise_transform_is_one_call_per_ray(prec, variant):
+    """A row-wise object_from_world gives every field bit for bit as one call per ray with
+    that ray's transform (random transforms, partial spheres, misses and hits alike)."""
+    from robustray import Transform, rotate, scale
+
+    rng = np.random.default_rng(7)
+    n = 12
+    # Placed, turned and scaled spheres (well conditioned: the rays below mostly hit).
+    ts = [
+        translate((rng.normal(size=3) * 100).astype(prec.dtype))
+        @ rotate(float(rng.uniform(-180, 180)), rng.normal(size=3).astype(prec.dtype))
+        @ scale(rng.uniform(0.5, 2, 3).astype(prec.dtype))
+        for _ in range(n)
+    ]
+    rows = Transform(np.stack([t.m for t in ts]), np.stack([t.m_inv for t in ts]), prec=prec)
+    r = np.abs(rng.normal(size=n)).astype(prec.dtype) + prec.type(0.5)
+    # Rays aimed at each sphere in its object space, carried to world space.
+    o_obj = np.stack([rng.normal(size=n) * 0.3, rng.normal(size=n) * 0.3, -5 * r], axis=1)
+    d_obj = np.stack([rng.normal(size=n) * 0.05, rng.normal(size=n) * 0.05, np.ones(n)], axis=1)
+    o = rows.inverse().apply_point(o_obj.astype(prec.dtype))
+    d = rows.inverse().apply_vector(d_obj.astype(prec.dtype))
+    tmax = np.full(n, np.inf, prec.dtype)
+    kw = dict(z_min=-r * prec.type(0.5), phi_max=270.0, variant=variant, prec=prec)
+    together = intersect_sphere(o, d, tmax, r, object_from_world=rows, **kw)
+    for k, t in enumerate(ts):
+        one = {"z_min": kw["z_min"][k : k + 1]}
+        alone = intersect_sphere(
+            o[k : k + 1],
+            d[k : k + 1],
+            tmax[k : k + 1],
+            r[k : k + 1],
+            object_from_world=t,
+            **{**kw, **one},
+        )
+        for f in ("hit", "t", "t_low", "t_high", "t_offset", "root", "p", "p_error", "normal"):
+            a, b = getattr(together, f)[k : k + 1], getattr(alone, f)
+            assert a.dtype == b.dtype and a.tobytes() == b.tobytes(), (f, k)
+    assert together.hit.sum() >= n // 2
+    with pytest.raises(InvalidArgument, match="one matrix per ray"):
+        intersect_sphere(o[:3], d[:3], tmax[:3], r[:3], object_from_world=rows, prec=prec)
