@@ -15,7 +15,10 @@ from robustray import (
     InvalidArgument,
     PrecisionMismatch,
     SphereHits,
+    Transform,
     intersect_sphere,
+    rotate,
+    scale,
     translate,
 )
 from tests.properties.test_sphere_vs_oracle import (
@@ -217,9 +220,7 @@ def test_random_transform_is_affine_and_invertible():
 @pytest.mark.parametrize("variant", VARIANTS)
 def test_row_wise_transform_is_one_call_per_ray(prec, variant):
     """A row-wise object_from_world gives every field bit for bit as one call per ray with
-    that ray's transform (random transforms, partial spheres, misses and hits alike)."""
-    from robustray import Transform, rotate, scale
-
+    that ray's transform (placed, turned and scaled spheres, partial, hit and missed)."""
     rng = np.random.default_rng(7)
     n = 12
     # Placed, turned and scaled spheres (well conditioned: the rays below mostly hit).
