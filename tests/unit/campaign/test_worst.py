@@ -8,6 +8,7 @@ forms side by side with the rays the target received.
 
 from __future__ import annotations
 
+import copy
 import json
 from html.parser import HTMLParser
 from pathlib import Path
@@ -30,6 +31,8 @@ SCHEMA = json.loads((ROOT / "harness" / "schemas" / "summary.schema.json").read_
 PLUGIN = str(Path(__file__).with_name("worst_plugin.py"))
 
 
+# measure=False: these tests read verdicts and records, not the throughput (its measurement
+# is tested in tests/hostile/test_hostile_processes.py and drawn in tests/unit/reports).
 def _quiet(msg):
     pass
 
@@ -61,7 +64,7 @@ def _toy_spec(toys: str) -> CampaignSpec:
 @pytest.fixture(scope="module")
 def toy_run(toys, tmp_path_factory):
     root = tmp_path_factory.mktemp("worst") / "toys"
-    return run_campaign(_toy_spec(toys), root, log=_quiet)
+    return run_campaign(_toy_spec(toys), root, log=_quiet, measure=False)
 
 
 def test_worst_is_chosen_over_every_batch_and_keeps_its_score(toy_run):
@@ -120,6 +123,19 @@ def test_closing_table_lists_first_and_worst(toy_run):
     assert "worst score" in text.splitlines()[0]
 
 
+def test_closing_text_says_why_a_row_errored(toy_run):
+    data = copy.deepcopy(toy_run.summary)
+    row = next(r for r in data["properties"] if r["id"] == "toy.flat")
+    row.update(status="error", reason="ValueError: planted: the check raised")
+    text = closing_text(Summary.from_json(data), toy_run.root)
+    assert "errors (the property did not run to completion):" in text
+    section = text.split("errors (the property did not run to completion):\n", 1)[1]
+    line = section.split("\n\n", 1)[0]
+    assert line.startswith("  toy.flat on ")
+    assert line.endswith(": ValueError: planted: the check raised")
+    assert "errors (" not in closing_text(Summary.from_json(toy_run.summary), toy_run.root)
+
+
 def test_both_forms_replay_and_a_resume_shrinks_nothing_again(toy_run, toys):
     root = toy_run.root
     rel = _rows(toy_run.summary)[("toy.poisoned", "toy:ok")]["worst"]["counterexample"]
@@ -143,6 +159,7 @@ def test_both_forms_replay_and_a_resume_shrinks_nothing_again(toy_run, toys):
         _toy_spec(toys),
         root,
         log=logs.append,
+        measure=False,
     )
     assert again.resumed and not any("shrinking" in m for m in logs)
     assert {p.name: p.stat().st_mtime_ns for p in (root / "counterexamples").iterdir()} == stamps
@@ -165,7 +182,7 @@ def behind(tmp_path_factory):
         workers=2,
         shrink_time=30.0,
     )
-    run = run_campaign(spec, root, log=_quiet)
+    run = run_campaign(spec, root, log=_quiet, measure=False)
     render(root)
     return run
 
