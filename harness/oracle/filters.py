@@ -79,11 +79,15 @@ __all__ = [
     "dot3",
     "exact",
     "exact_forced",
+    "exact_sign",
+    "expansion_sum",
     "force_exact",
     "grid_exponent",
     "mul",
     "resolve_force",
     "round_quotient",
+    "round_ratio",
+    "rounded_ratio",
     "safe_degree",
     "safe_rows",
     "sign",
@@ -530,6 +534,20 @@ _TINY = 2.0**-1000
 _LEAST = 2.0**-960
 
 
+def _midpoint_step(qt, up, down, s_hi, d_hi, s_lo, d_lo):
+    """One step of the rounding search: the signs (decided where ``d_*``) of ``quotient -
+    m`` at the upper and lower midpoints of the candidates ``qt`` (neighbours ``up``,
+    ``down``) give ``(next candidates, final, retry)``: final where ``qt`` is the rounding
+    (ties settled by parity: to the even neighbour), retry where the quotient is past a
+    midpoint and the candidate moved one float toward it."""
+    known = d_hi & d_lo
+    odd = (qt.view(np.int64) & 1) == 1
+    go_up = known & ((s_hi > 0) | ((s_hi == 0) & odd))
+    go_down = known & ~go_up & ((s_lo < 0) | ((s_lo == 0) & odd))
+    final = known & (s_hi <= 0) & (s_lo >= 0)  # includes the ties, settled by parity
+    return np.where(go_up, up, np.where(go_down, down, qt)), final, known & ~final
+
+
 def round_quotient(
     num: DD, den: DD, num_zero_below: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -569,15 +587,101 @@ def round_quotient(
         down = np.nextafter(qt, -np.inf)
         s_hi, d_hi = (num_t - den_t * DD(qt, (up - qt) * 0.5)).sign()
         s_lo, d_lo = (num_t - den_t * DD(qt, (down - qt) * 0.5)).sign()
-        s_hi = s_hi * sdt
-        s_lo = s_lo * sdt
-        known = d_hi & d_lo
-        odd = (qt.view(np.int64) & 1) == 1
-        go_up = known & ((s_hi > 0) | ((s_hi == 0) & odd))
-        go_down = known & ~go_up & ((s_lo < 0) | ((s_lo == 0) & odd))
-        final = known & (s_hi <= 0) & (s_lo >= 0)  # includes the ties, settled by parity
-        q[todo] = np.where(go_up, up, np.where(go_down, down, qt))
+        q[todo], final, retry = _midpoint_step(qt, up, down, s_hi * sdt, d_hi, s_lo * sdt, d_lo)
         decided[todo[final]] = True
-        retry = known & ~final  # moved one float: test the new candidate
+        todo = todo[retry]  # moved one float: test the new candidate
+    return q, decided
+
+
+# ---------------------------------------------------------------------------------------------
+# Exact sums of many terms.
+
+
+def expansion_sum(terms: list[np.ndarray], passes: int | None = None) -> DD:
+    """The exact sum ``X`` of two or more float64 arrays as a
+    :class:`DD` ``(S, L, err)`` with ``|S + L - X| <= err``, however
+    much the terms cancel.
+
+    Passes of the cascade ``(t_i, t_(i-1)) = two_sum(t_(i-1), t_i)`` (Ogita, Rump and
+    Oishi, "Accurate sum and dot product", SIAM J. Sci. Comput. 26 (2005), Algorithm 4.1,
+    VecSum) keep the exact sum of the terms (every two_sum is exact: no overflow on the
+    admitted inputs) and push it into the last ones; ``S`` and ``L`` are the last two terms
+    (the last two_sum made them, so ``S`` is the float nearest to ``S + L``) and ``err`` the
+    sum of the other terms' magnitudes, inflated by ``1 + 2^-40`` for its own roundings
+    (fewer than 2^10 of them, each a factor ``1 - u`` at worst;
+    :meth:`DD.sign`'s floor absorbs underflow). ``passes`` (as many
+    as terms by default) only sets how small ``err`` gets.
+    """
+    t = [np.asarray(x, dtype=np.float64) for x in terms]
+    for _ in range(len(t) if passes is None else passes):
+        for i in range(1, len(t)):
+            t[i], t[i - 1] = two_sum(t[i - 1], t[i])
+    err = np.zeros_like(t[0])
+    for x in t[:-2]:
+        err = err + np.abs(x)
+    return DD(t[-1], t[-2], err * (1.0 + 2.0**-40))
+
+
+def exact_sign(x: DD) -> tuple[np.ndarray, np.ndarray]:
+    """:meth:`DD.sign`, also decided where the bound is 0: the value
+    is then exactly ``hi + lo`` and ``hi``, the float nearest to it, has its sign."""
+    s, d = x.sign()
+    return s, d if x.err is None else d | (x.err == 0)
+
+
+def round_ratio(num: DD, den: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(q, decided)``: the float64 nearest to ``num / den`` (ties to even) where decided,
+    for a float64 divisor; unlike :func:`round_quotient` it settles exact ties.
+
+    The test of :func:`round_quotient` (the sign of ``num - m den`` at the midpoints ``m``
+    around a candidate) is evaluated exactly: ``m den`` is the four parts of
+    :func:`two_prod` of ``den`` with the candidate and with the half spacing (a power of two),
+    so ``num - m den`` is the exact sum of six floats (:func:`expansion_sum`), and its sign is
+    certain where :func:`exact_sign` says so with ``num``'s own bound added. A sign of 0 is a
+    tie, settled by parity. Undecided: a sign left uncertain, ``den`` zero or beyond
+    ``[2^-900, 2^900]``, ``|num.hi|`` or ``|q|`` beyond ``[2^-900, 2^900]`` (the products
+    stay normal and their :func:`two_prod` exact).
+    """
+    n = np.shape(num.hi)[0]
+    lo = np.zeros(n) if num.lo is None else num.lo
+    err = np.zeros(n) if num.err is None else num.err
+    with np.errstate(all="ignore"):
+        q = num.hi / den
+        box = 2.0**-900, 2.0**900
+        ok = np.ones(n, dtype=bool)
+        for v in (den, num.hi, q):
+            ok &= (np.abs(v) >= box[0]) & (np.abs(v) <= box[1])
+    q = np.where(ok, q, 1.0)
+    decided = np.zeros(n, dtype=bool)
+    sd = np.sign(den)
+    todo = np.flatnonzero(ok)
+    for _ in range(3):
+        if not todo.size:
+            break
+        qt, dt = q[todo], den[todo]
+        up = np.nextafter(qt, np.inf)
+        down = np.nextafter(qt, -np.inf)
+        p1, p2 = two_prod(dt, qt)
+        signs = []
+        for h in ((up - qt) * 0.5, (down - qt) * 0.5):
+            p3, p4 = two_prod(dt, h)
+            s = expansion_sum([num.hi[todo], lo[todo], -p1, -p2, -p3, -p4])
+            signs.append(exact_sign(DD(s.hi, s.lo, s.err + err[todo])))
+        (s_hi, d_hi), (s_lo, d_lo) = signs
+        sdt = sd[todo]
+        q[todo], final, retry = _midpoint_step(qt, up, down, s_hi * sdt, d_hi, s_lo * sdt, d_lo)
+        decided[todo[final]] = True
         todo = todo[retry]
+    return q, decided
+
+
+def rounded_ratio(num: DD, den: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`round_quotient` of ``num / den`` for a float64 divisor, then
+    :func:`round_ratio` (which settles ties, at a higher cost) on the rows it left."""
+    q, decided = round_quotient(num, DD(den))
+    rest = np.flatnonzero(~decided)
+    if rest.size:
+        q2, d2 = round_ratio(num.take(rest), den[rest])
+        q[rest] = np.where(d2, q2, q[rest])
+        decided[rest] = d2
     return q, decided
