@@ -54,28 +54,85 @@ class BoxResult(FilterStatsMixin):
     _inputs: tuple[Any, ...] = field(repr=False)
     _cache: dict[str, Any] = field(default_factory=dict, repr=False)
 
-    def _exact(self):
+    def _exact(self, rows: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """The exact entry and exit values, computed for ``rows`` (every row when None) and
+        cached: rows computed once are not computed again."""
+        n = self.hit.size
         if "values" not in self._cache:
-            O, D, T, lo, hi = self._inputs
-            n = self.hit.size
-            vals = {
+            self._cache["values"] = {
                 k: np.full(n, None, dtype=object)
                 for k in ("t_enter", "t_exit", "slab_enter", "slab_exit")
             }
-            for i in np.flatnonzero(~self.nonfinite & ~self.empty_box).tolist():
-                L, R, _inside = _slabs_exact(O[i], D[i], lo[i], hi[i])
-                vals["slab_enter"][i] = L
-                vals["slab_exit"][i] = R
-                if self.hit[i]:
-                    vals["t_enter"][i] = max(mpq(0), L) if L is not None else mpq(0)
-                    cands = [
-                        x
-                        for x in (R, None if np.isinf(T[i]) else mpq(float(T[i])))
-                        if x is not None
-                    ]
-                    vals["t_exit"][i] = min(cands) if cands else None
-            self._cache["values"] = vals
-        return self._cache["values"]
+            self._cache["done"] = self.nonfinite | self.empty_box
+        vals, done = self._cache["values"], self._cache["done"]
+        want = np.zeros(n, dtype=bool)
+        if rows is None:
+            want[:] = True
+        else:
+            want[rows] = True
+        O, D, T, lo, hi = self._inputs
+        for i in np.flatnonzero(want & ~done).tolist():
+            L, R, _inside = _slabs_exact(O[i], D[i], lo[i], hi[i])
+            vals["slab_enter"][i] = L
+            vals["slab_exit"][i] = R
+            if self.hit[i]:
+                vals["t_enter"][i] = max(mpq(0), L) if L is not None else mpq(0)
+                cands = [
+                    x for x in (R, None if np.isinf(T[i]) else mpq(float(T[i]))) if x is not None
+                ]
+                vals["t_exit"][i] = min(cands) if cands else None
+            done[i] = True
+        return vals
+
+    def entry_exit_at(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Exact ``t_enter`` and ``t_exit`` of the given rows only (object arrays as the
+        properties give them), without the exact arithmetic of every other row."""
+        vals = self._exact(rows)
+        return vals["t_enter"][rows], vals["t_exit"][rows]
+
+    def readings(
+        self, t0: np.ndarray, t1: np.ndarray, rows: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """A kernel's entry and exit ``t0``, ``t1`` ((N,) floats) against the exact ones, on
+        the hit ``rows`` (an (N,) bool mask): ``(|t0 - t_enter| / t_enter, t1 / t_exit,
+        t_exit / t1, exact_tier)``, (N,) each, every quotient of exact values rounded once to
+        float64 (0 for a zero numerator, inf for a nonzero one over 0 or past the float64
+        range; NaN outside ``rows``, where t0 or t1 is not finite, and where ``t_exit`` is
+        None), and where the exact tier computed them.
+
+        Error bound
+        -----------
+        The filter (:func:`_readings_filter`) picks the axes of ``t_enter`` and ``t_exit``
+        (or tmax) by certified comparisons of slab distances and writes each quotient as
+        one of polynomials of degree <= 2 in the inputs, rounded by
+        :func:`~harness.oracle.filters.round_quotient`; what it cannot certify, and every
+        row when the exact tier is forced, is computed in ``mpq``.
+        """
+        n = self.hit.size
+        out = [np.full(n, np.nan) for _ in range(3)]
+        exact_tier = np.zeros(n, dtype=bool)
+        rest = np.flatnonzero(rows & self.hit)
+        t0w, t1w = (np.asarray(x, dtype=np.float64).reshape(n) for x in (t0, t1))
+        if rest.size and not self.forced_exact:
+            O, D, T, lo, hi = (x[rest] for x in self._inputs)
+            dec, r0, r1, r2 = _readings_filter(
+                O, D, T, lo, hi, t0w[rest], t1w[rest], float32=self.precision.name == "float32"
+            )
+            for o_, r in zip(out, (r0, r1, r2), strict=True):
+                o_[rest[dec]] = r[dec]
+            rest = rest[~dec]
+        exact_tier[rest] = True
+        if rest.size:
+            vals = self._exact(rest)
+            for i in rest.tolist():
+                enter, leave = vals["t_enter"][i], vals["t_exit"][i]
+                a, b = t0w[i], t1w[i]
+                if np.isfinite(a):
+                    out[0][i] = _quotient(abs(mpq(a) - enter), enter)
+                if np.isfinite(b) and leave is not None:
+                    out[1][i] = _quotient(mpq(b), leave)
+                    out[2][i] = _quotient(leave, mpq(b))
+        return out[0], out[1], out[2], exact_tier
 
     @property
     def t_enter(self) -> np.ndarray:
@@ -164,16 +221,20 @@ def ray_box(
 
     Error bound
     -----------
-    The filter evaluates each slab distance ``t = (p - o) / d`` in float64 with
-    ``|t^ - t| <= u |t^| + u |p - o|^ / |d|`` (two roundings, u = 2^-53, running bound of
-    :mod:`harness.oracle.filters`) and decides every comparison needed (each ``L`` candidate
-    against each ``R`` candidate, against tmax and 0) from the sign of a filtered difference;
-    an undecided comparison (in particular every exact touch, where the difference is 0)
-    sends the case to exact ``mpq`` arithmetic. Assumptions: round to nearest; no underflow
-    or overflow, guaranteed by the filter's safe input range [2^-150, 2^200] (quotients then
-    stay within [2^-402, 2^351]). Source: the slab method of pbrt 3e section 3.9.1 /
-    pbrt 4e section 6.8.7 evaluated exactly; filter after Shewchuk (1997, "Adaptive
-    Precision Floating-Point Arithmetic and Fast Robust Geometric Predicates") and CGAL's
+    The filter compares slab distances without dividing: ``a_i / d_i <= b_j / d_j`` is the
+    sign of ``b_j d_i - a_i d_j`` times that of ``d_i d_j``, and ``a_i / d_i <= tmax`` that
+    of ``tmax d_i - a_i`` times that of ``d_i``, where the numerators ``a_i = p_i - o_i`` are
+    exact double-doubles (:func:`~harness.oracle.filters.two_sum`); each sign is decided by
+    :meth:`~harness.oracle.filters.DD.sign` (error of order ``u^2`` relative, u = 2^-53),
+    and an exact touch, where the difference is exactly 0, by the inputs' grid
+    (:func:`~harness.oracle.filters.zero_threshold`: a nonzero value of these degree-2
+    polynomials is at least a power of two set by the inputs' lowest bits). ``0 <= b_j /
+    d_j`` is the exact sign of the float ``b_j`` times that of ``d_j``. An undecided
+    comparison sends the case to exact ``mpq`` arithmetic. Assumptions: round to nearest;
+    inputs in the range of :func:`~harness.oracle.filters.safe_degree` for degree 2 (no
+    underflow or overflow). Source: the slab method of pbrt 3e section 3.9.1 / pbrt 4e
+    section 6.8.7 evaluated exactly; filter after Shewchuk (1997, "Adaptive Precision
+    Floating-Point Arithmetic and Fast Robust Geometric Predicates") and CGAL's
     ``Filtered_predicate``.
     """
     force_exact = fl.resolve_force(force_exact)
@@ -195,9 +256,12 @@ def ray_box(
     todo = ~by_filter
     if not force_exact:
         t_fin = np.where(np.isfinite(T), T, 0.0)
-        cand = np.flatnonzero(todo & fl.safe_rows(allv, t_fin, float32=prep.prec.name == "float32"))
+        is32 = prep.prec.name == "float32"
+        cand = np.flatnonzero(todo & fl.safe_degree(allv, t_fin, degree=2, float32=is32))
         if cand.size:
-            ok, h, tc = _filter(O[cand], D[cand], T[cand], lo[cand], hi[cand])
+            g = fl.grid_exponent(allv[cand], t_fin[cand])
+            zero2, zero12 = fl.zero_threshold(g, 2, 2), fl.zero_threshold(g, 1, 2)
+            ok, h, tc = _filter(O[cand], D[cand], T[cand], lo[cand], hi[cand], zero2, zero12)
             got = cand[ok]
             hit[got] = h[ok]
             touch[got] = tc[ok]
@@ -218,58 +282,211 @@ def ray_box(
     )
 
 
-def _filter(O, D, T, lo, hi):
-    """Filter decisions: (decided, hit, touch) for safe rows."""
+def _quotient(num, den) -> float:
+    """float64 of the exact quotient ``num / den`` rounded once: 0 for num = 0 (also over 0),
+    inf for a nonzero num over 0 or a quotient past the float64 range."""
+    if num == 0:
+        return 0.0
+    if den == 0:
+        return np.inf
+    try:
+        return float(num / den)
+    except OverflowError:
+        return np.inf
+
+
+def _slab_parts(O, D, lo, hi):
+    """Per axis, the numerators of the near and far slab distances ``(p - o) / d``: exact
+    double-doubles (:func:`~harness.oracle.filters.two_sum`), (m, 3) leading and low parts,
+    as ``((near_hi, near_lo), (far_hi, far_lo))``. The near plane is ``pmin`` for ``d >= 0``,
+    ``pmax`` for ``d < 0``."""
+    neg = D < 0
+    near = fl.two_sum(np.where(neg, hi, lo), -O)
+    far = fl.two_sum(np.where(neg, lo, hi), -O)
+    return near, far
+
+
+def _column(parts, k):
+    """Axis ``k`` ((m,) int per row, or an int) of (m, 3) double-double parts, as a DD."""
+    hi, lo = parts
+    if isinstance(k, int):
+        return fl.DD(hi[:, k], lo[:, k])
+    sel = k[:, None]
+    return fl.DD(
+        np.take_along_axis(hi, sel, axis=1)[:, 0], np.take_along_axis(lo, sel, axis=1)[:, 0]
+    )
+
+
+def _quotient_order(x, dx, y, dy, zero):
+    """Certified sign of ``y / dy - x / dx`` for exact double-double numerators and nonzero
+    float64 divisors: the sign of ``y dx - x dy`` times those of ``dx`` and ``dy``. The
+    four products of parts are exact (:func:`~harness.oracle.filters.two_prod`: degree 2 in
+    the inputs) and summed by :func:`~harness.oracle.filters.exact_sum`, so equal quotients
+    (a ray through an edge or a corner) give a value the grid threshold ``zero`` certifies
+    as 0 (:meth:`~harness.oracle.filters.DD.sign`). Returns (sign, decided)."""
+    s, dec = _exact_sum_of_products((y, dx), (x, -dy)).sign(zero)
+    return s * np.sign(dx).astype(np.int8) * np.sign(dy).astype(np.int8), dec
+
+
+def _exact_sum_of_products(*pairs):
+    """``sum x_i f_i`` for exact DDs ``x_i`` (low parts present) and float64 ``f_i``, as
+    :func:`~harness.oracle.filters.exact_sum` of the exact products of the parts."""
+    terms = []
+    for x, f in pairs:
+        terms += [*fl.two_prod(x.hi, f), *fl.two_prod(x.lo, f)]
+    return fl.exact_sum(*terms)
+
+
+def _filter(O, D, T, lo, hi, zero2, zero12):
+    """Filter decisions: (decided, hit, touch) for rows in the range of
+    :func:`~harness.oracle.filters.safe_degree` (degree 2).
+
+    Every comparison of a slab entry ``a_i / d_i`` with an exit ``b_j / d_j`` is the sign of
+    ``b_j d_i - a_i d_j`` (times the signs of ``d_i d_j``), with tmax the sign of
+    ``T d_i - a_i``, with 0 the exact sign of ``b_j`` (a float difference has the sign of
+    the exact one); ``zero2`` and ``zero12`` are the zero thresholds of those degrees."""
     m = O.shape[0]
-    ok = np.ones(m, dtype=bool)
     par = D == 0
-    closed_par = ((lo <= O) & (O <= hi)) | ~par
-    open_par = ((lo < O) & (O < hi)) | ~par
-    closed = closed_par.all(axis=1)
-    opened = open_par.all(axis=1)
+    closed = (((lo <= O) & (O <= hi)) | ~par).all(axis=1)
+    opened = (((lo < O) & (O < hi)) | ~par).all(axis=1)
     finite_t = np.isfinite(T)
-    safe_d = np.where(par, 1.0, D)
-    near, far = [], []
+    t_val = np.where(finite_t, T, 0.0)
+    sd = np.sign(D).astype(np.int8)
+    near, far = _slab_parts(O, D, lo, hi)
+    le_all = np.ones(m, dtype=bool)  # L <= R, L <= T and 0 <= R (closed)
+    lt_all = np.ones(m, dtype=bool)  # the strict versions (open)
+    decided = np.ones(m, dtype=bool)
+
+    def record(s, dec, active):  # s: sign of (y - x) for the comparison x <= y
+        known = active & dec
+        le_all[known & (s < 0)] = False
+        lt_all[known & (s <= 0)] = False
+        decided[active & ~dec] = False
+
     with np.errstate(all="ignore"):
-        for k in range(3):
-            a = fl.div_exact(fl.sub(fl.exact(lo[:, k]), fl.exact(O[:, k])), safe_d[:, k])
-            b = fl.div_exact(fl.sub(fl.exact(hi[:, k]), fl.exact(O[:, k])), safe_d[:, k])
-            neg = D[:, k] < 0
-            near.append((np.where(neg, b[0], a[0]), np.where(neg, b[1], a[1])))
-            far.append((np.where(neg, a[0], b[0]), np.where(neg, a[1], b[1])))
-        # For each needed comparison x <= y (or x < y): sign of the filtered y - x.
-        # "known_lt" = certainly x < y, "known_gt" = certainly x > y.
-        le_all = np.ones(m, dtype=bool)  # L <= R and L <= T and 0 <= R  (closed)
-        lt_all = np.ones(m, dtype=bool)  # strict versions (open)
-        decided = np.ones(m, dtype=bool)
-
-        def compare(x, y, active):
-            diff = fl.sub(y, x)
-            dec = fl.decided(diff)
-            s = fl.sign(diff)
-            return (
-                active & dec & (s < 0),
-                active & dec & (s > 0),
-                active & ~dec,
-                active & dec & (s == 0),
-            )
-
-        pairs: list[tuple[fl.Value, fl.Value, np.ndarray]] = []
-        zero = (np.zeros(m), None)
-        t_val = (np.where(finite_t, T, 0.0), None)
         for i in range(3):
+            a_i = _column(near, i)
             for j in range(3):
-                pairs.append((near[i], far[j], ~par[:, i] & ~par[:, j]))
-            pairs.append((near[i], t_val, ~par[:, i] & finite_t))
-            pairs.append((zero, far[i], ~par[:, i]))
-        for x, y, active in pairs:
-            gt, lt, und, eq = compare(x, y, active)
-            le_all &= ~gt
-            lt_all &= ~gt & ~eq
-            decided &= ~und
+                s, dec = _quotient_order(a_i, D[:, i], _column(far, j), D[:, j], zero2)
+                record(s, dec, ~par[:, i] & ~par[:, j])
+            s, dec = fl.exact_sum(*fl.two_prod(t_val, D[:, i]), -a_i.hi, -a_i.lo).sign(zero12)
+            record(s * sd[:, i], dec, ~par[:, i] & finite_t)
+            record(np.sign(far[0][:, i]).astype(np.int8) * sd[:, i], True, ~par[:, i])
     seg = T >= 0
     hit = seg & closed & le_all
     inner = seg & opened & lt_all
     # An undecided comparison matters only if no decided one already rules out the hit.
     ok = decided | ~(seg & closed & le_all)
     return ok, hit, hit & ~inner
+
+
+#: Quotients of two float64 with a result in [2^-1022, 2^1000] are correctly rounded and
+#: normal (IEEE 754 division); outside, the exact tier reads them.
+_NORMAL_QUOTIENT = (2.0**-1022, 2.0**1000)
+
+
+def _float_quotient(x, y):
+    """(fl(x / y), decided) for floats x, y: exact_quotient's rules for 0, and the IEEE
+    quotient (correctly rounded) where it is normal and far from overflow."""
+    with np.errstate(all="ignore"):
+        q = x / y
+    mag = np.abs(q)
+    normal = (mag >= _NORMAL_QUOTIENT[0]) & (mag <= _NORMAL_QUOTIENT[1])
+    zero_num = x == 0
+    q = np.where(zero_num, 0.0, np.where(y == 0, np.inf, q))
+    return q, zero_num | (y == 0) | normal
+
+
+def _dd_quotient(num, den, zero):
+    """(num / den rounded once, decided) for double-doubles: exact_quotient's rules for a
+    certified zero numerator or denominator, :func:`~harness.oracle.filters.round_quotient`
+    otherwise."""
+    sn, dn = num.sign(zero)
+    sd, dd = den.sign(zero)
+    q, dq = fl.round_quotient(num, den, zero)
+    zero_num = dn & (sn == 0)
+    zero_den = dd & (sd == 0) & dn & (sn != 0)
+    q = np.where(zero_num, 0.0, np.where(zero_den, np.inf, q))
+    return q, zero_num | zero_den | (dq & dn & dd)
+
+
+def _readings_filter(O, D, T, lo, hi, t0, t1, *, float32):
+    """The filtered tier of :meth:`BoxResult.readings` on m hit rows: (decided, enter
+    relative error, t1 / t_exit, t_exit / t1), (m,) each.
+
+    ``t_enter = max(0, a_k / d_k)`` for the axis k of the largest slab entry and ``t_exit``
+    the smaller of tmax and ``b_j / d_j`` for the axis j of the smallest exit; the float64
+    quotients propose k and j and :func:`_quotient_order` certifies them (ties are harmless:
+    equal quotients give equal readings). Then ``|t0 - t_enter| / t_enter = |t0 d_k - a_k| /
+    |a_k|``, ``t1 / t_exit = t1 d_j / b_j`` (or ``t1 / T``) and its inverse, each a quotient
+    of exact double-doubles (or floats) of degree <= 2, rounded once. Undecided: an order or
+    a rounding not certified, or inputs outside :func:`~harness.oracle.filters.safe_degree`
+    (degree 2)."""
+    m = O.shape[0]
+    r = [np.full(m, np.nan) for _ in range(3)]
+    decided = np.zeros(m, dtype=bool)
+    finite_t = np.isfinite(T)
+    t_val = np.where(finite_t, T, 0.0)
+    f0, f1 = np.isfinite(t0), np.isfinite(t1)
+    t0v, t1v = np.where(f0, t0, 0.0), np.where(f1, t1, 0.0)
+    ok = fl.safe_degree(O, D, lo, hi, t_val, t0v, t1v, degree=2, float32=float32)
+    idx = np.flatnonzero(ok)
+    if not idx.size:
+        return decided, *r
+    O, D, lo, hi, t_val, finite_t, t0v, t1v, f0, f1 = (
+        x[idx] for x in (O, D, lo, hi, t_val, finite_t, t0v, t1v, f0, f1)
+    )
+    k = idx.size
+    known = np.ones(k, dtype=bool)
+    g = fl.grid_exponent(O, D, lo, hi, t_val, t0v, t1v)
+    zero2, zero12 = fl.zero_threshold(g, 2, 2), fl.zero_threshold(g, 1, 2)
+    par = D == 0
+    moving = ~par.all(axis=1)
+    near, far = _slab_parts(O, D, lo, hi)
+    safe_d = np.where(par, 1.0, D)
+    with np.errstate(all="ignore"):
+        kin = np.argmax(np.where(par, -np.inf, near[0] / safe_d), axis=1)
+        kout = np.argmin(np.where(par, np.inf, far[0] / safe_d), axis=1)
+        a, b = _column(near, kin), _column(far, kout)
+        d_in = np.take_along_axis(safe_d, kin[:, None], axis=1)[:, 0]
+        d_out = np.take_along_axis(safe_d, kout[:, None], axis=1)[:, 0]
+        for j in range(3):
+            active_in = moving & ~par[:, j] & (kin != j)
+            active_out = moving & ~par[:, j] & (kout != j)
+            s, dec = _quotient_order(_column(near, j), safe_d[:, j], a, d_in, zero2)
+            known &= ~active_in | (dec & (s >= 0))  # a_k / d_k is the largest entry
+            s, dec = _quotient_order(b, d_out, _column(far, j), safe_d[:, j], zero2)
+            known &= ~active_out | (dec & (s >= 0))  # b_j / d_j is the smallest exit
+        enter_pos = moving & (np.sign(a.hi) * np.sign(d_in) > 0)
+        # tmax is the exit where it is finite and not above R: sign of (b - T d) / d.
+        s, dec = fl.exact_sum(b.hi, b.lo, *fl.two_prod(-t_val, d_out)).sign(zero12)
+        known &= ~(moving & finite_t) | dec
+        exit_t = finite_t & (~moving | (s * np.sign(d_out) >= 0))
+        exit_r = moving & ~exit_t
+        has_exit = exit_t | exit_r
+        # |t0 - t_enter| / t_enter
+        # t0 d - a cancels in its leading parts: summed exactly (exact_sum), not as DDs
+        num0 = fl.exact_sum(*fl.two_prod(t0v, d_in), -a.hi, -a.lo)
+        s0, dnum0 = num0.sign(zero12)
+        q0, d0 = _dd_quotient(
+            num0.times_sign(s0), a.times_sign(np.sign(a.hi).astype(np.int8)), zero12
+        )
+        d0 &= dnum0
+        q0 = np.where(enter_pos, q0, np.where(t0v == 0, 0.0, np.inf))
+        known &= ~(f0 & enter_pos) | d0
+        # t1 / t_exit and t_exit / t1: by tmax, floats; by the slab, t1 d_j / b_j
+        t1d = fl.DD(t1v) * d_out
+        q1r, d1r = _dd_quotient(t1d, b, zero2)
+        q2r, d2r = _dd_quotient(b, t1d, zero2)
+        q1t, d1t = _float_quotient(t1v, t_val)
+        q2t, d2t = _float_quotient(t_val, t1v)
+        q1 = np.where(exit_t, q1t, q1r)
+        q2 = np.where(exit_t, q2t, q2r)
+        need = f1 & has_exit
+        known &= ~(need & exit_t) | (d1t & d2t)
+        known &= ~(need & exit_r) | (d1r & d2r)
+    decided[idx] = known
+    r[0][idx] = np.where(f0, q0, np.nan)
+    r[1][idx] = np.where(need, q1, np.nan)
+    r[2][idx] = np.where(need, q2, np.nan)
+    return decided, *r

@@ -79,6 +79,7 @@ __all__ = [
     "dot3",
     "exact",
     "exact_forced",
+    "exact_sum",
     "force_exact",
     "grid_exponent",
     "mul",
@@ -521,6 +522,43 @@ class DD:
                 s = np.where(zero, 0, s).astype(np.int8)
                 dec |= zero
         return s, dec
+
+
+def exact_sum(*terms: np.ndarray) -> DD:
+    """The exact sum of float64 arrays as a :class:`DD` with a rigorous error bound.
+
+    Where ``DD`` additions would round the low parts of terms that cancel (``t d - a`` with
+    ``t`` close to ``a / d``: the leading parts cancel and the low parts are the result),
+    this keeps them: two passes of VecSum (Ogita, Rump and Oishi 2005, "Accurate sum and
+    dot product", algorithm 4.3) turn the terms into ones with the same exact sum (every
+    step is a :func:`two_sum`), the last of which approximates the sum; the others are
+    summed in float64 and joined to it by a final :func:`two_sum`.
+
+    Error bound
+    -----------
+    The passes are error-free. The recursive sum of the m = n - 1 other terms errs by at
+    most ``gamma(m - 1) sum |p_i|`` (Higham 2nd ed. eq. 4.4); the bound used is
+    ``2 (m - 1) u`` times the float64 sum of ``|p_i|`` (that factor covers ``gamma(m - 1)``
+    and the at most ``m - 1`` roundings of the sum of magnitudes, for n < 2^40). Two terms
+    give an exact result (``err`` None). Assumption: no overflow (:func:`two_sum` is exact
+    for all finite float64, subnormals included).
+    """
+    p = [np.asarray(t, dtype=np.float64) for t in terms]
+    if len(p) == 1:
+        return DD(p[0])
+    if len(p) == 2:
+        hi, lo = two_sum(p[0], p[1])
+        return DD(hi, lo)
+    for _ in range(2):
+        for i in range(1, len(p)):
+            p[i], p[i - 1] = two_sum(p[i], p[i - 1])
+    rest = p[0]
+    mag = np.abs(p[0])
+    for x in p[1:-1]:
+        rest = rest + x
+        mag = mag + np.abs(x)
+    hi, lo = two_sum(p[-1], rest)
+    return DD(hi, lo, (2.0 * (len(p) - 2) * U) * mag)
 
 
 #: Absolute floor of :meth:`DD.sign`: covers the underflow losses of the error terms.

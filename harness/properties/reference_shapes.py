@@ -99,6 +99,8 @@ class BoxConservative(ReferenceProperty):
         "t1_over_exit": "t1 / t_exit on hits with a finite exit (>= 1 when t1 is conservative)",
         "exit_ratio": "t_exit / t1 on hits with a finite exit (<= 1 when t1 is conservative)",
         "oracle.filter_failed": "1 where the float filter sent the case to the exact tier",
+        "oracle.filter_failed.readings": "1 per kernel's hit whose readings (t0_rel_error, "
+        "t1_over_exit, exit_ratio) the double-double filter left to the exact tier",
         "missed.<variant>": "1 where that kernel variant missed an exact hit",
     }
     score_description = (
@@ -118,8 +120,8 @@ class BoxConservative(ReferenceProperty):
         violated = np.zeros(batch.n_cases, dtype=bool)
         metrics: dict[str, Metric] = {"oracle.filter_failed": _filter_metric(oracle)}
         answer: dict[str, Any] = {}
-        t_enter, t_exit = oracle.t_enter, oracle.t_exit
         misses = []
+        unsure = []
         for kern in self._kernels():
             hit, t0, t1 = rbox.intersect_box(o, d, tm, lo, hi, variant=kern, prec=batch.prec)
             missed = oracle.hit & ~hit
@@ -128,38 +130,26 @@ class BoxConservative(ReferenceProperty):
             metrics[f"missed.{kern}"] = Metric.of(missed.astype(np.int64))
             answer[f"{kern}.hit"], answer[f"{kern}.t0"], answer[f"{kern}.t1"] = hit, t0, t1
             both = hit & oracle.hit
-            ex0 = exact_or_none(np.where(both, t0, np.nan))
-            err0 = np.array(
-                [
-                    None if a is None or b is None else abs(a - b)
-                    for a, b in zip(ex0.tolist(), t_enter.tolist(), strict=True)
-                ],
-                dtype=object,
-            )
-            metrics.setdefault("t0_rel_error", Metric()).add(
-                exact_ratio(err0, t_enter)[both & np.isfinite(t0)]
-            )
-            ex1 = exact_or_none(np.where(both, t1, np.nan))
-            metrics.setdefault("t1_over_exit", Metric()).add(exact_ratio(ex1, t_exit)[both])
+            enter_err, t1_over, exit_over, exact_tier = oracle.readings(t0, t1, both)
+            metrics.setdefault("t0_rel_error", Metric()).add(enter_err[both & np.isfinite(t0)])
+            metrics.setdefault("t1_over_exit", Metric()).add(t1_over[both])
             # Tightness of the far-slab enlargement: exact exit over the returned t1 (<= 1
             # when t1 is conservative).
-            metrics.setdefault("exit_ratio", Metric()).add(exact_ratio(t_exit, ex1)[both])
+            metrics.setdefault("exit_ratio", Metric()).add(exit_over[both])
+            unsure.append(exact_tier[both])
+        metrics["oracle.filter_failed.readings"] = Metric.of(
+            np.concatenate(unsure).astype(np.int64)
+        )
         score = np.full(batch.n_cases, np.nan)
-        for i in np.flatnonzero(violated).tolist():
-            enter, leave = t_enter[i], t_exit[i]
+        rows = np.flatnonzero(violated)
+        for i, enter, leave in zip(rows.tolist(), *oracle.entry_exit_at(rows), strict=True):
             score[i] = 1.0 if leave is None else (0.0 if leave == 0 else float(1 - enter / leave))
+        detail = {"t_enter": oracle.t_enter, "t_exit": oracle.t_exit} if DETAIL.get() else {}
         return Evaluation(
             violated=violated,
             score=score,
             metrics=metrics,
-            oracle={
-                "hit": oracle.hit,
-                "touch": oracle.touch,
-                "t_enter": t_enter,
-                "t_exit": t_exit,
-                "pmin": lo,
-                "pmax": hi,
-            },
+            oracle={"hit": oracle.hit, "touch": oracle.touch, **detail, "pmin": lo, "pmax": hi},
             answer=answer,
             # which kernels miss, and whether the exact segment only touches the box (meets
             # its boundary alone) or passes through its interior

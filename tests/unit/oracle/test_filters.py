@@ -208,3 +208,30 @@ def test_force_exact_switch(monkeypatch):
     monkeypatch.setenv(fl.ENV_FORCE_EXACT, "0")
     assert not fl.exact_forced()
     assert os.environ[fl.ENV_FORCE_EXACT] == "0"
+
+
+@pytest.mark.parametrize("kind", ["normal", "integers", "float32", "wide"])
+@pytest.mark.parametrize("n_terms", [2, 3, 4, 8])
+def test_exact_sum_bound_and_cancellation(kind, n_terms):
+    """exact_sum's DD lies within its bound of the exact sum, also where the terms cancel
+    to far below their magnitudes (products of a float near a / d with d, minus a), and its
+    sign is decided there."""
+    rng = np.random.default_rng([n_terms, ["normal", "integers", "float32", "wide"].index(kind)])
+    n = 300
+    terms = [_inputs(rng, n, kind) for _ in range(n_terms)]
+    if n_terms == 4:  # t d - a with t = fl(a / d): the leading products cancel
+        a, d = terms[0], np.where(terms[1] == 0, 1.0, terms[1])
+        p, q = fl.two_prod(a / d, d)
+        terms = [p, q, -a, np.zeros(n)]
+    with np.errstate(all="ignore"):
+        x = fl.exact_sum(*terms)
+    s, dec = x.sign()
+    for i in range(n):
+        exact = sum((_q(t[i]) for t in terms), mpq(0))
+        assert abs(_value(x, i) - exact) <= _err(x, i), i
+        if dec[i]:
+            assert s[i] == _sign(exact), i
+    if n_terms == 2:
+        assert x.err is None  # one two_sum: exact
+    if n_terms == 4 and kind == "normal":
+        assert dec.mean() > 0.9  # DD arithmetic would leave these undecided

@@ -283,3 +283,52 @@ def test_compare_root_against_a_bracketed_root(a, h, k, sign, c, q):
         want = 1 if ends[0] > x else (-1 if ends[1] < x else 0)
         assert want != 0 or lo_s == hi_s  # a 2^-200 bracket decides every irrational case
         assert compare_root(mpq(a), mpq(h), disc, sign, x) == want, (a, h, k, sign, x)
+
+
+def _ref_quotient(num, den):
+    if num == 0:
+        return 0.0
+    if den == 0:
+        return np.inf
+    try:
+        return float(num / den)
+    except OverflowError:
+        return np.inf
+
+
+@pytest.mark.parametrize("family", BOX_FAMILIES)
+@pytest.mark.parametrize("dtype", DTYPES)
+def test_box_readings_match_exact(family, dtype):
+    """BoxResult.readings: the filter's correctly rounded readings equal those of the exact
+    tier (the Fraction quotients of the exact entry and exit), filtered and forced; a
+    kernel's t0 and t1 are stood in for by nearby floats, exact ones and zeros."""
+    o, d, T, lo, hi = box_cases(family, 400, dtype, seed=3)
+    rng = np.random.default_rng([7, BOX_FAMILIES.index(family)])
+    res = ray_box(o, d, T, lo, hi)
+    forced = ray_box(o, d, T, lo, hi, force_exact=True)
+    enter = np.array([np.nan if x is None else float(x) for x in res.t_enter])
+    leave = np.array([np.nan if x is None else float(x) for x in res.t_exit])
+    wiggle = rng.choice([0.0, 1.0, -1.0, 3.0], size=(2, enter.size))
+    t0 = (enter * (1 + wiggle[0] * np.finfo(dtype).eps)).astype(dtype)
+    t1 = (leave * (1 + wiggle[1] * np.finfo(dtype).eps)).astype(dtype)
+    t0[rng.random(t0.size) < 0.1] = 0
+    rows = res.hit & (rng.random(res.hit.size) < 0.9)
+    got = res.readings(t0, t1, rows)
+    want = forced.readings(t0, t1, rows)
+    assert want[3][rows & forced.hit].all()  # forced: every row by the exact tier
+    if family != "wide":  # outside the filter's range are only the "wide" ones
+        assert got[3][rows].mean() < 0.05
+    for k in range(3):
+        np.testing.assert_array_equal(got[k], want[k])
+    for i in np.flatnonzero(rows).tolist():
+        e, x = res.t_enter[i], res.t_exit[i]
+        a, b = float(t0[i]), float(t1[i])
+        r0 = _ref_quotient(abs(Fraction(a) - Fraction(e)), Fraction(e)) if np.isfinite(a) else None
+        if r0 is not None:
+            assert got[0][i] == r0, i
+        if x is not None and np.isfinite(b):
+            assert got[1][i] == _ref_quotient(Fraction(b), Fraction(x)), i
+            assert got[2][i] == _ref_quotient(Fraction(x), Fraction(b)), i
+        else:
+            assert np.isnan(got[1][i]) and np.isnan(got[2][i])
+    assert np.isnan(got[0][~rows]).all()
