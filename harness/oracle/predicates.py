@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from gmpy2 import mpq
 
@@ -10,9 +12,150 @@ from robustray.errors import describe
 
 from . import filters as fl
 from ._inputs import prepare
+from ._result import FilterStatsMixin
 from .exact import exact, scaled_ints, sign_of
 
-__all__ = ["contains", "in_error_box", "side_of_plane", "side_of_sphere"]
+__all__ = [
+    "EdgeSigns",
+    "contains",
+    "edge_signs",
+    "in_error_box",
+    "side_of_plane",
+    "side_of_sphere",
+]
+
+# The edge function e_k of pbrt's watertight test uses the vertices (a, b):
+# e0 = x1 y2 - y1 x2, e1 = x2 y0 - y2 x0, e2 = x0 y1 - y0 x1.
+_EDGE_PAIRS = ((1, 2), (2, 0), (0, 1))
+
+
+@dataclass(eq=False)
+class EdgeSigns(FilterStatsMixin):
+    """Per-row exact answers of :func:`edge_signs`.
+
+    Attributes
+    ----------
+    signs : (N, 3) int8
+        The exact signs of ``e_0, e_1, e_2`` (0 on a ``nonfinite`` row).
+    small : (N,) bool
+        Some exact ``e_k != 0`` has ``|e_k| < tiny`` or, with ``det = e_0 + e_1 + e_2 != 0``,
+        ``|e_k / det| < tiny``: a float zero could then be an underflow.
+    filter_decided, undecided, nonfinite : (N,) bool
+        As for :class:`~harness.oracle.triangle.TriangleResult`; ``undecided`` is all False.
+    """
+
+    signs: np.ndarray
+    small: np.ndarray
+    filter_decided: np.ndarray
+    undecided: np.ndarray
+    nonfinite: np.ndarray
+    forced_exact: bool
+
+
+def edge_signs(xs, ys, tiny: float, *, force_exact: bool | None = None) -> EdgeSigns:
+    """Exact signs of the 2-D edge functions ``e_k = x_a y_b - y_a x_b`` of pbrt's watertight
+    ray/triangle test (pairs (1, 2), (2, 0), (0, 1)) for float coordinates, and whether one
+    is below ``tiny`` in magnitude or relative to their sum.
+
+    ``xs``, ``ys``: three (N,) float32 or float64 arrays each (the sheared vertex
+    coordinates); ``tiny``: a positive power of two (the working precision's smallest
+    normal). A row with a NaN or infinite coordinate is ``nonfinite``.
+
+    Error bound
+    -----------
+    The products ``x_a y_b`` are exact pairs (:func:`~harness.oracle.filters.two_prod`),
+    each ``e_k`` (four terms) and ``det`` (twelve) their
+    :func:`~harness.oracle.filters.exact_sum` with its bound; signs by
+    :meth:`~harness.oracle.filters.DD.sign`, a zero certified by the coordinates' grid
+    (:func:`~harness.oracle.filters.zero_threshold`, degree 2). A decided sign means
+    ``|e| > |hi| / 2``, and ``|det| < 2 |det.hi|``, so ``|e_k.hi| >= 4 tiny`` and
+    ``exponent(e_k.hi) - exponent(det.hi) - 3 >= log2(tiny)`` certify that ``e_k`` is not
+    small (exponents of ``frexp``: no rounding). Rows the filter cannot settle (and rows
+    outside :func:`~harness.oracle.filters.safe_degree` for degree 2) are computed in
+    ``mpq``. Source: pbrt 4e section 6.5.3 (the edge functions and their double-precision
+    fallback); filter after Shewchuk (1997) and CGAL's ``Filtered_predicate``.
+    """
+    force_exact = fl.resolve_force(force_exact)
+    if len(xs) != 3 or len(ys) != 3:
+        raise InvalidArgument(
+            f"xs and ys must hold 3 coordinate arrays each; got {len(xs)} and {len(ys)}"
+        )
+    is32 = all(np.asarray(a).dtype == np.float32 for a in (*xs, *ys))
+    X = np.stack([np.asarray(a, dtype=np.float64) for a in xs], axis=1)
+    Y = np.stack([np.asarray(a, dtype=np.float64) for a in ys], axis=1)
+    if not (tiny > 0 and np.frexp(tiny)[0] == 0.5):
+        raise InvalidArgument(f"tiny={tiny!r} must be a positive power of two")
+    n = X.shape[0]
+    nonfinite = ~(np.isfinite(X).all(axis=1) & np.isfinite(Y).all(axis=1))
+    signs = np.zeros((n, 3), dtype=np.int8)
+    small = np.zeros(n, dtype=bool)
+    by_filter = nonfinite.copy()
+    todo = ~nonfinite
+    if not force_exact:
+        cand = np.flatnonzero(todo & fl.safe_degree(X, Y, degree=2, float32=is32))
+        if cand.size:
+            ok, s, sm = _edge_filter(X[cand], Y[cand], tiny)
+            got = cand[ok]
+            signs[got], small[got] = s[ok], sm[ok]
+            by_filter[got] = True
+            todo[got] = False
+    rest = np.flatnonzero(todo)
+    if rest.size:
+        signs[rest], small[rest] = _edge_exact(X[rest], Y[rest], tiny)
+    return EdgeSigns(
+        signs=signs,
+        small=small,
+        filter_decided=by_filter,
+        undecided=np.zeros(n, dtype=bool),
+        nonfinite=nonfinite,
+        forced_exact=force_exact,
+    )
+
+
+def _edge_filter(X, Y, tiny):
+    """The filtered tier of :func:`edge_signs`: (decided, signs, small) on finite rows in
+    the range of safe_degree(2); small is False on the decided rows."""
+    m = X.shape[0]
+    zero = fl.zero_threshold(fl.grid_exponent(X, Y), 2, 2)
+    _, tiny_exp = np.frexp(tiny)  # tiny = 2^(tiny_exp - 1)
+    tiny_exp -= 1
+    parts = []
+    edges = []
+    for a, b in _EDGE_PAIRS:
+        terms = [*fl.two_prod(X[:, a], Y[:, b]), *fl.two_prod(-Y[:, a], X[:, b])]
+        parts += terms
+        edges.append(fl.exact_sum(*terms))
+    det = fl.exact_sum(*parts)
+    s_det, d_det = det.sign(zero)
+    ok = d_det.copy()
+    signs = np.zeros((m, 3), dtype=np.int8)
+    with np.errstate(all="ignore"):
+        _, x_det = np.frexp(det.hi)
+        for k, e in enumerate(edges):
+            s, dec = e.sign(zero)
+            signs[:, k] = s
+            _, x_e = np.frexp(e.hi)
+            big = np.abs(e.hi) >= 4.0 * tiny
+            relative = (s_det == 0) | (x_e.astype(np.int64) - x_det - 3 >= tiny_exp)
+            ok &= dec & ((s == 0) | (big & relative))
+    return ok, signs, np.zeros(m, dtype=bool)
+
+
+def _edge_exact(X, Y, tiny):
+    """The exact tier of :func:`edge_signs` (``mpq``): (signs, small) on finite rows."""
+    m = X.shape[0]
+    signs = np.zeros((m, 3), dtype=np.int8)
+    small = np.zeros(m, dtype=bool)
+    q_tiny = mpq(tiny)
+    for i, (xr, yr) in enumerate(zip(X.tolist(), Y.tolist(), strict=True)):
+        qx, qy = [mpq(v) for v in xr], [mpq(v) for v in yr]
+        ex = [qx[a] * qy[b] - qy[a] * qx[b] for a, b in _EDGE_PAIRS]
+        det = ex[0] + ex[1] + ex[2]
+        signs[i] = [(e > 0) - (e < 0) for e in ex]
+        small[i] = any(
+            e != 0 and (abs(e) < q_tiny or (det != 0 and abs(e / det) < q_tiny)) for e in ex
+        )
+    return signs, small
 
 
 def side_of_plane(

@@ -25,7 +25,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from gmpy2 import mpq
 
 import robustray.eft as reft
 import robustray.offset as roff
@@ -35,6 +34,7 @@ import robustray.transform as rtf
 from harness.oracle import filter_failed, ray_box, ray_triangle
 from harness.oracle import filters as fl
 from harness.oracle.exact import scaled_ints
+from harness.oracle.predicates import edge_signs
 from harness.oracle.triangle import VERTEX, exact_core_ints, plane_crossing_dd
 
 from .base import Metric, failed_labels
@@ -911,6 +911,8 @@ class TriEdgeSign(ReferenceProperty):
         "or a b_i = 0 whose exact e_i is not 0 (measured, not claimed: no fallback in double)",
         "excluded.underflow": "1 where an exact nonzero e_i or e_i / det is below the "
         "smallest normal (the zero could be an underflow, outside the assumptions)",
+        "oracle.filter_failed": "1 per ray and face with a float zero whose exact edge signs "
+        "the double-double filter left to the exact tier",
     }
     score_description = None  # the kernel's sign decision is exact, or it is not
 
@@ -922,8 +924,9 @@ class TriEdgeSign(ReferenceProperty):
         metrics: dict[str, Metric] = {}
         answer: dict[str, Any] = {}
         oracle: dict[str, Any] = {}
-        tiny = mpq(float(np.finfo(prec.dtype).tiny))
+        tiny = float(np.finfo(prec.dtype).tiny)
         excluded_all = np.zeros(n, dtype=bool)
+        results = []
         fails = {
             f"{form}.{part}": np.zeros(n, dtype=bool)
             for form in ("v4", "v3")
@@ -932,41 +935,45 @@ class TriEdgeSign(ReferenceProperty):
         for f in range(batch.faces.shape[0]):
             p0, p1, p2 = _face_vertices(batch, f)
             xs, ys = _sheared(o, d, p0, p1, p2, prec)
-            qx = [exact_or_none(x) for x in xs]
-            qy = [exact_or_none(y) for y in ys]
+            float_edges = {form: _float_edges(xs, ys, form, prec) for form in ("v4", "v3")}
+            zeros = {
+                form: (fe[0] == 0) | (fe[1] == 0) | (fe[2] == 0) for form, fe in float_edges.items()
+            }
+            # The exact signs depend on the sheared coordinates alone: one question per row
+            # where either form has a float zero.
+            asked = np.flatnonzero(zeros["v4"] | zeros["v3"])
+            exact = edge_signs([x[asked] for x in xs], [y[asked] for y in ys], tiny)
+            results.append(exact)
+            signs = np.zeros((n, 3), dtype=np.int8)
+            signs[asked] = exact.signs
+            small = np.zeros(n, dtype=bool)
+            small[asked] = exact.small
+            nonfinite = np.zeros(n, dtype=bool)
+            nonfinite[asked] = exact.nonfinite
+            positive, negative = (signs > 0).any(axis=1), (signs < 0).any(axis=1)
             for form in ("v4", "v3"):
                 claimed = prec.name == "float32" or form == "v4"
-                fe = _float_edges(xs, ys, form, prec)
-                zero = (fe[0] == 0) | (fe[1] == 0) | (fe[2] == 0)
+                fe, zero = float_edges[form], zeros[form]
                 hits = rtri.intersect_triangle(o, d, tm, p0, p1, p2, edge_form=form, prec=prec)
                 bs = (hits.b0, hits.b1, hits.b2)
-                bad = np.zeros(n, dtype=bool)
-                inexact = np.zeros(n, dtype=bool)
-                excluded = np.zeros(n, dtype=bool)
-                signs = np.zeros((n, 3), dtype=np.int8)
-                for i in np.flatnonzero(zero):
-                    row = [qx[k][i] for k in range(3)] + [qy[k][i] for k in range(3)]
-                    if any(v is None for v in row):
-                        excluded[i] = True
-                        continue
-                    ex = [qx[a][i] * qy[b][i] - qy[a][i] * qx[b][i] for a, b in _EDGE_PAIRS]
-                    det = ex[0] + ex[1] + ex[2]
-                    signs[i] = [(e > 0) - (e < 0) for e in ex]
-                    inexact[i] = any(fe[k][i] == 0 and ex[k] != 0 for k in range(3))
-                    small = any(
-                        e != 0 and (abs(e) < tiny or (det != 0 and abs(e / det) < tiny)) for e in ex
-                    )
-                    if small:
-                        excluded[i] = True
-                        continue
-                    if not hits.hit[i]:
-                        continue
-                    mixed = signs[i].max() > 0 and signs[i].min() < 0
-                    zero_mismatch = any((bs[k][i] == 0) != (ex[k] == 0) for k in range(3))
-                    bad[i] = mixed or zero_mismatch
-                    if claimed:
-                        fails[f"{form}.mixed_signs"][i] |= mixed
-                        fails[f"{form}.zero_mismatch"][i] |= zero_mismatch
+                known = zero & ~nonfinite
+                inexact = known & (
+                    ((fe[0] == 0) & (signs[:, 0] != 0))
+                    | ((fe[1] == 0) & (signs[:, 1] != 0))
+                    | ((fe[2] == 0) & (signs[:, 2] != 0))
+                )
+                excluded = zero & (nonfinite | small)
+                judged = zero & ~excluded & hits.hit
+                mixed = judged & positive & negative
+                zero_mismatch = judged & (
+                    ((bs[0] == 0) != (signs[:, 0] == 0))
+                    | ((bs[1] == 0) != (signs[:, 1] == 0))
+                    | ((bs[2] == 0) != (signs[:, 2] == 0))
+                )
+                bad = mixed | zero_mismatch
+                if claimed:
+                    fails[f"{form}.mixed_signs"] |= mixed
+                    fails[f"{form}.zero_mismatch"] |= zero_mismatch
                 key = f"{form}.face{f}"
                 for name, vals in (
                     (f"rounded_to_zero.{form}", zero),
@@ -990,8 +997,11 @@ class TriEdgeSign(ReferenceProperty):
                     answer[f"{key}.hit"] = hits.hit
                     answer[f"{key}.b"] = np.stack(bs, axis=1)
                     answer[f"{key}.float_edges"] = np.stack(fe, axis=1)
-                    oracle[f"{key}.exact_edge_signs"] = signs
+                    oracle[f"{key}.exact_edge_signs"] = np.where(known[:, None], signs, 0).astype(
+                        np.int8
+                    )
         metrics["excluded.underflow"] = Metric.of(excluded_all.astype(np.int64))
+        metrics["oracle.filter_failed"] = _filter_metric(*results)
         return Evaluation(
             violated=violated,
             metrics=metrics,
