@@ -17,9 +17,11 @@ from .exact import exact, scaled_ints, sign_of
 
 __all__ = [
     "EdgeSigns",
+    "OffsetSide",
     "contains",
     "edge_signs",
     "in_error_box",
+    "offset_side",
     "side_of_plane",
     "side_of_sphere",
 ]
@@ -324,3 +326,152 @@ def _require_finite(rows, names):
             f"{names} contain a NaN or infinite value; the predicate is defined for finite "
             "points only"
         )
+
+
+@dataclass(eq=False)
+class OffsetSide(FilterStatsMixin):
+    """Per-row exact answers of :func:`offset_side`.
+
+    Attributes
+    ----------
+    margin_sign : (N,) int8
+        Sign of the exact margin ``s (po - p) . n - sum_k |n_k| e_k`` (0 on a ``nonfinite``
+        row), ``s = +1`` where ``w . n >= 0`` and -1 otherwise: +1 iff ``po`` lies strictly
+        on w's side of the plane with normal n through every point of the box p +- e.
+    offset_over_reach : (N,) float64
+        ``s (po - p) . n / sum_k |n_k| e_k`` rounded once (a zero reach gives inf for a
+        positive offset and 0 otherwise); NaN on a ``nonfinite`` row.
+    filter_decided, undecided, nonfinite : (N,) bool
+        As for :class:`~harness.oracle.triangle.TriangleResult`; ``undecided`` is all False.
+    """
+
+    margin_sign: np.ndarray
+    offset_over_reach: np.ndarray
+    filter_decided: np.ndarray
+    undecided: np.ndarray
+    nonfinite: np.ndarray
+    forced_exact: bool
+    _inputs: tuple[np.ndarray, ...]
+
+    def exact_at(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The exact margins (``mpq``, None on a nonfinite row) of the given rows, and their
+        shortfall ``-margin / reach`` rounded once (a zero reach gives -inf for a positive
+        offset, inf for a negative one, 0 for none; NaN on a nonfinite row)."""
+        margin, _, shortfall = _offset_exact(*(x[rows] for x in self._inputs))
+        return margin, shortfall
+
+
+def offset_side(po, p, p_error, n, w, *, force_exact: bool | None = None) -> OffsetSide:
+    """Exact side of an offset ray origin ``po`` against the error box of ``p``.
+
+    ``po``, ``p``, ``p_error``, ``n``, ``w``: (N, 3) float32 or float64 arrays (pbrt's
+    OffsetRayOrigin inputs and output). A row with a NaN or infinite value is ``nonfinite``.
+
+    Error bound
+    -----------
+    ``po_k - p_k`` is an exact pair (:func:`~harness.oracle.filters.two_sum`), every product
+    with ``n_k`` (and ``|n_k| e_k``, ``w_k n_k``) exact pairs
+    (:func:`~harness.oracle.filters.two_prod`); the sign of ``w . n``, the margin and the
+    offset and reach are :func:`~harness.oracle.filters.exact_sum` of those terms with their
+    bounds, signs by :meth:`~harness.oracle.filters.DD.sign` (exact zeros by the inputs'
+    grid, degree 2), the ratio by :func:`~harness.oracle.filters.round_quotient`. Inputs
+    outside :func:`~harness.oracle.filters.safe_degree` (degree 2), and what the filter
+    cannot certify, are computed in ``mpq``. Source: pbrt 4e section 6.8.6 (OffsetRayOrigin:
+    the offset d = sum |n_k| e_k along n, flipped to w's side).
+    """
+    force_exact = fl.resolve_force(force_exact)
+    arrays = {"po": po, "p": p, "p_error": p_error, "n": n, "w": w}
+    dtypes = {np.asarray(a).dtype for a in arrays.values()}
+    if len(dtypes) != 1 or dtypes.pop() not in (np.float32, np.float64):
+        raise InvalidArgument(
+            "po, p, p_error, n and w must be float32 or float64 arrays of one precision; got "
+            + ", ".join(f"{k}: {np.asarray(a).dtype}" for k, a in arrays.items())
+        )
+    is32 = np.asarray(po).dtype == np.float32
+    wide = [np.asarray(a, dtype=np.float64) for a in arrays.values()]
+    for name, a in zip(arrays, wide, strict=True):
+        if a.ndim != 2 or a.shape[1] != 3 or a.shape[0] != wide[0].shape[0]:
+            raise InvalidArgument(
+                f"{name} has shape {a.shape}; expected (N, 3) with N = {wide[0].shape[0]}"
+            )
+    m = wide[0].shape[0]
+    nonfinite = ~np.all([np.isfinite(a).all(axis=1) for a in wide], axis=0)
+    sign = np.zeros(m, dtype=np.int8)
+    ratio = np.full(m, np.nan)
+    by_filter = nonfinite.copy()
+    todo = ~nonfinite
+    if not force_exact:
+        cand = np.flatnonzero(todo & fl.safe_degree(*wide, degree=2, float32=is32))
+        if cand.size:
+            ok, s, r = _offset_filter(*(a[cand] for a in wide))
+            got = cand[ok]
+            sign[got], ratio[got] = s[ok], r[ok]
+            by_filter[got] = True
+            todo[got] = False
+    rest = np.flatnonzero(todo)
+    if rest.size:
+        margin, ratio[rest], _ = _offset_exact(*(a[rest] for a in wide))
+        sign[rest] = sign_of(margin)
+    return OffsetSide(
+        margin_sign=sign,
+        offset_over_reach=ratio,
+        filter_decided=by_filter,
+        undecided=np.zeros(m, dtype=bool),
+        nonfinite=nonfinite,
+        forced_exact=force_exact,
+        _inputs=tuple(wide),
+    )
+
+
+def _offset_filter(po, p, pe, nrm, w):
+    """The filtered tier of :func:`offset_side`: (decided, margin sign, offset_over_reach)
+    on finite rows in the range of safe_degree(2)."""
+    zero = fl.zero_threshold(fl.grid_exponent(po, p, pe, nrm, w), 2, 2)
+    wn = []
+    moved = []
+    reach = []
+    for k in range(3):
+        wn += fl.two_prod(w[:, k], nrm[:, k])
+        dh, dl = fl.two_sum(po[:, k], -p[:, k])
+        moved += [*fl.two_prod(dh, nrm[:, k]), *fl.two_prod(dl, nrm[:, k])]
+        reach += fl.two_prod(np.abs(nrm[:, k]), pe[:, k])
+    s_wn, ok = fl.exact_sum(*wn).sign(zero)
+    s = np.where(s_wn >= 0, 1.0, -1.0)
+    moved = [s * t for t in moved]  # exact: a sign
+    s_margin, d_margin = fl.exact_sum(*moved, *(-t for t in reach)).sign(zero)
+    ok &= d_margin
+    off, rch = fl.exact_sum(*moved), fl.exact_sum(*reach)
+    s_off, d_off = off.sign(zero)
+    s_rch, d_rch = rch.sign(zero)
+    with np.errstate(all="ignore"):
+        q, d_q = fl.round_quotient(off, rch, zero)
+    no_reach = d_rch & (s_rch == 0)
+    ratio = np.where(no_reach, np.where(s_off > 0, np.inf, 0.0), q)
+    ok &= d_rch & np.where(no_reach, d_off, d_q)
+    return ok, s_margin, ratio
+
+
+def _offset_exact(po, p, pe, nrm, w):
+    """The exact tier of :func:`offset_side` (``mpq``) on rows: (margin (object; None on a
+    nonfinite row), offset_over_reach, shortfall), with the readings of
+    :class:`OffsetSide`."""
+    m = po.shape[0]
+    margin = np.full(m, None, dtype=object)
+    ratio = np.full(m, np.nan)
+    shortfall = np.full(m, np.nan)
+    rows = zip(po.tolist(), p.tolist(), pe.tolist(), nrm.tolist(), w.tolist(), strict=True)
+    for i, row in enumerate(rows):
+        if not np.isfinite(row).all():
+            continue
+        PO, P, E, N, W = ([mpq(v) for v in a] for a in row)
+        wn = sum(W[k] * N[k] for k in range(3))
+        s = 1 if wn >= 0 else -1
+        moved = s * sum((PO[k] - P[k]) * N[k] for k in range(3))
+        reach = sum(abs(N[k]) * E[k] for k in range(3))
+        margin[i] = moved - reach
+        ratio[i] = float(moved / reach) if reach else (np.inf if moved > 0 else 0.0)
+        if reach:
+            shortfall[i] = float(-margin[i] / reach)
+        else:
+            shortfall[i] = -np.inf if moved > 0 else (np.inf if moved < 0 else 0.0)
+    return margin, ratio, shortfall

@@ -34,7 +34,7 @@ import robustray.transform as rtf
 from harness.oracle import filter_failed, ray_box, ray_triangle
 from harness.oracle import filters as fl
 from harness.oracle.exact import scaled_ints
-from harness.oracle.predicates import edge_signs
+from harness.oracle.predicates import edge_signs, offset_side
 from harness.oracle.triangle import VERTEX, exact_core_ints, plane_crossing_dd
 
 from .base import Metric, failed_labels
@@ -674,35 +674,6 @@ class TransformPointError(ReferenceProperty):
 # offset.correct_side and spawn.no_self_hit
 
 
-def _side_margins(po, p, pe, nrm, w):
-    """Exact s (po - p) . n - sum |n_k| e_k with s = +1 if w . n >= 0 else -1: positive iff
-    po lies strictly on w's side of the plane with normal n through *every* point of the
-    error box p +- e (pbrt keeps the +n side when w . n == 0). Also the ratio of the offset
-    to the box's reach along n, and the shortfall -margin / reach (how far short of the
-    box's reach the offset falls, in units of the reach: inf for a zero reach and a negative
-    margin). Object arrays (N,), None where an input is not finite; float64 readings."""
-    P, E, N, W, PO = (exact_or_none(x) for x in (p, pe, nrm, w, po))
-    n = P.shape[0]
-    margin = np.full(n, None, dtype=object)
-    ratio = np.full(n, np.nan)
-    shortfall = np.full(n, np.nan)
-    for i in range(n):
-        row = (*P[i], *E[i], *N[i], *W[i], *PO[i])
-        if any(v is None for v in row):
-            continue
-        wn = sum(W[i, k] * N[i, k] for k in range(3))
-        s = 1 if wn >= 0 else -1
-        moved = s * sum((PO[i, k] - P[i, k]) * N[i, k] for k in range(3))
-        reach = sum(abs(N[i, k]) * E[i, k] for k in range(3))
-        margin[i] = moved - reach
-        ratio[i] = float(moved / reach) if reach else (np.inf if moved > 0 else 0.0)
-        if reach:
-            shortfall[i] = float(-margin[i] / reach)
-        else:
-            shortfall[i] = -np.inf if moved > 0 else (np.inf if moved < 0 else 0.0)
-    return margin, ratio, shortfall
-
-
 def _ratio(num: Any, den: Any) -> float:
     """float64 of the exact ratio num / den of non-negative rationals, rounded once (0 for
     0 / 0, inf for a positive num over 0 or when it overflows)."""
@@ -733,6 +704,7 @@ class OffsetCorrectSide(ReferenceProperty):
         "offset_over_reach": "s (po - p) . n / sum |n_k| e_k (> 1 when the side is right)",
         "reach_ratio": "sum |n_k| e_k / s (po - p) . n (< 1 when the side is right)",
         "excluded": "1 for a case with a non-finite input or output",
+        "oracle.filter_failed": "1 where the float filter sent the case to the exact tier",
     }
     score_description = (
         "how far short of the error box's reach along n the offset falls, "
@@ -744,30 +716,32 @@ class OffsetCorrectSide(ReferenceProperty):
         a = batch.arrays
         p, pe, nrm, w = a["p"], a["p_error"], a["n"], a["w"]
         po = roff.offset_ray_origin(p, pe, nrm, w, prec=batch.prec)
-        margin, ratio, shortfall = _side_margins(po, p, pe, nrm, w)
-        excluded = np.array([m is None for m in margin], dtype=bool)
-        violated = np.array([m is not None and m <= 0 for m in margin], dtype=bool)
+        side = offset_side(po, p, pe, nrm, w)
+        excluded = side.nonfinite
+        violated = ~excluded & (side.margin_sign <= 0)
+        ratio = side.offset_over_reach
+        # The exact margins and shortfalls of the violated rows only (violations are rare).
+        rows = np.flatnonzero(violated)
+        margin_v, shortfall_v = side.exact_at(rows)
+        score = np.full(violated.size, np.nan)
+        score[rows] = shortfall_v
+        sub_claim = np.full(violated.size, None, dtype=object)
+        sub_claim[rows] = ["on_plane" if m == 0 else "wrong_side" for m in margin_v.tolist()]
+        oracle = {"margin": side.exact_at(np.arange(violated.size))[0]} if DETAIL.get() else {}
         return Evaluation(
             violated=violated,
-            score=np.where(violated, shortfall, np.nan),
+            score=score,
             metrics={
                 "offset_over_reach": Metric.of(ratio[~excluded]),
                 # Tightness: the error box's reach over the offset (< 1 when right).
                 "reach_ratio": Metric.of(_inverse(ratio[~excluded])),
                 "excluded": Metric.of(excluded.astype(np.int64)),
+                "oracle.filter_failed": _filter_metric(side),
             },
-            oracle={"margin": margin},
+            oracle=oracle,
             answer={"origin": po, "p": p, "p_error": pe, "n": nrm, "w": w},
             # margin 0: the origin lies on the plane through a corner of the box; < 0: beyond
-            signature={
-                "sub_claim": np.array(
-                    [
-                        None if not v else ("on_plane" if m == 0 else "wrong_side")
-                        for v, m in zip(violated.tolist(), margin.tolist(), strict=True)
-                    ],
-                    dtype=object,
-                )
-            },
+            signature={"sub_claim": sub_claim},
         )
 
 
@@ -796,6 +770,8 @@ class SpawnNoSelfHit(ReferenceProperty):
         "reach_ratio": "sum |n_k| e_k / s (origin - p) . n of the spawned origin (< 1 when "
         "the side is right)",
         "primary_hits": "1 where the primary ray hit (only those spawn)",
+        "oracle.filter_failed": "1 where the float filter sent the spawned origin's side "
+        "(offset_over_reach) to the exact tier",
     }
     score_description = None  # a spawned ray re-hits its triangle, or it does not
 
@@ -827,13 +803,21 @@ class SpawnNoSelfHit(ReferenceProperty):
             violated |= bad
             metrics[f"self_hit.{name}"] = Metric.of(bad[h].astype(np.int64))
             answer[f"{name}.origin"], answer[f"{name}.t"] = so, re.t
-        _, ratio, _ = _side_margins(spawned["spawn_ray"][0], p, pe, nrm, w_out)
-        metrics["offset_over_reach"] = Metric.of(ratio[h & ~np.isnan(ratio)])
-        metrics["reach_ratio"] = Metric.of(_inverse(ratio[h & ~np.isnan(ratio)]))
+        # The side of the spawned origin, asked on the primary hits (only those spawn).
+        side = offset_side(*(x[h] for x in (spawned["spawn_ray"][0], p, pe, nrm, w_out)))
+        ratio = side.offset_over_reach
+        metrics["offset_over_reach"] = Metric.of(ratio[~np.isnan(ratio)])
+        metrics["reach_ratio"] = Metric.of(_inverse(ratio[~np.isnan(ratio)]))
+        metrics["oracle.filter_failed"] = _filter_metric(side)
+        detail = (
+            {"primary_t_exact": ray_triangle(o, d, p0, p1, p2, tm, prec=prec).t}
+            if DETAIL.get()
+            else {}
+        )
         return Evaluation(
             violated=violated,
             metrics=metrics,
-            oracle={"primary_t_exact": ray_triangle(o, d, p0, p1, p2, tm, prec=prec).t},
+            oracle=detail,
             answer=answer,
             signature={"spawned_ray": failed_labels(rehits)},
         )
