@@ -33,7 +33,7 @@ import robustray.shapes.triangle as rtri
 import robustray.transform as rtf
 from harness.oracle import filter_failed, ray_box, ray_triangle
 from harness.oracle import filters as fl
-from harness.oracle.exact import scaled_ints
+from harness.oracle.exact import scaled_ints, scaled_ints_and_scale
 from harness.oracle.predicates import edge_signs, offset_side
 from harness.oracle.triangle import VERTEX, exact_core_ints, plane_crossing_dd
 
@@ -43,7 +43,6 @@ from .reference import (
     Evaluation,
     ReferenceProperty,
     exact_or_none,
-    exact_ratio,
     int_ratio,
     register_reference,
 )
@@ -164,15 +163,19 @@ class BoxConservative(ReferenceProperty):
 # Triangle bounds.
 
 
-def _tri_hits(batch: Any, edge_form: str):
-    """(face, hits, oracle) for every face of the scene and every ray."""
+def _tri_hits(batch: Any, edge_form: str, oracles: dict[int, Any] | None = None):
+    """(face, hits, oracle) for every face of the scene and every ray. ``oracles`` (face ->
+    oracle result) keeps each face's exact answer for the next call: it does not depend on
+    the edge form."""
     o, d, tm = _rays(batch)
     out = []
+    oracles = {} if oracles is None else oracles
     for f in range(batch.faces.shape[0]):
         p0, p1, p2 = _face_vertices(batch, f)
         hits = rtri.intersect_triangle(o, d, tm, p0, p1, p2, edge_form=edge_form, prec=batch.prec)
-        orc = ray_triangle(o, d, p0, p1, p2, tm, prec=batch.prec)
-        out.append((f, (p0, p1, p2), hits, orc))
+        if f not in oracles:
+            oracles[f] = ray_triangle(o, d, p0, p1, p2, tm, prec=batch.prec)
+        out.append((f, (p0, p1, p2), hits, oracles[f]))
     return out
 
 
@@ -225,9 +228,10 @@ class TriTBound(ReferenceProperty):
             for form in ("v4", "v3")
             for part in _T_BOUND_PARTS
         }
+        by_face: dict[int, Any] = {}
         for form in ("v4", "v3"):
-            for f, (p0, p1, p2), hits, orc in _tri_hits(batch, form):
-                orcs.append(orc)
+            for f, (p0, p1, p2), hits, orc in _tri_hits(batch, form, by_face):
+                orcs.append(orc)  # once per form, as each form is judged against it
                 h = hits.hit
                 bad, ratio, ulps, exact_tier, worse, parts = _t_bound_rows(
                     o, d, p0, p1, p2, hits, orc
@@ -294,18 +298,51 @@ def _t_bound_rows(o, d, p0, p1, p2, hits, orc):
         spacing = spacing[~dec]
     exact_tier[rest] = True
     if rest.size:
-        t_ex = orc.t_at(rest)
-        tt, dt_q = exact_or_none(hits.t[rest]), exact_or_none(hits.delta_t[rest])
-        err = np.full(rest.size, None, dtype=object)
-        for k in range(rest.size):
-            if t_ex[k] is None or tt[k] is None or dt_q[k] is None:
-                bad[rest[k]] = True  # a hit with no exact plane point (or a NaN t / bound)
-                continue
-            err[k] = abs(tt[k] - t_ex[k])
-            bad[rest[k]] = err[k] > dt_q[k] or t_ex[k] <= 0
-        ratio[rest] = exact_ratio(err, dt_q)
-        ulps[rest] = exact_ratio(err, exact_or_none(spacing))
+        parts = (x[rest] for x in (o, d, p0, p1, p2))
+        bad[rest], ratio[rest], ulps[rest] = _t_bound_exact(
+            *parts, hits.t[rest], hits.delta_t[rest], spacing, orc.has_plane_point[rest]
+        )
     return (bad, ratio, ulps, exact_tier, *_t_bound_scores(hits, orc, np.flatnonzero(bad)))
+
+
+def _t_bound_exact(o, d, p0, p1, p2, t, dt, spacing, plane):
+    """The exact tier of :func:`_t_bound_rows` on m hit rows: (violated, |t - t_exact| /
+    delta_t, |t - t_exact| / ulp(t)), each (m,).
+
+    The coordinates of a row are integers at one scale (:func:`~harness.oracle.exact.
+    scaled_ints`), so ``t_exact = num / den`` with exact integers
+    (:func:`~harness.oracle.triangle.exact_core_ints`; the scale cancels), and t, delta_t
+    and ulp(t) are integers ``J`` at a scale ``2^S`` of their own: then ``|t - t_exact| =
+    |J_t 2^S den - num| / |den|``, and each reading is a quotient of integers, which
+    Python's int division rounds correctly (:func:`~.reference.int_ratio`: 0 for a zero
+    error, inf over a zero bound). A row without an exact plane point or with a NaN t or
+    bound is violated and has no reading (NaN)."""
+    m = o.shape[0]
+    bad = np.ones(m, dtype=bool)
+    ratio = np.full(m, np.nan)
+    ulps = np.full(m, np.nan)
+    with np.errstate(invalid="ignore"):
+        fine = plane & np.isfinite(t) & np.isfinite(dt)
+    rows = np.flatnonzero(fine)
+    if not rows.size:
+        return bad, ratio, ulps
+    cols = [x[rows].astype(np.float64) for x in (o, d, p0, p1, p2)]
+    core = exact_core_ints(scaled_ints(np.concatenate(cols, axis=1)))
+    num, den = core["num"], core["den"]
+    readings = np.stack([x[rows].astype(np.float64) for x in (t, dt, spacing)], axis=1)
+    J, S = scaled_ints_and_scale(readings)
+    up = np.maximum(S, 0).astype(object)  # t den - num = (J_t den 2^up - num 2^down) 2^S'
+    down = np.maximum(-S, 0).astype(object)
+    err = np.abs(((J[:, 0] * den) << up) - (num << down))
+    abs_den = np.abs(den) << up
+    t_pos = (num * den) > 0
+    bounds = J[:, 1] * abs_den
+    bad[rows] = (err > bounds) | ~t_pos
+    ratio[rows] = [int_ratio(a, b) for a, b in zip(err.tolist(), bounds.tolist(), strict=True)]
+    ulps[rows] = [
+        int_ratio(a, b) for a, b in zip(err.tolist(), (J[:, 2] * abs_den).tolist(), strict=True)
+    ]
+    return bad, ratio, ulps
 
 
 #: The parts of tri.t_bound's claim a violated row can fail (its failure signature).
