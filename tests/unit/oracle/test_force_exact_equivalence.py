@@ -86,3 +86,30 @@ def test_every_failure_is_listed(every_failure):
     n = 40  # above the cut of a campaign's outcomes (16)
     out = property_base.BatchOutcome.from_mask(np.ones(n, dtype=bool))
     assert out.failures == list(range(n))
+
+
+#: Properties whose oracle questions have a filter of their own (box readings, edge signs,
+#: offset side, the t bound's tiers): compared on medium batches by default, with a check
+#: that their filter answers most questions (else the comparison would test the exact tier
+#: against itself).
+_FILTERED = (
+    "box.conservative",
+    "box.conservative.corrected",
+    "offset.correct_side",
+    "spawn.no_self_hit",
+    "tri.edge_sign",
+    "tri.t_bound",
+)
+
+
+@pytest.mark.parametrize("pid", _FILTERED)
+def test_filtered_properties_change_no_outcome(pid, every_failure):
+    _compare(pid, 120, 13)
+    prop = _REGISTRY[pid]
+    for pname in prop.precisions:
+        for fam in prop.families:
+            batch = gen(fam, dict(prop.family_params.get(fam, {})), 13, 0, 120, _PRECISIONS[pname])
+            metrics = prop.check(batch, _TARGET).to_json()["metrics"]
+            rate = metrics["oracle.filter_failed"]
+            if rate["count"]:
+                assert rate["mean"] < 0.25, (pid, pname, fam, rate["mean"])
