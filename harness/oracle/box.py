@@ -84,11 +84,34 @@ class BoxResult(FilterStatsMixin):
             done[i] = True
         return vals
 
-    def entry_exit_at(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Exact ``t_enter`` and ``t_exit`` of the given rows only (object arrays as the
-        properties give them), without the exact arithmetic of every other row."""
-        vals = self._exact(rows)
-        return vals["t_enter"][rows], vals["t_exit"][rows]
+    def inside_share(self, rows: np.ndarray) -> np.ndarray:
+        """``(t_exit - t_enter) / t_exit`` of the hit ``rows`` (int indices), (len(rows),)
+        float64 rounded once: the share of the segment up to the exit that lies in the closed
+        box (1 where the exit is +inf, 0 where it is 0).
+
+        Error bound
+        -----------
+        The filter (:func:`_share_filter`) writes the share as a quotient of exact sums of
+        exact products (degree 2) and rounds it with
+        :func:`~harness.oracle.filters.round_quotient`; the rest, and every row when the exact
+        tier is forced, is computed in ``mpq``.
+        """
+        rows = np.asarray(rows, dtype=np.int64)
+        share = np.full(rows.size, np.nan)
+        rest = np.arange(rows.size)
+        if rows.size and not self.forced_exact:
+            O, D, T, lo, hi = (x[rows] for x in self._inputs)
+            dec, s = _share_filter(O, D, T, lo, hi, float32=self.precision.name == "float32")
+            share[dec] = s[dec]
+            rest = rest[~dec]
+        if rest.size:
+            vals = self._exact(rows[rest])
+            for k, i in zip(rest.tolist(), rows[rest].tolist(), strict=True):
+                enter, leave = vals["t_enter"][i], vals["t_exit"][i]
+                share[k] = (
+                    1.0 if leave is None else (0.0 if leave == 0 else float(1 - enter / leave))
+                )
+        return share
 
     def readings(
         self, t0: np.ndarray, t1: np.ndarray, rows: np.ndarray
@@ -410,6 +433,77 @@ def _dd_quotient(num, den, zero):
     return q, zero_num | zero_den | (dq & dn & dd)
 
 
+def _entry_exit(O, D, lo, hi, t_val, finite_t, zero2, zero12):
+    """The exact entry and exit of m hit rows as quotients of the inputs: (known, a, b,
+    d_in, d_out, enter_pos, exit_t, exit_r). ``t_enter = a / d_in`` where ``enter_pos``
+    (0 elsewhere) and ``t_exit = tmax`` where ``exit_t``, ``b / d_out`` where ``exit_r``
+    (+inf elsewhere), ``a`` and ``b`` exact DDs; certified where ``known``.
+
+    The float64 quotients propose the axes of the largest slab entry and the smallest exit;
+    :func:`_quotient_order` certifies them (ties are harmless: equal quotients give equal
+    values), and the sign of ``(b - tmax d_out) / d_out`` chooses between tmax and the
+    slab."""
+    k = O.shape[0]
+    known = np.ones(k, dtype=bool)
+    par = D == 0
+    moving = ~par.all(axis=1)
+    near, far = _slab_parts(O, D, lo, hi)
+    safe_d = np.where(par, 1.0, D)
+    kin = np.argmax(np.where(par, -np.inf, near[0] / safe_d), axis=1)
+    kout = np.argmin(np.where(par, np.inf, far[0] / safe_d), axis=1)
+    a, b = _column(near, kin), _column(far, kout)
+    d_in = np.take_along_axis(safe_d, kin[:, None], axis=1)[:, 0]
+    d_out = np.take_along_axis(safe_d, kout[:, None], axis=1)[:, 0]
+    for j in range(3):
+        active_in = moving & ~par[:, j] & (kin != j)
+        active_out = moving & ~par[:, j] & (kout != j)
+        s, dec = _quotient_order(_column(near, j), safe_d[:, j], a, d_in, zero2)
+        known &= ~active_in | (dec & (s >= 0))  # a_k / d_k is the largest entry
+        s, dec = _quotient_order(b, d_out, _column(far, j), safe_d[:, j], zero2)
+        known &= ~active_out | (dec & (s >= 0))  # b_j / d_j is the smallest exit
+    enter_pos = moving & (np.sign(a.hi) * np.sign(d_in) > 0)
+    s, dec = fl.exact_sum(b.hi, b.lo, *fl.two_prod(-t_val, d_out)).sign(zero12)
+    known &= ~(moving & finite_t) | dec
+    exit_t = finite_t & (~moving | (s * np.sign(d_out) >= 0))
+    exit_r = moving & ~exit_t
+    return known, a, b, d_in, d_out, enter_pos, exit_t, exit_r
+
+
+def _share_filter(O, D, T, lo, hi, *, float32):
+    """The filtered tier of :meth:`BoxResult.inside_share` on m hit rows: (decided,
+    share), (m,) each. With :func:`_entry_exit`'s quotients the share is 1 without an exit
+    or with a zero entry, 0 for a zero exit, and otherwise ``(T d_in - a) / (T d_in)`` or
+    ``(b d_in - a d_out) / (b d_in)``: exact sums of exact products (degree 2), rounded once
+    by :func:`~harness.oracle.filters.round_quotient`."""
+    m = O.shape[0]
+    share = np.full(m, np.nan)
+    decided = np.zeros(m, dtype=bool)
+    finite_t = np.isfinite(T)
+    t_val = np.where(finite_t, T, 0.0)
+    idx = np.flatnonzero(fl.safe_degree(O, D, lo, hi, t_val, degree=2, float32=float32))
+    if not idx.size:
+        return decided, share
+    O, D, lo, hi, t_val, finite_t = (x[idx] for x in (O, D, lo, hi, t_val, finite_t))
+    g = fl.grid_exponent(O, D, lo, hi, t_val)
+    zero2, zero12 = fl.zero_threshold(g, 2, 2), fl.zero_threshold(g, 1, 2)
+    with np.errstate(all="ignore"):
+        known, a, b, d_in, d_out, enter_pos, exit_t, exit_r = _entry_exit(
+            O, D, lo, hi, t_val, finite_t, zero2, zero12
+        )
+        exit_zero = (exit_t & (t_val == 0)) | (exit_r & (b.hi == 0))
+        td = fl.two_prod(t_val, d_in)
+        q_t, d_t = _dd_quotient(fl.exact_sum(*td, -a.hi, -a.lo), fl.DD(*td), zero12)
+        bd = fl.exact_sum(*fl.two_prod(b.hi, d_in), *fl.two_prod(b.lo, d_in))
+        q_r, d_r = _dd_quotient(_exact_sum_of_products((b, d_in), (a, -d_out)), bd, zero2)
+    q = np.where(exit_t, q_t, q_r)
+    dq = np.where(exit_t, d_t, d_r)
+    simple = ~(exit_t | exit_r) | exit_zero | ~enter_pos
+    q = np.where(exit_zero, 0.0, np.where(simple, 1.0, q))
+    decided[idx] = known & (simple | dq)
+    share[idx] = q
+    return decided, share
+
+
 def _readings_filter(O, D, T, lo, hi, t0, t1, *, float32):
     """The filtered tier of :meth:`BoxResult.readings` on m hit rows: (decided, enter
     relative error, t1 / t_exit, t_exit / t1), (m,) each.
@@ -436,33 +530,12 @@ def _readings_filter(O, D, T, lo, hi, t0, t1, *, float32):
     O, D, lo, hi, t_val, finite_t, t0v, t1v, f0, f1 = (
         x[idx] for x in (O, D, lo, hi, t_val, finite_t, t0v, t1v, f0, f1)
     )
-    k = idx.size
-    known = np.ones(k, dtype=bool)
     g = fl.grid_exponent(O, D, lo, hi, t_val, t0v, t1v)
     zero2, zero12 = fl.zero_threshold(g, 2, 2), fl.zero_threshold(g, 1, 2)
-    par = D == 0
-    moving = ~par.all(axis=1)
-    near, far = _slab_parts(O, D, lo, hi)
-    safe_d = np.where(par, 1.0, D)
     with np.errstate(all="ignore"):
-        kin = np.argmax(np.where(par, -np.inf, near[0] / safe_d), axis=1)
-        kout = np.argmin(np.where(par, np.inf, far[0] / safe_d), axis=1)
-        a, b = _column(near, kin), _column(far, kout)
-        d_in = np.take_along_axis(safe_d, kin[:, None], axis=1)[:, 0]
-        d_out = np.take_along_axis(safe_d, kout[:, None], axis=1)[:, 0]
-        for j in range(3):
-            active_in = moving & ~par[:, j] & (kin != j)
-            active_out = moving & ~par[:, j] & (kout != j)
-            s, dec = _quotient_order(_column(near, j), safe_d[:, j], a, d_in, zero2)
-            known &= ~active_in | (dec & (s >= 0))  # a_k / d_k is the largest entry
-            s, dec = _quotient_order(b, d_out, _column(far, j), safe_d[:, j], zero2)
-            known &= ~active_out | (dec & (s >= 0))  # b_j / d_j is the smallest exit
-        enter_pos = moving & (np.sign(a.hi) * np.sign(d_in) > 0)
-        # tmax is the exit where it is finite and not above R: sign of (b - T d) / d.
-        s, dec = fl.exact_sum(b.hi, b.lo, *fl.two_prod(-t_val, d_out)).sign(zero12)
-        known &= ~(moving & finite_t) | dec
-        exit_t = finite_t & (~moving | (s * np.sign(d_out) >= 0))
-        exit_r = moving & ~exit_t
+        known, a, b, d_in, d_out, enter_pos, exit_t, exit_r = _entry_exit(
+            O, D, lo, hi, t_val, finite_t, zero2, zero12
+        )
         has_exit = exit_t | exit_r
         # |t0 - t_enter| / t_enter
         # t0 d - a cancels in its leading parts: summed exactly (exact_sum), not as DDs

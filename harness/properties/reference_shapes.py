@@ -141,8 +141,7 @@ class BoxConservative(ReferenceProperty):
         )
         score = np.full(batch.n_cases, np.nan)
         rows = np.flatnonzero(violated)
-        for i, enter, leave in zip(rows.tolist(), *oracle.entry_exit_at(rows), strict=True):
-            score[i] = 1.0 if leave is None else (0.0 if leave == 0 else float(1 - enter / leave))
+        score[rows] = oracle.inside_share(rows)
         detail = {"t_enter": oracle.t_enter, "t_exit": oracle.t_exit} if DETAIL.get() else {}
         return Evaluation(
             violated=violated,

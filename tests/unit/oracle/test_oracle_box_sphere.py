@@ -332,3 +332,20 @@ def test_box_readings_match_exact(family, dtype):
         else:
             assert np.isnan(got[1][i]) and np.isnan(got[2][i])
     assert np.isnan(got[0][~rows]).all()
+
+
+@pytest.mark.parametrize("family", BOX_FAMILIES)
+@pytest.mark.parametrize("dtype", DTYPES)
+def test_box_inside_share_matches_exact(family, dtype):
+    """BoxResult.inside_share, (t_exit - t_enter) / t_exit rounded once, filtered and forced,
+    against the Fraction quotient of the exact entry and exit."""
+    o, d, T, lo, hi = box_cases(family, 400, dtype, seed=4)
+    res = ray_box(o, d, T, lo, hi)
+    rows = np.flatnonzero(res.hit)
+    got = res.inside_share(rows)
+    forced = ray_box(o, d, T, lo, hi, force_exact=True).inside_share(rows)
+    np.testing.assert_array_equal(got, forced)
+    for k, i in enumerate(rows.tolist()):
+        e, x = res.t_enter[i], res.t_exit[i]
+        want = 1.0 if x is None else (0.0 if x == 0 else float(1 - Fraction(e) / Fraction(x)))
+        assert got[k] == want, i
