@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from oracle_cases import F, _rand_bits
 
 from harness.oracle import compare_root, ray_box, ray_sphere, sqrt_enclosure
+from harness.properties.reference import exact_quotient
 from robustray import InvalidArgument
 
 DTYPES = [np.float32, np.float64]
@@ -285,17 +286,6 @@ def test_compare_root_against_a_bracketed_root(a, h, k, sign, c, q):
         assert compare_root(mpq(a), mpq(h), disc, sign, x) == want, (a, h, k, sign, x)
 
 
-def _ref_quotient(num, den):
-    if num == 0:
-        return 0.0
-    if den == 0:
-        return np.inf
-    try:
-        return float(num / den)
-    except OverflowError:
-        return np.inf
-
-
 @pytest.mark.parametrize("family", BOX_FAMILIES)
 @pytest.mark.parametrize("dtype", DTYPES)
 def test_box_readings_match_exact(family, dtype):
@@ -323,12 +313,12 @@ def test_box_readings_match_exact(family, dtype):
     for i in np.flatnonzero(rows).tolist():
         e, x = res.t_enter[i], res.t_exit[i]
         a, b = float(t0[i]), float(t1[i])
-        r0 = _ref_quotient(abs(Fraction(a) - Fraction(e)), Fraction(e)) if np.isfinite(a) else None
+        r0 = exact_quotient(abs(Fraction(a) - Fraction(e)), Fraction(e)) if np.isfinite(a) else None
         if r0 is not None:
             assert got[0][i] == r0, i
         if x is not None and np.isfinite(b):
-            assert got[1][i] == _ref_quotient(Fraction(b), Fraction(x)), i
-            assert got[2][i] == _ref_quotient(Fraction(x), Fraction(b)), i
+            assert got[1][i] == exact_quotient(Fraction(b), Fraction(x)), i
+            assert got[2][i] == exact_quotient(Fraction(x), Fraction(b)), i
         else:
             assert np.isnan(got[1][i]) and np.isnan(got[2][i])
     assert np.isnan(got[0][~rows]).all()
