@@ -96,7 +96,7 @@ def edge_signs(xs, ys, tiny: float, *, force_exact: bool | None = None) -> EdgeS
     if not force_exact:
         cand = np.flatnonzero(todo & fl.safe_degree(X, Y, degree=2, float32=is32))
         if cand.size:
-            ok, s, sm = _edge_filter(X[cand], Y[cand], tiny)
+            ok, s, sm = _edge_filter(X[cand], Y[cand], tiny, float32=is32)
             got = cand[ok]
             signs[got], small[got] = s[ok], sm[ok]
             by_filter[got] = True
@@ -114,9 +114,11 @@ def edge_signs(xs, ys, tiny: float, *, force_exact: bool | None = None) -> EdgeS
     )
 
 
-def _edge_filter(X, Y, tiny):
+def _edge_filter(X, Y, tiny, *, float32):
     """The filtered tier of :func:`edge_signs`: (decided, signs, small) on finite rows in
-    the range of safe_degree(2); small is False on the decided rows."""
+    the range of safe_degree(2); small is False on the decided rows. A product of two
+    float32 values is exact in float64 (48 significant bits), so for float32 inputs each
+    product is one term (its :func:`~harness.oracle.filters.two_prod` low part is 0)."""
     m = X.shape[0]
     zero = fl.zero_threshold(fl.grid_exponent(X, Y), 2, 2)
     _, tiny_exp = np.frexp(tiny)  # tiny = 2^(tiny_exp - 1)
@@ -124,7 +126,10 @@ def _edge_filter(X, Y, tiny):
     parts = []
     edges = []
     for a, b in _EDGE_PAIRS:
-        terms = [*fl.two_prod(X[:, a], Y[:, b]), *fl.two_prod(-Y[:, a], X[:, b])]
+        if float32:
+            terms = [X[:, a] * Y[:, b], -Y[:, a] * X[:, b]]
+        else:
+            terms = [*fl.two_prod(X[:, a], Y[:, b]), *fl.two_prod(-Y[:, a], X[:, b])]
         parts += terms
         edges.append(fl.exact_sum(*terms))
     det = fl.exact_sum(*parts)
