@@ -73,6 +73,7 @@ __all__ = [
     "Value",
     "add",
     "certify_zero",
+    "compress",
     "cross3",
     "decided",
     "div_exact",
@@ -80,6 +81,7 @@ __all__ = [
     "exact",
     "exact_forced",
     "exact_sum",
+    "expansion_product",
     "force_exact",
     "grid_exponent",
     "mul",
@@ -559,6 +561,41 @@ def exact_sum(*terms: np.ndarray) -> DD:
         mag = mag + np.abs(x)
     hi, lo = two_sum(p[-1], rest)
     return DD(hi, lo, (2.0 * (len(p) - 2) * U) * mag)
+
+
+def expansion_product(xs: list[np.ndarray], ys: list[np.ndarray]) -> list[np.ndarray]:
+    """The exact product of two sums of float64 arrays, ``(sum xs) (sum ys)``, as a list
+    of float64 arrays that sums to it exactly: the :func:`two_prod` pair of every ``x y``.
+    Assumptions: those of :func:`two_prod` for every pair (:func:`safe_degree` of the
+    expression's degree)."""
+    out: list[np.ndarray] = []
+    for x in xs:
+        for y in ys:
+            out += two_prod(x, y)
+    return out
+
+
+def compress(terms: list[np.ndarray], keep: int) -> tuple[list[np.ndarray], np.ndarray]:
+    """``(top, err)``: ``keep`` float64 arrays whose sum is within ``err`` of the exact sum
+    of ``terms``.
+
+    ``keep`` passes of VecSum (as in :func:`exact_sum`, error-free) gather the sum into
+    the last terms, the leading part last: after pass k the terms but the last k are of
+    order ``u^k`` of the sum's magnitudes (Ogita, Rump and Oishi 2005, section 4). The
+    ``keep`` last are kept and the others are bounded by the float64 sum of their
+    magnitudes times ``1 + 2^-40`` (covering its roundings for fewer than 2^12 terms). This
+    keeps a polynomial of exact products to order ``u^keep`` for a later cancellation, with
+    ``keep`` terms instead of all of them.
+    """
+    p = [np.asarray(t, dtype=np.float64) for t in terms]
+    for _ in range(keep):
+        for i in range(1, len(p)):
+            p[i], p[i - 1] = two_sum(p[i], p[i - 1])
+    rest = p[: len(p) - keep]
+    err = np.zeros_like(p[-1])
+    for x in rest:
+        err = err + np.abs(x)
+    return p[len(p) - keep :], err * (1.0 + 2.0**-40)
 
 
 #: Absolute floor of :meth:`DD.sign`: covers the underflow losses of the error terms.

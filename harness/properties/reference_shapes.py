@@ -398,10 +398,16 @@ def _t_bound_filter(o, d, p0, p1, p2, t, dt, spacing, code):
     if not idx.size:
         return decided, bad, ratio, ulps
     with np.errstate(all="ignore"):
-        num, den = plane_crossing_dd(*(w[idx] for w in wide))
+        if is32:
+            num, den = plane_crossing_dd(*(w[idx] for w in wide))
+            e = fl.DD(t64[idx]) * den - num
+        else:
+            # A float64 t has 52 bits that cancel in t den - num: double-double num and den
+            # leave the readings' rounding undecided; (o + t d - p0) . n from exact terms
+            # does not.
+            num, den, e = _t_error_terms(*(w[idx] for w in wide), t64[idx])
         sn, dn = num.sign()
         sd, dd_ = den.sign()
-        e = fl.DD(t64[idx]) * den - num
         # e has degree 4 (t . den) and 3 (num): exactly 0 below the inputs' grid (an exact t).
         zero = fl.zero_threshold(fl.grid_exponent(*(w[idx] for w in wide), t64[idx]), 3, 4)
         se, de = e.sign(zero)
@@ -414,6 +420,58 @@ def _t_bound_filter(o, d, p0, p1, p2, t, dt, spacing, code):
     bad[idx] = (so > 0) | (sn.astype(np.int16) * sd <= 0)
     ratio[idx], ulps[idx] = r, u
     return decided, bad, ratio, ulps
+
+
+def _t_error_terms(O, D, P0, P1, P2, t):
+    """``num``, ``den`` of the exact ``t_exact = num / den`` and ``e = t den - num`` as
+    :class:`~harness.oracle.filters.DD` values, for float64 rows where ``t`` has cancelled
+    52 bits of ``t den`` against ``num``.
+
+    ``num = A_0 . n`` and ``den = d . n`` with ``A_0 = p0 - o`` and ``n = (p1 - p0) x (p2 -
+    p0)`` (the quantities of :func:`~harness.oracle.triangle.plane_crossing_dd`: ``A_0 .
+    (A_1 x A_2) = A_0 . n``). The differences are exact pairs
+    (:func:`~harness.oracle.filters.two_sum`); each ``n_k`` (16 exact products), ``num``
+    and ``den`` (the exact products of their terms) are compressed to three terms
+    (:func:`~harness.oracle.filters.compress`), and ``e`` is the
+    :func:`~harness.oracle.filters.exact_sum` of ``t`` times den's terms (exact pairs)
+    minus num's.
+
+    Error bound
+    -----------
+    Each compression is within its bound (order ``u^3`` of its value), propagated through
+    the products as ``sum_k (sum |x_k terms|) err(n_k)`` and through ``e`` as ``|t|
+    err(den) + err(num)``, plus each exact_sum's own bound; the bound's own roundings are
+    absorbed by DD.sign's factor 2. Degree 4 in the inputs (t, d and the coordinates): the
+    caller checks :func:`~harness.oracle.filters.safe_degree`."""
+    prod = fl.expansion_product
+
+    def diff(P, Q, k):
+        return list(fl.two_sum(P[:, k], -Q[:, k]))
+
+    e1 = [diff(P1, P0, k) for k in range(3)]
+    e2 = [diff(P2, P0, k) for k in range(3)]
+    n = [
+        fl.compress(prod(e1[i], e2[j]) + prod([-x for x in e1[j]], e2[i]), 3)
+        for i, j in ((1, 2), (2, 0), (0, 1))
+    ]
+
+    def dot(vec):  # (terms, bound) of sum_k vec_k . n_k
+        terms, err = fl.compress([x for k in range(3) for x in prod(vec[k], n[k][0])], 3)
+        for k in range(3):
+            mag = np.abs(vec[k][0])
+            for x in vec[k][1:]:
+                mag = mag + np.abs(x)
+            err = err + mag * n[k][1]
+        return terms, err
+
+    def as_dd(terms, err):
+        s = fl.exact_sum(*terms)
+        return fl.DD(s.hi, s.lo, err if s.err is None else s.err + err)
+
+    num_t, num_err = dot([diff(P0, O, k) for k in range(3)])
+    den_t, den_err = dot([[D[:, k]] for k in range(3)])
+    e_t = [*fl.expansion_product(den_t, [t]), *(-x for x in num_t)]
+    return as_dd(num_t, num_err), as_dd(den_t, den_err), as_dd(e_t, np.abs(t) * den_err + num_err)
 
 
 class TriPError(ReferenceProperty):

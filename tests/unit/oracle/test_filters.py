@@ -235,3 +235,24 @@ def test_exact_sum_bound_and_cancellation(kind, n_terms):
         assert x.err is None  # one two_sum: exact
     if n_terms == 4 and kind == "normal":
         assert dec.mean() > 0.9  # DD arithmetic would leave these undecided
+
+
+@pytest.mark.parametrize("kind", ["normal", "integers", "wide"])
+@pytest.mark.parametrize("keep", [1, 2, 3])
+def test_compress_bound(kind, keep):
+    """compress keeps ``keep`` terms within its bound of the exact sum, and with three
+    passes the bound is of order u^3 of the terms' magnitudes (what tri.t_bound's float64
+    filter needs after t cancels 52 bits)."""
+    rng = np.random.default_rng([keep, ["normal", "integers", "wide"].index(kind)])
+    n = 200
+    xs = [_inputs(rng, n, kind) for _ in range(4)]
+    ys = [_inputs(rng, n, kind) for _ in range(4)]
+    terms = fl.expansion_product(xs[:2], ys[:2]) + fl.expansion_product(xs[2:], ys[2:])
+    top, err = fl.compress(terms, keep)
+    assert len(top) == keep and err.dtype == np.float64
+    mag = sum(np.abs(t) for t in terms)
+    for i in range(n):
+        exact = sum((_q(t[i]) for t in terms), mpq(0))
+        assert abs(sum((_q(t[i]) for t in top), mpq(0)) - exact) <= _q(err[i]), i
+        if keep == 3 and mag[i] > 0:
+            assert err[i] <= 2.0**-140 * mag[i], i

@@ -110,6 +110,7 @@ def test_filtered_properties_change_no_outcome(pid, every_failure):
         for fam in prop.families:
             batch = gen(fam, dict(prop.family_params.get(fam, {})), 13, 0, 120, _PRECISIONS[pname])
             metrics = prop.check(batch, _TARGET).to_json()["metrics"]
-            rate = metrics["oracle.filter_failed"]
-            if rate["count"]:
-                assert rate["mean"] < 0.25, (pid, pname, fam, rate["mean"])
+            assert "oracle.filter_failed" in metrics, (pid, pname, fam)
+            for name, rate in metrics.items():
+                if name.startswith("oracle.filter_failed") and rate["count"]:
+                    assert rate["mean"] < 0.25, (pid, pname, fam, name, rate["mean"])
