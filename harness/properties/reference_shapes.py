@@ -375,7 +375,8 @@ def _t_bound_filter(o, d, p0, p1, p2, t, dt, spacing, code):
     """The filtered tier of :func:`_t_bound_rows` on m hit rows: (decided, violated,
     ratio, error_ulps), each (m,).
 
-    With ``t_exact = num / den`` (:func:`~harness.oracle.triangle.plane_crossing_dd`) and
+    With ``t_exact = num / den`` (:func:`~harness.oracle.triangle.plane_crossing_dd` for
+    float32; for float64, whose t cancels 52 bits of ``t den``, :func:`_t_error_terms`) and
     ``e = t den - num = (t - t_exact) den``: the claim fails where ``|e| - delta_t |den| > 0``
     or ``num den <= 0`` (``t_exact <= 0``), and the readings are the correctly rounded
     ``|e| / (delta_t |den|)`` and ``|e| / (ulp(t) |den|)``
