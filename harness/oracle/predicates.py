@@ -88,7 +88,7 @@ def edge_signs(xs, ys, tiny: float, *, force_exact: bool | None = None) -> EdgeS
     if not (tiny > 0 and np.frexp(tiny)[0] == 0.5):
         raise InvalidArgument(f"tiny={tiny!r} must be a positive power of two")
     n = X.shape[0]
-    nonfinite = ~(np.isfinite(X).all(axis=1) & np.isfinite(Y).all(axis=1))
+    nonfinite = np.asarray(~(np.isfinite(X).all(axis=1) & np.isfinite(Y).all(axis=1)), dtype=bool)
     signs = np.zeros((n, 3), dtype=np.int8)
     small = np.zeros(n, dtype=bool)
     by_filter = nonfinite.copy()
@@ -432,9 +432,9 @@ def _offset_filter(po, p, pe, nrm, w):
     """The filtered tier of :func:`offset_side`: (decided, margin sign, offset_over_reach)
     on finite rows in the range of safe_degree(2)."""
     zero = fl.zero_threshold(fl.grid_exponent(po, p, pe, nrm, w), 2, 2)
-    wn = []
-    moved = []
-    reach = []
+    wn: list[np.ndarray] = []
+    moved: list[np.ndarray] = []
+    reach: list[np.ndarray] = []
     for k in range(3):
         wn += fl.two_prod(w[:, k], nrm[:, k])
         dh, dl = fl.two_sum(po[:, k], -p[:, k])
