@@ -228,12 +228,14 @@ class TriTBound(ReferenceProperty):
             for part in _T_BOUND_PARTS
         }
         by_face: dict[int, Any] = {}
+        crossings: dict[int, dict[str, np.ndarray]] = {}
         for form in ("v4", "v3"):
             for f, (p0, p1, p2), hits, orc in _tri_hits(batch, form, by_face):
                 orcs.append(orc)  # once per form, as each form is judged against it
                 h = hits.hit
+                cache = crossings.setdefault(f, _crossing_cache(n))
                 bad, ratio, ulps, exact_tier, worse, parts = _t_bound_rows(
-                    o, d, p0, p1, p2, hits, orc
+                    o, d, p0, p1, p2, hits, orc, cache
                 )
                 score = np.fmax(score, worse)
                 for part, failed in parts.items():
@@ -264,7 +266,7 @@ class TriTBound(ReferenceProperty):
         )
 
 
-def _t_bound_rows(o, d, p0, p1, p2, hits, orc):
+def _t_bound_rows(o, d, p0, p1, p2, hits, orc, cache=None):
     """tri.t_bound's verdict and readings on the rows ``hits`` reports hit, (N,) each:
     (violated, |t - t_exact| / delta_t, |t - t_exact| / ulp(t), decided by the exact tier,
     score).
@@ -289,7 +291,17 @@ def _t_bound_rows(o, d, p0, p1, p2, hits, orc):
     rest = rows
     if not fl.exact_forced():
         dec, b, r, u = _t_bound_filter(
-            o[rows], d[rows], p0[rows], p1[rows], p2[rows], t, dt, spacing, orc.code[rows]
+            o[rows],
+            d[rows],
+            p0[rows],
+            p1[rows],
+            p2[rows],
+            t,
+            dt,
+            spacing,
+            orc.code[rows],
+            rows,
+            cache,
         )
         got = rows[dec]
         bad[got], ratio[got], ulps[got] = b[dec], r[dec], u[dec]
@@ -371,7 +383,7 @@ def _t_bound_scores(hits, orc, rows):
     return score, parts
 
 
-def _t_bound_filter(o, d, p0, p1, p2, t, dt, spacing, code):
+def _t_bound_filter(o, d, p0, p1, p2, t, dt, spacing, code, rows=None, cache=None):
     """The filtered tier of :func:`_t_bound_rows` on m hit rows: (decided, violated,
     ratio, error_ulps), each (m,).
 
@@ -383,7 +395,9 @@ def _t_bound_filter(o, d, p0, p1, p2, t, dt, spacing, code):
     (:func:`~harness.oracle.filters.round_quotient`). Every sign and rounding is certified
     by :class:`~harness.oracle.filters.DD` (error bounds there; degree 4 in the inputs, whose
     range :func:`~harness.oracle.filters.safe_degree` checks); a row where one is not, or
-    without a plane point, a finite t or a finite bound, is left undecided."""
+    without a plane point, a finite t or a finite bound, is left undecided. ``rows`` (the
+    rows' indices in the batch) and ``cache`` (:func:`_crossing_cache`) keep the float64
+    crossing terms of a face for its next edge form: they do not depend on it."""
     m = t.size
     decided = np.zeros(m, dtype=bool)
     bad = np.zeros(m, dtype=bool)
@@ -406,7 +420,7 @@ def _t_bound_filter(o, d, p0, p1, p2, t, dt, spacing, code):
             # A float64 t has 52 bits that cancel in t den - num: double-double num and den
             # leave the readings' rounding undecided; (o + t d - p0) . n from exact terms
             # does not.
-            num, den, e = _t_error_terms(*(w[idx] for w in wide), t64[idx])
+            num, den, e = _t_error(_cached_terms(wide, idx, rows, cache), t64[idx])
         sn, dn = num.sign()
         sd, dd_ = den.sign()
         # e has degree 4 (t . den) and 3 (num): exactly 0 below the inputs' grid (an exact t).
@@ -423,10 +437,30 @@ def _t_bound_filter(o, d, p0, p1, p2, t, dt, spacing, code):
     return decided, bad, ratio, ulps
 
 
-def _t_error_terms(O, D, P0, P1, P2, t):
-    """``num``, ``den`` of the exact ``t_exact = num / den`` and ``e = t den - num`` as
-    :class:`~harness.oracle.filters.DD` values, for float64 rows where ``t`` has cancelled
-    52 bits of ``t den`` against ``num``.
+def _crossing_cache(n: int) -> dict[str, np.ndarray]:
+    """An empty store of :func:`_crossing_terms` for the n rays of one face."""
+    return {"terms": np.zeros((8, n)), "done": np.zeros(n, dtype=bool)}
+
+
+def _cached_terms(wide, idx, rows, cache):
+    """:func:`_crossing_terms` of the rows ``idx`` of ``wide`` (o, d, p0, p1, p2), taken
+    from ``cache`` where a previous call computed them (``rows``: the batch indices of
+    ``wide``'s rows; no cache: computed)."""
+    if cache is None:
+        return _crossing_terms(*(w[idx] for w in wide))
+    at = rows[idx]
+    new = np.flatnonzero(~cache["done"][at])
+    if new.size:
+        cache["terms"][:, at[new]] = _crossing_terms(*(w[idx[new]] for w in wide))
+        cache["done"][at[new]] = True
+    return cache["terms"][:, at]
+
+
+def _crossing_terms(O, D, P0, P1, P2):
+    """``num`` and ``den`` of the exact ``t_exact = num / den`` to order ``u^3``, for
+    float64 rows where a t has cancelled 52 bits of ``t den`` against ``num``: an (8, m)
+    array of num's three terms, its bound, den's three terms and its bound
+    (:func:`_t_error` forms ``e = t den - num`` from them).
 
     ``num = A_0 . n`` and ``den = d . n`` with ``A_0 = p0 - o`` and ``n = (p1 - p0) x (p2 -
     p0)`` (the quantities of :func:`~harness.oracle.triangle.plane_crossing_dd`: ``A_0 .
@@ -440,10 +474,9 @@ def _t_error_terms(O, D, P0, P1, P2, t):
     Error bound
     -----------
     Each compression is within its bound (order ``u^3`` of its value), propagated through
-    the products as ``sum_k (sum |x_k terms|) err(n_k)`` and through ``e`` as ``|t|
-    err(den) + err(num)``, plus each exact_sum's own bound; the bound's own roundings are
-    absorbed by DD.sign's factor 2. Degree 4 in the inputs (t, d and the coordinates): the
-    caller checks :func:`~harness.oracle.filters.safe_degree`."""
+    the products as ``sum_k (sum |x_k terms|) err(n_k)``; the bound's own roundings are
+    absorbed by DD.sign's factor 2. Degree 3 in the inputs (4 with t in :func:`_t_error`):
+    the caller checks :func:`~harness.oracle.filters.safe_degree`."""
     prod = fl.expansion_product
 
     def diff(P, Q, k):
@@ -471,6 +504,19 @@ def _t_error_terms(O, D, P0, P1, P2, t):
 
     num_t, num_err = dot([diff(P0, O, k) for k in range(3)])
     den_t, den_err = dot([[D[:, k]] for k in range(3)])
+    return np.stack([*num_t, num_err, *den_t, den_err])
+
+
+def _t_error(terms, t):
+    """``num``, ``den`` and ``e = t den - num`` as :class:`~harness.oracle.filters.DD`
+    values from :func:`_crossing_terms` (``e`` the exact sum of ``t`` times den's terms,
+    exact pairs, minus num's, with the propagated bound ``|t| err(den) + err(num)``)."""
+    num_t, num_err, den_t, den_err = list(terms[0:3]), terms[3], list(terms[4:7]), terms[7]
+
+    def as_dd(parts, err):
+        s = fl.exact_sum(*parts)
+        return fl.DD(s.hi, s.lo, err if s.err is None else s.err + err)
+
     e_t = [*fl.expansion_product(den_t, [t]), *(-x for x in num_t)]
     return as_dd(num_t, num_err), as_dd(den_t, den_err), as_dd(e_t, np.abs(t) * den_err + num_err)
 
