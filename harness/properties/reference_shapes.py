@@ -26,7 +26,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from gmpy2 import mpq
 
 import robustray.eft as reft
 import robustray.offset as roff
@@ -34,7 +33,8 @@ import robustray.shapes.box as rbox
 import robustray.shapes.triangle as rtri
 from harness.oracle import filter_failed, ray_box, ray_triangle
 from harness.oracle import filters as fl
-from harness.oracle.exact import scaled_ints
+from harness.oracle.exact import scaled_ints, scaled_ints_and_scale
+from harness.oracle.predicates import edge_signs, offset_side
 from harness.oracle.triangle import VERTEX, exact_core_ints, plane_crossing_dd
 
 from .base import Metric, failed_labels
@@ -43,7 +43,6 @@ from .reference import (
     Evaluation,
     ReferenceProperty,
     exact_or_none,
-    exact_ratio,
     int_ratio,
     register_reference,
 )
@@ -98,6 +97,8 @@ class BoxConservative(ReferenceProperty):
         "t1_over_exit": "t1 / t_exit on hits with a finite exit (>= 1 when t1 is conservative)",
         "exit_ratio": "t_exit / t1 on hits with a finite exit (<= 1 when t1 is conservative)",
         "oracle.filter_failed": "1 where the float filter sent the case to the exact tier",
+        "oracle.filter_failed.readings": "1 per kernel's hit whose readings (t0_rel_error, "
+        "t1_over_exit, exit_ratio) the double-double filter left to the exact tier",
         "missed.<variant>": "1 where that kernel variant missed an exact hit",
     }
     score_description = (
@@ -117,8 +118,8 @@ class BoxConservative(ReferenceProperty):
         violated = np.zeros(batch.n_cases, dtype=bool)
         metrics: dict[str, Metric] = {"oracle.filter_failed": _filter_metric(oracle)}
         answer: dict[str, Any] = {}
-        t_enter, t_exit = oracle.t_enter, oracle.t_exit
         misses = []
+        unsure = []
         for kern in self._kernels():
             hit, t0, t1 = rbox.intersect_box(o, d, tm, lo, hi, variant=kern, prec=batch.prec)
             missed = oracle.hit & ~hit
@@ -127,38 +128,25 @@ class BoxConservative(ReferenceProperty):
             metrics[f"missed.{kern}"] = Metric.of(missed.astype(np.int64))
             answer[f"{kern}.hit"], answer[f"{kern}.t0"], answer[f"{kern}.t1"] = hit, t0, t1
             both = hit & oracle.hit
-            ex0 = exact_or_none(np.where(both, t0, np.nan))
-            err0 = np.array(
-                [
-                    None if a is None or b is None else abs(a - b)
-                    for a, b in zip(ex0.tolist(), t_enter.tolist(), strict=True)
-                ],
-                dtype=object,
-            )
-            metrics.setdefault("t0_rel_error", Metric()).add(
-                exact_ratio(err0, t_enter)[both & np.isfinite(t0)]
-            )
-            ex1 = exact_or_none(np.where(both, t1, np.nan))
-            metrics.setdefault("t1_over_exit", Metric()).add(exact_ratio(ex1, t_exit)[both])
+            enter_err, t1_over, exit_over, exact_tier = oracle.readings(t0, t1, both)
+            metrics.setdefault("t0_rel_error", Metric()).add(enter_err[both & np.isfinite(t0)])
+            metrics.setdefault("t1_over_exit", Metric()).add(t1_over[both])
             # Tightness of the far-slab enlargement: exact exit over the returned t1 (<= 1
             # when t1 is conservative).
-            metrics.setdefault("exit_ratio", Metric()).add(exact_ratio(t_exit, ex1)[both])
+            metrics.setdefault("exit_ratio", Metric()).add(exit_over[both])
+            unsure.append(exact_tier[both])
+        metrics["oracle.filter_failed.readings"] = Metric.of(
+            np.concatenate(unsure).astype(np.int64)
+        )
         score = np.full(batch.n_cases, np.nan)
-        for i in np.flatnonzero(violated).tolist():
-            enter, leave = t_enter[i], t_exit[i]
-            score[i] = 1.0 if leave is None else (0.0 if leave == 0 else float(1 - enter / leave))
+        rows = np.flatnonzero(violated)
+        score[rows] = oracle.inside_share(rows)
+        detail = {"t_enter": oracle.t_enter, "t_exit": oracle.t_exit} if DETAIL.get() else {}
         return Evaluation(
             violated=violated,
             score=score,
             metrics=metrics,
-            oracle={
-                "hit": oracle.hit,
-                "touch": oracle.touch,
-                "t_enter": t_enter,
-                "t_exit": t_exit,
-                "pmin": lo,
-                "pmax": hi,
-            },
+            oracle={"hit": oracle.hit, "touch": oracle.touch, **detail, "pmin": lo, "pmax": hi},
             answer=answer,
             # which kernels miss, and whether the exact segment only touches the box (meets
             # its boundary alone) or passes through its interior
@@ -173,15 +161,19 @@ class BoxConservative(ReferenceProperty):
 # Triangle bounds.
 
 
-def _tri_hits(batch: Any, edge_form: str):
-    """(face, hits, oracle) for every face of the scene and every ray."""
+def _tri_hits(batch: Any, edge_form: str, oracles: dict[int, Any] | None = None):
+    """(face, hits, oracle) for every face of the scene and every ray. ``oracles`` (face ->
+    oracle result) keeps each face's exact answer for the next call: it does not depend on
+    the edge form."""
     o, d, tm = _rays(batch)
     out = []
+    oracles = {} if oracles is None else oracles
     for f in range(batch.faces.shape[0]):
         p0, p1, p2 = _face_vertices(batch, f)
         hits = rtri.intersect_triangle(o, d, tm, p0, p1, p2, edge_form=edge_form, prec=batch.prec)
-        orc = ray_triangle(o, d, p0, p1, p2, tm, prec=batch.prec)
-        out.append((f, (p0, p1, p2), hits, orc))
+        if f not in oracles:
+            oracles[f] = ray_triangle(o, d, p0, p1, p2, tm, prec=batch.prec)
+        out.append((f, (p0, p1, p2), hits, oracles[f]))
     return out
 
 
@@ -234,12 +226,15 @@ class TriTBound(ReferenceProperty):
             for form in ("v4", "v3")
             for part in _T_BOUND_PARTS
         }
+        by_face: dict[int, Any] = {}
+        crossings: dict[int, dict[str, np.ndarray]] = {}
         for form in ("v4", "v3"):
-            for f, (p0, p1, p2), hits, orc in _tri_hits(batch, form):
-                orcs.append(orc)
+            for f, (p0, p1, p2), hits, orc in _tri_hits(batch, form, by_face):
+                orcs.append(orc)  # once per form, as each form is judged against it
                 h = hits.hit
+                cache = crossings.setdefault(f, _crossing_cache(n))
                 bad, ratio, ulps, exact_tier, worse, parts = _t_bound_rows(
-                    o, d, p0, p1, p2, hits, orc
+                    o, d, p0, p1, p2, hits, orc, cache
                 )
                 score = np.fmax(score, worse)
                 for part, failed in parts.items():
@@ -270,7 +265,7 @@ class TriTBound(ReferenceProperty):
         )
 
 
-def _t_bound_rows(o, d, p0, p1, p2, hits, orc):
+def _t_bound_rows(o, d, p0, p1, p2, hits, orc, cache=None):
     """tri.t_bound's verdict and readings on the rows ``hits`` reports hit, (N,) each:
     (violated, |t - t_exact| / delta_t, |t - t_exact| / ulp(t), decided by the exact tier,
     score).
@@ -295,7 +290,17 @@ def _t_bound_rows(o, d, p0, p1, p2, hits, orc):
     rest = rows
     if not fl.exact_forced():
         dec, b, r, u = _t_bound_filter(
-            o[rows], d[rows], p0[rows], p1[rows], p2[rows], t, dt, spacing, orc.code[rows]
+            o[rows],
+            d[rows],
+            p0[rows],
+            p1[rows],
+            p2[rows],
+            t,
+            dt,
+            spacing,
+            orc.code[rows],
+            rows,
+            cache,
         )
         got = rows[dec]
         bad[got], ratio[got], ulps[got] = b[dec], r[dec], u[dec]
@@ -303,18 +308,51 @@ def _t_bound_rows(o, d, p0, p1, p2, hits, orc):
         spacing = spacing[~dec]
     exact_tier[rest] = True
     if rest.size:
-        t_ex = orc.t_at(rest)
-        tt, dt_q = exact_or_none(hits.t[rest]), exact_or_none(hits.delta_t[rest])
-        err = np.full(rest.size, None, dtype=object)
-        for k in range(rest.size):
-            if t_ex[k] is None or tt[k] is None or dt_q[k] is None:
-                bad[rest[k]] = True  # a hit with no exact plane point (or a NaN t / bound)
-                continue
-            err[k] = abs(tt[k] - t_ex[k])
-            bad[rest[k]] = err[k] > dt_q[k] or t_ex[k] <= 0
-        ratio[rest] = exact_ratio(err, dt_q)
-        ulps[rest] = exact_ratio(err, exact_or_none(spacing))
+        parts = (x[rest] for x in (o, d, p0, p1, p2))
+        bad[rest], ratio[rest], ulps[rest] = _t_bound_exact(
+            *parts, hits.t[rest], hits.delta_t[rest], spacing, orc.has_plane_point[rest]
+        )
     return (bad, ratio, ulps, exact_tier, *_t_bound_scores(hits, orc, np.flatnonzero(bad)))
+
+
+def _t_bound_exact(o, d, p0, p1, p2, t, dt, spacing, plane):
+    """The exact tier of :func:`_t_bound_rows` on m hit rows: (violated, |t - t_exact| /
+    delta_t, |t - t_exact| / ulp(t)), each (m,).
+
+    The coordinates of a row are integers at one scale (:func:`~harness.oracle.exact.
+    scaled_ints`), so ``t_exact = num / den`` with exact integers
+    (:func:`~harness.oracle.triangle.exact_core_ints`; the scale cancels), and t, delta_t
+    and ulp(t) are integers ``J`` at a scale ``2^S`` of their own: then ``|t - t_exact| =
+    |J_t 2^S den - num| / |den|``, and each reading is a quotient of integers, which
+    Python's int division rounds correctly (:func:`~.reference.int_ratio`: 0 for a zero
+    error, inf over a zero bound). A row without an exact plane point or with a NaN t or
+    bound is violated and has no reading (NaN)."""
+    m = o.shape[0]
+    bad = np.ones(m, dtype=bool)
+    ratio = np.full(m, np.nan)
+    ulps = np.full(m, np.nan)
+    with np.errstate(invalid="ignore"):
+        fine = plane & np.isfinite(t) & np.isfinite(dt)
+    rows = np.flatnonzero(fine)
+    if not rows.size:
+        return bad, ratio, ulps
+    cols = [x[rows].astype(np.float64) for x in (o, d, p0, p1, p2)]
+    core = exact_core_ints(scaled_ints(np.concatenate(cols, axis=1)))
+    num, den = core["num"], core["den"]
+    readings = np.stack([x[rows].astype(np.float64) for x in (t, dt, spacing)], axis=1)
+    J, S = scaled_ints_and_scale(readings)
+    up = np.maximum(S, 0).astype(object)  # t den - num = (J_t den 2^up - num 2^down) 2^S'
+    down = np.maximum(-S, 0).astype(object)
+    err = np.abs(((J[:, 0] * den) << up) - (num << down))
+    abs_den = np.abs(den) << up
+    t_pos = (num * den) > 0
+    bounds = J[:, 1] * abs_den
+    bad[rows] = (err > bounds) | ~t_pos
+    ratio[rows] = [int_ratio(a, b) for a, b in zip(err.tolist(), bounds.tolist(), strict=True)]
+    ulps[rows] = [
+        int_ratio(a, b) for a, b in zip(err.tolist(), (J[:, 2] * abs_den).tolist(), strict=True)
+    ]
+    return bad, ratio, ulps
 
 
 #: The parts of tri.t_bound's claim a violated row can fail (its failure signature).
@@ -344,18 +382,21 @@ def _t_bound_scores(hits, orc, rows):
     return score, parts
 
 
-def _t_bound_filter(o, d, p0, p1, p2, t, dt, spacing, code):
+def _t_bound_filter(o, d, p0, p1, p2, t, dt, spacing, code, rows=None, cache=None):
     """The filtered tier of :func:`_t_bound_rows` on m hit rows: (decided, violated,
     ratio, error_ulps), each (m,).
 
-    With ``t_exact = num / den`` (:func:`~harness.oracle.triangle.plane_crossing_dd`) and
+    With ``t_exact = num / den`` (:func:`~harness.oracle.triangle.plane_crossing_dd` for
+    float32; for float64, whose t cancels 52 bits of ``t den``, :func:`_t_error_terms`) and
     ``e = t den - num = (t - t_exact) den``: the claim fails where ``|e| - delta_t |den| > 0``
     or ``num den <= 0`` (``t_exact <= 0``), and the readings are the correctly rounded
     ``|e| / (delta_t |den|)`` and ``|e| / (ulp(t) |den|)``
     (:func:`~harness.oracle.filters.round_quotient`). Every sign and rounding is certified
     by :class:`~harness.oracle.filters.DD` (error bounds there; degree 4 in the inputs, whose
     range :func:`~harness.oracle.filters.safe_degree` checks); a row where one is not, or
-    without a plane point, a finite t or a finite bound, is left undecided."""
+    without a plane point, a finite t or a finite bound, is left undecided. ``rows`` (the
+    rows' indices in the batch) and ``cache`` (:func:`_crossing_cache`) keep the float64
+    crossing terms of a face for its next edge form: they do not depend on it."""
     m = t.size
     decided = np.zeros(m, dtype=bool)
     bad = np.zeros(m, dtype=bool)
@@ -371,10 +412,16 @@ def _t_bound_filter(o, d, p0, p1, p2, t, dt, spacing, code):
     if not idx.size:
         return decided, bad, ratio, ulps
     with np.errstate(all="ignore"):
-        num, den = plane_crossing_dd(*(w[idx] for w in wide))
+        if is32:
+            num, den = plane_crossing_dd(*(w[idx] for w in wide))
+            e = fl.DD(t64[idx]) * den - num
+        else:
+            # A float64 t has 52 bits that cancel in t den - num: double-double num and den
+            # leave the readings' rounding undecided; (o + t d - p0) . n from exact terms
+            # does not.
+            num, den, e = _t_error(_cached_terms(wide, idx, rows, cache), t64[idx])
         sn, dn = num.sign()
         sd, dd_ = den.sign()
-        e = fl.DD(t64[idx]) * den - num
         # e has degree 4 (t . den) and 3 (num): exactly 0 below the inputs' grid (an exact t).
         zero = fl.zero_threshold(fl.grid_exponent(*(w[idx] for w in wide), t64[idx]), 3, 4)
         se, de = e.sign(zero)
@@ -387,6 +434,90 @@ def _t_bound_filter(o, d, p0, p1, p2, t, dt, spacing, code):
     bad[idx] = (so > 0) | (sn.astype(np.int16) * sd <= 0)
     ratio[idx], ulps[idx] = r, u
     return decided, bad, ratio, ulps
+
+
+def _crossing_cache(n: int) -> dict[str, np.ndarray]:
+    """An empty store of :func:`_crossing_terms` for the n rays of one face."""
+    return {"terms": np.zeros((8, n)), "done": np.zeros(n, dtype=bool)}
+
+
+def _cached_terms(wide, idx, rows, cache):
+    """:func:`_crossing_terms` of the rows ``idx`` of ``wide`` (o, d, p0, p1, p2), taken
+    from ``cache`` where a previous call computed them (``rows``: the batch indices of
+    ``wide``'s rows; no cache: computed)."""
+    if cache is None:
+        return _crossing_terms(*(w[idx] for w in wide))
+    at = rows[idx]
+    new = np.flatnonzero(~cache["done"][at])
+    if new.size:
+        cache["terms"][:, at[new]] = _crossing_terms(*(w[idx[new]] for w in wide))
+        cache["done"][at[new]] = True
+    return cache["terms"][:, at]
+
+
+def _crossing_terms(O, D, P0, P1, P2):
+    """``num`` and ``den`` of the exact ``t_exact = num / den`` to order ``u^3``, for
+    float64 rows where a t has cancelled 52 bits of ``t den`` against ``num``: an (8, m)
+    array of num's three terms, its bound, den's three terms and its bound
+    (:func:`_t_error` forms ``e = t den - num`` from them).
+
+    ``num = A_0 . n`` and ``den = d . n`` with ``A_0 = p0 - o`` and ``n = (p1 - p0) x (p2 -
+    p0)`` (the quantities of :func:`~harness.oracle.triangle.plane_crossing_dd`: ``A_0 .
+    (A_1 x A_2) = A_0 . n``). The differences are exact pairs
+    (:func:`~harness.oracle.filters.two_sum`); each ``n_k`` (16 exact products), ``num``
+    and ``den`` (the exact products of their terms) are compressed to three terms
+    (:func:`~harness.oracle.filters.compress`), and ``e`` is the
+    :func:`~harness.oracle.filters.exact_sum` of ``t`` times den's terms (exact pairs)
+    minus num's.
+
+    Error bound
+    -----------
+    Each compression is within its bound (order ``u^3`` of its value), propagated through
+    the products as ``sum_k (sum |x_k terms|) err(n_k)``; the bound's own roundings are
+    absorbed by DD.sign's factor 2. Degree 3 in the inputs (4 with t in :func:`_t_error`):
+    the caller checks :func:`~harness.oracle.filters.safe_degree`."""
+    prod = fl.expansion_product
+
+    def diff(P, Q, k):
+        return list(fl.two_sum(P[:, k], -Q[:, k]))
+
+    e1 = [diff(P1, P0, k) for k in range(3)]
+    e2 = [diff(P2, P0, k) for k in range(3)]
+    n = [
+        fl.compress(prod(e1[i], e2[j]) + prod([-x for x in e1[j]], e2[i]), 3)
+        for i, j in ((1, 2), (2, 0), (0, 1))
+    ]
+
+    def dot(vec):  # (terms, bound) of sum_k vec_k . n_k
+        terms, err = fl.compress([x for k in range(3) for x in prod(vec[k], n[k][0])], 3)
+        for k in range(3):
+            mag = np.abs(vec[k][0])
+            for x in vec[k][1:]:
+                mag = mag + np.abs(x)
+            err = err + mag * n[k][1]
+        return terms, err
+
+    def as_dd(terms, err):
+        s = fl.exact_sum(*terms)
+        return fl.DD(s.hi, s.lo, err if s.err is None else s.err + err)
+
+    num_t, num_err = dot([diff(P0, O, k) for k in range(3)])
+    den_t, den_err = dot([[D[:, k]] for k in range(3)])
+    return np.stack([*num_t, num_err, *den_t, den_err])
+
+
+def _t_error(terms, t):
+    """``num``, ``den`` and ``e = t den - num`` as :class:`~harness.oracle.filters.DD`
+    values from :func:`_crossing_terms` (``e`` the exact sum of ``t`` times den's terms,
+    exact pairs, minus num's, with the propagated bound ``|t| err(den) + err(num)``)."""
+    num_t, num_err, den_t, den_err = list(terms[0:3]), terms[3], list(terms[4:7]), terms[7]
+
+    def as_dd(parts, err):
+        s = fl.exact_sum(*parts)
+        return fl.DD(s.hi, s.lo, err if s.err is None else s.err + err)
+
+    e_t = [*fl.expansion_product(den_t, [t]), *(-x for x in num_t)]
+    return as_dd(num_t, num_err), as_dd(den_t, den_err), as_dd(e_t, np.abs(t) * den_err + num_err)
 
 
 class TriPError(ReferenceProperty):
@@ -596,35 +727,6 @@ def _p_error_filter(o, d, p0, p1, p2, p, pe, plane):
 # offset.correct_side and spawn.no_self_hit
 
 
-def _side_margins(po, p, pe, nrm, w):
-    """Exact s (po - p) . n - sum |n_k| e_k with s = +1 if w . n >= 0 else -1: positive iff
-    po lies strictly on w's side of the plane with normal n through *every* point of the
-    error box p +- e (pbrt keeps the +n side when w . n == 0). Also the ratio of the offset
-    to the box's reach along n, and the shortfall -margin / reach (how far short of the
-    box's reach the offset falls, in units of the reach: inf for a zero reach and a negative
-    margin). Object arrays (N,), None where an input is not finite; float64 readings."""
-    P, E, N, W, PO = (exact_or_none(x) for x in (p, pe, nrm, w, po))
-    n = P.shape[0]
-    margin = np.full(n, None, dtype=object)
-    ratio = np.full(n, np.nan)
-    shortfall = np.full(n, np.nan)
-    for i in range(n):
-        row = (*P[i], *E[i], *N[i], *W[i], *PO[i])
-        if any(v is None for v in row):
-            continue
-        wn = sum(W[i, k] * N[i, k] for k in range(3))
-        s = 1 if wn >= 0 else -1
-        moved = s * sum((PO[i, k] - P[i, k]) * N[i, k] for k in range(3))
-        reach = sum(abs(N[i, k]) * E[i, k] for k in range(3))
-        margin[i] = moved - reach
-        ratio[i] = float(moved / reach) if reach else (np.inf if moved > 0 else 0.0)
-        if reach:
-            shortfall[i] = float(-margin[i] / reach)
-        else:
-            shortfall[i] = -np.inf if moved > 0 else (np.inf if moved < 0 else 0.0)
-    return margin, ratio, shortfall
-
-
 def _ratio(num: Any, den: Any) -> float:
     """float64 of the exact ratio num / den of non-negative rationals, rounded once (0 for
     0 / 0, inf for a positive num over 0 or when it overflows)."""
@@ -655,6 +757,7 @@ class OffsetCorrectSide(ReferenceProperty):
         "offset_over_reach": "s (po - p) . n / sum |n_k| e_k (> 1 when the side is right)",
         "reach_ratio": "sum |n_k| e_k / s (po - p) . n (< 1 when the side is right)",
         "excluded": "1 for a case with a non-finite input or output",
+        "oracle.filter_failed": "1 where the float filter sent the case to the exact tier",
     }
     score_description = (
         "how far short of the error box's reach along n the offset falls, "
@@ -666,30 +769,32 @@ class OffsetCorrectSide(ReferenceProperty):
         a = batch.arrays
         p, pe, nrm, w = a["p"], a["p_error"], a["n"], a["w"]
         po = roff.offset_ray_origin(p, pe, nrm, w, prec=batch.prec)
-        margin, ratio, shortfall = _side_margins(po, p, pe, nrm, w)
-        excluded = np.array([m is None for m in margin], dtype=bool)
-        violated = np.array([m is not None and m <= 0 for m in margin], dtype=bool)
+        side = offset_side(po, p, pe, nrm, w)
+        excluded = side.nonfinite
+        violated = ~excluded & (side.margin_sign <= 0)
+        ratio = side.offset_over_reach
+        # The exact margins and shortfalls of the violated rows only (violations are rare).
+        rows = np.flatnonzero(violated)
+        margin_v, shortfall_v = side.exact_at(rows)
+        score = np.full(violated.size, np.nan)
+        score[rows] = shortfall_v
+        sub_claim = np.full(violated.size, None, dtype=object)
+        sub_claim[rows] = ["on_plane" if m == 0 else "wrong_side" for m in margin_v.tolist()]
+        oracle = {"margin": side.exact_at(np.arange(violated.size))[0]} if DETAIL.get() else {}
         return Evaluation(
             violated=violated,
-            score=np.where(violated, shortfall, np.nan),
+            score=score,
             metrics={
                 "offset_over_reach": Metric.of(ratio[~excluded]),
                 # Tightness: the error box's reach over the offset (< 1 when right).
                 "reach_ratio": Metric.of(_inverse(ratio[~excluded])),
                 "excluded": Metric.of(excluded.astype(np.int64)),
+                "oracle.filter_failed": _filter_metric(side),
             },
-            oracle={"margin": margin},
+            oracle=oracle,
             answer={"origin": po, "p": p, "p_error": pe, "n": nrm, "w": w},
             # margin 0: the origin lies on the plane through a corner of the box; < 0: beyond
-            signature={
-                "sub_claim": np.array(
-                    [
-                        None if not v else ("on_plane" if m == 0 else "wrong_side")
-                        for v, m in zip(violated.tolist(), margin.tolist(), strict=True)
-                    ],
-                    dtype=object,
-                )
-            },
+            signature={"sub_claim": sub_claim},
         )
 
 
@@ -718,6 +823,8 @@ class SpawnNoSelfHit(ReferenceProperty):
         "reach_ratio": "sum |n_k| e_k / s (origin - p) . n of the spawned origin (< 1 when "
         "the side is right)",
         "primary_hits": "1 where the primary ray hit (only those spawn)",
+        "oracle.filter_failed": "1 where the float filter sent the spawned origin's side "
+        "(offset_over_reach) to the exact tier",
     }
     score_description = None  # a spawned ray re-hits its triangle, or it does not
 
@@ -749,13 +856,21 @@ class SpawnNoSelfHit(ReferenceProperty):
             violated |= bad
             metrics[f"self_hit.{name}"] = Metric.of(bad[h].astype(np.int64))
             answer[f"{name}.origin"], answer[f"{name}.t"] = so, re.t
-        _, ratio, _ = _side_margins(spawned["spawn_ray"][0], p, pe, nrm, w_out)
-        metrics["offset_over_reach"] = Metric.of(ratio[h & ~np.isnan(ratio)])
-        metrics["reach_ratio"] = Metric.of(_inverse(ratio[h & ~np.isnan(ratio)]))
+        # The side of the spawned origin, asked on the primary hits (only those spawn).
+        side = offset_side(*(x[h] for x in (spawned["spawn_ray"][0], p, pe, nrm, w_out)))
+        ratio = side.offset_over_reach
+        metrics["offset_over_reach"] = Metric.of(ratio[~np.isnan(ratio)])
+        metrics["reach_ratio"] = Metric.of(_inverse(ratio[~np.isnan(ratio)]))
+        metrics["oracle.filter_failed"] = _filter_metric(side)
+        detail = (
+            {"primary_t_exact": ray_triangle(o, d, p0, p1, p2, tm, prec=prec).t}
+            if DETAIL.get()
+            else {}
+        )
         return Evaluation(
             violated=violated,
             metrics=metrics,
-            oracle={"primary_t_exact": ray_triangle(o, d, p0, p1, p2, tm, prec=prec).t},
+            oracle=detail,
             answer=answer,
             signature={"spawned_ray": failed_labels(rehits)},
         )
@@ -833,6 +948,8 @@ class TriEdgeSign(ReferenceProperty):
         "or a b_i = 0 whose exact e_i is not 0 (measured, not claimed: no fallback in double)",
         "excluded.underflow": "1 where an exact nonzero e_i or e_i / det is below the "
         "smallest normal (the zero could be an underflow, outside the assumptions)",
+        "oracle.filter_failed": "1 per ray and face with a float zero whose exact edge signs "
+        "the double-double filter left to the exact tier",
     }
     score_description = None  # the kernel's sign decision is exact, or it is not
 
@@ -844,8 +961,9 @@ class TriEdgeSign(ReferenceProperty):
         metrics: dict[str, Metric] = {}
         answer: dict[str, Any] = {}
         oracle: dict[str, Any] = {}
-        tiny = mpq(float(np.finfo(prec.dtype).tiny))
+        tiny = float(np.finfo(prec.dtype).tiny)
         excluded_all = np.zeros(n, dtype=bool)
+        results = []
         fails = {
             f"{form}.{part}": np.zeros(n, dtype=bool)
             for form in ("v4", "v3")
@@ -854,41 +972,45 @@ class TriEdgeSign(ReferenceProperty):
         for f in range(batch.faces.shape[0]):
             p0, p1, p2 = _face_vertices(batch, f)
             xs, ys = _sheared(o, d, p0, p1, p2, prec)
-            qx = [exact_or_none(x) for x in xs]
-            qy = [exact_or_none(y) for y in ys]
+            float_edges = {form: _float_edges(xs, ys, form, prec) for form in ("v4", "v3")}
+            zeros = {
+                form: (fe[0] == 0) | (fe[1] == 0) | (fe[2] == 0) for form, fe in float_edges.items()
+            }
+            # The exact signs depend on the sheared coordinates alone: one question per row
+            # where either form has a float zero.
+            asked = np.flatnonzero(zeros["v4"] | zeros["v3"])
+            exact = edge_signs([x[asked] for x in xs], [y[asked] for y in ys], tiny)
+            results.append(exact)
+            signs = np.zeros((n, 3), dtype=np.int8)
+            signs[asked] = exact.signs
+            small = np.zeros(n, dtype=bool)
+            small[asked] = exact.small
+            nonfinite = np.zeros(n, dtype=bool)
+            nonfinite[asked] = exact.nonfinite
+            positive, negative = (signs > 0).any(axis=1), (signs < 0).any(axis=1)
             for form in ("v4", "v3"):
                 claimed = prec.name == "float32" or form == "v4"
-                fe = _float_edges(xs, ys, form, prec)
-                zero = (fe[0] == 0) | (fe[1] == 0) | (fe[2] == 0)
+                fe, zero = float_edges[form], zeros[form]
                 hits = rtri.intersect_triangle(o, d, tm, p0, p1, p2, edge_form=form, prec=prec)
                 bs = (hits.b0, hits.b1, hits.b2)
-                bad = np.zeros(n, dtype=bool)
-                inexact = np.zeros(n, dtype=bool)
-                excluded = np.zeros(n, dtype=bool)
-                signs = np.zeros((n, 3), dtype=np.int8)
-                for i in np.flatnonzero(zero):
-                    row = [qx[k][i] for k in range(3)] + [qy[k][i] for k in range(3)]
-                    if any(v is None for v in row):
-                        excluded[i] = True
-                        continue
-                    ex = [qx[a][i] * qy[b][i] - qy[a][i] * qx[b][i] for a, b in _EDGE_PAIRS]
-                    det = ex[0] + ex[1] + ex[2]
-                    signs[i] = [(e > 0) - (e < 0) for e in ex]
-                    inexact[i] = any(fe[k][i] == 0 and ex[k] != 0 for k in range(3))
-                    small = any(
-                        e != 0 and (abs(e) < tiny or (det != 0 and abs(e / det) < tiny)) for e in ex
-                    )
-                    if small:
-                        excluded[i] = True
-                        continue
-                    if not hits.hit[i]:
-                        continue
-                    mixed = signs[i].max() > 0 and signs[i].min() < 0
-                    zero_mismatch = any((bs[k][i] == 0) != (ex[k] == 0) for k in range(3))
-                    bad[i] = mixed or zero_mismatch
-                    if claimed:
-                        fails[f"{form}.mixed_signs"][i] |= mixed
-                        fails[f"{form}.zero_mismatch"][i] |= zero_mismatch
+                known = zero & ~nonfinite
+                inexact = known & (
+                    ((fe[0] == 0) & (signs[:, 0] != 0))
+                    | ((fe[1] == 0) & (signs[:, 1] != 0))
+                    | ((fe[2] == 0) & (signs[:, 2] != 0))
+                )
+                excluded = zero & (nonfinite | small)
+                judged = zero & ~excluded & hits.hit
+                mixed = judged & positive & negative
+                zero_mismatch = judged & (
+                    ((bs[0] == 0) != (signs[:, 0] == 0))
+                    | ((bs[1] == 0) != (signs[:, 1] == 0))
+                    | ((bs[2] == 0) != (signs[:, 2] == 0))
+                )
+                bad = mixed | zero_mismatch
+                if claimed:
+                    fails[f"{form}.mixed_signs"] |= mixed
+                    fails[f"{form}.zero_mismatch"] |= zero_mismatch
                 key = f"{form}.face{f}"
                 for name, vals in (
                     (f"rounded_to_zero.{form}", zero),
@@ -912,8 +1034,11 @@ class TriEdgeSign(ReferenceProperty):
                     answer[f"{key}.hit"] = hits.hit
                     answer[f"{key}.b"] = np.stack(bs, axis=1)
                     answer[f"{key}.float_edges"] = np.stack(fe, axis=1)
-                    oracle[f"{key}.exact_edge_signs"] = signs
+                    oracle[f"{key}.exact_edge_signs"] = np.where(known[:, None], signs, 0).astype(
+                        np.int8
+                    )
         metrics["excluded.underflow"] = Metric.of(excluded_all.astype(np.int64))
+        metrics["oracle.filter_failed"] = _filter_metric(*results)
         return Evaluation(
             violated=violated,
             metrics=metrics,
