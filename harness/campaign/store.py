@@ -128,7 +128,20 @@ class ResultsStore:
                     "resume it there"
                 ) from exc
         self.lock()
+        # Holding the lock, no other runner writes here: a temporary file of an atomic write
+        # (harness.campaign.jsonio) is what a killed run left, and is never read.
+        for d in (self.root, self.counterexamples, self.hunt):
+            for stale in d.glob(".*.tmp-*"):
+                with contextlib.suppress(OSError):
+                    stale.unlink()
         meta = self.root / "campaign.json"
+        results = self.root / "results.jsonl"
+        if not meta.exists() and results.exists() and results.stat().st_size:
+            raise ResumeMismatch(
+                f"results directory {str(self.root)!r} holds results.jsonl but no "
+                "campaign.json: which campaign its batches belong to is unknown, so none can "
+                "be reused; restore campaign.json or pick a new --out"
+            )
         if meta.exists():
             try:
                 old_identity = CampaignSpec.from_json(read_campaign(self.root)["spec"]).identity()

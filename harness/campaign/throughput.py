@@ -237,11 +237,19 @@ def measure(
 
 
 def load(results_dir: str | os.PathLike[str]) -> dict[str, Any] | None:
-    """The stored throughput.json of a results directory, or None."""
+    """The stored throughput.json of a results directory, or None (also when it is damaged)."""
     p = Path(results_dir) / "throughput.json"
     if not p.exists():
         return None
-    return json.loads(p.read_text(encoding="utf-8"))
+    # The file only caches measurements: one that is unreadable or not of this shape is
+    # treated as absent (record() measures again and replaces it), never as an error.
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return None
+    if not isinstance(data, dict) or not isinstance(data.get("targets"), dict):
+        return None
+    return data
 
 
 def record(

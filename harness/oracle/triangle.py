@@ -38,13 +38,14 @@ __all__ = [
     "NONFINITE",
     "PARALLEL",
     "VERTEX",
-    "Readings",
-    "TriangleResult",
     "exact_core_ints",
     "plane_crossing_dd",
     "plane_parts_dd",
+    "plane_point32",
     "plane_readings",
     "ray_triangle",
+    "Readings",
+    "TriangleResult",
 ]
 
 #: The names of the ``code`` values of :class:`TriangleResult` (``KINDS[code]``).

@@ -66,6 +66,7 @@ __all__ = [
     "IntersectorEvaluation",
     "IntersectorProperty",
     "JudgedHits",
+    "NearestHits",
     "answer_detail",
     "answered",
     "case_variant",

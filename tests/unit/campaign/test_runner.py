@@ -170,6 +170,34 @@ def test_resume_with_another_spec_is_an_error(toys, tmp_path):
     )
 
 
+def test_resume_without_campaign_json_refuses_to_reuse_the_batches(toys, tmp_path):
+    # Before: a fresh campaign.json was written for whatever spec came next, and the
+    # batches of the old one were reused as if they were its own.
+    run_campaign(_spec(toys, cases=50), tmp_path, log=_quiet, measure=False)
+    (tmp_path / "campaign.json").unlink()
+    with pytest.raises(ResumeMismatch, match="holds results.jsonl but no campaign.json"):
+        run_campaign(_spec(toys, cases=50, seed=7), tmp_path, log=_quiet, measure=False)
+    assert not (tmp_path / "campaign.json").exists()
+
+
+def test_resume_removes_what_a_killed_atomic_write_left(toys, tmp_path):
+    run_campaign(_spec(toys, cases=50), tmp_path, log=_quiet, measure=False)
+    left = [tmp_path / ".summary.json.tmp-4242", tmp_path / "counterexamples" / ".x.json.tmp-1"]
+    for p in left:
+        p.write_text("{half a fi")
+    run_campaign(_spec(toys, cases=50), tmp_path, log=_quiet, measure=False)
+    assert not any(p.exists() for p in left)
+
+
+def test_a_damaged_throughput_file_is_measured_again(tmp_path):
+    from harness.campaign import throughput
+
+    (tmp_path / "throughput.json").write_text("{")
+    assert throughput.load(tmp_path) is None
+    (tmp_path / "throughput.json").write_text("[1, 2]")
+    assert throughput.load(tmp_path) is None
+
+
 def test_time_budget_makes_an_incomplete_summary(toys, tmp_path):
     res = run_campaign(
         _spec(toys, cases=100_000, batch_size=10, time_budget=0.5),
