@@ -969,7 +969,7 @@ def _rows(out: Path) -> list[tuple]:
     )
 
 
-def _same(ref: Path, out: Path) -> list[str]:
+def _same(ref: Path, out: Path, *, once: bool = True) -> list[str]:
     problems = []
     a, b = _records(ref), _records(out)
     if a != b:
@@ -978,13 +978,13 @@ def _same(ref: Path, out: Path) -> list[str]:
         changed = sorted(k for k in set(a) & set(b) if a[k] != b[k])[:3]
         problems.append(f"records differ (missing {missing}, extra {extra}, changed {changed})")
     lines = (out / "results.jsonl").read_text().splitlines()
-    if len(lines) != len({json.loads(x)["key"] for x in lines}):
+    if once and len(lines) != len({json.loads(x)["key"] for x in lines}):
         problems.append("a batch is stored twice")
     if _rows(ref) != _rows(out):
         problems.append("summary rows differ")
     if not (out / "report.html").exists():
         problems.append("no report")
-    leftovers = [p.name for p in out.rglob("*.tmp")]
+    leftovers = [p.name for p in out.rglob(".*.tmp-*")]
     if leftovers:
         problems.append(f"temporary files left: {leftovers[:3]}")
     return problems
@@ -1177,13 +1177,14 @@ def _remove_a_counterexample(out: Path) -> None:
 def _other_spec(out: Path) -> None:
     path = out / "campaign.json"
     spec = json.loads(path.read_text())
-    spec["cases"] = 12345 if "cases" in spec else spec.get("cases")
+    spec["spec"]["cases"] = 12345
     path.write_text(json.dumps(spec))
 
 
 def _leftover_tmp(out: Path) -> None:
-    (out / "summary.json.tmp").write_text("{half a summ")
-    (out / "counterexamples" / "x.json.tmp").write_text("{")
+    # What a run killed inside an atomic write leaves (harness.campaign.jsonio's names).
+    (out / ".summary.json.tmp-4242").write_text("{half a summ")
+    (out / "counterexamples" / ".x.json.tmp-4242").write_text("{")
 
 
 def _states(tally: Tally, work: Path) -> None:
@@ -1221,7 +1222,9 @@ def _states(tally: Tally, work: Path) -> None:
         if expect == "same":
             if proc.returncode != ref_code:
                 problems.append(f"resume exit {proc.returncode}, reference {ref_code}")
-            problems += _same(ref, out)
+            # A directory whose lines were doubled by hand keeps them: the reader counts
+            # each batch once, which the summary comparison checks.
+            problems += _same(ref, out, once=edit is not _duplicate_lines)
         else:
             name = expect.split(":", 1)[1]
             if proc.returncode != 1 or name not in text:
