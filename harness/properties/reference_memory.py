@@ -19,6 +19,7 @@ counterexample is the generated sequence itself, replayed exactly by ``describe_
 
 from __future__ import annotations
 
+import functools
 from typing import Any, ClassVar
 
 import numpy as np
@@ -26,6 +27,7 @@ import numpy as np
 import harness.oracle.memory as omem
 import robustray.memory as rmem
 from harness.families.extra import KIND_INT, KIND_RAW, KIND_STRUCT, KIND_WORKING, structured_dtype
+from harness.oracle.filters import exact_forced
 
 from .base import Metric
 from .reference import Evaluation, ReferenceProperty, register_reference
@@ -42,8 +44,10 @@ __all__ = [
 ]
 
 
+@functools.cache
 def _element_dtype(kind: int, prec) -> np.dtype:
-    """The dtype of a family's element kind (raw requests and raw elements are bytes)."""
+    """The dtype of a family's element kind (raw requests and raw elements are bytes);
+    cached, since building the structured dtype costs more than a whole allocation."""
     if kind == KIND_WORKING:
         return np.dtype(prec.dtype)
     if kind == KIND_STRUCT:
@@ -54,43 +58,65 @@ def _element_dtype(kind: int, prec) -> np.dtype:
 
 
 class _ReplayedProperty(ReferenceProperty):
-    """A memory property: each case is replayed on its own and judged.
+    """A memory property: every case is replayed on robustray's classes, then judged.
 
-    :meth:`replay` rebuilds case ``i`` of a batch; :meth:`judge` returns the violations it
-    finds there (the first one's message is the case's oracle answer) and the metric values
-    it measures (one per metric of :attr:`metrics`, per case). The answer shown for a case is
-    its family arrays :attr:`answer_keys`.
+    :meth:`replay` rebuilds case ``i`` of a batch and runs it. Two tiers judge the replays
+    (:mod:`harness.oracle.memory`): :meth:`clear`, the filter, takes every replay of the
+    batch at once and returns the cases it certifies free of violations (vectorised integer
+    checks) with their metric values; :meth:`judge`, the exact tier, takes one replay and
+    returns every violation found there (the first one's message is the case's oracle
+    answer) and its metric values. Cases the filter does not clear, and every case when
+    the exact tier is forced (:func:`harness.oracle.force_exact`), are judged one by one;
+    ``oracle.filter_failed`` is 1 for those. The answer shown for a case is its family
+    arrays :attr:`answer_keys`.
     """
 
     cost = 4.0
     answer_keys: ClassVar[tuple[str, ...]]
     score_description = None  # an allocator invariant holds, or it does not
 
-    def replay(self, arrays: dict[str, np.ndarray], i: int, prec) -> Any:
-        """Case ``i`` of the batch's ``arrays`` rebuilt and run."""
+    def replay(self, arrays: dict[str, np.ndarray], i: int, prec, *, vectorised: bool) -> Any:
+        """Case ``i`` of the batch's ``arrays`` rebuilt and run (``vectorised``: its
+        read-backs made with whole-array operations, as the filter's side does)."""
         raise NotImplementedError(f"{type(self).__name__} must implement replay()")
 
     def judge(self, replayed: Any) -> tuple[list[omem.Violation], dict[str, float]]:
         """The violations found in one replayed case and the metric values measured there."""
         raise NotImplementedError(f"{type(self).__name__} must implement judge()")
 
+    def clear(self, replays: list[Any]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """(N,) bool: the cases certified free of violations; and per metric its (N,) values
+        (read where cleared)."""
+        raise NotImplementedError(f"{type(self).__name__} must implement clear()")
+
     def evaluate(self, batch: Any) -> Evaluation:
         n = batch.n_cases
+        forced = exact_forced()
+        replays = [
+            self.replay(batch.arrays, i, batch.prec, vectorised=not forced) for i in range(n)
+        ]
         violated = np.zeros(n, dtype=bool)
         first = np.full(n, "", dtype=object)
         kinds = np.full(n, None, dtype=object)
-        values: dict[str, list[float]] = {k: [] for k in self.metrics}
-        for i in range(n):
-            found, measured = self.judge(self.replay(batch.arrays, i, batch.prec))
+        if forced:
+            cleared = np.zeros(n, dtype=bool)
+            values = {k: np.zeros(n, dtype=np.float64) for k in self.metrics}
+        else:
+            cleared, values = self.clear(replays)
+            values = {k: np.asarray(v, dtype=np.float64).copy() for k, v in values.items()}
+        for i in np.flatnonzero(~cleared).tolist():
+            found, measured = self.judge(replays[i])
             if found:
                 violated[i] = True
                 first[i] = found[0].message
                 kinds[i] = "+".join(sorted({v.kind for v in found}))
             for k, v in measured.items():
-                values[k].append(v)
+                values[k][i] = v
+        metrics = {k: Metric.of(v) for k, v in values.items()}
+        metrics["oracle.filter_failed"] = Metric.of((~cleared).astype(np.int64))
         return Evaluation(
             violated=violated,
-            metrics={k: Metric.of(np.asarray(v, dtype=np.float64)) for k, v in values.items()},
+            metrics=metrics,
             oracle={"first_violation": first},
             answer={k: batch.arrays[k] for k in self.answer_keys},
             # the kinds of violation found (overlap, alignment, clobbered, accounting, ...)
@@ -98,60 +124,110 @@ class _ReplayedProperty(ReferenceProperty):
         )
 
 
-def replay_sequence(arrays: dict[str, np.ndarray], i: int, prec) -> dict[str, Any]:
+def _case_group(replays: list[dict[str, Any]], key: str) -> np.ndarray:
+    """The case index of every entry of each replay's list ``key``, concatenated."""
+    return np.repeat(np.arange(len(replays)), [len(r[key]) for r in replays])
+
+
+def _clobbered(fills: list[tuple[int, np.ndarray, Any]]) -> list[int]:
+    """Steps of the filled allocations that no longer hold their fill value, view by view.
+
+    Each non-empty view's held values (the structured ``t`` field, or the whole view) must
+    all equal its fill value (numpy ``==``: a NaN never holds).
+    """
+    bad = []
+    for step, view, value in fills:
+        held = view["t"] if view.dtype.fields is not None else view
+        if view.size and not (held == value).all():
+            bad.append(step)
+    return bad
+
+
+def _clobbered_batch(replays: list[dict[str, Any]]) -> None:
+    """Set every replay's ``clobbered`` from the copies its epochs took (``held``, keyed by
+    the dtype of what was filled: raw bytes, or working floats, views or structured ``t``
+    fields alike).
+
+    :func:`_clobbered`'s comparison made once per element dtype over the whole batch: the
+    copies of every epoch of every case are concatenated, compared with their fill values
+    repeated over each view, and reduced per view with ``logical_and.reduceat``. A copy is
+    taken when its epoch closes, so it holds what :func:`_clobbered` would have read then.
+    """
+    for r in replays:
+        r["clobbered"] = []
+    by_dtype: dict[np.dtype, list[tuple[int, tuple]]] = {}
+    for i, r in enumerate(replays):
+        for dt, h in r["held"].items():
+            by_dtype.setdefault(dt, []).append((i, h))
+    for entries in by_dtype.values():
+        held = np.concatenate([blob for _, h in entries for blob in h[0]])
+        counts = np.array([c for _, h in entries for c in h[2]], dtype=np.intp)
+        values = np.array([v for _, h in entries for v in h[3]], dtype=held.dtype)
+        starts = np.zeros(counts.size, dtype=np.intp)
+        np.cumsum(counts[:-1], out=starts[1:])
+        holds = np.logical_and.reduceat(held == np.repeat(values, counts), starts)
+        case = np.repeat([i for i, _ in entries], [len(h[1]) for _, h in entries])
+        steps = np.concatenate([h[1] for _, h in entries])
+        for k in np.flatnonzero(~holds).tolist():
+            replays[int(case[k])]["clobbered"].append(int(steps[k]))
+    for r in replays:
+        r["clobbered"].sort()
+
+
+def replay_sequence(
+    arrays: dict[str, np.ndarray],
+    i: int,
+    prec,
+    *,
+    fill: bool = True,
+    live: bool = True,
+    books: bool = True,
+    vectorised: bool = False,
+) -> dict[str, Any]:
     """Replay case ``i`` of an ``arena_sequences`` batch; return what the properties check.
 
     Keys: ``allocator`` (the MemoryArena or ScratchBuffer after the last request),
-    ``epochs`` (one list per reset-delimited epoch of ``(view, requested_alignment,
-    dtype_alignment, (address, nbytes))``: the span is read once, when the allocation is
-    made, and the checks take spans), ``requests`` (bytes per epoch), ``accounting`` (violations of
-    :func:`robustray.memory.check_accounting` at the end of every epoch, with the epoch
-    index), ``out_of_blocks`` (allocations outside the live blocks at the end of their epoch),
-    ``dtype_bad`` (typed views that came back with the wrong dtype or length) and ``clobbered``
-    (allocations whose contents changed before the end of their epoch: each is filled with
-    its case's ``tag`` (floats, the structured ``t`` field) or the byte ``step % 251 + 1``
-    (raw) when made, and read back when its epoch closes).
+    ``scratch``, ``allocations`` (per allocation made, in order: ``(epoch, step, address,
+    nbytes, requested_alignment)``, the span read once, when the allocation is made; epochs
+    are delimited by resets), ``views`` (the allocations' views, same order), ``requests``
+    (bytes per epoch), ``states`` (:func:`harness.oracle.memory.snapshot` of the allocator at
+    the end of every epoch: its live blocks with ``live``, its books with ``books``),
+    ``dtype_bad`` (typed views that came back with the wrong dtype or length) and
+    ``clobbered`` (with ``fill``: allocations whose contents changed before the end of their
+    epoch; each is filled with its case's ``tag`` (floats, the structured ``t`` field) or the
+    byte ``step % 251 + 1`` (raw) when made, and read back when its epoch closes, see
+    :func:`_clobbered`). With ``fill`` and ``vectorised``, each epoch's close copies its
+    views instead (``held``) and ``clobbered`` is left None for :func:`_clobbered_batch`.
     """
     block = int(arrays["block_size"][i])
     scratch = int(arrays["allocator"][i]) == 1
     alloc = rmem.ScratchBuffer(block) if scratch else rmem.MemoryArena(block)
-    epochs: list[list[tuple[np.ndarray, int, int, tuple[int, int]]]] = [[]]
+    dtypes = [_element_dtype(kind, prec) for kind in (KIND_RAW, KIND_WORKING, KIND_STRUCT)]
+    tags = arrays["tag"][i]
+    allocations: list[tuple[int, int, int, int, int]] = []
+    views: list[np.ndarray] = []
     requests: list[list[int]] = [[]]
-    accounting: list[tuple[int, omem.Violation]] = []
-    out_of_blocks: list[tuple[int, omem.Violation]] = []
+    states: list[omem.AllocatorState] = []
     dtype_bad: list[int] = []
-    clobbered: list[omem.Violation] = []
+    clobbered: list[int] = []
     fills: list[tuple[int, np.ndarray, Any]] = []
-
-    def fill(step: int, view: np.ndarray) -> None:
-        tag = arrays["tag"][i, step]
-        value: Any
-        if view.dtype.fields is not None:
-            view["t"], value = tag, tag
-        elif view.dtype.kind == "f":
-            view[...], value = tag, tag
-        else:
-            value = np.uint8(step % 251 + 1)
-            view[...] = value
-        fills.append((step, view, value))
+    # vectorised: per dtype of what is filled (the view, or its structured t field), the
+    # copies taken at each epoch's close, and the steps, sizes and fill values of the
+    # non-empty filled views; the open epoch's wait in ``pending``.
+    held: dict[np.dtype, tuple[list, list, list, list]] = {}
+    pending: dict[np.dtype, list[np.ndarray]] = {}
+    epoch = 0
 
     def close_epoch() -> None:
-        k = len(epochs) - 1
-        for step, view, value in fills:
-            held = view["t"] if view.dtype.fields is not None else view
-            if view.size and not (held == value).all():
-                clobbered.append(
-                    omem.Violation(
-                        "clobbered",
-                        (step,),
-                        f"allocation {step} no longer holds what was written into it",
-                    )
-                )
-        fills.clear()
-        accounting.extend((k, v) for v in omem.check_accounting(alloc))
-        spans = [e[3] for e in epochs[-1]]
-        if spans:
-            out_of_blocks.extend((k, v) for v in omem.check_in_blocks(alloc, spans))
+        if fill and vectorised:
+            for dt, vs in pending.items():
+                held[dt][0].append(np.concatenate(vs))
+            pending.clear()
+        elif fill:
+            clobbered.extend(_clobbered(fills))
+            fills.clear()
+        if live or books:
+            states.append(omem.snapshot(alloc, books=books))
 
     for step, (n, reset, kind, align) in enumerate(
         zip(
@@ -165,9 +241,9 @@ def replay_sequence(arrays: dict[str, np.ndarray], i: int, prec) -> dict[str, An
         if reset:
             close_epoch()
             alloc.reset()
-            epochs.append([])
+            epoch += 1
             requests.append([])
-        dt = _element_dtype(kind, prec)
+        dt = dtypes[kind]
         if kind == KIND_RAW:
             view = alloc.alloc(n, align) if scratch else alloc.alloc(n)
             want_align = align if scratch else alloc.alignment
@@ -179,28 +255,89 @@ def replay_sequence(arrays: dict[str, np.ndarray], i: int, prec) -> dict[str, An
                 dtype_bad.append(step)
         if view is None:  # MemoryArena.alloc(0) on a fresh arena: pbrt's nullptr
             continue
-        epochs[-1].append((view, want_align, dt.alignment, rmem.span_of(view)))
-        requests[-1].append(int(view.nbytes))
-        fill(step, view)
+        nbytes = int(view.nbytes)
+        allocations.append((epoch, step, omem.address(view), nbytes, want_align))
+        views.append(view)
+        requests[-1].append(nbytes)
+        if fill:
+            # What is filled and read back: the structured t field, or the whole view.
+            target = view["t"] if view.dtype.fields is not None else view
+            if target.dtype.kind == "f":
+                target[...] = value = tags[step]
+            else:
+                target[...] = value = np.uint8(step % 251 + 1)
+            if not vectorised:
+                fills.append((step, view, value))
+            elif view.size:
+                pending.setdefault(target.dtype, []).append(target)
+                h = held.setdefault(target.dtype, ([], [], [], []))
+                h[1].append(step)
+                h[2].append(view.size)
+                h[3].append(value)
     close_epoch()
-    return {
+    rep = {
         "allocator": alloc,
         "scratch": scratch,
-        "epochs": epochs,
+        "allocations": allocations,
+        "views": views,
         "requests": requests,
-        "accounting": accounting,
-        "out_of_blocks": out_of_blocks,
+        "states": states,
         "dtype_bad": dtype_bad,
         "clobbered": clobbered,
     }
+    if fill and vectorised:
+        rep["held"] = held
+        rep["clobbered"] = None  # set batch-wide by _clobbered_batch
+    return rep
+
+
+def _epochs(rep: dict[str, Any]) -> list[list[tuple[int, int, int]]]:
+    """The replay's allocations per epoch: ``(address, nbytes, requested_alignment)``."""
+    out: list[list[tuple[int, int, int]]] = [[] for _ in rep["requests"]]
+    for epoch, _, addr, nbytes, want in rep["allocations"]:
+        out[epoch].append((addr, nbytes, want))
+    return out
+
+
+class _Flat:
+    """A batch's replayed allocations as flat int64 arrays: ``case``, ``epoch`` (a group
+    index over the whole batch: epoch k of case i is ``epoch_base[i] + k``), ``address``,
+    ``nbytes``, ``align`` (requested), and ``n_epochs`` (groups in all)."""
+
+    def __init__(self, replays: list[dict[str, Any]]) -> None:
+        per_case = np.array([len(r["requests"]) for r in replays], dtype=np.int64)
+        self.epoch_base = np.concatenate([[0], np.cumsum(per_case)[:-1]]).astype(np.int64)
+        self.n_epochs = int(per_case.sum())
+        self.epoch_case = np.repeat(np.arange(len(replays)), per_case)
+        rows = np.array([a for r in replays for a in r["allocations"]], dtype=np.int64).reshape(
+            -1, 5
+        )
+        self.case = _case_group(replays, "allocations")
+        self.epoch = self.epoch_base[self.case] + rows[:, 0]
+        self.address, self.nbytes, self.align = rows[:, 2], rows[:, 3], rows[:, 4]
+
+    def exact(self) -> bool:
+        """Whether the int64 checks on these spans are exact (:func:`omem.in_exact_range`)."""
+        return omem.in_exact_range(self.address, self.nbytes, self.align)
+
+
+def _per_case_max(case: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
+    """(n,) float64: the largest of ``values`` per case, 0 where a case has none."""
+    out = np.zeros(n, dtype=np.int64)
+    np.maximum.at(out, case, values)
+    return out.astype(np.float64)
 
 
 class _ArenaProperty(_ReplayedProperty):
     families = ("arena_sequences",)
     answer_keys = ("allocator", "block_size", "bytes", "reset", "kind", "align")
+    #: What the property's replays record (see :func:`replay_sequence`).
+    records: ClassVar[dict[str, bool]] = {"fill": False, "live": False, "books": False}
 
-    def replay(self, arrays: dict[str, np.ndarray], i: int, prec) -> dict[str, Any]:
-        return replay_sequence(arrays, i, prec)
+    def replay(
+        self, arrays: dict[str, np.ndarray], i: int, prec, *, vectorised: bool
+    ) -> dict[str, Any]:
+        return replay_sequence(arrays, i, prec, vectorised=vectorised, **self.records)
 
 
 class ArenaNoOverlap(_ArenaProperty):
@@ -214,17 +351,60 @@ class ArenaNoOverlap(_ArenaProperty):
         "live_allocations": "non-empty allocations per epoch checked against each other",
         "blocks": "blocks the allocator owns at the end",
     }
+    records = {"fill": True, "live": True, "books": False}
 
     def judge(self, rep):
         found = []
         sizes = []
-        for views in rep["epochs"]:
-            found += omem.check_no_overlap([sp for _, _, _, sp in views])
-            sizes.append(sum(1 for _, _, _, (_, nbytes) in views if nbytes))
-        found += [v for _, v in rep["out_of_blocks"]] + rep["clobbered"]
+        epochs = _epochs(rep)
+        for spans in epochs:
+            found += omem.check_no_overlap([(a, nb) for a, nb, _ in spans])
+            sizes.append(sum(1 for _, nbytes, _ in spans if nbytes))
+        for state, spans in zip(rep["states"], epochs, strict=True):
+            if spans:
+                found += omem.check_in_blocks(state, [(a, nb) for a, nb, _ in spans])
+        found += [
+            omem.Violation(
+                "clobbered", (step,), f"allocation {step} no longer holds what was written into it"
+            )
+            for step in rep["clobbered"]
+        ]
         return found, {
             "live_allocations": float(max(sizes)),
             "blocks": float(len(rep["allocator"].blocks())),
+        }
+
+    def clear(self, replays):
+        n = len(replays)
+        _clobbered_batch(replays)
+        flat = _Flat(replays)
+        # The live blocks of every epoch, with the epoch's group index.
+        live_epoch = np.fromiter(
+            (
+                flat.epoch_base[i] + e
+                for i, r in enumerate(replays)
+                for e, st in enumerate(r["states"])
+                for _ in st.live
+            ),
+            dtype=np.int64,
+        )
+        blocks = np.array(
+            [b for r in replays for st in r["states"] for b in st.live], dtype=np.int64
+        ).reshape(-1, 2)
+        if not (flat.exact() and omem.in_exact_range(blocks)):
+            return np.zeros(n, dtype=bool), {k: np.zeros(n) for k in self.metrics}
+        bad = omem.batch_overlaps(flat.epoch, flat.address, flat.nbytes)
+        bad |= omem.batch_outside_blocks(
+            flat.epoch, flat.address, flat.nbytes, live_epoch, blocks[:, 0], blocks[:, 1]
+        )
+        cleared = ~omem.group_any(flat.case, bad, n)
+        cleared &= np.array([not r["clobbered"] for r in replays], dtype=bool)
+        counts = np.bincount(flat.epoch[flat.nbytes > 0], minlength=flat.n_epochs)
+        live_allocations = np.zeros(n, dtype=np.int64)
+        np.maximum.at(live_allocations, flat.epoch_case, counts)
+        return cleared, {
+            "live_allocations": live_allocations.astype(np.float64),
+            "blocks": np.array([len(r["allocator"].blocks()) for r in replays], dtype=np.float64),
         }
 
 
@@ -243,11 +423,11 @@ class ArenaAligned(_ArenaProperty):
     def judge(self, rep):
         found = []
         mods = []
-        for views in rep["epochs"]:
-            for want in sorted({a for _, a, _, _ in views}):
-                group = [sp for _, a, _, sp in views if a == want]
+        for spans in _epochs(rep):
+            for want in sorted({a for _, _, a in spans}):
+                group = [(addr, nb) for addr, nb, a in spans if a == want]
                 found += omem.check_alignment(group, want)
-            mods += [address % 64 for _, _, _, (address, nbytes) in views if nbytes]
+            mods += [addr % 64 for addr, nbytes, _ in spans if nbytes]
         found += [
             omem.Violation(
                 "dtype", (s,), f"typed request {s} came back with the wrong dtype or length"
@@ -255,6 +435,20 @@ class ArenaAligned(_ArenaProperty):
             for s in rep["dtype_bad"]
         ]
         return found, {"address_mod_64": float(max(mods, default=0))}
+
+    def clear(self, replays):
+        n = len(replays)
+        flat = _Flat(replays)
+        # Requested alignments are powers of two >= 1 (the allocators refuse anything else),
+        # so the remainder below is check_alignment's.
+        if not (flat.exact() and (flat.align > 0).all()):
+            return np.zeros(n, dtype=bool), {k: np.zeros(n) for k in self.metrics}
+        nonempty = flat.nbytes > 0
+        bad = nonempty & (flat.address % flat.align != 0)
+        cleared = ~omem.group_any(flat.case, bad, n)
+        cleared &= np.array([not r["dtype_bad"] for r in replays], dtype=bool)
+        mods = flat.address[nonempty] % 64
+        return cleared, {"address_mod_64": _per_case_max(flat.case[nonempty], mods, n)}
 
 
 class ArenaReuse(_ArenaProperty):
@@ -271,22 +465,59 @@ class ArenaReuse(_ArenaProperty):
         "epochs_replayed": "epochs replayed per case",
     }
 
-    def judge(self, rep):
+    def replay(self, arrays, i, prec, *, vectorised):
+        """The sequence replayed, then (an arena with every block of ``block_size`` bytes)
+        each epoch it served replayed again after a reset (:func:`omem.replay_reuse`):
+        ``reuse`` holds those records, None for an excluded case, with ``excluded``."""
+        rep = super().replay(arrays, i, prec, vectorised=vectorised)
         arena = rep["allocator"]
+        rep["reuse"] = None
         if rep["scratch"]:
-            return [], {"excluded.scratch": 1.0, "excluded.oversized": 0.0, "epochs_replayed": 0.0}
-        if any(b.size != arena.block_size for b in arena.blocks()):
-            return [], {"excluded.scratch": 0.0, "excluded.oversized": 1.0, "epochs_replayed": 0.0}
-        found = []
-        served = [r for r in rep["requests"] if r]
-        # Every epoch was served by this arena: replaying it after a reset must reuse.
-        for reqs in served:
-            found += omem.check_reuse(arena, reqs)
-        return found, {
-            "excluded.scratch": 0.0,
-            "excluded.oversized": 0.0,
-            "epochs_replayed": float(len(served)),
+            rep["excluded"] = "scratch"
+        elif any(b.size != arena.block_size for b in arena.blocks()):
+            rep["excluded"] = "oversized"
+        else:
+            rep["excluded"] = None
+            # Every epoch was served by this arena: replaying it after a reset must reuse.
+            rep["reuse"] = [omem.replay_reuse(arena, reqs) for reqs in rep["requests"] if reqs]
+        return rep
+
+    @staticmethod
+    def _measured(rep) -> dict[str, float]:
+        return {
+            "excluded.scratch": float(rep["excluded"] == "scratch"),
+            "excluded.oversized": float(rep["excluded"] == "oversized"),
+            "epochs_replayed": float(len(rep["reuse"] or ())),
         }
+
+    def judge(self, rep):
+        found = [v for replay in rep["reuse"] or () for v in omem.reuse_violations(replay)]
+        return found, self._measured(rep)
+
+    def clear(self, replays):
+        n = len(replays)
+        records = [(i, rr) for i, r in enumerate(replays) for rr in r["reuse"] or ()]
+        group = np.fromiter((g for g, (_, rr) in enumerate(records) for _ in rr.served), np.int64)
+        served = np.array([s for _, rr in records for s in rr.served], dtype=np.int64)
+        before_group = np.fromiter(
+            (g for g, (_, rr) in enumerate(records) for _ in rr.before), np.int64
+        )
+        before = np.array([b for _, rr in records for b in rr.before], dtype=np.int64)
+        served, before = served.reshape(-1, 3), before.reshape(-1, 2)
+        values = {k: np.array([self._measured(r)[k] for r in replays]) for k in self.metrics}
+        if not omem.in_exact_range(served, before):
+            return np.zeros(n, dtype=bool), values
+        # A request inside the candidate block (check_in_blocks' rule) is certainly inside
+        # a block owned before the reset; one outside it goes to the exact tier, which
+        # tries every block.
+        out = omem.batch_outside_blocks(
+            group, served[:, 2], served[:, 1], before_group, before[:, 0], before[:, 1]
+        )
+        bad = omem.group_any(group, out, len(records))
+        bad |= np.array([rr.after != rr.capacity for _, rr in records], dtype=bool)
+        case = np.array([i for i, _ in records], dtype=np.int64)
+        cleared = ~omem.group_any(case, bad, n)
+        return cleared, values
 
 
 class ArenaAccounting(_ArenaProperty):
@@ -300,19 +531,30 @@ class ArenaAccounting(_ArenaProperty):
         "total_allocated_over_requested": "total_allocated() / bytes requested in the "
         "largest epoch (the arena's overhead)",
     }
+    records = {"fill": False, "live": False, "books": True}
 
-    def judge(self, rep):
-        found = [v for _, v in rep["accounting"]]
+    @staticmethod
+    def _overhead(rep) -> float:
         most = max((sum(r) for r in rep["requests"]), default=0)
         total = rep["allocator"].total_allocated()
-        return found, {"total_allocated_over_requested": total / most if most else 0.0}
+        return total / most if most else 0.0
+
+    def judge(self, rep):
+        found = [v for state in rep["states"] for v in omem.check_accounting(state)]
+        return found, {"total_allocated_over_requested": self._overhead(rep)}
+
+    def clear(self, replays):
+        n = len(replays)
+        values = {"total_allocated_over_requested": np.array([self._overhead(r) for r in replays])}
+        bad = omem.batch_accounting([st for r in replays for st in r["states"]])
+        if bad is None:
+            return np.zeros(n, dtype=bool), values
+        owner = _case_group(replays, "states")
+        return ~omem.group_any(owner, bad, n), values
 
 
 # ---------------------------------------------------------------------------------------------
 # blocked.*
-
-
-_INDEXING = frozenset({"offset_formula", "offset_collision", "offset_range", "block_contiguity"})
 
 
 def _values(dt: np.dtype, count: int, seed: int, scale) -> np.ndarray:
@@ -345,6 +587,11 @@ def build_blocked(arrays: dict[str, np.ndarray], i: int, prec):
 
 
 class _BlockedProperty(_ReplayedProperty):
+    """A ``blocked_arrays`` property: each case's BlockedArray is built, asked what the
+    property judges (:meth:`ask`), and its answers judged by
+    :func:`harness.oracle.memory.blocked_layout_violations` (the exact tier) or cleared
+    batch-wide (:meth:`clear`)."""
+
     families = ("blocked_arrays",)
     answer_keys = (
         "u_res",
@@ -356,18 +603,52 @@ class _BlockedProperty(_ReplayedProperty):
         "value_scale",
     )
     metrics = {"storage_over_elements": "storage slots / u_res v_res (the block padding)"}
+    #: The violation kinds the property owns (the others belong to its sibling).
+    kinds: ClassVar[frozenset[str]]
 
-    def replay(self, arrays: dict[str, np.ndarray], i: int, prec) -> tuple:
-        return build_blocked(arrays, i, prec)
+    def replay(self, arrays: dict[str, np.ndarray], i: int, prec, *, vectorised: bool) -> dict:
+        ba, data, _ = build_blocked(arrays, i, prec)
+        u_res, v_res = ba.u_size(), ba.v_size()
+        rep = {
+            "u_res": u_res,
+            "v_res": v_res,
+            "log_block_size": ba.log_block_size,
+            "storage_size": int(ba.storage.size),
+            "data": data,
+        }
+        v, u = np.divmod(np.arange(u_res * v_res, dtype=np.int64), u_res)
+        rep.update(self.ask(ba, data, u, v))
+        return rep
 
-    def judge(self, replayed: tuple) -> tuple[list[omem.Violation], dict[str, float]]:
-        ba, data, _ = replayed
-        found = self.judge_array(ba, data)
-        return found, {"storage_over_elements": ba.storage.size / (ba.u_size() * ba.v_size())}
+    def ask(self, ba, data, u: np.ndarray, v: np.ndarray) -> dict[str, Any]:
+        """The BlockedArray's answers the property judges, for every (u, v) in row-major
+        order."""
+        raise NotImplementedError(f"{type(self).__name__} must implement ask()")
 
-    def judge_array(self, ba, data) -> list[omem.Violation]:
-        """The violations of the blocked array ``ba`` built from ``data``."""
-        raise NotImplementedError(f"{type(self).__name__} must implement judge_array()")
+    def judge(self, rep: dict) -> tuple[list[omem.Violation], dict[str, float]]:
+        found = omem.blocked_layout_violations(
+            rep["u_res"],
+            rep["v_res"],
+            rep["log_block_size"],
+            rep["storage_size"],
+            rep["data"],
+            offsets=rep.get("offsets"),
+            elements=rep.get("elements"),
+            linear=rep.get("linear"),
+        )
+        found = [v for v in found if v.kind in self.kinds] + self.judge_writes(rep)
+        return found, {"storage_over_elements": self._padding(rep)}
+
+    def judge_writes(self, rep: dict) -> list[omem.Violation]:
+        """Violations of the property's own further claims (none by default)."""
+        return []
+
+    @staticmethod
+    def _padding(rep: dict) -> float:
+        return rep["storage_size"] / (rep["u_res"] * rep["v_res"])
+
+    def _values(self, replays: list[dict]) -> dict[str, np.ndarray]:
+        return {"storage_over_elements": np.array([self._padding(r) for r in replays])}
 
 
 class BlockedIndexing(_BlockedProperty):
@@ -377,9 +658,25 @@ class BlockedIndexing(_BlockedProperty):
         "distinct offsets inside the storage, each B x B block in B^2 consecutive slots, for "
         "any resolution (multiple of the block or not) and log block size."
     )
+    kinds = frozenset({"offset_formula", "offset_collision", "offset_range", "block_contiguity"})
 
-    def judge_array(self, ba, data):
-        return [v for v in omem.check_blocked_layout(ba, data) if v.kind in _INDEXING]
+    def ask(self, ba, data, u, v):
+        return {"offsets": np.asarray(ba.index(u, v))}
+
+    def clear(self, replays):
+        def column(key):
+            return np.array([r[key] for r in replays], dtype=np.int64)
+
+        bad = omem.batch_blocked_offsets(
+            column("u_res"),
+            column("v_res"),
+            column("log_block_size"),
+            column("storage_size"),
+            [r["offsets"] for r in replays],
+        )
+        if bad is None:
+            bad = np.ones(len(replays), dtype=bool)
+        return ~bad, self._values(replays)
 
 
 class BlockedRoundtrip(_BlockedProperty):
@@ -390,27 +687,45 @@ class BlockedRoundtrip(_BlockedProperty):
         "elements stored in AllocAligned memory, a MemoryArena or a ScratchBuffer; so does an "
         "element written through ba[u, v] = x."
     )
+    kinds = frozenset({"element", "linear_round_trip"})
 
-    def judge_array(self, ba, data):
-        found = [v for v in omem.check_blocked_layout(ba, data) if v.kind not in _INDEXING]
+    def ask(self, ba, data, u, v):
+        out = {"elements": ba[u, v], "linear": ba.get_linear_array()}
         # Write the reversed data through __setitem__ (indices in descending linear order,
         # so the writes do not follow the storage order) and read every element back.
-        u_res = ba.u_size()
         lin = np.arange(data.size)[::-1]
-        vv, uu = np.divmod(lin, u_res)
         new = data[::-1].copy()
-        ba[uu, vv] = new[lin]
-        if not np.array_equal(ba.get_linear_array(), new) or not np.array_equal(
-            ba[uu, vv], new[lin]
+        out["written"] = new
+        ba[u[lin], v[lin]] = new[lin]
+        out["written_linear"] = ba.get_linear_array()
+        out["written_elements"] = ba[u[lin], v[lin]]
+        out["written_expected"] = new[lin]
+        return out
+
+    def judge_writes(self, rep):
+        if not np.array_equal(rep["written_linear"], rep["written"]) or not np.array_equal(
+            rep["written_elements"], rep["written_expected"]
         ):
-            found.append(
+            return [
                 omem.Violation(
                     "write_round_trip",
                     (),
                     "after ba[u, v] = x the array does not read back the written data",
                 )
-            )
-        return found
+            ]
+        return []
+
+    def clear(self, replays):
+        data = [r["data"].reshape(-1) for r in replays]
+        ok = omem.batch_equal([r["elements"] for r in replays], data)
+        ok &= omem.batch_equal([r["linear"] for r in replays], data)
+        ok &= omem.batch_equal(
+            [r["written_linear"] for r in replays], [r["written"] for r in replays]
+        )
+        ok &= omem.batch_equal(
+            [r["written_elements"] for r in replays], [r["written_expected"] for r in replays]
+        )
+        return ok, self._values(replays)
 
 
 register_reference(

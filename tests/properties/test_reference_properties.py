@@ -284,7 +284,7 @@ def test_replay_uses_the_working_dtype():
     for prec in PRECS:
         b = gen("arena_sequences", {}, 0, 0, 20, prec)
         rep = rmp.replay_sequence(b.arrays, 0, prec)
-        typed = [v for views in rep["epochs"] for v, _, _, _ in views if v.dtype.kind != "u"]
+        typed = [v for v in rep["views"] if v.dtype.kind != "u"]
         for v in typed:
             assert v.dtype == prec.dtype or v.dtype["t"] == prec.dtype
         ba, data, _ = rmp.build_blocked(gen("blocked_arrays", {}, 0, 0, 5, prec).arrays, 0, prec)
