@@ -90,11 +90,17 @@ class _ReplayedProperty(ReferenceProperty):
         raise NotImplementedError(f"{type(self).__name__} must implement clear()")
 
     def evaluate(self, batch: Any) -> Evaluation:
-        n = batch.n_cases
         forced = exact_forced()
         replays = [
-            self.replay(batch.arrays, i, batch.prec, vectorised=not forced) for i in range(n)
+            self.replay(batch.arrays, i, batch.prec, vectorised=not forced)
+            for i in range(batch.n_cases)
         ]
+        return self.decide(batch, replays, forced=forced)
+
+    def decide(self, batch: Any, replays: list[Any], *, forced: bool) -> Evaluation:
+        """The evaluation of ``batch`` from its ``replays``: the filter first unless
+        ``forced``, then the exact tier on every case the filter did not clear."""
+        n = len(replays)
         violated = np.zeros(n, dtype=bool)
         first = np.full(n, "", dtype=object)
         kinds = np.full(n, None, dtype=object)
