@@ -167,15 +167,15 @@ def _clobbered_batch(replays: list[dict[str, Any]]) -> None:
             by_dtype.setdefault(dt, []).append((i, h))
     for entries in by_dtype.values():
         held = np.concatenate([blob for _, h in entries for blob in h[0]])
-        counts = np.array([c for _, h in entries for c in h[2]], dtype=np.intp)
-        values = np.array([v for _, h in entries for v in h[3]], dtype=held.dtype)
+        filled = [f for _, h in entries for f in h[1]]
+        counts = np.array([size for _, size, _ in filled], dtype=np.intp)
+        values = np.array([value for _, _, value in filled], dtype=held.dtype)
         starts = np.zeros(counts.size, dtype=np.intp)
         np.cumsum(counts[:-1], out=starts[1:])
         holds = np.logical_and.reduceat(held == np.repeat(values, counts), starts)
         case = np.repeat([i for i, _ in entries], [len(h[1]) for _, h in entries])
-        steps = np.concatenate([h[1] for _, h in entries])
         for k in np.flatnonzero(~holds).tolist():
-            replays[int(case[k])]["clobbered"].append(int(steps[k]))
+            replays[int(case[k])]["clobbered"].append(filled[k][0])
     for r in replays:
         r["clobbered"].sort()
 
@@ -185,6 +185,7 @@ def replay_sequence(
     i: int,
     prec,
     *,
+    addresses: bool = True,
     fill: bool = True,
     live: bool = True,
     books: bool = True,
@@ -194,16 +195,17 @@ def replay_sequence(
 
     Keys: ``allocator`` (the MemoryArena or ScratchBuffer after the last request),
     ``scratch``, ``allocations`` (per allocation made, in order: ``(epoch, step, address,
-    nbytes, requested_alignment)``, the span read once, when the allocation is made; epochs
-    are delimited by resets), ``views`` (the allocations' views, same order), ``requests``
-    (bytes per epoch), ``states`` (:func:`harness.oracle.memory.snapshot` of the allocator at
-    the end of every epoch: its live blocks with ``live``, its books with ``books``),
-    ``dtype_bad`` (typed views that came back with the wrong dtype or length) and
-    ``clobbered`` (with ``fill``: allocations whose contents changed before the end of their
-    epoch; each is filled with its case's ``tag`` (floats, the structured ``t`` field) or the
-    byte ``step % 251 + 1`` (raw) when made, and read back when its epoch closes, see
-    :func:`_clobbered`). With ``fill`` and ``vectorised``, each epoch's close copies its
-    views instead (``held``) and ``clobbered`` is left None for :func:`_clobbered_batch`.
+    nbytes, requested_alignment)``, the span read once, when the allocation is made, the
+    address -1 without ``addresses``; epochs are delimited by resets), ``views`` (the
+    allocations' views, same order), ``requests`` (bytes per epoch), ``states``
+    (:func:`harness.oracle.memory.snapshot` of the allocator at the end of every epoch: its
+    live blocks with ``live``, its books with ``books``), ``dtype_bad`` (typed views that
+    came back with the wrong dtype or length) and ``clobbered`` (with ``fill``: allocations
+    whose contents changed before the end of their epoch; each is filled with its case's
+    ``tag`` (floats, the structured ``t`` field) or the byte ``step % 251 + 1`` (raw) when
+    made, and read back when its epoch closes, see :func:`_clobbered`). With ``fill`` and
+    ``vectorised``, each epoch's close copies its views instead (``held``) and
+    ``clobbered`` is left None for :func:`_clobbered_batch`.
     """
     block = int(arrays["block_size"][i])
     scratch = int(arrays["allocator"][i]) == 1
@@ -218,10 +220,11 @@ def replay_sequence(
     clobbered: list[int] = []
     fills: list[tuple[int, np.ndarray, Any]] = []
     # vectorised: per dtype of what is filled (the view, or its structured t field), the
-    # copies taken at each epoch's close, and the steps, sizes and fill values of the
-    # non-empty filled views; the open epoch's wait in ``pending``.
-    held: dict[np.dtype, tuple[list, list, list, list]] = {}
+    # copies taken at each epoch's close and ``(step, size, fill value)`` per non-empty
+    # filled view; the open epoch's views wait in ``pending``.
+    held: dict[np.dtype, tuple[list[np.ndarray], list[tuple[int, int, Any]]]] = {}
     pending: dict[np.dtype, list[np.ndarray]] = {}
+    address = omem.address
     epoch = 0
 
     def close_epoch() -> None:
@@ -249,11 +252,11 @@ def replay_sequence(
             alloc.reset()
             epoch += 1
             requests.append([])
-        dt = dtypes[kind]
         if kind == KIND_RAW:
             view = alloc.alloc(n, align) if scratch else alloc.alloc(n)
             want_align = align if scratch else alloc.alignment
         else:
+            dt = dtypes[kind]
             count = n // dt.itemsize
             view = alloc.alloc_array(count, dt)
             want_align = dt.alignment if scratch else alloc.alignment
@@ -261,25 +264,20 @@ def replay_sequence(
                 dtype_bad.append(step)
         if view is None:  # MemoryArena.alloc(0) on a fresh arena: pbrt's nullptr
             continue
-        nbytes = int(view.nbytes)
-        allocations.append((epoch, step, omem.address(view), nbytes, want_align))
+        nbytes = view.nbytes
+        allocations.append((epoch, step, address(view) if addresses else -1, nbytes, want_align))
         views.append(view)
         requests[-1].append(nbytes)
         if fill:
             # What is filled and read back: the structured t field, or the whole view.
             target = view["t"] if view.dtype.fields is not None else view
-            if target.dtype.kind == "f":
-                target[...] = value = tags[step]
-            else:
-                target[...] = value = np.uint8(step % 251 + 1)
+            value = tags[step] if target.dtype.kind == "f" else np.uint8(step % 251 + 1)
+            target.fill(value)
             if not vectorised:
                 fills.append((step, view, value))
             elif view.size:
                 pending.setdefault(target.dtype, []).append(target)
-                h = held.setdefault(target.dtype, ([], [], [], []))
-                h[1].append(step)
-                h[2].append(view.size)
-                h[3].append(value)
+                held.setdefault(target.dtype, ([], []))[1].append((step, view.size, value))
     close_epoch()
     rep = {
         "allocator": alloc,
@@ -338,7 +336,12 @@ class _ArenaProperty(_ReplayedProperty):
     families = ("arena_sequences",)
     answer_keys = ("allocator", "block_size", "bytes", "reset", "kind", "align")
     #: What the property's replays record (see :func:`replay_sequence`).
-    records: ClassVar[dict[str, bool]] = {"fill": False, "live": False, "books": False}
+    records: ClassVar[dict[str, bool]] = {
+        "addresses": False,
+        "fill": False,
+        "live": False,
+        "books": False,
+    }
 
     def replay(
         self, arrays: dict[str, np.ndarray], i: int, prec, *, vectorised: bool
@@ -357,7 +360,7 @@ class ArenaNoOverlap(_ArenaProperty):
         "live_allocations": "non-empty allocations per epoch checked against each other",
         "blocks": "blocks the allocator owns at the end",
     }
-    records = {"fill": True, "live": True, "books": False}
+    records = {"addresses": True, "fill": True, "live": True, "books": False}
 
     def judge(self, rep):
         found = []
@@ -425,6 +428,7 @@ class ArenaAligned(_ArenaProperty):
     metrics = {
         "address_mod_64": "address mod 64 of every allocation (its alignment in practice)",
     }
+    records = {"addresses": True, "fill": False, "live": False, "books": False}
 
     def judge(self, rep):
         found = []
@@ -537,7 +541,7 @@ class ArenaAccounting(_ArenaProperty):
         "total_allocated_over_requested": "total_allocated() / bytes requested in the "
         "largest epoch (the arena's overhead)",
     }
-    records = {"fill": False, "live": False, "books": True}
+    records = {"addresses": False, "fill": False, "live": False, "books": True}
 
     @staticmethod
     def _overhead(rep) -> float:
