@@ -449,9 +449,10 @@ class ArenaAligned(_ArenaProperty):
     def clear(self, replays):
         n = len(replays)
         flat = _Flat(replays)
-        # Requested alignments are powers of two >= 1 (the allocators refuse anything else),
-        # so the remainder below is check_alignment's.
-        if not (flat.exact() and (flat.align > 0).all()):
+        # The remainder below is check_alignment's for alignments that are powers of two
+        # >= 1 (the allocators refuse any other); check_alignment refuses the rest.
+        powers = (flat.align > 0) & (flat.align & (flat.align - 1) == 0)
+        if not (flat.exact() and powers.all()):
             return np.zeros(n, dtype=bool), {k: np.zeros(n) for k in self.metrics}
         nonempty = flat.nbytes > 0
         bad = nonempty & (flat.address % flat.align != 0)
