@@ -91,42 +91,68 @@ class _ReplayedProperty(ReferenceProperty):
 
     def evaluate(self, batch: Any) -> Evaluation:
         forced = exact_forced()
-        replays = [
-            self.replay(batch.arrays, i, batch.prec, vectorised=not forced)
-            for i in range(batch.n_cases)
-        ]
-        return self.decide(batch, replays, forced=forced)
+        n = batch.n_cases
+        out = _Verdicts(n, self.metrics)
+        # Chunks bound the memory the replays hold (a BlockedArray case keeps several
+        # arrays of its elements) while each batch check still spans hundreds of cases.
+        for lo in range(0, n, _CHUNK):
+            rows = range(lo, min(n, lo + _CHUNK))
+            replays = [
+                self.replay(batch.arrays, i, batch.prec, vectorised=not forced) for i in rows
+            ]
+            self._decide_chunk(replays, forced, out, lo)
+        return out.evaluation(batch, self.answer_keys)
 
     def decide(self, batch: Any, replays: list[Any], *, forced: bool) -> Evaluation:
-        """The evaluation of ``batch`` from its ``replays``: the filter first unless
-        ``forced``, then the exact tier on every case the filter did not clear."""
+        """The evaluation of ``batch`` from its ``replays`` (one per case): the filter first
+        unless ``forced``, then the exact tier on every case the filter did not clear."""
+        out = _Verdicts(len(replays), self.metrics)
+        self._decide_chunk(replays, forced, out, 0)
+        return out.evaluation(batch, self.answer_keys)
+
+    def _decide_chunk(self, replays: list[Any], forced: bool, out: _Verdicts, lo: int) -> None:
         n = len(replays)
-        violated = np.zeros(n, dtype=bool)
-        first = np.full(n, "", dtype=object)
-        kinds = np.full(n, None, dtype=object)
         if forced:
             cleared = np.zeros(n, dtype=bool)
-            values = {k: np.zeros(n, dtype=np.float64) for k in self.metrics}
         else:
             cleared, values = self.clear(replays)
-            values = {k: np.asarray(v, dtype=np.float64).copy() for k, v in values.items()}
+            for k, v in values.items():
+                out.values[k][lo : lo + n] = v
+        out.cleared[lo : lo + n] = cleared
         for i in np.flatnonzero(~cleared).tolist():
             found, measured = self.judge(replays[i])
             if found:
-                violated[i] = True
-                first[i] = found[0].message
-                kinds[i] = "+".join(sorted({v.kind for v in found}))
+                out.violated[lo + i] = True
+                out.first[lo + i] = found[0].message
+                out.kinds[lo + i] = "+".join(sorted({v.kind for v in found}))
             for k, v in measured.items():
-                values[k][i] = v
-        metrics = {k: Metric.of(v) for k, v in values.items()}
-        metrics["oracle.filter_failed"] = Metric.of((~cleared).astype(np.int64))
+                out.values[k][lo + i] = v
+
+
+#: Cases replayed and judged together by a memory property.
+_CHUNK = 256
+
+
+class _Verdicts:
+    """What a memory property has found so far on the N cases of a batch."""
+
+    def __init__(self, n: int, metrics: dict[str, str]) -> None:
+        self.violated = np.zeros(n, dtype=bool)
+        self.cleared = np.zeros(n, dtype=bool)
+        self.first = np.full(n, "", dtype=object)
+        self.kinds = np.full(n, None, dtype=object)
+        self.values = {k: np.zeros(n, dtype=np.float64) for k in metrics}
+
+    def evaluation(self, batch: Any, answer_keys: tuple[str, ...]) -> Evaluation:
+        metrics = {k: Metric.of(v) for k, v in self.values.items()}
+        metrics["oracle.filter_failed"] = Metric.of((~self.cleared).astype(np.int64))
         return Evaluation(
-            violated=violated,
+            violated=self.violated,
             metrics=metrics,
-            oracle={"first_violation": first},
-            answer={k: batch.arrays[k] for k in self.answer_keys},
+            oracle={"first_violation": self.first},
+            answer={k: batch.arrays[k] for k in answer_keys},
             # the kinds of violation found (overlap, alignment, clobbered, accounting, ...)
-            signature={"violation_kinds": kinds},
+            signature={"violation_kinds": self.kinds},
         )
 
 
