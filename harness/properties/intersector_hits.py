@@ -14,28 +14,32 @@ from typing import Any, ClassVar
 import numpy as np
 from gmpy2 import mpq
 
+from harness.oracle import filters as fl
+from harness.oracle import to_float64
 from harness.oracle.crossing import EDGE as CROSS_EDGE
 from harness.oracle.crossing import INSIDE_MESH, NO_WINDING
 from harness.oracle.crossing import VERTEX as CROSS_VERTEX
-from harness.oracle.triangle import DEGENERATE, EDGE, INTERIOR, MISS, PARALLEL, VERTEX
+from harness.oracle.triangle import DEGENERATE, INTERIOR, MISS, PARALLEL, VERTEX
+from robustray.precision import FLOAT32
 
 from .base import register
 from .intersector import (
     IntersectorEvaluation,
     IntersectorProperty,
     JudgedHits,
+    NearestHits,
     answer_detail,
     answered,
-    barycentrics64,
     case_variant,
+    hit_faces,
     judge_reported_hits,
-    nearest_exact,
+    nearest_filtered,
     nearest_rows,
     ray_detail,
     t_tolerance_rows,
 )
 from .scenes import Flat, SceneRunner, crossing_rows, face_oracle, nonfinite_rays
-from .tolerances import edge_margins, magnitude, ulp32
+from .tolerances import edge_margins, interior_margins, magnitude, ulp32
 
 __all__ = [
     "BehindOrigin",
@@ -77,6 +81,32 @@ class InteriorHit(IntersectorProperty):
         "the lateral tolerance (float64 reading; above 1 for every violation)"
     )
 
+    def _clear_of_ends(self, flat: Flat, rows: np.ndarray, face: np.ndarray) -> np.ndarray:
+        """Exactly ``tol < t`` and ``t + tol <= tmax`` (tmax finite) with ``tol`` the t
+        tolerance of each (row, face) crossing: from the float64 readings of ``t`` (compared
+        with ``tol``) and ``t - tmax`` (compared with ``-tol``), exact where they are equal."""
+        res = face_oracle(flat, face, rows)[0]
+        idx = np.arange(rows.size)
+        t64, _, b64 = res.readings(idx)
+        ttol, _ = t_tolerance_rows(self.tolerances, flat, rows, face, t64, b64)
+        finite = np.isfinite(ttol)
+        # rounding is monotone: t64 above (below) the float tol means t is
+        above = t64 > ttol
+        level = np.flatnonzero(finite & (t64 == ttol))
+        if level.size:
+            above[level] = res.t_at(level) > [mpq(float(x)) for x in ttol[level]]
+        T = flat.T[rows].astype(np.float64)
+        bounded = np.isfinite(T)
+        x = res.t_minus64(idx, np.where(bounded, T, np.nan))
+        upper = ~bounded | (x < -ttol)
+        tie = np.flatnonzero(bounded & finite & (x == -ttol))
+        if tie.size:
+            t = res.t_at(tie)
+            upper[tie] = [
+                t[m] + mpq(float(ttol[k])) <= mpq(float(T[k])) for m, k in enumerate(tie.tolist())
+            ]
+        return finite & above & upper
+
     def evaluate(self, batch, target, detail):
         flat, ans, ev = answered(batch, target)
         violated = ev.violated
@@ -89,21 +119,19 @@ class InteriorHit(IntersectorProperty):
             p0, p1, p2 = flat.face_rows(f, cand)
             M = magnitude(flat.O[cand], p0, p1, p2)
             lat = self.tolerances.lateral(M)
-            mg = edge_margins(flat.O[cand], flat.D[cand], p0, p1, p2, lat)
-            ttol, _, _ = t_tolerance_rows(self.tolerances, flat, cand, f, mg.t, mg.b)
-            lo = np.array([mpq(float(x)) if math.isfinite(x) else None for x in ttol], dtype=object)
-            T = flat.T[cand]
+            inside, distance = interior_margins(
+                flat.O[cand], flat.D[cand], p0, p1, p2, lat, FLOAT32
+            )
+            # t clear of the ray's ends matters only where the crossing is inside by more
+            # than the tolerance (and for the detail of a described case)
             ok_t = np.zeros(cand.size, bool)
-            for k in range(cand.size):
-                t = mg.t[k]
-                if t is None or lo[k] is None:
-                    continue
-                upper = math.isinf(float(T[k])) or t + lo[k] <= mpq(float(T[k]))
-                ok_t[k] = t > lo[k] and upper
-            violated[cand] = mg.inside & ok_t
-            ev.scored(cand, -mg.distance / lat)
-            ev.metric("missed_depth_ulps", -mg.distance / ulp32(M), cand)
-            missed = cand[mg.inside & ok_t]
+            ask = np.flatnonzero(inside | detail)
+            if ask.size:
+                ok_t[ask] = self._clear_of_ends(flat, cand[ask], f[ask])
+            violated[cand] = inside & ok_t
+            ev.scored(cand, -distance / lat)
+            ev.metric("missed_depth_ulps", -distance / ulp32(M), cand)
+            missed = cand[inside & ok_t]
             if missed.size:
                 # the verdict is the interior certificate itself (an exact interior crossing
                 # in range); the signature adds what else certifies the ray (crossing())
@@ -120,10 +148,10 @@ class InteriorHit(IntersectorProperty):
             extra: dict[str, Any] = {"interior_face": int(face[0])}
             if cand.size:
                 extra.update(
-                    inside_by_more_than_tolerance=bool(mg.inside[0]),
+                    inside_by_more_than_tolerance=bool(inside[0]),
                     t_clear_of_ends=bool(ok_t[0]),
                     lateral_tolerance=float(lat[0]),
-                    depth_ulps=float(-mg.distance[0] / ulp32(M)[0]),
+                    depth_ulps=float(-distance[0] / ulp32(M)[0]),
                 )
             ev.show(flat, ans, extra)
         return ev
@@ -243,8 +271,13 @@ class _MustHit(IntersectorProperty):
             if ok.size:
                 r, f = r_c[ok], f_near[ok]
                 fres, (p0, p1, p2) = face_oracle(flat, f, r)
-                ttol, _, _ = t_tolerance_rows(
-                    self.tolerances, flat, r, f, t_near[ok], barycentrics64(fres)
+                ttol, _ = t_tolerance_rows(
+                    self.tolerances,
+                    flat,
+                    r,
+                    f,
+                    to_float64(t_near[ok]),
+                    to_float64(fres.barycentrics()),
                 )
                 lat = self.tolerances.lateral(magnitude(flat.O[r], p0, p1, p2))
                 mg = edge_margins(flat.O[r], flat.D[r], p0, p1, p2, lat)
@@ -328,53 +361,60 @@ class Nearest(IntersectorProperty):
         "(float64 reading; above 1 for every violation)"
     )
 
-    def _judge(self, flat, r, f, t_f, hits, violated, ev, info) -> None:
-        """Rows ``r`` reported face ``f`` (exact t ``t_f``) while a nearer face is hit.
+    def _judge(self, flat, r, f, fres, fk, t_f64, hits, violated, ev, info) -> None:
+        """Rows ``r`` reported face ``f`` while a nearer face is hit; ``fres`` is the oracle's
+        result on the reported (face, row) pairs, ``fk`` these rows' indices in it and
+        ``t_f64`` the float64 readings of their exact t (NaN without a plane point).
 
         A violation needs a face hit nearer than t_f by more than the t tolerance whose
         crossing is also clear of its edges by the lateral tolerance: a crossing within
         rounding of an edge (a ray grazing a box edge, say) may be missed by any float method,
         and then the next face is the right answer. ``hits`` (F, len(r)) marks the faces the
         oracle says each row hits. Every (row, other hit face) pair is judged at once: one
-        oracle call for their exact t, one tolerance evaluation, exact margins only for the
-        pairs nearer by more than the tolerance.
+        oracle call for their t readings and one tolerance evaluation; ``t_f - t_j >
+        tolerance`` is decided from the readings (:func:`_exceeds`), margins only for the
+        pairs nearer by more than the tolerance, exact values only for the violations.
         """
         excess = np.full(r.size, np.nan)
-        kinds = face_oracle(flat, f, r)[0].kind  # the reported faces' kinds (signature)
+        kinds = fres.kind[fk]  # the reported faces' kinds (signature)
         judged = hits & (np.arange(flat.F)[:, None] != f[None, :])
-        judged &= np.array([t is not None for t in t_f], bool)[None, :]  # else tri.clear_miss
+        judged &= ~np.isnan(t_f64)[None, :]  # no plane point: tri.clear_miss's
         ks, js = np.nonzero(judged.T)  # row-major: each row's faces in ascending order
         if ks.size:
             rr = r[ks]
             jres, (p0, p1, p2) = face_oracle(flat, js, rr)
-            tj = jres.t
-            ttol, _, _ = t_tolerance_rows(self.tolerances, flat, rr, js, tj, barycentrics64(jres))
-            nearer = np.array(
-                [
-                    tj[m] is not None
-                    and math.isfinite(ttol[m])
-                    and t_f[ks[m]] - tj[m] > mpq(float(ttol[m]))
-                    for m in range(ks.size)
-                ],
-                bool,
+            pairs = np.arange(ks.size)
+            tj64, _, bj64 = jres.readings(pairs)
+            ttol, _ = t_tolerance_rows(self.tolerances, flat, rr, js, tj64, bj64)
+            finite = np.isfinite(ttol)
+            nearer = np.zeros(ks.size, bool)
+            nearer[finite] = _exceeds(
+                fres, fk[ks[finite]], t_f64[ks[finite]], jres, pairs[finite], ttol[finite]
             )
             sel = np.flatnonzero(nearer)
             if sel.size:
                 o = flat.O[rr[sel]]
                 M = magnitude(o, p0[sel], p1[sel], p2[sel])
-                mg = edge_margins(
-                    o, flat.D[rr[sel]], p0[sel], p1[sel], p2[sel], self.tolerances.lateral(M)
+                inside, _ = interior_margins(
+                    o,
+                    flat.D[rr[sel]],
+                    p0[sel],
+                    p1[sel],
+                    p2[sel],
+                    self.tolerances.lateral(M),
+                    FLOAT32,
                 )
-                for m in sel[mg.inside].tolist():
+                for m in sel[inside].tolist():
                     k, j, i = int(ks[m]), int(js[m]), int(rr[m])
+                    t_f, t_j = fres.t_at(fk[k : k + 1])[0], jres.t_at(pairs[m : m + 1])[0]
                     violated[i] = True
                     ev.why([i], sub_claim="nearer_face_hit", reported_face_kind=kinds[k])
-                    excess[k] = max(np.nan_to_num(excess[k]), float(t_f[k] - tj[m]) / ttol[m])
+                    excess[k] = max(np.nan_to_num(excess[k]), float(t_f - t_j) / ttol[m])
                     if i == 0:
                         info.update(
                             nearer_face=j,
-                            nearer_t=tj[m],
-                            reported_face_t=t_f[k],
+                            nearer_t=t_j,
+                            reported_face_t=t_f,
                             t_tolerance=float(ttol[m]),
                         )
         ev.scored(r, excess)
@@ -386,7 +426,7 @@ class Nearest(IntersectorProperty):
         rows = np.flatnonzero(ans.hit)
         info: dict[str, Any] = {}
         if rows.size:
-            hits = flat.per_face(rows).hit  # (F, rows)
+            hits = hit_faces(flat, rows)  # (F, rows)
             f = ans.prim[rows]
             f_is_hit = hits[f, np.arange(rows.size)]
             # Only rows where another face is hit need exact t: when the reported face is the
@@ -394,19 +434,19 @@ class Nearest(IntersectorProperty):
             others = hits.sum(0) - f_is_hit
             need = np.flatnonzero(others > 0)
             if need.size:
-                t_near, f_near = nearest_exact(flat, rows[need], hits[:, need])
+                near = nearest_filtered(flat, rows[need], hits[:, need])
                 fres, _ = face_oracle(flat, f[need], rows[need])
-                t_f = fres.t
-                wrong = np.flatnonzero(
-                    np.array([a != b for a, b in zip(t_f, t_near, strict=True)])
-                    & (f_near != f[need])
-                )
+                t_f64 = fres.t_minus64(np.arange(need.size))
+                differ = _t_differs(fres, t_f64, near)
+                wrong = np.flatnonzero(differ & (near.face != f[need]))
                 if wrong.size:
                     self._judge(
                         flat,
                         rows[need][wrong],
                         f[need][wrong],
-                        t_f[wrong],
+                        fres,
+                        wrong,
+                        t_f64[wrong],
                         hits[:, need][:, wrong],
                         violated,
                         ev,
@@ -415,6 +455,60 @@ class Nearest(IntersectorProperty):
         if detail:
             ev.show(flat, ans, info)
         return ev
+
+
+def _t_differs(fres, t_f64: np.ndarray, near: NearestHits) -> np.ndarray:
+    """Exactly ``t_f != t_near`` per row (True where t_f does not exist): readings that
+    differ belong to different values; equal ones are compared through the exact signs of
+    ``t - t64`` of both, and by their exact values where those agree but are not 0."""
+    k = np.arange(t_f64.size)
+    out = np.isnan(t_f64) | (t_f64 != near.t64)
+    same = np.flatnonzero(~out)
+    if same.size:
+        s_f = np.sign(fres.t_minus64(same, t_f64[same]))
+        s_n = near.compare(k[same], t_f64[same])
+        out[same] = s_f != s_n
+        hard = same[(s_f == s_n) & (s_f != 0)]
+        if hard.size:
+            out[hard] = fres.t_at(hard) != near.t_exact_rows(hard)
+    return out
+
+
+#: Float64 magnitudes within which :func:`_exceeds`' float bound holds (no underflow of a
+#: reading's spacing, no overflow of a difference).
+_T_LOW, _T_HIGH = 2.0**-900, 2.0**900
+
+
+def _exceeds(fres, fk, t_f64, jres, jk, tol) -> np.ndarray:
+    """Exactly ``t_f - t_j > tol`` for pairs of exact t (``fres`` rows ``fk``, ``jres`` rows
+    ``jk``) read as ``t_f64``, ``t_j64`` (their float64 roundings) and float64 ``tol``.
+
+    Error bound
+    -----------
+    A correctly rounded reading ``a`` of t satisfies ``|t - a| <= spacing(|a|) / 2`` (half
+    the larger gap around ``a``). :func:`harness.oracle.filters.sub` of the two readings with
+    those bounds, then of ``tol``, carries the running bound of :mod:`harness.oracle.
+    filters`; the sign is used where :func:`~harness.oracle.filters.decided` holds. The
+    model's assumption (no underflow, no overflow) holds for readings and a nonzero
+    tolerance in [2^-900, 2^900]; other pairs and undecided ones are compared exactly.
+    """
+    t_j64 = jres.t_minus64(jk)
+    out = np.zeros(fk.size, bool)
+    with np.errstate(all="ignore"):
+        a, b = np.abs(t_f64), np.abs(t_j64)
+        safe = (a >= _T_LOW) & (a <= _T_HIGH) & (b >= _T_LOW) & (b <= _T_HIGH)
+        safe &= (tol == 0) | ((np.abs(tol) >= _T_LOW) & (np.abs(tol) <= _T_HIGH))
+        diff = fl.sub((t_f64, np.spacing(a) * 0.5), (t_j64, np.spacing(b) * 0.5))
+        z = fl.sub(diff, fl.exact(tol))
+        dec = safe & fl.decided(z) & (not fl.exact_forced())
+    out[dec] = z[0][dec] > 0
+    rest = np.flatnonzero(~dec)
+    if rest.size:
+        t_f, t_j = fres.t_at(fk[rest]), jres.t_at(jk[rest])
+        out[rest] = [
+            x - y > mpq(float(tol[i])) for x, y, i in zip(t_f, t_j, rest.tolist(), strict=True)
+        ]
+    return out
 
 
 # ---- tri.t_accuracy ------------------------------------------------------------------------
@@ -453,29 +547,25 @@ class TAccuracy(IntersectorProperty):
     def evaluate(self, batch, target, detail):
         flat, ans, ev = answered(batch, target)
         violated = ev.violated
-        why: dict[int, str] = {}
-
-        def judge(i, t_exact, tol):
-            tr = float(ans.t[i])
-            if not math.isfinite(tr):
-                why[i] = "t_not_finite"
-                return True, math.inf
-            e = abs(mpq(tr) - t_exact)
-            why[i] = "t_too_large" if mpq(tr) > t_exact else "t_too_small"
-            return math.isfinite(tol) and e > mpq(float(tol)), float(e)
-
+        tr = ans.t
         hits = judge_reported_hits(
             self.tolerances,
             flat,
             ans,
-            violated,
             select=lambda res, rows: res.has_plane_point,
-            judge=judge,
+            against=np.where(np.isfinite(tr), tr, np.nan),
         )
         info: dict[str, Any] = {}
         if hits is not None:
+            # offset = t - t_reported, to the nearest float64 (exact sign; |offset| is the
+            # float64 reading of the exact error)
+            finite = np.isfinite(tr[hits.rows])
+            violated[hits.rows] = ~finite | (np.isfinite(hits.tolerance) & hits.beyond(0))
+            why = np.where(
+                finite, np.where(hits.offset < 0, "t_too_large", "t_too_small"), "t_not_finite"
+            )
+            err = hits.readings = np.where(finite, np.abs(hits.offset), np.inf)
             _why_judged(ev, hits, why)
-            err = hits.readings
             with np.errstate(all="ignore"):
                 ev.scored(hits.rows, np.where(np.isinf(err), np.inf, err / hits.tolerance))
                 ev.metric("error_ulps", err / ulp32(hits.t64), hits.rows)
@@ -483,7 +573,7 @@ class TAccuracy(IntersectorProperty):
                 ev.metric("error_over_tolerance", err / hits.tolerance, hits.rows)
             if hits.rows[0] == 0:
                 info = {
-                    "exact_t": hits.t_exact[0],
+                    "exact_t": hits.t_exact(0),
                     "conditioning": float(hits.conditioning[0]),
                     "t_tolerance": float(hits.tolerance[0]),
                     "error": float(err[0]),
@@ -526,12 +616,15 @@ class TMax(IntersectorProperty):
     def evaluate(self, batch, target, detail):
         flat = Flat.of(batch)
         runner = SceneRunner(batch, target)
-        t_near, _ = nearest_exact(flat, np.arange(flat.N), flat.per_face(T=None).hit)
+        near = nearest_filtered(flat, np.arange(flat.N), flat.per_face(T=None).hit)
         T = flat.T.copy()
         variant = case_variant(flat, 2)
         given = np.isfinite(flat.T)
-        for i in np.flatnonzero(np.array([t is not None for t in t_near]) & ~given).tolist():
-            T[i] = _pred32(t_near[i]) if variant[i] == 0 else _floor32(t_near[i] / 2)
+        derive = np.flatnonzero((near.face >= 0) & ~given)
+        below = derive[variant[derive] == 0]
+        half = derive[variant[derive] != 0]
+        T[below] = _pred32(near, below)
+        T[half] = _floor32_half(near, half)
         ans = runner.intersect(batch.origins, batch.directions, T.reshape(flat.S, flat.R))
         violated = np.zeros(flat.N, bool)
         ev = IntersectorEvaluation(flat.N, violated)
@@ -541,32 +634,31 @@ class TMax(IntersectorProperty):
         )
 
         def beyond(res, rows):
-            return np.array(
-                [
-                    t is not None and math.isfinite(float(T[i])) and t > mpq(float(T[i]))
-                    for t, i in zip(res.t, rows.tolist(), strict=True)
-                ],
-                dtype=bool,
-            )
+            # exact t > tmax: for tmax > 0, 0 < t (the oracle without tmax) but not 0 < t <=
+            # tmax (with it); for tmax <= 0 the sign of the rounded t - tmax
+            Tr = T[rows]
+            within = face_oracle(flat, ans.prim[rows], rows, T=Tr)[0].in_range
+            out = res.in_range & ~within & np.isfinite(Tr)
+            low = np.flatnonzero(res.has_plane_point & np.isfinite(Tr) & (Tr <= 0))
+            if low.size:
+                out[low] = res.t_minus64(low, Tr[low]) > 0
+            return out
 
-        why: dict[int, str] = {}
-
-        def judge(i, t_exact, tol):
-            d = t_exact - mpq(float(T[i]))
-            if not math.isfinite(tol):
-                why[i] = "beyond_tmax_tolerance_not_finite"
-                return True, np.inf
-            why[i] = "beyond_tmax"
-            return d > mpq(float(tol)), float(d) / tol
-
-        hits = judge_reported_hits(self.tolerances, flat, ans, violated, select=beyond, judge=judge)
+        # offset: t - tmax to the nearest float64, the reading of the overshoot
+        hits = judge_reported_hits(self.tolerances, flat, ans, select=beyond, against=T)
         info = _reported_t_info(hits)
         if hits is not None:
+            finite = np.isfinite(hits.tolerance)
+            violated[hits.rows] = ~finite | hits.beyond(1)
+            with np.errstate(all="ignore"):
+                hits.readings = np.where(finite, hits.offset / hits.tolerance, np.inf)
+            why = np.where(finite, "beyond_tmax", "beyond_tmax_tolerance_not_finite")
             _why_judged(ev, hits, why, tmax_rule=rule[hits.rows])
             ev.scored(hits.rows, hits.readings)
             ev.metric("overshoot_over_tolerance", hits.readings, hits.rows)
         if detail:
-            ev.show(flat, ans, {"nearest_t": t_near[0], "tmax_used": T[0], **info}, T=None)
+            nearest_t = near.t_exact(0)
+            ev.show(flat, ans, {"nearest_t": nearest_t, "tmax_used": T[0], **info}, T=None)
             ev.target["tmax_given"] = T[0]
         return ev
 
@@ -612,17 +704,10 @@ class BehindOrigin(IntersectorProperty):
         two = np.flatnonzero(v == 2)
         if two.size:
             res = ray_triangle_rows(flat, two)
-            t = res.t
-            for k, i in enumerate(two.tolist()):
-                moved = False
-                if res.code[k] in (INTERIOR, EDGE, VERTEX) and t[k] is not None:
-                    P = [
-                        mpq(float(flat.O[i, c])) + t[k] * mpq(float(flat.D[i, c])) for c in range(3)
-                    ]
-                    if all(_is_float32(x) for x in P):
-                        O[i] = np.array([float(x) for x in P], np.float32)
-                        moved = True
-                rev[i] = not moved
+            P = res.point32(np.arange(two.size))
+            moved = (res.code >= INTERIOR) & (res.code <= VERTEX) & ~np.isnan(P).any(axis=1)
+            O[two[moved]] = P[moved]
+            rev[two] = ~moved
         with np.errstate(all="ignore"):
             D[rev] = -D[rev]  # exact: negation
         how = np.where(rev, "reversed", np.where(v == 1, "origin_at_vertex", "origin_on_crossing"))
@@ -639,45 +724,43 @@ class BehindOrigin(IntersectorProperty):
         conventions = np.zeros(flat.N, bool)
         ev = IntersectorEvaluation(flat.N, violated, conventions=conventions)
         ev.unanswered_by(ans)
-        why: dict[int, str] = {}
-
-        def judge(i, t_exact, tol):
-            if t_exact == 0 and closed:
-                conventions[i] = True
-                return False, 0.0
-            why[i] = "at_origin" if t_exact == 0 else "behind_origin"
-            if not math.isfinite(tol):
-                return True, np.inf
-            return t_exact == 0 or -t_exact > mpq(float(tol)), float(-t_exact) / tol
-
+        # exact t <= 0: a plane point, not 0 < t (the oracle is asked without tmax); offset
+        # is t to the nearest float64 (0 exactly where t = 0)
         hits = judge_reported_hits(
             self.tolerances,
             flat,
             ans,
-            violated,
-            select=lambda res, rows: np.array([t is not None and t <= 0 for t in res.t], bool),
-            judge=judge,
+            select=lambda res, rows: res.has_plane_point & ~res.in_range,
             O=O,
             D=D,
         )
-        info = _reported_t_info(hits)
         if hits is not None:
+            at_zero = hits.offset == 0
+            finite = np.isfinite(hits.tolerance)
+            convention = at_zero & closed
+            conventions[hits.rows] = convention
+            bad = ~finite | at_zero | hits.beyond(-1)
+            violated[hits.rows] = bad & ~convention
+            with np.errstate(all="ignore"):
+                reading = np.where(at_zero, 0.0, -hits.offset / hits.tolerance)
+            hits.readings = np.where(finite | convention, reading, np.inf)
+            why = np.where(at_zero, "at_origin", "behind_origin")
             _why_judged(ev, hits, why, derivation=how[hits.rows])
             ev.scored(hits.rows, hits.readings)
             ev.metric("behind_over_tolerance", hits.readings, hits.rows)
+        info = _reported_t_info(hits)
         if detail:
             ev.show(flat, ans, {"ray_used": ray_detail(O, D, flat.T, 0), **info}, O=O, D=D)
         return ev
 
 
-def _why_judged(ev: IntersectorEvaluation, hits: JudgedHits, why: dict[int, str], **extra) -> None:
-    """Signature of the violated judged hits: the judge's sub-claim (``why`` by row), the
+def _why_judged(ev: IntersectorEvaluation, hits: JudgedHits, why: np.ndarray, **extra) -> None:
+    """Signature of the violated judged hits: the sub-claim (``why``, one per judged hit), the
     reported face's oracle kind, and ``extra`` columns (one value per judged hit)."""
     bad = ev.violated[hits.rows]
-    rows = hits.rows[bad]
     ev.why(
-        rows,
-        sub_claim=[why[i] for i in rows.tolist()],
+        hits.rows[bad],
+        sub_claim=np.asarray(why)[bad],
         reported_face_kind=hits.face_kind[bad],
         **{k: np.asarray(v)[bad] for k, v in extra.items()},
     )
@@ -687,7 +770,7 @@ def _reported_t_info(hits: JudgedHits | None) -> dict[str, Any]:
     """describe_case's detail of a judged hit on row 0: its face's exact t and tolerance."""
     if hits is None or hits.rows[0] != 0:
         return {}
-    return {"reported_face_t": hits.t_exact[0], "t_tolerance": float(hits.tolerance[0])}
+    return {"reported_face_t": hits.t_exact(0), "t_tolerance": float(hits.tolerance[0])}
 
 
 def ray_triangle_rows(flat: Flat, rows: np.ndarray):
@@ -786,27 +869,36 @@ class NonFinite(IntersectorProperty):
         return ev
 
 
-def _pred32(q: _MPQ) -> np.float32:
-    """The largest float32 strictly below the exact positive rational ``q``."""
-    c = np.float32(float(q))
-    while mpq(float(c)) >= q:
-        c = np.nextafter(c, np.float32(-np.inf))
-    while mpq(float(np.nextafter(c, np.float32(np.inf)))) < q:
-        c = np.nextafter(c, np.float32(np.inf))
+def _pred32(near: NearestHits, k: np.ndarray) -> np.ndarray:
+    """The largest float32 strictly below the exact positive nearest t of rows ``k``: from
+    the float32 nearest to its float64 reading, stepped down while not below t and up while
+    the next float32 is still below it, each step an exact comparison
+    (:meth:`NearestHits.compare`)."""
+    with np.errstate(over="ignore"):
+        c = near.t64[k].astype(np.float32)
+    down = np.arange(k.size)
+    while down.size:
+        down = down[near.compare(k[down], c[down].astype(np.float64)) <= 0]
+        c[down] = np.nextafter(c[down], np.float32(-np.inf))
+    up = np.arange(k.size)
+    while up.size:
+        nxt = np.nextafter(c[up], np.float32(np.inf))
+        go = near.compare(k[up], nxt.astype(np.float64)) > 0
+        up = up[go]
+        c[up] = nxt[go]
     return c
 
 
-def _floor32(q: _MPQ) -> np.float32:
-    """The largest float32 at or below ``q``."""
-    c = np.float32(float(q))
-    while mpq(float(c)) > q:
-        c = np.nextafter(c, np.float32(-np.inf))
+def _floor32_half(near: NearestHits, k: np.ndarray) -> np.ndarray:
+    """The largest float32 at or below half the exact nearest t of rows ``k`` (t / 2 - c has
+    the sign of t - 2 c, and 2 c is exact)."""
+    with np.errstate(over="ignore"):
+        c = (near.t64[k] / 2).astype(np.float32)
+    down = np.arange(k.size)
+    while down.size:
+        down = down[near.compare(k[down], 2 * c[down].astype(np.float64)) < 0]
+        c[down] = np.nextafter(c[down], np.float32(-np.inf))
     return c
-
-
-def _is_float32(q: _MPQ) -> bool:
-    f = float(q)
-    return math.isfinite(f) and mpq(float(np.float32(f))) == q
 
 
 for _cls in (
