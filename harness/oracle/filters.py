@@ -68,6 +68,7 @@ import numpy as np
 
 __all__ = [
     "DD",
+    "XD",
     "ENV_FORCE_EXACT",
     "U",
     "Value",
@@ -90,6 +91,7 @@ __all__ = [
     "sub",
     "two_prod",
     "two_sum",
+    "xd_quotient",
     "zero_threshold",
 ]
 
@@ -581,3 +583,182 @@ def round_quotient(
         retry = known & ~final  # moved one float: test the new candidate
         todo = todo[retry]
     return q, decided
+
+
+# ---------------------------------------------------------------------------------------------
+# Double-doubles with their own binary exponent: the whole float64 range, no safe range.
+
+#: Added to an error bound wherever a low part, a partial product or the bound itself may
+#: have underflowed (each such loss is below 2^-1074, in the units of the mantissa).
+_XD_FLOOR = 2.0**-1000
+#: Alignment shifts below this replace the smaller operand by a bound on its magnitude.
+_XD_FAR = -900
+
+
+def _lossy_scale(x: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(ldexp(x, k), lost)``: lost where the scaling was not exact (it underflowed)."""
+    y = np.ldexp(x, k)
+    return y, np.ldexp(y, -k) != x
+
+
+class XD:
+    """``(m.hi + m.lo) 2^exp`` with ``|(m.hi + m.lo) 2^exp - x| <= m.err 2^exp``: a
+    :class:`DD` mantissa ``m`` scaled by a per-row power of two ``exp`` (int64).
+
+    The scale lifts :class:`DD`'s range assumptions (:func:`safe_degree`): every finite
+    float64, subnormals and values near overflow included, enters exactly (``frexp``), and
+    the mantissa is renormalised after each operation so that ``|m.hi|`` lies in
+    ``[1/2, 1)`` (or is 0), where the DD operations neither overflow nor lose a leading
+    part to underflow. Operands are XD or float64 arrays (exact).
+
+    Error bound
+    -----------
+    The mantissa operations carry :class:`DD`'s bounds. Beyond them:
+
+    - scaling a mantissa by ``2^k`` (renormalising, aligning two operands) is exact unless
+      a part underflows; a part found to have lost bits (``ldexp(ldexp(v, k), -k) != v``)
+      adds ``2^-1000`` to the bound, far above any such loss (below ``2^-1074``);
+    - a product with a low part or an error bound may round a partial product or an error
+      term into the subnormals (``DD``'s own bound assumes it does not): it adds
+      ``2^-1000`` as well, above the few such losses (each below ``2^-1074``);
+    - aligning for a sum, an operand ``2^s`` below the other with ``s < -900`` is replaced
+      by 0 and its magnitude ``(|hi| + |lo| + err) 2^s`` (rounded up by ``1 + 2^-50``, plus
+      ``2^-1000`` for its own underflow) goes into the bound.
+
+    With ``|m.hi| >= 1/2`` after renormalisation, ``2^-1000`` is negligible beside any
+    decided sign, and :meth:`sign` decides where ``|hi| > 2 (err + |lo|)`` (the factor 2
+    absorbs the roundings of the bound's own computation, as in :meth:`DD.sign`) or the
+    value is exact: ``err`` None, or 0 in a row (every step of that row was error-free;
+    the terms added above are never 0). An exact zero (``hi = 0``, exact) keeps no scale.
+    """
+
+    __slots__ = ("exp", "m")
+
+    def __init__(self, m: DD, exp: np.ndarray) -> None:
+        self.m = m
+        self.exp = exp
+
+    @staticmethod
+    def of(x: XD | np.ndarray) -> XD:
+        """``x`` (finite float64 values) as an exact XD."""
+        if isinstance(x, XD):
+            return x
+        mant, e = np.frexp(np.asarray(x, dtype=np.float64))
+        return XD(DD(mant), e.astype(np.int64))
+
+    def _exact_zero(self) -> np.ndarray:
+        m = self.m
+        z = m.hi == 0
+        if m.lo is not None:
+            z &= m.lo == 0
+        if m.err is not None:
+            z &= m.err == 0
+        return z
+
+    @staticmethod
+    def _normalised(m: DD, exp: np.ndarray) -> XD:
+        _, k = np.frexp(m.hi)  # hi = 0 gives k = 0: the scale of an inexact zero is kept
+        k = k.astype(np.int64)
+        hi = np.ldexp(m.hi, -k)  # exact: hi is never lost to underflow, k >= -1074
+        lo, err = m.lo, m.err
+        if lo is not None:
+            lo, lost = _lossy_scale(lo, -k)
+            if lost.any():
+                err = np.where(lost, _XD_FLOOR, 0.0) if err is None else err + lost * _XD_FLOOR
+        if err is not None:
+            e2, lost = _lossy_scale(err, -k)
+            err = e2 + lost * _XD_FLOOR
+        return XD(DD(hi, lo, err), exp + k)
+
+    def __neg__(self) -> XD:
+        return XD(-self.m, self.exp)
+
+    def _aligned(self, shift: np.ndarray) -> DD:
+        """The mantissa scaled by ``2^shift`` (shift <= 0), with the bounds above."""
+        m = self.m
+        far = (shift < _XD_FAR) & ~self._exact_zero()
+        s = np.maximum(shift, _XD_FAR)
+        hi = np.ldexp(m.hi, s)  # exact: |hi| >= 1/2 and s >= -900
+        lo, err = m.lo, m.err
+        extra = None
+        if lo is not None:
+            lo, lost = _lossy_scale(lo, s)
+            extra = lost * _XD_FLOOR
+        if err is not None:
+            e2, lost = _lossy_scale(err, s)
+            err = e2 + lost * _XD_FLOOR
+        if extra is not None:
+            err = extra if err is None else err + extra
+        if far.any():
+            mag = np.abs(m.hi)
+            if m.lo is not None:
+                mag = mag + np.abs(m.lo)
+            if m.err is not None:
+                mag = mag + m.err
+            bound = np.ldexp(mag * (1 + 2.0**-50), shift) + _XD_FLOOR
+            hi = np.where(far, 0.0, hi)
+            lo = None if lo is None else np.where(far, 0.0, lo)
+            err = np.where(far, bound, 0.0 if err is None else err)
+        return DD(hi, lo, err)
+
+    def __add__(self, other: XD | np.ndarray) -> XD:
+        y = XD.of(other)
+        zx, zy = self._exact_zero(), y._exact_zero()
+        e = np.where(zx, y.exp, np.where(zy, self.exp, np.maximum(self.exp, y.exp)))
+        m = self._aligned(np.minimum(self.exp - e, 0)) + y._aligned(np.minimum(y.exp - e, 0))
+        return XD._normalised(m, e)
+
+    __radd__ = __add__
+
+    def __sub__(self, other: XD | np.ndarray) -> XD:
+        return self + (-XD.of(other))
+
+    def __rsub__(self, other: XD | np.ndarray) -> XD:
+        return XD.of(other) + (-self)
+
+    def __mul__(self, other: XD | np.ndarray) -> XD:
+        y = XD.of(other)
+        m = self.m * y.m
+        rounded = any(p is not None for p in (self.m.lo, self.m.err, y.m.lo, y.m.err))
+        if rounded and m.err is not None:
+            m = DD(m.hi, m.lo, m.err + _XD_FLOOR)
+        return XD._normalised(m, self.exp + y.exp)
+
+    __rmul__ = __mul__
+
+    def ldexp(self, k: int) -> XD:
+        """``x 2^k`` (exact: only the exponent changes)."""
+        return XD(self.m, self.exp + k)
+
+    def take(self, idx) -> XD:
+        """The rows ``idx`` (an index or mask)."""
+        return XD(self.m.take(idx), self.exp[idx])
+
+    def sign(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(sign, decided)``: int8 signs, exact where ``decided`` (see the class)."""
+        m = self.m
+        s = np.sign(m.hi).astype(np.int8)
+        if m.err is None:
+            return s, np.ones(np.shape(m.hi), dtype=bool)
+        slack = m.err if m.lo is None else m.err + np.abs(m.lo)
+        with np.errstate(invalid="ignore", over="ignore"):
+            dec = (np.abs(m.hi) > 2.0 * slack) | (m.err == 0)
+        return s, dec
+
+
+def xd_quotient(num: XD, den: XD) -> tuple[np.ndarray, np.ndarray]:
+    """``(q, decided)``: the float64 nearest to ``num / den`` (ties to even) where decided.
+
+    :func:`round_quotient` of the mantissas, scaled by ``2^(num.exp - den.exp)``: exact, and
+    so still the nearest float64, where the result is a normal float64 (subnormal and
+    overflowing quotients are undecided). An exact zero numerator gives 0.
+    """
+    zero = num._exact_zero()
+    q, dec = round_quotient(num.m, den.m, np.where(zero, 1.0, 0.0))
+    with np.errstate(all="ignore"):
+        shift = num.exp - den.exp
+        q = np.ldexp(q, np.clip(shift, -2200, 2200))
+        mag = np.abs(q)
+        dec &= ((mag >= 2.0**-1022) & (mag < np.inf)) | (q == 0)
+    q = np.where(zero, 0.0, q)
+    return q, dec | zero

@@ -33,6 +33,7 @@ from harness.oracle.transcendental import enclosed_filtered
 
 from .base import MEASURE, Metric, failed_labels
 from .reference import (
+    DETAIL,
     Evaluation,
     ReferenceProperty,
     exact_or_none,
@@ -231,38 +232,174 @@ class GammaBound(ReferenceProperty):
 
 # ---------------------------------------------------------------------------------------------
 # Enclosure checks shared by EFloat and Interval.
+#
+# Each operation's exact result is a rational function of the operands' exact picks (floats),
+# written once as an expression (:class:`_Expr`) and evaluated two ways: in
+# :class:`~harness.oracle.filters.XD` (double-double with its own exponent, the whole float
+# range, a proven error bound) for every case, and in exact rationals (``mpq``) for the cases
+# the filter leaves undecided, or every case under :func:`harness.oracle.force_exact`.
+# Comparisons with an endpoint ``e`` are signs of ``num - e den`` (``den`` an exact nonzero
+# pick or 1), the position metric the correctly rounded quotient of
+# ``num - low den`` by ``(high - low) den`` (:func:`~harness.oracle.filters.xd_quotient`).
 
 
-def _contained(low, high, ex, defined) -> np.ndarray:
-    """Exact low <= ex <= high where defined (True elsewhere: nothing to enclose)."""
-    lo = np.asarray(low, dtype=np.float64).ravel()
-    hi = np.asarray(high, dtype=np.float64).ravel()
+def _finite_or_zero(a: np.ndarray) -> np.ndarray:
+    """float64 copy of ``a`` with non-finite entries 0 (those rows are never decided)."""
+    a = np.asarray(a, dtype=np.float64).ravel()
+    return np.where(np.isfinite(a), a, 0.0)
+
+
+class _Expr:
+    """An exact value ``num(args) / den`` over float arrays of exact picks.
+
+    ``num`` maps a converter (float array -> number array) to the numerator built from it;
+    ``den`` is a float array of nonzero picks (on the defined rows) or None for 1.
+    """
+
+    def __init__(self, num: Callable, args: tuple, den: np.ndarray | None = None) -> None:
+        self.num = num
+        self.args = args
+        self.den = den
+        self._xd: tuple | None = None
+
+    def finite(self) -> np.ndarray:
+        """Rows where every pick is finite (an infinite pick has no exact value)."""
+        arrays = (*self.args, *(() if self.den is None else (self.den,)))
+        ok = np.ones(np.asarray(arrays[0]).size, dtype=bool)
+        for a in arrays:
+            ok &= np.isfinite(np.asarray(a, dtype=np.float64).ravel())
+        return ok
+
+    def exact_at(self, rows: np.ndarray) -> np.ndarray:
+        """Object array of the exact values (mpq) at ``rows`` (finite picks there)."""
+        memo: dict[int, tuple] = {}
+
+        def conv(a):
+            key = id(a)  # the array is kept beside its value, so the id stays its own
+            if key not in memo:
+                memo[key] = (a, exact_or_none(np.asarray(a, dtype=np.float64).ravel()[rows]))
+            return memo[key][1]
+
+        num = self.num(conv)
+        if self.den is None:
+            return np.asarray(num, dtype=object)
+        return np.asarray(num / conv(self.den), dtype=object)
+
+    def filtered(self, cache: dict) -> tuple[fl.XD, np.ndarray | None]:
+        """``(num, den)``: the numerator as an XD over every row and the denominator's
+        float64 values (None for 1); ``cache`` shares the operands' XD across operations."""
+        if self._xd is None:
+
+            def conv(a):
+                key = id(a)
+                if key not in cache:
+                    cache[key] = (a, fl.XD.of(_finite_or_zero(a)))
+                return cache[key][1]
+
+            den = None if self.den is None else _finite_or_zero(self.den)
+            self._xd = (fl.XD.of(self.num(conv)), den)
+        return self._xd
+
+
+def _vs_bound(num: fl.XD, den, bound: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(sign of num / den - bound, decided) for finite float64 bounds (den: floats or None)."""
+    b = _finite_or_zero(bound)
+    if den is None:
+        return (num - b).sign()
+    s, d = (num - fl.XD.of(b) * den).sign()
+    return (s * np.sign(den)).astype(np.int8), d
+
+
+def _value_filter(op: _Op, cache: dict, measure: bool):
+    """Filtered enclosure of a value operation: (ok, positions, decided), positions NaN
+    where not measured; ``decided`` covers both (the rest go to the exact tier)."""
+    lo = np.asarray(op.low, dtype=np.float64).ravel()
+    hi = np.asarray(op.high, dtype=np.float64).ravel()
+    num, den = op.exact.filtered(cache)
     ok = np.ones(lo.shape, dtype=bool)
-    ok[defined] = contains(lo[defined], hi[defined], ex[defined])
-    return ok
+    dec = np.ones(lo.shape, dtype=bool)
+    for bound, want in ((lo, 1), (hi, -1)):
+        inf = np.isinf(bound)
+        s, d = _vs_bound(num, den, bound)
+        holds = np.where(inf, (bound > 0) == (want < 0), ~np.isnan(bound) & (s * want >= 0))
+        ok &= holds
+        dec &= inf | np.isnan(bound) | d
+    pos = np.full(lo.shape, np.nan)
+    if measure:
+        with np.errstate(invalid="ignore"):
+            keep = np.isfinite(lo) & np.isfinite(hi) & (lo < hi)
+        width = fl.XD.of(_finite_or_zero(hi)) - fl.XD.of(_finite_or_zero(lo))
+        l0 = _finite_or_zero(lo)
+        if den is None:
+            q, d = fl.xd_quotient(num - l0, width)
+        else:
+            q, d = fl.xd_quotient(num - fl.XD.of(l0) * den, width * den)
+        pos = np.where(keep, q, np.nan)
+        dec &= ~keep | d
+    return ok, pos, dec
 
 
-def _sqrt_ends(low, high, ex, defined) -> tuple[np.ndarray, np.ndarray]:
-    """Exact low <= sqrt(ex) and sqrt(ex) <= high (ex >= 0) by comparing squares, each end
-    on its own (True where not defined)."""
+def _value_outcome(
+    op: _Op, cache: dict, measure: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(ok, positions over the defined rows, sent to the exact tier) of a value operation."""
+    n = op.defined.size
+    lo = np.asarray(op.low, dtype=np.float64).ravel()
+    hi = np.asarray(op.high, dtype=np.float64).ravel()
+    ok = np.ones(n, dtype=bool)
+    pos = np.full(n, np.nan)
+    if fl.exact_forced():
+        rows = np.flatnonzero(op.defined)
+    else:
+        f_ok, f_pos, dec = _value_filter(op, cache, measure)
+        ok = np.where(op.defined, f_ok, True)
+        pos = f_pos
+        rows = np.flatnonzero(op.defined & ~dec)
+    if rows.size:
+        ex = op.exact.exact_at(rows)
+        ok[rows] = contains(lo[rows], hi[rows], ex)
+        if measure:
+            pos[rows] = exact_positions(lo[rows], hi[rows], ex)
+    sent = np.zeros(n, dtype=bool)
+    sent[rows] = True
+    return ok, pos[op.defined], sent
+
+
+def _sqrt_ends(low, high, radicand: _Expr, defined, cache) -> tuple[np.ndarray, ...]:
+    """low <= sqrt(x) and sqrt(x) <= high (x >= 0) by comparing squares, each end on its
+    own (True where not defined), and the rows sent to the exact tier: filtered signs of
+    ``x - low^2`` and ``high^2 - x``, exact (``mpq``) where undecided."""
     lo = np.asarray(low, dtype=np.float64).ravel()
     hi = np.asarray(high, dtype=np.float64).ravel()
     lo_ok = np.ones(lo.shape, dtype=bool)
     hi_ok = np.ones(lo.shape, dtype=bool)
-    for i in np.flatnonzero(defined):
-        a, b, x = lo[i], hi[i], ex[i]
-        lo_ok[i] = a == -math.inf or (math.isfinite(a) and (a <= 0 or mpq(a) * mpq(a) <= x))
-        hi_ok[i] = b == math.inf or (math.isfinite(b) and b >= 0 and mpq(b) * mpq(b) >= x)
-    return lo_ok, hi_ok
+    lo_need = defined & np.isfinite(lo) & (lo > 0)
+    hi_need = defined & np.isfinite(hi) & (hi >= 0)
+    lo_ok[defined] = ((lo == -np.inf) | (np.isfinite(lo) & (lo <= 0)) | lo_need)[defined]
+    hi_ok[defined] = (hi == np.inf)[defined] | hi_need[defined]
+    if fl.exact_forced():
+        rows = np.flatnonzero(lo_need | hi_need)
+    else:
+        x, _ = radicand.filtered(cache)
+        l0, h0 = fl.XD.of(_finite_or_zero(lo)), fl.XD.of(_finite_or_zero(hi))
+        s_lo, d_lo = (x - l0 * l0).sign()
+        s_hi, d_hi = (h0 * h0 - x).sign()
+        lo_ok &= ~lo_need | (s_lo >= 0)
+        hi_ok &= ~hi_need | (s_hi >= 0)
+        rows = np.flatnonzero((lo_need & ~d_lo) | (hi_need & ~d_hi))
+    if rows.size:
+        xs = radicand.exact_at(rows)
+        for i, xq in zip(rows.tolist(), xs.tolist(), strict=True):
+            if lo_need[i]:
+                lo_ok[i] = mpq(lo[i]) * mpq(lo[i]) <= xq
+            if hi_need[i]:
+                hi_ok[i] = mpq(hi[i]) * mpq(hi[i]) >= xq
+    sent = np.zeros(lo.shape, dtype=bool)
+    sent[rows] = True
+    return lo_ok, hi_ok, sent
 
 
-def _sqrt_contained(low, high, ex, defined) -> np.ndarray:
-    """Exact low <= sqrt(ex) <= high (ex >= 0) by comparing squares."""
-    lo_ok, hi_ok = _sqrt_ends(low, high, ex, defined)
-    return lo_ok & hi_ok
-
-
-def _failed_end(op: _Op, rows: np.ndarray) -> list[str]:
+def _failed_end(op: _Op, rows: np.ndarray, cache: dict) -> list[str]:
     """Which end of ``op``'s result fails to enclose, for the violated ``rows``: "low",
     "high" or "low+high" (decided exactly, like the verdict), "roots" for a quadratic's
     root pair and "range" for a transcendental function's range."""
@@ -271,11 +408,12 @@ def _failed_end(op: _Op, rows: np.ndarray) -> list[str]:
     sel = np.zeros(np.asarray(op.defined).shape, dtype=bool)
     sel[rows] = True
     if op.kind == "sqrt":
-        lo_ok, hi_ok = (e[rows] for e in _sqrt_ends(op.low, op.high, op.exact, sel))
+        with fl.force_exact():
+            lo_ok, hi_ok = (e[rows] for e in _sqrt_ends(op.low, op.high, op.exact, sel, cache)[:2])
     else:
         lo = np.asarray(op.low, dtype=np.float64).ravel()[rows]
         hi = np.asarray(op.high, dtype=np.float64).ravel()[rows]
-        ex = op.exact[rows]
+        ex = op.exact.exact_at(rows)
         lo_ok = contains(lo, np.full(rows.size, np.inf), ex)
         hi_ok = contains(np.full(rows.size, -np.inf), hi, ex)
     return [
@@ -298,21 +436,64 @@ def _root_in(lo: float, hi: float, a, b, D, s: int) -> bool:
     return True
 
 
-def _roots_contained(lo0, hi0, lo1, hi1, A, B, C, defined) -> np.ndarray:
-    """Exact: the two real roots of A x^2 + B x + C (A != 0) lie one in [lo0, hi0] and the
-    other in [lo1, hi1]. Either pairing is accepted: pbrt orders t0, t1 by their low ends
-    (``t0.low > t1.low`` swaps), which need not order overlapping enclosures by their roots."""
-    n = len(A)
-    ok = np.ones(n, dtype=bool)
+def _root_signs(A: fl.XD, B: fl.XD, D: fl.XD, s: int, t: np.ndarray):
+    """Filtered (sign of r - t, decided) for the root r = (-B + s sqrt(D)) / 2A (A != 0,
+    D >= 0) and finite float64 bounds t: ``2A (r - t) = w + s sqrt(D)`` with
+    ``w = -B - 2 A t``, whose sign is that of w where ``s w >= 0`` (0 only if D = 0 too)
+    and otherwise that of ``s (D - w^2)`` (as :func:`harness.oracle.compare_root`)."""
+    w = -(B + (A * _finite_or_zero(t)).ldexp(1))
+    sw, dw = w.sign()
+    sq, dq = (D - w * w).sign()
+    sd, dd = D.sign()
+    same = sw * s > 0
+    zero_w = sw == 0
+    inner = np.where(same, sw, np.where(zero_w, s * sd, s * sq))
+    dec = dw & np.where(same, True, np.where(zero_w, dd, dq))
+    sa, _ = A.sign()
+    return (sa * inner).astype(np.int8), dec
+
+
+def _roots_contained(lo0, hi0, lo1, hi1, coefficients, defined, cache) -> tuple[np.ndarray, ...]:
+    """The two real roots of A x^2 + B x + C (A != 0) lie one in [lo0, hi0] and the other in
+    [lo1, hi1]; and the rows sent to the exact tier. Either pairing is accepted: pbrt orders
+    t0, t1 by their low ends (``t0.low > t1.low`` swaps), which need not order overlapping
+    enclosures by their roots. Filtered by :func:`_root_signs`, exact (``compare_root``)
+    where a sign it needs is undecided."""
     arrays = [np.asarray(a, dtype=np.float64).ravel() for a in (lo0, hi0, lo1, hi1)]
-    for i in np.flatnonzero(defined):
-        a, b, c = A[i], B[i], C[i]
-        D = b * b - 4 * a * c
-        l0, h0, l1, h1 = (arr[i] for arr in arrays)
-        ok[i] = (_root_in(l0, h0, a, b, D, -1) and _root_in(l1, h1, a, b, D, 1)) or (
-            _root_in(l0, h0, a, b, D, 1) and _root_in(l1, h1, a, b, D, -1)
-        )
-    return ok
+    n = arrays[0].size
+    ok = np.ones(n, dtype=bool)
+    if fl.exact_forced():
+        rows = np.flatnonzero(defined)
+    else:
+        A, B, C = (c.filtered(cache)[0] for c in coefficients)
+        D = B * B - (A * C).ldexp(2)
+        ins = {}
+        dec = np.ones(n, dtype=bool)
+        for k, (lo, hi) in enumerate((arrays[:2], arrays[2:])):
+            for s in (-1, 1):
+                good = np.ones(n, dtype=bool)
+                for bound, want in ((lo, 1), (hi, -1)):
+                    inf = np.isinf(bound)
+                    sg, d = _root_signs(A, B, D, s, bound)
+                    good &= np.where(
+                        inf, (bound > 0) != (want > 0), ~np.isnan(bound) & (sg != -want)
+                    )
+                    dec &= inf | np.isnan(bound) | d
+                ins[k, s] = good
+        ok = (ins[0, -1] & ins[1, 1]) | (ins[0, 1] & ins[1, -1])
+        ok = np.where(defined, ok, True)
+        rows = np.flatnonzero(defined & ~dec)
+    if rows.size:
+        a, b, c = (e.exact_at(rows) for e in coefficients)
+        for j, i in enumerate(rows.tolist()):
+            D = b[j] * b[j] - 4 * a[j] * c[j]
+            l0, h0, l1, h1 = (arr[i] for arr in arrays)
+            ok[i] = (
+                _root_in(l0, h0, a[j], b[j], D, -1) and _root_in(l1, h1, a[j], b[j], D, 1)
+            ) or (_root_in(l0, h0, a[j], b[j], D, 1) and _root_in(l1, h1, a[j], b[j], D, -1))
+    sent = np.zeros(n, dtype=bool)
+    sent[rows] = True
+    return ok, sent
 
 
 def _products_in_range(prec, *pairs) -> tuple[np.ndarray, np.ndarray]:
@@ -366,38 +547,62 @@ class _Op:
     """One operation checked for enclosure: the result interval and how to decide it."""
 
     name: str
-    low: np.ndarray
-    high: np.ndarray
-    exact: np.ndarray  # object array of mpq (None where undefined)
+    low: Any  # (N,) floats; a quadratic's (t0.low, t1.low)
+    high: Any
+    exact: Any  # _Expr (value; sqrt: the radicand), the coefficients' _Expr (roots) or
+    # (fn, operand low, operand high) (transcendental)
     defined: np.ndarray  # bool: there is an exact value to enclose
-    kind: str = "value"  # "value" | "sqrt" (exact holds the radicand)
+    kind: str = "value"  # "value" | "sqrt" | "roots" | "transcendental"
 
 
-def _quadratic_op(solved, coefficients, nonzero_a, claimed) -> _Op:
+def _pick(a: np.ndarray) -> _Expr:
+    """The exact value of one pick."""
+    return _Expr(lambda v: v(a), (a,))
+
+
+def _quadratic_op(solved, coefficients, nonzero_a, claimed, cache) -> tuple[_Op, np.ndarray]:
     """The "quadratic" check of ``solved = (ok, t0, t1)`` (EFloat or Interval Quadratic) for
-    the equation with exact ``coefficients`` (a, b, c): claimed where a != 0, the exact roots
-    are real, the routine reported them, and ``claimed`` (the routine's assumptions) holds."""
+    the equation with exact ``coefficients`` (picks a, b, c): claimed where a != 0, the exact
+    roots are real, the routine reported them, and ``claimed`` (the routine's assumptions)
+    holds. Also returns the rows whose discriminant sign went to the exact tier."""
     ok, t0, t1 = solved
-    xa, xb, xc = coefficients
-    disc = xb * xb - 4 * xa * xc
-    real = np.array([d >= 0 for d in disc], dtype=bool) & nonzero_a & np.asarray(ok) & claimed
-    return _Op(
+    exprs = tuple(_pick(c) for c in coefficients)
+    finite = exprs[0].finite() & exprs[1].finite() & exprs[2].finite()
+    need = finite & nonzero_a & np.asarray(ok) & claimed
+    real = np.zeros(need.shape, dtype=bool)
+    if fl.exact_forced():
+        rows = np.flatnonzero(need)
+    else:
+        A, B, C = (e.filtered(cache)[0] for e in exprs)
+        s, d = (B * B - (A * C).ldexp(2)).sign()
+        real = need & d & (s >= 0)
+        rows = np.flatnonzero(need & ~d)
+    if rows.size:
+        xa, xb, xc = (e.exact_at(rows) for e in exprs)
+        real[rows] = [d >= 0 for d in (xb * xb - 4 * xa * xc).tolist()]
+    sent = np.zeros(need.shape, dtype=bool)
+    sent[rows] = True
+    op = _Op(
         "quadratic",
         (np.asarray(t0.low), np.asarray(t0.high)),
         (np.asarray(t1.low), np.asarray(t1.high)),
-        coefficients,
+        exprs,
         real,
         "roots",
     )
+    return op, sent
 
 
-def _enclosure_outcome(ops: list[_Op], n: int) -> Evaluation:
+def _enclosure_outcome(ops: list[_Op], n: int, cache: dict) -> tuple[Evaluation, np.ndarray]:
+    """The verdicts, metrics and signatures of the operations, and the cases any value,
+    square-root or quadratic check sent to the exact tier."""
     violated = np.zeros(n, dtype=bool)
     first_bad = np.full(n, "", dtype=object)
     endpoint = np.full(n, None, dtype=object)
     metrics: dict[str, Metric] = {}
     positions = []
     undecided = np.zeros(n, dtype=bool)
+    sent_any = np.zeros(n, dtype=bool)
     measure = MEASURE.get()  # off in Property.violates: the metrics are most of the time
     for op in ops:
         if op.kind == "transcendental":
@@ -407,24 +612,22 @@ def _enclosure_outcome(ops: list[_Op], n: int) -> Evaluation:
                 name = f"oracle.filter_failed.{op.name}"
                 metrics[name] = Metric.of(sent[op.defined].astype(np.int64))
         elif op.kind == "sqrt":
-            ok = _sqrt_contained(op.low, op.high, op.exact, op.defined)
+            lo_ok, hi_ok, sent = _sqrt_ends(op.low, op.high, op.exact, op.defined, cache)
+            ok = lo_ok & hi_ok
+            sent_any |= sent
         elif op.kind == "roots":
-            ok = _roots_contained(*op.low, *op.high, *op.exact, op.defined)
+            ok, sent = _roots_contained(*op.low, *op.high, op.exact, op.defined, cache)
+            sent_any |= sent
         else:
-            ok = _contained(op.low, op.high, op.exact, op.defined)
+            ok, pos, sent = _value_outcome(op, cache, measure)
+            sent_any |= sent
             if measure:
-                positions.append(
-                    exact_positions(
-                        np.asarray(op.low, np.float64).ravel(),
-                        np.asarray(op.high, np.float64).ravel(),
-                        op.exact,
-                    )[op.defined]
-                )
+                positions.append(pos)
         bad = ~ok & ~undecided
         new = np.flatnonzero(bad & (first_bad == ""))
         first_bad[new] = op.name
         if new.size:
-            endpoint[new] = _failed_end(op, new)
+            endpoint[new] = _failed_end(op, new, cache)
         violated |= bad
         if not measure:
             continue
@@ -440,7 +643,7 @@ def _enclosure_outcome(ops: list[_Op], n: int) -> Evaluation:
         # (<= 1 inside the interval), the "actual error over claimed bound" the report draws.
         metrics["ratio"] = Metric.of(np.abs(2 * pos - 1))
     final = violated & ~undecided
-    return Evaluation(
+    ev = Evaluation(
         violated=final,
         undecided=undecided,
         metrics=metrics,
@@ -452,6 +655,7 @@ def _enclosure_outcome(ops: list[_Op], n: int) -> Evaluation:
             "endpoint": np.where(final, endpoint, None),
         },
     )
+    return ev, sent_any
 
 
 def _transcendental_contained(low, high, operand, defined):
@@ -477,15 +681,24 @@ def _transcendental_contained(low, high, operand, defined):
     return ok | und, und, exact_tier
 
 
-def _enclosure_scores(ops: list[_Op], n: int, rows: np.ndarray | None = None) -> np.ndarray:
+def _enclosure_scores(
+    ops: list[_Op], n: int, cache: dict, rows: np.ndarray | None = None
+) -> np.ndarray:
     """Per case, the hunting score of ``interval.enclosure``: over the value operations, the
     signed distance of the exact result to the nearest bound in ulps of that bound, negative
     inside (-min(ex - low, high - ex) / ulp), positive outside (how far past the bound).
     Computed exactly and rounded once; -inf where no operation has a finite interval. With
-    ``rows``, only those cases are scored (NaN elsewhere): a batch scores its violations."""
+    ``rows``, only those cases are scored (NaN elsewhere): a batch scores its violations.
+
+    Rounding is monotone, so the rounded maximum is the maximum of the two rounded
+    distances, each the correctly rounded quotient ``(low den - num) / (ulp den)`` or
+    ``(num - high den) / (ulp den)`` (:func:`~harness.oracle.filters.xd_quotient`); the
+    exact tier (``mpq``) scores the rows where either is undecided, or every row under
+    :func:`harness.oracle.force_exact`."""
     score = np.full(n, -np.inf)
     if rows is not None:
         score[np.setdiff1d(np.arange(n), rows)] = np.nan
+    forced = fl.exact_forced()
     for op in ops:
         if op.kind != "value":
             continue
@@ -494,11 +707,30 @@ def _enclosure_scores(ops: list[_Op], n: int, rows: np.ndarray | None = None) ->
         with np.errstate(all="ignore"):  # ulp(+-inf) is NaN; those cases are skipped below
             ulo = np.abs(np.asarray(rf.ulp(np.asarray(op.low).ravel()), dtype=np.float64))
             uhi = np.abs(np.asarray(rf.ulp(np.asarray(op.high).ravel()), dtype=np.float64))
+            good = np.isfinite(ulo) & (ulo > 0) & np.isfinite(uhi) & (uhi > 0)
         picked = op.defined if rows is None else op.defined & ~np.isnan(score)
-        for i in np.flatnonzero(picked):
-            x = op.exact[i]
-            if x is None or not all(math.isfinite(v) and v > 0 for v in (ulo[i], uhi[i])):
-                continue
+        idx = np.flatnonzero(picked & good)
+        if not idx.size:
+            continue
+        exact_rows = idx
+        if not forced:
+            num, den = op.exact.filtered(cache)
+            num = num.take(idx)
+            d = None if den is None else den[idx]
+
+            def times_den(x, d=d):
+                return fl.XD.of(x) if d is None else fl.XD.of(x) * d
+
+            q_below, d_below = fl.xd_quotient(times_den(lo[idx]) - num, times_den(ulo[idx]))
+            q_above, d_above = fl.xd_quotient(num - times_den(hi[idx]), times_den(uhi[idx]))
+            known = d_below & d_above
+            ki = idx[known]
+            score[ki] = np.maximum(score[ki], np.maximum(q_below[known], q_above[known]))
+            exact_rows = idx[~known]
+        if not exact_rows.size:
+            continue
+        xs = op.exact.exact_at(exact_rows)
+        for i, x in zip(exact_rows.tolist(), xs.tolist(), strict=True):
             below = (mpq(lo[i]) - x) / mpq(ulo[i])  # > 0: the exact value is under low
             above = (x - mpq(hi[i])) / mpq(uhi[i])  # > 0: over high
             s = float(max(below, above))
@@ -547,34 +779,44 @@ class EFloatEnclosure(ReferenceProperty):
         )
         with np.errstate(all="ignore"):
             A, B, C = ef.EFloat(va, ea, prec), ef.EFloat(vb, eb, prec), ef.EFloat(vc, ec, prec)
-        xa, xb, xc = exact_or_none(pa), exact_or_none(pb), exact_or_none(pc)
         n = batch.n_cases
-        every = np.ones(n, dtype=bool)
-        nz_b = np.array([x != 0 for x in xb], dtype=bool)
-        nz_a = np.array([x != 0 for x in xa], dtype=bool)
+        nz_b = pb != 0
+        nz_a = pa != 0
         ops: list[_Op] = []
+        cache: dict = {}
 
-        def op(name, e, exact, defined=every, kind="value"):
-            ops.append(_Op(name, np.asarray(e.low), np.asarray(e.high), exact, defined, kind))
+        def op(name, e, num, args, defined=None, kind="value", den=None):
+            expr = _Expr(num, args, den)
+            ok = expr.finite() if defined is None else defined & expr.finite()
+            ops.append(_Op(name, np.asarray(e.low), np.asarray(e.high), expr, ok, kind))
 
         with np.errstate(all="ignore"):
-            op("add", A + B, xa + xb)
-            op("sub", A - B, xa - xb)
-            op("mul", A * B, xa * xb)
-            op("div", A / B, np.where(nz_b, xa / np.where(nz_b, xb, 1), None), nz_b)
-            op("neg", -A, -xa)
-            op("abs", abs(A), np.abs(xa))
+            op("add", A + B, lambda v: v(pa) + v(pb), (pa, pb))
+            op("sub", A - B, lambda v: v(pa) - v(pb), (pa, pb))
+            op("mul", A * B, lambda v: v(pa) * v(pb), (pa, pb))
+            op("div", A / B, lambda v: v(pa), (pa,), nz_b, den=pb)
+            op("neg", -A, lambda v: -v(pa), (pa,))
+            op("abs", abs(A), lambda v: v(np.abs(pa)), (pa,))
             # sqrt: pbrt's bound assumes low >= 0 (a negative low gives a NaN endpoint).
             sq_ok = np.asarray(A.low) >= 0
-            op("sqrt", A.sqrt(), xa, sq_ok, kind="sqrt")
+            op("sqrt", A.sqrt(), lambda v: v(pa), (pa,), sq_ok, kind="sqrt")
             chain = (A * B + C) * A - B
-            op("chain_mul_add", chain, (xa * xb + xc) * xa - xb)
+            op(
+                "chain_mul_add",
+                chain,
+                lambda v: (v(pa) * v(pb) + v(pc)) * v(pa) - v(pb),
+                (pa, pb, pc),
+            )
             ratio_chain = (A - C) / B + abs(C)
+            # (a - c) / b + |c| = ((a - c) + |c| b) / b
+            abs_c = np.abs(pc)
             op(
                 "chain_div_abs",
                 ratio_chain,
-                np.where(nz_b, (xa - xc) / np.where(nz_b, xb, 1) + np.abs(xc), None),
+                lambda v: (v(pa) - v(pc)) + v(abs_c) * v(pb),
+                (pa, pc, pb),
                 nz_b,
+                den=pb,
             )
             # Quadratic on exact (point) coefficients, the domain of its documented bound; the
             # coefficient-error case is pbrt-v3#44 (docs/findings.md, "Numeric core").
@@ -583,23 +825,29 @@ class EFloatEnclosure(ReferenceProperty):
             # float64 extension rounds its discriminant unaccounted (robustray.efloat.quadratic
             # docstring), so only the float32 roots are claimed (float64: docs/findings.md).
             claimed = prec.name == "float32"
-            ops.append(_quadratic_op(ef.quadratic(pa_, pb_, pc_), (xa, xb, xc), nz_a, claimed))
-        ev = _enclosure_outcome(ops, n)
-        ev.score = _enclosure_scores(ops, n, np.flatnonzero(ev.violated))
+            quad, sent_disc = _quadratic_op(
+                ef.quadratic(pa_, pb_, pc_), (pa, pb, pc), nz_a, claimed, cache
+            )
+            ops.append(quad)
+        ev, sent = _enclosure_outcome(ops, n, cache)
+        ev.score = _enclosure_scores(ops, n, cache, np.flatnonzero(ev.violated))
         ev.metrics["excluded.sqrt_negative_low"] = Metric.of((~sq_ok).astype(np.int64))
-        ev.oracle = {"a": xa, "b": xb, "c": xc}
-        ev.answer.update(
-            {
-                "a_low": np.asarray(A.low),
-                "a_high": np.asarray(A.high),
-                "b_low": np.asarray(B.low),
-                "b_high": np.asarray(B.high),
-                "c_low": np.asarray(C.low),
-                "c_high": np.asarray(C.high),
-                "mul_low": np.asarray((A * B).low),
-                "mul_high": np.asarray((A * B).high),
-            }
-        )
+        if MEASURE.get():
+            ev.metrics["oracle.filter_failed"] = Metric.of((sent | sent_disc).astype(np.int64))
+        if DETAIL.get():
+            ev.oracle = {"a": exact_or_none(pa), "b": exact_or_none(pb), "c": exact_or_none(pc)}
+            ev.answer.update(
+                {
+                    "a_low": np.asarray(A.low),
+                    "a_high": np.asarray(A.high),
+                    "b_low": np.asarray(B.low),
+                    "b_high": np.asarray(B.high),
+                    "c_low": np.asarray(C.low),
+                    "c_high": np.asarray(C.high),
+                    "mul_low": np.asarray((A * B).low),
+                    "mul_high": np.asarray((A * B).high),
+                }
+            )
         return ev
 
 
@@ -704,83 +952,107 @@ class IntervalEnclosure(ReferenceProperty):
         prec = batch.prec
         parts = [_operands(batch, k) for k in range(4)]
         I = [iv.Interval(p[2], p[3], prec) for p in parts]
-        X = [exact_or_none(p[4]) for p in parts]
         picks = [p[4] for p in parts]
+        pa, pb, pc, pd = picks
         a, b, c, d = I
-        xa, xb, xc, xd = X
         n = batch.n_cases
-        every = np.ones(n, dtype=bool)
-        nz = [np.array([x != 0 for x in xs], dtype=bool) for xs in X]
-        tiny = mpq(float(np.finfo(prec.dtype).tiny))
+        nz = [p != 0 for p in picks]
+        tiny = float(np.finfo(prec.dtype).tiny)
         ops: list[_Op] = []
+        cache: dict = {}
         dop, sop = self._dop(), self._sop()
 
-        def op(name, r, exact, defined=every, kind="value"):
-            ops.append(_Op(name, np.asarray(r.low), np.asarray(r.high), exact, defined, kind))
-
-        def safe_div(num, den, ok):
-            return np.where(ok, num / np.where(ok, den, 1), None)
+        def op(name, r, num, args, defined=None, kind="value", den=None):
+            expr = _Expr(num, args, den)
+            ok = expr.finite() if defined is None else defined & expr.finite()
+            ops.append(_Op(name, np.asarray(r.low), np.asarray(r.high), expr, ok, kind))
 
         with np.errstate(all="ignore"):
-            op("add", a + b, xa + xb)
-            op("sub", a - b, xa - xb)
-            op("mul", a * b, xa * xb)
-            op("div", a / b, safe_div(xa, xb, nz[1]), nz[1])
-            op("neg", -a, -xa)
-            op("abs", abs(a), np.abs(xa))
-            op("sqr", iv.sqr(a), xa * xa)
-            op("sqrt", iv.sqrt(a), xa, np.array([x >= 0 for x in xa], dtype=bool), kind="sqrt")
-            op("fma", iv.fma(a, b, c), xa * xb + xc)
+            op("add", a + b, lambda v: v(pa) + v(pb), (pa, pb))
+            op("sub", a - b, lambda v: v(pa) - v(pb), (pa, pb))
+            op("mul", a * b, lambda v: v(pa) * v(pb), (pa, pb))
+            op("div", a / b, lambda v: v(pa), (pa,), nz[1], den=pb)
+            op("neg", -a, lambda v: -v(pa), (pa,))
+            abs_a = np.abs(pa)
+            op("abs", abs(a), lambda v: v(abs_a), (pa,))
+            op("sqr", iv.sqr(a), lambda v: v(pa) * v(pa), (pa,))
+            op("sqrt", iv.sqrt(a), lambda v: v(pa), (pa,), pa >= 0, kind="sqrt")
+            op("fma", iv.fma(a, b, c), lambda v: v(pa) * v(pb) + v(pc), (pa, pb, pc))
             # MulPow2 is exact unless it underflows (documented: no nudge); check it where
-            # the exact product stays normal or is zero.
+            # the exact product stays normal or is zero: |a / 4| >= tiny, exactly |a| >= 4 tiny.
             s = prec.type(0.25)
-            prod = xa * mpq(0.25)
-            normal = np.array([p == 0 or abs(p) >= tiny for p in prod], dtype=bool)
-            op("mul_pow2", iv.mul_pow2(s, a), prod, normal)
+            quarter = pa.astype(np.float64) * 0.25  # exact where normal (checked below)
+            normal = (pa == 0) | (np.abs(pa.astype(np.float64)) >= 4 * tiny)
+            op("mul_pow2", iv.mul_pow2(s, a), lambda v: v(quarter), (pa,), normal)
             in_range, sent = _products_in_range(prec, (a, b), (c, d))
-            op("difference_of_products", dop(a, b, c, d), xa * xb - xc * xd, in_range)
-            op("sum_of_products", sop(a, b, c, d), xa * xb + xc * xd, in_range)
-            op("sum_squares", iv.sum_squares(a, b, c), xa * xa + xb * xb + xc * xc)
+            dop_r = dop(a, b, c, d)
+            op(
+                "difference_of_products",
+                dop_r,
+                lambda v: v(pa) * v(pb) - v(pc) * v(pd),
+                (pa, pb, pc, pd),
+                in_range,
+            )
+            op(
+                "sum_of_products",
+                sop(a, b, c, d),
+                lambda v: v(pa) * v(pb) + v(pc) * v(pd),
+                (pa, pb, pc, pd),
+                in_range,
+            )
+            op(
+                "sum_squares",
+                iv.sum_squares(a, b, c),
+                lambda v: v(pa) * v(pa) + v(pb) * v(pb) + v(pc) * v(pc),
+                (pa, pb, pc),
+            )
             # Float shortcuts: the other operand's exact pick is the Float.
             fb, fc = picks[1], picks[2]
-            op("float_mul", fb * a, xb * xa)
-            op("float_add", a + fb, xa + xb)
-            op("float_sub", fb - a, xb - xa)
-            op("div_float", a / fb, safe_div(xa, xb, nz[1]), nz[1])
-            op("float_div", fc / a, safe_div(xc, xa, nz[0]), nz[0])
+            op("float_mul", fb * a, lambda v: v(pb) * v(pa), (pa, pb))
+            op("float_add", a + fb, lambda v: v(pa) + v(pb), (pa, pb))
+            op("float_sub", fb - a, lambda v: v(pb) - v(pa), (pa, pb))
+            op("div_float", a / fb, lambda v: v(pa), (pa,), nz[1], den=pb)
+            op("float_div", fc / a, lambda v: v(pc), (pc,), nz[0], den=pa)
+            # (a - b)^2 c + d / c = ((a - b)^2 c^2 + d) / c
             op(
                 "chain",
                 iv.sqr(a - b) * c + d / fc,
-                np.where(nz[2], (xa - xb) ** 2 * xc + xd / np.where(nz[2], xc, 1), None),
+                lambda v: ((v(pa) - v(pb)) * (v(pa) - v(pb))) * (v(pc) * v(pc)) + v(pd),
+                (pa, pb, pd),
                 nz[2],
+                den=pc,
             )
             # The DoP near-tie (docs/findings.md): b's upper end chosen so that a.low * b.high
             # ~ a.high * b.low, and the point operands z = -a.low, w = -b.high cancel the pair
             # lo*hi exactly: x*y - z*w = 0 at x = a.low, y = b.high.
             bt_hi = _near_tie_b(a.low, a.high, b.low, prec)
             bt = iv.Interval(b.low, bt_hi, prec)
-            z = iv.Interval(-np.asarray(a.low), None, prec)
+            a_lo = np.asarray(a.low)
+            z = iv.Interval(-a_lo, None, prec)
             w = iv.Interval(-bt_hi, None, prec)
             tie_ok, sent_tie = _products_in_range(prec, (a, bt), (z, w))
+            neg_lo, neg_bt = -a_lo, -bt_hi
             op(
                 "difference_of_products_near_tie",
                 dop(a, bt, z, w),
-                exact_or_none(np.asarray(a.low)) * exact_or_none(bt_hi)
-                - exact_or_none(-np.asarray(a.low)) * exact_or_none(-bt_hi),
+                lambda v: v(a_lo) * v(bt_hi) - v(neg_lo) * v(neg_bt),
+                (a_lo, bt_hi),
                 tie_ok,
             )
             # Floor/Ceil and Min/Max (Floats): exact bounds of the picks.
             ops.append(
-                _Op("floor_ceil", np.asarray(iv.floor(a)), np.asarray(iv.ceil(a)), xa, every)
+                _Op(
+                    "floor_ceil",
+                    np.asarray(iv.floor(a)),
+                    np.asarray(iv.ceil(a)),
+                    _pick(pa),
+                    _pick(pa).finite(),
+                )
             )
             mn, mx = np.asarray(iv.minimum(a, b)), np.asarray(iv.maximum(a, b))
-            both = np.array([p is not None and q is not None for p, q in zip(xa, xb, strict=True)])
-            for name, pick in (("min", min), ("max", max)):
-                ex = np.array(
-                    [pick(p, q) if ok_ else None for p, q, ok_ in zip(xa, xb, both, strict=True)],
-                    dtype=object,
-                )
-                ops.append(_Op(name, mn, mx, ex, both))
+            both = np.isfinite(pa) & np.isfinite(pb)
+            for name, pick in (("min", np.minimum), ("max", np.maximum)):
+                ops.append(_Op(name, mn, mx, _pick(np.where(both, pick(pa, pb), 0)), both))
             # Sin, Cos, ACos on derived domain operands: the whole range {f(x) : x in I} is
             # checked (endpoints and critical points), certified with mpmath.
             for name in ("sin", "cos", "acos"):
@@ -795,35 +1067,43 @@ class IntervalEnclosure(ReferenceProperty):
                         np.asarray(r.low),
                         np.asarray(r.high),
                         (name, np.asarray(src.low), np.asarray(src.high)),
-                        every,
+                        np.ones(n, dtype=bool),
                         "transcendental",
                     )
                 )
             # Quadratic, with the exact picks as the coefficients of the equation to solve.
             four_a = iv.mul_pow2(prec.type(4), a)
             claimed, sent_quadratic = _products_in_range(prec, (b, b), (four_a, c))
-            ops.append(_quadratic_op(iv.quadratic(a, b, c), (xa, xb, xc), nz[0], claimed))
-        ev = _enclosure_outcome(ops, n)
-        ev.score = _enclosure_scores(ops, n, np.flatnonzero(ev.violated))
+            quad, sent_disc = _quadratic_op(
+                iv.quadratic(a, b, c), (pa, pb, pc), nz[0], claimed, cache
+            )
+            ops.append(quad)
+        ev, sent_values = _enclosure_outcome(ops, n, cache)
+        ev.score = _enclosure_scores(ops, n, cache, np.flatnonzero(ev.violated))
         ev.metrics["excluded.products_out_of_range"] = Metric.of((~in_range).astype(np.int64))
         if MEASURE.get():
             ev.metrics["oracle.filter_failed.products_in_range"] = Metric.of(
                 (sent | sent_tie | sent_quadratic).astype(np.int64)
             )
-        ev.oracle = {"a": xa, "b": xb, "c": xc, "d": xd}
+            ev.metrics["oracle.filter_failed"] = Metric.of(
+                (sent_values | sent_disc).astype(np.int64)
+            )
+        if DETAIL.get() or scores:
+            ev.oracle = {k: exact_or_none(p) for k, p in zip("abcd", picks, strict=True)}
         if scores:
-            ev.oracle["enclosure_score"] = _enclosure_scores(ops, n)
-        ev.answer.update(
-            {
-                **{
-                    f"{k}_{e}": np.asarray(getattr(i, e))
-                    for k, i in zip("abcd", I, strict=True)
-                    for e in ("low", "high")
-                },
-                "dop_low": np.asarray(dop(a, b, c, d).low),
-                "dop_high": np.asarray(dop(a, b, c, d).high),
-            }
-        )
+            ev.oracle["enclosure_score"] = _enclosure_scores(ops, n, cache)
+        if DETAIL.get():
+            ev.answer.update(
+                {
+                    **{
+                        f"{k}_{e}": np.asarray(getattr(i, e))
+                        for k, i in zip("abcd", I, strict=True)
+                        for e in ("low", "high")
+                    },
+                    "dop_low": np.asarray(dop_r.low),
+                    "dop_high": np.asarray(dop_r.high),
+                }
+            )
         return ev
 
 
