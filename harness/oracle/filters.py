@@ -726,6 +726,23 @@ class XD:
 
     __rmul__ = __mul__
 
+    @staticmethod
+    def where(mask: np.ndarray, a: XD, b: XD) -> XD:
+        """Rows of ``a`` where ``mask``, of ``b`` elsewhere (an absent low part or bound
+        reads as 0, which means the same)."""
+
+        def part(p, q):
+            if p is None and q is None:
+                return None
+            return np.where(mask, 0.0 if p is None else p, 0.0 if q is None else q)
+
+        m = DD(np.where(mask, a.m.hi, b.m.hi), part(a.m.lo, b.m.lo), part(a.m.err, b.m.err))
+        return XD(m, np.where(mask, a.exp, b.exp))
+
+    def abs_by(self, s: np.ndarray) -> XD:
+        """``x s`` for its signs ``s`` in {-1, 0, 1}: ``|x|`` where the signs are exact."""
+        return XD(self.m.times_sign(s), self.exp)
+
     def ldexp(self, k: int) -> XD:
         """``x 2^k`` (exact: only the exponent changes)."""
         return XD(self.m, self.exp + k)

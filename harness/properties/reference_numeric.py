@@ -79,6 +79,30 @@ def _width_ulps(low: np.ndarray, high: np.ndarray) -> np.ndarray:
     return np.where(bad, np.nan, d)
 
 
+def _relative_steps(v: np.ndarray, nxt: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(nxt - v) / |v| as :func:`~.reference.exact_quotient` reads it (0 for equal values,
+    inf over 0 or past the float64 range, rounded once), NaN outside ``rows``; and the rows
+    sent to the exact tier. The filter is :func:`~harness.oracle.filters.xd_quotient` of
+    the exact difference (an XD sum of two floats) by ``|v|``; the rest is ``mpq``."""
+    out = np.full(v.shape, np.nan)
+    todo = np.flatnonzero(rows)
+    sent = np.zeros(v.shape, dtype=bool)
+    if todo.size and not fl.exact_forced():
+        v64 = v[todo].astype(np.float64)
+        n64 = nxt[todo].astype(np.float64)
+        q, dec = fl.xd_quotient(fl.XD.of(n64) - v64, fl.XD.of(np.abs(v64)))
+        equal, at_zero = n64 == v64, v64 == 0
+        q = np.where(equal, 0.0, np.where(at_zero, np.inf, q))
+        dec |= equal | at_zero
+        out[todo[dec]] = q[dec]
+        todo = todo[~dec]
+    if todo.size:
+        ex_v, ex_n = exact_or_none(v[todo]), exact_or_none(nxt[todo])
+        out[todo] = exact_ratio(ex_n - ex_v, np.abs(ex_v))
+        sent[todo] = True
+    return out, sent
+
+
 # ---------------------------------------------------------------------------------------------
 # float.next_up_down
 
@@ -112,25 +136,28 @@ class NextUpDown(ReferenceProperty):
         ref_down = np.nextafter(flat, prec.type(-np.inf))
         ok_up = (up == ref_up) | (np.isposinf(flat) & np.isposinf(up))
         ok_down = (down == ref_down) | (np.isneginf(flat) & np.isneginf(down))
-        ex_v, ex_up, ex_dn = exact_or_none(flat), exact_or_none(up), exact_or_none(down)
         fin = np.isfinite(flat) & np.isfinite(up) & np.isfinite(down)
-        ordered = np.ones(flat.shape, dtype=bool)
-        for i in np.flatnonzero(fin):
-            ordered[i] = ex_dn[i] < ex_v[i] < ex_up[i]
+        with np.errstate(invalid="ignore"):
+            # the exact order: comparing two floats involves no rounding
+            ordered = ~fin | ((down < flat) & (flat < up))
         typed = np.broadcast_to((up.dtype == prec.dtype) & (down.dtype == prec.dtype), flat.shape)
         good = ok_up & ok_down & ordered & typed
         violated = ~good.reshape(vals.shape).all(axis=1)
         checks = (("next_up", ok_up), ("next_down", ok_down), ("order", ordered), ("dtype", typed))
         steps = np.concatenate([_width_ulps(flat, up), _width_ulps(down, flat)])
-        diff = np.full(flat.shape, None, dtype=object)
-        mag = np.full(flat.shape, None, dtype=object)
-        for i in np.flatnonzero(fin):
-            diff[i], mag[i] = ex_up[i] - ex_v[i], abs(ex_v[i])
-        rel = exact_ratio(diff, mag)
+        rel, sent = _relative_steps(flat, up, fin)
         first = (slice(None), 0)
         return Evaluation(
             violated=violated,
-            metrics={"step_ulps": Metric.of(steps), "relative_step": Metric.of(rel)},
+            metrics={
+                "step_ulps": Metric.of(steps),
+                "relative_step": Metric.of(rel),
+                **(
+                    {"oracle.filter_failed": Metric.of(sent[fin].astype(np.int64))}
+                    if MEASURE.get()
+                    else {}
+                ),
+            },
             oracle={
                 "v": vals[first],
                 "next_up": ref_up.reshape(vals.shape)[first],
@@ -178,10 +205,9 @@ class GammaBound(ReferenceProperty):
         length = batch.arrays["length"]
         n = batch.n_cases
         tiny = np.finfo(prec.dtype).tiny
+        steps = []
         with np.errstate(all="ignore"):
             acc = x[:, 0].copy()
-            ex = exact_or_none(x[:, 0])
-            ex_abs = np.abs(ex)
             excluded = ~np.isfinite(acc) | ((acc != 0) & (np.abs(acc) < tiny))
             for k in range(1, x.shape[1]):
                 live = length >= k
@@ -190,44 +216,130 @@ class GammaBound(ReferenceProperty):
                 xk = x[:, k]
                 is_mul = ops[:, k - 1] == 1
                 nxt = np.where(is_mul, acc * xk, acc + xk).astype(prec.dtype)
-                acc = np.where(live, nxt, acc)
-                exk = exact_or_none(xk)
-                for i in np.flatnonzero(live):
-                    if ex[i] is None or exk[i] is None:
-                        excluded[i] = True
-                        continue
-                    if is_mul[i]:
-                        ex[i], ex_abs[i] = ex[i] * exk[i], ex_abs[i] * abs(exk[i])
-                    else:
-                        ex[i], ex_abs[i] = ex[i] + exk[i], ex_abs[i] + abs(exk[i])
+                prev, acc = acc, np.where(live, nxt, acc)
+                excluded |= live & ~np.isfinite(xk)  # an operand with no exact value
                 excluded |= live & (~np.isfinite(acc) | ((acc != 0) & (np.abs(acc) < tiny)))
-        gammas = np.array([mpq(float(prec.gamma(int(m)))) for m in length.tolist()], dtype=object)
-        fl = exact_or_none(acc)
-        err = np.full(n, None, dtype=object)
-        bound = np.full(n, None, dtype=object)
+                steps.append((live, is_mul, xk, prev, acc))
+        lengths, where_ = np.unique(length, return_inverse=True)
+        gammas = np.array([float(prec.gamma(int(m))) for m in lengths.tolist()])[where_]
+        with np.errstate(all="ignore"):
+            spacing = np.abs(np.asarray(rf.ulp(acc))).astype(np.float64)
+        keep = ~excluded
         violated = np.zeros(n, dtype=bool)
-        for i in np.flatnonzero(~excluded):
-            err[i] = abs(fl[i] - ex[i])
-            bound[i] = gammas[i] * ex_abs[i]
-            violated[i] = err[i] > bound[i]
-        spacing = exact_or_none(np.abs(np.asarray(rf.ulp(acc))))
-        ratio = exact_ratio(err, bound)
-        return Evaluation(
+        ratio = np.full(n, np.nan)
+        ulps = np.full(n, np.nan)
+        sent = np.zeros(n, dtype=bool)
+        detail = DETAIL.get()
+        rows = np.flatnonzero(keep)
+        if not (detail or fl.exact_forced()):
+            done, v, r, u = _gamma_filtered(steps, x[:, 0], gammas, spacing, rows)
+            violated[rows], ratio[rows], ulps[rows] = v, r, u
+            rows = rows[~done]
+            sent[rows] = True
+        # describe_case shows the exact chain of every case (excluded ones too)
+        chained = np.arange(n) if detail else rows
+        ex, bound, err = _gamma_exact(
+            steps, x[:, 0], acc, gammas, spacing, rows, chained, violated, ratio, ulps
+        )
+        ev = Evaluation(
             violated=violated,
             score=np.where(violated, ratio, np.nan),
             metrics={
-                "ratio": Metric.of(ratio[~excluded]),
-                "error_ulps": Metric.of(exact_ratio(err, spacing)[~excluded]),
+                "ratio": Metric.of(ratio[keep]),
+                "error_ulps": Metric.of(ulps[keep]),
                 "excluded": Metric.of(excluded.astype(np.int64)),
             },
-            oracle={"exact": ex, "bound": bound, "excluded": excluded},
-            answer={"computed": acc, "length": length, "error": err},
             # one claim; the chain length n (an integer the shrinker keeps) says which gamma(n)
             signature={
                 "sub_claim": np.where(violated, "error_over_gamma_n", None),
                 "length": np.where(violated, length.astype(object), None),
             },
         )
+        if MEASURE.get():
+            ev.metrics["oracle.filter_failed"] = Metric.of(sent[keep].astype(np.int64))
+        if detail:
+            ev.oracle = {"exact": ex, "bound": bound, "excluded": excluded}
+            ev.answer = {"computed": acc, "length": length, "error": err}
+        return ev
+
+
+def _gamma_filtered(steps, x0, gammas, spacing, rows):
+    """The filtered tier of ``gamma.bound`` on ``rows``: (decided, violated, ratio,
+    error_ulps) per row.
+
+    The chain's error ``delta = fl(r) - r`` is carried itself, not as a difference of two
+    nearly equal values: a sum step gives ``delta' = rho + delta``, a product step with
+    operand ``x`` gives ``delta' = rho + delta x``, where ``rho`` is the step's own rounding
+    error (the computed result minus the exact operation on the computed operands, an XD
+    sum of products of floats). ``delta`` and the chain on magnitudes are XD
+    (:class:`~harness.oracle.filters.XD`, a proven bound), so the verdict is the sign of
+    ``|delta| - gamma(n) |r|_abs`` and each metric the correctly rounded quotient
+    (:func:`~harness.oracle.filters.xd_quotient`); a row where any is undecided is not."""
+    m = rows.size
+    delta = fl.XD.of(np.zeros(m))
+    mag = fl.XD.of(np.abs(x0[rows].astype(np.float64)))
+    for live, is_mul, xk, prev, cur in steps:
+        lv, mu = live[rows], is_mul[rows]
+        if not lv.any():
+            break
+        xv = fl.XD.of(_finite_or_zero(xk[rows]))
+        p = _finite_or_zero(prev[rows])
+        c = fl.XD.of(_finite_or_zero(cur[rows]))
+        ax = fl.XD.of(np.abs(_finite_or_zero(xk[rows])))
+        d_add = ((c - p) - xv) + delta
+        d_mul = (c - xv * p) + delta * xv
+        delta = fl.XD.where(lv & mu, d_mul, fl.XD.where(lv, d_add, delta))
+        mag = fl.XD.where(lv & mu, mag * ax, fl.XD.where(lv, mag + ax, mag))
+    s_d, dec = delta.sign()
+    err = delta.abs_by(s_d)
+    bound = mag * gammas[rows]
+    s_v, d_v = (err - bound).sign()
+    s_b, d_b = bound.sign()
+    err_zero = s_d == 0
+    q, d_q = fl.xd_quotient(err, bound)
+    ratio = np.where(err_zero, 0.0, np.where(s_b == 0, np.inf, q))
+    u, d_u = fl.xd_quotient(err, fl.XD.of(spacing[rows]))
+    ulps = np.where(err_zero, 0.0, u)
+    dec &= d_v & d_b & (err_zero | ((s_b == 0) | d_q) & d_u)
+    return dec, s_v > 0, ratio, ulps
+
+
+def _gamma_exact(steps, x0, acc, gammas, spacing, rows, chained, violated, ratio, ulps):
+    """The exact tier of ``gamma.bound`` (``mpq``): the exact chain on ``chained`` (a chain
+    stops at an operand with no exact value), and on ``rows`` (a subset) violated, ratio
+    and error_ulps filled in. Returns the exact result, bound and error (object arrays,
+    None elsewhere)."""
+    n = x0.size
+    ex = np.full(n, None, dtype=object)
+    bound = np.full(n, None, dtype=object)
+    err = np.full(n, None, dtype=object)
+    if not chained.size:
+        return ex, bound, err
+    e = exact_or_none(x0[chained])
+    e_abs = np.array([None if v is None else abs(v) for v in e.tolist()], dtype=object)
+    for live, is_mul, xk, _, _ in steps:
+        lv, mu = live[chained], is_mul[chained]
+        exk = exact_or_none(xk[chained])
+        for j in np.flatnonzero(lv):
+            if e[j] is None or exk[j] is None:
+                continue
+            if mu[j]:
+                e[j], e_abs[j] = e[j] * exk[j], e_abs[j] * abs(exk[j])
+            else:
+                e[j], e_abs[j] = e[j] + exk[j], e_abs[j] + abs(exk[j])
+    ex[chained] = e
+    if not rows.size:
+        return ex, bound, err
+    at = np.searchsorted(chained, rows)  # rows is a sorted subset of chained
+    e, e_abs = e[at], e_abs[at]
+    computed = exact_or_none(acc[rows])
+    g = np.array([mpq(v) for v in gammas[rows].tolist()], dtype=object)
+    err[rows] = np.abs(computed - e)
+    bound[rows] = g * e_abs
+    violated[rows] = np.asarray(err[rows] > bound[rows], dtype=bool)
+    ratio[rows] = exact_ratio(err[rows], bound[rows])
+    ulps[rows] = exact_ratio(err[rows], exact_or_none(spacing[rows]))
+    return ex, bound, err
 
 
 # ---------------------------------------------------------------------------------------------
