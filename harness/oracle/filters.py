@@ -595,15 +595,36 @@ _XD_FLOOR = 2.0**-1000
 _XD_FAR = -900
 
 
-def _lossy_scale(x: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(ldexp(x, k), lost)``: lost where the scaling was not exact (it underflowed)."""
-    y = np.ldexp(x, k)
-    return y, np.ldexp(y, -k) != x
+def _pow2(k: np.ndarray) -> np.ndarray:
+    """``2^k`` (float64) for integer ``k`` in [-1022, 1023], from its bits (exact; a
+    product by it is several times cheaper than numpy's ``ldexp``)."""
+    return ((k.astype(np.int64) + 1023) << 52).view(np.float64)
+
+
+def _scaled(x: np.ndarray | None, f: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """``(x f, possibly lost)`` for a power of two ``f``: the product is exact unless it
+    is subnormal, so a nonzero product below 2^-1022 flags a possible loss (None: none)."""
+    if x is None:
+        return None, None
+    y = x * f
+    lost = (np.abs(y) < 2.0**-1022) & (x != 0)
+    return y, (lost if lost.any() else None)
+
+
+def _with_floor(err: np.ndarray | None, *lost: np.ndarray | None) -> np.ndarray | None:
+    """``err`` plus 2^-1000 in every row flagged by any of ``lost``."""
+    for flags in lost:
+        if flags is not None:
+            add = flags * _XD_FLOOR
+            err = add if err is None else err + add
+    return err
 
 
 class XD:
     """``(m.hi + m.lo) 2^exp`` with ``|(m.hi + m.lo) 2^exp - x| <= m.err 2^exp``: a
-    :class:`DD` mantissa ``m`` scaled by a per-row power of two ``exp`` (int64).
+    :class:`DD` mantissa ``m`` scaled by a per-row power of two ``exp`` (int32, as
+    ``frexp`` gives it: numpy's ``ldexp`` is faster with int32 exponents; the exponents
+    of the expressions used here stay far inside its range).
 
     The scale lifts :class:`DD`'s range assumptions (:func:`safe_degree`): every finite
     float64, subnormals and values near overflow included, enters exactly (``frexp``), and
@@ -616,7 +637,7 @@ class XD:
     The mantissa operations carry :class:`DD`'s bounds. Beyond them:
 
     - scaling a mantissa by ``2^k`` (renormalising, aligning two operands) is exact unless
-      a part underflows; a part found to have lost bits (``ldexp(ldexp(v, k), -k) != v``)
+      a part underflows; a part that may have lost bits (scaled into the subnormals)
       adds ``2^-1000`` to the bound, far above any such loss (below ``2^-1074``);
     - a product with a low part or an error bound may round a partial product or an error
       term into the subnormals (``DD``'s own bound assumes it does not): it adds
@@ -644,7 +665,7 @@ class XD:
         if isinstance(x, XD):
             return x
         mant, e = np.frexp(np.asarray(x, dtype=np.float64))
-        return XD(DD(mant), e.astype(np.int64))
+        return XD(DD(mant), e)
 
     def _exact_zero(self) -> np.ndarray:
         m = self.m
@@ -657,18 +678,20 @@ class XD:
 
     @staticmethod
     def _normalised(m: DD, exp: np.ndarray) -> XD:
-        _, k = np.frexp(m.hi)  # hi = 0 gives k = 0: the scale of an inexact zero is kept
-        k = k.astype(np.int64)
-        hi = np.ldexp(m.hi, -k)  # exact: hi is never lost to underflow, k >= -1074
-        lo, err = m.lo, m.err
-        if lo is not None:
-            lo, lost = _lossy_scale(lo, -k)
-            if lost.any():
-                err = np.where(lost, _XD_FLOOR, 0.0) if err is None else err + lost * _XD_FLOOR
-        if err is not None:
-            e2, lost = _lossy_scale(err, -k)
-            err = e2 + lost * _XD_FLOOR
-        return XD(DD(hi, lo, err), exp + k)
+        hi, k = np.frexp(m.hi)  # hi = 0 gives k = 0: the scale of an inexact zero is kept
+        # (the mantissa is hi 2^-k, exact: hi is never lost to underflow)
+        if m.lo is None and m.err is None:
+            return XD(DD(hi), exp + k)
+        if not k.size or np.abs(k).max() <= 1022:
+            f = _pow2(-k)
+            lo, lost_lo = _scaled(m.lo, f)
+            err, lost_err = _scaled(m.err, f)
+        else:  # a cancellation of more than 2^-1022: rare enough for ldexp
+            lo = None if m.lo is None else np.ldexp(m.lo, -k)
+            err = None if m.err is None else np.ldexp(m.err, -k)
+            lost_lo = None if m.lo is None else (np.abs(lo) < 2.0**-1022) & (m.lo != 0)
+            lost_err = None if m.err is None else (np.abs(err) < 2.0**-1022) & (m.err != 0)
+        return XD(DD(hi, lo, _with_floor(err, lost_lo, lost_err)), exp + k)
 
     def __neg__(self) -> XD:
         return XD(-self.m, self.exp)
@@ -676,19 +699,14 @@ class XD:
     def _aligned(self, shift: np.ndarray) -> DD:
         """The mantissa scaled by ``2^shift`` (shift <= 0), with the bounds above."""
         m = self.m
+        if not shift.any():
+            return m
         far = (shift < _XD_FAR) & ~self._exact_zero()
-        s = np.maximum(shift, _XD_FAR)
-        hi = np.ldexp(m.hi, s)  # exact: |hi| >= 1/2 and s >= -900
-        lo, err = m.lo, m.err
-        extra = None
-        if lo is not None:
-            lo, lost = _lossy_scale(lo, s)
-            extra = lost * _XD_FLOOR
-        if err is not None:
-            e2, lost = _lossy_scale(err, s)
-            err = e2 + lost * _XD_FLOOR
-        if extra is not None:
-            err = extra if err is None else err + extra
+        f = _pow2(np.maximum(shift, _XD_FAR))
+        hi = m.hi * f  # exact: |hi| >= 1/2 and f >= 2^-900
+        lo, lost_lo = _scaled(m.lo, f)
+        err, lost_err = _scaled(m.err, f)
+        err = _with_floor(err, lost_lo, lost_err)
         if far.any():
             mag = np.abs(m.hi)
             if m.lo is not None:
@@ -776,6 +794,6 @@ def xd_quotient(num: XD, den: XD) -> tuple[np.ndarray, np.ndarray]:
         shift = num.exp - den.exp
         q = np.ldexp(q, np.clip(shift, -2200, 2200))
         mag = np.abs(q)
-        dec &= ((mag >= 2.0**-1022) & (mag < np.inf)) | (q == 0)
+        dec &= (mag >= 2.0**-1022) & (mag < np.inf)  # an exact zero is decided below
     q = np.where(zero, 0.0, q)
     return q, dec | zero
