@@ -786,7 +786,8 @@ def xd_quotient(num: XD, den: XD) -> tuple[np.ndarray, np.ndarray]:
 
     :func:`round_quotient` of the mantissas, scaled by ``2^(num.exp - den.exp)``: exact, and
     so still the nearest float64, where the result is a normal float64 (subnormal and
-    overflowing quotients are undecided). An exact zero numerator gives 0.
+    overflowing quotients are undecided). An exact zero numerator gives 0, over any
+    denominator (0 / 0 included, as the metrics read it).
     """
     zero = num._exact_zero()
     q, dec = round_quotient(num.m, den.m, np.where(zero, 1.0, 0.0))

@@ -235,7 +235,7 @@ class GammaBound(ReferenceProperty):
             done, v, r, u = _gamma_filtered(steps, x[:, 0], gammas, spacing, rows)
             violated[rows], ratio[rows], ulps[rows] = v, r, u
             rows = rows[~done]
-            sent[rows] = True
+        sent[rows] = True
         # describe_case shows the exact chain of every case (excluded ones too)
         chained = np.arange(n) if detail else rows
         ex, bound, err = _gamma_exact(

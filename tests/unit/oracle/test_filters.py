@@ -208,3 +208,122 @@ def test_force_exact_switch(monkeypatch):
     monkeypatch.setenv(fl.ENV_FORCE_EXACT, "0")
     assert not fl.exact_forced()
     assert os.environ[fl.ENV_FORCE_EXACT] == "0"
+
+
+# ---------------------------------------------------------------------------------------------
+# XD: double-doubles with their own exponent, over the whole float64 range.
+
+
+def _xd_value(x: fl.XD, i: int) -> mpq:
+    e = int(x.exp[i])
+    scale = mpq(2) ** e if e >= 0 else mpq(1, 2 ** (-e))
+    return _value(x.m, i) * scale
+
+
+def _xd_err(x: fl.XD, i: int) -> mpq:
+    e = int(x.exp[i])
+    scale = mpq(2) ** e if e >= 0 else mpq(1, 2 ** (-e))
+    return _err(x.m, i) * scale
+
+
+def _full_range(rng, n, kind):
+    """Float64 arrays over the whole range: huge, tiny, subnormal, zero, near overflow, or
+    a mix; integers and halves for exact ties and cancellations."""
+    if kind == "mixed":
+        e = rng.integers(-1074, 1020, n)
+        v = np.ldexp(rng.uniform(0.5, 1.0, n), e) * rng.choice([-1, 1], n)
+        v[rng.random(n) < 0.1] = 0.0
+        return v
+    if kind == "subnormal":
+        return rng.integers(-(2**20), 2**20, n) * 5e-324
+    if kind == "extreme":
+        return rng.choice([5e-324, -5e-324, 2.0**-1022, 1.7976931348623157e308, -1e308, 0.0], n)
+    if kind == "halves":
+        return rng.integers(-8, 9, n) / 2.0
+    raise ValueError(kind)
+
+
+_XD_KINDS = ["mixed", "subnormal", "extreme", "halves"]
+
+
+def _xd_expressions():
+    return {
+        "sum": lambda a, b, c, d: a + b,
+        "dop": lambda a, b, c, d: a * b - c * d,
+        "fma": lambda a, b, c, d: a * b + c,
+        "cube": lambda a, b, c, d: (a - b) * (c - d) * (a + d),
+        "chain": lambda a, b, c, d: ((a * b + c) * a - b) * (d - c),
+        "cancel": lambda a, b, c, d: (a * b + c) - (a * b + c),
+        "square": lambda a, b, c, d: (a * a - b * c) * (a * a - b * c) - d,
+    }
+
+
+@pytest.mark.parametrize("kind", _XD_KINDS)
+def test_xd_bounds_and_signs_over_the_whole_range(kind):
+    rng = np.random.default_rng(30 + _XD_KINDS.index(kind))
+    n = 300
+    arrs = [_full_range(rng, n, kind) for _ in range(4)]
+    ex = _exact_inputs(arrs)
+    decided = 0
+    for name, f in _xd_expressions().items():
+        with np.errstate(all="ignore"):
+            x = f(*(fl.XD.of(a) for a in arrs))
+        s, dec = x.sign()
+        for i in range(n):
+            want = f(*(ex[k][i] for k in range(4)))
+            if np.isfinite(x.m.hi[i]) and (x.m.err is None or np.isfinite(x.m.err[i])):
+                assert abs(_xd_value(x, i) - want) <= _xd_err(x, i), (name, i)
+            if dec[i]:
+                assert s[i] == _sign(want), (name, i, kind)
+        decided += int(dec.sum())
+        nz = x.m.hi != 0
+        assert (np.abs(x.m.hi[nz]) >= 0.5).all() and (np.abs(x.m.hi[nz]) < 1).all()
+    assert decided > 0
+
+
+def test_xd_exact_values_and_zeros():
+    a = np.array([5e-324, 1e308, -3.0, 0.0, 2.0**-1022])
+    b = np.array([1e308, 1e308, 3.0, 7.0, -(2.0**-1022)])
+    prod = fl.XD.of(a) * b
+    assert prod.m.err is None  # a product of two floats is exact at any magnitude
+    for i in range(5):
+        assert _xd_value(prod, i) == _q(a[i]) * _q(b[i])
+    # exactly zero through exact steps (operands within 2^900 of each other, past the
+    # float64 range in between): decided 0
+    zero = fl.XD.of(a[1:]) + b[1:] - b[1:] - a[1:]
+    s, dec = zero.sign()
+    assert dec.all() and (s == 0).all()
+    # the smallest subnormal against the largest float: the far operand becomes a bound
+    far = fl.XD.of(np.array([1e308])) - np.array([5e-324])
+    s, dec = far.sign()
+    assert dec.all() and s[0] == 1 and far.m.err is not None
+
+
+def test_xd_where_and_abs():
+    a, b = fl.XD.of(np.array([-2.0, 3.0])), fl.XD.of(np.array([5.0, -7.0]) * 1e-300)
+    w = fl.XD.where(np.array([True, False]), a, b)
+    assert _xd_value(w, 0) == -2 and _xd_value(w, 1) == _q(-7e-300)
+    s, _ = w.sign()
+    m = w.abs_by(s)
+    assert _xd_value(m, 0) == 2 and _xd_value(m, 1) == _q(7e-300)
+
+
+@pytest.mark.parametrize("kind", _XD_KINDS)
+def test_xd_quotient_is_correctly_rounded(kind):
+    rng = np.random.default_rng(40 + _XD_KINDS.index(kind))
+    n = 300
+    arrs = [_full_range(rng, n, kind) for _ in range(4)]
+    ex = _exact_inputs(arrs)
+    a, b, c, d = (fl.XD.of(v) for v in arrs)
+    with np.errstate(all="ignore"):
+        q, dec = fl.xd_quotient(a * b - c, c * d + a)
+    checked = 0
+    for i in np.flatnonzero(dec):
+        en = ex[0][i] * ex[1][i] - ex[2][i]
+        ed = ex[2][i] * ex[3][i] + ex[0][i]
+        assert ed != 0 or en == 0  # 0 / 0 reads as 0
+        want = 0.0 if en == 0 else _exact_round(en / ed)
+        assert q[i] == want and str(q[i]) == str(want), (kind, i)
+        assert want == 0 or abs(want) >= 2.0**-1022  # subnormal quotients are not decided
+        checked += 1
+    assert checked > 0.3 * n
