@@ -363,7 +363,13 @@ def _signs_at(fn: str, p: np.ndarray, rl: np.ndarray, rh: np.ndarray):
         for b in (fin_l, fin_h):
             s, d = (f - b).sign()
             s = np.where(exact_zero, np.sign(special - b), s).astype(np.int8)
-            out.append((s, (d & valid) | exact_zero))
+            d = (d & valid) | exact_zero
+            rows = np.flatnonzero(~d)
+            if rows.size:
+                s_small, d_small = _taylor_signs(fn, p[rows], b[rows])
+                s[rows] = np.where(d_small, s_small, s[rows])
+                d[rows] = d_small
+            out.append((s, d))
         return out
     out = []
     for b in (fin_l, fin_h):
@@ -381,3 +387,31 @@ def _signs_at(fn: str, p: np.ndarray, rl: np.ndarray, rh: np.ndarray):
         d = at_one | (b <= 0) | (d_pi & ((s_pi > 0) | (d_cos & valid)))
         out.append((s, d))
     return out
+
+
+def _taylor_signs(fn: str, p: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(sign of f(p) - b, decided) for f in sin, cos and nonzero float64 ``p`` from the
+    Taylor brackets ``x - x^3/6 < sin x < x`` and ``1 - x^2/2 < cos x < 1`` for x > 0 (sin
+    is odd, cos even): integrating ``sin t < t`` (t > 0) from 0 to x gives
+    ``1 - cos x < x^2/2``, and integrating that gives ``x - sin x < x^3/6``.
+
+    They decide where the double-double filter cannot: tiny and subnormal arguments,
+    where f(p) lies within far less than 2^-106 of p or of 1. sin: ``b' >= x`` gives -1
+    and ``6 (x - b') >= x^3`` gives +1 (x = |p|, b' = b sign(p), the sign then times
+    sign(p)); cos: ``b >= 1`` gives -1 and ``2 (1 - b) >= x^2`` gives +1. The polynomial
+    signs are :class:`~harness.oracle.filters.XD` signs (a proven bound); the rest stays
+    undecided."""
+    x = np.abs(p)
+    if fn == "sin":
+        sg = np.where(p < 0, -1.0, 1.0)
+        bb = b * sg  # exact: a sign change
+        s_lo, d_lo = ((fl.XD.of(x) - bb) * 6.0 - fl.XD.of(x) * x * x).sign()
+        below = bb >= x  # sin x < x <= b'
+        above = d_lo & (s_lo >= 0)  # b' <= x - x^3/6 < sin x
+        s = np.where(below, -1, np.where(above, 1, 0)) * sg
+    else:
+        s_lo, d_lo = ((1.0 - fl.XD.of(b)).ldexp(1) - fl.XD.of(x) * x).sign()
+        below = b >= 1.0  # cos x < 1 <= b
+        above = d_lo & (s_lo >= 0)  # b <= 1 - x^2/2 < cos x
+        s = np.where(below, -1, np.where(above, 1, 0))
+    return s.astype(np.int8), (below | above) & (p != 0)

@@ -121,3 +121,26 @@ def test_enclosed_filtered_agrees_with_mpmath():
         for i in np.flatnonzero(dec):
             want, und = transcendental_enclosed(fn, lo[i], hi[i], rl[i], rh[i])
             assert not und and enc[i] == want, (fn, i)
+
+
+def test_taylor_brackets_decide_tiny_arguments():
+    # Tiny and subnormal arguments: f(x) lies within far less than 2^-106 of x (sin) or of 1
+    # (cos), past the double-double filter; the Taylor brackets decide against the floats
+    # around x, around 1 and 0 (every decided sign checked at 4400 bits).
+    from harness.oracle.transcendental import _taylor_signs
+
+    xs = [5e-324, -5e-324, 3 * 5e-324, 2.0**-1022, -(2.0**-600), 2.0**-30, 1e-5, 0.5, 3.0]
+    decided = 0
+    for fn in ("sin", "cos"):
+        for x in xs:
+            near = [x, np.nextafter(x, -np.inf), np.nextafter(x, np.inf), -x]
+            bounds = near + [1.0, np.nextafter(1.0, 0.0), 0.0] if fn == "cos" else near
+            b = np.array(bounds, dtype=np.float64)
+            s, d = _taylor_signs(fn, np.full(b.size, x), b)
+            for sign, known, bound in zip(s.tolist(), d.tolist(), bounds, strict=True):
+                if known:
+                    with mpmath.mp.workprec(4400):
+                        diff = _FUNCTIONS[fn](mpmath.mpf(x)) - mpmath.mpf(float(bound))
+                    assert sign == (diff > 0) - (diff < 0), (fn, x, bound)
+                    decided += 1
+    assert decided > 40
