@@ -27,7 +27,6 @@ operands.
 from __future__ import annotations
 
 import math
-from fractions import Fraction
 
 import numpy as np
 
@@ -85,16 +84,28 @@ def round_rational(num: int, den: int, prec: Precision) -> float:
 
 
 def fma_exact_scalar(a: float, b: float, c: float, prec: Precision) -> float:
-    """fma of finite floats by exact rational arithmetic (IEEE signed-zero rules)."""
-    exact = Fraction(a) * Fraction(b) + Fraction(c)
-    if exact == 0:
+    """fma of finite floats by exact rational arithmetic (IEEE signed-zero rules).
+
+    Every finite float is ``n / 2^k`` (``float.as_integer_ratio``), so ``a*b + c`` is an
+    integer over the larger of the two power-of-two denominators, and :func:`round_rational`
+    (which needs no reduced fraction) rounds it once: the same value as with ``Fraction``,
+    without its gcd normalisations."""
+    na, da = float(a).as_integer_ratio()
+    nb, db = float(b).as_integer_ratio()
+    nc, dc = float(c).as_integer_ratio()
+    dp = da * db
+    if dp >= dc:
+        num, den = na * nb + nc * (dp // dc), dp
+    else:
+        num, den = na * nb * (dc // dp) + nc, dc
+    if num == 0:
         # IEEE 754 section 6.3: an exact zero sum is +0 in round-to-nearest unless both
         # addends are zeros of negative sign.
         product_negative = math.copysign(1.0, a) * math.copysign(1.0, b) < 0
         if (a == 0 or b == 0) and product_negative and c == 0 and math.copysign(1.0, c) < 0:
             return -0.0
         return 0.0
-    return round_rational(exact.numerator, exact.denominator, prec)
+    return round_rational(num, den, prec)
 
 
 # ----------------------------------------------------------------------------------------
