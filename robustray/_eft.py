@@ -194,13 +194,68 @@ def fma64(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     out = np.where(~finite_in, np.where(ab_finite, c, plain), out)
     slow = finite_in & ~safe & ~zero_product
     if np.any(slow):
-        idx = np.nonzero(slow)
+        idx = np.flatnonzero(slow)
+        r, done = _fma64_scaled(a[idx], b[idx], c[idx])
+        out[idx[done]] = r[done]
+        idx = idx[~done]
         vals = [
             fma_exact_scalar(float(x), float(y), float(w), FLOAT64)
             for x, y, w in zip(a[idx], b[idx], c[idx], strict=True)
         ]
         out[idx] = np.array(vals, dtype=np.float64)
     return out
+
+
+_STICKY = np.float64(2.0**-1000)
+
+
+def _fma64_scaled(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """fma of finite float64 with a nonzero product outside :func:`fma64`'s safe range,
+    computed on operands scaled by powers of two: ``(result, done)``, done False where the
+    result is subnormal (the rounding then depends on the unscaled exponent: those go to
+    :func:`fma_exact_scalar`).
+
+    With ``a = ma 2^ea``, ``b = mb 2^eb``, ``c = mc 2^ec`` (``frexp``, exact) and the
+    product's exponent ``E = ea + eb`` (``|ab| < 2^E``):
+
+    * ``E <= ec - 56``: ``|ab|`` is below a quarter of the gap between c and either
+      neighbour (at least ``2^(ec - 54)``, subnormal c included), so ``RN(ab + c) = c``;
+    * ``ec < E - 900`` (or c = 0): c lies below half the last bit of ``ma mb`` (a multiple
+      of 2^-106) scaled to ``2^(ec - E) < 2^-900``, so it acts only as a sticky bit and
+      ``sign(c) 2^-1000`` (or 0) rounds the same;
+    * otherwise both are scaled by ``2^-K``, ``K = max(E, ec)``: ``mb 2^(E - K)`` and
+      ``mc 2^(ec - K)`` are exact (exponents above -902), Dekker's product of ``ma`` by the
+      former is exact (exponent sum above -970), and every error term is a multiple of
+      2^-1010, representable.
+
+    The Boldo-Melquiond sum (as in :func:`fma64`) then gives ``z = RN(X 2^-K)`` for the
+    exact ``X = ab + c``, and ``z 2^K`` is ``RN(X)`` wherever it is a normal float64 (scaling
+    by a power of two commutes with rounding) and the IEEE overflow to infinity where
+    ``|z| 2^K >= 2^1024`` (the same test). ``z = 0`` only for ``X = 0`` (+0, as IEEE's
+    round to nearest gives for a nonzero product)."""
+    ma, ea = np.frexp(a)
+    mb, eb = np.frexp(b)
+    mc, ec = np.frexp(c)
+    ea, eb, ec = (e.astype(np.int64) for e in (ea, eb, ec))
+    e_prod = ea + eb
+    c_zero = c == 0
+    negligible = ~c_zero & (e_prod <= ec - 56)
+    sticky = c_zero | (ec < e_prod - 900)
+    k = np.where(sticky, e_prod, np.maximum(e_prod, ec))
+    b2 = np.ldexp(mb, np.clip(e_prod - k, -900, 0))
+    c2 = np.where(
+        c_zero,
+        0.0,
+        np.where(sticky, np.copysign(_STICKY, c), np.ldexp(mc, np.clip(ec - k, -902, 0))),
+    )
+    uh, ul = two_prod_dekker(ma, b2)
+    th, tl = two_sum(c2, uh)
+    vs, ve = two_sum(tl, ul)
+    z = th + round_to_odd_sum(vs, ve, FLOAT64.uint)
+    r = np.ldexp(z, np.clip(k, -2200, 2200))
+    r = np.where(negligible, c, r)
+    done = negligible | (z == 0) | (np.abs(r) >= 2.0**-1022)
+    return r, done
 
 
 def fma(a: np.ndarray, b: np.ndarray, c: np.ndarray, prec: Precision) -> np.ndarray:

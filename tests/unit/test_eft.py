@@ -194,3 +194,27 @@ def test_bad_input():
         eft.inner_product(np.float32(1), np.float32(2), np.float32(3))
     with pytest.raises(InvalidArgument, match="axis"):
         eft.compensated_sum(np.zeros(3), axis=2)
+
+
+def test_fma64_outside_the_safe_range():
+    # Products and addends past fma64's direct range (huge, tiny, subnormal, far apart or
+    # cancelling): the scaled computation and its exact fallback, bit for bit.
+    rng = np.random.default_rng(9)
+    n = 4000
+
+    def operand():
+        e = np.select(
+            [rng.random(n) < 0.3, rng.random(n) < 0.4, rng.random(n) < 0.5],
+            [rng.integers(-1074, -990, n), rng.integers(950, 1024, n), rng.integers(-600, -400, n)],
+            rng.integers(-1074, 1024, n),
+        )
+        v = np.ldexp(rng.uniform(0.5, 1.0, n), e) * rng.choice([-1.0, 1.0], n)
+        return np.where(np.isfinite(v), v, 1.0)
+
+    a, b, c = operand(), operand(), operand()
+    with np.errstate(all="ignore"):
+        p = a * b
+        third = n // 3
+        c[:third] = np.where(np.isfinite(p[:third]), -p[:third], c[:third])  # cancellations
+        c[third : 2 * third] = np.nextafter(c[third : 2 * third], np.inf)
+    _check_fma(a, b, c, np.float64, np.uint64)
