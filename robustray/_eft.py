@@ -231,8 +231,9 @@ def _fma64_scaled(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[np.ndarr
     The Boldo-Melquiond sum (as in :func:`fma64`) then gives ``z = RN(X 2^-K)`` for the
     exact ``X = ab + c``, and ``z 2^K`` is ``RN(X)`` wherever it is a normal float64 (scaling
     by a power of two commutes with rounding) and the IEEE overflow to infinity where
-    ``|z| 2^K >= 2^1024`` (the same test). ``z = 0`` only for ``X = 0`` (+0, as IEEE's
-    round to nearest gives for a nonzero product)."""
+    ``|z| 2^K >= 2^1024`` (the same test); below half the least subnormal it is a zero of
+    X's sign. ``z = 0`` only for ``X = 0`` (+0, as IEEE's round to nearest gives for a
+    nonzero product)."""
     ma, ea = np.frexp(a)
     mb, eb = np.frexp(b)
     mc, ec = np.frexp(c)
@@ -253,8 +254,12 @@ def _fma64_scaled(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[np.ndarr
     vs, ve = two_sum(tl, ul)
     z = th + round_to_odd_sum(vs, ve, FLOAT64.uint)
     r = np.ldexp(z, np.clip(k, -2200, 2200))
+    # |X| < 2^(e_z + k) (1 + 2^-52) <= 2^-1075 rounds to a zero of X's sign (ties to even)
+    _, e_z = np.frexp(z)
+    vanishes = (z != 0) & (e_z.astype(np.int64) + k <= -1076)
+    r = np.where(vanishes, np.copysign(0.0, z), r)
     r = np.where(negligible, c, r)
-    done = negligible | (z == 0) | (np.abs(r) >= 2.0**-1022)
+    done = negligible | vanishes | (z == 0) | (np.abs(r) >= 2.0**-1022)
     return r, done
 
 
