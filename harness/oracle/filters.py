@@ -785,9 +785,10 @@ def xd_quotient(num: XD, den: XD) -> tuple[np.ndarray, np.ndarray]:
     """``(q, decided)``: the float64 nearest to ``num / den`` (ties to even) where decided.
 
     :func:`round_quotient` of the mantissas, scaled by ``2^(num.exp - den.exp)``: exact, and
-    so still the nearest float64, where the result is a normal float64 (subnormal and
-    overflowing quotients are undecided). An exact zero numerator gives 0, over any
-    denominator (0 / 0 included, as the metrics read it).
+    so still the nearest float64, where the result is a normal float64; a quotient below
+    half the least subnormal is a signed zero (other subnormal and overflowing quotients
+    are undecided). An exact zero numerator gives 0, over any denominator (0 / 0 included,
+    as the metrics read it).
     """
     zero = num._exact_zero()
     q, dec = round_quotient(num.m, den.m, np.where(zero, 1.0, 0.0))
@@ -796,5 +797,12 @@ def xd_quotient(num: XD, den: XD) -> tuple[np.ndarray, np.ndarray]:
         q = np.ldexp(q, np.clip(shift, -2200, 2200))
         mag = np.abs(q)
         dec &= (mag >= 2.0**-1022) & (mag < np.inf)  # an exact zero is decided below
+    # Where both signs are certain, |hi| > 2 (|lo| + err) with |hi| in [1/2, 1) bounds the
+    # numerator's mantissa below 3/2 and the denominator's above 1/4: the quotient is below
+    # 6 * 2^shift, so with shift <= -1080 below 2^-1075, and rounds to a zero of its sign.
+    s_n, d_n = num.sign()
+    s_d, d_d = den.sign()
+    vanish = (shift <= -1080) & d_n & d_d & (s_n != 0) & (s_d != 0)
+    q = np.where(vanish, np.where(s_n * s_d < 0, -0.0, 0.0), q)
     q = np.where(zero, 0.0, q)
-    return q, dec | zero
+    return q, dec | zero | vanish
