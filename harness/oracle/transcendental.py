@@ -338,8 +338,9 @@ def enclosed_filtered(fn: str, low, high, res_low, res_high) -> tuple[np.ndarray
         extremes.append((inside, float(value)))
     for inside, v in extremes:
         settle(inside & ~(_float_le_value(rl, v) & _float_le_value(-rh, -v)), False)
+    bounds: dict = {}  # acos: the bounds' own certified values, shared by both endpoints
     for p in (lo, hi):
-        signs = _signs_at(fn, p, rl, rh)
+        signs = _signs_at(fn, p, rl, rh, bounds)
         for bound, want, (s, d) in zip((rl, rh), (1, -1), signs, strict=True):
             inf = np.isinf(bound)
             settle(inf & ((bound < 0) != (want == 1)), False)
@@ -350,8 +351,10 @@ def enclosed_filtered(fn: str, low, high, res_low, res_high) -> tuple[np.ndarray
     return enclosed, decided
 
 
-def _signs_at(fn: str, p: np.ndarray, rl: np.ndarray, rh: np.ndarray):
-    """[(sign(f(p) - rl), decided), (sign(f(p) - rh), decided)] (infinite bounds: unused)."""
+def _signs_at(fn: str, p: np.ndarray, rl: np.ndarray, rh: np.ndarray, bounds: dict):
+    """[(sign(f(p) - rl), decided), (sign(f(p) - rh), decided)] (infinite bounds: unused).
+    ``bounds`` holds what acos computes of rl and rh alone, for the next p on the same
+    bounds."""
     fin_l = np.where(np.isfinite(rl), rl, 0.0)
     fin_h = np.where(np.isfinite(rh), rh, 0.0)
     if fn in ("sin", "cos"):
@@ -372,11 +375,12 @@ def _signs_at(fn: str, p: np.ndarray, rl: np.ndarray, rh: np.ndarray):
             out.append((s, d))
         return out
     out = []
-    for b in (fin_l, fin_h):
+    for key, b in (("low", fin_l), ("high", fin_h)):
         # acos(p) - b: b <= 0 and p = 1 -> sign(-b) (acos 1 = 0); b < 0 -> +1; b = 0 -> +1
         # unless p = 1; b >= pi -> -1 (acos <= pi, and b != pi); else sign(cos b - p).
-        s_pi, d_pi = _pi_multiple_sign(1.0, b)
-        _, cos_b, valid = sin_cos_dd(b)
+        if key not in bounds:
+            bounds[key] = (*_pi_multiple_sign(1.0, b), *sin_cos_dd(b)[1:])
+        s_pi, d_pi, cos_b, valid = bounds[key]
         s_cos, d_cos = (cos_b - p).sign()
         at_one = p == 1.0
         s = np.where(

@@ -1,13 +1,17 @@
 """Reference-level numeric properties: next-float stepping, gamma(n), EFloat, Interval.
 
 Properties (docs/design.md section 5): ``float.next_up_down``, ``gamma.bound``,
-``efloat.enclosure``, ``interval.enclosure``. Every check is decided with exact rationals
-(``gmpy2.mpq``, :mod:`harness.oracle.exact`), never against a rounded double; these quantities
-need no filter, so the oracle's filter-failure rate is not a metric here (every case is
-decided exactly; Sin, Cos and ACos by the oracle's certified comparisons,
-:mod:`harness.oracle.transcendental`, which leave a case undecided rather than guess). Each
-runs in both precisions (``precisions = ("float32", "float64")``: the runner plans one task
-per precision and the family builds operands in it).
+``efloat.enclosure``, ``interval.enclosure``. Every check is decided exactly, never against a
+rounded double, in two tiers (docs/design.md section 3): a filter in float64 arithmetic with
+a proven error bound (:class:`harness.oracle.filters.XD`, double-double with its own
+exponent, so no input is outside its range) decides what it can, and exact rationals
+(``gmpy2.mpq``, :mod:`harness.oracle.exact`) the rest, or every case under
+:func:`harness.oracle.force_exact`. Each property records ``oracle.filter_failed``, 1 per
+case sent to the exact tier. Sin, Cos and ACos are decided by the oracle's certified
+comparisons (:mod:`harness.oracle.transcendental`, its own double-double filter in front of
+mpmath), which leave a case undecided rather than guess. Each runs in both precisions
+(``precisions = ("float32", "float64")``: the runner plans one task per precision and the
+family builds operands in it).
 
 ``interval.enclosure`` has a faithful and a corrected variant (:mod:`.reference`): the
 corrected one checks robustray's conservative DifferenceOfProducts, SumOfProducts, Sin, Cos
