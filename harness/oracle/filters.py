@@ -786,9 +786,10 @@ def xd_quotient(num: XD, den: XD) -> tuple[np.ndarray, np.ndarray]:
 
     :func:`round_quotient` of the mantissas, scaled by ``2^(num.exp - den.exp)``: exact, and
     so still the nearest float64, where the result is a normal float64; a quotient below
-    half the least subnormal is a signed zero (other subnormal and overflowing quotients
-    are undecided). An exact zero numerator gives 0, over any denominator (0 / 0 included,
-    as the metrics read it).
+    half the least subnormal is a signed zero, other subnormal quotients are decided by
+    their own midpoints (:func:`_subnormal_quotient`), overflowing ones are undecided. An
+    exact zero numerator gives 0, over any denominator (0 / 0 included, as the metrics
+    read it).
     """
     zero = num._exact_zero()
     q, dec = round_quotient(num.m, den.m, np.where(zero, 1.0, 0.0))
@@ -802,7 +803,53 @@ def xd_quotient(num: XD, den: XD) -> tuple[np.ndarray, np.ndarray]:
     # 6 * 2^shift, so with shift <= -1080 below 2^-1075, and rounds to a zero of its sign.
     s_n, d_n = num.sign()
     s_d, d_d = den.sign()
-    vanish = (shift <= -1080) & d_n & d_d & (s_n != 0) & (s_d != 0)
+    signs = d_n & d_d & (s_n != 0) & (s_d != 0)
+    vanish = (shift <= -1080) & signs
     q = np.where(vanish, np.where(s_n * s_d < 0, -0.0, 0.0), q)
+    sub = np.flatnonzero(signs & ~dec & ~vanish & ~zero & (mag < 2.0**-1022))
+    if sub.size:
+        q_sub, d_sub = _subnormal_quotient(num.take(sub), den.take(sub), s_n[sub] * s_d[sub])
+        q[sub] = np.where(d_sub, q_sub, q[sub])
+        dec[sub] = d_sub
     q = np.where(zero, 0.0, q)
     return q, dec | zero | vanish
+
+
+_LEAST_SUBNORMAL = 2.0**-1074
+
+
+def _subnormal_quotient(num: XD, den: XD, sign: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(q, decided)`` for quotients expected in the subnormals (``sign`` their certain
+    sign): the candidate ``c`` (the mantissas' quotient scaled, within a few spacings) is
+    the nearest float64 iff the exact quotient lies between the midpoints ``c +- 2^-1075``
+    (the spacing is 2^-1074 on both sides of every float up to 2^-1022), ties to the even
+    one; the midpoints are exact XD (``(2c +- 2^-1074) / 2``), so each test is the sign of
+    ``num - m den`` (times sign(den)). A candidate found outside moves one spacing toward
+    the quotient and is tested again, at most three times. A zero result takes the
+    quotient's sign."""
+    s_d, _ = den.sign()
+    with np.errstate(all="ignore"):
+        c = np.ldexp(num.m.hi / den.m.hi, np.clip(num.exp - den.exp, -2200, 2200))
+    c = np.where(np.abs(c) <= 2.0**-1022, c, np.copysign(2.0**-1022, c))
+    decided = np.zeros(c.shape, dtype=bool)
+    todo = np.arange(c.size)
+    for _ in range(3):
+        if not todo.size:
+            break
+        ct = c[todo]
+        n_t, d_t, sd = num.take(todo), den.take(todo), s_d[todo]
+        twice = XD.of(2.0 * ct)  # exact: |c| <= 2^-1022
+        step = np.full(ct.shape, _LEAST_SUBNORMAL)
+        s_hi, k_hi = (n_t - d_t * (twice + step).ldexp(-1)).sign()
+        s_lo, k_lo = (n_t - d_t * (twice - step).ldexp(-1)).sign()
+        s_hi, s_lo = s_hi * sd, s_lo * sd
+        known = k_hi & k_lo
+        odd = (np.abs(ct).view(np.int64) & 1) == 1
+        go_up = known & ((s_hi > 0) | ((s_hi == 0) & odd))
+        go_down = known & ~go_up & ((s_lo < 0) | ((s_lo == 0) & odd))
+        final = known & (s_hi <= 0) & (s_lo >= 0)
+        c[todo] = np.where(go_up, ct + step, np.where(go_down, ct - step, ct))
+        decided[todo[final]] = True
+        todo = todo[known & ~final]
+    c = np.where(c == 0, np.where(sign < 0, -0.0, 0.0), c)
+    return c, decided

@@ -324,6 +324,25 @@ def test_xd_quotient_is_correctly_rounded(kind):
         assert ed != 0 or en == 0  # 0 / 0 reads as 0
         want = 0.0 if en == 0 else _exact_round(en / ed)
         assert q[i] == want and str(q[i]) == str(want), (kind, i)
-        assert want == 0 or abs(want) >= 2.0**-1022  # subnormal quotients are not decided
         checked += 1
     assert checked > 0.3 * n
+
+
+def test_xd_quotient_in_the_subnormals():
+    # Quotients landing in the subnormals (ties included: odd multiples of 2^-1075) and
+    # below half the least subnormal: correctly rounded, with the quotient's sign on zero.
+    rng = np.random.default_rng(50)
+    n = 400
+    k = rng.integers(-(2**20), 2**20, n).astype(np.float64)  # multiples of 2^-1075 as k/2
+    e_num = rng.integers(-120, -80, n)
+    num = np.ldexp(k, e_num)
+    den = np.ldexp(rng.choice([1.0, 3.0, -5.0, 7.0], n), e_num + rng.integers(1030, 1070, n))
+    num[:40] = np.ldexp(rng.choice([-1.0, 1.0], 40), -1000)
+    den[:40] = 2.0**80  # 2^-1080: a signed zero
+    q, dec = fl.xd_quotient(fl.XD.of(num), fl.XD.of(den))
+    subnormal = 0
+    for i in np.flatnonzero(dec):
+        want = _exact_round(_q(num[i]) / _q(den[i]))
+        assert q[i] == want and str(q[i]) == str(want), (i, num[i], den[i])
+        subnormal += 0 < abs(want) < 2.0**-1022
+    assert dec.mean() > 0.9 and subnormal > 100
