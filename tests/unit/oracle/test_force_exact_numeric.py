@@ -4,11 +4,12 @@
 (faithful and corrected) decide most cases with :class:`harness.oracle.filters.XD`; each
 batch is checked twice, through the filters and inside :func:`harness.oracle.force_exact`,
 and the outcomes (verdict counts, every violation's index, the worst case and its score,
-every metric but the filters' own failure counts) must be identical. The batches: every
-default family and pbrt's own magnitude mix, both precisions, each also rounded to a
-lattice of quarters (ties, exact zeros, point intervals), scaled past the float range
-(infinite picks) and into the subnormals (:func:`oracle_cases.adversarial_variant`). The
-filters must also be doing the work: most cases of a plain batch never reach the exact tier.
+every metric but the filters' own failure counts) must be identical. The batches (80 cases,
+1000 in the ``slow`` run): every default family and pbrt's own magnitude mix, both
+precisions, each also rounded to a lattice of quarters (ties, exact zeros, point
+intervals), scaled past the float range (infinite picks) and into the subnormals
+(:func:`oracle_cases.adversarial_variant`). The filters must also be doing the work: most
+cases of a plain batch never reach the exact tier.
 """
 
 from __future__ import annotations
@@ -55,13 +56,11 @@ def every_failure(monkeypatch):
     monkeypatch.setattr(property_base, "MAX_FAILURES", 1 << 30)
 
 
-@pytest.mark.parametrize("prec", [FLOAT32, FLOAT64], ids=["float32", "float64"])
-@pytest.mark.parametrize("pid", _IDS)
-def test_numeric_filters_change_no_outcome(pid, prec, every_failure):
+def _compare(pid, prec, n, seed):
     prop = _REGISTRY[pid]
     for fam in prop.families:
         for params in _param_sets(prop, fam):
-            base = gen(fam, params, 21, 0, 150, prec)
+            base = gen(fam, params, seed, 0, n, prec)
             for kind in ("plain", "lattice", "huge", "tiny"):
                 batch = adversarial_variant(base, kind)
                 filtered, failed = _outcome(prop, batch)
@@ -77,3 +76,16 @@ def test_numeric_filters_change_no_outcome(pid, prec, every_failure):
                         params,
                         failed,
                     )
+
+
+@pytest.mark.parametrize("prec", [FLOAT32, FLOAT64], ids=["float32", "float64"])
+@pytest.mark.parametrize("pid", _IDS)
+def test_numeric_filters_change_no_outcome(pid, prec, every_failure):
+    _compare(pid, prec, 80, 21)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("prec", [FLOAT32, FLOAT64], ids=["float32", "float64"])
+@pytest.mark.parametrize("pid", _IDS)
+def test_numeric_filters_change_no_outcome_large(pid, prec, every_failure):
+    _compare(pid, prec, 1000, 22)
