@@ -59,8 +59,9 @@ __all__ = [
 
 
 def exact_positions(low: np.ndarray, high: np.ndarray, ex: np.ndarray) -> np.ndarray:
-    """(exact - low) / (high - low) as float64 (computed exactly, rounded once); NaN where an
-    endpoint is not finite, the interval is a point, or there is no exact value."""
+    """(exact - low) / (high - low) as float64 (computed exactly, rounded once; +-inf past
+    the float64 range, an exact value far outside a narrow interval); NaN where an endpoint
+    is not finite, the interval is a point, or there is no exact value."""
     out = np.full(low.shape, np.nan)
     with np.errstate(invalid="ignore"):
         keep = np.isfinite(low) & np.isfinite(high) & (low < high)
@@ -70,8 +71,16 @@ def exact_positions(low: np.ndarray, high: np.ndarray, ex: np.ndarray) -> np.nda
         a = [mpq(v) for v in low[idx].tolist()]
         b = [mpq(v) for v in high[idx].tolist()]
         x = ex[idx].tolist()
-        out[idx] = [float((xi - ai) / (bi - ai)) for xi, ai, bi in zip(x, a, b, strict=True)]
+        out[idx] = [_rounded((xi - ai) / (bi - ai)) for xi, ai, bi in zip(x, a, b, strict=True)]
     return out
+
+
+def _rounded(q: mpq) -> float:
+    """The float64 nearest to ``q``, +-inf past the float64 range."""
+    try:
+        return float(q)
+    except OverflowError:
+        return math.inf if q > 0 else -math.inf
 
 
 def _width_ulps(low: np.ndarray, high: np.ndarray) -> np.ndarray:
@@ -803,7 +812,8 @@ def _enclosure_scores(
     """Per case, the hunting score of ``interval.enclosure``: over the value operations, the
     signed distance of the exact result to the nearest bound in ulps of that bound, negative
     inside (-min(ex - low, high - ex) / ulp), positive outside (how far past the bound).
-    Computed exactly and rounded once; -inf where no operation has a finite interval. With
+    Computed exactly and rounded once (+-inf past the float64 range); -inf where no operation
+    has a finite interval. With
     ``rows``, only those cases are scored (NaN elsewhere): a batch scores its violations.
 
     Rounding is monotone, so the rounded maximum is the maximum of the two rounded
@@ -849,7 +859,7 @@ def _enclosure_scores(
         for i, x in zip(exact_rows.tolist(), xs.tolist(), strict=True):
             below = (mpq(lo[i]) - x) / mpq(ulo[i])  # > 0: the exact value is under low
             above = (x - mpq(hi[i])) / mpq(uhi[i])  # > 0: over high
-            s = float(max(below, above))
+            s = _rounded(max(below, above))
             score[i] = max(score[i], s)
     return score
 
