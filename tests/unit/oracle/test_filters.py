@@ -346,3 +346,51 @@ def test_xd_quotient_in_the_subnormals():
         assert q[i] == want and str(q[i]) == str(want), (i, num[i], den[i])
         subnormal += 0 < abs(want) < 2.0**-1022
     assert dec.mean() > 0.9 and subnormal > 100
+
+
+@pytest.mark.parametrize("kind", ["normal", "integers", "float32", "wide"])
+@pytest.mark.parametrize("n_terms", [2, 3, 4, 8])
+def test_exact_sum_bound_and_cancellation(kind, n_terms):
+    """exact_sum's DD lies within its bound of the exact sum, also where the terms cancel
+    to far below their magnitudes (products of a float near a / d with d, minus a), and its
+    sign is decided there."""
+    rng = np.random.default_rng([n_terms, ["normal", "integers", "float32", "wide"].index(kind)])
+    n = 300
+    terms = [_inputs(rng, n, kind) for _ in range(n_terms)]
+    if n_terms == 4:  # t d - a with t = fl(a / d): the leading products cancel
+        a, d = terms[0], np.where(terms[1] == 0, 1.0, terms[1])
+        p, q = fl.two_prod(a / d, d)
+        terms = [p, q, -a, np.zeros(n)]
+    with np.errstate(all="ignore"):
+        x = fl.exact_sum(*terms)
+    s, dec = x.sign()
+    for i in range(n):
+        exact = sum((_q(t[i]) for t in terms), mpq(0))
+        assert abs(_value(x, i) - exact) <= _err(x, i), i
+        if dec[i]:
+            assert s[i] == _sign(exact), i
+    if n_terms == 2:
+        assert x.err is None  # one two_sum: exact
+    if n_terms == 4 and kind == "normal":
+        assert dec.mean() > 0.9  # DD arithmetic would leave these undecided
+
+
+@pytest.mark.parametrize("kind", ["normal", "integers", "wide"])
+@pytest.mark.parametrize("keep", [1, 2, 3])
+def test_compress_bound(kind, keep):
+    """compress keeps ``keep`` terms within its bound of the exact sum, and with three
+    passes the bound is of order u^3 of the terms' magnitudes (what tri.t_bound's float64
+    filter needs after t cancels 52 bits)."""
+    rng = np.random.default_rng([keep, ["normal", "integers", "wide"].index(kind)])
+    n = 200
+    xs = [_inputs(rng, n, kind) for _ in range(4)]
+    ys = [_inputs(rng, n, kind) for _ in range(4)]
+    terms = fl.expansion_product(xs[:2], ys[:2]) + fl.expansion_product(xs[2:], ys[2:])
+    top, err = fl.compress(terms, keep)
+    assert len(top) == keep and err.dtype == np.float64
+    mag = sum(np.abs(t) for t in terms)
+    for i in range(n):
+        exact = sum((_q(t[i]) for t in terms), mpq(0))
+        assert abs(sum((_q(t[i]) for t in top), mpq(0)) - exact) <= _q(err[i]), i
+        if keep == 3 and mag[i] > 0:
+            assert err[i] <= 2.0**-140 * mag[i], i
