@@ -27,7 +27,6 @@ operands.
 from __future__ import annotations
 
 import math
-from fractions import Fraction
 
 import numpy as np
 
@@ -85,16 +84,28 @@ def round_rational(num: int, den: int, prec: Precision) -> float:
 
 
 def fma_exact_scalar(a: float, b: float, c: float, prec: Precision) -> float:
-    """fma of finite floats by exact rational arithmetic (IEEE signed-zero rules)."""
-    exact = Fraction(a) * Fraction(b) + Fraction(c)
-    if exact == 0:
+    """fma of finite floats by exact rational arithmetic (IEEE signed-zero rules).
+
+    Every finite float is ``n / 2^k`` (``float.as_integer_ratio``), so ``a*b + c`` is an
+    integer over the larger of the two power-of-two denominators, and :func:`round_rational`
+    (which needs no reduced fraction) rounds it once: the same value as with ``Fraction``,
+    without its gcd normalisations."""
+    na, da = float(a).as_integer_ratio()
+    nb, db = float(b).as_integer_ratio()
+    nc, dc = float(c).as_integer_ratio()
+    dp = da * db
+    if dp >= dc:
+        num, den = na * nb + nc * (dp // dc), dp
+    else:
+        num, den = na * nb * (dc // dp) + nc, dc
+    if num == 0:
         # IEEE 754 section 6.3: an exact zero sum is +0 in round-to-nearest unless both
         # addends are zeros of negative sign.
         product_negative = math.copysign(1.0, a) * math.copysign(1.0, b) < 0
         if (a == 0 or b == 0) and product_negative and c == 0 and math.copysign(1.0, c) < 0:
             return -0.0
         return 0.0
-    return round_rational(exact.numerator, exact.denominator, prec)
+    return round_rational(num, den, prec)
 
 
 # ----------------------------------------------------------------------------------------
@@ -183,13 +194,73 @@ def fma64(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     out = np.where(~finite_in, np.where(ab_finite, c, plain), out)
     slow = finite_in & ~safe & ~zero_product
     if np.any(slow):
-        idx = np.nonzero(slow)
+        idx = np.flatnonzero(slow)
+        r, done = _fma64_scaled(a[idx], b[idx], c[idx])
+        out[idx[done]] = r[done]
+        idx = idx[~done]
         vals = [
             fma_exact_scalar(float(x), float(y), float(w), FLOAT64)
             for x, y, w in zip(a[idx], b[idx], c[idx], strict=True)
         ]
         out[idx] = np.array(vals, dtype=np.float64)
     return out
+
+
+_STICKY = np.float64(2.0**-1000)
+
+
+def _fma64_scaled(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """fma of finite float64 with a nonzero product outside :func:`fma64`'s safe range,
+    computed on operands scaled by powers of two: ``(result, done)``, done False where the
+    result is subnormal (the rounding then depends on the unscaled exponent: those go to
+    :func:`fma_exact_scalar`).
+
+    With ``a = ma 2^ea``, ``b = mb 2^eb``, ``c = mc 2^ec`` (``frexp``, exact) and the
+    product's exponent ``E = ea + eb`` (``|ab| < 2^E``):
+
+    * ``E <= ec - 56``: ``|ab|`` is below a quarter of the gap between c and either
+      neighbour (at least ``2^(ec - 54)``, subnormal c included), so ``RN(ab + c) = c``;
+    * ``ec < E - 900`` (or c = 0): c lies below half the last bit of ``ma mb`` (a multiple
+      of 2^-106) scaled to ``2^(ec - E) < 2^-900``, so it acts only as a sticky bit and
+      ``sign(c) 2^-1000`` (or 0) rounds the same;
+    * otherwise both are scaled by ``2^-K``, ``K = max(E, ec)``: ``mb 2^(E - K)`` and
+      ``mc 2^(ec - K)`` are exact (exponents above -902), Dekker's product of ``ma`` by the
+      former is exact (exponent sum above -970), and every error term is a multiple of
+      2^-1010, representable.
+
+    The Boldo-Melquiond sum (as in :func:`fma64`) then gives ``z = RN(X 2^-K)`` for the
+    exact ``X = ab + c``, and ``z 2^K`` is ``RN(X)`` wherever it is a normal float64 (scaling
+    by a power of two commutes with rounding) and the IEEE overflow to infinity where
+    ``|z| 2^K >= 2^1024`` (the same test); below half the least subnormal it is a zero of
+    X's sign. ``z = 0`` only for ``X = 0`` (+0, as IEEE's round to nearest gives for a
+    nonzero product)."""
+    ma, ea = np.frexp(a)
+    mb, eb = np.frexp(b)
+    mc, ec = np.frexp(c)
+    ea, eb, ec = (e.astype(np.int64) for e in (ea, eb, ec))
+    e_prod = ea + eb
+    c_zero = c == 0
+    negligible = ~c_zero & (e_prod <= ec - 56)
+    sticky = c_zero | (ec < e_prod - 900)
+    k = np.where(sticky, e_prod, np.maximum(e_prod, ec))
+    b2 = np.ldexp(mb, np.clip(e_prod - k, -900, 0))
+    c2 = np.where(
+        c_zero,
+        0.0,
+        np.where(sticky, np.copysign(_STICKY, c), np.ldexp(mc, np.clip(ec - k, -902, 0))),
+    )
+    uh, ul = two_prod_dekker(ma, b2)
+    th, tl = two_sum(c2, uh)
+    vs, ve = two_sum(tl, ul)
+    z = th + round_to_odd_sum(vs, ve, FLOAT64.uint)
+    r = np.ldexp(z, np.clip(k, -2200, 2200))
+    # |X| < 2^(e_z + k) (1 + 2^-52) <= 2^-1075 rounds to a zero of X's sign (ties to even)
+    _, e_z = np.frexp(z)
+    vanishes = (z != 0) & (e_z.astype(np.int64) + k <= -1076)
+    r = np.where(vanishes, np.copysign(0.0, z), r)
+    r = np.where(negligible, c, r)
+    done = negligible | vanishes | (z == 0) | (np.abs(r) >= 2.0**-1022)
+    return r, done
 
 
 def fma(a: np.ndarray, b: np.ndarray, c: np.ndarray, prec: Precision) -> np.ndarray:

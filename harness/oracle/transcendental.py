@@ -338,8 +338,9 @@ def enclosed_filtered(fn: str, low, high, res_low, res_high) -> tuple[np.ndarray
         extremes.append((inside, float(value)))
     for inside, v in extremes:
         settle(inside & ~(_float_le_value(rl, v) & _float_le_value(-rh, -v)), False)
+    bounds: dict = {}  # acos: the bounds' own certified values, shared by both endpoints
     for p in (lo, hi):
-        signs = _signs_at(fn, p, rl, rh)
+        signs = _signs_at(fn, p, rl, rh, bounds)
         for bound, want, (s, d) in zip((rl, rh), (1, -1), signs, strict=True):
             inf = np.isinf(bound)
             settle(inf & ((bound < 0) != (want == 1)), False)
@@ -350,8 +351,10 @@ def enclosed_filtered(fn: str, low, high, res_low, res_high) -> tuple[np.ndarray
     return enclosed, decided
 
 
-def _signs_at(fn: str, p: np.ndarray, rl: np.ndarray, rh: np.ndarray):
-    """[(sign(f(p) - rl), decided), (sign(f(p) - rh), decided)] (infinite bounds: unused)."""
+def _signs_at(fn: str, p: np.ndarray, rl: np.ndarray, rh: np.ndarray, bounds: dict):
+    """[(sign(f(p) - rl), decided), (sign(f(p) - rh), decided)] (infinite bounds: unused).
+    ``bounds`` holds what acos computes of rl and rh alone, for the next p on the same
+    bounds."""
     fin_l = np.where(np.isfinite(rl), rl, 0.0)
     fin_h = np.where(np.isfinite(rh), rh, 0.0)
     if fn in ("sin", "cos"):
@@ -363,14 +366,21 @@ def _signs_at(fn: str, p: np.ndarray, rl: np.ndarray, rh: np.ndarray):
         for b in (fin_l, fin_h):
             s, d = (f - b).sign()
             s = np.where(exact_zero, np.sign(special - b), s).astype(np.int8)
-            out.append((s, (d & valid) | exact_zero))
+            d = (d & valid) | exact_zero
+            rows = np.flatnonzero(~d)
+            if rows.size:
+                s_small, d_small = _taylor_signs(fn, p[rows], b[rows])
+                s[rows] = np.where(d_small, s_small, s[rows])
+                d[rows] = d_small
+            out.append((s, d))
         return out
     out = []
-    for b in (fin_l, fin_h):
+    for key, b in (("low", fin_l), ("high", fin_h)):
         # acos(p) - b: b <= 0 and p = 1 -> sign(-b) (acos 1 = 0); b < 0 -> +1; b = 0 -> +1
         # unless p = 1; b >= pi -> -1 (acos <= pi, and b != pi); else sign(cos b - p).
-        s_pi, d_pi = _pi_multiple_sign(1.0, b)
-        _, cos_b, valid = sin_cos_dd(b)
+        if key not in bounds:
+            bounds[key] = (*_pi_multiple_sign(1.0, b), *sin_cos_dd(b)[1:])
+        s_pi, d_pi, cos_b, valid = bounds[key]
         s_cos, d_cos = (cos_b - p).sign()
         at_one = p == 1.0
         s = np.where(
@@ -381,3 +391,31 @@ def _signs_at(fn: str, p: np.ndarray, rl: np.ndarray, rh: np.ndarray):
         d = at_one | (b <= 0) | (d_pi & ((s_pi > 0) | (d_cos & valid)))
         out.append((s, d))
     return out
+
+
+def _taylor_signs(fn: str, p: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(sign of f(p) - b, decided) for f in sin, cos and nonzero float64 ``p`` from the
+    Taylor brackets ``x - x^3/6 < sin x < x`` and ``1 - x^2/2 < cos x < 1`` for x > 0 (sin
+    is odd, cos even): integrating ``sin t < t`` (t > 0) from 0 to x gives
+    ``1 - cos x < x^2/2``, and integrating that gives ``x - sin x < x^3/6``.
+
+    They decide where the double-double filter cannot: tiny and subnormal arguments,
+    where f(p) lies within far less than 2^-106 of p or of 1. sin: ``b' >= x`` gives -1
+    and ``6 (x - b') >= x^3`` gives +1 (x = |p|, b' = b sign(p), the sign then times
+    sign(p)); cos: ``b >= 1`` gives -1 and ``2 (1 - b) >= x^2`` gives +1. The polynomial
+    signs are :class:`~harness.oracle.filters.XD` signs (a proven bound); the rest stays
+    undecided."""
+    x = np.abs(p)
+    if fn == "sin":
+        sg = np.where(p < 0, -1.0, 1.0)
+        bb = b * sg  # exact: a sign change
+        s_lo, d_lo = ((fl.XD.of(x) - bb) * 6.0 - fl.XD.of(x) * x * x).sign()
+        below = bb >= x  # sin x < x <= b'
+        above = d_lo & (s_lo >= 0)  # b' <= x - x^3/6 < sin x
+        s = np.where(below, -1, np.where(above, 1, 0)) * sg
+    else:
+        s_lo, d_lo = ((1.0 - fl.XD.of(b)).ldexp(1) - fl.XD.of(x) * x).sign()
+        below = b >= 1.0  # cos x < 1 <= b
+        above = d_lo & (s_lo >= 0)  # b <= 1 - x^2/2 < cos x
+        s = np.where(below, -1, np.where(above, 1, 0))
+    return s.astype(np.int8), (below | above) & (p != 0)
