@@ -827,7 +827,7 @@ class XD:
         self.exp = exp
 
     @staticmethod
-    def of(x: XD | np.ndarray) -> XD:
+    def of(x: XD | np.ndarray | float) -> XD:
         """``x`` (finite float64 values) as an exact XD."""
         if isinstance(x, XD):
             return x
@@ -854,10 +854,13 @@ class XD:
             lo, lost_lo = _scaled(m.lo, f)
             err, lost_err = _scaled(m.err, f)
         else:  # a cancellation of more than 2^-1022: rare enough for ldexp
-            lo = None if m.lo is None else np.ldexp(m.lo, -k)
-            err = None if m.err is None else np.ldexp(m.err, -k)
-            lost_lo = None if m.lo is None else (np.abs(lo) < 2.0**-1022) & (m.lo != 0)
-            lost_err = None if m.err is None else (np.abs(err) < 2.0**-1022) & (m.err != 0)
+            lo = lost_lo = err = lost_err = None
+            if m.lo is not None:
+                lo = np.ldexp(m.lo, -k)
+                lost_lo = (np.abs(lo) < 2.0**-1022) & (m.lo != 0)
+            if m.err is not None:
+                err = np.ldexp(m.err, -k)
+                lost_err = (np.abs(err) < 2.0**-1022) & (m.err != 0)
         return XD(DD(hi, lo, _with_floor(err, lost_lo, lost_err)), exp + k)
 
     def __neg__(self) -> XD:
@@ -898,7 +901,7 @@ class XD:
     def __sub__(self, other: XD | np.ndarray) -> XD:
         return self + (-XD.of(other))
 
-    def __rsub__(self, other: XD | np.ndarray) -> XD:
+    def __rsub__(self, other: XD | np.ndarray | float) -> XD:
         return XD.of(other) + (-self)
 
     def __mul__(self, other: XD | np.ndarray) -> XD:

@@ -86,7 +86,7 @@ def address(arr: np.ndarray) -> int:
     views) are read through ``__array_interface__``.
     """
     try:
-        return ctypes.addressof(_NO_BYTES.from_buffer(arr))
+        return ctypes.addressof(_NO_BYTES.from_buffer(arr))  # type: ignore[arg-type]
     except (TypeError, ValueError, BufferError):
         return int(arr.__array_interface__["data"][0])
 
@@ -131,7 +131,7 @@ class AllocatorState:
 
 def snapshot(arena: MemoryArena | ScratchBuffer, *, books: bool = True) -> AllocatorState:
     """The state of ``arena`` now: its live blocks, its scalars and (``books``) every block."""
-    blocks = ()
+    blocks: tuple[tuple[int, int, int, int], ...] = ()
     if books:
         blocks = tuple(
             (b.address, b.size, int(b.data.nbytes), address(b.data)) for b in arena.blocks()

@@ -338,7 +338,7 @@ def enclosed_filtered(fn: str, low, high, res_low, res_high) -> tuple[np.ndarray
         extremes.append((inside, float(value)))
     for inside, v in extremes:
         settle(inside & ~(_float_le_value(rl, v) & _float_le_value(-rh, -v)), False)
-    bounds: dict = {}  # acos: the bounds' own certified values, shared by both endpoints
+    bounds: dict[Any, Any] = {}  # acos: the bounds' own certified values, shared by both endpoints
     for p in (lo, hi):
         signs = _signs_at(fn, p, rl, rh, bounds)
         for bound, want, (s, d) in zip((rl, rh), (1, -1), signs, strict=True):
@@ -351,7 +351,7 @@ def enclosed_filtered(fn: str, low, high, res_low, res_high) -> tuple[np.ndarray
     return enclosed, decided
 
 
-def _signs_at(fn: str, p: np.ndarray, rl: np.ndarray, rh: np.ndarray, bounds: dict):
+def _signs_at(fn: str, p: np.ndarray, rl: np.ndarray, rh: np.ndarray, bounds: dict[Any, Any]):
     """[(sign(f(p) - rl), decided), (sign(f(p) - rh), decided)] (infinite bounds: unused).
     ``bounds`` holds what acos computes of rl and rh alone, for the next p on the same
     bounds."""
