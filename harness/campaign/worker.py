@@ -34,6 +34,7 @@ import json
 import os
 import stat
 import sys
+import threading
 import time
 import traceback
 from collections.abc import Callable, Iterator
@@ -89,17 +90,23 @@ class _Guard:
             end_own_group()
 
 
+#: The watchdog thread and the job's own end both cap the file: one at a time, or both would
+#: see it over the cap, both truncate and both append the mark, leaving it over the cap.
+_CAP_LOCK = threading.Lock()
+
+
 def cap_output(fd: int = 1, cap: int = OUTPUT_CAP) -> None:
     """Cut the output file on ``fd`` back to ``cap`` bytes (keeping the first ones) and
     mark the cut; the file is in append mode, so later writes follow the mark."""
-    try:
-        st = os.fstat(fd)
-        if not stat.S_ISREG(st.st_mode) or st.st_size <= cap:
-            return
-        os.ftruncate(fd, cap - len(_DISCARDED))
-        os.write(fd, _DISCARDED)
-    except OSError:
-        pass  # the target closed or replaced its stdout: nothing of ours to cap
+    with _CAP_LOCK:
+        try:
+            st = os.fstat(fd)
+            if not stat.S_ISREG(st.st_mode) or st.st_size <= cap:
+                return
+            os.ftruncate(fd, cap - len(_DISCARDED))
+            os.write(fd, _DISCARDED)
+        except OSError:
+            pass  # the target closed or replaced its stdout: nothing of ours to cap
 
 
 def _reset_output() -> None:

@@ -12,13 +12,14 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
 
-from harness.campaign import CampaignSpec, ResultsStore, run_campaign
+from harness.campaign import CampaignSpec, ResultsStore, run_campaign, worker
 from harness.campaign import spec as spec_module
 from harness.campaign.throughput import measure
 from harness.campaign.worker import OUTPUT_CAP
@@ -244,6 +245,40 @@ def test_target_output_goes_to_capped_files_and_changes_no_verdict(tmp_path):
     assert logs
     assert all(p.stat().st_size <= OUTPUT_CAP for p in logs)
     assert any("prints_a_lot: ray" in p.read_text(errors="replace") for p in logs)
+
+
+def test_the_watchdog_and_the_job_end_capping_at_once_leave_the_file_at_the_cap(
+    tmp_path, monkeypatch
+):
+    # Both saw the file over the cap, both cut it, then both appended the mark: the log
+    # ended a mark over the cap (seen once under load). Slowed calls make the overlap certain.
+    real_truncate, real_write = os.ftruncate, os.write
+
+    def slow_truncate(fd, length):
+        time.sleep(0.05)
+        real_truncate(fd, length)
+
+    def slow_write(fd, data):
+        time.sleep(0.1)
+        return real_write(fd, data)
+
+    path = tmp_path / "worker-0.out"
+    with open(path, "ab") as f:
+        f.write(b"x" * 5000)
+        f.flush()
+        capping = [
+            threading.Thread(target=worker.cap_output, args=(f.fileno(), 1000)) for _ in range(2)
+        ]
+        monkeypatch.setattr(worker.os, "ftruncate", slow_truncate)
+        monkeypatch.setattr(worker.os, "write", slow_write)
+        try:
+            for t in capping:
+                t.start()
+            for t in capping:
+                t.join()
+        finally:
+            monkeypatch.undo()
+    assert path.stat().st_size == 1000
 
 
 def test_the_throughput_measurement_keeps_the_runs_limits(tmp_path):
