@@ -1,6 +1,6 @@
 """Reproducer for the ``warp`` target (``wp.mesh_query_ray`` in a kernel; the calls of
-:mod:`harness.targets.warp`, whose closest-hit kernel the script holds as the adapter
-defines it, :func:`harness.targets.warp.kernel_source`)."""
+:mod:`harness.targets.warp`, whose closest-hit and any-hit kernels the script holds as the
+adapter defines them, :func:`harness.targets.warp.kernel_source`)."""
 
 from __future__ import annotations
 
@@ -48,17 +48,7 @@ VERSION = wp.config.version
 _OCCLUDED = """\
 
 
-@wp.kernel
-def anyhit(
-    mesh: wp.uint64,
-    origins: wp.array(dtype=wp.vec3),
-    directions: wp.array(dtype=wp.vec3),
-    max_t: wp.array(dtype=wp.float32),
-    hit_out: wp.array(dtype=wp.int32),
-):
-    i = wp.tid()
-    hit_out[i] = wp.where(wp.mesh_query_ray_anyhit(mesh, origins[i], directions[i], max_t[i]), 1, 0)
-
+{kernel}
 
 hit_out = wp.empty(len(OCC_O), dtype=wp.int32, device=DEVICE)
 wp.launch(
@@ -92,5 +82,5 @@ def writer(base: str, device: str = "cpu") -> Writer:
             "A miss (q.result false) is written as face -1, t = inf by the kernel.",
             "Occlusion: wp.mesh_query_ray_anyhit with the same max_t.",
         ),
-        occluded_code=_OCCLUDED,
+        occluded_code=_OCCLUDED.format(kernel=kernel_source("anyhit")),
     )
