@@ -58,7 +58,9 @@ from harness.targets.contract import contract_of
 from robustray.errors import InvalidArgument
 from robustray.precision import FLOAT32
 
-from .base import MEASURE, BatchOutcome, Metric, Property, Unanswered, first_signature
+from .base import MEASURE, Property
+from .metric import Metric
+from .outcome import BatchOutcome, Unanswered, first_signature
 from .scenes import Answer, Flat, SceneRunner, face_oracle
 from .tolerances import Tolerances, conditioning
 

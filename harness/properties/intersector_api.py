@@ -12,12 +12,13 @@ import numpy as np
 
 from robustray.errors import InvalidArgument
 
-from .base import failed_labels, register
+from .base import register
 from .intersector import (
     IntersectorEvaluation,
     IntersectorProperty,
     answer_detail,
 )
+from .outcome import failed_labels
 from .scenes import Answer, Flat, SceneRunner
 
 __all__ = ["Deterministic", "OccludedConsistent", "SelfHitRate"]

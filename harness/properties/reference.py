@@ -4,7 +4,7 @@ A reference property checks robustray's own routines (so it applies only to the 
 target) and decides its claim exactly (:mod:`harness.oracle`). It computes an
 :class:`Evaluation` of a batch (per-case verdicts, metrics, and the values that
 :meth:`~harness.properties.base.Property.describe_case` shows), and the base turns it into a
-:class:`~harness.properties.base.BatchOutcome`. The catalogue modules
+:class:`~harness.properties.outcome.BatchOutcome`. The catalogue modules
 (:mod:`.reference_numeric`, :mod:`.reference_shapes`, :mod:`.reference_sphere`,
 :mod:`.reference_transform`, :mod:`.reference_memory`) define the properties and register them with
 :func:`register_reference`.
@@ -36,7 +36,9 @@ from harness.oracle import collect_results, filter_failed
 from harness.oracle.exact import mpq_array
 from harness.targets import TargetInfo
 
-from .base import MEASURE, BatchOutcome, Metric, Property, first_signature, register
+from .base import MEASURE, Property, register
+from .metric import Metric
+from .outcome import BatchOutcome, first_signature
 
 __all__ = [
     "DETAIL",

@@ -29,7 +29,7 @@ import robustray.memory as rmem
 from harness.families.extra import KIND_INT, KIND_RAW, KIND_STRUCT, KIND_WORKING, structured_dtype
 from harness.oracle.filters import exact_forced
 
-from .base import Metric
+from .metric import Metric
 from .reference import Evaluation, ReferenceProperty, register_reference
 
 __all__ = [

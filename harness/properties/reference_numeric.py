@@ -35,7 +35,9 @@ from harness.oracle import compare_root, contains, transcendental_enclosed
 from harness.oracle import filters as fl
 from harness.oracle.transcendental import enclosed_filtered
 
-from .base import MEASURE, Metric, failed_labels
+from .base import MEASURE
+from .metric import Metric
+from .outcome import failed_labels
 from .reference import (
     DETAIL,
     Evaluation,

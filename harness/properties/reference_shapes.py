@@ -37,7 +37,8 @@ from harness.oracle.exact import scaled_ints, scaled_ints_and_scale
 from harness.oracle.predicates import edge_signs, offset_side
 from harness.oracle.triangle import VERTEX, exact_core_ints, plane_crossing_dd
 
-from .base import Metric, failed_labels
+from .metric import Metric
+from .outcome import failed_labels
 from .reference import (
     DETAIL,
     Evaluation,

@@ -37,7 +37,8 @@ from harness.oracle.sphere import exact_sphere_row, root_estimate_exact_disc
 from robustray.floats import ulp_distance
 from robustray.transform import Transform
 
-from .base import Metric, failed_labels
+from .metric import Metric
+from .outcome import failed_labels
 from .reference import DETAIL, Evaluation, ReferenceProperty, int_ratio, register_reference
 
 __all__ = ["SpherePError", "SphereTBound", "sphere_hits"]

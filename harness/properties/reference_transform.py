@@ -25,7 +25,8 @@ import numpy as np
 import robustray.transform as rtf
 from harness.oracle import filters as fl
 
-from .base import Metric, failed_labels
+from .metric import Metric
+from .outcome import failed_labels
 from .reference import Evaluation, ReferenceProperty, exact_or_none, register_reference
 
 __all__ = ["TransformPointError"]

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-import harness.properties.base as property_base
+import harness.properties.outcome as property_outcome
 from harness.families import gen
 from harness.oracle import force_exact
 from harness.properties import load_catalogue
@@ -49,7 +49,7 @@ def _run(prop, batch, target):
 
 @pytest.fixture
 def every_failure(monkeypatch):
-    monkeypatch.setattr(property_base, "MAX_FAILURES", 1 << 30)
+    monkeypatch.setattr(property_outcome, "MAX_FAILURES", 1 << 30)
 
 
 @pytest.mark.parametrize(

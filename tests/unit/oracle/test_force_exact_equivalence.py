@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 from oracle_cases import adversarial_variant
 
-import harness.properties.base as property_base
+import harness.properties.outcome as property_outcome
 from harness.families import gen
 from harness.oracle import force_exact
 from harness.properties import load_catalogue
@@ -67,7 +67,7 @@ def _compare(pid: str, n: int, seed: int) -> None:
 @pytest.fixture
 def every_failure(monkeypatch):
     """Outcomes list every violating case, not only the first ``MAX_FAILURES``."""
-    monkeypatch.setattr(property_base, "MAX_FAILURES", 1 << 30)
+    monkeypatch.setattr(property_outcome, "MAX_FAILURES", 1 << 30)
 
 
 @pytest.mark.parametrize("pid", _IDS)
@@ -84,7 +84,7 @@ def test_filters_change_no_outcome_large(pid, every_failure):
 def test_every_failure_is_listed(every_failure):
     """The fixture the comparisons rely on: more than ``MAX_FAILURES`` indices survive."""
     n = 40  # above the cut of a campaign's outcomes (16)
-    out = property_base.BatchOutcome.from_mask(np.ones(n, dtype=bool))
+    out = property_outcome.BatchOutcome.from_mask(np.ones(n, dtype=bool))
     assert out.failures == list(range(n))
 
 

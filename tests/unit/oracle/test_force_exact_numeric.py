@@ -17,7 +17,7 @@ from __future__ import annotations
 import pytest
 from oracle_cases import adversarial_variant
 
-import harness.properties.base as property_base
+import harness.properties.outcome as property_outcome
 from harness.families import gen
 from harness.oracle import force_exact
 from harness.properties import load_catalogue
@@ -53,7 +53,7 @@ def _param_sets(prop, fam):
 
 @pytest.fixture
 def every_failure(monkeypatch):
-    monkeypatch.setattr(property_base, "MAX_FAILURES", 1 << 30)
+    monkeypatch.setattr(property_outcome, "MAX_FAILURES", 1 << 30)
 
 
 def _compare(pid, prec, n, seed):

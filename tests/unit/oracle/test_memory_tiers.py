@@ -21,7 +21,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-import harness.properties.base as property_base
+import harness.properties.outcome as property_outcome
 import robustray.memory as rm
 from harness.families import gen
 from harness.oracle import force_exact
@@ -71,7 +71,7 @@ def _result(prop, batch):
     """The outcome (filter failures left out), the violation kinds and the verdicts; and the
     number of cases the filter did not clear."""
     ev = prop.evaluate(batch)
-    out = property_base.BatchOutcome.from_mask(ev.violated, ev.undecided, ev.metrics).to_json()
+    out = property_outcome.BatchOutcome.from_mask(ev.violated, ev.undecided, ev.metrics).to_json()
     out["metrics"] = {
         k: v for k, v in out["metrics"].items() if not k.startswith("oracle.filter_failed")
     }
@@ -109,7 +109,7 @@ def _same_both_ways(prop, batch):
 
 @pytest.fixture
 def every_failure(monkeypatch):
-    monkeypatch.setattr(property_base, "MAX_FAILURES", 1 << 30)
+    monkeypatch.setattr(property_outcome, "MAX_FAILURES", 1 << 30)
 
 
 _ARENA_KINDS = ("zeros", "block_ties", "past_block", "reset_every", "align_max")

@@ -19,7 +19,7 @@ import pytest
 from gmpy2 import mpq
 from oracle_cases import adversarial_variant
 
-import harness.properties.base as property_base
+import harness.properties.outcome as property_outcome
 from harness.families import gen
 from harness.oracle import compare_root, force_exact, root_position
 from harness.oracle import filters as fl
@@ -163,7 +163,7 @@ def _outcome(prop, batch):
 
 @pytest.mark.parametrize("pid", ["sphere.t_bound", "sphere.p_error", "transform.point_error"])
 def test_filtered_properties_change_no_outcome(pid, monkeypatch):
-    monkeypatch.setattr(property_base, "MAX_FAILURES", 1 << 30)
+    monkeypatch.setattr(property_outcome, "MAX_FAILURES", 1 << 30)
     prop = _REGISTRY[pid]
     for pname in prop.precisions:
         for fam in prop.families:

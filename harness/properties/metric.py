@@ -1,0 +1,270 @@
+"""Mergeable statistics of one measured quantity: :class:`Metric`.
+
+A property's check measures quantities per case (an error over its bound, a depth in ulps) and
+reports each as a :class:`Metric`: a count, an exact sum, the extremes with the case holding
+the largest, and a log2 histogram split by sign (docs/design.md section 5). Metrics of the
+batches of a task are merged by the campaign runner; merging must not depend on the order
+batches finish in, so that results do not depend on the number of workers. The sum is therefore
+kept *exactly* (an integer multiple of 2^-1126, the smallest power of two below every float64
+subnormal times 2^-53) instead of a rounded float, and the worst case is chosen by value with
+ties broken by the case reference.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from fractions import Fraction
+from typing import Any
+
+import numpy as np
+
+from robustray.errors import InvalidArgument, describe
+
+__all__ = ["Metric", "json_float"]
+
+# Every finite float64 is an integer times 2^-1074; frexp's mantissa scaled by 2^53 is an
+# integer, so value = m53 * 2^(e - 53) with e - 53 >= -1126. Sums are integers in that unit.
+_SUM_SHIFT = 1126
+# int64 partial sums of the 27 high and 26-bit low halves of m53 cannot overflow before
+# 2^36 values per exponent; add() splits larger inputs into chunks below that.
+_LOW_BITS = 27
+_CHUNK = 1 << 30
+
+
+def _exact_sum_units(x: np.ndarray) -> int:
+    """The exact sum of the finite float64 values ``x`` in units of 2^-1126."""
+    total = 0
+    for start in range(0, x.size, _CHUNK):
+        part = x[start : start + _CHUNK]
+        m, e = np.frexp(part)
+        m53 = (m * float(1 << 53)).astype(np.int64)  # exact: m has 53 significant bits
+        hi = m53 >> _LOW_BITS  # floor shift: m53 == hi * 2^27 + lo for either sign
+        lo = m53 & ((1 << _LOW_BITS) - 1)
+        # Group by exponent: the distinct exponents are few, the values many.
+        exps, inverse = np.unique(e, return_inverse=True)
+        hi_sums = np.zeros(exps.size, dtype=np.int64)
+        lo_sums = np.zeros(exps.size, dtype=np.int64)
+        np.add.at(hi_sums, inverse, hi)
+        np.add.at(lo_sums, inverse, lo)
+        for k, ex in enumerate(exps.tolist()):
+            units = (int(hi_sums[k]) << _LOW_BITS) + int(lo_sums[k])
+            total += units << (ex - 53 + _SUM_SHIFT)
+    return total
+
+
+@dataclass
+class Metric:
+    """Mergeable statistics of one measured quantity (e.g. actual error / claimed bound).
+
+    Attributes
+    ----------
+    count : int
+        Number of values added, NaN and infinities included.
+    sum_units : int
+        Exact sum of the finite values, in units of 2^-1126 (see :attr:`sum`).
+    min, max : float or None
+        Extremes over the non-NaN values (infinities included); None when there are none.
+    worst : str or None
+        Reference of the case holding :attr:`max`: the in-batch flat index as a string when
+        built by :meth:`of`, prefixed by the batch key once the runner records it. Ties go to
+        the smallest reference, so the choice does not depend on merge order.
+    pos, neg : dict[int, int]
+        Fixed log2 histogram: bin ``k`` counts values with ``2^k <= |x| < 2^(k+1)``
+        (``k = floor(log2 |x|)``, -1074 <= k <= 1023 in float64), split by sign.
+    zero, nan, pos_inf, neg_inf : int
+        Counts of the special values.
+    """
+
+    count: int = 0
+    sum_units: int = 0
+    min: float | None = None
+    max: float | None = None
+    worst: str | None = None
+    pos: dict[int, int] = field(default_factory=dict)
+    neg: dict[int, int] = field(default_factory=dict)
+    zero: int = 0
+    nan: int = 0
+    pos_inf: int = 0
+    neg_inf: int = 0
+
+    @classmethod
+    def of(cls, values: object) -> Metric:
+        """A metric over ``values`` (any float array, converted exactly to float64)."""
+        m = cls()
+        m.add(values)
+        return m
+
+    def add(self, values: object) -> None:
+        """Add ``values``; the worst case is recorded as its flat index in ``values``."""
+        arr = np.asarray(values)
+        if arr.dtype.kind not in "fiub":
+            raise InvalidArgument(
+                f"values={describe(values)} must be a numeric array; a Metric summarises numbers"
+            )
+        x = arr.astype(np.float64).ravel()  # exact for float32 and for integers below 2^53
+        self.count += int(x.size)
+        if x.size == 0:
+            return
+        isnan = np.isnan(x)
+        self.nan += int(isnan.sum())
+        self.pos_inf += int(np.isposinf(x).sum())
+        self.neg_inf += int(np.isneginf(x).sum())
+        finite = x[np.isfinite(x)]
+        self.zero += int((finite == 0).sum())
+        self.sum_units += _exact_sum_units(finite)
+        nz = finite[finite != 0]
+        if nz.size:
+            _, e = np.frexp(nz)
+            bins = e - 1
+            for target, sel in ((self.pos, nz > 0), (self.neg, nz < 0)):
+                ks, counts = np.unique(bins[sel], return_counts=True)
+                for k, c in zip(ks.tolist(), counts.tolist(), strict=True):
+                    target[k] = target.get(k, 0) + c
+        if not isnan.all():
+            masked = np.where(isnan, np.inf, x)
+            lo = float(masked.min())
+            masked = np.where(isnan, -np.inf, x)
+            i = int(np.argmax(masked))  # first index of the maximum
+            self._merge_extremes(lo, float(x[i]), str(i))
+
+    def _merge_extremes(self, lo: float, hi: float, ref: str | None) -> None:
+        if self.min is None or lo < self.min:
+            self.min = lo
+        if self.max is None or hi > self.max:
+            self.max, self.worst = hi, ref
+        elif hi == self.max and ref is not None and (self.worst is None or ref < self.worst):
+            self.worst = ref
+
+    def merge(self, other: Metric) -> Metric:
+        """A new metric holding both; associative and commutative."""
+        out = Metric(
+            count=self.count + other.count,
+            sum_units=self.sum_units + other.sum_units,
+            min=self.min,
+            max=self.max,
+            worst=self.worst,
+            pos=dict(self.pos),
+            neg=dict(self.neg),
+            zero=self.zero + other.zero,
+            nan=self.nan + other.nan,
+            pos_inf=self.pos_inf + other.pos_inf,
+            neg_inf=self.neg_inf + other.neg_inf,
+        )
+        for target, src in ((out.pos, other.pos), (out.neg, other.neg)):
+            for k, c in src.items():
+                target[k] = target.get(k, 0) + c
+        if other.min is not None and other.max is not None:  # both set by the first value
+            out._merge_extremes(other.min, other.max, other.worst)
+        return out
+
+    def relabel(self, prefix: str) -> Metric:
+        """A copy whose worst-case reference is ``prefix:<reference>``."""
+        out = self.merge(Metric())
+        if out.worst is not None:
+            out.worst = f"{prefix}:{out.worst}"
+        return out
+
+    def remap(self, indices: list[int]) -> Metric:
+        """This metric of ``batch.take(indices)`` expressed in the full batch: its worst-case
+        reference, an index of the part, becomes the index in the full batch."""
+        if self.worst is None or not self.worst.isdigit():
+            return self
+        out = self.merge(Metric())
+        out.worst = str(indices[int(self.worst)])
+        return out
+
+    @property
+    def sum(self) -> Fraction:
+        """The exact sum of the finite values."""
+        return Fraction(self.sum_units, 1 << _SUM_SHIFT)
+
+    @property
+    def finite_count(self) -> int:
+        """How many measured values were finite."""
+        return self.count - self.nan - self.pos_inf - self.neg_inf
+
+    @property
+    def mean(self) -> float | None:
+        """Mean of the finite values, correctly rounded; None when there are none."""
+        n = self.finite_count
+        return float(self.sum / n) if n else None
+
+    def to_json(self) -> dict[str, Any]:
+        """JSON-safe form; floats are exact (``float.hex()``) with the decimal beside them."""
+        return {
+            "count": self.count,
+            "sum": _fraction_float(self.sum),
+            "sum_exact": _units_to_hex(self.sum_units),
+            "mean": self.mean,
+            "min": json_float(self.min),
+            "max": json_float(self.max),
+            "min_hex": None if self.min is None else float.hex(self.min),
+            "max_hex": None if self.max is None else float.hex(self.max),
+            "worst": self.worst,
+            "histogram": {
+                "log2_bins_pos": {str(k): v for k, v in sorted(self.pos.items())},
+                "log2_bins_neg": {str(k): v for k, v in sorted(self.neg.items())},
+                "zero": self.zero,
+                "nan": self.nan,
+                "pos_inf": self.pos_inf,
+                "neg_inf": self.neg_inf,
+            },
+        }
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> Metric:
+        """The metric :meth:`to_json` wrote (exact: sums and bounds travel as hex)."""
+        h = data["histogram"]
+        return cls(
+            count=int(data["count"]),
+            sum_units=_hex_to_units(data["sum_exact"]),
+            min=None if data["min_hex"] is None else float.fromhex(data["min_hex"]),
+            max=None if data["max_hex"] is None else float.fromhex(data["max_hex"]),
+            worst=data["worst"],
+            pos={int(k): int(v) for k, v in h["log2_bins_pos"].items()},
+            neg={int(k): int(v) for k, v in h["log2_bins_neg"].items()},
+            zero=int(h["zero"]),
+            nan=int(h["nan"]),
+            pos_inf=int(h["pos_inf"]),
+            neg_inf=int(h["neg_inf"]),
+        )
+
+
+def _units_to_hex(units: int) -> str:
+    """An exact sum in units of 2^-1126 as ``[-]0x<odd hex integer>p<binary exponent>``."""
+    if units == 0:
+        return "0x0p+0"
+    sign = "-" if units < 0 else ""
+    mag = abs(units)
+    tz = (mag & -mag).bit_length() - 1
+    return f"{sign}{hex(mag >> tz)}p{tz - _SUM_SHIFT:+d}"
+
+
+def _hex_to_units(text: str) -> int:
+    """Inverse of :func:`_units_to_hex`."""
+    body, _, exp = text.lstrip("-").partition("p")
+    try:
+        mag, shift = int(body, 16), int(exp) + _SUM_SHIFT
+    except ValueError:
+        raise InvalidArgument(f"sum_exact={text!r} must look like '0x3p-1'") from None
+    if shift < 0:
+        raise InvalidArgument(f"sum_exact={text!r} is finer than 2^-{_SUM_SHIFT}: not a float sum")
+    units = mag << shift
+    return -units if text.startswith("-") else units
+
+
+def _fraction_float(q: Fraction) -> float | str:
+    """``q`` rounded to a float; a sum beyond the float range is written "inf" / "-inf"."""
+    try:
+        return float(q)
+    except OverflowError:
+        return "inf" if q > 0 else "-inf"
+
+
+def json_float(x: float | None) -> float | str | None:
+    """JSON has no infinities: write them as the strings "inf" / "-inf"."""
+    if x is None or math.isfinite(x):
+        return x
+    return "inf" if x > 0 else "-inf"
