@@ -37,6 +37,7 @@ __all__ = [
 #: The modules that register properties on import, in registration order.
 CATALOGUE = (
     "intersector_hits",
+    "intersector_t",
     "intersector_api",
     "reference_numeric",
     "reference_memory",

@@ -31,7 +31,8 @@ a case where the only thing wrong is a declared convention is a convention event
 (:attr:`IntersectorEvaluation.conventions`), counted apart from the violations.
 
 The properties are in :mod:`.intersector_hits` (each ray's answer: hits, misses, the nearest
-face, t) and :mod:`.intersector_api` (the interface over calls); this module holds their base
+face), :mod:`.intersector_t` (the reported t: its accuracy, tmax, behind the origin) and
+:mod:`.intersector_api` (the interface over calls); this module holds their base
 class, :func:`judge_reported_hits` (a reported hit judged against the t tolerance) and the
 exact nearest-hit searches they share.
 """
