@@ -220,6 +220,12 @@ def _floor32_half(near: NearestHits, k: np.ndarray) -> np.ndarray:
 
 
 class BehindOrigin(IntersectorProperty):
+    """Reported hits at or behind the ray's origin.
+
+    On a target whose ray interval is closed at 0 (contract ``t_min: closed``) a hit at
+    exactly t = 0 is that convention, a convention event; t < 0 still fails.
+    """
+
     id = "tri.behind_origin"
     claim = (
         "No reported hit has exact t = 0 (the origin on the face) or exact t < 0 beyond the "
@@ -234,8 +240,6 @@ class BehindOrigin(IntersectorProperty):
         "how far behind the origin the reported hit lies, -t / t tolerance (float64 reading; "
         "0 for a hit at exactly t = 0)"
     )
-    #: On a target whose ray interval is closed at 0 (contract ``t_min: closed``) a hit at
-    #: exactly t = 0 is that convention, a convention event; t < 0 still fails.
 
     @staticmethod
     def rays(batch, flat: Flat) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
