@@ -2,7 +2,7 @@
 
 A property's check measures quantities per case (an error over its bound, a depth in ulps) and
 reports each as a :class:`Metric`: a count, an exact sum, the extremes with the case holding
-the largest, and a log2 histogram split by sign (docs/design.md section 5). Metrics of the
+the largest, and a log2 histogram split by sign (docs/design.md section 5.1). Metrics of the
 batches of a task are merged by the campaign runner; merging must not depend on the order
 batches finish in, so that results do not depend on the number of workers. The sum is therefore
 kept *exactly* (an integer multiple of 2^-1126, the smallest power of two below every float64
