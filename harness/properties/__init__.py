@@ -5,7 +5,8 @@ The catalogue modules (:data:`CATALOGUE`) register their properties on import;
 same registry in the same order. The other modules are what the catalogue is built on:
 
 - :mod:`.base`: the model (Property, BatchOutcome, Metric) and the registry;
-- :mod:`.reference`: the base of the reference-level properties and their exact readings;
+- :mod:`.reference`: the base of the reference-level properties and their exact readings,
+  with :mod:`.enclosure` (the enclosure checks of the EFloat and Interval properties);
 - :mod:`.intersector`: the base of the intersector-level properties, with :mod:`.scenes`
   (batches flattened, targets run, the oracle asked per face) and :mod:`.tolerances`.
 """
@@ -29,7 +30,9 @@ CATALOGUE = (
     "intersector_api",
     "reference_numeric",
     "reference_memory",
-    "reference_shapes",
+    "reference_box",
+    "reference_triangle",
+    "reference_offset",
     "reference_sphere",
     "reference_transform",
 )

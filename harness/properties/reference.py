@@ -5,9 +5,17 @@ target) and decides its claim exactly (:mod:`harness.oracle`). It computes an
 :class:`Evaluation` of a batch (per-case verdicts, metrics, and the values that
 :meth:`~harness.properties.base.Property.describe_case` shows), and the base turns it into a
 :class:`~harness.properties.base.BatchOutcome`. The catalogue modules
-(:mod:`.reference_numeric`, :mod:`.reference_shapes`, :mod:`.reference_sphere`,
-:mod:`.reference_transform`, :mod:`.reference_memory`) define the properties and register them with
-:func:`register_reference`.
+(:mod:`.reference_numeric`, :mod:`.reference_memory`, :mod:`.reference_box`,
+:mod:`.reference_triangle`, :mod:`.reference_offset`, :mod:`.reference_sphere`,
+:mod:`.reference_transform`) define the properties and register them with
+:func:`register_reference`. Each property runs in both precisions and reports the
+oracle's filter-failure rate as the metric ``oracle.filter_failed`` (1 per case the float
+filter sent to the exact tier) where a filtered oracle is used.
+
+The catalogue modules call robustray's routines through their modules at call time
+(``robustray.shapes.triangle.intersect_triangle`` ...), and the kernels resolve their step
+functions (``_watertight.delta_t``, ``_enlargement``, ``_offset`` ...) at call time, so the
+planted bugs of ``tests/quality`` (monkeypatched step functions) are what these checks see.
 
 Variants. Where robustray keeps a faithful pbrt routine and a corrected one because pbrt is
 not conservative (docs/findings.md), the property class takes ``variant="faithful"``
@@ -18,7 +26,11 @@ harness, and the corrected one holds.
 
 Exact readings. :func:`exact_or_none` converts floats to exact rationals (``gmpy2.mpq``,
 None where a value is not finite) and :func:`exact_ratio` reads an exact quotient as a
-float64 metric value, rounded once.
+float64 metric value, rounded once; :func:`width_ulps` counts the floats of an interval.
+
+Scene batches. :func:`batch_rays` and :func:`face_vertices` give a batch's rays and a face's
+vertices row by row (one row per ray), :func:`filter_metric` the ``oracle.filter_failed``
+metric of the oracle results a check asked.
 """
 
 from __future__ import annotations
@@ -35,6 +47,7 @@ from gmpy2 import mpq
 from harness.oracle import collect_results, filter_failed
 from harness.oracle.exact import mpq_array
 from harness.targets import TargetInfo
+from robustray.floats import ulp_distance
 
 from .base import MEASURE, BatchOutcome, Metric, Property, first_signature, register
 
@@ -42,12 +55,17 @@ __all__ = [
     "DETAIL",
     "Evaluation",
     "ReferenceProperty",
+    "batch_rays",
     "exact_or_none",
     "exact_quotient",
     "exact_ratio",
+    "face_vertices",
+    "filter_metric",
+    "finite_or_zero",
     "int_ratio",
     "jsonable",
     "register_reference",
+    "width_ulps",
 ]
 
 _VARIANTS = ("faithful", "corrected")
@@ -155,7 +173,7 @@ class ReferenceProperty(Property):
         if asked:
             # Every filtered oracle question of the check (docs/design.md section 3), unless
             # the property reports its own: 1 per case the filter sent to the exact tier.
-            ev.metrics.setdefault("oracle.filter_failed", Metric.of(filter_failed(asked)))
+            ev.metrics.setdefault("oracle.filter_failed", filter_metric(*asked))
         return BatchOutcome.from_mask(ev.violated, ev.undecided, ev.metrics, ev.score)
 
     def judge_signed(self, case: Any, target: Any) -> tuple[BatchOutcome, dict[str, Any] | None]:
@@ -227,3 +245,39 @@ def exact_ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:
         if a is not None and b is not None:
             out[i] = exact_quotient(a, b)
     return out
+
+
+def width_ulps(low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """Floats from low to high (float64 counts; NaN where an endpoint is NaN)."""
+    bad = np.isnan(low) | np.isnan(high)
+    lo = np.where(bad, 0, low).astype(low.dtype)
+    hi = np.where(bad, 0, high).astype(high.dtype)
+    d = np.asarray(ulp_distance(lo, hi)).astype(np.float64)
+    return np.where(bad, np.nan, d)
+
+
+def finite_or_zero(a: np.ndarray) -> np.ndarray:
+    """float64 copy of ``a`` with non-finite entries 0: a filter's input, on rows it never
+    decides."""
+    a = np.asarray(a, dtype=np.float64).ravel()
+    return np.where(np.isfinite(a), a, 0.0)
+
+
+def filter_metric(*results: Any) -> Metric:
+    """``oracle.filter_failed`` of the oracle results a check asked: 1 per case the float
+    filter sent to the exact tier."""
+    return Metric.of(filter_failed(list(results)))
+
+
+def batch_rays(batch: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A scene batch's rays, one row per ray: origins (N, 3), directions (N, 3), tmax (N,)."""
+    n = batch.n_cases
+    return (batch.origins.reshape(n, 3), batch.directions.reshape(n, 3), batch.tmax.reshape(n))
+
+
+def face_vertices(batch: Any, f: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Face f's vertices for every ray, (N, 3) each."""
+    r = batch.rays_per_scene
+    tri = batch.vertices[:, batch.faces[f]]  # (S, 3, 3)
+    rep = np.repeat(tri, r, axis=0)
+    return rep[:, 0], rep[:, 1], rep[:, 2]

@@ -38,12 +38,20 @@ from robustray.floats import ulp_distance
 from robustray.transform import Transform
 
 from .base import Metric, failed_labels
-from .reference import DETAIL, Evaluation, ReferenceProperty, int_ratio, register_reference
+from .reference import (
+    DETAIL,
+    Evaluation,
+    ReferenceProperty,
+    batch_rays,
+    int_ratio,
+    register_reference,
+)
 
-__all__ = ["SpherePError", "SphereTBound", "sphere_hits"]
+__all__ = ["SPHERE_FAMILIES", "SpherePError", "SphereTBound", "p_error_exact", "sphere_hits"]
 
 _VARIANTS = ("v4", "v3")
-_FAMILIES = ("sphere_random", "sphere_far", "sphere_tangent")
+#: The scene families of the sphere properties.
+SPHERE_FAMILIES = ("sphere_random", "sphere_far", "sphere_tangent")
 
 
 def sphere_hits(batch: Any, variant: str):
@@ -55,9 +63,7 @@ def sphere_hits(batch: Any, variant: str):
     """
     prec = batch.prec
     n, r = batch.n_cases, batch.rays_per_scene
-    o = batch.origins.reshape(n, 3)
-    d = batch.directions.reshape(n, 3)
-    tm = batch.tmax.reshape(n)
+    o, d, tm = batch_rays(batch)
     rad = np.repeat(batch.extras["radius"], r)
     centre = np.repeat(batch.vertices[:, 0, :], r, axis=0)
     placed = centre.any(axis=1)[:, None]
@@ -101,7 +107,7 @@ class SphereTBound(ReferenceProperty):
         "the root pbrt chose (t0 or t1) lies in [t_offset + t_low, t_offset + t_high] "
         "(v4: t_offset = 0; v3 measures t from its advanced origin)."
     )
-    families = _FAMILIES
+    families = SPHERE_FAMILIES
     cost = 2.0
     hunt_family = "sphere_random"
     metrics = {
@@ -131,8 +137,7 @@ class SphereTBound(ReferenceProperty):
 
     def evaluate(self, batch: Any) -> Evaluation:
         n = batch.n_cases
-        o = batch.origins.reshape(n, 3)
-        d = batch.directions.reshape(n, 3)
+        o, d, _ = batch_rays(batch)
         violated = np.zeros(n, dtype=bool)
         metrics: dict[str, Metric] = {}
         answer: dict[str, Any] = {}
@@ -274,7 +279,7 @@ def _t_readings(o, d, centre, rad, rows, sign, off, t_lo, t_hi, pos_of):
     return pos, outside
 
 
-def _p_error_exact(hits: dict, centre: np.ndarray, rad: np.ndarray, hit: np.ndarray):
+def p_error_exact(hits: dict, centre: np.ndarray, rad: np.ndarray, hit: np.ndarray):
     """sphere.p_error's verdict and readings on the rows ``hit``, (N,) each: (violated,
     object_ratio, world_ratio, missing: a hit with a non-finite point, bound, centre or
     radius, violated with no readings, and the parts of the claim that fail: a dict of (N,)
@@ -353,7 +358,7 @@ def _object_ratio(gap: np.ndarray, r: np.ndarray, e: np.ndarray) -> np.ndarray:
 
 
 def _p_error_filter(hits: dict, centre: np.ndarray, rad: np.ndarray, hit: np.ndarray, prec):
-    """The double-double filter of :func:`_p_error_exact`: ``(decided, bad, object_ratio,
+    """The double-double filter of :func:`p_error_exact`: ``(decided, bad, object_ratio,
     world_ratio, part)`` (N,) each, meaningful on the rows ``decided`` (finite hits whose
     verdict and readings it settled; the exact tier takes the others).
 
@@ -469,7 +474,7 @@ class SpherePError(ReferenceProperty):
         "contains the exact world images of the object box's nearest point and farthest "
         "corner (one inside or on, one outside or on the sphere), so it meets the world sphere."
     )
-    families = _FAMILIES
+    families = SPHERE_FAMILIES
     cost = 2.0
     metrics = {
         "object_ratio.<variant>": "||p_object| - r| / |p_error_object| (the point's distance "
@@ -502,7 +507,7 @@ class SpherePError(ReferenceProperty):
             if fl.exact_forced():
                 decided[:] = False
             failed.append(~decided[h])
-            bad_x, obj_x, world_x, missing, part_x = _p_error_exact(hits, centre, rad, h & ~decided)
+            bad_x, obj_x, world_x, missing, part_x = p_error_exact(hits, centre, rad, h & ~decided)
             rest = ~decided
             bad[rest], obj_ratio[rest], world_ratio[rest] = bad_x[rest], obj_x[rest], world_x[rest]
             for key, m in part_x.items():

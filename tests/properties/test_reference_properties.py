@@ -1,5 +1,5 @@
-"""The reference-level property catalogue (reference_numeric, reference_shapes,
-reference_memory, reference_sphere).
+"""The reference-level property catalogue (reference_numeric, reference_memory, reference_box,
+reference_triangle, reference_offset, reference_sphere).
 
 Each property is run on small seeded batches of its default families in both precisions:
 unmodified robustray routines must hold where pbrt is conservative, and the faithful
@@ -15,8 +15,9 @@ import pytest
 from harness.families import gen
 from harness.properties import REGISTRY, TargetInfo, load_catalogue
 from harness.properties import reference_memory as rmp
-from harness.properties import reference_numeric as rn
-from harness.properties import reference_shapes as rs
+from harness.properties.reference_box import BoxConservative
+from harness.properties.reference_numeric import IntervalEnclosure
+from harness.properties.reference_triangle import TriPError, TriTBound
 from robustray import FLOAT32, FLOAT64
 
 load_catalogue()
@@ -67,9 +68,9 @@ def test_unmodified_routines_hold(pid, prec):
 @pytest.mark.parametrize(
     ("faithful", "corrected"),
     [
-        (rs.BoxConservative(), rs.BoxConservative("corrected")),
-        (rs.TriPError(), rs.TriPError("corrected")),
-        (rn.IntervalEnclosure(), rn.IntervalEnclosure("corrected")),
+        (BoxConservative(), BoxConservative("corrected")),
+        (TriPError(), TriPError("corrected")),
+        (IntervalEnclosure(), IntervalEnclosure("corrected")),
     ],
     ids=["box", "tri_p_error", "interval"],
 )
@@ -160,7 +161,7 @@ def test_gamma_bound_catches_a_too_small_gamma(monkeypatch):
 
 def test_bad_variant_is_a_clear_error():
     with pytest.raises(ValueError, match="variant='corrected' must be one of"):
-        rs.TriTBound("corrected")
+        TriTBound("corrected")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -175,7 +176,7 @@ def test_box_graze_needs_the_enlargement_factor(prec, monkeypatch):
 
     b = gen("box_graze", {}, 1, 0, 600, prec)
     assert b.directions.dtype == prec.dtype and (b.directions != 0).all()
-    faithful, corrected = rs.BoxConservative(), rs.BoxConservative("corrected")
+    faithful, corrected = BoxConservative(), BoxConservative("corrected")
     ev = faithful.evaluate(b)
     assert ev.oracle["hit"].sum() > 100, "the family must produce exact hits"
     assert ev.violated.sum() == 0

@@ -1,7 +1,7 @@
 """tri.p_error's two tiers against exact rationals, row by row.
 
-The double-double filter (``_p_error_filter``) and the integer exact tier
-(``_p_error_exact``) must give, on every row the filter decides and on every row at all,
+The double-double filter (``p_error_filter``) and the integer exact tier
+(``p_error_exact``) must give, on every row the filter decides and on every row at all,
 the verdict ``|o_k + t_exact d_k - p_k| > p_error_k`` for some k and the reading
 ``max_k float(|...| / p_error_k)`` that ``gmpy2.mpq`` gives. Inputs: the triangle families
 in both precisions, pbrt's point box and the corrected one, each also rounded to a lattice
@@ -17,13 +17,12 @@ from oracle_cases import adversarial_variant
 
 import robustray.shapes.triangle as rtri
 from harness.families import gen
-from harness.properties.reference import exact_or_none
-from harness.properties.reference_shapes import (
-    _TRI_FAMILIES,
-    _p_error_exact,
-    _p_error_filter,
-    _rays,
-    _tri_hits,
+from harness.properties.reference import batch_rays, exact_or_none
+from harness.properties.reference_triangle import (
+    TRI_FAMILIES,
+    p_error_exact,
+    p_error_filter,
+    tri_hits,
 )
 from robustray.precision import FLOAT32, FLOAT64
 
@@ -49,8 +48,8 @@ def _mpq_reference(o, d, p, pe, t_ex):
 def _cases(prec, fam, kind, bounds):
     batch = gen(fam, {}, 5, 0, 60, prec)
     batch = adversarial_variant(batch, kind)
-    o, d, _ = _rays(batch)
-    for _, (p0, p1, p2), hits, orc in _tri_hits(batch, "v4"):
+    o, d, _ = batch_rays(batch)
+    for _, (p0, p1, p2), hits, orc in tri_hits(batch, "v4"):
         rows = np.flatnonzero(hits.hit)
         if bounds == "corrected":
             p, pe = rtri.hit_point_from_t(o, d, hits, prec=prec)
@@ -69,16 +68,16 @@ def _cases(prec, fam, kind, bounds):
 @pytest.mark.parametrize("bounds", ["pbrt", "corrected", "zero_and_negative"])
 def test_both_tiers_match_mpq(prec, kind, bounds):
     decided_rows = 0
-    for fam in _TRI_FAMILIES:
+    for fam in TRI_FAMILIES:
         for parts, plane, t_ex in _cases(prec, fam, kind, bounds):
             o, d, _, _, _, p, pe = parts
             want_bad, want_worst = _mpq_reference(o, d, p, pe, t_ex)
-            bad, worst, missing = _p_error_exact(*parts, plane)
+            bad, worst, missing = p_error_exact(*parts, plane)
             assert bad.dtype == bool and worst.dtype == np.float64
             np.testing.assert_array_equal(bad, want_bad)
             np.testing.assert_array_equal(worst, want_worst)  # NaN where missing
             assert np.array_equal(missing, np.isnan(want_worst))
-            dec, fbad, fworst = _p_error_filter(*parts, plane)
+            dec, fbad, fworst = p_error_filter(*parts, plane)
             np.testing.assert_array_equal(fbad[dec], want_bad[dec])
             np.testing.assert_array_equal(fworst[dec], want_worst[dec])
             decided_rows += int(dec.sum())

@@ -1,6 +1,6 @@
 """sphere.p_error's vectorised integer tier against a per-row mpq evaluation.
 
-``_p_error_exact`` must give, row by row, the verdict and the two readings that ``gmpy2.mpq``
+``p_error_exact`` must give, row by row, the verdict and the two readings that ``gmpy2.mpq``
 arithmetic gives (object box meets the sphere; world box holds the images of the box's
 nearest point and farthest corner; ``object_ratio`` and ``world_ratio`` as documented).
 Inputs: the sphere families in both precisions and both variants, also rounded to a lattice
@@ -19,7 +19,7 @@ from oracle_cases import adversarial_variant
 
 from harness.families import gen
 from harness.properties.reference import exact_or_none
-from harness.properties.reference_sphere import _FAMILIES, _p_error_exact, sphere_hits
+from harness.properties.reference_sphere import SPHERE_FAMILIES, p_error_exact, sphere_hits
 from robustray import InvalidArgument
 from robustray.precision import FLOAT32, FLOAT64
 
@@ -66,7 +66,7 @@ def _mpq_reference(hits, centre, rad, hit):
 @pytest.mark.parametrize("zero_bounds", [False, True])
 def test_integer_tier_matches_mpq(prec, kind, zero_bounds):
     hits_seen = 0
-    for fam in _FAMILIES:
+    for fam in SPHERE_FAMILIES:
         batch = adversarial_variant(gen(fam, {}, 7, 0, 40, prec), kind)
         for variant in ("v4", "v3"):
             try:
@@ -83,7 +83,7 @@ def test_integer_tier_matches_mpq(prec, kind, zero_bounds):
             h = np.asarray(hits["hit"], dtype=bool)
             hits_seen += int(h.sum())
             want_bad, want_obj, want_world = _mpq_reference(hits, centre, rad, h)
-            bad, obj, world, missing, _ = _p_error_exact(hits, centre, rad, h)
+            bad, obj, world, missing, _ = p_error_exact(hits, centre, rad, h)
             assert obj.dtype == world.dtype == np.float64
             np.testing.assert_array_equal(bad, want_bad)
             np.testing.assert_array_equal(obj, want_obj)

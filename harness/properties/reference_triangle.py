@@ -1,24 +1,16 @@
-"""Reference-level shape properties: box, triangle bounds, offsetting, spawning.
+"""Reference-level triangle properties: ``tri.t_bound``, ``tri.p_error`` and ``tri.edge_sign``
+(docs/design.md section 5).
 
-Properties (docs/design.md section 5): ``box.conservative``, ``tri.t_bound``, ``tri.p_error``,
-``tri.edge_sign``, ``offset.correct_side``, ``spawn.no_self_hit`` (``sphere.t_bound`` and
-``sphere.p_error`` are in :mod:`.reference_sphere`, ``transform.point_error`` in
-:mod:`.reference_transform`). Each runs in both
-precisions; each decides its claim exactly
-(:mod:`harness.oracle`: the filtered triangle and box oracles, or mpq arithmetic), and reports
-the oracle's filter-failure rate as the metric ``oracle.filter_failed`` (1 per case the
-float filter sent to the exact tier) where a filtered oracle is used.
+The claims of pbrt's watertight test (:func:`robustray.shapes.triangle.intersect_triangle`):
+its deltaT bounds the error of the reported t and its pError box contains the exact point,
+decided by the filtered triangle oracle (:func:`harness.oracle.ray_triangle`), a certified
+double-double tier of their own and the exact tier behind it; and where a float edge function
+rounds to zero, the kernel decides with the exact signs
+(:func:`harness.oracle.predicates.edge_signs`).
 
-The robustray routines are looked up through their modules at call time
-(``robustray.shapes.triangle.intersect_triangle`` ...), and the kernels resolve their step
-functions (``_watertight.delta_t``, ``_enlargement``, ``_offset`` ...) at call time, so the
-planted bugs of ``tests/quality`` (monkeypatched step functions) are what these checks see.
-
-Variants (see :mod:`.reference`): ``box.conservative`` checks pbrt's two IntersectP
-forms (generic and precomputed) and ``box.conservative.corrected`` robustray's corrected
-test; ``tri.p_error`` checks pbrt's ``sum b_i p_i`` box and ``tri.p_error.corrected``
-:func:`robustray.shapes.triangle.hit_point_from_t`. The faithful ones fail with documented
-counterexamples (docs/findings.md).
+Variants (see :mod:`.reference`): ``tri.p_error`` checks pbrt's ``sum b_i p_i`` box and
+``tri.p_error.corrected`` :func:`robustray.shapes.triangle.hit_point_from_t`. The faithful one
+fails with a documented counterexample (docs/findings.md).
 """
 
 from __future__ import annotations
@@ -28,13 +20,11 @@ from typing import Any
 import numpy as np
 
 import robustray.eft as reft
-import robustray.offset as roff
-import robustray.shapes.box as rbox
 import robustray.shapes.triangle as rtri
-from harness.oracle import filter_failed, ray_box, ray_triangle
 from harness.oracle import filters as fl
+from harness.oracle import ray_triangle
 from harness.oracle.exact import scaled_ints, scaled_ints_and_scale
-from harness.oracle.predicates import edge_signs, offset_side
+from harness.oracle.predicates import edge_signs
 from harness.oracle.triangle import VERTEX, exact_core_ints, plane_crossing_dd
 
 from .base import Metric, failed_labels
@@ -42,134 +32,42 @@ from .reference import (
     DETAIL,
     Evaluation,
     ReferenceProperty,
+    batch_rays,
     exact_or_none,
+    exact_quotient,
+    face_vertices,
+    filter_metric,
     int_ratio,
     register_reference,
 )
 
 __all__ = [
-    "BoxConservative",
-    "OffsetCorrectSide",
-    "SpawnNoSelfHit",
+    "TRI_FAMILIES",
     "TriEdgeSign",
     "TriPError",
     "TriTBound",
+    "p_error_exact",
+    "p_error_filter",
+    "tri_hits",
 ]
 
-_TRI_FAMILIES = ("random", "grazing", "edge", "vertex", "far", "tiny", "sliver")
-
-
-def _filter_metric(*results: Any) -> Metric:
-    return Metric.of(filter_failed(list(results)))
-
-
-def _rays(batch: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    n = batch.n_cases
-    return (batch.origins.reshape(n, 3), batch.directions.reshape(n, 3), batch.tmax.reshape(n))
-
-
-def _face_vertices(batch: Any, f: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Face f's vertices for every ray, (N, 3) each."""
-    r = batch.rays_per_scene
-    tri = batch.vertices[:, batch.faces[f]]  # (S, 3, 3)
-    rep = np.repeat(tri, r, axis=0)
-    return rep[:, 0], rep[:, 1], rep[:, 2]
+#: The scene families of the triangle bounds.
+TRI_FAMILIES = ("random", "grazing", "edge", "vertex", "far", "tiny", "sliver")
 
 
 # ---------------------------------------------------------------------------------------------
-# box.conservative
+# tri.t_bound and tri.p_error
 
 
-class BoxConservative(ReferenceProperty):
-    """pbrt's slab test never misses a box that the ray segment meets exactly."""
-
-    base_id = "box.conservative"
-    has_corrected = True
-    claim = (
-        "intersect_box reports a hit for every ray whose segment 0 <= t <= tmax meets the "
-        "closed box exactly (faithful: pbrt's generic and precomputed IntersectP)."
-    )
-    # box_graze (harness.families.extra): off-lattice rays touching an edge or corner, where
-    # the slab distances are inexact and the 1 + 2 gamma(3) factor is what keeps the hit.
-    families = ("box_face", "box_edge", "box_corner", "box_graze")
-    metrics = {
-        "t0_rel_error": "|t0 - t_enter| / t_enter on hits (exact, rounded once)",
-        "t1_over_exit": "t1 / t_exit on hits with a finite exit (>= 1 when t1 is conservative)",
-        "exit_ratio": "t_exit / t1 on hits with a finite exit (<= 1 when t1 is conservative)",
-        "oracle.filter_failed": "1 where the float filter sent the case to the exact tier",
-        "oracle.filter_failed.readings": "1 per kernel's hit whose readings (t0_rel_error, "
-        "t1_over_exit, exit_ratio) the double-double filter left to the exact tier",
-        "missed.<variant>": "1 where that kernel variant missed an exact hit",
-    }
-    score_description = (
-        "the share of the missed segment that lies in the closed box, (t_exit - t_enter) / "
-        "t_exit with both clipped to [0, tmax]: 0 when it meets the box at one point, 1 when "
-        "it starts in the box (exact, rounded once)"
-    )
-
-    def _kernels(self) -> tuple[str, ...]:
-        return ("generic", "precomputed") if self.variant == "faithful" else ("corrected",)
-
-    def evaluate(self, batch: Any) -> Evaluation:
-        o, d, tm = _rays(batch)
-        corners = np.repeat(batch.vertices[:, :8], batch.rays_per_scene, axis=0)
-        lo, hi = corners.min(axis=1), corners.max(axis=1)
-        oracle = ray_box(o, d, tm, lo, hi, prec=batch.prec)
-        violated = np.zeros(batch.n_cases, dtype=bool)
-        metrics: dict[str, Metric] = {"oracle.filter_failed": _filter_metric(oracle)}
-        answer: dict[str, Any] = {}
-        misses = []
-        unsure = []
-        for kern in self._kernels():
-            hit, t0, t1 = rbox.intersect_box(o, d, tm, lo, hi, variant=kern, prec=batch.prec)
-            missed = oracle.hit & ~hit
-            misses.append((kern, missed))
-            violated |= missed
-            metrics[f"missed.{kern}"] = Metric.of(missed.astype(np.int64))
-            answer[f"{kern}.hit"], answer[f"{kern}.t0"], answer[f"{kern}.t1"] = hit, t0, t1
-            both = hit & oracle.hit
-            enter_err, t1_over, exit_over, exact_tier = oracle.readings(t0, t1, both)
-            metrics.setdefault("t0_rel_error", Metric()).add(enter_err[both & np.isfinite(t0)])
-            metrics.setdefault("t1_over_exit", Metric()).add(t1_over[both])
-            # Tightness of the far-slab enlargement: exact exit over the returned t1 (<= 1
-            # when t1 is conservative).
-            metrics.setdefault("exit_ratio", Metric()).add(exit_over[both])
-            unsure.append(exact_tier[both])
-        metrics["oracle.filter_failed.readings"] = Metric.of(
-            np.concatenate(unsure).astype(np.int64)
-        )
-        score = np.full(batch.n_cases, np.nan)
-        rows = np.flatnonzero(violated)
-        score[rows] = oracle.inside_share(rows)
-        detail = {"t_enter": oracle.t_enter, "t_exit": oracle.t_exit} if DETAIL.get() else {}
-        return Evaluation(
-            violated=violated,
-            score=score,
-            metrics=metrics,
-            oracle={"hit": oracle.hit, "touch": oracle.touch, **detail, "pmin": lo, "pmax": hi},
-            answer=answer,
-            # which kernels miss, and whether the exact segment only touches the box (meets
-            # its boundary alone) or passes through its interior
-            signature={
-                "kernels": failed_labels(misses),
-                "touch": np.where(violated, oracle.touch.astype(object), None),
-            },
-        )
-
-
-# ---------------------------------------------------------------------------------------------
-# Triangle bounds.
-
-
-def _tri_hits(batch: Any, edge_form: str, oracles: dict[int, Any] | None = None):
+def tri_hits(batch: Any, edge_form: str, oracles: dict[int, Any] | None = None):
     """(face, hits, oracle) for every face of the scene and every ray. ``oracles`` (face ->
     oracle result) keeps each face's exact answer for the next call: it does not depend on
     the edge form."""
-    o, d, tm = _rays(batch)
+    o, d, tm = batch_rays(batch)
     out = []
     oracles = {} if oracles is None else oracles
     for f in range(batch.faces.shape[0]):
-        p0, p1, p2 = _face_vertices(batch, f)
+        p0, p1, p2 = face_vertices(batch, f)
         hits = rtri.intersect_triangle(o, d, tm, p0, p1, p2, edge_form=edge_form, prec=batch.prec)
         if f not in oracles:
             oracles[f] = ray_triangle(o, d, p0, p1, p2, tm, prec=batch.prec)
@@ -185,7 +83,7 @@ class TriTBound(ReferenceProperty):
         "For every hit reported by intersect_triangle (v4 and v3 edge forms), the ray's line "
         "meets the triangle's plane at an exact t with |t - t_exact| <= delta_t and t_exact > 0."
     )
-    families = _TRI_FAMILIES
+    families = TRI_FAMILIES
     cost = 2.0
     hunt_family = "grazing"
     score_description = (
@@ -213,7 +111,7 @@ class TriTBound(ReferenceProperty):
 
     def evaluate(self, batch: Any) -> Evaluation:
         n = batch.n_cases
-        o, d, _ = _rays(batch)
+        o, d, _ = batch_rays(batch)
         violated = np.zeros(n, dtype=bool)
         score = np.full(n, np.nan)
         metrics: dict[str, Metric] = {}
@@ -229,7 +127,7 @@ class TriTBound(ReferenceProperty):
         by_face: dict[int, Any] = {}
         crossings: dict[int, dict[str, np.ndarray]] = {}
         for form in ("v4", "v3"):
-            for f, (p0, p1, p2), hits, orc in _tri_hits(batch, form, by_face):
+            for f, (p0, p1, p2), hits, orc in tri_hits(batch, form, by_face):
                 orcs.append(orc)  # once per form, as each form is judged against it
                 h = hits.hit
                 cache = crossings.setdefault(f, _crossing_cache(n))
@@ -249,7 +147,7 @@ class TriTBound(ReferenceProperty):
                 if f == 0:
                     answer[f"{form}.hit"], answer[f"{form}.t"] = h, hits.t
                     answer[f"{form}.delta_t"] = hits.delta_t
-        metrics["oracle.filter_failed"] = _filter_metric(*orcs)
+        metrics["oracle.filter_failed"] = filter_metric(*orcs)
         metrics["oracle.filter_failed.t_bound"] = Metric.of(np.concatenate(unsure).astype(np.int64))
         return Evaluation(
             violated=violated,
@@ -378,7 +276,7 @@ def _t_bound_scores(hits, orc, rows):
             err = abs(tt[k] - t_ex[k])
             parts["t_error_over_delta_t"][i] = err > dt_q[k]
             parts["t_exact_not_positive"][i] = t_ex[k] <= 0
-            score[i] = _ratio(max(err, -t_ex[k]), dt_q[k])
+            score[i] = exact_quotient(max(err, -t_ex[k]), dt_q[k])
     return score, parts
 
 
@@ -530,7 +428,7 @@ class TriPError(ReferenceProperty):
         "where p_exact = o + t_exact d is the exact intersection of the ray with the plane "
         "(faithful: pbrt's sum b_i p_i box; corrected: hit_point_from_t)."
     )
-    families = _TRI_FAMILIES
+    families = TRI_FAMILIES
     cost = 2.0
     metrics = {
         "ratio": "max_k |p_k - p_exact_k| / p_error_k on hits (<= 1 when the bound holds)",
@@ -545,7 +443,7 @@ class TriPError(ReferenceProperty):
 
     def evaluate(self, batch: Any) -> Evaluation:
         n = batch.n_cases
-        o, d, _ = _rays(batch)
+        o, d, _ = batch_rays(batch)
         violated = np.zeros(n, dtype=bool)
         score = np.full(n, np.nan)
         ratio = Metric()
@@ -554,7 +452,7 @@ class TriPError(ReferenceProperty):
         answer: dict[str, Any] = {}
         # signature: which components of the box miss the exact point (on some face)
         fails = {k: np.zeros(n, dtype=bool) for k in ("no_plane_point", "x", "y", "z")}
-        for f, (p0, p1, p2), hits, orc in _tri_hits(batch, "v4"):
+        for f, (p0, p1, p2), hits, orc in tri_hits(batch, "v4"):
             orcs.append(orc)
             if self.variant == "faithful":
                 p, pe = hits.p, hits.p_error
@@ -567,7 +465,7 @@ class TriPError(ReferenceProperty):
             # The sub-claims, exactly, on the violated rows only (violations are rare).
             rows = np.flatnonzero(bad)
             if rows.size:
-                *_, miss, comp = _p_error_exact(
+                *_, miss, comp = p_error_exact(
                     *(x[rows] for x in (o, d, p0, p1, p2, p, pe)),
                     orc.has_plane_point[rows],
                     parts=True,
@@ -584,7 +482,7 @@ class TriPError(ReferenceProperty):
             score=np.where(violated, score, np.nan),
             metrics={
                 "ratio": ratio,
-                "oracle.filter_failed": _filter_metric(*orcs),
+                "oracle.filter_failed": filter_metric(*orcs),
                 "oracle.filter_failed.p_error": Metric.of(np.concatenate(unsure).astype(np.int64)),
             },
             oracle={"t_exact_face0": orcs[0].t} if DETAIL.get() else {},
@@ -598,7 +496,7 @@ def _p_error_rows(o, d, p0, p1, p2, p, pe, hit, orc):
     max_k |p_k - p_exact_k| / p_error_k, a hit without an exact plane point or with a NaN
     point or bound (violated, no reading), decided by the exact tier).
 
-    The filter (:func:`_p_error_filter`) decides what it can; the exact tier (``mpq``,
+    The filter (:func:`p_error_filter`) decides what it can; the exact tier (``mpq``,
     :meth:`~harness.oracle.TriangleResult.t_at`) the rest, and every row when
     :func:`harness.oracle.force_exact` is on."""
     n = o.shape[0]
@@ -608,7 +506,7 @@ def _p_error_rows(o, d, p0, p1, p2, p, pe, hit, orc):
     exact_tier = np.zeros(n, dtype=bool)
     rest = np.flatnonzero(hit)
     if rest.size and not fl.exact_forced():
-        dec, b, w = _p_error_filter(
+        dec, b, w = p_error_filter(
             *(x[rest] for x in (o, d, p0, p1, p2, p, pe)), orc.has_plane_point[rest]
         )
         got = rest[dec]
@@ -617,11 +515,11 @@ def _p_error_rows(o, d, p0, p1, p2, p, pe, hit, orc):
     exact_tier[rest] = True
     if rest.size:
         parts = (x[rest] for x in (o, d, p0, p1, p2, p, pe))
-        bad[rest], worst[rest], missing[rest] = _p_error_exact(*parts, orc.has_plane_point[rest])
+        bad[rest], worst[rest], missing[rest] = p_error_exact(*parts, orc.has_plane_point[rest])
     return bad, worst, missing, exact_tier
 
 
-def _p_error_exact(o, d, p0, p1, p2, p, pe, plane, *, parts=False):
+def p_error_exact(o, d, p0, p1, p2, p, pe, plane, *, parts=False):
     """The exact tier of :func:`_p_error_rows` on m hit rows: (violated, worst ratio,
     missing), each (m,); with ``parts``, also (m, 3) bool: which components fail.
 
@@ -662,7 +560,7 @@ def _p_error_exact(o, d, p0, p1, p2, p, pe, plane, *, parts=False):
     return (bad, worst, missing, comp) if parts else (bad, worst, missing)
 
 
-def _p_error_filter(o, d, p0, p1, p2, p, pe, plane):
+def p_error_filter(o, d, p0, p1, p2, p, pe, plane):
     """The filtered tier of :func:`_p_error_rows` on m hit rows: (decided, violated, worst
     ratio), each (m,).
 
@@ -721,159 +619,6 @@ def _p_error_filter(o, d, p0, p1, p2, p, pe, plane):
     bad[idx] = fails
     worst[idx] = np.maximum.reduce(ratios)
     return decided, bad, worst
-
-
-# ---------------------------------------------------------------------------------------------
-# offset.correct_side and spawn.no_self_hit
-
-
-def _ratio(num: Any, den: Any) -> float:
-    """float64 of the exact ratio num / den of non-negative rationals, rounded once (0 for
-    0 / 0, inf for a positive num over 0 or when it overflows)."""
-    if den == 0:
-        return np.inf if num else 0.0
-    try:
-        return float(num / den)
-    except OverflowError:
-        return np.inf
-
-
-def _inverse(x: np.ndarray) -> np.ndarray:
-    """1 / x in float64 (inf for 0): a margin read as reach over offset."""
-    with np.errstate(divide="ignore"):
-        return 1.0 / np.asarray(x, np.float64)
-
-
-class OffsetCorrectSide(ReferenceProperty):
-    """OffsetRayOrigin puts the origin strictly on w's side of the surface's tangent plane."""
-
-    base_id = "offset.correct_side"
-    claim = (
-        "offset_ray_origin(p, p_error, n, w) lies strictly on w's side (the +n side when "
-        "w . n = 0) of the plane with normal n through every point of the box p +- p_error."
-    )
-    families = ("offset_points",)
-    metrics = {
-        "offset_over_reach": "s (po - p) . n / sum |n_k| e_k (> 1 when the side is right)",
-        "reach_ratio": "sum |n_k| e_k / s (po - p) . n (< 1 when the side is right)",
-        "excluded": "1 for a case with a non-finite input or output",
-        "oracle.filter_failed": "1 where the float filter sent the case to the exact tier",
-    }
-    score_description = (
-        "how far short of the error box's reach along n the offset falls, "
-        "(reach - s (po - p) . n) / reach (float64 reading; 0 on the box's boundary, above 1 "
-        "on the wrong side, inf for a zero reach)"
-    )
-
-    def evaluate(self, batch: Any) -> Evaluation:
-        a = batch.arrays
-        p, pe, nrm, w = a["p"], a["p_error"], a["n"], a["w"]
-        po = roff.offset_ray_origin(p, pe, nrm, w, prec=batch.prec)
-        side = offset_side(po, p, pe, nrm, w)
-        excluded = side.nonfinite
-        violated = ~excluded & (side.margin_sign <= 0)
-        ratio = side.offset_over_reach
-        # The exact margins and shortfalls of the violated rows only (violations are rare).
-        rows = np.flatnonzero(violated)
-        margin_v, shortfall_v = side.exact_at(rows)
-        score = np.full(violated.size, np.nan)
-        score[rows] = shortfall_v
-        sub_claim = np.full(violated.size, None, dtype=object)
-        sub_claim[rows] = ["on_plane" if m == 0 else "wrong_side" for m in margin_v.tolist()]
-        oracle = {"margin": side.exact_at(np.arange(violated.size))[0]} if DETAIL.get() else {}
-        return Evaluation(
-            violated=violated,
-            score=score,
-            metrics={
-                "offset_over_reach": Metric.of(ratio[~excluded]),
-                # Tightness: the error box's reach over the offset (< 1 when right).
-                "reach_ratio": Metric.of(_inverse(ratio[~excluded])),
-                "excluded": Metric.of(excluded.astype(np.int64)),
-                "oracle.filter_failed": _filter_metric(side),
-            },
-            oracle=oracle,
-            answer={"origin": po, "p": p, "p_error": pe, "n": nrm, "w": w},
-            # margin 0: the origin lies on the plane through a corner of the box; < 0: beyond
-            signature={"sub_claim": sub_claim},
-        )
-
-
-def _geometric_normal(p0, p1, p2, prec):
-    """pbrt Triangle's n = Normalize(Cross(dp02, dp12)) in the working dtype."""
-    a, b = p0 - p2, p1 - p2
-    c = np.cross(a, b).astype(prec.dtype)
-    length = np.sqrt((c * c).sum(axis=1, dtype=prec.dtype)).astype(prec.dtype)
-    return (c / length[:, None]).astype(prec.dtype)
-
-
-class SpawnNoSelfHit(ReferenceProperty):
-    """A ray spawned from a triangle hit never re-hits that triangle (pbrt's Reintersect)."""
-
-    base_id = "spawn.no_self_hit"
-    claim = (
-        "Rays spawned with spawn_ray (along w_out) and spawn_ray_to (toward p_to) from a hit "
-        "point of intersect_triangle (p, p_error) never hit the same triangle again."
-    )
-    families = ("spawned",)
-    family_params = {"spawned": {"shape": "triangle"}}
-    metrics = {
-        "self_hit.spawn_ray": "1 where the spawn_ray ray re-hit the triangle",
-        "self_hit.spawn_ray_to": "1 where the spawn_ray_to ray re-hit the triangle",
-        "offset_over_reach": "s (origin - p) . n / sum |n_k| e_k of the spawned origin",
-        "reach_ratio": "sum |n_k| e_k / s (origin - p) . n of the spawned origin (< 1 when "
-        "the side is right)",
-        "primary_hits": "1 where the primary ray hit (only those spawn)",
-        "oracle.filter_failed": "1 where the float filter sent the spawned origin's side "
-        "(offset_over_reach) to the exact tier",
-    }
-    score_description = None  # a spawned ray re-hits its triangle, or it does not
-
-    def evaluate(self, batch: Any) -> Evaluation:
-        prec = batch.prec
-        n = batch.n_cases
-        o, d, tm = _rays(batch)
-        p0, p1, p2 = _face_vertices(batch, 0)
-        hits = rtri.intersect_triangle(o, d, tm, p0, p1, p2, prec=prec)
-        h = hits.hit
-        nrm = _geometric_normal(p0, p1, p2, prec)
-        w_out = batch.extras["w_out"].reshape(n, 3)
-        p_to = batch.extras["p_to"].reshape(n, 3)
-        p = np.where(h[:, None], hits.p, 0).astype(prec.dtype)
-        pe = np.where(h[:, None], hits.p_error, 0).astype(prec.dtype)
-        violated = np.zeros(n, dtype=bool)
-        metrics = {"primary_hits": Metric.of(h.astype(np.int64))}
-        answer: dict[str, Any] = {"primary_hit": h, "p": p, "p_error": pe}
-        with np.errstate(all="ignore"):
-            spawned = {
-                "spawn_ray": roff.spawn_ray(p, pe, nrm, w_out, prec=prec),
-                "spawn_ray_to": roff.spawn_ray_to(p, pe, nrm, p_to, prec=prec),
-            }
-        rehits = []
-        for name, (so, sd, stm) in spawned.items():
-            re = rtri.intersect_triangle(so, sd, stm, p0, p1, p2, prec=prec)
-            bad = h & re.hit
-            rehits.append((name, bad))
-            violated |= bad
-            metrics[f"self_hit.{name}"] = Metric.of(bad[h].astype(np.int64))
-            answer[f"{name}.origin"], answer[f"{name}.t"] = so, re.t
-        # The side of the spawned origin, asked on the primary hits (only those spawn).
-        side = offset_side(*(x[h] for x in (spawned["spawn_ray"][0], p, pe, nrm, w_out)))
-        ratio = side.offset_over_reach
-        metrics["offset_over_reach"] = Metric.of(ratio[~np.isnan(ratio)])
-        metrics["reach_ratio"] = Metric.of(_inverse(ratio[~np.isnan(ratio)]))
-        metrics["oracle.filter_failed"] = _filter_metric(side)
-        detail = (
-            {"primary_t_exact": ray_triangle(o, d, p0, p1, p2, tm, prec=prec).t}
-            if DETAIL.get()
-            else {}
-        )
-        return Evaluation(
-            violated=violated,
-            metrics=metrics,
-            oracle=detail,
-            answer=answer,
-            signature={"spawned_ray": failed_labels(rehits)},
-        )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -956,7 +701,7 @@ class TriEdgeSign(ReferenceProperty):
     def evaluate(self, batch: Any) -> Evaluation:
         prec = batch.prec
         n = batch.n_cases
-        o, d, tm = _rays(batch)
+        o, d, tm = batch_rays(batch)
         violated = np.zeros(n, dtype=bool)
         metrics: dict[str, Metric] = {}
         answer: dict[str, Any] = {}
@@ -970,7 +715,7 @@ class TriEdgeSign(ReferenceProperty):
             for part in ("mixed_signs", "zero_mismatch")
         }
         for f in range(batch.faces.shape[0]):
-            p0, p1, p2 = _face_vertices(batch, f)
+            p0, p1, p2 = face_vertices(batch, f)
             xs, ys = _sheared(o, d, p0, p1, p2, prec)
             float_edges = {form: _float_edges(xs, ys, form, prec) for form in ("v4", "v3")}
             zeros = {
@@ -1038,7 +783,7 @@ class TriEdgeSign(ReferenceProperty):
                         np.int8
                     )
         metrics["excluded.underflow"] = Metric.of(excluded_all.astype(np.int64))
-        metrics["oracle.filter_failed"] = _filter_metric(*results)
+        metrics["oracle.filter_failed"] = filter_metric(*results)
         return Evaluation(
             violated=violated,
             metrics=metrics,
@@ -1048,11 +793,4 @@ class TriEdgeSign(ReferenceProperty):
         )
 
 
-register_reference(
-    BoxConservative,
-    TriTBound,
-    TriPError,
-    TriEdgeSign,
-    OffsetCorrectSide,
-    SpawnNoSelfHit,
-)
+register_reference(TriTBound, TriPError, TriEdgeSign)
