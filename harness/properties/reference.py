@@ -12,7 +12,8 @@ target) and decides its claim exactly (:mod:`harness.oracle`). It computes an
 oracle's filter-failure rate as the metric ``oracle.filter_failed`` (1 per case the float
 filter sent to the exact tier) where a filtered oracle is used.
 
-The catalogue modules call robustray's routines through their modules at call time
+The shape properties (box, triangle, offsetting and spawning, sphere) call robustray's
+routines through their modules at call time
 (``robustray.shapes.triangle.intersect_triangle`` ...), and the kernels resolve their step
 functions (``_watertight.delta_t``, ``_enlargement``, ``_offset`` ...) at call time, so the
 planted bugs of ``tests/quality`` (monkeypatched step functions) are what these checks see.
