@@ -7,7 +7,8 @@ same registry in the same order. The other modules are what the catalogue is bui
 
 - :mod:`.base`: the model (Property) and the registry, with :mod:`.outcome` (BatchOutcome,
   Worst, Unanswered, failure signatures) and :mod:`.metric` (Metric);
-- :mod:`.reference`: the base of the reference-level properties and their exact readings;
+- :mod:`.reference`: the base of the reference-level properties and their exact readings,
+  with :mod:`.enclosure` (the enclosure checks of the EFloat and Interval properties);
 - :mod:`.intersector`: the base of the intersector-level properties, with :mod:`.scenes`
   (batches flattened, targets run, the oracle asked per face) and :mod:`.tolerances`.
 """
@@ -41,7 +42,9 @@ CATALOGUE = (
     "intersector_api",
     "reference_numeric",
     "reference_memory",
-    "reference_shapes",
+    "reference_box",
+    "reference_triangle",
+    "reference_offset",
     "reference_sphere",
     "reference_transform",
 )
