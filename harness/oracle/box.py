@@ -18,6 +18,7 @@ from gmpy2 import mpq
 
 from robustray import Precision
 
+from . import expansions as xp
 from . import filters as fl
 from ._inputs import prepare
 from ._result import FilterStatsMixin
@@ -344,7 +345,7 @@ def _quotient_order(x, dx, y, dy, zero):
     """Certified sign of ``y / dy - x / dx`` for exact double-double numerators and nonzero
     float64 divisors: the sign of ``y dx - x dy`` times those of ``dx`` and ``dy``. The
     four products of parts are exact (:func:`~harness.oracle.filters.two_prod`: degree 2 in
-    the inputs) and summed by :func:`~harness.oracle.filters.exact_sum`, so equal quotients
+    the inputs) and summed by :func:`~harness.oracle.expansions.exact_sum`, so equal quotients
     (a ray through an edge or a corner) give a value the grid threshold ``zero`` certifies
     as 0 (:meth:`~harness.oracle.filters.DD.sign`). Returns (sign, decided)."""
     s, dec = _exact_sum_of_products((y, dx), (x, -dy)).sign(zero)
@@ -353,11 +354,11 @@ def _quotient_order(x, dx, y, dy, zero):
 
 def _exact_sum_of_products(*pairs):
     """``sum x_i f_i`` for exact DDs ``x_i`` (low parts present) and float64 ``f_i``, as
-    :func:`~harness.oracle.filters.exact_sum` of the exact products of the parts."""
+    :func:`~harness.oracle.expansions.exact_sum` of the exact products of the parts."""
     terms = []
     for x, f in pairs:
         terms += [*fl.two_prod(x.hi, f), *fl.two_prod(x.lo, f)]
-    return fl.exact_sum(*terms)
+    return xp.exact_sum(*terms)
 
 
 def _filter(O, D, T, lo, hi, zero2, zero12):
@@ -392,7 +393,7 @@ def _filter(O, D, T, lo, hi, zero2, zero12):
             for j in range(3):
                 s, dec = _quotient_order(a_i, D[:, i], _column(far, j), D[:, j], zero2)
                 record(s, dec, ~par[:, i] & ~par[:, j])
-            s, dec = fl.exact_sum(*fl.two_prod(t_val, D[:, i]), -a_i.hi, -a_i.lo).sign(zero12)
+            s, dec = xp.exact_sum(*fl.two_prod(t_val, D[:, i]), -a_i.hi, -a_i.lo).sign(zero12)
             record(s * sd[:, i], dec, ~par[:, i] & finite_t)
             record(np.sign(far[0][:, i]).astype(np.int8) * sd[:, i], True, ~par[:, i])
     seg = T >= 0
@@ -462,7 +463,7 @@ def _entry_exit(O, D, lo, hi, t_val, finite_t, zero2, zero12):
         s, dec = _quotient_order(b, d_out, _column(far, j), safe_d[:, j], zero2)
         known &= ~active_out | (dec & (s >= 0))  # b_j / d_j is the smallest exit
     enter_pos = moving & (np.sign(a.hi) * np.sign(d_in) > 0)
-    s, dec = fl.exact_sum(b.hi, b.lo, *fl.two_prod(-t_val, d_out)).sign(zero12)
+    s, dec = xp.exact_sum(b.hi, b.lo, *fl.two_prod(-t_val, d_out)).sign(zero12)
     known &= ~(moving & finite_t) | dec
     exit_t = finite_t & (~moving | (s * np.sign(d_out) >= 0))
     exit_r = moving & ~exit_t
@@ -492,8 +493,8 @@ def _share_filter(O, D, T, lo, hi, *, float32):
         )
         exit_zero = (exit_t & (t_val == 0)) | (exit_r & (b.hi == 0))
         td = fl.two_prod(t_val, d_in)
-        q_t, d_t = _dd_quotient(fl.exact_sum(*td, -a.hi, -a.lo), fl.DD(*td), zero12)
-        bd = fl.exact_sum(*fl.two_prod(b.hi, d_in), *fl.two_prod(b.lo, d_in))
+        q_t, d_t = _dd_quotient(xp.exact_sum(*td, -a.hi, -a.lo), fl.DD(*td), zero12)
+        bd = xp.exact_sum(*fl.two_prod(b.hi, d_in), *fl.two_prod(b.lo, d_in))
         q_r, d_r = _dd_quotient(_exact_sum_of_products((b, d_in), (a, -d_out)), bd, zero2)
     q = np.where(exit_t, q_t, q_r)
     dq = np.where(exit_t, d_t, d_r)
@@ -539,7 +540,7 @@ def _readings_filter(O, D, T, lo, hi, t0, t1, *, float32):
         has_exit = exit_t | exit_r
         # |t0 - t_enter| / t_enter
         # t0 d - a cancels in its leading parts: summed exactly (exact_sum), not as DDs
-        num0 = fl.exact_sum(*fl.two_prod(t0v, d_in), -a.hi, -a.lo)
+        num0 = xp.exact_sum(*fl.two_prod(t0v, d_in), -a.hi, -a.lo)
         s0, dnum0 = num0.sign(zero12)
         q0, d0 = _dd_quotient(
             num0.times_sign(s0), a.times_sign(np.sign(a.hi).astype(np.int8)), zero12

@@ -46,7 +46,9 @@ error is of order ``u^2`` relative (bounds derived at each operation). :func:`DD
 decides where ``|hi| > 2 (err + |lo|)`` or the value is exact, and :func:`round_quotient`
 gives the correctly rounded float64 of an exact quotient by deciding the signs of
 ``num - m den`` at the two rounding midpoints ``m`` around a candidate. The range
-assumptions are checked per expression degree by :func:`safe_degree`.
+assumptions are checked per expression degree by :func:`safe_degree`. Exact sums of many
+float64 terms, whose low parts DD arithmetic would round away, are
+:mod:`harness.oracle.expansions`.
 
 The switch
 ----------
@@ -74,24 +76,17 @@ __all__ = [
     "Value",
     "add",
     "certify_zero",
-    "compress",
     "cross3",
     "decided",
     "div_exact",
     "dot3",
     "exact",
     "exact_forced",
-    "exact_sign",
-    "exact_sum",
-    "expansion_product",
-    "expansion_sum",
     "force_exact",
     "grid_exponent",
     "mul",
     "resolve_force",
     "round_quotient",
-    "round_ratio",
-    "rounded_ratio",
     "safe_degree",
     "safe_rows",
     "sign",
@@ -532,78 +527,6 @@ class DD:
         return s, dec
 
 
-def exact_sum(*terms: np.ndarray) -> DD:
-    """The exact sum of float64 arrays as a :class:`DD` with a rigorous error bound.
-
-    Where ``DD`` additions would round the low parts of terms that cancel (``t d - a`` with
-    ``t`` close to ``a / d``: the leading parts cancel and the low parts are the result),
-    this keeps them: two passes of VecSum (Ogita, Rump and Oishi 2005, "Accurate sum and
-    dot product", algorithm 4.3) turn the terms into ones with the same exact sum (every
-    step is a :func:`two_sum`), the last of which approximates the sum; the others are
-    summed in float64 and joined to it by a final :func:`two_sum`.
-
-    Error bound
-    -----------
-    The passes are error-free. The recursive sum of the m = n - 1 other terms errs by at
-    most ``gamma(m - 1) sum |p_i|`` (Higham 2nd ed. eq. 4.4); the bound used is
-    ``2 (m - 1) u`` times the float64 sum of ``|p_i|`` (that factor covers ``gamma(m - 1)``
-    and the at most ``m - 1`` roundings of the sum of magnitudes, for n < 2^40). Two terms
-    give an exact result (``err`` None). Assumption: no overflow (:func:`two_sum` is exact
-    for all finite float64, subnormals included).
-    """
-    p = [np.asarray(t, dtype=np.float64) for t in terms]
-    if len(p) == 1:
-        return DD(p[0])
-    if len(p) == 2:
-        hi, lo = two_sum(p[0], p[1])
-        return DD(hi, lo)
-    for _ in range(2):
-        for i in range(1, len(p)):
-            p[i], p[i - 1] = two_sum(p[i], p[i - 1])
-    rest = p[0]
-    mag = np.abs(p[0])
-    for x in p[1:-1]:
-        rest = rest + x
-        mag = mag + np.abs(x)
-    hi, lo = two_sum(p[-1], rest)
-    return DD(hi, lo, (2.0 * (len(p) - 2) * U) * mag)
-
-
-def expansion_product(xs: list[np.ndarray], ys: list[np.ndarray]) -> list[np.ndarray]:
-    """The exact product of two sums of float64 arrays, ``(sum xs) (sum ys)``, as a list
-    of float64 arrays that sums to it exactly: the :func:`two_prod` pair of every ``x y``.
-    Assumptions: those of :func:`two_prod` for every pair (:func:`safe_degree` of the
-    expression's degree)."""
-    out: list[np.ndarray] = []
-    for x in xs:
-        for y in ys:
-            out += two_prod(x, y)
-    return out
-
-
-def compress(terms: list[np.ndarray], keep: int) -> tuple[list[np.ndarray], np.ndarray]:
-    """``(top, err)``: ``keep`` float64 arrays whose sum is within ``err`` of the exact sum
-    of ``terms``.
-
-    ``keep`` passes of VecSum (as in :func:`exact_sum`, error-free) gather the sum into
-    the last terms, the leading part last: after pass k the terms but the last k are of
-    order ``u^k`` of the sum's magnitudes (Ogita, Rump and Oishi 2005, section 4). The
-    ``keep`` last are kept and the others are bounded by the float64 sum of their
-    magnitudes times ``1 + 2^-40`` (covering its roundings for fewer than 2^12 terms). This
-    keeps a polynomial of exact products to order ``u^keep`` for a later cancellation, with
-    ``keep`` terms instead of all of them.
-    """
-    p = [np.asarray(t, dtype=np.float64) for t in terms]
-    for _ in range(keep):
-        for i in range(1, len(p)):
-            p[i], p[i - 1] = two_sum(p[i], p[i - 1])
-    rest = p[: len(p) - keep]
-    err = np.zeros_like(p[-1])
-    for x in rest:
-        err = err + np.abs(x)
-    return p[len(p) - keep :], err * (1.0 + 2.0**-40)
-
-
 #: Absolute floor of :meth:`DD.sign`: covers the underflow losses of the error terms.
 _TINY = 2.0**-1000
 
@@ -667,88 +590,6 @@ def round_quotient(
         q[todo], final, retry = _midpoint_step(qt, up, down, s_hi * sdt, d_hi, s_lo * sdt, d_lo)
         decided[todo[final]] = True
         todo = todo[retry]  # moved one float: test the new candidate
-    return q, decided
-
-
-# ---------------------------------------------------------------------------------------------
-# Exact sums of many terms.
-
-
-def expansion_sum(terms: list[np.ndarray], passes: int | None = None) -> DD:
-    """The exact sum ``X`` of two or more float64 arrays as a
-    :class:`DD` ``(S, L, err)`` with ``|S + L - X| <= err``, however
-    much the terms cancel.
-
-    Passes of the cascade ``(t_i, t_(i-1)) = two_sum(t_(i-1), t_i)`` (Ogita, Rump and
-    Oishi, "Accurate sum and dot product", SIAM J. Sci. Comput. 26 (2005), Algorithm 4.1,
-    VecSum) keep the exact sum of the terms (every two_sum is exact: no overflow on the
-    admitted inputs) and push it into the last ones; ``S`` and ``L`` are the last two terms
-    (the last two_sum made them, so ``S`` is the float nearest to ``S + L``) and ``err`` the
-    sum of the other terms' magnitudes, inflated by ``1 + 2^-40`` for its own roundings
-    (fewer than 2^10 of them, each a factor ``1 - u`` at worst;
-    :meth:`DD.sign`'s floor absorbs underflow). ``passes`` (as many
-    as terms by default) only sets how small ``err`` gets.
-    """
-    t = [np.asarray(x, dtype=np.float64) for x in terms]
-    for _ in range(len(t) if passes is None else passes):
-        for i in range(1, len(t)):
-            t[i], t[i - 1] = two_sum(t[i - 1], t[i])
-    err = np.zeros_like(t[0])
-    for x in t[:-2]:
-        err = err + np.abs(x)
-    return DD(t[-1], t[-2], err * (1.0 + 2.0**-40))
-
-
-def exact_sign(x: DD) -> tuple[np.ndarray, np.ndarray]:
-    """:meth:`DD.sign`, also decided where the bound is 0: the value
-    is then exactly ``hi + lo`` and ``hi``, the float nearest to it, has its sign."""
-    s, d = x.sign()
-    return s, d if x.err is None else d | (x.err == 0)
-
-
-def round_ratio(num: DD, den: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(q, decided)``: the float64 nearest to ``num / den`` (ties to even) where decided,
-    for a float64 divisor; unlike :func:`round_quotient` it settles exact ties.
-
-    The test of :func:`round_quotient` (the sign of ``num - m den`` at the midpoints ``m``
-    around a candidate) is evaluated exactly: ``m den`` is the four parts of
-    :func:`two_prod` of ``den`` with the candidate and with the half spacing (a power of two),
-    so ``num - m den`` is the exact sum of six floats (:func:`expansion_sum`), and its sign is
-    certain where :func:`exact_sign` says so with ``num``'s own bound added. A sign of 0 is a
-    tie, settled by parity. Undecided: a sign left uncertain, ``den`` zero or beyond
-    ``[2^-900, 2^900]``, ``|num.hi|`` or ``|q|`` beyond ``[2^-900, 2^900]`` (the products
-    stay normal and their :func:`two_prod` exact).
-    """
-    n = np.shape(num.hi)[0]
-    lo = np.zeros(n) if num.lo is None else num.lo
-    err = np.zeros(n) if num.err is None else num.err
-    with np.errstate(all="ignore"):
-        q = num.hi / den
-        box = 2.0**-900, 2.0**900
-        ok = np.ones(n, dtype=bool)
-        for v in (den, num.hi, q):
-            ok &= (np.abs(v) >= box[0]) & (np.abs(v) <= box[1])
-    q = np.where(ok, q, 1.0)
-    decided = np.zeros(n, dtype=bool)
-    sd = np.sign(den)
-    todo = np.flatnonzero(ok)
-    for _ in range(3):
-        if not todo.size:
-            break
-        qt, dt = q[todo], den[todo]
-        up = np.nextafter(qt, np.inf)
-        down = np.nextafter(qt, -np.inf)
-        p1, p2 = two_prod(dt, qt)
-        signs = []
-        for h in ((up - qt) * 0.5, (down - qt) * 0.5):
-            p3, p4 = two_prod(dt, h)
-            s = expansion_sum([num.hi[todo], lo[todo], -p1, -p2, -p3, -p4])
-            signs.append(exact_sign(DD(s.hi, s.lo, s.err + err[todo])))
-        (s_hi, d_hi), (s_lo, d_lo) = signs
-        sdt = sd[todo]
-        q[todo], final, retry = _midpoint_step(qt, up, down, s_hi * sdt, d_hi, s_lo * sdt, d_lo)
-        decided[todo[final]] = True
-        todo = todo[retry]
     return q, decided
 
 
@@ -1012,26 +853,10 @@ def _subnormal_quotient(num: XD, den: XD, sign: np.ndarray) -> tuple[np.ndarray,
         step = np.full(ct.shape, _LEAST_SUBNORMAL)
         s_hi, k_hi = (n_t - d_t * (twice + step).ldexp(-1)).sign()
         s_lo, k_lo = (n_t - d_t * (twice - step).ldexp(-1)).sign()
-        s_hi, s_lo = s_hi * sd, s_lo * sd
-        known = k_hi & k_lo
-        odd = (np.abs(ct).view(np.int64) & 1) == 1
-        go_up = known & ((s_hi > 0) | ((s_hi == 0) & odd))
-        go_down = known & ~go_up & ((s_lo < 0) | ((s_lo == 0) & odd))
-        final = known & (s_hi <= 0) & (s_lo >= 0)
-        c[todo] = np.where(go_up, ct + step, np.where(go_down, ct - step, ct))
+        c[todo], final, retry = _midpoint_step(
+            ct, ct + step, ct - step, s_hi * sd, k_hi, s_lo * sd, k_lo
+        )
         decided[todo[final]] = True
-        todo = todo[known & ~final]
+        todo = todo[retry]
     c = np.where(c == 0, np.where(sign < 0, -0.0, 0.0), c)
     return c, decided
-
-
-def rounded_ratio(num: DD, den: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`round_quotient` of ``num / den`` for a float64 divisor, then
-    :func:`round_ratio` (which settles ties, at a higher cost) on the rows it left."""
-    q, decided = round_quotient(num, DD(den))
-    rest = np.flatnonzero(~decided)
-    if rest.size:
-        q2, d2 = round_ratio(num.take(rest), den[rest])
-        q[rest] = np.where(d2, q2, q[rest])
-        decided[rest] = d2
-    return q, decided

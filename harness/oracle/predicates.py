@@ -10,6 +10,7 @@ from gmpy2 import mpq
 from robustray import InvalidArgument, Precision
 from robustray.errors import describe
 
+from . import expansions as xp
 from . import filters as fl
 from ._inputs import prepare
 from ._result import FilterStatsMixin
@@ -67,7 +68,7 @@ def edge_signs(xs, ys, tiny: float, *, force_exact: bool | None = None) -> EdgeS
     -----------
     The products ``x_a y_b`` are exact pairs (:func:`~harness.oracle.filters.two_prod`),
     each ``e_k`` (four terms) and ``det`` (twelve) their
-    :func:`~harness.oracle.filters.exact_sum` with its bound; signs by
+    :func:`~harness.oracle.expansions.exact_sum` with its bound; signs by
     :meth:`~harness.oracle.filters.DD.sign`, a zero certified by the coordinates' grid
     (:func:`~harness.oracle.filters.zero_threshold`, degree 2). A decided sign means
     ``|e| > |hi| / 2``, and ``|det| < 2 |det.hi|``, so ``|e_k.hi| >= 4 tiny`` and
@@ -131,8 +132,8 @@ def _edge_filter(X, Y, tiny, *, float32):
         else:
             terms = [*fl.two_prod(X[:, a], Y[:, b]), *fl.two_prod(-Y[:, a], X[:, b])]
         parts += terms
-        edges.append(fl.exact_sum(*terms))
-    det = fl.exact_sum(*parts)
+        edges.append(xp.exact_sum(*terms))
+    det = xp.exact_sum(*parts)
     s_det, d_det = det.sign(zero)
     ok = d_det.copy()
     signs = np.zeros((m, 3), dtype=np.int8)
@@ -377,7 +378,7 @@ def offset_side(po, p, p_error, n, w, *, force_exact: bool | None = None) -> Off
     ``po_k - p_k`` is an exact pair (:func:`~harness.oracle.filters.two_sum`), every product
     with ``n_k`` (and ``|n_k| e_k``, ``w_k n_k``) exact pairs
     (:func:`~harness.oracle.filters.two_prod`); the sign of ``w . n``, the margin and the
-    offset and reach are :func:`~harness.oracle.filters.exact_sum` of those terms with their
+    offset and reach are :func:`~harness.oracle.expansions.exact_sum` of those terms with their
     bounds, signs by :meth:`~harness.oracle.filters.DD.sign` (exact zeros by the inputs'
     grid, degree 2), the ratio by :func:`~harness.oracle.filters.round_quotient`. Inputs
     outside :func:`~harness.oracle.filters.safe_degree` (degree 2), and what the filter
@@ -440,12 +441,12 @@ def _offset_filter(po, p, pe, nrm, w):
         dh, dl = fl.two_sum(po[:, k], -p[:, k])
         moved += [*fl.two_prod(dh, nrm[:, k]), *fl.two_prod(dl, nrm[:, k])]
         reach += fl.two_prod(np.abs(nrm[:, k]), pe[:, k])
-    s_wn, ok = fl.exact_sum(*wn).sign(zero)
+    s_wn, ok = xp.exact_sum(*wn).sign(zero)
     s = np.where(s_wn >= 0, 1.0, -1.0)
     moved = [s * t for t in moved]  # exact: a sign
-    s_margin, d_margin = fl.exact_sum(*moved, *(-t for t in reach)).sign(zero)
+    s_margin, d_margin = xp.exact_sum(*moved, *(-t for t in reach)).sign(zero)
     ok &= d_margin
-    off, rch = fl.exact_sum(*moved), fl.exact_sum(*reach)
+    off, rch = xp.exact_sum(*moved), xp.exact_sum(*reach)
     s_off, d_off = off.sign(zero)
     s_rch, d_rch = rch.sign(zero)
     with np.errstate(all="ignore"):

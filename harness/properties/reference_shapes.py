@@ -31,6 +31,7 @@ import robustray.eft as reft
 import robustray.offset as roff
 import robustray.shapes.box as rbox
 import robustray.shapes.triangle as rtri
+from harness.oracle import expansions as xp
 from harness.oracle import filter_failed, ray_box, ray_triangle
 from harness.oracle import filters as fl
 from harness.oracle.exact import scaled_ints, scaled_ints_and_scale
@@ -466,8 +467,8 @@ def _crossing_terms(O, D, P0, P1, P2):
     (A_1 x A_2) = A_0 . n``). The differences are exact pairs
     (:func:`~harness.oracle.filters.two_sum`); each ``n_k`` (16 exact products), ``num``
     and ``den`` (the exact products of their terms) are compressed to three terms
-    (:func:`~harness.oracle.filters.compress`), and ``e`` is the
-    :func:`~harness.oracle.filters.exact_sum` of ``t`` times den's terms (exact pairs)
+    (:func:`~harness.oracle.expansions.compress`), and ``e`` is the
+    :func:`~harness.oracle.expansions.exact_sum` of ``t`` times den's terms (exact pairs)
     minus num's.
 
     Error bound
@@ -476,7 +477,7 @@ def _crossing_terms(O, D, P0, P1, P2):
     the products as ``sum_k (sum |x_k terms|) err(n_k)``; the bound's own roundings are
     absorbed by DD.sign's factor 2. Degree 3 in the inputs (4 with t in :func:`_t_error`):
     the caller checks :func:`~harness.oracle.filters.safe_degree`."""
-    prod = fl.expansion_product
+    prod = xp.expansion_product
 
     def diff(P, Q, k):
         return list(fl.two_sum(P[:, k], -Q[:, k]))
@@ -484,12 +485,12 @@ def _crossing_terms(O, D, P0, P1, P2):
     e1 = [diff(P1, P0, k) for k in range(3)]
     e2 = [diff(P2, P0, k) for k in range(3)]
     n = [
-        fl.compress(prod(e1[i], e2[j]) + prod([-x for x in e1[j]], e2[i]), 3)
+        xp.compress(prod(e1[i], e2[j]) + prod([-x for x in e1[j]], e2[i]), 3)
         for i, j in ((1, 2), (2, 0), (0, 1))
     ]
 
     def dot(vec):  # (terms, bound) of sum_k vec_k . n_k
-        terms, err = fl.compress([x for k in range(3) for x in prod(vec[k], n[k][0])], 3)
+        terms, err = xp.compress([x for k in range(3) for x in prod(vec[k], n[k][0])], 3)
         for k in range(3):
             mag = np.abs(vec[k][0])
             for x in vec[k][1:]:
@@ -498,7 +499,7 @@ def _crossing_terms(O, D, P0, P1, P2):
         return terms, err
 
     def as_dd(terms, err):
-        s = fl.exact_sum(*terms)
+        s = xp.exact_sum(*terms)
         return fl.DD(s.hi, s.lo, err if s.err is None else s.err + err)
 
     num_t, num_err = dot([diff(P0, O, k) for k in range(3)])
@@ -513,10 +514,10 @@ def _t_error(terms, t):
     num_t, num_err, den_t, den_err = list(terms[0:3]), terms[3], list(terms[4:7]), terms[7]
 
     def as_dd(parts, err):
-        s = fl.exact_sum(*parts)
+        s = xp.exact_sum(*parts)
         return fl.DD(s.hi, s.lo, err if s.err is None else s.err + err)
 
-    e_t = [*fl.expansion_product(den_t, [t]), *(-x for x in num_t)]
+    e_t = [*xp.expansion_product(den_t, [t]), *(-x for x in num_t)]
     return as_dd(num_t, num_err), as_dd(den_t, den_err), as_dd(e_t, np.abs(t) * den_err + num_err)
 
 

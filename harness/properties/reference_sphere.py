@@ -30,6 +30,7 @@ import numpy as np
 from gmpy2 import mpq
 
 import robustray.shapes.sphere as rsph
+from harness.oracle import expansions as xp
 from harness.oracle import filters as fl
 from harness.oracle import ray_sphere, root_position, sqrt_enclosure
 from harness.oracle.exact import scaled_ints_and_scale
@@ -362,10 +363,10 @@ def _p_error_filter(hits: dict, centre: np.ndarray, rad: np.ndarray, hit: np.nda
     endpoint is nearest to 0 follows from their signs, the farthest is ``p + e`` iff
     ``p e >= 0``; ``|x|^2`` of both witnesses and ``r^2`` are double-double sums with
     running bounds, the world deviations ``dev = w + c - p_w`` and ``|p|^2 - r^2`` sums of
-    exact terms by :func:`~harness.oracle.filters.expansion_sum` (they cancel to a relative
-    u), all decided by :func:`~harness.oracle.filters.exact_sign` (``|dev| <= e_w`` as the
+    exact terms by :func:`~harness.oracle.expansions.expansion_sum` (they cancel to a relative
+    u), all decided by :func:`~harness.oracle.expansions.exact_sign` (``|dev| <= e_w`` as the
     two signs of ``e_w -+ dev``). Readings: ``dev / e_w`` and ``| |p|^2 - r^2 |`` rounded once by
-    :func:`~harness.oracle.filters.rounded_ratio` and
+    :func:`~harness.oracle.expansions.rounded_ratio` and
     :func:`~harness.oracle.filters.round_quotient` (undecided where they cannot certify the
     rounding). Inputs admitted by :func:`~harness.oracle.filters.safe_degree` of degree 2.
     """
@@ -425,11 +426,11 @@ def _p_error_filter(hits: dict, centre: np.ndarray, rad: np.ndarray, hit: np.nda
         six([-pw[:, k] for _ in range(2) for k in range(3)]),
     ]
     ew6 = six([ew[:, k] for _ in range(2) for k in range(3)])
-    dev = fl.expansion_sum(terms)
-    s_dev, d_dev = fl.exact_sign(dev)
-    s_up, d_up = fl.exact_sign(fl.DD(ew6) - dev)
-    s_dn, d_dn = fl.exact_sign(fl.DD(ew6) + dev)
-    q, d_q = fl.rounded_ratio(dev.times_sign(s_dev), ew6)
+    dev = xp.expansion_sum(terms)
+    s_dev, d_dev = xp.exact_sign(dev)
+    s_up, d_up = xp.exact_sign(fl.DD(ew6) - dev)
+    s_dn, d_dn = xp.exact_sign(fl.DD(ew6) + dev)
+    q, d_q = xp.rounded_ratio(dev.times_sign(s_dev), ew6)
     # over a zero bound the reading is inf, 0 for a zero deviation (int_ratio's)
     no_bound = ew6 == 0
     q = np.where(s_dev == 0, 0.0, np.where(no_bound, np.inf, q))
@@ -438,8 +439,8 @@ def _p_error_filter(hits: dict, centre: np.ndarray, rad: np.ndarray, hit: np.nda
     world_ok = ((s_up >= 0) & (s_dn >= 0)).reshape(6, -1).all(axis=0)
     worst = np.maximum(q.reshape(6, -1).max(axis=0), 0.0)
     squares = [x for k in range(3) for x in fl.two_prod(p[:, k], p[:, k])]
-    gap = fl.expansion_sum(squares + [-r2.hi, -r2.lo], passes=3)
-    s_gap, d_gap = fl.exact_sign(gap)
+    gap = xp.expansion_sum(squares + [-r2.hi, -r2.lo], passes=3)
+    s_gap, d_gap = xp.exact_sign(gap)
     whole = gap.err == 0
     g_val, d_g = fl.round_quotient(gap.times_sign(s_gap), fl.DD(np.ones(i.size)))
     # With no other term left, S is fl(S + L) of the exact sum: its rounding, ties included.

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 import robustray.transform as rtf
+from harness.oracle import expansions as xp
 from harness.oracle import filters as fl
 
 from .base import Metric, failed_labels
@@ -40,12 +41,12 @@ def _deviation_filter(m, x, e, out, err, translate: bool, float32: bool):
 
     Per component r: ``image_r - out_r = sum_j m_rj x_j (+ m_r3) - out_r`` is the exact sum
     of the two parts of each :func:`~harness.oracle.filters.two_prod` and of the floats
-    ``m_r3`` and ``-out_r``, distilled by :func:`~harness.oracle.filters.expansion_sum` to a
+    ``m_r3`` and ``-out_r``, distilled by :func:`~harness.oracle.expansions.expansion_sum` to a
     double-double with a bound; times its sign it is ``|image_r - out_r|``, and with the
     parts of ``|m_rj| e_j`` the deviation is one more expansion (the bounds added), as is
     ``bound_r - deviation``. Decided where both signs are certain
-    (:func:`~harness.oracle.filters.exact_sign`) and the rounding of ``deviation / bound_r``
-    is (:func:`~harness.oracle.filters.rounded_ratio`; a zero deviation reads 0, a nonzero
+    (:func:`~harness.oracle.expansions.exact_sign`) and the rounding of ``deviation / bound_r``
+    is (:func:`~harness.oracle.expansions.rounded_ratio`; a zero deviation reads 0, a nonzero
     one over a zero bound inf). Rows with inputs outside
     :func:`~harness.oracle.filters.safe_degree` of degree 2 are left to the exact tier.
     """
@@ -64,20 +65,20 @@ def _deviation_filter(m, x, e, out, err, translate: bool, float32: bool):
         if translate:
             terms.append(m[:, r, 3])
         terms.append(-out[:, r])
-        diff = fl.expansion_sum(terms, passes=3)
-        s_dev, d_dev = fl.exact_sign(diff)
+        diff = xp.expansion_sum(terms, passes=3)
+        s_dev, d_dev = xp.exact_sign(diff)
         # |image - out| is diff times its sign; the incoming error's terms are added exactly
         f = np.where(s_dev < 0, -1.0, 1.0)
         dev_terms = [diff.hi * f, diff.lo * f]
         if e is not None:
             for j in range(3):
                 dev_terms += list(fl.two_prod(np.abs(m[:, r, j]), e[:, j]))
-        dev = fl.expansion_sum(dev_terms, passes=3)
+        dev = xp.expansion_sum(dev_terms, passes=3)
         dev = fl.DD(dev.hi, dev.lo, dev.err + diff.err)
-        gap = fl.expansion_sum([err[:, r], -dev.hi, -dev.lo], passes=3)
-        s_gap, d_gap = fl.exact_sign(fl.DD(gap.hi, gap.lo, gap.err + dev.err))
-        s_zero, d_zero = fl.exact_sign(dev)
-        q, d_q = fl.rounded_ratio(dev, err[:, r])
+        gap = xp.expansion_sum([err[:, r], -dev.hi, -dev.lo], passes=3)
+        s_gap, d_gap = xp.exact_sign(fl.DD(gap.hi, gap.lo, gap.err + dev.err))
+        s_zero, d_zero = xp.exact_sign(dev)
+        q, d_q = xp.rounded_ratio(dev, err[:, r])
         zero = d_zero & (s_zero == 0)
         no_bound = err[:, r] == 0  # the reading is then inf (0 for a zero deviation)
         decided &= d_dev & d_gap & (d_q | zero | no_bound)

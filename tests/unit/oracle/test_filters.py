@@ -18,6 +18,7 @@ from gmpy2 import mpq
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from harness.oracle import expansions as xp
 from harness.oracle import filters as fl
 
 finite64 = st.floats(allow_nan=False, allow_infinity=False, width=64)
@@ -362,7 +363,7 @@ def test_exact_sum_bound_and_cancellation(kind, n_terms):
         p, q = fl.two_prod(a / d, d)
         terms = [p, q, -a, np.zeros(n)]
     with np.errstate(all="ignore"):
-        x = fl.exact_sum(*terms)
+        x = xp.exact_sum(*terms)
     s, dec = x.sign()
     for i in range(n):
         exact = sum((_q(t[i]) for t in terms), mpq(0))
@@ -385,8 +386,8 @@ def test_compress_bound(kind, keep):
     n = 200
     xs = [_inputs(rng, n, kind) for _ in range(4)]
     ys = [_inputs(rng, n, kind) for _ in range(4)]
-    terms = fl.expansion_product(xs[:2], ys[:2]) + fl.expansion_product(xs[2:], ys[2:])
-    top, err = fl.compress(terms, keep)
+    terms = xp.expansion_product(xs[:2], ys[:2]) + xp.expansion_product(xs[2:], ys[2:])
+    top, err = xp.compress(terms, keep)
     assert len(top) == keep and err.dtype == np.float64
     mag = sum(np.abs(t) for t in terms)
     for i in range(n):

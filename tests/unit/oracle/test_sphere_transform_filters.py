@@ -22,6 +22,7 @@ from oracle_cases import adversarial_variant
 import harness.properties.base as property_base
 from harness.families import gen
 from harness.oracle import compare_root, force_exact, root_position
+from harness.oracle import expansions as xp
 from harness.oracle import filters as fl
 from harness.oracle.sphere import (
     _dd_div,
@@ -53,7 +54,7 @@ def test_expansion_sum_bound_holds_exactly():
     terms = [base[:, j] for j in range(k)] + [-base[:, j] for j in range(k - 1)]
     terms.append(rng.normal(size=n) * 2.0**-200)
     terms.append(np.where(np.arange(n) % 3 == 0, 0.0, 2.0**-1074))
-    s = fl.expansion_sum(terms)
+    s = xp.expansion_sum(terms)
     for i in range(n):
         exact = sum(q(t[i]) for t in terms)
         assert abs(_value(s, i) - exact) <= q(s.err[i]), i
@@ -61,13 +62,13 @@ def test_expansion_sum_bound_holds_exactly():
         assert float(_value(s, i)) == s.hi[i]
         if s.err[i] == 0:
             assert _value(s, i) == exact
-    sign, decided = fl.exact_sign(s)
+    sign, decided = xp.exact_sign(s)
     for i in np.flatnonzero(decided):
         exact = sum(q(t[i]) for t in terms)
         assert sign[i] == (exact > 0) - (exact < 0)
     # An exact zero is decided.
-    z = fl.expansion_sum([np.ones(2), -np.ones(2)])
-    assert fl.exact_sign(z)[1].all() and (fl.exact_sign(z)[0] == 0).all()
+    z = xp.expansion_sum([np.ones(2), -np.ones(2)])
+    assert xp.exact_sign(z)[1].all() and (xp.exact_sign(z)[0] == 0).all()
 
 
 def test_dd_sqrt_and_div_bounds_hold_exactly():
@@ -193,13 +194,13 @@ def test_rounded_ratio_rounds_correctly_ties_included():
     # Every third an exact tie, the others off the midpoint by a tiny or a large amount.
     kind = np.arange(n) % 3
     shift = np.where(kind == 0, 0.0, np.where(kind == 1, 1e-6, 0.3)) * p3
-    num = fl.expansion_sum([p1, p2, p3, p4, shift])
-    got, decided = fl.rounded_ratio(num, den)
+    num = xp.expansion_sum([p1, p2, p3, p4, shift])
+    got, decided = xp.rounded_ratio(num, den)
     assert decided.mean() > 0.95
     for i in np.flatnonzero(decided):
         exact = (_value(num, i)) / q(den[i])
         assert got[i] == float(exact), i  # gmpy2 rounds to nearest, ties to even
     # Undecidable inputs are not decided: a zero divisor, an inexact numerator.
     blurred = fl.DD(num.hi, num.lo, np.abs(num.hi))
-    assert not fl.rounded_ratio(blurred, den)[1].any()
-    assert not fl.round_ratio(num, np.zeros(n))[1].any()
+    assert not xp.rounded_ratio(blurred, den)[1].any()
+    assert not xp.round_ratio(num, np.zeros(n))[1].any()
