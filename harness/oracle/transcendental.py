@@ -23,6 +23,7 @@ import numpy as np
 from gmpy2 import mpq
 
 from . import filters as fl
+from . import xd
 
 __all__ = [
     "TRIG_MAX_BITS",
@@ -403,18 +404,18 @@ def _taylor_signs(fn: str, p: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np
     where f(p) lies within far less than 2^-106 of p or of 1. sin: ``b' >= x`` gives -1
     and ``6 (x - b') >= x^3`` gives +1 (x = |p|, b' = b sign(p), the sign then times
     sign(p)); cos: ``b >= 1`` gives -1 and ``2 (1 - b) >= x^2`` gives +1. The polynomial
-    signs are :class:`~harness.oracle.filters.XD` signs (a proven bound); the rest stays
+    signs are :class:`~harness.oracle.xd.XD` signs (a proven bound); the rest stays
     undecided."""
     x = np.abs(p)
     if fn == "sin":
         sg = np.where(p < 0, -1.0, 1.0)
         bb = b * sg  # exact: a sign change
-        s_lo, d_lo = ((fl.XD.of(x) - bb) * 6.0 - fl.XD.of(x) * x * x).sign()
+        s_lo, d_lo = ((xd.XD.of(x) - bb) * 6.0 - xd.XD.of(x) * x * x).sign()
         below = bb >= x  # sin x < x <= b'
         above = d_lo & (s_lo >= 0)  # b' <= x - x^3/6 < sin x
         s = np.where(below, -1, np.where(above, 1, 0)) * sg
     else:
-        s_lo, d_lo = ((1.0 - fl.XD.of(b)).ldexp(1) - fl.XD.of(x) * x).sign()
+        s_lo, d_lo = ((1.0 - xd.XD.of(b)).ldexp(1) - xd.XD.of(x) * x).sign()
         below = b >= 1.0  # cos x < 1 <= b
         above = d_lo & (s_lo >= 0)  # b <= 1 - x^2/2 < cos x
         s = np.where(below, -1, np.where(above, 1, 0))

@@ -3,7 +3,7 @@
 Properties (docs/design.md section 5): ``float.next_up_down``, ``gamma.bound``,
 ``efloat.enclosure``, ``interval.enclosure``. Every check is decided exactly, never against a
 rounded double, in two tiers (docs/design.md section 3): a filter in float64 arithmetic with
-a proven error bound (:class:`harness.oracle.filters.XD`, double-double with its own
+a proven error bound (:class:`harness.oracle.xd.XD`, double-double with its own
 exponent, so no input is outside its range) decides what it can, and exact rationals
 (``gmpy2.mpq``, :mod:`harness.oracle.exact`) the rest, or every case under
 :func:`harness.oracle.force_exact`. Each property records ``oracle.filter_failed``, 1 per
@@ -31,7 +31,7 @@ from gmpy2 import mpq
 import robustray.efloat as ef
 import robustray.floats as rf
 import robustray.interval as iv
-from harness.oracle import compare_root, contains, transcendental_enclosed
+from harness.oracle import compare_root, contains, transcendental_enclosed, xd
 from harness.oracle import filters as fl
 from harness.oracle.transcendental import enclosed_filtered
 
@@ -95,7 +95,7 @@ def _width_ulps(low: np.ndarray, high: np.ndarray) -> np.ndarray:
 def _relative_steps(v: np.ndarray, nxt: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, ...]:
     """(nxt - v) / |v| as :func:`~.reference.exact_quotient` reads it (0 for equal values,
     inf over 0 or past the float64 range, rounded once), NaN outside ``rows``; and the rows
-    sent to the exact tier. The filter is :func:`~harness.oracle.filters.xd_quotient` of
+    sent to the exact tier. The filter is :func:`~harness.oracle.xd.xd_quotient` of
     the exact difference (an XD sum of two floats) by ``|v|``; the rest is ``mpq``."""
     out = np.full(v.shape, np.nan)
     todo = np.flatnonzero(rows)
@@ -103,7 +103,7 @@ def _relative_steps(v: np.ndarray, nxt: np.ndarray, rows: np.ndarray) -> tuple[n
     if todo.size and not fl.exact_forced():
         v64 = v[todo].astype(np.float64)
         n64 = nxt[todo].astype(np.float64)
-        q, dec = fl.xd_quotient(fl.XD.of(n64) - v64, fl.XD.of(np.abs(v64)))
+        q, dec = xd.xd_quotient(xd.XD.of(n64) - v64, xd.XD.of(np.abs(v64)))
         equal, at_zero = n64 == v64, v64 == 0
         q = np.where(equal, 0.0, np.where(at_zero, np.inf, q))
         dec |= equal | at_zero
@@ -285,33 +285,33 @@ def _gamma_filtered(steps, x0, gammas, spacing, rows):
     operand ``x`` gives ``delta' = rho + delta x``, where ``rho`` is the step's own rounding
     error (the computed result minus the exact operation on the computed operands, an XD
     sum of products of floats). ``delta`` and the chain on magnitudes are XD
-    (:class:`~harness.oracle.filters.XD`, a proven bound), so the verdict is the sign of
+    (:class:`~harness.oracle.xd.XD`, a proven bound), so the verdict is the sign of
     ``|delta| - gamma(n) |r|_abs`` and each metric the correctly rounded quotient
-    (:func:`~harness.oracle.filters.xd_quotient`); a row where any is undecided is not."""
+    (:func:`~harness.oracle.xd.xd_quotient`); a row where any is undecided is not."""
     m = rows.size
-    delta = fl.XD.of(np.zeros(m))
-    mag = fl.XD.of(np.abs(x0[rows].astype(np.float64)))
+    delta = xd.XD.of(np.zeros(m))
+    mag = xd.XD.of(np.abs(x0[rows].astype(np.float64)))
     for live, is_mul, xk, prev, cur in steps:
         lv, mu = live[rows], is_mul[rows]
         if not lv.any():
             break
-        xv = fl.XD.of(_finite_or_zero(xk[rows]))
+        xv = xd.XD.of(_finite_or_zero(xk[rows]))
         p = _finite_or_zero(prev[rows])
-        c = fl.XD.of(_finite_or_zero(cur[rows]))
-        ax = fl.XD.of(np.abs(_finite_or_zero(xk[rows])))
+        c = xd.XD.of(_finite_or_zero(cur[rows]))
+        ax = xd.XD.of(np.abs(_finite_or_zero(xk[rows])))
         d_add = ((c - p) - xv) + delta
         d_mul = (c - xv * p) + delta * xv
-        delta = fl.XD.where(lv & mu, d_mul, fl.XD.where(lv, d_add, delta))
-        mag = fl.XD.where(lv & mu, mag * ax, fl.XD.where(lv, mag + ax, mag))
+        delta = xd.XD.where(lv & mu, d_mul, xd.XD.where(lv, d_add, delta))
+        mag = xd.XD.where(lv & mu, mag * ax, xd.XD.where(lv, mag + ax, mag))
     s_d, dec = delta.sign()
     err = delta.abs_by(s_d)
     bound = mag * gammas[rows]
     s_v, d_v = (err - bound).sign()
     s_b, d_b = bound.sign()
     err_zero = s_d == 0
-    q, d_q = fl.xd_quotient(err, bound)
+    q, d_q = xd.xd_quotient(err, bound)
     ratio = np.where(err_zero, 0.0, np.where(s_b == 0, np.inf, q))
-    u, d_u = fl.xd_quotient(err, fl.XD.of(spacing[rows]))
+    u, d_u = xd.xd_quotient(err, xd.XD.of(spacing[rows]))
     ulps = np.where(err_zero, 0.0, u)
     dec &= d_v & d_b & (err_zero | ((s_b == 0) | d_q) & d_u)
     return dec, s_v > 0, ratio, ulps
@@ -360,12 +360,12 @@ def _gamma_exact(steps, x0, acc, gammas, spacing, rows, chained, violated, ratio
 #
 # Each operation's exact result is a rational function of the operands' exact picks (floats),
 # written once as an expression (:class:`_Expr`) and evaluated two ways: in
-# :class:`~harness.oracle.filters.XD` (double-double with its own exponent, the whole float
+# :class:`~harness.oracle.xd.XD` (double-double with its own exponent, the whole float
 # range, a proven error bound) for every case, and in exact rationals (``mpq``) for the cases
 # the filter leaves undecided, or every case under :func:`harness.oracle.force_exact`.
 # Comparisons with an endpoint ``e`` are signs of ``num - e den`` (``den`` an exact nonzero
 # pick or 1), the position metric the correctly rounded quotient of
-# ``num - low den`` by ``(high - low) den`` (:func:`~harness.oracle.filters.xd_quotient`).
+# ``num - low den`` by ``(high - low) den`` (:func:`~harness.oracle.xd.xd_quotient`).
 
 
 def _finite_or_zero(a: np.ndarray) -> np.ndarray:
@@ -410,7 +410,7 @@ class _Expr:
             return np.asarray(num, dtype=object)
         return np.asarray(num / conv(self.den), dtype=object)
 
-    def filtered(self, cache: dict) -> tuple[fl.XD, np.ndarray | None]:
+    def filtered(self, cache: dict) -> tuple[xd.XD, np.ndarray | None]:
         """``(num, den)``: the numerator as an XD over every row and the denominator's
         float64 values (None for 1); ``cache`` shares the operands' XD across operations."""
         if self._xd is None:
@@ -418,20 +418,20 @@ class _Expr:
             def conv(a):
                 key = id(a)
                 if key not in cache:
-                    cache[key] = (a, fl.XD.of(_finite_or_zero(a)))
+                    cache[key] = (a, xd.XD.of(_finite_or_zero(a)))
                 return cache[key][1]
 
             den = None if self.den is None else _finite_or_zero(self.den)
-            self._xd = (fl.XD.of(self.num(conv)), den)
+            self._xd = (xd.XD.of(self.num(conv)), den)
         return self._xd
 
 
-def _vs_bound(num: fl.XD, den, bound: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _vs_bound(num: xd.XD, den, bound: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(sign of num / den - bound, decided) for finite float64 bounds (den: floats or None)."""
     b = _finite_or_zero(bound)
     if den is None:
         return (num - b).sign()
-    s, d = (num - fl.XD.of(b) * den).sign()
+    s, d = (num - xd.XD.of(b) * den).sign()
     return (s * np.sign(den)).astype(np.int8), d
 
 
@@ -453,12 +453,12 @@ def _value_filter(op: _Op, cache: dict, measure: bool):
     if measure:
         with np.errstate(invalid="ignore"):
             keep = np.isfinite(lo) & np.isfinite(hi) & (lo < hi)
-        width = fl.XD.of(_finite_or_zero(hi)) - fl.XD.of(_finite_or_zero(lo))
+        width = xd.XD.of(_finite_or_zero(hi)) - xd.XD.of(_finite_or_zero(lo))
         l0 = _finite_or_zero(lo)
         if den is None:
-            q, d = fl.xd_quotient(num - l0, width)
+            q, d = xd.xd_quotient(num - l0, width)
         else:
-            q, d = fl.xd_quotient(num - fl.XD.of(l0) * den, width * den)
+            q, d = xd.xd_quotient(num - xd.XD.of(l0) * den, width * den)
         pos = np.where(keep, q, np.nan)
         dec &= ~keep | d
     return ok, pos, dec
@@ -506,7 +506,7 @@ def _sqrt_ends(low, high, radicand: _Expr, defined, cache) -> tuple[np.ndarray, 
         rows = np.flatnonzero(lo_need | hi_need)
     else:
         x, _ = radicand.filtered(cache)
-        l0, h0 = fl.XD.of(_finite_or_zero(lo)), fl.XD.of(_finite_or_zero(hi))
+        l0, h0 = xd.XD.of(_finite_or_zero(lo)), xd.XD.of(_finite_or_zero(hi))
         s_lo, d_lo = (x - l0 * l0).sign()
         s_hi, d_hi = (h0 * h0 - x).sign()
         lo_ok &= ~lo_need | (s_lo >= 0)
@@ -561,7 +561,7 @@ def _root_in(lo: float, hi: float, a, b, D, s: int) -> bool:
     return True
 
 
-def _root_signs(A: fl.XD, B: fl.XD, D: fl.XD, s: int, t: np.ndarray):
+def _root_signs(A: xd.XD, B: xd.XD, D: xd.XD, s: int, t: np.ndarray):
     """Filtered (sign of r - t, decided) for the root r = (-B + s sqrt(D)) / 2A (A != 0,
     D >= 0) and finite float64 bounds t: ``2A (r - t) = w + s sqrt(D)`` with
     ``w = -B - 2 A t``, whose sign is that of w where ``s w >= 0`` (0 only if D = 0 too)
@@ -818,7 +818,7 @@ def _enclosure_scores(
 
     Rounding is monotone, so the rounded maximum is the maximum of the two rounded
     distances, each the correctly rounded quotient ``(low den - num) / (ulp den)`` or
-    ``(num - high den) / (ulp den)`` (:func:`~harness.oracle.filters.xd_quotient`); the
+    ``(num - high den) / (ulp den)`` (:func:`~harness.oracle.xd.xd_quotient`); the
     exact tier (``mpq``) scores the rows where either is undecided, or every row under
     :func:`harness.oracle.force_exact`."""
     score = np.full(n, -np.inf)
@@ -845,10 +845,10 @@ def _enclosure_scores(
             d = None if den is None else den[idx]
 
             def times_den(x, d=d):
-                return fl.XD.of(x) if d is None else fl.XD.of(x) * d
+                return xd.XD.of(x) if d is None else xd.XD.of(x) * d
 
-            q_below, d_below = fl.xd_quotient(times_den(lo[idx]) - num, times_den(ulo[idx]))
-            q_above, d_above = fl.xd_quotient(num - times_den(hi[idx]), times_den(uhi[idx]))
+            q_below, d_below = xd.xd_quotient(times_den(lo[idx]) - num, times_den(ulo[idx]))
+            q_above, d_above = xd.xd_quotient(num - times_den(hi[idx]), times_den(uhi[idx]))
             known = d_below & d_above
             ki = idx[known]
             score[ki] = np.maximum(score[ki], np.maximum(q_below[known], q_above[known]))

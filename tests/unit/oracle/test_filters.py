@@ -20,6 +20,7 @@ from hypothesis import strategies as st
 
 from harness.oracle import expansions as xp
 from harness.oracle import filters as fl
+from harness.oracle import xd
 
 finite64 = st.floats(allow_nan=False, allow_infinity=False, width=64)
 
@@ -215,13 +216,13 @@ def test_force_exact_switch(monkeypatch):
 # XD: double-doubles with their own exponent, over the whole float64 range.
 
 
-def _xd_value(x: fl.XD, i: int) -> mpq:
+def _xd_value(x: xd.XD, i: int) -> mpq:
     e = int(x.exp[i])
     scale = mpq(2) ** e if e >= 0 else mpq(1, 2 ** (-e))
     return _value(x.m, i) * scale
 
 
-def _xd_err(x: fl.XD, i: int) -> mpq:
+def _xd_err(x: xd.XD, i: int) -> mpq:
     e = int(x.exp[i])
     scale = mpq(2) ** e if e >= 0 else mpq(1, 2 ** (-e))
     return _err(x.m, i) * scale
@@ -268,7 +269,7 @@ def test_xd_bounds_and_signs_over_the_whole_range(kind):
     decided = 0
     for name, f in _xd_expressions().items():
         with np.errstate(all="ignore"):
-            x = f(*(fl.XD.of(a) for a in arrs))
+            x = f(*(xd.XD.of(a) for a in arrs))
         s, dec = x.sign()
         for i in range(n):
             want = f(*(ex[k][i] for k in range(4)))
@@ -285,24 +286,24 @@ def test_xd_bounds_and_signs_over_the_whole_range(kind):
 def test_xd_exact_values_and_zeros():
     a = np.array([5e-324, 1e308, -3.0, 0.0, 2.0**-1022])
     b = np.array([1e308, 1e308, 3.0, 7.0, -(2.0**-1022)])
-    prod = fl.XD.of(a) * b
+    prod = xd.XD.of(a) * b
     assert prod.m.err is None  # a product of two floats is exact at any magnitude
     for i in range(5):
         assert _xd_value(prod, i) == _q(a[i]) * _q(b[i])
     # exactly zero through exact steps (operands within 2^900 of each other, past the
     # float64 range in between): decided 0
-    zero = fl.XD.of(a[1:]) + b[1:] - b[1:] - a[1:]
+    zero = xd.XD.of(a[1:]) + b[1:] - b[1:] - a[1:]
     s, dec = zero.sign()
     assert dec.all() and (s == 0).all()
     # the smallest subnormal against the largest float: the far operand becomes a bound
-    far = fl.XD.of(np.array([1e308])) - np.array([5e-324])
+    far = xd.XD.of(np.array([1e308])) - np.array([5e-324])
     s, dec = far.sign()
     assert dec.all() and s[0] == 1 and far.m.err is not None
 
 
 def test_xd_where_and_abs():
-    a, b = fl.XD.of(np.array([-2.0, 3.0])), fl.XD.of(np.array([5.0, -7.0]) * 1e-300)
-    w = fl.XD.where(np.array([True, False]), a, b)
+    a, b = xd.XD.of(np.array([-2.0, 3.0])), xd.XD.of(np.array([5.0, -7.0]) * 1e-300)
+    w = xd.XD.where(np.array([True, False]), a, b)
     assert _xd_value(w, 0) == -2 and _xd_value(w, 1) == _q(-7e-300)
     s, _ = w.sign()
     m = w.abs_by(s)
@@ -315,9 +316,9 @@ def test_xd_quotient_is_correctly_rounded(kind):
     n = 300
     arrs = [_full_range(rng, n, kind) for _ in range(4)]
     ex = _exact_inputs(arrs)
-    a, b, c, d = (fl.XD.of(v) for v in arrs)
+    a, b, c, d = (xd.XD.of(v) for v in arrs)
     with np.errstate(all="ignore"):
-        q, dec = fl.xd_quotient(a * b - c, c * d + a)
+        q, dec = xd.xd_quotient(a * b - c, c * d + a)
     checked = 0
     for i in np.flatnonzero(dec):
         en = ex[0][i] * ex[1][i] - ex[2][i]
@@ -340,7 +341,7 @@ def test_xd_quotient_in_the_subnormals():
     den = np.ldexp(rng.choice([1.0, 3.0, -5.0, 7.0], n), e_num + rng.integers(1030, 1070, n))
     num[:40] = np.ldexp(rng.choice([-1.0, 1.0], 40), -1000)
     den[:40] = 2.0**80  # 2^-1080: a signed zero
-    q, dec = fl.xd_quotient(fl.XD.of(num), fl.XD.of(den))
+    q, dec = xd.xd_quotient(xd.XD.of(num), xd.XD.of(den))
     subnormal = 0
     for i in np.flatnonzero(dec):
         want = _exact_round(_q(num[i]) / _q(den[i]))

@@ -1,7 +1,7 @@
 """The numeric reference properties' filters change nothing, on larger and harder batches.
 
 ``float.next_up_down``, ``gamma.bound``, ``efloat.enclosure`` and ``interval.enclosure``
-(faithful and corrected) decide most cases with :class:`harness.oracle.filters.XD`; each
+(faithful and corrected) decide most cases with :class:`harness.oracle.xd.XD`; each
 batch is checked twice, through the filters and inside :func:`harness.oracle.force_exact`,
 and the outcomes (verdict counts, every violation's index, the worst case and its score,
 every metric but the filters' own failure counts) must be identical. The batches (80 cases,
