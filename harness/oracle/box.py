@@ -22,6 +22,7 @@ from . import expansions as xp
 from . import filters as fl
 from ._inputs import prepare
 from ._result import FilterStatsMixin
+from .exact import float_quotient
 
 __all__ = ["BoxResult", "ray_box"]
 
@@ -152,10 +153,10 @@ class BoxResult(FilterStatsMixin):
                 enter, leave = vals["t_enter"][i], vals["t_exit"][i]
                 a, b = t0w[i], t1w[i]
                 if np.isfinite(a):
-                    out[0][i] = _quotient(abs(mpq(a) - enter), enter)
+                    out[0][i] = float_quotient(abs(mpq(a) - enter), enter)
                 if np.isfinite(b) and leave is not None:
-                    out[1][i] = _quotient(mpq(b), leave)
-                    out[2][i] = _quotient(leave, mpq(b))
+                    out[1][i] = float_quotient(mpq(b), leave)
+                    out[2][i] = float_quotient(leave, mpq(b))
         return out[0], out[1], out[2], exact_tier
 
     @property
@@ -306,19 +307,6 @@ def ray_box(
     )
 
 
-def _quotient(num, den) -> float:
-    """float64 of the exact quotient ``num / den`` rounded once: 0 for num = 0 (also over 0),
-    inf for a nonzero num over 0 or a quotient past the float64 range."""
-    if num == 0:
-        return 0.0
-    if den == 0:
-        return np.inf
-    try:
-        return float(num / den)
-    except OverflowError:
-        return np.inf
-
-
 def _slab_parts(O, D, lo, hi):
     """Per axis, the numerators of the near and far slab distances ``(p - o) / d``: exact
     double-doubles (:func:`~harness.oracle.filters.two_sum`), (m, 3) leading and low parts,
@@ -410,7 +398,7 @@ _NORMAL_QUOTIENT = (2.0**-1022, 2.0**1000)
 
 
 def _float_quotient(x, y):
-    """(fl(x / y), decided) for floats x, y: exact_quotient's rules for 0, and the IEEE
+    """(fl(x / y), decided) for floats x, y: float_quotient's rules for 0, and the IEEE
     quotient (correctly rounded) where it is normal and far from overflow."""
     with np.errstate(all="ignore"):
         q = x / y
@@ -422,7 +410,7 @@ def _float_quotient(x, y):
 
 
 def _dd_quotient(num, den, zero):
-    """(num / den rounded once, decided) for double-doubles: exact_quotient's rules for a
+    """(num / den rounded once, decided) for double-doubles: float_quotient's rules for a
     certified zero numerator or denominator, :func:`~harness.oracle.filters.round_quotient`
     otherwise."""
     sn, dn = num.sign(zero)

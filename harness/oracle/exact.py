@@ -14,8 +14,10 @@ exact at all). Two internal representations are used:
 from __future__ import annotations
 
 import ast
+import math
 import operator
 from fractions import Fraction
+from typing import Any
 
 import numpy as np
 from gmpy2 import mpq
@@ -29,6 +31,7 @@ __all__ = [
     "exact_product",
     "exact_quotient",
     "exact_sum",
+    "float_quotient",
     "mpq_array",
     "scaled_ints",
     "scaled_ints_and_scale",
@@ -181,6 +184,21 @@ def exact_quotient(numerator: object, denominator: object) -> mpq | np.ndarray:
             "needs a nonzero denominator"
         )
     return n / d
+
+
+def float_quotient(num: Any, den: Any) -> float:
+    """float64 of the exact quotient ``num / den`` of non-negative rationals, rounded once
+    (``float`` of an ``mpq`` rounds correctly): 0 where num == 0 (also over 0), inf for a
+    positive num over 0 or when the quotient overflows: how the metrics read a ratio of
+    exact distances."""
+    if num == 0:
+        return 0.0
+    if den == 0:
+        return math.inf
+    try:
+        return float(num / den)
+    except OverflowError:
+        return math.inf
 
 
 _BINOPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul}

@@ -33,6 +33,7 @@ import numpy as np
 from gmpy2 import mpq
 
 from harness.oracle import collect_results, filter_failed
+from harness.oracle.exact import float_quotient as exact_quotient
 from harness.oracle.exact import mpq_array
 from harness.targets import TargetInfo
 
@@ -194,19 +195,6 @@ def exact_or_none(a: np.ndarray) -> np.ndarray:
     if fin.any():
         out[fin] = mpq_array(a[fin])
     return out
-
-
-def exact_quotient(num: Any, den: Any) -> float:
-    """float64 of the exact quotient num / den of non-negative rationals, rounded once: 0 where
-    num == 0 (also over 0), inf for a positive num over 0 or when the quotient overflows."""
-    if num == 0:
-        return 0.0
-    if den == 0:
-        return math.inf
-    try:
-        return float(num / den)
-    except OverflowError:
-        return math.inf
 
 
 def int_ratio(a: int, b: int) -> float:
