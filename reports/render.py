@@ -1,13 +1,15 @@
 """``render(results_dir, out_file)``: one self-contained HTML report and its JSON twin.
 
-Data first (:mod:`reports.data`), then HTML: the jinja2 template ``templates/report.html`` is
-loaded with :mod:`importlib.resources` and rendered with autoescaping ON, so every string that
-comes from a target or a file is escaped; the only markup passed through unescaped is the SVG
-this package generates (:mod:`reports.charts`, which escapes its own labels) and the JSON
-island, written with ``<``, ``>`` and ``&`` as ``\\u`` escapes so that no data can close the
-``<script>`` element. The page is written as ASCII with ``xmlcharrefreplace`` (coverage.py's
-``write_html`` habit), holds its CSS, SVG and a few lines of optional JS inline, and makes no
-network request (no CDN, no fetch, no external reference): it opens from ``file://``.
+Data first (:mod:`reports.data`), then HTML: the jinja2 template ``templates/report.html``
+(which extends ``templates/base.html``, the head and stylesheet it shares with the survey page)
+is loaded from the package (:func:`page_template`) and rendered with autoescaping ON, so every
+string that comes from a target or a file is escaped; the only markup passed through unescaped
+is the SVG this package generates (:mod:`reports.charts`, which escapes its own labels) and the
+JSON island, written with ``<``, ``>`` and ``&`` as ``\\u`` escapes so that no data can close
+the ``<script>`` element. The page is written as ASCII with ``xmlcharrefreplace``
+(coverage.py's ``write_html`` habit), holds its CSS, SVG and a few lines of optional JS inline,
+and makes no network request (no CDN, no fetch, no external reference): it opens from
+``file://``.
 
 The JSON twin (``<out>.json``, ``report.json`` by default) holds the same data as the island:
 ``format_version`` (:data:`reports.data.FORMAT_VERSION`), the stored ``summary`` verbatim,
@@ -22,7 +24,6 @@ import dataclasses
 import json
 import os
 import shutil
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -39,12 +40,17 @@ __all__ = ["REPORT_NAME", "build_html", "render", "twin_data", "write_report"]
 REPORT_NAME = "report.html"
 
 
-def _template() -> Any:
+def page_template(name: str) -> Any:
+    """The Jinja template ``templates/<name>`` of a report page (each page extends
+    ``base.html``, the shared head and stylesheet), with the formatters the pages use."""
     import jinja2
 
-    text = resources.files("reports").joinpath("templates/report.html").read_text("utf-8")
     env = jinja2.Environment(
-        autoescape=True, undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True
+        loader=jinja2.PackageLoader("reports"),
+        autoescape=True,
+        undefined=jinja2.StrictUndefined,
+        trim_blocks=True,
+        lstrip_blocks=True,
     )
     env.globals.update(
         fmt_up=fmt_up,
@@ -52,7 +58,7 @@ def _template() -> Any:
         fmt_int=lambda n: f"{int(n):,}",
         fmt_json=lambda v: json.dumps(v, indent=1, sort_keys=True),
     )
-    return env.from_string(text)
+    return env.get_template(name)
 
 
 def twin_data(data: ReportData) -> dict[str, Any]:
@@ -120,7 +126,7 @@ def build_html(data: ReportData) -> str:
     }
     speed_svg = charts.speed_chart(data.speed)
     sweep_svgs = [Markup(charts.sweep_chart(s, i)) for i, s in enumerate(data.sweeps)]
-    html = _template().render(
+    html = page_template("report.html").render(
         d=data,
         matrix=matrix,
         tight=tight,

@@ -25,16 +25,15 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
-from typing import Any
 
 from markupsafe import Markup
 
 from harness.results import Summary, read_same_answers
 
 from . import charts
-from .data import ReportData, SpeedPoint, VerdictRow, fmt_rate, load_report_data
+from .data import ReportData, SpeedPoint, VerdictRow, load_report_data
+from .render import page_template
 
 __all__ = ["Defect", "LeaderRow", "SurveyData", "build_survey_html", "load_survey", "render_survey"]
 
@@ -150,27 +149,6 @@ def load_survey(results_dir: str | os.PathLike[str]) -> SurveyData:
     return SurveyData(report=d, properties=props, leaders=leaders, builtins=builtins, matrix=matrix)
 
 
-def _read(name: str) -> str:
-    return resources.files("reports").joinpath(f"templates/{name}").read_text("utf-8")
-
-
-def _report_css() -> Markup:
-    """The campaign report's stylesheet (templates/report.html), so both pages read alike."""
-    page = _read("report.html")
-    return Markup(page[page.index("<style>") + len("<style>") : page.index("</style>")].strip())
-
-
-def _template() -> Any:
-    import jinja2
-
-    text = _read("survey.html")
-    env = jinja2.Environment(
-        autoescape=True, undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True
-    )
-    env.globals.update(fmt_rate=fmt_rate, fmt_int=lambda n: f"{int(n):,}")
-    return env.from_string(text)
-
-
 def build_survey_html(data: SurveyData, link_base: str = "") -> str:
     """The survey page (ASCII). ``link_base`` is the results directory as seen from where
     the page is written (counterexample links are ``link_base/counterexamples/...``)."""
@@ -181,12 +159,11 @@ def build_survey_html(data: SurveyData, link_base: str = "") -> str:
             return None
         return f"{link_base.rstrip('/')}/{rel}" if link_base else rel
 
-    html = _template().render(
+    html = page_template("survey.html").render(
         s=data,
         d=data.report,
         link=link,
         speed_svg=Markup(speed_svg) if speed_svg else None,
-        report_css=_report_css(),
         sweep_svgs=[Markup(charts.sweep_chart(sw, i)) for i, sw in enumerate(data.report.sweeps)],
     )
     return html.encode("ascii", "xmlcharrefreplace").decode("ascii")
