@@ -522,6 +522,16 @@ def check_blocked_layout(ba: BlockedArray, data: np.ndarray) -> list[Violation]:
     )
 
 
+#: Rows reported per check of a blocked array's answers: the first ones (the rest say the same).
+_ROWS_SHOWN = 5
+
+
+def _first_rows(check: str, rows: np.ndarray, message) -> list[Violation]:
+    """A :class:`Violation` of ``check`` for each of the first :data:`_ROWS_SHOWN` ``rows``
+    (row-major (u, v) indices), ``message(i)`` its text."""
+    return [Violation(check, (int(i),), message(i)) for i in rows[:_ROWS_SHOWN]]
+
+
 def blocked_layout_violations(
     u_res: int,
     v_res: int,
@@ -548,16 +558,13 @@ def blocked_layout_violations(
         offs = offsets
         u_blocks = ((u_res + B - 1) // B * B) // B
         expected = B * B * (u_blocks * (v >> log) + (u >> log)) + B * (v % B) + (u % B)
-        wrong = np.flatnonzero(offs != expected)
-        for i in wrong[:5]:
-            out.append(
-                Violation(
-                    "offset_formula",
-                    (int(i),),
-                    f"(u, v)=({u[i]}, {v[i]}) maps to {offs[i]}, pbrt's formula gives "
-                    f"{expected[i]}",
-                )
-            )
+        out += _first_rows(
+            "offset_formula",
+            np.flatnonzero(offs != expected),
+            lambda i: (
+                f"(u, v)=({u[i]}, {v[i]}) maps to {offs[i]}, pbrt's formula gives {expected[i]}"
+            ),
+        )
         in_range = not offs.size or (offs.min() >= 0 and offs.max() < storage_size)
         # Distinct offsets: a count per storage slot when they all lie in it, else a sort.
         counts_max = np.bincount(offs, minlength=1).max() if in_range else None
@@ -573,16 +580,13 @@ def blocked_layout_violations(
             out.append(Violation("block_contiguity", (), "a block's elements are not contiguous"))
     if elements is not None:
         got = elements
-        diff = np.flatnonzero(got != grid[v, u])
-        for i in diff[:5]:
-            out.append(
-                Violation(
-                    "element",
-                    (int(i),),
-                    f"ba[{u[i]}, {v[i]}] = {got[i]!r} but the row-major data holds "
-                    f"{grid[v[i], u[i]]!r}",
-                )
-            )
+        out += _first_rows(
+            "element",
+            np.flatnonzero(got != grid[v, u]),
+            lambda i: (
+                f"ba[{u[i]}, {v[i]}] = {got[i]!r} but the row-major data holds {grid[v[i], u[i]]!r}"
+            ),
+        )
     if linear is not None:
         lin = linear
         if lin.shape != (u_res * v_res,) or np.any(lin != grid.reshape(-1)):
