@@ -62,6 +62,8 @@ def prepare(
                 f"{k}={describe(v)} must be a scalar or have shape (N,): one value per ray"
             )
         sca[k] = a
+    # The row broadcast is the oracle's own, not robustray.validate.broadcast_rows: which
+    # input rows make one case is part of what the oracle judges the kernels on.
     sizes = {k: a.shape[0] for k, a in vec.items() if a.ndim == 2}
     sizes.update({k: a.shape[0] for k, a in sca.items() if a is not None and a.ndim == 1})
     distinct = {s for s in sizes.values() if s != 1}
