@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 from contextlib import contextmanager
 from contextvars import ContextVar
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -34,9 +35,14 @@ def filter_failed(results: list[Any]) -> np.ndarray:
     return np.concatenate(parts).astype(np.int64) if parts else np.zeros(0, dtype=np.int64)
 
 
+@dataclass(eq=False, kw_only=True)
 class FilterStatsMixin:
-    """Adds :meth:`stats` to a result with ``filter_decided``, ``undecided``, ``nonfinite``
-    (and registers it with :func:`collect_results` when one is active)."""
+    """The filter bookkeeping every oracle result carries, and :meth:`stats` over it; a
+    result made while :func:`collect_results` is active is registered with it.
+
+    The fields are keyword-only, so a result's own fields come first in its constructor.
+    Each result's docstring says what its rows mean for it.
+    """
 
     filter_decided: np.ndarray
     undecided: np.ndarray

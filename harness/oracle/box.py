@@ -48,10 +48,6 @@ class BoxResult(FilterStatsMixin):
     hit: np.ndarray
     touch: np.ndarray
     empty_box: np.ndarray
-    filter_decided: np.ndarray
-    undecided: np.ndarray
-    nonfinite: np.ndarray
-    forced_exact: bool
     precision: Precision
     _inputs: tuple[Any, ...] = field(repr=False)
     _cache: dict[str, Any] = field(default_factory=dict, repr=False)

@@ -49,10 +49,6 @@ class EdgeSigns(FilterStatsMixin):
 
     signs: np.ndarray
     small: np.ndarray
-    filter_decided: np.ndarray
-    undecided: np.ndarray
-    nonfinite: np.ndarray
-    forced_exact: bool
 
 
 def edge_signs(xs, ys, tiny: float, *, force_exact: bool | None = None) -> EdgeSigns:
@@ -353,10 +349,6 @@ class OffsetSide(FilterStatsMixin):
 
     margin_sign: np.ndarray
     offset_over_reach: np.ndarray
-    filter_decided: np.ndarray
-    undecided: np.ndarray
-    nonfinite: np.ndarray
-    forced_exact: bool
     _inputs: tuple[np.ndarray, ...]
 
     def exact_at(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -87,10 +87,6 @@ class SphereResult(FilterStatsMixin):
     k: np.ndarray
     disc: np.ndarray
     zero_direction: np.ndarray
-    nonfinite: np.ndarray
-    filter_decided: np.ndarray
-    undecided: np.ndarray
-    forced_exact: bool
     precision: Precision
 
     def roots(self, bits: int = 64) -> tuple[np.ndarray, np.ndarray]:
@@ -273,10 +269,6 @@ class RootPosition(FilterStatsMixin):
     t_lo: np.ndarray
     t_err: np.ndarray
     zero_direction: np.ndarray
-    nonfinite: np.ndarray
-    filter_decided: np.ndarray
-    undecided: np.ndarray
-    forced_exact: bool
     precision: Precision
 
 

@@ -91,10 +91,6 @@ class TriangleResult(FilterStatsMixin):
     bary_sign: np.ndarray
     in_plane: np.ndarray
     in_range: np.ndarray
-    filter_decided: np.ndarray
-    undecided: np.ndarray
-    nonfinite: np.ndarray
-    forced_exact: bool
     precision: Precision
     _rows: np.ndarray = field(repr=False)
     _cache: dict[str, Any] = field(default_factory=dict, repr=False)
@@ -203,10 +199,19 @@ class Readings(FilterStatsMixin):
     marks the rows asked nothing (no plane point): they are left out of the statistics."""
 
     value: np.ndarray
-    filter_decided: np.ndarray
-    undecided: np.ndarray
-    nonfinite: np.ndarray
-    forced_exact: bool
+
+    @classmethod
+    def record(cls, value: np.ndarray, decided: np.ndarray, asked: np.ndarray, forced: bool):
+        """The statistics of one question (registered with an active
+        :func:`~harness.oracle.collect_results`): ``decided`` by the filter, ``asked`` the
+        rows it was put for; every row is decided exactly."""
+        return cls(
+            value,
+            filter_decided=decided | ~asked,
+            undecided=np.zeros(value.shape[0], bool),
+            nonfinite=~asked,
+            forced_exact=forced,
+        )
 
 
 def _wide(rows: np.ndarray) -> list[np.ndarray]:
@@ -299,7 +304,7 @@ def plane_readings(rows: np.ndarray, c, prec: Precision, asked: np.ndarray, *, b
                 b64[rest, i] = to_float64(_ratio(parts["e"][:, i], parts["den"]))
     if c is not None:
         off[~with_c] = np.nan
-    Readings(t64, decided | ~asked, np.zeros(n, bool), ~asked, forced)
+    Readings.record(t64, decided, asked, forced)
     return t64, off, b64
 
 
@@ -368,7 +373,7 @@ def plane_point32(rows: np.ndarray, prec: Precision, asked: np.ndarray) -> np.nd
                 mpq(float(v)) == x for v, x in zip(f32, P, strict=True)
             ):
                 out[i] = f32
-    Readings(out[:, 0], decided | ~asked, np.zeros(n, bool), ~asked, forced)
+    Readings.record(out[:, 0], decided, asked, forced)
     return out
 
 

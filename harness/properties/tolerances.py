@@ -272,7 +272,7 @@ def interior_margins(O, D, p0, p1, p2, tol: np.ndarray, prec: Precision):
     if rest.size:
         mg = edge_margins(*(a[rest] for a in W), tol[rest])
         inside[rest], dist[rest] = mg.inside, mg.distance
-    Readings(dist, decided, np.zeros(n, bool), np.zeros(n, bool), forced)
+    Readings.record(dist, decided, np.ones(n, bool), forced)
     return inside, dist
 
 

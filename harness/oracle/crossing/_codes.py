@@ -165,10 +165,6 @@ class CrossingResult(FilterStatsMixin):
     mesh_winding: np.ndarray
     mesh_parity: np.ndarray
     face: np.ndarray
-    filter_decided: np.ndarray
-    undecided: np.ndarray
-    nonfinite: np.ndarray
-    forced_exact: bool
     precision: Precision
     evaluations: dict[str, Any] = field(default_factory=dict)
 
