@@ -32,7 +32,8 @@ CHUNK_PAIRS = 1 << 16
 
 
 class Output:
-    """The result arrays, filled chunk by chunk."""
+    """The result arrays, filled chunk by chunk: each attribute but ``evaluations`` is the
+    :class:`~harness.oracle.crossing._codes.CrossingResult` field of its name."""
 
     def __init__(self, n: int):
         self.must_hit = np.zeros(n, bool)
@@ -55,19 +56,10 @@ class Output:
         self.evaluations[name][1] += int(decided.size - np.count_nonzero(decided))
 
     def result(self, force_exact: bool, prec: Precision) -> codes.CrossingResult:
+        arrays = {k: v for k, v in vars(self).items() if k != "evaluations"}
         return codes.CrossingResult(
-            must_hit=self.must_hit,
-            kind=self.kind,
-            certificates=self.certificates,
-            reason=self.reason,
-            mesh_reason=self.mesh_reason,
-            winding=self.winding,
-            mesh_winding=self.mesh_winding,
-            mesh_parity=self.mesh_parity,
-            face=self.face,
-            filter_decided=self.filter_decided,
+            **arrays,
             undecided=np.zeros(self.must_hit.size, bool),
-            nonfinite=self.nonfinite,
             forced_exact=force_exact,
             precision=prec,
             evaluations={k: tuple(v) for k, v in self.evaluations.items()},
