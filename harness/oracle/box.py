@@ -18,9 +18,11 @@ from gmpy2 import mpq
 
 from robustray import Precision
 
+from . import expansions as xp
 from . import filters as fl
 from ._inputs import prepare
 from ._result import FilterStatsMixin
+from .exact import float_quotient
 
 __all__ = ["BoxResult", "ray_box"]
 
@@ -46,10 +48,6 @@ class BoxResult(FilterStatsMixin):
     hit: np.ndarray
     touch: np.ndarray
     empty_box: np.ndarray
-    filter_decided: np.ndarray
-    undecided: np.ndarray
-    nonfinite: np.ndarray
-    forced_exact: bool
     precision: Precision
     _inputs: tuple[Any, ...] = field(repr=False)
     _cache: dict[str, Any] = field(default_factory=dict, repr=False)
@@ -151,10 +149,10 @@ class BoxResult(FilterStatsMixin):
                 enter, leave = vals["t_enter"][i], vals["t_exit"][i]
                 a, b = t0w[i], t1w[i]
                 if np.isfinite(a):
-                    out[0][i] = _quotient(abs(mpq(a) - enter), enter)
+                    out[0][i] = float_quotient(abs(mpq(a) - enter), enter)
                 if np.isfinite(b) and leave is not None:
-                    out[1][i] = _quotient(mpq(b), leave)
-                    out[2][i] = _quotient(leave, mpq(b))
+                    out[1][i] = float_quotient(mpq(b), leave)
+                    out[2][i] = float_quotient(leave, mpq(b))
         return out[0], out[1], out[2], exact_tier
 
     @property
@@ -305,19 +303,6 @@ def ray_box(
     )
 
 
-def _quotient(num, den) -> float:
-    """float64 of the exact quotient ``num / den`` rounded once: 0 for num = 0 (also over 0),
-    inf for a nonzero num over 0 or a quotient past the float64 range."""
-    if num == 0:
-        return 0.0
-    if den == 0:
-        return np.inf
-    try:
-        return float(num / den)
-    except OverflowError:
-        return np.inf
-
-
 def _slab_parts(O, D, lo, hi):
     """Per axis, the numerators of the near and far slab distances ``(p - o) / d``: exact
     double-doubles (:func:`~harness.oracle.filters.two_sum`), (m, 3) leading and low parts,
@@ -344,7 +329,7 @@ def _quotient_order(x, dx, y, dy, zero):
     """Certified sign of ``y / dy - x / dx`` for exact double-double numerators and nonzero
     float64 divisors: the sign of ``y dx - x dy`` times those of ``dx`` and ``dy``. The
     four products of parts are exact (:func:`~harness.oracle.filters.two_prod`: degree 2 in
-    the inputs) and summed by :func:`~harness.oracle.filters.exact_sum`, so equal quotients
+    the inputs) and summed by :func:`~harness.oracle.expansions.exact_sum`, so equal quotients
     (a ray through an edge or a corner) give a value the grid threshold ``zero`` certifies
     as 0 (:meth:`~harness.oracle.filters.DD.sign`). Returns (sign, decided)."""
     s, dec = _exact_sum_of_products((y, dx), (x, -dy)).sign(zero)
@@ -353,11 +338,11 @@ def _quotient_order(x, dx, y, dy, zero):
 
 def _exact_sum_of_products(*pairs):
     """``sum x_i f_i`` for exact DDs ``x_i`` (low parts present) and float64 ``f_i``, as
-    :func:`~harness.oracle.filters.exact_sum` of the exact products of the parts."""
+    :func:`~harness.oracle.expansions.exact_sum` of the exact products of the parts."""
     terms = []
     for x, f in pairs:
         terms += [*fl.two_prod(x.hi, f), *fl.two_prod(x.lo, f)]
-    return fl.exact_sum(*terms)
+    return xp.exact_sum(*terms)
 
 
 def _filter(O, D, T, lo, hi, zero2, zero12):
@@ -392,7 +377,7 @@ def _filter(O, D, T, lo, hi, zero2, zero12):
             for j in range(3):
                 s, dec = _quotient_order(a_i, D[:, i], _column(far, j), D[:, j], zero2)
                 record(s, dec, ~par[:, i] & ~par[:, j])
-            s, dec = fl.exact_sum(*fl.two_prod(t_val, D[:, i]), -a_i.hi, -a_i.lo).sign(zero12)
+            s, dec = xp.exact_sum(*fl.two_prod(t_val, D[:, i]), -a_i.hi, -a_i.lo).sign(zero12)
             record(s * sd[:, i], dec, ~par[:, i] & finite_t)
             record(np.sign(far[0][:, i]).astype(np.int8) * sd[:, i], True, ~par[:, i])
     seg = T >= 0
@@ -409,7 +394,7 @@ _NORMAL_QUOTIENT = (2.0**-1022, 2.0**1000)
 
 
 def _float_quotient(x, y):
-    """(fl(x / y), decided) for floats x, y: exact_quotient's rules for 0, and the IEEE
+    """(fl(x / y), decided) for floats x, y: float_quotient's rules for 0, and the IEEE
     quotient (correctly rounded) where it is normal and far from overflow."""
     with np.errstate(all="ignore"):
         q = x / y
@@ -421,7 +406,7 @@ def _float_quotient(x, y):
 
 
 def _dd_quotient(num, den, zero):
-    """(num / den rounded once, decided) for double-doubles: exact_quotient's rules for a
+    """(num / den rounded once, decided) for double-doubles: float_quotient's rules for a
     certified zero numerator or denominator, :func:`~harness.oracle.filters.round_quotient`
     otherwise."""
     sn, dn = num.sign(zero)
@@ -462,7 +447,7 @@ def _entry_exit(O, D, lo, hi, t_val, finite_t, zero2, zero12):
         s, dec = _quotient_order(b, d_out, _column(far, j), safe_d[:, j], zero2)
         known &= ~active_out | (dec & (s >= 0))  # b_j / d_j is the smallest exit
     enter_pos = moving & (np.sign(a.hi) * np.sign(d_in) > 0)
-    s, dec = fl.exact_sum(b.hi, b.lo, *fl.two_prod(-t_val, d_out)).sign(zero12)
+    s, dec = xp.exact_sum(b.hi, b.lo, *fl.two_prod(-t_val, d_out)).sign(zero12)
     known &= ~(moving & finite_t) | dec
     exit_t = finite_t & (~moving | (s * np.sign(d_out) >= 0))
     exit_r = moving & ~exit_t
@@ -492,8 +477,8 @@ def _share_filter(O, D, T, lo, hi, *, float32):
         )
         exit_zero = (exit_t & (t_val == 0)) | (exit_r & (b.hi == 0))
         td = fl.two_prod(t_val, d_in)
-        q_t, d_t = _dd_quotient(fl.exact_sum(*td, -a.hi, -a.lo), fl.DD(*td), zero12)
-        bd = fl.exact_sum(*fl.two_prod(b.hi, d_in), *fl.two_prod(b.lo, d_in))
+        q_t, d_t = _dd_quotient(xp.exact_sum(*td, -a.hi, -a.lo), fl.DD(*td), zero12)
+        bd = xp.exact_sum(*fl.two_prod(b.hi, d_in), *fl.two_prod(b.lo, d_in))
         q_r, d_r = _dd_quotient(_exact_sum_of_products((b, d_in), (a, -d_out)), bd, zero2)
     q = np.where(exit_t, q_t, q_r)
     dq = np.where(exit_t, d_t, d_r)
@@ -539,7 +524,7 @@ def _readings_filter(O, D, T, lo, hi, t0, t1, *, float32):
         has_exit = exit_t | exit_r
         # |t0 - t_enter| / t_enter
         # t0 d - a cancels in its leading parts: summed exactly (exact_sum), not as DDs
-        num0 = fl.exact_sum(*fl.two_prod(t0v, d_in), -a.hi, -a.lo)
+        num0 = xp.exact_sum(*fl.two_prod(t0v, d_in), -a.hi, -a.lo)
         s0, dnum0 = num0.sign(zero12)
         q0, d0 = _dd_quotient(
             num0.times_sign(s0), a.times_sign(np.sign(a.hi).astype(np.int8)), zero12

@@ -46,7 +46,10 @@ error is of order ``u^2`` relative (bounds derived at each operation). :func:`DD
 decides where ``|hi| > 2 (err + |lo|)`` or the value is exact, and :func:`round_quotient`
 gives the correctly rounded float64 of an exact quotient by deciding the signs of
 ``num - m den`` at the two rounding midpoints ``m`` around a candidate. The range
-assumptions are checked per expression degree by :func:`safe_degree`.
+assumptions are checked per expression degree by :func:`safe_degree`. Exact sums of many
+float64 terms, whose low parts DD arithmetic would round away, are
+:mod:`harness.oracle.expansions`; double-doubles over the whole float64 range, beyond
+:func:`safe_degree`, are :mod:`harness.oracle.xd`.
 
 The switch
 ----------
@@ -68,37 +71,28 @@ import numpy as np
 
 __all__ = [
     "DD",
-    "XD",
     "ENV_FORCE_EXACT",
     "U",
     "Value",
     "add",
     "certify_zero",
-    "compress",
     "cross3",
     "decided",
     "div_exact",
     "dot3",
     "exact",
     "exact_forced",
-    "exact_sign",
-    "exact_sum",
-    "expansion_product",
-    "expansion_sum",
     "force_exact",
     "grid_exponent",
     "mul",
     "resolve_force",
     "round_quotient",
-    "round_ratio",
-    "rounded_ratio",
     "safe_degree",
     "safe_rows",
     "sign",
     "sub",
     "two_prod",
     "two_sum",
-    "xd_quotient",
     "zero_threshold",
 ]
 
@@ -532,78 +526,6 @@ class DD:
         return s, dec
 
 
-def exact_sum(*terms: np.ndarray) -> DD:
-    """The exact sum of float64 arrays as a :class:`DD` with a rigorous error bound.
-
-    Where ``DD`` additions would round the low parts of terms that cancel (``t d - a`` with
-    ``t`` close to ``a / d``: the leading parts cancel and the low parts are the result),
-    this keeps them: two passes of VecSum (Ogita, Rump and Oishi 2005, "Accurate sum and
-    dot product", algorithm 4.3) turn the terms into ones with the same exact sum (every
-    step is a :func:`two_sum`), the last of which approximates the sum; the others are
-    summed in float64 and joined to it by a final :func:`two_sum`.
-
-    Error bound
-    -----------
-    The passes are error-free. The recursive sum of the m = n - 1 other terms errs by at
-    most ``gamma(m - 1) sum |p_i|`` (Higham 2nd ed. eq. 4.4); the bound used is
-    ``2 (m - 1) u`` times the float64 sum of ``|p_i|`` (that factor covers ``gamma(m - 1)``
-    and the at most ``m - 1`` roundings of the sum of magnitudes, for n < 2^40). Two terms
-    give an exact result (``err`` None). Assumption: no overflow (:func:`two_sum` is exact
-    for all finite float64, subnormals included).
-    """
-    p = [np.asarray(t, dtype=np.float64) for t in terms]
-    if len(p) == 1:
-        return DD(p[0])
-    if len(p) == 2:
-        hi, lo = two_sum(p[0], p[1])
-        return DD(hi, lo)
-    for _ in range(2):
-        for i in range(1, len(p)):
-            p[i], p[i - 1] = two_sum(p[i], p[i - 1])
-    rest = p[0]
-    mag = np.abs(p[0])
-    for x in p[1:-1]:
-        rest = rest + x
-        mag = mag + np.abs(x)
-    hi, lo = two_sum(p[-1], rest)
-    return DD(hi, lo, (2.0 * (len(p) - 2) * U) * mag)
-
-
-def expansion_product(xs: list[np.ndarray], ys: list[np.ndarray]) -> list[np.ndarray]:
-    """The exact product of two sums of float64 arrays, ``(sum xs) (sum ys)``, as a list
-    of float64 arrays that sums to it exactly: the :func:`two_prod` pair of every ``x y``.
-    Assumptions: those of :func:`two_prod` for every pair (:func:`safe_degree` of the
-    expression's degree)."""
-    out: list[np.ndarray] = []
-    for x in xs:
-        for y in ys:
-            out += two_prod(x, y)
-    return out
-
-
-def compress(terms: list[np.ndarray], keep: int) -> tuple[list[np.ndarray], np.ndarray]:
-    """``(top, err)``: ``keep`` float64 arrays whose sum is within ``err`` of the exact sum
-    of ``terms``.
-
-    ``keep`` passes of VecSum (as in :func:`exact_sum`, error-free) gather the sum into
-    the last terms, the leading part last: after pass k the terms but the last k are of
-    order ``u^k`` of the sum's magnitudes (Ogita, Rump and Oishi 2005, section 4). The
-    ``keep`` last are kept and the others are bounded by the float64 sum of their
-    magnitudes times ``1 + 2^-40`` (covering its roundings for fewer than 2^12 terms). This
-    keeps a polynomial of exact products to order ``u^keep`` for a later cancellation, with
-    ``keep`` terms instead of all of them.
-    """
-    p = [np.asarray(t, dtype=np.float64) for t in terms]
-    for _ in range(keep):
-        for i in range(1, len(p)):
-            p[i], p[i - 1] = two_sum(p[i], p[i - 1])
-    rest = p[: len(p) - keep]
-    err = np.zeros_like(p[-1])
-    for x in rest:
-        err = err + np.abs(x)
-    return p[len(p) - keep :], err * (1.0 + 2.0**-40)
-
-
 #: Absolute floor of :meth:`DD.sign`: covers the underflow losses of the error terms.
 _TINY = 2.0**-1000
 
@@ -667,371 +589,4 @@ def round_quotient(
         q[todo], final, retry = _midpoint_step(qt, up, down, s_hi * sdt, d_hi, s_lo * sdt, d_lo)
         decided[todo[final]] = True
         todo = todo[retry]  # moved one float: test the new candidate
-    return q, decided
-
-
-# ---------------------------------------------------------------------------------------------
-# Exact sums of many terms.
-
-
-def expansion_sum(terms: list[np.ndarray], passes: int | None = None) -> DD:
-    """The exact sum ``X`` of two or more float64 arrays as a
-    :class:`DD` ``(S, L, err)`` with ``|S + L - X| <= err``, however
-    much the terms cancel.
-
-    Passes of the cascade ``(t_i, t_(i-1)) = two_sum(t_(i-1), t_i)`` (Ogita, Rump and
-    Oishi, "Accurate sum and dot product", SIAM J. Sci. Comput. 26 (2005), Algorithm 4.1,
-    VecSum) keep the exact sum of the terms (every two_sum is exact: no overflow on the
-    admitted inputs) and push it into the last ones; ``S`` and ``L`` are the last two terms
-    (the last two_sum made them, so ``S`` is the float nearest to ``S + L``) and ``err`` the
-    sum of the other terms' magnitudes, inflated by ``1 + 2^-40`` for its own roundings
-    (fewer than 2^10 of them, each a factor ``1 - u`` at worst;
-    :meth:`DD.sign`'s floor absorbs underflow). ``passes`` (as many
-    as terms by default) only sets how small ``err`` gets.
-    """
-    t = [np.asarray(x, dtype=np.float64) for x in terms]
-    for _ in range(len(t) if passes is None else passes):
-        for i in range(1, len(t)):
-            t[i], t[i - 1] = two_sum(t[i - 1], t[i])
-    err = np.zeros_like(t[0])
-    for x in t[:-2]:
-        err = err + np.abs(x)
-    return DD(t[-1], t[-2], err * (1.0 + 2.0**-40))
-
-
-def exact_sign(x: DD) -> tuple[np.ndarray, np.ndarray]:
-    """:meth:`DD.sign`, also decided where the bound is 0: the value
-    is then exactly ``hi + lo`` and ``hi``, the float nearest to it, has its sign."""
-    s, d = x.sign()
-    return s, d if x.err is None else d | (x.err == 0)
-
-
-def round_ratio(num: DD, den: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(q, decided)``: the float64 nearest to ``num / den`` (ties to even) where decided,
-    for a float64 divisor; unlike :func:`round_quotient` it settles exact ties.
-
-    The test of :func:`round_quotient` (the sign of ``num - m den`` at the midpoints ``m``
-    around a candidate) is evaluated exactly: ``m den`` is the four parts of
-    :func:`two_prod` of ``den`` with the candidate and with the half spacing (a power of two),
-    so ``num - m den`` is the exact sum of six floats (:func:`expansion_sum`), and its sign is
-    certain where :func:`exact_sign` says so with ``num``'s own bound added. A sign of 0 is a
-    tie, settled by parity. Undecided: a sign left uncertain, ``den`` zero or beyond
-    ``[2^-900, 2^900]``, ``|num.hi|`` or ``|q|`` beyond ``[2^-900, 2^900]`` (the products
-    stay normal and their :func:`two_prod` exact).
-    """
-    n = np.shape(num.hi)[0]
-    lo = np.zeros(n) if num.lo is None else num.lo
-    err = np.zeros(n) if num.err is None else num.err
-    with np.errstate(all="ignore"):
-        q = num.hi / den
-        box = 2.0**-900, 2.0**900
-        ok = np.ones(n, dtype=bool)
-        for v in (den, num.hi, q):
-            ok &= (np.abs(v) >= box[0]) & (np.abs(v) <= box[1])
-    q = np.where(ok, q, 1.0)
-    decided = np.zeros(n, dtype=bool)
-    sd = np.sign(den)
-    todo = np.flatnonzero(ok)
-    for _ in range(3):
-        if not todo.size:
-            break
-        qt, dt = q[todo], den[todo]
-        up = np.nextafter(qt, np.inf)
-        down = np.nextafter(qt, -np.inf)
-        p1, p2 = two_prod(dt, qt)
-        signs = []
-        for h in ((up - qt) * 0.5, (down - qt) * 0.5):
-            p3, p4 = two_prod(dt, h)
-            s = expansion_sum([num.hi[todo], lo[todo], -p1, -p2, -p3, -p4])
-            signs.append(exact_sign(DD(s.hi, s.lo, s.err + err[todo])))
-        (s_hi, d_hi), (s_lo, d_lo) = signs
-        sdt = sd[todo]
-        q[todo], final, retry = _midpoint_step(qt, up, down, s_hi * sdt, d_hi, s_lo * sdt, d_lo)
-        decided[todo[final]] = True
-        todo = todo[retry]
-    return q, decided
-
-
-# ---------------------------------------------------------------------------------------------
-# Double-doubles with their own binary exponent: the whole float64 range, no safe range.
-
-#: Added to an error bound wherever a low part, a partial product or the bound itself may
-#: have underflowed (each such loss is below 2^-1074, in the units of the mantissa).
-_XD_FLOOR = 2.0**-1000
-#: Alignment shifts below this replace the smaller operand by a bound on its magnitude.
-_XD_FAR = -900
-
-
-def _pow2(k: np.ndarray) -> np.ndarray:
-    """``2^k`` (float64) for integer ``k`` in [-1022, 1023], from its bits (exact; a
-    product by it is several times cheaper than numpy's ``ldexp``)."""
-    return ((k.astype(np.int64) + 1023) << 52).view(np.float64)
-
-
-def _scaled(x: np.ndarray | None, f: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """``(x f, possibly lost)`` for a power of two ``f``: the product is exact unless it
-    is subnormal, so a nonzero product below 2^-1022 flags a possible loss (None: none)."""
-    if x is None:
-        return None, None
-    y = x * f
-    lost = (np.abs(y) < 2.0**-1022) & (x != 0)
-    return y, (lost if lost.any() else None)
-
-
-def _with_floor(err: np.ndarray | None, *lost: np.ndarray | None) -> np.ndarray | None:
-    """``err`` plus 2^-1000 in every row flagged by any of ``lost``."""
-    for flags in lost:
-        if flags is not None:
-            add = flags * _XD_FLOOR
-            err = add if err is None else err + add
-    return err
-
-
-class XD:
-    """``(m.hi + m.lo) 2^exp`` with ``|(m.hi + m.lo) 2^exp - x| <= m.err 2^exp``: a
-    :class:`DD` mantissa ``m`` scaled by a per-row power of two ``exp`` (int32, as
-    ``frexp`` gives it: numpy's ``ldexp`` is faster with int32 exponents; the exponents
-    of the expressions used here stay far inside its range).
-
-    The scale lifts :class:`DD`'s range assumptions (:func:`safe_degree`): every finite
-    float64, subnormals and values near overflow included, enters exactly (``frexp``), and
-    the mantissa is renormalised after each operation so that ``|m.hi|`` lies in
-    ``[1/2, 1)`` (or is 0), where the DD operations neither overflow nor lose a leading
-    part to underflow. Operands are XD or float64 arrays (exact).
-
-    Error bound
-    -----------
-    The mantissa operations carry :class:`DD`'s bounds. Beyond them:
-
-    - scaling a mantissa by ``2^k`` (renormalising, aligning two operands) is exact unless
-      a part underflows; a part that may have lost bits (scaled into the subnormals)
-      adds ``2^-1000`` to the bound, far above any such loss (below ``2^-1074``);
-    - a product with a low part or an error bound may round a partial product or an error
-      term into the subnormals (``DD``'s own bound assumes it does not): it adds
-      ``2^-1000`` as well, above the few such losses (each below ``2^-1074``);
-    - aligning for a sum, an operand ``2^s`` below the other with ``s < -900`` is replaced
-      by 0 and its magnitude ``(|hi| + |lo| + err) 2^s`` (rounded up by ``1 + 2^-50``, plus
-      ``2^-1000`` for its own underflow) goes into the bound.
-
-    With ``|m.hi| >= 1/2`` after renormalisation, ``2^-1000`` is negligible beside any
-    decided sign, and :meth:`sign` decides where ``|hi| > 2 (err + |lo|)`` (the factor 2
-    absorbs the roundings of the bound's own computation, as in :meth:`DD.sign`) or the
-    value is exact: ``err`` None, or 0 in a row (every step of that row was error-free;
-    the terms added above are never 0). An exact zero (``hi = 0``, exact) keeps no scale.
-    """
-
-    __slots__ = ("exp", "m")
-
-    def __init__(self, m: DD, exp: np.ndarray) -> None:
-        self.m = m
-        self.exp = exp
-
-    @staticmethod
-    def of(x: XD | np.ndarray | float) -> XD:
-        """``x`` (finite float64 values) as an exact XD."""
-        if isinstance(x, XD):
-            return x
-        mant, e = np.frexp(np.asarray(x, dtype=np.float64))
-        return XD(DD(mant), e)
-
-    def _exact_zero(self) -> np.ndarray:
-        m = self.m
-        z = m.hi == 0
-        if m.lo is not None:
-            z &= m.lo == 0
-        if m.err is not None:
-            z &= m.err == 0
-        return z
-
-    @staticmethod
-    def _normalised(m: DD, exp: np.ndarray) -> XD:
-        hi, k = np.frexp(m.hi)  # hi = 0 gives k = 0: the scale of an inexact zero is kept
-        # (the mantissa is hi 2^-k, exact: hi is never lost to underflow)
-        if m.lo is None and m.err is None:
-            return XD(DD(hi), exp + k)
-        if not k.size or np.abs(k).max() <= 1022:
-            f = _pow2(-k)
-            lo, lost_lo = _scaled(m.lo, f)
-            err, lost_err = _scaled(m.err, f)
-        else:  # a cancellation of more than 2^-1022: rare enough for ldexp
-            lo = lost_lo = err = lost_err = None
-            if m.lo is not None:
-                lo = np.ldexp(m.lo, -k)
-                lost_lo = (np.abs(lo) < 2.0**-1022) & (m.lo != 0)
-            if m.err is not None:
-                err = np.ldexp(m.err, -k)
-                lost_err = (np.abs(err) < 2.0**-1022) & (m.err != 0)
-        return XD(DD(hi, lo, _with_floor(err, lost_lo, lost_err)), exp + k)
-
-    def __neg__(self) -> XD:
-        return XD(-self.m, self.exp)
-
-    def _aligned(self, shift: np.ndarray) -> DD:
-        """The mantissa scaled by ``2^shift`` (shift <= 0), with the bounds above."""
-        m = self.m
-        if not shift.any():
-            return m
-        far = (shift < _XD_FAR) & ~self._exact_zero()
-        f = _pow2(np.maximum(shift, _XD_FAR))
-        hi = m.hi * f  # exact: |hi| >= 1/2 and f >= 2^-900
-        lo, lost_lo = _scaled(m.lo, f)
-        err, lost_err = _scaled(m.err, f)
-        err = _with_floor(err, lost_lo, lost_err)
-        if far.any():
-            mag = np.abs(m.hi)
-            if m.lo is not None:
-                mag = mag + np.abs(m.lo)
-            if m.err is not None:
-                mag = mag + m.err
-            bound = np.ldexp(mag * (1 + 2.0**-50), shift) + _XD_FLOOR
-            hi = np.where(far, 0.0, hi)
-            lo = None if lo is None else np.where(far, 0.0, lo)
-            err = np.where(far, bound, 0.0 if err is None else err)
-        return DD(hi, lo, err)
-
-    def __add__(self, other: XD | np.ndarray) -> XD:
-        y = XD.of(other)
-        zx, zy = self._exact_zero(), y._exact_zero()
-        e = np.where(zx, y.exp, np.where(zy, self.exp, np.maximum(self.exp, y.exp)))
-        m = self._aligned(np.minimum(self.exp - e, 0)) + y._aligned(np.minimum(y.exp - e, 0))
-        return XD._normalised(m, e)
-
-    __radd__ = __add__
-
-    def __sub__(self, other: XD | np.ndarray) -> XD:
-        return self + (-XD.of(other))
-
-    def __rsub__(self, other: XD | np.ndarray | float) -> XD:
-        return XD.of(other) + (-self)
-
-    def __mul__(self, other: XD | np.ndarray) -> XD:
-        y = XD.of(other)
-        m = self.m * y.m
-        rounded = any(p is not None for p in (self.m.lo, self.m.err, y.m.lo, y.m.err))
-        if rounded and m.err is not None:
-            m = DD(m.hi, m.lo, m.err + _XD_FLOOR)
-        return XD._normalised(m, self.exp + y.exp)
-
-    __rmul__ = __mul__
-
-    @staticmethod
-    def where(mask: np.ndarray, a: XD, b: XD) -> XD:
-        """Rows of ``a`` where ``mask``, of ``b`` elsewhere (an absent low part or bound
-        reads as 0, which means the same)."""
-
-        def part(p, q):
-            if p is None and q is None:
-                return None
-            return np.where(mask, 0.0 if p is None else p, 0.0 if q is None else q)
-
-        m = DD(np.where(mask, a.m.hi, b.m.hi), part(a.m.lo, b.m.lo), part(a.m.err, b.m.err))
-        return XD(m, np.where(mask, a.exp, b.exp))
-
-    def abs_by(self, s: np.ndarray) -> XD:
-        """``x s`` for its signs ``s`` in {-1, 0, 1}: ``|x|`` where the signs are exact."""
-        return XD(self.m.times_sign(s), self.exp)
-
-    def ldexp(self, k: int) -> XD:
-        """``x 2^k`` (exact: only the exponent changes)."""
-        return XD(self.m, self.exp + k)
-
-    def take(self, idx) -> XD:
-        """The rows ``idx`` (an index or mask)."""
-        return XD(self.m.take(idx), self.exp[idx])
-
-    def sign(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(sign, decided)``: int8 signs, exact where ``decided`` (see the class)."""
-        m = self.m
-        s = np.sign(m.hi).astype(np.int8)
-        if m.err is None:
-            return s, np.ones(np.shape(m.hi), dtype=bool)
-        slack = m.err if m.lo is None else m.err + np.abs(m.lo)
-        with np.errstate(invalid="ignore", over="ignore"):
-            dec = (np.abs(m.hi) > 2.0 * slack) | (m.err == 0)
-        return s, dec
-
-
-def xd_quotient(num: XD, den: XD) -> tuple[np.ndarray, np.ndarray]:
-    """``(q, decided)``: the float64 nearest to ``num / den`` (ties to even) where decided.
-
-    :func:`round_quotient` of the mantissas, scaled by ``2^(num.exp - den.exp)``: exact, and
-    so still the nearest float64, where the result is a normal float64; a quotient below
-    half the least subnormal is a signed zero, other subnormal quotients are decided by
-    their own midpoints (:func:`_subnormal_quotient`), overflowing ones are undecided. An
-    exact zero numerator gives 0, over any denominator (0 / 0 included, as the metrics
-    read it).
-    """
-    zero = num._exact_zero()
-    q, dec = round_quotient(num.m, den.m, np.where(zero, 1.0, 0.0))
-    with np.errstate(all="ignore"):
-        shift = num.exp - den.exp
-        q = np.ldexp(q, np.clip(shift, -2200, 2200))
-        mag = np.abs(q)
-        dec &= (mag >= 2.0**-1022) & (mag < np.inf)  # an exact zero is decided below
-    # Where both signs are certain, |hi| > 2 (|lo| + err) with |hi| in [1/2, 1) bounds the
-    # numerator's mantissa below 3/2 and the denominator's above 1/4: the quotient is below
-    # 6 * 2^shift, so with shift <= -1080 below 2^-1075, and rounds to a zero of its sign.
-    s_n, d_n = num.sign()
-    s_d, d_d = den.sign()
-    signs = d_n & d_d & (s_n != 0) & (s_d != 0)
-    vanish = (shift <= -1080) & signs
-    q = np.where(vanish, np.where(s_n * s_d < 0, -0.0, 0.0), q)
-    sub = np.flatnonzero(signs & ~dec & ~vanish & ~zero & (mag < 2.0**-1022))
-    if sub.size:
-        q_sub, d_sub = _subnormal_quotient(num.take(sub), den.take(sub), s_n[sub] * s_d[sub])
-        q[sub] = np.where(d_sub, q_sub, q[sub])
-        dec[sub] = d_sub
-    q = np.where(zero, 0.0, q)
-    return q, dec | zero | vanish
-
-
-_LEAST_SUBNORMAL = 2.0**-1074
-
-
-def _subnormal_quotient(num: XD, den: XD, sign: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(q, decided)`` for quotients expected in the subnormals (``sign`` their certain
-    sign): the candidate ``c`` (the mantissas' quotient scaled, within a few spacings) is
-    the nearest float64 iff the exact quotient lies between the midpoints ``c +- 2^-1075``
-    (the spacing is 2^-1074 on both sides of every float up to 2^-1022), ties to the even
-    one; the midpoints are exact XD (``(2c +- 2^-1074) / 2``), so each test is the sign of
-    ``num - m den`` (times sign(den)). A candidate found outside moves one spacing toward
-    the quotient and is tested again, at most three times. A zero result takes the
-    quotient's sign."""
-    s_d, _ = den.sign()
-    with np.errstate(all="ignore"):
-        c = np.ldexp(num.m.hi / den.m.hi, np.clip(num.exp - den.exp, -2200, 2200))
-    c = np.where(np.abs(c) <= 2.0**-1022, c, np.copysign(2.0**-1022, c))
-    decided = np.zeros(c.shape, dtype=bool)
-    todo = np.arange(c.size)
-    for _ in range(3):
-        if not todo.size:
-            break
-        ct = c[todo]
-        n_t, d_t, sd = num.take(todo), den.take(todo), s_d[todo]
-        twice = XD.of(2.0 * ct)  # exact: |c| <= 2^-1022
-        step = np.full(ct.shape, _LEAST_SUBNORMAL)
-        s_hi, k_hi = (n_t - d_t * (twice + step).ldexp(-1)).sign()
-        s_lo, k_lo = (n_t - d_t * (twice - step).ldexp(-1)).sign()
-        s_hi, s_lo = s_hi * sd, s_lo * sd
-        known = k_hi & k_lo
-        odd = (np.abs(ct).view(np.int64) & 1) == 1
-        go_up = known & ((s_hi > 0) | ((s_hi == 0) & odd))
-        go_down = known & ~go_up & ((s_lo < 0) | ((s_lo == 0) & odd))
-        final = known & (s_hi <= 0) & (s_lo >= 0)
-        c[todo] = np.where(go_up, ct + step, np.where(go_down, ct - step, ct))
-        decided[todo[final]] = True
-        todo = todo[known & ~final]
-    c = np.where(c == 0, np.where(sign < 0, -0.0, 0.0), c)
-    return c, decided
-
-
-def rounded_ratio(num: DD, den: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`round_quotient` of ``num / den`` for a float64 divisor, then
-    :func:`round_ratio` (which settles ties, at a higher cost) on the rows it left."""
-    q, decided = round_quotient(num, DD(den))
-    rest = np.flatnonzero(~decided)
-    if rest.size:
-        q2, d2 = round_ratio(num.take(rest), den[rest])
-        q[rest] = np.where(d2, q2, q[rest])
-        decided[rest] = d2
     return q, decided

@@ -2,12 +2,12 @@
 
 Each operation's exact result is a rational function of the operands' exact picks (floats),
 written once as an expression (:class:`Expr`) and evaluated two ways: in
-:class:`~harness.oracle.filters.XD` (double-double with its own exponent, the whole float
+:class:`~harness.oracle.xd.XD` (double-double with its own exponent, the whole float
 range, a proven error bound) for every case, and in exact rationals (``mpq``) for the cases
 the filter leaves undecided, or every case under :func:`harness.oracle.force_exact`.
 Comparisons with an endpoint ``e`` are signs of ``num - e den`` (``den`` an exact nonzero
 pick or 1), the position metric the correctly rounded quotient of
-``num - low den`` by ``(high - low) den`` (:func:`~harness.oracle.filters.xd_quotient`).
+``num - low den`` by ``(high - low) den`` (:func:`~harness.oracle.xd.xd_quotient`).
 Square roots are decided by comparing squares, a quadratic's roots by
 :func:`harness.oracle.compare_root`, and Sin, Cos and ACos by the oracle's certified
 comparisons (:mod:`harness.oracle.transcendental`, its own double-double filter in front of
@@ -29,7 +29,7 @@ import numpy as np
 from gmpy2 import mpq
 
 import robustray.floats as rf
-from harness.oracle import compare_root, contains, transcendental_enclosed
+from harness.oracle import compare_root, contains, transcendental_enclosed, xd
 from harness.oracle import filters as fl
 from harness.oracle.transcendental import enclosed_filtered
 
@@ -112,7 +112,7 @@ class Expr:
             return np.asarray(num, dtype=object)
         return np.asarray(num / conv(self.den), dtype=object)
 
-    def filtered(self, cache: dict) -> tuple[fl.XD, np.ndarray | None]:
+    def filtered(self, cache: dict) -> tuple[xd.XD, np.ndarray | None]:
         """``(num, den)``: the numerator as an XD over every row and the denominator's
         float64 values (None for 1); ``cache`` shares the operands' XD across operations."""
         if self._xd is None:
@@ -120,20 +120,20 @@ class Expr:
             def conv(a):
                 key = id(a)
                 if key not in cache:
-                    cache[key] = (a, fl.XD.of(finite_or_zero(a)))
+                    cache[key] = (a, xd.XD.of(finite_or_zero(a)))
                 return cache[key][1]
 
             den = None if self.den is None else finite_or_zero(self.den)
-            self._xd = (fl.XD.of(self.num(conv)), den)
+            self._xd = (xd.XD.of(self.num(conv)), den)
         return self._xd
 
 
-def _vs_bound(num: fl.XD, den, bound: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _vs_bound(num: xd.XD, den, bound: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(sign of num / den - bound, decided) for finite float64 bounds (den: floats or None)."""
     b = finite_or_zero(bound)
     if den is None:
         return (num - b).sign()
-    s, d = (num - fl.XD.of(b) * den).sign()
+    s, d = (num - xd.XD.of(b) * den).sign()
     return (s * np.sign(den)).astype(np.int8), d
 
 
@@ -155,12 +155,12 @@ def _value_filter(op: Op, cache: dict, measure: bool):
     if measure:
         with np.errstate(invalid="ignore"):
             keep = np.isfinite(lo) & np.isfinite(hi) & (lo < hi)
-        width = fl.XD.of(finite_or_zero(hi)) - fl.XD.of(finite_or_zero(lo))
+        width = xd.XD.of(finite_or_zero(hi)) - xd.XD.of(finite_or_zero(lo))
         l0 = finite_or_zero(lo)
         if den is None:
-            q, d = fl.xd_quotient(num - l0, width)
+            q, d = xd.xd_quotient(num - l0, width)
         else:
-            q, d = fl.xd_quotient(num - fl.XD.of(l0) * den, width * den)
+            q, d = xd.xd_quotient(num - xd.XD.of(l0) * den, width * den)
         pos = np.where(keep, q, np.nan)
         dec &= ~keep | d
     return ok, pos, dec
@@ -206,7 +206,7 @@ def _sqrt_ends(low, high, radicand: Expr, defined, cache) -> tuple[np.ndarray, .
         rows = np.flatnonzero(lo_need | hi_need)
     else:
         x, _ = radicand.filtered(cache)
-        l0, h0 = fl.XD.of(finite_or_zero(lo)), fl.XD.of(finite_or_zero(hi))
+        l0, h0 = xd.XD.of(finite_or_zero(lo)), xd.XD.of(finite_or_zero(hi))
         s_lo, d_lo = (x - l0 * l0).sign()
         s_hi, d_hi = (h0 * h0 - x).sign()
         lo_ok &= ~lo_need | (s_lo >= 0)
@@ -261,7 +261,7 @@ def _root_in(lo: float, hi: float, a, b, D, s: int) -> bool:
     return True
 
 
-def _root_signs(A: fl.XD, B: fl.XD, D: fl.XD, s: int, t: np.ndarray):
+def _root_signs(A: xd.XD, B: xd.XD, D: xd.XD, s: int, t: np.ndarray):
     """Filtered (sign of r - t, decided) for the root r = (-B + s sqrt(D)) / 2A (A != 0,
     D >= 0) and finite float64 bounds t: ``2A (r - t) = w + s sqrt(D)`` with
     ``w = -B - 2 A t``, whose sign is that of w where ``s w >= 0`` (0 only if D = 0 too)
@@ -551,7 +551,7 @@ def enclosure_scores(
 
     Rounding is monotone, so the rounded maximum is the maximum of the two rounded
     distances, each the correctly rounded quotient ``(low den - num) / (ulp den)`` or
-    ``(num - high den) / (ulp den)`` (:func:`~harness.oracle.filters.xd_quotient`); the
+    ``(num - high den) / (ulp den)`` (:func:`~harness.oracle.xd.xd_quotient`); the
     exact tier (``mpq``) scores the rows where either is undecided, or every row under
     :func:`harness.oracle.force_exact`."""
     score = np.full(n, -np.inf)
@@ -578,10 +578,10 @@ def enclosure_scores(
             d = None if den is None else den[idx]
 
             def times_den(x, d=d):
-                return fl.XD.of(x) if d is None else fl.XD.of(x) * d
+                return xd.XD.of(x) if d is None else xd.XD.of(x) * d
 
-            q_below, d_below = fl.xd_quotient(times_den(lo[idx]) - num, times_den(ulo[idx]))
-            q_above, d_above = fl.xd_quotient(num - times_den(hi[idx]), times_den(uhi[idx]))
+            q_below, d_below = xd.xd_quotient(times_den(lo[idx]) - num, times_den(ulo[idx]))
+            q_above, d_above = xd.xd_quotient(num - times_den(hi[idx]), times_den(uhi[idx]))
             known = d_below & d_above
             ki = idx[known]
             score[ki] = np.maximum(score[ki], np.maximum(q_below[known], q_above[known]))

@@ -3,7 +3,7 @@
 Properties (docs/design.md section 5): ``float.next_up_down``, ``gamma.bound``,
 ``efloat.enclosure``, ``interval.enclosure``. Every check is decided exactly, never against a
 rounded double, in two tiers (docs/design.md section 3): a filter in float64 arithmetic with
-a proven error bound (:class:`harness.oracle.filters.XD`, double-double with its own
+a proven error bound (:class:`harness.oracle.xd.XD`, double-double with its own
 exponent, so no input is outside its range) decides what it can, and exact rationals
 (``gmpy2.mpq``, :mod:`harness.oracle.exact`) the rest, or every case under
 :func:`harness.oracle.force_exact`. Each property records ``oracle.filter_failed``, 1 per
@@ -28,6 +28,7 @@ import robustray.efloat as ef
 import robustray.floats as rf
 import robustray.interval as iv
 from harness.oracle import filters as fl
+from harness.oracle import xd
 
 from .base import MEASURE
 from .enclosure import (
@@ -63,7 +64,7 @@ __all__ = ["EFloatEnclosure", "GammaBound", "IntervalEnclosure", "NextUpDown"]
 def _relative_steps(v: np.ndarray, nxt: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, ...]:
     """(nxt - v) / |v| as :func:`~.reference.exact_quotient` reads it (0 for equal values,
     inf over 0 or past the float64 range, rounded once), NaN outside ``rows``; and the rows
-    sent to the exact tier. The filter is :func:`~harness.oracle.filters.xd_quotient` of
+    sent to the exact tier. The filter is :func:`~harness.oracle.xd.xd_quotient` of
     the exact difference (an XD sum of two floats) by ``|v|``; the rest is ``mpq``."""
     out = np.full(v.shape, np.nan)
     todo = np.flatnonzero(rows)
@@ -71,7 +72,7 @@ def _relative_steps(v: np.ndarray, nxt: np.ndarray, rows: np.ndarray) -> tuple[n
     if todo.size and not fl.exact_forced():
         v64 = v[todo].astype(np.float64)
         n64 = nxt[todo].astype(np.float64)
-        q, dec = fl.xd_quotient(fl.XD.of(n64) - v64, fl.XD.of(np.abs(v64)))
+        q, dec = xd.xd_quotient(xd.XD.of(n64) - v64, xd.XD.of(np.abs(v64)))
         equal, at_zero = n64 == v64, v64 == 0
         q = np.where(equal, 0.0, np.where(at_zero, np.inf, q))
         dec |= equal | at_zero
@@ -249,33 +250,33 @@ def _gamma_filtered(steps, x0, gammas, spacing, rows):
     operand ``x`` gives ``delta' = rho + delta x``, where ``rho`` is the step's own rounding
     error (the computed result minus the exact operation on the computed operands, an XD
     sum of products of floats). ``delta`` and the chain on magnitudes are XD
-    (:class:`~harness.oracle.filters.XD`, a proven bound), so the verdict is the sign of
+    (:class:`~harness.oracle.xd.XD`, a proven bound), so the verdict is the sign of
     ``|delta| - gamma(n) |r|_abs`` and each metric the correctly rounded quotient
-    (:func:`~harness.oracle.filters.xd_quotient`); a row where any is undecided is not."""
+    (:func:`~harness.oracle.xd.xd_quotient`); a row where any is undecided is not."""
     m = rows.size
-    delta = fl.XD.of(np.zeros(m))
-    mag = fl.XD.of(np.abs(x0[rows].astype(np.float64)))
+    delta = xd.XD.of(np.zeros(m))
+    mag = xd.XD.of(np.abs(x0[rows].astype(np.float64)))
     for live, is_mul, xk, prev, cur in steps:
         lv, mu = live[rows], is_mul[rows]
         if not lv.any():
             break
-        xv = fl.XD.of(finite_or_zero(xk[rows]))
+        xv = xd.XD.of(finite_or_zero(xk[rows]))
         p = finite_or_zero(prev[rows])
-        c = fl.XD.of(finite_or_zero(cur[rows]))
-        ax = fl.XD.of(np.abs(finite_or_zero(xk[rows])))
+        c = xd.XD.of(finite_or_zero(cur[rows]))
+        ax = xd.XD.of(np.abs(finite_or_zero(xk[rows])))
         d_add = ((c - p) - xv) + delta
         d_mul = (c - xv * p) + delta * xv
-        delta = fl.XD.where(lv & mu, d_mul, fl.XD.where(lv, d_add, delta))
-        mag = fl.XD.where(lv & mu, mag * ax, fl.XD.where(lv, mag + ax, mag))
+        delta = xd.XD.where(lv & mu, d_mul, xd.XD.where(lv, d_add, delta))
+        mag = xd.XD.where(lv & mu, mag * ax, xd.XD.where(lv, mag + ax, mag))
     s_d, dec = delta.sign()
     err = delta.abs_by(s_d)
     bound = mag * gammas[rows]
     s_v, d_v = (err - bound).sign()
     s_b, d_b = bound.sign()
     err_zero = s_d == 0
-    q, d_q = fl.xd_quotient(err, bound)
+    q, d_q = xd.xd_quotient(err, bound)
     ratio = np.where(err_zero, 0.0, np.where(s_b == 0, np.inf, q))
-    u, d_u = fl.xd_quotient(err, fl.XD.of(spacing[rows]))
+    u, d_u = xd.xd_quotient(err, xd.XD.of(spacing[rows]))
     ulps = np.where(err_zero, 0.0, u)
     dec &= d_v & d_b & (err_zero | ((s_b == 0) | d_q) & d_u)
     return dec, s_v > 0, ratio, ulps
