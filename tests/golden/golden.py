@@ -256,20 +256,16 @@ def render_report(results: Path) -> dict[str, str]:
 
 
 def produce(work: Path) -> dict[str, dict[str, str]]:
-    """Run the three workloads under ``work``; the normalised outputs of each."""
+    """Run the campaign and verify workloads under ``work``; the normalised outputs of each
+    (the report is rendered from the stored campaign: :func:`render_report`)."""
     out: dict[str, dict[str, str]] = {}
-    campaign = run_cli(CAMPAIGN_ARGS, work / "campaign")
-    files = normalise_dir(work / "campaign")
-    files = {k: v for k, v in files.items() if not k.startswith("report.")}
-    files["exit_code"] = f"{campaign.returncode}\n"
-    files["stdout"] = _stdout(campaign.stdout, work / "campaign")
-    out["campaign"] = files
-    verify = run_cli(VERIFY_ARGS, work / "verify")
-    files = normalise_dir(work / "verify")
-    files = {k: v for k, v in files.items() if not k.startswith("report.")}
-    files["exit_code"] = f"{verify.returncode}\n"
-    files["stdout"] = _stdout(verify.stdout, work / "verify")
-    out["verify"] = files
+    for name, args in (("campaign", CAMPAIGN_ARGS), ("verify", VERIFY_ARGS)):
+        proc = run_cli(args, work / name)
+        files = normalise_dir(work / name)
+        files = {k: v for k, v in files.items() if not k.startswith("report.")}
+        files["exit_code"] = f"{proc.returncode}\n"
+        files["stdout"] = _stdout(proc.stdout, work / name)
+        out[name] = files
     return out
 
 

@@ -100,14 +100,23 @@ def test_algebra(prec):
 
 
 @pytest.mark.parametrize("prec", PRECS, ids=str)
-def test_point_error_bound_holds_exactly(prec):
-    rng = np.random.default_rng(1)
+@pytest.mark.parametrize("kind, seed", [("point", 1), ("vector", 3)])
+def test_error_bound_holds_exactly(prec, kind, seed):
+    """The exact image of each point (vector: no translation) lies in the returned box. A
+    vector's value is apply_vector's; a point's may differ from apply_point's, which sums in
+    another order (test_pairwise_sum_is_what_pbrt_computes)."""
+    rng = np.random.default_rng(seed)
     for _ in range(40):
         t = random_transform(rng, prec)
-        p = signed_exp(rng, (20, 3), 8).astype(prec.dtype)
-        out, err = t.apply_point_with_error(p)
+        x = signed_exp(rng, (20, 3), 8).astype(prec.dtype)
+        if kind == "point":
+            out, err = t.apply_point_with_error(x)
+        else:
+            out, err = t.apply_vector_with_error(x)
+            assert np.array_equal(out, t.apply_vector(x))
         for i in range(20):
-            assert inside(exact_apply(t.m, p[i]), out[i], err[i])
+            img = exact_apply(t.m, x[i], with_translation=kind == "point")
+            assert inside(img, out[i], err[i])
 
 
 @pytest.mark.parametrize("prec", PRECS, ids=str)
@@ -127,18 +136,6 @@ def test_point_error_bound_with_incoming_error(prec):
                 mq = [[q(t.m[a, b]) for b in range(4)] for a in range(4)]
                 img = [sum(mq[a][b] * x[b] for b in range(3)) + mq[a][3] for a in range(3)]
                 assert inside(img, out[i], err[i])
-
-
-@pytest.mark.parametrize("prec", PRECS, ids=str)
-def test_vector_error_bound_holds_exactly(prec):
-    rng = np.random.default_rng(3)
-    for _ in range(40):
-        t = random_transform(rng, prec)
-        v = signed_exp(rng, (20, 3), 8).astype(prec.dtype)
-        out, err = t.apply_vector_with_error(v)
-        assert np.array_equal(out, t.apply_vector(v))
-        for i in range(20):
-            assert inside(exact_apply(t.m, v[i], with_translation=False), out[i], err[i])
 
 
 @pytest.mark.parametrize("prec", PRECS, ids=str)

@@ -246,6 +246,14 @@ def _full_range(rng, n, kind):
 _XD_KINDS = ["mixed", "subnormal", "extreme", "halves"]
 
 
+def _xd_operands(kind, seed, n):
+    """Four arrays of ``n`` operands of ``kind`` (:func:`_full_range`, drawn from the seed
+    ``seed`` plus the kind's index) and their exact values."""
+    rng = np.random.default_rng(seed + _XD_KINDS.index(kind))
+    arrs = [_full_range(rng, n, kind) for _ in range(4)]
+    return arrs, _exact_inputs(arrs)
+
+
 def _xd_expressions():
     return {
         "sum": lambda a, b, c, d: a + b,
@@ -260,10 +268,8 @@ def _xd_expressions():
 
 @pytest.mark.parametrize("kind", _XD_KINDS)
 def test_xd_bounds_and_signs_over_the_whole_range(kind):
-    rng = np.random.default_rng(30 + _XD_KINDS.index(kind))
     n = 300
-    arrs = [_full_range(rng, n, kind) for _ in range(4)]
-    ex = _exact_inputs(arrs)
+    arrs, ex = _xd_operands(kind, 30, n)
     decided = 0
     for name, f in _xd_expressions().items():
         with np.errstate(all="ignore"):
@@ -310,10 +316,8 @@ def test_xd_where_and_abs():
 
 @pytest.mark.parametrize("kind", _XD_KINDS)
 def test_xd_quotient_is_correctly_rounded(kind):
-    rng = np.random.default_rng(40 + _XD_KINDS.index(kind))
     n = 300
-    arrs = [_full_range(rng, n, kind) for _ in range(4)]
-    ex = _exact_inputs(arrs)
+    arrs, ex = _xd_operands(kind, 40, n)
     a, b, c, d = (fl.XD.of(v) for v in arrs)
     with np.errstate(all="ignore"):
         q, dec = fl.xd_quotient(a * b - c, c * d + a)
