@@ -18,12 +18,15 @@ from fractions import Fraction
 import numpy as np
 
 __all__ = [
+    "cross",
+    "dot",
     "exact",
     "exact_array",
     "float_of",
     "in_interval",
     "round_to",
     "round_array",
+    "sub",
 ]
 
 
@@ -125,3 +128,21 @@ def in_interval(q: Fraction, low: object, high: object) -> bool:
     lo_ok = lo == float("-inf") or (lo != float("inf") and exact(lo) <= q)
     hi_ok = hi == float("inf") or (hi != float("-inf") and q <= exact(hi))
     return lo_ok and hi_ok
+
+
+# ---- exact 3-vectors: lists of rationals (Fraction, or gmpy2's mpq) ---------------------------
+
+
+def sub(a: list, b: list) -> list:
+    """The vector a - b, exactly."""
+    return [x - y for x, y in zip(a, b, strict=True)]
+
+
+def cross(a: list, b: list) -> list:
+    """The cross product a x b, exactly."""
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
+def dot(a: list, b: list):
+    """The dot product a . b, exactly (rationals: the order of the sum does not matter)."""
+    return sum(x * y for x, y in zip(a, b, strict=True))

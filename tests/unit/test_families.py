@@ -27,6 +27,7 @@ from harness.families.meshes import AIM_VERTEX
 from harness.oracle import ray_sphere, ray_triangle
 from robustray.errors import InvalidArgument
 from robustray.precision import FLOAT32, FLOAT64
+from tests.exact import cross, dot, sub
 from tests.golden.family_hashes import batch_arrays
 
 PRECS = [FLOAT32, FLOAT64]
@@ -41,18 +42,6 @@ def F(x) -> Fraction:
 
 def FV(v) -> list[Fraction]:
     return [F(x) for x in v]
-
-
-def sub(a, b):
-    return [x - y for x, y in zip(a, b, strict=True)]
-
-
-def cross(a, b):
-    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-
-
-def dotf(a, b):
-    return sum(x * y for x, y in zip(a, b, strict=True))
 
 
 def _same_bytes(a, b) -> bool:
@@ -141,10 +130,10 @@ def test_edge_point_exactly_on_shared_edge_and_crossing(prec, params):
         p = [x + y for x, y in zip(o, d, strict=True)]  # the ray at t = 1
         e = sub(bb, a)
         assert cross(e, sub(p, a)) == [0, 0, 0]  # on the line AB
-        lam = dotf(sub(p, a), e) / dotf(e, e)
+        lam = dot(sub(p, a), e) / dot(e, e)
         assert 0 < lam < 1  # strictly inside the segment
-        v1 = dotf(d, cross(e, sub(c1, a)))
-        v2 = dotf(d, cross(e, sub(c2, a)))
+        v1 = dot(d, cross(e, sub(c1, a)))
+        v2 = dot(d, cross(e, sub(c2, a)))
         assert v1 * v2 < 0  # apexes project to opposite sides along d
         assert list(b.faces[1]) == [1, 0, 2 + 1]
 
@@ -173,11 +162,11 @@ def test_vertex_ray_exactly_through_surrounded_vertex(prec, fan_size):
         o, d = FV(b.origins[s, 0]), FV(b.directions[s, 0])
         assert [x + y for x, y in zip(o, d, strict=True)] == v
         ring = [sub(FV(b.vertices[s, 1 + i]), v) for i in range(fan_size)]
-        orient = [dotf(d, cross(ring[i], ring[(i + 1) % fan_size])) for i in range(fan_size)]
+        orient = [dot(d, cross(ring[i], ring[(i + 1) % fan_size])) for i in range(fan_size)]
         helper = [1, 0, 0] if abs(d[0]) <= abs(d[1]) else [0, 1, 0]
         u1 = cross(d, helper)
         u2 = cross(d, u1)
-        wind = _winding([(dotf(p, u1), dotf(p, u2)) for p in ring])
+        wind = _winding([(dot(p, u1), dot(p, u2)) for p in ring])
         surrounded = (all(x > 0 for x in orient) or all(x < 0 for x in orient)) and abs(wind) == 1
         assert bool(b.must_hit[s, 0]) == surrounded
 
@@ -193,7 +182,7 @@ def test_sphere_tangent_discriminant_exactly_zero(prec, params):
         c, r = FV(b.vertices[s, 0]), F(b.extras["radius"][s])
         o, d = FV(b.origins[s, 0]), FV(b.directions[s, 0])
         oc = sub(o, c)
-        disc = dotf(d, oc) ** 2 - dotf(d, d) * (dotf(oc, oc) - r * r)
+        disc = dot(d, oc) ** 2 - dot(d, d) * (dot(oc, oc) - r * r)
         sign = (disc > 0) - (disc < 0)
         assert sign == b.meta["discriminant_sign"][s, 0]
         if not b.meta["near"][s]:
@@ -506,8 +495,8 @@ def _tri_fraction(p0, p1, p2, o, d, tmax) -> bool:
         return False
     qo, qd = FV(o), FV(d)
     a, b, c = sub(FV(p0), qo), sub(FV(p1), qo), sub(FV(p2), qo)
-    e = [dotf(qd, cross(b, c)), dotf(qd, cross(c, a)), dotf(qd, cross(a, b))]
-    vol = dotf(a, cross(b, c))
+    e = [dot(qd, cross(b, c)), dot(qd, cross(c, a)), dot(qd, cross(a, b))]
+    vol = dot(a, cross(b, c))
     if not ((all(x > 0 for x in e) and vol > 0) or (all(x < 0 for x in e) and vol < 0)):
         return False
     return tmax == np.inf or vol / sum(e) <= F(tmax)
@@ -518,9 +507,9 @@ def _sphere_fraction(c, r, o, d) -> int:
         return -1
     qd = FV(d)
     oc = sub(FV(o), FV(c))
-    bq = dotf(qd, oc)
-    cq = dotf(oc, oc) - F(r) ** 2
-    disc = bq * bq - dotf(qd, qd) * cq
+    bq = dot(qd, oc)
+    cq = dot(oc, oc) - F(r) ** 2
+    disc = bq * bq - dot(qd, qd) * cq
     return -1 if disc < 0 else 0 if disc == 0 else (1 if bq < 0 or cq < 0 else -1)
 
 

@@ -16,6 +16,7 @@ from robustray import FLOAT32, FLOAT64, InvalidArgument, PrecisionMismatch, inte
 from robustray.shapes import _watertight as wt_mod
 from robustray.shapes import hit_point_from_t
 from robustray.shapes import triangle as tri_mod
+from tests.exact import cross, dot, sub
 
 PRECS = [FLOAT32, FLOAT64]
 FORMS = ["v4", "v3"]
@@ -32,18 +33,6 @@ def q(x) -> mpq:
 
 def qv(v) -> list[mpq]:
     return [q(c) for c in v]
-
-
-def sub(a, b):
-    return [x - y for x, y in zip(a, b, strict=True)]
-
-
-def cross(a, b):
-    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-
-
-def dot(a, b):
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
 def exact_hit(o, d, p0, p1, p2):
