@@ -19,10 +19,8 @@ import os
 import signal
 import time
 
-import numpy as np
-
 from harness.campaign import TargetUnusable, register_target
-from harness.properties import BatchOutcome, Metric, Property, register
+from harness.properties import get_property, register
 
 
 class _KillShrink:
@@ -49,37 +47,25 @@ register_target("hostile:killshrink", _KillShrink)
 register_target("hostile:breaks", _Breaks)
 
 
+#: toy.small's class: the toy plugin, loaded before this one, is imported by its path (as a
+#: plugin, not as a module), so its classes are reached through the registry.
+Small = type(get_property("toy.small"))
+
+
 @register
-class SlowCheck(Property):
+class SlowCheck(Small):
     id = "hostile.slowcheck"
     claim = "The toy target's value is below 10; the check takes 2 s of its own first."
-    families = ("toy.unit",)
-    level = "intersector"
-    metrics = {"value": "the target's value"}
+    precisions = ("float32",)
 
     def check(self, batch, target):
         time.sleep(2.0)  # the harness's own work (an exact oracle on a large case)
-        v = target.evaluate(batch.x)
-        return BatchOutcome.from_mask(v >= 10, metrics={"value": Metric.of(v)})
-
-    def describe_case(self, case, target):
-        v = np.asarray(target.evaluate(case.x))
-        return {"bound": float.hex(10.0)}, {"value": [float.hex(float(a)) for a in v]}
+        return super().check(batch, target)
 
 
 @register
-class PoisonFirst(Property):
+class PoisonFirst(Small):
     id = "hostile.poison_first"
     claim = "The toy target's value is below 10, on a batch whose first case is planted."
-    families = ("toy.unit",)
-    level = "intersector"
-    metrics = {"value": "the target's value"}
+    precisions = ("float32",)
     family_params = {"toy.unit": {"poison": [[0, 0, 2000.0]]}}
-
-    def check(self, batch, target):
-        v = target.evaluate(batch.x)
-        return BatchOutcome.from_mask(v >= 10, metrics={"value": Metric.of(v)})
-
-    def describe_case(self, case, target):
-        v = np.asarray(target.evaluate(case.x))
-        return {"bound": float.hex(10.0)}, {"value": [float.hex(float(a)) for a in v]}

@@ -14,7 +14,8 @@ imported as a normal module, so registration happens once per process.
   ``toy.needs_occ`` (requires "occluded"), ``toy.ref`` (reference level), ``toy.rate``
   (metric only: counts x > 0.5 as events), ``toy.undecided`` (its oracle cannot decide
   x > 0.9: an inconclusive property), ``toy.slow_shrink`` (reference level: x in (0.5, 0.9)
-  violates it, and every one-case check, the shrinker's, takes :data:`SLOW_CHECK` seconds).
+  violates it, and every one-case check, the shrinker's, takes :data:`SLOW_CHECK` seconds),
+  ``toy.slow_batch`` (evaluate(x) < 0.9, every check taking :data:`SLOW_BATCH` seconds).
 """
 
 from __future__ import annotations
@@ -124,12 +125,21 @@ def _hexes(x):
     return [float.hex(float(v)) for v in np.asarray(x).ravel()]
 
 
-@register
-class Small(Property):
-    id = "toy.small"
-    claim = "The toy target's value of every case is below 10."
+class _Toy(Property):
+    """What the toy properties share: the toy family, the intersector level (a toy of the
+    reference level says so) and no case detail to describe (a toy with some overrides)."""
+
     families = ("toy.unit",)
     level = "intersector"
+
+    def describe_case(self, case, target):
+        return {}, {}
+
+
+@register
+class Small(_Toy):
+    id = "toy.small"
+    claim = "The toy target's value of every case is below 10."
     metrics = {"value": "the target's value"}
     precisions = ("float32", "float64")
     score_description = "the target's value"
@@ -156,40 +166,29 @@ class Small(Property):
 
 
 @register
-class NeedsOcc(Property):
+class NeedsOcc(_Toy):
     id = "toy.needs_occ"
     claim = "Toy: needs an occluded() query."
-    families = ("toy.unit",)
-    level = "intersector"
     requires = frozenset({"occluded"})
 
     def check(self, batch, target):
         return BatchOutcome.from_mask(np.zeros(batch.n_cases, dtype=bool))
 
-    def describe_case(self, case, target):
-        return {}, {}
-
 
 @register
-class Ref(Property):
+class Ref(_Toy):
     id = "toy.ref"
     claim = "Toy: a reference-level claim about robustray's own routine."
-    families = ("toy.unit",)
     level = "reference"
 
     def check(self, batch, target):
         return BatchOutcome.from_mask(batch.x < 0)
 
-    def describe_case(self, case, target):
-        return {}, {}
-
 
 @register
-class Rate(Property):
+class Rate(_Toy):
     id = "toy.rate"
     claim = "Toy: measures how often x exceeds one half (a metric, not a claim)."
-    families = ("toy.unit",)
-    level = "intersector"
     metric_only = True
 
     def check(self, batch, target):
@@ -197,9 +196,6 @@ class Rate(Property):
         return BatchOutcome.from_mask(
             events, metrics={"rate": Metric.of(events.astype(np.float64))}
         )
-
-    def describe_case(self, case, target):
-        return {}, {}
 
 
 @register
@@ -241,12 +237,11 @@ SLOW_CHECK = 0.05
 
 
 @register
-class SlowShrink(Property):
+class SlowShrink(_Toy):
     """A claim whose counterexamples shrink slowly: the shrinker judges one-case batches."""
 
     id = "toy.slow_shrink"
     claim = "Toy: x is at most one half or at least 0.9 (slow to shrink)."
-    families = ("toy.unit",)
     level = "reference"
     precisions = ("float32", "float64")
 
@@ -259,20 +254,36 @@ class SlowShrink(Property):
         return {"excluded": [float.hex(0.5), float.hex(0.9)]}, {"x": _hexes(case.x)}
 
 
+#: Seconds of every check of toy.slow_batch: long enough to kill a worker in the middle of one.
+SLOW_BATCH = 0.25
+
+
 @register
-class Undecided(Property):
+class SlowBatch(_Toy):
+    """A claim slow to check on every batch, so that a worker can be killed during one."""
+
+    id = "toy.slow_batch"
+    claim = "Toy: the value of every case is below 0.9 (checked slowly)."
+    precisions = ("float32", "float64")
+
+    def check(self, batch, target):
+        time.sleep(SLOW_BATCH)
+        v = target.evaluate(batch.x)
+        return BatchOutcome.from_mask(v >= 0.9, metrics={"value": Metric.of(v)})
+
+    def describe_case(self, case, target):
+        return {}, {"value": _hexes(target.evaluate(case.x))}
+
+
+@register
+class Undecided(_Toy):
     """A claim whose toy oracle cannot decide the cases with x > 0.9 (and finds no
     violation): what a property with undecided cases looks like to the runner."""
 
     id = "toy.undecided"
     claim = "Toy: x < 10, decided only for x <= 0.9."
-    families = ("toy.unit",)
-    level = "intersector"
     precisions = ("float32",)
 
     def check(self, batch, target):
         x = target.evaluate(batch.x)
         return BatchOutcome.from_mask(x >= 10, undecided=(x > 0.9) & (x < 10))
-
-    def describe_case(self, case, target):
-        return {}, {}
