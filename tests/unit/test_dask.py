@@ -33,35 +33,18 @@ from harness.campaign.dask_executor import dask_executor  # noqa: E402  (after t
 
 TOYS = str(Path(__file__).with_name("campaign") / "toys.py")
 
-SLOW_PLUGIN = '''
-"""A property that takes a while per batch, so a worker can be killed in the middle of one."""
-import time
 
-import numpy as np
-
-from harness.campaign import register_family, register_target
-from harness.properties import REGISTRY, BatchOutcome, Metric, Property, register
+def _spec(**fields) -> CampaignSpec:
+    """The campaigns of these tests: two workers (the cluster's two) and a time budget of
+    600 s, ``fields`` added."""
+    return CampaignSpec(workers=2, time_budget=600.0, **fields)
 
 
-class Slow(Property):
-    id = "dasktest.slow"
-    claim = "Toy: the value of every case is below 0.9 (checked slowly)."
-    families = ("toy.unit",)
-    level = "intersector"
-    precisions = ("float32", "float64")
-
-    def check(self, batch, target):
-        time.sleep(0.25)
-        v = target.evaluate(batch.x)
-        return BatchOutcome.from_mask(v >= 0.9, metrics={"value": Metric.of(v)})
-
-    def describe_case(self, case, target):
-        return {}, {"value": [float.hex(float(x)) for x in target.evaluate(case.x)]}
-
-
-if Slow.id not in REGISTRY:
-    register(Slow)
-'''
+def _toy_spec(prop: str, cases: int, batch_size: int) -> CampaignSpec:
+    """:func:`_spec` of one toy property on toy:ok."""
+    return _spec(
+        targets=("toy:ok",), properties=(prop,), plugins=(TOYS,), cases=cases, batch_size=batch_size
+    )
 
 
 @pytest.fixture(scope="module")
@@ -100,14 +83,12 @@ def test_identical_to_the_local_pool_with_crashes_and_a_file_target(client, tmp_
     write_target(src, 0.25, "bad.py")
     monkeypatch.chdir(src)  # the driver's cwd is not the workers' (they started elsewhere)
     assert set(client.run(os.getcwd).values()) != {str(src)}
-    spec = CampaignSpec(
+    spec = _spec(
         targets=("toy:ok", "toy:segv", "bad.py:factory"),
         properties=("toy.small", "toy.poisoned", PROP),
         plugins=(TOYS, PLUGIN),
         cases=120,
         batch_size=20,
-        workers=2,
-        time_budget=600.0,
     )
     local = run_campaign(spec, tmp_path / "local", log=lambda _m: None)
     dask = run_campaign(
@@ -126,15 +107,7 @@ def test_identical_to_the_local_pool_with_crashes_and_a_file_target(client, tmp_
 # Kept with the other long Dask runs; resume itself is tested on the local pool.
 @pytest.mark.slow
 def test_resume_on_dask_runs_only_the_missing_batches(client, tmp_path):
-    spec = CampaignSpec(
-        targets=("toy:ok",),
-        properties=("toy.small",),
-        plugins=(TOYS,),
-        cases=400,
-        batch_size=50,
-        workers=2,
-        time_budget=600.0,
-    )
+    spec = _toy_spec("toy.small", cases=400, batch_size=50)
     full = run_campaign(spec, tmp_path / "full", log=lambda _m: None)
     part = tmp_path / "part"
     run_campaign(spec, part, log=lambda _m: None, executor=dask_executor(client=client))
@@ -149,17 +122,7 @@ def test_resume_on_dask_runs_only_the_missing_batches(client, tmp_path):
 # About 15 s with a cluster start; worker kills are tested on the local pool by default.
 @pytest.mark.slow
 def test_killing_a_worker_mid_campaign_loses_and_duplicates_nothing(client, tmp_path):
-    plugin = tmp_path / "slow_plugin.py"
-    plugin.write_text(SLOW_PLUGIN)
-    spec = CampaignSpec(
-        targets=("toy:ok",),
-        properties=("dasktest.slow",),
-        plugins=(TOYS, str(plugin)),
-        cases=1200,
-        batch_size=100,
-        workers=2,
-        time_budget=600.0,
-    )
+    spec = _toy_spec("toy.slow_batch", cases=1200, batch_size=100)
     n_batches = 1200 // 100  # split over the two precisions
     reference = run_campaign(spec, tmp_path / "local", log=lambda _m: None)
 
@@ -190,7 +153,7 @@ def test_killing_a_worker_mid_campaign_loses_and_duplicates_nothing(client, tmp_
     assert dask.exit_code == reference.exit_code
     _same(reference.root, out)
     assert len(_records(out)) == n_batches
-    (row,) = [r for r in dask.summary["properties"] if r["id"] == "dasktest.slow"]
+    (row,) = [r for r in dask.summary["properties"] if r["id"] == "toy.slow_batch"]
     assert row["cases"] == 1200 and row["violations"] > 0
     # The nanny restarts the killed worker; the test's later users need two again.
     client.wait_for_workers(2, timeout=60)
