@@ -619,21 +619,25 @@ def test_cos_2pi_float32_masked_and_corrected():
 
 
 @pytest.mark.parametrize("prec", PRECS, ids=str)
-@pytest.mark.xfail(
-    strict=True,
-    reason="pbrt-v4 Sin(Interval) allows low >= -1e-16 but "
-    "evaluates sin(max(0, low)), losing sin(low) < 0 (docs/findings.md, "
-    "'Interval transcendentals')",
+@pytest.mark.parametrize(
+    "sin",
+    [
+        pytest.param(
+            iv.sin,
+            id="pbrt",
+            marks=pytest.mark.xfail(
+                strict=True,
+                reason="pbrt-v4 Sin(Interval) allows low >= -1e-16 but "
+                "evaluates sin(max(0, low)), losing sin(low) < 0 (docs/findings.md, "
+                "'Interval transcendentals')",
+            ),
+        ),
+        pytest.param(iv.sin_conservative, id="conservative"),
+    ],
 )
-def test_pbrt_sin_negative_low(prec):
+def test_sin_negative_low(prec, sin):
     i = Interval(prec.type(-9.9e-17), prec.type(1))
-    assert _enclosed("sin", i, iv.sin(i))
-
-
-@pytest.mark.parametrize("prec", PRECS, ids=str)
-def test_sin_conservative_negative_low(prec):
-    i = Interval(prec.type(-9.9e-17), prec.type(1))
-    assert _enclosed("sin", i, iv.sin_conservative(i))
+    assert _enclosed("sin", i, sin(i))
 
 
 @pytest.mark.parametrize("prec", PRECS, ids=str)
