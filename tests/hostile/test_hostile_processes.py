@@ -100,15 +100,22 @@ def pid_file(tmp_path, monkeypatch):
     _cleanup(_noted(path))
 
 
-def test_a_targets_children_end_with_its_worker(tmp_path, pid_file):
+def _run_forks_child(factory: str, out: Path, cases: int, **kw):
+    """tri.tmax on the random family against a forks_child.py target, on one worker, quiet
+    and with no throughput measurement."""
     spec = CampaignSpec(
-        targets=(_target("forks_child.py"),),
+        targets=(_target("forks_child.py", factory),),
         properties=("tri.tmax",),
         families=("random",),
-        cases=20,
+        cases=cases,
         workers=1,
+        **kw,
     )
-    res = run_campaign(spec, tmp_path / "run", log=lambda m: None, measure=False)
+    return run_campaign(spec, out, log=lambda m: None, measure=False)
+
+
+def test_a_targets_children_end_with_its_worker(tmp_path, pid_file):
+    res = _run_forks_child("factory", tmp_path / "run", 20)
     assert res.exit_code == 0
     children = _noted(pid_file)
     assert children, "the target started no child"
@@ -204,16 +211,9 @@ def test_the_watchdog_ends_the_group_when_the_control_pipe_hangs_up():
 
 
 def test_a_timed_out_batch_ends_its_worker_and_what_the_target_started(tmp_path, pid_file):
-    spec = CampaignSpec(
-        targets=(_target("forks_child.py", "hangs_and_forks"),),
-        properties=("tri.tmax",),
-        families=("random",),
-        cases=2,
-        workers=1,
-        batch_timeout=2.0,
-        max_crash_rays=1,
+    res = _run_forks_child(
+        "hangs_and_forks", tmp_path / "run", 2, batch_timeout=2.0, max_crash_rays=1
     )
-    res = run_campaign(spec, tmp_path / "run", log=lambda m: None, measure=False)
     rows = {r["id"]: r for r in res.summary["properties"]}
     assert rows["api.no_hang"]["status"] == "fail"
     children = _noted(pid_file)

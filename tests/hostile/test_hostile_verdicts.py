@@ -24,6 +24,20 @@ def _rows(summary):
     return {(r["id"], r["target"]): r for r in summary["properties"]}
 
 
+def _toy_campaign(out: Path, plugins, targets, properties, cases: int):
+    """A campaign of the toy and hostile plugins in batches of 8 on one worker, quiet and
+    with no throughput measurement (these tests read verdicts and records)."""
+    spec = CampaignSpec(
+        targets=targets,
+        properties=properties,
+        cases=cases,
+        batch_size=8,
+        workers=1,
+        plugins=plugins,
+    )
+    return run_campaign(spec, out, log=lambda m: None, measure=False)
+
+
 def _verify_tmax(target: str, out: Path, cases: int, **kw):
     """tri.tmax alone on ``target``, one worker, no throughput measurement."""
     kw.setdefault("log", lambda m: None)
@@ -77,15 +91,7 @@ def test_a_split_batch_keeps_its_worst_case_index(hostile_plugins, tmp_path):
     # hostile.poison_first's batch kills toy:segv at case 0; the other seven cases are
     # bisected into parts [1], [2, 3] and [4..7] whose outcomes are merged: the metric's
     # worst case must index the whole batch (before, it was an index into its part).
-    spec = CampaignSpec(
-        targets=("toy:segv",),
-        properties=("hostile.poison_first",),
-        cases=8,
-        batch_size=8,
-        workers=1,
-        plugins=hostile_plugins,
-    )
-    run_campaign(spec, tmp_path, log=lambda m: None, measure=False)
+    _toy_campaign(tmp_path, hostile_plugins, ("toy:segv",), ("hostile.poison_first",), 8)
     (rec,) = [json.loads(line) for line in (tmp_path / "results.jsonl").read_text().splitlines()]
     assert [c["index"] for c in rec["crashes"]] == [0]
     from harness.campaign.registry import get_family, precision_named
@@ -104,16 +110,8 @@ def test_a_worker_killed_while_shrinking_is_shrunk_on_resume(
     flag = tmp_path / "kill-once"
     flag.write_text("")
     monkeypatch.setenv("ROBUSTRAY_HOSTILE_FLAG", str(flag))
-    spec = CampaignSpec(
-        targets=("hostile:killshrink",),
-        properties=("toy.poisoned",),
-        cases=24,
-        batch_size=8,
-        workers=1,
-        plugins=hostile_plugins,
-    )
     out = tmp_path / "run"
-    run_campaign(spec, out, log=lambda m: None, measure=False)
+    _toy_campaign(out, hostile_plugins, ("hostile:killshrink",), ("toy.poisoned",), 24)
     assert not flag.exists()  # the shrinking worker was killed
     # The first counterexample; the row's worst is stored beside it under its own name.
     (path,) = [
@@ -122,7 +120,7 @@ def test_a_worker_killed_while_shrinking_is_shrunk_on_resume(
     first = json.loads(path.read_text())
     assert first["shrunk"] is False and "died" in first["shrink_failed"]
     assert first["still_violates"]
-    run_campaign(spec, out, log=lambda m: None, measure=False)  # resume
+    _toy_campaign(out, hostile_plugins, ("hostile:killshrink",), ("toy.poisoned",), 24)  # resume
     again = json.loads(path.read_text())
     assert again["shrunk"] is True and "shrink_failed" not in again
     assert again["case"]["x"] == [float.hex(16.0)]
@@ -204,15 +202,8 @@ def test_a_property_that_errors_prints_the_verdict_error(toys, tmp_path):
 
 def test_a_target_unusable_mid_run_says_so_on_every_row(hostile_plugins, tmp_path):
     # Before: the rows whose batches never ran said "the time budget ran out".
-    spec = CampaignSpec(
-        targets=("hostile:breaks",),
-        properties=("toy.small", "toy.poisoned"),
-        cases=16,
-        batch_size=8,
-        workers=1,
-        plugins=hostile_plugins,
-    )
-    res = run_campaign(spec, tmp_path, log=lambda m: None, measure=False)
+    props = ("toy.small", "toy.poisoned")
+    res = _toy_campaign(tmp_path, hostile_plugins, ("hostile:breaks",), props, 16)
     assert res.exit_code == TARGET_UNUSABLE
     rows = _rows(res.summary)
     for prop in ("toy.small", "toy.poisoned"):

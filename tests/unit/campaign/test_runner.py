@@ -25,12 +25,16 @@ def _cli(*args):
     return CliRunner().invoke(main, list(args), catch_exceptions=False)
 
 
+def _cli_campaign(toys, out, *options):
+    """``robustray campaign`` of toy:ok with the toy plugin into ``out``, given ``options``."""
+    return _cli("campaign", "--target", "toy:ok", *options, "--plugin", toys, "--out", str(out))
+
+
 def test_cli_campaign_end_to_end(toys, tmp_path):
     out = tmp_path / "run"
-    res = _cli(
-        "campaign",
-        "--target",
-        "toy:ok",
+    res = _cli_campaign(
+        toys,
+        out,
         "--property",
         "toy.small",
         "--property",
@@ -47,10 +51,6 @@ def test_cli_campaign_end_to_end(toys, tmp_path):
         "100",
         "--workers",
         "2",
-        "--plugin",
-        toys,
-        "--out",
-        str(out),
     )
     assert res.exit_code == 2, res.output
     summary = json.loads((out / "summary.json").read_text())
@@ -150,19 +150,7 @@ def test_resume_with_another_spec_is_an_error(toys, tmp_path):
     run_campaign(_spec(toys, cases=50), tmp_path, log=_quiet, measure=False)
     with pytest.raises(ResumeMismatch, match="cases: stored 50, now 60"):
         run_campaign(_spec(toys, cases=60), tmp_path, log=_quiet, measure=False)
-    res = _cli(
-        "campaign",
-        "--target",
-        "toy:ok",
-        "--property",
-        "toy.small",
-        "--cases",
-        "70",
-        "--plugin",
-        toys,
-        "--out",
-        str(tmp_path),
-    )
+    res = _cli_campaign(toys, tmp_path, "--property", "toy.small", "--cases", "70")
     assert res.exit_code == 1 and "different spec" in res.output
     # Runtime fields may change on resume.
     run_campaign(
