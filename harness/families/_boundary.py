@@ -35,6 +35,7 @@ import functools
 import numpy as np
 
 from ._common import (
+    D_CORNERS,
     D_PLACEMENT,
     ONE_TRIANGLE,
     P_SCALE,
@@ -42,7 +43,10 @@ from ._common import (
     cast,
     fold_barycentrics,
     mean3,
+    p_dist,
+    p_offset,
     p_rays,
+    placed_triangle,
     scene_parts,
     translation,
     unbounded,
@@ -76,13 +80,8 @@ MAX_DOUBLINGS = 16
 # the triangle: the gaps are relative to the triangle's size.
 P_NEAR = [
     *P_SCALE,
-    Parameter(
-        "distance_min", 0.5, "smallest ray-origin distance, relative to the scene size", 1e-3, 1e3
-    ),
-    Parameter(
-        "distance_max", 4.0, "largest ray-origin distance, relative to the scene size", 1e-3, 1e3
-    ),
-    Parameter("offset", 1.0, "scene centres lie within +-offset * scale of the origin", 0.0, 1e6),
+    *p_dist(0.5, 4.0, 1e-3, 1e3),
+    p_offset(1.0),
     Parameter("gap_max", 1e-3, "largest gap, relative to the triangle's size (or to t)", 1e-9, 0.1),
     Parameter("margin", 0.05, "smallest barycentric of an aimed interior point", 0.0, 0.3),
     p_rays(1),
@@ -92,7 +91,7 @@ P_NEAR = [
 def _triangle_draws() -> tuple[Draw, ...]:
     return (
         *D_PLACEMENT,
-        Draw("corners", "uniform", -1.0, 1.0, level="scene", shape=(3, 3)),
+        D_CORNERS,
         Draw("gap", "uniform", 0.0, 1.0),
         Draw("side", "int", 0, 1),
         Draw("tilt", "uniform", 0.0, 1.2),
@@ -118,9 +117,7 @@ def _triangle(draws, params, prec):
     """(S, 3, 3) vertices in the working dtype, their float64 copy, the unit normals (S, 3)
     and the sizes (longest edge, S,)."""
     scale = draws["scale"]
-    tri = cast(
-        prec, translation(draws, params)[:, None, :] + scale[:, None, None] * draws["corners"]
-    )
+    tri = cast(prec, placed_triangle(translation(draws, params), scale, draws["corners"]))
     p = tri.astype(np.float64)
     n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
     with np.errstate(all="ignore"):
@@ -419,7 +416,6 @@ FAMILIES = (
         parameters(P_NEAR),
         outside_draws,
         outside_build,
-        "rays_per_scene",
     ),
     Family(
         "near_origin",
@@ -429,7 +425,6 @@ FAMILIES = (
         parameters(P_NEAR),
         lambda params: _interior_draws(),
         near_origin_build,
-        "rays_per_scene",
     ),
     Family(
         "near_tmax",
@@ -439,6 +434,5 @@ FAMILIES = (
         parameters(P_NEAR),
         near_tmax_draws,
         near_tmax_build,
-        "rays_per_scene",
     ),
 )

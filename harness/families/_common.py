@@ -10,10 +10,11 @@ from robustray.precision import Precision
 
 from ._exact import triangle_crossing
 from ._rows import columns, norm3, sum3
-from ._spec import Draw, Parameter
+from ._spec import RAYS_PARAM, Draw, Parameter
 
 __all__ = [
     "D_CENTER",
+    "D_CORNERS",
     "D_DIST",
     "D_PLACEMENT",
     "D_SCALE",
@@ -37,7 +38,10 @@ __all__ = [
     "fold_barycentrics",
     "mean3",
     "mod_tau",
+    "p_dist",
+    "p_offset",
     "p_rays",
+    "placed_triangle",
     "scene_parts",
     "translation",
     "unbounded",
@@ -151,7 +155,7 @@ def angle_to_plane(d: np.ndarray, n: np.ndarray) -> np.ndarray:
 
 
 def p_rays(default: int) -> Parameter:
-    return Parameter("rays_per_scene", default, "rays per scene (R)", 1, 4096)
+    return Parameter(RAYS_PARAM, default, "rays per scene (R)", 1, 4096)
 
 
 P_SCALE = [
@@ -160,17 +164,28 @@ P_SCALE = [
         "scale_max", 1e4, "largest scene size (world units), log-uniform between", 1e-30, 1e30
     ),
 ]
-P_DIST = [
-    Parameter(
-        "distance_min", 1e-1, "smallest ray-origin distance, relative to the scene size", 1e-6, 1e6
-    ),
-    Parameter(
-        "distance_max", 1e2, "largest ray-origin distance, relative to the scene size", 1e-6, 1e6
-    ),
-]
-P_OFFSET = Parameter(
-    "offset", 4.0, "scene centres lie within +-offset * scale of the origin", 0.0, 1e6
-)
+
+
+_DIST_DOC = "ray-origin distance, relative to the scene size"
+
+
+def p_dist(smallest: float, largest: float, lo: float, hi: float) -> list[Parameter]:
+    """``distance_min`` and ``distance_max`` (defaults ``smallest``, ``largest``, each in
+    [lo, hi]): the ray origins' distance, relative to the scene size."""
+    return [
+        Parameter(f"distance_{end}", default, f"{word} {_DIST_DOC}", lo, hi)
+        for end, word, default in (("min", "smallest", smallest), ("max", "largest", largest))
+    ]
+
+
+def p_offset(default: float) -> Parameter:
+    return Parameter(
+        "offset", default, "scene centres lie within +-offset * scale of the origin", 0.0, 1e6
+    )
+
+
+P_DIST = p_dist(1e-1, 1e2, 1e-6, 1e6)
+P_OFFSET = p_offset(4.0)
 
 P_AIM = Parameter("aim_fraction", 0.75, "fraction of rays aimed at the triangle", 0.0, 1.0)
 P_FAR = [
@@ -185,6 +200,14 @@ D_CENTER = Draw("center", "uniform", -1.0, 1.0, level="scene", shape=(3,))
 D_PLACEMENT = (D_SCALE, D_CENTER)
 P_PLACEMENT = [*P_SCALE, *P_DIST, P_OFFSET]
 D_DIST = Draw("distance", "log", "distance_min", "distance_max")
+#: A random triangle's corners, uniform in [-1, 1]^3 before :func:`placed_triangle` scales them.
+D_CORNERS = Draw("corners", "uniform", -1.0, 1.0, level="scene", shape=(3, 3))
+
+
+def placed_triangle(centre: np.ndarray, scale: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """(S, 3, 3) vertices: each scene's ``corners`` (S, 3, 3) scaled by ``scale`` (S,) about
+    ``centre`` (S, 3)."""
+    return centre[:, None, :] + scale[:, None, None] * corners
 
 
 def aim_draws() -> tuple[Draw, ...]:

@@ -29,6 +29,7 @@ from robustray.precision import Precision
 from ._batch import CaseBatch, OperandBatch
 
 __all__ = [
+    "RAYS_PARAM",
     "Draw",
     "Family",
     "Parameter",
@@ -37,6 +38,10 @@ __all__ = [
     "draw_strategy",
     "parameters",
 ]
+
+
+#: The parameter giving a scene family's rays per scene (R); a family without it has R = 1.
+RAYS_PARAM = "rays_per_scene"
 
 
 @dataclass(frozen=True)
@@ -309,7 +314,6 @@ class Family:
     parameters: dict[str, Parameter]
     draws: Callable[[Mapping[str, Any]], tuple[Draw, ...]]
     build: Builder
-    rays_param: str | None = None  # the parameter giving R, or None for R = 1
     tags: tuple[str, ...] = field(default=())
     # Relative build cost of one case (1 for a one-triangle scene), from the parameters:
     # generate() builds CHUNK_CASES / weight cases at a time, so that a slice's temporaries
@@ -329,6 +333,11 @@ class Family:
         for name, p in self.parameters.items():
             out[name] = p.check(self.name, params.get(name, p.default))
         return out
+
+    @property
+    def rays_param(self) -> str | None:
+        """:data:`RAYS_PARAM` where the family declares it, else None (R = 1)."""
+        return RAYS_PARAM if RAYS_PARAM in self.parameters else None
 
     def rays_per_scene(self, params: Mapping[str, Any]) -> int:
         return int(params[self.rays_param]) if self.rays_param else 1

@@ -292,7 +292,6 @@ FAMILIES = (
         ),
         spawned_draws,
         spawned_build,
-        "rays_per_scene",
     ),
     Family(
         "nonfinite",
@@ -301,7 +300,6 @@ FAMILIES = (
         parameters(P_PLACEMENT, P_AIM, p_rays(1)),
         nonfinite_draws,
         nonfinite_build,
-        "rays_per_scene",
     ),
     Family(
         "degenerate",

@@ -267,7 +267,6 @@ FAMILIES = (
         ),
         sphere_far_draws,
         sphere_far_build,
-        "rays_per_scene",
     ),
     Family(
         "sphere_random",
@@ -277,6 +276,5 @@ FAMILIES = (
         parameters(P_SPHERE_R, p_rays(1)),
         sphere_random_draws,
         sphere_random_build,
-        "rays_per_scene",
     ),
 )

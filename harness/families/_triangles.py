@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._common import (
+    D_CORNERS,
     D_DIST,
     D_PLACEMENT,
     ONE_TRIANGLE,
@@ -20,6 +21,7 @@ from ._common import (
     fold_barycentrics,
     mean3,
     p_rays,
+    placed_triangle,
     scene_parts,
     translation,
     unbounded,
@@ -56,7 +58,7 @@ CAP, NEEDLE = 0, 1
 def random_draws(params):
     return (
         *D_PLACEMENT,
-        Draw("corners", "uniform", -1.0, 1.0, level="scene", shape=(3, 3)),
+        D_CORNERS,
         *aim_draws(),
     )
 
@@ -73,7 +75,7 @@ def _triangle_scene(tri64, scale, draws, params, prec, meta_extra=None):
 
 def random_build(draws, params, prec):
     scale = draws["scale"]
-    tri = translation(draws, params)[:, None, :] + scale[:, None, None] * draws["corners"]
+    tri = placed_triangle(translation(draws, params), scale, draws["corners"])
     return _triangle_scene(tri, scale, draws, params, prec)
 
 
@@ -83,7 +85,7 @@ def tiny_draws(params):
         Draw("position_z", "uniform", -1.0, 1.0, level="scene"),
         Draw("position_phi", "uniform", 0.0, TAU, level="scene"),
         Draw("relative_size", "log", "relative_min", "relative_max", level="scene"),
-        Draw("corners", "uniform", -1.0, 1.0, level="scene", shape=(3, 3)),
+        D_CORNERS,
         *aim_draws(),
     )
 
@@ -91,7 +93,7 @@ def tiny_draws(params):
 def tiny_build(draws, params, prec):
     centre = draws["position"][:, None] * unit(draws["position_z"], draws["position_phi"])
     scale = draws["position"] * draws["relative_size"]
-    tri = centre[:, None, :] + scale[:, None, None] * draws["corners"]
+    tri = placed_triangle(centre, scale, draws["corners"])
     return _triangle_scene(
         tri,
         scale,
@@ -255,7 +257,7 @@ def axis_build(draws, params, prec):
     (pbrt's 0/0 cases), and must_hit is False there.
     """
     scale = draws["scale"]
-    tri64 = translation(draws, params)[:, None, :] + scale[:, None, None] * draws["corners"]
+    tri64 = placed_triangle(translation(draws, params), scale, draws["corners"])
     s, r = draws["aim"].shape
     k1 = draws["primary_axis"]
     k2 = (k1 + draws["second_axis"]) % 3
@@ -313,7 +315,6 @@ FAMILIES = (
         parameters(P_PLACEMENT, P_AIM, p_rays(1)),
         random_draws,
         random_build,
-        "rays_per_scene",
     ),
     Family(
         "grazing",
@@ -371,6 +372,5 @@ FAMILIES = (
         ),
         axis_draws,
         axis_build,
-        "rays_per_scene",
     ),
 )

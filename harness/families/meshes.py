@@ -441,7 +441,6 @@ FAMILIES = (
         ),
         inside_mesh_draws,
         inside_mesh_build,
-        "rays_per_scene",
     ),
     Family(
         "heightfield",
@@ -458,6 +457,5 @@ FAMILIES = (
         ),
         heightfield_draws,
         heightfield_build,
-        "rays_per_scene",
     ),
 )
