@@ -41,15 +41,18 @@ class FilterStatsMixin:
     result made while :func:`collect_results` is active is registered with it.
 
     The fields are keyword-only, so a result's own fields come first in its constructor.
-    Each result's docstring says what its rows mean for it.
+    Each result's docstring says what its rows mean for it. ``undecided`` defaults to no row:
+    exact arithmetic decides every row the filter leaves (docs/design.md section 3.2).
     """
 
     filter_decided: np.ndarray
-    undecided: np.ndarray
     nonfinite: np.ndarray
     forced_exact: bool
+    undecided: np.ndarray | None = None
 
     def __post_init__(self) -> None:
+        if self.undecided is None:
+            self.undecided = np.zeros(self.filter_decided.shape, dtype=bool)
         got = _COLLECTED.get()
         if got is not None:
             got.append(self)

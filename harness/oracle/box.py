@@ -295,7 +295,6 @@ def ray_box(
         touch=touch,
         empty_box=empty,
         filter_decided=by_filter,
-        undecided=np.zeros(n, dtype=bool),
         nonfinite=nonfinite,
         forced_exact=force_exact,
         precision=prep.prec,

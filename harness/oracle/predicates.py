@@ -105,7 +105,6 @@ def edge_signs(xs, ys, tiny: float, *, force_exact: bool | None = None) -> EdgeS
         signs=signs,
         small=small,
         filter_decided=by_filter,
-        undecided=np.zeros(n, dtype=bool),
         nonfinite=nonfinite,
         forced_exact=force_exact,
     )
@@ -414,7 +413,6 @@ def offset_side(po, p, p_error, n, w, *, force_exact: bool | None = None) -> Off
         margin_sign=sign,
         offset_over_reach=ratio,
         filter_decided=by_filter,
-        undecided=np.zeros(m, dtype=bool),
         nonfinite=nonfinite,
         forced_exact=force_exact,
         _inputs=tuple(wide),

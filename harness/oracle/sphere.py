@@ -220,7 +220,6 @@ def ray_sphere(
         zero_direction=zero_dir,
         nonfinite=nonfinite,
         filter_decided=nonfinite.copy(),
-        undecided=np.zeros(n, dtype=bool),
         forced_exact=False,
         precision=prep.prec,
         **objs,
@@ -562,7 +561,6 @@ def root_position(
         zero_direction=zero_dir,
         nonfinite=nonfinite,
         filter_decided=by_filter,
-        undecided=np.zeros(n, dtype=bool),
         forced_exact=forced,
         precision=prep.prec,
     )

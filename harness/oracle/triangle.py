@@ -208,7 +208,6 @@ class Readings(FilterStatsMixin):
         return cls(
             value,
             filter_decided=decided | ~asked,
-            undecided=np.zeros(value.shape[0], bool),
             nonfinite=~asked,
             forced_exact=forced,
         )
@@ -531,7 +530,6 @@ def ray_triangle(
         in_plane=in_plane,
         in_range=in_range,
         filter_decided=by_filter,
-        undecided=np.zeros(n, dtype=bool),
         nonfinite=nonfinite,
         forced_exact=force_exact,
         precision=prep.prec,

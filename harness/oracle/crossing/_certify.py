@@ -59,7 +59,6 @@ class Output:
         arrays = {k: v for k, v in vars(self).items() if k != "evaluations"}
         return codes.CrossingResult(
             **arrays,
-            undecided=np.zeros(self.must_hit.size, bool),
             forced_exact=force_exact,
             precision=prec,
             evaluations={k: tuple(v) for k, v in self.evaluations.items()},
