@@ -161,6 +161,7 @@ def nearest_hit(
         closed triangle (kinds interior, edge, vertex of
         :func:`~harness.oracle.triangle.ray_triangle`; degenerate faces and in-plane rays are
         never hits).
+    prec, force_exact : as for :func:`~harness.oracle.triangle.ray_triangle`.
     accel : {"auto", "brute", "bvh"}
         ``"brute"`` tests every face; ``"bvh"`` builds a :class:`robustray.bvh.BVH` over the
         faces (exact boxes: min and max of the vertex coordinates) and tests only the faces

@@ -58,7 +58,8 @@ def edge_signs(xs, ys, tiny: float, *, force_exact: bool | None = None) -> EdgeS
 
     ``xs``, ``ys``: three (N,) float32 or float64 arrays each (the sheared vertex
     coordinates); ``tiny``: a positive power of two (the working precision's smallest
-    normal). A row with a NaN or infinite coordinate is ``nonfinite``.
+    normal); ``force_exact``: as for :func:`~harness.oracle.triangle.ray_triangle`. A row
+    with a NaN or infinite coordinate is ``nonfinite``.
 
     Error bound
     -----------
@@ -362,7 +363,9 @@ def offset_side(po, p, p_error, n, w, *, force_exact: bool | None = None) -> Off
     """Exact side of an offset ray origin ``po`` against the error box of ``p``.
 
     ``po``, ``p``, ``p_error``, ``n``, ``w``: (N, 3) float32 or float64 arrays (pbrt's
-    OffsetRayOrigin inputs and output). A row with a NaN or infinite value is ``nonfinite``.
+    OffsetRayOrigin inputs and output); ``force_exact``: as for
+    :func:`~harness.oracle.triangle.ray_triangle`. A row with a NaN or infinite value is
+    ``nonfinite``.
 
     Error bound
     -----------

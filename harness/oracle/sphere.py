@@ -471,9 +471,7 @@ def root_position(
     sign : (N,) int, -1 (the smaller root) or +1
     lo, hi : pairs ``(x, y)`` of (N,) arrays of the working precision: the endpoint is
         ``x + y`` exactly (pbrt-v3's ``t_offset + t_low``; pbrt-v4's ``0 + t_low``)
-    force_exact : bool, optional
-        True sends every row to the exact tier; None follows
-        :func:`~harness.oracle.filters.force_exact`.
+    prec, force_exact : as for :func:`~harness.oracle.triangle.ray_triangle`.
 
     Returns
     -------
