@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 from contextlib import contextmanager
 from contextvars import ContextVar
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -41,18 +41,18 @@ class FilterStatsMixin:
     result made while :func:`collect_results` is active is registered with it.
 
     The fields are keyword-only, so a result's own fields come first in its constructor.
-    Each result's docstring says what its rows mean for it. ``undecided`` defaults to no row:
-    exact arithmetic decides every row the filter leaves (docs/design.md section 3.2).
+    Each result's docstring says what its rows mean for it. ``undecided`` is all False, and
+    not a constructor argument: exact arithmetic decides every row the filter leaves
+    (docs/design.md section 3.2).
     """
 
     filter_decided: np.ndarray
     nonfinite: np.ndarray
     forced_exact: bool
-    undecided: np.ndarray | None = None
+    undecided: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
-        if self.undecided is None:
-            self.undecided = np.zeros(self.filter_decided.shape, dtype=bool)
+        self.undecided = np.zeros(self.filter_decided.shape, dtype=bool)
         got = _COLLECTED.get()
         if got is not None:
             got.append(self)
