@@ -31,7 +31,8 @@ float64 metric value, rounded once; :func:`width_ulps` counts the floats of an i
 
 Scene batches. :func:`batch_rays` and :func:`face_vertices` give a batch's rays and a face's
 vertices row by row (one row per ray), :func:`filter_metric` the ``oracle.filter_failed``
-metric of the oracle results a check asked.
+metric of the oracle results a check asked; :data:`FILTER_FAILED_PER_CASE` and
+:func:`filter_failed_per` word its description in the properties' ``metrics``.
 """
 
 from __future__ import annotations
@@ -57,6 +58,7 @@ from .outcome import BatchOutcome, first_signature
 
 __all__ = [
     "DETAIL",
+    "FILTER_FAILED_PER_CASE",
     "Evaluation",
     "ReferenceProperty",
     "batch_rays",
@@ -64,6 +66,7 @@ __all__ = [
     "exact_quotient",
     "exact_ratio",
     "face_vertices",
+    "filter_failed_per",
     "filter_metric",
     "finite_or_zero",
     "int_ratio",
@@ -252,6 +255,18 @@ def finite_or_zero(a: np.ndarray) -> np.ndarray:
     decides."""
     a = np.asarray(a, dtype=np.float64).ravel()
     return np.where(np.isfinite(a), a, 0.0)
+
+
+#: The description of ``oracle.filter_failed`` where the check asks a filtered oracle once per
+#: case (:func:`filter_metric`).
+FILTER_FAILED_PER_CASE = "1 where the float filter sent the case to the exact tier"
+
+
+def filter_failed_per(what: str, by: str = "float", to: str = "the exact tier") -> str:
+    """The description of an ``oracle.filter_failed`` metric counted per ``what`` (``"judged
+    hit whose verdict and readings"``, say) rather than per case: 1 per one that the ``by``
+    filter (float, double-double...) left to ``to``, the exact tier."""
+    return f"1 per {what} the {by} filter left to {to}"
 
 
 def filter_metric(*results: Any) -> Metric:

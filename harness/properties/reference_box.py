@@ -20,9 +20,11 @@ from .metric import Metric
 from .outcome import failed_labels
 from .reference import (
     DETAIL,
+    FILTER_FAILED_PER_CASE,
     Evaluation,
     ReferenceProperty,
     batch_rays,
+    filter_failed_per,
     filter_metric,
     register_reference,
 )
@@ -46,9 +48,11 @@ class BoxConservative(ReferenceProperty):
         "t0_rel_error": "|t0 - t_enter| / t_enter on hits (exact, rounded once)",
         "t1_over_exit": "t1 / t_exit on hits with a finite exit (>= 1 when t1 is conservative)",
         "exit_ratio": "t_exit / t1 on hits with a finite exit (<= 1 when t1 is conservative)",
-        "oracle.filter_failed": "1 where the float filter sent the case to the exact tier",
-        "oracle.filter_failed.readings": "1 per kernel's hit whose readings (t0_rel_error, "
-        "t1_over_exit, exit_ratio) the double-double filter left to the exact tier",
+        "oracle.filter_failed": FILTER_FAILED_PER_CASE,
+        "oracle.filter_failed.readings": filter_failed_per(
+            "kernel's hit whose readings (t0_rel_error, t1_over_exit, exit_ratio)",
+            by="double-double",
+        ),
         "missed.<variant>": "1 where that kernel variant missed an exact hit",
     }
     score_description = (

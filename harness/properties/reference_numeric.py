@@ -49,6 +49,7 @@ from .reference import (
     ReferenceProperty,
     exact_or_none,
     exact_ratio,
+    filter_failed_per,
     finite_or_zero,
     register_reference,
     width_ulps,
@@ -484,11 +485,14 @@ class IntervalEnclosure(ReferenceProperty):
     family_params = {"interval_operands": {"arity": 4}}
     metrics = {
         **EFloatEnclosure.metrics,
-        "oracle.filter_failed.<fn>": "1 per Sin, Cos or ACos case whose enclosure the "
-        "double-double filter left to mpmath",
-        "oracle.filter_failed.products_in_range": "1 per case with an endpoint product "
-        "(DifferenceOfProducts, SumOfProducts, Quadratic) the float64 range filter left to "
-        "mpq",
+        "oracle.filter_failed.<fn>": filter_failed_per(
+            "Sin, Cos or ACos case whose enclosure", by="double-double", to="mpmath"
+        ),
+        "oracle.filter_failed.products_in_range": filter_failed_per(
+            "case with an endpoint product (DifferenceOfProducts, SumOfProducts, Quadratic)",
+            by="float64 range",
+            to="mpq",
+        ),
     }
     score_description = EFloatEnclosure.score_description
 

@@ -23,6 +23,7 @@ from .metric import Metric
 from .outcome import failed_labels
 from .reference import (
     DETAIL,
+    FILTER_FAILED_PER_CASE,
     Evaluation,
     ReferenceProperty,
     batch_rays,
@@ -53,7 +54,7 @@ class OffsetCorrectSide(ReferenceProperty):
         "offset_over_reach": "s (po - p) . n / sum |n_k| e_k (> 1 when the side is right)",
         "reach_ratio": "sum |n_k| e_k / s (po - p) . n (< 1 when the side is right)",
         "excluded": "1 for a case with a non-finite input or output",
-        "oracle.filter_failed": "1 where the float filter sent the case to the exact tier",
+        "oracle.filter_failed": FILTER_FAILED_PER_CASE,
     }
     score_description = (
         "how far short of the error box's reach along n the offset falls, "

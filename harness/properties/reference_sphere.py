@@ -45,6 +45,7 @@ from .reference import (
     Evaluation,
     ReferenceProperty,
     batch_rays,
+    filter_failed_per,
     int_ratio,
     register_reference,
 )
@@ -483,8 +484,7 @@ class SpherePError(ReferenceProperty):
         "from the sphere in units of the box's reach)",
         "world_ratio.<variant>": "max_k |image_k - p_k| / p_error_k over both witnesses",
         "violated.<variant>": "1 where the claim fails for that variant",
-        "oracle.filter_failed": "1 per judged hit whose verdict and readings the float filter "
-        "left to the exact tier",
+        "oracle.filter_failed": filter_failed_per("judged hit whose verdict and readings"),
     }
     score_description = (
         "the larger of object_ratio and world_ratio, over v4 and v3 (float64 reading; inf for "

@@ -28,7 +28,13 @@ from harness.oracle import filters as fl
 
 from .metric import Metric
 from .outcome import failed_labels
-from .reference import Evaluation, ReferenceProperty, exact_or_none, register_reference
+from .reference import (
+    Evaluation,
+    ReferenceProperty,
+    exact_or_none,
+    filter_failed_per,
+    register_reference,
+)
 
 __all__ = ["TransformPointError"]
 
@@ -131,8 +137,7 @@ class TransformPointError(ReferenceProperty):
         "ratio.point_with_error": "the same with incoming error (worst corner of the box)",
         "ratio.vector": "the same for vectors (no input error)",
         "ratio.vector_with_error": "vectors with incoming error",
-        "oracle.filter_failed": "1 per case and bound whose verdict and reading the float "
-        "filter left to the exact tier",
+        "oracle.filter_failed": filter_failed_per("case and bound whose verdict and reading"),
     }
     score_description = (
         "worst |exact - computed| / bound over the components, points and vectors, with and "

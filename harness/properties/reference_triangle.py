@@ -32,12 +32,14 @@ from .metric import Metric
 from .outcome import failed_labels
 from .reference import (
     DETAIL,
+    FILTER_FAILED_PER_CASE,
     Evaluation,
     ReferenceProperty,
     batch_rays,
     exact_or_none,
     exact_quotient,
     face_vertices,
+    filter_failed_per,
     filter_metric,
     int_ratio,
     register_reference,
@@ -96,9 +98,10 @@ class TriTBound(ReferenceProperty):
     metrics = {
         "ratio": "|t - t_exact| / delta_t on hits (<= 1 when the bound holds)",
         "error_ulps": "|t - t_exact| in ulps of t",
-        "oracle.filter_failed": "1 where the float filter sent the case to the exact tier",
-        "oracle.filter_failed.t_bound": "1 per judged hit whose verdict and readings the "
-        "double-double filter left to the exact tier",
+        "oracle.filter_failed": FILTER_FAILED_PER_CASE,
+        "oracle.filter_failed.t_bound": filter_failed_per(
+            "judged hit whose verdict and readings", by="double-double"
+        ),
     }
 
     def hunt_strategy(self, prec: Any) -> Any:
@@ -434,9 +437,10 @@ class TriPError(ReferenceProperty):
     cost = 2.0
     metrics = {
         "ratio": "max_k |p_k - p_exact_k| / p_error_k on hits (<= 1 when the bound holds)",
-        "oracle.filter_failed": "1 where the float filter sent the case to the exact tier",
-        "oracle.filter_failed.p_error": "1 per judged hit whose verdict and reading the "
-        "double-double filter left to the exact tier",
+        "oracle.filter_failed": FILTER_FAILED_PER_CASE,
+        "oracle.filter_failed.p_error": filter_failed_per(
+            "judged hit whose verdict and reading", by="double-double"
+        ),
     }
     score_description = (
         "max_k |p_k - p_exact_k| / p_error_k, the larger over the faces (float64 reading; inf "
@@ -695,8 +699,9 @@ class TriEdgeSign(ReferenceProperty):
         "or a b_i = 0 whose exact e_i is not 0 (measured, not claimed: no fallback in double)",
         "excluded.underflow": "1 where an exact nonzero e_i or e_i / det is below the "
         "smallest normal (the zero could be an underflow, outside the assumptions)",
-        "oracle.filter_failed": "1 per ray and face with a float zero whose exact edge signs "
-        "the double-double filter left to the exact tier",
+        "oracle.filter_failed": filter_failed_per(
+            "ray and face with a float zero whose exact edge signs", by="double-double"
+        ),
     }
     score_description = None  # the kernel's sign decision is exact, or it is not
 
