@@ -208,6 +208,13 @@ class ClearMiss(IntersectorProperty):
 # ---- watertightness: tri.watertight_edge, tri.watertight_vertex, mesh.no_leak --------------
 
 
+def _with_far_copy(family: str) -> tuple[tuple[str, str], dict[str, dict[str, str]]]:
+    """``families`` and ``family_params`` of a claim about one lattice family (``edge``,
+    ``vertex``): that family, and the ``far`` family built on it (the same scenes placed
+    1e3..1e8 from the origin, where the coordinates' ulps are large)."""
+    return (family, "far"), {"far": {"base": family}}
+
+
 class _MustHit(IntersectorProperty):
     """Rays that cross the surface must be reported as hits.
 
@@ -307,8 +314,7 @@ class WatertightEdge(_MustHit):
         "A ray crossing the surface exactly through an edge shared by two triangles hits "
         "one of them (no crack along shared edges)."
     )
-    families = ("edge", "far")
-    family_params = {"far": {"base": "edge"}}
+    families, family_params = _with_far_copy("edge")
     certificate = CROSS_EDGE
 
 
@@ -318,8 +324,7 @@ class WatertightVertex(_MustHit):
         "A ray crossing the surface exactly through a vertex that its fan surrounds hits "
         "one of the fan's triangles (no pinhole at vertices)."
     )
-    families = ("vertex", "far")
-    family_params = {"far": {"base": "vertex"}}
+    families, family_params = _with_far_copy("vertex")
     certificate = CROSS_VERTEX
 
 
