@@ -32,7 +32,8 @@ float64 metric value, rounded once; :func:`width_ulps` counts the floats of an i
 Scene batches. :func:`batch_rays` and :func:`face_vertices` give a batch's rays and a face's
 vertices row by row (one row per ray), :func:`filter_metric` the ``oracle.filter_failed``
 metric of the oracle results a check asked; :data:`FILTER_FAILED_PER_CASE` and
-:func:`filter_failed_per` word its description in the properties' ``metrics``.
+:func:`filter_failed_per` word its description in the properties' ``metrics``, as
+:func:`violated_per` words that of a ``violated.<part>`` metric.
 """
 
 from __future__ import annotations
@@ -72,6 +73,7 @@ __all__ = [
     "int_ratio",
     "jsonable",
     "register_reference",
+    "violated_per",
     "width_ulps",
 ]
 
@@ -267,6 +269,12 @@ def filter_failed_per(what: str, by: str = "float", to: str = "the exact tier") 
     hit whose verdict and readings"``, say) rather than per case: 1 per one that the ``by``
     filter (float, double-double...) left to ``to``, the exact tier."""
     return f"1 per {what} the {by} filter left to {to}"
+
+
+def violated_per(part: str) -> str:
+    """The description of the ``violated.<part>`` metrics of a property that judges several
+    parts (kernel variants, edge forms) of each case, each part on its own."""
+    return f"1 where the claim fails for that {part}"
 
 
 def filter_metric(*results: Any) -> Metric:

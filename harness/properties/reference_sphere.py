@@ -48,6 +48,7 @@ from .reference import (
     filter_failed_per,
     int_ratio,
     register_reference,
+    violated_per,
 )
 
 __all__ = ["SPHERE_FAMILIES", "SpherePError", "SphereTBound", "p_error_exact", "sphere_hits"]
@@ -121,7 +122,7 @@ class SphereTBound(ReferenceProperty):
         "width_ulps.<variant>": "floats from t_low to t_high on hits",
         "outside.<variant>": "max(lo - t_exact, t_exact - hi) / (hi - lo): > 0 when violated",
         "no_root.<variant>": "1 where a hit was reported but the exact discriminant is < 0",
-        "violated.<variant>": "1 where the claim fails for that variant",
+        "violated.<variant>": violated_per("variant"),
     }
     score_description = (
         "max(lo - t_exact, t_exact - hi) / (hi - lo), the larger over v4 and v3 (float64 "
@@ -483,7 +484,7 @@ class SpherePError(ReferenceProperty):
         "object_ratio.<variant>": "||p_object| - r| / |p_error_object| (the point's distance "
         "from the sphere in units of the box's reach)",
         "world_ratio.<variant>": "max_k |image_k - p_k| / p_error_k over both witnesses",
-        "violated.<variant>": "1 where the claim fails for that variant",
+        "violated.<variant>": violated_per("variant"),
         "oracle.filter_failed": filter_failed_per("judged hit whose verdict and readings"),
     }
     score_description = (

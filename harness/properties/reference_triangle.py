@@ -43,6 +43,7 @@ from .reference import (
     filter_metric,
     int_ratio,
     register_reference,
+    violated_per,
 )
 
 __all__ = [
@@ -694,7 +695,7 @@ class TriEdgeSign(ReferenceProperty):
         "rounded_to_zero.<form>": "1 per ray and face where some float edge function is 0",
         "inexact_zero.<form>": "1 where such a float zero is not an exact zero (the cases "
         "pbrt's double fallback exists for)",
-        "violated.<form>": "1 where the claim fails for that edge form",
+        "violated.<form>": violated_per("edge form"),
         "unclaimed.v3_float64_wrong_sign_hit": "float64 v3 hits with mixed exact edge signs "
         "or a b_i = 0 whose exact e_i is not 0 (measured, not claimed: no fallback in double)",
         "excluded.underflow": "1 where an exact nonzero e_i or e_i / det is below the "
