@@ -265,9 +265,9 @@ FILTER_FAILED_PER_CASE = "1 where the float filter sent the case to the exact ti
 
 
 def filter_failed_per(what: str, by: str = "float", to: str = "the exact tier") -> str:
-    """The description of an ``oracle.filter_failed`` metric counted per ``what`` (``"judged
-    hit whose verdict and readings"``, say) rather than per case: 1 per one that the ``by``
-    filter (float, double-double...) left to ``to``, the exact tier."""
+    """The description of an ``oracle.filter_failed`` metric counted per ``what`` rather than
+    per case (``"judged hit whose verdict and readings"``, say): 1 per such one that the ``by``
+    filter (float, double-double, float64 range) left to the exact tier ``to`` (mpq, mpmath)."""
     return f"1 per {what} the {by} filter left to {to}"
 
 
