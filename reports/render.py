@@ -34,7 +34,7 @@ from harness.results import ResultsError
 from . import charts
 from .data import FORMAT_VERSION, ReportData, fmt_rate, fmt_up, load_report_data
 
-__all__ = ["REPORT_NAME", "build_html", "render", "twin_data", "write_report"]
+__all__ = ["REPORT_NAME", "build_html", "page_template", "render", "twin_data", "write_report"]
 
 #: File names written into a results directory by :func:`write_report`.
 REPORT_NAME = "report.html"

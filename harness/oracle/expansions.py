@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .filters import DD, U, _midpoint_step, round_quotient, two_prod, two_sum
+from .filters import DD, U, midpoint_step, round_quotient, two_prod, two_sum
 
 __all__ = [
     "compress",
@@ -174,7 +174,7 @@ def round_ratio(num: DD, den: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             signs.append(exact_sign(DD(s.hi, s.lo, s.err + err[todo])))
         (s_hi, d_hi), (s_lo, d_lo) = signs
         sdt = sd[todo]
-        q[todo], final, retry = _midpoint_step(qt, up, down, s_hi * sdt, d_hi, s_lo * sdt, d_lo)
+        q[todo], final, retry = midpoint_step(qt, up, down, s_hi * sdt, d_hi, s_lo * sdt, d_lo)
         decided[todo[final]] = True
         todo = todo[retry]
     return q, decided

@@ -85,6 +85,7 @@ __all__ = [
     "force_exact",
     "grid_exponent",
     "mul",
+    "midpoint_step",
     "resolve_force",
     "round_quotient",
     "safe_degree",
@@ -533,7 +534,7 @@ _TINY = 2.0**-1000
 _LEAST = 2.0**-960
 
 
-def _midpoint_step(qt, up, down, s_hi, d_hi, s_lo, d_lo):
+def midpoint_step(qt, up, down, s_hi, d_hi, s_lo, d_lo):
     """One step of the rounding search: the signs (decided where ``d_*``) of ``quotient -
     m`` at the upper and lower midpoints of the candidates ``qt`` (neighbours ``up``,
     ``down``) give ``(next candidates, final, retry)``: final where ``qt`` is the rounding
@@ -586,7 +587,7 @@ def round_quotient(
         down = np.nextafter(qt, -np.inf)
         s_hi, d_hi = (num_t - den_t * DD(qt, (up - qt) * 0.5)).sign()
         s_lo, d_lo = (num_t - den_t * DD(qt, (down - qt) * 0.5)).sign()
-        q[todo], final, retry = _midpoint_step(qt, up, down, s_hi * sdt, d_hi, s_lo * sdt, d_lo)
+        q[todo], final, retry = midpoint_step(qt, up, down, s_hi * sdt, d_hi, s_lo * sdt, d_lo)
         decided[todo[final]] = True
         todo = todo[retry]  # moved one float: test the new candidate
     return q, decided

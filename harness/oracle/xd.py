@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .filters import DD, _midpoint_step, round_quotient
+from .filters import DD, midpoint_step, round_quotient
 
 __all__ = ["XD", "xd_quotient"]
 
@@ -274,7 +274,7 @@ def _subnormal_quotient(num: XD, den: XD, sign: np.ndarray) -> tuple[np.ndarray,
         step = np.full(ct.shape, _LEAST_SUBNORMAL)
         s_hi, k_hi = (n_t - d_t * (twice + step).ldexp(-1)).sign()
         s_lo, k_lo = (n_t - d_t * (twice - step).ldexp(-1)).sign()
-        c[todo], final, retry = _midpoint_step(
+        c[todo], final, retry = midpoint_step(
             ct, ct + step, ct - step, s_hi * sd, k_hi, s_lo * sd, k_lo
         )
         decided[todo[final]] = True
