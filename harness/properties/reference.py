@@ -31,7 +31,9 @@ float64 metric value, rounded once; :func:`width_ulps` counts the floats of an i
 
 Scene batches. :func:`batch_rays` and :func:`face_vertices` give a batch's rays and a face's
 vertices row by row (one row per ray), :func:`filter_metric` the ``oracle.filter_failed``
-metric of the oracle results a check asked.
+metric of the oracle results a check asked; :data:`FILTER_FAILED_PER_CASE` and
+:func:`filter_failed_per` word its description in the properties' ``metrics``, as
+:func:`violated_per` words that of a ``violated.<part>`` metric.
 """
 
 from __future__ import annotations
@@ -57,6 +59,7 @@ from .outcome import BatchOutcome, first_signature
 
 __all__ = [
     "DETAIL",
+    "FILTER_FAILED_PER_CASE",
     "Evaluation",
     "ReferenceProperty",
     "batch_rays",
@@ -64,11 +67,13 @@ __all__ = [
     "exact_quotient",
     "exact_ratio",
     "face_vertices",
+    "filter_failed_per",
     "filter_metric",
     "finite_or_zero",
     "int_ratio",
     "jsonable",
     "register_reference",
+    "violated_per",
     "width_ulps",
 ]
 
@@ -252,6 +257,24 @@ def finite_or_zero(a: np.ndarray) -> np.ndarray:
     decides."""
     a = np.asarray(a, dtype=np.float64).ravel()
     return np.where(np.isfinite(a), a, 0.0)
+
+
+#: The description of ``oracle.filter_failed`` where the check asks a filtered oracle once per
+#: case (:func:`filter_metric`).
+FILTER_FAILED_PER_CASE = "1 where the float filter sent the case to the exact tier"
+
+
+def filter_failed_per(what: str, by: str = "float", to: str = "the exact tier") -> str:
+    """The description of an ``oracle.filter_failed`` metric counted per ``what`` rather than
+    per case (``"judged hit whose verdict and readings"``, say): 1 per such one that the ``by``
+    filter (float, double-double, float64 range) left to the exact tier ``to`` (mpq, mpmath)."""
+    return f"1 per {what} the {by} filter left to {to}"
+
+
+def violated_per(part: str) -> str:
+    """The description of the ``violated.<part>`` metrics of a property that judges several
+    parts (kernel variants, edge forms) of each case, each part on its own."""
+    return f"1 where the claim fails for that {part}"
 
 
 def filter_metric(*results: Any) -> Metric:
