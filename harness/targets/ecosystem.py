@@ -27,6 +27,7 @@ import numpy as np
 
 from robustray.errors import InvalidArgument
 
+from .contract import Contract
 from .errors import TargetUnusable
 
 __all__ = [
@@ -34,9 +35,12 @@ __all__ = [
     "check_string",
     "check_tolerance",
     "clip_to_tmax",
+    "declare",
     "distribution_versions",
+    "float64_rays",
     "import_library",
     "miss_answer",
+    "scene_arrays",
     "t_from_points",
     "tmax_groups",
 ]
@@ -68,6 +72,31 @@ def distribution_versions(*distributions: str) -> dict[str, str]:
         except importlib.metadata.PackageNotFoundError:
             out[dist] = "not installed"
     return out
+
+
+def declare(factory, name: str, contract: Contract, version_info) -> None:
+    """Mark ``factory`` as the target ``name`` with ``contract`` (its precision is the
+    contract's) and the ``version_info`` hook: the attributes the loader reads from a
+    factory (docs/design.md section 6)."""
+    factory.name = name
+    factory.contract = contract
+    factory.precision = contract.precision
+    factory.version_info = version_info
+
+
+def scene_arrays(
+    vertices: np.ndarray, faces: np.ndarray, dtype: type, index_dtype: type
+) -> tuple[np.ndarray, np.ndarray]:
+    """The scene as the C-contiguous arrays a library's constructor takes: vertices in
+    ``dtype``, faces in ``index_dtype``. The scene arrives as float32 vertices and int32
+    faces (:func:`harness.targets.validation.check_scene`), so every conversion is exact."""
+    return np.ascontiguousarray(vertices, dtype), np.ascontiguousarray(faces, index_dtype)
+
+
+def float64_rays(origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Origins and directions in float64, for the libraries that query in double (exact: every
+    float32 is a double)."""
+    return origins.astype(np.float64), directions.astype(np.float64)
 
 
 def miss_answer(n: int, dtype: type, barycentrics: bool) -> dict[str, np.ndarray]:

@@ -40,7 +40,15 @@ import functools
 import numpy as np
 
 from .contract import Contract
-from .ecosystem import clip_to_tmax, distribution_versions, import_library, miss_answer
+from .ecosystem import (
+    clip_to_tmax,
+    declare,
+    distribution_versions,
+    float64_rays,
+    import_library,
+    miss_answer,
+    scene_arrays,
+)
 
 __all__ = [
     "CONTRACT",
@@ -83,8 +91,7 @@ class LibiglIntersector:
         self.contract = EMBREE_CONTRACT if method == "embree" else CONTRACT
         self.precision = self.contract.precision
         igl = _igl()
-        self._V = np.ascontiguousarray(vertices, np.float64)
-        self._F = np.ascontiguousarray(faces, np.int64)
+        self._V, self._F = scene_arrays(vertices, faces, np.float64, np.int64)
         if method == "aabb":
             self._tree = igl.AABB()
             self._tree.init(self._V, self._F)
@@ -106,8 +113,7 @@ class LibiglIntersector:
         if self.method == "embree":
             return self._intersect_embree(origins, directions, tmax)
         out = miss_answer(n, np.float64, barycentrics=True)
-        o = origins.astype(np.float64)
-        d = directions.astype(np.float64)
+        o, d = float64_rays(origins, directions)
         if self.method == "aabb":
             face, t, uv = self._tree.intersect_ray_first(self._V, self._F, o, d)
             hit = face >= 0
@@ -148,15 +154,6 @@ def embree_factory(vertices: np.ndarray, faces: np.ndarray) -> LibiglIntersector
     return LibiglIntersector(vertices, faces, "embree")
 
 
-factory.name = "libigl"
-ray_mesh_intersect_factory.name = "libigl:ray_mesh_intersect"
-embree_factory.name = "libigl:embree"
-for _factory, _contract in (
-    (factory, CONTRACT),
-    (ray_mesh_intersect_factory, CONTRACT),
-    (embree_factory, EMBREE_CONTRACT),
-):
-    _factory.contract = _contract
-    _factory.precision = _contract.precision
-    _factory.version_info = version_info
-del _factory, _contract
+declare(factory, "libigl", CONTRACT, version_info)
+declare(ray_mesh_intersect_factory, "libigl:ray_mesh_intersect", CONTRACT, version_info)
+declare(embree_factory, "libigl:embree", EMBREE_CONTRACT, version_info)

@@ -46,7 +46,14 @@ import functools
 import numpy as np
 
 from .contract import Contract
-from .ecosystem import check_bool, check_string, distribution_versions, import_library, miss_answer
+from .ecosystem import (
+    check_bool,
+    check_string,
+    declare,
+    distribution_versions,
+    import_library,
+    miss_answer,
+)
 from .errors import TargetUnusable
 
 __all__ = ["CONTRACT", "MitsubaIntersector", "factory", "version_info"]
@@ -166,7 +173,4 @@ def factory(
     return MitsubaIntersector(vertices, faces, variant, robust)
 
 
-factory.name = "mitsuba"
-factory.precision = "float32"
-factory.contract = CONTRACT
-factory.version_info = version_info
+declare(factory, "mitsuba", CONTRACT, version_info)

@@ -32,7 +32,14 @@ import functools
 import numpy as np
 
 from .contract import Contract
-from .ecosystem import clip_to_tmax, distribution_versions, import_library, tmax_groups
+from .ecosystem import (
+    clip_to_tmax,
+    declare,
+    distribution_versions,
+    import_library,
+    scene_arrays,
+    tmax_groups,
+)
 
 __all__ = ["CONTRACT", "Open3DIntersector", "factory", "version_info"]
 
@@ -67,11 +74,9 @@ class Open3DIntersector:
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray) -> None:
         o3d = self._o3d = _open3d()
+        v, f = scene_arrays(vertices, faces, np.float32, np.uint32)
         self._scene = o3d.t.geometry.RaycastingScene()
-        self._scene.add_triangles(
-            o3d.core.Tensor(np.ascontiguousarray(vertices, np.float32)),
-            o3d.core.Tensor(np.ascontiguousarray(faces, np.uint32)),
-        )
+        self._scene.add_triangles(o3d.core.Tensor(v), o3d.core.Tensor(f))
 
     def version_info(self) -> dict[str, str]:
         """The versions of the wrapped library (:func:`version_info`)."""
@@ -111,7 +116,4 @@ def factory(vertices: np.ndarray, faces: np.ndarray) -> Open3DIntersector:
     return Open3DIntersector(vertices, faces)
 
 
-factory.name = "open3d"
-factory.precision = "float32"
-factory.contract = CONTRACT
-factory.version_info = version_info
+declare(factory, "open3d", CONTRACT, version_info)

@@ -35,7 +35,14 @@ import functools
 import numpy as np
 
 from .contract import Contract
-from .ecosystem import distribution_versions, import_library, miss_answer, tmax_groups
+from .ecosystem import (
+    declare,
+    distribution_versions,
+    import_library,
+    miss_answer,
+    scene_arrays,
+    tmax_groups,
+)
 
 __all__ = ["CONTRACT", "PCUIntersector", "factory", "version_info"]
 
@@ -62,7 +69,7 @@ class PCUIntersector:
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray) -> None:
         self._isect = _pcu().RayMeshIntersector(
-            np.ascontiguousarray(vertices, np.float32), np.ascontiguousarray(faces, np.int32)
+            *scene_arrays(vertices, faces, np.float32, np.int32)
         )
 
     def version_info(self) -> dict[str, str]:
@@ -91,7 +98,4 @@ def factory(vertices: np.ndarray, faces: np.ndarray) -> PCUIntersector:
     return PCUIntersector(vertices, faces)
 
 
-factory.name = "pcu"
-factory.precision = "float32"
-factory.contract = CONTRACT
-factory.version_info = version_info
+declare(factory, "pcu", CONTRACT, version_info)

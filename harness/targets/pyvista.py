@@ -37,9 +37,12 @@ from .contract import Contract
 from .ecosystem import (
     check_bool,
     clip_to_tmax,
+    declare,
     distribution_versions,
+    float64_rays,
     import_library,
     miss_answer,
+    scene_arrays,
     t_from_points,
 )
 
@@ -82,7 +85,7 @@ class PyVistaIntersector:
         # multi_ray_trace imports trimesh only when called: fail here, naming the extra.
         import_library("trimesh", target="pyvista", extra="pyvista")
         self._mesh = _pyvista().PolyData.from_regular_faces(
-            np.ascontiguousarray(vertices, np.float32), np.ascontiguousarray(faces, np.int64)
+            *scene_arrays(vertices, faces, np.float32, np.int64)
         )
 
     def version_info(self) -> dict[str, str]:
@@ -92,8 +95,7 @@ class PyVistaIntersector:
     def intersect(self, origins, directions, tmax) -> dict[str, np.ndarray]:
         """``multi_ray_trace(first_point=True)``, t from the points, clipped at tmax."""
         out = miss_answer(tmax.shape[0], np.float64, barycentrics=False)
-        o = origins.astype(np.float64)
-        d = directions.astype(np.float64)
+        o, d = float64_rays(origins, directions)
         with np.errstate(all="ignore"):
             points, ray, cell = self._mesh.multi_ray_trace(o, d, first_point=True, retry=self.retry)
         ray = np.asarray(ray, np.int64)
@@ -108,7 +110,4 @@ def factory(vertices: np.ndarray, faces: np.ndarray, retry: bool = False) -> PyV
     return PyVistaIntersector(vertices, faces, retry)
 
 
-factory.name = "pyvista"
-factory.precision = "float32"
-factory.contract = CONTRACT
-factory.version_info = version_info
+declare(factory, "pyvista", CONTRACT, version_info)

@@ -47,9 +47,12 @@ from .contract import Contract
 from .ecosystem import (
     check_bool,
     clip_to_tmax,
+    declare,
     distribution_versions,
+    float64_rays,
     import_library,
     miss_answer,
+    scene_arrays,
     t_from_points,
 )
 
@@ -89,8 +92,7 @@ def _first_hits(intersector, origins, directions, chunk: int | None) -> dict[str
     """
     n = origins.shape[0]
     out = miss_answer(n, np.float64, barycentrics=False)
-    o = origins.astype(np.float64)
-    d = directions.astype(np.float64)
+    o, d = float64_rays(origins, directions)
     step = chunk or max(n, 1)
     for start in range(0, n, step):
         part = slice(start, start + step)
@@ -116,12 +118,8 @@ class TrimeshIntersector:
         self.name = "trimesh" if engine == "numpy" else "trimesh:embree"
         self.contract = CONTRACT if engine == "numpy" else EMBREE_CONTRACT
         self.precision = self.contract.precision
-        mesh = trimesh.Trimesh(
-            np.asarray(vertices, np.float64),
-            np.asarray(faces, np.int64),
-            process=False,
-            validate=False,
-        )
+        v, f = scene_arrays(vertices, faces, np.float64, np.int64)
+        mesh = trimesh.Trimesh(v, f, process=False, validate=False)
         if engine == "numpy":
             import_library("rtree", target=self.name, extra="trimesh")
             self._ray = import_library(
@@ -157,10 +155,5 @@ def embree_factory(
     return TrimeshIntersector(vertices, faces, "embree", scale_to_box)
 
 
-factory.name = "trimesh"
-embree_factory.name = "trimesh:embree"
-for _factory, _contract in ((factory, CONTRACT), (embree_factory, EMBREE_CONTRACT)):
-    _factory.contract = _contract
-    _factory.precision = _contract.precision
-    _factory.version_info = version_info
-del _factory, _contract
+declare(factory, "trimesh", CONTRACT, version_info)
+declare(embree_factory, "trimesh:embree", EMBREE_CONTRACT, version_info)

@@ -49,9 +49,12 @@ from .contract import Contract
 from .ecosystem import (
     check_tolerance,
     clip_to_tmax,
+    declare,
     distribution_versions,
+    float64_rays,
     import_library,
     miss_answer,
+    scene_arrays,
 )
 
 __all__ = ["CONTRACT", "VTKIntersector", "cell_locator_factory", "obb_tree_factory", "version_info"]
@@ -87,13 +90,14 @@ def version_info() -> dict[str, str]:
 
 def _polydata(vtk: dict, vertices: np.ndarray, faces: np.ndarray):
     ns = vtk["numpy_support"]
+    v, f = scene_arrays(vertices, faces, np.float32, np.int64)
     points = vtk["vtkPoints"]()
-    points.SetData(ns.numpy_to_vtk(np.ascontiguousarray(vertices, np.float32), deep=True))
+    points.SetData(ns.numpy_to_vtk(v, deep=True))
     cells = vtk["vtkCellArray"]()
     offsets = np.arange(0, 3 * faces.shape[0] + 1, 3, dtype=np.int64)
     cells.SetData(
         ns.numpy_to_vtkIdTypeArray(offsets, deep=True),
-        ns.numpy_to_vtkIdTypeArray(np.ascontiguousarray(faces, np.int64).ravel(), deep=True),
+        ns.numpy_to_vtkIdTypeArray(f.ravel(), deep=True),
     )
     polydata = vtk["vtkPolyData"]()
     polydata.SetPoints(points)
@@ -144,8 +148,7 @@ class VTKIntersector:
 
     def intersect(self, origins, directions, tmax) -> dict[str, np.ndarray]:
         """First hit of each segment o -> o + L d, t = t_seg L, clipped at tmax."""
-        o = origins.astype(np.float64)
-        d = directions.astype(np.float64)
+        o, d = float64_rays(origins, directions)
         L = self._segment_lengths(o, d)
         with np.errstate(invalid="ignore", over="ignore"):
             p2 = o + L[:, None] * d
@@ -174,10 +177,5 @@ def cell_locator_factory(
     return VTKIntersector(vertices, faces, "cell_locator", tol)
 
 
-obb_tree_factory.name = "vtk:obb_tree"
-cell_locator_factory.name = "vtk:cell_locator"
-for _factory in (obb_tree_factory, cell_locator_factory):
-    _factory.precision = "float64"
-    _factory.contract = CONTRACT
-    _factory.version_info = version_info
-del _factory
+declare(obb_tree_factory, "vtk:obb_tree", CONTRACT, version_info)
+declare(cell_locator_factory, "vtk:cell_locator", CONTRACT, version_info)

@@ -45,7 +45,7 @@ import textwrap
 import numpy as np
 
 from .contract import Contract
-from .ecosystem import check_string, distribution_versions, import_library
+from .ecosystem import check_string, declare, distribution_versions, import_library, scene_arrays
 from .errors import TargetUnusable
 
 __all__ = ["CONTRACT", "WarpIntersector", "factory", "kernel_source", "version_info"]
@@ -138,12 +138,9 @@ class WarpIntersector:
                 f"target 'warp': Warp has no device {device!r} on this machine ({exc}); its "
                 f"devices: {', '.join(str(d) for d in wp.get_devices())}"
             ) from exc
-        self._points = wp.array(
-            np.ascontiguousarray(vertices, np.float32), dtype=wp.vec3, device=self.device
-        )
-        self._indices = wp.array(
-            np.ascontiguousarray(faces, np.int32).reshape(-1), dtype=wp.int32, device=self.device
-        )
+        v, f = scene_arrays(vertices, faces, np.float32, np.int32)
+        self._points = wp.array(v, dtype=wp.vec3, device=self.device)
+        self._indices = wp.array(f.reshape(-1), dtype=wp.int32, device=self.device)
         self._mesh = wp.Mesh(points=self._points, indices=self._indices)
 
     def version_info(self) -> dict[str, str]:
@@ -205,7 +202,4 @@ def factory(vertices: np.ndarray, faces: np.ndarray, device: str = "cpu") -> War
     return WarpIntersector(vertices, faces, device)
 
 
-factory.name = "warp"
-factory.precision = "float32"
-factory.contract = CONTRACT
-factory.version_info = version_info
+declare(factory, "warp", CONTRACT, version_info)
