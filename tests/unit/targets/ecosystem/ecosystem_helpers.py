@@ -1,5 +1,11 @@
 """Shared pieces of the ecosystem adapter tests: the library guard, small scenes and the rays
-every adapter is asked about, the answers those claims share, the smoke."""
+every adapter is asked about, the answers those claims share, the smoke.
+
+The claims every adapter is tested on run here; each library's test module calls them with
+its own expected answers, so that the semantics it declares stay written in its own file. A
+``cast`` passed in is ``cast(*key, scene, origins, directions, tmax)``: :func:`by_name`'s or a
+module's own, with ``key`` the target name or configuration it takes first (none for
+:func:`caster`'s)."""
 
 from __future__ import annotations
 
@@ -15,26 +21,33 @@ from harness.targets import Contract, load_target
 from harness.verify import verify
 
 __all__ = [
+    "ABOVE",
     "AT_ZERO",
     "DOWN",
     "EMPTY_BATCH",
     "HIT_AT_HALF",
     "NEAREST_OF_TWO",
     "NONFINITE",
+    "OCCLUSION",
     "PERMUTED",
     "ChildKilled",
     "assert_child_survived",
     "assert_closed_at_zero",
     "assert_contract",
+    "assert_declared",
     "assert_empty_batch",
+    "assert_empty_scene_and_batch",
     "assert_hit_at_half",
     "assert_permuted_answer",
     "build_cast",
     "by_name",
     "cast",
+    "caster",
+    "empty_scene",
     "empty_scene_in_a_child",
     "next_down",
     "occlude",
+    "occluded_and_hit",
     "one_triangle",
     "permuted_triangle",
     "rays",
@@ -43,6 +56,7 @@ __all__ = [
     "smoke",
     "stacked_pair",
     "target",
+    "tmax_sweep",
 ]
 
 
@@ -98,6 +112,15 @@ def build_cast(factory, scene, origins, directions, tmax, **params):
     return factory(*scene, **params).intersect(*rays(origins, directions, tmax))
 
 
+def caster(spec: str):
+    """``cast(scene, origins, directions, tmax)`` through the loaded target ``spec``."""
+
+    def cast_scene(scene, origins, directions, tmax):
+        return cast(spec, *scene, origins, directions, tmax)
+
+    return cast_scene
+
+
 def by_name(factories):
     """A module's ``name`` fixture (each key of ``factories``, the built-ins it tests, in
     turn) and its ``cast(name, scene, origins, directions, tmax, **params)``."""
@@ -126,6 +149,12 @@ def permuted_triangle():
     return v, f
 
 
+def empty_scene():
+    """The unit triangle's vertices and no face."""
+    v, _ = one_triangle()
+    return v, np.zeros((0, 3), np.int32)
+
+
 DOWN = [[0, 0, -1]]
 
 # The rays of the claims every adapter is tested on, as (origins, directions, tmax) for
@@ -137,6 +166,11 @@ PERMUTED = ([[0.2, 0.3, 1], [3, 3, 1]], DOWN * 2, [10, 10])
 NEAREST_OF_TWO = ([[0.2, 0.3, 1], [0.2, 0.3, -0.5]], DOWN * 2, [10, 10])
 #: From a point of the unit triangle, down and up: t = 0 on a closed interval.
 AT_ZERO = ([[0.2, 0.3, 0], [0.2, 0.3, 0]], [[0, 0, -1], [0, 0, 1]], [10, 10])
+#: One ray down through (0.2, 0.3) of the unit triangle, from z = 1: exact t = 1.
+ABOVE = ([[0.2, 0.3, 1]], DOWN, [10])
+#: At :func:`stacked_pair`: five rays from above with tmax short of both faces, on the nearer
+#: one's t, between them, NaN and negative, and a ray beside both faces.
+OCCLUSION = ([[0.2, 0.3, 1]] * 5 + [[3, 3, 1]], DOWN * 6, [0.5, 1.0, 2.5, np.nan, -1.0, 10])
 #: No rays at all.
 EMPTY_BATCH = (np.zeros((0, 3)), np.zeros((0, 3)), [])
 
@@ -177,6 +211,47 @@ def assert_closed_at_zero(res) -> None:
 def assert_empty_batch(res) -> None:
     """The answer to :data:`EMPTY_BATCH`: empty arrays."""
     assert res["t"].shape == (0,) and res["prim"].shape == (0,)
+
+
+def assert_empty_scene_and_batch(cast, *key) -> None:
+    """A scene without faces answers :data:`ABOVE` with a miss, and no rays with no answers."""
+    assert cast(*key, empty_scene(), *ABOVE)["prim"].tolist() == [-1]
+    assert_empty_batch(cast(*key, one_triangle(), *EMPTY_BATCH))
+
+
+def tmax_sweep(cast, *key, at=None, more=()):
+    """Five rays as :data:`ABOVE` at the unit triangle, with tmax ``at``, the float32 below it,
+    NaN, -1 and +inf (then the tmax values ``more``); ``at`` is by default the t the target
+    returns with tmax = +inf. Returns that t and the answer."""
+    v, f = one_triangle()
+    origin, down, _ = ABOVE
+    t = cast(*key, (v, f), origin, down, [np.inf])["t"][0]
+    at = t if at is None else at
+    tmaxes = [at, next_down(at), np.nan, -1, np.inf, *more]
+    return t, cast(*key, (v, f), origin * len(tmaxes), down * len(tmaxes), tmaxes)
+
+
+def occluded_and_hit(scene, origins, directions, tmax) -> tuple[list[bool], list[bool]]:
+    """The built ``scene``'s ``occluded`` answer (a bool array) and whether ``intersect`` hit,
+    for the same rays."""
+    r = rays(origins, directions, tmax)
+    occ = scene.occluded(*r)
+    assert occ.dtype == np.bool_
+    return occ.tolist(), (scene.intersect(*r)["prim"] >= 0).tolist()
+
+
+def assert_declared(
+    factory, capabilities, version_key: str, *, t_min: str, tmax: str, nonfinite: str, precision
+):
+    """The built-in of ``factory``'s name as loaded: its precision and ``capabilities``, the
+    dotted version of distribution ``version_key``, and the contract (:func:`assert_contract`).
+    Returns the loaded target."""
+    info = target(factory.name)
+    assert info.name == factory.name and info.precision == precision
+    assert info.capabilities == set(capabilities)
+    assert info.version[version_key].count(".") == 2
+    assert_contract(factory, t_min, tmax, nonfinite, precision)
+    return info
 
 
 def assert_contract(factory, t_min: str, tmax: str, nonfinite: str, precision: str) -> None:

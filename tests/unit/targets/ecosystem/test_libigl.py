@@ -21,18 +21,15 @@ name, cast = eco.by_name(FACTORIES)
 
 
 def test_declared_contract_precision_and_version(name):
-    info = eco.target(name)
     embree = name == "libigl:embree"
-    assert info.name == name
-    assert info.precision == ("float32" if embree else "float64")
-    assert info.capabilities == {"barycentrics"}
-    assert info.version["libigl"].count(".") == 2
-    eco.assert_contract(
+    eco.assert_declared(
         FACTORIES[name],
-        "closed" if embree else "open",
-        "native" if embree else "clipped",
-        "miss",
-        info.precision,
+        {"barycentrics"},
+        "libigl",
+        t_min="closed" if embree else "open",
+        tmax="native" if embree else "clipped",
+        nonfinite="miss",
+        precision="float32" if embree else "float64",
     )
 
 
@@ -67,11 +64,7 @@ def test_nearest_of_two_not_lowest_index(name):
 
 
 def test_tmax(name):
-    v, f = eco.one_triangle()
-    t = cast(name, (v, f), [[0.2, 0.3, 1]], eco.DOWN, [np.inf])["t"][0]
-    res = cast(
-        name, (v, f), [[0.2, 0.3, 1]] * 5, eco.DOWN * 5, [1, eco.next_down(1), np.nan, -1, np.inf]
-    )
+    t, res = eco.tmax_sweep(cast, name, at=1)
     # Clipped on libigl's exact t = 1; Embree compares its own rounded t with tfar.
     below = name == "libigl:embree" and t <= eco.next_down(1)
     assert res["prim"].tolist() == [0, 0 if below else -1, -1, -1, 0]
@@ -90,10 +83,7 @@ def test_absolute_determinant_epsilon_hides_small_triangles(name):
 
 
 def test_empty_scene_and_empty_batch(name):
-    v, _ = eco.one_triangle()
-    res = cast(name, (v, np.zeros((0, 3), np.int32)), [[0.2, 0.3, 1]], eco.DOWN, [10])
-    assert res["prim"].tolist() == [-1]
-    eco.assert_empty_batch(cast(name, eco.one_triangle(), *eco.EMPTY_BATCH))
+    eco.assert_empty_scene_and_batch(cast, name)
 
 
 @pytest.mark.xfail(

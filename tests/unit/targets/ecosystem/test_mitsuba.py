@@ -79,10 +79,7 @@ def test_nearest_of_two_not_lowest_index(config):
 def test_tmax_is_native_and_inclusive(config):
     # Exact t = 1. Fast mode decides on the unrounded t: maxt = 1 hits, the float below
     # misses. Robust mode compares its rounded t with maxt (module docs of open3d/embree).
-    v, f = eco.one_triangle()
-    t = cast(config, (v, f), [[0.2, 0.3, 1]], eco.DOWN, [np.inf])["t"][0]
-    tmaxes = [1, eco.next_down(1), np.nan, -1, np.inf]
-    res = cast(config, (v, f), [[0.2, 0.3, 1]] * 5, eco.DOWN * 5, tmaxes)
+    t, res = eco.tmax_sweep(cast, config, at=1)
     below = config["robust"] and t <= eco.next_down(1)
     assert res["prim"].tolist() == [0, 0 if below else -1, -1, -1, 0]
 
@@ -102,23 +99,16 @@ def test_denormal_direction_is_a_valid_hit_with_nan_t_in_fast_mode(config):
 
 
 def test_occluded_is_ray_test_as_mitsuba_answers_it(config):
-    v, f = eco.stacked_pair()
     o = [[0.2, 0.3, 1]] * 4 + [[3, 3, 1], [3, 3, 1]]
     tmax = [0.5, 1.5, 2.5, np.nan, 10, -1]
-    scene = factory(v, f, **config)
-    occ = scene.occluded(*eco.rays(o, eco.DOWN * 6, tmax))
-    hit = scene.intersect(*eco.rays(o, eco.DOWN * 6, tmax))["prim"] >= 0
-    assert occ.dtype == np.bool_
-    assert hit.tolist() == [False, True, True, False, False, False]
+    occ, hit = eco.occluded_and_hit(factory(*eco.stacked_pair(), **config), o, eco.DOWN * 6, tmax)
+    assert hit == [False, True, True, False, False, False]
     # ray_test answers True for maxt < 0 whatever the geometry (the last ray meets nothing).
-    assert occ.tolist() == [False, True, True, False, False, True]
+    assert occ == [False, True, True, False, False, True]
 
 
 def test_empty_scene_and_empty_batch(config):
-    v, _ = eco.one_triangle()
-    res = cast(config, (v, np.zeros((0, 3), np.int32)), [[0.2, 0.3, 1]], eco.DOWN, [10])
-    assert res["prim"].tolist() == [-1]
-    eco.assert_empty_batch(cast(config, eco.one_triangle(), *eco.EMPTY_BATCH))
+    eco.assert_empty_scene_and_batch(cast, config)
 
 
 @pytest.mark.xfail(

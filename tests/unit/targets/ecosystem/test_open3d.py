@@ -7,69 +7,59 @@ import numpy as np
 import pytest
 
 eco.require("open3d")
+cast = eco.caster("open3d")
 
 
 def test_declared_contract_precision_and_version():
-    info = eco.target("open3d")
-    assert info.precision == "float32"
-    assert info.capabilities == {"barycentrics", "occluded"}
-    assert info.version["open3d"].count(".") == 2
     from harness.targets.open3d import factory
 
-    eco.assert_contract(factory, "closed", "clipped", "miss", "float32")
+    eco.assert_declared(
+        factory,
+        {"barycentrics", "occluded"},
+        "open3d",
+        t_min="closed",
+        tmax="clipped",
+        nonfinite="miss",
+        precision="float32",
+    )
 
 
 def test_hit_dtypes_barycentrics_and_t_in_units_of_d():
-    res = eco.cast("open3d", *eco.one_triangle(), *eco.HIT_AT_HALF)
-    eco.assert_hit_at_half(res, np.float32, np.float32)
+    eco.assert_hit_at_half(cast(eco.one_triangle(), *eco.HIT_AT_HALF), np.float32, np.float32)
 
 
 def test_prim_index_and_barycentrics_follow_the_face_vertex_order():
-    eco.assert_permuted_answer(eco.cast("open3d", *eco.permuted_triangle(), *eco.PERMUTED))
+    eco.assert_permuted_answer(cast(eco.permuted_triangle(), *eco.PERMUTED))
 
 
 def test_closed_at_zero_origin_on_the_triangle():
-    eco.assert_closed_at_zero(eco.cast("open3d", *eco.one_triangle(), *eco.AT_ZERO))
+    eco.assert_closed_at_zero(cast(eco.one_triangle(), *eco.AT_ZERO))
 
 
 def test_nearest_of_two_not_lowest_index():
-    assert eco.cast("open3d", *eco.stacked_pair(), *eco.NEAREST_OF_TWO)["prim"].tolist() == [1, 0]
+    assert cast(eco.stacked_pair(), *eco.NEAREST_OF_TWO)["prim"].tolist() == [1, 0]
 
 
 def test_tmax_clipped_exactly_on_the_returned_t():
-    v, f = eco.one_triangle()
-    t = eco.cast("open3d", v, f, [[0.2, 0.3, 1]], eco.DOWN, [np.inf])["t"][0]
-    tmaxes = [t, eco.next_down(t), np.nan, -1.0, np.inf]
-    res = eco.cast("open3d", v, f, [[0.2, 0.3, 1]] * 5, eco.DOWN * 5, tmaxes)
+    _, res = eco.tmax_sweep(cast)
     assert res["prim"].tolist() == [0, -1, -1, -1, 0]
     assert np.isinf(res["t"][1:4]).all()
 
 
 def test_nonfinite_rays_miss_and_leave_the_others_alone():
     o, d, tmax = eco.NONFINITE
-    res = eco.cast(
-        "open3d", *eco.one_triangle(), [*o, [0.2, 0.3, 1]], [*d, [0, 0, -1]], [*tmax, 10]
-    )
+    res = cast(eco.one_triangle(), [*o, [0.2, 0.3, 1]], [*d, [0, 0, -1]], [*tmax, 10])
     assert res["prim"].tolist() == [-1, -1, -1, -1, -1, 0]
 
 
 def test_occluded_groups_tmax_and_agrees_with_intersect():
-    v, f = eco.stacked_pair()
-    o = [[0.2, 0.3, 1]] * 5 + [[3, 3, 1]]
-    tmax = [0.5, 1.0, 2.5, np.nan, -1.0, 10]
-    occ = eco.occlude("open3d", v, f, o, eco.DOWN * 6, tmax)
-    hit = eco.cast("open3d", v, f, o, eco.DOWN * 6, tmax)["prim"] >= 0
-    assert occ.dtype == np.bool_
-    assert occ.tolist() == [False, True, True, False, False, False]
-    assert occ.tolist() == hit.tolist()
+    scene = eco.target("open3d").build(*eco.stacked_pair())
+    occ, hit = eco.occluded_and_hit(scene, *eco.OCCLUSION)
+    assert occ == [False, True, True, False, False, False] == hit
 
 
 def test_empty_scene_and_empty_batch():
-    v, _ = eco.one_triangle()
-    assert eco.cast("open3d", v, np.zeros((0, 3), np.int32), [[0.2, 0.3, 1]], eco.DOWN, [10])[
-        "prim"
-    ].tolist() == [-1]
-    eco.assert_empty_batch(eco.cast("open3d", *eco.one_triangle(), *eco.EMPTY_BATCH))
+    eco.assert_empty_scene_and_batch(cast)
 
 
 def test_verify_smoke(tmp_path):

@@ -7,49 +7,53 @@ import numpy as np
 import pytest
 
 pcu = eco.require("point_cloud_utils")
+cast = eco.caster("pcu")
 
 
 def test_declared_contract_precision_and_version():
-    info = eco.target("pcu")
-    assert info.precision == "float32" and info.capabilities == {"barycentrics"}
-    assert info.version["point-cloud-utils"].count(".") == 2
     from harness.targets.pcu import factory
 
-    eco.assert_contract(factory, "closed", "native", "miss", "float32")
-
-
-def test_hit_dtypes_t_in_units_of_d_and_barycentrics():
-    eco.assert_hit_at_half(
-        eco.cast("pcu", *eco.one_triangle(), *eco.HIT_AT_HALF), np.float32, np.float32
+    eco.assert_declared(
+        factory,
+        {"barycentrics"},
+        "point-cloud-utils",
+        t_min="closed",
+        tmax="native",
+        nonfinite="miss",
+        precision="float32",
     )
 
 
+def test_hit_dtypes_t_in_units_of_d_and_barycentrics():
+    eco.assert_hit_at_half(cast(eco.one_triangle(), *eco.HIT_AT_HALF), np.float32, np.float32)
+
+
 def test_prim_index_and_barycentrics_follow_the_face_vertex_order():
-    eco.assert_permuted_answer(eco.cast("pcu", *eco.permuted_triangle(), *eco.PERMUTED))
+    eco.assert_permuted_answer(cast(eco.permuted_triangle(), *eco.PERMUTED))
 
 
 def test_closed_at_zero_origin_on_the_triangle():
-    eco.assert_closed_at_zero(eco.cast("pcu", *eco.one_triangle(), *eco.AT_ZERO))
+    eco.assert_closed_at_zero(cast(eco.one_triangle(), *eco.AT_ZERO))
 
 
 def test_nearest_of_two_not_lowest_index():
-    assert eco.cast("pcu", *eco.stacked_pair(), *eco.NEAREST_OF_TWO)["prim"].tolist() == [1, 0]
+    assert cast(eco.stacked_pair(), *eco.NEAREST_OF_TWO)["prim"].tolist() == [1, 0]
 
 
 def test_per_ray_tmax_through_one_call_per_value():
-    v, f = eco.stacked_pair()
+    pair = eco.stacked_pair()
     o = [[0.2, 0.3, 1]] * 6 + [[3, 3, 1]]
     tmax = [0.5, 1.5, 2.5, 1.5, np.nan, -1, np.inf]
-    res = eco.cast("pcu", v, f, o, eco.DOWN * 7, tmax)
+    res = cast(pair, o, eco.DOWN * 7, tmax)
     assert res["prim"].tolist() == [-1, 1, 1, 1, -1, -1, -1]
     t = res["t"][1]
     # Embree's decision on its own rounded t: tmax = that t hits, the float below misses.
-    res = eco.cast("pcu", v, f, o[:2], eco.DOWN * 2, [t, eco.next_down(t)])
+    res = cast(pair, o[:2], eco.DOWN * 2, [t, eco.next_down(t)])
     assert res["prim"].tolist() == [1, -1]
 
 
 def test_nonfinite_rays_miss():
-    res = eco.cast("pcu", *eco.one_triangle(), *eco.NONFINITE)
+    res = cast(eco.one_triangle(), *eco.NONFINITE)
     assert res["prim"].tolist() == [-1] * 5
 
 
@@ -60,8 +64,7 @@ def test_one_ray_alone_is_answered_right():
     isect = pcu.RayMeshIntersector(v, f)
     fid, bc, t = isect.intersect_rays(buffer[:1], np.array(eco.DOWN, np.float32))
     assert int(fid) == 0 and abs(float(t) - 1) < 1e-6
-    res = eco.cast("pcu", v, f, [[0.2, 0.3, 1]], eco.DOWN, [10])
-    assert res["prim"].tolist() == [0]
+    assert cast((v, f), *eco.ABOVE)["prim"].tolist() == [0]
 
 
 @pytest.mark.xfail(
@@ -78,10 +81,7 @@ def test_raw_ray_mesh_intersection_with_one_ray():
 
 
 def test_empty_scene_and_empty_batch():
-    v, _ = eco.one_triangle()
-    res = eco.cast("pcu", v, np.zeros((0, 3), np.int32), [[0.2, 0.3, 1]], eco.DOWN, [10])
-    assert res["prim"].tolist() == [-1]
-    eco.assert_empty_batch(eco.cast("pcu", *eco.one_triangle(), *eco.EMPTY_BATCH))
+    eco.assert_empty_scene_and_batch(cast)
 
 
 def test_verify_smoke(tmp_path):

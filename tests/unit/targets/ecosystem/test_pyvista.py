@@ -18,12 +18,17 @@ def cast(scene, o, d, tmax, **params):
 
 
 def test_declared_contract_precision_version_and_engine():
-    info = eco.target("pyvista")
-    assert info.precision == "float32" and info.capabilities == frozenset()
-    assert info.version["pyvista"].count(".") == 2
+    info = eco.assert_declared(
+        factory,
+        (),
+        "pyvista",
+        t_min="closed",
+        tmax="clipped",
+        nonfinite="miss",
+        precision="float32",
+    )
     assert info.version["trimesh_engine"] == "trimesh.ray.ray_pyembree"  # embreex imports
     assert info.version["retry"] == "False"
-    eco.assert_contract(factory, "closed", "clipped", "miss", "float32")
 
 
 def test_a_malformed_retry_names_the_parameter():
@@ -63,8 +68,7 @@ def test_nearest_of_two_not_lowest_index():
 
 
 def test_tmax_clipped_on_the_computed_t():
-    tmaxes = [1, eco.next_down(1), np.nan, -1, np.inf]
-    res = cast(eco.one_triangle(), [[0.2, 0.3, 1]] * 5, eco.DOWN * 5, tmaxes)
+    _, res = eco.tmax_sweep(cast, at=1)
     assert res["prim"].tolist() == [0, -1, -1, -1, 0]
 
 
@@ -94,10 +98,7 @@ def test_empty_batch():
     "NotAllTrianglesError ('Input mesh for multi_ray_trace must be all triangles')",
 )
 def test_empty_scene_misses():
-    v, _ = eco.one_triangle()
-    assert cast((v, np.zeros((0, 3), np.int32)), [[0.2, 0.3, 1]], eco.DOWN, [10])[
-        "prim"
-    ].tolist() == [-1]
+    assert cast(eco.empty_scene(), *eco.ABOVE)["prim"].tolist() == [-1]
 
 
 def test_verify_smoke(tmp_path):

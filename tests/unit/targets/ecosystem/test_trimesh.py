@@ -19,17 +19,15 @@ name, cast = eco.by_name(FACTORIES)
 
 
 def test_declared_contract_precision_and_version(name):
-    info = eco.target(name)
     numpy_engine = name == "trimesh"
-    assert info.name == name and info.capabilities == frozenset()  # no b1/b2, no occluded
-    assert info.precision == ("float64" if numpy_engine else "float32")
-    assert info.version["trimesh"].count(".") == 2
-    eco.assert_contract(
+    eco.assert_declared(
         FACTORIES[name],
-        "closed",
-        "clipped",
-        "may_raise" if numpy_engine else "miss",
-        info.precision,
+        (),  # no b1/b2, no occluded
+        "trimesh",
+        t_min="closed",
+        tmax="clipped",
+        nonfinite="may_raise" if numpy_engine else "miss",
+        precision="float64" if numpy_engine else "float32",
     )
 
 
@@ -55,8 +53,7 @@ def test_nearest_of_two_not_lowest_index(name):
 
 
 def test_tmax_clipped_on_the_computed_t(name):
-    tmaxes = [1, eco.next_down(1), np.nan, -1, np.inf]
-    res = cast(name, eco.one_triangle(), [[0.2, 0.3, 1]] * 5, eco.DOWN * 5, tmaxes)
+    _, res = eco.tmax_sweep(cast, name, at=1)
     assert res["prim"].tolist() == [0, -1, -1, -1, 0]
 
 
@@ -135,17 +132,14 @@ def test_a_malformed_scale_to_box_names_the_parameter():
     "(from rtree) for a mesh without faces instead of missing",
 )
 def test_numpy_engine_empty_scene_misses():
-    v, _ = eco.one_triangle()
-    res = cast("trimesh", (v, np.zeros((0, 3), np.int32)), [[0.2, 0.3, 1]], eco.DOWN, [10])
-    assert res["prim"].tolist() == [-1]
+    assert cast("trimesh", eco.empty_scene(), *eco.ABOVE)["prim"].tolist() == [-1]
 
 
 def test_embree_engine_empty_scene_and_empty_batches(name):
-    v, _ = eco.one_triangle()
     if name == "trimesh:embree":
-        res = cast(name, (v, np.zeros((0, 3), np.int32)), [[0.2, 0.3, 1]], eco.DOWN, [10])
-        assert res["prim"].tolist() == [-1]
-    eco.assert_empty_batch(cast(name, eco.one_triangle(), *eco.EMPTY_BATCH))
+        eco.assert_empty_scene_and_batch(cast, name)
+    else:
+        eco.assert_empty_batch(cast(name, eco.one_triangle(), *eco.EMPTY_BATCH))
 
 
 def test_verify_smoke(tmp_path):

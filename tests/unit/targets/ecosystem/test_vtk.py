@@ -18,11 +18,16 @@ name, cast = eco.by_name(FACTORIES)
 
 
 def test_declared_contract_precision_and_version(name):
-    info = eco.target(name)
-    assert info.name == name and info.precision == "float64"
-    assert info.capabilities == {"barycentrics"}  # no any-hit query in VTK's locators
-    assert info.version["vtk"].count(".") == 2 and info.version["tol"] == "0.0"
-    eco.assert_contract(FACTORIES[name], "closed", "clipped", "miss", "float64")
+    info = eco.assert_declared(
+        FACTORIES[name],
+        {"barycentrics"},  # no any-hit query in VTK's locators
+        "vtk",
+        t_min="closed",
+        tmax="clipped",
+        nonfinite="miss",
+        precision="float64",
+    )
+    assert info.version["tol"] == "0.0"
 
 
 def test_the_tolerance_is_a_spec_parameter_and_part_of_the_id(name):
@@ -68,8 +73,7 @@ def test_nearest_of_two_not_lowest_index(name):
 
 
 def test_tmax_clipped_on_the_exact_t(name):
-    tmaxes = [1, eco.next_down(1), np.nan, -1, np.inf, 3.0e38]
-    res = cast(name, eco.one_triangle(), [[0.2, 0.3, 1]] * 6, eco.DOWN * 6, tmaxes)
+    _, res = eco.tmax_sweep(cast, name, at=1, more=[3.0e38])
     assert res["prim"].tolist() == [0, -1, -1, -1, 0, 0]
     assert res["t"][0] == 1
 
@@ -102,9 +106,7 @@ def test_tolerance_widens_the_triangle_by_about_tol(name, tol, delta, hit):
 
 
 def test_empty_scene_cell_locator_misses():
-    v, _ = eco.one_triangle()
-    res = cast("vtk:cell_locator", (v, np.zeros((0, 3), np.int32)), [[0.2, 0.3, 1]], eco.DOWN, [10])
-    assert res["prim"].tolist() == [-1]
+    assert cast("vtk:cell_locator", eco.empty_scene(), *eco.ABOVE)["prim"].tolist() == [-1]
 
 
 @pytest.mark.xfail(

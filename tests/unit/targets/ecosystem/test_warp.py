@@ -10,17 +10,22 @@ from harness.targets import TargetUnusable
 from robustray.errors import InvalidArgument
 
 eco.require("warp")
+cast = eco.caster("warp")
 
 
 def test_declared_contract_precision_version_and_device():
-    info = eco.target("warp")
-    assert info.precision == "float32"
-    assert info.capabilities == {"barycentrics", "occluded"}
-    assert info.version["warp-lang"].count(".") == 2
-    assert info.version["device"] == "cpu"
     from harness.targets.warp import factory
 
-    eco.assert_contract(factory, "closed", "native", "miss", "float32")
+    info = eco.assert_declared(
+        factory,
+        {"barycentrics", "occluded"},
+        "warp-lang",
+        t_min="closed",
+        tmax="native",
+        nonfinite="miss",
+        precision="float32",
+    )
+    assert info.version["device"] == "cpu"
 
 
 def test_a_device_warp_lacks_is_unusable_naming_its_devices():
@@ -40,57 +45,47 @@ def test_a_malformed_device_names_the_parameter():
 
 def test_hit_dtypes_t_in_units_of_d_and_barycentrics_converted():
     # Warp's (u, v) = (0.5, 0.2) here; robustray's (b1, b2) = (v, 1 - u - v).
-    eco.assert_hit_at_half(
-        eco.cast("warp", *eco.one_triangle(), *eco.HIT_AT_HALF), np.float32, np.float64
-    )
+    eco.assert_hit_at_half(cast(eco.one_triangle(), *eco.HIT_AT_HALF), np.float32, np.float64)
 
 
 def test_prim_index_and_barycentrics_follow_the_face_vertex_order():
-    res = eco.cast("warp", *eco.permuted_triangle(), *eco.PERMUTED)
+    res = cast(eco.permuted_triangle(), *eco.PERMUTED)
     eco.assert_permuted_answer(res)
     assert res["b2"][1] == 0
 
 
 def test_closed_at_zero_origin_on_the_triangle():
-    eco.assert_closed_at_zero(eco.cast("warp", *eco.one_triangle(), *eco.AT_ZERO))
+    eco.assert_closed_at_zero(cast(eco.one_triangle(), *eco.AT_ZERO))
 
 
 def test_nearest_of_two_not_lowest_index():
-    assert eco.cast("warp", *eco.stacked_pair(), *eco.NEAREST_OF_TWO)["prim"].tolist() == [1, 0]
+    assert cast(eco.stacked_pair(), *eco.NEAREST_OF_TWO)["prim"].tolist() == [1, 0]
 
 
 def test_tmax_is_closed_through_the_nextafter_conversion():
-    v, f = eco.one_triangle()
-    t = eco.cast("warp", v, f, [[0.2, 0.3, 1]], eco.DOWN, [np.inf])["t"][0]
+    t, res = eco.tmax_sweep(cast)
     assert t == 1  # exact here: the hit point is exactly representable
-    res = eco.cast(
-        "warp", v, f, [[0.2, 0.3, 1]] * 5, eco.DOWN * 5, [t, eco.next_down(t), np.nan, -1, np.inf]
-    )
     assert res["prim"].tolist() == [0, -1, -1, -1, 0]
     # tmax = 0 with the origin on the triangle: [0, 0] holds t = 0.
-    assert eco.cast("warp", v, f, [[0.2, 0.3, 0]], eco.DOWN, [0])["prim"].tolist() == [0]
+    assert cast(eco.one_triangle(), [[0.2, 0.3, 0]], eco.DOWN, [0])["prim"].tolist() == [0]
 
 
 def test_nonfinite_rays_as_warp_answers_them():
     """Warp's own answers, passed through: the direction (0, 0, -inf) is a hit at t = 0."""
-    res = eco.cast("warp", *eco.one_triangle(), *eco.NONFINITE)
+    res = cast(eco.one_triangle(), *eco.NONFINITE)
     assert res["prim"].tolist() == [-1, -1, -1, -1, 0] and res["t"][4] == 0
-    denormal = eco.cast("warp", *eco.one_triangle(), [[0.2, 0.3, 1]], [[0, 0, -1e-40]], [np.inf])
+    denormal = cast(eco.one_triangle(), [[0.2, 0.3, 1]], [[0, 0, -1e-40]], [np.inf])
     assert denormal["prim"].tolist() == [-1]
 
 
 def test_occluded_agrees_with_intersect():
-    v, f = eco.stacked_pair()
-    o = [[0.2, 0.3, 1]] * 5 + [[3, 3, 1]]
-    tmax = [0.5, 1.0, 2.5, np.nan, -1.0, 10]
-    occ = eco.occlude("warp", v, f, o, eco.DOWN * 6, tmax)
-    hit = eco.cast("warp", v, f, o, eco.DOWN * 6, tmax)["prim"] >= 0
-    assert occ.dtype == np.bool_
-    assert occ.tolist() == [False, True, True, False, False, False] == hit.tolist()
+    scene = eco.target("warp").build(*eco.stacked_pair())
+    occ, hit = eco.occluded_and_hit(scene, *eco.OCCLUSION)
+    assert occ == [False, True, True, False, False, False] == hit
 
 
 def test_empty_batch():
-    eco.assert_empty_batch(eco.cast("warp", *eco.one_triangle(), *eco.EMPTY_BATCH))
+    eco.assert_empty_batch(cast(eco.one_triangle(), *eco.EMPTY_BATCH))
 
 
 @pytest.mark.xfail(
