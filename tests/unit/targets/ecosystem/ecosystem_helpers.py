@@ -1,8 +1,10 @@
 """Shared pieces of the ecosystem adapter tests: the library guard, small scenes and the rays
 every adapter is asked about, the answers those claims share, the smoke.
 
-The claims every adapter is tested on run here; each library's test module calls them with
-its own expected answers, so that the semantics it declares stay written in its own file. A
+The claims every adapter is tested on run here, with each library's expected answers stated
+in its own test module, so that the semantics it declares stay written in its own file: the
+module subclasses :class:`SharedClaims` with its contract, dtypes and interval at 0, and calls
+the other checks (:func:`tmax_sweep`, :func:`occluded_and_hit`...) with its own values. A
 ``cast`` passed in is ``cast(*key, scene, origins, directions, tmax)``: :func:`by_name`'s or a
 module's own, with ``key`` the target name or configuration it takes first (none for
 :func:`caster`'s)."""
@@ -31,10 +33,9 @@ __all__ = [
     "OCCLUSION",
     "PERMUTED",
     "ChildKilled",
+    "SharedClaims",
     "assert_child_survived",
     "assert_closed_at_zero",
-    "assert_contract",
-    "assert_declared",
     "assert_empty_batch",
     "assert_empty_scene_and_batch",
     "assert_hit_at_half",
@@ -43,8 +44,10 @@ __all__ = [
     "by_name",
     "cast",
     "caster",
+    "defect",
     "empty_scene",
     "empty_scene_in_a_child",
+    "kills_the_process",
     "next_down",
     "occlude",
     "occluded_and_hit",
@@ -70,6 +73,19 @@ def require(module: str):
 
 class ChildKilled(Exception):
     """The child interpreter was killed by a signal (a crash inside a library)."""
+
+
+def kills_the_process(reason: str):
+    """The strict xfail of a test whose library call kills the child interpreter: it pins the
+    crash (:func:`assert_child_survived` raises ChildKilled) and fails once the library stops
+    crashing."""
+    return pytest.mark.xfail(strict=True, raises=ChildKilled, reason=reason)
+
+
+def defect(raises: type[BaseException], reason: str):
+    """The strict xfail of a test that pins a library's defect: the library's own call raises
+    ``raises`` (or the test's assertion, AssertionError, fails) for the ``reason`` given."""
+    return pytest.mark.xfail(strict=True, raises=raises, reason=reason)
 
 
 def assert_child_survived(proc: subprocess.CompletedProcess) -> None:
@@ -197,10 +213,10 @@ def assert_hit_at_half(res, t_dtype, b_dtype=None, atol: float = 1e-6) -> None:
 
 def assert_permuted_answer(res, atol: float = 1e-6) -> None:
     """The answer to :data:`PERMUTED`: face 2 and then a miss. Face 2 is (1, 2, 0), so b1
-    weights vertex 2 = (0, 1, 0) and b2 vertex 0 = (0, 0, 0); a miss has t = inf, b1 = 0."""
+    weights vertex 2 = (0, 1, 0) and b2 vertex 0 = (0, 0, 0); a miss has t = inf, b1 = b2 = 0."""
     assert res["prim"].tolist() == [2, -1]
     np.testing.assert_allclose([res["b1"][0], res["b2"][0]], [0.3, 0.5], atol=atol)
-    assert np.isinf(res["t"][1]) and res["b1"][1] == 0
+    assert np.isinf(res["t"][1]) and res["b1"][1] == 0 and res["b2"][1] == 0
 
 
 def assert_closed_at_zero(res) -> None:
@@ -211,6 +227,75 @@ def assert_closed_at_zero(res) -> None:
 def assert_empty_batch(res) -> None:
     """The answer to :data:`EMPTY_BATCH`: empty arrays."""
     assert res["t"].shape == (0,) and res["prim"].shape == (0,)
+
+
+class SharedClaims:
+    """The claims every adapter is tested on. A library's test module subclasses it (as a
+    ``TestSharedClaims...`` class) and states, as class attributes, the target specs and what
+    they answer; each test runs once per spec (this folder's conftest parametrises ``spec``),
+    through the loader."""
+
+    #: The target specs whose answers the subclass states.
+    specs: tuple[str, ...]
+    #: The effective contract each spec declares (docs/design.md section 6.6).
+    contract: Contract
+    #: What each answers beyond t and prim ("barycentrics", "occluded").
+    capabilities: frozenset[str] = frozenset()
+    #: The distribution whose dotted version the target reports.
+    distribution: str
+    #: dtype of t, and of b1 and b2 (None: the target reports no barycentrics).
+    t_dtype: type
+    b_dtype: type | None
+    #: Absolute tolerance of the barycentrics.
+    atol = 1e-6
+    #: t is exact on these hits (t = 0.5 at half, 1 and 0.5 for the nearest of two).
+    exact_t = False
+    #: :data:`AT_ZERO`'s rays hit at t = 0 (a closed interval) or both miss (open).
+    closed_at_zero: bool
+
+    @pytest.fixture
+    def spec(self, request) -> str:
+        return request.param
+
+    @pytest.fixture
+    def query(self, spec):
+        return caster(spec)
+
+    def test_declared_contract_precision_and_version(self, spec):
+        info = target(spec)
+        assert info.contract == self.contract and info.precision == self.contract.precision
+        if "?" not in spec:  # a parameter may change the contract the factory declares
+            assert info.factory.contract == self.contract
+        assert info.capabilities == self.capabilities
+        assert info.version[self.distribution].count(".") == 2
+
+    def test_hit_dtypes_t_in_units_of_d_and_barycentrics(self, query):
+        res = query(one_triangle(), *HIT_AT_HALF)
+        if self.b_dtype is None:
+            assert set(res) == {"t", "prim"}
+        assert_hit_at_half(res, self.t_dtype, self.b_dtype, atol=self.atol)
+        if self.exact_t:
+            assert res["t"].tolist() == [0.5]
+
+    def test_prim_index_and_barycentrics_follow_the_face_vertex_order(self, query):
+        res = query(permuted_triangle(), *PERMUTED)
+        if self.b_dtype is None:
+            assert res["prim"].tolist() == [2, -1] and np.isinf(res["t"][1])
+        else:
+            assert_permuted_answer(res, atol=self.atol)
+
+    def test_t_interval_at_zero(self, query):
+        res = query(one_triangle(), *AT_ZERO)
+        if self.closed_at_zero:
+            assert_closed_at_zero(res)
+        else:
+            assert res["prim"].tolist() == [-1, -1]
+
+    def test_nearest_of_two_not_lowest_index(self, query):
+        res = query(stacked_pair(), *NEAREST_OF_TWO)
+        assert res["prim"].tolist() == [1, 0]
+        if self.exact_t:
+            assert res["t"].tolist() == [1, 0.5]
 
 
 def assert_empty_scene_and_batch(cast, *key) -> None:
@@ -238,28 +323,6 @@ def occluded_and_hit(scene, origins, directions, tmax) -> tuple[list[bool], list
     occ = scene.occluded(*r)
     assert occ.dtype == np.bool_
     return occ.tolist(), (scene.intersect(*r)["prim"] >= 0).tolist()
-
-
-def assert_declared(
-    factory, capabilities, version_key: str, *, t_min: str, tmax: str, nonfinite: str, precision
-):
-    """The built-in of ``factory``'s name as loaded: its precision and ``capabilities``, the
-    dotted version of distribution ``version_key``, and the contract (:func:`assert_contract`).
-    Returns the loaded target."""
-    info = target(factory.name)
-    assert info.name == factory.name and info.precision == precision
-    assert info.capabilities == set(capabilities)
-    assert info.version[version_key].count(".") == 2
-    assert_contract(factory, t_min, tmax, nonfinite, precision)
-    return info
-
-
-def assert_contract(factory, t_min: str, tmax: str, nonfinite: str, precision: str) -> None:
-    """The factory declares exactly this contract, and the loader's effective contract for
-    the built-in of the factory's name (factory, then probed intersector) is the same."""
-    want = Contract(t_min=t_min, tmax=tmax, nonfinite=nonfinite, precision=precision)
-    assert factory.contract == want
-    assert load_target(factory.name).contract == want
 
 
 def empty_scene_in_a_child(module: str, factory: str) -> subprocess.CompletedProcess:

@@ -7,6 +7,7 @@ import ecosystem_helpers as eco
 import numpy as np
 import pytest
 
+from harness.targets import Contract
 from harness.targets.libigl import embree_factory, factory, ray_mesh_intersect_factory
 
 igl = eco.require("igl")
@@ -20,22 +21,25 @@ OWN_TEST = ["libigl", "libigl:ray_mesh_intersect"]  # libigl's Moller-Trumbore, 
 name, cast = eco.by_name(FACTORIES)
 
 
-def test_declared_contract_precision_and_version(name):
-    embree = name == "libigl:embree"
-    eco.assert_declared(
-        FACTORIES[name],
-        {"barycentrics"},
-        "libigl",
-        t_min="closed" if embree else "open",
-        tmax="native" if embree else "clipped",
-        nonfinite="miss",
-        precision="float32" if embree else "float64",
-    )
+class TestSharedClaimsOwnTest(eco.SharedClaims):
+    """libigl's own ray-triangle test (``libigl``, ``libigl:ray_mesh_intersect``): float64 t
+    and barycentrics, an open interval at 0."""
+
+    specs = tuple(OWN_TEST)
+    contract = Contract(t_min="open", tmax="clipped", nonfinite="miss", precision="float64")
+    capabilities = {"barycentrics"}
+    distribution = "libigl"
+    t_dtype = b_dtype = np.float64
+    closed_at_zero = False
 
 
-def test_hit_dtypes_t_in_units_of_d_and_barycentrics(name):
-    want = np.float32 if name == "libigl:embree" else np.float64
-    eco.assert_hit_at_half(cast(name, eco.one_triangle(), *eco.HIT_AT_HALF), want, want)
+class TestSharedClaimsEmbree(TestSharedClaimsOwnTest):
+    """``libigl:embree``: Embree's float32 t and barycentrics, a closed interval at 0."""
+
+    specs = ("libigl:embree",)
+    contract = Contract(t_min="closed", tmax="native", nonfinite="miss", precision="float32")
+    t_dtype = b_dtype = np.float32
+    closed_at_zero = True
 
 
 @pytest.mark.parametrize("name", OWN_TEST)
@@ -45,22 +49,6 @@ def test_results_are_float32_numbers_in_float64(name):
     for key in ("t", "b1", "b2"):
         assert res[key][0] == np.float64(np.float32(res[key][0]))
     assert res["b2"][0] == np.float64(np.float32(0.3))
-
-
-def test_prim_index_and_barycentrics_follow_the_face_vertex_order(name):
-    eco.assert_permuted_answer(cast(name, eco.permuted_triangle(), *eco.PERMUTED))
-
-
-def test_t_at_zero_is_open_for_libigls_test_and_closed_for_embree(name):
-    res = cast(name, eco.one_triangle(), *eco.AT_ZERO)
-    if name == "libigl:embree":
-        eco.assert_closed_at_zero(res)
-    else:
-        assert res["prim"].tolist() == [-1, -1]
-
-
-def test_nearest_of_two_not_lowest_index(name):
-    assert cast(name, eco.stacked_pair(), *eco.NEAREST_OF_TWO)["prim"].tolist() == [1, 0]
 
 
 def test_tmax(name):
@@ -86,10 +74,9 @@ def test_empty_scene_and_empty_batch(name):
     eco.assert_empty_scene_and_batch(cast, name)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=AssertionError,
-    reason="libigl 2.6.3's binding of ray_mesh_intersect(first=True) ignores the C++ call's "
+@eco.defect(
+    AssertionError,
+    "libigl 2.6.3's binding of ray_mesh_intersect(first=True) ignores the C++ call's "
     "result: on a miss it returns [(0, <uninitialised t>, ...)]",
 )
 def test_raw_ray_mesh_intersect_first_true_on_a_miss():

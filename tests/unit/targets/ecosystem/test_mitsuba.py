@@ -7,7 +7,7 @@ import ecosystem_helpers as eco
 import numpy as np
 import pytest
 
-from harness.targets import Contract, TargetUnusable, load_target
+from harness.targets import Contract, TargetUnusable, load_target, split_spec
 from harness.targets.mitsuba import factory
 from robustray.errors import InvalidArgument
 
@@ -16,12 +16,15 @@ mi = eco.require("mitsuba")
 VARIANTS = ["scalar_rgb", "llvm_ad_rgb"]
 
 
-@pytest.fixture(params=[(v, r) for v in VARIANTS for r in (False, True)], ids=str)
-def config(request):
-    variant, robust = request.param
+def _config(variant: str, robust: bool) -> dict:
     if variant not in mi.variants():
         pytest.skip(f"this Mitsuba build has no variant {variant}")
     return {"variant": variant, "robust": robust}
+
+
+@pytest.fixture(params=[(v, r) for v in VARIANTS for r in (False, True)], ids=str)
+def config(request):
+    return _config(*request.param)
 
 
 def cast(config, scene, o, d, tmax):
@@ -54,26 +57,29 @@ def test_a_malformed_parameter_names_it(key, value):
         factory(*eco.one_triangle(), **{key: value})
 
 
-def test_hit_dtypes_t_in_units_of_d_and_barycentrics(config):
-    eco.assert_hit_at_half(
-        cast(config, eco.one_triangle(), *eco.HIT_AT_HALF), np.float32, np.float32
-    )
+class TestSharedClaimsFast(eco.SharedClaims):
+    """Mitsuba's default (robust off), in each variant: float32 t and barycentrics, an open
+    interval at 0."""
+
+    specs = tuple(f"mitsuba?variant={v}" for v in VARIANTS)
+    contract = Contract(t_min="open", tmax="native", nonfinite="miss", precision="float32")
+    capabilities = {"barycentrics", "occluded"}
+    distribution = "mitsuba"
+    t_dtype = b_dtype = np.float32
+    closed_at_zero = False
+
+    @pytest.fixture
+    def spec(self, request) -> str:
+        _config(split_spec(request.param)[1]["variant"], False)  # skips a missing variant
+        return request.param
 
 
-def test_prim_index_and_barycentrics_follow_the_face_vertex_order(config):
-    eco.assert_permuted_answer(cast(config, eco.permuted_triangle(), *eco.PERMUTED))
+class TestSharedClaimsRobust(TestSharedClaimsFast):
+    """Embree's robust mode (``robust=true``): the same, with a closed interval at 0."""
 
-
-def test_t_at_zero_is_open_by_default_and_closed_when_robust(config):
-    res = cast(config, eco.one_triangle(), *eco.AT_ZERO)
-    if config["robust"]:
-        eco.assert_closed_at_zero(res)
-    else:
-        assert res["prim"].tolist() == [-1, -1]
-
-
-def test_nearest_of_two_not_lowest_index(config):
-    assert cast(config, eco.stacked_pair(), *eco.NEAREST_OF_TWO)["prim"].tolist() == [1, 0]
+    specs = tuple(f"mitsuba?variant={v}&robust=true" for v in VARIANTS)
+    contract = Contract(t_min="closed", tmax="native", nonfinite="miss", precision="float32")
+    closed_at_zero = True
 
 
 def test_tmax_is_native_and_inclusive(config):
@@ -111,11 +117,9 @@ def test_empty_scene_and_empty_batch(config):
     eco.assert_empty_scene_and_batch(cast, config)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=eco.ChildKilled,
-    reason="Dr.Jit 1.5.0 aborts the process on a ray batch of size 0 in an llvm variant "
-    "(jit_var(r0): unknown variable!); the adapter answers empty batches itself",
+@eco.kills_the_process(
+    "Dr.Jit 1.5.0 aborts the process on a ray batch of size 0 in an llvm variant "
+    "(jit_var(r0): unknown variable!); the adapter answers empty batches itself"
 )
 def test_raw_llvm_ray_intersect_on_an_empty_batch():
     if "llvm_ad_rgb" not in mi.variants():

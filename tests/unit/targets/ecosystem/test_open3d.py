@@ -4,40 +4,22 @@ from __future__ import annotations
 
 import ecosystem_helpers as eco
 import numpy as np
-import pytest
+
+from harness.targets import Contract
 
 eco.require("open3d")
 cast = eco.caster("open3d")
 
 
-def test_declared_contract_precision_and_version():
-    from harness.targets.open3d import factory
+class TestSharedClaims(eco.SharedClaims):
+    """Open3D's answers: float32 t and barycentrics, a closed interval at 0."""
 
-    eco.assert_declared(
-        factory,
-        {"barycentrics", "occluded"},
-        "open3d",
-        t_min="closed",
-        tmax="clipped",
-        nonfinite="miss",
-        precision="float32",
-    )
-
-
-def test_hit_dtypes_barycentrics_and_t_in_units_of_d():
-    eco.assert_hit_at_half(cast(eco.one_triangle(), *eco.HIT_AT_HALF), np.float32, np.float32)
-
-
-def test_prim_index_and_barycentrics_follow_the_face_vertex_order():
-    eco.assert_permuted_answer(cast(eco.permuted_triangle(), *eco.PERMUTED))
-
-
-def test_closed_at_zero_origin_on_the_triangle():
-    eco.assert_closed_at_zero(cast(eco.one_triangle(), *eco.AT_ZERO))
-
-
-def test_nearest_of_two_not_lowest_index():
-    assert cast(eco.stacked_pair(), *eco.NEAREST_OF_TWO)["prim"].tolist() == [1, 0]
+    specs = ("open3d",)
+    contract = Contract(t_min="closed", tmax="clipped", nonfinite="miss", precision="float32")
+    capabilities = {"barycentrics", "occluded"}
+    distribution = "open3d"
+    t_dtype = b_dtype = np.float32
+    closed_at_zero = True
 
 
 def test_tmax_clipped_exactly_on_the_returned_t():
@@ -67,12 +49,10 @@ def test_verify_smoke(tmp_path):
     assert res.exit_code == 0, res.report()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=eco.ChildKilled,
-    reason="Open3D 0.20.0 kills the process with SIGSEGV in the RaycastingScene constructor "
+@eco.kills_the_process(
+    "Open3D 0.20.0 kills the process with SIGSEGV in the RaycastingScene constructor "
     "once about 1011 scenes are alive in it (measured: the 1012th call; file descriptors, "
-    "threads and memory maps stay flat); a campaign batch of 2000 cases builds 2000 scenes",
+    "threads and memory maps stay flat); a campaign batch of 2000 cases builds 2000 scenes"
 )
 def test_many_scenes_alive_in_one_process():
     code = """

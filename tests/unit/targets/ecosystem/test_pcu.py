@@ -4,40 +4,22 @@ from __future__ import annotations
 
 import ecosystem_helpers as eco
 import numpy as np
-import pytest
+
+from harness.targets import Contract
 
 pcu = eco.require("point_cloud_utils")
 cast = eco.caster("pcu")
 
 
-def test_declared_contract_precision_and_version():
-    from harness.targets.pcu import factory
+class TestSharedClaims(eco.SharedClaims):
+    """point-cloud-utils' answers: float32 t and barycentrics, a closed interval at 0."""
 
-    eco.assert_declared(
-        factory,
-        {"barycentrics"},
-        "point-cloud-utils",
-        t_min="closed",
-        tmax="native",
-        nonfinite="miss",
-        precision="float32",
-    )
-
-
-def test_hit_dtypes_t_in_units_of_d_and_barycentrics():
-    eco.assert_hit_at_half(cast(eco.one_triangle(), *eco.HIT_AT_HALF), np.float32, np.float32)
-
-
-def test_prim_index_and_barycentrics_follow_the_face_vertex_order():
-    eco.assert_permuted_answer(cast(eco.permuted_triangle(), *eco.PERMUTED))
-
-
-def test_closed_at_zero_origin_on_the_triangle():
-    eco.assert_closed_at_zero(cast(eco.one_triangle(), *eco.AT_ZERO))
-
-
-def test_nearest_of_two_not_lowest_index():
-    assert cast(eco.stacked_pair(), *eco.NEAREST_OF_TWO)["prim"].tolist() == [1, 0]
+    specs = ("pcu",)
+    contract = Contract(t_min="closed", tmax="native", nonfinite="miss", precision="float32")
+    capabilities = {"barycentrics"}
+    distribution = "point-cloud-utils"
+    t_dtype = b_dtype = np.float32
+    closed_at_zero = True
 
 
 def test_per_ray_tmax_through_one_call_per_value():
@@ -67,10 +49,9 @@ def test_one_ray_alone_is_answered_right():
     assert cast((v, f), *eco.ABOVE)["prim"].tolist() == [0]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=AssertionError,
-    reason="point-cloud-utils 0.34.0: ray_mesh_intersection given one ray as (1, 3) arrays "
+@eco.defect(
+    AssertionError,
+    "point-cloud-utils 0.34.0: ray_mesh_intersection given one ray as (1, 3) arrays "
     "treats it as a single (3,) origin and reads it out of bounds (point-cloud-utils#101)",
 )
 def test_raw_ray_mesh_intersection_with_one_ray():

@@ -6,6 +6,7 @@ import ecosystem_helpers as eco
 import numpy as np
 import pytest
 
+from harness.targets import Contract
 from harness.targets.pyvista import factory
 from robustray.errors import InvalidArgument
 
@@ -17,36 +18,27 @@ def cast(scene, o, d, tmax, **params):
     return eco.build_cast(factory, scene, o, d, tmax, **params)
 
 
-def test_declared_contract_precision_version_and_engine():
-    info = eco.assert_declared(
-        factory,
-        (),
-        "pyvista",
-        t_min="closed",
-        tmax="clipped",
-        nonfinite="miss",
-        precision="float32",
-    )
-    assert info.version["trimesh_engine"] == "trimesh.ray.ray_pyembree"  # embreex imports
-    assert info.version["retry"] == "False"
-
-
 def test_a_malformed_retry_names_the_parameter():
     with pytest.raises(InvalidArgument, match=r"parameter retry=1 must be true or false"):
         factory(*eco.one_triangle(), retry=1)
 
 
-@pytest.mark.parametrize("retry", [False, True])
-def test_hit_t_from_the_point_in_float64(retry):
-    res = cast(eco.one_triangle(), [[0.2, 0.3, 1]], [[0, 0, -2]], [10], retry=retry)
-    assert set(res) == {"t", "prim"}
-    assert res["t"].dtype == np.float64 and res["prim"].dtype.kind == "i"
-    assert res["prim"].tolist() == [0] and res["t"].tolist() == [0.5]
+class TestSharedClaims(eco.SharedClaims):
+    """PyVista's answers, with and without ``retry``: t from the hit point in float64 (exact
+    here), no barycentrics, the cell index as prim, a closed interval at 0."""
+
+    specs = ("pyvista", "pyvista?retry=true")
+    contract = Contract(t_min="closed", tmax="clipped", nonfinite="miss", precision="float32")
+    distribution = "pyvista"
+    t_dtype, b_dtype = np.float64, None
+    exact_t = True
+    closed_at_zero = True
 
 
-def test_prim_index_is_the_cell_index():
-    res = cast(eco.permuted_triangle(), *eco.PERMUTED)
-    assert res["prim"].tolist() == [2, -1] and np.isinf(res["t"][1])
+def test_the_version_names_trimeshs_engine_and_retry():
+    info = eco.target("pyvista")
+    assert info.version["trimesh_engine"] == "trimesh.ray.ray_pyembree"  # embreex imports
+    assert info.version["retry"] == "False"
 
 
 def test_a_face_with_a_nan_vertex_renumbers_the_others():
@@ -56,15 +48,6 @@ def test_a_face_with_a_nan_vertex_renumbers_the_others():
     v[0, 0] = np.nan
     res = cast((v, f), [[0.2, 0.3, 1]], eco.DOWN, [10])
     assert res["prim"].tolist() == [0] and res["t"].tolist() == [2]
-
-
-def test_closed_at_zero_origin_on_the_triangle():
-    eco.assert_closed_at_zero(cast(eco.one_triangle(), *eco.AT_ZERO))
-
-
-def test_nearest_of_two_not_lowest_index():
-    res = cast(eco.stacked_pair(), *eco.NEAREST_OF_TWO)
-    assert res["prim"].tolist() == [1, 0] and res["t"].tolist() == [1, 0.5]
 
 
 def test_tmax_clipped_on_the_computed_t():
@@ -91,10 +74,9 @@ def test_empty_batch():
     eco.assert_empty_batch(cast(eco.one_triangle(), *eco.EMPTY_BATCH))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=ValueError,
-    reason="PyVista 0.49.3: multi_ray_trace on a mesh without faces raises "
+@eco.defect(
+    ValueError,
+    "PyVista 0.49.3: multi_ray_trace on a mesh without faces raises "
     "NotAllTrianglesError ('Input mesh for multi_ray_trace must be all triangles')",
 )
 def test_empty_scene_misses():

@@ -7,6 +7,7 @@ import ecosystem_helpers as eco
 import numpy as np
 import pytest
 
+from harness.targets import Contract
 from harness.targets.trimesh import CHUNK, embree_factory, factory
 from robustray.errors import InvalidArgument
 
@@ -18,38 +19,23 @@ FACTORIES = {"trimesh": factory, "trimesh:embree": embree_factory}
 name, cast = eco.by_name(FACTORIES)
 
 
-def test_declared_contract_precision_and_version(name):
-    numpy_engine = name == "trimesh"
-    eco.assert_declared(
-        FACTORIES[name],
-        (),  # no b1/b2, no occluded
-        "trimesh",
-        t_min="closed",
-        tmax="clipped",
-        nonfinite="may_raise" if numpy_engine else "miss",
-        precision="float64" if numpy_engine else "float32",
-    )
+class TestSharedClaimsNumpy(eco.SharedClaims):
+    """The numpy engine: t from trimesh's hit location in float64 (exact here), no
+    barycentrics, the face index as prim, a closed interval at 0; a NaN ray may raise."""
+
+    specs = ("trimesh",)
+    contract = Contract(t_min="closed", tmax="clipped", nonfinite="may_raise", precision="float64")
+    distribution = "trimesh"
+    t_dtype, b_dtype = np.float64, None
+    exact_t = True
+    closed_at_zero = True
 
 
-def test_hit_t_from_the_location_in_float64_no_barycentrics(name):
-    res = cast(name, eco.one_triangle(), [[0.2, 0.3, 1]], [[0, 0, -2]], [10])
-    assert set(res) == {"t", "prim"}
-    assert res["t"].dtype == np.float64 and res["prim"].dtype.kind == "i"
-    assert res["prim"].tolist() == [0] and res["t"].tolist() == [0.5]
+class TestSharedClaimsEmbree(TestSharedClaimsNumpy):
+    """The embreex engine: the same answers, in float32, and a NaN ray misses."""
 
-
-def test_prim_index_is_the_face_index(name):
-    res = cast(name, eco.permuted_triangle(), *eco.PERMUTED)
-    assert res["prim"].tolist() == [2, -1] and np.isinf(res["t"][1])
-
-
-def test_closed_at_zero_origin_on_the_triangle(name):
-    eco.assert_closed_at_zero(cast(name, eco.one_triangle(), *eco.AT_ZERO))
-
-
-def test_nearest_of_two_not_lowest_index(name):
-    res = cast(name, eco.stacked_pair(), *eco.NEAREST_OF_TWO)
-    assert res["prim"].tolist() == [1, 0] and res["t"].tolist() == [1, 0.5]
+    specs = ("trimesh:embree",)
+    contract = Contract(t_min="closed", tmax="clipped", nonfinite="miss", precision="float32")
 
 
 def test_tmax_clipped_on_the_computed_t(name):
@@ -125,10 +111,9 @@ def test_a_malformed_scale_to_box_names_the_parameter():
         embree_factory(*eco.one_triangle(), scale_to_box="no")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=ValueError,
-    reason="trimesh 5.2.5's numpy engine raises ValueError 'Bounds must be (n, dimension * 2)!' "
+@eco.defect(
+    ValueError,
+    "trimesh 5.2.5's numpy engine raises ValueError 'Bounds must be (n, dimension * 2)!' "
     "(from rtree) for a mesh without faces instead of missing",
 )
 def test_numpy_engine_empty_scene_misses():
@@ -146,14 +131,12 @@ def test_verify_smoke(tmp_path):
     eco.smoke("trimesh", tmp_path, ("tri.interior_hit", "tri.tmax"))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=eco.ChildKilled,
-    reason="trimesh 5.2.5's embree engine (trimesh.ray.ray_pyembree) builds each scene with "
+@eco.kills_the_process(
+    "trimesh 5.2.5's embree engine (trimesh.ray.ray_pyembree) builds each scene with "
     "embreex 4.4.0.post1's EmbreeScene() and no device, so each makes its own Embree device, "
     "and the process dies of SIGSEGV once about 1013 are alive (measured: the 1014th scene's "
     "first intersect; embreex scenes sharing one device: 1100 run); a campaign batch of 2000 "
-    "cases builds 2000 scenes",
+    "cases builds 2000 scenes"
 )
 def test_embree_engine_many_scenes_alive_in_one_process():
     code = """

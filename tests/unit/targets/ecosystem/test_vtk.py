@@ -7,7 +7,7 @@ import ecosystem_helpers as eco
 import numpy as np
 import pytest
 
-from harness.targets import load_target
+from harness.targets import Contract, load_target
 from harness.targets.vtk import cell_locator_factory, obb_tree_factory
 from robustray.errors import InvalidArgument
 
@@ -15,19 +15,6 @@ eco.require("vtkmodules")
 
 FACTORIES = {"vtk:obb_tree": obb_tree_factory, "vtk:cell_locator": cell_locator_factory}
 name, cast = eco.by_name(FACTORIES)
-
-
-def test_declared_contract_precision_and_version(name):
-    info = eco.assert_declared(
-        FACTORIES[name],
-        {"barycentrics"},  # no any-hit query in VTK's locators
-        "vtk",
-        t_min="closed",
-        tmax="clipped",
-        nonfinite="miss",
-        precision="float64",
-    )
-    assert info.version["tol"] == "0.0"
 
 
 def test_the_tolerance_is_a_spec_parameter_and_part_of_the_id(name):
@@ -53,23 +40,22 @@ def test_a_bad_tolerance_names_the_parameter(name, tol):
         FACTORIES[name](*eco.one_triangle(), tol=tol)
 
 
-def test_hit_dtypes_t_in_units_of_d_and_barycentrics(name):
-    res = cast(name, eco.one_triangle(), *eco.HIT_AT_HALF)
-    eco.assert_hit_at_half(res, np.float64, np.float64, atol=1e-7)
-    assert res["t"].tolist() == [0.5]  # t_seg times a power-of-two L: exact here
+class TestSharedClaims(eco.SharedClaims):
+    """Both locators: float64 t (t_seg times a power-of-two L: exact here) and barycentrics
+    (the cell's parametric coordinates, in the order of its points), a closed interval at 0."""
+
+    specs = ("vtk:obb_tree", "vtk:cell_locator")
+    contract = Contract(t_min="closed", tmax="clipped", nonfinite="miss", precision="float64")
+    capabilities = {"barycentrics"}  # no any-hit query in VTK's locators
+    distribution = "vtk"
+    t_dtype = b_dtype = np.float64
+    atol = 1e-7
+    exact_t = True
+    closed_at_zero = True
 
 
-def test_prim_index_and_barycentrics_follow_the_cell_point_order(name):
-    eco.assert_permuted_answer(cast(name, eco.permuted_triangle(), *eco.PERMUTED), atol=1e-7)
-
-
-def test_closed_at_zero_origin_on_the_triangle(name):
-    eco.assert_closed_at_zero(cast(name, eco.one_triangle(), *eco.AT_ZERO))
-
-
-def test_nearest_of_two_not_lowest_index(name):
-    res = cast(name, eco.stacked_pair(), *eco.NEAREST_OF_TWO)
-    assert res["prim"].tolist() == [1, 0] and res["t"].tolist() == [1, 0.5]
+def test_the_tolerance_is_zero_by_default(name):
+    assert eco.target(name).version["tol"] == "0.0"
 
 
 def test_tmax_clipped_on_the_exact_t(name):
@@ -109,11 +95,9 @@ def test_empty_scene_cell_locator_misses():
     assert cast("vtk:cell_locator", eco.empty_scene(), *eco.ABOVE)["prim"].tolist() == [-1]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=eco.ChildKilled,
-    reason="VTK 9.7.2: vtkOBBTree over a polydata without cells logs 'Can't build OBB tree - no "
-    "data available!' and IntersectWithLine then kills the process (SIGSEGV)",
+@eco.kills_the_process(
+    "VTK 9.7.2: vtkOBBTree over a polydata without cells logs 'Can't build OBB tree - no "
+    "data available!' and IntersectWithLine then kills the process (SIGSEGV)"
 )
 def test_empty_scene_obb_tree_misses():
     eco.assert_child_survived(eco.empty_scene_in_a_child("vtk", "obb_tree_factory"))

@@ -6,26 +6,11 @@ import ecosystem_helpers as eco
 import numpy as np
 import pytest
 
-from harness.targets import TargetUnusable
+from harness.targets import Contract, TargetUnusable
 from robustray.errors import InvalidArgument
 
 eco.require("warp")
 cast = eco.caster("warp")
-
-
-def test_declared_contract_precision_version_and_device():
-    from harness.targets.warp import factory
-
-    info = eco.assert_declared(
-        factory,
-        {"barycentrics", "occluded"},
-        "warp-lang",
-        t_min="closed",
-        tmax="native",
-        nonfinite="miss",
-        precision="float32",
-    )
-    assert info.version["device"] == "cpu"
 
 
 def test_a_device_warp_lacks_is_unusable_naming_its_devices():
@@ -43,23 +28,20 @@ def test_a_malformed_device_names_the_parameter():
         factory(*eco.one_triangle(), device=0)
 
 
-def test_hit_dtypes_t_in_units_of_d_and_barycentrics_converted():
-    # Warp's (u, v) = (0.5, 0.2) here; robustray's (b1, b2) = (v, 1 - u - v).
-    eco.assert_hit_at_half(cast(eco.one_triangle(), *eco.HIT_AT_HALF), np.float32, np.float64)
+class TestSharedClaims(eco.SharedClaims):
+    """Warp's answers: float32 t, float64 barycentrics (robustray's (b1, b2) = (v, 1 - u - v)
+    of Warp's (u, v), computed in float64), a closed interval at 0."""
+
+    specs = ("warp",)
+    contract = Contract(t_min="closed", tmax="native", nonfinite="miss", precision="float32")
+    capabilities = {"barycentrics", "occluded"}
+    distribution = "warp-lang"
+    t_dtype, b_dtype = np.float32, np.float64
+    closed_at_zero = True
 
 
-def test_prim_index_and_barycentrics_follow_the_face_vertex_order():
-    res = cast(eco.permuted_triangle(), *eco.PERMUTED)
-    eco.assert_permuted_answer(res)
-    assert res["b2"][1] == 0
-
-
-def test_closed_at_zero_origin_on_the_triangle():
-    eco.assert_closed_at_zero(cast(eco.one_triangle(), *eco.AT_ZERO))
-
-
-def test_nearest_of_two_not_lowest_index():
-    assert cast(eco.stacked_pair(), *eco.NEAREST_OF_TWO)["prim"].tolist() == [1, 0]
+def test_the_device_is_part_of_the_version():
+    assert eco.target("warp").version["device"] == "cpu"
 
 
 def test_tmax_is_closed_through_the_nextafter_conversion():
@@ -88,11 +70,9 @@ def test_empty_batch():
     eco.assert_empty_batch(cast(eco.one_triangle(), *eco.EMPTY_BATCH))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=eco.ChildKilled,
-    reason="Warp 1.20.1 builds a wp.Mesh of zero triangles, and mesh_query_ray on it kills the "
-    "process with SIGSEGV (return code -11)",
+@eco.kills_the_process(
+    "Warp 1.20.1 builds a wp.Mesh of zero triangles, and mesh_query_ray on it kills the "
+    "process with SIGSEGV (return code -11)"
 )
 def test_empty_scene_misses():
     eco.assert_child_survived(eco.empty_scene_in_a_child("warp", "factory"))
