@@ -54,6 +54,7 @@ __all__ = [
     "regenerate_case",
     "replay_command",
     "runner_body",
+    "runner_name",
     "shrunk_body",
     "shrunk_partially",
     "slug",
@@ -168,6 +169,21 @@ def probe_case() -> dict[str, Any]:
         tmax=info.PROBE_TMAX[None].copy(),
         must_hit=np.array([[True, False]]),
     ).to_json()
+
+
+def runner_name(prop: str, job: dict[str, Any], index: int) -> str:
+    """The name of the counterexample of runner row ``prop`` (a crash, a hang, a raise, a
+    refused scene, a changed floating-point environment) for case ``index`` of the batch
+    ``job``, named by the property whose check ran it (:func:`counterexample_name`)."""
+    return counterexample_name(
+        prop,
+        job["target"],
+        job["family"],
+        job["precision"],
+        job["batch"],
+        index,
+        via=job["property"],
+    )
 
 
 def cx_job(record: dict[str, Any], index: int) -> dict[str, Any]:

@@ -74,6 +74,7 @@ from .counterexamples import (
     probe_case,
     regenerate_case,
     runner_body,
+    runner_name,
     shrunk_body,
     slug,
     unanswered_cases,
@@ -342,15 +343,7 @@ class _Run:
         job = g.job
         for c in g.crashes:
             prop_id = DEATH_PROPERTY[c["kind"]]
-            name = counterexample_name(
-                prop_id,
-                job["target"],
-                job["family"],
-                job["precision"],
-                job["batch"],
-                c["index"],
-                via=job["property"],
-            )
+            name = runner_name(prop_id, job, c["index"])
             case = regenerate_case(job, c["index"])
             body = fault_body(prop_id, job["property"], case, c, self._death_detail(c))
             self._write_cx(name, job, c["index"], body)
@@ -407,15 +400,7 @@ class _Run:
         for rec, kind, prop_id in unanswered_cases(entries, self.records, per_task):
             u = rec["outcome"]["unanswered"][kind]
             index = u["failures"][0]
-            name = counterexample_name(
-                prop_id,
-                rec["target"],
-                rec["family"],
-                rec["precision"],
-                rec["batch"],
-                index,
-                via=rec["property"],
-            )
+            name = runner_name(prop_id, rec, index)
             if not self._unstored(name):
                 continue
             what = (
@@ -435,19 +420,11 @@ class _Run:
         """Store, per target, the first case whose answering call changed the floating-point
         environment (:func:`~.counterexamples.fp_cases`), as an ``api.fp_environment``
         counterexample; it is not shrunk."""
-        for target, rec in fp_cases(self.records).items():
+        for rec in fp_cases(self.records).values():
             fp = rec["fp_environment"]
             index = fp["rows"][0]
             job = cx_job(rec, index)
-            name = counterexample_name(
-                "api.fp_environment",
-                target,
-                job["family"],
-                job["precision"],
-                rec["batch"],
-                index,
-                via=job["property"],
-            )
+            name = runner_name("api.fp_environment", rec, index)
             if not self._unstored(name):
                 continue
             body = fp_body(job["property"], regenerate_case(job, index), fp["first"])
