@@ -48,6 +48,7 @@ __all__ = [
     "empty_scene",
     "empty_scene_in_a_child",
     "kills_the_process",
+    "many_scenes_in_a_child",
     "next_down",
     "occlude",
     "occluded_and_hit",
@@ -337,6 +338,24 @@ scene = factory(v, np.zeros((0, 3), np.int32))
 o = np.array([[0.2, 0.3, 1]], np.float32)
 d = np.array([[0, 0, -1]], np.float32)
 assert scene.intersect(o, d, np.array([10], np.float32))["prim"].tolist() == [-1]
+"""
+    return run_isolated(code)
+
+
+def many_scenes_in_a_child(module: str, factory: str, n: int = 1100):
+    """``n`` scenes of ``harness.targets.<module>.<factory>`` alive at once in a fresh
+    interpreter (a campaign batch builds one per case), each asked one ray as it is built (a
+    library may build its scene on the first query); the child exits 0 when every ray hits."""
+    code = f"""
+import numpy as np
+from harness.targets.{module} import {factory} as factory
+v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
+f = np.array([[0, 1, 2]], np.int32)
+o, d = np.array([[0.2, 0.3, 1]], np.float32), np.array([[0, 0, -1]], np.float32)
+scenes = []
+for _ in range({n}):
+    scenes.append(factory(v, f))
+    assert scenes[-1].intersect(o, d, np.full(1, 10, np.float32))["prim"].tolist() == [0]
 """
     return run_isolated(code)
 

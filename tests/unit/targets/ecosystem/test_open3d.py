@@ -55,13 +55,4 @@ def test_verify_smoke(tmp_path):
     "threads and memory maps stay flat); a campaign batch of 2000 cases builds 2000 scenes"
 )
 def test_many_scenes_alive_in_one_process():
-    code = """
-from harness.targets.open3d import factory
-import numpy as np
-v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
-f = np.array([[0, 1, 2]], np.int32)
-scenes = [factory(v, f) for _ in range(1100)]
-o, d = np.array([[0.2, 0.3, 1]], np.float32), np.array([[0, 0, -1]], np.float32)
-assert scenes[-1].intersect(o, d, np.full(1, 10, np.float32))["prim"].tolist() == [0]
-"""
-    eco.assert_child_survived(eco.run_isolated(code))
+    eco.assert_child_survived(eco.many_scenes_in_a_child("open3d", "factory"))

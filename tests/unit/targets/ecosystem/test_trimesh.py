@@ -139,16 +139,5 @@ def test_verify_smoke(tmp_path):
     "cases builds 2000 scenes"
 )
 def test_embree_engine_many_scenes_alive_in_one_process():
-    code = """
-from harness.targets.trimesh import embree_factory
-import numpy as np
-v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
-f = np.array([[0, 1, 2]], np.int32)
-o, d = np.array([[0.2, 0.3, 1]], np.float32), np.array([[0, 0, -1]], np.float32)
-scenes = []
-for _ in range(1100):
-    scenes.append(embree_factory(v, f))
-    # trimesh builds its Embree scene on the first query
-    assert scenes[-1].intersect(o, d, np.full(1, 10, np.float32))["prim"].tolist() == [0]
-"""
-    eco.assert_child_survived(eco.run_isolated(code))
+    # trimesh builds its Embree scene on the first query: each scene is asked a ray.
+    eco.assert_child_survived(eco.many_scenes_in_a_child("trimesh", "embree_factory"))
