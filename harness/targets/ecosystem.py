@@ -7,9 +7,10 @@ convention cannot be converted exactly (a segment instead of a ray, a t recomput
 point) the adapter's docstring says where rounding enters.
 
 Every adapter declares its conventions as a :class:`~harness.targets.contract.Contract`
-(docs/design.md section 6.6) on the factory, and on the intersector where a parameter changes
-them (Mitsuba's ``robust``), so that properties judge the library by its own documented
-semantics; it has a ``version_info()`` hook, takes its parameters as keyword arguments of the
+(docs/design.md section 6.6) on the factory (:func:`declare`), and on the intersector where a
+parameter changes them (Mitsuba's ``robust``), so that properties judge the library by its
+own documented semantics; it has a ``version_info()`` hook, hands its library the scene as
+:func:`scene_arrays` of the library's types, takes its parameters as keyword arguments of the
 factory (``SPEC?key=value``: they are part of the target's id), checks them with the
 ``check_*`` helpers here, and imports its library only when a scene is built
 (:func:`import_library`), so a missing library is a :class:`TargetUnusable` naming the extra
