@@ -56,7 +56,7 @@ def rows(out: Path) -> list[tuple]:
     path = out / "summary.json"
     if not path.exists():
         return []
-    rows = json.loads(path.read_text())["properties"]
+    stored = json.loads(path.read_text())["properties"]
     return sorted(
         (
             r["id"],
@@ -67,11 +67,14 @@ def rows(out: Path) -> list[tuple]:
             r["undecided"],
             len(r["counterexamples"]),
         )
-        for r in rows
+        for r in stored
     )
 
 
 def same(ref: Path, out: Path, *, once: bool = True) -> list[str]:
+    """What tells the resumed directory ``out`` from the reference ``ref``: its records, a
+    batch stored twice (unless not ``once``), its summary rows, a missing report, leftover
+    temporary files. Empty when they agree."""
     problems = []
     a, b = records(ref), records(out)
     if a != b:
