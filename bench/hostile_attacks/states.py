@@ -76,6 +76,7 @@ def _leftover_tmp(out: Path) -> None:
     # What a run killed inside an atomic write leaves (harness.campaign.jsonio's names).
     (out / ".summary.json.tmp-4242").write_text("{half a summ")
     (out / "counterexamples" / ".x.json.tmp-4242").write_text("{")
+    (out / "inflight" / ".0123456789abcdef.json.tmp-4242").write_text('{"key": ')
 
 
 def run(tally: Tally, work: Path) -> None:

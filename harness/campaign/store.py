@@ -130,7 +130,7 @@ class ResultsStore:
         self.lock()
         # Holding the lock, no other runner writes here: a temporary file of an atomic write
         # (harness.campaign.jsonio) is what a killed run left, and is never read.
-        for d in (self.root, self.counterexamples, self.hunt):
+        for d in (self.root, self.inflight, self.counterexamples, self.hunt):
             for stale in d.glob(".*.tmp-*"):
                 with contextlib.suppress(OSError):
                     stale.unlink()

@@ -182,7 +182,11 @@ def test_resume_without_campaign_json_refuses_to_reuse_the_batches(toys, tmp_pat
 
 def test_resume_removes_what_a_killed_atomic_write_left(toys, tmp_path):
     run_campaign(_spec(toys, cases=50), tmp_path, log=_quiet, measure=False)
-    left = [tmp_path / ".summary.json.tmp-4242", tmp_path / "counterexamples" / ".x.json.tmp-1"]
+    left = [
+        tmp_path / ".summary.json.tmp-4242",
+        tmp_path / "counterexamples" / ".x.json.tmp-1",
+        tmp_path / "inflight" / ".0123456789abcdef.json.tmp-7",
+    ]
     for p in left:
         p.write_text("{half a fi")
     run_campaign(_spec(toys, cases=50), tmp_path, log=_quiet, measure=False)
