@@ -50,7 +50,6 @@ __all__ = [
     "kills_the_process",
     "many_scenes_in_a_child",
     "next_down",
-    "occlude",
     "occluded_and_hit",
     "one_triangle",
     "permuted_triangle",
@@ -117,11 +116,6 @@ def cast(spec_or_info, vertices, faces, origins, directions, tmax):
     """Build the target over the scene (validated) and intersect the rays."""
     info = load_target(spec_or_info) if isinstance(spec_or_info, str) else spec_or_info
     return info.build(vertices, faces).intersect(*rays(origins, directions, tmax))
-
-
-def occlude(spec_or_info, vertices, faces, origins, directions, tmax):
-    info = load_target(spec_or_info) if isinstance(spec_or_info, str) else spec_or_info
-    return info.build(vertices, faces).occluded(*rays(origins, directions, tmax))
 
 
 def build_cast(factory, scene, origins, directions, tmax, **params):
