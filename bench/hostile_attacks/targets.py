@@ -8,6 +8,7 @@ behind.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
@@ -15,6 +16,8 @@ import subprocess
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from harness.exitcodes import OK, TARGET_UNUSABLE, VIOLATIONS
 
 from .tally import BAD, BAD_C, CLI, HOSTILE, ROOT, Attempt, Tally, kill_survivors
 
@@ -44,234 +47,167 @@ class Hostile:
     cases: int = 200
 
 
+TMAX = ("tri.tmax",)
+
+
+def violates(label: str, spec: str, row: str, properties=TMAX, **kw) -> Hostile:
+    """verify must exit 2 (violations) with the row ``row`` failing."""
+    return Hostile(label, spec, properties, VIOLATIONS, fail=(row,), **kw)
+
+
+def unusable(label: str, spec: str, says: str, properties=TMAX) -> Hostile:
+    """verify must exit 3 (target unusable) with ``says`` in its output."""
+    return Hostile(label, spec, properties, TARGET_UNUSABLE, says=says)
+
+
+def passes(label: str, spec: str, properties=TMAX, **kw) -> Hostile:
+    """verify must exit 0 with every one of ``properties`` passing."""
+    return Hostile(label, spec, properties, OK, hold=properties, **kw)
+
+
 def _hostile_targets(work: Path) -> list[Hostile]:
     h = HOSTILE
-    flag = work / "crash-once.flag"
+    flag = {"ROBUSTRAY_HOSTILE_FLAG": str(work / "crash-once.flag")}
+    miss = ("tri.clear_miss",)
     out = [
-        Hostile(
-            "segfaults on the probe",
-            f"{h}/dies_on_probe.py:crashes",
-            ("tri.tmax",),
-            2,
-            fail=("api.no_crash",),
-        ),
-        Hostile(
-            "hangs on the probe",
-            f"{h}/dies_on_probe.py:hangs",
-            ("tri.tmax",),
-            2,
-            fail=("api.no_hang",),
-        ),
-        Hostile(
+        violates("segfaults on the probe", f"{h}/dies_on_probe.py:crashes", "api.no_crash"),
+        violates("hangs on the probe", f"{h}/dies_on_probe.py:hangs", "api.no_hang"),
+        violates(
             "segfaults once, on no ray in particular",
             f"{h}/crashes_once.py:factory",
-            ("tri.tmax",),
-            2,
-            fail=("api.no_crash",),
-            env={"ROBUSTRAY_HOSTILE_FLAG": str(flag)},
+            "api.no_crash",
+            env=flag,
         ),
-        Hostile(
-            "starts a sleeping child",
-            f"{h}/forks_child.py:factory",
-            ("tri.tmax",),
-            0,
-            hold=("tri.tmax",),
-            children=True,
-        ),
-        Hostile(
+        passes("starts a sleeping child", f"{h}/forks_child.py:factory", children=True),
+        violates(
             "hangs and starts a child",
             f"{h}/forks_child.py:hangs_and_forks",
-            ("tri.tmax",),
-            2,
-            fail=("api.no_hang",),
+            "api.no_hang",
             children=True,
             families=("random",),
             cases=2,
         ),
-        Hostile(
+        passes(
             "hangs on the throughput scene",
             f"{h}/hangs_on_big_scenes.py:factory",
-            ("tri.tmax",),
-            0,
-            hold=("tri.tmax",),
             families=("random",),
         ),
-        Hostile(
-            "prints on every call",
-            f"{h}/prints_a_lot.py:factory",
-            ("tri.tmax",),
-            0,
-            hold=("tri.tmax",),
-        ),
-        Hostile(
+        passes("prints on every call", f"{h}/prints_a_lot.py:factory"),
+        violates(
             "raises on one ray",
             f"{h}/raises_on_a_ray.py:raises_on_one_ray",
-            ("tri.clear_miss",),
-            2,
-            fail=("api.no_raise",),
+            "api.no_raise",
+            miss,
             families=("poisoned",),
             plugin=HOSTILE / "raise_plugin.py",
         ),
-        Hostile(
+        violates(
             "raises on calls of more than two rays",
             f"{h}/raises_on_a_ray.py:raises_on_pairs",
+            "api.no_raise",
             ("api.deterministic",),
-            2,
-            fail=("api.no_raise",),
         ),
-        Hostile(
+        violates(
             "refuses small scenes",
             f"{h}/raises_on_a_ray.py:refuses_small_scenes",
-            ("tri.clear_miss",),
-            2,
-            fail=("api.builds",),
+            "api.builds",
+            miss,
             families=("random",),
         ),
-        Hostile(
+        violates(
             "raises on non-finite rays",
             f"{h}/raises_on_a_ray.py:raises_on_nonfinite",
-            ("tri.clear_miss",),
-            2,
-            fail=("api.no_raise",),
+            "api.no_raise",
+            miss,
             families=("nonfinite",),
         ),
+        # Declared (nonfinite = "may_raise"): the raise is excused, api.no_raise passes too.
         Hostile(
             "raises on non-finite rays, declared",
             f"{h}/raises_on_a_ray.py:may_raise_on_nonfinite",
-            ("tri.clear_miss",),
-            0,
-            hold=("tri.clear_miss", "api.no_raise"),
+            miss,
+            OK,
+            hold=(*miss, "api.no_raise"),
             families=("nonfinite",),
         ),
-        Hostile(
-            "raises when it builds",
-            f"{BAD}:raises_on_build",
-            ("tri.tmax",),
-            3,
-            says="does not build",
-        ),
-        Hostile(
-            "has no intersect()", f"{BAD}:no_intersect", ("tri.tmax",), 3, says="has no intersect"
-        ),
-        Hostile(
-            "returns t of the wrong shape", f"{BAD}:wrong_shape", ("tri.tmax",), 3, says="shape"
-        ),
-        Hostile("returns no prim", f"{BAD}:missing_prim", ("tri.tmax",), 3, says="lacks 'prim'"),
-        Hostile("returns float prims", f"{BAD}:float_prim", ("tri.tmax",), 3, says="'prim'"),
-        Hostile("returns a tuple", f"{BAD}:not_a_mapping", ("tri.tmax",), 3, says="mapping"),
-        Hostile("writes misses as prim 0", f"{BAD}:half_miss", ("tri.tmax",), 3, says="prim=-1"),
-        Hostile("counts faces from 1", f"{BAD}:prim_out_of_range", ("tri.tmax",), 3, says="prim"),
-        Hostile("returns b1 without b2", f"{BAD}:lone_b1", ("tri.tmax",), 3, says="'b1'"),
-        Hostile(
+        unusable("raises when it builds", f"{BAD}:raises_on_build", "does not build"),
+        unusable("has no intersect()", f"{BAD}:no_intersect", "has no intersect"),
+        unusable("returns t of the wrong shape", f"{BAD}:wrong_shape", "shape"),
+        unusable("returns no prim", f"{BAD}:missing_prim", "lacks 'prim'"),
+        unusable("returns float prims", f"{BAD}:float_prim", "'prim'"),
+        unusable("returns a tuple", f"{BAD}:not_a_mapping", "mapping"),
+        unusable("writes misses as prim 0", f"{BAD}:half_miss", "prim=-1"),
+        unusable("counts faces from 1", f"{BAD}:prim_out_of_range", "prim"),
+        unusable("returns b1 without b2", f"{BAD}:lone_b1", "'b1'"),
+        unusable(
             "answers occluded() with int8",
             f"{BAD}:int_occluded",
+            "occluded",
             ("api.occluded_consistent",),
-            3,
-            says="occluded",
         ),
-        Hostile("declares float16", f"{BAD}:half_precision", ("tri.tmax",), 3, says="float16"),
-        Hostile(
-            "scribbles over its inputs",
-            f"{BAD}:writes_inputs",
-            ("tri.tmax", "tri.clear_miss"),
-            0,
-            hold=("tri.tmax", "tri.clear_miss"),
-        ),
-        Hostile(
+        unusable("declares float16", f"{BAD}:half_precision", "float16"),
+        passes("scribbles over its inputs", f"{BAD}:writes_inputs", ("tri.tmax", *miss)),
+        violates(
             "raises on tmax 7",
             f"{BAD}:raises_on_intersect",
-            ("tri.clear_miss",),
-            2,
-            fail=("api.no_raise",),
-            hold=("tri.clear_miss",),
+            "api.no_raise",
+            miss,
+            hold=miss,
             families=("planted",),
             plugin=PLANTED,
             cases=40,
         ),
-        Hostile("hits at NaN", f"{BAD}:nan_hit", ("ray.nonfinite",), 2, fail=("ray.nonfinite",)),
-        Hostile("ignores tmax", f"{BAD}:ignores_tmax", ("tri.tmax",), 2, fail=("tri.tmax",)),
-        Hostile(
+        violates("hits at NaN", f"{BAD}:nan_hit", "ray.nonfinite", ("ray.nonfinite",)),
+        violates("ignores tmax", f"{BAD}:ignores_tmax", "tri.tmax"),
+        violates(
             "hits behind the origin",
             f"{BAD}:behind_origin",
+            "tri.behind_origin",
             ("tri.behind_origin",),
-            2,
-            fail=("tri.behind_origin",),
         ),
-        Hostile(
+        violates(
             "returns the farthest hit",
             f"{BAD}:farthest_hit",
+            "tri.nearest",
             ("tri.nearest",),
-            2,
-            fail=("tri.nearest",),
             families=("box_face",),
         ),
-        Hostile(
-            "fattens every triangle",
-            f"{BAD}:fattened",
-            ("tri.clear_miss",),
-            2,
-            fail=("tri.clear_miss",),
-        ),
-        Hostile(
+        violates("fattens every triangle", f"{BAD}:fattened", "tri.clear_miss", miss),
+        passes(
             "misses only uncertified rays",
             f"{BAD}:misses_uncertified",
             ("tri.watertight_edge",),
-            0,
-            hold=("tri.watertight_edge",),
         ),
-        Hostile(
-            "hangs on NaN",
-            f"{BAD}:hangs_on_nan",
-            ("ray.nonfinite",),
-            2,
-            fail=("api.no_hang",),
-            cases=4,
-        ),
+        violates("hangs on NaN", f"{BAD}:hangs_on_nan", "api.no_hang", ("ray.nonfinite",), cases=4),
     ]
     cc = shutil.which("cc")
     if cc:
         flags = ["-O2", "-fPIC", "-shared", "-ffp-contract=off"]
-        for src, label, props, code, kw in [
-            (BAD_C / "rr_build_fails.c", "C: rr_build fails", ("tri.tmax",), 3, {"says": "build"}),
-            (
-                BAD_C / "rr_missing_symbols.c",
-                "C: symbols missing",
-                ("tri.tmax",),
-                3,
-                {"says": "rr_"},
-            ),
-            (
-                BAD_C / "rr_no_bary.c",
-                "C: no barycentrics",
-                ("tri.tmax",),
-                0,
-                {"hold": ("tri.tmax",)},
-            ),
+        fpenv_c = ROOT / "tests" / "unit" / "targets" / "fpenv_c"
+        # Each library's case, its spec filled in once the library is built.
+        for src, case in [
+            (BAD_C / "rr_build_fails.c", unusable("C: rr_build fails", "", "build")),
+            (BAD_C / "rr_missing_symbols.c", unusable("C: symbols missing", "", "rr_")),
+            (BAD_C / "rr_no_bary.c", passes("C: no barycentrics", "")),
             (
                 BAD_C / "rr_segv13.c",
-                "C: segfaults on origin 13",
-                ("tri.clear_miss",),
-                2,
-                {
-                    "fail": ("api.no_crash",),
-                    "families": ("planted",),
-                    "plugin": PLANTED,
-                    "cases": 40,
-                },
+                violates(
+                    "C: segfaults on origin 13",
+                    "",
+                    "api.no_crash",
+                    miss,
+                    families=("planted",),
+                    plugin=PLANTED,
+                    cases=40,
+                ),
             ),
-            (
-                ROOT / "tests" / "unit" / "targets" / "fpenv_c" / "rr_sets_daz.c",
-                "C: sets DAZ/FTZ",
-                ("tri.tmax",),
-                2,
-                {"fail": ("api.fp_environment",)},
-            ),
+            (fpenv_c / "rr_sets_daz.c", violates("C: sets DAZ/FTZ", "", "api.fp_environment")),
         ]:
             lib = work / f"lib{src.stem}.so"
             subprocess.run(
                 [cc, *flags, "-o", str(lib), str(src), "-lm"], check=True, capture_output=True
             )
-            out.append(Hostile(label, f"c:{lib}", props, code, **kw))
+            out.append(dataclasses.replace(case, spec=f"c:{lib}"))
     return out
 
 
