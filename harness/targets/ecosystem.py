@@ -7,9 +7,10 @@ convention cannot be converted exactly (a segment instead of a ray, a t recomput
 point) the adapter's docstring says where rounding enters.
 
 Every adapter declares its conventions as a :class:`~harness.targets.contract.Contract`
-(docs/design.md section 6.6) on the factory, and on the intersector where a parameter changes
-them (Mitsuba's ``robust``), so that properties judge the library by its own documented
-semantics; it has a ``version_info()`` hook, takes its parameters as keyword arguments of the
+(docs/design.md section 6.6) on the factory (:func:`declare`), and on the intersector where a
+parameter changes them (Mitsuba's ``robust``), so that properties judge the library by its
+own documented semantics; it has a ``version_info()`` hook, hands its library the scene as
+:func:`scene_arrays` of the library's types, takes its parameters as keyword arguments of the
 factory (``SPEC?key=value``: they are part of the target's id), checks them with the
 ``check_*`` helpers here, and imports its library only when a scene is built
 (:func:`import_library`), so a missing library is a :class:`TargetUnusable` naming the extra
@@ -27,6 +28,7 @@ import numpy as np
 
 from robustray.errors import InvalidArgument
 
+from .contract import Contract
 from .errors import TargetUnusable
 
 __all__ = [
@@ -34,9 +36,12 @@ __all__ = [
     "check_string",
     "check_tolerance",
     "clip_to_tmax",
+    "declare",
     "distribution_versions",
+    "float64_rays",
     "import_library",
     "miss_answer",
+    "scene_arrays",
     "t_from_points",
     "tmax_groups",
 ]
@@ -68,6 +73,31 @@ def distribution_versions(*distributions: str) -> dict[str, str]:
         except importlib.metadata.PackageNotFoundError:
             out[dist] = "not installed"
     return out
+
+
+def declare(factory, name: str, contract: Contract, version_info) -> None:
+    """Mark ``factory`` as the target ``name`` with ``contract`` (its precision is the
+    contract's) and the ``version_info`` hook: the attributes the loader reads from a
+    factory (docs/design.md section 6)."""
+    factory.name = name
+    factory.contract = contract
+    factory.precision = contract.precision
+    factory.version_info = version_info
+
+
+def scene_arrays(
+    vertices: np.ndarray, faces: np.ndarray, dtype: type, index_dtype: type
+) -> tuple[np.ndarray, np.ndarray]:
+    """The scene as the C-contiguous arrays a library's constructor takes: vertices in
+    ``dtype``, faces in ``index_dtype``. The scene arrives as float32 vertices and int32
+    faces (:func:`harness.targets.validation.check_scene`), so every conversion is exact."""
+    return np.ascontiguousarray(vertices, dtype), np.ascontiguousarray(faces, index_dtype)
+
+
+def float64_rays(origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Origins and directions in float64, for the libraries that query in double (exact: every
+    float32 is a double)."""
+    return origins.astype(np.float64), directions.astype(np.float64)
 
 
 def miss_answer(n: int, dtype: type, barycentrics: bool) -> dict[str, np.ndarray]:

@@ -7,7 +7,7 @@ import ecosystem_helpers as eco
 import numpy as np
 import pytest
 
-from harness.targets import Contract, TargetUnusable, load_target
+from harness.targets import Contract, TargetUnusable, load_target, split_spec
 from harness.targets.mitsuba import factory
 from robustray.errors import InvalidArgument
 
@@ -16,12 +16,15 @@ mi = eco.require("mitsuba")
 VARIANTS = ["scalar_rgb", "llvm_ad_rgb"]
 
 
-@pytest.fixture(params=[(v, r) for v in VARIANTS for r in (False, True)], ids=str)
-def config(request):
-    variant, robust = request.param
+def _config(variant: str, robust: bool) -> dict:
     if variant not in mi.variants():
         pytest.skip(f"this Mitsuba build has no variant {variant}")
     return {"variant": variant, "robust": robust}
+
+
+@pytest.fixture(params=[(v, r) for v in VARIANTS for r in (False, True)], ids=str)
+def config(request):
+    return _config(*request.param)
 
 
 def cast(config, scene, o, d, tmax):
@@ -54,35 +57,35 @@ def test_a_malformed_parameter_names_it(key, value):
         factory(*eco.one_triangle(), **{key: value})
 
 
-def test_hit_dtypes_t_in_units_of_d_and_barycentrics(config):
-    eco.assert_hit_at_half(
-        cast(config, eco.one_triangle(), *eco.HIT_AT_HALF), np.float32, np.float32
-    )
+class TestSharedClaimsFast(eco.SharedClaims):
+    """Mitsuba's default (robust off), in each variant: float32 t and barycentrics, an open
+    interval at 0."""
+
+    specs = tuple(f"mitsuba?variant={v}" for v in VARIANTS)
+    contract = Contract(t_min="open", tmax="native", nonfinite="miss", precision="float32")
+    capabilities = {"barycentrics", "occluded"}
+    distribution = "mitsuba"
+    t_dtype = b_dtype = np.float32
+    closed_at_zero = False
+
+    @pytest.fixture
+    def spec(self, request) -> str:
+        _config(split_spec(request.param)[1]["variant"], False)  # skips a missing variant
+        return request.param
 
 
-def test_prim_index_and_barycentrics_follow_the_face_vertex_order(config):
-    eco.assert_permuted_answer(cast(config, eco.permuted_triangle(), *eco.PERMUTED))
+class TestSharedClaimsRobust(TestSharedClaimsFast):
+    """Embree's robust mode (``robust=true``): the same, with a closed interval at 0."""
 
-
-def test_t_at_zero_is_open_by_default_and_closed_when_robust(config):
-    res = cast(config, eco.one_triangle(), *eco.AT_ZERO)
-    if config["robust"]:
-        eco.assert_closed_at_zero(res)
-    else:
-        assert res["prim"].tolist() == [-1, -1]
-
-
-def test_nearest_of_two_not_lowest_index(config):
-    assert cast(config, eco.stacked_pair(), *eco.NEAREST_OF_TWO)["prim"].tolist() == [1, 0]
+    specs = tuple(f"mitsuba?variant={v}&robust=true" for v in VARIANTS)
+    contract = Contract(t_min="closed", tmax="native", nonfinite="miss", precision="float32")
+    closed_at_zero = True
 
 
 def test_tmax_is_native_and_inclusive(config):
     # Exact t = 1. Fast mode decides on the unrounded t: maxt = 1 hits, the float below
     # misses. Robust mode compares its rounded t with maxt (module docs of open3d/embree).
-    v, f = eco.one_triangle()
-    t = cast(config, (v, f), [[0.2, 0.3, 1]], eco.DOWN, [np.inf])["t"][0]
-    tmaxes = [1, eco.next_down(1), np.nan, -1, np.inf]
-    res = cast(config, (v, f), [[0.2, 0.3, 1]] * 5, eco.DOWN * 5, tmaxes)
+    t, res = eco.tmax_sweep(cast, config, at=1)
     below = config["robust"] and t <= eco.next_down(1)
     assert res["prim"].tolist() == [0, 0 if below else -1, -1, -1, 0]
 
@@ -102,30 +105,21 @@ def test_denormal_direction_is_a_valid_hit_with_nan_t_in_fast_mode(config):
 
 
 def test_occluded_is_ray_test_as_mitsuba_answers_it(config):
-    v, f = eco.stacked_pair()
     o = [[0.2, 0.3, 1]] * 4 + [[3, 3, 1], [3, 3, 1]]
     tmax = [0.5, 1.5, 2.5, np.nan, 10, -1]
-    scene = factory(v, f, **config)
-    occ = scene.occluded(*eco.rays(o, eco.DOWN * 6, tmax))
-    hit = scene.intersect(*eco.rays(o, eco.DOWN * 6, tmax))["prim"] >= 0
-    assert occ.dtype == np.bool_
-    assert hit.tolist() == [False, True, True, False, False, False]
+    occ, hit = eco.occluded_and_hit(factory(*eco.stacked_pair(), **config), o, eco.DOWN * 6, tmax)
+    assert hit == [False, True, True, False, False, False]
     # ray_test answers True for maxt < 0 whatever the geometry (the last ray meets nothing).
-    assert occ.tolist() == [False, True, True, False, False, True]
+    assert occ == [False, True, True, False, False, True]
 
 
 def test_empty_scene_and_empty_batch(config):
-    v, _ = eco.one_triangle()
-    res = cast(config, (v, np.zeros((0, 3), np.int32)), [[0.2, 0.3, 1]], eco.DOWN, [10])
-    assert res["prim"].tolist() == [-1]
-    eco.assert_empty_batch(cast(config, eco.one_triangle(), *eco.EMPTY_BATCH))
+    eco.assert_empty_scene_and_batch(cast, config)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=eco.ChildKilled,
-    reason="Dr.Jit 1.5.0 aborts the process on a ray batch of size 0 in an llvm variant "
-    "(jit_var(r0): unknown variable!); the adapter answers empty batches itself",
+@eco.kills_the_process(
+    "Dr.Jit 1.5.0 aborts the process on a ray batch of size 0 in an llvm variant "
+    "(jit_var(r0): unknown variable!); the adapter answers empty batches itself"
 )
 def test_raw_llvm_ray_intersect_on_an_empty_batch():
     if "llvm_ad_rgb" not in mi.variants():

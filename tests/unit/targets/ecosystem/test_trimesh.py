@@ -7,6 +7,7 @@ import ecosystem_helpers as eco
 import numpy as np
 import pytest
 
+from harness.targets import Contract
 from harness.targets.trimesh import CHUNK, embree_factory, factory
 from robustray.errors import InvalidArgument
 
@@ -18,45 +19,27 @@ FACTORIES = {"trimesh": factory, "trimesh:embree": embree_factory}
 name, cast = eco.by_name(FACTORIES)
 
 
-def test_declared_contract_precision_and_version(name):
-    info = eco.target(name)
-    numpy_engine = name == "trimesh"
-    assert info.name == name and info.capabilities == frozenset()  # no b1/b2, no occluded
-    assert info.precision == ("float64" if numpy_engine else "float32")
-    assert info.version["trimesh"].count(".") == 2
-    eco.assert_contract(
-        FACTORIES[name],
-        "closed",
-        "clipped",
-        "may_raise" if numpy_engine else "miss",
-        info.precision,
-    )
+class TestSharedClaimsNumpy(eco.SharedClaims):
+    """The numpy engine: t from trimesh's hit location in float64 (exact here), no
+    barycentrics, the face index as prim, a closed interval at 0; a NaN ray may raise."""
+
+    specs = ("trimesh",)
+    contract = Contract(t_min="closed", tmax="clipped", nonfinite="may_raise", precision="float64")
+    distribution = "trimesh"
+    t_dtype, b_dtype = np.float64, None
+    exact_t = True
+    closed_at_zero = True
 
 
-def test_hit_t_from_the_location_in_float64_no_barycentrics(name):
-    res = cast(name, eco.one_triangle(), [[0.2, 0.3, 1]], [[0, 0, -2]], [10])
-    assert set(res) == {"t", "prim"}
-    assert res["t"].dtype == np.float64 and res["prim"].dtype.kind == "i"
-    assert res["prim"].tolist() == [0] and res["t"].tolist() == [0.5]
+class TestSharedClaimsEmbree(TestSharedClaimsNumpy):
+    """The embreex engine: the same answers, in float32, and a NaN ray misses."""
 
-
-def test_prim_index_is_the_face_index(name):
-    res = cast(name, eco.permuted_triangle(), *eco.PERMUTED)
-    assert res["prim"].tolist() == [2, -1] and np.isinf(res["t"][1])
-
-
-def test_closed_at_zero_origin_on_the_triangle(name):
-    eco.assert_closed_at_zero(cast(name, eco.one_triangle(), *eco.AT_ZERO))
-
-
-def test_nearest_of_two_not_lowest_index(name):
-    res = cast(name, eco.stacked_pair(), *eco.NEAREST_OF_TWO)
-    assert res["prim"].tolist() == [1, 0] and res["t"].tolist() == [1, 0.5]
+    specs = ("trimesh:embree",)
+    contract = Contract(t_min="closed", tmax="clipped", nonfinite="miss", precision="float32")
 
 
 def test_tmax_clipped_on_the_computed_t(name):
-    tmaxes = [1, eco.next_down(1), np.nan, -1, np.inf]
-    res = cast(name, eco.one_triangle(), [[0.2, 0.3, 1]] * 5, eco.DOWN * 5, tmaxes)
+    _, res = eco.tmax_sweep(cast, name, at=1)
     assert res["prim"].tolist() == [0, -1, -1, -1, 0]
 
 
@@ -128,50 +111,33 @@ def test_a_malformed_scale_to_box_names_the_parameter():
         embree_factory(*eco.one_triangle(), scale_to_box="no")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=ValueError,
-    reason="trimesh 5.2.5's numpy engine raises ValueError 'Bounds must be (n, dimension * 2)!' "
+@eco.defect(
+    ValueError,
+    "trimesh 5.2.5's numpy engine raises ValueError 'Bounds must be (n, dimension * 2)!' "
     "(from rtree) for a mesh without faces instead of missing",
 )
 def test_numpy_engine_empty_scene_misses():
-    v, _ = eco.one_triangle()
-    res = cast("trimesh", (v, np.zeros((0, 3), np.int32)), [[0.2, 0.3, 1]], eco.DOWN, [10])
-    assert res["prim"].tolist() == [-1]
+    assert cast("trimesh", eco.empty_scene(), *eco.ABOVE)["prim"].tolist() == [-1]
 
 
 def test_embree_engine_empty_scene_and_empty_batches(name):
-    v, _ = eco.one_triangle()
     if name == "trimesh:embree":
-        res = cast(name, (v, np.zeros((0, 3), np.int32)), [[0.2, 0.3, 1]], eco.DOWN, [10])
-        assert res["prim"].tolist() == [-1]
-    eco.assert_empty_batch(cast(name, eco.one_triangle(), *eco.EMPTY_BATCH))
+        eco.assert_empty_scene_and_batch(cast, name)
+    else:
+        eco.assert_empty_batch(cast(name, eco.one_triangle(), *eco.EMPTY_BATCH))
 
 
 def test_verify_smoke(tmp_path):
     eco.smoke("trimesh", tmp_path, ("tri.interior_hit", "tri.tmax"))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=eco.ChildKilled,
-    reason="trimesh 5.2.5's embree engine (trimesh.ray.ray_pyembree) builds each scene with "
+@eco.kills_the_process(
+    "trimesh 5.2.5's embree engine (trimesh.ray.ray_pyembree) builds each scene with "
     "embreex 4.4.0.post1's EmbreeScene() and no device, so each makes its own Embree device, "
     "and the process dies of SIGSEGV once about 1013 are alive (measured: the 1014th scene's "
     "first intersect; embreex scenes sharing one device: 1100 run); a campaign batch of 2000 "
-    "cases builds 2000 scenes",
+    "cases builds 2000 scenes"
 )
 def test_embree_engine_many_scenes_alive_in_one_process():
-    code = """
-from harness.targets.trimesh import embree_factory
-import numpy as np
-v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
-f = np.array([[0, 1, 2]], np.int32)
-o, d = np.array([[0.2, 0.3, 1]], np.float32), np.array([[0, 0, -1]], np.float32)
-scenes = []
-for _ in range(1100):
-    scenes.append(embree_factory(v, f))
-    # trimesh builds its Embree scene on the first query
-    assert scenes[-1].intersect(o, d, np.full(1, 10, np.float32))["prim"].tolist() == [0]
-"""
-    eco.assert_child_survived(eco.run_isolated(code))
+    # trimesh builds its Embree scene on the first query: each scene is asked a ray.
+    eco.assert_child_survived(eco.many_scenes_in_a_child("trimesh", "embree_factory"))
