@@ -30,7 +30,7 @@ import re
 
 import numpy as np
 
-from .ecosystem import scene_arrays
+from . import ecosystem as eco
 from .errors import TargetUnusable
 
 __all__ = ["EmbreeIntersector", "fast_factory", "robust_factory", "version_info"]
@@ -149,7 +149,7 @@ class EmbreeIntersector:
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, *, robust: bool) -> None:
         self.name = "embree" if robust else "embree-fast"
         self.robust = robust
-        self._scene = _scene(*scene_arrays(vertices, faces, np.float32, np.int32), robust)
+        self._scene = _scene(*eco.scene_arrays(vertices, faces, np.float32, np.int32), robust)
         self._occluded_by_query = _measured()["occluded_via"].startswith("rtcOccluded1")
 
     def version_info(self) -> dict[str, str]:

@@ -39,16 +39,8 @@ import functools
 
 import numpy as np
 
+from . import ecosystem as eco
 from .contract import Contract
-from .ecosystem import (
-    clip_to_tmax,
-    declare,
-    distribution_versions,
-    float64_rays,
-    import_library,
-    miss_answer,
-    scene_arrays,
-)
 
 __all__ = [
     "CONTRACT",
@@ -68,17 +60,17 @@ EMBREE_CONTRACT = Contract(t_min="closed", tmax="native", nonfinite="miss", prec
 
 @functools.cache
 def _igl():
-    return import_library("igl", target="libigl", extra="libigl")
+    return eco.import_library("igl", target="libigl", extra="libigl")
 
 
 @functools.cache
 def _igl_embree():
-    return import_library("igl.embree", target="libigl:embree", extra="libigl")
+    return eco.import_library("igl.embree", target="libigl:embree", extra="libigl")
 
 
 def version_info() -> dict[str, str]:
     """The installed libigl (Python bindings) version."""
-    return distribution_versions("libigl")
+    return eco.distribution_versions("libigl")
 
 
 class LibiglIntersector:
@@ -91,7 +83,7 @@ class LibiglIntersector:
         self.contract = EMBREE_CONTRACT if method == "embree" else CONTRACT
         self.precision = self.contract.precision
         igl = _igl()
-        self._V, self._F = scene_arrays(vertices, faces, np.float64, np.int64)
+        self._V, self._F = eco.scene_arrays(vertices, faces, np.float64, np.int64)
         if method == "aabb":
             self._tree = igl.AABB()
             self._tree.init(self._V, self._F)
@@ -112,8 +104,8 @@ class LibiglIntersector:
         n = tmax.shape[0]
         if self.method == "embree":
             return self._intersect_embree(origins, directions, tmax)
-        out = miss_answer(n, np.float64, barycentrics=True)
-        o, d = float64_rays(origins, directions)
+        out = eco.miss_answer(n, np.float64, barycentrics=True)
+        o, d = eco.float64_rays(origins, directions)
         if self.method == "aabb":
             face, t, uv = self._tree.intersect_ray_first(self._V, self._F, o, d)
             hit = face >= 0
@@ -126,10 +118,10 @@ class LibiglIntersector:
                 hits = self._cast(o[i], d[i], self._V, self._F)
                 if hits:  # sorted by t: the first is the closest
                     out["prim"][i], out["t"][i], out["b1"][i], out["b2"][i] = hits[0]
-        return clip_to_tmax(out, tmax)
+        return eco.clip_to_tmax(out, tmax)
 
     def _intersect_embree(self, origins, directions, tmax) -> dict[str, np.ndarray]:
-        out = miss_answer(tmax.shape[0], np.float32, barycentrics=True)
+        out = eco.miss_answer(tmax.shape[0], np.float32, barycentrics=True)
         cast = self._embree.intersectRay_first
         for i, tfar in enumerate(tmax.tolist()):
             # tfar: the float32 tmax as a double, which Embree's float32 tfar holds exactly.
@@ -154,6 +146,6 @@ def embree_factory(vertices: np.ndarray, faces: np.ndarray) -> LibiglIntersector
     return LibiglIntersector(vertices, faces, "embree")
 
 
-declare(factory, "libigl", CONTRACT, version_info)
-declare(ray_mesh_intersect_factory, "libigl:ray_mesh_intersect", CONTRACT, version_info)
-declare(embree_factory, "libigl:embree", EMBREE_CONTRACT, version_info)
+eco.declare(factory, "libigl", CONTRACT, version_info)
+eco.declare(ray_mesh_intersect_factory, "libigl:ray_mesh_intersect", CONTRACT, version_info)
+eco.declare(embree_factory, "libigl:embree", EMBREE_CONTRACT, version_info)

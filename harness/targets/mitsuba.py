@@ -45,15 +45,8 @@ import functools
 
 import numpy as np
 
+from . import ecosystem as eco
 from .contract import Contract
-from .ecosystem import (
-    check_bool,
-    check_string,
-    declare,
-    distribution_versions,
-    import_library,
-    miss_answer,
-)
 from .errors import TargetUnusable
 
 __all__ = ["CONTRACT", "MitsubaIntersector", "factory", "version_info"]
@@ -66,12 +59,12 @@ CONTRACT = _FAST
 
 @functools.cache
 def _mitsuba():
-    return import_library("mitsuba", target="mitsuba", extra="mitsuba")
+    return eco.import_library("mitsuba", target="mitsuba", extra="mitsuba")
 
 
 def version_info() -> dict[str, str]:
     """The installed Mitsuba and Dr.Jit versions."""
-    return distribution_versions("mitsuba", "drjit")
+    return eco.distribution_versions("mitsuba", "drjit")
 
 
 class MitsubaIntersector:
@@ -81,8 +74,8 @@ class MitsubaIntersector:
     precision = "float32"
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, variant: str, robust: bool) -> None:
-        self.variant = check_string("mitsuba", "variant", variant)
-        self.robust = check_bool("mitsuba", "robust", robust)
+        self.variant = eco.check_string("mitsuba", "variant", variant)
+        self.robust = eco.check_bool("mitsuba", "robust", robust)
         mi = self._mi = _mitsuba()
         if variant not in mi.variants():
             raise TargetUnusable(
@@ -133,7 +126,7 @@ class MitsubaIntersector:
     def intersect(self, origins, directions, tmax) -> dict[str, np.ndarray]:
         """``ray_intersect_preliminary`` with maxt = tmax (module docs)."""
         n = tmax.shape[0]
-        out = miss_answer(n, np.float32, barycentrics=True)
+        out = eco.miss_answer(n, np.float32, barycentrics=True)
         if n == 0:
             return out
         self._select()
@@ -173,4 +166,4 @@ def factory(
     return MitsubaIntersector(vertices, faces, variant, robust)
 
 
-declare(factory, "mitsuba", CONTRACT, version_info)
+eco.declare(factory, "mitsuba", CONTRACT, version_info)

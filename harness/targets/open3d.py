@@ -31,15 +31,8 @@ import functools
 
 import numpy as np
 
+from . import ecosystem as eco
 from .contract import Contract
-from .ecosystem import (
-    clip_to_tmax,
-    declare,
-    distribution_versions,
-    import_library,
-    scene_arrays,
-    tmax_groups,
-)
 
 __all__ = ["CONTRACT", "Open3DIntersector", "factory", "version_info"]
 
@@ -52,7 +45,7 @@ CONTRACT = Contract(t_min="closed", tmax="clipped", nonfinite="miss", precision=
 
 @functools.cache
 def _open3d():
-    return import_library(
+    return eco.import_library(
         "open3d",
         target="open3d",
         extra="open3d",
@@ -62,7 +55,7 @@ def _open3d():
 
 def version_info() -> dict[str, str]:
     """The installed Open3D version (Embree is built into it: see the module docs)."""
-    return distribution_versions("open3d")
+    return eco.distribution_versions("open3d")
 
 
 class Open3DIntersector:
@@ -74,7 +67,7 @@ class Open3DIntersector:
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray) -> None:
         o3d = self._o3d = _open3d()
-        v, f = scene_arrays(vertices, faces, np.float32, np.uint32)
+        v, f = eco.scene_arrays(vertices, faces, np.float32, np.uint32)
         self._scene = o3d.t.geometry.RaycastingScene()
         self._scene.add_triangles(o3d.core.Tensor(v), o3d.core.Tensor(f))
 
@@ -99,12 +92,12 @@ class Open3DIntersector:
             "b1": np.ascontiguousarray(uv[:, 0], np.float32),
             "b2": np.ascontiguousarray(uv[:, 1], np.float32),
         }
-        return clip_to_tmax(out, tmax)
+        return eco.clip_to_tmax(out, tmax)
 
     def occluded(self, origins, directions, tmax) -> np.ndarray:
         """``test_occlusions`` with tfar = tmax, one call per distinct tmax value."""
         out = np.zeros(tmax.shape[0], bool)
-        for value, rows in tmax_groups(tmax):
+        for value, rows in eco.tmax_groups(tmax):
             rays = self._rays(origins[rows], directions[rows])
             # value is the float32 tmax as a double; Open3D casts it back to float exactly.
             out[rows] = self._scene.test_occlusions(rays, tnear=0.0, tfar=value).numpy()
@@ -116,4 +109,4 @@ def factory(vertices: np.ndarray, faces: np.ndarray) -> Open3DIntersector:
     return Open3DIntersector(vertices, faces)
 
 
-declare(factory, "open3d", CONTRACT, version_info)
+eco.declare(factory, "open3d", CONTRACT, version_info)

@@ -34,15 +34,8 @@ import functools
 
 import numpy as np
 
+from . import ecosystem as eco
 from .contract import Contract
-from .ecosystem import (
-    declare,
-    distribution_versions,
-    import_library,
-    miss_answer,
-    scene_arrays,
-    tmax_groups,
-)
 
 __all__ = ["CONTRACT", "PCUIntersector", "factory", "version_info"]
 
@@ -52,12 +45,12 @@ CONTRACT = Contract(t_min="closed", tmax="native", nonfinite="miss", precision="
 
 @functools.cache
 def _pcu():
-    return import_library("point_cloud_utils", target="pcu", extra="pcu")
+    return eco.import_library("point_cloud_utils", target="pcu", extra="pcu")
 
 
 def version_info() -> dict[str, str]:
     """The installed point-cloud-utils version."""
-    return distribution_versions("point-cloud-utils")
+    return eco.distribution_versions("point-cloud-utils")
 
 
 class PCUIntersector:
@@ -69,7 +62,7 @@ class PCUIntersector:
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray) -> None:
         self._isect = _pcu().RayMeshIntersector(
-            *scene_arrays(vertices, faces, np.float32, np.int32)
+            *eco.scene_arrays(vertices, faces, np.float32, np.int32)
         )
 
     def version_info(self) -> dict[str, str]:
@@ -78,8 +71,8 @@ class PCUIntersector:
 
     def intersect(self, origins, directions, tmax) -> dict[str, np.ndarray]:
         """``intersect_rays`` with ray_far = tmax, one call per distinct tmax value."""
-        out = miss_answer(tmax.shape[0], np.float32, barycentrics=True)
-        for value, rows in tmax_groups(tmax):
+        out = eco.miss_answer(tmax.shape[0], np.float32, barycentrics=True)
+        for value, rows in eco.tmax_groups(tmax):
             fid, bc, t = self._isect.intersect_rays(origins[rows], directions[rows], 0.0, value)
             fid = np.asarray(fid).reshape(-1)
             bc = np.asarray(bc).reshape(-1, 3)
@@ -98,4 +91,4 @@ def factory(vertices: np.ndarray, faces: np.ndarray) -> PCUIntersector:
     return PCUIntersector(vertices, faces)
 
 
-declare(factory, "pcu", CONTRACT, version_info)
+eco.declare(factory, "pcu", CONTRACT, version_info)

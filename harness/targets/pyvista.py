@@ -33,18 +33,8 @@ import functools
 
 import numpy as np
 
+from . import ecosystem as eco
 from .contract import Contract
-from .ecosystem import (
-    check_bool,
-    clip_to_tmax,
-    declare,
-    distribution_versions,
-    float64_rays,
-    import_library,
-    miss_answer,
-    scene_arrays,
-    t_from_points,
-)
 
 __all__ = ["CONTRACT", "PyVistaIntersector", "factory", "trimesh_engine", "version_info"]
 
@@ -54,13 +44,13 @@ CONTRACT = Contract(t_min="closed", tmax="clipped", nonfinite="miss", precision=
 
 @functools.cache
 def _pyvista():
-    return import_library("pyvista", target="pyvista", extra="pyvista")
+    return eco.import_library("pyvista", target="pyvista", extra="pyvista")
 
 
 @functools.cache
 def trimesh_engine() -> str:
     """The module of the ray engine trimesh gives ``multi_ray_trace`` here."""
-    trimesh = import_library("trimesh", target="pyvista", extra="pyvista")
+    trimesh = eco.import_library("trimesh", target="pyvista", extra="pyvista")
     mesh = trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]])
     return type(mesh.ray).__module__
 
@@ -68,7 +58,7 @@ def trimesh_engine() -> str:
 def version_info() -> dict[str, str]:
     """PyVista's version, those of the libraries it runs, and trimesh's ray engine."""
     return {
-        **distribution_versions("pyvista", "trimesh", "embreex", "vtk"),
+        **eco.distribution_versions("pyvista", "trimesh", "embreex", "vtk"),
         "trimesh_engine": trimesh_engine(),
     }
 
@@ -81,11 +71,11 @@ class PyVistaIntersector:
     contract = CONTRACT
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, retry: bool = False) -> None:
-        self.retry = check_bool("pyvista", "retry", retry)
+        self.retry = eco.check_bool("pyvista", "retry", retry)
         # multi_ray_trace imports trimesh only when called: fail here, naming the extra.
-        import_library("trimesh", target="pyvista", extra="pyvista")
+        eco.import_library("trimesh", target="pyvista", extra="pyvista")
         self._mesh = _pyvista().PolyData.from_regular_faces(
-            *scene_arrays(vertices, faces, np.float32, np.int64)
+            *eco.scene_arrays(vertices, faces, np.float32, np.int64)
         )
 
     def version_info(self) -> dict[str, str]:
@@ -94,15 +84,15 @@ class PyVistaIntersector:
 
     def intersect(self, origins, directions, tmax) -> dict[str, np.ndarray]:
         """``multi_ray_trace(first_point=True)``, t from the points, clipped at tmax."""
-        out = miss_answer(tmax.shape[0], np.float64, barycentrics=False)
-        o, d = float64_rays(origins, directions)
+        out = eco.miss_answer(tmax.shape[0], np.float64, barycentrics=False)
+        o, d = eco.float64_rays(origins, directions)
         with np.errstate(all="ignore"):
             points, ray, cell = self._mesh.multi_ray_trace(o, d, first_point=True, retry=self.retry)
         ray = np.asarray(ray, np.int64)
         if ray.size:
             out["prim"][ray] = np.asarray(cell, np.int64)
-            out["t"][ray] = t_from_points(np.asarray(points).reshape(-1, 3), o[ray], d[ray])
-        return clip_to_tmax(out, tmax)
+            out["t"][ray] = eco.t_from_points(np.asarray(points).reshape(-1, 3), o[ray], d[ray])
+        return eco.clip_to_tmax(out, tmax)
 
 
 def factory(vertices: np.ndarray, faces: np.ndarray, retry: bool = False) -> PyVistaIntersector:
@@ -110,4 +100,4 @@ def factory(vertices: np.ndarray, faces: np.ndarray, retry: bool = False) -> PyV
     return PyVistaIntersector(vertices, faces, retry)
 
 
-declare(factory, "pyvista", CONTRACT, version_info)
+eco.declare(factory, "pyvista", CONTRACT, version_info)

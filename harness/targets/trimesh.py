@@ -43,18 +43,8 @@ import functools
 
 import numpy as np
 
+from . import ecosystem as eco
 from .contract import Contract
-from .ecosystem import (
-    check_bool,
-    clip_to_tmax,
-    declare,
-    distribution_versions,
-    float64_rays,
-    import_library,
-    miss_answer,
-    scene_arrays,
-    t_from_points,
-)
 
 __all__ = [
     "CHUNK",
@@ -77,12 +67,12 @@ EMBREE_CONTRACT = Contract(t_min="closed", tmax="clipped", nonfinite="miss", pre
 
 @functools.cache
 def _trimesh():
-    return import_library("trimesh", target="trimesh", extra="trimesh")
+    return eco.import_library("trimesh", target="trimesh", extra="trimesh")
 
 
 def version_info() -> dict[str, str]:
     """The installed trimesh version and those of its two engines' libraries."""
-    return distribution_versions("trimesh", "rtree", "embreex")
+    return eco.distribution_versions("trimesh", "rtree", "embreex")
 
 
 def _first_hits(intersector, origins, directions, chunk: int | None) -> dict[str, np.ndarray]:
@@ -91,8 +81,8 @@ def _first_hits(intersector, origins, directions, chunk: int | None) -> dict[str
     ``chunk`` rays per call (None: one call).
     """
     n = origins.shape[0]
-    out = miss_answer(n, np.float64, barycentrics=False)
-    o, d = float64_rays(origins, directions)
+    out = eco.miss_answer(n, np.float64, barycentrics=False)
+    o, d = eco.float64_rays(origins, directions)
     step = chunk or max(n, 1)
     for start in range(0, n, step):
         part = slice(start, start + step)
@@ -103,7 +93,7 @@ def _first_hits(intersector, origins, directions, chunk: int | None) -> dict[str
         ray = np.asarray(ray, np.int64) + start
         if ray.size:
             out["prim"][ray] = np.asarray(face, np.int64)
-            out["t"][ray] = t_from_points(np.asarray(location).reshape(-1, 3), o[ray], d[ray])
+            out["t"][ray] = eco.t_from_points(np.asarray(location).reshape(-1, 3), o[ray], d[ray])
     return out
 
 
@@ -118,17 +108,17 @@ class TrimeshIntersector:
         self.name = "trimesh" if engine == "numpy" else "trimesh:embree"
         self.contract = CONTRACT if engine == "numpy" else EMBREE_CONTRACT
         self.precision = self.contract.precision
-        v, f = scene_arrays(vertices, faces, np.float64, np.int64)
+        v, f = eco.scene_arrays(vertices, faces, np.float64, np.int64)
         mesh = trimesh.Trimesh(v, f, process=False, validate=False)
         if engine == "numpy":
-            import_library("rtree", target=self.name, extra="trimesh")
-            self._ray = import_library(
+            eco.import_library("rtree", target=self.name, extra="trimesh")
+            self._ray = eco.import_library(
                 "trimesh.ray.ray_triangle", target=self.name, extra="trimesh"
             ).RayMeshIntersector(mesh)
             self._chunk = CHUNK
         else:
-            self.scale_to_box = check_bool(self.name, "scale_to_box", scale_to_box)
-            self._ray = import_library(
+            self.scale_to_box = eco.check_bool(self.name, "scale_to_box", scale_to_box)
+            self._ray = eco.import_library(
                 "trimesh.ray.ray_pyembree", target=self.name, extra="trimesh"
             ).RayMeshIntersector(mesh, scale_to_box=scale_to_box)
             self._chunk = None
@@ -140,7 +130,7 @@ class TrimeshIntersector:
 
     def intersect(self, origins, directions, tmax) -> dict[str, np.ndarray]:
         """trimesh's closest hit, t from its location, clipped at tmax (module docs)."""
-        return clip_to_tmax(_first_hits(self._ray, origins, directions, self._chunk), tmax)
+        return eco.clip_to_tmax(_first_hits(self._ray, origins, directions, self._chunk), tmax)
 
 
 def factory(vertices: np.ndarray, faces: np.ndarray) -> TrimeshIntersector:
@@ -155,5 +145,5 @@ def embree_factory(
     return TrimeshIntersector(vertices, faces, "embree", scale_to_box)
 
 
-declare(factory, "trimesh", CONTRACT, version_info)
-declare(embree_factory, "trimesh:embree", EMBREE_CONTRACT, version_info)
+eco.declare(factory, "trimesh", CONTRACT, version_info)
+eco.declare(embree_factory, "trimesh:embree", EMBREE_CONTRACT, version_info)

@@ -45,17 +45,8 @@ import functools
 
 import numpy as np
 
+from . import ecosystem as eco
 from .contract import Contract
-from .ecosystem import (
-    check_tolerance,
-    clip_to_tmax,
-    declare,
-    distribution_versions,
-    float64_rays,
-    import_library,
-    miss_answer,
-    scene_arrays,
-)
 
 __all__ = ["CONTRACT", "VTKIntersector", "cell_locator_factory", "obb_tree_factory", "version_info"]
 
@@ -67,10 +58,10 @@ CONTRACT = Contract(t_min="closed", tmax="clipped", nonfinite="miss", precision=
 def _vtk() -> dict:
     """The VTK classes the adapter uses (its modules only: ``import vtk`` loads all of VTK)."""
     mods = {
-        name: import_library(f"vtkmodules.{name}", target="vtk", extra="vtk")
+        name: eco.import_library(f"vtkmodules.{name}", target="vtk", extra="vtk")
         for name in ("vtkCommonCore", "vtkCommonDataModel", "vtkFiltersGeneral")
     }
-    numpy_support = import_library("vtkmodules.util.numpy_support", target="vtk", extra="vtk")
+    numpy_support = eco.import_library("vtkmodules.util.numpy_support", target="vtk", extra="vtk")
     return {
         "reference": mods["vtkCommonCore"].reference,
         "vtkPoints": mods["vtkCommonCore"].vtkPoints,
@@ -85,12 +76,12 @@ def _vtk() -> dict:
 
 def version_info() -> dict[str, str]:
     """The installed VTK version."""
-    return distribution_versions("vtk")
+    return eco.distribution_versions("vtk")
 
 
 def _polydata(vtk: dict, vertices: np.ndarray, faces: np.ndarray):
     ns = vtk["numpy_support"]
-    v, f = scene_arrays(vertices, faces, np.float32, np.int64)
+    v, f = eco.scene_arrays(vertices, faces, np.float32, np.int64)
     points = vtk["vtkPoints"]()
     points.SetData(ns.numpy_to_vtk(v, deep=True))
     cells = vtk["vtkCellArray"]()
@@ -124,7 +115,7 @@ class VTKIntersector:
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, locator: str, tol: float) -> None:
         self.name = f"vtk:{locator}"
-        self.tol = check_tolerance(self.name, "tol", tol)
+        self.tol = eco.check_tolerance(self.name, "tol", tol)
         vtk = self._vtk = _vtk()
         self._polydata = _polydata(vtk, vertices, faces)
         self._locator = vtk[locator]()
@@ -148,11 +139,11 @@ class VTKIntersector:
 
     def intersect(self, origins, directions, tmax) -> dict[str, np.ndarray]:
         """First hit of each segment o -> o + L d, t = t_seg L, clipped at tmax."""
-        o, d = float64_rays(origins, directions)
+        o, d = eco.float64_rays(origins, directions)
         L = self._segment_lengths(o, d)
         with np.errstate(invalid="ignore", over="ignore"):
             p2 = o + L[:, None] * d
-        out = miss_answer(tmax.shape[0], np.float64, barycentrics=True)
+        out = eco.miss_answer(tmax.shape[0], np.float64, barycentrics=True)
         vtk = self._vtk
         t_seg, sub_id, cell_id = vtk["reference"](0.0), vtk["reference"](0), vtk["reference"](0)
         x, pcoords, cell = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], vtk["vtkGenericCell"]()
@@ -162,7 +153,7 @@ class VTKIntersector:
                 out["t"][i] = float(t_seg) * L[i]
                 out["prim"][i] = int(cell_id)
                 out["b1"][i], out["b2"][i] = pcoords[0], pcoords[1]
-        return clip_to_tmax(out, tmax)
+        return eco.clip_to_tmax(out, tmax)
 
 
 def obb_tree_factory(vertices: np.ndarray, faces: np.ndarray, tol: float = 0.0) -> VTKIntersector:
@@ -177,5 +168,5 @@ def cell_locator_factory(
     return VTKIntersector(vertices, faces, "cell_locator", tol)
 
 
-declare(obb_tree_factory, "vtk:obb_tree", CONTRACT, version_info)
-declare(cell_locator_factory, "vtk:cell_locator", CONTRACT, version_info)
+eco.declare(obb_tree_factory, "vtk:obb_tree", CONTRACT, version_info)
+eco.declare(cell_locator_factory, "vtk:cell_locator", CONTRACT, version_info)

@@ -44,8 +44,8 @@ import textwrap
 
 import numpy as np
 
+from . import ecosystem as eco
 from .contract import Contract
-from .ecosystem import check_string, declare, distribution_versions, import_library, scene_arrays
 from .errors import TargetUnusable
 
 __all__ = ["CONTRACT", "WarpIntersector", "factory", "kernel_source", "version_info"]
@@ -57,7 +57,7 @@ CONTRACT = Contract(t_min="closed", tmax="native", nonfinite="miss", precision="
 @functools.cache
 def _kernels():
     """Warp, initialised, and the two kernels (compiled on their first launch)."""
-    wp = import_library("warp", target="warp", extra="warp")
+    wp = eco.import_library("warp", target="warp", extra="warp")
     wp.config.log_level = wp.LOG_WARNING  # no initialisation banner in every worker
     wp.init()
 
@@ -117,7 +117,7 @@ def kernel_source(name: str) -> str:
 
 def version_info() -> dict[str, str]:
     """The installed Warp version."""
-    return distribution_versions("warp-lang")
+    return eco.distribution_versions("warp-lang")
 
 
 class WarpIntersector:
@@ -128,7 +128,7 @@ class WarpIntersector:
     contract = CONTRACT
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, device: str = "cpu") -> None:
-        check_string("warp", "device", device)
+        eco.check_string("warp", "device", device)
         wp, self._closest, self._anyhit = _kernels()
         self._wp = wp
         try:
@@ -138,7 +138,7 @@ class WarpIntersector:
                 f"target 'warp': Warp has no device {device!r} on this machine ({exc}); its "
                 f"devices: {', '.join(str(d) for d in wp.get_devices())}"
             ) from exc
-        v, f = scene_arrays(vertices, faces, np.float32, np.int32)
+        v, f = eco.scene_arrays(vertices, faces, np.float32, np.int32)
         self._points = wp.array(v, dtype=wp.vec3, device=self.device)
         self._indices = wp.array(f.reshape(-1), dtype=wp.int32, device=self.device)
         self._mesh = wp.Mesh(points=self._points, indices=self._indices)
@@ -202,4 +202,4 @@ def factory(vertices: np.ndarray, faces: np.ndarray, device: str = "cpu") -> War
     return WarpIntersector(vertices, faces, device)
 
 
-declare(factory, "warp", CONTRACT, version_info)
+eco.declare(factory, "warp", CONTRACT, version_info)
