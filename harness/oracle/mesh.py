@@ -21,7 +21,7 @@ from . import filters as fl
 from ._inputs import as_float_array, prepare
 from .triangle import ray_triangle
 
-__all__ = ["BVH_MIN_FACES", "NearestHit", "cull_boxes", "nearest_hit"]
+__all__ = ["BVH_MIN_FACES", "NearestHit", "cull_boxes", "nearest_hit", "segment_box"]
 
 #: ``accel="auto"`` uses the BVH from this many faces on. Measured on this project's 2-core
 #: machine (icosahedron faces, 16 and 256 rays from inside, medians of 5): at 4 faces both
@@ -122,6 +122,44 @@ def cull_boxes(origins, directions, tmax, pmin, pmax) -> np.ndarray:
         leave = far.min(axis=1) if n else np.zeros(0)
         disjoint = (enter > leave) | (enter > tmax) | (leave < 0) | (tmax < 0)
     return ok & (outside_par | disjoint)
+
+
+def segment_box(origins, directions, tend) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A closed box around each segment ``o + t d, 0 <= t <= tend``: ``(lo, hi, ok)``, (N, 3)
+    float64 bounds and (N,) bool, ``ok`` False where no finite box was formed (a NaN or
+    infinite input, a negative ``tend``, an endpoint that overflows): there the bounds are
+    meaningless.
+
+    A face box disjoint from a row's segment box is missed by its segment: the box of the
+    segment holds each of its points, and a face's hit point lies in the face's box. The
+    test of the two boxes is six comparisons, against the slab test's divisions
+    (:func:`cull_boxes`), and decides most (face, row) pairs when the segment is short.
+
+    Parameters
+    ----------
+    origins, directions : (N, 3) float64 holding float32 or float64 values (exact);
+    tend : (N,) float64.
+
+    Error bound
+    -----------
+    The segment's exact box is ``[min(o, o + tend d), max(o, o + tend d)]`` per component
+    (a segment is monotone in each coordinate). The endpoint ``e^ = fl(o + fl(tend d))``
+    carries two roundings: ``|e^ - e| <= u |tend d| + u |o + x^| <= 2.01 u (|o| + |x^|)``
+    with ``x^ = fl(tend d)``, u = 2^-53, plus at most 2^-1074 per rounding where a value
+    underflows. Widening by ``w = 2^-50 (|o| + |x^|) + 2^-1000`` (8u relative), then one
+    rounding of at most ``1.01 u (|o| + |x^|)``, keeps the exact box inside the computed one.
+    Assumptions: round to nearest, no overflow (rows with a non-finite endpoint are not
+    ``ok``).
+    """
+    o, d = origins, directions
+    with np.errstate(all="ignore"):
+        x = tend[:, None] * d
+        e = o + x
+        w = (np.abs(o) + np.abs(x)) * _REL + _ABS
+        lo = np.minimum(o, e) - w
+        hi = np.maximum(o, e) + w
+        ok = np.isfinite(np.concatenate([o, d, e, lo, hi], axis=1)).all(axis=1) & (tend >= 0)
+    return lo, hi, ok
 
 
 def _check_mesh(vertices, faces, prec):

@@ -43,6 +43,7 @@ __all__ = [
     "plane_parts_dd",
     "plane_point32",
     "plane_readings",
+    "plane_t_above",
     "ray_triangle",
     "Readings",
     "TriangleResult",
@@ -305,6 +306,57 @@ def plane_readings(rows: np.ndarray, c, prec: Precision, asked: np.ndarray, *, b
         off[~with_c] = np.nan
     Readings.record(t64, decided, asked, forced)
     return t64, off, b64
+
+
+#: The factor :func:`~harness.oracle.filters.decided` applies to a running bound for the
+#: roundings of the bound's own computation.
+_BOUND_ROUNDING = 1.0 + 2.0**-45
+
+
+def plane_t_above(O, D, P0, P1, P2, *, float32: bool) -> np.ndarray:
+    """(N,) float64 at or above the exact ``t = num / den`` of each row's line/plane crossing
+    (the module's quantities, from (N, 3) float64 arrays holding the exact inputs); NaN where
+    the float64 filter does not bound it (den's sign undecided, an input outside the
+    filter's safe range) and everywhere when the exact tier is forced
+    (:func:`~harness.oracle.filters.force_exact`): a caller then treats the row as
+    unbounded.
+
+    Error bound
+    -----------
+    ``num`` and ``den`` are evaluated with the running bound of :mod:`harness.oracle.
+    filters` (``|v - x| <= e``; ``e`` inflated by ``1 + 2^-45`` for the rounding of the
+    bound, as :func:`~harness.oracle.filters.decided` does). With ``s`` the certified sign of
+    den, ``s num <= s num^ + e_num`` and ``|den| >= |den^| - e_den > 0``; each of these
+    bounds, and their quotient, is rounded to nearest and then stepped one float64 outward
+    (``nextafter``), which moves it past the exact value it rounds (round to nearest errs by
+    at most half a spacing). The quotient uses the lower bound of ``|den|`` when the
+    numerator bound is at least 0, the upper bound otherwise. Assumptions: those of
+    :func:`~harness.oracle.filters.safe_rows` (checked per row); a quotient that overflows
+    is +inf, still an upper bound.
+    """
+    n = O.shape[0]
+    out = np.full(n, np.nan)
+    if fl.exact_forced() or not n:
+        return out
+    with np.errstate(all="ignore"):
+        ok = fl.safe_rows(O, D, P0, P1, P2, float32=float32)
+        d = [fl.exact(D[:, k]) for k in range(3)]
+        A = [[fl.sub(fl.exact(P[:, k]), fl.exact(O[:, k])) for k in range(3)] for P in (P0, P1, P2)]
+        E1 = [fl.sub(fl.exact(P1[:, k]), fl.exact(P0[:, k])) for k in range(3)]
+        E2 = [fl.sub(fl.exact(P2[:, k]), fl.exact(P0[:, k])) for k in range(3)]
+        den = fl.dot3(d, fl.cross3(E1, E2))
+        num = fl.dot3(A[0], fl.cross3(A[1], A[2]))
+        s = np.sign(den[0])
+        ok &= fl.decided(den) & (s != 0)
+        num_up = np.nextafter(s * num[0] + num[1] * _BOUND_ROUNDING, np.inf)
+        mag = np.abs(den[0])
+        e_den = den[1] * _BOUND_ROUNDING
+        den_lo = np.nextafter(mag - e_den, -np.inf)
+        den_hi = np.nextafter(mag + e_den, np.inf)
+        ok &= den_lo > 0
+        q = np.nextafter(num_up / np.where(num_up >= 0, den_lo, den_hi), np.inf)
+    out[ok] = q[ok]
+    return out
 
 
 def plane_point32(rows: np.ndarray, prec: Precision, asked: np.ndarray) -> np.ndarray:

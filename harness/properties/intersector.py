@@ -54,7 +54,7 @@ from harness.oracle import (
     nearest_hit,
     ray_triangle,
 )
-from harness.oracle.mesh import BVH_MIN_FACES, cull_boxes
+from harness.oracle.mesh import BVH_MIN_FACES, cull_boxes, segment_box
 from harness.targets.contract import contract_of
 from robustray.errors import InvalidArgument
 from robustray.precision import FLOAT32
@@ -76,6 +76,7 @@ __all__ = [
     "judged_batch",
     "judge_reported_hits",
     "hit_faces",
+    "hit_pairs",
     "nearest_exact",
     "nearest_filtered",
     "nearest_rows",
@@ -351,14 +352,29 @@ class NearestHits:
     a hit) per row; ``pairs`` is the oracle's result over the pairs and ``pair`` the index of
     each row's nearest pair in it (-1 without a hit), so that exact comparisons of the
     nearest t (:meth:`compare`) and its exact value (:meth:`t_exact`) are asked of those
-    pairs alone.
+    pairs alone. ``pair_t64`` holds the float64 reading of the exact t of every pair of
+    ``pairs`` that was read (NaN elsewhere).
     """
 
     face: np.ndarray
     t64: np.ndarray
     pairs: TriangleResult | None
     pair: np.ndarray
+    pair_t64: np.ndarray | None = None
+    #: the exact sign of ``t - RN(t)`` per pair index, as asked so far
     _residual: dict[int, int] = field(default_factory=dict, repr=False)
+
+    def residual(self, p: np.ndarray) -> np.ndarray:
+        """The exact sign (int8) of ``t - t64`` of pairs ``p`` (indices into :attr:`pairs`,
+        each read in :attr:`pair_t64`), each pair asked of the oracle once
+        (:meth:`~harness.oracle.TriangleResult.t_minus64`)."""
+        assert self.pairs is not None and self.pair_t64 is not None, "no pair was read"
+        p = np.asarray(p, np.int64)
+        todo = np.unique(p[~np.isin(p, list(self._residual))])
+        if todo.size:
+            got = np.sign(self.pairs.t_minus64(todo, self.pair_t64[todo]))
+            self._residual.update(zip(todo.tolist(), got.astype(int).tolist(), strict=True))
+        return np.array([self._residual[i] for i in p.tolist()], np.int8)
 
     def compare(self, k: np.ndarray, c: np.ndarray) -> np.ndarray:
         """The exact sign (int8) of (nearest t - ``c``) for rows ``k`` (which have a hit) and
@@ -366,18 +382,13 @@ class NearestHits:
 
         Rounding is monotone, so ``c`` below (above) the float64 reading of t is below
         (above) t; only where they are equal is the exact sign of ``t - t64`` asked
-        (:meth:`~harness.oracle.TriangleResult.t_minus64`, once per row)."""
+        (:meth:`residual`, once per pair)."""
         assert self.pairs is not None, "no row has a hit"
         t64 = self.t64[k]
         out = np.sign(t64 - c).astype(np.int8)
         eq = np.flatnonzero(t64 == c)
         if eq.size:
-            rows = k[eq]
-            todo = np.flatnonzero(~np.isin(rows, list(self._residual)))
-            if todo.size:
-                got = self.pairs.t_minus64(self.pair[rows[todo]], t64[eq[todo]])
-                self._residual.update(zip(rows[todo].tolist(), np.sign(got).tolist(), strict=True))
-            out[eq] = [self._residual[r] for r in rows.tolist()]
+            out[eq] = self.residual(self.pair[k[eq]])
         return out
 
     def t_exact(self, k: int) -> Any:
@@ -413,15 +424,22 @@ def nearest_exact(flat: Flat, rows: np.ndarray, hits: np.ndarray):
     return best_t, best_f
 
 
-def nearest_filtered(flat: Flat, rows: np.ndarray, hits: np.ndarray) -> NearestHits:
+def nearest_filtered(
+    flat: Flat,
+    rows: np.ndarray,
+    hits: np.ndarray,
+    pairs: tuple[TriangleResult, np.ndarray] | None = None,
+) -> NearestHits:
     """The exact nearest hit over the faces ``hits`` (F, n) marks hit, for each of ``rows``
     (what :func:`nearest_exact` finds).
 
-    Ties go to the lowest face index. One oracle call holds every hit (face, row) pair; the
-    order is read from the correctly rounded t of each pair: rounding is monotone, so a pair
-    whose float64 t is below another's is nearer exactly. Only the pairs sharing a row's
-    least float64 t are compared further: exactly equal to it (a tie) when the rounding of
-    their ``t - t64`` is 0 for all of them, else by their exact t.
+    Ties go to the lowest face index. One oracle call holds every hit (face, row) pair
+    (``pairs``: a result already holding them and the (F, n) index of each pair in it, as
+    :func:`hit_pairs` gives; else a new call); the order is read from the correctly rounded
+    t of each pair: rounding is monotone, so a pair whose float64 t is below another's is
+    nearer exactly. Only the pairs sharing a row's least float64 t are compared further:
+    exactly equal to it (a tie) when the rounding of their ``t - t64`` is 0 for all of them,
+    else by their exact t.
     """
     n = rows.size
     best_f = np.full(n, -1, np.int64)
@@ -430,9 +448,16 @@ def nearest_filtered(flat: Flat, rows: np.ndarray, hits: np.ndarray) -> NearestH
     faces, ks = np.nonzero(hits)  # face-major: ascending face, then row
     if not faces.size:
         return NearestHits(best_f, best_t, None, pair)
-    res = face_oracle(flat, faces, rows[ks])[0]
+    if pairs is None:
+        res = face_oracle(flat, faces, rows[ks])[0]
+        pid = np.arange(faces.size)
+    else:
+        res, index = pairs
+        pid = index[faces, ks]
     idx = np.arange(faces.size)
-    t64 = res.t_minus64(idx)
+    t64 = res.t_minus64(pid)
+    pair_t64 = np.full(res.code.size, np.nan)
+    pair_t64[pid] = t64
     # least t64 per row, then the pairs attaining it (ascending face within each row)
     np.fmin.at(best_t, ks, t64)
     at_min = t64 == best_t[ks]
@@ -441,45 +466,86 @@ def nearest_filtered(flat: Flat, rows: np.ndarray, hits: np.ndarray) -> NearestH
     first = np.full(n, faces.size, np.int64)
     np.minimum.at(first, ks[cand], cand)  # the lowest face attaining the least t64
     pair[count > 0] = first[count > 0]
+    near = NearestHits(best_f, best_t, res, pair, pair_t64)
     multi = np.flatnonzero(count > 1)
     if multi.size:
         sel = cand[np.isin(ks[cand], multi)]
-        exact_tie = res.t_minus64(sel, t64[sel]) == 0
+        exact_tie = near.residual(pid[sel]) == 0
         still = np.unique(ks[sel[~exact_tie]])  # rows whose tied floats hide an order
         if still.size:
             grp = sel[np.isin(ks[sel], still)]
-            t_ex = res.t_at(grp)
+            t_ex = res.t_at(pid[grp])
             for k in still.tolist():
                 mine = grp[ks[grp] == k]  # ascending face
                 vals = t_ex[np.isin(grp, mine)]
                 pair[k] = mine[min(range(mine.size), key=lambda m: (vals[m], m))]
     has = pair >= 0
     best_f[has] = faces[pair[has]]
-    return NearestHits(best_f, best_t, res, pair)
+    pair[has] = pid[pair[has]]
+    return near
 
 
-def hit_faces(flat: Flat, rows: np.ndarray) -> np.ndarray:
-    """(F, n) bool: the faces each of ``rows`` hits within its tmax (``flat.per_face(rows)
-    .hit``), without the triangle test on the (face, row) pairs whose segment provably misses
-    the face's bounding box (:func:`harness.oracle.mesh.cull_boxes`, a rigorous slab test: a
-    hit point lies on the closed face, inside its box)."""
+def hit_pairs(
+    flat: Flat, rows: np.ndarray, within: np.ndarray | None = None
+) -> tuple[np.ndarray, TriangleResult | None, np.ndarray]:
+    """``(hits, result, index)``: ``hits`` (F, n) bool, the faces each of ``rows`` hits
+    within its tmax (``flat.per_face(rows).hit``), without the triangle test on the (face,
+    row) pairs whose segment provably misses the face's bounding box (a hit point lies on
+    the closed face, inside its box): first where the face's box is disjoint from the
+    segment's box (:func:`harness.oracle.mesh.segment_box`, finite segments only), then by
+    the rigorous slab test (:func:`harness.oracle.mesh.cull_boxes`).
+
+    ``within`` (n,) float64, optional: only hits at exact ``t <= within`` are asked about
+    (NaN: every hit). The boxes are then tested against the segment up to
+    ``min(tmax, within)``, so a face hit only beyond ``within`` may read as not hit (or as
+    hit, where its box reaches the shorter segment); every hit at ``t <= within`` is found.
+
+    ``result`` is the oracle's answer on the (face, row) pairs the boxes did not cull (None
+    where there were none) and ``index`` (F, n) int64 the index of each pair in it (-1 for
+    a culled pair), for the questions asked next about the hit pairs (:func:`nearest_filtered`).
+    """
     rows = np.asarray(rows, np.int64)
     n, F = rows.size, flat.F
-    tri = flat.verts[:, flat.faces]  # (S, F, 3 vertices, 3)
+    tri = flat.verts[:, flat.faces].astype(np.float64)  # (S, F, 3 vertices, 3)
     lo, hi = tri.min(axis=2), tri.max(axis=2)
-    face = np.repeat(np.arange(F), n)
-    rr = np.tile(rows, F)
-    scene = rr // flat.R
-    T = flat.T[rr].astype(np.float64)
-    O64, D64 = flat.O[rr].astype(np.float64), flat.D[rr].astype(np.float64)
-    box_lo, box_hi = lo[scene, face].astype(np.float64), hi[scene, face].astype(np.float64)
-    keep = np.flatnonzero(~cull_boxes(O64, D64, T, box_lo, box_hi))
-    out = np.zeros(F * n, bool)
-    if keep.size:
-        r, j = rr[keep], face[keep]
-        p0, p1, p2 = flat.face_rows(j, r)
-        out[keep] = ray_triangle(flat.O[r], flat.D[r], p0, p1, p2, flat.T[r], prec=FLOAT32).hit
-    return out.reshape(F, n)
+    scene = rows // flat.R
+    end = flat.T[rows].astype(np.float64)
+    if within is not None:
+        w = np.asarray(within, np.float64)
+        end = np.where(np.isnan(w), end, np.minimum(end, w))  # a NaN tmax stays NaN
+    O64, D64 = flat.O[rows].astype(np.float64), flat.D[rows].astype(np.float64)
+    maybe = np.ones((F, n), bool)
+    s_lo, s_hi, boxed = segment_box(O64, D64, end)
+    k = np.flatnonzero(boxed)
+    if k.size:
+        L, H = lo[scene[k]], hi[scene[k]]  # (k, F, 3)
+        a, b = s_lo[k][:, None, :], s_hi[k][:, None, :]
+        ov = (L[..., 0] <= b[..., 0]) & (H[..., 0] >= a[..., 0])
+        ov &= (L[..., 1] <= b[..., 1]) & (H[..., 1] >= a[..., 1])
+        ov &= (L[..., 2] <= b[..., 2]) & (H[..., 2] >= a[..., 2])
+        maybe[:, k] = ov.T
+    face, kk = np.nonzero(maybe)  # face-major pairs
+    out = np.zeros((F, n), bool)
+    index = np.full((F, n), -1, np.int64)
+    if not face.size:
+        return out, None, index
+    sc = scene[kk]
+    culled = cull_boxes(O64[kk], D64[kk], end[kk], lo[sc, face], hi[sc, face])
+    face, kk = face[~culled], kk[~culled]
+    if not face.size:
+        return out, None, index
+    r = rows[kk]
+    p0, p1, p2 = flat.face_rows(face, r)
+    res = ray_triangle(flat.O[r], flat.D[r], p0, p1, p2, flat.T[r], prec=FLOAT32)
+    out[face, kk] = res.hit
+    index[face, kk] = np.arange(face.size)
+    return out, res, index
+
+
+def hit_faces(flat: Flat, rows: np.ndarray, within: np.ndarray | None = None) -> np.ndarray:
+    """(F, n) bool: the faces each of ``rows`` hits within its tmax (the ``hits`` of
+    :func:`hit_pairs`)."""
+    return hit_pairs(flat, rows, within)[0]
 
 
 def nearest_rows(flat: Flat, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -19,17 +19,16 @@ from harness.oracle import to_float64
 from harness.oracle.crossing import EDGE as CROSS_EDGE
 from harness.oracle.crossing import INSIDE_MESH, NO_WINDING
 from harness.oracle.crossing import VERTEX as CROSS_VERTEX
-from harness.oracle.triangle import DEGENERATE, INTERIOR, MISS, PARALLEL
+from harness.oracle.triangle import DEGENERATE, INTERIOR, KINDS, MISS, PARALLEL, plane_t_above
 from robustray.precision import FLOAT32
 
 from .base import register
 from .intersector import (
     IntersectorEvaluation,
     IntersectorProperty,
-    NearestHits,
     answer_detail,
     answered,
-    hit_faces,
+    hit_pairs,
     nearest_filtered,
     nearest_rows,
     ray_detail,
@@ -356,10 +355,11 @@ class Nearest(IntersectorProperty):
         "(float64 reading; above 1 for every violation)"
     )
 
-    def _judge(self, flat, r, f, fres, fk, t_f64, hits, violated, ev, info) -> None:
-        """Rows ``r`` reported face ``f`` while a nearer face is hit; ``fres`` is the oracle's
-        result on the reported (face, row) pairs, ``fk`` these rows' indices in it and
-        ``t_f64`` the float64 readings of their exact t (NaN without a plane point).
+    def _judge(self, flat, r, f, fres, fk, t_f64, hits, violated, ev, info) -> np.ndarray:
+        """Rows ``r`` reported face ``f`` while a nearer face is hit; ``fres`` is an oracle
+        result holding the reported (face, row) pairs, ``fk`` these rows' indices in it and
+        ``t_f64`` the float64 readings of their exact t (NaN without a plane point). Returns
+        each row's excess over the t tolerance (NaN where no violation).
 
         A violation needs a face hit nearer than t_f by more than the t tolerance whose
         crossing is also clear of its edges by the lateral tolerance: a crossing within
@@ -371,7 +371,7 @@ class Nearest(IntersectorProperty):
         pairs nearer by more than the tolerance, exact values only for the violations.
         """
         excess = np.full(r.size, np.nan)
-        kinds = fres.kind[fk]  # the reported faces' kinds (signature)
+        kinds = np.asarray(KINDS)[fres.code[fk]]  # the reported faces' kinds (signature)
         judged = hits & (np.arange(flat.F)[:, None] != f[None, :])
         judged &= ~np.isnan(t_f64)[None, :]  # no plane point: tri.clear_miss's
         ks, js = np.nonzero(judged.T)  # row-major: each row's faces in ascending order
@@ -412,61 +412,123 @@ class Nearest(IntersectorProperty):
                             reported_face_t=t_f,
                             t_tolerance=float(ttol[m]),
                         )
-        ev.scored(r, excess)
-        ev.metric("excess_over_tolerance", excess, r)
+        return excess
 
     def evaluate(self, batch, target, detail):
         flat, ans, ev = answered(batch, target)
-        violated = ev.violated
         rows = np.flatnonzero(ans.hit)
         info: dict[str, Any] = {}
         if rows.size:
-            hits = hit_faces(flat, rows)  # (F, rows)
             f = ans.prim[rows]
-            f_is_hit = hits[f, np.arange(rows.size)]
-            # Only rows where another face is hit need exact t: when the reported face is the
-            # only face hit it is the nearest, and with no face hit there is no nearest.
-            others = hits.sum(0) - f_is_hit
-            need = np.flatnonzero(others > 0)
-            if need.size:
-                near = nearest_filtered(flat, rows[need], hits[:, need])
-                fres, _ = face_oracle(flat, f[need], rows[need])
-                t_f64 = fres.t_minus64(np.arange(need.size))
-                differ = _t_differs(fres, t_f64, near)
-                wrong = np.flatnonzero(differ & (near.face != f[need]))
-                if wrong.size:
-                    self._judge(
-                        flat,
-                        rows[need][wrong],
-                        f[need][wrong],
-                        fres,
-                        wrong,
-                        t_f64[wrong],
-                        hits[:, need][:, wrong],
-                        violated,
-                        ev,
-                        info,
-                    )
+            p0, p1, p2 = (p.astype(np.float64) for p in flat.face_rows(f, rows))
+            O64, D64 = flat.O[rows].astype(np.float64), flat.D[rows].astype(np.float64)
+            within = plane_t_above(O64, D64, p0, p1, p2, float32=True)
+            if self.tolerances.t_cond < 0 or self.tolerances.t_ulps < 0:
+                within[:] = np.nan  # a negative tolerance lets a face hit beyond t_f violate
+            # Rows whose reported face is hit at t_f <= within are judged on the faces hit at
+            # t <= within (_nearer_rows); the others (a reported face the oracle says is not
+            # hit, or t_f not bounded) on every face hit.
+            hits, res, index = hit_pairs(flat, rows, within)
+            k = np.arange(rows.size)
+            bounded = hits[f, k] & ~np.isnan(within)
+            judged = [
+                self._nearer_rows(
+                    flat,
+                    rows[bounded],
+                    f[bounded],
+                    hits[:, bounded],
+                    res,
+                    index[:, bounded],
+                    ev,
+                    info,
+                )
+            ]
+            rest = np.flatnonzero(~bounded)
+            if rest.size:
+                r, fr = rows[rest], f[rest]
+                h, res_r, index_r = hit_pairs(flat, r)
+                judged.append(self._nearer_rows(flat, r, fr, h, res_r, index_r, ev, info))
+            r = np.concatenate([j[0] for j in judged])
+            excess = np.concatenate([j[1] for j in judged])
+            if r.size:
+                order = np.argsort(r)
+                ev.scored(r[order], excess[order])
+                ev.metric("excess_over_tolerance", excess[order], r[order])
         if detail:
             ev.show(flat, ans, info)
         return ev
 
-
-def _t_differs(fres, t_f64: np.ndarray, near: NearestHits) -> np.ndarray:
-    """Exactly ``t_f != t_near`` per row (True where t_f does not exist): readings that
-    differ belong to different values; equal ones are compared through the exact signs of
-    ``t - t64`` of both, and by their exact values where those agree but are not 0."""
-    k = np.arange(t_f64.size)
-    out = np.isnan(t_f64) | (t_f64 != near.t64)
-    same = np.flatnonzero(~out)
-    if same.size:
-        s_f = np.sign(fres.t_minus64(same, t_f64[same]))
-        s_n = near.compare(k[same], t_f64[same])
-        out[same] = s_f != s_n
-        hard = same[(s_f == s_n) & (s_f != 0)]
-        if hard.size:
-            out[hard] = fres.t_at(hard) != near.t_exact_rows(hard)
-    return out
+    def _nearer_rows(self, flat, rows, f, hits, res, index, ev, info):
+        """Judge ``rows`` (reported face ``f``) on the faces ``hits`` (F, n) marks hit, whose
+        (face, row) pairs are ``res`` rows ``index`` (:func:`hit_pairs`); returns the rows
+        judged (those whose reported face is not the exact nearest and lies beyond it) and
+        their excess over the t tolerance (NaN where not violated)."""
+        none = (np.zeros(0, np.int64), np.zeros(0))
+        if not rows.size:
+            return none
+        k = np.arange(rows.size)
+        f_is_hit = hits[f, k]
+        # Only rows where another face is hit need exact t: when the reported face is the
+        # only face hit it is the nearest, and with no face hit there is no nearest.
+        need = np.flatnonzero(hits.sum(0) - f_is_hit > 0)
+        if not need.size:
+            return none
+        near = nearest_filtered(flat, rows[need], hits[:, need], (res, index[:, need]))
+        fn = f[need]
+        # the reported face's t: read among the hit pairs where it is hit, else asked alone
+        pf = index[fn, need]
+        own = f_is_hit[need]
+        t_f64 = np.full(need.size, np.nan)
+        t_f64[own] = near.pair_t64[pf[own]]
+        alone = np.flatnonzero(~own)
+        if alone.size:
+            fres_a, _ = face_oracle(flat, fn[alone], rows[need][alone])
+            t_f64[alone] = fres_a.t_minus64(np.arange(alone.size))
+        differ = np.isnan(t_f64) | (t_f64 != near.t64)
+        same = np.flatnonzero(~differ)
+        if same.size:
+            # equal readings: compared through the exact signs of t - t64 of both, and by
+            # their exact values where those agree but are not 0
+            s_f = np.zeros(same.size, np.int8)
+            mine = own[same]
+            if mine.any():
+                s_f[mine] = near.residual(pf[same[mine]])
+            if (~mine).any():
+                a = np.searchsorted(alone, same[~mine])
+                s_f[~mine] = np.sign(fres_a.t_minus64(a, t_f64[same[~mine]]))
+            s_n = near.compare(same, t_f64[same])
+            differ[same] = s_f != s_n
+            hard = same[(s_f == s_n) & (s_f != 0)]
+            if hard.size:
+                t_f = np.empty(hard.size, dtype=object)
+                h_own = own[hard]
+                if h_own.any():
+                    t_f[h_own] = res.t_at(pf[hard[h_own]])
+                if (~h_own).any():
+                    t_f[~h_own] = fres_a.t_at(np.searchsorted(alone, hard[~h_own]))
+                differ[hard] = t_f != near.t_exact_rows(hard)
+        wrong = np.flatnonzero(differ & (near.face != fn))
+        if not wrong.size:
+            return none
+        fres, fk = res, pf[wrong]
+        if not own[wrong].all():
+            # a reported face not hit: its t is asked of its own (face, row) oracle result
+            fres, _ = face_oracle(flat, fn[wrong], rows[need][wrong])
+            fk = np.arange(wrong.size)
+        r = rows[need][wrong]
+        excess = self._judge(
+            flat,
+            r,
+            fn[wrong],
+            fres,
+            fk,
+            t_f64[wrong],
+            hits[:, need][:, wrong],
+            ev.violated,
+            ev,
+            info,
+        )
+        return r, excess
 
 
 #: Float64 magnitudes within which :func:`_exceeds`' float bound holds (no underflow of a
