@@ -355,18 +355,19 @@ class Nearest(IntersectorProperty):
         "(float64 reading; above 1 for every violation)"
     )
 
-    def _judge(self, flat, r, f, fres, fk, t_f64, hits, violated, ev, info) -> np.ndarray:
+    def _judge(self, flat, r, f, fres, fk, t_f64, hits, jres, jindex, ev, info) -> np.ndarray:
         """Rows ``r`` reported face ``f`` while a nearer face is hit; ``fres`` is an oracle
         result holding the reported (face, row) pairs, ``fk`` these rows' indices in it and
-        ``t_f64`` the float64 readings of their exact t (NaN without a plane point). Returns
-        each row's excess over the t tolerance (NaN where no violation).
+        ``t_f64`` the float64 readings of their exact t (NaN without a plane point); ``jres``
+        holds the hit (face, row) pairs, at ``jindex`` (F, len(r)). Returns each row's excess
+        over the t tolerance (NaN where no violation).
 
         A violation needs a face hit nearer than t_f by more than the t tolerance whose
         crossing is also clear of its edges by the lateral tolerance: a crossing within
         rounding of an edge (a ray grazing a box edge, say) may be missed by any float method,
         and then the next face is the right answer. ``hits`` (F, len(r)) marks the faces the
         oracle says each row hits. Every (row, other hit face) pair is judged at once: one
-        oracle call for their t readings and one tolerance evaluation; ``t_f - t_j >
+        question for their t readings and one tolerance evaluation; ``t_f - t_j >
         tolerance`` is decided from the readings (:func:`_exceeds`), margins only for the
         pairs nearer by more than the tolerance, exact values only for the violations.
         """
@@ -377,14 +378,20 @@ class Nearest(IntersectorProperty):
         ks, js = np.nonzero(judged.T)  # row-major: each row's faces in ascending order
         if ks.size:
             rr = r[ks]
-            jres, (p0, p1, p2) = face_oracle(flat, js, rr)
-            pairs = np.arange(ks.size)
+            p0, p1, p2 = flat.face_rows(js, rr)
+            pairs = jindex[js, ks]
             tj64, _, bj64 = jres.readings(pairs)
             ttol, _ = t_tolerance_rows(self.tolerances, flat, rr, js, tj64, bj64)
             finite = np.isfinite(ttol)
             nearer = np.zeros(ks.size, bool)
             nearer[finite] = _exceeds(
-                fres, fk[ks[finite]], t_f64[ks[finite]], jres, pairs[finite], ttol[finite]
+                fres,
+                fk[ks[finite]],
+                t_f64[ks[finite]],
+                jres,
+                pairs[finite],
+                tj64[finite],
+                ttol[finite],
             )
             sel = np.flatnonzero(nearer)
             if sel.size:
@@ -402,7 +409,7 @@ class Nearest(IntersectorProperty):
                 for m in sel[inside].tolist():
                     k, j, i = int(ks[m]), int(js[m]), int(rr[m])
                     t_f, t_j = fres.t_at(fk[k : k + 1])[0], jres.t_at(pairs[m : m + 1])[0]
-                    violated[i] = True
+                    ev.violated[i] = True
                     ev.why([i], sub_claim="nearer_face_hit", reported_face_kind=kinds[k])
                     excess[k] = max(np.nan_to_num(excess[k]), float(t_f - t_j) / ttol[m])
                     if i == 0:
@@ -524,7 +531,8 @@ class Nearest(IntersectorProperty):
             fk,
             t_f64[wrong],
             hits[:, need][:, wrong],
-            ev.violated,
+            res,
+            index[:, need][:, wrong],
             ev,
             info,
         )
@@ -536,7 +544,7 @@ class Nearest(IntersectorProperty):
 _T_LOW, _T_HIGH = 2.0**-900, 2.0**900
 
 
-def _exceeds(fres, fk, t_f64, jres, jk, tol) -> np.ndarray:
+def _exceeds(fres, fk, t_f64, jres, jk, t_j64, tol) -> np.ndarray:
     """Exactly ``t_f - t_j > tol`` for pairs of exact t (``fres`` rows ``fk``, ``jres`` rows
     ``jk``) read as ``t_f64``, ``t_j64`` (their float64 roundings) and float64 ``tol``.
 
@@ -549,7 +557,6 @@ def _exceeds(fres, fk, t_f64, jres, jk, tol) -> np.ndarray:
     model's assumption (no underflow, no overflow) holds for readings and a nonzero
     tolerance in [2^-900, 2^900]; other pairs and undecided ones are compared exactly.
     """
-    t_j64 = jres.t_minus64(jk)
     out = np.zeros(fk.size, bool)
     with np.errstate(all="ignore"):
         a, b = np.abs(t_f64), np.abs(t_j64)
