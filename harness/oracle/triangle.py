@@ -16,6 +16,7 @@ edge 1 joins p2 and p0, edge 2 joins p0 and p1.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -55,6 +56,20 @@ KINDS = ("miss", "interior", "edge", "vertex", "parallel", "degenerate", "nonfin
 #: with these, never with bare numbers. The order matters: codes up to VERTEX have a plane
 #: point, INTERIOR..VERTEX hit.
 MISS, INTERIOR, EDGE, VERTEX, PARALLEL, DEGENERATE, NONFINITE = range(7)
+
+
+#: The per-row arrays of a :class:`TriangleResult` (what :meth:`TriangleResult.take` selects).
+_PER_ROW = (
+    "code",
+    "which",
+    "bary_sign",
+    "in_plane",
+    "in_range",
+    "filter_decided",
+    "nonfinite",
+    "undecided",
+    "_rows",
+)
 
 
 @dataclass(eq=False)
@@ -110,6 +125,18 @@ class TriangleResult(FilterStatsMixin):
     def has_plane_point(self) -> np.ndarray:
         """Rows where the ray's line meets the triangle's plane in one point."""
         return self.code <= VERTEX
+
+    def take(self, rows: np.ndarray) -> TriangleResult:
+        """The answers of ``rows`` only, as a result of their own (row ``i`` of it is row
+        ``rows[i]`` here). No question is asked: the copy is not registered with
+        :func:`~harness.oracle.collect_results`, so the filter statistics count each answer
+        once."""
+        rows = np.asarray(rows, dtype=np.int64)
+        out = copy.copy(self)  # a shallow copy: no __post_init__, no registration
+        for name in _PER_ROW:
+            setattr(out, name, getattr(self, name)[rows])
+        out._cache = {}
+        return out
 
     def _exact_parts(self):
         if "parts" not in self._cache:

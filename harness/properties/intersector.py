@@ -643,6 +643,7 @@ def judge_reported_hits(
     against: np.ndarray | None = None,
     O: np.ndarray | None = None,
     D: np.ndarray | None = None,
+    reported: TriangleResult | None = None,
 ) -> JudgedHits | None:
     """The reported hits a claim on t is about, with what judging them against the t tolerance
     of their reported face needs.
@@ -655,13 +656,15 @@ def judge_reported_hits(
     (N,) float64; 0 when None; NaN where c is not finite) and to its barycentrics, which
     give its t tolerance. The property then decides its verdicts from
     :attr:`JudgedHits.offset` and :meth:`JudgedHits.beyond` (exact) and fills
-    :attr:`JudgedHits.readings`. Returns None when no hit was picked.
+    :attr:`JudgedHits.readings`. Returns None when no hit was picked. ``reported``: the
+    oracle's result on those (reported face, row) pairs (tmax unbounded) where the caller
+    already holds it (:meth:`~harness.oracle.TriangleResult.take` of a larger result).
     """
     rows = np.flatnonzero(ans.hit)
     if not rows.size:
         return None
     face = ans.prim[rows]
-    res, _ = face_oracle(flat, face, rows, O=O, D=D)
+    res = face_oracle(flat, face, rows, O=O, D=D)[0] if reported is None else reported
     picked = np.flatnonzero(select(res, rows))
     if not picked.size:
         return None

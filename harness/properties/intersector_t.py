@@ -137,15 +137,25 @@ class TMax(IntersectorProperty):
     def evaluate(self, batch, target, detail):
         flat = Flat.of(batch)
         runner = SceneRunner(batch, target)
-        near = nearest_filtered(flat, np.arange(flat.N), flat.per_face(T=None).hit)
         T = flat.T.copy()
-        variant = case_variant(flat, 2)
         given = np.isfinite(flat.T)
-        derive = np.flatnonzero((near.face >= 0) & ~given)
-        below = derive[variant[derive] == 0]
-        half = derive[variant[derive] != 0]
-        T[below] = _pred32(near, below)
-        T[half] = _floor32_half(near, half)
+        # the exact nearest t only where tmax is derived from it (and for the detail of row 0)
+        asked = ~given
+        asked[0] |= detail
+        ask = np.flatnonzero(asked)
+        if ask.size:
+            faces = flat.per_face(ask, T=None)
+            # the pairs' answers are asked of one result (pair j * n + k: face j, row ask[k])
+            index = np.arange(flat.F * ask.size).reshape(flat.F, ask.size)
+            near = nearest_filtered(flat, ask, faces.hit, (faces.result, index))
+        else:
+            near = nearest_filtered(flat, ask, np.zeros((flat.F, 0), bool))
+        variant = case_variant(flat, 2)
+        derive = np.flatnonzero((near.face >= 0) & ~given[ask])  # indices into ask
+        below = derive[variant[ask[derive]] == 0]
+        half = derive[variant[ask[derive]] != 0]
+        T[ask[below]] = _pred32(near, below)
+        T[ask[half]] = _floor32_half(near, half)
         ans = runner.intersect(batch.origins, batch.directions, T.reshape(flat.S, flat.R))
         violated = np.zeros(flat.N, bool)
         ev = IntersectorEvaluation(flat.N, violated)
@@ -166,7 +176,13 @@ class TMax(IntersectorProperty):
             return out
 
         # offset: t - tmax to the nearest float64, the reading of the overshoot
-        hits = judge_reported_hits(self.tolerances, flat, ans, select=beyond, against=T)
+        reported = np.flatnonzero(ans.hit)
+        held = None  # the reported pairs' answers where every row was asked about above
+        if ask.size == flat.N:
+            held = faces.result.take(ans.prim[reported] * flat.N + reported)
+        hits = judge_reported_hits(
+            self.tolerances, flat, ans, select=beyond, against=T, reported=held
+        )
         info = _reported_t_info(hits)
         if hits is not None:
             finite = np.isfinite(hits.tolerance)
@@ -178,7 +194,7 @@ class TMax(IntersectorProperty):
             ev.scored(hits.rows, hits.readings)
             ev.metric("overshoot_over_tolerance", hits.readings, hits.rows)
         if detail:
-            nearest_t = near.t_exact(0)
+            nearest_t = near.t_exact(0)  # row 0 is ask[0]
             ev.show(flat, ans, {"nearest_t": nearest_t, "tmax_used": T[0], **info}, T=None)
             ev.target["tmax_given"] = T[0]
         return ev
