@@ -70,13 +70,16 @@ class InteriorHit(IntersectorProperty):
         "the lateral tolerance (float64 reading; above 1 for every violation)"
     )
 
-    def _clear_of_ends(self, flat: Flat, rows: np.ndarray, face: np.ndarray) -> np.ndarray:
+    def _clear_of_ends(self, flat: Flat, rows: np.ndarray, face: np.ndarray, res) -> np.ndarray:
         """Exactly ``tol < t`` and ``t + tol <= tmax`` (tmax finite) with ``tol`` the t
-        tolerance of each (row, face) crossing: from the float64 readings of ``t`` (compared
-        with ``tol``) and ``t - tmax`` (compared with ``-tol``), exact where they are equal."""
-        res = face_oracle(flat, face, rows)[0]
+        tolerance of each (row, face) crossing, whose oracle answers are ``res`` (one per
+        row): from the float64 readings of ``t`` (compared with ``tol``) and ``t - tmax``
+        (compared with ``-tol``), exact where they are equal."""
         idx = np.arange(rows.size)
-        t64, _, b64 = res.readings(idx)
+        T = flat.T[rows].astype(np.float64)
+        bounded = np.isfinite(T)
+        # one evaluation reads t, t - tmax and the barycentrics
+        t64, x, b64 = res.readings(idx, np.where(bounded, T, np.nan))
         ttol, _ = t_tolerance_rows(self.tolerances, flat, rows, face, t64, b64)
         finite = np.isfinite(ttol)
         # rounding is monotone: t64 above (below) the float tol means t is
@@ -84,9 +87,6 @@ class InteriorHit(IntersectorProperty):
         level = np.flatnonzero(finite & (t64 == ttol))
         if level.size:
             above[level] = res.t_at(level) > [mpq(float(x)) for x in ttol[level]]
-        T = flat.T[rows].astype(np.float64)
-        bounded = np.isfinite(T)
-        x = res.t_minus64(idx, np.where(bounded, T, np.nan))
         upper = ~bounded | (x < -ttol)
         tie = np.flatnonzero(bounded & finite & (x == -ttol))
         if tie.size:
@@ -99,7 +99,7 @@ class InteriorHit(IntersectorProperty):
     def evaluate(self, batch, target, detail):
         flat, ans, ev = answered(batch, target)
         violated = ev.violated
-        res = flat.per_face()
+        res = flat.per_face()  # pair j * N + k: face j, row k
         interior = (res.code == INTERIOR) & res.in_range
         face = np.where(interior.any(0), np.argmax(interior, 0), -1)
         cand = np.flatnonzero((face >= 0) & ~ans.hit & ~ans.unanswered)
@@ -116,7 +116,10 @@ class InteriorHit(IntersectorProperty):
             ok_t = np.zeros(cand.size, bool)
             ask = np.flatnonzero(inside | detail)
             if ask.size:
-                ok_t[ask] = self._clear_of_ends(flat, cand[ask], f[ask])
+                r = cand[ask]
+                ok_t[ask] = self._clear_of_ends(
+                    flat, r, f[ask], res.result.take(f[ask] * flat.N + r)
+                )
             violated[cand] = inside & ok_t
             ev.scored(cand, -distance / lat)
             ev.metric("missed_depth_ulps", -distance / ulp32(M), cand)
