@@ -45,6 +45,7 @@ __all__ = [
     "plane_point32",
     "plane_readings",
     "plane_t_above",
+    "plane_t_sign",
     "ray_triangle",
     "Readings",
     "TriangleResult",
@@ -180,6 +181,14 @@ class TriangleResult(FilterStatsMixin):
         sign of ``t - c``. See :func:`plane_readings`.
         """
         return self.readings(rows, c, bary=False)[1]
+
+    def t_sign(self, rows: np.ndarray, c: np.ndarray) -> np.ndarray:
+        """The exact sign (int8) of ``t - c`` for each of ``rows`` and float64 ``c`` (one
+        per row, exact); 0 where the row has no plane point or c is not finite. The sign
+        of :meth:`t_minus64` without its rounding: see :func:`plane_t_sign`."""
+        rows = np.asarray(rows, dtype=np.int64)
+        c = np.asarray(c, dtype=np.float64)
+        return plane_t_sign(self._rows[rows], c, self.precision, self.has_plane_point[rows])
 
     def readings(self, rows: np.ndarray, c: np.ndarray | None = None, *, bary: bool = True):
         """``(t64, offset, b64)`` for ``rows``: the float64 nearest to the exact t, to ``t - c``
@@ -333,6 +342,54 @@ def plane_readings(rows: np.ndarray, c, prec: Precision, asked: np.ndarray, *, b
         off[~with_c] = np.nan
     Readings.record(t64, decided, asked, forced)
     return t64, off, b64
+
+
+def plane_t_sign(rows: np.ndarray, c: np.ndarray, prec: Precision, asked: np.ndarray):
+    """The exact sign (int8) of ``t - c`` for (n, 15) input rows (o, d, p0, p1, p2) with a
+    plane point (``asked``) and finite float64 ``c`` (n,); 0 elsewhere. The question is
+    recorded as a :class:`Readings` (the sign as its value).
+
+    ``t - c = (num - c den) / den``: the sign of ``num - c den`` times that of ``den``, where
+    :func:`plane_readings` rounds the quotient correctly, which the sign does not need.
+
+    Error bound
+    -----------
+    ``num`` and ``den`` (:func:`plane_parts_dd`) and ``num - c den`` are double-doubles with
+    the running bound of :class:`~harness.oracle.filters.DD`; the signs are
+    :meth:`~harness.oracle.filters.DD.sign`'s, ``num - c den`` certified 0 below the grid of
+    the inputs and c (:func:`~harness.oracle.filters.zero_threshold`, degree 3 to 4), den
+    required nonzero. Assumptions: the DD arithmetic's for degree 4 (inputs and c,
+    :func:`~harness.oracle.filters.safe_degree`, checked per row). Undecided rows, and
+    every row when the exact tier is forced, are compared in exact rationals.
+    """
+    n = rows.shape[0]
+    out = np.zeros(n, np.int8)
+    with np.errstate(invalid="ignore"):
+        ask = asked & np.isfinite(c)
+    decided = np.zeros(n, bool)
+    forced = fl.resolve_force(None)
+    if not forced:
+        ok = np.flatnonzero(_filter_rows(rows, ask, prec, 4, np.where(ask, c, 0.0)))
+        if ok.size:
+            W = _wide(rows[ok])
+            ck = c[ok]
+            with np.errstate(all="ignore"):
+                num, den, _ = plane_parts_dd(*W, edges=False)
+                g = fl.grid_exponent(*W)
+                zero = fl.zero_threshold(np.minimum(g, fl.grid_exponent(ck)), 3, 4)
+                s_x, d_x = (num - den * ck).sign(zero)
+                s_d, d_d = den.sign()
+            dec = d_x & d_d & (s_d != 0)
+            out[ok[dec]] = (s_x * s_d)[dec]
+            decided[ok[dec]] = True
+    rest = np.flatnonzero(ask & ~decided)
+    if rest.size:
+        parts = _exact_core(rows[rest])
+        t = _ratio(parts["num"], parts["den"])
+        diff = [x - mpq(float(y)) for x, y in zip(t, c[rest], strict=True)]
+        out[rest] = [(x > 0) - (x < 0) for x in diff]
+    Readings.record(out.astype(np.float64), decided, ask, forced)
+    return out
 
 
 #: The factor :func:`~harness.oracle.filters.decided` applies to a running bound for the

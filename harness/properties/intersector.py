@@ -367,13 +367,13 @@ class NearestHits:
     def residual(self, p: np.ndarray) -> np.ndarray:
         """The exact sign (int8) of ``t - t64`` of pairs ``p`` (indices into :attr:`pairs`,
         each read in :attr:`pair_t64`), each pair asked of the oracle once
-        (:meth:`~harness.oracle.TriangleResult.t_minus64`)."""
+        (:meth:`~harness.oracle.TriangleResult.t_sign`)."""
         assert self.pairs is not None and self.pair_t64 is not None, "no pair was read"
         p = np.asarray(p, np.int64)
         todo = np.unique(p[~np.isin(p, list(self._residual))])
         if todo.size:
-            got = np.sign(self.pairs.t_minus64(todo, self.pair_t64[todo]))
-            self._residual.update(zip(todo.tolist(), got.astype(int).tolist(), strict=True))
+            got = self.pairs.t_sign(todo, self.pair_t64[todo])
+            self._residual.update(zip(todo.tolist(), got.tolist(), strict=True))
         return np.array([self._residual[i] for i in p.tolist()], np.int8)
 
     def compare(self, k: np.ndarray, c: np.ndarray) -> np.ndarray:

@@ -505,7 +505,7 @@ class Nearest(IntersectorProperty):
                 s_f[mine] = near.residual(pf[same[mine]])
             if (~mine).any():
                 a = np.searchsorted(alone, same[~mine])
-                s_f[~mine] = np.sign(fres_a.t_minus64(a, t_f64[same[~mine]]))
+                s_f[~mine] = fres_a.t_sign(a, t_f64[same[~mine]])
             s_n = near.compare(same, t_f64[same])
             differ[same] = s_f != s_n
             hard = same[(s_f == s_n) & (s_f != 0)]

@@ -172,7 +172,7 @@ class TMax(IntersectorProperty):
             out = res.in_range & ~within & np.isfinite(Tr)
             low = np.flatnonzero(res.has_plane_point & np.isfinite(Tr) & (Tr <= 0))
             if low.size:
-                out[low] = res.t_minus64(low, Tr[low]) > 0
+                out[low] = res.t_sign(low, Tr[low]) > 0
             return out
 
         # offset: t - tmax to the nearest float64, the reading of the overshoot

@@ -17,6 +17,7 @@ import copy
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import harness.properties.outcome as property_outcome
@@ -78,3 +79,42 @@ def test_filtered_and_forced_exact_agree(pid, target_name, tight, every_failure)
     assert recorded, "the checks record oracle.filter_failed"
     if tight and pid in _VIOLATED_WHEN_TIGHT:
         assert violations, "the naive target violates the tight claim: verdicts are compared"
+
+
+@pytest.mark.parametrize(
+    ("target_name", "tight"), [("robustray", False), ("mt32", False), ("mt32", True)]
+)
+def test_nearest_judged_up_to_the_reported_t_agrees_with_every_face(
+    target_name, tight, every_failure, monkeypatch
+):
+    """tri.nearest judges a row whose reported face is hit on the faces hit up to a float64
+    bound of that face's exact t (plane_t_above); without the bound (every face hit, as under
+    force_exact) the outcomes must be identical, and the bound must be in use."""
+    import harness.properties.intersector_hits as hits_module
+
+    prop = copy.copy(_REGISTRY["tri.nearest"])
+    if tight:
+        prop.tolerances = Tolerances(lateral_ulps=2.0**-20, t_cond=0.0, t_ulps=2.0**-20)
+    target = load_target(target_name)
+    bounded = 0
+    real = hits_module.plane_t_above
+
+    def counted(*args, **kwargs):
+        nonlocal bounded
+        out = real(*args, **kwargs)
+        bounded += int(np.isfinite(out).sum())
+        return out
+
+    for fam in prop.families:
+        base = gen(fam, dict(prop.family_params.get(fam, {})), 5, 0, 60, FLOAT32)
+        for kind in ("plain", "lattice", "huge", "tiny"):
+            batch = adversarial_variant(base, kind)
+            monkeypatch.setattr(hits_module, "plane_t_above", counted)
+            pruned, described, _ = _run(prop, batch, target)
+            monkeypatch.setattr(
+                hits_module, "plane_t_above", lambda O, *a, **k: np.full(O.shape[0], np.nan)
+            )
+            full, full_described, _ = _run(prop, batch, target)
+            assert pruned == full, (fam, kind)
+            assert described == full_described, (fam, kind)
+    assert bounded, "the bound prunes some rows"
