@@ -506,8 +506,8 @@ def hit_pairs(
     """
     rows = np.asarray(rows, np.int64)
     n, F = rows.size, flat.F
-    tri = flat.verts[:, flat.faces].astype(np.float64)  # (S, F, 3 vertices, 3)
-    lo, hi = tri.min(axis=2), tri.max(axis=2)
+    tri = flat.verts[:, flat.faces]  # (S, F, 3 vertices, 3), float32
+    lo, hi = tri.min(axis=2).astype(np.float64), tri.max(axis=2).astype(np.float64)
     scene = rows // flat.R
     end = flat.T[rows].astype(np.float64)
     if within is not None:
@@ -518,12 +518,15 @@ def hit_pairs(
     s_lo, s_hi, boxed = segment_box(O64, D64, end)
     k = np.flatnonzero(boxed)
     if k.size:
-        L, H = lo[scene[k]], hi[scene[k]]  # (k, F, 3)
-        a, b = s_lo[k][:, None, :], s_hi[k][:, None, :]
-        ov = (L[..., 0] <= b[..., 0]) & (H[..., 0] >= a[..., 0])
-        ov &= (L[..., 1] <= b[..., 1]) & (H[..., 1] >= a[..., 1])
-        ov &= (L[..., 2] <= b[..., 2]) & (H[..., 2] >= a[..., 2])
-        maybe[:, k] = ov.T
+        # axis by axis on (S, F) planes: contiguous gathers of the rows' scenes, (F, k) each
+        sk = scene[k]
+        ov = None
+        for c in range(3):
+            L = np.ascontiguousarray(lo[..., c].T)[:, sk]
+            H = np.ascontiguousarray(hi[..., c].T)[:, sk]
+            part = (L <= s_hi[k, c]) & (H >= s_lo[k, c])
+            ov = part if ov is None else ov & part
+        maybe[:, k] = ov
     face, kk = np.nonzero(maybe)  # face-major pairs
     out = np.zeros((F, n), bool)
     index = np.full((F, n), -1, np.int64)
