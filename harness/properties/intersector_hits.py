@@ -435,9 +435,12 @@ class Nearest(IntersectorProperty):
             within = plane_t_above(O64, D64, p0, p1, p2, float32=True)
             if self.tolerances.t_cond < 0 or self.tolerances.t_ulps < 0:
                 within[:] = np.nan  # a negative tolerance lets a face hit beyond t_f violate
-            # Rows whose reported face is hit at t_f <= within are judged on the faces hit at
-            # t <= within (_nearer_rows); the others (a reported face the oracle says is not
-            # hit, or t_f not bounded) on every face hit.
+            # A violation needs a face hit nearer than the reported one (the t tolerance is at
+            # least 0), and where the reported face is hit, the exact nearest hit, its ties and
+            # every nearer face lie at t <= t_f <= within: the faces hit beyond it change
+            # neither the rows judged nor their verdicts. So rows whose reported face is hit
+            # are judged on the faces hit up to within (hit_pairs); the others (a reported
+            # face the oracle says is not hit, or t_f not bounded) on every face hit.
             hits, res, index = hit_pairs(flat, rows, within)
             k = np.arange(rows.size)
             bounded = hits[f, k] & ~np.isnan(within)
