@@ -432,9 +432,11 @@ def plane_t_above(O, D, P0, P1, P2, *, float32: bool) -> np.ndarray:
         num = fl.dot3(A[0], fl.cross3(A[1], A[2]))
         s = np.sign(den[0])
         ok &= fl.decided(den) & (s != 0)
-        num_up = np.nextafter(s * num[0] + num[1] * _BOUND_ROUNDING, np.inf)
+        # An error of None is an exact value (harness.oracle.filters.Value): no error.
+        e_num = 0.0 if num[1] is None else num[1] * _BOUND_ROUNDING
+        e_den = 0.0 if den[1] is None else den[1] * _BOUND_ROUNDING
+        num_up = np.nextafter(s * num[0] + e_num, np.inf)
         mag = np.abs(den[0])
-        e_den = den[1] * _BOUND_ROUNDING
         den_lo = np.nextafter(mag - e_den, -np.inf)
         den_hi = np.nextafter(mag + e_den, np.inf)
         ok &= den_lo > 0
