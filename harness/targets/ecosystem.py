@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.metadata
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from types import ModuleType
 
 import numpy as np
@@ -32,6 +32,9 @@ from .contract import Contract
 from .errors import TargetUnusable
 
 __all__ = [
+    "ALIVE",
+    "SceneChunks",
+    "SceneChunksOccluded",
     "check_bool",
     "check_string",
     "check_tolerance",
@@ -152,6 +155,62 @@ def t_from_points(points: np.ndarray, origins: np.ndarray, directions: np.ndarra
     d = np.asarray(directions, np.float64)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         return np.einsum("ij,ij->i", x - o, d) / np.einsum("ij,ij->i", d, d)
+
+
+#: Scenes a :class:`SceneChunks` batch keeps alive at once: far below the ~1,000 live scenes
+#: past which the Embree-backed libraries that make a device per scene kill the process
+#: (docs/findings.md), and enough that the per-chunk loop costs nothing beside the builds.
+ALIVE = 256
+
+
+class SceneChunks:
+    """The batched protocol (docs/design.md section 6) over a per-scene factory, with at most
+    ``alive`` of its scenes alive at once.
+
+    Element [s, r] of an answer is what ``factory(vertices[s], faces)`` answers for ray r,
+    because that is how it is computed: each call builds the scenes of one chunk of ``alive``,
+    asks each its own rays, and drops the chunk before building the next. The library sees
+    the same builds and calls as on the per-scene path, each scene is built afresh for each
+    call, and only the number of scenes alive at a time differs. It is for libraries that die
+    with many scenes alive (a campaign batch holds up to thousands of one-ray scenes), not for
+    speed.
+    """
+
+    def __init__(
+        self,
+        factory: Callable[[np.ndarray, np.ndarray], object],
+        vertices: np.ndarray,
+        faces: np.ndarray,
+        alive: int = ALIVE,
+    ) -> None:
+        self._factory, self._vertices, self._faces, self._alive = factory, vertices, faces, alive
+
+    def _each(self, method: str, origins, directions, tmax) -> list:
+        answers = []
+        S = self._vertices.shape[0]
+        for start in range(0, S, self._alive):
+            scenes = [
+                self._factory(self._vertices[s], self._faces)
+                for s in range(start, min(S, start + self._alive))
+            ]
+            for k, scene in enumerate(scenes):
+                s = start + k
+                answers.append(getattr(scene, method)(origins[s], directions[s], tmax[s]))
+            del scenes  # the chunk's scenes go before the next chunk's are built
+        return answers
+
+    def intersect(self, origins, directions, tmax) -> dict[str, np.ndarray]:
+        """Each scene's ``intersect`` on its rays, stacked into (S, R) arrays."""
+        answers = self._each("intersect", origins, directions, tmax)
+        return {key: np.stack([np.asarray(a[key]) for a in answers]) for key in answers[0]}
+
+
+class SceneChunksOccluded(SceneChunks):
+    """:class:`SceneChunks` over a factory whose intersectors also answer ``occluded``."""
+
+    def occluded(self, origins, directions, tmax) -> np.ndarray:
+        """Each scene's ``occluded`` on its rays, stacked into an (S, R) array."""
+        return np.stack([np.asarray(a) for a in self._each("occluded", origins, directions, tmax)])
 
 
 def check_bool(target: str, name: str, value: object) -> bool:

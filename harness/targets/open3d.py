@@ -21,6 +21,9 @@ Open3D 0.20.0:
 - occluded: ``test_occlusions(rays, tnear=0, tfar)``, whose tfar is one value per call: rays
   are grouped by tmax value (one call per distinct value; NaN and negative tmax are passed
   as they are, Open3D answers them).
+- Batches: ``factory.build_batch`` builds the same one-scene ``RaycastingScene``s, at most
+  256 alive at once (:class:`~.ecosystem.SceneChunks`): Open3D kills the process once about
+  1,011 are alive, and a campaign batch holds up to thousands of one-ray scenes.
 - Non-finite rays: passed to Open3D as they are (measured: all miss, and they do not change
   the answers of the other rays in the batch). Contract ``nonfinite = "miss"``.
 """
@@ -34,7 +37,7 @@ import numpy as np
 from . import ecosystem as eco
 from .contract import Contract
 
-__all__ = ["CONTRACT", "Open3DIntersector", "factory", "version_info"]
+__all__ = ["CONTRACT", "Open3DIntersector", "build_batch", "factory", "version_info"]
 
 #: Open3D's ``RaycastingScene.INVALID_ID``: the primitive id of a miss.
 _INVALID_ID = 0xFFFFFFFF
@@ -109,4 +112,15 @@ def factory(vertices: np.ndarray, faces: np.ndarray) -> Open3DIntersector:
     return Open3DIntersector(vertices, faces)
 
 
+def build_batch(vertices: np.ndarray, faces: np.ndarray) -> eco.SceneChunksOccluded:
+    """S scenes, one ``RaycastingScene`` each, at most :data:`~.ecosystem.ALIVE` alive at once.
+
+    Open3D dies with about 1,000 scenes alive (docs/findings.md); a campaign batch holds up to
+    thousands of one-ray scenes. The answers are the per-scene ones
+    (:class:`~.ecosystem.SceneChunks`).
+    """
+    return eco.SceneChunksOccluded(factory, vertices, faces)
+
+
+factory.build_batch = build_batch  # type: ignore[attr-defined]
 eco.declare(factory, "open3d", CONTRACT, version_info)

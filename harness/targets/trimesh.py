@@ -33,6 +33,9 @@ tests/unit/targets/ecosystem/test_trimesh.py on trimesh 5.2.5:
   which only picks the face; the location is then recomputed by the same ``planes_lines`` in
   float64, which drops the hit where ``|d_unit . n| <= 1e-5`` even though Embree found it.
   Non-finite rays miss (contract ``"miss"``). Precision float32 (Embree decides the face).
+  Each scene makes an Embree device of its own, and the process dies once about 1,013 scenes
+  are alive: ``embree_factory.build_batch`` builds a batch's scenes at most 256 alive at once
+  (:class:`~.ecosystem.SceneChunks`), the same scenes and answers as one by one.
 - Library warnings (numpy's floating-point warnings inside trimesh) are silenced around the
   call: they are not answers.
 """
@@ -51,6 +54,7 @@ __all__ = [
     "CONTRACT",
     "EMBREE_CONTRACT",
     "TrimeshIntersector",
+    "embree_build_batch",
     "embree_factory",
     "factory",
     "version_info",
@@ -145,5 +149,20 @@ def embree_factory(
     return TrimeshIntersector(vertices, faces, "embree", scale_to_box)
 
 
+def embree_build_batch(
+    vertices: np.ndarray, faces: np.ndarray, scale_to_box: bool = True
+) -> eco.SceneChunks:
+    """S ``trimesh:embree`` scenes, at most :data:`~.ecosystem.ALIVE` alive at once.
+
+    Each scene makes an Embree device of its own, and the process dies with about 1,000 alive
+    (docs/findings.md); a campaign batch holds up to thousands of one-ray scenes. The answers
+    are the per-scene ones (:class:`~.ecosystem.SceneChunks`).
+    """
+    return eco.SceneChunks(
+        functools.partial(embree_factory, scale_to_box=scale_to_box), vertices, faces
+    )
+
+
+embree_factory.build_batch = embree_build_batch  # type: ignore[attr-defined]
 eco.declare(factory, "trimesh", CONTRACT, version_info)
 eco.declare(embree_factory, "trimesh:embree", EMBREE_CONTRACT, version_info)

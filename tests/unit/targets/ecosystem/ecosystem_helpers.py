@@ -34,10 +34,12 @@ __all__ = [
     "PERMUTED",
     "ChildKilled",
     "SharedClaims",
+    "assert_batched_is_per_scene",
     "assert_child_survived",
     "assert_closed_at_zero",
     "assert_empty_batch",
     "assert_empty_scene_and_batch",
+    "batch_of_many_scenes_in_a_child",
     "assert_hit_at_half",
     "assert_permuted_answer",
     "build_cast",
@@ -352,6 +354,67 @@ for _ in range({n}):
     assert scenes[-1].intersect(o, d, np.full(1, 10, np.float32))["prim"].tolist() == [0]
 """
     return run_isolated(code)
+
+
+def batch_of_many_scenes_in_a_child(spec: str, n: int = 3000):
+    """One campaign batch of ``n`` one-ray scenes (family ``random``) run through the loaded
+    target ``spec`` by the harness's SceneRunner, as a worker runs it, in a fresh interpreter;
+    the child exits 0 when the batch went through ``build_batch`` and every call answered."""
+    code = f"""
+from harness.families import gen
+from harness.properties.scenes import SceneRunner
+from harness.targets import load_target
+from robustray.precision import FLOAT32
+batch = gen("random", {{}}, 5, 0, {n}, FLOAT32)
+assert batch.tmax.shape == ({n}, 1), batch.tmax.shape
+runner = SceneRunner(batch, load_target({spec!r}))
+assert runner.batched is not None
+res = runner.intersect(batch.origins, batch.directions, batch.tmax)
+assert res.error is None and not res.raised.any(), res.error
+assert res.hit.sum() > {n} // 10, res.hit.sum()
+"""
+    return run_isolated(code, timeout=600)
+
+
+def assert_batched_is_per_scene(spec: str, families=(("random", {}), ("edge", {}), ("vertex", {}))):
+    """The loaded target's batched answers (``build_batch``) are its per-scene answers bit
+    for bit, on batches of more scenes than one chunk holds (and occluded too, if it has it)."""
+    from harness.families import gen
+    from harness.properties.scenes import SceneRunner
+    from harness.targets import TargetInfo
+    from harness.targets.ecosystem import ALIVE
+    from robustray.precision import FLOAT32
+
+    info = load_target(spec)
+    raw = info.factory
+    single_info = TargetInfo(
+        spec=info.spec,
+        kind=info.kind,
+        name=info.name,
+        factory=lambda v, f: raw(v, f),
+        precision=info.precision,
+        capabilities=info.capabilities,
+        contract=info.contract,
+    )
+    for family, params in families:
+        batch = gen(family, params, 7, 0, ALIVE + 44, FLOAT32)
+        batched, single = SceneRunner(batch, info), SceneRunner(batch, single_info)
+        assert batched.batched is not None and single.batched is None
+        O, D, T = batch.origins, batch.directions, batch.tmax
+        a, b = batched.intersect(O, D, T), single.intersect(O, D, T)
+        assert a.hit.any(), family
+        for key in ("t", "prim", "b1", "b2", "raised"):
+            if getattr(a, key) is None or getattr(b, key) is None:  # no barycentrics
+                assert getattr(a, key) is getattr(b, key) is None, key
+                continue
+            x, y = np.ascontiguousarray(getattr(a, key)), np.ascontiguousarray(getattr(b, key))
+            assert x.dtype == y.dtype and np.array_equal(x.view(np.uint8), y.view(np.uint8)), key
+        assert a.error is None and b.error is None
+        assert batched.has_occluded == single.has_occluded
+        if single.has_occluded:
+            occ_a, raised_a, _ = batched.occluded(O, D, T)
+            occ_b, raised_b, _ = single.occluded(O, D, T)
+            assert np.array_equal(occ_a, occ_b) and not raised_a.any() and not raised_b.any()
 
 
 def next_down(x) -> np.float32:

@@ -56,3 +56,12 @@ def test_verify_smoke(tmp_path):
 )
 def test_many_scenes_alive_in_one_process():
     eco.assert_child_survived(eco.many_scenes_in_a_child("open3d", "factory"))
+
+
+def test_batched_answers_are_the_per_scene_answers():
+    eco.assert_batched_is_per_scene("open3d")
+
+
+def test_a_batch_of_thousands_of_scenes_keeps_few_alive():
+    # The per-scene loop dies past ~1011 live scenes (above); build_batch keeps 256 alive.
+    eco.assert_child_survived(eco.batch_of_many_scenes_in_a_child("open3d"))

@@ -141,3 +141,13 @@ def test_verify_smoke(tmp_path):
 def test_embree_engine_many_scenes_alive_in_one_process():
     # trimesh builds its Embree scene on the first query: each scene is asked a ray.
     eco.assert_child_survived(eco.many_scenes_in_a_child("trimesh", "embree_factory"))
+
+
+@pytest.mark.parametrize("spec", ["trimesh:embree", "trimesh:embree?scale_to_box=false"])
+def test_embree_batched_answers_are_the_per_scene_answers(spec):
+    eco.assert_batched_is_per_scene(spec)
+
+
+def test_embree_batch_of_thousands_of_scenes_keeps_few_alive():
+    # The per-scene loop dies past ~1013 live scenes (above); build_batch keeps 256 alive.
+    eco.assert_child_survived(eco.batch_of_many_scenes_in_a_child("trimesh:embree"))
