@@ -274,8 +274,10 @@ class IntersectorProperty(Property):
             ev = self.evaluate(judged_batch(batch, target), target, detail=False)
         if asked:
             # Every oracle question of the check (docs/design.md section 3): the filter's
-            # failure rate, 1 per case it sent to the exact tier.
-            ev.metrics.setdefault("oracle.filter_failed", Metric.of(filter_failed(asked)))
+            # failure rate, 1 per question (a face of a ray) it sent to the exact tier.
+            ev.metrics.setdefault(
+                "oracle.filter_failed", Metric.of(filter_failed(asked), per_case=False)
+            )
         return ev.outcome()
 
     def judge_signed(self, case: Any, target: Any) -> tuple[BatchOutcome, dict[str, Any] | None]:

@@ -90,14 +90,20 @@ class Metric:
     neg_inf: int = 0
 
     @classmethod
-    def of(cls, values: object) -> Metric:
-        """A metric over ``values`` (any float array, converted exactly to float64)."""
+    def of(cls, values: object, *, per_case: bool = True) -> Metric:
+        """A metric over ``values`` (any float array, converted exactly to float64).
+
+        ``per_case=False`` for values that are not one per case of the batch in order (one
+        per oracle question, or per case of a subset): their flat index names no case, so
+        no worst-case reference is recorded (:attr:`worst` stays None).
+        """
         m = cls()
-        m.add(values)
+        m.add(values, per_case=per_case)
         return m
 
-    def add(self, values: object) -> None:
-        """Add ``values``; the worst case is recorded as its flat index in ``values``."""
+    def add(self, values: object, *, per_case: bool = True) -> None:
+        """Add ``values``; the worst case is recorded as its flat index in ``values`` (none
+        with ``per_case=False``, see :meth:`of`)."""
         arr = np.asarray(values)
         if arr.dtype.kind not in "fiub":
             raise InvalidArgument(
@@ -127,7 +133,7 @@ class Metric:
             lo = float(masked.min())
             masked = np.where(isnan, -np.inf, x)
             i = int(np.argmax(masked))  # first index of the maximum
-            self._merge_extremes(lo, float(x[i]), str(i))
+            self._merge_extremes(lo, float(x[i]), str(i) if per_case else None)
 
     def _merge_extremes(self, lo: float, hi: float, ref: str | None) -> None:
         if self.min is None or lo < self.min:
@@ -171,6 +177,12 @@ class Metric:
         reference, an index of the part, becomes the index in the full batch."""
         if self.worst is None or not self.worst.isdigit():
             return self
+        if int(self.worst) >= len(indices):
+            raise InvalidArgument(
+                f"metric worst={self.worst!r} is no case of a part of {len(indices)} cases: "
+                "a metric whose values are not one per case must be built with "
+                "Metric.of(values, per_case=False)"
+            )
         out = self.merge(Metric())
         out.worst = str(indices[int(self.worst)])
         return out

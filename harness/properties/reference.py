@@ -279,8 +279,9 @@ def violated_per(part: str) -> str:
 
 def filter_metric(*results: Any) -> Metric:
     """``oracle.filter_failed`` of the oracle results a check asked: 1 per case the float
-    filter sent to the exact tier."""
-    return Metric.of(filter_failed(list(results)))
+    filter sent to the exact tier. The results are concatenated (a check may ask several
+    questions per case), so the metric names no worst case."""
+    return Metric.of(filter_failed(list(results)), per_case=False)
 
 
 def batch_rays(batch: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

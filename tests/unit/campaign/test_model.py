@@ -173,3 +173,36 @@ def test_registry():
         register(type(get_property("api.no_hang")))
     with pytest.raises(InvalidArgument, match="not registered; known"):
         get_property("no.such")
+
+
+def test_metric_of_values_not_per_case_names_no_worst_case():
+    assert Metric.of([0, 1, 1]).worst == "1"
+    m = Metric.of([0, 1, 1], per_case=False)
+    assert (m.count, m.max, m.worst) == (3, 1.0, None)
+    assert m.remap([7, 8]) == m  # nothing to remap
+    with pytest.raises(InvalidArgument, match="per_case=False"):
+        Metric.of([0, 0, 1]).remap([7, 8])  # index 2 is no case of a 2-case part
+
+
+@pytest.mark.parametrize(
+    ("prop", "family"),
+    [("tri.interior_hit", "tiny"), ("tri.interior_hit", "sliver"), ("tri.nearest", "box_corner")],
+)
+def test_a_part_of_a_batch_remaps_like_a_worker_death_narrows_it(prop, family):
+    """After a worker death the runner checks parts of the batch (``batch.take(indices)``)
+    and remaps each outcome to the batch's indices: every metric's worst case must be a
+    case of the part. The oracle's filter metric counts questions (a face of a ray), more
+    than the part's cases on these families, so it names no case."""
+    from harness.families import gen
+    from harness.properties import load_catalogue
+    from harness.targets import load_target
+    from robustray.precision import FLOAT32
+
+    load_catalogue()
+    batch = gen(family, {}, 3, 0, 400, FLOAT32)
+    indices = list(range(200, 400))
+    part = get_property(prop).check(batch.take(indices), load_target("robustray"))
+    assert part.metrics["oracle.filter_failed"].count > len(indices)  # questions, not cases
+    whole = part.remap(indices)
+    for name, m in whole.metrics.items():
+        assert m.worst is None or int(m.worst) in indices, (name, m.worst)
