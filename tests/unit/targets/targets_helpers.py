@@ -30,3 +30,20 @@ def rays(origins, directions, tmax):
         np.asarray(directions, np.float32).reshape(-1, 3),
         np.asarray(tmax, np.float32).reshape(-1),
     )
+
+
+def per_scene_info(info):
+    """The loaded target ``info`` with its factory stripped of ``build_batch``: SceneRunner
+    then builds and calls it scene by scene (the reference its batched path must equal)."""
+    from harness.targets import TargetInfo
+
+    raw = info.factory
+    return TargetInfo(
+        spec=info.spec,
+        kind=info.kind,
+        name=info.name,
+        factory=lambda v, f: raw(v, f),
+        precision=info.precision,
+        capabilities=info.capabilities,
+        contract=info.contract,
+    )

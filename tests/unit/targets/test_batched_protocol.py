@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from targets_helpers import one_triangle
+from targets_helpers import one_triangle, per_scene_info
 
 from harness.families import gen
 from harness.properties.scenes import SceneRunner
@@ -30,19 +30,6 @@ FAMILIES = [
 ]
 
 
-def _per_scene_info(info: TargetInfo) -> TargetInfo:
-    """The same target with its factory stripped of build_batch: SceneRunner goes per scene."""
-    raw = info.factory
-    return TargetInfo(
-        spec=info.spec,
-        kind=info.kind,
-        name=info.name,
-        factory=lambda v, f: raw(v, f),
-        precision=info.precision,
-        capabilities=info.capabilities,
-    )
-
-
 def _bits(a: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(a).view(np.uint8)
 
@@ -52,7 +39,7 @@ def test_robustray_batched_answers_are_the_per_scene_answers(family, params):
     batch = gen(family, params, 11, 0, 150, FLOAT32)
     info = load_target("robustray")
     batched = SceneRunner(batch, info)
-    single = SceneRunner(batch, _per_scene_info(info))
+    single = SceneRunner(batch, per_scene_info(info))
     assert batched.batched is not None and single.batched is None
     O, D, T = batch.origins, batch.directions, batch.tmax
     a, b = batched.intersect(O, D, T), single.intersect(O, D, T)

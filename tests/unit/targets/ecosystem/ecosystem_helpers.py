@@ -17,7 +17,7 @@ import sys
 
 import numpy as np
 import pytest
-from targets_helpers import one_triangle, rays
+from targets_helpers import one_triangle, per_scene_info, rays
 
 from harness.targets import Contract, load_target
 from harness.verify import verify
@@ -381,21 +381,11 @@ def assert_batched_is_per_scene(spec: str, families=(("random", {}), ("edge", {}
     for bit, on batches of more scenes than one chunk holds (and occluded too, if it has it)."""
     from harness.families import gen
     from harness.properties.scenes import SceneRunner
-    from harness.targets import TargetInfo
     from harness.targets.ecosystem import ALIVE
     from robustray.precision import FLOAT32
 
     info = load_target(spec)
-    raw = info.factory
-    single_info = TargetInfo(
-        spec=info.spec,
-        kind=info.kind,
-        name=info.name,
-        factory=lambda v, f: raw(v, f),
-        precision=info.precision,
-        capabilities=info.capabilities,
-        contract=info.contract,
-    )
+    single_info = per_scene_info(info)
     for family, params in families:
         batch = gen(family, params, 7, 0, ALIVE + 44, FLOAT32)
         batched, single = SceneRunner(batch, info), SceneRunner(batch, single_info)
