@@ -468,7 +468,7 @@ def enclosure_outcome(ops: list[Op], n: int, cache: dict) -> tuple[Evaluation, n
             undecided |= und
             if measure:
                 name = f"oracle.filter_failed.{op.name}"
-                metrics[name] = Metric.of(sent[op.defined].astype(np.int64))
+                metrics[name] = Metric.of(sent[op.defined].astype(np.int64), per_case=False)
         elif op.kind == "sqrt":
             lo_ok, hi_ok, sent = _sqrt_ends(op.low, op.high, op.exact, op.defined, cache)
             ok = lo_ok & hi_ok
@@ -480,7 +480,7 @@ def enclosure_outcome(ops: list[Op], n: int, cache: dict) -> tuple[Evaluation, n
             ok, pos, sent = _value_outcome(op, cache, measure)
             sent_any |= sent
             if measure:
-                positions.append(pos)
+                positions.append((pos, np.flatnonzero(op.defined)))
         bad = ~ok & ~undecided
         new = np.flatnonzero(bad & (first_bad == ""))
         first_bad[new] = op.name
@@ -489,17 +489,21 @@ def enclosure_outcome(ops: list[Op], n: int, cache: dict) -> tuple[Evaluation, n
         violated |= bad
         if not measure:
             continue
-        metrics[f"violated.{op.name}"] = Metric.of(bad[op.defined].astype(np.int64))
+        # The readings of the cases where the operation is defined name those cases.
+        on = np.flatnonzero(op.defined)
+        metrics[f"violated.{op.name}"] = Metric.of(bad[op.defined].astype(np.int64), rows=on)
         if op.kind not in ("roots", "transcendental"):
             metrics[f"width_ulps.{op.name}"] = Metric.of(
-                width_ulps(np.asarray(op.low).ravel(), np.asarray(op.high).ravel())[op.defined]
+                width_ulps(np.asarray(op.low).ravel(), np.asarray(op.high).ravel())[op.defined],
+                rows=on,
             )
     if positions:
-        pos = np.concatenate(positions)
-        metrics["position"] = Metric.of(pos)
+        pos = np.concatenate([p for p, _ in positions])
+        rows = np.concatenate([r for _, r in positions])
+        metrics["position"] = Metric.of(pos, rows=rows)
         # Tightness: distance of the exact value from the midpoint over the half-width
         # (<= 1 inside the interval), the "actual error over claimed bound" the report draws.
-        metrics["ratio"] = Metric.of(np.abs(2 * pos - 1))
+        metrics["ratio"] = Metric.of(np.abs(2 * pos - 1), rows=rows)
     final = violated & ~undecided
     ev = Evaluation(
         violated=final,

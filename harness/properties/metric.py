@@ -90,26 +90,33 @@ class Metric:
     neg_inf: int = 0
 
     @classmethod
-    def of(cls, values: object, *, per_case: bool = True) -> Metric:
+    def of(cls, values: object, *, rows: object = None, per_case: bool = True) -> Metric:
         """A metric over ``values`` (any float array, converted exactly to float64).
 
-        ``per_case=False`` for values that are not one per case of the batch in order (one
-        per oracle question, or per case of a subset): their flat index names no case, so
-        no worst-case reference is recorded (:attr:`worst` stays None).
+        The worst case is recorded as the flat index of the largest value, which names a case
+        when ``values`` holds one value per case of the batch, in order. Otherwise pass
+        ``rows``, the batch case of each value (values of a subset of the cases, or several
+        per case), and the worst case is ``rows[i]``; or ``per_case=False`` for values that
+        belong to no one case (oracle questions over several cases), and none is recorded
+        (:attr:`worst` stays None).
         """
         m = cls()
-        m.add(values, per_case=per_case)
+        m.add(values, rows=rows, per_case=per_case)
         return m
 
-    def add(self, values: object, *, per_case: bool = True) -> None:
-        """Add ``values``; the worst case is recorded as its flat index in ``values`` (none
-        with ``per_case=False``, see :meth:`of`)."""
+    def add(self, values: object, *, rows: object = None, per_case: bool = True) -> None:
+        """Add ``values``; the worst case is named as in :meth:`of`."""
         arr = np.asarray(values)
         if arr.dtype.kind not in "fiub":
             raise InvalidArgument(
                 f"values={describe(values)} must be a numeric array; a Metric summarises numbers"
             )
         x = arr.astype(np.float64).ravel()  # exact for float32 and for integers below 2^53
+        if rows is not None and np.size(rows) != x.size:
+            raise InvalidArgument(
+                f"rows has {np.size(rows)} entries for {x.size} values: give the batch case "
+                "of each value"
+            )
         self.count += int(x.size)
         if x.size == 0:
             return
@@ -133,7 +140,13 @@ class Metric:
             lo = float(masked.min())
             masked = np.where(isnan, -np.inf, x)
             i = int(np.argmax(masked))  # first index of the maximum
-            self._merge_extremes(lo, float(x[i]), str(i) if per_case else None)
+            if not per_case:
+                ref = None
+            elif rows is None:
+                ref = str(i)
+            else:
+                ref = str(int(np.asarray(rows).ravel()[i]))
+            self._merge_extremes(lo, float(x[i]), ref)
 
     def _merge_extremes(self, lo: float, hi: float, ref: str | None) -> None:
         if self.min is None or lo < self.min:

@@ -83,14 +83,17 @@ class BoxConservative(ReferenceProperty):
             answer[f"{kern}.hit"], answer[f"{kern}.t0"], answer[f"{kern}.t1"] = hit, t0, t1
             both = hit & oracle.hit
             enter_err, t1_over, exit_over, exact_tier = oracle.readings(t0, t1, both)
-            metrics.setdefault("t0_rel_error", Metric()).add(enter_err[both & np.isfinite(t0)])
-            metrics.setdefault("t1_over_exit", Metric()).add(t1_over[both])
+            entered, on = both & np.isfinite(t0), np.flatnonzero(both)
+            metrics.setdefault("t0_rel_error", Metric()).add(
+                enter_err[entered], rows=np.flatnonzero(entered)
+            )
+            metrics.setdefault("t1_over_exit", Metric()).add(t1_over[both], rows=on)
             # Tightness of the far-slab enlargement: exact exit over the returned t1 (<= 1
             # when t1 is conservative).
-            metrics.setdefault("exit_ratio", Metric()).add(exit_over[both])
+            metrics.setdefault("exit_ratio", Metric()).add(exit_over[both], rows=on)
             unsure.append(exact_tier[both])
         metrics["oracle.filter_failed.readings"] = Metric.of(
-            np.concatenate(unsure).astype(np.int64)
+            np.concatenate(unsure).astype(np.int64), per_case=False
         )
         score = np.full(batch.n_cases, np.nan)
         rows = np.flatnonzero(violated)

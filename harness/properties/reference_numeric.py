@@ -126,13 +126,14 @@ class NextUpDown(ReferenceProperty):
         steps = np.concatenate([width_ulps(flat, up), width_ulps(down, flat)])
         rel, sent = _relative_steps(flat, up, fin)
         first = (slice(None), 0)
+        case_of = np.repeat(np.arange(batch.n_cases), vals.shape[1])  # the case of each value
         return Evaluation(
             violated=violated,
             metrics={
-                "step_ulps": Metric.of(steps),
-                "relative_step": Metric.of(rel),
+                "step_ulps": Metric.of(steps, rows=np.concatenate([case_of, case_of])),
+                "relative_step": Metric.of(rel, rows=case_of),
                 **(
-                    {"oracle.filter_failed": Metric.of(sent[fin].astype(np.int64))}
+                    {"oracle.filter_failed": Metric.of(sent[fin].astype(np.int64), per_case=False)}
                     if MEASURE.get()
                     else {}
                 ),
@@ -224,8 +225,8 @@ class GammaBound(ReferenceProperty):
             violated=violated,
             score=np.where(violated, ratio, np.nan),
             metrics={
-                "ratio": Metric.of(ratio[keep]),
-                "error_ulps": Metric.of(ulps[keep]),
+                "ratio": Metric.of(ratio[keep], rows=np.flatnonzero(keep)),
+                "error_ulps": Metric.of(ulps[keep], rows=np.flatnonzero(keep)),
                 "excluded": Metric.of(excluded.astype(np.int64)),
             },
             # one claim; the chain length n (an integer the shrinker keeps) says which gamma(n)
@@ -235,7 +236,9 @@ class GammaBound(ReferenceProperty):
             },
         )
         if MEASURE.get():
-            ev.metrics["oracle.filter_failed"] = Metric.of(sent[keep].astype(np.int64))
+            ev.metrics["oracle.filter_failed"] = Metric.of(
+                sent[keep].astype(np.int64), rows=np.flatnonzero(keep)
+            )
         if detail:
             ev.oracle = {"exact": ex, "bound": bound, "excluded": excluded}
             ev.answer = {"computed": acc, "length": length, "error": err}

@@ -82,9 +82,11 @@ class OffsetCorrectSide(ReferenceProperty):
             violated=violated,
             score=score,
             metrics={
-                "offset_over_reach": Metric.of(ratio[~excluded]),
+                "offset_over_reach": Metric.of(ratio[~excluded], rows=np.flatnonzero(~excluded)),
                 # Tightness: the error box's reach over the offset (< 1 when right).
-                "reach_ratio": Metric.of(_inverse(ratio[~excluded])),
+                "reach_ratio": Metric.of(
+                    _inverse(ratio[~excluded]), rows=np.flatnonzero(~excluded)
+                ),
                 "excluded": Metric.of(excluded.astype(np.int64)),
                 "oracle.filter_failed": filter_metric(side),
             },
@@ -151,13 +153,14 @@ class SpawnNoSelfHit(ReferenceProperty):
             bad = h & re.hit
             rehits.append((name, bad))
             violated |= bad
-            metrics[f"self_hit.{name}"] = Metric.of(bad[h].astype(np.int64))
+            metrics[f"self_hit.{name}"] = Metric.of(bad[h].astype(np.int64), rows=np.flatnonzero(h))
             answer[f"{name}.origin"], answer[f"{name}.t"] = so, re.t
         # The side of the spawned origin, asked on the primary hits (only those spawn).
         side = offset_side(*(x[h] for x in (spawned["spawn_ray"][0], p, pe, nrm, w_out)))
         ratio = side.offset_over_reach
-        metrics["offset_over_reach"] = Metric.of(ratio[~np.isnan(ratio)])
-        metrics["reach_ratio"] = Metric.of(_inverse(ratio[~np.isnan(ratio)]))
+        read = np.flatnonzero(h)[~np.isnan(ratio)]  # the primary hits with a reading
+        metrics["offset_over_reach"] = Metric.of(ratio[~np.isnan(ratio)], rows=read)
+        metrics["reach_ratio"] = Metric.of(_inverse(ratio[~np.isnan(ratio)]), rows=read)
         metrics["oracle.filter_failed"] = filter_metric(side)
         detail = (
             {"primary_t_exact": ray_triangle(o, d, p0, p1, p2, tm, prec=prec).t}

@@ -192,15 +192,18 @@ class SphereTBound(ReferenceProperty):
                 violation_score, np.where(bad & np.isnan(outside), np.inf, outside)
             )
             metrics[f"violated.{variant}"] = Metric.of(bad.astype(np.int64))
-            metrics[f"no_root.{variant}"] = Metric.of(no_root[h].astype(np.int64))
-            metrics[f"position.{variant}"] = Metric.of(pos[h & ~np.isnan(pos)])
+            # Readings of a subset of the cases name their cases through ``rows``.
+            measured, beside = h & ~np.isnan(pos), h & ~np.isnan(outside)
+            on, on_pos, on_out = np.flatnonzero(h), np.flatnonzero(measured), np.flatnonzero(beside)
+            metrics[f"no_root.{variant}"] = Metric.of(no_root[h].astype(np.int64), rows=on)
+            metrics[f"position.{variant}"] = Metric.of(pos[measured], rows=on_pos)
             # |t_exact - midpoint| / half-width: <= 1 when the interval encloses the root.
-            metrics[f"ratio.{variant}"] = Metric.of(np.abs(2 * pos[h & ~np.isnan(pos)] - 1))
-            metrics[f"outside.{variant}"] = Metric.of(outside[h & ~np.isnan(outside)])
+            metrics[f"ratio.{variant}"] = Metric.of(np.abs(2 * pos[measured] - 1), rows=on_pos)
+            metrics[f"outside.{variant}"] = Metric.of(outside[beside], rows=on_out)
             lo_f = np.where(h, hits["t_low"], 0).astype(batch.prec.dtype)
             hi_f = np.where(h, hits["t_high"], 0).astype(batch.prec.dtype)
             metrics[f"width_ulps.{variant}"] = Metric.of(
-                np.asarray(ulp_distance(lo_f, hi_f)).astype(np.float64)[h]
+                np.asarray(ulp_distance(lo_f, hi_f)).astype(np.float64)[h], rows=on
             )
             for f in ("hit", "t", "t_low", "t_high", "t_offset", "root"):
                 answer[f"{variant}.{f}"] = hits[f]
@@ -520,11 +523,14 @@ class SpherePError(ReferenceProperty):
             violated |= bad
             fails += [(f"{variant}.{k}", m) for k, m in part.items()]
             metrics[f"violated.{variant}"] = Metric.of(bad.astype(np.int64))
-            metrics[f"object_ratio.{variant}"] = Metric.of(obj_ratio[h])
-            metrics[f"world_ratio.{variant}"] = Metric.of(world_ratio[h])
+            on = np.flatnonzero(h)
+            metrics[f"object_ratio.{variant}"] = Metric.of(obj_ratio[h], rows=on)
+            metrics[f"world_ratio.{variant}"] = Metric.of(world_ratio[h], rows=on)
             for f in ("hit", "p", "p_error", "p_object", "p_error_object"):
                 answer[f"{variant}.{f}"] = hits[f]
-        metrics["oracle.filter_failed"] = Metric.of(np.concatenate(failed).astype(np.int64))
+        metrics["oracle.filter_failed"] = Metric.of(
+            np.concatenate(failed).astype(np.int64), per_case=False
+        )
         return Evaluation(
             violated=violated,
             score=score,

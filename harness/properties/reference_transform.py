@@ -194,8 +194,14 @@ class TransformPointError(ReferenceProperty):
                 fails[f"{kind}.{'xyz'[r]}"] = bad_r[:, r]
         with np.errstate(all="ignore"):
             score = np.fmax.reduce(np.stack(list(ratios.values())), axis=0)
-        metrics = {f"ratio.{k}": Metric.of(v[~np.isnan(v)]) for k, v in ratios.items()}
-        metrics["oracle.filter_failed"] = Metric.of(np.concatenate(failed).astype(np.int64))
+        # Each reading names its case (the first axis of the ratios).
+        metrics = {
+            f"ratio.{k}": Metric.of(v[~np.isnan(v)], rows=np.nonzero(~np.isnan(v))[0])
+            for k, v in ratios.items()
+        }
+        metrics["oracle.filter_failed"] = Metric.of(
+            np.concatenate(failed).astype(np.int64), per_case=False
+        )
         return Evaluation(
             violated=violated,
             score=np.where(violated, score, np.nan),

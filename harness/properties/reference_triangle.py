@@ -144,8 +144,9 @@ class TriTBound(ReferenceProperty):
                 for part, failed in parts.items():
                     fails[form, part] |= failed
                 violated |= bad
-                metrics.setdefault("ratio", Metric()).add(ratio[h])
-                metrics.setdefault("error_ulps", Metric()).add(ulps[h])
+                on = np.flatnonzero(h)  # the hit rows: the cases the readings belong to
+                metrics.setdefault("ratio", Metric()).add(ratio[h], rows=on)
+                metrics.setdefault("error_ulps", Metric()).add(ulps[h], rows=on)
                 metrics[f"violated.{form}"] = metrics.get(f"violated.{form}", Metric()).merge(
                     Metric.of(bad.astype(np.int64))
                 )
@@ -154,7 +155,9 @@ class TriTBound(ReferenceProperty):
                     answer[f"{form}.hit"], answer[f"{form}.t"] = h, hits.t
                     answer[f"{form}.delta_t"] = hits.delta_t
         metrics["oracle.filter_failed"] = filter_metric(*orcs)
-        metrics["oracle.filter_failed.t_bound"] = Metric.of(np.concatenate(unsure).astype(np.int64))
+        metrics["oracle.filter_failed.t_bound"] = Metric.of(
+            np.concatenate(unsure).astype(np.int64), per_case=False
+        )
         return Evaluation(
             violated=violated,
             score=score,
@@ -480,7 +483,7 @@ class TriPError(ReferenceProperty):
                 fails["no_plane_point"][rows] |= miss
                 for k in range(3):
                     fails["xyz"[k]][rows] |= comp[:, k]
-            ratio.add(worst[h])
+            ratio.add(worst[h], rows=np.flatnonzero(h))
             unsure.append(exact_tier[h])
             if f == 0:
                 answer.update({"hit": h, "p": p, "p_error": pe, "t": hits.t})
@@ -490,7 +493,9 @@ class TriPError(ReferenceProperty):
             metrics={
                 "ratio": ratio,
                 "oracle.filter_failed": filter_metric(*orcs),
-                "oracle.filter_failed.p_error": Metric.of(np.concatenate(unsure).astype(np.int64)),
+                "oracle.filter_failed.p_error": Metric.of(
+                    np.concatenate(unsure).astype(np.int64), per_case=False
+                ),
             },
             oracle={"t_exact_face0": orcs[0].t} if DETAIL.get() else {},
             answer=answer,
@@ -765,12 +770,12 @@ class TriEdgeSign(ReferenceProperty):
                     fails[f"{form}.mixed_signs"] |= mixed
                     fails[f"{form}.zero_mismatch"] |= zero_mismatch
                 key = f"{form}.face{f}"
-                for name, vals in (
-                    (f"rounded_to_zero.{form}", zero),
-                    (f"inexact_zero.{form}", inexact[zero]),
+                for name, vals, rows in (
+                    (f"rounded_to_zero.{form}", zero, None),
+                    (f"inexact_zero.{form}", inexact[zero], np.flatnonzero(zero)),
                 ):
                     metrics[name] = metrics.get(name, Metric()).merge(
-                        Metric.of(vals.astype(np.int64))
+                        Metric.of(vals.astype(np.int64), rows=rows)
                     )
                 excluded_all |= excluded
                 if claimed:
@@ -781,7 +786,7 @@ class TriEdgeSign(ReferenceProperty):
                 else:
                     name = "unclaimed.v3_float64_wrong_sign_hit"
                     metrics[name] = metrics.get(name, Metric()).merge(
-                        Metric.of(bad[zero].astype(np.int64))
+                        Metric.of(bad[zero].astype(np.int64), rows=np.flatnonzero(zero))
                     )
                 if f == 0:
                     answer[f"{key}.hit"] = hits.hit

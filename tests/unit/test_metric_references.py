@@ -1,0 +1,49 @@
+"""Each metric's worst-case reference names the case that holds the metric's maximum.
+
+A metric records the flat index of its largest value; when its values are a subset of the
+cases, several per case, or oracle questions, that index names the case only if the property
+passes the case of each value (``Metric.of(values, rows=...)``) or records none
+(``per_case=False``). Checked the way a reader of summary.json would use it: the named case,
+taken out of its batch and checked alone, has the same maximum (a case's readings do not
+depend on the batch around it, docs/design.md section 5).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from harness.families import gen
+from harness.properties import REGISTRY, load_catalogue
+from harness.targets import load_target
+from robustray.precision import FLOAT32, FLOAT64
+
+load_catalogue()
+PROPERTIES = sorted(
+    pid for pid, p in REGISTRY.items() if p.level in ("reference", "intersector") and p.families
+)
+
+
+@pytest.mark.parametrize("prop_id", PROPERTIES)
+def test_a_metrics_worst_case_holds_its_maximum(prop_id):
+    prop = REGISTRY[prop_id]
+    target = load_target("robustray")
+    for prec in (FLOAT32, FLOAT64):
+        if prec.name not in prop.precisions:
+            continue
+        for family in prop.families:
+            batch = gen(family, {}, 1, 0, 120, prec)
+            for name, m in prop.check(batch, target).metrics.items():
+                if m.worst is None or m.max is None or not np.isfinite(m.max):
+                    continue
+                i = int(m.worst)
+                assert i < batch.n_cases, (family, prec.name, name, i)
+                alone = prop.check(batch.take([i]), target).metrics.get(name)
+                assert alone is not None and alone.max == m.max, (
+                    family,
+                    prec.name,
+                    name,
+                    i,
+                    m.max,
+                    None if alone is None else alone.max,
+                )
