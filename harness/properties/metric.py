@@ -112,9 +112,10 @@ class Metric:
                 f"values={describe(values)} must be a numeric array; a Metric summarises numbers"
             )
         x = arr.astype(np.float64).ravel()  # exact for float32 and for integers below 2^53
-        if rows is not None and np.size(rows) != x.size:
+        case_rows = None if rows is None else np.asarray(rows).ravel()
+        if case_rows is not None and case_rows.size != x.size:
             raise InvalidArgument(
-                f"rows has {np.size(rows)} entries for {x.size} values: give the batch case "
+                f"rows has {case_rows.size} entries for {x.size} values: give the batch case "
                 "of each value"
             )
         self.count += int(x.size)
@@ -142,10 +143,10 @@ class Metric:
             i = int(np.argmax(masked))  # first index of the maximum
             if not per_case:
                 ref = None
-            elif rows is None:
+            elif case_rows is None:
                 ref = str(i)
             else:
-                ref = str(int(np.asarray(rows).ravel()[i]))
+                ref = str(int(case_rows[i]))
             self._merge_extremes(lo, float(x[i]), ref)
 
     def _merge_extremes(self, lo: float, hi: float, ref: str | None) -> None:
