@@ -19,8 +19,13 @@ from harness.targets import load_target
 from robustray.precision import FLOAT32, FLOAT64
 
 load_catalogue()
+# The catalogue's own properties (test plugins registered in the same process are not).
 PROPERTIES = sorted(
-    pid for pid, p in REGISTRY.items() if p.level in ("reference", "intersector") and p.families
+    pid
+    for pid, p in REGISTRY.items()
+    if type(p).__module__.startswith("harness.properties.")
+    and p.level in ("reference", "intersector")
+    and p.families
 )
 
 
