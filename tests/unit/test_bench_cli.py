@@ -113,3 +113,25 @@ def test_timing_medians():
     assert t.check_rate == 50.0 and t.wall_rate == 20.0
     table = bench_lib.format_timings([t])
     assert "50" in table.splitlines()[2] and "20" in table.splitlines()[2]
+
+
+def test_numba_comparison_script_checks_both_kernels_agree_or_says_numba_is_missing(tmp_path):
+    """bench/numba_dd.py compares the oracle's numpy DD filter with a numba kernel of the same
+    operations; it times them only after checking they agree bit for bit (exit 2 if not)."""
+    import importlib.util
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[2] / "bench" / "numba_dd.py"
+    out = tmp_path / "nb.json"
+    res = subprocess.run(
+        [sys.executable, str(script), "--n", "64", "300", "--runs", "1", "--json", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    if importlib.util.find_spec("numba") is None:
+        assert res.returncode == 1 and "numba is not installed" in res.stderr, res.stderr
+        return
+    assert res.returncode == 0, res.stderr
+    rows = json.loads(out.read_text())["rows"]
+    assert [r["n"] for r in rows] == [64, 300] and all(r["ratio"] > 0 for r in rows)
