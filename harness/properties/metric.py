@@ -67,9 +67,10 @@ class Metric:
     min, max : float or None
         Extremes over the non-NaN values (infinities included); None when there are none.
     worst : str or None
-        Reference of the case holding :attr:`max`: the in-batch flat index as a string when
-        built by :meth:`of`, prefixed by the batch key once the runner records it. Ties go to
-        the smallest reference, so the choice does not depend on merge order.
+        Reference of the case holding :attr:`max`: its index in the batch as a string when
+        built by :meth:`of` (None for values that belong to no one case), prefixed by the
+        batch key once the runner records it. Ties go to the smallest reference, so the
+        choice does not depend on merge order.
     pos, neg : dict[int, int]
         Fixed log2 histogram: bin ``k`` counts values with ``2^k <= |x| < 2^(k+1)``
         (``k = floor(log2 |x|)``, -1074 <= k <= 1023 in float64), split by sign.
@@ -194,8 +195,8 @@ class Metric:
         if int(self.worst) >= len(indices):
             raise InvalidArgument(
                 f"metric worst={self.worst!r} is no case of a part of {len(indices)} cases: "
-                "a metric whose values are not one per case must be built with "
-                "Metric.of(values, per_case=False)"
+                "a metric whose values are not one per case must name each value's case "
+                "(Metric.of(values, rows=...)) or none (Metric.of(values, per_case=False))"
             )
         out = self.merge(Metric())
         out.worst = str(indices[int(self.worst)])
