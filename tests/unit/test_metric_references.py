@@ -38,17 +38,14 @@ def test_a_metrics_worst_case_holds_its_maximum(prop_id):
             continue
         for family in prop.families:
             batch = gen(family, {}, 1, 0, 120, prec)
+            named: dict[int, list[tuple[str, float]]] = {}
             for name, m in prop.check(batch, target).metrics.items():
                 if m.worst is None or m.max is None or not np.isfinite(m.max):
                     continue
-                i = int(m.worst)
-                assert i < batch.n_cases, (family, prec.name, name, i)
-                alone = prop.check(batch.take([i]), target).metrics.get(name)
-                assert alone is not None and alone.max == m.max, (
-                    family,
-                    prec.name,
-                    name,
-                    i,
-                    m.max,
-                    None if alone is None else alone.max,
-                )
+                assert int(m.worst) < batch.n_cases, (family, prec.name, name, m.worst)
+                named.setdefault(int(m.worst), []).append((name, m.max))
+            for i, claims in named.items():  # each named case checked alone once
+                alone = prop.check(batch.take([i]), target).metrics
+                for name, best in claims:
+                    got = alone[name].max if name in alone else None
+                    assert got == best, (family, prec.name, name, i, best, got)
