@@ -58,8 +58,9 @@ __all__ = ["survey_cmd"]
     "sweeps",
     multiple=True,
     type=click.Choice(["all", "grazing_angle", "distance", "size"]),
-    help="Also run this stability sweep on every target that loaded (repeatable; 'all').",
+    help="The stability sweep to run on every target that loaded (repeatable) [all].",
 )
+@click.option("--no-sweep", is_flag=True, help="Run no stability sweep.")
 @options.count("--sweep-cases", DEFAULT_SWEEP_CASES, "Cases per point of each sweep.")
 def survey_cmd(
     targets,
@@ -73,13 +74,18 @@ def survey_cmd(
     shrink_budget,
     time_budget,
     sweeps,
+    no_sweep,
     sweep_cases,
 ):
-    """Survey the built-in targets with the same cases; write the leaderboard report.
+    """Survey the built-in targets with the same cases and stability sweeps; write the
+    leaderboard report.
 
     Exit 0 when the survey ran and its report is written (violations are its findings, not
     an error), 1 on a usage or internal error.
     """
+    if no_sweep and sweeps:
+        raise click.UsageError("--no-sweep and --sweep exclude each other: give one of them")
+    sweeps = () if no_sweep else (sweeps or ("all",))
     out = out or options.default_out("survey-")
     names = [n.strip() for item in targets for n in item.split(",") if n.strip()]
     try:

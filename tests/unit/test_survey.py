@@ -31,6 +31,7 @@ def surveyed(tmp_path_factory):
     out, page = root / "res", root / "pages" / "survey.html"
     args = ["survey", "--targets", ",".join(TARGETS[:2]), "--targets", TARGETS[2]]
     args += ["--targets", MISSING, "--cases", "40", "--workers", "2", "--shrink-time", "1"]
+    args += ["--no-sweep"]  # the sweeps have tests of their own (below)
     r = CliRunner().invoke(main, [*args, "--out", str(out), "--html", str(page)])
     return r, out, page
 
@@ -122,7 +123,7 @@ def test_the_page_is_rebuilt_from_the_results_alone(surveyed, tmp_path):
 def test_a_second_run_resumes_the_same_directory(surveyed):
     r0, out, page = surveyed
     before = (out / "summary.json").read_text()
-    args = ["survey", "--targets", ",".join([*TARGETS, MISSING]), "--cases", "40"]
+    args = ["survey", "--targets", ",".join([*TARGETS, MISSING]), "--cases", "40", "--no-sweep"]
     r = CliRunner().invoke(main, [*args, "--workers", "2", "--out", str(out), "--html", str(page)])
     assert r.exit_code == 0, r.output
     assert "resuming" in r.output
@@ -187,6 +188,38 @@ def test_sweeps_chart_every_target_and_resume(tmp_path):
     r = CliRunner().invoke(main, args)
     assert r.exit_code == 0, r.output
     assert read_json(out / "sweep.json")["sweeps"]["size"]["started_at"] == entry["started_at"]
+
+
+@pytest.mark.parametrize(
+    ("flags", "sweeps"),
+    [
+        ([], ("all",)),
+        (["--no-sweep"], ()),
+        (["--sweep", "size", "--sweep", "distance"], ("size", "distance")),
+    ],
+)
+def test_the_survey_runs_every_stability_sweep_unless_told_otherwise(
+    tmp_path, monkeypatch, flags, sweeps
+):
+    import harness.commands.survey as cmd
+
+    seen = {}
+
+    def stop(out, **kw):  # the survey itself is tested above: stop once its options are read
+        seen.update(kw)
+        raise InvalidArgument("stopped by the test")
+
+    monkeypatch.setattr(cmd, "survey", stop)
+    r = CliRunner().invoke(main, ["survey", *flags, "--out", str(tmp_path / "x")])
+    assert r.exit_code == 1 and "stopped by the test" in r.output, r.output
+    assert tuple(seen["sweeps"]) == sweeps and seen["sweep_cases"] == 200
+
+
+def test_no_sweep_and_sweep_together_are_a_usage_error(tmp_path):
+    r = CliRunner().invoke(
+        main, ["survey", "--no-sweep", "--sweep", "size", "--out", str(tmp_path)]
+    )
+    assert r.exit_code == 1 and "--no-sweep and --sweep" in r.output
 
 
 def test_an_unknown_sweep_is_a_usage_error(tmp_path):
