@@ -691,7 +691,16 @@ def load_report_data(results_dir: str | Path) -> ReportData:
                 cases_per_point=entry["cases_per_point"],
                 wall_seconds=entry["wall_seconds"],
                 started_at=entry["started_at"],
-                curves=entry["curves"],
+                # Points that errored or checked no case give no reading: counted from the
+                # points themselves, so that a sweep stored before its onset counted them
+                # shows them too.
+                curves=[
+                    {
+                        **c,
+                        "unanswered": sum(1 for p in c["points"] if p["errors"] or not p["cases"]),
+                    }
+                    for c in entry["curves"]
+                ],
             )
         )
     views = []

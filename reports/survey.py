@@ -13,7 +13,7 @@ It shows
 - per target its violated properties, each with its worst counterexample (the violation of
   largest score, shrunk keeping it) and its first one, linked relative to the page;
 - the "same answers as" matrix: targets against the built-in engines of same_answers.json;
-- the stability sweeps stored in the directory (``robustray survey --sweep``): violation rate
+- the stability sweeps stored in the directory (``robustray survey`` runs them): violation rate
   against each swept parameter, all targets on one chart per parameter, onsets marked
   (:func:`reports.charts.sweep_chart`, the campaign report's chart), and the onsets as a table.
 

@@ -52,7 +52,14 @@ from .pool import Event, Pool
 from .registry import import_plugins
 from .spec import batch_seed, max_workers
 
-__all__ = ["FORMAT_VERSION", "SWEEP_PARAMS", "SweepParam", "default_properties", "run_sweep"]
+__all__ = [
+    "FORMAT_VERSION",
+    "SWEEP_PARAMS",
+    "SweepParam",
+    "curve_onset",
+    "default_properties",
+    "run_sweep",
+]
 
 FORMAT_VERSION = 1
 
@@ -179,17 +186,29 @@ def _fails(pt: dict[str, Any]) -> bool:
     return pt["violations"] > 0 or pt["crashed"] > 0
 
 
-def _onset(points: list[dict[str, Any]]) -> dict[str, Any]:
-    """The bracket of the first failure, walking the evaluated points from the start."""
+def curve_onset(points: list[dict[str, Any]]) -> dict[str, Any]:
+    """The bracket of the first failure, walking the evaluated points from the start.
+
+    A point that errored or checked no case gives no reading and is passed over; how many
+    of the curve's points did so is ``unanswered``, so that an onset read across such points
+    (or "none" over a curve that mostly errored) is shown with them, never as clean.
+    """
+    unanswered = sum(1 for pt in points if pt["errors"] or pt["cases"] == 0)
     prev = None
     for pt in points:
         if _fails(pt):
-            if prev is None:
-                return {"kind": "at_start", "last_pass": None, "first_fail": pt["value"]}
-            return {"kind": "bracket", "last_pass": prev["value"], "first_fail": pt["value"]}
+            kind = "at_start" if prev is None else "bracket"
+            last = None if prev is None else prev["value"]
+            return {
+                "kind": kind,
+                "last_pass": last,
+                "first_fail": pt["value"],
+                "unanswered": unanswered,
+            }
         if pt["cases"] > 0 and not pt["errors"]:
             prev = pt
-    return {"kind": "none", "last_pass": prev["value"] if prev else None, "first_fail": None}
+    last = prev["value"] if prev else None
+    return {"kind": "none", "last_pass": last, "first_fail": None, "unanswered": unanswered}
 
 
 def run_sweep(
@@ -299,7 +318,7 @@ def run_sweep(
         for step in range(bisect_steps):
             mids = []
             for pts in curves.values():
-                o = _onset(pts)
+                o = curve_onset(pts)
                 if o["kind"] == "bracket":
                     mid = float(f"{math.sqrt(o['last_pass'] * o['first_fail']):.6g}")
                     if mid not in (o["last_pass"], o["first_fail"]):
@@ -369,7 +388,7 @@ def run_sweep(
                     }
                     for p in pts
                 ],
-                "onset": _onset(pts),
+                "onset": curve_onset(pts),
             }
             for (t, pid, prec), pts in curves.items()
         ],

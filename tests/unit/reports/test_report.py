@@ -244,3 +244,49 @@ def test_display_never_hides_a_violation():
         assert shown >= x
         assert (shown > 1) == (x > 1) and (shown < 1) == (x < 1)
     assert fmt_up(1.0) == "1" and fmt_up(None) == "n/a"
+
+
+def test_a_sweep_curve_with_points_that_gave_no_answer_says_so(results_copy):
+    """An onset read across errored points, or "no violation" over a curve whose points
+    errored, is shown with how many points gave no answer, never as a clean curve."""
+    from harness.campaign.sweep import curve_onset
+
+    path = results_copy / "sweep.json"
+    data = json.loads(path.read_text())
+    curve = data["sweeps"]["grazing_angle"]["curves"][0]
+    for pt in curve["points"][:2]:
+        pt.update(cases=0, violations=0, errors=["TypeError: planted by the test"])
+    curve["onset"] = curve_onset(curve["points"])
+    assert curve["onset"]["unanswered"] == 2
+    path.write_text(json.dumps(data))
+    html = render(results_copy).read_text()
+    n = len(curve["points"])
+    assert f"(2 of {n} points gave no answer)" in html
+
+
+def test_curve_onset_counts_the_points_that_gave_no_answer():
+    from harness.campaign.sweep import curve_onset
+
+    def pt(value, cases, violations, errors=()):
+        return {
+            "value": value,
+            "cases": cases,
+            "violations": violations,
+            "crashed": 0,
+            "errors": list(errors),
+        }
+
+    errored = pt(1.0, 0, 0, ["boom"])
+    assert curve_onset([errored, pt(0.1, 10, 2)]) == {
+        "kind": "at_start",
+        "last_pass": None,
+        "first_fail": 0.1,
+        "unanswered": 1,
+    }
+    assert curve_onset([pt(1.0, 10, 0), errored, pt(0.01, 10, 0)]) == {
+        "kind": "none",
+        "last_pass": 0.01,
+        "first_fail": None,
+        "unanswered": 1,
+    }
+    assert curve_onset([pt(1.0, 10, 0), pt(0.1, 10, 3)])["unanswered"] == 0
