@@ -29,9 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
+from harness.oracle import filters
 from harness.oracle.filters import DD, U
 
-_SPLITTER = 134217729.0  # 2^27 + 1, as in harness.oracle.filters.two_prod
 _TINY = 2.0**-1000  # DD.sign's absolute floor
 
 
@@ -67,22 +67,9 @@ def numba_kernel(numba):
     """
     jit = numba.njit(cache=False, fastmath=False)
 
-    @jit
-    def two_sum(a, b):
-        s = a + b
-        z = s - a
-        return s, (a - (s - z)) + (b - z)
-
-    @jit
-    def two_prod(a, b):
-        p = a * b
-        t = _SPLITTER * a
-        ah = t - (t - a)
-        al = a - ah
-        t = _SPLITTER * b
-        bh = t - (t - b)
-        bl = b - bh
-        return p, ((ah * bh - p) + ah * bl + al * bh) + al * bl
+    # The oracle's own error-free transforms, compiled for scalars: the same operations.
+    two_sum = jit(filters.two_sum)
+    two_prod = jit(filters.two_prod)
 
     @jit
     def add(xh, xl, xe, x_lo, x_err, yh, yl, ye, y_lo, y_err):
@@ -209,7 +196,7 @@ def main(argv: list[str] | None = None) -> int:
             if not _same(np.asarray(want), np.asarray(have)):
                 print(f"n={n}: {name} differs between numpy and numba", file=sys.stderr)
                 return 2
-        reps = max(1, 200_000 // n)
+        reps = max(1, 1_000_000 // n)  # about a second of numpy per run
         cpu_np = _median_cpu(lambda x=x: det_numpy(x), args.runs, reps)
         cpu_nb = _median_cpu(lambda x=x: det(x), args.runs, reps)
         rows.append(

@@ -68,6 +68,7 @@ __all__ = [
     "exact_ratio",
     "face_vertices",
     "filter_failed_per",
+    "questions_sent",
     "filter_metric",
     "finite_or_zero",
     "int_ratio",
@@ -282,6 +283,13 @@ def filter_metric(*results: Any) -> Metric:
     filter sent to the exact tier. The results are concatenated (a check may ask several
     questions per case), so the metric names no worst case."""
     return Metric.of(filter_failed(list(results)), per_case=False)
+
+
+def questions_sent(parts: list[np.ndarray]) -> Metric:
+    """``oracle.filter_failed.*`` over the oracle questions of several calls: 1 per question
+    (one bool array per call) that went to the exact tier. The questions are no cases of the
+    batch, so the metric names no worst case."""
+    return Metric.of(np.concatenate(parts).astype(np.int64), per_case=False)
 
 
 def batch_rays(batch: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -26,6 +26,7 @@ from .reference import (
     batch_rays,
     filter_failed_per,
     filter_metric,
+    questions_sent,
     register_reference,
 )
 
@@ -92,9 +93,7 @@ class BoxConservative(ReferenceProperty):
             # when t1 is conservative).
             metrics.setdefault("exit_ratio", Metric()).add(exit_over[both], rows=on)
             unsure.append(exact_tier[both])
-        metrics["oracle.filter_failed.readings"] = Metric.of(
-            np.concatenate(unsure).astype(np.int64), per_case=False
-        )
+        metrics["oracle.filter_failed.readings"] = questions_sent(unsure)
         score = np.full(batch.n_cases, np.nan)
         rows = np.flatnonzero(violated)
         score[rows] = oracle.inside_share(rows)

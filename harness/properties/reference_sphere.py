@@ -47,6 +47,7 @@ from .reference import (
     batch_rays,
     filter_failed_per,
     int_ratio,
+    questions_sent,
     register_reference,
     violated_per,
 )
@@ -528,9 +529,7 @@ class SpherePError(ReferenceProperty):
             metrics[f"world_ratio.{variant}"] = Metric.of(world_ratio[h], rows=on)
             for f in ("hit", "p", "p_error", "p_object", "p_error_object"):
                 answer[f"{variant}.{f}"] = hits[f]
-        metrics["oracle.filter_failed"] = Metric.of(
-            np.concatenate(failed).astype(np.int64), per_case=False
-        )
+        metrics["oracle.filter_failed"] = questions_sent(failed)
         return Evaluation(
             violated=violated,
             score=score,

@@ -33,6 +33,7 @@ from .reference import (
     ReferenceProperty,
     exact_or_none,
     filter_failed_per,
+    questions_sent,
     register_reference,
 )
 
@@ -199,9 +200,7 @@ class TransformPointError(ReferenceProperty):
             f"ratio.{k}": Metric.of(v[~np.isnan(v)], rows=np.nonzero(~np.isnan(v))[0])
             for k, v in ratios.items()
         }
-        metrics["oracle.filter_failed"] = Metric.of(
-            np.concatenate(failed).astype(np.int64), per_case=False
-        )
+        metrics["oracle.filter_failed"] = questions_sent(failed)
         return Evaluation(
             violated=violated,
             score=np.where(violated, score, np.nan),

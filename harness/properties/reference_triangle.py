@@ -42,6 +42,7 @@ from .reference import (
     filter_failed_per,
     filter_metric,
     int_ratio,
+    questions_sent,
     register_reference,
     violated_per,
 )
@@ -155,9 +156,7 @@ class TriTBound(ReferenceProperty):
                     answer[f"{form}.hit"], answer[f"{form}.t"] = h, hits.t
                     answer[f"{form}.delta_t"] = hits.delta_t
         metrics["oracle.filter_failed"] = filter_metric(*orcs)
-        metrics["oracle.filter_failed.t_bound"] = Metric.of(
-            np.concatenate(unsure).astype(np.int64), per_case=False
-        )
+        metrics["oracle.filter_failed.t_bound"] = questions_sent(unsure)
         return Evaluation(
             violated=violated,
             score=score,
@@ -493,9 +492,7 @@ class TriPError(ReferenceProperty):
             metrics={
                 "ratio": ratio,
                 "oracle.filter_failed": filter_metric(*orcs),
-                "oracle.filter_failed.p_error": Metric.of(
-                    np.concatenate(unsure).astype(np.int64), per_case=False
-                ),
+                "oracle.filter_failed.p_error": questions_sent(unsure),
             },
             oracle={"t_exact_face0": orcs[0].t} if DETAIL.get() else {},
             answer=answer,
