@@ -55,8 +55,8 @@ SURVEY_ALL: tuple[str, ...] = tuple(t for t in BUILTIN_TARGETS if t != "exact")
 #: for every failing task of a dozen targets; verify's 10 s each would outlast the cases.
 DEFAULT_SHRINK_TIME = 2.0
 #: Cases per point of a survey's stability sweep (``robustray sweep``'s own default is 2000:
-#: a survey sweeps every target). At 200 the three sweeps of the eighteen built-ins take
-#: about 3 minutes on two cores (docs/benchmarks.md) and still bracket each onset.
+#: a survey sweeps every target). At 200 the three sweeps of the eighteen built-ins took
+#: 127 s on two idle cores (docs/benchmarks.md) and still bracket each onset.
 DEFAULT_SWEEP_CASES = 200
 
 
