@@ -273,23 +273,23 @@ def ray_box(
         empty = (lo > hi).any(axis=1) & ~nonfinite
     hit = np.zeros(n, dtype=bool)
     touch = np.zeros(n, dtype=bool)
-    by_filter = nonfinite | empty
-    todo = ~by_filter
-    if not force_exact:
-        t_fin = np.where(np.isfinite(T), T, 0.0)
-        is32 = prep.prec.name == "float32"
-        cand = np.flatnonzero(todo & fl.safe_degree(allv, t_fin, degree=2, float32=is32))
-        if cand.size:
-            g = fl.grid_exponent(allv[cand], t_fin[cand])
-            zero2, zero12 = fl.zero_threshold(g, 2, 2), fl.zero_threshold(g, 1, 2)
-            ok, h, tc = _filter(O[cand], D[cand], T[cand], lo[cand], hi[cand], zero2, zero12)
-            got = cand[ok]
-            hit[got] = h[ok]
-            touch[got] = tc[ok]
-            by_filter[got] = True
-            todo[got] = False
-    for i in np.flatnonzero(todo).tolist():
-        hit[i], touch[i] = _decide_exact(O[i], D[i], T[i], lo[i], hi[i])
+    t_fin = np.where(np.isfinite(T), T, 0.0)
+    is32 = prep.prec.name == "float32"
+
+    def filtered(rows):
+        g = fl.grid_exponent(allv[rows], t_fin[rows])
+        zero2, zero12 = fl.zero_threshold(g, 2, 2), fl.zero_threshold(g, 1, 2)
+        return _filter(O[rows], D[rows], T[rows], lo[rows], hi[rows], zero2, zero12)
+
+    def exact_tier(rows):
+        pairs = [_decide_exact(O[i], D[i], T[i], lo[i], hi[i]) for i in rows.tolist()]
+        return np.array([h for h, _ in pairs], bool), np.array([tc for _, tc in pairs], bool)
+
+    def safe():
+        return fl.safe_degree(allv, t_fin, degree=2, float32=is32)
+
+    tiers = (safe, filtered, exact_tier)
+    by_filter = fl.two_tiers(nonfinite | empty, *tiers, (hit, touch), force_exact=force_exact)
     return BoxResult(
         hit=hit,
         touch=touch,

@@ -62,7 +62,7 @@ how tests/unit/oracle/test_force_exact_equivalence.py checks that they change no
 from __future__ import annotations
 
 import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from contextvars import ContextVar
 from typing import cast
@@ -94,6 +94,7 @@ __all__ = [
     "sub",
     "two_prod",
     "two_sum",
+    "two_tiers",
     "zero_threshold",
 ]
 
@@ -244,6 +245,43 @@ def exact_forced() -> bool:
 def resolve_force(flag: bool | None) -> bool:
     """An oracle function's ``force_exact`` argument: None follows the switch."""
     return exact_forced() if flag is None else bool(flag)
+
+
+def two_tiers(
+    answered: np.ndarray,
+    safe: Callable[[], np.ndarray],
+    filtered: Callable[[np.ndarray], tuple[np.ndarray, ...]],
+    exact_tier: Callable[[np.ndarray], tuple[np.ndarray, ...]],
+    outs: tuple[np.ndarray, ...],
+    *,
+    force_exact: bool,
+) -> np.ndarray:
+    """Answer an oracle question on the rows not yet ``answered``: the filter first, then
+    the exact tier on what it leaves.
+
+    ``answered`` (N,) bool marks rows settled without either tier (non-finite input, an
+    empty box); ``safe()`` gives the (N,) rows the filter may take (called only when the
+    exact tier is not forced); ``filtered(rows)`` returns ``(decided, *answers)`` on an index
+    array of rows, ``exact_tier(rows)`` the answers on the rows left. ``outs`` are the
+    (N, ...) answer arrays, in the order of the answers, filled in place. Returns the (N,)
+    rows answered before or by the filter (a result's ``filter_decided``).
+    """
+    by_filter = answered.copy()
+    todo = ~answered
+    if not force_exact:
+        cand = np.flatnonzero(todo & safe())
+        if cand.size:
+            decided_rows, *answers = filtered(cand)
+            got = cand[decided_rows]
+            for out, value in zip(outs, answers, strict=True):
+                out[got] = value[decided_rows]
+            by_filter[got] = True
+            todo[got] = False
+    rest = np.flatnonzero(todo)
+    if rest.size:
+        for out, value in zip(outs, exact_tier(rest), strict=True):
+            out[rest] = value
+    return by_filter
 
 
 # ---------------------------------------------------------------------------------------------

@@ -89,19 +89,14 @@ def edge_signs(xs, ys, tiny: float, *, force_exact: bool | None = None) -> EdgeS
     nonfinite = np.asarray(~(np.isfinite(X).all(axis=1) & np.isfinite(Y).all(axis=1)), dtype=bool)
     signs = np.zeros((n, 3), dtype=np.int8)
     small = np.zeros(n, dtype=bool)
-    by_filter = nonfinite.copy()
-    todo = ~nonfinite
-    if not force_exact:
-        cand = np.flatnonzero(todo & fl.safe_degree(X, Y, degree=2, float32=is32))
-        if cand.size:
-            ok, s, sm = _edge_filter(X[cand], Y[cand], tiny, float32=is32)
-            got = cand[ok]
-            signs[got], small[got] = s[ok], sm[ok]
-            by_filter[got] = True
-            todo[got] = False
-    rest = np.flatnonzero(todo)
-    if rest.size:
-        signs[rest], small[rest] = _edge_exact(X[rest], Y[rest], tiny)
+    by_filter = fl.two_tiers(
+        nonfinite,
+        lambda: fl.safe_degree(X, Y, degree=2, float32=is32),
+        lambda rows: _edge_filter(X[rows], Y[rows], tiny, float32=is32),
+        lambda rows: _edge_exact(X[rows], Y[rows], tiny),
+        (signs, small),
+        force_exact=force_exact,
+    )
     return EdgeSigns(
         signs=signs,
         small=small,
@@ -398,20 +393,19 @@ def offset_side(po, p, p_error, n, w, *, force_exact: bool | None = None) -> Off
     nonfinite = ~np.all([np.isfinite(a).all(axis=1) for a in wide], axis=0)
     sign = np.zeros(m, dtype=np.int8)
     ratio = np.full(m, np.nan)
-    by_filter = nonfinite.copy()
-    todo = ~nonfinite
-    if not force_exact:
-        cand = np.flatnonzero(todo & fl.safe_degree(*wide, degree=2, float32=is32))
-        if cand.size:
-            ok, s, r = _offset_filter(*(a[cand] for a in wide))
-            got = cand[ok]
-            sign[got], ratio[got] = s[ok], r[ok]
-            by_filter[got] = True
-            todo[got] = False
-    rest = np.flatnonzero(todo)
-    if rest.size:
-        margin, ratio[rest], _ = _offset_exact(*(a[rest] for a in wide))
-        sign[rest] = sign_of(margin)
+
+    def safe():
+        return fl.safe_degree(*wide, degree=2, float32=is32)
+
+    def filtered(rows):
+        return _offset_filter(*(a[rows] for a in wide))
+
+    def exact_tier(rows):
+        margin, reach_ratio, _ = _offset_exact(*(a[rows] for a in wide))
+        return sign_of(margin), reach_ratio
+
+    tiers = (safe, filtered, exact_tier)
+    by_filter = fl.two_tiers(nonfinite, *tiers, (sign, ratio), force_exact=force_exact)
     return OffsetSide(
         margin_sign=sign,
         offset_over_reach=ratio,

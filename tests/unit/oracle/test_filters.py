@@ -400,3 +400,45 @@ def test_compress_bound(kind, keep):
         assert abs(sum((_q(t[i]) for t in top), mpq(0)) - exact) <= _q(err[i]), i
         if keep == 3 and mag[i] > 0:
             assert err[i] <= 2.0**-140 * mag[i], i
+
+
+def test_two_tiers_sends_the_filter_only_safe_rows_and_the_exact_tier_the_rest():
+    answered = np.array([True, False, False, False, False])
+    safe_rows = np.array([True, True, True, False, True])
+    sent = {}
+
+    def filtered(rows):
+        sent["filter"] = rows.tolist()
+        decided = rows % 2 == 1  # the filter settles rows 1 and 3 of those it is sent
+        return decided, rows * 10, rows > 2
+
+    def exact_tier(rows):
+        sent["exact"] = rows.tolist()
+        return -rows, rows < 0
+
+    value = np.zeros(5, dtype=np.int64)
+    flag = np.zeros(5, dtype=bool)
+    by_filter = fl.two_tiers(
+        answered, lambda: safe_rows, filtered, exact_tier, (value, flag), force_exact=False
+    )
+    assert sent == {"filter": [1, 2, 4], "exact": [2, 3, 4]}
+    assert by_filter.tolist() == [True, True, False, False, False]
+    assert value.tolist() == [0, 10, -2, -3, -4]
+    assert flag.tolist() == [False, False, False, False, False]
+
+
+def test_two_tiers_forced_asks_neither_the_safe_range_nor_the_filter():
+    def never(*_):
+        raise AssertionError("the filter side was consulted with the exact tier forced")
+
+    value = np.zeros(3, dtype=np.int64)
+    by_filter = fl.two_tiers(
+        np.array([False, True, False]),
+        never,
+        never,
+        lambda rows: (rows + 1,),
+        (value,),
+        force_exact=True,
+    )
+    assert by_filter.tolist() == [False, True, False]
+    assert value.tolist() == [1, 0, 3]
