@@ -156,19 +156,11 @@ def probe_case() -> dict[str, Any]:
     from harness.targets import info
     from robustray.precision import FLOAT32
 
-    return CaseBatch(
-        family="random",
-        params={},
-        seed=0,
-        batch_index=0,
-        prec=FLOAT32,
-        vertices=info.PROBE_VERTICES[None].copy(),
-        faces=info.PROBE_FACES.copy(),
-        origins=info.PROBE_ORIGINS[None].copy(),
-        directions=info.PROBE_DIRECTIONS[None].copy(),
-        tmax=info.PROBE_TMAX[None].copy(),
-        must_hit=np.array([[True, False]]),
-    ).to_json()
+    rays = (info.PROBE_ORIGINS, info.PROBE_DIRECTIONS, info.PROBE_TMAX)
+    scene = CaseBatch.one_scene(
+        "random", FLOAT32, info.PROBE_VERTICES, info.PROBE_FACES, rays, np.array([True, False])
+    )
+    return scene.to_json()
 
 
 def runner_name(prop: str, job: dict[str, Any], index: int) -> str:

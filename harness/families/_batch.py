@@ -387,6 +387,35 @@ class CaseBatch:
             if a.dtype != dt:
                 raise InvalidArgument(f"extras {k}={describe(a)} must have dtype {prec.name}")
 
+    @classmethod
+    def one_scene(
+        cls,
+        family: str,
+        prec: Precision,
+        vertices: np.ndarray,
+        faces: np.ndarray,
+        rays: tuple[np.ndarray, np.ndarray, np.ndarray],
+        must_hit: np.ndarray,
+    ) -> CaseBatch:
+        """A hand-built batch of one scene (seed 0, batch 0, no parameters) filed under
+        ``family``: ``vertices`` (V, 3), ``faces`` (F, 3) and ``rays`` = (origins (R, 3),
+        directions (R, 3), tmax (R,)) with ``must_hit`` (R,), all of one scene (copied, with the
+        scene axis added)."""
+        origins, directions, tmax = rays
+        return cls(
+            family=family,
+            params={},
+            seed=0,
+            batch_index=0,
+            prec=prec,
+            vertices=np.array(vertices)[None],
+            faces=np.array(faces),
+            origins=np.array(origins)[None],
+            directions=np.array(directions)[None],
+            tmax=np.array(tmax)[None],
+            must_hit=np.array(must_hit, dtype=bool)[None],
+        )
+
     @property
     def n_scenes(self) -> int:
         return int(self.tmax.shape[0])

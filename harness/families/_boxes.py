@@ -45,22 +45,10 @@ P_BOX = [
 # ---- boxes -----------------------------------------------------------------------------------
 
 # Corner i of a box has coordinate max on axis a iff bit a of i is set: vertices[:, 0] is
-# pMin and vertices[:, 7] is pMax. Faces wind outward.
+# pMin and vertices[:, 7] is pMax. Faces wind outward: each digit triple is one triangle's
+# corners, two per face of the box (-x, +x, -y, +y, -z, +z).
 BOX_FACES = np.array(
-    [
-        [0, 4, 6],
-        [0, 6, 2],
-        [1, 3, 7],
-        [1, 7, 5],
-        [0, 1, 5],
-        [0, 5, 4],
-        [2, 6, 7],
-        [2, 7, 3],
-        [0, 2, 3],
-        [0, 3, 1],
-        [4, 5, 7],
-        [4, 7, 6],
-    ],
+    [[int(c) for c in tri] for tri in "046 062 137 175 015 054 267 273 023 031 457 476".split()],
     dtype=np.int32,
 )
 CORNER_BITS = (np.arange(8)[:, None] >> np.arange(3)) & 1  # (8, 3)

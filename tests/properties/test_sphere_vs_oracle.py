@@ -29,6 +29,9 @@ Claims tested (both precisions, both variants unless marked):
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 from gmpy2 import mpq
@@ -672,27 +675,9 @@ def test_spawned_rays_do_not_rehit_campaign(prec, variant, transformed, partial)
 
 # Factors of R T S (Rotate(theta, axis) * Translate(t) * Scale(s), composed with pbrt-v4's
 # InnerProduct matrix products) and the primary ray, found by the campaign's former R T S
-# generator (seed 22: trial 914 in float32, trial 64 in float64). Exact hex floats.
-RTS_CASES = {
-    "float32": {
-        "radius": "0x1.ca1afap+11",
-        "scale": ["0x1.bff47ap-10", "0x1.14a5dap+2", "0x1.3cc64ep+9"],
-        "translate": ["-0x1.4862e2p-18", "-0x1.44ee34p-2", "0x1.aa8146p-27"],
-        "axis": ["-0x1.2bd476p-1", "0x1.66dc7ap-1", "-0x1.a0f6a8p-2"],
-        "theta": "0x1.cf2de374a9a00p-3",
-        "o": ["0x1.b87a86p-5", "0x1.0d213ap-23", "0x1.2267a0p+20"],
-        "d": ["0x1.d85af0p-16", "-0x1.4ba442p-10", "-0x1.ffffe6p-1"],
-    },
-    "float64": {
-        "radius": "0x1.5758a9a76fc44p+1",
-        "scale": ["0x1.b7b1940f46fd2p+1", "0x1.bed1fcc23dc68p-13", "0x1.5f084080919dfp-3"],
-        "translate": ["0x1.cdc4abf38e21cp+13", "0x1.55e359d4892dbp-19", "0x1.106138b24a3d0p-15"],
-        "axis": ["0x1.25cbfad07557fp-1", "-0x1.9c8786f946601p-1", "0x1.2c95976d3dbf8p-3"],
-        "theta": "-0x1.1c8824e70c895p+7",
-        "o": ["0x1.8d3362bd27ddfp-5", "0x1.28d16b6d447fep+3", "0x1.034d9655c338fp-8"],
-        "d": ["-0x1.9bd34619690afp-3", "-0x1.d5f8914fd9d46p-1", "-0x1.5e43af08fddf7p-2"],
-    },
-}
+# generator (seed 22: trial 914 in float32, trial 64 in float64), stored as exact hex floats
+# in rts_cases.json beside this file.
+RTS_CASES = json.loads((Path(__file__).parent / "rts_cases.json").read_text())
 
 
 def rts_case(prec, variant="v4"):

@@ -84,18 +84,13 @@ def _misses_everything(vertices, faces):
 def _scene(vertices, faces, origin, direction) -> CaseBatch:
     """A one-ray scene whose must_hit flag claims a crossing, whatever the geometry says."""
     f32 = np.float32
-    return CaseBatch(
-        family="vertex",
-        params={},
-        seed=0,
-        batch_index=0,
-        prec=FLOAT32,
-        vertices=np.asarray(vertices, f32)[None],
-        faces=np.asarray(faces, np.int32),
-        origins=np.asarray(origin, f32)[None, None],
-        directions=np.asarray(direction, f32)[None, None],
-        tmax=np.full((1, 1), np.inf, f32),
-        must_hit=np.ones((1, 1), bool),
+    rays = (
+        np.asarray(origin, f32)[None],
+        np.asarray(direction, f32)[None],
+        np.full(1, np.inf, f32),
+    )
+    return CaseBatch.one_scene(
+        "vertex", FLOAT32, np.asarray(vertices, f32), np.asarray(faces, np.int32), rays, [True]
     )
 
 

@@ -12,7 +12,7 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from harness.families import FAMILIES, OperandBatch, batch_from_json, gen
+from harness.families import FAMILIES, CaseBatch, OperandBatch, batch_from_json, gen
 from harness.families._special import (
     BAD_CASE_VERTICES,
     NEAR,
@@ -714,3 +714,20 @@ def test_axis_parallel_rays_must_hit_matches_oracle(prec):
     v = fl["vertices"]
     res = ray_triangle(fl["origins"], fl["directions"], v[:, 0], v[:, 1], v[:, 2], fl["tmax"])
     np.testing.assert_array_equal(fl["must_hit"], (res.kind == "interior") & res.in_range)
+
+
+def test_one_scene_adds_the_scene_axis_and_copies_its_inputs():
+    vertices = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
+    faces = np.array([[0, 1, 2]], np.int32)
+    rays = (
+        np.array([[0.25, 0.25, 1.0], [2.0, 2.0, 1.0]], np.float32),
+        np.array([[0, 0, -1], [0, 0, -1]], np.float32),
+        np.array([10, 10], np.float32),
+    )
+    b = CaseBatch.one_scene("random", FLOAT32, vertices, faces, rays, [True, False])
+    assert (b.n_scenes, b.rays_per_scene, b.n_cases) == (1, 2, 2)
+    assert b.vertices.shape == (1, 3, 3) and b.origins.shape == (1, 2, 3)
+    assert b.must_hit.tolist() == [[True, False]] and b.must_hit.dtype == np.bool_
+    assert b.vertices.dtype == np.float32 and b.tmax.dtype == np.float32
+    vertices[0, 0] = 7.0
+    assert b.vertices[0, 0, 0] == 0.0
