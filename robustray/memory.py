@@ -48,6 +48,9 @@ MAX_ALIGN = 16
 
 def _check_count(value: object, name: str, *, minimum: int = 0) -> int:
     """``value`` as a Python int >= ``minimum``, or InvalidArgument naming it."""
+    # A plain int in range is the common case of every allocation: answered first.
+    if type(value) is int and value >= minimum:
+        return value
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         raise InvalidArgument(
             f"{name}={describe(value)} must be an int (a count of bytes or elements)"
@@ -58,6 +61,8 @@ def _check_count(value: object, name: str, *, minimum: int = 0) -> int:
 
 
 def _check_power_of_two(value: object, name: str) -> int:
+    if type(value) is int and value > 0 and not value & (value - 1):
+        return value
     n = _check_count(value, name, minimum=1)
     if n & (n - 1):
         raise InvalidArgument(f"{name}={n} must be a power of two (pbrt masks with a - 1)")
@@ -111,12 +116,12 @@ class Block:
 
 
 def _typed(raw: np.ndarray, count: int, dtype: np.dtype, construct: bool) -> np.ndarray:
-    out = raw[: count * dtype.itemsize].view(dtype)
+    raw = raw[: count * dtype.itemsize]
     if construct:
         # pbrt's Alloc<T>(n, runConstructor=true) value-initialises each T in place; for the
         # trivially constructible types numpy can hold that is all-zero bytes.
-        out[...] = np.zeros((), dtype=dtype)
-    return out
+        raw.fill(0)
+    return raw.view(dtype)
 
 
 def _check_dtype(dtype: npt.DTypeLike, limit: int, who: str) -> np.dtype:
