@@ -88,9 +88,15 @@ def alloc_aligned(n_bytes: int, alignment: int = CACHE_LINE) -> np.ndarray:
     """
     n_bytes = _check_count(n_bytes, "n_bytes")
     alignment = _check_power_of_two(alignment, "alignment")
+    return _aligned_buffer(n_bytes, alignment)[0]
+
+
+def _aligned_buffer(n_bytes: int, alignment: int) -> tuple[np.ndarray, int]:
+    """:func:`alloc_aligned`'s view on checked arguments, with its address (read once)."""
     raw = np.empty(n_bytes + alignment - 1, dtype=np.uint8)
-    start = (-address_of(raw)) % alignment
-    return raw[start : start + n_bytes]
+    base = address_of(raw)
+    start = (-base) % alignment
+    return raw[start : start + n_bytes], base + start
 
 
 class Block:
@@ -103,9 +109,9 @@ class Block:
     __slots__ = ("address", "data", "size")
 
     def __init__(self, size: int, alignment: int = CACHE_LINE) -> None:
-        self.data = alloc_aligned(size, alignment)
-        self.size = int(size)
-        self.address = address_of(self.data)
+        size = _check_count(size, "n_bytes")
+        self.data, self.address = _aligned_buffer(size, _check_power_of_two(alignment, "alignment"))
+        self.size = size
 
     def contains(self, address: int, n_bytes: int) -> bool:
         """Whether ``[address, address + n_bytes)`` lies inside this block."""
