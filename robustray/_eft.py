@@ -16,8 +16,9 @@ multiply-add:
   final round-to-nearest addition (Boldo and Melquiond 2008, algorithm 5). The algorithm needs
   the error terms to be representable, so elements outside a safe exponent range (huge
   operands, a product so small that its error term would underflow, an addend near overflow)
-  are computed exactly with Python integers and rounded once; the result is correctly rounded
-  everywhere, the fallback is only slower.
+  are computed on operands scaled by powers of two, and the few results below 2^-1021 (where
+  the quantum is fixed at 2^-1074) exactly with Python integers, rounded once: the result is
+  correctly rounded everywhere, the fallbacks are only slower.
 
 Nothing here validates: the public functions of :mod:`robustray.eft` do, and the other
 kernels (``interval``, ``shapes._watertight``) call these directly on their working-dtype
@@ -25,8 +26,6 @@ operands.
 """
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 
@@ -38,74 +37,11 @@ __all__ = [
     "fma",
     "fma32",
     "fma64",
-    "fma_exact_scalar",
-    "round_rational",
     "round_to_odd_sum",
     "sum_of_products",
     "two_prod_dekker",
     "two_sum",
 ]
-
-
-# ----------------------------------------------------------------------------------------
-# Exact rounding of a rational (the float64 fallback of fma)
-
-
-def round_rational(num: int, den: int, prec: Precision) -> float:
-    """num/den (den > 0) rounded to nearest-even in ``prec``, as a Python float.
-
-    Plain integer arithmetic: the quantum is 2^q with q the exponent of the last significand
-    bit of the result's binade (clamped at the subnormal quantum), so there is exactly one
-    rounding. Overflow gives a signed infinity; a zero result keeps the sign of num/den.
-    """
-    negative = num < 0
-    n = -num if negative else num
-    if n == 0:
-        return -0.0 if negative else 0.0
-    p = prec.significand_bits
-    emin = -(2 ** (prec.exponent_bits - 1)) + 2  # exponent of the smallest normal
-    emax = 2 ** (prec.exponent_bits - 1) - 1
-    e = n.bit_length() - den.bit_length()  # 2^e <= n/den < 2^(e+1) after the fix below
-    if (n << max(-e, 0)) < (den << max(e, 0)):
-        e -= 1
-    q = max(e, emin) - p + 1
-    if q >= 0:
-        m, r = divmod(n, den << q)
-        twice_r, d = 2 * r, den << q
-    else:
-        m, r = divmod(n << -q, den)
-        twice_r, d = 2 * r, den
-    if twice_r > d or (twice_r == d and m & 1):
-        m += 1
-    if m and m.bit_length() + q > emax + 1:
-        return -math.inf if negative else math.inf
-    value = math.ldexp(m, q)  # exact: m has at most p bits and the exponent is in range
-    return -value if negative else value
-
-
-def fma_exact_scalar(a: float, b: float, c: float, prec: Precision) -> float:
-    """fma of finite floats by exact rational arithmetic (IEEE signed-zero rules).
-
-    Every finite float is ``n / 2^k`` (``float.as_integer_ratio``), so ``a*b + c`` is an
-    integer over the larger of the two power-of-two denominators, and :func:`round_rational`
-    (which needs no reduced fraction) rounds it once: the same value as with ``Fraction``,
-    without its gcd normalisations."""
-    na, da = float(a).as_integer_ratio()
-    nb, db = float(b).as_integer_ratio()
-    nc, dc = float(c).as_integer_ratio()
-    dp = da * db
-    if dp >= dc:
-        num, den = na * nb + nc * (dp // dc), dp
-    else:
-        num, den = na * nb * (dc // dp) + nc, dc
-    if num == 0:
-        # IEEE 754 section 6.3: an exact zero sum is +0 in round-to-nearest unless both
-        # addends are zeros of negative sign.
-        product_negative = math.copysign(1.0, a) * math.copysign(1.0, b) < 0
-        if (a == 0 or b == 0) and product_negative and c == 0 and math.copysign(1.0, c) < 0:
-            return -0.0
-        return 0.0
-    return round_rational(num, den, prec)
 
 
 # ----------------------------------------------------------------------------------------
@@ -198,12 +134,45 @@ def fma64(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
         r, done = _fma64_scaled(a[idx], b[idx], c[idx])
         out[idx[done]] = r[done]
         idx = idx[~done]
-        vals = [
-            fma_exact_scalar(float(x), float(y), float(w), FLOAT64)
-            for x, y, w in zip(a[idx], b[idx], c[idx], strict=True)
-        ]
-        out[idx] = np.array(vals, dtype=np.float64)
+        if idx.size:
+            out[idx] = _fma64_small(a[idx], b[idx], c[idx])
     return out
+
+
+_QUANTUM_EXP = -1074  # float64's quantum below 2^-1021: subnormals and the least normal binade
+
+
+def _fma64_small(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """fma of finite float64 whose exact result ``X = ab + c`` is nonzero and below 2^-1021
+    in magnitude (the rows :func:`_fma64_scaled` leaves), by exact integer arithmetic on
+    every row at once.
+
+    Below 2^-1021 every float64 is a multiple of ``2^-1074``, so ``RN(X)`` is ``X 2^1074``
+    rounded to the nearest integer (ties to even) times ``2^-1074``. With the significands
+    as 53-bit integers (``frexp``, exact), ``X 2^1074 = N 2^L`` for the Python integer
+    ``N = ma mb 2^(sp - L) + mc 2^(sc - L)`` (``sp = ea + eb + 968``, ``sc = ec + 1021``,
+    ``L = min(sp, sc)``); ``N >> -L`` (floor) and the remainder against half of ``2^-L``
+    round it once. The integer has at most 53 bits, so it converts to float64 and scales by
+    ``2^-1074`` exactly; a result that rounds to zero keeps the sign of X (IEEE 754 6.3).
+    """
+    fa, ea = np.frexp(a)
+    fb, eb = np.frexp(b)
+    fc, ec = np.frexp(c)
+    ma, mb, mc = ((f * 2.0**53).astype(np.int64).astype(object) for f in (fa, fb, fc))
+    sp = ea.astype(np.int64) + eb.astype(np.int64) + (2 * -53 - _QUANTUM_EXP)
+    sc = ec.astype(np.int64) + (-53 - _QUANTUM_EXP)
+    low = np.minimum(sp, sc)
+    n = (ma * mb << (sp - low).astype(object)) + (mc << (sc - low).astype(object))
+    # X 2^1074 = n 2^low: an integer already where low >= 0, else rounded at bit -low.
+    shift = np.maximum(low, 0).astype(object)
+    q = np.maximum(-low, 0).astype(object)
+    m = n >> q
+    rest = n - (m << q)
+    half = np.where(low < 0, np.left_shift(1, np.maximum(q - 1, 0)), 1)
+    up = (low < 0) & ((rest > half) | ((rest == half) & ((m & 1) == 1)))
+    m = (m + up.astype(np.int64).astype(object)) << shift
+    value = np.ldexp(m.astype(np.float64), _QUANTUM_EXP)
+    return np.where(value == 0, np.where((n < 0).astype(bool), -0.0, 0.0), value)
 
 
 _STICKY = np.float64(2.0**-1000)
@@ -213,7 +182,7 @@ def _fma64_scaled(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[np.ndarr
     """fma of finite float64 with a nonzero product outside :func:`fma64`'s safe range,
     computed on operands scaled by powers of two: ``(result, done)``, done False where the
     result is subnormal (the rounding then depends on the unscaled exponent: those go to
-    :func:`fma_exact_scalar`).
+    :func:`_fma64_small`).
 
     With ``a = ma 2^ea``, ``b = mb 2^eb``, ``c = mc 2^ec`` (``frexp``, exact) and the
     product's exponent ``E = ea + eb`` (``|ab| < 2^E``):

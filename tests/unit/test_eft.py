@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from robustray import FLOAT32, FLOAT64, InvalidArgument, PrecisionMismatch, eft
+from robustray import FLOAT32, FLOAT64, InvalidArgument, PrecisionMismatch, _eft, eft
 from tests.exact import exact, round_to
 
 DTYPES = [(np.float32, np.uint32), (np.float64, np.uint64)]
@@ -218,3 +218,37 @@ def test_fma64_outside_the_safe_range():
         c[:third] = np.where(np.isfinite(p[:third]), -p[:third], c[:third])  # cancellations
         c[third : 2 * third] = np.nextafter(c[third : 2 * third], np.inf)
     _check_fma(a, b, c, np.float64, np.uint64)
+
+
+def test_fma64_results_below_the_least_normal_binade_round_once():
+    # Exact results below 2^-1021 (subnormal, or in the least normal binade, where the
+    # quantum is 2^-1074 too): cancellations, products of tiny operands, exact ties at half a
+    # quantum and results that round to a zero of either sign. Every one reaches the integer
+    # tier, and each agrees with the Fraction reference bit for bit.
+    rng = np.random.default_rng(11)
+    n = 3000
+
+    def operand(lo, hi):
+        return np.ldexp(rng.uniform(0.5, 1.0, n), rng.integers(lo, hi, n)) * rng.choice(
+            [-1.0, 1.0], n
+        )
+
+    a, b, c = operand(-600, -400), operand(-700, -500), operand(-1074, -1000)
+    k = n // 4
+    with np.errstate(all="ignore"):
+        c[:k] = np.nextafter(-(a[:k] * b[:k]), rng.choice([-np.inf, np.inf], k))
+    # a b = odd 2^-1075 (halfway between two multiples of 2^-1074) plus an integer c
+    # multiple of 2^-1074: a tie to even for every row.
+    odd = rng.integers(1, 2**20, k).astype(np.float64) * 2 + 1
+    a[k : 2 * k], b[k : 2 * k] = np.ldexp(odd, -560), np.ldexp(1.0, -515)
+    c[k : 2 * k] = np.ldexp(rng.integers(-(2**20), 2**20, k).astype(np.float64), -1074)
+    # a b = +-2^-1075 exactly and c = 0: a tie between zero and the least subnormal, which
+    # rounds to the zero of the product's sign.
+    a[2 * k : 3 * k] = np.ldexp(rng.choice([-1.0, 1.0], k), -537)
+    b[2 * k : 3 * k], c[2 * k : 3 * k] = np.ldexp(1.0, -538), 0.0
+    with np.errstate(all="ignore"):
+        _, done = _eft._fma64_scaled(a, b, c)
+    assert (~done).sum() > n // 2
+    _check_fma(a, b, c, np.float64, np.uint64)
+    r = eft.fma(a, b, c)
+    assert (r == 0).any() and np.signbit(r[r == 0]).any() and (~np.signbit(r[r == 0])).any()
