@@ -403,13 +403,16 @@ def _crossing_terms(O, D, P0, P1, P2):
             err = err + mag * n[k][1]
         return terms, err
 
-    def as_dd(terms, err):
-        s = xp.exact_sum(*terms)
-        return fl.DD(s.hi, s.lo, err if s.err is None else s.err + err)
-
     num_t, num_err = dot([diff(P0, O, k) for k in range(3)])
     den_t, den_err = dot([[D[:, k]] for k in range(3)])
     return np.stack([*num_t, num_err, *den_t, den_err])
+
+
+def _as_dd(parts, err):
+    """The exact sum of ``parts`` as a :class:`~harness.oracle.filters.DD` whose bound also
+    carries ``err`` (what the parts themselves are off by)."""
+    total = xp.exact_sum(*parts)
+    return fl.DD(total.hi, total.lo, err if total.err is None else total.err + err)
 
 
 def _t_error(terms, t):
@@ -417,13 +420,33 @@ def _t_error(terms, t):
     values from :func:`_crossing_terms` (``e`` the exact sum of ``t`` times den's terms,
     exact pairs, minus num's, with the propagated bound ``|t| err(den) + err(num)``)."""
     num_t, num_err, den_t, den_err = list(terms[0:3]), terms[3], list(terms[4:7]), terms[7]
-
-    def as_dd(parts, err):
-        s = xp.exact_sum(*parts)
-        return fl.DD(s.hi, s.lo, err if s.err is None else s.err + err)
-
     e_t = [*xp.expansion_product(den_t, [t]), *(-x for x in num_t)]
-    return as_dd(num_t, num_err), as_dd(den_t, den_err), as_dd(e_t, np.abs(t) * den_err + num_err)
+    bound = np.abs(t) * den_err + num_err
+    return _as_dd(num_t, num_err), _as_dd(den_t, den_err), _as_dd(e_t, bound)
+
+
+def _p_deviations(terms, o, d, p):
+    """``num``, ``den`` and, per component k, ``w_k = (o_k - p_k) den + num d_k = (p_exact_k -
+    p_k) den`` as :class:`~harness.oracle.filters.DD` values from :func:`_crossing_terms`
+    (float64 rows (m, 3) ``o``, ``d``, ``p``).
+
+    Error bound
+    -----------
+    ``o_k - p_k`` is an exact pair (:func:`~harness.oracle.filters.two_sum`); its products
+    with den's terms and num's terms' products with ``d_k`` are exact pairs
+    (:func:`~harness.oracle.expansions.expansion_product`), summed exactly
+    (:func:`~harness.oracle.expansions.exact_sum`). What num's and den's terms are off by
+    propagates as ``|o_k - p_k| err(den) + |d_k| err(num)``; the bound's own roundings are
+    absorbed by DD.sign's factor 2, as in :func:`_crossing_terms`. Degree 4 in the inputs:
+    the caller checks :func:`~harness.oracle.filters.safe_degree`."""
+    num_t, num_err, den_t, den_err = list(terms[0:3]), terms[3], list(terms[4:7]), terms[7]
+    deviations = []
+    for k in range(3):
+        gap = list(fl.two_sum(o[:, k], -p[:, k]))
+        parts = [*xp.expansion_product(den_t, gap), *xp.expansion_product(num_t, [d[:, k]])]
+        bound = (np.abs(gap[0]) + np.abs(gap[1])) * den_err + np.abs(d[:, k]) * num_err
+        deviations.append(_as_dd(parts, bound))
+    return _as_dd(num_t, num_err), _as_dd(den_t, den_err), deviations
 
 
 class TriPError(ReferenceProperty):
@@ -589,8 +612,10 @@ def p_error_filter(o, d, p0, p1, p2, p, pe, plane):
     :func:`~harness.oracle.filters.safe_degree`. ``w_k`` is exactly 0 below the inputs'
     grid threshold of degree 4 (:func:`~harness.oracle.filters.zero_threshold`: a point
     computed exactly). A row is undecided where a sign or a rounding is not certified, or
-    it has no exact plane point, a non-finite point or bound, or a bound component that is
-    not positive (those are left to the exact tier)."""
+    it has no exact plane point, a non-finite point or bound, or a negative bound component
+    (those are left to the exact tier); a zero bound component is decided by the sign of
+    ``w_k`` alone, and a component in which the three vertices agree by comparing ``p_k``
+    with them (the plane is ``x_k = p0_k``: ``p_exact_k`` is that value)."""
     m = o.shape[0]
     decided = np.zeros(m, dtype=bool)
     bad = np.zeros(m, dtype=bool)
@@ -599,29 +624,50 @@ def p_error_filter(o, d, p0, p1, p2, p, pe, plane):
     e64 = pe.astype(np.float64)
     with np.errstate(invalid="ignore"):
         ok = plane & np.isfinite(wide[5]).all(axis=1) & np.isfinite(e64).all(axis=1)
-        ok &= (e64 > 0).all(axis=1)
+        ok &= (e64 >= 0).all(axis=1)
     ok &= fl.safe_degree(*wide, e64, degree=4, float32=p.dtype == np.float32)
     idx = np.flatnonzero(ok)
     if not idx.size:
         return decided, bad, worst
     ow, dw, pw, ew = (x[idx] for x in (wide[0], wide[1], wide[5], e64))
+    p0w, p1w, p2w = (x[idx] for x in wide[2:5])
     known = np.ones(idx.size, dtype=bool)
     fails = np.zeros(idx.size, dtype=bool)
     ratios = []
     with np.errstate(all="ignore"):
-        num, den = plane_crossing_dd(*(w[idx] for w in wide[:5]))
+        if p.dtype == np.float32:
+            num, den = plane_crossing_dd(*(w[idx] for w in wide[:5]))
+            deviations = [den * (fl.DD(ow[:, k]) - pw[:, k]) + num * dw[:, k] for k in range(3)]
+        else:
+            # A float64 hit point cancels about 52 bits of o_k den + num d_k: the
+            # double-double num and den leave its sign undecided; their exact terms do not.
+            num, den, deviations = _p_deviations(
+                _crossing_terms(*(w[idx] for w in wide[:5])), ow, dw, pw
+            )
         sd, dd_ = den.sign()
         known &= dd_ & (sd != 0)
         abs_den = den.times_sign(sd)
         zero = fl.zero_threshold(fl.grid_exponent(*(w[idx] for w in wide)), 4, 4)
-        for k in range(3):
-            w = den * (fl.DD(ow[:, k]) - pw[:, k]) + num * dw[:, k]
+        for k, w in enumerate(deviations):
             sw, dw_ = w.sign(zero)
             abs_w = w.times_sign(sw)
             bound = abs_den * ew[:, k]
             so, do = (abs_w - bound).sign()
             r, dr = fl.round_quotient(abs_w, bound, zero)
-            known &= dw_ & do & dr
+            # A zero bound component holds only for a zero deviation: the reading is then 0,
+            # else inf (the exact tier's int_ratio), both decided by the sign of w_k.
+            flat = ew[:, k] == 0
+            so = np.where(flat, np.abs(sw), so)
+            r = np.where(flat, np.where(sw == 0, 0.0, np.inf), r)
+            decided_k = dw_ & (do | flat) & (dr | flat)
+            # A triangle whose vertices share coordinate k lies in the plane x_k = that
+            # value, so p_exact_k is it exactly (an exact zero no bounded sum certifies).
+            shared = (p0w[:, k] == p1w[:, k]) & (p0w[:, k] == p2w[:, k])
+            on_plane = shared & (pw[:, k] == p0w[:, k])
+            off_flat = shared & ~on_plane & flat
+            so = np.where(on_plane, -1, np.where(off_flat, 1, so))
+            r = np.where(on_plane, 0.0, np.where(off_flat, np.inf, r))
+            known &= decided_k | on_plane | off_flat
             fails |= so > 0
             ratios.append(r)
     decided[idx] = known

@@ -59,13 +59,19 @@ def _cases(prec, fam, kind, bounds):
         if bounds == "zero_and_negative":
             pe[::3, 0] = 0
             pe[1::3, 1] = -pe[1::3, 1]
+        if bounds == "nudged_and_zero":
+            # Points one ulp off (off the plane x_k = c of a triangle whose vertices share
+            # coordinate k) with zero bounds on every other row: violated, reading inf.
+            p = np.array(p)
+            p[::2] = np.nextafter(p[::2], np.inf)
+            pe[::4] = 0
         parts = [x[rows] for x in (o, d, p0, p1, p2, p, pe)]
         yield parts, orc.has_plane_point[rows], orc.t_at(rows)
 
 
 @pytest.mark.parametrize("prec", [FLOAT32, FLOAT64], ids=lambda p: p.name)
 @pytest.mark.parametrize("kind", ["plain", "lattice", "huge", "tiny"])
-@pytest.mark.parametrize("bounds", ["pbrt", "corrected", "zero_and_negative"])
+@pytest.mark.parametrize("bounds", ["pbrt", "corrected", "zero_and_negative", "nudged_and_zero"])
 def test_both_tiers_match_mpq(prec, kind, bounds):
     decided_rows = 0
     for fam in TRI_FAMILIES:
@@ -81,5 +87,5 @@ def test_both_tiers_match_mpq(prec, kind, bounds):
             np.testing.assert_array_equal(fbad[dec], want_bad[dec])
             np.testing.assert_array_equal(fworst[dec], want_worst[dec])
             decided_rows += int(dec.sum())
-    if prec is FLOAT32 and kind in ("plain", "lattice") and bounds != "zero_and_negative":
+    if kind in ("plain", "lattice") and bounds != "zero_and_negative":
         assert decided_rows > 0  # the filter is exercised, not only the exact tier
