@@ -16,9 +16,10 @@ Intersector-level properties call the target: its share (its factory and its ``i
 the rate excluding it is printed beside the total. ``arena.*`` cases are sequences of
 allocation requests, so their rate is also given in requests per second.
 
-The filter-failure column is the mean of the property's ``oracle.filter_failed`` metric
-where it reports one (the fraction of its oracle questions the float filter sent to the exact
-tier). The ``uptime`` load averages are printed before and after.
+The filter-failure column is the largest mean of the property's ``oracle.filter_failed``
+metrics where it reports any (the ray/triangle classification's, and each question's own,
+``oracle.filter_failed.<question>``): the fraction of those oracle questions the float filter
+sent to the exact tier. The ``uptime`` load averages are printed before and after.
 """
 
 from __future__ import annotations
@@ -113,11 +114,18 @@ def _requests(batch: Any) -> int:
 
 
 def _filter_failed(outcomes: list) -> float | None:
-    ms = [
-        o.metrics["oracle.filter_failed"] for o in outcomes if "oracle.filter_failed" in o.metrics
-    ]
-    count = sum(m.count for m in ms)
-    return float(sum(m.sum for m in ms) / count) if count else None
+    """The largest over the property's ``oracle.filter_failed*`` metrics (the ray/triangle
+    classification's and each question's own) of its mean over the outcomes."""
+    means = []
+    for key in sorted({k for o in outcomes for k in o.metrics if k.startswith(_FILTER_KEY)}):
+        ms = [o.metrics[key] for o in outcomes if key in o.metrics]
+        count = sum(m.count for m in ms)
+        if count:
+            means.append(float(sum(m.sum for m in ms) / count))
+    return max(means, default=None)
+
+
+_FILTER_KEY = "oracle.filter_failed"
 
 
 def bench_property(prop, info, cases: int, runs: int) -> list[Row]:
