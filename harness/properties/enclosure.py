@@ -330,14 +330,19 @@ def products_in_range(prec, *pairs) -> tuple[np.ndarray, np.ndarray]:
     Filter: the float64 product ``p = fl(x y)`` is within a relative ``2^-53`` of the exact
     one when it is normal, so ``2 tiny/u <= |p| <= max / 2`` (or an exact zero factor)
     certifies the product inside, and ``|p| < tiny/u / 2`` (p subnormal or zero included: the
-    exact product is then below the least normal) or ``|p| > 2 max`` certifies it outside
-    (an overflowed ``p`` of float64 operands is left to the exact tier); only products
-    within a factor 2 of either end are compared exactly (``mpq``), and every product under
-    :func:`harness.oracle.force_exact`."""
+    exact product is then below the least normal) or ``|p| > 2 max`` certifies it outside,
+    as does an overflowed ``p`` of float64 operands (round to nearest overflows only for an
+    exact magnitude of at least ``2^1024 - 2^970``, above the largest float64); only
+    products within a factor 2 of either end are compared exactly (``mpq``), and every
+    product under :func:`harness.oracle.force_exact`. Products of float32 operands are exact
+    in float64 and compared with both ends directly."""
     tiny_f = float(np.finfo(prec.dtype).tiny) / float(prec.unit_roundoff)  # a power of two
     big_f = float(np.finfo(prec.dtype).max)
     tiny, big = mpq(tiny_f), mpq(big_f)
     forced = fl.exact_forced()
+    # A product of two float32 values (24 significant bits each, exponents within float32's
+    # range) is exact in float64: it is compared with the ends directly.
+    exact_products = prec.dtype == np.float32
     ok = sent = None
     for x, y in pairs:
         for ex in (np.asarray(x.low), np.asarray(x.high)):
@@ -348,8 +353,12 @@ def products_in_range(prec, *pairs) -> tuple[np.ndarray, np.ndarray]:
                 with np.errstate(all="ignore"):
                     mag = np.abs(x64 * y64)
                 zero = (x64 == 0) | (y64 == 0)
-                inside = zero | ((mag >= 2 * tiny_f) & (mag <= big_f / 2))
-                outside = ~zero & ((mag < tiny_f / 2) | (mag > 2 * big_f))
+                if exact_products:
+                    inside = zero | ((mag >= tiny_f) & (mag <= big_f))
+                    outside = ~inside
+                else:
+                    inside = zero | ((mag >= 2 * tiny_f) & (mag <= big_f / 2))
+                    outside = ~zero & ((mag < tiny_f / 2) | (mag > 2 * big_f) | np.isinf(mag))
                 if forced:
                     good = np.zeros_like(fin)
                     near = np.flatnonzero(fin)
