@@ -27,10 +27,12 @@ __all__ = ["Metric", "json_float"]
 # Every finite float64 is an integer times 2^-1074; frexp's mantissa scaled by 2^53 is an
 # integer, so value = m53 * 2^(e - 53) with e - 53 >= -1126. Sums are integers in that unit.
 _SUM_SHIFT = 1126
-# int64 partial sums of the 27 high and 26-bit low halves of m53 cannot overflow before
-# 2^36 values per exponent; add() splits larger inputs into chunks below that.
+# m53 splits into a high part below 2^26 and a low part below 2^27 in magnitude; their
+# sums over a chunk of at most 2^20 values stay below 2^47, exact in float64.
 _LOW_BITS = 27
-_CHUNK = 1 << 30
+_CHUNK = 1 << 20
+#: The histogram bin of the least float64 subnormal, 2^-1074.
+_LOWEST_BIN = -1074
 
 
 def _exact_sum_units(x: np.ndarray) -> int:
@@ -42,15 +44,16 @@ def _exact_sum_units(x: np.ndarray) -> int:
         m53 = (m * float(1 << 53)).astype(np.int64)  # exact: m has 53 significant bits
         hi = m53 >> _LOW_BITS  # floor shift: m53 == hi * 2^27 + lo for either sign
         lo = m53 & ((1 << _LOW_BITS) - 1)
-        # Group by exponent: the distinct exponents are few, the values many.
-        exps, inverse = np.unique(e, return_inverse=True)
-        hi_sums = np.zeros(exps.size, dtype=np.int64)
-        lo_sums = np.zeros(exps.size, dtype=np.int64)
-        np.add.at(hi_sums, inverse, hi)
-        np.add.at(lo_sums, inverse, lo)
-        for k, ex in enumerate(exps.tolist()):
+        # Group by exponent (the distinct exponents are few, the values many). bincount
+        # sums its weights in float64, exactly here: every partial sum is an integer below
+        # 2^27 * _CHUNK = 2^47 < 2^53.
+        low_exp = int(e.min())
+        group = e - low_exp
+        hi_sums = np.bincount(group, weights=hi)
+        lo_sums = np.bincount(group, weights=lo)
+        for k in np.flatnonzero(np.bincount(group)).tolist():
             units = (int(hi_sums[k]) << _LOW_BITS) + int(lo_sums[k])
-            total += units << (ex - 53 + _SUM_SHIFT)
+            total += units << (k + low_exp - 53 + _SUM_SHIFT)
     return total
 
 
@@ -132,11 +135,12 @@ class Metric:
         nz = finite[finite != 0]
         if nz.size:
             _, e = np.frexp(nz)
-            bins = e - 1
+            bins = e.astype(np.int64) - 1 - _LOWEST_BIN  # 0 for the least subnormal
             for target, sel in ((self.pos, nz > 0), (self.neg, nz < 0)):
-                ks, counts = np.unique(bins[sel], return_counts=True)
-                for k, c in zip(ks.tolist(), counts.tolist(), strict=True):
-                    target[k] = target.get(k, 0) + c
+                counts = np.bincount(bins[sel])
+                for k in np.flatnonzero(counts).tolist():
+                    key = k + _LOWEST_BIN
+                    target[key] = target.get(key, 0) + int(counts[k])
         if not isnan.all():
             masked = np.where(isnan, np.inf, x)
             lo = float(masked.min())

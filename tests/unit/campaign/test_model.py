@@ -28,6 +28,24 @@ def test_metric_sum_is_exact():
     assert (m.min, m.max, m.worst) == (-1e300, 1e300, "0")
 
 
+def test_metric_sum_is_exact_across_chunks_and_the_whole_exponent_range():
+    # More values than one summation chunk (2^20), every exponent from the least subnormal
+    # to the largest finite float, both signs: the sum against Fraction.
+    rng = np.random.default_rng(4)
+    n = (1 << 20) + 3001
+    x = np.ldexp(rng.uniform(0.5, 1.0, n), rng.integers(-1073, 1025, n))
+    x *= rng.choice([-1.0, 1.0], n)
+    x[:3] = [np.finfo(np.float64).max, 5e-324, -np.finfo(np.float64).max]
+    x[-3000:] = rng.integers(-(2**52), 2**52, 3000).astype(np.float64) * 2.0**-1074
+    by_exponent: dict[int, int] = {}
+    for v in x.tolist():
+        num, den = v.as_integer_ratio()
+        k = den.bit_length() - 1  # den is a power of two
+        by_exponent[k] = by_exponent.get(k, 0) + num
+    want = sum(Fraction(num, 1 << k) for k, num in by_exponent.items())
+    assert Metric.of(x).sum == want
+
+
 def test_metric_float32_values_convert_exactly():
     x = np.float32([0.1, 0.2])
     m = Metric.of(x)
