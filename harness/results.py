@@ -74,6 +74,7 @@ __all__ = [
     "read_records",
     "read_same_answers",
     "read_summary",
+    "sweep_point_answered",
 ]
 
 #: The format version of summary.json, results.jsonl records, campaign.json and
@@ -509,6 +510,13 @@ def read_records(path: str | os.PathLike[str], *, repair: bool = False) -> list[
                 f"{path} line {n} is not a robustray record ({exc}); the file was edited or damaged"
             ) from exc
     return records
+
+
+def sweep_point_answered(point: Mapping[str, Any]) -> bool:
+    """Whether a point of a sweep curve (sweep.json) gives a reading: it checked some case
+    and no error stopped it. Onsets walk only such points; the others are counted beside
+    the onset, never read as passes."""
+    return bool(point["cases"]) and not point["errors"]
 
 
 def read_same_answers(root: str | os.PathLike[str]) -> dict[str, Any]:

@@ -50,6 +50,7 @@ from harness.results import (
     read_records,
     read_same_answers,
     read_summary,
+    sweep_point_answered,
 )
 from robustray.errors import InvalidArgument
 
@@ -697,7 +698,7 @@ def load_report_data(results_dir: str | Path) -> ReportData:
                 curves=[
                     {
                         **c,
-                        "unanswered": sum(1 for p in c["points"] if p["errors"] or not p["cases"]),
+                        "unanswered": sum(1 for p in c["points"] if not sweep_point_answered(p)),
                     }
                     for c in entry["curves"]
                 ],

@@ -44,6 +44,7 @@ from pathlib import Path
 from typing import Any
 
 from harness.properties import REGISTRY, BatchOutcome, get_property
+from harness.results import sweep_point_answered
 
 from .environment import environment
 from .errors import CampaignError
@@ -193,7 +194,7 @@ def curve_onset(points: list[dict[str, Any]]) -> dict[str, Any]:
     of the curve's points did so is ``unanswered``, so that an onset read across such points
     (or "none" over a curve that mostly errored) is shown with them, never as clean.
     """
-    unanswered = sum(1 for pt in points if pt["errors"] or pt["cases"] == 0)
+    unanswered = sum(1 for pt in points if not sweep_point_answered(pt))
     prev = None
     for pt in points:
         if _fails(pt):
@@ -205,7 +206,7 @@ def curve_onset(points: list[dict[str, Any]]) -> dict[str, Any]:
                 "first_fail": pt["value"],
                 "unanswered": unanswered,
             }
-        if pt["cases"] > 0 and not pt["errors"]:
+        if sweep_point_answered(pt):
             prev = pt
     last = prev["value"] if prev else None
     return {"kind": "none", "last_pass": last, "first_fail": None, "unanswered": unanswered}
