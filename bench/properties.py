@@ -113,6 +113,10 @@ def _requests(batch: Any) -> int:
     return 0
 
 
+#: The prefix of every filter-failure metric a property reports.
+_FILTER_KEY = "oracle.filter_failed"
+
+
 def _filter_failed(outcomes: list) -> float | None:
     """The largest over the property's ``oracle.filter_failed*`` metrics (the ray/triangle
     classification's and each question's own) of its mean over the outcomes."""
@@ -123,9 +127,6 @@ def _filter_failed(outcomes: list) -> float | None:
         if count:
             means.append(float(sum(m.sum for m in ms) / count))
     return max(means, default=None)
-
-
-_FILTER_KEY = "oracle.filter_failed"
 
 
 def bench_property(prop, info, cases: int, runs: int) -> list[Row]:

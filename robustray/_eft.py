@@ -168,8 +168,8 @@ def _fma64_small(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     q = np.maximum(-low, 0).astype(object)
     m = n >> q
     rest = n - (m << q)
-    half = np.where(low < 0, np.left_shift(1, np.maximum(q - 1, 0)), 1)
-    up = (low < 0) & ((rest > half) | ((rest == half) & ((m & 1) == 1)))
+    half = np.left_shift(1, np.maximum(q - 1, 0))  # where q = 0, rest = 0 < half = 1
+    up = (rest > half) | ((rest == half) & ((m & 1) == 1))
     m = (m + up.astype(np.int64).astype(object)) << shift
     value = np.ldexp(m.astype(np.float64), _QUANTUM_EXP)
     return np.where(value == 0, np.where((n < 0).astype(bool), -0.0, 0.0), value)
