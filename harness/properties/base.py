@@ -11,7 +11,7 @@ api.fp_environment) are defined and registered here.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from contextvars import ContextVar
 from typing import Any, ClassVar, Literal, NoReturn, TypeVar
 
@@ -73,6 +73,11 @@ class Property:
         per-property case counts by it, so the quick preset stays within its time.
     family_params : Mapping[str, Mapping[str, Any]]
         Parameters passed to each family's generator (default: none).
+    case_group : str or None
+        Properties that name the same case group draw the same batches in a campaign (each
+        batch's seed comes from the group's name instead of the property's id,
+        docs/design.md section 7), so that the runner can check them together in one job
+        (:meth:`check_group`) when their tasks agree. None (default): the property's own.
     hunt_family : str or None
         The family whose ``from_json`` rebuilds the cases :meth:`hunt_strategy` draws
         (default: the first of :attr:`families`).
@@ -96,6 +101,7 @@ class Property:
     precisions: ClassVar[tuple[str, ...]] = ("float32",)
     cost: ClassVar[float] = 1.0
     family_params: ClassVar[Mapping[str, Mapping[str, Any]]] = {}
+    case_group: ClassVar[str | None] = None
     hunt_family: ClassVar[str | None] = None
     score_description: ClassVar[str | None] = None
     #: Properties the runner reports itself instead of scheduling (api.no_crash, api.no_hang,
@@ -169,6 +175,14 @@ class Property:
     def check(self, batch: Any, target: Any) -> BatchOutcome:
         """Check the claim on every case of ``batch`` against ``target``."""
         raise NotImplementedError(f"{type(self).__name__} must implement check()")
+
+    @classmethod
+    def check_group(cls, props: Sequence[Property], batch: Any, target: Any) -> list[BatchOutcome]:
+        """:meth:`check` of each of ``props`` (properties of one :attr:`case_group`, of this
+        class or its subclasses) on the one ``batch``, in order. This default checks them one
+        after the other; a group whose properties can share the work of a check (a replay,
+        a build) overrides it, and must return what the checks one by one would."""
+        return [p.check(batch, target) for p in props]
 
     def describe_case(self, case: Any, target: Any) -> tuple[dict[str, Any], dict[str, Any]]:
         """(oracle answer, target answer) for a one-case batch, JSON-safe, floats as hex."""

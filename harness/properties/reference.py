@@ -39,7 +39,7 @@ metric of the oracle results a check asked; :data:`FILTER_FAILED_PER_CASE` and
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from contextvars import ContextVar
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
@@ -174,17 +174,30 @@ class ReferenceProperty(Property):
         raise NotImplementedError(f"{type(self).__name__} must implement evaluate()")
 
     def check(self, batch: Any, target: Any) -> BatchOutcome:
+        return self.outcomes([self], lambda: [self.evaluate(batch)])[0]
+
+    @staticmethod
+    def outcomes(
+        props: Sequence[ReferenceProperty], evaluate: Callable[[], list[Evaluation]]
+    ) -> list[BatchOutcome]:
+        """The outcomes of ``evaluate()``'s evaluations (one per property of ``props``),
+        evaluated without per-case detail. The oracle questions asked are counted into
+        ``oracle.filter_failed`` only when one property asked them all; properties checked
+        together (:meth:`~.base.Property.check_group`) report their own."""
         token = DETAIL.set(False)
         try:
             with collect_results() as asked:
-                ev = self.evaluate(batch)
+                evs = evaluate()
         finally:
             DETAIL.reset(token)
-        if asked:
-            # Every filtered oracle question of the check (docs/design.md section 3), unless
-            # the property reports its own: 1 per case the filter sent to the exact tier.
-            ev.metrics.setdefault("oracle.filter_failed", filter_metric(*asked))
-        return BatchOutcome.from_mask(ev.violated, ev.undecided, ev.metrics, ev.score)
+        out = []
+        for ev in evs:
+            if asked and len(props) == 1:
+                # Every filtered oracle question of the check (docs/design.md section 3),
+                # unless the property reports its own: 1 per case the filter sent exact.
+                ev.metrics.setdefault("oracle.filter_failed", filter_metric(*asked))
+            out.append(BatchOutcome.from_mask(ev.violated, ev.undecided, ev.metrics, ev.score))
+        return out
 
     def judge_signed(self, case: Any, target: Any) -> tuple[BatchOutcome, dict[str, Any] | None]:
         """One :meth:`evaluate` (metrics off): the outcome and case 0's signature columns."""

@@ -20,6 +20,7 @@ counterexample is the generated sequence itself, replayed exactly by ``describe_
 from __future__ import annotations
 
 import functools
+from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import numpy as np
@@ -69,16 +70,47 @@ class _ReplayedProperty(ReferenceProperty):
     the exact tier is forced (:func:`harness.oracle.force_exact`), are judged one by one;
     ``oracle.filter_failed`` is 1 for those. The answer shown for a case is its family
     arrays :attr:`answer_keys`.
+
+    The properties of one :attr:`case_group` (the four ``arena.*``, the two ``blocked.*``)
+    replay each case once for all of them (:meth:`check_group`): :meth:`replay_shared`
+    records what every one of them reads, and each judges the same replays in turn, after
+    adding what it alone needs (:meth:`extend`). The one property of a group that changes
+    the allocator or array while it reads (:attr:`mutates`) judges last, so the others see
+    the replay as it was made, as they do when each replays on its own.
     """
 
     cost = 4.0
     answer_keys: ClassVar[tuple[str, ...]]
     score_description = None  # an allocator invariant holds, or it does not
+    #: Whether :meth:`extend` or the property's part of :meth:`replay_shared` changes the
+    #: replayed allocator or array (at most one property of a group does).
+    mutates: ClassVar[bool] = False
 
     def replay(self, arrays: dict[str, np.ndarray], i: int, prec, *, vectorised: bool) -> Any:
-        """Case ``i`` of the batch's ``arrays`` rebuilt and run (``vectorised``: its
-        read-backs made with whole-array operations, as the filter's side does)."""
-        raise NotImplementedError(f"{type(self).__name__} must implement replay()")
+        """Case ``i`` of the batch's ``arrays`` rebuilt and run for this property alone
+        (``vectorised``: its read-backs made with whole-array operations, as the filter's
+        side does)."""
+        rep = self.replay_shared((self,), arrays, i, prec, vectorised=vectorised)
+        self.extend(rep)
+        return rep
+
+    @classmethod
+    def replay_shared(
+        cls,
+        props: Sequence[_ReplayedProperty],
+        arrays: dict[str, np.ndarray],
+        i: int,
+        prec,
+        *,
+        vectorised: bool,
+    ) -> Any:
+        """Case ``i`` rebuilt and run once, recording what each of ``props`` (one case
+        group, the one that :attr:`mutates` last) reads."""
+        raise NotImplementedError(f"{cls.__name__} must implement replay_shared()")
+
+    def extend(self, rep: Any) -> None:
+        """Add to the replay ``rep`` what this property alone needs, once the properties
+        before it in its group have judged it (default: nothing)."""
 
     def judge(self, replayed: Any) -> tuple[list[omem.Violation], dict[str, float]]:
         """The violations found in one replayed case and the metric values measured there."""
@@ -90,22 +122,42 @@ class _ReplayedProperty(ReferenceProperty):
         raise NotImplementedError(f"{type(self).__name__} must implement clear()")
 
     def evaluate(self, batch: Any) -> Evaluation:
+        return self.evaluate_group([self], batch)[0]
+
+    @classmethod
+    def check_group(cls, props, batch, target):
+        return cls.outcomes(props, lambda: cls.evaluate_group(props, batch))
+
+    @classmethod
+    def evaluate_group(cls, props: Sequence[_ReplayedProperty], batch: Any) -> list[Evaluation]:
+        """The evaluations of ``props`` (one case group) on ``batch``, from one replay of
+        each case; each is what that property's own :meth:`evaluate` returns."""
+        if sum(p.mutates for p in props) > 1:
+            raise ValueError(
+                f"properties={[p.id for p in props]} holds more than one property that "
+                "changes its replays; check them in separate groups"
+            )
         forced = exact_forced()
         n = batch.n_cases
-        out = _Verdicts(n, self.metrics)
+        ordered = sorted(props, key=lambda p: p.mutates)  # stable: the mutating one last
+        outs = {id(p): _Verdicts(n, p.metrics) for p in props}
         # Chunks bound the memory the replays hold (a BlockedArray case keeps several
         # arrays of its elements) while each batch check still spans hundreds of cases.
         for lo in range(0, n, _CHUNK):
-            rows = range(lo, min(n, lo + _CHUNK))
             replays = [
-                self.replay(batch.arrays, i, batch.prec, vectorised=not forced) for i in rows
+                cls.replay_shared(ordered, batch.arrays, i, batch.prec, vectorised=not forced)
+                for i in range(lo, min(n, lo + _CHUNK))
             ]
-            self._decide_chunk(replays, forced, out, lo)
-        return out.evaluation(batch, self.answer_keys)
+            for p in ordered:
+                for rep in replays:
+                    p.extend(rep)
+                p._decide_chunk(replays, forced, outs[id(p)], lo)
+        return [outs[id(p)].evaluation(batch, p.answer_keys) for p in props]
 
     def decide(self, batch: Any, replays: list[Any], *, forced: bool) -> Evaluation:
-        """The evaluation of ``batch`` from its ``replays`` (one per case): the filter first
-        unless ``forced``, then the exact tier on every case the filter did not clear."""
+        """The evaluation of ``batch`` from its ``replays`` (one per case, from
+        :meth:`replay`): the filter first unless ``forced``, then the exact tier on every
+        case the filter did not clear."""
         out = _Verdicts(len(replays), self.metrics)
         self._decide_chunk(replays, forced, out, 0)
         return out.evaluation(batch, self.answer_keys)
@@ -369,10 +421,13 @@ class _ArenaProperty(_ReplayedProperty):
         "books": False,
     }
 
-    def replay(
-        self, arrays: dict[str, np.ndarray], i: int, prec, *, vectorised: bool
-    ) -> dict[str, Any]:
-        return replay_sequence(arrays, i, prec, vectorised=vectorised, **self.records)
+    case_group = "arena"
+
+    @classmethod
+    def replay_shared(cls, props, arrays, i, prec, *, vectorised):
+        """:func:`replay_sequence` recording what any of ``props`` records."""
+        records = {k: any(p.records[k] for p in props) for k in props[0].records}
+        return replay_sequence(arrays, i, prec, vectorised=vectorised, **records)
 
 
 class ArenaNoOverlap(_ArenaProperty):
@@ -502,11 +557,12 @@ class ArenaReuse(_ArenaProperty):
         "epochs_replayed": "epochs replayed per case",
     }
 
-    def replay(self, arrays, i, prec, *, vectorised):
-        """The sequence replayed, then (an arena with every block of ``block_size`` bytes)
+    mutates = True
+
+    def extend(self, rep):
+        """After the sequence's replay, (an arena with every block of ``block_size`` bytes)
         each epoch it served replayed again after a reset (:func:`omem.replay_reuse`):
         ``reuse`` holds those records, None for an excluded case, with ``excluded``."""
-        rep = super().replay(arrays, i, prec, vectorised=vectorised)
         arena = rep["allocator"]
         rep["reuse"] = None
         if rep["scratch"]:
@@ -517,7 +573,6 @@ class ArenaReuse(_ArenaProperty):
             rep["excluded"] = None
             # Every epoch was served by this arena: replaying it after a reset must reuse.
             rep["reuse"] = [omem.replay_reuse(arena, reqs) for reqs in rep["requests"] if reqs]
-        return rep
 
     @staticmethod
     def _measured(rep) -> dict[str, float]:
@@ -643,7 +698,11 @@ class _BlockedProperty(_ReplayedProperty):
     #: The violation kinds the property owns (the others belong to its sibling).
     kinds: ClassVar[frozenset[str]]
 
-    def replay(self, arrays: dict[str, np.ndarray], i: int, prec, *, vectorised: bool) -> dict:
+    case_group = "blocked"
+
+    @classmethod
+    def replay_shared(cls, props, arrays, i, prec, *, vectorised):
+        """The case's BlockedArray built once and asked what each of ``props`` asks."""
         ba, data, _ = build_blocked(arrays, i, prec)
         u_res, v_res = ba.u_size(), ba.v_size()
         rep = {
@@ -654,7 +713,8 @@ class _BlockedProperty(_ReplayedProperty):
             "data": data,
         }
         v, u = np.divmod(np.arange(u_res * v_res, dtype=np.int64), u_res)
-        rep.update(self.ask(ba, data, u, v))
+        for p in props:
+            rep.update(p.ask(ba, data, u, v))
         return rep
 
     def ask(self, ba, data, u: np.ndarray, v: np.ndarray) -> dict[str, Any]:
@@ -725,6 +785,7 @@ class BlockedRoundtrip(_BlockedProperty):
         "element written through ba[u, v] = x."
     )
     kinds = frozenset({"element", "linear_round_trip"})
+    mutates = True  # its writes through ba[u, v] = x
 
     def ask(self, ba, data, u, v):
         out = {"elements": ba[u, v], "linear": ba.get_linear_array()}

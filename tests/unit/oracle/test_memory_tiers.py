@@ -16,6 +16,7 @@ compared on one set of replays judged by both tiers (:meth:`decide`).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 
 import numpy as np
@@ -229,3 +230,49 @@ def test_planted_defects_agree(defect, monkeypatch, every_failure):
             if pid == _CAUGHT_BY[defect]:
                 caught += out["violations"]
     assert caught > 0, f"{defect} was not caught by {_CAUGHT_BY[defect]}"
+
+
+# ---------------------------------------------------------------------------------------------
+# A case group checked together: one replay of each case judged by every property of the
+# group gives what each property's own check gives.
+
+
+def _outcomes(props, batch, *, together: bool):
+    if together:
+        found = type(props[0]).check_group(props, batch, None)
+    else:
+        found = [p.check(batch, None) for p in props]
+    return [o.to_json() for o in found]
+
+
+@pytest.mark.parametrize("forced", [False, True], ids=["filtered", "forced"])
+@pytest.mark.parametrize("defect", [None, *sorted(_DEFECTS)])
+def test_a_group_checked_together_gives_each_property_its_own_outcome(
+    defect, forced, monkeypatch, every_failure
+):
+    if defect is not None:
+        owner, name, broken = _DEFECTS[defect]
+        monkeypatch.setattr(getattr(rm, owner) if owner else rm, name, broken)
+    group = _BLOCKED if defect in (None, "offsets", "linear", "setitem") else _ARENA
+    groups = [_ARENA, _BLOCKED] if defect is None else [group]
+    violations = 0
+    for ids in groups:
+        # The mutating property (arena.reuse, blocked.roundtrip) is not always last here.
+        props = [_REGISTRY[pid] for pid in reversed(ids)]
+        assert len({p.case_group for p in props}) == 1
+        for prec in (FLOAT32, FLOAT64):
+            batch = gen(props[0].families[0], {}, 7, 0, 24, prec)
+            with force_exact() if forced else contextlib.nullcontext():
+                alone = _outcomes(props, batch, together=False)
+                together = _outcomes(props, batch, together=True)
+            assert together == alone
+            violations += sum(o["violations"] for o in alone)
+    # The planted defect reached the group (the comparison above saw violations).
+    assert (violations > 0) == (defect is not None)
+
+
+def test_a_group_with_two_mutating_properties_is_refused():
+    reuse = _REGISTRY["arena.reuse"]
+    batch = gen("arena_sequences", {}, 7, 0, 4, FLOAT32)
+    with pytest.raises(ValueError, match="more than one property that changes its replays"):
+        type(reuse).check_group([reuse, reuse], batch, None)
