@@ -16,6 +16,10 @@ Intersector-level properties call the target: its share (its factory and its ``i
 the rate excluding it is printed beside the total. ``arena.*`` cases are sequences of
 allocation requests, so their rate is also given in requests per second.
 
+The properties of one case group (``arena.*``, ``blocked.*``) are also timed together, as
+a campaign checks them (one ``check_group`` per batch, one replay of each case for the whole
+group), on the same batches, beside the sum of their times alone.
+
 The filter-failure column is the largest mean of the property's ``oracle.filter_failed``
 metrics where it reports any (the ray/triangle classification's, and each question's own,
 ``oracle.filter_failed.<question>``): the fraction of those oracle questions the float filter
@@ -165,6 +169,62 @@ def bench_property(prop, info, cases: int, runs: int) -> list[Row]:
     return rows
 
 
+@dataclasses.dataclass
+class GroupRow:
+    group: str
+    members: list[str]
+    precision: str
+    cases: int
+    seconds: float  # CPU seconds of check_group over the batches (median over the rounds)
+    alone: float  # the members' own medians, summed
+
+
+def bench_group(props: list, rows: list[Row], info, cases: int, runs: int) -> list[GroupRow]:
+    """``check_group`` of ``props`` (one case group, each already timed alone in ``rows``)
+    on the batches :func:`bench_property` times them on."""
+    out = []
+    group = type(props[0])
+    for pname in props[0].precisions:
+        prec = _PRECISIONS[pname]
+        fams = props[0].families
+        batches = [gen(f, dict(props[0].family_params.get(f, {})), 0, 0, cases, prec) for f in fams]
+        target = timed_target(info, _Clock())
+        totals = []
+        for _ in range(runs):
+            t0 = time.process_time()
+            for b in batches:
+                group.check_group(props, b, target)
+            totals.append(time.process_time() - t0)
+        alone = sum(
+            r.seconds for r in rows if r.precision == pname and r.prop in {p.id for p in props}
+        )
+        out.append(
+            GroupRow(
+                group=props[0].case_group,
+                members=[p.id for p in props],
+                precision=pname,
+                cases=sum(b.n_cases for b in batches),
+                seconds=statistics.median(totals),
+                alone=alone,
+            )
+        )
+    return out
+
+
+def format_groups(rows: list[GroupRow]) -> str:
+    head = (
+        f"{'case group':12s} {'prec':7s} {'cases':>6s} {'together s':>10s} {'alone s':>8s} "
+        f"{'ratio':>6s} {'cases/s':>9s}  members"
+    )
+    lines = [head, "-" * len(head)]
+    for g in rows:
+        lines.append(
+            f"{g.group:12s} {g.precision:7s} {g.cases:6d} {g.seconds:10.3f} {g.alone:8.3f} "
+            f"{g.alone / g.seconds:6.2f} {g.cases / g.seconds:9,.0f}  {', '.join(g.members)}"
+        )
+    return "\n".join(lines)
+
+
 def format_rows(rows: list[Row]) -> str:
     head = (
         f"{'property':32s} {'prec':7s} {'cases':>6s} {'cpu s':>7s} {'cases/s':>10s} "
@@ -210,10 +270,31 @@ def main() -> None:
         "rounds of CPU time"
     )
     print(format_rows(rows))
+    groups: dict[str, list] = {}
+    for pid in ids:
+        if registry[pid].case_group is not None:
+            groups.setdefault(registry[pid].case_group, []).append(registry[pid])
+    group_rows = [
+        g
+        for members in groups.values()
+        if len(members) > 1
+        for g in bench_group(members, rows, info, args.cases, args.runs)
+    ]
+    if group_rows:
+        print()
+        print("case groups checked together (check_group) against the sum of their checks alone")
+        print(format_groups(group_rows))
     print(f"load after: {load_average()}")
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump([dataclasses.asdict(r) for r in rows], fh, indent=1)
+            json.dump(
+                {
+                    "rows": [dataclasses.asdict(r) for r in rows],
+                    "groups": [dataclasses.asdict(g) for g in group_rows],
+                },
+                fh,
+                indent=1,
+            )
 
 
 if __name__ == "__main__":

@@ -31,6 +31,7 @@ __all__ = [
     "job_key",
     "plan",
     "resolve_properties",
+    "seed_stream",
 ]
 
 #: The rows the runner reports itself for every target, from what the batches saw.
@@ -120,29 +121,47 @@ def batch_counts(entries: list[Entry]) -> dict[tuple[str, str, str, str], int]:
     }
 
 
-def batch_jobs(spec: CampaignSpec, entries: list[Entry]) -> Iterator[dict[str, Any]]:
+def seed_stream(prop: str) -> str:
+    """What a property's batch seeds are drawn from (:func:`~.spec.batch_seed`): its case
+    group (:attr:`~harness.properties.Property.case_group`), so that the properties of one
+    group get the same batches, else its id."""
+    return REGISTRY[prop].case_group or prop
+
+
+def batch_jobs(spec: CampaignSpec, entries: list[Entry]) -> Iterator[list[dict[str, Any]]]:
     """Every batch job of the plan, round-robin over the tasks (batch 0 of every task first,
     then batch 1...) so that a time budget leaves every property some cases, generated one at
-    a time: the plan holds the tasks, never a list of their batches."""
-    tasks = [
-        (e, fam, prec, n, bs, math.ceil(n / bs), dict(REGISTRY[e.prop].family_params))
-        for e in entries
-        for fam, prec, n, bs in e.tasks
-    ]
+    a time: the plan holds the tasks, never a list of their batches.
+
+    Jobs come in units that may run as one job (:meth:`~harness.properties.Property.
+    check_group`): the same batch of the tasks of one case group on one target whose
+    family, parameters, precision, case count and batch size agree; every other task's
+    unit is its job alone. A unit takes the place of its first task in the round."""
+    units: dict[tuple[Any, ...], list[tuple[Entry, str]]] = {}
+    for e in entries:
+        group = REGISTRY[e.prop].case_group
+        for fam, prec, n, bs in e.tasks:
+            params = dict(REGISTRY[e.prop].family_params.get(fam, {}))
+            key = ("task", e.prop) if group is None else ("group", group, repr(params))
+            units.setdefault((*key, e.target, fam, prec, n, bs), []).append((e, fam))
+    tasks = [(members, *key[-4:], math.ceil(key[-2] / key[-1])) for key, members in units.items()]
     k = 0
     while tasks:
-        for e, fam, prec, n, bs, _, params in tasks:
-            yield {
-                "op": "batch",
-                "property": e.prop,
-                "target": e.target,
-                "family": fam,
-                "params": dict(params.get(fam, {})),
-                "precision": prec,
-                "batch": k,
-                "seed": batch_seed(spec.seed, e.prop, fam, prec, k),
-                "n_cases": min(bs, n - k * bs),
-            }
+        for members, fam, prec, n, bs, _ in tasks:
+            yield [
+                {
+                    "op": "batch",
+                    "property": e.prop,
+                    "target": e.target,
+                    "family": fam,
+                    "params": dict(REGISTRY[e.prop].family_params.get(fam, {})),
+                    "precision": prec,
+                    "batch": k,
+                    "seed": batch_seed(spec.seed, seed_stream(e.prop), fam, prec, k),
+                    "n_cases": min(bs, n - k * bs),
+                }
+                for e, fam in members
+            ]
         k += 1
         tasks = [t for t in tasks if t[5] > k]
 

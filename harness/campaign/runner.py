@@ -13,7 +13,8 @@ Flow of :func:`run_campaign`:
 3. plan (property, target, family, precision) tasks; the property's case count is split
    evenly over its tasks; each task is cut into seeded batches (:func:`.spec.batch_seed`);
 4. run every batch not already in results.jsonl, round-robin over tasks so a time budget
-   leaves every property some cases; before a batch is sent its description is written to
+   leaves every property some cases (the same batch of a case group's tasks runs as one job,
+   :func:`.planning.batch_jobs`); before a batch is sent its description is written to
    ``inflight/``; when a worker dies or overruns ``batch_timeout``, the batch is bisected over
    ``batch.take(...)`` in fresh workers down to the rays that kill it (at most
    ``max_crash_rays`` per batch; the rest of a still-dying part is recorded as unresolved),
@@ -257,29 +258,68 @@ class _Run:
         progress = Progress(sum(counts.values()), stored, "batches")
         self.tick = progress.tick
         groups: dict[str, BatchGroup] = {}
+        # The units run as one job (their jobs by key), until their answer comes.
+        together: dict[tuple[str, ...], dict[str, dict[str, Any]]] = {}
         todo = batch_jobs(self.spec, entries)
         state = {"exhausted": False, "skipped": False}
+
+        def run_alone(key: str, job: dict[str, Any]) -> None:
+            groups[key] = BatchGroup(key, job, pending=1)
+            self.submit((key, None), job, self.spec.batch_timeout)
 
         def submit_ready() -> None:
             while not state["exhausted"] and self.pool.free:
                 if self._stopped():
                     return
-                job = next(todo, None)
-                if job is None:
+                unit = next(todo, None)
+                if unit is None:
                     state["exhausted"] = True
                     return
-                key = job_key(job)
-                if key in self.records:
-                    continue
-                if job["target"] in self.unusable:
-                    state["skipped"] = True
-                    continue
-                if not self.stored(self.store.write_inflight, key, job):
-                    return  # on disk before the worker sees it, or not at all
-                groups[key] = BatchGroup(key, job, pending=1)
-                self.submit((key, None), job, self.spec.batch_timeout)
+                jobs = {}
+                for job in unit:
+                    key = job_key(job)
+                    if key in self.records:
+                        continue
+                    if job["target"] in self.unusable:
+                        state["skipped"] = True
+                        continue
+                    if not self.stored(self.store.write_inflight, key, job):
+                        return  # on disk before the worker sees it, or not at all
+                    jobs[key] = job
+                if len(jobs) == 1:
+                    run_alone(*next(iter(jobs.items())))
+                elif jobs:
+                    keys = tuple(jobs)
+                    together[keys] = jobs
+                    first = jobs[keys[0]]
+                    props = [j["property"] for j in jobs.values()]
+                    timeout = self.spec.batch_timeout * len(jobs)
+                    self.submit(("together", keys), {**first, "properties": props}, timeout)
+
+        def finished(g: BatchGroup) -> None:
+            self._finish(g)
+            counted = not REGISTRY[g.job["property"]].metric_only
+            progress.update(g.outcome.violations if counted else 0)
+
+        def handle_together(ev: Event) -> None:
+            jobs = together.pop(ev.job_id[1])
+            if ev.kind != "ok":
+                # Each job again on its own, where an error is its property's alone and a
+                # death is narrowed as any batch's is.
+                for key, job in jobs.items():
+                    run_alone(key, job)
+                return
+            for (key, job), res in zip(jobs.items(), ev.reply["result"]["outcomes"], strict=True):
+                g = BatchGroup(key, job, outcome=BatchOutcome.from_json(res["outcome"]))
+                g.elapsed = res["elapsed"]
+                g.add_fp(res.get("fp_environment"))
+                finished(g)
 
         def handle(ev: Event) -> None:
+            if ev.job_id[0] == "together":
+                handle_together(ev)
+                submit_ready()
+                return
             key, indices = ev.job_id
             g = groups[key]
             g.pending -= 1
@@ -299,14 +339,15 @@ class _Run:
             if part is not None:
                 self.submit((key, part), {**g.job, "indices": part}, self.spec.batch_timeout)
             if g.pending == 0:
-                self._finish(g)
-                counted = not REGISTRY[g.job["property"]].metric_only
-                progress.update(g.outcome.violations if counted else 0)
+                finished(g)
                 del groups[key]
             submit_ready()
 
         submit_ready()
-        self.drain(handle, lambda: not groups and (state["exhausted"] or self._stopped()))
+        self.drain(
+            handle,
+            lambda: not groups and not together and (state["exhausted"] or self._stopped()),
+        )
         progress.close()
         return state["exhausted"] and not state["skipped"]
 

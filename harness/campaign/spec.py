@@ -32,10 +32,12 @@ its checks.
 Batch seeds
 -----------
 Batch ``k`` of the task (property, target, family, precision) uses the seed
-``sha256("robustray-batch", seed, property, family, precision, k)`` (first 8 bytes, 63 bits):
-stable across processes and machines (never Python's ``hash()``), independent of the number of
-workers, and the *same for every target*, so targets are compared on identical cases
-(docs/architecture.md, "Properties and the runner").
+``sha256("robustray-batch", seed, stream, family, precision, k)`` (first 8 bytes, 63 bits),
+the stream being the property's id, or its case group's name
+(:func:`~.planning.seed_stream`, docs/design.md section 7.1): stable across processes and
+machines (never Python's ``hash()``), independent of the number of workers, and the *same
+for every target*, so targets are compared on identical cases (docs/architecture.md,
+"Properties and the runner").
 """
 
 from __future__ import annotations
@@ -332,9 +334,10 @@ def _digest(*parts: object) -> bytes:
     return h.digest()
 
 
-def batch_seed(seed: int, prop: str, family: str, precision: str, k: int) -> int:
-    """The seed of batch ``k`` of a task (same for every target; see module docs)."""
-    return int.from_bytes(_digest("robustray-batch", seed, prop, family, precision, k)[:8]) >> 1
+def batch_seed(seed: int, stream: str, family: str, precision: str, k: int) -> int:
+    """The seed of batch ``k`` of a task whose property draws from ``stream`` (same for
+    every target; see module docs)."""
+    return int.from_bytes(_digest("robustray-batch", seed, stream, family, precision, k)[:8]) >> 1
 
 
 def batch_key(prop: str, target: str, family: str, precision: str, k: int) -> str:

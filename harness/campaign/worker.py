@@ -245,6 +245,8 @@ class _Worker:
         return target_info(spec, self.targets[key]).to_json()
 
     def op_batch(self, job: dict[str, Any]) -> dict[str, Any]:
+        if "properties" in job:
+            return self._batch_together(job)
         prop = get_property(job["property"])
         target = self.target(job["target"])
         b = self.batch(job)
@@ -257,17 +259,36 @@ class _Worker:
         if indices is not None:
             outcome = outcome.remap(indices)
         result = {"outcome": outcome.to_json(), "elapsed": time.perf_counter() - start}
-        if changed.rows:
-            rows = sorted(changed.rows)
-            if indices is not None:
-                rows = sorted(indices[i] for i in rows)
-            # api.fp_environment: the cases answered by calls that changed the environment.
-            result["fp_environment"] = {
-                "cases": len(rows),
-                "rows": rows[:MAX_FAILURES],
-                "first": changed.first,
-            }
+        fp = _fp_report(changed, indices)
+        if fp is not None:
+            result["fp_environment"] = fp
         return result
+
+    def _batch_together(self, job: dict[str, Any]) -> dict[str, Any]:
+        """The batch checked by every property of ``job["properties"]`` (one case group) in
+        one :meth:`~harness.properties.Property.check_group`: one outcome per property, each
+        with an even share of the time. An exception fails the whole job (the runner then
+        runs each property's job on its own)."""
+        props = [get_property(p) for p in job["properties"]]
+        if len({p.case_group for p in props}) != 1 or props[0].case_group is None:
+            raise ValueError(
+                f"properties={job['properties']} must share one case group to be checked together"
+            )
+        target = self.target(job["target"])
+        b = self.batch(job)
+        start = time.perf_counter()
+        with fpenv.collect() as changed:
+            outcomes = type(props[0]).check_group(props, b, target)
+        share = (time.perf_counter() - start) / len(props)
+        fp = _fp_report(changed, None)
+        out = []
+        for prop, outcome in zip(props, outcomes, strict=True):
+            _counted(prop, b, outcome)
+            res = {"outcome": outcome.to_json(), "elapsed": share}
+            if fp is not None:
+                res["fp_environment"] = fp
+            out.append(res)
+        return {"outcomes": out}
 
     def op_shrink(self, job: dict[str, Any]) -> dict[str, Any]:
         """Shrink one case (``job["case"]``, or case ``index`` of the job's batch) and describe
@@ -437,6 +458,23 @@ def _checked(prop: Any, batch: Any, target: Any) -> BatchOutcome:
         raise
     except Exception as exc:
         return BatchOutcome(errors=f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}")
+    _counted(prop, batch, outcome)
+    return outcome
+
+
+def _fp_report(changed: Any, indices: list[int] | None) -> dict[str, Any] | None:
+    """api.fp_environment: the cases (of the whole batch, when the job ran the part
+    ``indices``) answered by calls that changed the environment; None when none did."""
+    if not changed.rows:
+        return None
+    rows = sorted(changed.rows)
+    if indices is not None:
+        rows = sorted(indices[i] for i in rows)
+    return {"cases": len(rows), "rows": rows[:MAX_FAILURES], "first": changed.first}
+
+
+def _counted(prop: Any, batch: Any, outcome: Any) -> None:
+    """Refuse a check's answer that is no BatchOutcome or does not count every case."""
     if not isinstance(outcome, BatchOutcome):
         raise TypeError(f"{prop.id}.check returned {type(outcome).__name__}, not BatchOutcome")
     if outcome.cases + outcome.n_unanswered != batch.n_cases and outcome.errors is None:
@@ -444,7 +482,6 @@ def _checked(prop: Any, batch: Any, target: Any) -> BatchOutcome:
             f"{prop.id}.check counted {outcome.cases} cases and {outcome.n_unanswered} "
             f"unanswered on a batch of {batch.n_cases}"
         )
-    return outcome
 
 
 def _hunt(prop: Any, target: Any, prec: Any, examples: int, seed: int) -> dict[str, Any]:

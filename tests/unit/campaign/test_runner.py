@@ -251,3 +251,54 @@ def test_hunting_finds_the_worst_case(toys, tmp_path):
 def test_bad_option_exits_1_not_2(tmp_path):
     res = _cli("campaign", "--cases", "0", "--out", str(tmp_path))
     assert res.exit_code == 1 and "--cases" in res.output
+
+
+def _batch_records(out: Path) -> dict[str, dict]:
+    lines = (out / "results.jsonl").read_text().splitlines()
+    return {r["key"]: r for r in map(json.loads, lines) if r["kind"] == "batch"}
+
+
+def test_a_case_group_runs_as_one_job_and_each_property_keeps_its_own_records(
+    toys, tmp_path, monkeypatch
+):
+    # toy.pair_low and toy.pair_high (case group toy.pair), beside toy.small; batches of 50:
+    # batch 1 holds 700 at index 2 (the group's check raises), batch 2 holds 2000 at 5.
+    log = tmp_path / "together.log"
+    monkeypatch.setenv("ROBUSTRAY_TOY_GROUP_LOG", str(log))
+    pair = ("toy.pair_low", "toy.pair_high")
+    spec = _spec(toys, properties=(*pair, "toy.small"), cases=200)
+    run_campaign(spec, tmp_path / "all", log=_quiet, measure=False)
+    recs = _batch_records(tmp_path / "all")
+    # Batches 0, 2 and 3 ran as one job each; batch 1 ran again as one job per property.
+    assert log.read_text().splitlines() == [" ".join(pair)] * 3
+    # Each property alone (in a campaign of its own) checks the same batches and finds the
+    # same: the group's seeds come from the group, and its job changes no outcome.
+    for pid in pair:
+        alone_spec = _spec(toys, properties=(pid,), cases=200)
+        run_campaign(alone_spec, tmp_path / pid, log=_quiet, measure=False)
+        alone = _batch_records(tmp_path / pid)
+        assert len(alone) == 4
+        for key, r in alone.items():
+            assert (recs[key]["seed"], recs[key]["outcome"]) == (r["seed"], r["outcome"])
+    for k in range(4):
+        low, high = (recs[f"{p}|toy:ok|toy.unit|float32|{k}"] for p in pair)
+        assert low["seed"] == high["seed"]
+        assert low["outcome"]["errors"] is None and high["outcome"]["errors"] is None
+    assert recs["toy.pair_low|toy:ok|toy.unit|float32|1"]["outcome"]["failures"] == [2]
+    assert recs["toy.pair_high|toy:ok|toy.unit|float32|1"]["outcome"]["violations"] == 0
+    assert recs["toy.pair_high|toy:ok|toy.unit|float32|2"]["outcome"]["failures"] == [5]
+    # toy.small is in no group: its seeds are its own.
+    assert recs["toy.small|toy:ok|toy.unit|float32|0"]["seed"] != low["seed"]
+
+
+def test_a_case_group_job_that_dies_is_narrowed_property_by_property(toys, tmp_path):
+    # toy:segv dies on any value >= 1000: batch 2's job (both properties) dies, and each
+    # property's batch is run and narrowed on its own down to the case that kills it.
+    pair = ("toy.pair_low", "toy.pair_high")
+    spec = _spec(toys, targets=("toy:segv",), properties=pair, cases=200)
+    run_campaign(spec, tmp_path / "out", log=_quiet, measure=False)
+    recs = _batch_records(tmp_path / "out")
+    for pid in pair:
+        crashes = recs[f"{pid}|toy:segv|toy.unit|float32|2"]["crashes"]
+        assert [(c["kind"], c["index"]) for c in crashes] == [("crash", 5)]
+        assert recs[f"{pid}|toy:segv|toy.unit|float32|3"]["crashes"] == []

@@ -15,7 +15,10 @@ imported as a normal module, so registration happens once per process.
   (metric only: counts x > 0.5 as events), ``toy.undecided`` (its oracle cannot decide
   x > 0.9: an inconclusive property), ``toy.slow_shrink`` (reference level: x in (0.5, 0.9)
   violates it, and every one-case check, the shrinker's, takes :data:`SLOW_CHECK` seconds),
-  ``toy.slow_batch`` (evaluate(x) < 0.9, every check taking :data:`SLOW_BATCH` seconds).
+  ``toy.slow_batch`` (evaluate(x) < 0.9, every check taking :data:`SLOW_BATCH` seconds),
+  ``toy.pair_low`` / ``toy.pair_high`` (evaluate(x) < 10 / < 1000, the case group
+  ``toy.pair``, on batches with planted values; checked together they log each call to the
+  file :data:`GROUP_LOG` names, and raise on a batch holding a value in (500, 1000)).
 """
 
 from __future__ import annotations
@@ -287,3 +290,52 @@ class Undecided(_Toy):
     def check(self, batch, target):
         x = target.evaluate(batch.x)
         return BatchOutcome.from_mask(x >= 10, undecided=(x > 0.9) & (x < 10))
+
+
+#: Environment variable naming a file that toy.pair_*'s check_group appends one line to per
+#: call (the runner's tests read it to see which jobs ran together).
+GROUP_LOG = "ROBUSTRAY_TOY_GROUP_LOG"
+
+
+class _Pair(Small):
+    """toy.small in the case group ``toy.pair``: checked together, the group's check_group
+    evaluates the target once for both properties; it raises on a batch holding a value
+    between 500 and 1000 (so the runner must run each property alone), which each check
+    alone judges as toy.small does."""
+
+    case_group = "toy.pair"
+    precisions = ("float32",)
+    family_params = {"toy.unit": {"poison": [[1, 2, 700.0], [2, 5, 2000.0]]}}
+
+    @classmethod
+    def check_group(cls, props, batch, target):
+        if ((batch.x > 500) & (batch.x < 1000)).any():
+            raise RuntimeError("toy.pair: a value in (500, 1000) fails the group's check")
+        log = os.environ.get(GROUP_LOG)
+        if log:
+            with open(log, "a") as f:
+                f.write(" ".join(p.id for p in props) + "\n")
+        v = target.evaluate(batch.x)
+        return [p.outcome(v) for p in props]
+
+    def check(self, batch, target):
+        return self.outcome(target.evaluate(batch.x))
+
+    def outcome(self, v):
+        return BatchOutcome.from_mask(
+            v >= self.bound, metrics={"value": Metric.of(v)}, score=self.scores(v)
+        )
+
+
+@register
+class PairLow(_Pair):
+    id = "toy.pair_low"
+    claim = "The toy target's value is below 10 (case group toy.pair)."
+    bound = 10.0
+
+
+@register
+class PairHigh(_Pair):
+    id = "toy.pair_high"
+    claim = "The toy target's value is below 1000 (case group toy.pair)."
+    bound = 1000.0
