@@ -64,7 +64,7 @@ class _ReplayedProperty(ReferenceProperty):
     :meth:`replay` rebuilds case ``i`` of a batch and runs it. Two tiers judge the replays
     (:mod:`harness.oracle.memory`): :meth:`clear`, the filter, takes every replay of the
     batch at once and returns the cases it certifies free of violations (vectorised integer
-    checks) with their metric values; :meth:`judge`, the exact tier, takes one replay and
+    checks) with their metric values; :meth:`judge_replay`, the exact tier, takes one replay and
     returns every violation found there (the first one's message is the case's oracle
     answer) and its metric values. Cases the filter does not clear, and every case when
     the exact tier is forced (:func:`harness.oracle.force_exact`), are judged one by one;
@@ -112,9 +112,9 @@ class _ReplayedProperty(ReferenceProperty):
         """Add to the replay ``rep`` what this property alone needs, once the properties
         before it in its group have judged it (default: nothing)."""
 
-    def judge(self, replayed: Any) -> tuple[list[omem.Violation], dict[str, float]]:
+    def judge_replay(self, replayed: Any) -> tuple[list[omem.Violation], dict[str, float]]:
         """The violations found in one replayed case and the metric values measured there."""
-        raise NotImplementedError(f"{type(self).__name__} must implement judge()")
+        raise NotImplementedError(f"{type(self).__name__} must implement judge_replay()")
 
     def clear(self, replays: list[Any]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """(N,) bool: the cases certified free of violations; and per metric its (N,) values
@@ -172,7 +172,7 @@ class _ReplayedProperty(ReferenceProperty):
                 out.values[k][lo : lo + n] = v
         out.cleared[lo : lo + n] = cleared
         for i in np.flatnonzero(~cleared).tolist():
-            found, measured = self.judge(replays[i])
+            found, measured = self.judge_replay(replays[i])
             if found:
                 out.violated[lo + i] = True
                 out.first[lo + i] = found[0].message
@@ -443,7 +443,7 @@ class ArenaNoOverlap(_ArenaProperty):
     }
     records = {"addresses": True, "fill": True, "live": True, "books": False}
 
-    def judge(self, rep):
+    def judge_replay(self, rep):
         found = []
         sizes = []
         epochs = _epochs(rep)
@@ -511,7 +511,7 @@ class ArenaAligned(_ArenaProperty):
     }
     records = {"addresses": True, "fill": False, "live": False, "books": False}
 
-    def judge(self, rep):
+    def judge_replay(self, rep):
         found = []
         mods = []
         for spans in _epochs(rep):
@@ -582,7 +582,7 @@ class ArenaReuse(_ArenaProperty):
             "epochs_replayed": float(len(rep["reuse"] or ())),
         }
 
-    def judge(self, rep):
+    def judge_replay(self, rep):
         found = [v for replay in rep["reuse"] or () for v in omem.reuse_violations(replay)]
         return found, self._measured(rep)
 
@@ -631,7 +631,7 @@ class ArenaAccounting(_ArenaProperty):
         total = rep["allocator"].total_allocated()
         return total / most if most else 0.0
 
-    def judge(self, rep):
+    def judge_replay(self, rep):
         found = [v for state in rep["states"] for v in omem.check_accounting(state)]
         return found, {"total_allocated_over_requested": self._overhead(rep)}
 
@@ -722,7 +722,7 @@ class _BlockedProperty(_ReplayedProperty):
         order."""
         raise NotImplementedError(f"{type(self).__name__} must implement ask()")
 
-    def judge(self, rep: dict) -> tuple[list[omem.Violation], dict[str, float]]:
+    def judge_replay(self, rep: dict) -> tuple[list[omem.Violation], dict[str, float]]:
         found = omem.blocked_layout_violations(
             rep["u_res"],
             rep["v_res"],

@@ -276,3 +276,20 @@ def test_a_group_with_two_mutating_properties_is_refused():
     batch = gen("arena_sequences", {}, 7, 0, 4, FLOAT32)
     with pytest.raises(ValueError, match="more than one property that changes its replays"):
         type(reuse).check_group([reuse, reuse], batch, None)
+
+
+@pytest.mark.parametrize("defect", ["reset_current", "offsets"])
+def test_violates_answers_as_check_does_case_by_case(defect, monkeypatch):
+    # Property.judge and violates (what the shrinker and users ask) are the property API's,
+    # not the memory properties' per-replay exact tier (judge_replay).
+    owner, name, broken = _DEFECTS[defect]
+    monkeypatch.setattr(getattr(rm, owner) if owner else rm, name, broken)
+    ids = _BLOCKED if owner == "BlockedArray" else _ARENA
+    found = 0
+    for pid in ids:
+        prop = _REGISTRY[pid]
+        batch = gen(prop.families[0], {}, 7, 0, 12, FLOAT32)
+        checked = [prop.check(batch.take([i]), None).violations > 0 for i in range(12)]
+        assert [prop.violates(batch.take([i]), None) for i in range(12)] == checked
+        found += sum(checked)
+    assert found > 0
