@@ -1,7 +1,7 @@
 """Check rate of every property: cases per CPU second of ``check()``, in process, per precision.
 
 Usage: python bench/properties.py [--cases 5000] [--runs 3] [--target robustray]
-       [--property P ...] [--json FILE]
+       [--property P ...] [--json FILE] [--judge]
 
 For each property that applies to the target and each of its precisions, one batch of
 ``--cases`` cases of each of its default families (with the property's family parameters,
@@ -9,7 +9,9 @@ seed 0) is generated once, then ``check(batch, target)`` is timed on every batch
 round, ``--runs`` times; the figure is the cases of all the families over the median of the
 rounds' summed CPU time (``time.process_time``: the machine is shared, and CPU time depends
 far less on the other users than wall time). Family generation is not timed
-(bench/families.py times it).
+(bench/families.py times it). With ``--judge`` the timed call is ``judge`` instead: the
+check with its metrics off, as the shrinker asks it (the filter-failure column then shows
+only the metrics a check still reports that way).
 
 Intersector-level properties call the target: its share (its factory and its ``intersect`` /
 ``occluded`` calls, timed through a wrapper around the factory) is measured separately and
@@ -133,7 +135,10 @@ def _filter_failed(outcomes: list) -> float | None:
     return max(means, default=None)
 
 
-def bench_property(prop, info, cases: int, runs: int) -> list[Row]:
+def bench_property(prop, info, cases: int, runs: int, *, judge: bool = False) -> list[Row]:
+    """The property's rows; ``judge``: time :meth:`~harness.properties.Property.judge` (the
+    check with its metrics off, what the shrinker asks) instead of ``check``."""
+    check = prop.judge if judge else prop.check
     rows = []
     for pname in prop.precisions:
         prec = _PRECISIONS[pname]
@@ -150,7 +155,7 @@ def bench_property(prop, info, cases: int, runs: int) -> list[Row]:
             outcomes = []
             for b in batches:
                 t0 = time.process_time()
-                outcomes.append(prop.check(b, target))
+                outcomes.append(check(b, target))
                 spent += time.process_time() - t0
             totals.append(spent)
             target_totals.append(clock.seconds)
@@ -211,18 +216,33 @@ def bench_group(props: list, rows: list[Row], info, cases: int, runs: int) -> li
     return out
 
 
+def _table(head: str, lines: list[str]) -> str:
+    return "\n".join([head, "-" * len(head), *lines])
+
+
 def format_groups(rows: list[GroupRow]) -> str:
     head = (
         f"{'case group':12s} {'prec':7s} {'cases':>6s} {'together s':>10s} {'alone s':>8s} "
         f"{'ratio':>6s} {'cases/s':>9s}  members"
     )
-    lines = [head, "-" * len(head)]
-    for g in rows:
-        lines.append(
+    return _table(
+        head,
+        [
             f"{g.group:12s} {g.precision:7s} {g.cases:6d} {g.seconds:10.3f} {g.alone:8.3f} "
             f"{g.alone / g.seconds:6.2f} {g.cases / g.seconds:9,.0f}  {', '.join(g.members)}"
-        )
-    return "\n".join(lines)
+            for g in rows
+        ],
+    )
+
+
+def _row_line(r: Row) -> str:
+    inter = r.level == "intersector"
+    return (
+        f"{r.prop:32s} {r.precision:7s} {r.cases:6d} {r.seconds:7.3f} {r.rate:10,.0f} "
+        + (f"{r.target_seconds:8.3f} {r.rate_excluding_target:12,.0f} " if inter else " " * 22)
+        + (f"{r.requests / r.seconds:11,.0f} " if r.requests else " " * 12)
+        + ("" if r.filter_failed is None else f"{r.filter_failed:11.2e}")
+    )
 
 
 def format_rows(rows: list[Row]) -> str:
@@ -230,16 +250,7 @@ def format_rows(rows: list[Row]) -> str:
         f"{'property':32s} {'prec':7s} {'cases':>6s} {'cpu s':>7s} {'cases/s':>10s} "
         f"{'target s':>8s} {'excl. target':>12s} {'requests/s':>11s} {'filter fail':>11s}"
     )
-    lines = [head, "-" * len(head)]
-    for r in rows:
-        inter = r.level == "intersector"
-        lines.append(
-            f"{r.prop:32s} {r.precision:7s} {r.cases:6d} {r.seconds:7.3f} {r.rate:10,.0f} "
-            + (f"{r.target_seconds:8.3f} {r.rate_excluding_target:12,.0f} " if inter else " " * 22)
-            + (f"{r.requests / r.seconds:11,.0f} " if r.requests else " " * 12)
-            + ("" if r.filter_failed is None else f"{r.filter_failed:11.2e}")
-        )
-    return "\n".join(lines)
+    return _table(head, [_row_line(r) for r in rows])
 
 
 def main() -> None:
@@ -249,6 +260,11 @@ def main() -> None:
     ap.add_argument("--target", default="robustray")
     ap.add_argument("--property", action="append", default=None, dest="properties")
     ap.add_argument("--json", default=None, help="also write the rows as JSON here")
+    ap.add_argument(
+        "--judge",
+        action="store_true",
+        help="time Property.judge (the check without its metrics) instead of check",
+    )
     args = ap.parse_args()
     registry = load_catalogue()
     info = load_target(args.target)
@@ -260,7 +276,7 @@ def main() -> None:
     print(f"load before: {load_average()}", flush=True)
     rows: list[Row] = []
     for pid in ids:
-        new = bench_property(registry[pid], info, args.cases, args.runs)
+        new = bench_property(registry[pid], info, args.cases, args.runs, judge=args.judge)
         rows.extend(new)
         for line in format_rows(new).splitlines()[2:]:
             print(line, flush=True)
