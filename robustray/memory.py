@@ -453,8 +453,9 @@ class BlockedArray:
                 f"arena={describe(arena)} must be a MemoryArena, a ScratchBuffer or None"
             )
         if values is not None:
-            u, v = self._grid()
-            self.storage[self._offsets(u, v)] = values.reshape(-1).astype(dt, copy=False)
+            padded = np.zeros((self.round_up(self._v_res), self.round_up(self._u_res)), dtype=dt)
+            padded[: self._v_res, : self._u_res] = values.reshape(self._v_res, self._u_res)
+            self._blocks()[...] = self._as_blocks(padded)
 
     @property
     def block_size(self) -> int:
@@ -487,10 +488,17 @@ class BlockedArray:
         """The element dtype."""
         return self.storage.dtype
 
-    def _grid(self) -> tuple[np.ndarray, np.ndarray]:
-        # Row-major enumeration: index v * u_res + u.
-        v, u = np.divmod(np.arange(self._u_res * self._v_res, dtype=np.int64), self._u_res)
-        return u, v
+    def _blocks(self) -> np.ndarray:
+        """The storage as a (v_blocks, u_blocks, B, B) view: element [bv, bu, ov, ou] at
+        ``B^2 (u_blocks bv + bu) + B ov + ou``, the offset formula read as a C-order index."""
+        B = self.block_size
+        return self.storage.reshape(-1, self.u_blocks, B, B)
+
+    def _as_blocks(self, grid: np.ndarray) -> np.ndarray:
+        """A (round_up(v_res), round_up(u_res)) row-major grid in :meth:`_blocks`' shape:
+        ``grid[B bv + ov, B bu + ou]`` at [bv, bu, ov, ou] (a transposed view, no copy)."""
+        B = self.block_size
+        return grid.reshape(-1, B, self.u_blocks, B).transpose(0, 2, 1, 3)
 
     def _offsets(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         log, B = self.log_block_size, self.block_size
@@ -503,9 +511,8 @@ class BlockedArray:
         if a.dtype == np.bool_ or a.dtype.kind not in "iu":
             raise InvalidArgument(f"{name}={describe(value)} must be an int or an integer array")
         a = a.astype(np.int64, copy=False)
-        bad = (a < 0) | (a >= res)
-        if bad.any():
-            first = int(a[bad].flat[0])
+        if a.size and (a.min() < 0 or a.max() >= res):
+            first = int(a[(a < 0) | (a >= res)].flat[0])
             raise InvalidArgument(
                 f"{name}={first} is out of range: expected 0 <= {name} < {res} "
                 "(pbrt has no bounds check; robustray does)"
@@ -516,7 +523,8 @@ class BlockedArray:
         """Storage offsets of (u, v): ``B^2 (u_blocks bv + bu) + B ov + ou``, vectorised."""
         ua = self._check_index(u, "u", self._u_res)
         va = self._check_index(v, "v", self._v_res)
-        ua, va = np.broadcast_arrays(ua, va)
+        if ua.shape != va.shape:
+            ua, va = np.broadcast_arrays(ua, va)
         out = self._offsets(ua, va)
         return int(out) if out.ndim == 0 else out
 
@@ -535,9 +543,18 @@ class BlockedArray:
         self.storage[self._key(key)] = value
 
     def get_linear_array(self) -> np.ndarray:
-        """``GetLinearArray``: a new row-major 1-D copy, element (u, v) at ``v * u_res + u``."""
-        u, v = self._grid()
-        return self.storage[self._offsets(u, v)]
+        """``GetLinearArray``: a new row-major 1-D copy, element (u, v) at ``v * u_res + u``.
+
+        pbrt reads every element through the offset formula; here the blocks are copied,
+        transposed, into a fresh padded grid (:meth:`_blocks`, the same formula as an index),
+        and its top-left ``v_res`` x ``u_res`` corner is returned (copied out unless it is the
+        whole grid: never a view of the storage).
+        """
+        blocks = self._blocks()
+        vb, ub, B, _ = blocks.shape
+        padded = np.empty((vb, B, ub, B), dtype=self.storage.dtype)
+        padded[...] = blocks.transpose(0, 2, 1, 3)
+        return padded.reshape(vb * B, ub * B)[: self._v_res, : self._u_res].reshape(-1)
 
     def __repr__(self) -> str:
         return (

@@ -357,6 +357,23 @@ def test_blocked_every_size_up_to_40(log_block_size: int) -> None:
             assert check_blocked_layout(ba, data) == [], (u_res, v_res)
 
 
+@pytest.mark.parametrize("log_block_size", [0, 1, 3])
+def test_blocked_linear_array_is_a_copy_that_agrees_with_element_access(log_block_size) -> None:
+    # Exact multiples of the block included: there the padded grid is the whole array, and
+    # a view of the storage would change with the next write.
+    B = 1 << log_block_size
+    for u_res, v_res in [(B, B), (2 * B, 3 * B), (1, 5 * B), (B + 1, 2), (7, 3)]:
+        data = np.arange(u_res * v_res, dtype=np.float64) - 2.5
+        ba = BlockedArray(u_res, v_res, data, log_block_size=log_block_size)
+        v, u = np.divmod(np.arange(u_res * v_res), u_res)
+        linear = ba.get_linear_array()
+        assert np.array_equal(linear, ba[u, v]) and np.array_equal(linear, data)
+        assert not np.shares_memory(linear, ba.storage)
+        ba[u, v] = -data
+        assert np.array_equal(linear, data)
+        assert np.array_equal(ba.get_linear_array(), -data)
+
+
 @pytest.mark.parametrize("log_block_size", [4, 5])
 def test_blocked_large_blocks(log_block_size: int) -> None:
     for u_res, v_res in [(1, 1), (15, 17), (33, 2), (40, 40), (64, 3)]:

@@ -175,9 +175,11 @@ def _offsets_swapped(self, u, v):
     return (B * B) * (self.u_blocks * (v >> log) + (u >> log)) + B * (u & (B - 1)) + (v & (B - 1))
 
 
+_LINEAR = rm.BlockedArray.get_linear_array
+
+
 def _linear_reversed(self):
-    u, v = self._grid()
-    return self.storage[self._offsets(u, v)][::-1]
+    return _LINEAR(self)[::-1]
 
 
 def _setitem_dropping_last(self, key, value):
