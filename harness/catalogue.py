@@ -41,6 +41,7 @@ def _info(p: Any) -> PropertyInfo:
         precisions=tuple(p.precisions),
         tolerances=tol.to_json() if tol is not None else None,
         metrics=dict(p.metrics),
+        case_group=getattr(p, "case_group", None),
     )
 
 
@@ -136,9 +137,16 @@ def _property_entries() -> list[list[str]]:
             f"  families: {', '.join(p.families) or '- (every case run on the target)'}",
             f"  requires: {', '.join(p.requires) or '-'}",
             f"  precisions: {', '.join(p.precisions)}",
+            *_group_line(p),
         ]
         for p in properties().values()
     ]
+
+
+def _group_line(p: PropertyInfo) -> list[str]:
+    if p.case_group is None:
+        return []
+    return [f"  case group: {p.case_group} (its batches are the group's, checked in one job)"]
 
 
 def _family_entries() -> list[list[str]]:

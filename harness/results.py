@@ -566,6 +566,9 @@ class PropertyInfo:
         when the claim is judged exactly against the oracle.
     metrics : dict[str, str]
         Metric name -> description.
+    case_group : str or None
+        The case group whose batches it shares and with which it is checked (docs/design.md
+        section 7.1), or None.
     """
 
     id: str
@@ -578,6 +581,7 @@ class PropertyInfo:
     precisions: tuple[str, ...] = ()
     tolerances: dict[str, Any] | None = None
     metrics: dict[str, str] = field(default_factory=dict)
+    case_group: str | None = None
 
 
 def describe_properties() -> dict[str, PropertyInfo]:

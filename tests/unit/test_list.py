@@ -52,6 +52,10 @@ def test_properties_list_claim_tolerance_families_and_capabilities():
             assert tol.startswith("tolerance: none"), pid
     # One that needs a capability, and how the line reads for a level.
     assert "requires: occluded" in entries["api.occluded_consistent"]
+    for pid, prop in registry.items():
+        grouped = [line for line in entries[pid] if line.startswith("case group: ")]
+        assert len(grouped) == (prop.case_group is not None), pid
+    assert any(line.startswith("case group: arena ") for line in entries["arena.reuse"])
     assert re.search(r"^spawn\.self_hit_rate  \(intersector, measured only\)$", res.output, re.M)
 
 
