@@ -138,7 +138,7 @@ def blocked_build(draws, params, prec):
     ``log_block_size`` U{0..log_block_max}, element kind (raw uint8, working float,
     structured, int64), storage (STORAGE_ALIGNED, STORAGE_ARENA, STORAGE_SCRATCH), the seed
     of the element values and ``value_scale`` (10^U[-30, 30] in the working dtype: float
-    elements are standard normal draws times it)."""
+    elements are uniform draws in [-1, 1) times it)."""
     u = draws["u_res"].astype(np.int64)
     v = draws["v_res"].astype(np.int64)
     b = (2 ** draws["log_block_size"]).astype(np.int64)

@@ -650,21 +650,26 @@ class ArenaAccounting(_ArenaProperty):
 
 
 def _values(dt: np.dtype, count: int, seed: int, scale) -> np.ndarray:
-    """Random element values of dtype ``dt``: floats are standard normal draws times
-    ``scale`` (finite: NaN would compare unequal to itself), integers uniform over the type."""
+    """Random element values of dtype ``dt``: floats are uniform draws in [-1, 1) times
+    ``scale`` (finite: NaN would compare unequal to itself), integers uniform over the type.
+    The round trips compare bits, so any spread of values serves; uniform draws cost a
+    fraction of normal ones."""
     rng = np.random.default_rng(seed)
-    with np.errstate(all="ignore"):
-        floats = rng.standard_normal(count) * float(scale)
     if dt.kind == "f":
-        return floats.astype(dt)
+        return _floats(rng, count, scale).astype(dt)
     if dt.fields is not None:
         out = np.zeros(count, dtype=dt)
-        out["t"] = floats.astype(dt["t"])
+        out["t"] = _floats(rng, count, scale).astype(dt["t"])
         out["prim"] = rng.integers(-(2**31), 2**31 - 1, count, dtype=np.int32)
         out["flags"] = rng.integers(0, 255, count, dtype=np.uint8)
         return out
     info = np.iinfo(dt)
     return rng.integers(info.min, info.max, count, dtype=dt, endpoint=True)
+
+
+def _floats(rng: np.random.Generator, count: int, scale) -> np.ndarray:
+    with np.errstate(all="ignore"):
+        return (rng.random(count) * 2.0 - 1.0) * float(scale)
 
 
 def build_blocked(arrays: dict[str, np.ndarray], i: int, prec):
@@ -791,13 +796,13 @@ class BlockedRoundtrip(_BlockedProperty):
         out = {"elements": ba[u, v], "linear": ba.get_linear_array()}
         # Write the reversed data through __setitem__ (indices in descending linear order,
         # so the writes do not follow the storage order) and read every element back.
-        lin = np.arange(data.size)[::-1]
         new = data[::-1].copy()
         out["written"] = new
-        ba[u[lin], v[lin]] = new[lin]
+        u_desc, v_desc, new_desc = u[::-1], v[::-1], new[::-1]
+        ba[u_desc, v_desc] = new_desc
         out["written_linear"] = ba.get_linear_array()
-        out["written_elements"] = ba[u[lin], v[lin]]
-        out["written_expected"] = new[lin]
+        out["written_elements"] = ba[u_desc, v_desc]
+        out["written_expected"] = new_desc
         return out
 
     def judge_writes(self, rep):
