@@ -9,7 +9,8 @@ point) the adapter's docstring says where rounding enters.
 Every adapter declares its conventions as a :class:`~harness.targets.contract.Contract`
 (docs/design.md section 6.6) on the factory (:func:`declare`), and on the intersector where a
 parameter changes them (Mitsuba's ``robust``), so that properties judge the library by its
-own documented semantics; it has a ``version_info()`` hook, hands its library the scene as
+own documented semantics; its intersector is an :class:`Intersector`, whose precision is its
+contract's; it has a ``version_info()`` hook, hands its library the scene as
 :func:`scene_arrays` of the library's types, takes its parameters as keyword arguments of the
 factory (``SPEC?key=value``: they are part of the target's id), checks them with the
 ``check_*`` helpers here, and imports its library only when a scene is built
@@ -33,6 +34,7 @@ from .errors import TargetUnusable
 
 __all__ = [
     "ALIVE",
+    "Intersector",
     "SceneChunks",
     "SceneChunksOccluded",
     "check_bool",
@@ -86,6 +88,20 @@ def declare(factory, name: str, contract: Contract, version_info) -> None:
     factory.contract = contract
     factory.precision = contract.precision
     factory.version_info = version_info
+
+
+class Intersector:
+    """What the adapters' intersectors share: each sets ``name`` and ``contract`` (on the
+    class, or in ``__init__`` where a parameter chooses them), and ``precision`` is the
+    contract's, as :func:`declare` makes it on the factory."""
+
+    name: str
+    contract: Contract
+
+    @property
+    def precision(self) -> str:
+        """What the intersector computes in: its contract's precision."""
+        return self.contract.precision
 
 
 def scene_arrays(

@@ -73,7 +73,7 @@ def version_info() -> dict[str, str]:
     return eco.distribution_versions("libigl")
 
 
-class LibiglIntersector:
+class LibiglIntersector(eco.Intersector):
     """The scene in one of libigl's three ray queries (``method``: "aabb", "ray_mesh_intersect"
     or "embree"; module docs)."""
 
@@ -81,7 +81,6 @@ class LibiglIntersector:
         self.method = method
         self.name = {"aabb": "libigl"}.get(method, f"libigl:{method}")
         self.contract = EMBREE_CONTRACT if method == "embree" else CONTRACT
-        self.precision = self.contract.precision
         igl = _igl()
         self._V, self._F = eco.scene_arrays(vertices, faces, np.float64, np.int64)
         if method == "aabb":

@@ -67,11 +67,10 @@ def version_info() -> dict[str, str]:
     return eco.distribution_versions("mitsuba", "drjit")
 
 
-class MitsubaIntersector:
+class MitsubaIntersector(eco.Intersector):
     """One Mitsuba scene holding the triangles as a ``mi.Mesh``, in one variant."""
 
     name = "mitsuba"
-    precision = "float32"
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, variant: str, robust: bool) -> None:
         self.variant = eco.check_string("mitsuba", "variant", variant)

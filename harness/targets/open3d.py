@@ -61,11 +61,10 @@ def version_info() -> dict[str, str]:
     return eco.distribution_versions("open3d")
 
 
-class Open3DIntersector:
+class Open3DIntersector(eco.Intersector):
     """One ``RaycastingScene`` holding the scene's triangles."""
 
     name = "open3d"
-    precision = "float32"
     contract = CONTRACT
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray) -> None:

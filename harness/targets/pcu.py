@@ -53,11 +53,10 @@ def version_info() -> dict[str, str]:
     return eco.distribution_versions("point-cloud-utils")
 
 
-class PCUIntersector:
+class PCUIntersector(eco.Intersector):
     """One ``pcu.RayMeshIntersector`` over the scene."""
 
     name = "pcu"
-    precision = "float32"
     contract = CONTRACT
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray) -> None:

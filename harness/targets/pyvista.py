@@ -63,11 +63,10 @@ def version_info() -> dict[str, str]:
     }
 
 
-class PyVistaIntersector:
+class PyVistaIntersector(eco.Intersector):
     """The scene as a ``pv.PolyData``, queried with ``multi_ray_trace``."""
 
     name = "pyvista"
-    precision = "float32"
     contract = CONTRACT
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, retry: bool = False) -> None:

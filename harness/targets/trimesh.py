@@ -101,7 +101,7 @@ def _first_hits(intersector, origins, directions, chunk: int | None) -> dict[str
     return out
 
 
-class TrimeshIntersector:
+class TrimeshIntersector(eco.Intersector):
     """The scene as a ``trimesh.Trimesh`` (unprocessed) and one of trimesh's ray engines."""
 
     def __init__(
@@ -111,7 +111,6 @@ class TrimeshIntersector:
         self.engine = engine
         self.name = "trimesh" if engine == "numpy" else "trimesh:embree"
         self.contract = CONTRACT if engine == "numpy" else EMBREE_CONTRACT
-        self.precision = self.contract.precision
         v, f = eco.scene_arrays(vertices, faces, np.float64, np.int64)
         mesh = trimesh.Trimesh(v, f, process=False, validate=False)
         if engine == "numpy":

@@ -107,10 +107,9 @@ def _bounding_sphere(vertices: np.ndarray) -> tuple[np.ndarray, float]:
     return centre, float(np.max(np.linalg.norm(v - centre, axis=1)))
 
 
-class VTKIntersector:
+class VTKIntersector(eco.Intersector):
     """One VTK locator (OBB tree or cell locator) over the scene's polydata."""
 
-    precision = "float64"
     contract = CONTRACT
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, locator: str, tol: float) -> None:

@@ -120,11 +120,10 @@ def version_info() -> dict[str, str]:
     return eco.distribution_versions("warp-lang")
 
 
-class WarpIntersector:
+class WarpIntersector(eco.Intersector):
     """One ``wp.Mesh`` on ``device`` and the kernels that query it."""
 
     name = "warp"
-    precision = "float32"
     contract = CONTRACT
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, device: str = "cpu") -> None:
