@@ -1,7 +1,8 @@
 """Invariant checks of pbrt's memory classes: the exact answers for ``arena.*`` and
 ``blocked.*``.
 
-The properties of :mod:`harness.properties.reference_memory` (docs/design.md section 5)
+The properties of :mod:`harness.properties.reference_arena` and
+:mod:`harness.properties.reference_blocked` (docs/design.md section 5)
 judge :mod:`robustray.memory`'s ``MemoryArena``, ``ScratchBuffer`` and ``BlockedArray``
 against these: real addresses and byte counts compared as Python integers, and
 ``BlockedArray``'s storage offsets against pbrt's formula recomputed independently, so

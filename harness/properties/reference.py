@@ -5,9 +5,9 @@ target) and decides its claim exactly (:mod:`harness.oracle`). It computes an
 :class:`Evaluation` of a batch (per-case verdicts, metrics, and the values that
 :meth:`~harness.properties.base.Property.describe_case` shows), and the base turns it into a
 :class:`~harness.properties.outcome.BatchOutcome`. The catalogue modules
-(:mod:`.reference_numeric`, :mod:`.reference_memory`, :mod:`.reference_box`,
-:mod:`.reference_triangle`, :mod:`.reference_offset`, :mod:`.reference_sphere`,
-:mod:`.reference_transform`) define the properties and register them with
+(:mod:`.reference_numeric`, :mod:`.reference_arena`, :mod:`.reference_blocked`,
+:mod:`.reference_box`, :mod:`.reference_triangle`, :mod:`.reference_edge_sign`,
+:mod:`.reference_offset`, :mod:`.reference_sphere`, :mod:`.reference_transform`) define the properties and register them with
 :func:`register_reference`. Each property runs in both precisions and reports the
 oracle's filter-failure rate as the metric ``oracle.filter_failed`` (1 per case the float
 filter sent to the exact tier) where a filtered oracle is used.

@@ -1,12 +1,11 @@
-"""Reference-level triangle properties: ``tri.t_bound``, ``tri.p_error`` and ``tri.edge_sign``
-(docs/design.md section 5).
+"""Reference-level triangle properties: ``tri.t_bound`` and ``tri.p_error`` (docs/design.md
+section 5).
 
-The claims of pbrt's watertight test (:func:`robustray.shapes.triangle.intersect_triangle`):
+The error bounds of pbrt's watertight test (:func:`robustray.shapes.triangle.intersect_triangle`):
 its deltaT bounds the error of the reported t and its pError box contains the exact point,
 decided by the filtered triangle oracle (:func:`harness.oracle.ray_triangle`), a certified
-double-double tier of their own and the exact tier behind it; and where a float edge function
-rounds to zero, the kernel decides with the exact signs
-(:func:`harness.oracle.predicates.edge_signs`).
+double-double tier of their own and the exact tier behind it. The kernel's third claim, its
+edge signs, is :mod:`.reference_edge_sign`'s.
 
 Variants (see :mod:`.reference`): ``tri.p_error`` checks pbrt's ``sum b_i p_i`` box and
 ``tri.p_error.corrected`` :func:`robustray.shapes.triangle.hit_point_from_t`. The faithful one
@@ -19,13 +18,11 @@ from typing import Any
 
 import numpy as np
 
-import robustray.eft as reft
 import robustray.shapes.triangle as rtri
 from harness.oracle import expansions as xp
 from harness.oracle import filters as fl
 from harness.oracle import ray_triangle
 from harness.oracle.exact import scaled_ints, scaled_ints_and_scale
-from harness.oracle.predicates import edge_signs
 from harness.oracle.triangle import VERTEX, exact_core_ints, plane_crossing_dd
 
 from .metric import Metric
@@ -44,12 +41,10 @@ from .reference import (
     int_ratio,
     questions_sent,
     register_reference,
-    violated_per,
 )
 
 __all__ = [
     "TRI_FAMILIES",
-    "TriEdgeSign",
     "TriPError",
     "TriTBound",
     "p_error_exact",
@@ -59,10 +54,6 @@ __all__ = [
 
 #: The scene families of the triangle bounds.
 TRI_FAMILIES = ("random", "grazing", "edge", "vertex", "far", "tiny", "sliver")
-
-
-# ---------------------------------------------------------------------------------------------
-# tri.t_bound and tri.p_error
 
 
 def tri_hits(batch: Any, edge_form: str, oracles: dict[int, Any] | None = None):
@@ -676,177 +667,4 @@ def p_error_filter(o, d, p0, p1, p2, p, pe, plane):
     return decided, bad, worst
 
 
-# ---------------------------------------------------------------------------------------------
-# tri.edge_sign
-
-
-def _max_component_index(abs_d: np.ndarray) -> np.ndarray:
-    """pbrt's ``MaxComponentIndex`` (v4; v3 ``MaxDimension``) of each row of |d|:
-    ``(x > y) ? ((x > z) ? 0 : 2) : ((y > z) ? 1 : 2)``. The comparisons are strict, so ties
-    go to the higher index, and a NaN component makes its comparisons false."""
-    x, y, z = abs_d[:, 0], abs_d[:, 1], abs_d[:, 2]
-    return np.where(x > y, np.where(x > z, 0, 2), np.where(y > z, 1, 2))
-
-
-def _sheared(o, d, p0, p1, p2, prec):
-    """Steps 1-3 of pbrt's watertight test (translate, permute, shear x and y) in the working
-    dtype, as :func:`robustray.shapes.triangle.intersect_triangle` performs them: the float
-    coordinates its edge functions are computed from. The permutation is derived here from
-    pbrt's definition, not taken from the kernel. Returns ((x0, x1, x2), (y0, y1, y2))."""
-    with np.errstate(all="ignore"):
-        kz = _max_component_index(np.abs(d))
-        kx = (kz + 1) % 3
-        ky = (kx + 1) % 3
-        rows = np.arange(o.shape[0])
-        dx, dy, dz = d[rows, kx], d[rows, ky], d[rows, kz]
-        sx, sy = -dx / dz, -dy / dz
-        xs, ys = [], []
-        for p in (p0, p1, p2):
-            pt = p - o
-            xs.append(pt[rows, kx] + sx * pt[rows, kz])
-            ys.append(pt[rows, ky] + sy * pt[rows, kz])
-    return tuple(xs), tuple(ys)
-
-
-# The edge function e_k uses the vertices (a, b): e0 = x1 y2 - y1 x2, e1 = x2 y0 - y2 x0,
-# e2 = x0 y1 - y0 x1 (pbrt-v3/v4 IntersectTriangle).
-_EDGE_PAIRS = ((1, 2), (2, 0), (0, 1))
-
-
-def _float_edges(xs, ys, form, prec):
-    """The edge functions in the working dtype *before* pbrt's double fallback, computed
-    independently of the triangle module (v3: plain products; v4: DifferenceOfProducts)."""
-    out = []
-    with np.errstate(all="ignore"):
-        for a, b in _EDGE_PAIRS:
-            if form == "v3":
-                out.append(xs[a] * ys[b] - ys[a] * xs[b])
-            else:
-                out.append(reft.difference_of_products(xs[a], ys[b], ys[a], xs[b], prec=prec))
-    return out
-
-
-class TriEdgeSign(ReferenceProperty):
-    """Where a float edge function rounds to zero, the kernel decides with the exact signs."""
-
-    base_id = "tri.edge_sign"
-    claim = (
-        "For every ray where an edge function of intersect_triangle rounds to zero in the "
-        "working precision, a reported hit has exact edge functions (of the kernel's sheared "
-        "float coordinates) of one sign, and b_i = 0 exactly where the exact e_i = 0 "
-        "(float32: v3 and v4 forms, by pbrt's double recompute; float64: v4 form, whose "
-        "DifferenceOfProducts keeps the sign; pbrt has no fallback in double builds)."
-    )
-    families = ("edge", "vertex")
-    cost = 2.0
-    metrics = {
-        "rounded_to_zero.<form>": "1 per ray and face where some float edge function is 0",
-        "inexact_zero.<form>": "1 where such a float zero is not an exact zero (the cases "
-        "pbrt's double fallback exists for)",
-        "violated.<form>": violated_per("edge form"),
-        "unclaimed.v3_float64_wrong_sign_hit": "float64 v3 hits with mixed exact edge signs "
-        "or a b_i = 0 whose exact e_i is not 0 (measured, not claimed: no fallback in double)",
-        "excluded.underflow": "1 where an exact nonzero e_i or e_i / det is below the "
-        "smallest normal (the zero could be an underflow, outside the assumptions)",
-        "oracle.filter_failed": filter_failed_per(
-            "ray and face with a float zero whose exact edge signs", by="double-double"
-        ),
-    }
-    score_description = None  # the kernel's sign decision is exact, or it is not
-
-    def evaluate(self, batch: Any) -> Evaluation:
-        prec = batch.prec
-        n = batch.n_cases
-        o, d, tm = batch_rays(batch)
-        violated = np.zeros(n, dtype=bool)
-        metrics: dict[str, Metric] = {}
-        answer: dict[str, Any] = {}
-        oracle: dict[str, Any] = {}
-        tiny = float(np.finfo(prec.dtype).tiny)
-        excluded_all = np.zeros(n, dtype=bool)
-        results = []
-        fails = {
-            f"{form}.{part}": np.zeros(n, dtype=bool)
-            for form in ("v4", "v3")
-            for part in ("mixed_signs", "zero_mismatch")
-        }
-        for f in range(batch.faces.shape[0]):
-            p0, p1, p2 = face_vertices(batch, f)
-            xs, ys = _sheared(o, d, p0, p1, p2, prec)
-            float_edges = {form: _float_edges(xs, ys, form, prec) for form in ("v4", "v3")}
-            zeros = {
-                form: (fe[0] == 0) | (fe[1] == 0) | (fe[2] == 0) for form, fe in float_edges.items()
-            }
-            # The exact signs depend on the sheared coordinates alone: one question per row
-            # where either form has a float zero.
-            asked = np.flatnonzero(zeros["v4"] | zeros["v3"])
-            exact = edge_signs([x[asked] for x in xs], [y[asked] for y in ys], tiny)
-            results.append(exact)
-            signs = np.zeros((n, 3), dtype=np.int8)
-            signs[asked] = exact.signs
-            small = np.zeros(n, dtype=bool)
-            small[asked] = exact.small
-            nonfinite = np.zeros(n, dtype=bool)
-            nonfinite[asked] = exact.nonfinite
-            positive, negative = (signs > 0).any(axis=1), (signs < 0).any(axis=1)
-            for form in ("v4", "v3"):
-                claimed = prec.name == "float32" or form == "v4"
-                fe, zero = float_edges[form], zeros[form]
-                hits = rtri.intersect_triangle(o, d, tm, p0, p1, p2, edge_form=form, prec=prec)
-                bs = (hits.b0, hits.b1, hits.b2)
-                known = zero & ~nonfinite
-                inexact = known & (
-                    ((fe[0] == 0) & (signs[:, 0] != 0))
-                    | ((fe[1] == 0) & (signs[:, 1] != 0))
-                    | ((fe[2] == 0) & (signs[:, 2] != 0))
-                )
-                excluded = zero & (nonfinite | small)
-                judged = zero & ~excluded & hits.hit
-                mixed = judged & positive & negative
-                zero_mismatch = judged & (
-                    ((bs[0] == 0) != (signs[:, 0] == 0))
-                    | ((bs[1] == 0) != (signs[:, 1] == 0))
-                    | ((bs[2] == 0) != (signs[:, 2] == 0))
-                )
-                bad = mixed | zero_mismatch
-                if claimed:
-                    fails[f"{form}.mixed_signs"] |= mixed
-                    fails[f"{form}.zero_mismatch"] |= zero_mismatch
-                key = f"{form}.face{f}"
-                for name, vals, rows in (
-                    (f"rounded_to_zero.{form}", zero, None),
-                    (f"inexact_zero.{form}", inexact[zero], np.flatnonzero(zero)),
-                ):
-                    metrics[name] = metrics.get(name, Metric()).merge(
-                        Metric.of(vals.astype(np.int64), rows=rows)
-                    )
-                excluded_all |= excluded
-                if claimed:
-                    violated |= bad
-                    metrics[f"violated.{form}"] = metrics.get(f"violated.{form}", Metric()).merge(
-                        Metric.of(bad.astype(np.int64))
-                    )
-                else:
-                    name = "unclaimed.v3_float64_wrong_sign_hit"
-                    metrics[name] = metrics.get(name, Metric()).merge(
-                        Metric.of(bad[zero].astype(np.int64), rows=np.flatnonzero(zero))
-                    )
-                if f == 0:
-                    answer[f"{key}.hit"] = hits.hit
-                    answer[f"{key}.b"] = np.stack(bs, axis=1)
-                    answer[f"{key}.float_edges"] = np.stack(fe, axis=1)
-                    oracle[f"{key}.exact_edge_signs"] = np.where(known[:, None], signs, 0).astype(
-                        np.int8
-                    )
-        metrics["excluded.underflow"] = Metric.of(excluded_all.astype(np.int64))
-        metrics["oracle.filter_failed"] = filter_metric(*results)
-        return Evaluation(
-            violated=violated,
-            metrics=metrics,
-            oracle=oracle,
-            answer=answer,
-            signature={"sub_claim": failed_labels(fails.items())},
-        )
-
-
-register_reference(TriTBound, TriPError, TriEdgeSign)
+register_reference(TriTBound, TriPError)

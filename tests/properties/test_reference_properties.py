@@ -1,5 +1,5 @@
-"""The reference-level property catalogue (reference_numeric, reference_memory, reference_box,
-reference_triangle, reference_offset, reference_sphere).
+"""The reference-level property catalogue (reference_numeric, reference_arena, reference_blocked,
+reference_box, reference_triangle, reference_offset, reference_sphere).
 
 Each property is run on small seeded batches of its default families in both precisions:
 unmodified robustray routines must hold where pbrt is conservative, and the faithful
@@ -13,8 +13,13 @@ import json
 import pytest
 
 from harness.families import gen
-from harness.properties import REGISTRY, TargetInfo, load_catalogue
-from harness.properties import reference_memory as rmp
+from harness.properties import (
+    REGISTRY,
+    TargetInfo,
+    load_catalogue,
+    reference_arena,
+    reference_blocked,
+)
 from harness.properties.reference_box import BoxConservative
 from harness.properties.reference_numeric import IntervalEnclosure
 from harness.properties.reference_triangle import TriPError, TriTBound
@@ -284,11 +289,12 @@ def test_memory_cases_cover_the_documented_ranges(pid):
 def test_replay_uses_the_working_dtype():
     for prec in PRECS:
         b = gen("arena_sequences", {}, 0, 0, 20, prec)
-        rep = rmp.replay_sequence(b.arrays, 0, prec)
+        rep = reference_arena.replay_sequence(b.arrays, 0, prec)
         typed = [v for v in rep["views"] if v.dtype.kind != "u"]
         for v in typed:
             assert v.dtype == prec.dtype or v.dtype["t"] == prec.dtype
-        ba, data, _ = rmp.build_blocked(gen("blocked_arrays", {}, 0, 0, 5, prec).arrays, 0, prec)
+        blocked = gen("blocked_arrays", {}, 0, 0, 5, prec)
+        ba, data, _ = reference_blocked.build_blocked(blocked.arrays, 0, prec)
         assert ba.dtype == data.dtype
 
 

@@ -1,211 +1,29 @@
-"""Reference-level memory properties: pbrt's MemoryArena / ScratchBuffer and BlockedArray.
+"""Reference-level arena properties: pbrt-v3's MemoryArena and pbrt-v4's ScratchBuffer.
 
-Properties (docs/design.md section 5): ``arena.no_overlap``,
-``arena.aligned``, ``arena.reuse``, ``arena.accounting``, ``blocked.indexing``,
-``blocked.roundtrip``. Each replays the cases of an operand family of
-:mod:`harness.families.extra` (``arena_sequences``, ``blocked_arrays``) on
-:mod:`robustray.memory` and decides its claim with :mod:`harness.oracle.memory`'s checks, which
-compare real addresses and exact integer offsets (nothing here is rounded). The working
-precision enters as the float field of the structured element type and the float allocations
-(both precisions run, as for every reference property).
+Properties (docs/design.md section 5): ``arena.no_overlap``, ``arena.aligned``,
+``arena.reuse``, ``arena.accounting``, one case group (:class:`.replayed.ReplayedProperty`).
+Each replays the request sequences of the ``arena_sequences`` family
+(:mod:`harness.families.extra`) on :mod:`robustray.memory`.
 
-pbrt-v3 has no test of MemoryArena or BlockedArray (none in its ``src/tests/``); the
-sequences follow pbrt-v4's ``NoOverlap`` test of its ScratchBuffer-like allocators (request
-sizes ``2^U{0..11}`` or ``U{0..2047}``).
-
-Memory cases hold integers only, so the generic shrinker has nothing to shrink: a
-counterexample is the generated sequence itself, replayed exactly by ``describe_case``.
+pbrt-v3 has no test of MemoryArena (none in its ``src/tests/``); the sequences follow
+pbrt-v4's ``NoOverlap`` test of its ScratchBuffer-like allocators (request sizes
+``2^U{0..11}`` or ``U{0..2047}``).
 """
 
 from __future__ import annotations
 
-import functools
-from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import numpy as np
 
 import harness.oracle.memory as omem
 import robustray.memory as rmem
-from harness.families.extra import KIND_INT, KIND_RAW, KIND_STRUCT, KIND_WORKING, structured_dtype
-from harness.oracle.filters import exact_forced
+from harness.families.extra import KIND_RAW, KIND_STRUCT, KIND_WORKING
 
-from .metric import Metric
-from .reference import Evaluation, ReferenceProperty, register_reference
+from .reference import register_reference
+from .replayed import ReplayedProperty, element_dtype
 
-__all__ = [
-    "ArenaAccounting",
-    "ArenaAligned",
-    "ArenaNoOverlap",
-    "ArenaReuse",
-    "BlockedIndexing",
-    "BlockedRoundtrip",
-    "build_blocked",
-    "replay_sequence",
-]
-
-
-@functools.cache
-def _element_dtype(kind: int, prec) -> np.dtype:
-    """The dtype of a family's element kind (raw requests and raw elements are bytes);
-    cached, since building the structured dtype costs more than a whole allocation."""
-    if kind == KIND_WORKING:
-        return np.dtype(prec.dtype)
-    if kind == KIND_STRUCT:
-        return structured_dtype(prec)
-    if kind == KIND_INT:
-        return np.dtype(np.int64)
-    return np.dtype(np.uint8)
-
-
-class _ReplayedProperty(ReferenceProperty):
-    """A memory property: every case is replayed on robustray's classes, then judged.
-
-    :meth:`replay` rebuilds case ``i`` of a batch and runs it. Two tiers judge the replays
-    (:mod:`harness.oracle.memory`): :meth:`clear`, the filter, takes every replay of the
-    batch at once and returns the cases it certifies free of violations (vectorised integer
-    checks) with their metric values; :meth:`judge_replay`, the exact tier, takes one replay and
-    returns every violation found there (the first one's message is the case's oracle
-    answer) and its metric values. Cases the filter does not clear, and every case when
-    the exact tier is forced (:func:`harness.oracle.force_exact`), are judged one by one;
-    ``oracle.filter_failed`` is 1 for those. The answer shown for a case is its family
-    arrays :attr:`answer_keys`.
-
-    The properties of one :attr:`case_group` (the four ``arena.*``, the two ``blocked.*``)
-    replay each case once for all of them (:meth:`check_group`): :meth:`replay_shared`
-    records what every one of them reads, and each judges the same replays in turn, after
-    adding what it alone needs (:meth:`extend`). The one property of a group that changes
-    the allocator or array while it reads (:attr:`mutates`) judges last, so the others see
-    the replay as it was made, as they do when each replays on its own.
-    """
-
-    cost = 4.0
-    answer_keys: ClassVar[tuple[str, ...]]
-    score_description = None  # an allocator invariant holds, or it does not
-    #: Whether :meth:`extend` or the property's part of :meth:`replay_shared` changes the
-    #: replayed allocator or array (at most one property of a group does).
-    mutates: ClassVar[bool] = False
-
-    def replay(self, arrays: dict[str, np.ndarray], i: int, prec, *, vectorised: bool) -> Any:
-        """Case ``i`` of the batch's ``arrays`` rebuilt and run for this property alone
-        (``vectorised``: its read-backs made with whole-array operations, as the filter's
-        side does)."""
-        rep = self.replay_shared((self,), arrays, i, prec, vectorised=vectorised)
-        self.extend(rep)
-        return rep
-
-    @classmethod
-    def replay_shared(
-        cls,
-        props: Sequence[_ReplayedProperty],
-        arrays: dict[str, np.ndarray],
-        i: int,
-        prec,
-        *,
-        vectorised: bool,
-    ) -> Any:
-        """Case ``i`` rebuilt and run once, recording what each of ``props`` (one case
-        group, the one that :attr:`mutates` last) reads."""
-        raise NotImplementedError(f"{cls.__name__} must implement replay_shared()")
-
-    def extend(self, rep: Any) -> None:
-        """Add to the replay ``rep`` what this property alone needs, once the properties
-        before it in its group have judged it (default: nothing)."""
-
-    def judge_replay(self, replayed: Any) -> tuple[list[omem.Violation], dict[str, float]]:
-        """The violations found in one replayed case and the metric values measured there."""
-        raise NotImplementedError(f"{type(self).__name__} must implement judge_replay()")
-
-    def clear(self, replays: list[Any]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """(N,) bool: the cases certified free of violations; and per metric its (N,) values
-        (read where cleared)."""
-        raise NotImplementedError(f"{type(self).__name__} must implement clear()")
-
-    def evaluate(self, batch: Any) -> Evaluation:
-        return self.evaluate_group([self], batch)[0]
-
-    @classmethod
-    def check_group(cls, props, batch, target):
-        return cls.outcomes(props, lambda: cls.evaluate_group(props, batch))
-
-    @classmethod
-    def evaluate_group(cls, props: Sequence[_ReplayedProperty], batch: Any) -> list[Evaluation]:
-        """The evaluations of ``props`` (one case group) on ``batch``, from one replay of
-        each case; each is what that property's own :meth:`evaluate` returns."""
-        if sum(p.mutates for p in props) > 1:
-            raise ValueError(
-                f"properties={[p.id for p in props]} holds more than one property that "
-                "changes its replays; check them in separate groups"
-            )
-        forced = exact_forced()
-        n = batch.n_cases
-        ordered = sorted(props, key=lambda p: p.mutates)  # stable: the mutating one last
-        outs = {id(p): _Verdicts(n, p.metrics) for p in props}
-        # Chunks bound the memory the replays hold (a BlockedArray case keeps several
-        # arrays of its elements) while each batch check still spans hundreds of cases.
-        for lo in range(0, n, _CHUNK):
-            replays = [
-                cls.replay_shared(ordered, batch.arrays, i, batch.prec, vectorised=not forced)
-                for i in range(lo, min(n, lo + _CHUNK))
-            ]
-            for p in ordered:
-                for rep in replays:
-                    p.extend(rep)
-                p._decide_chunk(replays, forced, outs[id(p)], lo)
-        return [outs[id(p)].evaluation(batch, p.answer_keys) for p in props]
-
-    def decide(self, batch: Any, replays: list[Any], *, forced: bool) -> Evaluation:
-        """The evaluation of ``batch`` from its ``replays`` (one per case, from
-        :meth:`replay`): the filter first unless ``forced``, then the exact tier on every
-        case the filter did not clear."""
-        out = _Verdicts(len(replays), self.metrics)
-        self._decide_chunk(replays, forced, out, 0)
-        return out.evaluation(batch, self.answer_keys)
-
-    def _decide_chunk(self, replays: list[Any], forced: bool, out: _Verdicts, lo: int) -> None:
-        n = len(replays)
-        if forced:
-            cleared = np.zeros(n, dtype=bool)
-        else:
-            cleared, values = self.clear(replays)
-            for k, v in values.items():
-                out.values[k][lo : lo + n] = v
-        out.cleared[lo : lo + n] = cleared
-        for i in np.flatnonzero(~cleared).tolist():
-            found, measured = self.judge_replay(replays[i])
-            if found:
-                out.violated[lo + i] = True
-                out.first[lo + i] = found[0].message
-                out.kinds[lo + i] = "+".join(sorted({v.kind for v in found}))
-            for k, v in measured.items():
-                out.values[k][lo + i] = v
-
-
-#: Cases replayed and judged together by a memory property.
-_CHUNK = 256
-
-
-class _Verdicts:
-    """What a memory property has found so far on the N cases of a batch."""
-
-    def __init__(self, n: int, metrics: dict[str, str]) -> None:
-        self.violated = np.zeros(n, dtype=bool)
-        self.cleared = np.zeros(n, dtype=bool)
-        self.first = np.full(n, "", dtype=object)
-        self.kinds = np.full(n, None, dtype=object)
-        self.values = {k: np.zeros(n, dtype=np.float64) for k in metrics}
-
-    def evaluation(self, batch: Any, answer_keys: tuple[str, ...]) -> Evaluation:
-        metrics = {k: Metric.of(v) for k, v in self.values.items()}
-        metrics["oracle.filter_failed"] = Metric.of((~self.cleared).astype(np.int64))
-        return Evaluation(
-            violated=self.violated,
-            metrics=metrics,
-            oracle={"first_violation": self.first},
-            answer={k: batch.arrays[k] for k in answer_keys},
-            # the kinds of violation found (overlap, alignment, clobbered, accounting, ...)
-            signature={"violation_kinds": self.kinds},
-        )
+__all__ = ["ArenaAccounting", "ArenaAligned", "ArenaNoOverlap", "ArenaReuse", "replay_sequence"]
 
 
 def _case_group(replays: list[dict[str, Any]], key: str) -> np.ndarray:
@@ -288,7 +106,7 @@ def replay_sequence(
     block = int(arrays["block_size"][i])
     scratch = int(arrays["allocator"][i]) == 1
     alloc = rmem.ScratchBuffer(block) if scratch else rmem.MemoryArena(block)
-    dtypes = [_element_dtype(kind, prec) for kind in (KIND_RAW, KIND_WORKING, KIND_STRUCT)]
+    dtypes = [element_dtype(kind, prec) for kind in (KIND_RAW, KIND_WORKING, KIND_STRUCT)]
     tags = arrays["tag"][i]
     allocations: list[tuple[int, int, int, int, int]] = []
     views: list[np.ndarray] = []
@@ -410,7 +228,7 @@ def _per_case_max(case: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
     return out.astype(np.float64)
 
 
-class _ArenaProperty(_ReplayedProperty):
+class _ArenaProperty(ReplayedProperty):
     families = ("arena_sequences",)
     answer_keys = ("allocator", "block_size", "bytes", "reset", "kind", "align")
     #: What the property's replays record (see :func:`replay_sequence`).
@@ -645,192 +463,4 @@ class ArenaAccounting(_ArenaProperty):
         return ~omem.group_any(owner, bad, n), values
 
 
-# ---------------------------------------------------------------------------------------------
-# blocked.*
-
-
-def _values(dt: np.dtype, count: int, seed: int, scale) -> np.ndarray:
-    """Random element values of dtype ``dt``: floats are uniform draws in [-1, 1) times
-    ``scale`` (finite: NaN would compare unequal to itself), integers uniform over the type.
-    The round trips compare bits, so any spread of values serves; uniform draws cost a
-    fraction of normal ones."""
-    rng = np.random.default_rng(seed)
-    if dt.kind == "f":
-        return _floats(rng, count, scale).astype(dt)
-    if dt.fields is not None:
-        out = np.zeros(count, dtype=dt)
-        out["t"] = _floats(rng, count, scale).astype(dt["t"])
-        out["prim"] = rng.integers(-(2**31), 2**31 - 1, count, dtype=np.int32)
-        out["flags"] = rng.integers(0, 255, count, dtype=np.uint8)
-        return out
-    info = np.iinfo(dt)
-    return rng.integers(info.min, info.max, count, dtype=dt, endpoint=True)
-
-
-def _floats(rng: np.random.Generator, count: int, scale) -> np.ndarray:
-    with np.errstate(all="ignore"):
-        return (rng.random(count) * 2.0 - 1.0) * float(scale)
-
-
-def build_blocked(arrays: dict[str, np.ndarray], i: int, prec):
-    """Case ``i`` of a ``blocked_arrays`` batch: (BlockedArray, row-major data, storage kind)."""
-    u, v = int(arrays["u_res"][i]), int(arrays["v_res"][i])
-    dt = _element_dtype(int(arrays["element"][i]), prec)
-    data = _values(dt, u * v, int(arrays["data_seed"][i]), arrays["value_scale"][i])
-    storage = int(arrays["storage"][i])
-    arena = (None, rmem.MemoryArena(4096), rmem.ScratchBuffer(256))[storage]
-    ba = rmem.BlockedArray(u, v, data, log_block_size=int(arrays["log_block_size"][i]), arena=arena)
-    return ba, data, storage
-
-
-class _BlockedProperty(_ReplayedProperty):
-    """A ``blocked_arrays`` property: each case's BlockedArray is built, asked what the
-    property judges (:meth:`ask`), and its answers judged by
-    :func:`harness.oracle.memory.blocked_layout_violations` (the exact tier) or cleared
-    batch-wide (:meth:`clear`)."""
-
-    families = ("blocked_arrays",)
-    answer_keys = (
-        "u_res",
-        "v_res",
-        "log_block_size",
-        "element",
-        "storage",
-        "data_seed",
-        "value_scale",
-    )
-    metrics = {"storage_over_elements": "storage slots / u_res v_res (the block padding)"}
-    #: The violation kinds the property owns (the others belong to its sibling).
-    kinds: ClassVar[frozenset[str]]
-
-    case_group = "blocked"
-
-    @classmethod
-    def replay_shared(cls, props, arrays, i, prec, *, vectorised):
-        """The case's BlockedArray built once and asked what each of ``props`` asks."""
-        ba, data, _ = build_blocked(arrays, i, prec)
-        u_res, v_res = ba.u_size(), ba.v_size()
-        rep = {
-            "u_res": u_res,
-            "v_res": v_res,
-            "log_block_size": ba.log_block_size,
-            "storage_size": int(ba.storage.size),
-            "data": data,
-        }
-        v, u = np.divmod(np.arange(u_res * v_res, dtype=np.int64), u_res)
-        for p in props:
-            rep.update(p.ask(ba, data, u, v))
-        return rep
-
-    def ask(self, ba, data, u: np.ndarray, v: np.ndarray) -> dict[str, Any]:
-        """The BlockedArray's answers the property judges, for every (u, v) in row-major
-        order."""
-        raise NotImplementedError(f"{type(self).__name__} must implement ask()")
-
-    def judge_replay(self, rep: dict) -> tuple[list[omem.Violation], dict[str, float]]:
-        found = omem.blocked_layout_violations(
-            rep["u_res"],
-            rep["v_res"],
-            rep["log_block_size"],
-            rep["storage_size"],
-            rep["data"],
-            offsets=rep.get("offsets"),
-            elements=rep.get("elements"),
-            linear=rep.get("linear"),
-        )
-        found = [v for v in found if v.kind in self.kinds] + self.judge_writes(rep)
-        return found, {"storage_over_elements": self._padding(rep)}
-
-    def judge_writes(self, rep: dict) -> list[omem.Violation]:
-        """Violations of the property's own further claims (none by default)."""
-        return []
-
-    @staticmethod
-    def _padding(rep: dict) -> float:
-        return rep["storage_size"] / (rep["u_res"] * rep["v_res"])
-
-    def _values(self, replays: list[dict]) -> dict[str, np.ndarray]:
-        return {"storage_over_elements": np.array([self._padding(r) for r in replays])}
-
-
-class BlockedIndexing(_BlockedProperty):
-    base_id = "blocked.indexing"
-    claim = (
-        "BlockedArray maps (u, v) to pbrt-v3's offset B^2 (u_blocks bv + bu) + B ov + ou: "
-        "distinct offsets inside the storage, each B x B block in B^2 consecutive slots, for "
-        "any resolution (multiple of the block or not) and log block size."
-    )
-    kinds = frozenset({"offset_formula", "offset_collision", "offset_range", "block_contiguity"})
-
-    def ask(self, ba, data, u, v):
-        return {"offsets": np.asarray(ba.index(u, v))}
-
-    def clear(self, replays):
-        def column(key):
-            return np.array([r[key] for r in replays], dtype=np.int64)
-
-        bad = omem.batch_blocked_offsets(
-            column("u_res"),
-            column("v_res"),
-            column("log_block_size"),
-            column("storage_size"),
-            [r["offsets"] for r in replays],
-        )
-        if bad is None:
-            bad = np.ones(len(replays), dtype=bool)
-        return ~bad, self._values(replays)
-
-
-class BlockedRoundtrip(_BlockedProperty):
-    base_id = "blocked.roundtrip"
-    claim = (
-        "A BlockedArray built from row-major data returns data[v, u] at (u, v) and "
-        "get_linear_array() returns the data, bit for bit, for float, integer and structured "
-        "elements stored in AllocAligned memory, a MemoryArena or a ScratchBuffer; so does an "
-        "element written through ba[u, v] = x."
-    )
-    kinds = frozenset({"element", "linear_round_trip"})
-    mutates = True  # its writes through ba[u, v] = x
-
-    def ask(self, ba, data, u, v):
-        out = {"elements": ba[u, v], "linear": ba.get_linear_array()}
-        # Write the reversed data through __setitem__ (indices in descending linear order,
-        # so the writes do not follow the storage order) and read every element back.
-        new = data[::-1].copy()
-        out["written"] = new
-        u_desc, v_desc, new_desc = u[::-1], v[::-1], new[::-1]
-        ba[u_desc, v_desc] = new_desc
-        out["written_linear"] = ba.get_linear_array()
-        out["written_elements"] = ba[u_desc, v_desc]
-        out["written_expected"] = new_desc
-        return out
-
-    def judge_writes(self, rep):
-        if not np.array_equal(rep["written_linear"], rep["written"]) or not np.array_equal(
-            rep["written_elements"], rep["written_expected"]
-        ):
-            return [
-                omem.Violation(
-                    "write_round_trip",
-                    (),
-                    "after ba[u, v] = x the array does not read back the written data",
-                )
-            ]
-        return []
-
-    def clear(self, replays):
-        data = [r["data"].reshape(-1) for r in replays]
-        ok = omem.batch_equal([r["elements"] for r in replays], data)
-        ok &= omem.batch_equal([r["linear"] for r in replays], data)
-        ok &= omem.batch_equal(
-            [r["written_linear"] for r in replays], [r["written"] for r in replays]
-        )
-        ok &= omem.batch_equal(
-            [r["written_elements"] for r in replays], [r["written_expected"] for r in replays]
-        )
-        return ok, self._values(replays)
-
-
-register_reference(
-    ArenaNoOverlap, ArenaAligned, ArenaReuse, ArenaAccounting, BlockedIndexing, BlockedRoundtrip
-)
+register_reference(ArenaNoOverlap, ArenaAligned, ArenaReuse, ArenaAccounting)
