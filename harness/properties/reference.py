@@ -7,10 +7,11 @@ target) and decides its claim exactly (:mod:`harness.oracle`). It computes an
 :class:`~harness.properties.outcome.BatchOutcome`. The catalogue modules
 (:mod:`.reference_numeric`, :mod:`.reference_arena`, :mod:`.reference_blocked`,
 :mod:`.reference_box`, :mod:`.reference_triangle`, :mod:`.reference_edge_sign`,
-:mod:`.reference_offset`, :mod:`.reference_sphere`, :mod:`.reference_transform`) define the properties and register them with
-:func:`register_reference`. Each property runs in both precisions and reports the
-oracle's filter-failure rate as the metric ``oracle.filter_failed`` (1 per case the float
-filter sent to the exact tier) where a filtered oracle is used.
+:mod:`.reference_offset`, :mod:`.reference_sphere`, :mod:`.reference_transform`) define the
+properties and register them with :func:`register_reference`. Each property runs in both
+precisions and reports the oracle's filter-failure rate as the metric
+``oracle.filter_failed`` (1 per case the float filter sent to the exact tier) where a
+filtered oracle is used.
 
 The shape properties (box, triangle, offsetting and spawning, sphere) call robustray's
 routines through their modules at call time
