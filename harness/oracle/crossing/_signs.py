@@ -12,9 +12,6 @@ from __future__ import annotations
 import numpy as np
 from gmpy2 import mpq
 
-from robustray import FLOAT64
-from robustray.eft import two_prod, two_sum
-
 from .. import filters as fl
 from ..exact import scaled_ints, sign_of
 
@@ -234,8 +231,9 @@ def on_line(O, D, W, T, is32: bool, force_exact: bool):
 
     The running-bound filter proves "off the line" (a component of (W - o) x d certainly
     nonzero), but never "on the line": an exact zero computed with roundings has a positive
-    bound. The rows it leaves are tried with error-free transformations (robustray.eft:
-    TwoSum, Knuth; TwoProd, Dekker): where the rounding errors of a = W - o, of each product
+    bound. The rows it leaves are tried with the oracle's own error-free transformations
+    (:func:`harness.oracle.filters.two_sum`, Knuth; :func:`~harness.oracle.filters.two_prod`,
+    Dekker, exact on these rows): where the rounding errors of a = W - o, of each product
     a_i d_j and of each difference in a x d and in a . d are all exactly 0, the float64
     values are the exact ones, so a x d = 0 and the sign of t = (a . d) / (d . d) are exact
     (in the filter's safe range no product's error term underflows: the inputs are multiples
@@ -297,15 +295,15 @@ def _on_line_error_free(rows: np.ndarray):
     rounding error of (w - o) x d and (w - o) . d is zero (see :func:`on_line`)."""
     with np.errstate(all="ignore"):
         o, d, w = (rows[:, 3 * g : 3 * g + 3].T for g in range(3))
-        a, err = two_sum(w, -o, prec=FLOAT64)
+        a, err = fl.two_sum(w, -o)
         exact = (err == 0).all(axis=0)
 
         def product(x, y):
-            p, e = two_prod(x, y, prec=FLOAT64)
+            p, e = fl.two_prod(x, y)
             return p, e == 0
 
         def total(x, y):
-            s, e = two_sum(x, y, prec=FLOAT64)
+            s, e = fl.two_sum(x, y)
             return s, e == 0
 
         on = np.ones(exact.shape, bool)
