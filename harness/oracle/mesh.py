@@ -4,7 +4,8 @@ only what a rigorous box test proves unreachable.
 Both modes give the same answer (faces, exact t, ties, kinds): the BVH mode tests a face with
 the exact :func:`~harness.oracle.triangle.ray_triangle` unless the ray provably misses the
 closed box of a node containing it, and a face the ray hits at exact ``0 < t <= tmax`` lies
-in every box containing it, so it is never culled.
+in every box containing it, so it is never culled. The BVH is robustray's, the library under
+test: its layout is checked (:func:`bvh_layout_holds`) before the culling trusts it.
 """
 
 from __future__ import annotations
@@ -21,7 +22,14 @@ from . import filters as fl
 from ._inputs import as_float_array, prepare
 from .triangle import ray_triangle
 
-__all__ = ["BVH_MIN_FACES", "NearestHit", "cull_boxes", "nearest_hit", "segment_box"]
+__all__ = [
+    "BVH_MIN_FACES",
+    "NearestHit",
+    "bvh_layout_holds",
+    "cull_boxes",
+    "nearest_hit",
+    "segment_box",
+]
 
 #: ``accel="auto"`` uses the BVH from this many faces on. Measured on this project's 2-core
 #: machine (icosahedron faces, 16 and 256 rays from inside, medians of 5): at 4 faces both
@@ -204,7 +212,10 @@ def nearest_hit(
         ``"brute"`` tests every face; ``"bvh"`` builds a :class:`robustray.bvh.BVH` over the
         faces (exact boxes: min and max of the vertex coordinates) and tests only the faces
         of leaves whose boxes :func:`cull_boxes` cannot exclude; ``"auto"`` uses the BVH from
-        :data:`BVH_MIN_FACES` faces on. The answer is the same in every mode.
+        :data:`BVH_MIN_FACES` faces on. The answer is the same in every mode. The BVH comes
+        from the library under test, so its layout is checked first
+        (:func:`bvh_layout_holds`); where the check fails the faces are tested by brute
+        force, and the result's ``accel`` says so.
 
     Returns
     -------
@@ -227,7 +238,10 @@ def nearest_hit(
     if accel == "auto":
         accel = "bvh" if f.shape[0] >= BVH_MIN_FACES else "brute"
     if accel == "bvh":
-        return _nearest_bvh(verts, f, origins, directions, tmax, prec, force_exact)
+        culled = _nearest_bvh(verts, f, origins, directions, tmax, prec, force_exact)
+        if culled is not None:
+            return culled
+        accel = "brute"
     per_face = []
     cases = decided = 0
     n = None
@@ -324,7 +338,53 @@ def _bvh_candidates(bvh: BVH, O, D, T) -> tuple[np.ndarray, np.ndarray]:
     return r[srt], fc[srt]
 
 
-def _nearest_bvh(verts, f, origins, directions, tmax, prec, force_exact) -> NearestHit:
+def bvh_layout_holds(nodes: np.ndarray, primitives: np.ndarray, verts, faces) -> bool:
+    """Whether a linear BVH's layout lets :func:`cull_boxes` cull only unreachable faces.
+
+    ``nodes`` and ``primitives`` are a :class:`robustray.bvh.BVH`'s (pbrt's LinearBVHNode
+    layout: an interior node, ``n_primitives == 0``, has its first child next to it and its
+    second at ``offset``; a leaf's ``offset`` and ``n_primitives`` name its range of
+    ``primitives``). It holds when every node but the root is the child of exactly one
+    interior node, at a larger index (so the parent links lead every node to the root and
+    the nodes form one tree), each child's box lies in its parent's, the leaves' ranges
+    cover every position of ``primitives`` once, ``primitives`` is a permutation of the
+    faces, and every vertex of a leaf's faces lies in the leaf's box (comparisons exact in
+    float64; a NaN fails them). Then every box on a face's path from the root contains the
+    face, so a ray that hits the face at an exact ``0 < t <= tmax`` meets each of those
+    boxes, and the culling keeps it.
+    """
+    n_nodes, n_faces = nodes.size, faces.shape[0]
+    prims = np.asarray(primitives).astype(np.int64)
+    if prims.shape != (n_faces,) or not np.array_equal(np.sort(prims), np.arange(n_faces)):
+        return False
+    if n_nodes == 0:
+        return n_faces == 0
+    pmin = nodes["pmin"].astype(np.float64)
+    pmax = nodes["pmax"].astype(np.float64)
+    count = nodes["n_primitives"].astype(np.int64)
+    offset = nodes["offset"].astype(np.int64)
+    inner = np.flatnonzero(count == 0)
+    kids = np.concatenate([inner + 1, offset[inner]])
+    parents = np.concatenate([inner, inner])
+    if not np.array_equal(np.sort(kids), np.arange(1, n_nodes)) or (kids <= parents).any():
+        return False
+    inside = (pmin[kids] >= pmin[parents]) & (pmax[kids] <= pmax[parents])
+    if not inside.all():
+        return False
+    leaves = np.flatnonzero(count > 0)
+    lc, lo = count[leaves], offset[leaves]
+    if (lo < 0).any() or (lo + lc > n_faces).any():
+        return False
+    k = np.repeat(lo - (np.cumsum(lc) - lc), lc) + np.arange(int(lc.sum()))
+    if not np.array_equal(np.sort(k), np.arange(n_faces)):
+        return False
+    node = np.repeat(leaves, lc)
+    p = np.asarray(verts, dtype=np.float64)[np.asarray(faces)[prims[k]]]  # (K, 3 vertices, 3)
+    return bool(((p >= pmin[node][:, None, :]) & (p <= pmax[node][:, None, :])).all())
+
+
+def _nearest_bvh(verts, f, origins, directions, tmax, prec, force_exact) -> NearestHit | None:
+    """The BVH mode's answer, or None where the BVH's layout fails :func:`bvh_layout_holds`."""
     prep = prepare(prec, {"origins": origins, "directions": directions}, {"tmax": tmax})
     n = prep.n
     O, D = prep["origins"], prep["directions"]
@@ -337,9 +397,12 @@ def _nearest_bvh(verts, f, origins, directions, tmax, prec, force_exact) -> Near
     )
     if f.shape[0] and valid.size:
         # The BVH only supplies boxes and leaf order; its own float arithmetic is not used.
-        # Its boxes are min/max of vertex coordinates, exact in the vertices' precision.
+        # Its layout comes from the library under test, so it is checked before the culling
+        # relies on it (bvh_layout_holds); one that fails is not used.
         bvh = BVH(verts, f, prec=prec)
         try:
+            if not bvh_layout_holds(bvh.nodes, bvh.primitives, verts, f):
+                return None
             r, fc = _bvh_candidates(bvh, O[valid], D[valid], T[valid])
         finally:
             bvh.release()

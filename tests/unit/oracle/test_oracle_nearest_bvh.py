@@ -1,5 +1,6 @@
 """harness.oracle.nearest_hit with a BVH: the same exact answers as brute force, ties included;
-cull_boxes never culls a box the exact slab test (harness.oracle.ray_box) says is hit."""
+cull_boxes never culls a box the exact slab test (harness.oracle.ray_box) says is hit; a BVH
+whose layout fails bvh_layout_holds is not trusted."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import pytest
 
 from harness.families.meshes import icosphere
 from harness.oracle import nearest_hit, ray_box
-from harness.oracle.mesh import BVH_MIN_FACES, cull_boxes
+from harness.oracle.mesh import BVH_MIN_FACES, bvh_layout_holds, cull_boxes
 from robustray import InvalidArgument
 
 
@@ -122,3 +123,87 @@ def test_cull_boxes_is_conservative_against_the_exact_slab_test() -> None:
         # And it is not vacuous: it culls almost every exact miss.
         assert cull[~exact.hit].mean() > 0.95
         assert exact.touch.sum() > 100
+
+
+def _leaf(nodes) -> int:
+    """The first leaf with more than one face."""
+    return int(np.flatnonzero(nodes["n_primitives"] > 1)[0])
+
+
+def _shrink_leaf(nodes, prims):
+    k = _leaf(nodes)
+    nodes["pmax"][k] = nodes["pmin"][k]
+
+
+def _drop_face(nodes, prims):
+    """The last face of every leaf with several."""
+    nodes["n_primitives"][nodes["n_primitives"] > 1] -= 1
+
+
+def _shrink_root(nodes, prims):
+    nodes["pmax"][0] = nodes["pmin"][0]
+
+
+def _nan_box(nodes, prims):
+    nodes["pmin"][_leaf(nodes)] = np.nan
+
+
+def _cycle(nodes, prims):
+    nodes["offset"][0] = 0
+
+
+def _repeat_face(nodes, prims):
+    prims[1] = prims[0]
+
+
+_CORRUPTIONS = [_shrink_leaf, _drop_face, _shrink_root, _nan_box, _cycle, _repeat_face]
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_the_layout_check_accepts_robustrays_bvh(dtype) -> None:
+    from robustray.bvh import BVH
+
+    for v, f in (_grid_mesh(), icosphere(2), _grid_mesh(12, seed=4)):
+        v = v.astype(dtype)
+        with BVH(v, f) as bvh:
+            assert bvh_layout_holds(bvh.nodes, bvh.primitives, v, f)
+
+
+@pytest.mark.parametrize("corrupt", _CORRUPTIONS, ids=lambda c: c.__name__)
+def test_a_bvh_whose_layout_fails_the_check_is_not_trusted(corrupt, monkeypatch) -> None:
+    """The mesh oracle's BVH is the library's: a build defect must not become the oracle's.
+    With each corrupted layout the check fails and the answer is brute force's; where the
+    corruption loses hits, trusting it would have changed the answer."""
+    import harness.oracle.mesh as om
+    from robustray.bvh import BVH
+
+    class Corrupted(BVH):
+        def __init__(self, *args, **kwargs) -> None:
+            super().__init__(*args, **kwargs)
+            self._bad_nodes = super().nodes.copy()
+            self._bad_prims = super().primitives.copy()
+            corrupt(self._bad_nodes, self._bad_prims)
+
+        @property
+        def nodes(self):
+            return self._bad_nodes
+
+        @property
+        def primitives(self):
+            return self._bad_prims
+
+    v, f = _grid_mesh()
+    o, d = _grid_rays(v, f, 300, seed=5)
+    brute = nearest_hit(v, f, o, d, np.inf, accel="brute")
+    monkeypatch.setattr(om, "BVH", Corrupted)
+    with Corrupted(v, f) as bad:
+        assert not bvh_layout_holds(bad.nodes, bad.primitives, v, f)
+    got = nearest_hit(v, f, o, d, np.inf, accel="bvh")
+    assert got.accel == "brute"
+    _assert_same(got, brute)
+    if corrupt in (_shrink_leaf, _drop_face, _shrink_root):
+        monkeypatch.setattr(om, "bvh_layout_holds", lambda *a: True)
+        trusted = nearest_hit(v, f, o, d, np.inf, accel="bvh")
+        assert trusted.accel == "bvh"
+        with pytest.raises(AssertionError):
+            _assert_same(trusted, brute)
