@@ -18,6 +18,7 @@ The arena's use in pbrt is the BVH: pbrt-v3's ``BVHAccel`` allocates its build n
 
 from __future__ import annotations
 
+import ctypes
 from typing import Any, TypeVar
 
 import numpy as np
@@ -91,10 +92,15 @@ def alloc_aligned(n_bytes: int, alignment: int = CACHE_LINE) -> np.ndarray:
     return _aligned_buffer(n_bytes, alignment)[0]
 
 
+_NO_BYTES = ctypes.c_char * 0
+
+
 def _aligned_buffer(n_bytes: int, alignment: int) -> tuple[np.ndarray, int]:
     """:func:`alloc_aligned`'s view on checked arguments, with its address (read once)."""
     raw = np.empty(n_bytes + alignment - 1, dtype=np.uint8)
-    base = address_of(raw)
+    # A fresh array exports a writable contiguous buffer: a zero-length ctypes array over it
+    # reads its first byte's address (the same pointer as address_of's) three times faster.
+    base = ctypes.addressof(_NO_BYTES.from_buffer(raw))  # type: ignore[arg-type]
     start = (-base) % alignment
     return raw[start : start + n_bytes], base + start
 
