@@ -12,6 +12,7 @@ pbrt-v4's ``NoOverlap`` test of its ScratchBuffer-like allocators (request sizes
 
 from __future__ import annotations
 
+import itertools
 from typing import Any, ClassVar
 
 import numpy as np
@@ -107,7 +108,9 @@ def replay_sequence(
     scratch = int(arrays["allocator"][i]) == 1
     alloc = rmem.ScratchBuffer(block) if scratch else rmem.MemoryArena(block)
     dtypes = [element_dtype(kind, prec) for kind in (KIND_RAW, KIND_WORKING, KIND_STRUCT)]
-    tags = arrays["tag"][i]
+    # Python numbers fill as the scalars they came from would (each tag is exact in the
+    # working dtype) at a fraction of the cost of indexing a numpy array per step.
+    tags = arrays["tag"][i].tolist()
     allocations: list[tuple[int, int, int, int, int]] = []
     views: list[np.ndarray] = []
     requests: list[list[int]] = [[]]
@@ -167,13 +170,18 @@ def replay_sequence(
         if fill:
             # What is filled and read back: the structured t field, or the whole view.
             target = view["t"] if view.dtype.fields is not None else view
-            value = tags[step] if target.dtype.kind == "f" else np.uint8(step % 251 + 1)
+            tdt = target.dtype
+            value = tags[step] if tdt.kind == "f" else step % 251 + 1
             target.fill(value)
             if not vectorised:
                 fills.append((step, view, value))
             elif view.size:
-                pending.setdefault(target.dtype, []).append(target)
-                held.setdefault(target.dtype, ([], []))[1].append((step, view.size, value))
+                if tdt in pending:
+                    pending[tdt].append(target)
+                else:
+                    pending[tdt] = [target]
+                    held.setdefault(tdt, ([], []))
+                held[tdt][1].append((step, view.size, value))
     close_epoch()
     rep = {
         "allocator": alloc,
@@ -209,10 +217,11 @@ class _Flat:
         self.epoch_base = np.concatenate([[0], np.cumsum(per_case)[:-1]]).astype(np.int64)
         self.n_epochs = int(per_case.sum())
         self.epoch_case = np.repeat(np.arange(len(replays)), per_case)
-        rows = np.array([a for r in replays for a in r["allocations"]], dtype=np.int64).reshape(
-            -1, 5
-        )
         self.case = _case_group(replays, "allocations")
+        # One flat iterator of Python ints: np.fromiter reads it several times faster than
+        # np.array reads a list of tuples.
+        items = itertools.chain.from_iterable(a for r in replays for a in r["allocations"])
+        rows = np.fromiter(items, dtype=np.int64, count=5 * self.case.size).reshape(-1, 5)
         self.epoch = self.epoch_base[self.case] + rows[:, 0]
         self.address, self.nbytes, self.align = rows[:, 2], rows[:, 3], rows[:, 4]
 
