@@ -128,7 +128,7 @@ class Block:
 
 
 def _typed(raw: np.ndarray, count: int, dtype: np.dtype, construct: bool) -> np.ndarray:
-    raw = raw[: count * dtype.itemsize]
+    # ``raw`` is the allocation of exactly count * itemsize bytes (alloc returns that many).
     if construct:
         # pbrt's Alloc<T>(n, runConstructor=true) value-initialises each T in place; for the
         # trivially constructible types numpy can hold that is all-zero bytes.
