@@ -135,3 +135,32 @@ def test_numba_comparison_script_checks_both_kernels_agree_or_says_numba_is_miss
     assert res.returncode == 0, res.stderr
     rows = json.loads(out.read_text())["rows"]
     assert [r["n"] for r in rows] == [64, 300] and all(r["ratio"] > 0 for r in rows)
+
+
+def test_ab_script_times_both_trees_in_alternating_rounds():
+    """bench/ab.py exports a revision and times the same check in it and in this tree, round
+    by round (here HEAD against this tree: both import and check, rates positive)."""
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    res = subprocess.run(
+        [
+            sys.executable,
+            str(root / "bench" / "ab.py"),
+            "HEAD",
+            "--property",
+            "float.next_up_down",
+            "--cases",
+            "200",
+            "--rounds",
+            "2",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=root,
+    )
+    assert res.returncode == 0, res.stderr
+    rounds = re.findall(r"round \d+: this tree ([\d,]+), HEAD ([\d,]+) cases/s", res.stdout)
+    assert len(rounds) == 2 and all(_rate(a) > 0 and _rate(b) > 0 for a, b in rounds)
+    assert re.search(r"ratio this tree / HEAD: median \d+\.\d+ over 2", res.stdout)

@@ -1,0 +1,118 @@
+"""Check rate of properties on this tree against another revision, in alternating rounds.
+
+Usage: python bench/ab.py REV --property P [--property P ...] [--cases 3000] [--rounds 8]
+
+A shared machine's speed can move by a factor of two within minutes, so two benchmark runs
+made one after the other compare the machine's moments as much as the code. This script
+exports revision ``REV`` (``git archive``) to a temporary directory and times the same check
+in both trees in alternating rounds, each a fresh process (``PYTHONPATH`` naming the tree,
+so it imports that tree's ``robustray`` and ``harness``), the order swapped every round. A
+round generates one batch of ``--cases`` cases of each default family of each property, in
+each of its precisions (seed 0, not timed), and times ``check_group`` of the properties of
+one case group together, ``check`` of the others, in CPU seconds (``time.process_time``).
+
+It prints each round's cases/s in both trees, their medians, and the median of the rounds'
+ratios (this tree over ``REV``: above 1 is faster), with the ``uptime`` load averages.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tarfile
+import tempfile
+from pathlib import Path
+
+from harness.bench import load_average
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# Run in a fresh process of each tree: prints "cases cpu_seconds".
+_ROUND = """
+import sys, time
+from harness.families import gen
+from harness.properties import load_catalogue
+from robustray.precision import FLOAT32, FLOAT64
+registry = load_catalogue()
+props = [registry[p] for p in sys.argv[2:]]
+n = int(sys.argv[1])
+precs = {"float32": FLOAT32, "float64": FLOAT64}
+groups = {}
+for p in props:
+    groups.setdefault(getattr(p, "case_group", None) or p.id, []).append(p)
+cases = seconds = 0
+for members in groups.values():
+    head = members[0]
+    for pname in head.precisions:
+        for fam in head.families:
+            batch = gen(fam, dict(head.family_params.get(fam, {})), 0, 0, n, precs[pname])
+            t0 = time.process_time()
+            if len(members) > 1:
+                type(head).check_group(members, batch, None)
+            else:
+                head.check(batch, None)
+            seconds += time.process_time() - t0
+            cases += batch.n_cases
+print(cases, seconds)
+"""
+
+
+def _export(rev: str, into: Path) -> None:
+    archive = into / "tree.tar"
+    subprocess.run(
+        ["git", "-C", str(ROOT), "archive", "--format=tar", "-o", str(archive), rev], check=True
+    )
+    with tarfile.open(archive) as tar:
+        tar.extractall(into / "tree", filter="data")
+    archive.unlink()
+
+
+def _round(tree: Path, cases: int, props: list[str]) -> float:
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    out = subprocess.run(
+        [sys.executable, "-c", _ROUND, str(cases), *props],
+        env=env,
+        cwd=tree,
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout.split()
+    return int(out[0]) / float(out[1])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("rev", help="the revision to compare this tree with (e.g. HEAD~3)")
+    ap.add_argument("--property", action="append", required=True, dest="properties")
+    ap.add_argument("--cases", type=int, default=3000, help="cases per family batch")
+    ap.add_argument("--rounds", type=int, default=8)
+    args = ap.parse_args()
+    print(f"load before: {load_average()}", flush=True)
+    rates: dict[str, list[float]] = {"this tree": [], args.rev: []}
+    with tempfile.TemporaryDirectory() as tmp:
+        _export(args.rev, Path(tmp))
+        trees = {"this tree": ROOT, args.rev: Path(tmp) / "tree"}
+        names = list(trees)
+        for k in range(args.rounds):
+            for name in names if k % 2 == 0 else names[::-1]:
+                rates[name].append(_round(trees[name], args.cases, args.properties))
+            print(
+                f"round {k + 1}: "
+                + ", ".join(f"{name} {rates[name][-1]:,.0f}" for name in names)
+                + " cases/s",
+                flush=True,
+            )
+    ratios = [a / b for a, b in zip(rates["this tree"], rates[args.rev], strict=True)]
+    for name in names:
+        print(f"{name}: median {statistics.median(rates[name]):,.0f} cases/s")
+    print(
+        f"ratio this tree / {args.rev}: median {statistics.median(ratios):.3f} over {len(ratios)}"
+    )
+    print(f"load after: {load_average()}")
+
+
+if __name__ == "__main__":
+    main()
