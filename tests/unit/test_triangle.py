@@ -846,6 +846,61 @@ def test_delta_t_bounds_the_t_error_for_a_long_direction(form):
     assert _t_error_over_delta_t(0, form) <= 1
 
 
+# The float64 case of the same finding, from tri.p_error.corrected at 10^6 cases (random
+# family, shrunk to integers): |d| = 2.2e5, exact t = 14601/14749.
+_LONG64_V = np.array([[-13792, 4096, -5568], [-10880, 0, -13568], [-11424, 8192, -12032]], float)
+_LONG64_O = np.array([[-82896, -65536, 183700]], float)
+_LONG64_D = np.array([[71328, 69632, -195364]], float)
+
+
+def _long64_t_exact():
+    from fractions import Fraction
+
+    p0, p1, p2 = ([Fraction(float(x)) for x in p] for p in _LONG64_V)
+    o = [Fraction(float(x)) for x in _LONG64_O[0]]
+    d = [Fraction(float(x)) for x in _LONG64_D[0]]
+    n = cross(sub(p1, p0), sub(p2, p0))
+    return dot(sub(p0, o), n) / dot(d, n)
+
+
+def _long64_hits(form, t_bound):
+    return intersect_triangle(
+        _LONG64_O, _LONG64_D, np.inf, *_LONG64_V, edge_form=form, t_bound=t_bound, prec=FLOAT64
+    )
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="pbrt's deltaT assumes |d| <= 1 in float64 too: with |d| = 2.2e5 the t error is "
+    "2.47 x deltaT (v4; 2.49 x v3) (docs/findings.md, 'Triangle: deltaT is not an upper bound "
+    "for long directions')",
+)
+@pytest.mark.parametrize("form", ["v4", "v3"])
+def test_delta_t_bounds_the_t_error_for_a_long_float64_direction(form):
+    from fractions import Fraction
+
+    h = _long64_hits(form, "pbrt")
+    assert h.hit[0] and h.delta_t.dtype == np.float64
+    assert abs(Fraction(float(h.t[0])) - _long64_t_exact()) <= Fraction(float(h.delta_t[0]))
+
+
+@pytest.mark.parametrize("form", ["v4", "v3"])
+def test_corrected_delta_t_and_its_point_box_hold_for_the_long_float64_direction(form):
+    from fractions import Fraction
+
+    t_exact = _long64_t_exact()
+    assert t_exact == Fraction(14601, 14749)
+    h = _long64_hits(form, "corrected")
+    assert h.hit[0] and h.delta_t.dtype == np.float64
+    assert abs(Fraction(float(h.t[0])) - t_exact) <= Fraction(float(h.delta_t[0]))
+    # hit_point_from_t's box, built on the corrected bound, holds the exact point.
+    p, p_error = hit_point_from_t(_LONG64_O, _LONG64_D, h, prec=FLOAT64)
+    assert p.dtype == p_error.dtype == np.float64
+    for k in range(3):
+        exact = Fraction(float(_LONG64_O[0, k])) + t_exact * Fraction(float(_LONG64_D[0, k]))
+        assert abs(Fraction(float(p[0, k])) - exact) <= Fraction(float(p_error[0, k]))
+
+
 @pytest.mark.parametrize("form", ["v4", "v3"])
 @pytest.mark.parametrize("scale_log2", [-16, -8, 0, 4, 12])
 def test_corrected_delta_t_bounds_the_long_direction_case(form, scale_log2):
