@@ -628,28 +628,46 @@ def batch_blocked_offsets(
         or int(min(u_res.min(), v_res.min(), log_block_size.min())) < 0
     ):
         return None
-    sizes = u_res * v_res
-    if any(o.shape != (int(k),) for o, k in zip(offsets, sizes.tolist(), strict=True)):
-        return None
-    case = np.repeat(np.arange(n), sizes)
-    first = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
-    local = np.arange(case.size, dtype=np.int64) - first[case]
-    ur = u_res[case]
-    v, u = np.divmod(local, ur)
-    log = log_block_size[case]
-    B = np.left_shift(np.int64(1), log)
-    u_blocks = (ur + B - 1) >> log
-    expected = B * B * (u_blocks * (v >> log) + (u >> log)) + B * (v & (B - 1)) + (u & (B - 1))
-    offs = np.concatenate([np.asarray(o, dtype=np.int64) for o in offsets]) if n else expected
-    bad = (offs != expected) | (offs < 0) | (offs >= storage_size[case])
-    return group_any(case, bad, n)
+    # The formula splits into a row term R(v) = B^2 u_blocks (v >> log) + B (v & (B-1)) and a
+    # column term C(u) = B^2 (u >> log) + (u & (B-1)), so a case's expected offsets are the
+    # outer sum R[:, None] + C[None, :], built from two short vectors per case. Both terms
+    # increase with their index (B (v & (B-1)) < B^2 <= B^2 u_blocks, and u & (B-1) < B^2),
+    # so the largest expected offset is R(v_res - 1) + C(u_res - 1), and the smallest 0.
+    bad = np.zeros(n, dtype=bool)
+    ramp = np.arange(int(max(u_res.max(), v_res.max())) if n else 0, dtype=np.int64)
+    rows = zip(
+        u_res.tolist(),
+        v_res.tolist(),
+        log_block_size.tolist(),
+        storage_size.tolist(),
+        offsets,
+        strict=True,
+    )
+    for i, (ur, vr, log, size, offs) in enumerate(rows):
+        if offs.shape != (ur * vr,):
+            return None
+        if offs.dtype != np.int64:
+            bad[i] = True  # another type's comparison with int64 is the exact tier's to judge
+            continue
+        if not ur * vr:
+            continue
+        B = 1 << log
+        u_blocks = (ur + B - 1) >> log
+        v, u = ramp[:vr], ramp[:ur]
+        r = (B * B * u_blocks) * (v >> log) + B * (v & (B - 1))
+        c = (B * B) * (u >> log) + (u & (B - 1))
+        bad[i] = int(r[-1]) + int(c[-1]) >= size or not np.array_equal(
+            offs.reshape(vr, ur), r[:, None] + c
+        )
+    return bad
 
 
 def batch_equal(got: list[np.ndarray], want: list[np.ndarray]) -> np.ndarray:
     """(N,) bool: whether ``got[i]`` has ``want[i]``'s shape and equals it element by element
     (numpy ``==``, as :func:`blocked_layout_violations` compares: a NaN equals nothing).
 
-    The pairs are compared in one concatenated array per dtype pair.
+    Plain dtypes are compared in one concatenated array per dtype; structured ones pair by
+    pair, since concatenating structured arrays costs several times their comparison.
     """
     n = len(got)
     out = np.array(
@@ -660,7 +678,10 @@ def batch_equal(got: list[np.ndarray], want: list[np.ndarray]) -> np.ndarray:
     for i in np.flatnonzero(out).tolist():
         if got[i].size:
             groups.setdefault(got[i].dtype, []).append(i)
-    for idx in groups.values():
+    for dt, idx in groups.items():
+        if dt.names is not None:
+            out[idx] = [bool((got[i] == want[i]).all()) for i in idx]
+            continue
         g = np.concatenate([got[i].reshape(-1) for i in idx])
         w = np.concatenate([want[i].reshape(-1) for i in idx])
         counts = [got[i].size for i in idx]

@@ -22,26 +22,55 @@ __all__ = ["BlockedIndexing", "BlockedRoundtrip", "build_blocked"]
 
 
 def _values(dt: np.dtype, count: int, seed: int, scale) -> np.ndarray:
-    """Random element values of dtype ``dt``: floats are uniform draws in [-1, 1) times
-    ``scale`` (finite: NaN would compare unequal to itself), integers uniform over the type.
-    The round trips compare bits, so any spread of values serves; uniform draws cost a
-    fraction of normal ones."""
-    rng = np.random.default_rng(seed)
+    """Element values of dtype ``dt`` from the case's ``seed``: floats uniform in [-1, 1)
+    times ``scale`` (finite: NaN would compare unequal to itself), integers uniform over the
+    type. The round trips compare bits, so any spread of values serves, and the stream is
+    :func:`splitmix64`'s: a generator object per case would cost more than the case's
+    checks."""
+    if dt.fields is None:
+        return _from_bits(dt, splitmix64(seed, count), scale)
+    bits = splitmix64(seed, count * len(dt.names))
+    out = np.zeros(count, dtype=dt)
+    for k, name in enumerate(dt.names):
+        out[name] = _from_bits(dt[name], bits[k * count : (k + 1) * count], scale)
+    return out
+
+
+def _from_bits(dt: np.dtype, bits: np.ndarray, scale) -> np.ndarray:
+    """``bits`` (uint64) as values of ``dt``: a float's top 53 bits as a uniform draw in
+    [0, 1), mapped to [-1, 1) and scaled; an integer's low bits (uniform over the type)."""
     if dt.kind == "f":
-        return _floats(rng, count, scale).astype(dt)
-    if dt.fields is not None:
-        out = np.zeros(count, dtype=dt)
-        out["t"] = _floats(rng, count, scale).astype(dt["t"])
-        out["prim"] = rng.integers(-(2**31), 2**31 - 1, count, dtype=np.int32)
-        out["flags"] = rng.integers(0, 255, count, dtype=np.uint8)
-        return out
-    info = np.iinfo(dt)
-    return rng.integers(info.min, info.max, count, dtype=dt, endpoint=True)
+        with np.errstate(all="ignore"):
+            # (bits >> 11) 2^-53 is uniform in [0, 1); twice it, minus one, in [-1, 1).
+            unit = (bits >> np.uint64(11)).astype(np.float64)
+            unit *= 2.0**-52 * float(scale)
+            unit -= float(scale)
+            return unit.astype(dt)
+    return bits.astype(dt)  # truncation keeps the low bits, uniform over the type
 
 
-def _floats(rng: np.random.Generator, count: int, scale) -> np.ndarray:
-    with np.errstate(all="ignore"):
-        return (rng.random(count) * 2.0 - 1.0) * float(scale)
+#: SplitMix64's increment (the golden ratio in 64 bits) and its mixing constants
+#: (Steele, Lea and Flood, "Fast splittable pseudorandom number generators", OOPSLA 2014).
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_MIX1, _MIX2 = np.uint64(0xBF58476D1CE4E5B9), np.uint64(0x94D049BB133111EB)
+
+
+def splitmix64(seed: int, count: int) -> np.ndarray:
+    """(count,) uint64: the first ``count`` outputs of SplitMix64 started at state ``seed``
+    (its k-th output mixes ``seed + k * golden``), computed for all k at once."""
+    # uint64 array arithmetic wraps modulo 2^64 (SplitMix64 relies on it) without a warning.
+    z = np.arange(1, count + 1, dtype=np.uint64)
+    z *= _GOLDEN
+    z += np.uint64(seed)
+    t = z >> np.uint64(30)
+    z ^= t
+    z *= _MIX1
+    np.right_shift(z, np.uint64(27), out=t)
+    z ^= t
+    z *= _MIX2
+    np.right_shift(z, np.uint64(31), out=t)
+    z ^= t
+    return z
 
 
 def build_blocked(arrays: dict[str, np.ndarray], i: int, prec):
@@ -89,7 +118,8 @@ class _BlockedProperty(ReplayedProperty):
             "storage_size": int(ba.storage.size),
             "data": data,
         }
-        v, u = np.divmod(np.arange(u_res * v_res, dtype=np.int64), u_res)
+        v = np.repeat(np.arange(v_res, dtype=np.int64), u_res)
+        u = np.tile(np.arange(u_res, dtype=np.int64), v_res)
         for p in props:
             rep.update(p.ask(ba, data, u, v))
         return rep

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from harness.families import gen
@@ -23,6 +24,7 @@ from harness.properties import (
 from harness.properties.reference_box import BoxConservative
 from harness.properties.reference_numeric import IntervalEnclosure
 from harness.properties.reference_triangle import TriPError, TriTBound
+from harness.properties.replayed import element_dtype
 from robustray import FLOAT32, FLOAT64
 
 load_catalogue()
@@ -296,6 +298,36 @@ def test_replay_uses_the_working_dtype():
         blocked = gen("blocked_arrays", {}, 0, 0, 5, prec)
         ba, data, _ = reference_blocked.build_blocked(blocked.arrays, 0, prec)
         assert ba.dtype == data.dtype
+
+
+def test_splitmix64_gives_the_reference_stream():
+    # SplitMix64 started at state 0: the published reference implementation's first outputs.
+    got = reference_blocked.splitmix64(0, 3).tolist()
+    assert got == [0xE220A8397B1DCDAF, 0x6E789E6AA1B965F4, 0x06C45D188009454F]
+    assert reference_blocked.splitmix64(7, 40)[:5].tolist() == (
+        reference_blocked.splitmix64(7, 5).tolist()
+    )
+
+
+@pytest.mark.parametrize("prec", PRECS, ids=lambda p: p.name)
+@pytest.mark.parametrize("kind", range(4))
+def test_blocked_values_are_finite_spread_and_of_the_element_dtype(prec, kind):
+    dt = element_dtype(kind, prec)
+    scale = prec.dtype.type(3.5)
+    data = reference_blocked._values(dt, 4096, 12345, scale)
+    assert data.dtype == dt and data.shape == (4096,)
+    assert np.array_equal(data, reference_blocked._values(dt, 4096, 12345, scale))
+    assert not np.array_equal(data, reference_blocked._values(dt, 4096, 12346, scale))
+    fields = [data[n] for n in dt.names] if dt.names else [data]
+    for f in fields:
+        if f.dtype.kind == "f":
+            assert f.dtype == prec.dtype
+            assert np.isfinite(f).all() and (f >= -scale).all() and (f < scale).all()
+            assert f.min() < -scale / 2 and f.max() > scale / 2
+        else:  # integers spread over the whole type, negative ones included where signed
+            info = np.iinfo(f.dtype)
+            assert f.min() < info.min / 2 + info.max / 4 and f.max() > info.max / 2
+            assert np.unique(f).size > min(1000, info.max // 2)
 
 
 def _reset_keeping_current_available(self):

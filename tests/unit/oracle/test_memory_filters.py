@@ -143,6 +143,9 @@ def test_batch_blocked_offsets_clears_exactly_the_sound_layouts():
         elif r < 0.4:
             offs = offs.copy()
             offs[-1] = -1
+        elif r < 0.5:
+            offs = offs.copy()
+            offs[rng.integers(offs.size)] += rng.choice([-1, 1])  # one interior slot off
         cases.append((u_res, v_res, log, storage, offs))
     cols = [np.array([c[k] for c in cases], dtype=np.int64) for k in range(4)]
     bad = om.batch_blocked_offsets(*cols, [c[4] for c in cases])
@@ -153,6 +156,13 @@ def test_batch_blocked_offsets_clears_exactly_the_sound_layouts():
     ]
     assert bad.tolist() == want
     assert 0 < sum(want) < len(cases)
+
+
+def test_batch_blocked_offsets_clears_empty_arrays_and_leaves_other_types_to_the_exact_tier():
+    cols = [np.array(c, dtype=np.int64) for c in ([0, 3, 3], [4, 2, 2], [1, 1, 1], [0, 8, 8])]
+    good = _offsets(3, 2, 1)
+    bad = om.batch_blocked_offsets(*cols, [np.zeros(0, np.int64), good, good.astype(np.int32)])
+    assert bad.tolist() == [False, False, True]
 
 
 def test_batch_blocked_offsets_outside_its_range_answers_none():
