@@ -446,6 +446,13 @@ class BlockedArray:
         dt = _check_dtype(dtype, limit, "BlockedArray")
         n_alloc = self.round_up(self._u_res) * self.round_up(self._v_res)
         self.u_blocks = self.round_up(self._u_res) >> self.log_block_size
+        # pbrt's offset B^2 (u_blocks bv + bu) + B ov + ou is a term in u alone,
+        # B^2 bu + ou, plus a term in v alone, B^2 u_blocks bv + B ov: tabulated once here,
+        # an offset costs two lookups and an addition (:meth:`_offsets`).
+        B = self.block_size
+        u, v = np.arange(self._u_res, dtype=np.int64), np.arange(self._v_res, dtype=np.int64)
+        self._u_term = (B * B) * self.block(u) + self.offset(u)
+        self._v_term = (B * B * self.u_blocks) * self.block(v) + B * self.offset(v)
         if arena is None:
             raw = alloc_aligned(n_alloc * dt.itemsize)
             self.storage = _typed(raw, n_alloc, dt, construct=True)
@@ -507,10 +514,8 @@ class BlockedArray:
         return grid.reshape(-1, B, self.u_blocks, B).transpose(0, 2, 1, 3)
 
     def _offsets(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-        log, B = self.log_block_size, self.block_size
-        bu, bv = u >> log, v >> log
-        ou, ov = u & (B - 1), v & (B - 1)
-        return (B * B) * (self.u_blocks * bv + bu) + B * ov + ou
+        # In-range indices (checked by the caller) read the tables of __init__.
+        return self._u_term[u] + self._v_term[v]
 
     def _check_index(self, value: object, name: str, res: int) -> np.ndarray:
         a = np.asarray(value)
