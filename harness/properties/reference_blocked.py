@@ -18,7 +18,7 @@ import robustray.memory as rmem
 from .reference import register_reference
 from .replayed import ReplayedProperty, element_dtype
 
-__all__ = ["BlockedIndexing", "BlockedRoundtrip", "build_blocked"]
+__all__ = ["BlockedIndexing", "BlockedRoundtrip", "build_blocked", "splitmix64"]
 
 
 def _values(dt: np.dtype, count: int, seed: int, scale) -> np.ndarray:
