@@ -19,6 +19,7 @@ import numpy as np
 from .bvh import BVH
 from .errors import InvalidArgument, describe
 from .precision import FLOAT32, FLOAT64, Precision
+from .shapes import _watertight as wt
 from .shapes.triangle import intersect_triangle
 from .validate import check_mesh, target_rays, widen_to
 
@@ -42,6 +43,13 @@ BVH_MIN_PAIRS = 1 << 17
 _PAIRS_PER_CHUNK = 1 << 18
 # Who refuses float64 input in float32 (error messages).
 _WHO = "this intersector"
+
+
+def _degenerate_faces(p0, p1, p2, prec: Precision) -> np.ndarray:
+    """(F,) bool: the kernel's step 0 (degenerate triangle) for each face, decided once per
+    face rather than once per ray/face pair (it does not depend on the ray)."""
+    with np.errstate(all="ignore"):
+        return wt.degenerate(p0, p1, p2, prec, "v4")
 
 
 def nearest_hits(origins, directions, tmax, p0, p1, p2, *, prec: Precision, any_hit=False):
@@ -81,6 +89,7 @@ def nearest_hits(origins, directions, tmax, p0, p1, p2, *, prec: Precision, any_
         return best_t, prim, b1, b2
     faces_per_chunk = max(1, _PAIRS_PER_CHUNK // n)
     rows = np.arange(n)
+    degenerate = _degenerate_faces(p0, p1, p2, prec)
     for start in range(0, f, faces_per_chunk):
         stop = min(f, start + faces_per_chunk)
         c = stop - start
@@ -93,6 +102,7 @@ def nearest_hits(origins, directions, tmax, p0, p1, p2, *, prec: Precision, any_
             np.repeat(p1[start:stop], n, axis=0),
             np.repeat(p2[start:stop], n, axis=0),
             prec=prec,
+            degenerate=np.repeat(degenerate[start:stop], n),
         )
         t = h.t.reshape(c, n)
         # argmin returns the first minimum, i.e. the lowest face index on equal t; NaN t
@@ -153,6 +163,7 @@ def nearest_hits_scenes(origins, directions, tmax, p0, p1, p2, *, prec: Precisio
     if S == 0 or R == 0 or F == 0:
         return best_t, prim, b1, b2
     scenes_per_chunk = max(1, _PAIRS_PER_CHUNK // (R * F))
+    degenerate = _degenerate_faces(p0.reshape(-1, 3), p1.reshape(-1, 3), p2.reshape(-1, 3), prec)
     for start in range(0, S, scenes_per_chunk):
         stop = min(S, start + scenes_per_chunk)
         c = stop - start
@@ -168,6 +179,7 @@ def nearest_hits_scenes(origins, directions, tmax, p0, p1, p2, *, prec: Precisio
             np.broadcast_to(p1[start:stop, :, None], shape).reshape(n, 3),
             np.broadcast_to(p2[start:stop, :, None], shape).reshape(n, 3),
             prec=prec,
+            degenerate=np.repeat(degenerate[start * F : stop * F], R),
         )
         t = h.t.reshape(c, F, R)
         # As in nearest_hits: NaN t never wins, the first minimum is the lowest face index.

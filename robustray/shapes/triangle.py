@@ -76,6 +76,7 @@ def intersect_triangle(
     bounds: bool = True,
     t_bound: str = "pbrt",
     prec: Precision | None = None,
+    degenerate=None,
 ) -> TriangleHits:
     """Watertight ray/triangle intersection, exactly as pbrt computes it.
 
@@ -103,6 +104,12 @@ def intersect_triangle(
         :func:`robustray.shapes._watertight.delta_t`). Every other step is unchanged.
     prec : Precision, optional
         Working precision; inferred from the array arguments when omitted.
+    degenerate : (N,) bool array, optional
+        Step 0's answer for each row (``degenerate`` of :mod:`robustray.shapes._watertight`
+        with the same ``edge_form``), from a caller that meets each triangle in many rows: a
+        mesh intersector decides it once per face instead of once per ray/face pair. None
+        (default) decides it here. It depends on the triangle alone, so flags computed on
+        the distinct triangles and repeated over their rows give the same hits.
 
     Returns
     -------
@@ -172,7 +179,10 @@ def intersect_triangle(
     with np.errstate(all="ignore"):
         # The degenerate test depends on the triangle only: evaluate it once per distinct
         # triangle (once in all when one triangle is shared by every ray).
-        degenerate = wt.degenerate(*tris, prec, edge_form)
+        if degenerate is None:
+            degenerate = wt.degenerate(*tris, prec, edge_form)
+        else:
+            degenerate = _check_degenerate(degenerate, n)
         if degenerate.shape != (n,):
             degenerate = np.broadcast_to(degenerate, (n,))
         out = _miss_everywhere(n, prec.dtype)
@@ -203,6 +213,16 @@ def intersect_triangle(
 # operation (measured in bench/kernels.py). Every step is elementwise, so the results do not
 # depend on the chunking.
 _CHUNK = 1 << 15
+
+
+def _check_degenerate(value: object, n: int) -> np.ndarray:
+    flags = np.asarray(value)
+    if flags.dtype != np.bool_ or flags.shape != (n,):
+        raise InvalidArgument(
+            f"degenerate={describe(value)} must be a bool array of shape ({n},), one flag per "
+            "row, or None to decide degenerate triangles in the kernel"
+        )
+    return flags
 
 
 def _miss_everywhere(n: int, dt: np.dtype) -> TriangleHits:

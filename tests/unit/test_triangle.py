@@ -360,6 +360,39 @@ def test_degenerate_triangles_never_hit(prec, form):
         assert not h.hit.any()
 
 
+@pytest.mark.parametrize("prec", PRECS, ids=str)
+@pytest.mark.parametrize("form", FORMS)
+def test_given_degenerate_flags_are_step_zero(prec, form):
+    """Flags decided by the caller give the kernel's own answers when they are its own step
+    0, and a flag set on a triangle that is hit turns that hit into a miss (they are used)."""
+    rng = np.random.default_rng(4)
+    dt = prec.dtype
+    p0, p1 = rng.normal(size=(2, 300, 3)).astype(dt)
+    p2 = np.where(rng.random((300, 1)) < 0.3, p0, rng.normal(size=(300, 3))).astype(dt)
+    o = rng.normal(size=(300, 3)).astype(dt) * 4
+    d = ((p0 + p1 + p2) / 3 - o).astype(dt)
+    own = intersect_triangle(o, d, prec.infinity, p0, p1, p2, edge_form=form)
+    flags = wt_mod.degenerate(p0, p1, p2, prec, form)
+    assert flags.any() and not flags.all()
+    given = intersect_triangle(o, d, prec.infinity, p0, p1, p2, edge_form=form, degenerate=flags)
+    for name in ("t", "b0", "b1", "b2", "delta_t", "p_error"):
+        a, b = getattr(own, name), getattr(given, name)
+        assert a.dtype == b.dtype == dt
+        assert np.array_equal(a.view(np.uint8), b.view(np.uint8)), name
+    forced = flags | own.hit
+    assert own.hit.any()
+    assert not intersect_triangle(
+        o, d, prec.infinity, p0, p1, p2, edge_form=form, degenerate=forced
+    ).hit.any()
+
+
+def test_degenerate_flags_of_the_wrong_shape_or_type_are_named():
+    f = np.zeros((2, 3), np.float32)
+    for bad in (np.zeros(3, bool), np.zeros(2, np.int64), [1, 0]):
+        with pytest.raises(InvalidArgument, match=r"degenerate=.*shape \(2,\)"):
+            intersect_triangle(f, f, 1.0, f, f, f, degenerate=bad)
+
+
 # --------------------------------------------------------------------------------------------
 # The bounds, checked exactly
 # --------------------------------------------------------------------------------------------
