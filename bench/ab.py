@@ -1,6 +1,7 @@
 """Check rate of properties on this tree against another revision, in alternating rounds.
 
 Usage: python bench/ab.py REV --property P [--property P ...] [--cases 3000] [--rounds 8]
+                         [--target SPEC]
 
 A shared machine's speed can move by a factor of two within minutes, so two benchmark runs
 made one after the other compare the machine's moments as much as the code. This script
@@ -10,6 +11,8 @@ so it imports that tree's ``robustray`` and ``harness``), the order swapped ever
 round generates one batch of ``--cases`` cases of each default family of each property, in
 each of its precisions (seed 0, not timed), and times ``check_group`` of the properties of
 one case group together, ``check`` of the others, in CPU seconds (``time.process_time``).
+With ``--target``, intersector-level properties check that target (its time included: the
+target is part of what changed when the change is in robustray's own intersector).
 
 It prints each round's cases/s in both trees, their medians, and the median of the rounds'
 ratios (this tree over ``REV``: above 1 is faster), with the ``uptime`` load averages.
@@ -26,6 +29,7 @@ import tarfile
 import tempfile
 from pathlib import Path
 
+from harness.allocator import MMAP_THRESHOLD, TRIM_THRESHOLD
 from harness.bench import load_average
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -37,8 +41,12 @@ from harness.families import gen
 from harness.properties import load_catalogue
 from robustray.precision import FLOAT32, FLOAT64
 registry = load_catalogue()
-props = [registry[p] for p in sys.argv[2:]]
+props = [registry[p] for p in sys.argv[3:]]
 n = int(sys.argv[1])
+target = None
+if sys.argv[2] != "-":
+    from harness.targets import load_target
+    target = load_target(sys.argv[2])
 precs = {"float32": FLOAT32, "float64": FLOAT64}
 groups = {}
 for p in props:
@@ -51,9 +59,9 @@ for members in groups.values():
             batch = gen(fam, dict(head.family_params.get(fam, {})), 0, 0, n, precs[pname])
             t0 = time.process_time()
             if len(members) > 1:
-                type(head).check_group(members, batch, None)
+                type(head).check_group(members, batch, target)
             else:
-                head.check(batch, None)
+                head.check(batch, target)
             seconds += time.process_time() - t0
             cases += batch.n_cases
 print(cases, seconds)
@@ -70,10 +78,18 @@ def _export(rev: str, into: Path) -> None:
     archive.unlink()
 
 
-def _round(tree: Path, cases: int, props: list[str]) -> float:
-    env = dict(os.environ, PYTHONPATH=str(tree))
+def _round(tree: Path, cases: int, props: list[str], target: str | None) -> float:
+    # Both trees' processes run with the malloc settings of a campaign worker
+    # (harness.allocator), set through glibc's environment variables so that a revision from
+    # before that module gets them too.
+    env = dict(
+        os.environ,
+        PYTHONPATH=str(tree),
+        MALLOC_MMAP_THRESHOLD_=str(MMAP_THRESHOLD),
+        MALLOC_TRIM_THRESHOLD_=str(TRIM_THRESHOLD),
+    )
     out = subprocess.run(
-        [sys.executable, "-c", _ROUND, str(cases), *props],
+        [sys.executable, "-c", _ROUND, str(cases), target or "-", *props],
         env=env,
         cwd=tree,
         check=True,
@@ -89,6 +105,7 @@ def main() -> None:
     ap.add_argument("--property", action="append", required=True, dest="properties")
     ap.add_argument("--cases", type=int, default=3000, help="cases per family batch")
     ap.add_argument("--rounds", type=int, default=8)
+    ap.add_argument("--target", help="target spec for intersector-level properties (robustray)")
     args = ap.parse_args()
     print(f"load before: {load_average()}", flush=True)
     rates: dict[str, list[float]] = {"this tree": [], args.rev: []}
@@ -98,7 +115,7 @@ def main() -> None:
         names = list(trees)
         for k in range(args.rounds):
             for name in names if k % 2 == 0 else names[::-1]:
-                rates[name].append(_round(trees[name], args.cases, args.properties))
+                rates[name].append(_round(trees[name], args.cases, args.properties, args.target))
             print(
                 f"round {k + 1}: "
                 + ", ".join(f"{name} {rates[name][-1]:,.0f}" for name in names)

@@ -1,7 +1,7 @@
 """Check rate of every property: cases per CPU second of ``check()``, in process, per precision.
 
 Usage: python bench/properties.py [--cases 5000] [--runs 3] [--target robustray]
-       [--property P ...] [--json FILE] [--judge]
+       [--property P ...] [--json FILE] [--judge] [--default-malloc]
 
 For each property that applies to the target and each of its precisions, one batch of
 ``--cases`` cases of each of its default families (with the property's family parameters,
@@ -26,6 +26,9 @@ The filter-failure column is the largest mean of the property's ``oracle.filter_
 metrics where it reports any (the ray/triangle classification's, and each question's own,
 ``oracle.filter_failed.<question>``): the fraction of those oracle questions the float filter
 sent to the exact tier. The ``uptime`` load averages are printed before and after.
+
+The checks run with the malloc settings of every campaign worker (:mod:`harness.allocator`);
+``--default-malloc`` leaves glibc's own, to measure what those settings are worth.
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ import statistics
 import time
 from typing import Any
 
+from harness.allocator import keep_freed_memory
 from harness.bench import load_average
 from harness.families import gen
 from harness.properties import load_catalogue
@@ -265,7 +269,14 @@ def main() -> None:
         action="store_true",
         help="time Property.judge (the check without its metrics) instead of check",
     )
+    ap.add_argument(
+        "--default-malloc",
+        action="store_true",
+        help="keep glibc's malloc settings instead of a campaign worker's (harness.allocator)",
+    )
     args = ap.parse_args()
+    if not args.default_malloc:
+        keep_freed_memory()
     registry = load_catalogue()
     info = load_target(args.target)
     ids = args.properties or [

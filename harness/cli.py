@@ -11,6 +11,7 @@ import sys
 import click
 
 import robustray
+from harness.allocator import keep_freed_memory
 from harness.exitcodes import ERR, OK
 
 __all__ = ["COMMANDS", "main"]
@@ -69,6 +70,7 @@ def main() -> None:
                 2 violations found, 3 target unusable,
                 4 inconclusive (no violation, but some cases undecided).
     """
+    keep_freed_memory()  # harness.allocator: numpy's temporaries reuse pages, not fault them
 
 
 if __name__ == "__main__":  # pragma: no cover

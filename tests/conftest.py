@@ -1,4 +1,5 @@
-"""Test-suite settings: every hypothesis test is derandomized and uses no example database.
+"""Test-suite settings: every hypothesis test is derandomized and uses no example database,
+and malloc keeps freed memory as in every campaign process (:mod:`harness.allocator`).
 
 A failing example saved in ``.hypothesis/`` by one run would otherwise be replayed by later
 runs of the same checkout but not by CI's fresh clone, so the same commit could pass in one
@@ -8,6 +9,11 @@ place and fail in the other. Set HYPOTHESIS_PROFILE to explore instead (e.g. ``d
 import os
 
 from hypothesis import HealthCheck, settings
+
+from harness.allocator import keep_freed_memory
+
+# The settings every campaign process runs with (harness.allocator): the same speed here.
+keep_freed_memory()
 
 settings.register_profile(
     "robustray-tests",

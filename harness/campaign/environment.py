@@ -8,6 +8,8 @@ import platform
 import sys
 from typing import Any
 
+from harness.allocator import keep_freed_memory
+
 __all__ = ["environment"]
 
 _PACKAGES = (
@@ -49,7 +51,8 @@ def _embree_version() -> str | None:
 
 
 def environment() -> dict[str, Any]:
-    """Versions of Python and the packages that shape results, the CPU and the platform."""
+    """Versions of Python and the packages that shape results, the CPU and the platform, and
+    the C allocator's settings (:mod:`harness.allocator`, applied here if not yet)."""
     versions: dict[str, str | None] = {}
     for name in _PACKAGES:
         try:
@@ -70,4 +73,6 @@ def environment() -> dict[str, Any]:
         "cpu_count": os.cpu_count(),
         "platform": platform.platform(),
         "machine": platform.machine(),
+        # The malloc settings the campaign's processes run with (None: not applied here).
+        "allocator": keep_freed_memory(),
     }

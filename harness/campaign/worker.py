@@ -43,6 +43,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from harness.allocator import keep_freed_memory
 from harness.families import array_to_json
 from harness.properties import MAX_FAILURES, BatchOutcome, Metric, Worst, get_property
 from harness.targets import fpenv
@@ -549,6 +550,7 @@ def worker_main(
     """
     if parent_death_signal:
         die_with_parent()
+    keep_freed_memory()  # before any job: the checks' numpy temporaries reuse freed pages
     # Kept open for the life of the process: faulthandler writes into its descriptor.
     log = open(log_path, "w", encoding="utf-8")
     faulthandler.enable(file=log, all_threads=True)

@@ -5,6 +5,7 @@ import re
 import subprocess
 import sys
 
+import pytest
 from click.testing import CliRunner
 
 from harness import bench as bench_lib
@@ -137,9 +138,15 @@ def test_numba_comparison_script_checks_both_kernels_agree_or_says_numba_is_miss
     assert [r["n"] for r in rows] == [64, 300] and all(r["ratio"] > 0 for r in rows)
 
 
-def test_ab_script_times_both_trees_in_alternating_rounds():
+@pytest.mark.parametrize(
+    ("prop", "extra"),
+    [("float.next_up_down", []), ("tri.clear_miss", ["--target", "robustray"])],
+    ids=["reference", "intersector"],
+)
+def test_ab_script_times_both_trees_in_alternating_rounds(prop, extra):
     """bench/ab.py exports a revision and times the same check in it and in this tree, round
-    by round (here HEAD against this tree: both import and check, rates positive)."""
+    by round (here HEAD against this tree: both import and check, rates positive), an
+    intersector-level property on the target named by --target."""
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[2]
@@ -149,11 +156,12 @@ def test_ab_script_times_both_trees_in_alternating_rounds():
             str(root / "bench" / "ab.py"),
             "HEAD",
             "--property",
-            "float.next_up_down",
+            prop,
             "--cases",
             "200",
             "--rounds",
             "2",
+            *extra,
         ],
         capture_output=True,
         text=True,
