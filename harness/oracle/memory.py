@@ -24,6 +24,7 @@ platform numpy supports), and a batch outside it goes wholly to the exact tier.
 from __future__ import annotations
 
 import ctypes
+import platform
 from dataclasses import dataclass
 
 import numpy as np
@@ -78,18 +79,66 @@ EXACT_LIMIT = 1 << 61
 _NO_BYTES = ctypes.c_char * 0
 
 
-def address(arr: np.ndarray) -> int:
-    """The address of ``arr``'s first byte, read by the harness itself.
+def _interface_address(arr: np.ndarray) -> int:
+    return int(arr.__array_interface__["data"][0])
 
-    The buffer protocol hands out the same pointer as ``__array_interface__["data"][0]``
-    (numpy's ``PyArray_DATA``, for both), at a fraction of the cost of building that
-    dictionary. Arrays that export no writable contiguous buffer (read-only or strided
-    views) are read through ``__array_interface__``.
-    """
+
+def _buffer_address(arr: np.ndarray) -> int:
     try:
         return ctypes.addressof(_NO_BYTES.from_buffer(arr))  # type: ignore[arg-type]
     except (TypeError, ValueError, BufferError):
-        return int(arr.__array_interface__["data"][0])
+        return _interface_address(arr)
+
+
+_read_pointer = ctypes.c_void_p.from_address
+
+
+def _data_field_offset() -> int | None:
+    """Where numpy keeps an array's data pointer inside the array object, or None.
+
+    In CPython ``id(arr)`` is the object's address, and numpy's ``PyArrayObject`` holds its
+    data pointer right after the object header (``PyArrayObject_fields.data``, the field the
+    ``PyArray_DATA`` macro reads). The offset is used only if the pointer read there agrees
+    with ``__array_interface__`` on sample arrays of every kind the checks meet (a fresh
+    buffer, an offset slice, an empty one, a float and a structured view, a strided and a
+    read-only one); elsewhere (another interpreter, another layout) there is none.
+    """
+    if platform.python_implementation() != "CPython":
+        return None
+    offset = object.__basicsize__  # the object header: reference count and type
+    base = np.zeros(256, dtype=np.uint8)
+    frozen = base[16:48]
+    frozen.flags.writeable = False
+    samples = [
+        base,
+        base[3:40],
+        base[100:100],
+        base[64:128].view(np.float32),
+        base[64:112].view(np.dtype([("t", np.float32), ("prim", np.int32)], align=True)),
+        base[1::3],
+        frozen,
+    ]
+    if any(_read_pointer(id(a) + offset).value != _interface_address(a) for a in samples):
+        return None
+    return offset
+
+
+_DATA_OFFSET = _data_field_offset()
+
+
+def address(arr: np.ndarray) -> int:
+    """The address of ``arr``'s first byte, read by the harness itself.
+
+    numpy's data pointer (``PyArray_DATA``, what ``__array_interface__["data"][0]``
+    reports) read from the array object's own fields where this interpreter allows it
+    (checked once at import, see :func:`_data_field_offset`): several times cheaper than the
+    buffer protocol, which is used otherwise (``__array_interface__`` for arrays that export
+    no writable contiguous buffer). Only plain ndarrays are read that way: the fields are
+    numpy's own.
+    """
+    if _DATA_OFFSET is not None and type(arr) is np.ndarray:
+        return _read_pointer(id(arr) + _DATA_OFFSET).value or 0
+    return _buffer_address(arr)
 
 
 def _spans(allocations: list[_Allocation]) -> tuple[np.ndarray, np.ndarray]:

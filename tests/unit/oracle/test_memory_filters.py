@@ -186,3 +186,41 @@ def test_batch_equal_is_numpy_equality():
     ]
     got = om.batch_equal([p[0] for p in pairs], [p[1] for p in pairs])
     assert got.tolist() == [p[0].shape == p[1].shape and bool(np.all(p[0] == p[1])) for p in pairs]
+
+
+def _address_samples():
+    base = np.zeros(4096, dtype=np.uint8)
+    frozen = base[8:72]
+    frozen.flags.writeable = False
+
+    class Sub(np.ndarray):
+        pass
+
+    st = np.dtype([("t", np.float64), ("prim", np.int32), ("flags", np.uint8)], align=True)
+    return [
+        base,
+        base[1:2],
+        base[4095:4095],  # numpy gives an empty slice its base's pointer
+        base[64:192].view(np.float32),
+        base[64:128].view(st),
+        base[7::5],
+        base.reshape(64, 64)[3:, 5:9],
+        frozen,
+        base[64:128].view(Sub),
+        np.zeros(0),
+        np.zeros((3, 0, 2), dtype=st),
+    ]
+
+
+def test_address_is_numpys_data_pointer():
+    """The harness's own address read (the object's data field where CPython's layout was
+    verified) agrees with __array_interface__ on every kind of array, and on the fallback."""
+    assert om._DATA_OFFSET is not None  # CPython with numpy's layout: the fast read is in use
+    for arr in _address_samples():
+        assert om.address(arr) == arr.__array_interface__["data"][0], arr
+
+
+def test_address_without_the_field_read_uses_the_buffer_protocol(monkeypatch):
+    monkeypatch.setattr(om, "_DATA_OFFSET", None)
+    for arr in _address_samples():
+        assert om.address(arr) == arr.__array_interface__["data"][0], arr
