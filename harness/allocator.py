@@ -9,10 +9,10 @@ but the heap's top is still trimmed and regrown, so a worker spends a large shar
 time in page faults. Fixing the mmap threshold at glibc's largest value (32 MiB on 64-bit
 systems) and the trim threshold at 256 MiB keeps those pages in the process.
 
-Measured on a 2-core machine (docs/benchmarks.md, "The C allocator"): ``Metric.of`` on
-20,000 float64 values takes 1.8 ms with glibc's defaults and 0.55 ms with these settings.
-The price is memory a worker keeps after a peak, at most the trim threshold above what it
-holds.
+Measured (docs/benchmarks.md, "The deep preset on every applicable property"): a deep
+campaign's processes took 34 million minor page faults and 135 s of system time with glibc's
+defaults, 213,000 and 3 s with these settings, at the same peak resident set. The price is
+memory a worker may keep after a peak, at most the trim threshold above what it holds.
 
 Elsewhere (no glibc: macOS, Windows, musl's ``mallopt`` does nothing) the settings are not
 applied and :func:`keep_freed_memory` says so. Results never depend on them: they change
