@@ -109,7 +109,7 @@ def _data_field_offset() -> int | None:
     base = np.zeros(256, dtype=np.uint8)
     frozen = base[16:48]
     frozen.flags.writeable = False
-    samples = [
+    samples: list[np.ndarray] = [
         base,
         base[3:40],
         base[100:100],
