@@ -76,7 +76,7 @@ def intersect_triangle(
     bounds: bool = True,
     t_bound: str = "pbrt",
     prec: Precision | None = None,
-    degenerate=None,
+    degenerate: np.ndarray | None = None,
 ) -> TriangleHits:
     """Watertight ray/triangle intersection, exactly as pbrt computes it.
 
