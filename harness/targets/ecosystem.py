@@ -14,12 +14,13 @@ contract's; it has a ``version_info()`` hook, hands its library the scene as
 :func:`scene_arrays` of the library's types, takes its parameters as keyword arguments of the
 factory (``SPEC?key=value``: they are part of the target's id), checks them with the
 ``check_*`` helpers here, and imports its library only when a scene is built
-(:func:`import_library`), so a missing library is a :class:`TargetUnusable` naming the extra
-to install.
+(:func:`import_library`, once per process through :func:`lazy_library`), so a missing
+library is a :class:`TargetUnusable` naming the extra to install.
 """
 
 from __future__ import annotations
 
+import functools
 import importlib
 import importlib.metadata
 from collections.abc import Callable, Iterator
@@ -45,6 +46,7 @@ __all__ = [
     "distribution_versions",
     "float64_rays",
     "import_library",
+    "lazy_library",
     "miss_answer",
     "scene_arrays",
     "t_from_points",
@@ -67,6 +69,17 @@ def import_library(module: str, *, target: str, extra: str, hint: str = "") -> M
             f"pip install 'robustray[{extra}]'{hint}; importing it failed: "
             f"{type(exc).__name__}: {exc}"
         ) from exc
+
+
+def lazy_library(
+    module: str, *, target: str, extra: str, hint: str = ""
+) -> Callable[[], ModuleType]:
+    """A function that imports ``module`` when first called (:func:`import_library`, with
+    these arguments) and returns the same module on every later call. A failed import is not
+    remembered: each call reports it again."""
+    return functools.cache(
+        functools.partial(import_library, module, target=target, extra=extra, hint=hint)
+    )
 
 
 def distribution_versions(*distributions: str) -> dict[str, str]:

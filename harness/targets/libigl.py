@@ -35,8 +35,6 @@ tests/unit/targets/ecosystem/test_libigl.py on libigl 2.6.3:
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 
 from . import ecosystem as eco
@@ -58,14 +56,8 @@ CONTRACT = Contract(t_min="open", tmax="clipped", nonfinite="miss", precision="f
 EMBREE_CONTRACT = Contract(t_min="closed", tmax="native", nonfinite="miss", precision="float32")
 
 
-@functools.cache
-def _igl():
-    return eco.import_library("igl", target="libigl", extra="libigl")
-
-
-@functools.cache
-def _igl_embree():
-    return eco.import_library("igl.embree", target="libigl:embree", extra="libigl")
+_igl = eco.lazy_library("igl", target="libigl", extra="libigl")
+_igl_embree = eco.lazy_library("igl.embree", target="libigl:embree", extra="libigl")
 
 
 def version_info() -> dict[str, str]:

@@ -41,7 +41,6 @@ Semantics, each checked by tests/unit/targets/ecosystem/test_mitsuba.py on Mitsu
 from __future__ import annotations
 
 import dataclasses
-import functools
 
 import numpy as np
 
@@ -57,9 +56,7 @@ _ROBUST = dataclasses.replace(_FAST, t_min="closed")
 CONTRACT = _FAST
 
 
-@functools.cache
-def _mitsuba():
-    return eco.import_library("mitsuba", target="mitsuba", extra="mitsuba")
+_mitsuba = eco.lazy_library("mitsuba", target="mitsuba", extra="mitsuba")
 
 
 def version_info() -> dict[str, str]:

@@ -30,8 +30,6 @@ Open3D 0.20.0:
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 
 from . import ecosystem as eco
@@ -46,14 +44,12 @@ _INVALID_ID = 0xFFFFFFFF
 CONTRACT = Contract(t_min="closed", tmax="clipped", nonfinite="miss", precision="float32")
 
 
-@functools.cache
-def _open3d():
-    return eco.import_library(
-        "open3d",
-        target="open3d",
-        extra="open3d",
-        hint=" (on Debian Open3D also needs: apt-get install libusb-1.0-0)",
-    )
+_open3d = eco.lazy_library(
+    "open3d",
+    target="open3d",
+    extra="open3d",
+    hint=" (on Debian Open3D also needs: apt-get install libusb-1.0-0)",
+)
 
 
 def version_info() -> dict[str, str]:

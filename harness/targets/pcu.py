@@ -30,8 +30,6 @@ tests/unit/targets/ecosystem/test_pcu.py on point-cloud-utils 0.34.0:
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 
 from . import ecosystem as eco
@@ -43,9 +41,7 @@ __all__ = ["CONTRACT", "PCUIntersector", "factory", "version_info"]
 CONTRACT = Contract(t_min="closed", tmax="native", nonfinite="miss", precision="float32")
 
 
-@functools.cache
-def _pcu():
-    return eco.import_library("point_cloud_utils", target="pcu", extra="pcu")
+_pcu = eco.lazy_library("point_cloud_utils", target="pcu", extra="pcu")
 
 
 def version_info() -> dict[str, str]:

@@ -42,16 +42,14 @@ __all__ = ["CONTRACT", "PyVistaIntersector", "factory", "trimesh_engine", "versi
 CONTRACT = Contract(t_min="closed", tmax="clipped", nonfinite="miss", precision="float32")
 
 
-@functools.cache
-def _pyvista():
-    return eco.import_library("pyvista", target="pyvista", extra="pyvista")
+_pyvista = eco.lazy_library("pyvista", target="pyvista", extra="pyvista")
+_trimesh = eco.lazy_library("trimesh", target="pyvista", extra="pyvista")
 
 
 @functools.cache
 def trimesh_engine() -> str:
     """The module of the ray engine trimesh gives ``multi_ray_trace`` here."""
-    trimesh = eco.import_library("trimesh", target="pyvista", extra="pyvista")
-    mesh = trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]])
+    mesh = _trimesh().Trimesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]])
     return type(mesh.ray).__module__
 
 
@@ -72,7 +70,7 @@ class PyVistaIntersector(eco.Intersector):
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, retry: bool = False) -> None:
         self.retry = eco.check_bool("pyvista", "retry", retry)
         # multi_ray_trace imports trimesh only when called: fail here, naming the extra.
-        eco.import_library("trimesh", target="pyvista", extra="pyvista")
+        _trimesh()
         self._mesh = _pyvista().PolyData.from_regular_faces(
             *eco.scene_arrays(vertices, faces, np.float32, np.int64)
         )

@@ -69,9 +69,7 @@ CONTRACT = Contract(t_min="closed", tmax="clipped", nonfinite="may_raise", preci
 EMBREE_CONTRACT = Contract(t_min="closed", tmax="clipped", nonfinite="miss", precision="float32")
 
 
-@functools.cache
-def _trimesh():
-    return eco.import_library("trimesh", target="trimesh", extra="trimesh")
+_trimesh = eco.lazy_library("trimesh", target="trimesh", extra="trimesh")
 
 
 def version_info() -> dict[str, str]:
