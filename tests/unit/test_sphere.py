@@ -166,6 +166,41 @@ def test_translated_sphere(prec):
         assert np.allclose(h.normal[0], [0, 0, -1], atol=2e-5)
 
 
+def _far_ray_through_the_centre():
+    """A float32 ray 5.2e7 radii from a unit sphere at the origin, aimed exactly at its
+    centre (the shrunk ``sphere.p_error`` counterexample of docs/findings.md)."""
+    o = np.array([[-24572486, 42356712, 17299146]], np.float32)
+    return o, -o, np.float32(2), np.float32(1)
+
+
+def test_v3_reports_a_nan_point_when_the_root_lands_on_the_centre():
+    """What pbrt-v3's arithmetic gives there: its root is the centre (t_offset + t is
+    1 + 3 2^-46, the exact root 1 - 1/|d| = 1 - 1.93e-8), pHit = (0, 0, 0) before the
+    reprojection, and r / 0 * 0 = NaN in every coordinate; the pole fix (x == 0 and y == 0)
+    cannot fire on NaN."""
+    h = intersect_sphere(*_far_ray_through_the_centre(), variant="v3")
+    assert h.hit.tolist() == [True]
+    t_sum = q(h.t_offset[0]) + q(h.t[0])
+    assert t_sum - 1 == q(3 * 2.0**-46)  # the centre is t = 1 (d = -o)
+    assert np.isnan(h.p_object).all() and np.isnan(h.p).all() and np.isnan(h.normal).all()
+    # v4's conservative discriminant loses the far sphere instead (docs/findings.md).
+    assert intersect_sphere(*_far_ray_through_the_centre(), variant="v4").hit.tolist() == [False]
+
+
+NAN_POINT = (
+    "pbrt reprojects pHit *= r / |pHit| before its pole fix: v3's root lands on the centre of a "
+    "far sphere, pHit = (0, 0, 0), 0 * inf = NaN, and the hit is reported with a NaN point "
+    "and p_error (docs/findings.md, Ray/sphere)"
+)
+
+
+@pytest.mark.xfail(strict=True, reason=NAN_POINT)
+def test_v3_hit_point_is_finite_when_the_root_lands_on_the_centre():
+    h = intersect_sphere(*_far_ray_through_the_centre(), variant="v3")
+    assert h.hit.tolist() == [True]  # pinned by the test above, so only the point can fail
+    assert np.isfinite(h.p).all() and np.isfinite(h.p_error).all()
+
+
 TMAX_QUIRK = (
     "pbrt-v3 compares t from the advanced object-space origin with the unreduced tMax "
     "(the tMax decrement is commented out in src/core/transform.h) and its t interval is not an "
