@@ -131,6 +131,30 @@ KNOWN: tuple[KnownFinding, ...] = (
         "pbrt-v3 Sphere reports hits beyond tMax",
     ),
     KnownFinding(
+        ("sphere.p_error",),
+        ("robustray",),
+        "pbrt's pole fix x = 1e-5 r moves the point out of its float64 pError box",
+        "pbrt's pole fix x = 1e-5 r breaks the gamma(5) pError bound in double precision",
+    ),
+    KnownFinding(
+        ("sphere.p_error",),
+        ("robustray",),
+        "pbrt-v3 Sphere reports a hit with a NaN point when its root lands on the centre",
+        "pbrt-v3 Sphere reports a hit with a NaN point when its root lands on the centre",
+    ),
+    KnownFinding(
+        ("tri.t_bound", "tri.p_error.corrected"),
+        ("robustray",),
+        "pbrt's deltaT assumes |d| <= 1: long directions exceed it",
+        "Triangle: deltaT is not an upper bound for long directions",
+    ),
+    KnownFinding(
+        ("efloat.enclosure",),
+        ("robustray",),
+        "pbrt-v3 EFloat division by an interval touching 0 gives NaN for 0/0",
+        "Quirks reproduced, not defects",
+    ),
+    KnownFinding(
         ("ray.nonfinite",),
         ("robustray",),
         "pbrt's tmax test is false for a NaN tmax, so a NaN ray can hit",
@@ -195,8 +219,9 @@ def known_for(prop: str, target: str, like: Iterable[str] = ()) -> list[KnownFin
     same way).
 
     ``target`` is the target's spec as a campaign records it; a property id's ``.corrected``
-    or other variant suffix does not match its faithful id (a corrected routine has no known
-    finding).
+    or other variant suffix does not match its faithful id. A corrected property has a known
+    finding only where one is listed for it by name: ``tri.p_error.corrected``, whose point
+    box is built from pbrt's deltaT.
     """
     names = {target, *like}
     return [k for k in KNOWN if prop in k.properties and names & set(k.targets)]

@@ -41,7 +41,10 @@ def test_lookup():
     got = known_for("interval.enclosure", "robustray")
     assert len(got) >= 2 and all("interval.enclosure" in k.properties for k in got)
     assert known_for("interval.enclosure", "embree") == []
-    assert known_for("tri.p_error.corrected", "robustray") == []
+    assert known_for("interval.enclosure.corrected", "robustray") == []
+    # Listed by name: its point box takes pbrt's deltaT, which long directions exceed.
+    (delta_t,) = known_for("tri.p_error.corrected", "robustray")
+    assert delta_t.section == "Triangle: deltaT is not an upper bound for long directions"
     assert "docs/findings.md" in got[0].where()
 
 
@@ -80,7 +83,7 @@ def test_report_labels_known_rows_without_changing_them(tmp_path):
             "metrics": {},
         },
         {
-            "id": "tri.t_bound",
+            "id": "tri.edge_sign",
             "target": "robustray",
             "status": "fail",
             "reason": None,
@@ -107,4 +110,4 @@ def test_report_labels_known_rows_without_changing_them(tmp_path):
     data = load_report_data(tmp_path)
     known = {r.prop: r for r in data.rows}
     assert known["tri.p_error"].known and known["tri.p_error"].display == "violated"
-    assert not known["tri.t_bound"].known and known["tri.t_bound"].violations == 1
+    assert not known["tri.edge_sign"].known and known["tri.edge_sign"].violations == 1
