@@ -559,8 +559,10 @@ def enclosure_scores(
     signed distance of the exact result to the nearest bound in ulps of that bound, negative
     inside (-min(ex - low, high - ex) / ulp), positive outside (how far past the bound).
     Computed exactly and rounded once (+-inf past the float64 range); -inf where no operation
-    has a finite interval. With
-    ``rows``, only those cases are scored (NaN elsewhere): a batch scores its violations.
+    has a finite interval. A NaN bound of an operation claimed on the case encloses nothing:
+    +inf, the worst score, so that such a violation ranks first rather than by its case's
+    other operations. With ``rows``, only those cases are scored (NaN elsewhere): a batch
+    scores its violations.
 
     Rounding is monotone, so the rounded maximum is the maximum of the two rounded
     distances, each the correctly rounded quotient ``(low den - num) / (ulp den)`` or
@@ -581,6 +583,7 @@ def enclosure_scores(
             uhi = np.abs(np.asarray(rf.ulp(np.asarray(op.high).ravel()), dtype=np.float64))
             good = np.isfinite(ulo) & (ulo > 0) & np.isfinite(uhi) & (uhi > 0)
         picked = op.defined if rows is None else op.defined & ~np.isnan(score)
+        score[picked & (np.isnan(lo) | np.isnan(hi))] = np.inf
         idx = np.flatnonzero(picked & good)
         if not idx.size:
             continue

@@ -347,8 +347,9 @@ class EFloatEnclosure(ReferenceProperty):
     }
     score_description = (
         "how far past its nearer bound the exact result lies, in ulps of that bound, the "
-        "largest over the value operations (exact, rounded once; negative when every value "
-        "operation encloses and the violation is in Sqrt, Quadratic or Sin/Cos/ACos)"
+        "largest over the value operations (exact, rounded once; inf for a NaN bound, which "
+        "encloses nothing; negative when every value operation encloses and the violation is "
+        "in Sqrt, Quadratic or Sin/Cos/ACos)"
     )
 
     def evaluate(self, batch: Any) -> Evaluation:

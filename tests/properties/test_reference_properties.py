@@ -419,6 +419,41 @@ def test_interval_score_sign_matches_the_verdict():
     assert (score[~ev.violated] <= 0).all()
 
 
+def test_a_nan_bound_scores_as_the_worst_violation():
+    """The deep campaign's efloat.enclosure case (docs/findings.md, "Quirks reproduced, not
+    defects"): the divisor EFloat(2^-148, err 2^-149) holds [0, 2^-147] after pbrt's
+    NextFloatDown, so [0, 0] / it is NaN. A NaN bound encloses nothing: the case scores +inf,
+    not the 0 of its other operations."""
+    from harness.families import OperandBatch
+
+    f32 = np.float32
+    tiny = np.finfo(f32).smallest_subnormal  # 2^-149
+    row = np.array([[0, 2 * tiny, 861 * tiny]], f32)
+    arrays = {
+        "value": row,
+        "error": np.array([[0, tiny, 0]], f32),
+        "low": np.zeros((1, 3), f32),
+        "high": np.array([[0, 1, 1]], f32),
+        "pick": np.array([[0, 4 * tiny, 861 * tiny]], f32),
+        "magnitude_class": np.array([[4, 3, 3]]),
+        "error_kind": np.array([[0, 3, 0]]),
+        "pick_kind": np.array([[2, 1, 0]]),
+    }
+    b = OperandBatch(
+        "interval_operands",
+        {"arity": 3, "mix": "mixed"},
+        0,
+        0,
+        FLOAT32,
+        arrays,
+        frozenset({"magnitude_class", "error_kind", "pick_kind"}),
+    )
+    ev = REGISTRY["efloat.enclosure"].evaluate(b)
+    assert ev.violated.tolist() == [True]
+    assert ev.signature["operation"][0] == "div"
+    assert ev.score.tolist() == [np.inf]
+
+
 @pytest.mark.parametrize("pid", ["tri.t_bound", "interval.enclosure", "sphere.t_bound"])
 def test_hunt_records_a_worst_case(pid):
     """The runner's hunting loop (the worker's _hunt) runs on the property and returns its
