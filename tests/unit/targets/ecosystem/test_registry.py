@@ -86,3 +86,28 @@ print(json.dumps(out))
         assert f"pip install 'robustray[{extra}]'" in messages[name], (name, messages[name])
         assert "importing it failed: ModuleNotFoundError" in messages[name]
     assert "libusb-1.0-0" in messages["open3d"]
+
+
+def test_lazy_library_imports_once_and_reports_every_failure(monkeypatch):
+    """A loaded library is imported once and the same module returned; a failed import is
+    not remembered, so each call raises TargetUnusable again (and a later install works)."""
+    from harness.targets import TargetUnusable
+    from harness.targets import ecosystem as eco
+
+    calls = []
+    real = importlib.import_module
+
+    def counting(name, *args):
+        calls.append(name)
+        return real(name, *args)
+
+    monkeypatch.setattr(importlib, "import_module", counting)
+    load_json = eco.lazy_library("json", target="t", extra="x")
+    assert load_json() is json and load_json() is json
+    assert calls == ["json"]
+
+    missing = eco.lazy_library("no_such_module_for_robustray", target="t", extra="x")
+    for _ in range(2):
+        with pytest.raises(TargetUnusable, match=r"pip install 'robustray\[x\]'"):
+            missing()
+    assert calls.count("no_such_module_for_robustray") == 2
