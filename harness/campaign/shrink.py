@@ -8,19 +8,13 @@ case. Simpler is a strict order on floats, so the search terminates:
     0  <  finite with fewer significant bits  <  (same bits) exponent nearer 0  <  negative
     <  non-finite
 
-Candidates for a leaf x come in three ladders, each ordered simplest first: the head (0,
-+-1 and small integers 2..8, x with its sign dropped); x rounded to b significant bits for
-b = 1, 2, ... (toward zero and to nearest); x scaled by a power of two so its exponent is
-nearer 0 (exponent 0 first). The head is tried rung by rung. The other two ladders are
-searched as Hypothesis searches an ordered range: their first rungs in order, then rungs at
-doubling distances, then a bisection for the simplest rung that fails between one that holds
-and one that fails. A leaf that cannot shrink costs about 35 checks instead of one per rung
-(about 130 for a float64, over 1,000 for a float64 near the ends of its range); the price is
-that a ladder whose failing rungs are scattered may keep a failing rung that is not its
-simplest. Every candidate of a float32 value is a float32 value (truncation and power-of-two
-scaling toward exponent 0 keep representability), so a family's ``from_json`` never has to
-round. Leaves under a key named ``meta`` (readable parameters) or ``params`` (the family's
-settings) are not inputs and are left alone.
+Candidates for a leaf x, simplest first: 0; +-1 and small integers 2..8; x with its sign
+dropped; x rounded to fewer significant bits (toward zero and to nearest); x scaled by a
+power of two so its exponent is nearer 0; the power of two below |x|. Every candidate of a
+float32 value is a float32 value (truncation and power-of-two scaling toward exponent 0 keep
+representability), so a family's ``from_json`` never has to round. Leaves under a key named
+``meta`` (readable parameters) or ``params`` (the family's settings) are not inputs and are
+left alone.
 
 Passes over all leaves repeat until none changes (a fixpoint) or the time or check budget
 runs out; then the simplest failing case reached so far is the answer, and its statistics say
@@ -29,9 +23,16 @@ tree the search has judged before (the last pass re-tries every leaf after the l
 change against the same case) is answered from a memo keyed by the tree's JSON text, not
 checked again (by a digest of the text, so the memo stays small for large scenes).
 
+A leaf that cannot shrink has every candidate refused: about 130 for a float64, over 1,000
+for a float64 near the ends of its range. A caller that can judge many trials in one check
+(``judge_many``) has them judged in chunks of growing size, simplest first; the simplest that
+fails is then confirmed alone before it is accepted, so every accepted step fails under
+``still_fails`` itself, and the steps are those of the one-by-one search wherever the two
+judges agree. A campaign's checks cost about the same for one case as for dozens
+(numpy's fixed cost per call dominates), so a chunk costs about what one trial did.
+
 Modelled on Hypothesis's shrinker, whose passes likewise only ever accept strictly simpler
-values (hypothesis ``internal/conjecture/shrinker.py``, "Designing Shrink Passes"), and
-whose ``find_integer`` probes at doubling distances the same way.
+values (hypothesis ``internal/conjecture/shrinker.py``, "Designing Shrink Passes").
 """
 
 from __future__ import annotations
@@ -41,15 +42,13 @@ import hashlib
 import json
 import math
 import time
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import Any, NamedTuple, TypeVar
+from typing import Any
 
 from .jsonio import is_hex_float
 
-__all__ = ["SKIP_KEYS", "Ladders", "ShrinkStats", "complexity", "ladders", "shrink_json"]
-
-_T = TypeVar("_T")
+__all__ = ["SKIP_KEYS", "ShrinkStats", "candidates", "complexity", "shrink_json"]
 
 #: Case keys the shrinker leaves alone: meta holds readable parameters and params the
 #: family settings; neither is an input.
@@ -109,73 +108,26 @@ def _round_bits(x: float, bits: int, nearest: bool) -> float:
     return math.ldexp(r / scale, e)
 
 
-class Ladders(NamedTuple):
-    """The simpler replacements for a leaf, each ladder simplest first (rungs may repeat a
-    value or be no simpler than the leaf; the shrinker skips those).
-
-    ``head``: 0, +-1 .. +-8 (the leaf's sign first), the leaf with its sign dropped.
-    ``bits``: rung b - 1 holds the leaf rounded to b significant bits, toward zero and to
-    nearest, for b = 1 .. (its bits - 1). ``scales``: the leaf times a power of two, its
-    exponent moved to 0, then to each exponent between 0 and its own, nearest 0 first.
-    """
-
-    head: list[float]
-    bits: list[tuple[float, float]]
-    scales: list[float]
-
-
-def ladders(x: float) -> Ladders:
-    """The :class:`Ladders` of ``x`` (only the head for a non-finite ``x``)."""
+def candidates(x: float) -> Iterator[float]:
+    """Simpler replacements for ``x``, simplest first (may repeat; callers dedupe)."""
+    yield 0.0
     sign = -1.0 if math.copysign(1.0, x) < 0 else 1.0
-    head = [0.0]
     for k in range(1, 9):
-        head += [sign * k, -sign * k]
+        yield sign * k
+        yield -sign * k
     if not math.isfinite(x):
-        return Ladders(head, [], [])
+        return
     if x < 0:
-        head.append(-x)
-    bits = [
-        (_round_bits(x, b, nearest=False), _round_bits(x, b, nearest=True))
-        for b in range(1, _significant_bits(x))
-    ]
+        yield -x
+    bits = _significant_bits(x)
+    for b in range(1, bits):
+        yield _round_bits(x, b, nearest=False)
+        yield _round_bits(x, b, nearest=True)
     e = _exponent(x)
     step = -1 if e > 0 else 1
-    scales = [math.ldexp(x, target - e) for target in range(0, e, -step)]
-    return Ladders(head, bits, scales)
-
-
-def _first_rung(rungs: int, attempt: Callable[[int], _T | None], linear: int) -> _T | None:
-    """What ``attempt`` gives at the simplest rung of a ladder of ``rungs`` where it gives
-    anything (None where it gives nothing): the first ``linear`` rungs in order, then rungs
-    at doubling distances from them (the last rung always among them), then a bisection
-    between the last rung probed that gave nothing and the first that gave something.
-
-    A ladder whose rungs give something at one stretch and nothing around it is searched
-    from its simple end, so a failure that needs the rounding to go up (a score that must
-    not fall) is found as a failure near the leaf is."""
-    for k in range(min(linear, rungs)):
-        got = attempt(k)
-        if got is not None:
-            return got
-    holds, step = linear - 1, 1
-    while holds < rungs - 1:
-        probe = min(holds + step, rungs - 1)
-        got = attempt(probe)
-        if got is not None:
-            while probe - holds > 1:
-                mid = (holds + probe) // 2
-                nearer = attempt(mid)
-                if nearer is None:
-                    holds = mid
-                else:
-                    got, probe = nearer, mid
-            return got
-        holds, step = probe, 2 * step
-    return None
-
-
-class _Stopped(Exception):
-    """A budget of :func:`shrink_json` ran out before the next check."""
+    for target in range(0, e, -step):
+        yield math.ldexp(x, target - e)
+    yield math.copysign(math.ldexp(1.0, e), x)
 
 
 def _leaves(node: Any, path: tuple = ()) -> Iterator[tuple[tuple, float, bool]]:
@@ -207,10 +159,19 @@ def _replaced(node: Any, path: tuple, value: Any) -> Any:
     return out
 
 
+class _Stopped(Exception):
+    """A budget of :func:`shrink_json` ran out before the next check."""
+
+
+#: Trials judged together: the first chunk of a leaf's candidates, and the largest.
+_FIRST_CHUNK, _LARGEST_CHUNK = 4, 256
+
+
 def shrink_json(
     case: dict[str, Any],
     still_fails: Callable[[dict[str, Any]], bool],
     *,
+    judge_many: Callable[[list[dict[str, Any]]], list[bool]] | None = None,
     time_limit: float = 10.0,
     max_checks: int = 20_000,
 ) -> tuple[dict[str, Any], ShrinkStats]:
@@ -218,9 +179,12 @@ def shrink_json(
 
     ``still_fails(tree)`` must return True only if the rebuilt case still violates the
     property (and False, not raise, when the tree cannot be rebuilt), and must not modify
-    ``tree``: trials share their unchanged subtrees with the current best. The input is not
-    modified; the result always satisfies ``still_fails`` if the input did. ``time_limit``
-    may be 0 (no trial at all: the input comes back, marked as stopped by time).
+    ``tree``: trials share their unchanged subtrees with the current best. ``judge_many``,
+    when given, says of several trees at once what ``still_fails`` would say of each (a
+    list of bools, one per tree, in order). The input is not modified; the result always
+    satisfies ``still_fails`` if the input did. ``time_limit`` may be 0 (no trial at all: the
+    input comes back, marked as stopped by time). ``checks`` counts every tree judged, alone
+    or in a chunk.
     """
     stats = ShrinkStats()
     start = time.monotonic()
@@ -229,42 +193,58 @@ def shrink_json(
     # exact leaves (hex strings, JSON numbers) round-trip, so equal text is an equal case.
     seen: dict[bytes, bool] = {}
 
-    def trial_fails(trial: dict[str, Any]) -> bool:
-        text = hashlib.blake2b(json.dumps(trial, sort_keys=True).encode()).digest()
-        if text in seen:
-            stats.memo_hits += 1
-            return seen[text]
-        if time.monotonic() - start >= time_limit or stats.checks >= max_checks:
-            stats.stopped = "time" if time.monotonic() - start >= time_limit else "checks"
+    def room() -> int:
+        """How many more trees may be checked; _Stopped when a budget has run out."""
+        if time.monotonic() - start >= time_limit:
+            stats.stopped = "time"
             raise _Stopped
+        if stats.checks >= max_checks:
+            stats.stopped = "checks"
+            raise _Stopped
+        return max_checks - stats.checks
+
+    def digest(tree: dict[str, Any]) -> bytes:
+        return hashlib.blake2b(json.dumps(tree, sort_keys=True).encode()).digest()
+
+    def judged(trials: list[dict[str, Any]]) -> list[bool]:
+        """The verdicts of ``trials`` (memo first), the unknown ones in one call."""
+        keys = [digest(t) for t in trials]
+        unknown = [i for i, k in enumerate(keys) if k not in seen]
+        stats.memo_hits += len(trials) - len(unknown)
+        if unknown:
+            room()
+            if judge_many is None or len(unknown) == 1:
+                verdicts = [still_fails(trials[i]) for i in unknown]
+            else:
+                verdicts = judge_many([trials[i] for i in unknown])
+            stats.checks += len(unknown)
+            for i, v in zip(unknown, verdicts, strict=True):
+                seen[keys[i]] = bool(v)
+        return [seen[k] for k in keys]
+
+    def confirmed(trial: dict[str, Any]) -> bool:
+        """A trial ``judge_many`` says fails, judged alone (the verdict kept in the memo)."""
+        room()
         stats.checks += 1
-        fails = seen[text] = still_fails(trial)
+        fails = seen[digest(trial)] = still_fails(trial)
         return fails
 
     def shrink_leaf(path: tuple, x: float, is_hex: bool) -> dict[str, Any] | None:
-        """The trial that replaces the leaf by its simplest failing candidate, or None."""
+        """The trial with the leaf at its simplest failing candidate, or None."""
         current = complexity(x)
-        tried: set[float] = set()
-
-        def first_failing(values: Iterable[float]) -> dict[str, Any] | None:
-            for c in values:
-                if c in tried or complexity(c) >= current:
-                    continue
-                tried.add(c)
-                trial = _replaced(best, path, float.hex(c) if is_hex else c)
-                if trial_fails(trial):
+        simpler = [c for c in dict.fromkeys(candidates(x)) if complexity(c) < current]
+        size = 1 if judge_many is None else _FIRST_CHUNK
+        at = 0
+        while at < len(simpler):
+            n = min(size, room())
+            chunk = simpler[at : at + n]
+            at += len(chunk)
+            size = min(4 * size, _LARGEST_CHUNK)
+            trials = [_replaced(best, path, float.hex(c) if is_hex else c) for c in chunk]
+            for trial, fails in zip(trials, judged(trials), strict=True):
+                if fails and (judge_many is None or len(trials) == 1 or confirmed(trial)):
                     return trial
-            return None
-
-        steps = ladders(x)
-        trial = first_failing(steps.head)
-        if trial is None:
-            trial = _first_rung(len(steps.bits), lambda k: first_failing(steps.bits[k]), 3)
-        if trial is None:
-            trial = _first_rung(
-                len(steps.scales), lambda k: first_failing(steps.scales[k : k + 1]), 1
-            )
-        return trial
+        return None
 
     changed = True
     try:

@@ -307,6 +307,7 @@ class _Worker:
         original = case.to_json()
         # A shrunk case keeps the original's non-degeneracy (harness.families.domain): a
         # violation on a point box with a zero direction is true but unreadable.
+        from harness.families import concat
         from harness.families.domain import admits, features
 
         keep = features(case)
@@ -337,16 +338,51 @@ class _Worker:
         if job.get("keep_score") and original_score is not None:
             floor.append(original_score)
 
+        def kept(violated: bool, score: float | None, sig: dict[str, Any] | None) -> bool:
+            """A verdict that fails the original's way (and keeps its score if it must)."""
+            if not violated or sig != signature:
+                return False
+            return not floor or (score is not None and score >= floor[0])
+
         def still_fails(tree: dict[str, Any]) -> bool:
             v = verdict(tree)
-            if v is None or v[1] != signature:
-                return False
-            return not floor or (v[0].score is not None and v[0].score >= floor[0])
+            return v is not None and kept(True, v[0].score, v[1])
+
+        def judge_many(trees: list[dict[str, Any]]) -> list[bool]:
+            """:func:`still_fails` of every tree, from one check of the trees' cases joined
+            into one batch (:func:`harness.families.concat`); tree by tree where they cannot
+            be joined or the joined check raises."""
+            cases = []
+            for tree in trees:
+                try:
+                    c = src.from_json(tree)
+                    ok = c.n_cases == 1 and admits(c, keep)
+                except Exception:
+                    ok = False  # as verdict(): a tree the family rejects is no case
+                cases.append(c if ok else None)
+            rows = [i for i, c in enumerate(cases) if c is not None]
+            joined = concat([cases[i] for i in rows]) if rows else None
+            judged = None
+            if joined is not None:
+                try:
+                    judged = prop.judge_cases(joined, target)
+                except TargetUnusable:
+                    raise
+                except Exception:
+                    judged = None  # some candidate the check rejects: judged alone below
+            if judged is None:
+                return [c is not None and still_fails(t) for t, c in zip(trees, cases, strict=True)]
+            out = [False] * len(trees)
+            for i, j in zip(rows, judged, strict=True):
+                out[i] = kept(*j)
+            return out
 
         stats = None
         shrunk = original
         if violates and job.get("shrink", True):
-            shrunk, stats = shrink_json(original, still_fails, time_limit=job["shrink_time"])
+            shrunk, stats = shrink_json(
+                original, still_fails, judge_many=judge_many, time_limit=job["shrink_time"]
+            )
             case = src.from_json(shrunk)
             # Re-serialise: the shrinker edits the exact leaves only, and a family may write
             # derived text (decimals) beside them.

@@ -35,9 +35,9 @@ Each module declares its families (its ``FAMILIES``); this package only collects
 - ``extra``: arena_sequences, blocked_arrays (memory operands).
 
 Below them: ``_spec`` (parameters, draws, seeding, :class:`Family`), ``_batch`` (the batch
-records), ``_common`` (units, aimed rays, scene parts, shared parameters), ``_lattice``,
-``_rows`` (vector algebra on coordinate rows), ``_exact`` (exact predicates) and ``domain``
-(what a shrunk case must keep).
+records and :func:`concat`), ``_common`` (units, aimed rays, scene parts, shared
+parameters), ``_lattice``, ``_rows`` (vector algebra on coordinate rows), ``_exact`` (exact
+predicates) and ``domain`` (what a shrunk case must keep).
 """
 
 from __future__ import annotations
@@ -59,7 +59,7 @@ from . import (
     extra,
     meshes,
 )
-from ._batch import CaseBatch, OperandBatch, array_from_json, array_to_json
+from ._batch import CaseBatch, OperandBatch, array_from_json, array_to_json, concat
 from ._spec import Draw, Family, Parameter, batch_rng
 
 __all__ = [
@@ -73,6 +73,7 @@ __all__ = [
     "array_to_json",
     "batch_rng",
     "batch_from_json",
+    "concat",
     "gen",
     "get",
 ]

@@ -10,6 +10,9 @@ Both implement the batch protocol the campaign runner and the shrinker use
   (``float.hex()``, with the decimal beside it for reading) and read back bit for bit;
 - ``float_leaves()`` / ``with_leaves(leaves)``: the float inputs as a flat name -> array dict,
   and a new batch with some of them replaced (what a generic shrinker edits).
+
+:func:`concat` joins one-family batches that differ only in their float inputs into one
+(the shrinker judges a leaf's candidates together).
 """
 
 from __future__ import annotations
@@ -27,7 +30,14 @@ import numpy as np
 from robustray.errors import InvalidArgument, describe
 from robustray.precision import FLOAT32, FLOAT64, Precision
 
-__all__ = ["STORED_DTYPES", "CaseBatch", "OperandBatch", "array_from_json", "array_to_json"]
+__all__ = [
+    "STORED_DTYPES",
+    "CaseBatch",
+    "OperandBatch",
+    "array_from_json",
+    "array_to_json",
+    "concat",
+]
 
 FORMAT_VERSION = 1
 _PRECISIONS = {"float32": FLOAT32, "float64": FLOAT64}
@@ -579,3 +589,62 @@ class OperandBatch:
             arrays=_arrays_from_json(d, "arrays"),
             readable=frozenset(d.get("readable", ())),
         )
+
+
+def _stacked(groups: list[Mapping[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    return {k: np.concatenate([g[k] for g in groups]) for k in groups[0]}
+
+
+def concat(batches: list[Any]) -> CaseBatch | OperandBatch | None:
+    """The cases of ``batches`` in order, as one batch; None when they are not all
+    :class:`CaseBatch` or all :class:`OperandBatch` of one family, precision and parameters
+    with the same arrays (names, trailing shapes, dtypes, a scene batch's faces).
+
+    Case ``i`` of the result is the same case as in its own batch: a scene batch's scenes and
+    an operand batch's rows are stacked, and nothing in either is shared between cases but
+    the faces, which must be equal.
+    """
+    if not batches:
+        return None
+    first = batches[0]
+    same = (type(first) in (CaseBatch, OperandBatch)) and all(
+        type(b) is type(first)
+        and (b.family, b.prec, b.seed, b.batch_index)
+        == (first.family, first.prec, first.seed, first.batch_index)
+        and b.params == first.params
+        for b in batches
+    )
+    if not same:
+        return None
+    if isinstance(first, OperandBatch):
+        if any(b.readable != first.readable or not _alike(b.arrays, first.arrays) for b in batches):
+            return None
+        return replace(first, arrays=_stacked([b.arrays for b in batches]))
+    if any(
+        not np.array_equal(b.faces, first.faces)
+        or b.meta_levels != first.meta_levels
+        or b.rays_per_scene != first.rays_per_scene
+        or not _alike(b.meta, first.meta)
+        or not _alike(b.extras, first.extras)
+        or not _alike(b.float_leaves(), first.float_leaves())
+        for b in batches
+    ):
+        return None
+    return replace(
+        first,
+        vertices=np.concatenate([b.vertices for b in batches]),
+        origins=np.concatenate([b.origins for b in batches]),
+        directions=np.concatenate([b.directions for b in batches]),
+        tmax=np.concatenate([b.tmax for b in batches]),
+        must_hit=np.concatenate([b.must_hit for b in batches]),
+        meta=_stacked([b.meta for b in batches]),
+        extras=_stacked([b.extras for b in batches]),
+        meta_levels=dict(first.meta_levels),
+    )
+
+
+def _alike(a: Mapping[str, np.ndarray], b: Mapping[str, np.ndarray]) -> bool:
+    """The same names, dtypes and shapes after the first axis."""
+    return a.keys() == b.keys() and all(
+        a[k].dtype == b[k].dtype and a[k].shape[1:] == b[k].shape[1:] for k in a
+    )

@@ -18,7 +18,7 @@ from typing import Any, ClassVar, Literal, NoReturn, TypeVar
 from harness.targets import Contract, TargetInfo, contract_of
 from robustray.errors import InvalidArgument, describe
 
-from .outcome import BatchOutcome
+from .outcome import BatchOutcome, Judged
 
 __all__ = [
     "MEASURE",
@@ -141,6 +141,18 @@ class Property:
         ``{}`` when the case violates; the catalogue's properties override it."""
         outcome = self.judge(case, target)
         return outcome, ({} if outcome.violations else None)
+
+    def judge_cases(self, batch: Any, target: Any) -> list[Judged]:
+        """Each case of ``batch`` judged as :meth:`judge_signed` judges it alone: what the
+        shrinker asks of a leaf's candidates, joined into one batch. This default judges the
+        cases one by one; the catalogue's properties judge the batch in one check, since
+        each of their cases is judged independently of the others."""
+        out = []
+        for i in range(batch.n_cases):
+            outcome, sig = self.judge_signed(batch.take([i]), target)
+            worst = outcome.worst
+            out.append(Judged(outcome.violations > 0, None if worst is None else worst.score, sig))
+        return out
 
     def applies_to(self, target: TargetInfo) -> bool:
         """Whether the property is about this target (default: by :attr:`level`)."""

@@ -61,7 +61,7 @@ from robustray.precision import FLOAT32
 
 from .base import MEASURE, Property
 from .metric import Metric
-from .outcome import BatchOutcome, Unanswered, first_signature
+from .outcome import BatchOutcome, Judged, Unanswered, first_signature, judged_cases
 from .scenes import Answer, Flat, SceneRunner, face_oracle
 from .tolerances import Tolerances, conditioning
 
@@ -86,6 +86,9 @@ __all__ = [
 ]
 
 _MPQ = type(mpq(0))
+
+#: What an intersector property's evaluate() owes every violated row.
+_FILL = "must call IntersectorEvaluation.why for every violated row"
 
 
 # ---- evaluation record ---------------------------------------------------------------------
@@ -290,8 +293,15 @@ class IntersectorProperty(Property):
         outcome = BatchOutcome.from_mask(
             ev.violated, ev.undecided, ev.metrics, ev.score, conventions=ev.conventions
         )
-        fill = "must call IntersectorEvaluation.why for every violated row"
-        return outcome, first_signature(self.id, bool(ev.violated[0]), ev.signature, fill)
+        return outcome, first_signature(self.id, bool(ev.violated[0]), ev.signature, _FILL)
+
+    def judge_cases(self, batch: Any, target: Any) -> list[Judged]:
+        token = MEASURE.set(False)
+        try:
+            ev = self.evaluate(judged_batch(batch, target), target, detail=False)
+        finally:
+            MEASURE.reset(token)
+        return judged_cases(self.id, ev.violated, ev.score, ev.signature, _FILL)
 
     def describe_case(self, case: Any, target: Any) -> tuple[dict, dict]:
         if case.n_cases != 1:

@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -37,10 +37,12 @@ __all__ = [
     "MAX_FAILURES",
     "UNANSWERED_KINDS",
     "BatchOutcome",
+    "Judged",
     "Unanswered",
     "Worst",
     "failed_labels",
     "first_signature",
+    "judged_cases",
     "signature_of",
 ]
 
@@ -397,17 +399,53 @@ def signature_of(columns: Mapping[str, Any], i: int) -> dict[str, Any]:
     return out
 
 
+class Judged(NamedTuple):
+    """One case's verdict as the shrinker asks for it: whether it violates the claim, its
+    score (None where the property gives none) and its failure signature (None where the
+    claim holds)."""
+
+    violated: bool
+    score: float | None
+    signature: dict[str, Any] | None
+
+
+def _violation_signature(
+    prop_id: str, columns: Mapping[str, Any], i: int, fill: str
+) -> dict[str, Any]:
+    sig = signature_of(columns, i)
+    if not sig:
+        raise RuntimeError(
+            f"{prop_id} flagged a violation without a failure signature; its evaluate() {fill}"
+        )
+    return sig
+
+
 def first_signature(
     prop_id: str, violated: bool, columns: Mapping[str, Any], fill: str
 ) -> dict[str, Any] | None:
     """Case 0's failure signature from the signature ``columns`` (:func:`signature_of`), None
     when case 0 holds; a violation without one is the property's bug (``fill`` says how its
     evaluation must record one)."""
-    if not violated:
-        return None
-    sig = signature_of(columns, 0)
-    if not sig:
-        raise RuntimeError(
-            f"{prop_id} flagged a violation without a failure signature; its evaluate() {fill}"
-        )
-    return sig
+    return _violation_signature(prop_id, columns, 0, fill) if violated else None
+
+
+def judged_cases(
+    prop_id: str,
+    violated: object,
+    score: object | None,
+    columns: Mapping[str, Any],
+    fill: str,
+) -> list[Judged]:
+    """Every case's :class:`Judged` from an evaluation's per-case ``violated`` flags,
+    ``score`` (NaN where a case has none; None: no case has one) and signature ``columns``,
+    as :func:`first_signature` and a one-case outcome's worst violation would give them."""
+    v = np.asarray(violated, dtype=bool).ravel()
+    s = None if score is None else np.asarray(score, dtype=np.float64).ravel()
+    out = []
+    for i, bad in enumerate(v.tolist()):
+        if not bad:
+            out.append(Judged(False, None, None))
+            continue
+        si = None if s is None or math.isnan(s[i]) else float(s[i])
+        out.append(Judged(True, si, _violation_signature(prop_id, columns, i, fill)))
+    return out

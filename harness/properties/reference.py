@@ -56,7 +56,7 @@ from robustray.floats import ulp_distance
 
 from .base import MEASURE, Property, register
 from .metric import Metric
-from .outcome import BatchOutcome, first_signature
+from .outcome import BatchOutcome, Judged, first_signature, judged_cases
 
 __all__ = [
     "DETAIL",
@@ -85,6 +85,9 @@ _VARIANTS = ("faithful", "corrected")
 #: per-case ``oracle`` and ``answer`` values that only :meth:`ReferenceProperty.describe_case`
 #: shows (the exact t of every row, say), which can cost more than the verdicts.
 DETAIL: ContextVar[bool] = ContextVar("robustray_detail", default=True)
+
+#: What a reference property's evaluate() owes every violated case.
+_FILL = "must fill Evaluation.signature for every violated case"
 _MPQ = type(mpq(0))
 
 
@@ -200,17 +203,25 @@ class ReferenceProperty(Property):
             out.append(BatchOutcome.from_mask(ev.violated, ev.undecided, ev.metrics, ev.score))
         return out
 
+    def _judged(self, batch: Any) -> Evaluation:
+        """:meth:`evaluate` with the metrics and the per-case oracle detail off."""
+        measure, detail = MEASURE.set(False), DETAIL.set(False)
+        try:
+            return self.evaluate(batch)
+        finally:
+            DETAIL.reset(detail)
+            MEASURE.reset(measure)
+
     def judge_signed(self, case: Any, target: Any) -> tuple[BatchOutcome, dict[str, Any] | None]:
         """One :meth:`evaluate` (metrics off): the outcome and case 0's signature columns."""
-        token = MEASURE.set(False)
-        try:
-            ev = self.evaluate(case)
-        finally:
-            MEASURE.reset(token)
+        ev = self._judged(case)
         outcome = BatchOutcome.from_mask(ev.violated, ev.undecided, ev.metrics, ev.score)
         violated = bool(np.asarray(ev.violated).ravel()[0])
-        fill = "must fill Evaluation.signature for every violated case"
-        return outcome, first_signature(self.id, violated, ev.signature, fill)
+        return outcome, first_signature(self.id, violated, ev.signature, _FILL)
+
+    def judge_cases(self, batch: Any, target: Any) -> list[Judged]:
+        ev = self._judged(batch)
+        return judged_cases(self.id, ev.violated, ev.score, ev.signature, _FILL)
 
     def describe_case(self, case: Any, target: Any) -> tuple[dict, dict]:
         ev = self.evaluate(case)

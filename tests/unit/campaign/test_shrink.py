@@ -8,7 +8,7 @@ import time
 
 import numpy as np
 
-from harness.campaign.shrink import complexity, ladders, shrink_json
+from harness.campaign.shrink import candidates, complexity, shrink_json
 
 
 def _tree(*xs, meta=0.123):
@@ -42,8 +42,7 @@ def test_planted_failure_shrinks_to_a_small_case():
 def test_float32_candidates_stay_float32():
     rng = np.random.default_rng(1)
     for x in rng.standard_normal(50).astype(np.float32) * np.float32(1e3):
-        steps = ladders(float(x))
-        for c in [*steps.head, *(c for rung in steps.bits for c in rung), *steps.scales]:
+        for c in candidates(float(x)):
             assert float(np.float32(c)) == c
 
 
@@ -112,37 +111,32 @@ def test_no_trial_is_checked_twice():
     assert stats.memo_hits > 10
 
 
-def test_a_leaf_that_cannot_shrink_costs_a_few_checks():
-    # Only the exact values fail: each leaf's head and a few rungs of its roundings and
-    # scalings (the first ones, then at doubling distances) are checked, not every rung
-    # (over 1,000 for 1e-300).
-    start = {"x": [float.hex(0.1234567), float.hex(1e-300), float.hex(-3.0e300)]}
-    out, stats = shrink_json(start, lambda t: t == start)
-    assert out == start and stats.stopped is None and stats.passes == 1
-    assert stats.checks <= 3 * 40  # the ladders of these three hold 2,361 values
+def _product_fails(t):
+    a, b = _x(t)
+    return a * b > 100
 
 
-def test_a_contiguous_ladder_gives_the_simplest_failing_rounding():
-    # Fails while x stays within 1e-9 relative of x0: the bisection over the roundings finds
-    # the fewest bits that do, as trying every rung in order would.
-    x0 = 0.7390851332151607
+def test_judging_candidates_together_takes_the_same_steps_in_fewer_calls():
+    start = _tree(1234.56789, 0.9876543)
+    alone, alone_stats = shrink_json(start, _product_fails)
+    calls = []
 
-    def fails(t):
-        return abs(float.fromhex(t["x"]) - x0) <= 1e-9 * x0
+    def judge_many(trees):
+        calls.append(len(trees))
+        return [_product_fails(t) for t in trees]
 
-    out, stats = shrink_json({"x": float.hex(x0)}, fails)
-    x = float.fromhex(out["x"])
-    simplest = next(c for rung in ladders(x0).bits for c in rung if abs(c - x0) <= 1e-9 * x0)
-    assert x == simplest and complexity(x) < complexity(x0)
-    assert stats.checks < 40
+    together, stats = shrink_json(start, _product_fails, judge_many=judge_many)
+    assert together == alone and stats.accepted == alone_stats.accepted
+    assert max(calls) > 1 and len(calls) < alone_stats.checks / 4
 
 
-def test_a_failing_rounding_among_the_first_rungs_is_found_when_the_rest_hold():
-    # Only 1.5 (two bits) and the leaf itself fail, so the roundings of 1.3 fail at one
-    # rung (to 2 bits: 1.5) and hold at every rung nearer the leaf: the first rungs, tried
-    # in order, find it though the last one holds.
-    def fails(t):
-        return float.fromhex(t["x"]) in (1.3, 1.5)
-
-    out, _ = shrink_json({"x": float.hex(1.3)}, fails)
-    assert float.fromhex(out["x"]) == 1.5
+def test_a_step_judge_many_alone_claims_is_not_taken():
+    # judge_many says every candidate fails: each is confirmed alone before it is accepted,
+    # so the steps are still those of the one-by-one search.
+    start = _tree(1234.56789, 0.9876543)
+    alone, _ = shrink_json(start, _product_fails)
+    lying, stats = shrink_json(start, _product_fails, judge_many=lambda ts: [True] * len(ts))
+    assert lying == alone and _product_fails(lying) and stats.stopped is None
+    refusing, _ = shrink_json(start, _product_fails, judge_many=lambda ts: [False] * len(ts))
+    # A step needs judge_many's word (or, for a trial judged on its own, still_fails').
+    assert _x(refusing) == [1234.56789, 0.9876543]
