@@ -296,7 +296,8 @@ class _Worker:
         the original and the shrunk form. With ``keep_score`` a step is kept only if the
         shrunk case scores at least as high as the original (the worst counterexample of a
         row, docs/design.md section 7.2: shrinking toward simpler values must not trade its
-        magnitude for simplicity)."""
+        magnitude for simplicity). ``joined: false`` judges each candidate alone instead of
+        joined with the leaf's others (what ``bench/shrink.py`` compares against)."""
         prop = get_property(job["property"])
         target = self.target(job["target"])
         src = get_family(job["family"])
@@ -381,7 +382,10 @@ class _Worker:
         shrunk = original
         if violates and job.get("shrink", True):
             shrunk, stats = shrink_json(
-                original, still_fails, judge_many=judge_many, time_limit=job["shrink_time"]
+                original,
+                still_fails,
+                judge_many=judge_many if job.get("joined", True) else None,
+                time_limit=job["shrink_time"],
             )
             case = src.from_json(shrunk)
             # Re-serialise: the shrinker edits the exact leaves only, and a family may write

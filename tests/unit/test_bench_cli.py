@@ -172,3 +172,39 @@ def test_ab_script_times_both_trees_in_alternating_rounds(prop, extra):
     rounds = re.findall(r"round \d+: this tree ([\d,]+), HEAD ([\d,]+) cases/s", res.stdout)
     assert len(rounds) == 2 and all(_rate(a) > 0 and _rate(b) > 0 for a, b in rounds)
     assert re.search(r"ratio this tree / HEAD: median \d+\.\d+ over 2", res.stdout)
+
+
+def test_shrink_script_shrinks_each_counterexample_joined_and_alone(tmp_path):
+    """bench/shrink.py shrinks stored counterexamples again both ways (here the golden
+    campaign's, every fourth): both runs of a case that reaches its fixpoint end at the same
+    simplicity, since joining changes how candidates are judged, not which step is taken."""
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    out = tmp_path / "shrink.json"
+    res = subprocess.run(
+        [
+            sys.executable,
+            str(root / "bench" / "shrink.py"),
+            str(root / "tests" / "golden" / "expected" / "campaign"),
+            "--every",
+            "4",
+            "--shrink-time",
+            "30",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=root,
+    )
+    assert res.returncode == 0, res.stderr
+    rows = json.loads(out.read_text())
+    assert len(rows) == 3
+    for row in rows:
+        joined, alone = row["joined"], row["alone"]
+        assert joined["fixpoint"] and alone["fixpoint"]
+        assert (joined["bits"], joined["nonzero"]) == (alone["bits"], alone["nonzero"])
+        assert joined["checks"] > 0 and alone["checks"] > 0
+    assert re.search(r"wall ratio alone / joined: \d+\.\d+ over 3 cases", res.stdout)
