@@ -163,6 +163,11 @@ class _Stopped(Exception):
     """A budget of :func:`shrink_json` ran out before the next check."""
 
 
+def _digest(tree: dict[str, Any]) -> bytes:
+    """The memo's key of a trial: a digest of its JSON text with sorted keys."""
+    return hashlib.blake2b(json.dumps(tree, sort_keys=True).encode()).digest()
+
+
 #: Trials judged together: the first chunk of a leaf's candidates, and the largest.
 _FIRST_CHUNK, _LARGEST_CHUNK = 4, 256
 
@@ -192,6 +197,8 @@ def shrink_json(
     # Verdicts by the trial's JSON text: sorting keys makes equal trees equal text, and the
     # exact leaves (hex strings, JSON numbers) round-trip, so equal text is an equal case.
     seen: dict[bytes, bool] = {}
+    # The trees whose verdict is still_fails' own (judged alone), not judge_many's.
+    alone: set[bytes] = set()
 
     def room() -> int:
         """How many more trees may be checked; _Stopped when a budget has run out."""
@@ -203,18 +210,15 @@ def shrink_json(
             raise _Stopped
         return max_checks - stats.checks
 
-    def digest(tree: dict[str, Any]) -> bytes:
-        return hashlib.blake2b(json.dumps(tree, sort_keys=True).encode()).digest()
-
-    def judged(trials: list[dict[str, Any]]) -> list[bool]:
+    def judged(trials: list[dict[str, Any]], keys: list[bytes]) -> list[bool]:
         """The verdicts of ``trials`` (memo first), the unknown ones in one call."""
-        keys = [digest(t) for t in trials]
         unknown = [i for i, k in enumerate(keys) if k not in seen]
         stats.memo_hits += len(trials) - len(unknown)
         if unknown:
             room()
             if judge_many is None or len(unknown) == 1:
                 verdicts = [still_fails(trials[i]) for i in unknown]
+                alone.update(keys[i] for i in unknown)
             else:
                 verdicts = judge_many([trials[i] for i in unknown])
             stats.checks += len(unknown)
@@ -222,12 +226,15 @@ def shrink_json(
                 seen[keys[i]] = bool(v)
         return [seen[k] for k in keys]
 
-    def confirmed(trial: dict[str, Any]) -> bool:
-        """A trial ``judge_many`` says fails, judged alone (the verdict kept in the memo)."""
-        room()
-        stats.checks += 1
-        fails = seen[digest(trial)] = still_fails(trial)
-        return fails
+    def fails_alone(trial: dict[str, Any], key: bytes) -> bool:
+        """``still_fails(trial)`` of a trial judge_many says fails (the memo's verdict where
+        it is still_fails' own already)."""
+        if key not in alone:
+            room()
+            stats.checks += 1
+            seen[key] = still_fails(trial)
+            alone.add(key)
+        return seen[key]
 
     def shrink_leaf(path: tuple, x: float, is_hex: bool) -> dict[str, Any] | None:
         """The trial with the leaf at its simplest failing candidate, or None."""
@@ -241,8 +248,9 @@ def shrink_json(
             at += len(chunk)
             size = min(4 * size, _LARGEST_CHUNK)
             trials = [_replaced(best, path, float.hex(c) if is_hex else c) for c in chunk]
-            for trial, fails in zip(trials, judged(trials), strict=True):
-                if fails and (judge_many is None or len(trials) == 1 or confirmed(trial)):
+            keys = [_digest(t) for t in trials]
+            for trial, key, fails in zip(trials, keys, judged(trials, keys), strict=True):
+                if fails and fails_alone(trial, key):
                     return trial
         return None
 

@@ -140,3 +140,19 @@ def test_a_step_judge_many_alone_claims_is_not_taken():
     refusing, _ = shrink_json(start, _product_fails, judge_many=lambda ts: [False] * len(ts))
     # A step needs judge_many's word (or, for a trial judged on its own, still_fails').
     assert _x(refusing) == [1234.56789, 0.9876543]
+
+
+def test_every_step_is_still_fails_own_verdict_whatever_the_budget():
+    # judge_many says every candidate fails; wherever the check budget stops the search, the
+    # case it returns fails under still_fails, since no step rests on judge_many's word.
+    start = {"x": [float.hex(2.5), float.hex(3.5), float.hex(-7.25)]}
+
+    def fails(t):
+        a, b, c = _x(t)
+        return b != 0.0 and a * b > 1 and c < -1
+
+    for budget in range(1, 400, 7):
+        out, _ = shrink_json(
+            start, fails, judge_many=lambda ts: [True] * len(ts), max_checks=budget
+        )
+        assert fails(out), budget
