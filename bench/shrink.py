@@ -28,26 +28,12 @@ from pathlib import Path
 from typing import Any
 
 from harness.bench import load_average
-from harness.campaign.jsonio import is_hex_float
 from harness.campaign.pool import Pool
-from harness.campaign.shrink import SKIP_KEYS, complexity
-
-
-def _leaves(node: Any) -> list[float]:
-    """The float leaves the shrinker edits (outside ``meta`` and ``params``)."""
-    if isinstance(node, dict):
-        return [x for k, v in node.items() if k not in SKIP_KEYS for x in _leaves(v)]
-    if isinstance(node, list):
-        return [x for v in node for x in _leaves(v)]
-    if isinstance(node, float):
-        return [node]
-    if is_hex_float(node):
-        return [float.fromhex(node) if "x" in node.lower() else float(node)]
-    return []
+from harness.campaign.shrink import complexity, leaves
 
 
 def _simplicity(case: dict[str, Any]) -> tuple[int, int]:
-    ranks = [complexity(x) for x in _leaves(case)]
+    ranks = [complexity(x) for _, x, _ in leaves(case)]
     return sum(r[1] for r in ranks), sum(r[0] > 0 for r in ranks)
 
 

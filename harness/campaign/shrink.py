@@ -48,7 +48,7 @@ from typing import Any
 
 from .jsonio import is_hex_float
 
-__all__ = ["SKIP_KEYS", "ShrinkStats", "candidates", "complexity", "shrink_json"]
+__all__ = ["SKIP_KEYS", "ShrinkStats", "candidates", "complexity", "leaves", "shrink_json"]
 
 #: Case keys the shrinker leaves alone: meta holds readable parameters and params the
 #: family settings; neither is an input.
@@ -130,15 +130,16 @@ def candidates(x: float) -> Iterator[float]:
     yield math.copysign(math.ldexp(1.0, e), x)
 
 
-def _leaves(node: Any, path: tuple = ()) -> Iterator[tuple[tuple, float, bool]]:
-    """(path, value, is_hex) of every float leaf outside ``meta`` subtrees."""
+def leaves(node: Any, path: tuple = ()) -> Iterator[tuple[tuple, float, bool]]:
+    """(path, value, is_hex) of every float leaf the shrinker edits (outside the
+    :data:`SKIP_KEYS` subtrees)."""
     if isinstance(node, dict):
         for k, v in node.items():
             if k not in SKIP_KEYS:
-                yield from _leaves(v, (*path, k))
+                yield from leaves(v, (*path, k))
     elif isinstance(node, list):
         for i, v in enumerate(node):
-            yield from _leaves(v, (*path, i))
+            yield from leaves(v, (*path, i))
     elif isinstance(node, float):
         yield path, node, False
     elif is_hex_float(node):
@@ -259,7 +260,7 @@ def shrink_json(
         while changed:
             changed = False
             stats.passes += 1
-            for path, x, is_hex in list(_leaves(best)):
+            for path, x, is_hex in list(leaves(best)):
                 trial = shrink_leaf(path, x, is_hex)
                 if trial is not None:
                     best = trial

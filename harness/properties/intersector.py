@@ -283,24 +283,24 @@ class IntersectorProperty(Property):
             )
         return ev.outcome()
 
-    def judge_signed(self, case: Any, target: Any) -> tuple[BatchOutcome, dict[str, Any] | None]:
-        """One :meth:`evaluate` (metrics off): the outcome and row 0's signature fields."""
+    def _judged(self, batch: Any, target: Any) -> IntersectorEvaluation:
+        """:meth:`evaluate` of ``batch`` on ``target`` with the metrics and the detail off."""
         token = MEASURE.set(False)
         try:
-            ev = self.evaluate(judged_batch(case, target), target, detail=False)
+            return self.evaluate(judged_batch(batch, target), target, detail=False)
         finally:
             MEASURE.reset(token)
+
+    def judge_signed(self, case: Any, target: Any) -> tuple[BatchOutcome, dict[str, Any] | None]:
+        """One :meth:`evaluate` (metrics off): the outcome and row 0's signature fields."""
+        ev = self._judged(case, target)
         outcome = BatchOutcome.from_mask(
             ev.violated, ev.undecided, ev.metrics, ev.score, conventions=ev.conventions
         )
         return outcome, first_signature(self.id, bool(ev.violated[0]), ev.signature, _FILL)
 
     def judge_cases(self, batch: Any, target: Any) -> list[Judged]:
-        token = MEASURE.set(False)
-        try:
-            ev = self.evaluate(judged_batch(batch, target), target, detail=False)
-        finally:
-            MEASURE.reset(token)
+        ev = self._judged(batch, target)
         return judged_cases(self.id, ev.violated, ev.score, ev.signature, _FILL)
 
     def describe_case(self, case: Any, target: Any) -> tuple[dict, dict]:
