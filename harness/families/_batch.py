@@ -625,8 +625,7 @@ def concat(batches: list[Any]) -> CaseBatch | OperandBatch | None:
         or b.meta_levels != first.meta_levels
         or b.rays_per_scene != first.rays_per_scene
         or not _alike(b.meta, first.meta)
-        or not _alike(b.extras, first.extras)
-        or not _alike(b.float_leaves(), first.float_leaves())
+        or not _alike(b.float_leaves(), first.float_leaves())  # the extras among them
         for b in batches
     ):
         return None
