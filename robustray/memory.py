@@ -133,7 +133,10 @@ def _typed(raw: np.ndarray, count: int, dtype: np.dtype, construct: bool) -> np.
         # pbrt's Alloc<T>(n, runConstructor=true) value-initialises each T in place; for the
         # trivially constructible types numpy can hold that is all-zero bytes.
         raw.fill(0)
-    return raw.view(dtype)
+    # The same view as raw.view(dtype) at half its cost: view() checks a structured dtype's
+    # safety in Python, which a fresh contiguous byte buffer cannot fail (frombuffer refuses
+    # only an item of zero bytes, which view() refuses too).
+    return np.frombuffer(raw, dtype) if dtype.itemsize else raw.view(dtype)
 
 
 def _check_dtype(dtype: npt.DTypeLike, limit: int, who: str) -> np.dtype:
@@ -465,8 +468,18 @@ class BlockedArray:
             raise InvalidArgument(
                 f"arena={describe(arena)} must be a MemoryArena, a ScratchBuffer or None"
             )
+        # Structured elements are moved as opaque items of their size (numpy copies,
+        # gathers and scatters a void item several times faster than a structured one, which
+        # it moves field by field); the bytes moved are the same.
+        self._item = np.dtype((np.void, dt.itemsize)) if dt.names is not None else None
         if values is not None:
-            padded = np.zeros((self.round_up(self._v_res), self.round_up(self._u_res)), dtype=dt)
+            if self._item is not None:
+                # A structured dtype of other fields converts by position, as assignment does.
+                values = values.astype(dt, copy=False).view(self._item)
+            padded = np.zeros(
+                (self.round_up(self._v_res), self.round_up(self._u_res)),
+                dtype=dt if self._item is None else self._item,
+            )
             padded[: self._v_res, : self._u_res] = values.reshape(self._v_res, self._u_res)
             self._blocks()[...] = self._as_blocks(padded)
 
@@ -501,11 +514,16 @@ class BlockedArray:
         """The element dtype."""
         return self.storage.dtype
 
+    def _items(self) -> np.ndarray:
+        """The storage as moved: itself, or its void items for a structured dtype."""
+        return self.storage if self._item is None else self.storage.view(self._item)
+
     def _blocks(self) -> np.ndarray:
-        """The storage as a (v_blocks, u_blocks, B, B) view: element [bv, bu, ov, ou] at
-        ``B^2 (u_blocks bv + bu) + B ov + ou``, the offset formula read as a C-order index."""
+        """The storage (:meth:`_items`) as a (v_blocks, u_blocks, B, B) view: element
+        [bv, bu, ov, ou] at ``B^2 (u_blocks bv + bu) + B ov + ou``, the offset formula read as
+        a C-order index."""
         B = self.block_size
-        return self.storage.reshape(-1, self.u_blocks, B, B)
+        return self._items().reshape(-1, self.u_blocks, B, B)
 
     def _as_blocks(self, grid: np.ndarray) -> np.ndarray:
         """A (round_up(v_res), round_up(u_res)) row-major grid in :meth:`_blocks`' shape:
@@ -522,7 +540,8 @@ class BlockedArray:
         if a.dtype == np.bool_ or a.dtype.kind not in "iu":
             raise InvalidArgument(f"{name}={describe(value)} must be an int or an integer array")
         a = a.astype(np.int64, copy=False)
-        if a.size and (a.min() < 0 or a.max() >= res):
+        # One reduction tests both ends: a negative index, read as uint64, is >= 2^63 > res.
+        if a.size and int(a.view(np.uint64).max()) >= res:
             first = int(a[(a < 0) | (a >= res)].flat[0])
             raise InvalidArgument(
                 f"{name}={first} is out of range: expected 0 <= {name} < {res} "
@@ -548,10 +567,18 @@ class BlockedArray:
 
     def __getitem__(self, key: object) -> Any:
         # An element (a numpy scalar) for a (u, v) pair of ints, an array for arrays of them.
-        return self.storage[self._key(key)]
+        offsets = self._key(key)
+        if self._item is None or isinstance(offsets, int):
+            return self.storage[offsets]
+        return self._items()[offsets].view(self.storage.dtype)
 
     def __setitem__(self, key: object, value: object) -> None:
-        self.storage[self._key(key)] = value
+        offsets = self._key(key)
+        if self._item is None or isinstance(offsets, int):
+            self.storage[offsets] = value
+        else:
+            # Converted as assignment converts (by position), then moved as void items.
+            self._items()[offsets] = np.asarray(value, dtype=self.storage.dtype).view(self._item)
 
     def get_linear_array(self) -> np.ndarray:
         """``GetLinearArray``: a new row-major 1-D copy, element (u, v) at ``v * u_res + u``.
@@ -563,9 +590,10 @@ class BlockedArray:
         """
         blocks = self._blocks()
         vb, ub, B, _ = blocks.shape
-        padded = np.empty((vb, B, ub, B), dtype=self.storage.dtype)
+        padded = np.empty((vb, B, ub, B), dtype=blocks.dtype)
         padded[...] = blocks.transpose(0, 2, 1, 3)
-        return padded.reshape(vb * B, ub * B)[: self._v_res, : self._u_res].reshape(-1)
+        grid = padded.reshape(vb * B, ub * B).view(self.storage.dtype)
+        return grid[: self._v_res, : self._u_res].reshape(-1)
 
     def __repr__(self) -> str:
         return (

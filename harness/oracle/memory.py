@@ -715,8 +715,10 @@ def batch_equal(got: list[np.ndarray], want: list[np.ndarray]) -> np.ndarray:
     """(N,) bool: whether ``got[i]`` has ``want[i]``'s shape and equals it element by element
     (numpy ``==``, as :func:`blocked_layout_violations` compares: a NaN equals nothing).
 
-    Plain dtypes are compared in one concatenated array per dtype; structured ones pair by
-    pair, since concatenating structured arrays costs several times their comparison.
+    Each dtype is compared in one concatenated array; a structured one field by field (the
+    fields' concatenations: numpy's ``==`` on structured arrays is the conjunction of its
+    fields' ``==``, and concatenating whole structured arrays costs several times comparing
+    them).
     """
     n = len(got)
     out = np.array(
@@ -728,12 +730,24 @@ def batch_equal(got: list[np.ndarray], want: list[np.ndarray]) -> np.ndarray:
         if got[i].size:
             groups.setdefault(got[i].dtype, []).append(i)
     for dt, idx in groups.items():
-        if dt.names is not None:
-            out[idx] = [bool((got[i] == want[i]).all()) for i in idx]
-            continue
-        g = np.concatenate([got[i].reshape(-1) for i in idx])
-        w = np.concatenate([want[i].reshape(-1) for i in idx])
         counts = [got[i].size for i in idx]
         starts = np.concatenate([[0], np.cumsum(counts[:-1])]).astype(np.intp)
-        out[idx] = np.logical_and.reduceat(g == w, starts)
+        fields = [None] if dt.names is None else list(dt.names)
+        same = np.ones(sum(counts), dtype=bool)
+        for f in fields:
+            g = np.concatenate([_field(got[i], f) for i in idx])
+            w = np.concatenate([_field(want[i], f) for i in idx])
+            same &= _elementwise_equal(g, w)
+        out[idx] = np.logical_and.reduceat(same, starts)
     return out[:n]
+
+
+def _field(a: np.ndarray, name: str | None) -> np.ndarray:
+    """``a`` flattened, or its field ``name``."""
+    return a.reshape(-1) if name is None else a[name].reshape(-1)
+
+
+def _elementwise_equal(g: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """(n,) bool: numpy ``==`` of two (n, ...) arrays, all of each row (a subarray field)."""
+    eq = g == w
+    return eq.reshape(eq.shape[0], -1).all(axis=1) if eq.ndim > 1 else eq

@@ -425,6 +425,34 @@ def test_blocked_structured_dtype_2d_data_and_arena() -> None:
     assert address_of(plain.storage) % CACHE_LINE == 0
 
 
+def test_blocked_structured_elements_move_as_their_bytes() -> None:
+    # Structured storage is gathered, scattered and copied as void items of its size: every
+    # read and write must give what numpy's field-by-field structured moves give, a
+    # structured value of other fields converting by position as assignment does.
+    dt = np.dtype([("t", "<f4"), ("prim", "<i4"), ("flags", "u1")], align=True)
+    data = np.zeros(7 * 5, dtype=dt)
+    data["t"] = np.linspace(-1, 1, data.size)
+    data["prim"] = np.arange(data.size) - 17
+    data["flags"] = np.arange(data.size) % 251
+    ba = BlockedArray(7, 5, data)
+    u = np.tile(np.arange(7), 5)
+    v = np.repeat(np.arange(5), 7)
+    got = ba[u, v]
+    assert got.dtype == dt and np.array_equal(got, data)
+    assert ba.get_linear_array().dtype == dt
+    assert np.array_equal(ba.get_linear_array(), data)
+    assert ba[3, 2] == data[2 * 7 + 3] and isinstance(ba[3, 2], np.void)
+    ba[u[::-1], v[::-1]] = data
+    assert np.array_equal(ba.get_linear_array(), data[::-1])
+    ba[np.array([0, 1]), np.array([0, 0])] = (2.5, 9, 3)  # one value broadcast
+    assert ba[1, 0]["prim"] == 9 and ba[0, 0]["t"] == np.float32(2.5)
+    other = np.dtype([("a", "<f8"), ("b", "<i8"), ("c", "<u2")])
+    ba[np.array([4]), np.array([4])] = np.array([(0.25, -3, 7)], dtype=other)
+    assert ba[4, 4].tolist() == (0.25, -3, 7)
+    converted = BlockedArray(7, 5, data.astype(other), dtype=dt)
+    assert np.array_equal(converted.get_linear_array(), data)
+
+
 def test_blocked_layout_check_can_fail() -> None:
     data = np.arange(20.0)
     ba = BlockedArray(5, 4, data)
