@@ -15,8 +15,10 @@ counterexample is the generated sequence itself, replayed exactly by ``describe_
 
 from __future__ import annotations
 
+import contextlib
 import functools
-from collections.abc import Sequence
+import gc
+from collections.abc import Iterator, Sequence
 from typing import Any, ClassVar
 
 import numpy as np
@@ -28,7 +30,7 @@ from harness.oracle.filters import exact_forced
 from .metric import Metric
 from .reference import Evaluation, ReferenceProperty
 
-__all__ = ["ReplayedProperty", "element_dtype"]
+__all__ = ["ReplayedProperty", "collector_paused", "element_dtype"]
 
 
 @functools.cache
@@ -129,15 +131,16 @@ class ReplayedProperty(ReferenceProperty):
         outs = {id(p): _Verdicts(n, p.metrics) for p in props}
         # Chunks bound the memory the replays hold (a BlockedArray case keeps several
         # arrays of its elements) while each batch check still spans hundreds of cases.
-        for lo in range(0, n, _CHUNK):
-            replays = [
-                cls.replay_shared(ordered, batch.arrays, i, batch.prec, vectorised=not forced)
-                for i in range(lo, min(n, lo + _CHUNK))
-            ]
-            for p in ordered:
-                for rep in replays:
-                    p.extend(rep)
-                p._decide_chunk(replays, forced, outs[id(p)], lo)
+        with collector_paused():
+            for lo in range(0, n, _CHUNK):
+                replays = [
+                    cls.replay_shared(ordered, batch.arrays, i, batch.prec, vectorised=not forced)
+                    for i in range(lo, min(n, lo + _CHUNK))
+                ]
+                for p in ordered:
+                    for rep in replays:
+                        p.extend(rep)
+                    p._decide_chunk(replays, forced, outs[id(p)], lo)
         return [outs[id(p)].evaluation(batch, p.answer_keys) for p in props]
 
     def decide(self, batch: Any, replays: list[Any], *, forced: bool) -> Evaluation:
@@ -169,6 +172,25 @@ class ReplayedProperty(ReferenceProperty):
 
 #: Cases replayed and judged together by a memory property.
 _CHUNK = 256
+
+
+@contextlib.contextmanager
+def collector_paused() -> Iterator[None]:
+    """Python's cyclic garbage collector off for the block, then as it was.
+
+    A chunk of arena replays makes some 30,000 small objects (views, tuples, lists, states).
+    Reference counting frees every one of them (none is part of a cycle), but making them
+    triggers collections that traverse every one that is still alive: about a tenth of the
+    ``arena.*`` group's time. Any cycle made meanwhile is collected once the collector is
+    back on.
+    """
+    was_on = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_on:
+            gc.enable()
 
 
 class _Verdicts:

@@ -295,3 +295,35 @@ def test_violates_answers_as_check_does_case_by_case(defect, monkeypatch):
         assert [prop.violates(batch.take([i]), None) for i in range(12)] == checked
         found += sum(checked)
     assert found > 0
+
+
+def test_a_group_runs_with_the_collector_off_and_restores_it(monkeypatch):
+    # The replays' objects form no cycle, so the cyclic collector is paused while a group is
+    # checked; it must come back as it was, after an error too.
+    import gc
+
+    import harness.properties.replayed as replayed
+
+    seen = []
+    real = replayed.ReplayedProperty._decide_chunk
+
+    def spy(self, *args, **kwargs):
+        seen.append(gc.isenabled())
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(replayed.ReplayedProperty, "_decide_chunk", spy)
+    props = [_REGISTRY[pid] for pid in _ARENA]
+    batch = gen("arena_sequences", {}, 7, 0, 8, FLOAT32)
+    assert gc.isenabled()
+    type(props[0]).check_group(props, batch, None)
+    assert seen and not any(seen) and gc.isenabled()
+    gc.disable()
+    try:
+        with replayed.collector_paused():
+            pass
+        assert not gc.isenabled()
+    finally:
+        gc.enable()
+    with pytest.raises(RuntimeError), replayed.collector_paused():
+        raise RuntimeError("inside")
+    assert gc.isenabled()
