@@ -1,6 +1,6 @@
 """Check rate of properties on this tree against another revision, in alternating rounds.
 
-Usage: python bench/ab.py REV --property P [--property P ...] [--cases 3000] [--rounds 8]
+Usage: python bench/ab.py REV --property P [--property P ...] [--cases 1000] [--rounds 16]
                          [--target SPEC]
 
 A shared machine's speed can move by a factor of two within minutes, so two benchmark runs
@@ -15,7 +15,11 @@ With ``--target``, intersector-level properties check that target (its time incl
 target is part of what changed when the change is in robustray's own intersector).
 
 It prints each round's cases/s in both trees, their medians, and the median of the rounds'
-ratios (this tree over ``REV``: above 1 is faster), with the ``uptime`` load averages.
+ratios (this tree over ``REV``: above 1 is faster), with the ``uptime`` load averages. The
+defaults make short rounds and many of them, so that the two trees of a round run within a
+few seconds of each other and the median stands on many pairs: on the project's 2-core
+machine, 6 rounds of 3,000 cases gave ratios spread from 0.90 to 1.40, and 16 rounds of
+1,000 cases from 0.87 to 1.22 with three in four of them within 0.05 of their median.
 """
 
 from __future__ import annotations
@@ -103,8 +107,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("rev", help="the revision to compare this tree with (e.g. HEAD~3)")
     ap.add_argument("--property", action="append", required=True, dest="properties")
-    ap.add_argument("--cases", type=int, default=3000, help="cases per family batch")
-    ap.add_argument("--rounds", type=int, default=8)
+    ap.add_argument("--cases", type=int, default=1000, help="cases per family batch")
+    ap.add_argument("--rounds", type=int, default=16)
     ap.add_argument("--target", help="target spec for intersector-level properties (robustray)")
     args = ap.parse_args()
     print(f"load before: {load_average()}", flush=True)
