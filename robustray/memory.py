@@ -134,8 +134,8 @@ def _typed(raw: np.ndarray, count: int, dtype: np.dtype, construct: bool) -> np.
         # trivially constructible types numpy can hold that is all-zero bytes.
         raw.fill(0)
     # The same view as raw.view(dtype) at half its cost: view() checks a structured dtype's
-    # safety in Python, which a fresh contiguous byte buffer cannot fail (frombuffer refuses
-    # only an item of zero bytes, which view() refuses too).
+    # safety in Python, which a fresh contiguous byte buffer cannot fail. An item of zero
+    # bytes, which frombuffer cannot count, goes to view(), which refuses it as it did.
     return np.frombuffer(raw, dtype) if dtype.itemsize else raw.view(dtype)
 
 
