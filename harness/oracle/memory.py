@@ -732,22 +732,23 @@ def batch_equal(got: list[np.ndarray], want: list[np.ndarray]) -> np.ndarray:
     for dt, idx in groups.items():
         counts = [got[i].size for i in idx]
         starts = np.concatenate([[0], np.cumsum(counts[:-1])]).astype(np.intp)
-        fields = [None] if dt.names is None else list(dt.names)
-        same = np.ones(sum(counts), dtype=bool)
-        for f in fields:
-            g = np.concatenate([_field(got[i], f) for i in idx])
-            w = np.concatenate([_field(want[i], f) for i in idx])
-            same &= _elementwise_equal(g, w)
+        first, *others = [None] if dt.names is None else list(dt.names)
+        same = _field_equal(got, want, idx, first)
+        for f in others:
+            same &= _field_equal(got, want, idx, f)
         out[idx] = np.logical_and.reduceat(same, starts)
     return out[:n]
 
 
-def _field(a: np.ndarray, name: str | None) -> np.ndarray:
-    """``a`` flattened, or its field ``name``."""
-    return a.reshape(-1) if name is None else a[name].reshape(-1)
+def _field_equal(
+    got: list[np.ndarray], want: list[np.ndarray], idx: list[int], name: str | None
+) -> np.ndarray:
+    """(n,) bool over the elements of ``got[i]`` for ``i`` in ``idx``, concatenated: numpy
+    ``==`` of each element (its field ``name``, unless None) with its ``want`` twin, all of
+    a subarray field."""
 
+    def flat(a: np.ndarray) -> np.ndarray:
+        return a.reshape(-1) if name is None else a[name].reshape(-1)
 
-def _elementwise_equal(g: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """(n,) bool: numpy ``==`` of two (n, ...) arrays, all of each row (a subarray field)."""
-    eq = g == w
+    eq = np.concatenate([flat(got[i]) for i in idx]) == np.concatenate([flat(want[i]) for i in idx])
     return eq.reshape(eq.shape[0], -1).all(axis=1) if eq.ndim > 1 else eq
