@@ -15,7 +15,8 @@ With ``--target``, intersector-level properties check that target (its time incl
 target is part of what changed when the change is in robustray's own intersector).
 
 It prints each round's cases/s in both trees, their medians, and the median of the rounds'
-ratios (this tree over ``REV``: above 1 is faster), with the ``uptime`` load averages. The
+ratios (this tree over ``REV``: above 1 is faster) with their spread (the smallest, the
+largest, and how many lie within 0.05 of the median), and the ``uptime`` load averages. The
 defaults make short rounds and many of them, so that the two trees of a round run within a
 few seconds of each other and the median stands on many pairs: on the project's 2-core
 machine, 6 rounds of 3,000 cases gave ratios spread from 0.90 to 1.40, and 16 rounds of
@@ -37,6 +38,9 @@ from harness.allocator import MMAP_THRESHOLD, TRIM_THRESHOLD
 from harness.bench import load_average
 
 ROOT = Path(__file__).resolve().parents[1]
+#: How near the median a round's ratio must be to count as agreeing with it: the spread
+#: printed beside the median says how far the machine's drift moved the rounds.
+_NEAR = 0.05
 
 # Run in a fresh process of each tree: prints "cases cpu_seconds".
 _ROUND = """
@@ -129,8 +133,11 @@ def main() -> None:
     ratios = [a / b for a, b in zip(rates["this tree"], rates[args.rev], strict=True)]
     for name in names:
         print(f"{name}: median {statistics.median(rates[name]):,.0f} cases/s")
+    median = statistics.median(ratios)
+    near = sum(abs(r - median) <= _NEAR for r in ratios)
     print(
-        f"ratio this tree / {args.rev}: median {statistics.median(ratios):.3f} over {len(ratios)}"
+        f"ratio this tree / {args.rev}: median {median:.3f} over {len(ratios)} (rounds "
+        f"{min(ratios):.3f} to {max(ratios):.3f}, {near} within {_NEAR} of the median)"
     )
     print(f"load after: {load_average()}")
 

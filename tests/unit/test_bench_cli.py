@@ -171,7 +171,14 @@ def test_ab_script_times_both_trees_in_alternating_rounds(prop, extra):
     assert res.returncode == 0, res.stderr
     rounds = re.findall(r"round \d+: this tree ([\d,]+), HEAD ([\d,]+) cases/s", res.stdout)
     assert len(rounds) == 2 and all(_rate(a) > 0 and _rate(b) > 0 for a, b in rounds)
-    assert re.search(r"ratio this tree / HEAD: median \d+\.\d+ over 2", res.stdout)
+    spread = re.search(
+        r"ratio this tree / HEAD: median (\d+\.\d+) over 2 \(rounds (\d+\.\d+) to "
+        r"(\d+\.\d+), ([012]) within 0.05 of the median\)",
+        res.stdout,
+    )
+    assert spread, res.stdout
+    median, low, high = (float(spread[k]) for k in (1, 2, 3))
+    assert low <= median <= high
 
 
 def test_shrink_script_shrinks_each_counterexample_joined_and_alone(tmp_path):
