@@ -314,23 +314,33 @@ class _Worker:
         keep = features(case)
         floor: list[float] = []  # the original's score, when the shrunk case must keep it
 
-        def verdict(tree: dict[str, Any]) -> tuple[Worst, dict[str, Any]] | None:
-            """The case's violation with its score, and its failure signature; None when it
-            holds or is no case."""
+        def case_of(tree: dict[str, Any]) -> Any:
+            """The one case ``tree`` rebuilds that keeps the original's features; None when
+            the family rejects the tree or it is no such case."""
             try:
                 c = src.from_json(tree)
-                if c.n_cases != 1 or not admits(c, keep):
-                    return None
+                return c if c.n_cases == 1 and admits(c, keep) else None
+            except TargetUnusable:
+                raise
+            except Exception:
+                return None  # a candidate the family rejects is not simpler
+
+        def verdict(c: Any) -> tuple[Worst, dict[str, Any]] | None:
+            """The violation of case ``c`` (from :func:`case_of`) with its score, and its
+            failure signature; None when it holds or is no case."""
+            if c is None:
+                return None
+            try:
                 # Property.judge_signed: one check() with the metrics off (asked thousands of
                 # times), its outcome and the case's failure signature.
                 outcome, sig = prop.judge_signed(c, target)
             except TargetUnusable:
                 raise
             except Exception:
-                return None  # a candidate the family or the check rejects is not simpler
+                return None  # a candidate the check rejects is not simpler
             return (outcome.worst, sig) if outcome.violations else None
 
-        first = verdict(original)
+        first = verdict(case_of(original))
         violates = first is not None
         original_score = None if first is None else first[0].score
         # A shrunk case must fail the same way, not merely fail: the same sub-claim, oracle
@@ -345,22 +355,19 @@ class _Worker:
                 return False
             return not floor or (score is not None and score >= floor[0])
 
-        def still_fails(tree: dict[str, Any]) -> bool:
-            v = verdict(tree)
+        def fails(c: Any) -> bool:
+            """Whether case ``c`` (from :func:`case_of`) fails as the original does."""
+            v = verdict(c)
             return v is not None and kept(True, v[0].score, v[1])
+
+        def still_fails(tree: dict[str, Any]) -> bool:
+            return fails(case_of(tree))
 
         def judge_many(trees: list[dict[str, Any]]) -> list[bool]:
             """:func:`still_fails` of every tree, from one check of the trees' cases joined
             into one batch (:func:`harness.families.concat`); tree by tree where they cannot
             be joined or the joined check raises."""
-            cases = []
-            for tree in trees:
-                try:
-                    c = src.from_json(tree)
-                    ok = c.n_cases == 1 and admits(c, keep)
-                except Exception:
-                    ok = False  # as verdict(): a tree the family rejects is no case
-                cases.append(c if ok else None)
+            cases = [case_of(tree) for tree in trees]
             rows = [i for i, c in enumerate(cases) if c is not None]
             joined = concat([cases[i] for i in rows]) if rows else None
             judged = None
@@ -372,7 +379,7 @@ class _Worker:
                 except Exception:
                     judged = None  # some candidate the check rejects: judged alone below
             if judged is None:
-                return [c is not None and still_fails(t) for t, c in zip(trees, cases, strict=True)]
+                return [fails(c) for c in cases]
             out = [False] * len(trees)
             for i, j in zip(rows, judged, strict=True):
                 out[i] = kept(*j)
@@ -413,7 +420,7 @@ class _Worker:
                 "target_rays": rays,
             }
         elif stats is not None:
-            now = verdict(shrunk)
+            now = verdict(case_of(shrunk))
             result["score"] = _hex(None if now is None else now[0].score)
             oracle0, answer0, rays0 = _described(prop, src.from_json(original), target)
             result["original"] = {
