@@ -576,18 +576,23 @@ def enclosure_scores(
     for op in ops:
         if op.kind != "value":
             continue
+        # Only the asked rows are read: a batch asks for its few violations, and reading
+        # the ulps of every row of every operation would cost more than scoring them.
+        cand = np.flatnonzero(op.defined & ~np.isnan(score))
+        if not cand.size:
+            continue
         lo = np.asarray(op.low, dtype=np.float64).ravel()
         hi = np.asarray(op.high, dtype=np.float64).ravel()
         with np.errstate(all="ignore"):  # ulp(+-inf) is NaN; those cases are skipped below
-            ulo = np.abs(np.asarray(rf.ulp(np.asarray(op.low).ravel()), dtype=np.float64))
-            uhi = np.abs(np.asarray(rf.ulp(np.asarray(op.high).ravel()), dtype=np.float64))
+            ulo = np.abs(np.asarray(rf.ulp(np.asarray(op.low).ravel()[cand]), dtype=np.float64))
+            uhi = np.abs(np.asarray(rf.ulp(np.asarray(op.high).ravel()[cand]), dtype=np.float64))
             good = np.isfinite(ulo) & (ulo > 0) & np.isfinite(uhi) & (uhi > 0)
-        picked = op.defined if rows is None else op.defined & ~np.isnan(score)
-        score[picked & (np.isnan(lo) | np.isnan(hi))] = np.inf
-        idx = np.flatnonzero(picked & good)
-        if not idx.size:
+        score[cand[np.isnan(lo[cand]) | np.isnan(hi[cand])]] = np.inf
+        sel = np.flatnonzero(good)
+        if not sel.size:
             continue
-        exact_rows = idx
+        idx, ulo, uhi = cand[sel], ulo[sel], uhi[sel]
+        exact = np.arange(idx.size)  # positions in idx left to the exact tier
         if not forced:
             num, den = op.exact.filtered(cache)
             num = num.take(idx)
@@ -596,18 +601,19 @@ def enclosure_scores(
             def times_den(x, d=d):
                 return xd.XD.of(x) if d is None else xd.XD.of(x) * d
 
-            q_below, d_below = xd.xd_quotient(times_den(lo[idx]) - num, times_den(ulo[idx]))
-            q_above, d_above = xd.xd_quotient(num - times_den(hi[idx]), times_den(uhi[idx]))
+            q_below, d_below = xd.xd_quotient(times_den(lo[idx]) - num, times_den(ulo))
+            q_above, d_above = xd.xd_quotient(num - times_den(hi[idx]), times_den(uhi))
             known = d_below & d_above
             ki = idx[known]
             score[ki] = np.maximum(score[ki], np.maximum(q_below[known], q_above[known]))
-            exact_rows = idx[~known]
+            exact = np.flatnonzero(~known)
+        exact_rows = idx[exact]
         if not exact_rows.size:
             continue
         xs = op.exact.exact_at(exact_rows)
-        for i, x in zip(exact_rows.tolist(), xs.tolist(), strict=True):
-            below = (mpq(lo[i]) - x) / mpq(ulo[i])  # > 0: the exact value is under low
-            above = (x - mpq(hi[i])) / mpq(uhi[i])  # > 0: over high
+        for i, j, x in zip(exact_rows.tolist(), exact.tolist(), xs.tolist(), strict=True):
+            below = (mpq(lo[i]) - x) / mpq(ulo[j])  # > 0: the exact value is under low
+            above = (x - mpq(hi[i])) / mpq(uhi[j])  # > 0: over high
             s = _rounded(max(below, above))
             score[i] = max(score[i], s)
     return score

@@ -419,6 +419,25 @@ def test_interval_score_sign_matches_the_verdict():
     assert (score[~ev.violated] <= 0).all()
 
 
+@pytest.mark.parametrize("prec", [FLOAT32, FLOAT64])
+def test_interval_scores_of_the_violations_are_the_full_scores_there(prec):
+    # A batch scores only its violations: those rows must read what scoring every row
+    # gives, the others NaN, and the filtered scores must be the exact tier's.
+    from harness.oracle import force_exact
+
+    prop = REGISTRY["interval.enclosure"]
+    b = gen("interval_operands", {"arity": 4}, 3, 0, 300, prec)
+    ev = prop.evaluate(b, scores=True)
+    bad = np.flatnonzero(ev.violated)
+    assert bad.size  # pbrt-v4's DifferenceOfProducts misses in both precisions
+    assert np.array_equal(ev.score[bad], ev.oracle["enclosure_score"][bad])
+    assert np.isnan(np.delete(ev.score, bad)).all()
+    with force_exact():
+        exact = prop.evaluate(b, scores=True)
+    assert np.array_equal(exact.score, ev.score, equal_nan=True)
+    assert np.array_equal(exact.oracle["enclosure_score"], ev.oracle["enclosure_score"])
+
+
 def test_a_nan_bound_scores_as_the_worst_violation():
     """The deep campaign's efloat.enclosure case (docs/findings.md, "Quirks reproduced, not
     defects"): the divisor EFloat(2^-148, err 2^-149) holds [0, 2^-147] after pbrt's
