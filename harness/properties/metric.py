@@ -115,16 +115,18 @@ class Metric:
             raise InvalidArgument(
                 f"values={describe(values)} must be a numeric array; a Metric summarises numbers"
             )
-        x = arr.astype(np.float64).ravel()  # exact for float32 and for integers below 2^53
         case_rows = None if rows is None else np.asarray(rows).ravel()
-        if case_rows is not None and case_rows.size != x.size:
+        if case_rows is not None and case_rows.size != arr.size:
             raise InvalidArgument(
-                f"rows has {case_rows.size} entries for {x.size} values: give the batch case "
+                f"rows has {case_rows.size} entries for {arr.size} values: give the batch case "
                 "of each value"
             )
-        self.count += int(x.size)
-        if x.size == 0:
+        if arr.size == 0:
             return
+        if arr.dtype.kind in "iub" and self._add_flags(arr.ravel(), case_rows, per_case):
+            return
+        x = arr.astype(np.float64).ravel()  # exact for float32 and for integers below 2^53
+        self.count += int(x.size)
         isnan = np.isnan(x)
         self.nan += int(isnan.sum())
         self.pos_inf += int(np.isposinf(x).sum())
@@ -153,6 +155,29 @@ class Metric:
             else:
                 ref = str(int(case_rows[i]))
             self._merge_extremes(lo, float(x[i]), ref)
+
+    def _add_flags(self, v: np.ndarray, case_rows: np.ndarray | None, per_case: bool) -> bool:
+        """Add integer or bool values that are all 0 or 1, the commonest metric (a violation
+        or an exact-tier flag per case), by counting; False, with nothing added, for any
+        other values. The result is what the float path gives: 1 is m53 = 2^52 at exponent
+        1, so its exact sum is one unit of 2^1126 and its histogram bin is 0."""
+        if v.dtype != np.bool_ and (v.min() < 0 or v.max() > 1):
+            return False
+        ones = int(np.count_nonzero(v))
+        self.count += int(v.size)
+        self.zero += int(v.size) - ones
+        self.sum_units += ones << _SUM_SHIFT
+        if ones:
+            self.pos[0] = self.pos.get(0, 0) + ones
+        i = int(np.argmax(v))  # first index of the maximum
+        if not per_case:
+            ref = None
+        elif case_rows is None:
+            ref = str(i)
+        else:
+            ref = str(int(case_rows[i]))
+        self._merge_extremes(0.0 if ones < v.size else 1.0, 1.0 if ones else 0.0, ref)
+        return True
 
     def _merge_extremes(self, lo: float, hi: float, ref: str | None) -> None:
         if self.min is None or lo < self.min:

@@ -72,6 +72,26 @@ def test_metric_merge_is_order_independent():
     )
 
 
+@pytest.mark.parametrize("dtype", [np.bool_, np.int8, np.int64, np.uint8])
+def test_metric_of_flags_is_the_metric_of_their_float_values(dtype):
+    # 0/1 integers and bools are counted, not converted; the metric must be the float
+    # path's, field by field, from an empty metric and merged into a non-empty one, with
+    # each way of naming the worst case; other integers take the float path.
+    rng = np.random.default_rng(11)
+    for trial in range(200):
+        v = (rng.random(int(rng.integers(1, 40))) < rng.random()).astype(dtype)
+        kw = [{}, {"rows": rng.permutation(500)[: v.size]}, {"per_case": False}][trial % 3]
+        assert Metric.of(v, **kw) == Metric.of(v.astype(np.float64), **kw)
+        start = _values(trial)
+        a, b = Metric.of(start), Metric.of(start)
+        a.add(v, **kw)
+        b.add(v.astype(np.float64), **kw)
+        assert a == b
+    wide = np.array([0, 1, 2, -1], dtype=np.int64)
+    assert Metric.of(wide) == Metric.of(wide.astype(np.float64))
+    assert Metric.of(np.zeros(0, dtype=np.int64)) == Metric()
+
+
 def test_metric_histogram_bins_and_specials():
     m = Metric.of(np.array([1.0, 1.5, 2.0, 0.25, -3.0, 0.0, -0.0, np.nan, np.inf]))
     assert m.pos == {0: 2, 1: 1, -2: 1}
