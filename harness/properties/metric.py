@@ -35,23 +35,26 @@ _CHUNK = 1 << 20
 _LOWEST_BIN = -1074
 
 
-def _exact_sum_units(x: np.ndarray) -> int:
-    """The exact sum of the finite float64 values ``x`` in units of 2^-1126."""
+def _exact_sum_units(m: np.ndarray, e: np.ndarray) -> int:
+    """The exact sum, in units of 2^-1126, of the finite float64 values whose ``np.frexp``
+    is ``(m, e)``."""
     total = 0
-    for start in range(0, x.size, _CHUNK):
-        part = x[start : start + _CHUNK]
-        m, e = np.frexp(part)
-        m53 = (m * float(1 << 53)).astype(np.int64)  # exact: m has 53 significant bits
-        hi = m53 >> _LOW_BITS  # floor shift: m53 == hi * 2^27 + lo for either sign
-        lo = m53 & ((1 << _LOW_BITS) - 1)
+    for start in range(0, m.size, _CHUNK):
+        # m53 = m 2^53 splits as hi 2^27 + lo with hi = floor(m 2^26) (below 2^26 in
+        # magnitude) and lo in [0, 2^27): each step is exact in float64, and float weights
+        # are what bincount sums.
+        m26 = m[start : start + _CHUNK] * float(1 << 26)
+        hi = np.floor(m26)
+        lo = (m26 - hi) * float(1 << _LOW_BITS)
+        part_e = e[start : start + _CHUNK]
         # Group by exponent (the distinct exponents are few, the values many). bincount
         # sums its weights in float64, exactly here: every partial sum is an integer below
-        # 2^27 * _CHUNK = 2^47 < 2^53.
-        low_exp = int(e.min())
-        group = e - low_exp
+        # 2^27 * _CHUNK = 2^47 < 2^53. A group whose sums are both 0 adds nothing.
+        low_exp = int(part_e.min())
+        group = part_e - low_exp
         hi_sums = np.bincount(group, weights=hi)
         lo_sums = np.bincount(group, weights=lo)
-        for k in np.flatnonzero(np.bincount(group)).tolist():
+        for k in np.flatnonzero((hi_sums != 0) | (lo_sums != 0)).tolist():
             units = (int(hi_sums[k]) << _LOW_BITS) + int(lo_sums[k])
             total += units << (k + low_exp - 53 + _SUM_SHIFT)
     return total
@@ -128,26 +131,31 @@ class Metric:
         x = arr.astype(np.float64).ravel()  # exact for float32 and for integers below 2^53
         self.count += int(x.size)
         isnan = np.isnan(x)
-        self.nan += int(isnan.sum())
-        self.pos_inf += int(np.isposinf(x).sum())
-        self.neg_inf += int(np.isneginf(x).sum())
-        finite = x[np.isfinite(x)]
-        self.zero += int((finite == 0).sum())
-        self.sum_units += _exact_sum_units(finite)
+        n_nan = int(np.count_nonzero(isnan))
+        n_pos_inf = int(np.count_nonzero(x == np.inf))
+        n_neg_inf = int(np.count_nonzero(x == -np.inf))
+        self.nan += n_nan
+        self.pos_inf += n_pos_inf
+        self.neg_inf += n_neg_inf
+        finite = x if n_nan + n_pos_inf + n_neg_inf == 0 else x[np.isfinite(x)]
         nz = finite[finite != 0]
+        self.zero += int(finite.size - nz.size)
         if nz.size:
-            _, e = np.frexp(nz)
+            m, e = np.frexp(nz)  # one decomposition serves the sum and the histogram
+            self.sum_units += _exact_sum_units(m, e)
             bins = e.astype(np.int64) - 1 - _LOWEST_BIN  # 0 for the least subnormal
             for target, sel in ((self.pos, nz > 0), (self.neg, nz < 0)):
                 counts = np.bincount(bins[sel])
                 for k in np.flatnonzero(counts).tolist():
                     key = k + _LOWEST_BIN
                     target[key] = target.get(key, 0) + int(counts[k])
-        if not isnan.all():
-            masked = np.where(isnan, np.inf, x)
-            lo = float(masked.min())
-            masked = np.where(isnan, -np.inf, x)
-            i = int(np.argmax(masked))  # first index of the maximum
+        if n_nan < x.size:
+            if n_nan:
+                lo = float(np.where(isnan, np.inf, x).min())
+                i = int(np.argmax(np.where(isnan, -np.inf, x)))  # first index of the maximum
+            else:
+                lo = float(x.min())
+                i = int(np.argmax(x))
             if not per_case:
                 ref = None
             elif case_rows is None:
