@@ -69,6 +69,8 @@ from typing import cast
 
 import numpy as np
 
+from ._rows import row_all, row_min
+
 __all__ = [
     "DD",
     "ENV_FORCE_EXACT",
@@ -122,7 +124,7 @@ def safe_rows(*arrays: np.ndarray, float32: bool) -> np.ndarray:
         if not float32:
             good &= (mag >= _LOW) | (mag == 0)
         if good.ndim == 2:
-            good = good.all(axis=1)
+            good = row_all(good)
         ok = good if ok is None else ok & good
     assert ok is not None, "safe_rows takes at least one array"
     return ok
@@ -347,7 +349,7 @@ def safe_degree(*arrays: np.ndarray, degree: int, float32: bool) -> np.ndarray:
         mag = np.abs(a)
         good = (mag <= high) & ((mag >= low) | (mag == 0))
         if good.ndim == 2:
-            good = good.all(axis=1)
+            good = row_all(good)
         ok = good if ok is None else ok & good
     return cast(np.ndarray, ok)  # callers pass at least one array
 
@@ -369,7 +371,7 @@ def grid_exponent(*arrays: np.ndarray) -> np.ndarray:
         mant = (m * 2.0**53).astype(np.int64)  # exact: 53 significant bits
         low = mant & -mant  # the lowest set bit (0 for a zero input)
         _, tz = np.frexp(low.astype(np.float64))  # low = 2^(tz - 1): exact
-        bit = np.where(mant != 0, e.astype(np.int64) - 54 + tz, _NO_BIT).min(axis=1)
+        bit = row_min(np.where(mant != 0, e.astype(np.int64) - 54 + tz, _NO_BIT))
         g = bit if g is None else np.minimum(g, bit)
     return cast(np.ndarray, g)  # callers pass at least one array
 

@@ -20,6 +20,7 @@ from robustray.errors import describe
 
 from . import filters as fl
 from ._inputs import as_float_array, prepare
+from ._rows import row_all, row_any, row_max, row_min
 from .triangle import ray_triangle
 
 __all__ = [
@@ -113,10 +114,9 @@ def cull_boxes(origins, directions, tmax, pmin, pmax) -> np.ndarray:
     ``1 + 2 gamma(3)`` on the far distance only (pbrt-v3 ``Bounds3::IntersectP``).
     """
     o, d, lo, hi = origins, directions, pmin, pmax
-    n = o.shape[0]
     with np.errstate(all="ignore"):
         par = d == 0
-        outside_par = (par & ((o < lo) | (o > hi))).any(axis=1)
+        outside_par = row_any(par & ((o < lo) | (o > hi)))
         safe = np.where(par, 1.0, d)
         a = (lo - o) / safe
         b = (hi - o) / safe
@@ -124,10 +124,10 @@ def cull_boxes(origins, directions, tmax, pmin, pmax) -> np.ndarray:
         far = np.maximum(a, b)
         near = np.where(par, -np.inf, near - (np.abs(near) * _REL + _ABS))
         far = np.where(par, np.inf, far + (np.abs(far) * _REL + _ABS))
-        ok = np.isfinite(np.concatenate([o, d, lo, hi], axis=1)).all(axis=1) & ~np.isnan(tmax)
-        ok &= (np.isfinite(near) | par).all(axis=1) & (np.isfinite(far) | par).all(axis=1)
-        enter = near.max(axis=1) if n else np.zeros(0)
-        leave = far.min(axis=1) if n else np.zeros(0)
+        finite = np.isfinite(o) & np.isfinite(d) & np.isfinite(lo) & np.isfinite(hi)
+        finite &= (np.isfinite(near) | par) & (np.isfinite(far) | par)
+        ok = row_all(finite) & ~np.isnan(tmax)
+        enter, leave = row_max(near), row_min(far)
         disjoint = (enter > leave) | (enter > tmax) | (leave < 0) | (tmax < 0)
     return ok & (outside_par | disjoint)
 
@@ -166,7 +166,8 @@ def segment_box(origins, directions, tend) -> tuple[np.ndarray, np.ndarray, np.n
         w = (np.abs(o) + np.abs(x)) * _REL + _ABS
         lo = np.minimum(o, e) - w
         hi = np.maximum(o, e) + w
-        ok = np.isfinite(np.concatenate([o, d, e, lo, hi], axis=1)).all(axis=1) & (tend >= 0)
+        finite = np.isfinite(o) & np.isfinite(d) & np.isfinite(e) & np.isfinite(lo)
+        ok = row_all(finite & np.isfinite(hi)) & (tend >= 0)
     return lo, hi, ok
 
 
@@ -393,7 +394,7 @@ def _nearest_bvh(verts, f, origins, directions, tmax, prec, force_exact) -> Near
     cases = decided = 0
     # Non-finite rays never hit (ray_triangle classifies them "nonfinite" for every face).
     valid = np.flatnonzero(
-        np.isfinite(O).all(axis=1) & np.isfinite(D).all(axis=1) & ~np.isnan(T) & (T != -np.inf)
+        row_all(np.isfinite(O)) & row_all(np.isfinite(D)) & ~np.isnan(T) & (T != -np.inf)
     )
     if f.shape[0] and valid.size:
         # The BVH only supplies boxes and leaf order; its own float arithmetic is not used.

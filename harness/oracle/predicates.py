@@ -14,6 +14,7 @@ from . import expansions as xp
 from . import filters as fl
 from ._inputs import prepare
 from ._result import FilterStatsMixin
+from ._rows import row_all
 from .exact import exact, scaled_ints, sign_of
 
 __all__ = [
@@ -86,7 +87,7 @@ def edge_signs(xs, ys, tiny: float, *, force_exact: bool | None = None) -> EdgeS
     if not (tiny > 0 and np.frexp(tiny)[0] == 0.5):
         raise InvalidArgument(f"tiny={tiny!r} must be a positive power of two")
     n = X.shape[0]
-    nonfinite = np.asarray(~(np.isfinite(X).all(axis=1) & np.isfinite(Y).all(axis=1)), dtype=bool)
+    nonfinite = np.asarray(~(row_all(np.isfinite(X)) & row_all(np.isfinite(Y))), dtype=bool)
     signs = np.zeros((n, 3), dtype=np.int8)
     small = np.zeros(n, dtype=bool)
     by_filter = fl.two_tiers(
@@ -390,7 +391,7 @@ def offset_side(po, p, p_error, n, w, *, force_exact: bool | None = None) -> Off
                 f"{name} has shape {a.shape}; expected (N, 3) with N = {wide[0].shape[0]}"
             )
     m = wide[0].shape[0]
-    nonfinite = ~np.all([np.isfinite(a).all(axis=1) for a in wide], axis=0)
+    nonfinite = ~np.all([row_all(np.isfinite(a)) for a in wide], axis=0)
     sign = np.zeros(m, dtype=np.int8)
     ratio = np.full(m, np.nan)
 

@@ -28,6 +28,7 @@ from robustray import Precision
 from . import filters as fl
 from ._inputs import prepare
 from ._result import FilterStatsMixin
+from ._rows import row_all
 from .exact import scaled_ints, sign_of, to_float64
 
 __all__ = [
@@ -261,7 +262,7 @@ def _filter_rows(rows, asked, prec, degree, *extra) -> np.ndarray:
     safe_degree`: the inputs on their precision's grid, ``extra`` on float64's; the two grids'
     argument holds for the union, the finer float64 one deciding the lowest magnitude)."""
     with np.errstate(all="ignore"):
-        ok = asked & np.isfinite(rows).all(axis=1)
+        ok = asked & row_all(np.isfinite(rows))
         ok &= fl.safe_degree(rows, degree=degree, float32=prec.name == "float32")
         for x in extra:
             ok &= np.isfinite(x) & fl.safe_degree(x, degree=degree, float32=False)
@@ -597,7 +598,7 @@ def ray_triangle(
         block[3 * i : 3 * i + 3] = a.T
     rows = block.T  # (N, 15)
     O, D, P0, P1, P2 = (block[3 * i : 3 * i + 3].T for i in range(5))
-    nonfinite = ~np.isfinite(rows).all(axis=1) | np.isnan(T) | (T == -np.inf)
+    nonfinite = ~row_all(np.isfinite(rows)) | np.isnan(T) | (T == -np.inf)
 
     code = np.full(n, NONFINITE, dtype=np.int8)
     which = np.full(n, -1, dtype=np.int8)
@@ -802,7 +803,7 @@ def exact_core_ints(I: np.ndarray) -> dict[str, Any]:
 
 def _exact_signs(rows: np.ndarray, T: np.ndarray):
     parts = _exact_core(rows)
-    deg = (sign_of(parts["n"]) == 0).all(axis=1)
+    deg = row_all(sign_of(parts["n"]) == 0)
     den_s = sign_of(parts["den"])
     num_s = sign_of(parts["num"])
     e_s = sign_of(parts["e"])

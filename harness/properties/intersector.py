@@ -519,7 +519,10 @@ def hit_pairs(
     rows = np.asarray(rows, np.int64)
     n, F = rows.size, flat.F
     tri = flat.verts[:, flat.faces]  # (S, F, 3 vertices, 3), float32
-    lo, hi = tri.min(axis=2).astype(np.float64), tri.max(axis=2).astype(np.float64)
+    # Vertex by vertex: numpy reduces a short axis many times slower than elementwise ops.
+    v0, v1, v2 = tri[:, :, 0], tri[:, :, 1], tri[:, :, 2]
+    lo = np.minimum(np.minimum(v0, v1), v2).astype(np.float64)
+    hi = np.maximum(np.maximum(v0, v1), v2).astype(np.float64)
     scene = rows // flat.R
     end = flat.T[rows].astype(np.float64)
     if within is not None:
