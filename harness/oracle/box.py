@@ -22,6 +22,7 @@ from . import expansions as xp
 from . import filters as fl
 from ._inputs import prepare
 from ._result import FilterStatsMixin
+from ._rows import row_all, row_any
 from .exact import float_quotient
 
 __all__ = ["BoxResult", "ray_box"]
@@ -268,9 +269,9 @@ def ray_box(
     O, D, lo, hi = prep["origins"], prep["directions"], prep["pmin"], prep["pmax"]
     T = prep["tmax"]
     allv = np.concatenate([O, D, lo, hi], axis=1)
-    nonfinite = ~np.isfinite(allv).all(axis=1) | np.isnan(T) | (T == -np.inf)
+    nonfinite = ~row_all(np.isfinite(allv)) | np.isnan(T) | (T == -np.inf)
     with np.errstate(invalid="ignore"):
-        empty = (lo > hi).any(axis=1) & ~nonfinite
+        empty = row_any(lo > hi) & ~nonfinite
     hit = np.zeros(n, dtype=bool)
     touch = np.zeros(n, dtype=bool)
     t_fin = np.where(np.isfinite(T), T, 0.0)
@@ -354,8 +355,8 @@ def _filter(O, D, T, lo, hi, zero2, zero12):
     the exact one); ``zero2`` and ``zero12`` are the zero thresholds of those degrees."""
     m = O.shape[0]
     par = D == 0
-    closed = (((lo <= O) & (O <= hi)) | ~par).all(axis=1)
-    opened = (((lo < O) & (O < hi)) | ~par).all(axis=1)
+    closed = row_all(((lo <= O) & (O <= hi)) | ~par)
+    opened = row_all(((lo < O) & (O < hi)) | ~par)
     finite_t = np.isfinite(T)
     t_val = np.where(finite_t, T, 0.0)
     sd = np.sign(D).astype(np.int8)
@@ -430,7 +431,7 @@ def _entry_exit(O, D, lo, hi, t_val, finite_t, zero2, zero12):
     k = O.shape[0]
     known = np.ones(k, dtype=bool)
     par = D == 0
-    moving = ~par.all(axis=1)
+    moving = ~row_all(par)
     near, far = _slab_parts(O, D, lo, hi)
     safe_d = np.where(par, 1.0, D)
     kin = np.argmax(np.where(par, -np.inf, near[0] / safe_d), axis=1)
