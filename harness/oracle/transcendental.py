@@ -278,6 +278,77 @@ def sin_cos_dd(x: np.ndarray) -> tuple[fl.DD, fl.DD, np.ndarray]:
     return sin_x, cos_x, valid
 
 
+#: Taylor terms of the float64 stage: sin to r^21, cos to r^22 (11 and 12 coefficients).
+_SIN_TERMS_64, _COS_TERMS_64 = 11, 12
+_SIN_C64 = _coefficients(1, _SIN_TERMS_64)
+_COS_C64 = _coefficients(0, _COS_TERMS_64)
+_SIN_REST_64 = 1.0 / math.factorial(2 * _SIN_TERMS_64 + 1)
+_COS_REST_64 = 1.0 / math.factorial(2 * _COS_TERMS_64)
+#: Least reduced argument the float64 stage takes: above it no intermediate or error term of
+#: the series underflows (the filters' model assumes none), and the tails' own underflow is
+#: far below the other error terms.
+_MIN_R_64 = 2.0**-40
+
+
+def _series64(r2: fl.Value, coeffs) -> fl.Value:
+    """Horner's sum_k c_k r2^k in float64 with the running error bound of :mod:`.filters`,
+    each coefficient entering as an input within its stated error of the exact rational."""
+    acc: fl.Value | None = None
+    for hi, lo, err in reversed(coeffs):
+        # hi alone: lo and err together are within lo's magnitude plus err of it.
+        c = (np.full(r2[0].shape, hi), np.full(r2[0].shape, abs(lo) + err))
+        acc = c if acc is None else fl.add(fl.mul(acc, r2), c)
+    return cast(fl.Value, acc)  # coeffs is never empty
+
+
+def sin_cos_64(x: np.ndarray) -> tuple[fl.Value, fl.Value, np.ndarray]:
+    """sin(x) and cos(x) as float64 values with error bounds (:mod:`.filters` values), and
+    the rows where they hold: the float64 stage in front of :func:`sin_cos_dd`, about four
+    times cheaper and enough where the margin to a bound is far above 2^-50 (float32
+    bounds).
+
+    Error bound
+    -----------
+    As :func:`sin_cos_dd`, with float64 arithmetic and the filters' running bound for every
+    rounding (:func:`~harness.oracle.filters.add`, :func:`~harness.oracle.filters.mul`):
+    ``j = rint(2x / pi)``, ``r = ((x - a) - b) - j P2 - j P3`` with ``(a, b)`` the exact
+    :func:`~harness.oracle.filters.two_prod` of ``j`` and ``P1``, plus ``|j| (|tau| + 2u |P3|)``
+    for pi/2's tail; sin to ``r^21`` and cos to ``r^22`` by Horner, each coefficient ``hi``
+    within ``|lo| + err`` of the exact rational, the truncated alternating tails below
+    ``|r|^23 / 23!`` and ``r^24 / 24!`` (``|r| < 1``), rounded up by ``1 + 2^-40``; the error of
+    ``r`` propagates through the products. Rows with ``|x| > 16`` or a reduced ``|r|`` below
+    ``2^-40`` are left out (``valid`` False): no quantity then underflows, which the model
+    assumes. Source: as :func:`sin_cos_dd`.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    valid = np.abs(x) <= _MAX_ARG
+    xs = np.where(valid, x, 0.0)
+    p1, p2, p3 = (c * 0.5 for c in _PI)
+    j = np.rint(xs * (2.0 / math.pi))
+    a, b = fl.two_prod(j, np.full(x.shape, p1))
+    r = fl.sub(fl.sub(fl.exact(xs), fl.exact(a)), fl.exact(b))
+    r = fl.sub(r, fl.mul(fl.exact(j), fl.exact(np.full(x.shape, p2))))
+    r = fl.sub(r, fl.mul(fl.exact(j), fl.exact(np.full(x.shape, p3))))
+    r_err = cast(np.ndarray, r[1]) + np.abs(j) * (_PI_TAIL + fl.U * abs(p3) * 2.0)
+    r = (r[0], r_err)
+    r2 = fl.mul(r, r)
+    sin_r = fl.mul(r, _series64(r2, _SIN_C64))
+    cos_r = _series64(r2, _COS_C64)
+    mag = np.abs(r[0]) + r_err
+    sin_r = (sin_r[0], sin_r[1] + mag**23 * _SIN_REST_64 * (1 + 2.0**-40))
+    cos_r = (cos_r[0], cos_r[1] + mag**24 * _COS_REST_64 * (1 + 2.0**-40))
+    valid &= (mag < 1.0) & (np.abs(r[0]) - r_err >= _MIN_R_64)
+    q = j.astype(np.int64) % 4
+    even = (q % 2) == 0
+    # sin x: q = 0: sin r, 1: cos r, 2: -sin r, 3: -cos r; cos x: q = 0: cos r, 1: -sin r,
+    # 2: -cos r, 3: sin r (negation is exact).
+    sign_s = np.where(q >= 2, -1.0, 1.0)
+    sign_c = np.where((q == 1) | (q == 2), -1.0, 1.0)
+    sin_x = (np.where(even, sin_r[0], cos_r[0]) * sign_s, np.where(even, sin_r[1], cos_r[1]))
+    cos_x = (np.where(even, cos_r[0], sin_r[0]) * sign_c, np.where(even, cos_r[1], sin_r[1]))
+    return sin_x, cos_x, valid
+
+
 def _pi_multiple_sign(k: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(sign of x - k pi, decided) for a float k (a multiple of 1/2 up to 2) and floats x:
     ``k pi`` is ``two_prod(k, P1) + two_prod(k, P2) + k P3`` (the first two exact), within
@@ -295,7 +366,9 @@ def _float_le_value(a: np.ndarray, v: float) -> np.ndarray:
     return (a == -np.inf) | (np.isfinite(a) & (a <= v))
 
 
-def enclosed_filtered(fn: str, low, high, res_low, res_high) -> tuple[np.ndarray, np.ndarray]:
+def enclosed_filtered(
+    fn: str, low, high, res_low, res_high, *, float64_first: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
     """Vectorised :func:`transcendental_enclosed`: (enclosed, decided) per case.
 
     Follows :func:`transcendental_enclosed` step by step (NaN result, acos domain, critical
@@ -306,7 +379,9 @@ def enclosed_filtered(fn: str, low, high, res_low, res_high) -> tuple[np.ndarray
     (0, pi), ``sign(acos(p) - b) = sign(cos(b) - p)``; bounds outside are decided against 0
     and pi directly); a decided sign is certain, and the mpmath tier, whose margin at 200
     bits is far below the filter's, would find the same one. The exact special values (sin 0,
-    cos 0, acos 1) are compared exactly.
+    cos 0, acos 1) are compared exactly. ``float64_first`` puts :func:`sin_cos_64` in front
+    of the double-double (cheaper where the bounds are float32 values, whose margins it
+    resolves; the answers do not depend on it).
     """
     lo = np.asarray(low, dtype=np.float64).ravel().copy()
     hi = np.asarray(high, dtype=np.float64).ravel().copy()
@@ -341,7 +416,7 @@ def enclosed_filtered(fn: str, low, high, res_low, res_high) -> tuple[np.ndarray
         settle(inside & ~(_float_le_value(rl, v) & _float_le_value(-rh, -v)), False)
     bounds: dict[Any, Any] = {}  # acos: the bounds' own certified values, shared by both endpoints
     for p in (lo, hi):
-        signs = _signs_at(fn, p, rl, rh, bounds)
+        signs = _signs_at(fn, p, rl, rh, bounds, float64_first)
         for bound, want, (s, d) in zip((rl, rh), (1, -1), signs, strict=True):
             inf = np.isinf(bound)
             settle(inf & ((bound < 0) != (want == 1)), False)
@@ -352,37 +427,61 @@ def enclosed_filtered(fn: str, low, high, res_low, res_high) -> tuple[np.ndarray
     return enclosed, decided
 
 
-def _signs_at(fn: str, p: np.ndarray, rl: np.ndarray, rh: np.ndarray, bounds: dict[Any, Any]):
+def _signs_at(
+    fn: str,
+    p: np.ndarray,
+    rl: np.ndarray,
+    rh: np.ndarray,
+    bounds: dict[Any, Any],
+    float64_first: bool = False,
+):
     """[(sign(f(p) - rl), decided), (sign(f(p) - rh), decided)] (infinite bounds: unused).
     ``bounds`` holds what acos computes of rl and rh alone, for the next p on the same
-    bounds."""
+    bounds. ``float64_first``: :func:`sin_cos_64` first, :func:`sin_cos_dd` only on the rows
+    it leaves (a decided sign is certain either way, so only the cost depends on it)."""
     fin_l = np.where(np.isfinite(rl), rl, 0.0)
     fin_h = np.where(np.isfinite(rh), rh, 0.0)
     if fn in ("sin", "cos"):
-        sin_p, cos_p, valid = sin_cos_dd(p)
-        f = sin_p if fn == "sin" else cos_p
         exact_zero = p == 0  # sin 0 = 0 and cos 0 = 1 exactly
         special = 0.0 if fn == "sin" else 1.0
-        out = []
-        for b in (fin_l, fin_h):
-            s, d = (f - b).sign()
-            s = np.where(exact_zero, np.sign(special - b), s).astype(np.int8)
-            d = (d & valid) | exact_zero
-            rows = np.flatnonzero(~d)
-            if rows.size:
-                s_small, d_small = _taylor_signs(fn, p[rows], b[rows])
-                s[rows] = np.where(d_small, s_small, s[rows])
-                d[rows] = d_small
-            out.append((s, d))
+        ends = (fin_l, fin_h)
+        out = [(np.zeros(p.size, np.int8), np.zeros(p.size, bool)) for _ in ends]
+        todo = ~exact_zero
+        if float64_first:
+            sin64, cos64, valid64 = sin_cos_64(p)
+            f64 = sin64 if fn == "sin" else cos64
+            both = valid64.copy()
+            for (s, d), b in zip(out, ends, strict=True):
+                diff = fl.sub(f64, fl.exact(b))
+                s[:] = fl.sign(diff)
+                d[:] = fl.decided(diff) & valid64
+                both &= d
+            todo &= ~both
+        rows = np.flatnonzero(todo)
+        if rows.size:
+            sin_p, cos_p, valid = sin_cos_dd(p[rows])
+            f = sin_p if fn == "sin" else cos_p
+            for (s, d), b in zip(out, ends, strict=True):
+                s_r, d_r = (f - b[rows]).sign()
+                d_r = d_r & valid
+                und = np.flatnonzero(~d_r)
+                if und.size:
+                    s_small, d_small = _taylor_signs(fn, p[rows[und]], b[rows[und]])
+                    s_r[und] = np.where(d_small, s_small, s_r[und])
+                    d_r[und] = d_small
+                s[rows], d[rows] = s_r, d_r
+        for (s, d), b in zip(out, ends, strict=True):
+            s[exact_zero] = np.sign(special - b[exact_zero])
+            d[exact_zero] = True
         return out
     out = []
     for key, b in (("low", fin_l), ("high", fin_h)):
         # acos(p) - b: b <= 0 and p = 1 -> sign(-b) (acos 1 = 0); b < 0 -> +1; b = 0 -> +1
         # unless p = 1; b >= pi -> -1 (acos <= pi, and b != pi); else sign(cos b - p).
         if key not in bounds:
-            bounds[key] = (*_pi_multiple_sign(1.0, b), *sin_cos_dd(b)[1:])
+            bounds[key] = (*_pi_multiple_sign(1.0, b), *_cos_of(b, float64_first))
         s_pi, d_pi, cos_b, valid = bounds[key]
-        s_cos, d_cos = (cos_b - p).sign()
+        s_cos, d_cos = cos_b(p)
         at_one = p == 1.0
         s = np.where(
             at_one,
@@ -392,6 +491,42 @@ def _signs_at(fn: str, p: np.ndarray, rl: np.ndarray, rh: np.ndarray, bounds: di
         d = at_one | (b <= 0) | (d_pi & ((s_pi > 0) | (d_cos & valid)))
         out.append((s, d))
     return out
+
+
+def _cos_of(b: np.ndarray, float64_first: bool) -> tuple[Callable, np.ndarray]:
+    """``(signs, valid)``: ``signs(p)`` gives (sign of cos(b) - p, decided) for floats ``p``,
+    ``valid`` where cos(b) was evaluated. With ``float64_first`` the float64 stage decides
+    first and the double-double value is computed on the rows it leaves, once per row across
+    calls (``valid`` is then folded into the decisions)."""
+    if not float64_first:
+        _, cos_dd, valid_dd = sin_cos_dd(b)
+        return (lambda p: (cos_dd - p).sign()), valid_dd
+    _, cos64, valid64 = sin_cos_64(b)
+    n = b.size
+    have = np.zeros(n, bool)
+    hi, lo, err = np.zeros(n), np.zeros(n), np.zeros(n)
+    valid_dd = np.zeros(n, bool)
+
+    def signs(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        diff = fl.sub(cos64, fl.exact(p))
+        d = fl.decided(diff) & valid64
+        s = fl.sign(diff)
+        need = np.flatnonzero(~d)
+        new = need[~have[need]]
+        if new.size:
+            _, c, v = sin_cos_dd(b[new])
+            hi[new] = c.hi
+            lo[new] = 0.0 if c.lo is None else c.lo
+            err[new] = 0.0 if c.err is None else c.err
+            valid_dd[new] = v
+            have[new] = True
+        if need.size:
+            s_n, d_n = (fl.DD(hi[need], lo[need], err[need]) - p[need]).sign()
+            s[need] = s_n
+            d[need] = d_n & valid_dd[need]
+        return s, d
+
+    return signs, np.ones(n, bool)
 
 
 def _taylor_signs(fn: str, p: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -543,7 +543,11 @@ def _transcendental_contained(low, high, operand, defined):
     rows = np.flatnonzero(defined)
     exact_tier = np.zeros(len(lo), dtype=bool)
     if rows.size and not fl.exact_forced():
-        enc, dec = enclosed_filtered(fn, olo[rows], ohi[rows], lo[rows], hi[rows])
+        # float32 bounds lie far enough from the exact values for the float64 stage
+        coarse = lo.dtype == np.float32
+        enc, dec = enclosed_filtered(
+            fn, olo[rows], ohi[rows], lo[rows], hi[rows], float64_first=coarse
+        )
         ok[rows[dec]] = enc[dec]
         rows = rows[~dec]
     exact_tier[rows] = True

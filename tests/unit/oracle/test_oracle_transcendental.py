@@ -123,6 +123,66 @@ def test_enclosed_filtered_agrees_with_mpmath():
             assert not und and enc[i] == want, (fn, i)
 
 
+def test_sin_cos_64_bounds_hold():
+    # The float64 stage: every valid value within its bound of the exact sin and cos, near
+    # the multiples of pi/2 (tiny reduced arguments), at float32 points over the whole
+    # reduced range, at tiny arguments (left out) and beyond |x| = 16 (left out).
+    from harness.oracle.transcendental import sin_cos_64
+
+    rng = np.random.default_rng(5)
+    x = np.concatenate(
+        [
+            _anchored_points(rng, 150),
+            rng.uniform(-16, 16, 200).astype(np.float32).astype(np.float64),
+            [2.0**-41, -(2.0**-39), 1e-300, 16.0, 17.0, -16.5],
+        ]
+    )
+    s, c, valid = sin_cos_64(x)
+    assert valid[150:350].all()  # reduced float32 points lie far above 2^-40 from 0
+    assert not valid[np.abs(x) > 16].any() and not valid[np.abs(x) < 2.0**-40].any()
+    with mpmath.mp.workprec(300):
+        for i in np.flatnonzero(valid):
+            xi = mpmath.mpf(float(x[i]))
+            for f, (v, e) in ((mpmath.sin, s), (mpmath.cos, c)):
+                assert abs(mpmath.mpf(float(v[i])) - f(xi)) <= mpmath.mpf(float(e[i])), float(x[i])
+                # a few ulps of float64: enough for float32 bounds, far from the double-double
+                assert float(e[i]) <= 2.0**-48 * max(float(abs(f(xi))), 2.0**-40)
+
+
+def test_the_float64_stage_changes_no_answer():
+    # float64_first only changes which stage decides: every decided answer is mpmath's, and
+    # it decides at least what the double-double alone does, on float32 bounds around the
+    # results as well as on float64 ones.
+    from harness.oracle.transcendental import enclosed_filtered, transcendental_enclosed
+
+    rng = np.random.default_rng(6)
+    for fn in ("sin", "cos", "acos"):
+        if fn == "acos":
+            lo = rng.uniform(-1.2, 1.2, 150).astype(np.float32).astype(np.float64)
+            hi = lo + rng.choice([0.0, 2.0**-20, 0.5], lo.size)
+            f_lo, f_hi = np.arccos(np.clip(lo, -1, 1)), np.arccos(np.clip(hi, -1, 1))
+        else:
+            lo = np.concatenate([_anchored_points(rng, 40), rng.uniform(-16, 16, 80)])
+            lo = lo.astype(np.float32).astype(np.float64)
+            hi = lo + rng.choice([0.0, 2.0**-20, 1.0], lo.size)
+            f = np.sin if fn == "sin" else np.cos
+            f_lo, f_hi = f(lo), f(hi)
+        rl, rh = np.minimum(f_lo, f_hi), np.maximum(f_lo, f_hi)
+        for dtype in (np.float32, np.float64):
+            step = rng.integers(-1, 2, lo.size)
+            bl = rl.astype(dtype).astype(np.float64)
+            bh = rh.astype(dtype).astype(np.float64)
+            bl = bl - step * np.spacing(bl.astype(dtype)).astype(np.float64)
+            bh = bh + step * np.spacing(bh.astype(dtype)).astype(np.float64)
+            enc0, dec0 = enclosed_filtered(fn, lo, hi, bl, bh)
+            enc1, dec1 = enclosed_filtered(fn, lo, hi, bl, bh, float64_first=True)
+            assert (dec1 | ~dec0).all()
+            assert (enc1 == enc0)[dec0].all()
+            for i in np.flatnonzero(dec1 & ~dec0)[:40]:
+                want, und = transcendental_enclosed(fn, lo[i], hi[i], bl[i], bh[i])
+                assert not und and enc1[i] == want, (fn, i)
+
+
 def test_taylor_brackets_decide_tiny_arguments():
     # Tiny and subnormal arguments: f(x) lies within far less than 2^-106 of x (sin) or of 1
     # (cos), past the double-double filter; the Taylor brackets decide against the floats
