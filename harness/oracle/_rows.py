@@ -13,6 +13,7 @@ or long, go to numpy's reduction.
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -22,10 +23,10 @@ __all__ = ["row_all", "row_any", "row_max", "row_min"]
 _SHORT = 16
 
 
-def _by_columns(x: np.ndarray, op: np.ufunc, reduce: Callable[[np.ndarray], np.ndarray]):
+def _by_columns(x: np.ndarray, op: np.ufunc, reduce: Callable[[np.ndarray], Any]) -> np.ndarray:
     x = np.asarray(x)
     if x.ndim != 2 or not 2 <= x.shape[1] <= _SHORT:
-        return reduce(x)
+        return np.asarray(reduce(x))
     out = op(x[:, 0], x[:, 1])
     for j in range(2, x.shape[1]):
         op(out, x[:, j], out=out)

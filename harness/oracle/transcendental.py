@@ -295,7 +295,7 @@ def _series64(r2: fl.Value, coeffs) -> fl.Value:
     each coefficient entering as an input within its stated error of the exact rational."""
     acc: fl.Value | None = None
     for hi, lo, err in reversed(coeffs):
-        # hi alone: lo and err together are within lo's magnitude plus err of it.
+        # The coefficient is hi, within |lo| + err of the exact rational.
         c = (np.full(r2[0].shape, hi), np.full(r2[0].shape, abs(lo) + err))
         acc = c if acc is None else fl.add(fl.mul(acc, r2), c)
     return cast(fl.Value, acc)  # coeffs is never empty
@@ -303,7 +303,7 @@ def _series64(r2: fl.Value, coeffs) -> fl.Value:
 
 def sin_cos_64(x: np.ndarray) -> tuple[fl.Value, fl.Value, np.ndarray]:
     """sin(x) and cos(x) as float64 values with error bounds (:mod:`.filters` values), and
-    the rows where they hold: the float64 stage in front of :func:`sin_cos_dd`, about four
+    the rows where they hold: the float64 stage in front of :func:`sin_cos_dd`, three to four
     times cheaper and enough where the margin to a bound is far above 2^-50 (float32
     bounds).
 
@@ -335,8 +335,9 @@ def sin_cos_64(x: np.ndarray) -> tuple[fl.Value, fl.Value, np.ndarray]:
     sin_r = fl.mul(r, _series64(r2, _SIN_C64))
     cos_r = _series64(r2, _COS_C64)
     mag = np.abs(r[0]) + r_err
-    sin_r = (sin_r[0], sin_r[1] + mag**23 * _SIN_REST_64 * (1 + 2.0**-40))
-    cos_r = (cos_r[0], cos_r[1] + mag**24 * _COS_REST_64 * (1 + 2.0**-40))
+    # the products carry r's error, so both values have error arrays; plus the tails
+    sin_e = cast(np.ndarray, sin_r[1]) + mag**23 * _SIN_REST_64 * (1 + 2.0**-40)
+    cos_e = cast(np.ndarray, cos_r[1]) + mag**24 * _COS_REST_64 * (1 + 2.0**-40)
     valid &= (mag < 1.0) & (np.abs(r[0]) - r_err >= _MIN_R_64)
     q = j.astype(np.int64) % 4
     even = (q % 2) == 0
@@ -344,8 +345,8 @@ def sin_cos_64(x: np.ndarray) -> tuple[fl.Value, fl.Value, np.ndarray]:
     # 2: -cos r, 3: sin r (negation is exact).
     sign_s = np.where(q >= 2, -1.0, 1.0)
     sign_c = np.where((q == 1) | (q == 2), -1.0, 1.0)
-    sin_x = (np.where(even, sin_r[0], cos_r[0]) * sign_s, np.where(even, sin_r[1], cos_r[1]))
-    cos_x = (np.where(even, cos_r[0], sin_r[0]) * sign_c, np.where(even, cos_r[1], sin_r[1]))
+    sin_x = (np.where(even, sin_r[0], cos_r[0]) * sign_s, np.where(even, sin_e, cos_e))
+    cos_x = (np.where(even, cos_r[0], sin_r[0]) * sign_c, np.where(even, cos_e, sin_e))
     return sin_x, cos_x, valid
 
 
@@ -493,7 +494,9 @@ def _signs_at(
     return out
 
 
-def _cos_of(b: np.ndarray, float64_first: bool) -> tuple[Callable, np.ndarray]:
+def _cos_of(
+    b: np.ndarray, float64_first: bool
+) -> tuple[Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], np.ndarray]:
     """``(signs, valid)``: ``signs(p)`` gives (sign of cos(b) - p, decided) for floats ``p``,
     ``valid`` where cos(b) was evaluated. With ``float64_first`` the float64 stage decides
     first and the double-double value is computed on the rows it leaves, once per row across
