@@ -31,6 +31,7 @@ __all__ = [
     "certified_pi_multiple_sign",
     "certified_sign",
     "enclosed_filtered",
+    "sin_cos_64",
     "sin_cos_dd",
     "transcendental_enclosed",
 ]
