@@ -218,6 +218,18 @@ def _with_extra_error(x: fl.DD, extra: np.ndarray) -> fl.DD:
     return fl.DD(x.hi, x.lo, extra if x.err is None else x.err + extra)
 
 
+def _quadrant(x: np.ndarray):
+    """The start of both reductions: ``(valid, xs, j, (a, b), (P2, P3))`` with ``valid``
+    where ``|x| <= 16``, ``xs`` x there (0 elsewhere), ``j = rint(2 xs / pi)`` and ``a + b =
+    j P1`` exactly (:func:`~harness.oracle.filters.two_prod`; pi/2 = P1 + P2 + P3 + tau)."""
+    x = np.asarray(x, dtype=np.float64)
+    valid = np.abs(x) <= _MAX_ARG
+    xs = np.where(valid, x, 0.0)
+    p1, p2, p3 = (c * 0.5 for c in _PI)
+    j = np.rint(xs * (2.0 / math.pi))
+    return valid, xs, j, fl.two_prod(j, np.full(x.shape, p1)), (p2, p3)
+
+
 def sin_cos_dd(x: np.ndarray) -> tuple[fl.DD, fl.DD, np.ndarray]:
     """sin(x) and cos(x) as double-doubles with error bounds, and the rows where they hold.
 
@@ -239,13 +251,8 @@ def sin_cos_dd(x: np.ndarray) -> tuple[fl.DD, fl.DD, np.ndarray]:
     reduction with a three-part pi/2 (Muller, *Elementary Functions*, 3rd ed., ch. 11);
     Taylor remainders of alternating series (Leibniz).
     """
-    x = np.asarray(x, dtype=np.float64)
-    valid = np.abs(x) <= _MAX_ARG
-    xs = np.where(valid, x, 0.0)
-    p1, p2, p3 = (c * 0.5 for c in _PI)
-    j = np.rint(xs * (2.0 / math.pi))
-    a, b = fl.two_prod(j, np.full(x.shape, p1))
-    c, d = fl.two_prod(j, np.full(x.shape, p2))
+    valid, xs, j, (a, b), (p2, p3) = _quadrant(x)
+    c, d = fl.two_prod(j, np.full(xs.shape, p2))
     r = (fl.DD(xs) - fl.DD(a, b)) - fl.DD(c, d)
     e3 = j * p3
     r = r - e3
@@ -321,15 +328,10 @@ def sin_cos_64(x: np.ndarray) -> tuple[fl.Value, fl.Value, np.ndarray]:
     ``2^-40`` are left out (``valid`` False): no quantity then underflows, which the model
     assumes. Source: as :func:`sin_cos_dd`.
     """
-    x = np.asarray(x, dtype=np.float64)
-    valid = np.abs(x) <= _MAX_ARG
-    xs = np.where(valid, x, 0.0)
-    p1, p2, p3 = (c * 0.5 for c in _PI)
-    j = np.rint(xs * (2.0 / math.pi))
-    a, b = fl.two_prod(j, np.full(x.shape, p1))
+    valid, xs, j, (a, b), (p2, p3) = _quadrant(x)
     r = fl.sub(fl.sub(fl.exact(xs), fl.exact(a)), fl.exact(b))
-    r = fl.sub(r, fl.mul(fl.exact(j), fl.exact(np.full(x.shape, p2))))
-    r = fl.sub(r, fl.mul(fl.exact(j), fl.exact(np.full(x.shape, p3))))
+    r = fl.sub(r, fl.mul(fl.exact(j), fl.exact(np.full(xs.shape, p2))))
+    r = fl.sub(r, fl.mul(fl.exact(j), fl.exact(np.full(xs.shape, p3))))
     r_err = cast(np.ndarray, r[1]) + np.abs(j) * (_PI_TAIL + fl.U * abs(p3) * 2.0)
     r = (r[0], r_err)
     r2 = fl.mul(r, r)

@@ -60,6 +60,14 @@ def _exact_sum_units(m: np.ndarray, e: np.ndarray) -> int:
     return total
 
 
+def _reference(i: int, case_rows: np.ndarray | None, per_case: bool) -> str | None:
+    """The reference of value ``i``'s case (see :meth:`Metric.of`): its index, or
+    ``case_rows[i]``; None for values that belong to no one case."""
+    if not per_case:
+        return None
+    return str(i) if case_rows is None else str(int(case_rows[i]))
+
+
 @dataclass
 class Metric:
     """Mergeable statistics of one measured quantity (e.g. actual error / claimed bound).
@@ -156,13 +164,7 @@ class Metric:
             else:
                 lo = float(x.min())
                 i = int(np.argmax(x))
-            if not per_case:
-                ref = None
-            elif case_rows is None:
-                ref = str(i)
-            else:
-                ref = str(int(case_rows[i]))
-            self._merge_extremes(lo, float(x[i]), ref)
+            self._merge_extremes(lo, float(x[i]), _reference(i, case_rows, per_case))
 
     def _add_flags(self, v: np.ndarray, case_rows: np.ndarray | None, per_case: bool) -> bool:
         """Add integer or bool values that are all 0 or 1, the commonest metric (a violation
@@ -178,13 +180,8 @@ class Metric:
         if ones:
             self.pos[0] = self.pos.get(0, 0) + ones
         i = int(np.argmax(v))  # first index of the maximum
-        if not per_case:
-            ref = None
-        elif case_rows is None:
-            ref = str(i)
-        else:
-            ref = str(int(case_rows[i]))
-        self._merge_extremes(0.0 if ones < v.size else 1.0, 1.0 if ones else 0.0, ref)
+        lo, hi = 0.0 if ones < v.size else 1.0, 1.0 if ones else 0.0
+        self._merge_extremes(lo, hi, _reference(i, case_rows, per_case))
         return True
 
     def _merge_extremes(self, lo: float, hi: float, ref: str | None) -> None:
