@@ -149,11 +149,22 @@ def test_sin_cos_64_bounds_hold():
                 assert float(e[i]) <= 2.0**-48 * max(float(abs(f(xi))), 2.0**-40)
 
 
-def test_the_float64_stage_changes_no_answer():
+def test_the_float64_stage_changes_no_answer(monkeypatch):
     # float64_first only changes which stage decides: every decided answer is mpmath's, and
     # it decides at least what the double-double alone does, on float32 bounds around the
-    # results as well as on float64 ones.
+    # results as well as on float64 ones; on float32 bounds it leaves the double-double
+    # most rows.
+    from harness.oracle import transcendental as tr
     from harness.oracle.transcendental import enclosed_filtered, transcendental_enclosed
+
+    dd_rows = []
+
+    def counted(x):
+        dd_rows.append(np.size(x))
+        return sin_cos_dd(x)
+
+    sin_cos_dd = tr.sin_cos_dd
+    monkeypatch.setattr(tr, "sin_cos_dd", counted)
 
     rng = np.random.default_rng(6)
     for fn in ("sin", "cos", "acos"):
@@ -174,8 +185,13 @@ def test_the_float64_stage_changes_no_answer():
             bh = rh.astype(dtype).astype(np.float64)
             bl = bl - step * np.spacing(bl.astype(dtype)).astype(np.float64)
             bh = bh + step * np.spacing(bh.astype(dtype)).astype(np.float64)
+            dd_rows.clear()
             enc0, dec0 = enclosed_filtered(fn, lo, hi, bl, bh)
+            alone = sum(dd_rows)
+            dd_rows.clear()
             enc1, dec1 = enclosed_filtered(fn, lo, hi, bl, bh, float64_first=True)
+            if dtype is np.float32:
+                assert sum(dd_rows) < alone / 4, (fn, sum(dd_rows), alone)
             assert (dec1 | ~dec0).all()
             assert (enc1 == enc0)[dec0].all()
             for i in np.flatnonzero(dec1 & ~dec0)[:40]:
