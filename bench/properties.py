@@ -16,7 +16,10 @@ only the metrics a check still reports that way).
 Intersector-level properties call the target: its share (its factory and its ``intersect`` /
 ``occluded`` calls, timed through a wrapper around the factory) is measured separately and
 the rate excluding it is printed beside the total. ``arena.*`` cases are sequences of
-allocation requests, so their rate is also given in requests per second.
+allocation requests, so their rate is also given in requests per second; so is that of
+``blocked.*``, whose requests are the element offsets, reads and writes each case asks of
+its BlockedArray (``requests_per_element`` per element: 1 for ``blocked.indexing``, 3 for
+``blocked.roundtrip``).
 
 The properties of one case group (``arena.*``, ``blocked.*``) are also timed together, as
 a campaign checks them (one ``check_group`` per batch, one replay of each case for the whole
@@ -39,6 +42,8 @@ import json
 import statistics
 import time
 from typing import Any
+
+import numpy as np
 
 from harness.allocator import keep_freed_memory
 from harness.bench import load_average
@@ -103,7 +108,7 @@ class Row:
     cases: int
     seconds: float  # median CPU seconds of check() over the families
     target_seconds: float  # the target's share of them (median over the rounds)
-    requests: int  # allocation requests (arena.*), else 0
+    requests: int  # allocation requests (arena.*), element requests (blocked.*), else 0
     filter_failed: float | None
 
     @property
@@ -116,10 +121,19 @@ class Row:
         return self.cases / own if own > 0 else float("inf")
 
 
-def _requests(batch: Any) -> int:
+def _requests(prop: Any, batch: Any) -> int:
+    """The requests ``prop`` makes of robustray's memory classes on ``batch``: one per
+    allocation of an ``arena_sequences`` case, ``requests_per_element`` per element of a
+    ``blocked_arrays`` case; 0 for other properties."""
     arrays = getattr(batch, "arrays", None)
-    if arrays is not None and "bytes" in arrays and "reset" in arrays:
+    if arrays is None:
+        return 0
+    if "bytes" in arrays and "reset" in arrays:
         return int(arrays["bytes"].size)
+    per_element = getattr(prop, "requests_per_element", 0)
+    if per_element and "u_res" in arrays and "v_res" in arrays:
+        elements = arrays["u_res"].astype(np.int64) * arrays["v_res"].astype(np.int64)
+        return per_element * int(elements.sum())
     return 0
 
 
@@ -171,7 +185,7 @@ def bench_property(prop, info, cases: int, runs: int, *, judge: bool = False) ->
                 cases=sum(b.n_cases for b in batches),
                 seconds=statistics.median(totals),
                 target_seconds=statistics.median(target_totals) if prop.level != "reference" else 0,
-                requests=sum(_requests(b) for b in batches),
+                requests=sum(_requests(prop, b) for b in batches),
                 filter_failed=_filter_failed(outcomes),
             )
         )
@@ -186,6 +200,7 @@ class GroupRow:
     cases: int
     seconds: float  # CPU seconds of check_group over the batches (median over the rounds)
     alone: float  # the members' own medians, summed
+    requests: int  # the members' requests, summed (0 where they count none)
 
 
 def bench_group(props: list, rows: list[Row], info, cases: int, runs: int) -> list[GroupRow]:
@@ -204,9 +219,8 @@ def bench_group(props: list, rows: list[Row], info, cases: int, runs: int) -> li
             for b in batches:
                 group.check_group(props, b, target)
             totals.append(time.process_time() - t0)
-        alone = sum(
-            r.seconds for r in rows if r.precision == pname and r.prop in {p.id for p in props}
-        )
+        own = [r for r in rows if r.precision == pname and r.prop in {p.id for p in props}]
+        alone = sum(r.seconds for r in own)
         out.append(
             GroupRow(
                 group=props[0].case_group,
@@ -215,6 +229,7 @@ def bench_group(props: list, rows: list[Row], info, cases: int, runs: int) -> li
                 cases=sum(b.n_cases for b in batches),
                 seconds=statistics.median(totals),
                 alone=alone,
+                requests=sum(r.requests for r in own),
             )
         )
     return out
@@ -227,13 +242,15 @@ def _table(head: str, lines: list[str]) -> str:
 def format_groups(rows: list[GroupRow]) -> str:
     head = (
         f"{'case group':12s} {'prec':7s} {'cases':>6s} {'together s':>10s} {'alone s':>8s} "
-        f"{'ratio':>6s} {'cases/s':>9s}  members"
+        f"{'ratio':>6s} {'cases/s':>9s} {'requests/s':>11s}  members"
     )
     return _table(
         head,
         [
             f"{g.group:12s} {g.precision:7s} {g.cases:6d} {g.seconds:10.3f} {g.alone:8.3f} "
-            f"{g.alone / g.seconds:6.2f} {g.cases / g.seconds:9,.0f}  {', '.join(g.members)}"
+            f"{g.alone / g.seconds:6.2f} {g.cases / g.seconds:9,.0f} "
+            + (f"{g.requests / g.seconds:11,.0f}" if g.requests else " " * 11)
+            + f"  {', '.join(g.members)}"
             for g in rows
         ],
     )

@@ -103,6 +103,10 @@ class _BlockedProperty(ReplayedProperty):
     metrics = {"storage_over_elements": "storage slots / u_res v_res (the block padding)"}
     #: The violation kinds the property owns (the others belong to its sibling).
     kinds: ClassVar[frozenset[str]]
+    #: Element requests :meth:`ask` makes of the BlockedArray per element (an offset, a
+    #: read or a write of one (u, v)), the unit in which bench/properties.py states the
+    #: rate; whole-array copies (``get_linear_array``) are not counted.
+    requests_per_element: ClassVar[int]
 
     case_group = "blocked"
 
@@ -163,6 +167,7 @@ class BlockedIndexing(_BlockedProperty):
         "any resolution (multiple of the block or not) and log block size."
     )
     kinds = frozenset({"offset_formula", "offset_collision", "offset_range", "block_contiguity"})
+    requests_per_element = 1  # ba.index(u, v)
 
     def ask(self, ba, data, u, v):
         return {"offsets": np.asarray(ba.index(u, v))}
@@ -192,6 +197,7 @@ class BlockedRoundtrip(_BlockedProperty):
         "element written through ba[u, v] = x."
     )
     kinds = frozenset({"element", "linear_round_trip"})
+    requests_per_element = 3  # ba[u, v], ba[u, v] = x, ba[u, v] again
     mutates = True  # its writes through ba[u, v] = x
 
     def ask(self, ba, data, u, v):

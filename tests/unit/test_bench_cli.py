@@ -215,3 +215,37 @@ def test_shrink_script_shrinks_each_counterexample_joined_and_alone(tmp_path):
         assert (joined["bits"], joined["nonzero"]) == (alone["bits"], alone["nonzero"])
         assert joined["checks"] > 0 and alone["checks"] > 0
     assert re.search(r"wall ratio alone / joined: \d+\.\d+ over 3 cases", res.stdout)
+
+
+def test_properties_script_counts_memory_requests():
+    """bench/properties.py states the memory properties' rate in requests: an allocation
+    per ``arena_sequences`` request, and ``requests_per_element`` (offsets, reads, writes)
+    per element of a ``blocked_arrays`` case; other properties count none."""
+    import importlib.util
+    from pathlib import Path
+
+    from harness.families import gen
+    from harness.properties import load_catalogue
+    from robustray.precision import FLOAT32
+
+    root = Path(__file__).resolve().parents[2]
+    spec = importlib.util.spec_from_file_location(
+        "bench_properties", root / "bench" / "properties.py"
+    )
+    assert spec is not None and spec.loader is not None
+    script = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = script  # its dataclasses look their module up there
+    try:
+        spec.loader.exec_module(script)
+    finally:
+        del sys.modules[spec.name]
+    reg = load_catalogue()
+    blocked = gen("blocked_arrays", {}, 0, 0, 40, FLOAT32)
+    elements = int((blocked.arrays["u_res"].astype(int) * blocked.arrays["v_res"]).sum())
+    assert elements > 40
+    assert script._requests(reg["blocked.indexing"], blocked) == elements
+    assert script._requests(reg["blocked.roundtrip"], blocked) == 3 * elements
+    arena = gen("arena_sequences", {}, 0, 0, 40, FLOAT32)
+    assert script._requests(reg["arena.reuse"], arena) == arena.arrays["bytes"].size > 40
+    operands = gen("interval_operands", {}, 0, 0, 40, FLOAT32)
+    assert script._requests(reg["interval.enclosure"], operands) == 0
