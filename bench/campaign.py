@@ -18,9 +18,18 @@ WHAT is one of
   per violating task, the throughput measurement, the report, start-up: they do not grow with
   the cases); if that is at most 15 minutes, 10^6 per property is run and measured, otherwise
   the figure is the estimate and the output says so;
-- ``issue``: quick, then triangles, then quick again if the 1-minute load average is lower
-  than at the first quick run (the machine is shared; a less loaded rerun is the better
-  figure, both are printed).
+- ``deep``: ``robustray campaign --preset deep --cases N --target T`` (N default 10^6: every
+  property applicable to the target, no time budget, 20,000-case batches), its wall and CPU
+  time, the worker time of each case group and of the other properties, and the check rate
+  of every property (the preset's target: < 15 minutes on two cores);
+- ``headline``: quick, then triangles, then quick again if the 1-minute load average is
+  lower than at the first quick run (the machine is shared; a less loaded rerun is the
+  better figure, both are printed).
+
+``quick`` and ``deep`` also print the check rate of every property, cases over its summed
+per-batch ``elapsed`` in results.jsonl: a per-worker rate, in which each property of a case
+group (checked together, one replay of each case for the group) has an even share of the
+group's time. ``quick`` gives each property's median over the runs.
 
 Every figure is printed with the ``uptime`` load averages before and after it, and the CLI
 figures (quick, triangles) with their CPU seconds (user + system of the whole process tree),
@@ -50,8 +59,10 @@ from harness.bench import (
 )
 from harness.results import read_records, read_summary
 
-QUICK_TARGET_SECONDS = 60.0
+QUICK_TARGET_SECONDS = 30.0
 TRIANGLE_TARGET_SECONDS = 600.0
+DEEP_TARGET_SECONDS = 900.0
+DEEP_CASES = 1_000_000
 #: Above this estimated time, 10^6 cases per triangle property are extrapolated, not run.
 MEASURE_LIMIT_SECONDS = 900.0
 
@@ -117,7 +128,24 @@ def quick(out: Path, runs: int, workers: int | None) -> dict:
         f"(target < {QUICK_TARGET_SECONDS:.0f} s: {verdict})",
         flush=True,
     )
-    return {"median_seconds": med, "runs": walls}
+    per_run = [_per_property(out / f"quick{r}") for r in range(runs)]
+    rates = {
+        p: statistics.median(
+            rows[p]["cases"] / rows[p]["check_seconds"] for rows in per_run if p in rows
+        )
+        for p in sorted(set().union(*per_run))
+    }
+    print("check rate per property (cases/s per worker, median over the runs):")
+    _print_rates(
+        {p: (per_run[0][p]["cases"], rate) for p, rate in rates.items() if p in per_run[0]}
+    )
+    return {"median_seconds": med, "runs": walls, "check_rates": rates}
+
+
+def _print_rates(rows: dict[str, tuple[int, float]]) -> None:
+    """``rows``: property -> (cases, cases/s), printed slowest first."""
+    for p, (cases, rate) in sorted(rows.items(), key=lambda kv: kv[1][1]):
+        print(f"  {p:<30} {cases:>9} cases {rate:>12,.0f} cases/s", flush=True)
 
 
 def _tri_properties(target: str) -> list[str]:
@@ -221,6 +249,55 @@ def triangles(target: str, out: Path, workers: int | None) -> dict:
     return result
 
 
+def _group_of(prop: str) -> str:
+    """The share of the deep preset's worker time ``prop`` is counted in."""
+    head = prop.split(".", 1)[0]
+    return f"{head}.*" if head in ("arena", "blocked") else "the other properties"
+
+
+def worker_time(root: Path) -> tuple[dict[str, dict], dict[str, float], float]:
+    """A results directory's per-property cases and check seconds, the worker seconds of
+    ``arena.*``, ``blocked.*`` and the other properties, and their total."""
+    rows = _per_property(root)
+    groups: dict[str, float] = {}
+    for p, r in rows.items():
+        groups[_group_of(p)] = groups.get(_group_of(p), 0.0) + r["check_seconds"]
+    return rows, groups, sum(groups.values())
+
+
+def deep(target: str, cases: int, out: Path, workers: int | None) -> dict:
+    args = ["campaign", "--preset", "deep", "--cases", str(cases), "--target", target]
+    args += ["--out", str(out)]
+    if workers:
+        args += ["--workers", str(workers)]
+    code, wall, before, after, cpu = _cli(args)
+    rows, groups, total = worker_time(out)
+    ok = wall < DEEP_TARGET_SECONDS
+    print(
+        f"robustray {' '.join(args)}: {len(rows)} properties, "
+        f"{sum(r['cases'] for r in rows.values()):,} cases, wall {wall / 60:.1f} min "
+        f"({wall:.0f} s), CPU {cpu:.0f} s, exit {code}, load {before} -> {after} "
+        f"(target < {DEEP_TARGET_SECONDS / 60:.0f} min: {'met' if ok else 'NOT met'})",
+        flush=True,
+    )
+    print(f"worker time (summed elapsed) {total:.0f} s:")
+    for g, sec in sorted(groups.items(), key=lambda kv: -kv[1]):
+        print(f"  {g:<22} {sec:8.0f} s  {sec / total:6.1%}", flush=True)
+    print("check rate per property (cases/s per worker):")
+    _print_rates({p: (r["cases"], r["cases"] / r["check_seconds"]) for p, r in rows.items()})
+    return {
+        "seconds": wall,
+        "cpu_seconds": cpu,
+        "exit_code": code,
+        "load_before": before,
+        "load_after": after,
+        "worker_seconds": total,
+        "groups": groups,
+        "properties": rows,
+        "command": "robustray " + " ".join(args),
+    }
+
+
 def table(args: argparse.Namespace, out: Path) -> dict:
     result = bench_campaign(
         args.target,
@@ -238,11 +315,19 @@ def table(args: argparse.Namespace, out: Path) -> dict:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument(
-        "what", nargs="?", default="table", choices=["table", "quick", "triangles", "issue"]
+        "what",
+        nargs="?",
+        default="table",
+        choices=["table", "quick", "triangles", "deep", "headline"],
     )
     ap.add_argument("--target", default="robustray")
     ap.add_argument("--property", action="append", help="property id (repeatable; table)")
-    ap.add_argument("--cases", type=int, default=DEFAULT_CASES, help="cases per property (table)")
+    ap.add_argument(
+        "--cases",
+        type=int,
+        default=None,
+        help=f"cases per property (table: {DEFAULT_CASES}, deep: {DEEP_CASES})",
+    )
     ap.add_argument("--workers", type=int, default=None, help="worker processes [cpu count]")
     ap.add_argument(
         "--runs",
@@ -266,12 +351,15 @@ def main(argv: list[str] | None = None) -> int:
         "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
     }
     if args.what == "table":
+        args.cases = args.cases or DEFAULT_CASES
         report["table"] = table(args, out)
-    if args.what in ("quick", "issue"):
+    if args.what == "deep":
+        report["deep"] = deep(args.target, args.cases or DEEP_CASES, out / "deep", args.workers)
+    if args.what in ("quick", "headline"):
         report["quick"] = quick(out / "quick", args.runs, args.workers)
-    if args.what in ("triangles", "issue"):
+    if args.what in ("triangles", "headline"):
         report["triangles"] = triangles(args.target, out, args.workers)
-    if args.what == "issue":
+    if args.what == "headline":
         first_load = float(report["quick"]["runs"][0]["load_before"].split()[0])
         now = float(load_average().split()[0])
         if now < first_load:

@@ -200,7 +200,7 @@ class GroupRow:
     cases: int
     seconds: float  # CPU seconds of check_group over the batches (median over the rounds)
     alone: float  # the members' own medians, summed
-    requests: int  # the members' requests, summed (0 where they count none)
+    requests: int  # the requests the group's check makes (0 where its members count none)
 
 
 def bench_group(props: list, rows: list[Row], info, cases: int, runs: int) -> list[GroupRow]:
@@ -229,10 +229,19 @@ def bench_group(props: list, rows: list[Row], info, cases: int, runs: int) -> li
                 cases=sum(b.n_cases for b in batches),
                 seconds=statistics.median(totals),
                 alone=alone,
-                requests=sum(r.requests for r in own),
+                requests=_group_requests(props, own),
             )
         )
     return out
+
+
+def _group_requests(props: list, own: list[Row]) -> int:
+    """The requests of a case group checked together: each ``blocked.*`` member asks its own
+    of the one BlockedArray built per case (their sum), while the ``arena.*`` members share
+    one replay of each sequence (its requests, which each member counts)."""
+    if all(getattr(p, "requests_per_element", 0) for p in props):
+        return sum(r.requests for r in own)
+    return max((r.requests for r in own), default=0)
 
 
 def _table(head: str, lines: list[str]) -> str:

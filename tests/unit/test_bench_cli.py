@@ -249,3 +249,32 @@ def test_properties_script_counts_memory_requests():
     assert script._requests(reg["arena.reuse"], arena) == arena.arrays["bytes"].size > 40
     operands = gen("interval_operands", {}, 0, 0, 40, FLOAT32)
     assert script._requests(reg["interval.enclosure"], operands) == 0
+
+
+def test_campaign_script_splits_worker_time_by_memory_group(tmp_path):
+    """bench/campaign.py's deep summary: per-property cases and check seconds from a
+    campaign's results.jsonl, the worker time of arena.*, blocked.* and the rest adding up
+    to the total."""
+    from pathlib import Path
+
+    props = ["arena.reuse", "blocked.indexing", "float.next_up_down"]
+    args = [f"--property={p}" for p in props]
+    res = subprocess.run(
+        [sys.executable, "-m", "harness.cli", "campaign", *args, "--cases", "100"]
+        + ["--workers", "1", "--out", str(tmp_path / "c")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert res.returncode == 0, res.stderr
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
+    try:
+        import campaign as script
+    finally:
+        sys.path.pop(0)
+    rows, groups, total = script.worker_time(tmp_path / "c")
+    assert sorted(rows) == props
+    assert all(r["cases"] == 100 and r["check_seconds"] > 0 for r in rows.values())
+    assert sorted(groups) == ["arena.*", "blocked.*", "the other properties"]
+    assert groups["arena.*"] == rows["arena.reuse"]["check_seconds"]
+    assert abs(sum(groups.values()) - total) < 1e-9
