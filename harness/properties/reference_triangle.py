@@ -14,6 +14,7 @@ fails with a documented counterexample (docs/findings.md).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -46,30 +47,58 @@ from .reference import (
 __all__ = [
     "TRI_FAMILIES",
     "TriPError",
+    "FaceStack",
     "TriTBound",
     "p_error_exact",
     "p_error_filter",
-    "tri_hits",
 ]
 
 #: The scene families of the triangle bounds.
 TRI_FAMILIES = ("random", "grazing", "edge", "vertex", "far", "tiny", "sliver")
 
 
-def tri_hits(batch: Any, edge_form: str, oracles: dict[int, Any] | None = None):
-    """(face, hits, oracle) for every face of the scene and every ray. ``oracles`` (face ->
-    oracle result) keeps each face's exact answer for the next call: it does not depend on
-    the edge form."""
-    o, d, tm = batch_rays(batch)
-    out = []
-    oracles = {} if oracles is None else oracles
-    for f in range(batch.faces.shape[0]):
-        p0, p1, p2 = face_vertices(batch, f)
-        hits = rtri.intersect_triangle(o, d, tm, p0, p1, p2, edge_form=edge_form, prec=batch.prec)
-        if f not in oracles:
-            oracles[f] = ray_triangle(o, d, p0, p1, p2, tm, prec=batch.prec)
-        out.append((f, (p0, p1, p2), hits, oracles[f]))
-    return out
+@dataclass(frozen=True)
+class FaceStack:
+    """Every face of a scene batch against every ray, as one set of rows: face ``f``'s rows
+    are ``[f n, (f + 1) n)`` (:meth:`face`), row ``f n + i`` ray ``i`` against face ``f``.
+
+    The kernel, the oracle and the judgement are row by row, so one call on the stack gives
+    each face's rows what a call per face gives them, at one call's fixed cost: the
+    ``vertex`` family's fans have 6 faces, the ``edge`` family's pairs 2."""
+
+    n: int
+    faces: int
+    o: np.ndarray
+    d: np.ndarray
+    tm: np.ndarray
+    p0: np.ndarray
+    p1: np.ndarray
+    p2: np.ndarray
+
+    @classmethod
+    def of(cls, batch: Any) -> FaceStack:
+        """The stack of a scene batch: its rays repeated once per face, beside each face's
+        vertices for every ray."""
+        o, d, tm = batch_rays(batch)
+        faces = batch.faces.shape[0]
+        verts = [face_vertices(batch, f) for f in range(faces)]
+        p0, p1, p2 = (np.concatenate([v[k] for v in verts]) for k in range(3))
+        rep = (np.tile(x, (faces, 1)) for x in (o, d))
+        return cls(batch.n_cases, faces, *rep, np.tile(tm, faces), p0, p1, p2)
+
+    def face(self, f: int) -> slice:
+        """Face ``f``'s rows."""
+        return slice(f * self.n, (f + 1) * self.n)
+
+    def hits(self, edge_form: str, prec: Any) -> rtri.TriangleHits:
+        """robustray's watertight test of every row."""
+        return rtri.intersect_triangle(
+            self.o, self.d, self.tm, self.p0, self.p1, self.p2, edge_form=edge_form, prec=prec
+        )
+
+    def oracle(self, prec: Any) -> Any:
+        """The exact answer of every row (:func:`harness.oracle.ray_triangle`)."""
+        return ray_triangle(self.o, self.d, self.p0, self.p1, self.p2, self.tm, prec=prec)
 
 
 class TriTBound(ReferenceProperty):
@@ -109,7 +138,6 @@ class TriTBound(ReferenceProperty):
 
     def evaluate(self, batch: Any) -> Evaluation:
         n = batch.n_cases
-        o, d, _ = batch_rays(batch)
         violated = np.zeros(n, dtype=bool)
         score = np.full(n, np.nan)
         metrics: dict[str, Metric] = {}
@@ -122,37 +150,39 @@ class TriTBound(ReferenceProperty):
             for form in ("v4", "v3")
             for part in _T_BOUND_PARTS
         }
-        by_face: dict[int, Any] = {}
-        crossings: dict[int, dict[str, np.ndarray]] = {}
+        stack = FaceStack.of(batch)
+        orc = stack.oracle(batch.prec)
+        cache = _crossing_cache(stack.n * stack.faces)  # shared by the edge forms
         for form in ("v4", "v3"):
-            for f, (p0, p1, p2), hits, orc in tri_hits(batch, form, by_face):
-                orcs.append(orc)  # once per form, as each form is judged against it
-                h = hits.hit
-                cache = crossings.setdefault(f, _crossing_cache(n))
-                bad, ratio, ulps, exact_tier, worse, parts = _t_bound_rows(
-                    o, d, p0, p1, p2, hits, orc, cache
-                )
-                score = np.fmax(score, worse)
-                for part, failed in parts.items():
-                    fails[form, part] |= failed
+            hits = stack.hits(form, batch.prec)
+            bad_all, ratio_all, ulps_all, tier_all, worse_all, parts_all = _t_bound_rows(
+                stack.o, stack.d, stack.p0, stack.p1, stack.p2, hits, orc, cache
+            )
+            orcs.append(orc)  # once per form, as each form is judged against it
+            for f in range(stack.faces):
+                rows = stack.face(f)
+                h, bad = hits.hit[rows], bad_all[rows]
+                score = np.fmax(score, worse_all[rows])
+                for part, failed in parts_all.items():
+                    fails[form, part] |= failed[rows]
                 violated |= bad
                 on = np.flatnonzero(h)  # the hit rows: the cases the readings belong to
-                metrics.setdefault("ratio", Metric()).add(ratio[h], rows=on)
-                metrics.setdefault("error_ulps", Metric()).add(ulps[h], rows=on)
+                metrics.setdefault("ratio", Metric()).add(ratio_all[rows][h], rows=on)
+                metrics.setdefault("error_ulps", Metric()).add(ulps_all[rows][h], rows=on)
                 metrics[f"violated.{form}"] = metrics.get(f"violated.{form}", Metric()).merge(
                     Metric.of(bad.astype(np.int64))
                 )
-                unsure.append(exact_tier[h])
+                unsure.append(tier_all[rows][h])
                 if f == 0:
-                    answer[f"{form}.hit"], answer[f"{form}.t"] = h, hits.t
-                    answer[f"{form}.delta_t"] = hits.delta_t
+                    answer[f"{form}.hit"], answer[f"{form}.t"] = h, hits.t[rows]
+                    answer[f"{form}.delta_t"] = hits.delta_t[rows]
         metrics["oracle.filter_failed"] = filter_metric(*orcs)
         metrics["oracle.filter_failed.t_bound"] = questions_sent(unsure)
         return Evaluation(
             violated=violated,
             score=score,
             metrics=metrics,
-            oracle={"t_exact_face0": orcs[0].t} if DETAIL.get() else {},
+            oracle={"t_exact_face0": orc.take(np.arange(n)).t} if DETAIL.get() else {},
             answer=answer,
             signature={
                 "sub_claim": failed_labels(
@@ -466,49 +496,54 @@ class TriPError(ReferenceProperty):
 
     def evaluate(self, batch: Any) -> Evaluation:
         n = batch.n_cases
-        o, d, _ = batch_rays(batch)
         violated = np.zeros(n, dtype=bool)
         score = np.full(n, np.nan)
         ratio = Metric()
-        orcs = []
         unsure = []
         answer: dict[str, Any] = {}
         # signature: which components of the box miss the exact point (on some face)
         fails = {k: np.zeros(n, dtype=bool) for k in ("no_plane_point", "x", "y", "z")}
-        for f, (p0, p1, p2), hits, orc in tri_hits(batch, "v4"):
-            orcs.append(orc)
-            if self.variant == "faithful":
-                p, pe = hits.p, hits.p_error
-            else:
-                p, pe = rtri.hit_point_from_t(o, d, hits, prec=batch.prec)
-            h = hits.hit
-            bad, worst, missing, exact_tier = _p_error_rows(o, d, p0, p1, p2, p, pe, h, orc)
+        stack = FaceStack.of(batch)
+        orc = stack.oracle(batch.prec)
+        hits = stack.hits("v4", batch.prec)
+        o, d, p0, p1, p2 = stack.o, stack.d, stack.p0, stack.p1, stack.p2
+        if self.variant == "faithful":
+            p, pe = hits.p, hits.p_error
+        else:
+            p, pe = rtri.hit_point_from_t(o, d, hits, prec=batch.prec)
+        bad_all, worst_all, missing_all, tier_all = _p_error_rows(
+            o, d, p0, p1, p2, p, pe, hits.hit, orc
+        )
+        for f in range(stack.faces):
+            face = stack.face(f)
+            h, bad, worst = hits.hit[face], bad_all[face], worst_all[face]
             violated |= bad
-            score = np.fmax(score, np.where(missing, np.inf, worst))
+            score = np.fmax(score, np.where(missing_all[face], np.inf, worst))
             # The sub-claims, exactly, on the violated rows only (violations are rare).
             rows = np.flatnonzero(bad)
             if rows.size:
+                at = rows + f * n  # the rows in the stack
                 *_, miss, comp = p_error_exact(
-                    *(x[rows] for x in (o, d, p0, p1, p2, p, pe)),
-                    orc.has_plane_point[rows],
+                    *(x[at] for x in (o, d, p0, p1, p2, p, pe)),
+                    orc.has_plane_point[at],
                     parts=True,
                 )
                 fails["no_plane_point"][rows] |= miss
                 for k in range(3):
                     fails["xyz"[k]][rows] |= comp[:, k]
             ratio.add(worst[h], rows=np.flatnonzero(h))
-            unsure.append(exact_tier[h])
+            unsure.append(tier_all[face][h])
             if f == 0:
-                answer.update({"hit": h, "p": p, "p_error": pe, "t": hits.t})
+                answer.update({"hit": h, "p": p[face], "p_error": pe[face], "t": hits.t[face]})
         return Evaluation(
             violated=violated,
             score=np.where(violated, score, np.nan),
             metrics={
                 "ratio": ratio,
-                "oracle.filter_failed": filter_metric(*orcs),
+                "oracle.filter_failed": filter_metric(orc),
                 "oracle.filter_failed.p_error": questions_sent(unsure),
             },
-            oracle={"t_exact_face0": orcs[0].t} if DETAIL.get() else {},
+            oracle={"t_exact_face0": orc.take(np.arange(n)).t} if DETAIL.get() else {},
             answer=answer,
             signature={"component": failed_labels(fails.items())},
         )

@@ -17,12 +17,12 @@ from oracle_cases import adversarial_variant
 
 import robustray.shapes.triangle as rtri
 from harness.families import gen
-from harness.properties.reference import batch_rays, exact_or_none
+from harness.properties.reference import exact_or_none
 from harness.properties.reference_triangle import (
     TRI_FAMILIES,
+    FaceStack,
     p_error_exact,
     p_error_filter,
-    tri_hits,
 )
 from robustray.precision import FLOAT32, FLOAT64
 
@@ -48,25 +48,26 @@ def _mpq_reference(o, d, p, pe, t_ex):
 def _cases(prec, fam, kind, bounds):
     batch = gen(fam, {}, 5, 0, 60, prec)
     batch = adversarial_variant(batch, kind)
-    o, d, _ = batch_rays(batch)
-    for _, (p0, p1, p2), hits, orc in tri_hits(batch, "v4"):
-        rows = np.flatnonzero(hits.hit)
-        if bounds == "corrected":
-            p, pe = rtri.hit_point_from_t(o, d, hits, prec=prec)
-        else:
-            p, pe = hits.p, hits.p_error
-        pe = np.array(pe)
-        if bounds == "zero_and_negative":
-            pe[::3, 0] = 0
-            pe[1::3, 1] = -pe[1::3, 1]
-        if bounds == "nudged_and_zero":
-            # Points one ulp off (off the plane x_k = c of a triangle whose vertices share
-            # coordinate k) with zero bounds on every other row: violated, reading inf.
-            p = np.array(p)
-            p[::2] = np.nextafter(p[::2], np.inf)
-            pe[::4] = 0
-        parts = [x[rows] for x in (o, d, p0, p1, p2, p, pe)]
-        yield parts, orc.has_plane_point[rows], orc.t_at(rows)
+    stack = FaceStack.of(batch)  # every face's rows at once
+    o, d, p0, p1, p2 = stack.o, stack.d, stack.p0, stack.p1, stack.p2
+    hits, orc = stack.hits("v4", prec), stack.oracle(prec)
+    rows = np.flatnonzero(hits.hit)
+    if bounds == "corrected":
+        p, pe = rtri.hit_point_from_t(o, d, hits, prec=prec)
+    else:
+        p, pe = hits.p, hits.p_error
+    pe = np.array(pe)
+    if bounds == "zero_and_negative":
+        pe[::3, 0] = 0
+        pe[1::3, 1] = -pe[1::3, 1]
+    if bounds == "nudged_and_zero":
+        # Points one ulp off (off the plane x_k = c of a triangle whose vertices share
+        # coordinate k) with zero bounds on every other row: violated, reading inf.
+        p = np.array(p)
+        p[::2] = np.nextafter(p[::2], np.inf)
+        pe[::4] = 0
+    parts = [x[rows] for x in (o, d, p0, p1, p2, p, pe)]
+    yield parts, orc.has_plane_point[rows], orc.t_at(rows)
 
 
 @pytest.mark.parametrize("prec", [FLOAT32, FLOAT64], ids=lambda p: p.name)
