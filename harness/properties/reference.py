@@ -48,11 +48,12 @@ from typing import Any, ClassVar
 import numpy as np
 from gmpy2 import mpq
 
-from harness.oracle import collect_results, filter_failed
+from harness.oracle import collect_results, filter_failed, ray_triangle
 from harness.oracle.exact import float_quotient as exact_quotient
 from harness.oracle.exact import mpq_array
 from harness.targets import TargetInfo
 from robustray.floats import ulp_distance
+from robustray.shapes.triangle import TriangleHits, intersect_triangle
 
 from .base import MEASURE, Property, register
 from .metric import Metric
@@ -62,6 +63,7 @@ __all__ = [
     "DETAIL",
     "FILTER_FAILED_PER_CASE",
     "Evaluation",
+    "FaceStack",
     "ReferenceProperty",
     "batch_rays",
     "exact_or_none",
@@ -329,3 +331,47 @@ def face_vertices(batch: Any, f: int) -> tuple[np.ndarray, np.ndarray, np.ndarra
     tri = batch.vertices[:, batch.faces[f]]  # (S, 3, 3)
     rep = np.repeat(tri, r, axis=0)
     return rep[:, 0], rep[:, 1], rep[:, 2]
+
+
+@dataclass(frozen=True)
+class FaceStack:
+    """Every face of a scene batch against every ray, as one set of rows: face ``f``'s rows
+    are ``[f n, (f + 1) n)`` (:meth:`face`), row ``f n + i`` ray ``i`` against face ``f``.
+
+    The kernel, the oracle and the judgement are row by row, so one call on the stack gives
+    each face's rows what a call per face gives them, at one call's fixed cost: the
+    ``vertex`` family's fans have 6 faces, the ``edge`` family's pairs 2."""
+
+    n: int
+    faces: int
+    o: np.ndarray
+    d: np.ndarray
+    tm: np.ndarray
+    p0: np.ndarray
+    p1: np.ndarray
+    p2: np.ndarray
+
+    @classmethod
+    def of(cls, batch: Any) -> FaceStack:
+        """The stack of a scene batch: its rays repeated once per face, beside each face's
+        vertices for every ray."""
+        o, d, tm = batch_rays(batch)
+        faces = batch.faces.shape[0]
+        verts = [face_vertices(batch, f) for f in range(faces)]
+        p0, p1, p2 = (np.concatenate([v[k] for v in verts]) for k in range(3))
+        rep = (np.tile(x, (faces, 1)) for x in (o, d))
+        return cls(batch.n_cases, faces, *rep, np.tile(tm, faces), p0, p1, p2)
+
+    def face(self, f: int) -> slice:
+        """Face ``f``'s rows."""
+        return slice(f * self.n, (f + 1) * self.n)
+
+    def hits(self, edge_form: str, prec: Any) -> TriangleHits:
+        """robustray's watertight test of every row."""
+        return intersect_triangle(
+            self.o, self.d, self.tm, self.p0, self.p1, self.p2, edge_form=edge_form, prec=prec
+        )
+
+    def oracle(self, prec: Any) -> Any:
+        """The exact answer of every row (:func:`harness.oracle.ray_triangle`)."""
+        return ray_triangle(self.o, self.d, self.p0, self.p1, self.p2, self.tm, prec=prec)

@@ -13,16 +13,14 @@ from typing import Any
 import numpy as np
 
 import robustray.eft as reft
-import robustray.shapes.triangle as rtri
 from harness.oracle.predicates import edge_signs
 
 from .metric import Metric
 from .outcome import failed_labels
 from .reference import (
     Evaluation,
+    FaceStack,
     ReferenceProperty,
-    batch_rays,
-    face_vertices,
     filter_failed_per,
     filter_metric,
     register_reference,
@@ -109,57 +107,58 @@ class TriEdgeSign(ReferenceProperty):
     def evaluate(self, batch: Any) -> Evaluation:
         prec = batch.prec
         n = batch.n_cases
-        o, d, tm = batch_rays(batch)
         violated = np.zeros(n, dtype=bool)
         metrics: dict[str, Metric] = {}
         answer: dict[str, Any] = {}
         oracle: dict[str, Any] = {}
         tiny = float(np.finfo(prec.dtype).tiny)
         excluded_all = np.zeros(n, dtype=bool)
-        results = []
         fails = {
             f"{form}.{part}": np.zeros(n, dtype=bool)
             for form in ("v4", "v3")
             for part in ("mixed_signs", "zero_mismatch")
         }
-        for f in range(batch.faces.shape[0]):
-            p0, p1, p2 = face_vertices(batch, f)
-            xs, ys = _sheared(o, d, p0, p1, p2, prec)
-            float_edges = {form: _float_edges(xs, ys, form, prec) for form in ("v4", "v3")}
-            zeros = {
-                form: (fe[0] == 0) | (fe[1] == 0) | (fe[2] == 0) for form, fe in float_edges.items()
-            }
-            # The exact signs depend on the sheared coordinates alone: one question per row
-            # where either form has a float zero.
-            asked = np.flatnonzero(zeros["v4"] | zeros["v3"])
-            exact = edge_signs([x[asked] for x in xs], [y[asked] for y in ys], tiny)
-            results.append(exact)
-            signs = np.zeros((n, 3), dtype=np.int8)
-            signs[asked] = exact.signs
-            small = np.zeros(n, dtype=bool)
-            small[asked] = exact.small
-            nonfinite = np.zeros(n, dtype=bool)
-            nonfinite[asked] = exact.nonfinite
-            positive, negative = (signs > 0).any(axis=1), (signs < 0).any(axis=1)
-            for form in ("v4", "v3"):
-                claimed = prec.name == "float32" or form == "v4"
-                fe, zero = float_edges[form], zeros[form]
-                hits = rtri.intersect_triangle(o, d, tm, p0, p1, p2, edge_form=form, prec=prec)
-                bs = (hits.b0, hits.b1, hits.b2)
-                known = zero & ~nonfinite
-                inexact = known & (
-                    ((fe[0] == 0) & (signs[:, 0] != 0))
-                    | ((fe[1] == 0) & (signs[:, 1] != 0))
-                    | ((fe[2] == 0) & (signs[:, 2] != 0))
-                )
-                excluded = zero & (nonfinite | small)
-                judged = zero & ~excluded & hits.hit
-                mixed = judged & positive & negative
-                zero_mismatch = judged & (
-                    ((bs[0] == 0) != (signs[:, 0] == 0))
-                    | ((bs[1] == 0) != (signs[:, 1] == 0))
-                    | ((bs[2] == 0) != (signs[:, 2] == 0))
-                )
+        stack = FaceStack.of(batch)
+        m = stack.n * stack.faces
+        xs, ys = _sheared(stack.o, stack.d, stack.p0, stack.p1, stack.p2, prec)
+        float_edges = {form: _float_edges(xs, ys, form, prec) for form in ("v4", "v3")}
+        zeros = {
+            form: (fe[0] == 0) | (fe[1] == 0) | (fe[2] == 0) for form, fe in float_edges.items()
+        }
+        # The exact signs depend on the sheared coordinates alone: one question per row
+        # where either form has a float zero.
+        asked = np.flatnonzero(zeros["v4"] | zeros["v3"])
+        exact = edge_signs([x[asked] for x in xs], [y[asked] for y in ys], tiny)
+        signs = np.zeros((m, 3), dtype=np.int8)
+        signs[asked] = exact.signs
+        small = np.zeros(m, dtype=bool)
+        small[asked] = exact.small
+        nonfinite = np.zeros(m, dtype=bool)
+        nonfinite[asked] = exact.nonfinite
+        positive, negative = (signs > 0).any(axis=1), (signs < 0).any(axis=1)
+        for form in ("v4", "v3"):
+            claimed = prec.name == "float32" or form == "v4"
+            fe_all, zero_all = float_edges[form], zeros[form]
+            hits_all = stack.hits(form, prec)
+            bs_all = (hits_all.b0, hits_all.b1, hits_all.b2)
+            known_all = zero_all & ~nonfinite
+            inexact_all = known_all & (
+                ((fe_all[0] == 0) & (signs[:, 0] != 0))
+                | ((fe_all[1] == 0) & (signs[:, 1] != 0))
+                | ((fe_all[2] == 0) & (signs[:, 2] != 0))
+            )
+            excluded_rows = zero_all & (nonfinite | small)
+            judged = zero_all & ~excluded_rows & hits_all.hit
+            mixed_all = judged & positive & negative
+            mismatch_all = judged & (
+                ((bs_all[0] == 0) != (signs[:, 0] == 0))
+                | ((bs_all[1] == 0) != (signs[:, 1] == 0))
+                | ((bs_all[2] == 0) != (signs[:, 2] == 0))
+            )
+            for f in range(stack.faces):
+                face = stack.face(f)
+                zero, inexact = zero_all[face], inexact_all[face]
+                mixed, zero_mismatch = mixed_all[face], mismatch_all[face]
                 bad = mixed | zero_mismatch
                 if claimed:
                     fails[f"{form}.mixed_signs"] |= mixed
@@ -172,7 +171,7 @@ class TriEdgeSign(ReferenceProperty):
                     metrics[name] = metrics.get(name, Metric()).merge(
                         Metric.of(vals.astype(np.int64), rows=rows)
                     )
-                excluded_all |= excluded
+                excluded_all |= excluded_rows[face]
                 if claimed:
                     violated |= bad
                     metrics[f"violated.{form}"] = metrics.get(f"violated.{form}", Metric()).merge(
@@ -184,14 +183,14 @@ class TriEdgeSign(ReferenceProperty):
                         Metric.of(bad[zero].astype(np.int64), rows=np.flatnonzero(zero))
                     )
                 if f == 0:
-                    answer[f"{key}.hit"] = hits.hit
-                    answer[f"{key}.b"] = np.stack(bs, axis=1)
-                    answer[f"{key}.float_edges"] = np.stack(fe, axis=1)
-                    oracle[f"{key}.exact_edge_signs"] = np.where(known[:, None], signs, 0).astype(
-                        np.int8
-                    )
+                    answer[f"{key}.hit"] = hits_all.hit[face]
+                    answer[f"{key}.b"] = np.stack([b[face] for b in bs_all], axis=1)
+                    answer[f"{key}.float_edges"] = np.stack([e[face] for e in fe_all], axis=1)
+                    oracle[f"{key}.exact_edge_signs"] = np.where(
+                        known_all[face][:, None], signs[face], 0
+                    ).astype(np.int8)
         metrics["excluded.underflow"] = Metric.of(excluded_all.astype(np.int64))
-        metrics["oracle.filter_failed"] = filter_metric(*results)
+        metrics["oracle.filter_failed"] = filter_metric(exact)
         return Evaluation(
             violated=violated,
             metrics=metrics,

@@ -14,7 +14,6 @@ fails with a documented counterexample (docs/findings.md).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -22,7 +21,6 @@ import numpy as np
 import robustray.shapes.triangle as rtri
 from harness.oracle import expansions as xp
 from harness.oracle import filters as fl
-from harness.oracle import ray_triangle
 from harness.oracle.exact import scaled_ints, scaled_ints_and_scale
 from harness.oracle.triangle import VERTEX, exact_core_ints, plane_crossing_dd
 
@@ -32,11 +30,10 @@ from .reference import (
     DETAIL,
     FILTER_FAILED_PER_CASE,
     Evaluation,
+    FaceStack,
     ReferenceProperty,
-    batch_rays,
     exact_or_none,
     exact_quotient,
-    face_vertices,
     filter_failed_per,
     filter_metric,
     int_ratio,
@@ -47,7 +44,6 @@ from .reference import (
 __all__ = [
     "TRI_FAMILIES",
     "TriPError",
-    "FaceStack",
     "TriTBound",
     "p_error_exact",
     "p_error_filter",
@@ -55,50 +51,6 @@ __all__ = [
 
 #: The scene families of the triangle bounds.
 TRI_FAMILIES = ("random", "grazing", "edge", "vertex", "far", "tiny", "sliver")
-
-
-@dataclass(frozen=True)
-class FaceStack:
-    """Every face of a scene batch against every ray, as one set of rows: face ``f``'s rows
-    are ``[f n, (f + 1) n)`` (:meth:`face`), row ``f n + i`` ray ``i`` against face ``f``.
-
-    The kernel, the oracle and the judgement are row by row, so one call on the stack gives
-    each face's rows what a call per face gives them, at one call's fixed cost: the
-    ``vertex`` family's fans have 6 faces, the ``edge`` family's pairs 2."""
-
-    n: int
-    faces: int
-    o: np.ndarray
-    d: np.ndarray
-    tm: np.ndarray
-    p0: np.ndarray
-    p1: np.ndarray
-    p2: np.ndarray
-
-    @classmethod
-    def of(cls, batch: Any) -> FaceStack:
-        """The stack of a scene batch: its rays repeated once per face, beside each face's
-        vertices for every ray."""
-        o, d, tm = batch_rays(batch)
-        faces = batch.faces.shape[0]
-        verts = [face_vertices(batch, f) for f in range(faces)]
-        p0, p1, p2 = (np.concatenate([v[k] for v in verts]) for k in range(3))
-        rep = (np.tile(x, (faces, 1)) for x in (o, d))
-        return cls(batch.n_cases, faces, *rep, np.tile(tm, faces), p0, p1, p2)
-
-    def face(self, f: int) -> slice:
-        """Face ``f``'s rows."""
-        return slice(f * self.n, (f + 1) * self.n)
-
-    def hits(self, edge_form: str, prec: Any) -> rtri.TriangleHits:
-        """robustray's watertight test of every row."""
-        return rtri.intersect_triangle(
-            self.o, self.d, self.tm, self.p0, self.p1, self.p2, edge_form=edge_form, prec=prec
-        )
-
-    def oracle(self, prec: Any) -> Any:
-        """The exact answer of every row (:func:`harness.oracle.ray_triangle`)."""
-        return ray_triangle(self.o, self.d, self.p0, self.p1, self.p2, self.tm, prec=prec)
 
 
 class TriTBound(ReferenceProperty):

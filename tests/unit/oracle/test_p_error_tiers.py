@@ -17,10 +17,9 @@ from oracle_cases import adversarial_variant
 
 import robustray.shapes.triangle as rtri
 from harness.families import gen
-from harness.properties.reference import exact_or_none
+from harness.properties.reference import FaceStack, exact_or_none
 from harness.properties.reference_triangle import (
     TRI_FAMILIES,
-    FaceStack,
     p_error_exact,
     p_error_filter,
 )
