@@ -21,6 +21,7 @@ import numpy as np
 from gmpy2 import mpq
 
 from harness.oracle import filters as fl
+from harness.oracle.exact import scaled_ints_and_scale
 from harness.oracle.triangle import Readings, plane_parts_dd
 from robustray.precision import Precision
 
@@ -123,8 +124,16 @@ class Tolerances:
 # ---- exact edge margins --------------------------------------------------------------------
 
 
-def _q(x: object) -> mpq:
-    return mpq(float(x))
+def _scaled_float(x: int, k: int) -> float:
+    """The float64 nearest to ``x 2^k`` (ties to even), as ``float`` of the exact rational
+    gives it: ``float(x)`` rounds correctly and scaling by ``2^k`` is exact while the result
+    stays normal; elsewhere the rational is rounded itself."""
+    b = abs(x).bit_length()
+    if b == 0:
+        return 0.0
+    if b <= 1023 and b + k <= 1023 and b - 1 + k >= -1021:
+        return math.ldexp(float(x), k)
+    return float(mpq(x) * mpq(2) ** k)
 
 
 def _sub(a, b):
@@ -168,7 +177,7 @@ def edge_margins(O, D, p0, p1, p2, tol: np.ndarray) -> Margins:
     some edge's signed distance is below ``-tol`` (a lower bound on the true distance to the
     region, so this never flags a point that is within ``tol``), and more than ``tol`` inside
     if every edge's is above ``tol``. Compared as ``e_i^2 > tol^2 |d x E_i|^2`` in exact
-    rationals, one row at a time (callers pass the few rows they need).
+    integers (callers pass the few rows they need).
     """
     n = O.shape[0]
     out = np.zeros(n, bool)
@@ -178,43 +187,59 @@ def edge_margins(O, D, p0, p1, p2, tol: np.ndarray) -> Margins:
     dist = np.full(n, np.nan)
     ts = np.full(n, None, dtype=object)
     bs = np.full((n, 3), np.nan)
-    for r in range(n):
-        o = tuple(_q(c) for c in O[r])
-        d = tuple(_q(c) for c in D[r])
-        p = [tuple(_q(c) for c in P[r]) for P in (p0, p1, p2)]
-        tq = _q(tol[r]) if math.isfinite(float(tol[r])) else None
-        nrm = _cross(_sub(p[1], p[0]), _sub(p[2], p[0]))
-        if nrm == (0, 0, 0):
+    if not n:
+        return Margins(out, ins, par, deg, dist, ts, bs)
+    # Each row's coordinates and tolerance as integers at one scale 2^S (the comparisons are
+    # homogeneous of one degree on both sides, t and the barycentrics ratios of equal
+    # degrees, so the scale cancels but in the float readings, which scale back exactly);
+    # every quantity of every row is computed first, in object arrays of Python ints, and
+    # the rows then branch on them.
+    finite_tol = np.isfinite(tol)
+    cols = [np.asarray(x, dtype=np.float64) for x in (O, D, p0, p1, p2)]
+    J, S = scaled_ints_and_scale(
+        np.concatenate([*cols, np.where(finite_tol, tol, 0.0)[:, None]], axis=1)
+    )
+    o, d, *p = ((J[:, 3 * i], J[:, 3 * i + 1], J[:, 3 * i + 2]) for i in range(5))
+    nrm = _cross(_sub(p[1], p[0]), _sub(p[2], p[0]))
+    n2 = _dot(nrm, nrm)
+    den = _dot(d, nrm)
+    A = [_sub(pi, o) for pi in p]
+    num = _dot(A[0], _cross(A[1], A[2]))
+    edges = ((1, 2), (2, 0), (0, 1))
+    e_raw = [_dot(d, _cross(A[j], A[k])) for j, k in edges]
+    L2s = []
+    for j, k in edges:
+        L = _cross(d, _sub(p[k], p[j]))
+        L2s.append(_dot(L, L))
+    for r, s_r in enumerate(S.tolist()):
+        tq = J[r, 15] if finite_tol[r] else None
+        if nrm[0][r] == 0 and nrm[1][r] == 0 and nrm[2][r] == 0:
             deg[r] = True
             continue
-        den = _dot(d, nrm)
-        A = [_sub(pi, o) for pi in p]
-        num = _dot(A[0], _cross(A[1], A[2]))
-        if den == 0:
-            n2 = _dot(nrm, nrm)
-            par[r] = num != 0 and (tq is None or num * num > tq * tq * n2)
-            dist[r] = abs(float(num)) / math.sqrt(float(n2))
+        den_r, num_r = den[r], num[r]
+        if den_r == 0:
+            n2_r = n2[r]
+            par[r] = num_r != 0 and (tq is None or num_r * num_r > tq * tq * n2_r)
+            dist[r] = abs(_scaled_float(num_r, 3 * s_r)) / math.sqrt(_scaled_float(n2_r, 4 * s_r))
             continue
-        ts[r] = num / den
-        sgn = 1 if den > 0 else -1
+        ts[r] = mpq(num_r, den_r)
+        sgn = 1 if den_r > 0 else -1
         signed = []
         es = []
         is_out = False
         all_in = True
-        for j, k in ((1, 2), (2, 0), (0, 1)):
-            e = sgn * _dot(d, _cross(A[j], A[k]))
+        for i in range(3):
+            e = sgn * e_raw[i][r]
             es.append(e)
-            L = _cross(d, _sub(p[k], p[j]))
-            L2 = _dot(L, L)
+            L2 = L2s[i][r]
             if L2 == 0:
                 all_in = False  # the edge projects to a point: no margin to speak of
                 continue
             beyond = tq is None or e * e > tq * tq * L2
             is_out |= e < 0 and beyond
             all_in &= e > 0 and beyond
-            signed.append(-float(e) / math.sqrt(float(L2)))
-        if len(es) == 3:
-            bs[r] = [float(e / (sgn * den)) for e in es]
+            signed.append(-_scaled_float(e, 3 * s_r) / math.sqrt(_scaled_float(L2, 4 * s_r)))
+        bs[r] = [float(mpq(e, sgn * den_r)) for e in es]
         out[r] = is_out
         ins[r] = all_in
         dist[r] = max(signed) if signed else np.nan
