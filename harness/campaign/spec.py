@@ -17,8 +17,8 @@ A preset names a campaign size only; the pytest plugin's run profiles and the hy
 settings profiles are other tables (:mod:`harness.profiles` says how their names relate).
 
 ``quick`` is sized to finish within 30 s on two idle cores with every applicable property on
-the built-in robustray target: about 30 CPU seconds of checks over two workers, 5 s of
-shrinking, and start-up, throughput measurement and report of a few seconds each
+the built-in robustray target: a few worker-seconds of checks, 5 s of shrinking, and
+start-up, throughput measurement and report of a few seconds each; it takes about 12 s
 (docs/benchmarks.md). The 50 s budget stops scheduling new batches on a loaded machine or if
 the catalogue grows past that (the summary then says ``"complete": false``).
 
