@@ -17,6 +17,21 @@ def F(x) -> Fraction:
     return Fraction(float(x))
 
 
+def sub(a, b):
+    """a - b, componentwise (tuples of exact numbers)."""
+    return tuple(x - y for x, y in zip(a, b, strict=True))
+
+
+def cross(a, b):
+    """The cross product a x b (tuples of exact numbers)."""
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def dot(a, b):
+    """The dot product a . b (tuples of exact numbers)."""
+    return sum(x * y for x, y in zip(a, b, strict=True))
+
+
 def det3(c0, c1, c2):
     """Determinant of the 3x3 matrix with columns c0, c1, c2 (Fractions)."""
     return (

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from oracle_cases import cross, dot, sub
 
 from harness.families import gen
 from harness.oracle import crossing
@@ -57,18 +58,6 @@ from robustray import FLOAT32, FLOAT64, InvalidArgument, PrecisionMismatch
 DTYPES = [np.float32, np.float64]
 
 # ---- the reference ----------------------------------------------------------------------------
-
-
-def sub(a, b):
-    return tuple(x - y for x, y in zip(a, b, strict=True))
-
-
-def cross(a, b):
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
-
-
-def dot(a, b):
-    return sum(x * y for x, y in zip(a, b, strict=True))
 
 
 def det3(c0, c1, c2):

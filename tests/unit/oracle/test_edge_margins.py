@@ -15,20 +15,9 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
+from oracle_cases import cross, dot, sub
 
 from harness.properties.tolerances import edge_margins
-
-
-def _sub(a, b):
-    return tuple(x - y for x, y in zip(a, b, strict=True))
-
-
-def _cross(a, b):
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
-
-
-def _dot(a, b):
-    return sum(x * y for x, y in zip(a, b, strict=True))
 
 
 def _reference(o, d, p, tol):
@@ -36,14 +25,14 @@ def _reference(o, d, p, tol):
     o, d = (tuple(Fraction(float(c)) for c in v) for v in (o, d))
     p = [tuple(Fraction(float(c)) for c in v) for v in p]
     tq = Fraction(float(tol)) if math.isfinite(tol) else None
-    nrm = _cross(_sub(p[1], p[0]), _sub(p[2], p[0]))
+    nrm = cross(sub(p[1], p[0]), sub(p[2], p[0]))
     if nrm == (0, 0, 0):
         return False, False, False, True, math.nan, None, [math.nan] * 3
-    den = _dot(d, nrm)
-    A = [_sub(pi, o) for pi in p]
-    num = _dot(A[0], _cross(A[1], A[2]))
+    den = dot(d, nrm)
+    A = [sub(pi, o) for pi in p]
+    num = dot(A[0], cross(A[1], A[2]))
     if den == 0:
-        n2 = _dot(nrm, nrm)
+        n2 = dot(nrm, nrm)
         par = num != 0 and (tq is None or num * num > tq * tq * n2)
         return (
             False,
@@ -57,10 +46,10 @@ def _reference(o, d, p, tol):
     sgn = 1 if den > 0 else -1
     out, inside, signed, es = False, True, [], []
     for j, k in ((1, 2), (2, 0), (0, 1)):
-        e = sgn * _dot(d, _cross(A[j], A[k]))
+        e = sgn * dot(d, cross(A[j], A[k]))
         es.append(e)
-        L = _cross(d, _sub(p[k], p[j]))
-        L2 = _dot(L, L)
+        L = cross(d, sub(p[k], p[j]))
+        L2 = dot(L, L)
         if L2 == 0:
             inside = False
             continue
