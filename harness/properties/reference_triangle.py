@@ -89,7 +89,8 @@ class TriTBound(ReferenceProperty):
         return 0.0 if m.max is None else float(m.max)
 
     def evaluate(self, batch: Any) -> Evaluation:
-        n = batch.n_cases
+        stack = FaceStack.of(batch)
+        n = stack.n
         violated = np.zeros(n, dtype=bool)
         score = np.full(n, np.nan)
         metrics: dict[str, Metric] = {}
@@ -102,7 +103,6 @@ class TriTBound(ReferenceProperty):
             for form in ("v4", "v3")
             for part in _T_BOUND_PARTS
         }
-        stack = FaceStack.of(batch)
         orc = stack.oracle(batch.prec)
         cache = _crossing_cache(stack.n * stack.faces)  # shared by the edge forms
         for form in ("v4", "v3"):
@@ -447,7 +447,8 @@ class TriPError(ReferenceProperty):
     )
 
     def evaluate(self, batch: Any) -> Evaluation:
-        n = batch.n_cases
+        stack = FaceStack.of(batch)
+        n = stack.n
         violated = np.zeros(n, dtype=bool)
         score = np.full(n, np.nan)
         ratio = Metric()
@@ -455,7 +456,6 @@ class TriPError(ReferenceProperty):
         answer: dict[str, Any] = {}
         # signature: which components of the box miss the exact point (on some face)
         fails = {k: np.zeros(n, dtype=bool) for k in ("no_plane_point", "x", "y", "z")}
-        stack = FaceStack.of(batch)
         orc = stack.oracle(batch.prec)
         hits = stack.hits("v4", batch.prec)
         o, d, p0, p1, p2 = stack.o, stack.d, stack.p0, stack.p1, stack.p2
