@@ -274,8 +274,8 @@ def _t_bound_filter(o, d, p0, p1, p2, t, dt, spacing, code, rows=None, cache=Non
     by :class:`~harness.oracle.filters.DD` (error bounds there; degree 4 in the inputs, whose
     range :func:`~harness.oracle.filters.safe_degree` checks); a row where one is not, or
     without a plane point, a finite t or a finite bound, is left undecided. ``rows`` (the
-    rows' indices in the batch) and ``cache`` (:func:`_crossing_cache`) keep the float64
-    crossing terms of a face for its next edge form: they do not depend on it."""
+    rows' indices in the batch's face stack) and ``cache`` (:func:`_crossing_cache`) keep the
+    float64 crossing terms of each row for the next edge form: they do not depend on it."""
     m = t.size
     decided = np.zeros(m, dtype=bool)
     bad = np.zeros(m, dtype=bool)
@@ -316,7 +316,8 @@ def _t_bound_filter(o, d, p0, p1, p2, t, dt, spacing, code, rows=None, cache=Non
 
 
 def _crossing_cache(n: int) -> dict[str, np.ndarray]:
-    """An empty store of :func:`_crossing_terms` for the n rays of one face."""
+    """An empty store of :func:`_crossing_terms` for n rows (the rays against the faces of a
+    :class:`~.reference.FaceStack`)."""
     return {"terms": np.zeros((8, n)), "done": np.zeros(n, dtype=bool)}
 
 
